@@ -1,0 +1,258 @@
+//! `[sensors]`: every endpoint the vehicle's sensors talk on.
+
+use crate::Validator;
+use serde::{Deserialize, Serialize};
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SensorsConfig {
+    /// The multibeam's 7k record stream over TCP.
+    pub sonar: Option<SonarTcpConfig>,
+    /// Serial sensors (INS NMEA, DVL PD0/PD6, ...).
+    pub serial: Vec<SerialSensorConfig>,
+    /// UDP navigation broadcast on the vehicle LAN.
+    pub udp: Vec<UdpSensorConfig>,
+    /// Linux PPS device.
+    pub pps: Option<PpsConfig>,
+    /// Vehicle CAN bus.
+    pub can: Option<CanConfig>,
+}
+
+/// Wire format of a byte stream.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum StreamFormat {
+    S7k,
+    Nmea,
+    Pd0,
+    Pd6,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SonarTcpConfig {
+    /// Sensor name, used in topics (`/raw/<name>`) and health.
+    pub name: String,
+    /// `host:port` of the sonar's 7k data port.
+    pub address: String,
+    /// First reconnect delay, seconds; doubles up to `reconnect_max_s`.
+    pub reconnect_initial_s: f64,
+    pub reconnect_max_s: f64,
+}
+
+impl Default for SonarTcpConfig {
+    fn default() -> Self {
+        Self {
+            name: "sonar".into(),
+            address: "127.0.0.1:7000".into(),
+            reconnect_initial_s: 0.1,
+            reconnect_max_s: 5.0,
+        }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Parity {
+    #[default]
+    None,
+    Odd,
+    Even,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SerialSensorConfig {
+    pub name: String,
+    /// Device path, e.g. `/dev/ttyS1`.
+    pub path: PathBuf,
+    pub baud: u32,
+    pub parity: Parity,
+    pub data_bits: u8,
+    pub stop_bits: u8,
+    pub format: StreamFormat,
+}
+
+impl Default for SerialSensorConfig {
+    fn default() -> Self {
+        Self {
+            name: "ins".into(),
+            path: PathBuf::from("/dev/ttyS1"),
+            baud: 115_200,
+            parity: Parity::None,
+            data_bits: 8,
+            stop_bits: 1,
+            format: StreamFormat::Nmea,
+        }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct UdpSensorConfig {
+    pub name: String,
+    /// `address:port` to bind, e.g. `0.0.0.0:5602`.
+    pub bind: String,
+    pub format: StreamFormat,
+}
+
+impl Default for UdpSensorConfig {
+    fn default() -> Self {
+        Self { name: "nav_udp".into(), bind: "127.0.0.1:5602".into(), format: StreamFormat::Nmea }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpsConfig {
+    pub name: String,
+    /// e.g. `/dev/pps0`.
+    pub device: PathBuf,
+}
+
+impl Default for PpsConfig {
+    fn default() -> Self {
+        Self { name: "pps".into(), device: PathBuf::from("/dev/pps0") }
+    }
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CanConfig {
+    pub name: String,
+    /// SocketCAN interface, e.g. `can0`.
+    pub interface: String,
+    /// id -> signal table.
+    pub signals: Vec<CanSignalConfig>,
+}
+
+impl Default for CanConfig {
+    fn default() -> Self {
+        Self { name: "can".into(), interface: "can0".into(), signals: Vec::new() }
+    }
+}
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Endianness {
+    #[default]
+    Little,
+    Big,
+}
+
+/// One signal in a CAN frame: `value = raw * scale + offset`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CanSignalConfig {
+    pub name: String,
+    /// CAN identifier (11- or 29-bit).
+    pub id: u32,
+    /// First byte of the signal in the 8-byte payload.
+    pub start_byte: u8,
+    /// Length in bytes (1, 2, 4 or 8).
+    pub length: u8,
+    #[serde(default = "one")]
+    pub scale: f64,
+    #[serde(default)]
+    pub offset: f64,
+    #[serde(default)]
+    pub unit: String,
+    #[serde(default)]
+    pub signed: bool,
+    #[serde(default)]
+    pub endianness: Endianness,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn valid_name(name: &str) -> bool {
+    !name.is_empty()
+        && name.len() <= 32
+        && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '-' || c == '_')
+}
+
+impl SensorsConfig {
+    pub(crate) fn validate(&self, v: &mut Validator) {
+        let mut names: Vec<String> = Vec::new();
+        let mut name = |v: &mut Validator, key: String, n: &str| {
+            v.check(valid_name(n), &key, n, "1-32 letters, digits, '-' or '_'");
+            v.check(!names.iter().any(|m| m == n), &key, n, "sensor names must be unique");
+            names.push(n.to_string());
+        };
+        if let Some(s) = &self.sonar {
+            name(v, "sensors.sonar.name".into(), &s.name);
+            v.check(
+                s.address.parse::<std::net::SocketAddr>().is_ok() || s.address.contains(':'),
+                "sensors.sonar.address",
+                &s.address,
+                "must be host:port",
+            );
+            v.positive("sensors.sonar.reconnect_initial_s", s.reconnect_initial_s);
+            v.check(
+                s.reconnect_max_s >= s.reconnect_initial_s,
+                "sensors.sonar.reconnect_max_s",
+                s.reconnect_max_s,
+                "must be at least reconnect_initial_s",
+            );
+        }
+        for (i, s) in self.serial.iter().enumerate() {
+            let k = |f: &str| format!("sensors.serial[{i}].{f}");
+            name(v, k("name"), &s.name);
+            v.check(
+                (300..=4_000_000).contains(&s.baud),
+                &k("baud"),
+                s.baud,
+                "must be between 300 and 4000000",
+            );
+            v.check((5..=8).contains(&s.data_bits), &k("data_bits"), s.data_bits, "must be 5..=8");
+            v.check((1..=2).contains(&s.stop_bits), &k("stop_bits"), s.stop_bits, "must be 1 or 2");
+            v.check(
+                s.format != StreamFormat::S7k,
+                &k("format"),
+                "s7k",
+                "7k comes over TCP, not serial",
+            );
+        }
+        for (i, s) in self.udp.iter().enumerate() {
+            let k = |f: &str| format!("sensors.udp[{i}].{f}");
+            name(v, k("name"), &s.name);
+            v.check(
+                s.bind.parse::<std::net::SocketAddr>().is_ok(),
+                &k("bind"),
+                &s.bind,
+                "must be address:port",
+            );
+        }
+        if let Some(p) = &self.pps {
+            name(v, "sensors.pps.name".into(), &p.name);
+        }
+        if let Some(c) = &self.can {
+            name(v, "sensors.can.name".into(), &c.name);
+            for (i, s) in c.signals.iter().enumerate() {
+                let k = |f: &str| format!("sensors.can.signals[{i}].{f}");
+                v.check(s.id <= 0x1FFF_FFFF, &k("id"), s.id, "must fit in 29 bits");
+                v.check(
+                    matches!(s.length, 1 | 2 | 4 | 8),
+                    &k("length"),
+                    s.length,
+                    "must be 1, 2, 4 or 8",
+                );
+                v.check(
+                    u16::from(s.start_byte) + u16::from(s.length) <= 8,
+                    &k("start_byte"),
+                    s.start_byte,
+                    "start_byte + length must be at most 8",
+                );
+                v.check(
+                    s.scale.is_finite() && s.scale != 0.0,
+                    &k("scale"),
+                    s.scale,
+                    "must be finite and non-zero",
+                );
+            }
+        }
+    }
+}

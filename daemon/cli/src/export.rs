@@ -1,0 +1,10 @@
+//! `seafuse export`.
+
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::bail!("seafuse export is not built yet")
+}

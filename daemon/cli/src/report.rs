@@ -1,0 +1,10 @@
+//! `seafuse report`.
+
+use std::process::ExitCode;
+
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
+    anyhow::bail!("seafuse report is not built yet")
+}

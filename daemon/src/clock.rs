@@ -1,0 +1,1 @@
+//! One clock: every sensor time base mapped onto UTC with PPS.

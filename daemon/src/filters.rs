@@ -1,0 +1,1 @@
+//! Streaming swath filters that flag, never delete.

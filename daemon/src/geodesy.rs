@@ -1,0 +1,1 @@
+//! WGS84, UTM and local east-north-up frames.

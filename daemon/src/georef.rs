@@ -1,0 +1,1 @@
+//! Beam to sounding: sonar frame, mounting, vehicle pose, projection.

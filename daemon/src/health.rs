@@ -1,0 +1,1 @@
+//! The health state and the operator socket.

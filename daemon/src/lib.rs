@@ -1,0 +1,18 @@
+//! seafuse: the processing and service library behind `seafused` and `seafuse`.
+//!
+//! Pure stages, no I/O: [`geodesy`], [`clock`], [`pose`], [`georef`],
+//! [`filters`], [`registration`]. Data types shared between them:
+//! [`sounding`]. Files: [`cloud`] (PLY, XYZ, LAS/LAZ point clouds) and
+//! [`log`] (the MCAP log). The running service: [`pipeline`], [`health`].
+
+pub mod clock;
+pub mod cloud;
+pub mod filters;
+pub mod geodesy;
+pub mod georef;
+pub mod health;
+pub mod log;
+pub mod pipeline;
+pub mod pose;
+pub mod registration;
+pub mod sounding;

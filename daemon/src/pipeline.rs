@@ -1,0 +1,1 @@
+//! The service pipeline: sources, stages, sinks.

@@ -1,0 +1,1 @@
+//! Vehicle pose at ping time: navigation interpolation.

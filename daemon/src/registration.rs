@@ -1,0 +1,1 @@
+//! Registration of soundings against the photogrammetry model.

@@ -1,0 +1,108 @@
+//! Soundings and swaths: the values that flow from georeferencing through
+//! the filters into the log and the registration.
+
+use serde::{Deserialize, Serialize};
+
+/// Which filters rejected a sounding. Zero means accepted; a flagged
+/// sounding is never deleted, only marked.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(transparent)]
+pub struct Flags(pub u16);
+
+impl Flags {
+    /// The sonar reported no detection for this beam.
+    pub const NO_DETECTION: Flags = Flags(1 << 0);
+    /// Outside the static depth / across-track box.
+    pub const BOX: Flags = Flags(1 << 1);
+    /// Too far above or below the running seabed estimate.
+    pub const HEIGHT: Flags = Flags(1 << 2);
+    /// Inside the nadir cutoff region.
+    pub const NADIR: Flags = Flags(1 << 3);
+    /// Beyond the outer cutoff angles.
+    pub const OUTER: Flags = Flags(1 << 4);
+    /// In a sparsely populated cross-section bin.
+    pub const DENSITY: Flags = Flags(1 << 5);
+    /// Deviates from the median of its neighbours.
+    pub const SPIKE: Flags = Flags(1 << 6);
+    /// The sonar marked the detection poor.
+    pub const QUALITY: Flags = Flags(1 << 7);
+    /// Too steep to its neighbouring beam.
+    pub const SLOPE: Flags = Flags(1 << 8);
+
+    pub const fn accepted(self) -> bool {
+        self.0 == 0
+    }
+    pub const fn contains(self, other: Flags) -> bool {
+        self.0 & other.0 == other.0
+    }
+    pub fn insert(&mut self, other: Flags) {
+        self.0 |= other.0;
+    }
+    pub const fn union(self, other: Flags) -> Flags {
+        Flags(self.0 | other.0)
+    }
+}
+
+/// One beam's detection, placed on the Earth.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Sounding {
+    pub ping: u32,
+    pub beam: u16,
+    /// UTM easting, metres.
+    pub easting: f64,
+    /// UTM northing, metres.
+    pub northing: f64,
+    /// Depth below the surface, metres, positive down (`.xyz` exports write `-depth`).
+    pub depth: f64,
+    /// Beam angle in the sonar frame, radians, positive to starboard.
+    pub angle: f32,
+    /// Slant range from the sonar, metres.
+    pub range: f32,
+    /// Horizontal distance across track from the sonar, metres, positive to starboard.
+    pub across: f32,
+    /// Horizontal distance along track from the sonar, metres, positive forward.
+    pub along: f32,
+    /// Height of the sounding below the sonar, metres, positive down.
+    pub below_sonar: f32,
+    /// Quality as the sonar reported it (7027 quality field; 0 unknown).
+    pub quality: u32,
+    /// Total propagated uncertainty (1 sigma, vertical), metres.
+    pub uncertainty: f32,
+    pub flags: Flags,
+}
+
+/// The vehicle's pose at a ping, in the projected frame.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct VehiclePose {
+    pub easting: f64,
+    pub northing: f64,
+    /// Vehicle reference point depth, metres, positive down.
+    pub depth: f64,
+    /// DVL altitude above the seabed, metres (NaN when unknown).
+    pub altitude: f64,
+    /// Radians, right-handed about forward (starboard down positive).
+    pub roll: f64,
+    /// Radians, bow up positive.
+    pub pitch: f64,
+    /// Radians clockwise from true north, 0..2π.
+    pub heading: f64,
+}
+
+/// All beams of one ping.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Swath {
+    pub ping: u32,
+    /// UTC of the ping, nanoseconds since the Unix epoch.
+    pub time_utc_ns: i64,
+    pub pose: VehiclePose,
+    /// UTM zone of the projected coordinates (negative: southern hemisphere).
+    pub utm_zone: i8,
+    pub soundings: Vec<Sounding>,
+}
+
+impl Swath {
+    /// Soundings no filter rejected.
+    pub fn accepted(&self) -> impl Iterator<Item = &Sounding> {
+        self.soundings.iter().filter(|s| s.flags.accepted())
+    }
+}

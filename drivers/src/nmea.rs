@@ -1,0 +1,1 @@
+//! NMEA 0183: checksum-validated, talker-agnostic sentences; encoder for the simulator.

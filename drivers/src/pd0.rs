@@ -1,0 +1,1 @@
+//! Teledyne RDI PD0 binary ensembles (DVL); encoder for the simulator.

@@ -1,0 +1,1 @@
+//! Teledyne RDI PD6 ASCII output (DVL).

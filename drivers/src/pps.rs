@@ -1,0 +1,1 @@
+//! PPS edges from the Linux PPS API.

@@ -1,0 +1,1 @@
+//! Transports: serial, TCP (sonar, with reconnect), UDP, files.
