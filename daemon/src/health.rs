@@ -1,1 +1,410 @@
 //! The health state and the operator socket.
+//!
+//! The pipeline publishes a [`HealthSnapshot`] on a `watch` channel; the
+//! socket server only ever reads the latest snapshot, so no client, however
+//! slow, malformed or numerous, can hold up the ping path. Requests and
+//! answers are line-delimited JSON: one object per line each way, every
+//! answer carrying `"ok": true|false`.
+
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
+use tokio::net::{UnixListener, UnixStream};
+use tokio::sync::{Semaphore, watch};
+
+/// Overall state the operator sees first.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Overall {
+    /// Everything configured is running and fresh.
+    #[default]
+    Ok,
+    /// Running, but something needs attention (a stale sensor, no PPS, registration lost).
+    Degraded,
+    /// Not doing its job (no sonar data, log failed).
+    Failed,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct SensorHealth {
+    pub name: String,
+    /// `sonar`, `nmea`, `pd0`, `pd6`, `pps`, `can`, `replay`.
+    pub kind: String,
+    pub connected: bool,
+    /// Messages per second over the last few seconds.
+    pub message_rate_hz: f64,
+    /// Seconds since the last message; `None` if nothing has arrived yet.
+    pub last_message_age_s: Option<f64>,
+    pub messages: u64,
+    pub bytes: u64,
+    pub decode_errors: u64,
+    pub skipped_bytes: u64,
+    pub bad_checksum: u64,
+    pub reconnects: u64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ClockHealth {
+    pub sensor: String,
+    /// `unlocked`, `locking`, `locked`, `holdover`, `no_pps`.
+    pub state: String,
+    pub offset_s: f64,
+    pub drift_ppm: f64,
+    pub uncertainty_s: f64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TimeHealth {
+    /// PPS source state: `absent`, `ok`, `lost`.
+    pub pps_state: String,
+    pub pps_edges: u64,
+    pub clocks: Vec<ClockHealth>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct FilterHealth {
+    pub filter: String,
+    pub seen: u64,
+    pub flagged: u64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct PipelineHealth {
+    pub pings: u64,
+    pub soundings: u64,
+    pub no_nav_pings: u64,
+    /// Processed values dropped because a consumer fell behind (raw data is never dropped).
+    pub dropped_processed: u64,
+    /// Median and 99th percentile ping latency (receive to filtered), milliseconds.
+    pub latency_p50_ms: f64,
+    pub latency_p99_ms: f64,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct RegistrationHealth {
+    /// `disabled`, `searching`, `tracking`, `lost`.
+    pub state: String,
+    pub accepted_updates: u64,
+    pub rejected_updates: u64,
+    /// Last accepted correction: translation (m) east, north, down and yaw (deg).
+    pub last_correction: Option<[f64; 4]>,
+    pub fitness: Option<f64>,
+    pub inlier_rmse: Option<f64>,
+    pub correspondences: Option<u64>,
+    pub degenerate: Vec<String>,
+}
+
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct LogHealth {
+    /// `ok`, `failed`, `disabled`.
+    pub state: String,
+    pub file: Option<String>,
+    pub bytes: u64,
+    pub chunks: u64,
+    pub messages: u64,
+    pub disk_free_bytes: Option<u64>,
+    pub error: Option<String>,
+}
+
+/// Everything the operator can ask about, as of `time_utc_ns`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct HealthSnapshot {
+    pub time_utc_ns: i64,
+    pub uptime_s: f64,
+    pub sensors: Vec<SensorHealth>,
+    pub time: TimeHealth,
+    pub pipeline: PipelineHealth,
+    pub filters: Vec<FilterHealth>,
+    pub registration: RegistrationHealth,
+    pub log: LogHealth,
+}
+
+/// Sensors silent for longer than this are stale.
+pub const STALE_AFTER_S: f64 = 2.0;
+
+impl HealthSnapshot {
+    /// The overall state and every reason for it.
+    pub fn assess(&self) -> (Overall, Vec<String>) {
+        let mut overall = Overall::Ok;
+        let mut reasons = Vec::new();
+        let mut worsen = |to: Overall, why: String, reasons: &mut Vec<String>| {
+            if to == Overall::Failed || overall == Overall::Ok {
+                overall = to;
+            }
+            reasons.push(why);
+        };
+        if self.log.state == "failed" {
+            let why = format!("log failed: {}", self.log.error.as_deref().unwrap_or("unknown"));
+            worsen(Overall::Failed, why, &mut reasons);
+        }
+        for s in &self.sensors {
+            match s.last_message_age_s {
+                None => worsen(Overall::Degraded, format!("{}: no data yet", s.name), &mut reasons),
+                Some(age) if age > STALE_AFTER_S => {
+                    let level = if s.kind == "sonar" { Overall::Failed } else { Overall::Degraded };
+                    worsen(level, format!("{}: stale for {age:.1} s", s.name), &mut reasons);
+                }
+                Some(_) => {}
+            }
+            if !s.connected {
+                worsen(Overall::Degraded, format!("{}: disconnected", s.name), &mut reasons);
+            }
+        }
+        if self.time.pps_state == "lost" {
+            worsen(Overall::Degraded, "pps: lost, clocks in holdover".into(), &mut reasons);
+        }
+        if self.registration.state == "lost" {
+            worsen(Overall::Degraded, "registration: lost".into(), &mut reasons);
+        }
+        (overall, reasons)
+    }
+}
+
+/// A request as the operator sends it.
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct Request {
+    request: String,
+}
+
+/// The answer to one request line, as a JSON value (without the newline).
+pub fn answer(line: &[u8], snapshot: &HealthSnapshot) -> serde_json::Value {
+    use serde_json::json;
+    let request: Request = match serde_json::from_slice(line) {
+        Ok(r) => r,
+        Err(e) => return json!({"ok": false, "error": format!("malformed request: {e}")}),
+    };
+    let body = match request.request.as_str() {
+        "status" => {
+            let (overall, reasons) = snapshot.assess();
+            json!({"state": overall, "reasons": reasons, "uptime_s": snapshot.uptime_s,
+                   "time_utc_ns": snapshot.time_utc_ns, "pipeline": snapshot.pipeline})
+        }
+        "sensors" => json!({"sensors": snapshot.sensors}),
+        "time" => json!({"time": snapshot.time}),
+        "filters" => json!({"filters": snapshot.filters}),
+        "registration" => json!({"registration": snapshot.registration}),
+        "log" => json!({"log": snapshot.log}),
+        other => {
+            return json!({"ok": false, "error": format!(
+                "unknown request {other:?}; known: status, sensors, time, filters, registration, log")});
+        }
+    };
+    let mut body = body;
+    if let Some(map) = body.as_object_mut() {
+        map.insert("ok".into(), json!(true));
+        map.insert("request".into(), json!(request.request));
+    }
+    body
+}
+
+/// Limits that keep clients from affecting anything but themselves.
+#[derive(Debug, Clone, Copy)]
+pub struct ServerLimits {
+    pub max_request_bytes: usize,
+    pub max_clients: usize,
+    /// A client that sends nothing for this long is dropped.
+    pub idle_timeout: Duration,
+}
+
+impl Default for ServerLimits {
+    fn default() -> Self {
+        Self { max_request_bytes: 4096, max_clients: 512, idle_timeout: Duration::from_secs(30) }
+    }
+}
+
+/// Errors starting the health socket.
+#[derive(Debug, thiserror::Error)]
+pub enum HealthError {
+    #[error("health socket {path}: {source}")]
+    Bind { path: String, source: std::io::Error },
+}
+
+/// Binds the socket at `path` (replacing a stale one) with mode 0660.
+pub fn bind(path: &Path) -> Result<UnixListener, HealthError> {
+    let err = |source| HealthError::Bind { path: path.display().to_string(), source };
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).map_err(err)?;
+    }
+    match std::fs::remove_file(path) {
+        Ok(()) => {}
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => {}
+        Err(e) => return Err(err(e)),
+    }
+    let listener = UnixListener::bind(path).map_err(err)?;
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o660)).map_err(err)?;
+    Ok(listener)
+}
+
+/// Serves health requests until `shutdown` turns true.
+pub async fn serve(
+    listener: UnixListener,
+    snapshots: watch::Receiver<HealthSnapshot>,
+    limits: ServerLimits,
+    mut shutdown: watch::Receiver<bool>,
+) {
+    let permits = Arc::new(Semaphore::new(limits.max_clients));
+    let mut backoff = Duration::from_millis(1);
+    loop {
+        let accepted = tokio::select! {
+            a = listener.accept() => a,
+            _ = shutdown.changed() => return,
+        };
+        let stream = match accepted {
+            Ok((stream, _)) => {
+                backoff = Duration::from_millis(1);
+                stream
+            }
+            Err(e) => {
+                // Out of descriptors and the like: back off instead of spinning.
+                tracing::warn!("health socket accept: {e}");
+                tokio::time::sleep(backoff).await;
+                backoff = (backoff * 2).min(Duration::from_secs(1));
+                continue;
+            }
+        };
+        let Ok(permit) = permits.clone().try_acquire_owned() else {
+            // Full: tell the client and move on rather than queueing it.
+            tokio::spawn(async move {
+                let mut stream = stream;
+                let _ = stream.write_all(b"{\"ok\":false,\"error\":\"too many clients\"}\n").await;
+            });
+            continue;
+        };
+        let snapshots = snapshots.clone();
+        tokio::spawn(async move {
+            let _permit = permit;
+            let _ = client(stream, snapshots, limits).await;
+        });
+    }
+}
+
+async fn client(
+    stream: UnixStream,
+    snapshots: watch::Receiver<HealthSnapshot>,
+    limits: ServerLimits,
+) -> std::io::Result<()> {
+    let (read, mut write) = stream.into_split();
+    let mut reader = BufReader::with_capacity(limits.max_request_bytes.max(64), read);
+    let mut line = Vec::with_capacity(256);
+    loop {
+        line.clear();
+        let mut limited = (&mut reader).take(limits.max_request_bytes as u64 + 1);
+        let n =
+            match tokio::time::timeout(limits.idle_timeout, limited.read_until(b'\n', &mut line))
+                .await
+            {
+                Ok(r) => r?,
+                Err(_) => return Ok(()),
+            };
+        if n == 0 {
+            return Ok(());
+        }
+        let oversized = line.len() > limits.max_request_bytes
+            || (line.last() != Some(&b'\n') && line.len() >= limits.max_request_bytes);
+        if oversized {
+            let reply = format!(
+                "{{\"ok\":false,\"error\":\"request longer than {} bytes\"}}\n",
+                limits.max_request_bytes
+            );
+            write.write_all(reply.as_bytes()).await?;
+            return Ok(());
+        }
+        let trimmed = line.strip_suffix(b"\n").unwrap_or(&line);
+        let trimmed = trimmed.strip_suffix(b"\r").unwrap_or(trimmed);
+        if trimmed.iter().all(|b| b.is_ascii_whitespace()) {
+            continue;
+        }
+        let reply = {
+            let snapshot = snapshots.borrow();
+            answer(trimmed, &snapshot)
+        };
+        let mut bytes = serde_json::to_vec(&reply).unwrap_or_default();
+        bytes.push(b'\n');
+        write.write_all(&bytes).await?;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn stale_sonar() -> HealthSnapshot {
+        HealthSnapshot {
+            sensors: vec![SensorHealth {
+                name: "sonar".into(),
+                kind: "sonar".into(),
+                connected: true,
+                last_message_age_s: Some(10.0),
+                ..Default::default()
+            }],
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn every_request_kind_answers_ok() {
+        let s = HealthSnapshot::default();
+        for r in ["status", "sensors", "time", "filters", "registration", "log"] {
+            let a = answer(format!("{{\"request\":\"{r}\"}}").as_bytes(), &s);
+            assert_eq!(a["ok"], true, "{r}: {a}");
+            assert_eq!(a["request"], r);
+        }
+    }
+
+    #[test]
+    fn malformed_and_unknown_requests_get_errors() {
+        let s = HealthSnapshot::default();
+        for bad in
+            [&b"{"[..], b"[]", b"{\"request\":\"reboot\"}", b"{\"request\":\"status\",\"x\":1}"]
+        {
+            let a = answer(bad, &s);
+            assert_eq!(a["ok"], false, "{a}");
+            assert!(a["error"].as_str().is_some_and(|e| !e.is_empty()));
+        }
+    }
+
+    #[test]
+    fn a_stale_sonar_fails_the_service() {
+        let (overall, reasons) = stale_sonar().assess();
+        assert_eq!(overall, Overall::Failed);
+        assert!(reasons.iter().any(|r| r.contains("sonar") && r.contains("stale")), "{reasons:?}");
+    }
+
+    #[tokio::test]
+    async fn socket_answers_and_survives_bad_clients() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("h.sock");
+        let listener = bind(&path).unwrap();
+        let (_tx, rx) = watch::channel(stale_sonar());
+        let (stop_tx, stop_rx) = watch::channel(false);
+        let limits = ServerLimits { max_request_bytes: 128, ..Default::default() };
+        let server = tokio::spawn(serve(listener, rx, limits, stop_rx));
+
+        // Oversized request: error reply, connection closed.
+        let mut big = UnixStream::connect(&path).await.unwrap();
+        big.write_all(&[b'x'; 1000]).await.unwrap();
+        let mut reply = String::new();
+        BufReader::new(&mut big).read_line(&mut reply).await.unwrap();
+        assert!(reply.contains("\"ok\":false") && reply.contains("longer than"), "{reply}");
+
+        // A hung client holds nothing up for others.
+        let _hung = UnixStream::connect(&path).await.unwrap();
+        let mut good = UnixStream::connect(&path).await.unwrap();
+        good.write_all(b"{\"request\":\"status\"}\n{\"request\":\"log\"}\n").await.unwrap();
+        let mut lines = BufReader::new(&mut good).lines();
+        let first: serde_json::Value =
+            serde_json::from_str(&lines.next_line().await.unwrap().unwrap()).unwrap();
+        assert_eq!(first["ok"], true);
+        assert_eq!(first["state"], "failed");
+        let second: serde_json::Value =
+            serde_json::from_str(&lines.next_line().await.unwrap().unwrap()).unwrap();
+        assert_eq!(second["request"], "log");
+
+        stop_tx.send(true).unwrap();
+        server.await.unwrap();
+    }
+}

@@ -12,6 +12,7 @@ pub mod geodesy;
 pub mod georef;
 pub mod health;
 pub mod log;
+pub mod notify;
 pub mod pipeline;
 pub mod pose;
 pub mod registration;
