@@ -1,4 +1,10 @@
 //! `[time]`: putting every sensor on one clock.
+//!
+//! Each sensor's time base (sonar 7k time, NMEA time, DVL time, host
+//! monotonic) is fitted to UTC from PPS edges, each paired with the UTC
+//! second it marks. The thresholds below decide when a fit is trusted
+//! (locked), when it is carried on without PPS (holdover) and when a
+//! disagreeing PPS pair means a clock step rather than an outlier.
 
 use crate::Validator;
 use serde::{Deserialize, Serialize};
@@ -13,11 +19,44 @@ pub struct TimeConfig {
     pub default_latency_s: f64,
     /// Sliding window of PPS pairs used to fit offset and drift, seconds.
     pub window_s: f64,
+    /// PPS pairs needed in the window before the fit counts as locked.
+    pub lock_min_pairs: u32,
+    /// Robust (MAD) residual sigma of the fit at or below which it counts
+    /// as locked, seconds.
+    pub lock_max_sigma_s: f64,
+    /// No PPS pair for this long: the clock goes into holdover, seconds.
+    pub pps_timeout_s: f64,
+    /// Holdover longer than this: the clock is unlocked, seconds.
+    pub max_holdover_s: f64,
+    /// Assumed wander of a free-running sensor oscillator during holdover,
+    /// parts per million; the reported uncertainty grows by this × elapsed.
+    pub holdover_drift_ppm: f64,
+    /// A PPS pair further than this from the fitted model is kept out of
+    /// the fit (outlier, wrong second label, or the start of a step), seconds.
+    pub outlier_threshold_s: f64,
+    /// Consecutive out-of-model pairs agreeing with each other that are
+    /// taken as a clock step (sensor reboot, re-set clock): the fit restarts
+    /// from them instead of smearing across the step.
+    pub step_confirm_pairs: u32,
+    /// 1-sigma uncertainty reported for host-receive-time stamps (no PPS), seconds.
+    pub host_latency_sigma_s: f64,
 }
 
 impl Default for TimeConfig {
     fn default() -> Self {
-        Self { use_pps: true, default_latency_s: 0.0, window_s: 60.0 }
+        Self {
+            use_pps: true,
+            default_latency_s: 0.0,
+            window_s: 60.0,
+            lock_min_pairs: 8,
+            lock_max_sigma_s: 200e-6,
+            pps_timeout_s: 2.5,
+            max_holdover_s: 600.0,
+            holdover_drift_ppm: 2.0,
+            outlier_threshold_s: 1e-3,
+            step_confirm_pairs: 3,
+            host_latency_sigma_s: 0.01,
+        }
     }
 }
 
@@ -25,5 +64,23 @@ impl TimeConfig {
     pub(crate) fn validate(&self, v: &mut Validator) {
         v.range("time.default_latency_s", self.default_latency_s, -1.0, 1.0);
         v.range("time.window_s", self.window_s, 2.0, 3600.0);
+        v.check(
+            (2..=128).contains(&self.lock_min_pairs),
+            "time.lock_min_pairs",
+            self.lock_min_pairs,
+            "must be between 2 and 128",
+        );
+        v.range("time.lock_max_sigma_s", self.lock_max_sigma_s, 1e-9, 0.1);
+        v.range("time.pps_timeout_s", self.pps_timeout_s, 1.0, 60.0);
+        v.range("time.max_holdover_s", self.max_holdover_s, 0.0, 86400.0);
+        v.range("time.holdover_drift_ppm", self.holdover_drift_ppm, 0.0, 1000.0);
+        v.range("time.outlier_threshold_s", self.outlier_threshold_s, 1e-6, 0.4);
+        v.check(
+            (2..=60).contains(&self.step_confirm_pairs),
+            "time.step_confirm_pairs",
+            self.step_confirm_pairs,
+            "must be between 2 and 60",
+        );
+        v.range("time.host_latency_sigma_s", self.host_latency_sigma_s, 0.0, 10.0);
     }
 }

@@ -1,1 +1,511 @@
 //! One clock: every sensor time base mapped onto UTC with PPS.
+//!
+//! A [`SensorClock`] is fed *PPS pairs*: the time of a PPS edge in the
+//! sensor's own time base, paired with the UTC second that edge marks (the
+//! label comes from the ZDA/RMC/GGA sentence or CAN time tag that follows
+//! the edge, as gpsd and chrony pair them: the edge carries the precision,
+//! the message only names the second). From a sliding window of pairs it
+//! fits `utc - sensor = offset + drift × (sensor - t_ref)` robustly
+//! (Theil-Sen slope, median intercept, MAD sigma) and maps any sensor time
+//! onto UTC with an uncertainty.
+//!
+//! Everything is driven by the timestamps passed in; nothing reads the
+//! system clock, so a replay gives bit-identical results.
+//!
+//! # States and thresholds (all from [`TimeConfig`])
+//! * [`ClockState::Unlocked`]: no usable fit (fewer than two pairs), or
+//!   holdover lasted longer than `max_holdover_s`, or the fit never locked
+//!   before PPS was lost. Conversions fail; callers fall back on the host
+//!   receive time ([`HostLatency`]) at lower quality.
+//! * [`ClockState::Locking`]: a fit exists but has fewer than
+//!   `lock_min_pairs` pairs or a residual sigma above `lock_max_sigma_s`.
+//! * [`ClockState::Locked`]: enough pairs, residual sigma within
+//!   `lock_max_sigma_s`, last PPS no older than `pps_timeout_s`.
+//! * [`ClockState::Holdover`]: was locked, last PPS older than
+//!   `pps_timeout_s` but no older than `max_holdover_s`. The last fit is
+//!   extrapolated; the uncertainty grows by `holdover_drift_ppm` × elapsed
+//!   plus the fitted drift's own sigma × elapsed.
+//!
+//! # Pairs that disagree with the fit
+//! A pair whose residual exceeds `outlier_threshold_s` (widened by the
+//! holdover uncertainty after a PPS gap) is kept out of the fit. If its
+//! residual is within that threshold of a whole non-zero number of seconds
+//! it is reported as a wrong second label, otherwise as an outlier. Such
+//! pairs are held as step candidates: `step_confirm_pairs` consecutive ones
+//! that agree with each other mean the sensor clock really stepped (a
+//! reboot, a re-set clock, a persistent label shift) and the fit restarts
+//! from them, so no fit ever straddles a step.
+
+use seafuse_config::TimeConfig;
+use std::collections::VecDeque;
+
+const NS_PER_S: f64 = 1e9;
+/// The most pairs kept in a window, whatever the PPS rate: bounds the
+/// O(n²) Theil-Sen fit to well under a millisecond.
+const MAX_PAIRS: usize = 128;
+/// Largest plausible oscillator drift when comparing pairs with no fit yet.
+const MAX_DRIFT: f64 = 200e-6;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum ClockState {
+    Unlocked,
+    Locking,
+    Locked,
+    Holdover,
+}
+
+/// How a UTC time was obtained, best first.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum TimeQuality {
+    /// PPS-disciplined, locked.
+    Pps,
+    /// PPS fit still locking (few pairs or noisy).
+    PpsLocking,
+    /// PPS lost; last fit carried on.
+    PpsHoldover,
+    /// Host receive time minus a configured latency; no PPS.
+    HostLatency,
+}
+
+/// A sensor time mapped onto UTC.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct UtcTime {
+    /// Nanoseconds since the Unix epoch.
+    pub utc_ns: i64,
+    /// 1-sigma uncertainty, seconds.
+    pub sigma_s: f64,
+    pub quality: TimeQuality,
+}
+
+/// What became of one PPS pair.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum PpsOutcome {
+    /// Used in the fit.
+    Accepted,
+    /// Kept out of the fit: its residual against the model, seconds.
+    Outlier { residual_s: f64 },
+    /// Kept out of the fit: the label looks off by this many whole seconds.
+    WrongLabel { seconds: i64 },
+    /// Confirmed clock step: the fit restarted; the offset changed by this
+    /// much, seconds.
+    Step { offset_change_s: f64 },
+}
+
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum ClockError {
+    #[error("clock is unlocked: no PPS fit to map sensor time onto UTC")]
+    Unlocked,
+    #[error("UTC label {0} s is out of range")]
+    Label(i64),
+    #[error("sensor time {0} ns cannot be mapped without overflow")]
+    Overflow(i64),
+}
+
+/// Counters for health reporting.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct ClockCounters {
+    pub accepted: u64,
+    pub outliers: u64,
+    pub wrong_labels: u64,
+    pub steps: u64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Pair {
+    sensor_ns: i64,
+    /// `utc - sensor`, nanoseconds.
+    offset_ns: i64,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Fit {
+    ref_sensor_ns: i64,
+    ref_offset_ns: i64,
+    /// Offset at the reference, seconds relative to `ref_offset_ns`.
+    intercept_s: f64,
+    /// d(offset)/d(sensor time), dimensionless (1e-6 = 1 ppm).
+    drift: f64,
+    /// Robust residual sigma, seconds.
+    sigma_s: f64,
+    /// Sigma of the fitted drift, dimensionless.
+    drift_sigma: f64,
+    /// Mean of the pairs' sensor times relative to the reference, seconds.
+    x_mean_s: f64,
+    n: usize,
+}
+
+impl Fit {
+    fn offset_s_rel(&self, sensor_ns: i64) -> f64 {
+        let x = (sensor_ns.saturating_sub(self.ref_sensor_ns)) as f64 / NS_PER_S;
+        self.intercept_s + self.drift * x
+    }
+
+    /// Predicted `utc - sensor`, nanoseconds (as f64 relative to
+    /// `ref_offset_ns` to keep precision).
+    fn residual_s(&self, pair: &Pair) -> f64 {
+        let rel = (pair.offset_ns.saturating_sub(self.ref_offset_ns)) as f64 / NS_PER_S;
+        rel - self.offset_s_rel(pair.sensor_ns)
+    }
+
+    fn sigma_at(&self, sensor_ns: i64) -> f64 {
+        let x = (sensor_ns.saturating_sub(self.ref_sensor_ns)) as f64 / NS_PER_S;
+        let n = self.n.max(1) as f64;
+        ((self.sigma_s * self.sigma_s / n) + (self.drift_sigma * (x - self.x_mean_s)).powi(2))
+            .sqrt()
+    }
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    if v.is_empty() {
+        return 0.0;
+    }
+    v.sort_unstable_by(f64::total_cmp);
+    let m = v.len() / 2;
+    if v.len() % 2 == 1 { v[m] } else { 0.5 * (v[m - 1] + v[m]) }
+}
+
+fn fit(pairs: &VecDeque<Pair>) -> Option<Fit> {
+    let first = pairs.front()?;
+    if pairs.len() < 2 {
+        return None;
+    }
+    let ref_sensor_ns = first.sensor_ns;
+    let ref_offset_ns = first.offset_ns;
+    let pts: Vec<(f64, f64)> = pairs
+        .iter()
+        .map(|p| {
+            (
+                p.sensor_ns.saturating_sub(ref_sensor_ns) as f64 / NS_PER_S,
+                p.offset_ns.saturating_sub(ref_offset_ns) as f64 / NS_PER_S,
+            )
+        })
+        .collect();
+    let mut slopes = Vec::with_capacity(pts.len() * (pts.len() - 1) / 2);
+    for (i, a) in pts.iter().enumerate() {
+        for b in pts.iter().skip(i + 1) {
+            let dx = b.0 - a.0;
+            // Pairs closer than half a second say little about drift.
+            if dx.abs() >= 0.5 {
+                slopes.push((b.1 - a.1) / dx);
+            }
+        }
+    }
+    let drift = if slopes.is_empty() { 0.0 } else { median(&mut slopes) };
+    let mut icpt: Vec<f64> = pts.iter().map(|(x, y)| y - drift * x).collect();
+    let intercept_s = median(&mut icpt);
+    let mut abs_res: Vec<f64> =
+        pts.iter().map(|(x, y)| (y - intercept_s - drift * x).abs()).collect();
+    // 1.4826 × MAD estimates sigma for Gaussian jitter; floored at 1 ns so
+    // a perfect simulated clock still reports a finite uncertainty.
+    let sigma_s = (1.4826 * median(&mut abs_res)).max(1e-9);
+    let n = pts.len();
+    let x_mean_s = pts.iter().map(|p| p.0).sum::<f64>() / n as f64;
+    let sxx: f64 = pts.iter().map(|p| (p.0 - x_mean_s).powi(2)).sum();
+    let drift_sigma = if sxx > 0.0 { sigma_s / sxx.sqrt() } else { MAX_DRIFT };
+    Some(Fit {
+        ref_sensor_ns,
+        ref_offset_ns,
+        intercept_s,
+        drift,
+        sigma_s,
+        drift_sigma,
+        x_mean_s,
+        n,
+    })
+}
+
+/// One sensor's time base fitted to UTC from PPS pairs.
+#[derive(Debug, Clone)]
+pub struct SensorClock {
+    cfg: TimeConfig,
+    window: VecDeque<Pair>,
+    pending: Vec<Pair>,
+    fit: Option<Fit>,
+    last_pps_sensor_ns: Option<i64>,
+    /// The current fit has been locked at least once (holdover needs it).
+    was_locked: bool,
+    counters: ClockCounters,
+}
+
+impl SensorClock {
+    pub fn new(cfg: &TimeConfig) -> Self {
+        Self {
+            cfg: cfg.clone(),
+            window: VecDeque::new(),
+            pending: Vec::new(),
+            fit: None,
+            last_pps_sensor_ns: None,
+            was_locked: false,
+            counters: ClockCounters::default(),
+        }
+    }
+
+    pub fn counters(&self) -> ClockCounters {
+        self.counters
+    }
+
+    /// Fitted rate error of the sensor clock, if there is a fit: positive
+    /// when it runs fast (1e-6: gains 1 µs per second of UTC).
+    pub fn drift(&self) -> Option<f64> {
+        self.fit.map(|f| -f.drift / (1.0 + f.drift))
+    }
+
+    /// Robust residual sigma of the current fit, seconds.
+    pub fn fit_sigma_s(&self) -> Option<f64> {
+        self.fit.map(|f| f.sigma_s)
+    }
+
+    fn locked_fit(&self) -> bool {
+        match self.fit {
+            Some(f) => {
+                f.n >= self.cfg.lock_min_pairs as usize && f.sigma_s <= self.cfg.lock_max_sigma_s
+            }
+            None => false,
+        }
+    }
+
+    /// How far `sensor_ns` lies outside the span of PPS pairs behind the
+    /// fit (first pair .. last PPS), seconds; 0 inside it. After a sensor
+    /// reboot new times lie far before the old span, which makes them
+    /// unlocked rather than mapped with the old fit.
+    fn age_s(&self, sensor_ns: i64) -> f64 {
+        let (Some(first), Some(last)) = (self.window.front(), self.last_pps_sensor_ns) else {
+            return f64::INFINITY;
+        };
+        if sensor_ns > last {
+            sensor_ns.saturating_sub(last) as f64 / NS_PER_S
+        } else if sensor_ns < first.sensor_ns {
+            first.sensor_ns.saturating_sub(sensor_ns) as f64 / NS_PER_S
+        } else {
+            0.0
+        }
+    }
+
+    /// Out-of-model PPS pairs are waiting to confirm or refute a clock
+    /// step; conversions until then use the old fit.
+    pub fn step_suspected(&self) -> bool {
+        !self.pending.is_empty()
+    }
+
+    /// The state at sensor time `now_sensor_ns`.
+    pub fn state(&self, now_sensor_ns: i64) -> ClockState {
+        if self.fit.is_none() {
+            return ClockState::Unlocked;
+        }
+        let age = self.age_s(now_sensor_ns);
+        if age <= self.cfg.pps_timeout_s {
+            if self.locked_fit() { ClockState::Locked } else { ClockState::Locking }
+        } else if self.was_locked && age <= self.cfg.max_holdover_s {
+            ClockState::Holdover
+        } else {
+            ClockState::Unlocked
+        }
+    }
+
+    /// Uncertainty added by running without PPS for `age_s`.
+    fn holdover_sigma(&self, fit: &Fit, age_s: f64) -> f64 {
+        let age = age_s.max(0.0);
+        (self.cfg.holdover_drift_ppm * 1e-6 + fit.drift_sigma) * age
+    }
+
+    /// Adds a PPS edge stamped `edge_sensor_ns` in the sensor time base,
+    /// labelled as the start of UTC second `utc_second`.
+    pub fn add_pps(
+        &mut self,
+        edge_sensor_ns: i64,
+        utc_second: i64,
+    ) -> Result<PpsOutcome, ClockError> {
+        let utc_ns = utc_second.checked_mul(1_000_000_000).ok_or(ClockError::Label(utc_second))?;
+        let offset_ns =
+            utc_ns.checked_sub(edge_sensor_ns).ok_or(ClockError::Overflow(edge_sensor_ns))?;
+        let pair = Pair { sensor_ns: edge_sensor_ns, offset_ns };
+        let thr = self.cfg.outlier_threshold_s;
+
+        let residual = match (&self.fit, self.window.back()) {
+            (Some(fit), _) => {
+                let age = self
+                    .last_pps_sensor_ns
+                    .map_or(0.0, |l| edge_sensor_ns.saturating_sub(l) as f64 / NS_PER_S);
+                let r = fit.residual_s(&pair);
+                let allowed = thr + 5.0 * self.holdover_sigma(fit, age - self.cfg.pps_timeout_s);
+                Some((r, allowed))
+            }
+            (None, Some(last)) => {
+                let dt = (edge_sensor_ns.saturating_sub(last.sensor_ns) as f64 / NS_PER_S).abs();
+                let r = offset_ns.saturating_sub(last.offset_ns) as f64 / NS_PER_S;
+                Some((r, thr + MAX_DRIFT * dt))
+            }
+            (None, None) => None,
+        };
+
+        let outcome = match residual {
+            None => {
+                self.accept(pair);
+                PpsOutcome::Accepted
+            }
+            Some((r, allowed)) if r.abs() <= allowed && self.in_order(&pair) => {
+                self.accept(pair);
+                PpsOutcome::Accepted
+            }
+            Some((r, allowed)) => self.reject(pair, r, allowed),
+        };
+        self.last_pps_sensor_ns = Some(match self.last_pps_sensor_ns {
+            Some(l)
+                if matches!(
+                    outcome,
+                    PpsOutcome::Outlier { .. } | PpsOutcome::WrongLabel { .. }
+                ) =>
+            {
+                l
+            }
+            _ => edge_sensor_ns,
+        });
+        Ok(outcome)
+    }
+
+    fn in_order(&self, pair: &Pair) -> bool {
+        self.window.back().is_none_or(|b| pair.sensor_ns > b.sensor_ns)
+    }
+
+    fn accept(&mut self, pair: Pair) {
+        self.pending.clear();
+        self.window.push_back(pair);
+        let horizon = (self.cfg.window_s * NS_PER_S) as i64;
+        while let Some(front) = self.window.front() {
+            let too_old = pair.sensor_ns.saturating_sub(front.sensor_ns) > horizon;
+            if too_old || self.window.len() > MAX_PAIRS {
+                self.window.pop_front();
+            } else {
+                break;
+            }
+        }
+        self.fit = fit(&self.window);
+        if self.locked_fit() {
+            self.was_locked = true;
+        }
+        self.counters.accepted += 1;
+    }
+
+    fn reject(&mut self, pair: Pair, residual_s: f64, allowed_s: f64) -> PpsOutcome {
+        let whole = residual_s.round();
+        let outcome = if whole != 0.0 && (residual_s - whole).abs() <= allowed_s {
+            self.counters.wrong_labels += 1;
+            PpsOutcome::WrongLabel { seconds: whole as i64 }
+        } else {
+            self.counters.outliers += 1;
+            PpsOutcome::Outlier { residual_s }
+        };
+        let agrees = self.pending.last().is_some_and(|last| {
+            let dt = (pair.sensor_ns.saturating_sub(last.sensor_ns) as f64 / NS_PER_S).abs();
+            let d = pair.offset_ns.saturating_sub(last.offset_ns) as f64 / NS_PER_S;
+            pair.sensor_ns > last.sensor_ns
+                && d.abs() <= self.cfg.outlier_threshold_s + MAX_DRIFT * dt
+        });
+        if !agrees {
+            self.pending.clear();
+        }
+        self.pending.push(pair);
+        if self.pending.len() >= self.cfg.step_confirm_pairs as usize {
+            let old = self.fit.map(|f| {
+                let first = self.pending[0];
+                f.ref_offset_ns as f64 / NS_PER_S + f.offset_s_rel(first.sensor_ns)
+            });
+            let new_offset = self.pending[0].offset_ns as f64 / NS_PER_S;
+            self.window = self.pending.drain(..).collect();
+            self.fit = fit(&self.window);
+            self.was_locked = self.locked_fit();
+            self.counters.steps += 1;
+            // The confirming pairs are in the fit now.
+            self.counters.accepted += self.window.len() as u64;
+            return PpsOutcome::Step { offset_change_s: old.map_or(0.0, |o| new_offset - o) };
+        }
+        outcome
+    }
+
+    /// Maps a sensor time onto UTC. Fails when unlocked (see module docs).
+    pub fn to_utc(&self, sensor_ns: i64) -> Result<UtcTime, ClockError> {
+        let state = self.state(sensor_ns);
+        let fit = match (state, self.fit) {
+            (ClockState::Unlocked, _) | (_, None) => return Err(ClockError::Unlocked),
+            (_, Some(f)) => f,
+        };
+        let rel_ns = (fit.offset_s_rel(sensor_ns) * NS_PER_S).round();
+        if !rel_ns.is_finite() || rel_ns.abs() > 9.0e18 {
+            return Err(ClockError::Overflow(sensor_ns));
+        }
+        let utc_ns = sensor_ns
+            .checked_add(fit.ref_offset_ns)
+            .and_then(|t| t.checked_add(rel_ns as i64))
+            .ok_or(ClockError::Overflow(sensor_ns))?;
+        let sigma_s = fit.sigma_at(sensor_ns) + self.holdover_sigma(&fit, self.age_s(sensor_ns));
+        let quality = match state {
+            ClockState::Locked => TimeQuality::Pps,
+            ClockState::Holdover => TimeQuality::PpsHoldover,
+            _ => TimeQuality::PpsLocking,
+        };
+        Ok(UtcTime { utc_ns, sigma_s, quality })
+    }
+}
+
+/// No PPS: a sample's UTC is the host's receive time (host realtime clock,
+/// sampled by the caller when the first byte arrived) minus the configured
+/// latency, flagged [`TimeQuality::HostLatency`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HostLatency {
+    pub latency_ns: i64,
+    pub sigma_s: f64,
+}
+
+impl HostLatency {
+    pub fn new(cfg: &TimeConfig) -> Self {
+        Self {
+            latency_ns: (cfg.default_latency_s * NS_PER_S).round() as i64,
+            sigma_s: cfg.host_latency_sigma_s,
+        }
+    }
+
+    pub fn to_utc(&self, host_receive_utc_ns: i64) -> UtcTime {
+        UtcTime {
+            utc_ns: host_receive_utc_ns.saturating_sub(self.latency_ns),
+            sigma_s: self.sigma_s,
+            quality: TimeQuality::HostLatency,
+        }
+    }
+}
+
+/// A sensor's clock as the pipeline uses it: the PPS fit when it can map
+/// the time, otherwise the host receive time.
+#[derive(Debug, Clone)]
+pub struct Clock {
+    pps: Option<SensorClock>,
+    host: HostLatency,
+}
+
+impl Clock {
+    /// With `cfg.use_pps` false the PPS fit is never used.
+    pub fn new(cfg: &TimeConfig) -> Self {
+        Self { pps: cfg.use_pps.then(|| SensorClock::new(cfg)), host: HostLatency::new(cfg) }
+    }
+
+    /// Feeds a PPS pair; `None` when PPS is disabled.
+    pub fn add_pps(
+        &mut self,
+        edge_sensor_ns: i64,
+        utc_second: i64,
+    ) -> Option<Result<PpsOutcome, ClockError>> {
+        self.pps.as_mut().map(|c| c.add_pps(edge_sensor_ns, utc_second))
+    }
+
+    pub fn sensor_clock(&self) -> Option<&SensorClock> {
+        self.pps.as_ref()
+    }
+
+    /// UTC of a sample stamped `sensor_ns` by the sensor and received by
+    /// the host at `host_receive_utc_ns`.
+    pub fn to_utc(&self, sensor_ns: i64, host_receive_utc_ns: i64) -> UtcTime {
+        self.pps
+            .as_ref()
+            .and_then(|c| c.to_utc(sensor_ns).ok())
+            .unwrap_or_else(|| self.host.to_utc(host_receive_utc_ns))
+    }
+}
