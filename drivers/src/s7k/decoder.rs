@@ -1,0 +1,376 @@
+//! Streaming decoder: bytes in any chunking → records, with resync,
+//! skipped-byte counts and errors at absolute byte offsets.
+
+use memchr::memmem;
+
+use super::frame::{Attempt, Frame, looks_like_frame_start, try_frame};
+use super::network::{Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler};
+use super::{Flavour, FrameError};
+use crate::summary::DecodeSummary;
+
+/// Largest record accepted by default (a 7008 water-column record of a
+/// 512-beam sonar is a few MiB; anything claiming more is taken for garbage).
+pub const DEFAULT_MAX_RECORD_LEN: usize = 32 << 20;
+
+/// How records arrive.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum StreamMode {
+    /// Bare DRFs one after another, as in a `.s7k` file.
+    #[default]
+    File,
+    /// DRFs wrapped in 36-byte network frames, as on a 7k TCP/UDP socket.
+    Network,
+}
+
+/// One thing the decoder found.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Decoded<'a> {
+    /// A valid record, starting at `offset` bytes into the stream (network
+    /// mode: offset of its transmission's first packet plus its place in the
+    /// reassembled payload).
+    Record { offset: u64, frame: Frame<'a> },
+    /// Something that looked like a record (or a network packet) but was not
+    /// valid; the decoder resynchronised after it.
+    Bad { offset: u64, error: FrameError },
+}
+
+/// Reads DRFs out of byte slices, keeping the running [`DecodeSummary`].
+#[derive(Debug)]
+struct FrameScanner {
+    flavour: Flavour,
+    /// What `Flavour::Auto` settled on after its first valid record.
+    locked: Option<Flavour>,
+    max_len: usize,
+    summary: DecodeSummary,
+    finder: memmem::Finder<'static>,
+}
+
+impl FrameScanner {
+    fn attempt<'a>(&mut self, d: &'a [u8], eof: bool) -> Attempt<'a> {
+        let fixed = match self.flavour {
+            Flavour::Auto => self.locked,
+            f => Some(f),
+        };
+        if let Some(f) = fixed {
+            return try_frame(d, f, eof, self.max_len);
+        }
+        let reson = try_frame(d, Flavour::Reson, eof, self.max_len);
+        if let Attempt::Ok(_) = reson {
+            self.locked = Some(Flavour::Reson);
+            return reson;
+        }
+        let blueview = try_frame(d, Flavour::BlueView, eof, self.max_len);
+        match (reson, blueview) {
+            (_, b @ Attempt::Ok(_)) => {
+                self.locked = Some(Flavour::BlueView);
+                b
+            }
+            (Attempt::NeedMore, _) | (_, Attempt::NeedMore) => Attempt::NeedMore,
+            (r, _) => r,
+        }
+    }
+
+    /// Next candidate record start at or after `from`: the sync pattern at +4
+    /// preceded by protocol version 5.
+    fn find_candidate(&self, d: &[u8], from: usize) -> Option<usize> {
+        let mut at = from + 4;
+        while let Some(rel) = d.get(at..).and_then(|s| self.finder.find(s)) {
+            let start = at + rel - 4;
+            if d.get(start..start + 2) == Some(&[5, 0]) {
+                return Some(start);
+            }
+            at += rel + 1;
+        }
+        None
+    }
+
+    /// Decodes every whole record of `d` (which begins at stream offset
+    /// `base`); returns how many bytes are consumed. Unless `eof`, a possible
+    /// record start cut off by the end of `d` is left unconsumed.
+    fn scan<F: FnMut(Decoded<'_>)>(
+        &mut self,
+        d: &[u8],
+        base: u64,
+        eof: bool,
+        sink: &mut F,
+    ) -> usize {
+        let mut pos = 0usize;
+        loop {
+            let Some(start) = self.find_candidate(d, pos) else {
+                // Keep the last 7 bytes: they may be the start of a frame
+                // whose sync pattern has not arrived yet.
+                let keep_from = if eof { d.len() } else { d.len().saturating_sub(7).max(pos) };
+                self.summary.skipped_bytes += (keep_from - pos) as u64;
+                return keep_from;
+            };
+            self.summary.skipped_bytes += (start - pos) as u64;
+            pos = start;
+            let rest = d.get(start..).unwrap_or_default();
+            match self.attempt(rest, eof) {
+                Attempt::Ok(frame) => {
+                    count_record(&mut self.summary, frame.header.record_type);
+                    pos += frame.bytes.len();
+                    sink(Decoded::Record { offset: base + start as u64, frame });
+                }
+                Attempt::NeedMore => return pos,
+                Attempt::Bad(error) => {
+                    let offset = base + start as u64;
+                    if matches!(error, FrameError::BadChecksum { .. }) {
+                        self.summary.bad_checksum += 1;
+                    }
+                    self.summary.issue(offset, error.to_string());
+                    sink(Decoded::Bad { offset, error });
+                    self.summary.skipped_bytes += 1;
+                    pos += 1;
+                }
+            }
+        }
+    }
+}
+
+/// Counts a record under its type id without allocating for known keys.
+fn count_record(summary: &mut DecodeSummary, record_type: u32) {
+    let mut buf = [0u8; 10];
+    let mut i = buf.len();
+    let mut v = record_type;
+    loop {
+        i -= 1;
+        buf[i] = b'0' + (v % 10) as u8;
+        v /= 10;
+        if v == 0 {
+            break;
+        }
+    }
+    if let Ok(s) = std::str::from_utf8(buf.get(i..).unwrap_or_default()) {
+        summary.count(s);
+    }
+}
+
+/// Streaming 7k decoder.
+///
+/// ```
+/// use seafuse_drivers::s7k::{Decoded, Flavour, S7kDecoder};
+/// let mut dec = S7kDecoder::new(Flavour::Auto);
+/// let mut n = 0;
+/// dec.push(&[0u8; 100], &mut |d| if let Decoded::Record { .. } = d { n += 1 });
+/// dec.finish(&mut |_| {});
+/// assert_eq!((n, dec.summary().skipped_bytes), (0, 100));
+/// ```
+#[derive(Debug)]
+pub struct S7kDecoder {
+    scanner: FrameScanner,
+    mode: StreamMode,
+    /// Bytes received but not yet consumed (a partial record or packet).
+    buf: Vec<u8>,
+    /// Stream offset of `buf[0]` (or of the next byte, when `buf` is empty).
+    offset: u64,
+    reassembler: Reassembler,
+    nf_finder: memmem::Finder<'static>,
+    dropped: Vec<Dropped>,
+}
+
+impl S7kDecoder {
+    /// A decoder for bare DRFs (a `.s7k` file).
+    pub fn new(flavour: Flavour) -> Self {
+        Self::with_mode(flavour, StreamMode::File)
+    }
+
+    /// A decoder for the given stream mode.
+    pub fn with_mode(flavour: Flavour, mode: StreamMode) -> Self {
+        Self {
+            scanner: FrameScanner {
+                flavour,
+                locked: None,
+                max_len: DEFAULT_MAX_RECORD_LEN,
+                summary: DecodeSummary::new("s7k"),
+                finder: memmem::Finder::new(&[0xFF, 0xFF, 0x00, 0x00]).into_owned(),
+            },
+            mode,
+            buf: Vec::new(),
+            offset: 0,
+            reassembler: Reassembler::default(),
+            // version 5 and NF offset 36.
+            nf_finder: memmem::Finder::new(&[5, 0, NF_LEN as u8, 0]).into_owned(),
+            dropped: Vec::new(),
+        }
+    }
+
+    /// Records longer than `max` bytes are treated as garbage (and bound memory).
+    pub fn with_max_record_len(mut self, max: usize) -> Self {
+        self.scanner.max_len = max.max(super::frame::MIN_RECORD_LEN);
+        self
+    }
+
+    /// The running tally.
+    pub fn summary(&self) -> &DecodeSummary {
+        &self.scanner.summary
+    }
+
+    /// The flavour in use: the configured one, or what `Auto` detected (None until then).
+    pub fn flavour(&self) -> Option<Flavour> {
+        match self.scanner.flavour {
+            Flavour::Auto => self.scanner.locked,
+            f => Some(f),
+        }
+    }
+
+    /// Bytes held waiting for the rest of a record or packet.
+    pub fn buffered(&self) -> usize {
+        self.buf.len()
+    }
+
+    /// Feeds the next chunk of the stream; `sink` sees every record and bad
+    /// record completed by it, in stream order.
+    pub fn push<F: FnMut(Decoded<'_>)>(&mut self, bytes: &[u8], sink: &mut F) {
+        self.scanner.summary.bytes += bytes.len() as u64;
+        if self.buf.is_empty() {
+            // Fast path: decode straight from the caller's slice, keep only the tail.
+            let consumed = self.scan(bytes, self.offset, false, sink);
+            self.offset += consumed as u64;
+            self.buf.extend_from_slice(bytes.get(consumed..).unwrap_or_default());
+        } else {
+            self.buf.extend_from_slice(bytes);
+            self.rescan(false, sink);
+        }
+    }
+
+    /// End of stream: whatever is left is decoded or reported as truncated.
+    pub fn finish<F: FnMut(Decoded<'_>)>(&mut self, sink: &mut F) {
+        self.rescan(true, sink);
+        if self.mode == StreamMode::Network {
+            let mut dropped = std::mem::take(&mut self.dropped);
+            self.reassembler.drain(&mut dropped);
+            self.report_dropped(&mut dropped, sink);
+            self.dropped = dropped;
+        }
+    }
+
+    fn rescan<F: FnMut(Decoded<'_>)>(&mut self, eof: bool, sink: &mut F) {
+        let mut buf = std::mem::take(&mut self.buf);
+        let consumed = self.scan(&buf, self.offset, eof, sink);
+        buf.drain(..consumed);
+        self.offset += consumed as u64;
+        self.buf = buf;
+    }
+
+    fn scan<F: FnMut(Decoded<'_>)>(
+        &mut self,
+        d: &[u8],
+        base: u64,
+        eof: bool,
+        sink: &mut F,
+    ) -> usize {
+        match self.mode {
+            StreamMode::File => self.scanner.scan(d, base, eof, sink),
+            StreamMode::Network => self.scan_network(d, base, eof, sink),
+        }
+    }
+
+    fn scan_network<F: FnMut(Decoded<'_>)>(
+        &mut self,
+        d: &[u8],
+        base: u64,
+        eof: bool,
+        sink: &mut F,
+    ) -> usize {
+        let mut pos = 0usize;
+        let mut dropped = std::mem::take(&mut self.dropped);
+        let max_total = self.scanner.max_len;
+        loop {
+            let found = d.get(pos..).and_then(|s| self.nf_finder.find(s)).map(|r| pos + r);
+            let Some(start) = found else {
+                let keep_from = if eof { d.len() } else { d.len().saturating_sub(3).max(pos) };
+                self.scanner.summary.skipped_bytes += (keep_from - pos) as u64;
+                pos = keep_from;
+                break;
+            };
+            self.scanner.summary.skipped_bytes += (start - pos) as u64;
+            pos = start;
+            let offset = base + start as u64;
+            let rest = d.get(start..).unwrap_or_default();
+            let Some(nf) = NetworkFrame::parse(rest) else {
+                if eof {
+                    self.bad(
+                        offset,
+                        FrameError::Truncated { have: rest.len() as u64, need: NF_LEN as u64 },
+                        sink,
+                    );
+                    pos += 1;
+                    continue;
+                }
+                break;
+            };
+            if let Some((field, value)) = nf.implausible(max_total) {
+                self.bad(offset, FrameError::BadNetworkFrame { field, value }, sink);
+                pos += 1;
+                continue;
+            }
+            let Some(packet) = rest.get(..nf.packet_size as usize) else {
+                if eof {
+                    let e = FrameError::Truncated {
+                        have: rest.len() as u64,
+                        need: u64::from(nf.packet_size),
+                    };
+                    self.bad(offset, e, sink);
+                    pos += 1;
+                    continue;
+                }
+                break;
+            };
+            let payload = packet.get(usize::from(nf.offset)..).unwrap_or_default();
+            let payload_base = offset + u64::from(nf.offset);
+            // A packet that should begin a record but does not is garbage
+            // that happens to look like a network frame.
+            if nf.sequence_number == 0 && !looks_like_frame_start(payload) {
+                self.bad(offset, FrameError::BadNetworkFrame { field: "payload", value: 0 }, sink);
+                pos += 1;
+                continue;
+            }
+            pos += packet.len();
+            if nf.total_packets == 1 {
+                // Common case: the whole transmission in one packet, decoded in place.
+                let n = self.scanner.scan(payload, payload_base, true, sink);
+                debug_assert_eq!(n, payload.len());
+                continue;
+            }
+            match self.reassembler.add(&nf, payload, offset, max_total, &mut dropped) {
+                Reassembled::Complete { payload, offset } => {
+                    self.scanner.scan(&payload, offset + NF_LEN as u64, true, sink);
+                }
+                Reassembled::Waiting => {}
+                Reassembled::Rejected(why) => {
+                    self.scanner.summary.skipped_bytes += packet.len() as u64;
+                    let e = FrameError::PacketRejected {
+                        transmission_id: nf.transmission_id,
+                        reason: why,
+                    };
+                    self.scanner.summary.issue(offset, e.to_string());
+                    sink(Decoded::Bad { offset, error: e });
+                }
+            }
+            self.report_dropped(&mut dropped, sink);
+        }
+        self.report_dropped(&mut dropped, sink);
+        self.dropped = dropped;
+        pos
+    }
+
+    fn bad<F: FnMut(Decoded<'_>)>(&mut self, offset: u64, error: FrameError, sink: &mut F) {
+        self.scanner.summary.skipped_bytes += 1;
+        self.scanner.summary.issue(offset, error.to_string());
+        sink(Decoded::Bad { offset, error });
+    }
+
+    fn report_dropped<F: FnMut(Decoded<'_>)>(&mut self, dropped: &mut Vec<Dropped>, sink: &mut F) {
+        for d in dropped.drain(..) {
+            self.scanner.summary.skipped_bytes += d.bytes as u64;
+            let e = FrameError::IncompleteTransmission {
+                transmission_id: d.id,
+                received: d.received,
+                total_packets: d.total_packets,
+            };
+            self.scanner.summary.issue(d.offset, e.to_string());
+            sink(Decoded::Bad { offset: d.offset, error: e });
+        }
+    }
+}
