@@ -166,18 +166,18 @@ fn slerp_takes_the_short_way_with_roll_and_pitch_too() {
     let b = Attitude::from_euler(0.1, -0.05, 10f64.to_radians());
     let (r, p, h) = a.slerp(&b, 0.5).to_euler();
     assert!((r - 0.1).abs() < 2e-3 && (p + 0.05).abs() < 2e-3, "{r} {p}");
-    assert!(h < 0.01 || h > 2.0 * PI - 0.01, "{h}");
+    assert!(!(0.01..=2.0 * PI - 0.01).contains(&h), "{h}");
 }
 
 proptest! {
     #[test]
-    fn euler_round_trip(r in -3.1f64..3.1, p in -1.5f64..1.5, h in 0.0f64..6.28) {
+    fn euler_round_trip(r in -3.1f64..3.1, p in -1.5f64..1.5, h in 0.0f64..(std::f64::consts::TAU - 0.001)) {
         let (r2, p2, h2) = Attitude::from_euler(r, p, h).to_euler();
         prop_assert!((r2 - r).abs() < 1e-9 && (p2 - p).abs() < 1e-9 && (h2 - h).abs() < 1e-9);
     }
 
     #[test]
-    fn rotation_matrix_is_rz_ry_rx(r in -3.1f64..3.1, p in -1.5f64..1.5, h in 0.0f64..6.28) {
+    fn rotation_matrix_is_rz_ry_rx(r in -3.1f64..3.1, p in -1.5f64..1.5, h in 0.0f64..(std::f64::consts::TAU - 0.001)) {
         let m = Attitude::from_euler(r, p, h).matrix();
         let (sr, cr) = r.sin_cos();
         let (sp, cp) = p.sin_cos();
