@@ -72,6 +72,10 @@ pub struct SerialSensorConfig {
     pub data_bits: u8,
     pub stop_bits: u8,
     pub format: StreamFormat,
+    /// First delay before reopening a port that vanished (USB serial
+    /// unplugged, EIO), seconds; doubles up to `reopen_max_s`.
+    pub reopen_initial_s: f64,
+    pub reopen_max_s: f64,
 }
 
 impl Default for SerialSensorConfig {
@@ -84,6 +88,8 @@ impl Default for SerialSensorConfig {
             data_bits: 8,
             stop_bits: 1,
             format: StreamFormat::Nmea,
+            reopen_initial_s: 0.5,
+            reopen_max_s: 5.0,
         }
     }
 }
@@ -125,11 +131,21 @@ pub struct CanConfig {
     pub interface: String,
     /// id -> signal table.
     pub signals: Vec<CanSignalConfig>,
+    /// First delay before reopening the interface after an error (link
+    /// down), seconds; doubles up to `reopen_max_s`.
+    pub reopen_initial_s: f64,
+    pub reopen_max_s: f64,
 }
 
 impl Default for CanConfig {
     fn default() -> Self {
-        Self { name: "can".into(), interface: "can0".into(), signals: Vec::new() }
+        Self {
+            name: "can".into(),
+            interface: "can0".into(),
+            signals: Vec::new(),
+            reopen_initial_s: 0.5,
+            reopen_max_s: 5.0,
+        }
     }
 }
 
@@ -148,6 +164,10 @@ pub struct CanSignalConfig {
     pub name: String,
     /// CAN identifier (11- or 29-bit).
     pub id: u32,
+    /// 29-bit (extended) identifier. A standard id 0x123 and an extended id
+    /// 0x123 are different frames on the bus, so this is explicit.
+    #[serde(default)]
+    pub extended: bool,
     /// First byte of the signal in the 8-byte payload.
     pub start_byte: u8,
     /// Length in bytes (1, 2, 4 or 8).
@@ -209,6 +229,13 @@ impl SensorsConfig {
             );
             v.check((5..=8).contains(&s.data_bits), &k("data_bits"), s.data_bits, "must be 5..=8");
             v.check((1..=2).contains(&s.stop_bits), &k("stop_bits"), s.stop_bits, "must be 1 or 2");
+            v.positive(&k("reopen_initial_s"), s.reopen_initial_s);
+            v.check(
+                s.reopen_max_s >= s.reopen_initial_s && s.reopen_max_s.is_finite(),
+                &k("reopen_max_s"),
+                s.reopen_max_s,
+                "must be at least reopen_initial_s",
+            );
             v.check(
                 s.format != StreamFormat::S7k,
                 &k("format"),
@@ -231,9 +258,41 @@ impl SensorsConfig {
         }
         if let Some(c) = &self.can {
             name(v, "sensors.can.name".into(), &c.name);
+            v.check(
+                !c.interface.is_empty() && c.interface.len() < 16,
+                "sensors.can.interface",
+                &c.interface,
+                "must be a network interface name of 1-15 characters",
+            );
+            v.positive("sensors.can.reopen_initial_s", c.reopen_initial_s);
+            v.check(
+                c.reopen_max_s >= c.reopen_initial_s && c.reopen_max_s.is_finite(),
+                "sensors.can.reopen_max_s",
+                c.reopen_max_s,
+                "must be at least reopen_initial_s",
+            );
+            let mut signal_names: Vec<&str> = Vec::new();
             for (i, s) in c.signals.iter().enumerate() {
                 let k = |f: &str| format!("sensors.can.signals[{i}].{f}");
-                v.check(s.id <= 0x1FFF_FFFF, &k("id"), s.id, "must fit in 29 bits");
+                v.check(!s.name.is_empty(), &k("name"), &s.name, "must not be empty");
+                v.check(
+                    !signal_names.contains(&s.name.as_str()),
+                    &k("name"),
+                    &s.name,
+                    "signal names must be unique",
+                );
+                signal_names.push(&s.name);
+                if s.extended {
+                    v.check(s.id <= 0x1FFF_FFFF, &k("id"), s.id, "must fit in 29 bits");
+                } else {
+                    v.check(
+                        s.id <= 0x7FF,
+                        &k("id"),
+                        s.id,
+                        "a standard id fits in 11 bits (set extended = true for 29-bit ids)",
+                    );
+                }
+                v.check(s.offset.is_finite(), &k("offset"), s.offset, "must be finite");
                 v.check(
                     matches!(s.length, 1 | 2 | 4 | 8),
                     &k("length"),

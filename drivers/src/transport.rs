@@ -1,1 +1,0 @@
-//! Transports: serial, TCP (sonar, with reconnect), UDP, files.
