@@ -455,7 +455,7 @@ impl Default for DensityFilterConfig {
             enabled: true,
             binning: DensityBinning::Equiangular,
             angle_bin_deg: 1.5,
-            range_bin_m: 0.2,
+            range_bin_m: 0.5,
             across_bin_m: 0.25,
             vertical_bin_m: 0.2,
             min_samples: 2,

@@ -1,1 +1,0 @@
-//! Streaming swath filters that flag, never delete.
