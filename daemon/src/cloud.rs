@@ -1,1 +1,0 @@
-//! Point-cloud files: PLY, XYZ/TXT, LAS/LAZ.

@@ -1,0 +1,184 @@
+//! LAS / LAZ through the `las` crate (LAZ by extension).
+//!
+//! Written as LAS 1.2 point format 3 (xyz, GPS time, RGB): the format every
+//! reader (CloudCompare, PDAL, laspy) accepts and that may carry a GeoTIFF
+//! CRS key. Named attributes go in Extra Bytes (as doubles, described by
+//! the standard Extra Bytes VLR) so `ping`, `beam`, `flags`… survive.
+
+use super::{Attribute, CloudError, PointCloud, ScalarKind};
+use las::{Builder, Color, Transform, Vector, Version, Vlr, point::Format};
+use std::path::Path;
+
+const EXTRA_BYTES_USER: &str = "LASF_Spec";
+const EXTRA_BYTES_RECORD: u16 = 4;
+const DESCRIPTOR: usize = 192;
+
+fn las_err(path: &Path, e: impl std::fmt::Display) -> CloudError {
+    CloudError::Las { path: path.to_path_buf(), reason: e.to_string() }
+}
+
+/// One Extra Bytes attribute: name, LAS data type, byte size.
+fn parse_extra_bytes(vlr: &Vlr) -> Vec<(String, u8, usize)> {
+    vlr.data
+        .chunks_exact(DESCRIPTOR)
+        .map(|d| {
+            let ty = d.get(2).copied().unwrap_or(0);
+            let name = d.get(4..36).unwrap_or(&[]);
+            let end = name.iter().position(|&b| b == 0).unwrap_or(name.len());
+            let name = String::from_utf8_lossy(name.get(..end).unwrap_or(&[])).into_owned();
+            let size = match ty {
+                1 | 2 => 1,
+                3 | 4 => 2,
+                5 | 6 | 9 => 4,
+                7 | 8 | 10 => 8,
+                // Undocumented type: its size is in the options byte's place (`options` = size).
+                _ => d.get(3).copied().unwrap_or(0) as usize,
+            };
+            (name, ty, size)
+        })
+        .collect()
+}
+
+fn extra_value(b: &[u8], ty: u8) -> Option<f64> {
+    let a = |n: usize| b.get(..n);
+    Some(match ty {
+        1 => *b.first()? as f64,
+        2 => *b.first()? as i8 as f64,
+        3 => u16::from_le_bytes(a(2)?.try_into().ok()?) as f64,
+        4 => i16::from_le_bytes(a(2)?.try_into().ok()?) as f64,
+        5 => u32::from_le_bytes(a(4)?.try_into().ok()?) as f64,
+        6 => i32::from_le_bytes(a(4)?.try_into().ok()?) as f64,
+        7 => u64::from_le_bytes(a(8)?.try_into().ok()?) as f64,
+        8 => i64::from_le_bytes(a(8)?.try_into().ok()?) as f64,
+        9 => f32::from_le_bytes(a(4)?.try_into().ok()?) as f64,
+        10 => f64::from_le_bytes(a(8)?.try_into().ok()?),
+        _ => return None,
+    })
+}
+
+/// Reads LAS or LAZ: positions, colours (scaled to 8 bits), Extra Bytes attributes.
+pub fn read_las(path: &Path) -> Result<PointCloud, CloudError> {
+    let mut reader = las::Reader::from_path(path).map_err(|e| las_err(path, e))?;
+    let header = reader.header().clone();
+    let has_colour = header.point_format().has_color;
+    let extras: Vec<(String, u8, usize)> = header
+        .all_vlrs()
+        .find(|v| v.user_id == EXTRA_BYTES_USER && v.record_id == EXTRA_BYTES_RECORD)
+        .map(parse_extra_bytes)
+        .unwrap_or_default();
+    let n = header.number_of_points() as usize;
+    let mut positions = Vec::with_capacity(n);
+    let mut colours16: Vec<[u16; 3]> = Vec::new();
+    let mut attributes: Vec<Attribute> = extras
+        .iter()
+        .map(|(name, _, _)| Attribute {
+            name: name.clone(),
+            kind: ScalarKind::F64,
+            values: Vec::with_capacity(n),
+        })
+        .collect();
+    for (i, point) in reader.points().enumerate() {
+        let point = point.map_err(|e| las_err(path, format!("point {i}: {e}")))?;
+        positions.push([point.x, point.y, point.z]);
+        if has_colour {
+            let c = point.color.unwrap_or(Color { red: 0, green: 0, blue: 0 });
+            colours16.push([c.red, c.green, c.blue]);
+        }
+        let mut off = 0usize;
+        for ((_, ty, size), a) in extras.iter().zip(attributes.iter_mut()) {
+            let v =
+                point.extra_bytes.get(off..).and_then(|b| extra_value(b, *ty)).unwrap_or(f64::NAN);
+            a.values.push(v);
+            off += size;
+        }
+    }
+    // LAS colours are 16-bit by the standard, but many writers store 8-bit values.
+    let wide = colours16.iter().any(|c| c.iter().any(|&v| v > 255));
+    let colours = has_colour.then(|| {
+        colours16.iter().map(|c| c.map(|v| if wide { (v >> 8) as u8 } else { v as u8 })).collect()
+    });
+    Ok(PointCloud { positions, colours, normals: None, attributes })
+}
+
+fn geokeys(epsg: u32) -> Vlr {
+    // GeoKeyDirectoryTag: header (version 1, rev 1.0, 3 keys) then
+    // GTModelType = projected, GTRasterType = PixelIsArea, ProjectedCSType = EPSG.
+    let keys: [u16; 16] =
+        [1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, epsg.min(u16::MAX as u32) as u16];
+    Vlr {
+        user_id: "LASF_Projection".to_string(),
+        record_id: 34735,
+        description: "GeoKeyDirectoryTag".to_string(),
+        data: keys.iter().flat_map(|k| k.to_le_bytes()).collect(),
+    }
+}
+
+fn extra_bytes_vlr(attributes: &[Attribute]) -> Vlr {
+    let mut data = Vec::with_capacity(DESCRIPTOR * attributes.len());
+    for a in attributes {
+        let mut d = [0u8; DESCRIPTOR];
+        d[2] = 10; // double
+        let name = a.name.as_bytes();
+        let n = name.len().min(31);
+        d[4..4 + n].copy_from_slice(&name[..n]);
+        data.extend_from_slice(&d);
+    }
+    Vlr {
+        user_id: EXTRA_BYTES_USER.to_string(),
+        record_id: EXTRA_BYTES_RECORD,
+        description: "seafuse attributes".to_string(),
+        data,
+    }
+}
+
+/// Writes LAS (or LAZ when the extension is `.laz`) with millimetre scale.
+pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Result<(), CloudError> {
+    cloud.check_shape()?;
+    if crs_epsg.is_some_and(|e| e > u16::MAX as u32) {
+        return Err(las_err(path, "EPSG code does not fit a GeoTIFF key"));
+    }
+    let mut builder = Builder::from(Version::new(1, 2));
+    let mut format = Format::new(3).map_err(|e| las_err(path, e))?;
+    format.extra_bytes = u16::try_from(cloud.attributes.len() * 8)
+        .map_err(|_| las_err(path, "too many attributes"))?;
+    builder.point_format = format;
+    builder.system_identifier = "seafuse".to_string();
+    builder.generating_software = "seafuse".to_string();
+    let centre = cloud.centre();
+    builder.transforms = Vector {
+        x: Transform { scale: 0.001, offset: centre[0] },
+        y: Transform { scale: 0.001, offset: centre[1] },
+        z: Transform { scale: 0.001, offset: centre[2] },
+    };
+    if let Some(epsg) = crs_epsg {
+        builder.vlrs.push(geokeys(epsg));
+    }
+    if !cloud.attributes.is_empty() {
+        builder.vlrs.push(extra_bytes_vlr(&cloud.attributes));
+    }
+    let header = builder.into_header().map_err(|e| las_err(path, e))?;
+    let mut writer = las::Writer::from_path(path, header).map_err(|e| las_err(path, e))?;
+    for (i, p) in cloud.positions.iter().enumerate() {
+        let color = cloud.colours.as_ref().and_then(|c| c.get(i)).map(|c| Color {
+            red: c[0] as u16 * 257,
+            green: c[1] as u16 * 257,
+            blue: c[2] as u16 * 257,
+        });
+        let mut extra_bytes = Vec::with_capacity(cloud.attributes.len() * 8);
+        for a in &cloud.attributes {
+            extra_bytes
+                .extend_from_slice(&a.values.get(i).copied().unwrap_or(f64::NAN).to_le_bytes());
+        }
+        let point = las::Point {
+            x: p[0],
+            y: p[1],
+            z: p[2],
+            gps_time: Some(0.0),
+            color: Some(color.unwrap_or(Color { red: 0, green: 0, blue: 0 })),
+            extra_bytes,
+            ..Default::default()
+        };
+        writer.write_point(point).map_err(|e| las_err(path, format!("point {i}: {e}")))?;
+    }
+    writer.close().map_err(|e| las_err(path, e))
+}
