@@ -4,6 +4,22 @@ use crate::Validator;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
+/// What the log asks of the disk after each chunk is closed.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FsyncPolicy {
+    /// `fdatasync` after every chunk: the data (not the access times) is on
+    /// the medium before the next chunk starts. One call per flush period
+    /// (a few ms on eMMC/SSD), so a power cut loses at most one period.
+    Data,
+    /// `fsync` after every chunk (metadata too): slightly dearer, for file
+    /// systems where the file size is only durable with a full sync.
+    Full,
+    /// Leave it to the kernel's writeback (up to ~30 s on Linux defaults):
+    /// a SIGKILL loses nothing already flushed, a power cut may lose more.
+    None,
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct LogConfig {
@@ -11,12 +27,22 @@ pub struct LogConfig {
     pub dir: PathBuf,
     /// Close and flush the open chunk at least this often, seconds: the most a power cut can lose.
     pub flush_period_s: f64,
+    /// Close a chunk early once this much uncompressed data is in it, KiB.
+    pub chunk_size_kib: u64,
     /// Start a new file past this size, MiB.
     pub rotate_size_mib: u64,
     /// Start a new file past this duration, seconds.
     pub rotate_duration_s: f64,
     /// zstd level for chunks.
     pub zstd_level: i32,
+    /// Disk sync after each chunk.
+    pub fsync: FsyncPolicy,
+    /// Stop logging (finishing the file cleanly, loud in health) when the
+    /// log directory's file system has less than this free, MiB.
+    pub min_free_mib: u64,
+    /// File name: `{vehicle}` and `{utc}` (start time of the file,
+    /// `YYYYMMDDTHHMMSSZ`) are replaced; must contain `{utc}` and end in `.mcap`.
+    pub file_name: String,
 }
 
 impl Default for LogConfig {
@@ -24,9 +50,13 @@ impl Default for LogConfig {
         Self {
             dir: PathBuf::from("/var/lib/seafuse/log"),
             flush_period_s: 2.0,
+            chunk_size_kib: 4096,
             rotate_size_mib: 1024,
             rotate_duration_s: 3600.0,
             zstd_level: 3,
+            fsync: FsyncPolicy::Data,
+            min_free_mib: 256,
+            file_name: "{vehicle}_{utc}.mcap".to_string(),
         }
     }
 }
@@ -35,6 +65,12 @@ impl LogConfig {
     pub(crate) fn validate(&self, v: &mut Validator) {
         v.check(!self.dir.as_os_str().is_empty(), "log.dir", "\"\"", "must be a directory path");
         v.range("log.flush_period_s", self.flush_period_s, 0.05, 5.0);
+        v.check(
+            (64..=1 << 20).contains(&self.chunk_size_kib),
+            "log.chunk_size_kib",
+            self.chunk_size_kib,
+            "must be between 64 and 1048576",
+        );
         v.check(
             (1..=1 << 20).contains(&self.rotate_size_mib),
             "log.rotate_size_mib",
@@ -48,5 +84,55 @@ impl LogConfig {
             self.zstd_level,
             "must be 1..=19",
         );
+        v.check(
+            self.min_free_mib <= 1 << 20,
+            "log.min_free_mib",
+            self.min_free_mib,
+            "must be at most 1048576",
+        );
+        let name = &self.file_name;
+        let ok = name.contains("{utc}")
+            && name.ends_with(".mcap")
+            && !name.contains('/')
+            && !name.contains('\0')
+            && !name.starts_with('.');
+        v.check(
+            ok,
+            "log.file_name",
+            name,
+            "must contain {utc}, end in .mcap, and be a plain file name (no '/', not hidden)",
+        );
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::Config;
+
+    #[test]
+    fn log_keys_parse_and_validate() {
+        let c = Config::from_toml_str(
+            "[log]\nfsync = \"full\"\nmin_free_mib = 10\nfile_name = \"{vehicle}-{utc}.mcap\"\n",
+            "t.toml",
+        )
+        .unwrap();
+        assert_eq!(c.log.fsync, super::FsyncPolicy::Full);
+        assert_eq!(c.log.min_free_mib, 10);
+    }
+
+    #[test]
+    fn bad_file_name_is_named() {
+        let err = Config::from_toml_str("[log]\nfile_name = \"x/{utc}.mcap\"\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("log.file_name"), "{err}");
+        let err = Config::from_toml_str("[log]\nfile_name = \"fixed.mcap\"\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("log.file_name"), "{err}");
+        let err = Config::from_toml_str("[log]\nfsync = \"sometimes\"\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("fsync"), "{err}");
     }
 }

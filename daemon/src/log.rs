@@ -1,1 +1,0 @@
-//! The crash-safe MCAP log.

@@ -1,0 +1,131 @@
+//! Rewriting a cut-off log into a finished one.
+
+use super::reader::{Item, LogReadError, LogReader};
+use mcap::records::MessageHeader;
+use mcap::{Compression, WriteOptions};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::fs::OpenOptions;
+use std::io::{BufWriter, Write};
+use std::path::Path;
+
+#[derive(Debug, thiserror::Error)]
+pub enum RecoverError {
+    #[error(transparent)]
+    Read(#[from] LogReadError),
+    #[error("cannot create {file}: {source}")]
+    Create { file: String, source: std::io::Error },
+    #[error("writing {file}: {reason}")]
+    Write { file: String, reason: String },
+}
+
+/// What `recover` found and wrote.
+#[derive(Debug, Clone, Default, PartialEq, Serialize)]
+pub struct RecoverReport {
+    pub messages: u64,
+    /// Messages per topic.
+    pub topics: BTreeMap<String, u64>,
+    pub metadata: u64,
+    pub attachments: u64,
+    /// The input already had its footer (nothing was lost).
+    pub input_finished: bool,
+    /// Why reading stopped early, if it did (what follows was discarded).
+    pub stopped: Option<String>,
+    pub first_log_time: Option<u64>,
+    pub last_log_time: Option<u64>,
+}
+
+/// Copies every complete chunk's messages (and metadata, attachments) of
+/// `input` into a new, finished MCAP at `output` (which must not exist),
+/// with a fresh summary. A damaged or cut-off tail is reported, not fatal.
+pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverError> {
+    let mut reader = LogReader::open(input)?;
+    let out_name = output.display().to_string();
+    let file = OpenOptions::new()
+        .write(true)
+        .create_new(true)
+        .open(output)
+        .map_err(|source| RecoverError::Create { file: out_name.clone(), source })?;
+    let werr = |e: mcap::McapError| RecoverError::Write {
+        file: out_name.clone(),
+        reason: match e {
+            mcap::McapError::Io(io) => io.to_string(),
+            other => other.to_string(),
+        },
+    };
+    let options = WriteOptions::new()
+        .compression(Some(Compression::Zstd))
+        .compression_level(3)
+        .compression_threads(0)
+        .library(concat!("seafuse recover ", env!("CARGO_PKG_VERSION")));
+    let mut writer = options.create(BufWriter::new(file)).map_err(werr)?;
+    let mut report = RecoverReport::default();
+    // Input channel id -> output channel id. Channels are keyed by their
+    // Arc so the same input channel maps once.
+    let mut ids: BTreeMap<(String, String, String), u16> = BTreeMap::new();
+    while let Some(item) = reader.next_item() {
+        match item {
+            Ok(Item::Message(m)) => {
+                let c = &m.channel;
+                let key = (c.topic.clone(), c.message_encoding.clone(), c.schema_name.clone());
+                let id = match ids.get(&key) {
+                    Some(&id) => id,
+                    None => {
+                        let sid = if c.schema_name.is_empty() && c.schema.is_empty() {
+                            0
+                        } else {
+                            writer
+                                .add_schema(&c.schema_name, &c.schema_encoding, &c.schema)
+                                .map_err(werr)?
+                        };
+                        let id = writer
+                            .add_channel(sid, &c.topic, &c.message_encoding, &c.metadata)
+                            .map_err(werr)?;
+                        ids.insert(key, id);
+                        id
+                    }
+                };
+                let header = MessageHeader {
+                    channel_id: id,
+                    sequence: m.sequence,
+                    log_time: m.log_time,
+                    publish_time: m.publish_time,
+                };
+                writer.write_to_known_channel(&header, &m.data).map_err(werr)?;
+                report.messages += 1;
+                *report.topics.entry(c.topic.clone()).or_insert(0) += 1;
+                report.first_log_time =
+                    Some(report.first_log_time.map_or(m.log_time, |t| t.min(m.log_time)));
+                report.last_log_time =
+                    Some(report.last_log_time.map_or(m.log_time, |t| t.max(m.log_time)));
+            }
+            Ok(Item::Metadata(md)) => {
+                writer.write_metadata(&md).map_err(werr)?;
+                report.metadata += 1;
+            }
+            Ok(Item::Attachment(a)) => {
+                writer.attach(&a).map_err(werr)?;
+                report.attachments += 1;
+            }
+            Err(e @ LogReadError::UnknownChannel { .. }) => {
+                // A message whose channel record was lost cannot be placed.
+                report.stopped.get_or_insert_with(|| e.to_string());
+            }
+            Err(e) => {
+                report.stopped = Some(e.to_string());
+                break;
+            }
+        }
+    }
+    report.input_finished = reader.finished();
+    writer.finish().map_err(werr)?;
+    let mut inner = writer.into_inner();
+    inner
+        .flush()
+        .map_err(|e| RecoverError::Write { file: out_name.clone(), reason: e.to_string() })?;
+    inner
+        .get_ref()
+        .sync_all()
+        .map_err(|e| RecoverError::Write { file: out_name.clone(), reason: e.to_string() })?;
+    Ok(report)
+}
