@@ -1,10 +1,76 @@
-//! `seafuse recover`.
+//! `seafuse recover IN.mcap [--out OUT.mcap] [--json]`: rewrite a log cut
+//! off by a crash or power loss into a finished MCAP (every complete chunk,
+//! a fresh summary and index), so indexed readers and Foxglove open it fast.
 
+use anyhow::Context;
+use std::path::PathBuf;
 use std::process::ExitCode;
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// The cut-off (or any) MCAP file.
+    pub input: PathBuf,
+    /// Where to write the finished file (must not exist). Default:
+    /// `IN.recovered.mcap` next to the input.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print the report as one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("seafuse recover is not built yet")
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let out = args.out.clone().unwrap_or_else(|| {
+        let stem = args.input.file_stem().map(|s| s.to_string_lossy().into_owned());
+        args.input.with_file_name(format!("{}.recovered.mcap", stem.unwrap_or_default()))
+    });
+    let report = seafuse::log::recover(&args.input, &out)
+        .with_context(|| format!("recovering {}", args.input.display()))?;
+    if args.json {
+        let mut v = serde_json::to_value(&report)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("input".into(), args.input.display().to_string().into());
+            o.insert("output".into(), out.display().to_string().into());
+        }
+        println!("{v}");
+    } else {
+        println!("{} -> {}", args.input.display(), out.display());
+        println!(
+            "  {} messages, {} metadata, {} attachments recovered",
+            report.messages, report.metadata, report.attachments
+        );
+        for (topic, n) in &report.topics {
+            println!("  {topic:<24} {n}");
+        }
+        if let (Some(a), Some(b)) = (report.first_log_time, report.last_log_time) {
+            println!("  log time {a} .. {b} ns ({:.1} s)", (b - a) as f64 * 1e-9);
+        }
+        match (&report.stopped, report.input_finished) {
+            (None, true) => println!("  the input was already finished; nothing was lost"),
+            (Some(why), _) => println!("  input stopped: {why}"),
+            (None, false) => println!("  the input had no footer"),
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn recovers_the_unclosed_chunk_fixture_and_refuses_to_overwrite() {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("out.mcap");
+        let args = |json| Args {
+            input: seafuse_fixtures::fixture("mcap/chunk_not_closed.mcap"),
+            out: Some(out.clone()),
+            json,
+        };
+        assert_eq!(run(args(true)).unwrap(), ExitCode::SUCCESS);
+        let bytes = std::fs::read(&out).unwrap();
+        assert!(bytes.ends_with(b"\x89MCAP0\r\n"), "finished file ends with the magic");
+        let err = run(args(false)).unwrap_err();
+        assert!(format!("{err:#}").contains("out.mcap"), "{err:#}");
+    }
 }

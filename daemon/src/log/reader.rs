@@ -212,7 +212,9 @@ impl<R: Read> LogReader<R> {
                 }
                 Some(Err(e)) => {
                     let reason = match e {
-                        mcap::McapError::UnexpectedEof => "file ends inside a record".to_string(),
+                        mcap::McapError::UnexpectedEof => {
+                            "file ends before its footer (cut off)".to_string()
+                        }
                         other => other.to_string(),
                     };
                     return Some(Err(self.fail(reason)));
