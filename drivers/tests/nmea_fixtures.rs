@@ -3,7 +3,8 @@
 
 use seafuse_drivers::RxTime;
 use seafuse_drivers::nmea::{
-    Checksum, NmeaRecord, Psxn, Sentence, SensorTime, decode_nmea, decode_nmea_summary, parse_sentence,
+    Checksum, NmeaRecord, Psxn, SensorTime, Sentence, decode_nmea, decode_nmea_summary,
+    parse_sentence,
 };
 use seafuse_fixtures::fixture;
 use std::collections::BTreeMap;
@@ -22,7 +23,8 @@ fn check_counts(rel: &str, valid: u64, by_type: &[(&str, u64)]) -> Vec<NmeaRecor
     for r in records.iter().filter(|r| r.checksum == Checksum::Valid) {
         *checked.entry(r.sentence.kind().to_string()).or_default() += 1;
     }
-    let expected: BTreeMap<String, u64> = by_type.iter().map(|(k, n)| (k.to_string(), *n)).collect();
+    let expected: BTreeMap<String, u64> =
+        by_type.iter().map(|(k, n)| (k.to_string(), *n)).collect();
     assert_eq!(checked, expected, "{rel}: valid sentences by type");
     assert_eq!(checked.values().sum::<u64>(), valid, "{rel}: valid total");
     assert_eq!(summary.bad_checksum, 0, "{rel}");
@@ -38,7 +40,11 @@ fn check_counts(rel: &str, valid: u64, by_type: &[(&str, u64)]) -> Vec<NmeaRecor
 
 #[test]
 fn gpsd_logs_have_the_readme_counts() {
-    check_counts("nmea/gpsd/hemi.log", 753, &[("GGA", 215), ("HDT", 215), ("VTG", 215), ("ZDA", 108)]);
+    check_counts(
+        "nmea/gpsd/hemi.log",
+        753,
+        &[("GGA", 215), ("HDT", 215), ("VTG", 215), ("ZDA", 108)],
+    );
     check_counts(
         "nmea/gpsd/humminbird-M37.log",
         98,
@@ -59,7 +65,11 @@ fn gpsd_logs_have_the_readme_counts() {
             ("ZDA", 11),
         ],
     );
-    check_counts("nmea/gpsd/rst39.log", 152, &[("GGA", 40), ("HDT", 4), ("PASHR", 100), ("RMC", 4), ("ZDA", 4)]);
+    check_counts(
+        "nmea/gpsd/rst39.log",
+        152,
+        &[("GGA", 40), ("HDT", 4), ("PASHR", 100), ("RMC", 4), ("ZDA", 4)],
+    );
     check_counts(
         "nmea/gpsd/saab-r4.log",
         122,
@@ -97,7 +107,9 @@ fn openrvdas_logs_have_the_readme_counts_and_host_stamps() {
     for (rel, by_type) in files {
         let records = check_counts(rel, 5000, by_type);
         for r in &records {
-            let t = r.host_time_ns.unwrap_or_else(|| panic!("{rel}: no host stamp at offset {}", r.offset));
+            let t = r
+                .host_time_ns
+                .unwrap_or_else(|| panic!("{rel}: no host stamp at offset {}", r.offset));
             assert!((day..day + 86_400_000_000_000).contains(&t), "{rel}: host stamp {t}");
         }
     }
@@ -110,7 +122,8 @@ fn openrvdas_values() {
     assert_eq!(gyro[0].talker_str(), "HE");
     assert!(matches!(gyro[0].sentence, Sentence::Hdt(ref h) if h.heading_deg == Some(218.53)));
 
-    let (depth, _) = decode_nmea(&load("nmea/openrvdas/NBP1406_mbdp-2014-08-01"), RxTime::default());
+    let (depth, _) =
+        decode_nmea(&load("nmea/openrvdas/NBP1406_mbdp-2014-08-01"), RxTime::default());
     let Sentence::Dpt(d) = &depth[0].sentence else { panic!("{:?}", depth[0]) };
     assert_eq!((d.depth_m, d.offset_m, d.max_range_m), (Some(4674.70), Some(8.62), Some(12000.0)));
 
@@ -122,11 +135,17 @@ fn openrvdas_values() {
     let Sentence::Gga(g) = &ins[1].sentence else { panic!() };
     assert!((g.lat.unwrap() - -(22.0 + 0.110899 / 60.0)).abs() < 1e-12);
     assert!((g.lon.unwrap() - -(17.0 + 56.359432 / 60.0)).abs() < 1e-12);
-    assert_eq!((g.quality, g.satellites, g.hdop, g.altitude_m), (Some(1), Some(12), Some(0.7), Some(-2.76)));
+    assert_eq!(
+        (g.quality, g.satellites, g.hdop, g.altitude_m),
+        (Some(1), Some(12), Some(0.7), Some(-2.76))
+    );
     let Sentence::Rmc(r) = &ins[3].sentence else { panic!() };
     assert_eq!(r.magnetic_variation_deg, Some(-24.7));
     assert_eq!(ins[3].sensor_time(), Some(SensorTime::Utc(1_406_851_200_160_000_000)));
-    assert!(matches!(ins[5].sentence, Sentence::Psxn(Psxn::Quality { horizontal: Some(1), roll_pitch: Some(0), .. })));
+    assert!(matches!(
+        ins[5].sentence,
+        Sentence::Psxn(Psxn::Quality { horizontal: Some(1), roll_pitch: Some(0), .. })
+    ));
     assert!(matches!(
         ins[6].sentence,
         Sentence::Psxn(Psxn::Gyro { calibration_deg: Some(0.03), offset_deg: Some(-0.80) })
@@ -143,7 +162,9 @@ fn openrvdas_values() {
     // The README: host stamps are ~115 ms after the sentences' own time tags.
     let mut lags = Vec::new();
     for r in &ins {
-        if let (Some(SensorTime::Utc(t)), Some(h), Sentence::Zda(_)) = (r.sensor_time(), r.host_time_ns, &r.sentence) {
+        if let (Some(SensorTime::Utc(t)), Some(h), Sentence::Zda(_)) =
+            (r.sensor_time(), r.host_time_ns, &r.sentence)
+        {
             lags.push(h - t);
         }
     }
@@ -191,7 +212,10 @@ fn compare_with_gpsd(rel: &str) -> (usize, usize) {
                 else {
                     continue;
                 };
-                assert!((lat - jlat).abs() < 1e-8 && (lon - jlon).abs() < 1e-8, "{rel}: {s:?} vs {line}");
+                assert!(
+                    (lat - jlat).abs() < 1e-8 && (lon - jlon).abs() < 1e-8,
+                    "{rel}: {s:?} vs {line}"
+                );
                 if let (Some(t), Some(jt)) = (time, report["time"].as_str()) {
                     assert_eq!(t.nanos, gpsd_time_of_day(jt), "{rel}: {s:?} vs {line}");
                 }
@@ -235,17 +259,28 @@ fn humminbird_depth_and_temperature() {
         .collect();
     assert_eq!(depths.len(), 33);
     assert!(depths.iter().all(|d| (0.5..30.0).contains(d)), "{depths:?}");
-    assert!(recs.iter().any(|r| matches!(&r.sentence, Sentence::Mtw(m) if m.temperature_c == Some(17.9))));
+    assert!(
+        recs.iter()
+            .any(|r| matches!(&r.sentence, Sentence::Mtw(m) if m.temperature_c == Some(17.9)))
+    );
 }
 
 #[test]
 fn rst39_attitude() {
     let (recs, _) = decode_nmea(&load("nmea/gpsd/rst39.log"), RxTime::default());
-    let Some(Sentence::Pashr(p)) = recs.iter().map(|r| &r.sentence).find(|s| matches!(s, Sentence::Pashr(_))) else {
+    let Some(Sentence::Pashr(p)) =
+        recs.iter().map(|r| &r.sentence).find(|s| matches!(s, Sentence::Pashr(_)))
+    else {
         panic!()
     };
     // $PASHR,204132.000,010.51,T,+00.39,-00.79,-00.84,0.151,0.075,0.555,1,0*03
     assert_eq!(p.time.map(|t| t.nanos), Some((20 * 3600 + 41 * 60 + 32) * 1_000_000_000));
-    assert_eq!((p.heading_deg, p.heading_true, p.roll_deg, p.pitch_deg), (Some(10.51), Some(true), Some(0.39), Some(-0.79)));
-    assert_eq!((p.heave_m, p.heading_sd_deg, p.aiding, p.imu_status), (Some(-0.84), Some(0.555), Some(1), Some(0)));
+    assert_eq!(
+        (p.heading_deg, p.heading_true, p.roll_deg, p.pitch_deg),
+        (Some(10.51), Some(true), Some(0.39), Some(-0.79))
+    );
+    assert_eq!(
+        (p.heave_m, p.heading_sd_deg, p.aiding, p.imu_status),
+        (Some(-0.84), Some(0.555), Some(1), Some(0))
+    );
 }

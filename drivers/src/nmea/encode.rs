@@ -184,13 +184,21 @@ fn body(out: &mut String, talker: [u8; 2], sentence: &Sentence) {
             }
             w.sep();
             if let Some(h) = s.zone_hours {
-                let _ = if h < 0 { write!(w.0, "-{:02}", h.unsigned_abs()) } else { write!(w.0, "{h:02}") };
+                let _ = if h < 0 {
+                    write!(w.0, "-{:02}", h.unsigned_abs())
+                } else {
+                    write!(w.0, "{h:02}")
+                };
             }
             w.u2(s.zone_minutes.map(u64::from));
         }
         Sentence::Gll(s) => {
             t(&mut w, "GLL");
-            w.latlon(s.lat, 2, 'N', 'S').latlon(s.lon, 3, 'E', 'W').time(s.time).flag(s.valid, 'A', 'V').c(s.mode);
+            w.latlon(s.lat, 2, 'N', 'S')
+                .latlon(s.lon, 3, 'E', 'W')
+                .time(s.time)
+                .flag(s.valid, 'A', 'V')
+                .c(s.mode);
         }
         Sentence::Vtg(s) => {
             t(&mut w, "VTG");
@@ -210,9 +218,12 @@ fn body(out: &mut String, talker: [u8; 2], sentence: &Sentence) {
         }
         Sentence::Hdg(s) => {
             t(&mut w, "HDG");
-            w.f(s.heading_magnetic_deg, ANGLE)
-                .signed(s.deviation_deg, ANGLE, 'E', 'W')
-                .signed(s.variation_deg, ANGLE, 'E', 'W');
+            w.f(s.heading_magnetic_deg, ANGLE).signed(s.deviation_deg, ANGLE, 'E', 'W').signed(
+                s.variation_deg,
+                ANGLE,
+                'E',
+                'W',
+            );
         }
         Sentence::Rot(s) => {
             t(&mut w, "ROT");
@@ -224,7 +235,12 @@ fn body(out: &mut String, talker: [u8; 2], sentence: &Sentence) {
         }
         Sentence::Dbt(s) => {
             t(&mut w, "DBT");
-            w.f(s.depth_ft, LENGTH).text(",f").f(s.depth_m, LENGTH).text(",M").f(s.depth_fathoms, LENGTH).text(",F");
+            w.f(s.depth_ft, LENGTH)
+                .text(",f")
+                .f(s.depth_m, LENGTH)
+                .text(",M")
+                .f(s.depth_fathoms, LENGTH)
+                .text(",F");
         }
         Sentence::Mtw(s) => {
             t(&mut w, "MTW");
@@ -261,9 +277,18 @@ fn body(out: &mut String, talker: [u8; 2], sentence: &Sentence) {
                     w.text(",22").f(*calibration_deg, ANGLE).f(*offset_deg, ANGLE);
                 }
                 Psxn::Attitude { roll_deg, pitch_deg, heading_deg, heave_m } => {
-                    w.text(",23").f(*roll_deg, ANGLE).f(*pitch_deg, ANGLE).f(*heading_deg, ANGLE).f(*heave_m, LENGTH);
+                    w.text(",23")
+                        .f(*roll_deg, ANGLE)
+                        .f(*pitch_deg, ANGLE)
+                        .f(*heading_deg, ANGLE)
+                        .f(*heave_m, LENGTH);
                 }
-                Psxn::Rates { roll_rate_dps, pitch_rate_dps, yaw_rate_dps, vertical_velocity_mps } => {
+                Psxn::Rates {
+                    roll_rate_dps,
+                    pitch_rate_dps,
+                    yaw_rate_dps,
+                    vertical_velocity_mps,
+                } => {
                     w.text(",24")
                         .f(*roll_rate_dps, ANGLE)
                         .f(*pitch_rate_dps, ANGLE)

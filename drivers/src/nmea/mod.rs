@@ -16,7 +16,7 @@ mod sentence;
 pub use encode::{encode, encode_into};
 pub use sentence::{
     Date, Dbt, Dpt, FieldError, Gga, Gll, Hdg, Hdt, Mtw, Pashr, Phtro, Psxn, RawSentence, Rmc, Rot,
-    Sentence, SensorTime, TYPED_KINDS, TimeOfDay, Vtg, Zda,
+    SensorTime, Sentence, TYPED_KINDS, TimeOfDay, Vtg, Zda,
 };
 
 use crate::rx::RxTime;
@@ -166,7 +166,10 @@ fn frame(seg: &[u8]) -> Result<Frame<'_>, NmeaError> {
         None => (after, Checksum::Unchecked, 0),
     };
     if let Some(pos) = body.iter().position(|&b| !(0x20..=0x7e).contains(&b)) {
-        return Err(NmeaError::NotPrintable { pos: pos + 1, byte: body.get(pos).copied().unwrap_or(0) });
+        return Err(NmeaError::NotPrintable {
+            pos: pos + 1,
+            byte: body.get(pos).copied().unwrap_or(0),
+        });
     }
     Ok(Frame { start, body, checksum, trailing })
 }
@@ -291,7 +294,13 @@ impl NmeaDecoder {
         let mut at = 0usize;
         for end in memchr::memchr2_iter(b'\n', b'\r', rest) {
             if end > at {
-                self.line(rest.get(at..end).unwrap_or(&[]), chunk_start + (pos + at) as u64, map, false, out);
+                self.line(
+                    rest.get(at..end).unwrap_or(&[]),
+                    chunk_start + (pos + at) as u64,
+                    map,
+                    false,
+                    out,
+                );
             }
             at = end + 1;
         }
@@ -312,7 +321,8 @@ impl NmeaDecoder {
             return;
         }
         let line = std::mem::take(&mut self.pending);
-        let map = RxMap { chunk_start: self.fed, earlier: self.pending_rx, current: self.pending_rx };
+        let map =
+            RxMap { chunk_start: self.fed, earlier: self.pending_rx, current: self.pending_rx };
         self.line(&line, self.pending_start, map, true, out);
     }
 
@@ -348,7 +358,14 @@ impl NmeaDecoder {
     }
 
     /// One line (no terminator): optional host stamp, then one or more sentences.
-    fn line(&mut self, line: &[u8], offset: u64, map: RxMap, cut_off: bool, out: &mut Vec<NmeaRecord>) {
+    fn line(
+        &mut self,
+        line: &[u8],
+        offset: u64,
+        map: RxMap,
+        cut_off: bool,
+        out: &mut Vec<NmeaRecord>,
+    ) {
         let Some(first) = memchr::memchr2(b'$', b'!', line) else {
             self.junk(line, offset, "outside any sentence");
             return;
@@ -372,7 +389,14 @@ impl NmeaDecoder {
                 .map(|i| seg_start + 1 + i);
             let seg = rest.get(seg_start..next.unwrap_or(rest.len())).unwrap_or(&[]);
             let seg_off = rest_off + seg_start as u64;
-            self.sentence(seg, seg_off, next.is_some() || cut_off, host_time_ns, map.at(seg_off), out);
+            self.sentence(
+                seg,
+                seg_off,
+                next.is_some() || cut_off,
+                host_time_ns,
+                map.at(seg_off),
+                out,
+            );
             match next {
                 Some(n) => seg_start = n,
                 None => break,
@@ -401,7 +425,11 @@ impl NmeaDecoder {
             }
         };
         if d.checksum == Checksum::Unchecked && interrupted {
-            self.reject(seg.len(), offset, "sentence without checksum cut off before its line ended".into());
+            self.reject(
+                seg.len(),
+                offset,
+                "sentence without checksum cut off before its line ended".into(),
+            );
             return;
         }
         if d.trailing > 0 {

@@ -134,20 +134,6 @@ pub(crate) fn days_from_civil(year: i64, month: u32, day: u32) -> i64 {
     era * 146_097 + doe - 719_468
 }
 
-/// Calendar date of a day count since 1970-01-01 (inverse of [`days_from_civil`]).
-pub(crate) fn civil_from_days(days: i64) -> (i64, u32, u32) {
-    let z = days + 719_468;
-    let era = if z >= 0 { z } else { z - 146_096 } / 146_097;
-    let doe = z - era * 146_097;
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let y = yoe + era * 400;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = (doy - (153 * mp + 2) / 5 + 1) as u32;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 } as u32;
-    (if m <= 2 { y + 1 } else { y }, m, d)
-}
-
 /// Whether `day` exists in `month` of `year`.
 pub(crate) fn valid_date(year: i64, month: u32, day: u32) -> bool {
     if !(1..=12).contains(&month) || day == 0 {
@@ -186,7 +172,8 @@ pub(crate) fn parse_iso8601(text: &[u8]) -> Option<i64> {
         return None;
     }
     let rest = text.get(19..)?;
-    let zone_at = rest.iter().position(|&b| matches!(b, b'Z' | b'z' | b'+' | b'-')).unwrap_or(rest.len());
+    let zone_at =
+        rest.iter().position(|&b| matches!(b, b'Z' | b'z' | b'+' | b'-')).unwrap_or(rest.len());
     let (frac, zone) = rest.split_at_checked(zone_at)?;
     let frac_ns = fraction_ns(frac)?;
     let offset_s: i64 = match zone {
@@ -216,7 +203,16 @@ mod tests {
 
     #[test]
     fn decimals_match_the_standard_parser() {
-        for s in ["0", "-0.80", "+00.39", "4674.70", ".5", "12000.0", "2200.110899", "1.7976931348623157"] {
+        for s in [
+            "0",
+            "-0.80",
+            "+00.39",
+            "4674.70",
+            ".5",
+            "12000.0",
+            "2200.110899",
+            "1.7976931348623157",
+        ] {
             let ours = parse_decimal(s.as_bytes()).unwrap();
             let std: f64 = s.trim_start_matches('+').parse().unwrap();
             assert_eq!(ours.to_bits(), std.to_bits(), "{s}");
@@ -233,11 +229,8 @@ mod tests {
         assert_eq!(parse_hhmmss(b"2400"), None);
         assert_eq!(parse_hhmmss(b"246000"), None);
         assert_eq!(days_from_civil(1970, 1, 1), 0);
-        assert_eq!(civil_from_days(days_from_civil(2014, 8, 1)), (2014, 8, 1));
-        assert_eq!(
-            parse_iso8601(b"2014-08-01T00:00:00.183000Z"),
-            Some(1_406_851_200_183_000_000)
-        );
+        assert_eq!(days_from_civil(2014, 8, 1), 16_283);
+        assert_eq!(parse_iso8601(b"2014-08-01T00:00:00.183000Z"), Some(1_406_851_200_183_000_000));
         assert_eq!(parse_iso8601(b"2014-08-01T02:00:00+02:00"), Some(1_406_851_200_000_000_000));
         assert_eq!(parse_iso8601(b"2014-02-30T00:00:00Z"), None);
     }

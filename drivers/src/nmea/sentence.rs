@@ -34,7 +34,8 @@ pub struct Date {
 impl Date {
     /// Nanoseconds since the Unix epoch of `time` on this date.
     pub fn utc_ns(&self, time: TimeOfDay) -> Option<i64> {
-        let days = days_from_civil(i64::from(self.year), u32::from(self.month), u32::from(self.day));
+        let days =
+            days_from_civil(i64::from(self.year), u32::from(self.month), u32::from(self.day));
         days.checked_mul(86_400_000_000_000)?.checked_add(i64::try_from(time.nanos).ok()?)
     }
 }
@@ -100,7 +101,11 @@ pub struct Zda {
 impl Zda {
     pub fn date(&self) -> Option<Date> {
         let (year, month, day) = (self.year?, self.month?, self.day?);
-        valid_date(i64::from(year), u32::from(month), u32::from(day)).then_some(Date { year, month, day })
+        valid_date(i64::from(year), u32::from(month), u32::from(day)).then_some(Date {
+            year,
+            month,
+            day,
+        })
     }
 }
 
@@ -202,13 +207,23 @@ pub struct Phtro {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub enum Psxn {
     /// `PSXN,20`: quality of position, height, heading, roll/pitch (0 normal, 1 reduced, 2 invalid).
-    Quality { horizontal: Option<u8>, height: Option<u8>, heading: Option<u8>, roll_pitch: Option<u8> },
+    Quality {
+        horizontal: Option<u8>,
+        height: Option<u8>,
+        heading: Option<u8>,
+        roll_pitch: Option<u8>,
+    },
     /// `PSXN,21`: an event code.
     Event { code: Option<u32> },
     /// `PSXN,22`: gyro calibration since start-up and short-term gyro offset, degrees.
     Gyro { calibration_deg: Option<f64>, offset_deg: Option<f64> },
     /// `PSXN,23`: roll (port up positive), pitch (bow up positive), heading (true), heave (metres, Seapath: down positive).
-    Attitude { roll_deg: Option<f64>, pitch_deg: Option<f64>, heading_deg: Option<f64>, heave_m: Option<f64> },
+    Attitude {
+        roll_deg: Option<f64>,
+        pitch_deg: Option<f64>,
+        heading_deg: Option<f64>,
+        heave_m: Option<f64>,
+    },
     /// `PSXN,24`: roll, pitch and yaw rates (deg/s) and vertical velocity (m/s).
     Rates {
         roll_rate_dps: Option<f64>,
@@ -252,8 +267,10 @@ pub enum Sentence {
 }
 
 /// Sentence types decoded into typed values, in counting order.
-pub const TYPED_KINDS: [&str; 14] =
-    ["GGA", "RMC", "ZDA", "GLL", "VTG", "HDT", "HDG", "ROT", "DPT", "DBT", "MTW", "PASHR", "PHTRO", "PSXN"];
+pub const TYPED_KINDS: [&str; 14] = [
+    "GGA", "RMC", "ZDA", "GLL", "VTG", "HDT", "HDG", "ROT", "DPT", "DBT", "MTW", "PASHR", "PHTRO",
+    "PSXN",
+];
 
 impl Sentence {
     /// The counting key: `GGA`, `PSXN`, or the raw sentence's kind.
@@ -357,7 +374,12 @@ impl<'a> Fields<'a> {
         }
     }
 
-    fn opt<T>(&self, i: usize, name: &'static str, parse: impl Fn(&[u8]) -> Option<T>) -> Result<Option<T>, FieldError> {
+    fn opt<T>(
+        &self,
+        i: usize,
+        name: &'static str,
+        parse: impl Fn(&[u8]) -> Option<T>,
+    ) -> Result<Option<T>, FieldError> {
         let f = self.raw(i);
         if f.is_empty() {
             return Ok(None);
@@ -389,7 +411,13 @@ impl<'a> Fields<'a> {
     }
 
     /// A status letter: `yes` → true, `no` → false.
-    fn flag(&self, i: usize, name: &'static str, yes: u8, no: u8) -> Result<Option<bool>, FieldError> {
+    fn flag(
+        &self,
+        i: usize,
+        name: &'static str,
+        yes: u8,
+        no: u8,
+    ) -> Result<Option<bool>, FieldError> {
         self.opt(i, name, |f| match f {
             [c] if *c == yes => Some(true),
             [c] if *c == no => Some(false),
@@ -398,7 +426,14 @@ impl<'a> Fields<'a> {
     }
 
     /// `ddmm.mmm` + `N`/`S` (or `dddmm.mmm` + `E`/`W`).
-    fn latlon(&self, i: usize, name: &'static str, pos: u8, neg: u8, max_deg: f64) -> Result<Option<f64>, FieldError> {
+    fn latlon(
+        &self,
+        i: usize,
+        name: &'static str,
+        pos: u8,
+        neg: u8,
+        max_deg: f64,
+    ) -> Result<Option<f64>, FieldError> {
         let value = self.raw(i);
         let hemi = self.raw(i + 1);
         if value.is_empty() {
@@ -412,7 +447,8 @@ impl<'a> Fields<'a> {
         // Degrees are every digit before the last two of the integer part.
         let point = value.iter().position(|&b| b == b'.').unwrap_or(value.len());
         let split = point.checked_sub(2).ok_or_else(|| self.err(i, name))?;
-        let (deg_text, min_text) = value.split_at_checked(split).ok_or_else(|| self.err(i, name))?;
+        let (deg_text, min_text) =
+            value.split_at_checked(split).ok_or_else(|| self.err(i, name))?;
         let deg = if deg_text.is_empty() { Some(0) } else { parse_uint(deg_text) };
         let min = parse_decimal(min_text);
         match (deg, min) {
@@ -425,7 +461,13 @@ impl<'a> Fields<'a> {
     }
 
     /// A value followed by a direction letter giving its sign.
-    fn signed_by(&self, i: usize, name: &'static str, pos: u8, neg: u8) -> Result<Option<f64>, FieldError> {
+    fn signed_by(
+        &self,
+        i: usize,
+        name: &'static str,
+        pos: u8,
+        neg: u8,
+    ) -> Result<Option<f64>, FieldError> {
         let Some(v) = self.f64(i, name)? else { return Ok(None) };
         match self.raw(i + 1) {
             [c] if *c == pos => Ok(Some(v)),
@@ -443,7 +485,11 @@ impl<'a> Fields<'a> {
             let (dd, mm, yy) = ((n / 10_000) as u8, (n / 100 % 100) as u8, (n % 100) as u16);
             // Two-digit years: the NMEA convention pivots at 1980 (GPS epoch).
             let year = if yy < 80 { 2000 + yy } else { 1900 + yy };
-            valid_date(i64::from(year), u32::from(mm), u32::from(dd)).then_some(Date { year, month: mm, day: dd })
+            valid_date(i64::from(year), u32::from(mm), u32::from(dd)).then_some(Date {
+                year,
+                month: mm,
+                day: dd,
+            })
         })
     }
 }
@@ -523,7 +569,10 @@ pub(crate) fn parse_typed(kind: &[u8], data: &[u8]) -> Result<Option<Sentence>, 
         }
         b"ROT" => {
             let f = Fields::split("ROT", data);
-            Sentence::Rot(Rot { rate_deg_per_min: f.f64(0, "rate of turn")?, valid: f.flag(1, "status", b'A', b'V')? })
+            Sentence::Rot(Rot {
+                rate_deg_per_min: f.f64(0, "rate of turn")?,
+                valid: f.flag(1, "status", b'A', b'V')?,
+            })
         }
         b"DPT" => {
             let f = Fields::split("DPT", data);
@@ -541,7 +590,9 @@ pub(crate) fn parse_typed(kind: &[u8], data: &[u8]) -> Result<Option<Sentence>, 
                 depth_fathoms: f.f64(4, "depth fathoms")?,
             })
         }
-        b"MTW" => Sentence::Mtw(Mtw { temperature_c: Fields::split("MTW", data).f64(0, "temperature")? }),
+        b"MTW" => {
+            Sentence::Mtw(Mtw { temperature_c: Fields::split("MTW", data).f64(0, "temperature")? })
+        }
         b"PASHR" => {
             let f = Fields::split("PASHR", data);
             Sentence::Pashr(Pashr {
