@@ -248,7 +248,7 @@ fn glider_bottom_track_ranges() {
         for b in 0..4 {
             let r = e.range_cm(b).unwrap();
             // A 600 kHz DVL sees the bottom to ~90 m.
-            assert!(r < 100_00, "range {r} cm");
+            assert!(r < 10_000, "range {r} cm");
             if r > 0 {
                 detections += 1;
                 assert!(e.velocity_m_s(b).is_none_or(|v| v.abs() < 5.0));
