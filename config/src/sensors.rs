@@ -315,3 +315,54 @@ impl SensorsConfig {
         }
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use crate::Config;
+
+    fn problems(toml: &str) -> String {
+        match Config::from_toml_str(toml, "t.toml") {
+            Ok(_) => String::new(),
+            Err(e) => e.to_string(),
+        }
+    }
+
+    #[test]
+    fn can_standard_id_must_fit_11_bits_unless_extended() {
+        let sig = |extra: &str| {
+            format!(
+                "[sensors.can]\n[[sensors.can.signals]]\nname = \"t\"\nid = 0x18FF0010\nstart_byte = 0\nlength = 4\n{extra}"
+            )
+        };
+        let e = problems(&sig(""));
+        assert!(e.contains("sensors.can.signals[0].id") && e.contains("extended = true"), "{e}");
+        assert_eq!(problems(&sig("extended = true\n")), "");
+    }
+
+    #[test]
+    fn can_signal_names_are_unique_and_fit_the_payload() {
+        let e = problems(
+            "[sensors.can]\n\
+             [[sensors.can.signals]]\nname = \"depth\"\nid = 1\nstart_byte = 0\nlength = 2\n\
+             [[sensors.can.signals]]\nname = \"depth\"\nid = 2\nstart_byte = 6\nlength = 4\n",
+        );
+        assert!(e.contains("signals[1].name = depth: signal names must be unique"), "{e}");
+        assert!(e.contains("signals[1].start_byte = 6"), "{e}");
+    }
+
+    #[test]
+    fn serial_reopen_delays_are_checked() {
+        let e = problems(
+            "[[sensors.serial]]\nname = \"ins\"\nreopen_initial_s = 2.0\nreopen_max_s = 1.0\n",
+        );
+        assert!(e.contains("sensors.serial[0].reopen_max_s = 1"), "{e}");
+        let e = problems("[[sensors.serial]]\nname = \"ins\"\nreopen_initial_s = -1.0\n");
+        assert!(e.contains("sensors.serial[0].reopen_initial_s = -1"), "{e}");
+    }
+
+    #[test]
+    fn duplicate_sensor_names_across_kinds_are_rejected() {
+        let e = problems("[sensors.pps]\nname = \"ins\"\n[[sensors.serial]]\nname = \"ins\"\n");
+        assert!(e.contains("sensor names must be unique"), "{e}");
+    }
+}

@@ -689,7 +689,7 @@ fn parse_log_frame(token: &str) -> Result<CanFrame, String> {
         return Ok(frame);
     }
     let hex: String = data_text.chars().filter(|c| *c != '.').collect();
-    if hex.len() % 2 != 0 {
+    if !hex.len().is_multiple_of(2) {
         return Err(format!("odd number of hex digits in data '{data_text}'"));
     }
     let data = (0..hex.len() / 2)
