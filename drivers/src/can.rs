@@ -115,6 +115,37 @@ impl CanFrame {
         out
     }
 
+    /// One line in candump's log format (`candump -l`/`-L`), the form
+    /// [`parse_candump_line`] reads back: `(sec.usec) iface ID#DATA`.
+    /// candump keeps microseconds, so `time_ns` is truncated to them.
+    pub fn to_candump_log(&self, time_ns: i64, interface: &str) -> String {
+        use std::fmt::Write;
+        let sign = if time_ns < 0 { "-" } else { "" };
+        let abs = time_ns.unsigned_abs();
+        let mut line = format!(
+            "({sign}{}.{:06}) {interface} ",
+            abs / 1_000_000_000,
+            abs % 1_000_000_000 / 1000
+        );
+        if self.extended || self.error {
+            let flag = if self.error { CAN_ERR_FLAG } else { 0 };
+            let _ = write!(line, "{:08X}#", self.id | flag);
+        } else {
+            let _ = write!(line, "{:03X}#", self.id);
+        }
+        if self.remote {
+            line.push('R');
+            if self.len > 0 {
+                let _ = write!(line, "{}", self.len);
+            }
+        } else {
+            for b in self.payload() {
+                let _ = write!(line, "{b:02X}");
+            }
+        }
+        line
+    }
+
     /// The valid payload bytes.
     pub fn payload(&self) -> &[u8] {
         self.data.get(..usize::from(self.len)).unwrap_or(&self.data)
@@ -623,8 +654,16 @@ pub fn parse_candump_line(line: &str) -> Result<Option<CandumpRecord>, String> {
 
 fn parse_timestamp(stamp: &str) -> Result<i64, String> {
     let bad = || format!("bad timestamp '{stamp}'");
-    let (sec, frac) = stamp.split_once('.').unwrap_or((stamp, ""));
-    if frac.len() > 9 || !frac.bytes().all(|b| b.is_ascii_digit()) {
+    let (negative, unsigned) = match stamp.strip_prefix('-') {
+        Some(rest) => (true, rest),
+        None => (false, stamp),
+    };
+    let (sec, frac) = unsigned.split_once('.').unwrap_or((unsigned, ""));
+    if frac.len() > 9
+        || !frac.bytes().all(|b| b.is_ascii_digit())
+        || sec.is_empty()
+        || !sec.bytes().all(|b| b.is_ascii_digit())
+    {
         return Err(bad());
     }
     let sec: i64 = sec.parse().map_err(|_| bad())?;
@@ -633,7 +672,8 @@ fn parse_timestamp(stamp: &str) -> Result<i64, String> {
         let digit = frac.as_bytes().get(i).map_or(0, |b| i64::from(b - b'0'));
         ns = ns * 10 + digit;
     }
-    sec.checked_mul(1_000_000_000).and_then(|s| s.checked_add(ns)).ok_or_else(bad)
+    let total = sec.checked_mul(1_000_000_000).and_then(|s| s.checked_add(ns)).ok_or_else(bad)?;
+    Ok(if negative { -total } else { total })
 }
 
 /// candump prints 3 hex digits for a standard id and 8 for an extended one

@@ -214,3 +214,63 @@ async fn a_dropped_receiver_ends_the_source() {
         SourceExit::ReceiverClosed
     );
 }
+
+/// One thread, two sources: a sonar whose consumer never reads (its
+/// channel full) must not hold up the navigation datagrams.
+#[tokio::test(flavor = "current_thread")]
+async fn a_blocked_consumer_does_not_stall_another_source() {
+    use seafuse_config::{StreamFormat, UdpSensorConfig};
+    use seafuse_drivers::transport::UdpSource;
+
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let sonar_source =
+        TcpSource::new(&config(listener.local_addr().unwrap().to_string())).with_read_size(512);
+    let sonar_stats = sonar_source.stats();
+    let (sonar_tx, _sonar_rx_never_read) = mpsc::channel(1);
+    let (stop_tx, stop) = watch::channel(false);
+    let sonar_task = tokio::spawn(sonar_source.run(sonar_tx, stop.clone()));
+    let (mut sonar, _) = listener.accept().await.unwrap();
+    let flood = tokio::spawn(async move {
+        let data = pattern(4 << 20, 9);
+        let _ = sonar.write_all(&data).await;
+        sonar
+    });
+
+    let udp_cfg = UdpSensorConfig {
+        name: "nav_udp".into(),
+        bind: "127.0.0.1:0".into(),
+        format: StreamFormat::Nmea,
+    };
+    let nav = UdpSource::bind(&udp_cfg).await.unwrap();
+    let nav_addr = nav.local_addr().unwrap();
+    let (nav_tx, mut nav_rx) = mpsc::channel(64);
+    let nav_task = tokio::spawn(nav.run(nav_tx, stop));
+    let ins = tokio::net::UdpSocket::bind("127.0.0.1:0").await.unwrap();
+    let mut received = 0;
+    for i in 0..20u8 {
+        ins.send_to(&[b'$', i], nav_addr).await.unwrap();
+        loop {
+            match next(&mut nav_rx).await {
+                SourceMessage::Chunk(c) => {
+                    assert_eq!(&c.bytes[..], &[b'$', i]);
+                    received += 1;
+                    break;
+                }
+                SourceMessage::Event(_) => continue,
+            }
+        }
+    }
+    assert_eq!(received, 20);
+    // The sonar source is parked on its full channel, not reading: its
+    // byte count is stuck far below what the sonar tried to send.
+    assert!(sonar_stats.snapshot_now().bytes < 4 << 20);
+    stop_tx.send(true).unwrap();
+    assert_eq!(tokio::time::timeout(HANG, nav_task).await.unwrap().unwrap(), SourceExit::Shutdown);
+    // Blocked on a full channel at shutdown: gives up after the grace period.
+    assert_eq!(
+        tokio::time::timeout(HANG, sonar_task).await.unwrap().unwrap(),
+        SourceExit::Shutdown
+    );
+    assert!(sonar_stats.snapshot_now().dropped_chunks <= 1);
+    flood.abort();
+}

@@ -243,11 +243,14 @@ pub struct Outlet {
     tx: mpsc::Sender<SourceMessage>,
     stats: Arc<SourceStats>,
     offset: u64,
+    /// The consumer already let a shutdown grace expire: it is not draining,
+    /// so later messages do not wait for it again.
+    gave_up: bool,
 }
 
 impl Outlet {
     pub fn new(sensor: Arc<str>, tx: mpsc::Sender<SourceMessage>, stats: Arc<SourceStats>) -> Self {
-        Self { sensor, tx, stats, offset: 0 }
+        Self { sensor, tx, stats, offset: 0, gave_up: false }
     }
 
     pub fn sensor(&self) -> &Arc<str> {
@@ -298,7 +301,7 @@ impl Outlet {
     }
 
     async fn deliver(
-        &self,
+        &mut self,
         msg: SourceMessage,
         shutdown: &mut ShutdownWatch,
         is_data: bool,
@@ -307,6 +310,12 @@ impl Outlet {
         let msg = match self.tx.try_send(msg) {
             Ok(()) => return Ok(()),
             Err(mpsc::error::TrySendError::Closed(_)) => return Err(Stop::Closed),
+            Err(mpsc::error::TrySendError::Full(_)) if self.gave_up => {
+                if is_data {
+                    self.stats.record_dropped();
+                }
+                return Err(Stop::Shutdown);
+            }
             Err(mpsc::error::TrySendError::Full(msg)) => msg,
         };
         let stopping = *shutdown.borrow();
@@ -329,6 +338,7 @@ impl Outlet {
             Ok(()) => Ok(()),
             Err(mpsc::error::SendTimeoutError::Closed(_)) => Err(Stop::Closed),
             Err(mpsc::error::SendTimeoutError::Timeout(_)) => {
+                self.gave_up = true;
                 if is_data {
                     self.stats.record_dropped();
                 }

@@ -72,10 +72,71 @@ impl TcpSource {
                     .map_err(|e| format!("connect to {address}: {e}"))?;
                 // Small 7k records (attitude, position) should not wait for Nagle.
                 let _ = stream.set_nodelay(true);
+                set_keepalive(&stream);
                 let peer = stream.peer_addr().map(|a| a.to_string()).unwrap_or(address);
                 Ok(Opened { stream, peer })
             }
         };
         run_reconnecting(&mut outlet, &mut shutdown, self.backoff, open, self.read_size).await
+    }
+}
+
+/// A cut cable sends no FIN: without keepalive the read would wait forever
+/// (visible only as a stale age). With these settings the kernel fails the
+/// read with `ETIMEDOUT` after ~8 s of silence from the peer's TCP stack,
+/// and the normal reconnect path takes over. An alive sonar that is merely
+/// not pinging answers the probes and is left alone.
+fn set_keepalive(stream: &TcpStream) {
+    use std::os::fd::AsRawFd;
+    let fd = stream.as_raw_fd();
+    let set = |level: libc::c_int, name: libc::c_int, value: libc::c_int| {
+        // SAFETY: `fd` is an open TCP socket for the duration of the call and
+        // `value` is a live c_int of the size passed.
+        unsafe {
+            libc::setsockopt(
+                fd,
+                level,
+                name,
+                (&value as *const libc::c_int).cast(),
+                std::mem::size_of::<libc::c_int>() as libc::socklen_t,
+            )
+        }
+    };
+    // Best effort: failing to set these only loses early dead-link detection.
+    let _ = set(libc::SOL_SOCKET, libc::SO_KEEPALIVE, 1);
+    let _ = set(libc::IPPROTO_TCP, libc::TCP_KEEPIDLE, KEEPALIVE_IDLE_S);
+    let _ = set(libc::IPPROTO_TCP, libc::TCP_KEEPINTVL, 1);
+    let _ = set(libc::IPPROTO_TCP, libc::TCP_KEEPCNT, 3);
+}
+
+const KEEPALIVE_IDLE_S: libc::c_int = 5;
+
+#[cfg(test)]
+mod tests {
+    #[tokio::test]
+    async fn keepalive_is_switched_on() {
+        use std::os::fd::AsRawFd;
+        let listener = tokio::net::TcpListener::bind("127.0.0.1:0").await.unwrap();
+        let stream = super::TcpStream::connect(listener.local_addr().unwrap()).await.unwrap();
+        super::set_keepalive(&stream);
+        let get = |level, name| {
+            let mut v: libc::c_int = 0;
+            let mut len = std::mem::size_of::<libc::c_int>() as libc::socklen_t;
+            // SAFETY: valid socket, `v`/`len` live and sized.
+            let rc = unsafe {
+                libc::getsockopt(
+                    stream.as_raw_fd(),
+                    level,
+                    name,
+                    (&mut v as *mut libc::c_int).cast(),
+                    &mut len,
+                )
+            };
+            assert_eq!(rc, 0);
+            v
+        };
+        assert_eq!(get(libc::SOL_SOCKET, libc::SO_KEEPALIVE), 1);
+        assert_eq!(get(libc::IPPROTO_TCP, libc::TCP_KEEPIDLE), super::KEEPALIVE_IDLE_S);
+        assert_eq!(get(libc::IPPROTO_TCP, libc::TCP_KEEPCNT), 3);
     }
 }
