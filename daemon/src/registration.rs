@@ -1,1 +1,0 @@
-//! Registration of soundings against the photogrammetry model.

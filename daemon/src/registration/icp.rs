@@ -1,0 +1,267 @@
+//! Robust point-to-plane ICP: Gauss-Newton with a Geman-McClure kernel, an
+//! adaptive correspondence distance, and updates confined to the directions
+//! the geometry constrains (so a flat seabed cannot drag the answer sideways).
+//!
+//! Sums run in one fixed order in f64, so results are bit-for-bit repeatable.
+
+use super::kdtree::Tree;
+use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, SymmetricEigen, Vector3};
+
+type Mat7 = SMatrix<f64, 7, 7>;
+type Vec7 = SVector<f64, 7>;
+
+/// `x' = scale · R · x + t`, from one local frame into another.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    pub rotation: Matrix3<f64>,
+    pub translation: Vector3<f64>,
+    pub scale: f64,
+}
+
+impl Default for Pose {
+    fn default() -> Self {
+        Pose { rotation: Matrix3::identity(), translation: Vector3::zeros(), scale: 1.0 }
+    }
+}
+
+impl Pose {
+    /// Rotation about z by `yaw` radians, then a translation.
+    pub fn from_yaw(yaw: f64, t: Vector3<f64>) -> Self {
+        let r = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw);
+        Pose { rotation: *r.matrix(), translation: t, scale: 1.0 }
+    }
+
+    #[inline]
+    pub fn apply(&self, p: &[f32; 3]) -> Vector3<f64> {
+        let v = Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+        self.rotation * v * self.scale + self.translation
+    }
+}
+
+/// The six rigid directions, in the order the Hessian uses.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Dof {
+    Roll,
+    Pitch,
+    Yaw,
+    X,
+    Y,
+    Z,
+}
+
+impl Dof {
+    const ALL: [Dof; 6] = [Dof::Roll, Dof::Pitch, Dof::Yaw, Dof::X, Dof::Y, Dof::Z];
+    pub fn name(self) -> &'static str {
+        match self {
+            Dof::Roll => "roll",
+            Dof::Pitch => "pitch",
+            Dof::Yaw => "yaw",
+            Dof::X => "x",
+            Dof::Y => "y",
+            Dof::Z => "z",
+        }
+    }
+}
+
+/// The model side of ICP: surface points with normals and their tree.
+pub struct Target<'a> {
+    pub points: &'a [[f32; 3]],
+    pub normals: &'a [[f32; 3]],
+    pub tree: &'a Tree,
+}
+
+#[derive(Debug, Clone, Copy)]
+pub struct IcpParams {
+    pub max_iterations: usize,
+    /// Starting correspondence distance, metres.
+    pub max_distance: f64,
+    /// The distance never shrinks below this (about the voxel size: a
+    /// correct match may sit that far from the nearest model centroid).
+    pub min_distance: f64,
+    pub estimate_scale: bool,
+    /// Eigenvalue ratio (to the largest) below which a direction counts as unconstrained.
+    pub degenerate_ratio: f64,
+}
+
+#[derive(Debug, Clone)]
+pub struct IcpOutcome {
+    pub pose: Pose,
+    pub iterations: usize,
+    pub converged: bool,
+    /// Final correspondence distance.
+    pub max_distance: f64,
+    /// Robust scale of the point-to-plane residuals (1.4826 · MAD).
+    pub sigma: f64,
+    pub correspondences: usize,
+    pub degenerate: Vec<Dof>,
+    /// Normalised eigenvalues of the final Hessian (ascending), for reports.
+    pub eigen_ratios: [f64; 6],
+}
+
+struct Match {
+    p: Vector3<f64>,
+    n: Vector3<f64>,
+    r: f64,
+}
+
+/// Runs ICP from `init`; `source` points are in their own local frame.
+pub fn icp(source: &[[f32; 3]], target: &Target, init: Pose, params: &IcpParams) -> IcpOutcome {
+    let mut pose = init;
+    let mut tau = params.max_distance.max(params.min_distance);
+    let mut matches: Vec<Match> = Vec::with_capacity(source.len());
+    let mut abs_r: Vec<f64> = Vec::with_capacity(source.len());
+    let mut out = IcpOutcome {
+        pose,
+        iterations: 0,
+        converged: false,
+        max_distance: tau,
+        sigma: f64::NAN,
+        correspondences: 0,
+        degenerate: Vec::new(),
+        eigen_ratios: [0.0; 6],
+    };
+    for iteration in 0..params.max_iterations {
+        collect(source, target, &pose, tau, &mut matches);
+        out.iterations = iteration + 1;
+        out.correspondences = matches.len();
+        if matches.len() < 12 {
+            out.degenerate = Dof::ALL.to_vec();
+            break;
+        }
+        abs_r.clear();
+        abs_r.extend(matches.iter().map(|m| m.r.abs()));
+        let mid = abs_r.len() / 2;
+        abs_r.select_nth_unstable_by(mid, f64::total_cmp);
+        let sigma =
+            (1.4826 * abs_r.get(mid).copied().unwrap_or(0.0)).max(params.min_distance * 0.05);
+        out.sigma = sigma;
+        // The kernel never gets narrower than a third of the current distance:
+        // while misaligned, the seabed fits well and the wreck does not, and a
+        // kernel scaled to the seabed alone would silence the wreck.
+        let kappa = sigma.max(tau / 3.0);
+        let kappa2 = kappa * kappa;
+
+        let mut c = Vector3::zeros();
+        for m in &matches {
+            c += m.p;
+        }
+        c /= matches.len() as f64;
+        let mut h = Mat7::zeros();
+        let mut g = Vec7::zeros();
+        let mut spread = 0.0;
+        for m in &matches {
+            let d = m.p - c;
+            spread += d.norm_squared();
+            let w = kappa2 / (kappa2 + m.r * m.r);
+            let w = w * w;
+            let a = d.cross(&m.n);
+            let dscale = if params.estimate_scale { m.n.dot(&d) } else { 0.0 };
+            let j = Vec7::from_column_slice(&[a.x, a.y, a.z, m.n.x, m.n.y, m.n.z, dscale]);
+            h += j * j.transpose() * w;
+            g += j * (w * m.r);
+        }
+        // Rotations scaled to metres at the cloud's own radius so the
+        // eigenvalues of rotation and translation compare.
+        let radius = (spread / matches.len() as f64).sqrt().max(1e-3);
+        let mut s = Vec7::from_element(1.0);
+        for k in 0..3 {
+            s[k] = 1.0 / radius;
+        }
+        s[6] = 1.0 / radius;
+        let hs = Mat7::from_fn(|i, j| h[(i, j)] * s[i] * s[j]);
+        let gs = Vec7::from_fn(|i, _| g[i] * s[i]);
+        let n_dof = if params.estimate_scale { 7 } else { 6 };
+        let (delta_s, degenerate, ratios) =
+            constrained_solve(&hs, &gs, n_dof, params.degenerate_ratio);
+        out.degenerate = degenerate;
+        out.eigen_ratios = ratios;
+        let delta = Vec7::from_fn(|i, _| -delta_s[i] * s[i]);
+        let omega = Vector3::new(delta[0], delta[1], delta[2]);
+        let v = Vector3::new(delta[3], delta[4], delta[5]);
+        let ds = if params.estimate_scale { delta[6] } else { 0.0 };
+        let rd = *Rotation3::new(omega).matrix();
+        pose = Pose {
+            rotation: rd * pose.rotation,
+            translation: rd * (pose.translation - c) * (1.0 + ds) + c + v,
+            scale: pose.scale * (1.0 + ds),
+        };
+        out.pose = pose;
+        out.max_distance = tau;
+        // Shrink the distance to the residual spread, never below the voxel floor.
+        // Shrinks by at most 30 % per iteration, so the basin narrows gradually.
+        tau =
+            (4.0 * sigma).clamp((0.7 * tau).max(params.min_distance), tau.max(params.min_distance));
+        let step = omega.norm() * radius + v.norm() + ds.abs() * radius;
+        if step < 1e-5 {
+            out.converged = true;
+            break;
+        }
+    }
+    out
+}
+
+fn collect(source: &[[f32; 3]], target: &Target, pose: &Pose, tau: f64, matches: &mut Vec<Match>) {
+    matches.clear();
+    let tau2 = (tau * tau) as f32;
+    for sp in source {
+        let p = pose.apply(sp);
+        let q32 = [p.x as f32, p.y as f32, p.z as f32];
+        let Some((i, d2)) = target.tree.nearest(&q32) else { continue };
+        if d2 > tau2 {
+            continue;
+        }
+        let (Some(q), Some(n)) = (target.points.get(i), target.normals.get(i)) else { continue };
+        let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
+        let q = Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64);
+        let r = n.dot(&(p - q));
+        matches.push(Match { p, n, r });
+    }
+}
+
+/// Solves `H δ = g` only in the eigen-directions whose eigenvalue is at least
+/// `ratio` of the largest; the rest are left at zero and named.
+fn constrained_solve(h: &Mat7, g: &Vec7, n_dof: usize, ratio: f64) -> (Vec7, Vec<Dof>, [f64; 6]) {
+    let eig = SymmetricEigen::new(*h);
+    let mut delta = Vec7::zeros();
+    let mut degenerate = Vec::new();
+    let max = eig.eigenvalues.iter().take(7).fold(0.0f64, |a, &b| a.max(b));
+    let mut ratios = [0.0; 6];
+    let mut rigid: Vec<f64> = Vec::with_capacity(7);
+    for k in 0..7 {
+        let v = eig.eigenvectors.column(k);
+        let lambda = eig.eigenvalues[k];
+        // A direction that is mostly the (fixed) scale axis is left out when scale is not estimated.
+        let scale_part = v[6].abs();
+        if n_dof == 6 && scale_part > 0.7 {
+            continue;
+        }
+        rigid.push(if max > 0.0 { lambda / max } else { 0.0 });
+        if max <= 0.0 || lambda < ratio * max {
+            let mut best = 0;
+            for i in 1..6 {
+                if v[i].abs() > v[best].abs() {
+                    best = i;
+                }
+            }
+            if let Some(d) = Dof::ALL.get(best)
+                && scale_part <= 0.7
+                && !degenerate.contains(d)
+            {
+                degenerate.push(*d);
+            }
+            continue;
+        }
+        let coef = v.dot(g) / lambda;
+        delta += v * coef;
+    }
+    if n_dof == 6 {
+        delta[6] = 0.0;
+    }
+    rigid.sort_by(f64::total_cmp);
+    for (slot, r) in ratios.iter_mut().zip(&rigid) {
+        *slot = *r;
+    }
+    degenerate.sort();
+    (delta, degenerate, ratios)
+}

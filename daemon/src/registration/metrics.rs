@@ -1,0 +1,76 @@
+//! The cloud-to-cloud numbers surveyors quote, computed on every sounding
+//! (not the downsampled copy) against the model surface.
+//!
+//! Distance of a sounding = |n · (p − q)| to the nearest model voxel
+//! centroid q with normal n (a cloud-to-surface distance, like
+//! CloudCompare's C2M, which does not grow with the model's voxel size).
+
+use super::icp::{Pose, Target};
+use serde::Serialize;
+
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct Metrics {
+    /// Correspondences / soundings (Open3D's fitness).
+    pub fitness: f64,
+    /// RMS distance over correspondences.
+    pub inlier_rmse: f64,
+    /// Soundings within `threshold` of the model surface.
+    pub correspondences: usize,
+    /// The correspondence distance used, metres.
+    pub threshold: f64,
+    /// Soundings over the model (nearest model point within `footprint`).
+    pub overlapping: usize,
+    /// Distance over which a sounding counts as over the model, metres.
+    pub footprint: f64,
+    /// RMS, mean and standard deviation of distances of overlapping soundings.
+    pub rmse: f64,
+    pub mean_distance: f64,
+    pub std_distance: f64,
+    /// Soundings evaluated.
+    pub soundings: usize,
+}
+
+pub fn evaluate(
+    source: &[[f32; 3]],
+    target: &Target,
+    pose: &Pose,
+    threshold: f64,
+    footprint: f64,
+) -> Metrics {
+    let mut m = Metrics { threshold, footprint, soundings: source.len(), ..Default::default() };
+    let (t2, f2) = ((threshold * threshold) as f32, (footprint * footprint) as f32);
+    let (mut in_sq, mut sum, mut sq) = (0.0f64, 0.0f64, 0.0f64);
+    for sp in source {
+        let p = pose.apply(sp);
+        let q32 = [p.x as f32, p.y as f32, p.z as f32];
+        let Some((i, d2)) = target.tree.nearest(&q32) else { continue };
+        if d2 > f2 {
+            continue;
+        }
+        let (Some(q), Some(n)) = (target.points.get(i), target.normals.get(i)) else { continue };
+        let d = ((p.x - q[0] as f64) * n[0] as f64
+            + (p.y - q[1] as f64) * n[1] as f64
+            + (p.z - q[2] as f64) * n[2] as f64)
+            .abs();
+        m.overlapping += 1;
+        sum += d;
+        sq += d * d;
+        if d2 <= t2 && d <= threshold {
+            m.correspondences += 1;
+            in_sq += d * d;
+        }
+    }
+    if m.soundings > 0 {
+        m.fitness = m.correspondences as f64 / m.soundings as f64;
+    }
+    if m.correspondences > 0 {
+        m.inlier_rmse = (in_sq / m.correspondences as f64).sqrt();
+    }
+    if m.overlapping > 0 {
+        let n = m.overlapping as f64;
+        m.rmse = (sq / n).sqrt();
+        m.mean_distance = sum / n;
+        m.std_distance = (sq / n - m.mean_distance * m.mean_distance).max(0.0).sqrt();
+    }
+    m
+}

@@ -1,0 +1,473 @@
+//! Registration of soundings against the photogrammetry (PG) model: no
+//! initial alignment, no tuning, deterministic.
+//!
+//! One page per concern, in the order the data flows:
+//! - [`voxel`]: voxel grid with moments (downsampling, coarser levels, spacing);
+//! - [`normals`]: normals from the moments of each voxel's neighbourhood;
+//! - [`kdtree`]: the nearest-neighbour index;
+//! - [`coarse`]: gravity-aligned 4-DOF search, a full yaw sweep of
+//!   height-map cross-correlations;
+//! - [`icp`]: robust point-to-plane ICP with degeneracy-aware updates;
+//! - [`metrics`]: fitness, inlier RMSE and the cloud-to-cloud measures.
+//!
+//! Every parameter follows from one number, the model's working resolution
+//! (`voxel`), itself derived from the model's point spacing and extent.
+//! Models are prepared once ([`PreparedModel::new`]); [`register`] finds a
+//! transform from nothing, [`refine`] warm-starts from a previous answer
+//! (the on-board loop).
+
+pub mod coarse;
+mod fft;
+pub mod icp;
+pub mod kdtree;
+pub mod metrics;
+pub mod normals;
+pub mod testscene;
+pub mod voxel;
+
+use crate::cloud::PointCloud;
+use coarse::HeightMap;
+use icp::{Dof, IcpParams, Pose, Target};
+use kdtree::Tree;
+use metrics::Metrics;
+use nalgebra::{Matrix3, Vector3};
+use serde::Serialize;
+use std::time::Instant;
+use voxel::VoxelGrid;
+
+/// Overrides; `Default` derives everything from the data.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Params {
+    /// Fine working resolution, metres (default: 2 × model spacing, at least diagonal / 500).
+    pub voxel: Option<f64>,
+    /// Coarse search height-map cell, metres (default: model diagonal / 48, at least 4 voxels).
+    pub coarse_cell: Option<f64>,
+    /// Yaw sweep step, degrees (default: what the cell size resolves at the model's radius).
+    pub yaw_step_deg: Option<f64>,
+    /// Coarse hypotheses verified by ICP.
+    pub candidates: usize,
+    /// Estimate a scale factor (PG models of uncertain scale).
+    pub estimate_scale: bool,
+    /// Least fraction of overlapping soundings that must fit the model.
+    pub min_fitness: f64,
+    /// Least number of soundings over the model.
+    pub min_overlap: usize,
+    /// Soundings used per ICP level (a fixed-stride subset of the voxel centroids).
+    pub max_icp_points: usize,
+    /// Hessian eigenvalue ratio below which a direction is reported unconstrained.
+    pub degenerate_ratio: f64,
+}
+
+impl Default for Params {
+    fn default() -> Self {
+        Params {
+            voxel: None,
+            coarse_cell: None,
+            yaw_step_deg: None,
+            candidates: 6,
+            estimate_scale: false,
+            min_fitness: 0.5,
+            min_overlap: 200,
+            max_icp_points: 30_000,
+            degenerate_ratio: 0.01,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum RegistrationError {
+    #[error("the model has too few points ({0})")]
+    EmptyModel(usize),
+    #[error("too few soundings ({0})")]
+    EmptySoundings(usize),
+    #[error("the coarse search found no placement where soundings and model overlap")]
+    NoCandidate,
+    #[error(
+        "soundings do not match the model: {overlapping} soundings over the model, {matched} of them within {threshold:.3} m (need {min_overlap} over it and a fraction of {min_fitness})"
+    )]
+    NoOverlap {
+        overlapping: usize,
+        matched: usize,
+        threshold: f64,
+        min_overlap: usize,
+        min_fitness: f64,
+    },
+}
+
+/// One resolution of the model: centroids, normals, tree.
+#[derive(Debug)]
+pub struct ModelLevel {
+    pub voxel: f64,
+    pub points: Vec<[f32; 3]>,
+    pub normals: Vec<[f32; 3]>,
+    pub tree: Tree,
+}
+
+impl ModelLevel {
+    fn target(&self) -> Target<'_> {
+        Target { points: &self.points, normals: &self.normals, tree: &self.tree }
+    }
+}
+
+/// The model, prepared once: local origin, levels fine to coarse, height map.
+#[derive(Debug)]
+pub struct PreparedModel {
+    /// Absolute coordinates of the local origin.
+    pub origin: [f64; 3],
+    pub points: usize,
+    /// Estimated spacing of the model's points, metres.
+    pub spacing: f64,
+    /// Fine working resolution, metres.
+    pub voxel: f64,
+    /// `levels[0]` is the finest (voxel), each next twice as coarse.
+    pub levels: Vec<ModelLevel>,
+    pub heights: HeightMap,
+    pub coarse_cell: f64,
+    /// Radius of the model's horizontal footprint about its centre, metres.
+    pub radius: f64,
+    pub seconds: f64,
+}
+
+const LEVELS: usize = 3;
+
+impl PreparedModel {
+    pub fn new(cloud: &PointCloud, params: &Params) -> Result<Self, RegistrationError> {
+        let start = Instant::now();
+        if cloud.len() < 10 {
+            return Err(RegistrationError::EmptyModel(cloud.len()));
+        }
+        let origin = cloud.centre();
+        let local = cloud.local_f32(origin);
+        let spacing = voxel::surface_spacing(&local) as f64;
+        let (lo, hi) = voxel::bounds(&local);
+        let diag = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2))
+            .sqrt() as f64;
+        let diag_xy = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2)).sqrt() as f64;
+        let v = params.voxel.unwrap_or((2.0 * spacing).max(diag / 500.0)).max(1e-3);
+        let mut grid = VoxelGrid::from_points(&local, v as f32);
+        let mut levels = Vec::with_capacity(LEVELS);
+        for l in 0..LEVELS {
+            if l > 0 {
+                grid = grid.coarsen();
+            }
+            let n = normals::estimate(&grid);
+            let points = grid.centroids();
+            let tree = Tree::new(&points);
+            levels.push(ModelLevel { voxel: grid.size as f64, points, normals: n.normals, tree });
+        }
+        let coarse_cell = params.coarse_cell.unwrap_or((diag_xy / 48.0).max(4.0 * v));
+        let fine = levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
+        let heights = HeightMap::new(fine, coarse_cell, 4.0 * coarse_cell);
+        Ok(PreparedModel {
+            origin,
+            points: cloud.len(),
+            spacing,
+            voxel: v,
+            levels,
+            heights,
+            coarse_cell,
+            radius: 0.5 * diag_xy,
+            seconds: start.elapsed().as_secs_f64(),
+        })
+    }
+}
+
+/// A coarse hypothesis and how it verified.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct CandidateReport {
+    pub yaw_deg: f64,
+    pub translation: [f64; 3],
+    pub correlation: f64,
+    /// Soundings (coarse level) that fit after the coarse ICP.
+    pub inliers: usize,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct Seconds {
+    pub prepare_model: f64,
+    pub prepare_soundings: f64,
+    pub coarse: f64,
+    pub fine: f64,
+    pub metrics: f64,
+    pub total: f64,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct Registration {
+    /// 4×4 row-major, maps absolute sounding coordinates into the model frame.
+    pub transform: [[f64; 4]; 4],
+    pub scale: f64,
+    #[serde(flatten)]
+    pub metrics: Metrics,
+    pub converged: bool,
+    /// Directions the geometry could not constrain (left at the coarse or initial value).
+    pub degenerate: Vec<Dof>,
+    /// Hessian eigenvalues over the largest, ascending.
+    pub eigen_ratios: [f64; 6],
+    pub iterations: usize,
+    pub voxel: f64,
+    pub candidates: Vec<CandidateReport>,
+    pub seconds: Seconds,
+}
+
+/// Soundings shifted to their own origin and downsampled per level.
+struct PreparedSoundings {
+    origin: [f64; 3],
+    /// Every sounding, local.
+    all: Vec<[f32; 3]>,
+    /// Capped voxel centroids per model level (same voxel sizes).
+    levels: Vec<Vec<[f32; 3]>>,
+    /// Uncapped fine centroids (for the height map).
+    fine: Vec<[f32; 3]>,
+}
+
+fn stride_cap(points: Vec<[f32; 3]>, cap: usize) -> Vec<[f32; 3]> {
+    if points.len() <= cap || cap == 0 {
+        return points;
+    }
+    let step = points.len() as f64 / cap as f64;
+    (0..cap).filter_map(|i| points.get((i as f64 * step) as usize).copied()).collect()
+}
+
+fn prepare_soundings(
+    model: &PreparedModel,
+    soundings: &PointCloud,
+    cap: usize,
+) -> PreparedSoundings {
+    let origin = soundings.centre();
+    let all = soundings.local_f32(origin);
+    let mut grid = VoxelGrid::from_points(&all, model.voxel as f32);
+    let fine = grid.centroids();
+    let mut levels = Vec::with_capacity(model.levels.len());
+    for l in 0..model.levels.len() {
+        if l > 0 {
+            grid = grid.coarsen();
+        }
+        levels.push(stride_cap(grid.centroids(), cap));
+    }
+    PreparedSoundings { origin, all, levels, fine }
+}
+
+fn to_absolute(pose: &Pose, model_origin: [f64; 3], sounding_origin: [f64; 3]) -> [[f64; 4]; 4] {
+    let r = pose.rotation * pose.scale;
+    let os = Vector3::from(sounding_origin);
+    let t = pose.translation + Vector3::from(model_origin) - r * os;
+    [
+        [r[(0, 0)], r[(0, 1)], r[(0, 2)], t.x],
+        [r[(1, 0)], r[(1, 1)], r[(1, 2)], t.y],
+        [r[(2, 0)], r[(2, 1)], r[(2, 2)], t.z],
+        [0.0, 0.0, 0.0, 1.0],
+    ]
+}
+
+fn from_absolute(m: &[[f64; 4]; 4], model_origin: [f64; 3], sounding_origin: [f64; 3]) -> Pose {
+    let r = Matrix3::from_fn(|i, j| m[i][j]);
+    let scale = r.determinant().abs().cbrt().max(1e-9);
+    let rotation = r / scale;
+    let t = Vector3::new(m[0][3], m[1][3], m[2][3]);
+    let translation = t + r * Vector3::from(sounding_origin) - Vector3::from(model_origin);
+    Pose { rotation, translation, scale }
+}
+
+/// Runs ICP down the levels from `start_level` to the finest.
+fn multires(
+    model: &PreparedModel,
+    sound: &PreparedSoundings,
+    mut pose: Pose,
+    start_level: usize,
+    first_distance: f64,
+    params: &Params,
+) -> icp::IcpOutcome {
+    let mut last = None;
+    for l in (0..=start_level.min(model.levels.len() - 1)).rev() {
+        let (Some(level), Some(src)) = (model.levels.get(l), sound.levels.get(l)) else { continue };
+        let max_distance = if l == start_level { first_distance } else { 3.0 * level.voxel };
+        let p = IcpParams {
+            max_iterations: if l == 0 { 30 } else { 20 },
+            max_distance,
+            min_distance: level.voxel,
+            estimate_scale: params.estimate_scale,
+            degenerate_ratio: params.degenerate_ratio,
+        };
+        let out = icp::icp(src, &level.target(), pose, &p);
+        pose = out.pose;
+        last = Some(out);
+    }
+    last.unwrap_or(icp::IcpOutcome {
+        pose,
+        iterations: 0,
+        converged: false,
+        max_distance: first_distance,
+        sigma: f64::NAN,
+        correspondences: 0,
+        degenerate: Vec::new(),
+        eigen_ratios: [0.0; 6],
+    })
+}
+
+fn finish(
+    model: &PreparedModel,
+    sound: &PreparedSoundings,
+    fine: icp::IcpOutcome,
+    candidates: Vec<CandidateReport>,
+    mut seconds: Seconds,
+    params: &Params,
+) -> Result<Registration, RegistrationError> {
+    let t = Instant::now();
+    let Some(level) = model.levels.first() else {
+        return Err(RegistrationError::EmptyModel(0));
+    };
+    let sigma = if fine.sigma.is_finite() { fine.sigma } else { level.voxel };
+    let threshold = (3.0 * sigma).max(level.voxel);
+    let footprint = 4.0 * level.voxel;
+    let metrics = metrics::evaluate(&sound.all, &level.target(), &fine.pose, threshold, footprint);
+    seconds.metrics = t.elapsed().as_secs_f64();
+    let min_overlap = params.min_overlap.min(sound.all.len() / 4).max(10);
+    if metrics.overlapping < min_overlap
+        || (metrics.correspondences as f64) < params.min_fitness * metrics.overlapping as f64
+    {
+        return Err(RegistrationError::NoOverlap {
+            overlapping: metrics.overlapping,
+            matched: metrics.correspondences,
+            threshold,
+            min_overlap,
+            min_fitness: params.min_fitness,
+        });
+    }
+    seconds.total = seconds.prepare_soundings + seconds.coarse + seconds.fine + seconds.metrics;
+    Ok(Registration {
+        transform: to_absolute(&fine.pose, model.origin, sound.origin),
+        scale: fine.pose.scale,
+        metrics,
+        converged: fine.converged,
+        degenerate: fine.degenerate,
+        eigen_ratios: fine.eigen_ratios,
+        iterations: fine.iterations,
+        voxel: model.voxel,
+        candidates,
+        seconds,
+    })
+}
+
+/// Registers soundings to the model with no initial alignment.
+pub fn register(
+    model: &PreparedModel,
+    soundings: &PointCloud,
+    params: &Params,
+) -> Result<Registration, RegistrationError> {
+    if soundings.len() < 10 {
+        return Err(RegistrationError::EmptySoundings(soundings.len()));
+    }
+    let mut seconds = Seconds { prepare_model: model.seconds, ..Default::default() };
+    let t = Instant::now();
+    let sound = prepare_soundings(model, soundings, params.max_icp_points);
+    seconds.prepare_soundings = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let c = model.coarse_cell;
+    let sound_map = HeightMap::new(&sound.fine, 0.5 * c, 4.0 * c);
+    let yaw_step = params
+        .yaw_step_deg
+        .map(f64::to_radians)
+        .unwrap_or((0.7 * c / model.radius.max(c)).clamp(0.25f64.to_radians(), 5f64.to_radians()));
+    let found = coarse::search(
+        &model.heights,
+        &sound_map,
+        &coarse::SearchParams {
+            yaw_step,
+            candidates: params.candidates.max(1),
+            yaw_separation: 4.0 * yaw_step,
+        },
+    );
+    if found.is_empty() {
+        return Err(RegistrationError::NoCandidate);
+    }
+    // Verify each hypothesis with ICP at the coarsest level; keep the one most soundings fit.
+    let top = model.levels.len() - 1;
+    let mut best: Option<(usize, Pose)> = None;
+    let mut reports = Vec::with_capacity(found.len());
+    if let (Some(level), Some(src)) = (model.levels.get(top), sound.levels.get(top)) {
+        for cand in &found {
+            let pose = Pose::from_yaw(cand.yaw, cand.translation);
+            let p = IcpParams {
+                max_iterations: 30,
+                max_distance: 2.0 * c,
+                min_distance: level.voxel,
+                estimate_scale: false,
+                degenerate_ratio: params.degenerate_ratio,
+            };
+            let out = icp::icp(src, &level.target(), pose, &p);
+            // Judged one level finer, where a wrong yaw no longer hides in the voxel size.
+            let (judge, judge_src) = match (model.levels.get(top - 1), sound.levels.get(top - 1)) {
+                (Some(l), Some(s)) if top > 0 => (l, s),
+                _ => (level, src),
+            };
+            let m = metrics::evaluate(
+                judge_src,
+                &judge.target(),
+                &out.pose,
+                judge.voxel,
+                4.0 * judge.voxel,
+            );
+            reports.push(CandidateReport {
+                yaw_deg: cand.yaw.to_degrees(),
+                translation: cand.translation.into(),
+                correlation: cand.score,
+                inliers: m.correspondences,
+            });
+            if best.as_ref().is_none_or(|(n, _)| m.correspondences > *n) {
+                best = Some((m.correspondences, out.pose));
+            }
+        }
+    }
+    let Some((_, pose)) = best else {
+        return Err(RegistrationError::NoCandidate);
+    };
+    seconds.coarse = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let start = top.saturating_sub(1);
+    let first = model.levels.get(start).map(|l| 3.0 * l.voxel).unwrap_or(c);
+    let fine = multires(model, &sound, pose, start, first, params);
+    seconds.fine = t.elapsed().as_secs_f64();
+    finish(model, &sound, fine, reports, seconds, params)
+}
+
+/// Re-registers from a previous answer (`initial`: absolute 4×4, row-major,
+/// soundings → model frame), at the two finest levels only.
+pub fn refine(
+    model: &PreparedModel,
+    soundings: &PointCloud,
+    initial: &[[f64; 4]; 4],
+    params: &Params,
+) -> Result<Registration, RegistrationError> {
+    if soundings.len() < 10 {
+        return Err(RegistrationError::EmptySoundings(soundings.len()));
+    }
+    let mut seconds = Seconds { prepare_model: model.seconds, ..Default::default() };
+    let t = Instant::now();
+    let sound = prepare_soundings(model, soundings, params.max_icp_points);
+    seconds.prepare_soundings = t.elapsed().as_secs_f64();
+    let t = Instant::now();
+    let pose = from_absolute(initial, model.origin, sound.origin);
+    let start = 1.min(model.levels.len() - 1);
+    let first = model.levels.get(start).map(|l| 3.0 * l.voxel).unwrap_or(model.voxel);
+    let fine = multires(model, &sound, pose, start, first, params);
+    seconds.fine = t.elapsed().as_secs_f64();
+    finish(model, &sound, fine, Vec::new(), seconds, params)
+}
+
+/// Applies a 4×4 row-major transform to an absolute point.
+pub fn transform_point(m: &[[f64; 4]; 4], p: [f64; 3]) -> [f64; 3] {
+    [0, 1, 2].map(|i| m[i][0] * p[0] + m[i][1] * p[1] + m[i][2] * p[2] + m[i][3])
+}
+
+/// Rotation angle (degrees) between the rotation parts of two transforms.
+pub fn rotation_error_deg(a: &[[f64; 4]; 4], b: &[[f64; 4]; 4]) -> f64 {
+    let ra = Matrix3::from_fn(|i, j| a[i][j]);
+    let rb = Matrix3::from_fn(|i, j| b[i][j]);
+    let sa = ra.determinant().abs().cbrt().max(1e-12);
+    let sb = rb.determinant().abs().cbrt().max(1e-12);
+    let d = (ra / sa) * (rb / sb).transpose();
+    ((d.trace() - 1.0) * 0.5).clamp(-1.0, 1.0).acos().to_degrees()
+}

@@ -1,0 +1,200 @@
+//! Voxel grid: downsampling to one centroid per occupied voxel, keeping the
+//! first and second moments so that normals and coarser levels come from the
+//! raw points without a second pass over them.
+
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// Integer voxel coordinates packed into one key.
+pub type VoxelKey = u64;
+
+/// A multiplicative hasher for voxel keys: the keys are already well spread
+/// integers, and SipHash would cost more than the rest of the downsampling.
+/// Maps are only looked up, never iterated, so the hash has no effect on output.
+#[derive(Default, Clone, Copy)]
+pub struct KeyHasher(u64);
+
+impl Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+    fn write(&mut self, bytes: &[u8]) {
+        for b in bytes {
+            self.0 = (self.0 ^ *b as u64).wrapping_mul(0x100_0000_01b3);
+        }
+    }
+    fn write_u64(&mut self, k: u64) {
+        self.0 = (k ^ (k >> 29)).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+}
+
+pub type KeyMap<V> = HashMap<VoxelKey, V, BuildHasherDefault<KeyHasher>>;
+
+const BIAS: i64 = 1 << 20;
+
+/// Packs voxel coordinates (each within ±2^20 voxels of the local origin).
+pub fn pack(ijk: [i32; 3]) -> VoxelKey {
+    let f = |v: i32| ((v as i64 + BIAS).clamp(0, (1 << 21) - 1)) as u64;
+    f(ijk[0]) | (f(ijk[1]) << 21) | (f(ijk[2]) << 42)
+}
+
+pub fn voxel_of(p: [f32; 3], size: f32) -> [i32; 3] {
+    [0, 1, 2].map(|k| (p[k] / size).floor() as i32)
+}
+
+/// Moments of the points in one voxel, in f64 so sums over a million points stay exact enough.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Moments {
+    pub count: u32,
+    pub sum: [f64; 3],
+    /// xx, xy, xz, yy, yz, zz
+    pub sq: [f64; 6],
+}
+
+impl Moments {
+    #[inline]
+    pub fn add_point(&mut self, p: [f32; 3]) {
+        let (x, y, z) = (p[0] as f64, p[1] as f64, p[2] as f64);
+        self.count += 1;
+        self.sum[0] += x;
+        self.sum[1] += y;
+        self.sum[2] += z;
+        self.sq[0] += x * x;
+        self.sq[1] += x * y;
+        self.sq[2] += x * z;
+        self.sq[3] += y * y;
+        self.sq[4] += y * z;
+        self.sq[5] += z * z;
+    }
+
+    #[inline]
+    pub fn merge(&mut self, o: &Moments) {
+        self.count += o.count;
+        for k in 0..3 {
+            self.sum[k] += o.sum[k];
+        }
+        for k in 0..6 {
+            self.sq[k] += o.sq[k];
+        }
+    }
+
+    pub fn centroid(&self) -> [f32; 3] {
+        let n = self.count.max(1) as f64;
+        self.sum.map(|s| (s / n) as f32)
+    }
+
+    /// Covariance (xx, xy, xz, yy, yz, zz) about the centroid.
+    pub fn covariance(&self) -> [f64; 6] {
+        let n = self.count.max(1) as f64;
+        let m = self.sum.map(|s| s / n);
+        [
+            self.sq[0] / n - m[0] * m[0],
+            self.sq[1] / n - m[0] * m[1],
+            self.sq[2] / n - m[0] * m[2],
+            self.sq[3] / n - m[1] * m[1],
+            self.sq[4] / n - m[1] * m[2],
+            self.sq[5] / n - m[2] * m[2],
+        ]
+    }
+}
+
+/// One centroid per occupied voxel, in order of first occupation (deterministic).
+#[derive(Debug, Clone, Default)]
+pub struct VoxelGrid {
+    pub size: f32,
+    pub ijk: Vec<[i32; 3]>,
+    pub moments: Vec<Moments>,
+    pub index: KeyMap<u32>,
+}
+
+impl VoxelGrid {
+    /// Bins `points` into voxels of `size` metres.
+    pub fn from_points(points: &[[f32; 3]], size: f32) -> Self {
+        let mut g = VoxelGrid { size, ..Default::default() };
+        g.index.reserve(points.len() / 4);
+        for &p in points {
+            let ijk = voxel_of(p, size);
+            let slot = g.slot(ijk);
+            if let Some(m) = g.moments.get_mut(slot) {
+                m.add_point(p);
+            }
+        }
+        g
+    }
+
+    fn slot(&mut self, ijk: [i32; 3]) -> usize {
+        let next = self.ijk.len() as u32;
+        let slot = *self.index.entry(pack(ijk)).or_insert(next);
+        if slot == next {
+            self.ijk.push(ijk);
+            self.moments.push(Moments::default());
+        }
+        slot as usize
+    }
+
+    /// The grid at twice the voxel size, merged from this one's moments
+    /// (exact: every voxel lies wholly inside one parent).
+    pub fn coarsen(&self) -> Self {
+        let mut g = VoxelGrid { size: self.size * 2.0, ..Default::default() };
+        for (ijk, m) in self.ijk.iter().zip(&self.moments) {
+            let parent = ijk.map(|v| v.div_euclid(2));
+            let slot = g.slot(parent);
+            if let Some(pm) = g.moments.get_mut(slot) {
+                pm.merge(m);
+            }
+        }
+        g
+    }
+
+    pub fn len(&self) -> usize {
+        self.ijk.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.ijk.is_empty()
+    }
+
+    pub fn centroids(&self) -> Vec<[f32; 3]> {
+        self.moments.iter().map(Moments::centroid).collect()
+    }
+
+    pub fn get(&self, ijk: [i32; 3]) -> Option<&Moments> {
+        self.index.get(&pack(ijk)).and_then(|&i| self.moments.get(i as usize))
+    }
+}
+
+/// Mean spacing between neighbouring points of a surface sampled by `points`:
+/// the occupied area (voxels at a coarse size × their face area) shared among
+/// the points. Cheap, needs no tree, and independent of point order.
+pub fn surface_spacing(points: &[[f32; 3]]) -> f32 {
+    if points.len() < 2 {
+        return 0.0;
+    }
+    let (lo, hi) = bounds(points);
+    let diag = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2)).sqrt();
+    let mut size = (diag / 100.0).max(1e-3);
+    // Coarse voxels each holding many points: the occupied count estimates area.
+    let mut spacing = 0.0;
+    for _ in 0..4 {
+        let g = VoxelGrid::from_points(points, size);
+        let area = g.len() as f32 * size * size;
+        spacing = (area / points.len() as f32).sqrt();
+        if spacing * 4.0 < size {
+            break;
+        }
+        size *= 2.0;
+    }
+    spacing
+}
+
+pub fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
+    let mut lo = [f32::INFINITY; 3];
+    let mut hi = [f32::NEG_INFINITY; 3];
+    for p in points {
+        for k in 0..3 {
+            lo[k] = lo[k].min(p[k]);
+            hi[k] = hi[k].max(p[k]);
+        }
+    }
+    (lo, hi)
+}
