@@ -89,7 +89,7 @@ impl<'a> Reader<'a> {
     }
 
     pub fn f32_array(&mut self, n: usize, f: &'static str) -> Result<Vec<f32>, S7kError> {
-        let s = self.take(n.checked_mul(4).unwrap_or(usize::MAX), f)?;
+        let s = self.take(n.saturating_mul(4), f)?;
         Ok(s.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect())
     }
 }

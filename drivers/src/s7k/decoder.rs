@@ -3,7 +3,7 @@
 
 use memchr::memmem;
 
-use super::frame::{Attempt, Frame, looks_like_frame_start, try_frame};
+use super::frame::{Attempt, Frame, could_be_frame_start, try_frame};
 use super::network::{Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler};
 use super::{Flavour, FrameError};
 use crate::summary::DecodeSummary;
@@ -321,7 +321,7 @@ impl S7kDecoder {
             let payload_base = offset + u64::from(nf.offset);
             // A packet that should begin a record but does not is garbage
             // that happens to look like a network frame.
-            if nf.sequence_number == 0 && !looks_like_frame_start(payload) {
+            if nf.sequence_number == 0 && !could_be_frame_start(payload) {
                 self.bad(offset, FrameError::BadNetworkFrame { field: "payload", value: 0 }, sink);
                 pos += 1;
                 continue;

@@ -184,6 +184,13 @@ pub fn looks_like_frame_start(b: &[u8]) -> bool {
     matches!(b.get(..8), Some([5, 0, _, _, 0xFF, 0xFF, 0, 0]))
 }
 
+/// True when `b` (possibly shorter than 8 bytes) agrees with the start of a DRF as far as it goes.
+pub(crate) fn could_be_frame_start(b: &[u8]) -> bool {
+    const START: [Option<u8>; 8] =
+        [Some(5), Some(0), None, None, Some(0xFF), Some(0xFF), Some(0), Some(0)];
+    b.iter().zip(START).all(|(&x, want)| want.is_none_or(|w| w == x))
+}
+
 /// Outcome of trying to read a record at the start of `data`.
 pub(crate) enum Attempt<'a> {
     Ok(Frame<'a>),

@@ -141,7 +141,7 @@ mod tests {
         let back = SevenKTime::from_unix_ns(t.to_unix_ns().unwrap());
         assert_eq!(back, t);
         // 2026-12-31 is day 365.
-        let t = SevenKTime::from_unix_ns(1_798_675_200 * NS_PER_S - 1);
+        let t = SevenKTime::from_unix_ns(1_798_761_600 * NS_PER_S - 1);
         assert_eq!((t.year, t.day, t.hour, t.minute), (2026, 365, 23, 59));
     }
 
@@ -180,7 +180,7 @@ mod tests {
 
         /// Whole microseconds below 8 s of the minute survive exactly.
         #[test]
-        fn microseconds_exact_in_low_seconds(s in 0i64..1_500_000_000, us in 0i64..8_000_000) {
+        fn microseconds_exact_in_low_seconds(s in 0i64..40_000_000, us in 0i64..8_000_000) {
             let ns = (s * 60) * NS_PER_S + us * 1000;
             let back = SevenKTime::from_unix_ns(ns).to_unix_ns().unwrap();
             prop_assert_eq!((back + 500).div_euclid(1000), ns / 1000);
