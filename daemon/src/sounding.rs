@@ -106,3 +106,34 @@ impl Swath {
         self.soundings.iter().filter(|s| s.flags.accepted())
     }
 }
+
+/// Soundings of `swaths` as a point cloud for the surveyors' tools: x =
+/// easting, y = northing, z = elevation (negative down, the `.xyz`
+/// convention), with the per-sounding attributes `ping`, `beam`, `flags`
+/// (0 = accepted) and `uncertainty`. `accepted_only` leaves flagged ones out.
+pub fn soundings_cloud(swaths: &[Swath], accepted_only: bool) -> crate::cloud::PointCloud {
+    use crate::cloud::{PointCloud, ScalarKind};
+    let keep = |s: &&Sounding| !accepted_only || s.flags.accepted();
+    let all = || swaths.iter().flat_map(|w| w.soundings.iter()).filter(keep);
+    let mut cloud =
+        PointCloud::from_positions(all().map(|s| [s.easting, s.northing, -s.depth]).collect());
+    type Getter = fn(&Sounding) -> f64;
+    let attrs: [(&str, ScalarKind, Getter); 4] = [
+        ("ping", ScalarKind::U32, |s| f64::from(s.ping)),
+        ("beam", ScalarKind::U16, |s| f64::from(s.beam)),
+        ("flags", ScalarKind::U16, |s| f64::from(s.flags.0)),
+        ("uncertainty", ScalarKind::F32, |s| f64::from(s.uncertainty)),
+    ];
+    for (name, kind, get) in attrs {
+        let values = all().map(get).collect();
+        // Lengths match by construction.
+        let _ = cloud.set_attribute(name, kind, values);
+    }
+    cloud
+}
+
+/// EPSG code of WGS 84 / UTM zone `zone` (negative: southern hemisphere).
+pub fn utm_epsg(zone: i8) -> Option<u32> {
+    let n = u32::from(zone.unsigned_abs());
+    (1..=60).contains(&n).then(|| if zone > 0 { 32600 + n } else { 32700 + n })
+}

@@ -1,10 +1,146 @@
-//! `seafuse process`.
+//! `seafuse process`: recorded sonar and navigation files through the same
+//! pipeline the vehicle runs, into georeferenced, filtered soundings.
 
+use anyhow::Context;
+use seafuse::pipeline::{Input, Output, Processor};
+use seafuse::sounding::{Swath, soundings_cloud, utm_epsg};
+use seafuse_config::{Config, StreamFormat};
+use seafuse_drivers::RxTime;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Configuration (mounting, filters, ...); MB2250-on-Gavia defaults without it.
+    #[arg(long)]
+    config: Option<PathBuf>,
+    /// The sonar recording (.s7k).
+    #[arg(long)]
+    sonar: PathBuf,
+    /// Navigation files (NMEA log, PD0, PD6); without any, the navigation
+    /// records inside the 7k stream are used.
+    #[arg(long, num_args = 1..)]
+    nav: Vec<PathBuf>,
+    /// Soundings out: .xyz (easting northing z, z negative down), .ply, .las or .laz.
+    #[arg(long)]
+    out: PathBuf,
+    /// Write only accepted soundings.
+    #[arg(long)]
+    accepted_only: bool,
+    /// Summary as one JSON object on stdout.
+    #[arg(long)]
+    json: bool,
+}
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("seafuse process is not built yet")
+/// Guesses a navigation file's format from its first bytes.
+pub fn sniff_format(bytes: &[u8]) -> StreamFormat {
+    let start = bytes.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(0);
+    match bytes.get(start..start + 2) {
+        Some([0x7F, 0x7F]) => StreamFormat::Pd0,
+        Some([b':', _]) => StreamFormat::Pd6,
+        _ => StreamFormat::Nmea,
+    }
+}
+
+/// What `process` did.
+#[derive(Debug, serde::Serialize)]
+pub struct Summary {
+    pub pings: u64,
+    pub soundings: u64,
+    pub accepted: u64,
+    pub no_nav_pings: u64,
+    pub first_ping_utc_ns: Option<i64>,
+    pub last_ping_utc_ns: Option<i64>,
+    pub span_s: f64,
+    pub out: String,
+}
+
+/// Runs the pipeline over whole files: navigation first (so every ping finds
+/// its fixes), then the sonar. Returns the swaths in ping order.
+pub fn process_files(
+    config: &Config,
+    sonar: &Path,
+    nav: &[PathBuf],
+) -> anyhow::Result<(Vec<Swath>, u64)> {
+    let mut inputs = Vec::new();
+    let mut contents = Vec::new();
+    for (i, path) in nav.iter().enumerate() {
+        let bytes =
+            std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
+        inputs.push(Input {
+            name: format!("nav{i}"),
+            format: sniff_format(&bytes),
+            network: false,
+        });
+        contents.push(bytes);
+    }
+    let sonar_bytes =
+        std::fs::read(sonar).with_context(|| format!("cannot read {}", sonar.display()))?;
+    inputs.push(Input { name: "sonar".into(), format: StreamFormat::S7k, network: false });
+    contents.push(sonar_bytes);
+
+    let mut processor = Processor::new(config, inputs)?;
+    let mut out = Vec::new();
+    let mut swaths = Vec::new();
+    let rx = RxTime::default();
+    for (i, bytes) in contents.iter().enumerate() {
+        for chunk in bytes.chunks(1 << 16) {
+            processor.push(i, rx, chunk, &mut out);
+            collect(&mut out, &mut swaths);
+        }
+    }
+    processor.finish(&mut out);
+    collect(&mut out, &mut swaths);
+    Ok((swaths, processor.counters().no_nav))
+}
+
+fn collect(out: &mut Vec<Output>, swaths: &mut Vec<Swath>) {
+    for o in out.drain(..) {
+        if let Output::Swath(s) = o {
+            swaths.push(s);
+        }
+    }
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let config = match &args.config {
+        Some(p) => Config::load(p)?,
+        None => Config::default(),
+    };
+    let (swaths, no_nav) = process_files(&config, &args.sonar, &args.nav)?;
+    let cloud = soundings_cloud(&swaths, args.accepted_only);
+    let epsg = swaths.first().and_then(|s| utm_epsg(s.utm_zone));
+    seafuse::cloud::write_cloud(&args.out, &cloud, epsg)
+        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    let soundings: u64 = swaths.iter().map(|s| s.soundings.len() as u64).sum();
+    let accepted: u64 = swaths.iter().map(|s| s.accepted().count() as u64).sum();
+    let first = swaths.iter().map(|s| s.time_utc_ns).min();
+    let last = swaths.iter().map(|s| s.time_utc_ns).max();
+    let summary = Summary {
+        pings: swaths.len() as u64 + no_nav,
+        soundings,
+        accepted,
+        no_nav_pings: no_nav,
+        first_ping_utc_ns: first,
+        last_ping_utc_ns: last,
+        span_s: match (first, last) {
+            (Some(a), Some(b)) => (b - a) as f64 / 1e9,
+            _ => 0.0,
+        },
+        out: args.out.display().to_string(),
+    };
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        eprintln!(
+            "{} pings ({} without navigation), {} soundings ({} accepted), {:.1} s -> {}",
+            summary.pings,
+            summary.no_nav_pings,
+            summary.soundings,
+            summary.accepted,
+            summary.span_s,
+            summary.out
+        );
+    }
+    Ok(ExitCode::SUCCESS)
 }

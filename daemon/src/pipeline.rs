@@ -1,1 +1,0 @@
-//! The service pipeline: sources, stages, sinks.
