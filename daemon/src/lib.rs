@@ -16,4 +16,5 @@ pub mod notify;
 pub mod pipeline;
 pub mod pose;
 pub mod registration;
+pub mod service;
 pub mod sounding;

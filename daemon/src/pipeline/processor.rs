@@ -94,10 +94,29 @@ struct Sensor {
     nav: NavExtractor,
 }
 
+impl Sensor {
+    fn new(input: Input, latency_s: f64) -> Self {
+        let decoder = match input.format {
+            StreamFormat::S7k => Decoder::S7k {
+                decoder: Box::new(S7kDecoder::with_mode(
+                    Flavour::Auto,
+                    if input.network { StreamMode::Network } else { StreamMode::File },
+                )),
+                pings: PingAssembler::default(),
+            },
+            StreamFormat::Nmea => Decoder::Nmea(NmeaDecoder::new()),
+            StreamFormat::Pd0 => Decoder::Pd0(Pd0Decoder::new()),
+            StreamFormat::Pd6 => Decoder::Pd6(seafuse_drivers::pd6::Pd6Decoder::new()),
+        };
+        Sensor { input, decoder, nav: NavExtractor::new(latency_s) }
+    }
+}
+
 /// The whole chain: decode → navigation buffer → pose at ping time →
 /// georeference → filters.
 pub struct Processor {
     sensors: Vec<Sensor>,
+    latency_s: f64,
     nav: NavBuffer,
     georef: Georeferencer,
     filters: FilterChain,
@@ -111,26 +130,11 @@ pub struct Processor {
 
 impl Processor {
     pub fn new(config: &Config, inputs: Vec<Input>) -> Result<Self, ProcessorError> {
-        let sensors = inputs
-            .into_iter()
-            .map(|input| {
-                let decoder = match input.format {
-                    StreamFormat::S7k => Decoder::S7k {
-                        decoder: Box::new(S7kDecoder::with_mode(
-                            Flavour::Auto,
-                            if input.network { StreamMode::Network } else { StreamMode::File },
-                        )),
-                        pings: PingAssembler::default(),
-                    },
-                    StreamFormat::Nmea => Decoder::Nmea(NmeaDecoder::new()),
-                    StreamFormat::Pd0 => Decoder::Pd0(Pd0Decoder::new()),
-                    StreamFormat::Pd6 => Decoder::Pd6(seafuse_drivers::pd6::Pd6Decoder::new()),
-                };
-                Sensor { input, decoder, nav: NavExtractor::new(config.time.default_latency_s) }
-            })
-            .collect();
+        let latency_s = config.time.default_latency_s;
+        let sensors = inputs.into_iter().map(|input| Sensor::new(input, latency_s)).collect();
         Ok(Self {
             sensors,
+            latency_s,
             nav: NavBuffer::new(&config.georef)?,
             georef: Georeferencer::new(&config.georef),
             filters: FilterChain::from_config(&config.filters)?,
@@ -144,6 +148,14 @@ impl Processor {
 
     pub fn inputs(&self) -> impl Iterator<Item = &Input> {
         self.sensors.iter().map(|s| &s.input)
+    }
+
+    /// Adds an input (a recorded sensor the configuration does not name);
+    /// returns its index.
+    pub fn add_input(&mut self, input: Input) -> usize {
+        let latency = self.latency_s;
+        self.sensors.push(Sensor::new(input, latency));
+        self.sensors.len() - 1
     }
 
     /// Index of the input named `name`.
