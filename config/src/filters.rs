@@ -383,6 +383,14 @@ pub struct SpikeFilterConfig {
     /// sounding itself: a wreck's corner disagrees with the median of its
     /// window but is backed by its neighbours on the wreck; a spike is not.
     pub min_support: u32,
+    /// Within this angle of nadir the support rule does not apply: a nadir
+    /// artefact repeats from ping to ping and backs itself up. Nadir
+    /// soundings are instead compared with the median of the beams just
+    /// outside the band (`nadir_reference_deg` wide, port and starboard,
+    /// this and the neighbouring pings), where both sides agree within the
+    /// threshold (a wreck wall through nadir: the usual rule applies). 0 = off.
+    pub nadir_half_angle_deg: f64,
+    pub nadir_reference_deg: f64,
 }
 
 impl Default for SpikeFilterConfig {
@@ -394,6 +402,8 @@ impl Default for SpikeFilterConfig {
             threshold_m: 0.2,
             threshold_fraction: 0.02,
             min_support: 6,
+            nadir_half_angle_deg: 2.5,
+            nadir_reference_deg: 2.0,
         }
     }
 }
@@ -414,6 +424,8 @@ impl SpikeFilterConfig {
         );
         v.positive("filters.spike.threshold_m", self.threshold_m);
         v.range("filters.spike.threshold_fraction", self.threshold_fraction, 0.0, 1.0);
+        v.range("filters.spike.nadir_half_angle_deg", self.nadir_half_angle_deg, 0.0, 30.0);
+        v.range("filters.spike.nadir_reference_deg", self.nadir_reference_deg, 0.1, 30.0);
         let window = (2 * self.across_beams + 1) * (2 * self.along_pings + 1) - 1;
         v.check(
             self.min_support <= window,

@@ -18,28 +18,57 @@ use crate::sounding::{Flags, Swath};
 use seafuse_config::SpikeFilterConfig;
 use std::collections::VecDeque;
 
-/// Depths of one ping indexed by beam number, NaN where not usable.
+/// Depths of one ping indexed by beam number, NaN where not usable, and
+/// the depths of the reference bands either side of the nadir band.
 struct PingDepths {
     ping: u32,
     depth: Vec<f32>,
+    nadir_port: Vec<f32>,
+    nadir_starboard: Vec<f32>,
 }
 
 impl PingDepths {
-    fn of(swath: &Swath) -> Self {
+    fn of(swath: &Swath, nadir: (f32, f32)) -> Self {
         let len = swath.soundings.iter().map(|s| usize::from(s.beam) + 1).max().unwrap_or(0);
         let mut depth = vec![f32::NAN; len];
+        let (mut nadir_port, mut nadir_starboard) = (Vec::new(), Vec::new());
         for s in swath.soundings.iter().filter(|s| usable(s)) {
             if let Some(d) = depth.get_mut(usize::from(s.beam)) {
                 *d = s.depth as f32;
             }
+            let a = s.angle.abs();
+            if a >= nadir.0 && a < nadir.1 {
+                let side = if s.angle < 0.0 { &mut nadir_port } else { &mut nadir_starboard };
+                side.push(s.depth as f32);
+            }
         }
-        Self { ping: swath.ping, depth }
+        Self { ping: swath.ping, depth, nadir_port, nadir_starboard }
     }
 }
 
 /// Ping numbers apart, allowing for the counter wrapping.
 fn ping_gap(a: u32, b: u32) -> u32 {
     a.wrapping_sub(b).min(b.wrapping_sub(a))
+}
+
+/// The seabed under the nadir band: the median of the reference bands
+/// either side, if both sides have soundings and agree within `threshold`.
+fn nadir_reference(
+    centre: &PingDepths,
+    others: &[&PingDepths],
+    threshold: f32,
+    scratch: &mut Vec<f32>,
+) -> Option<f32> {
+    let mut side = |pick: fn(&PingDepths) -> &[f32]| {
+        scratch.clear();
+        scratch.extend_from_slice(pick(centre));
+        others.iter().for_each(|p| scratch.extend_from_slice(pick(p)));
+        median(scratch)
+    };
+    let port = side(|p| &p.nadir_port);
+    let starboard = side(|p| &p.nadir_starboard);
+    (port.is_finite() && starboard.is_finite() && (port - starboard).abs() <= threshold)
+        .then_some(0.5 * (port + starboard))
 }
 
 /// Flags [`Flags::SPIKE`]. Holds `along_pings` swaths and the depths of
@@ -51,6 +80,8 @@ pub struct SpikeFilter {
     fraction: f32,
     min_support: usize,
     full_window: usize,
+    /// Nadir band half angle and outer edge of its reference bands, rad.
+    nadir: (f32, f32),
     past: VecDeque<PingDepths>,
     pending: VecDeque<(Swath, PingDepths)>,
     neighbours: Vec<f32>,
@@ -68,6 +99,10 @@ impl SpikeFilter {
             fraction: config.threshold_fraction as f32,
             min_support: config.min_support as usize,
             full_window: (2 * across + 1) * (2 * along + 1) - 1,
+            nadir: (
+                config.nadir_half_angle_deg.to_radians() as f32,
+                (config.nadir_half_angle_deg + config.nadir_reference_deg).to_radians() as f32,
+            ),
             past: VecDeque::with_capacity(along + 1),
             pending: VecDeque::with_capacity(along + 1),
             neighbours: Vec::new(),
@@ -77,7 +112,7 @@ impl SpikeFilter {
 
     /// Takes the next ping; returns the ping `along_pings` before it, judged.
     pub fn push(&mut self, swath: Swath, count: &mut FilterCount) -> Option<Swath> {
-        let depths = PingDepths::of(&swath);
+        let depths = PingDepths::of(&swath, self.nadir);
         self.pending.push_back((swath, depths));
         if self.pending.len() > self.along { self.judge_oldest(count) } else { None }
     }
@@ -101,13 +136,18 @@ impl SpikeFilter {
 
     fn judge(&mut self, swath: &mut Swath, centre: &PingDepths, count: &mut FilterCount) {
         let near = |p: &PingDepths| ping_gap(p.ping, centre.ping) as usize <= 2 * self.along;
-        let others: Vec<&[f32]> = self
+        let others: Vec<&PingDepths> = self
             .past
             .iter()
             .chain(self.pending.iter().take(self.along).map(|(_, d)| d))
             .filter(|p| near(p))
-            .map(|p| p.depth.as_slice())
             .collect();
+        let nadir_reference = if self.nadir.0 > 0.0 {
+            nadir_reference(centre, &others, self.threshold, &mut self.sorted)
+        } else {
+            None
+        };
+        let others: Vec<&[f32]> = others.iter().map(|p| p.depth.as_slice()).collect();
 
         for s in swath.soundings.iter_mut() {
             if !has_position(s) {
@@ -129,12 +169,18 @@ impl SpikeFilter {
                     self.neighbours.push(*v);
                 }
             }
+            let d = s.depth as f32;
+            let threshold = self.threshold.max(self.fraction * s.below_sonar);
+            if let Some(reference) = nadir_reference.filter(|_| s.angle.abs() < self.nadir.0) {
+                if (d - reference).abs() > threshold {
+                    flag(s, Flags::SPIKE, count);
+                }
+                continue;
+            }
             let n = self.neighbours.len();
             if n < 3 {
                 continue; // too isolated to judge
             }
-            let d = s.depth as f32;
-            let threshold = self.threshold.max(self.fraction * s.below_sonar);
             self.sorted.clear();
             self.sorted.extend_from_slice(&self.neighbours);
             let m = median(&mut self.sorted);
@@ -233,5 +279,33 @@ mod tests {
         let flags = run(&mut filter(), swaths);
         assert_eq!(flags[1], vec![50]);
         assert_eq!(ping_gap(u32::MAX, 1), 2);
+    }
+
+    #[test]
+    fn a_nadir_artefact_repeated_over_pings_is_flagged_but_not_a_wreck_under_nadir() {
+        // Pings 0..6: 5 beams at nadir (±1.2° with 101 beams) 0.5 m shallow
+        // in every ping. Pings 6..12: a block 3.5 m proud across beams 30..70.
+        let mut swaths: Vec<Swath> = (0..12).map(|p| flat_swath(p, 101, 50.0, 6.0)).collect();
+        for swath in &mut swaths[..6] {
+            for beam in 48..53 {
+                move_along_beam(swath, beam, -0.5);
+            }
+        }
+        for swath in &mut swaths[6..] {
+            for beam in 30..71 {
+                let s = swath.soundings[beam];
+                move_along_beam(swath, beam, -3.5 / f64::from(s.angle).cos());
+            }
+        }
+        let flags = run(&mut filter(), swaths.clone());
+        for (ping, f) in flags.iter().enumerate() {
+            let expect: Vec<u16> = if ping < 6 { (48..53).collect() } else { vec![] };
+            assert_eq!(f, &expect, "ping {ping}");
+        }
+        // Without the nadir rule the repeated artefact backs itself up.
+        let config =
+            SpikeFilterConfig { nadir_half_angle_deg: 0.0, ..SpikeFilterConfig::default() };
+        let flags = run(&mut SpikeFilter::new(&config), swaths);
+        assert!(flags[2].is_empty(), "{:?}", flags[2]);
     }
 }
