@@ -1,0 +1,54 @@
+//! `seafuse-sim SCENARIO.toml --out DIR`: runs a scenario and writes its
+//! truth files, navigation samples and photogrammetry model.
+
+use std::path::PathBuf;
+use std::process::ExitCode;
+
+use clap::Parser;
+
+#[derive(Debug, Parser)]
+#[command(about = "Simulate a Gavia survey over a wreck and write its ground truth")]
+struct Args {
+    /// Scenario file (see sim/scenarios/).
+    scenario: PathBuf,
+    /// Output directory.
+    #[arg(long)]
+    out: PathBuf,
+    /// Override the scenario's seed.
+    #[arg(long)]
+    seed: Option<u64>,
+}
+
+fn main() -> ExitCode {
+    let args = Args::parse();
+    match run(args) {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("seafuse-sim: {e}");
+            ExitCode::FAILURE
+        }
+    }
+}
+
+fn run(args: Args) -> Result<(), seafuse_sim::SimError> {
+    let mut scenario = seafuse_sim::Scenario::from_file(&args.scenario)?;
+    if let Some(seed) = args.seed {
+        scenario.seed = seed;
+    }
+    let t0 = std::time::Instant::now();
+    let sim = seafuse_sim::Simulation::new(scenario)?;
+    let prepared = t0.elapsed();
+    let summary = seafuse_sim::write_run(&sim, &args.out)?;
+    eprintln!(
+        "{}: {:.1} s of mission, {} pings, {} detections ({} on the wreck), {} PG points; prepared in {:.2} s, total {:.2} s",
+        summary.scenario,
+        summary.duration_s,
+        summary.counts.pings,
+        summary.counts.detections,
+        summary.counts.wreck_detections,
+        summary.pg_points,
+        prepared.as_secs_f64(),
+        t0.elapsed().as_secs_f64()
+    );
+    Ok(())
+}
