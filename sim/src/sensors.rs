@@ -148,7 +148,8 @@ impl Multibeam {
                     Outlier::Nadir => h.t * (0.55 + 0.37 * u_val),
                     Outlier::Spike => {
                         let off = 0.3 + 1.2 * u_val;
-                        if u_int < 0.5 { h.t - off } else { h.t + off }
+                        // Deep when it fits in the range window, else shallow.
+                        if u_int < 0.5 || h.t + off > c.max_range_m { h.t - off } else { h.t + off }
                     }
                     Outlier::WaterColumn => c.min_range_m + (0.85 * h.t - c.min_range_m) * u_val,
                 }
