@@ -37,6 +37,19 @@ impl SensorClock {
     }
 }
 
+/// The host's monotonic clock at mission time zero: the host booted ten
+/// minutes before the mission started.
+pub const MONO_AT_START_NS: u64 = 600_000_000_000;
+
+impl SensorClock {
+    /// A monotonic reading of this clock at mission time `t`: it runs at the
+    /// clock's rate but never steps (what `CLOCK_MONOTONIC` does on the host).
+    pub fn read_mono_ns(&self, t: f64) -> u64 {
+        let ns = (t * (1.0 + self.drift) * 1e9).round();
+        MONO_AT_START_NS.saturating_add_signed(ns as i64)
+    }
+}
+
 /// True UTC (ns) of mission time `t`.
 pub fn utc_ns(start_utc_ns: i64, t: f64) -> i64 {
     start_utc_ns + (t * 1e9).round() as i64

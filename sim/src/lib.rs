@@ -36,6 +36,7 @@ pub mod scenario;
 pub mod sensors;
 pub mod sim;
 pub mod truth;
+pub mod wire;
 pub mod world;
 
 pub use samples::{DvlSample, InsSample, PpsEdge, SonarBeam, SonarPing, Stamp, StreamEvent};

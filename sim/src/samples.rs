@@ -19,8 +19,10 @@ pub struct Stamp {
     pub utc_ns: i64,
     /// The sensor's own time stamp for it (its clock: offset, drift, steps).
     pub sensor_ns: i64,
-    /// The host clock when the first byte reaches the host.
+    /// The host clock (`CLOCK_REALTIME`) when the first byte reaches the host.
     pub host_ns: i64,
+    /// The host's `CLOCK_MONOTONIC` at the same instant.
+    pub host_mono_ns: u64,
 }
 
 /// One beam's detection as the MB2250 reports it (7027 raw detection).
@@ -96,15 +98,17 @@ pub struct PpsEdge {
     pub sequence: u32,
     /// The UTC second the edge marks, seconds since the Unix epoch.
     pub utc_second: i64,
-    /// Host clock at the edge, ns.
+    /// Host clock (`CLOCK_REALTIME`) at the edge, ns: the kernel's assert time stamp.
     pub host_ns: i64,
+    /// Host `CLOCK_MONOTONIC` at the edge.
+    pub host_mono_ns: u64,
 }
 
 /// Things happening on a stream that are not measurements.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 pub enum StreamEvent {
     /// Bytes of garbage on the sensor's line, between two messages.
-    Garbage { sensor: SensorId, host_ns: i64, bytes: Vec<u8> },
+    Garbage { sensor: SensorId, host_ns: i64, host_mono_ns: u64, bytes: Vec<u8> },
     /// The sonar's TCP connection drops.
     SonarDisconnect { host_ns: i64 },
     /// The sonar accepts connections again.

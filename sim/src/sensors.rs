@@ -30,6 +30,7 @@ pub fn stamp(
         utc_ns: utc_ns(start, t),
         sensor_ns: sensor.read_ns(start, t),
         host_ns: host.read_ns(start, t + latency),
+        host_mono_ns: host.read_mono_ns(t + latency),
     }
 }
 
@@ -316,7 +317,12 @@ pub fn pps_edge(
     utc_second: i64,
 ) -> PpsEdge {
     let j = jitter_s * normal(rng);
-    PpsEdge { sequence, utc_second, host_ns: host.read_ns(start, t + j.abs()) }
+    PpsEdge {
+        sequence,
+        utc_second,
+        host_ns: host.read_ns(start, t + j.abs()),
+        host_mono_ns: host.read_mono_ns(t + j.abs()),
+    }
 }
 
 /// Fresh generator for a named purpose.

@@ -282,6 +282,7 @@ impl Simulation {
                 Fault::Garbage { sensor, at_s, bytes } => self.events.push(StreamEvent::Garbage {
                     sensor: *sensor,
                     host_ns: host.read_ns(start, *at_s),
+                    host_mono_ns: host.read_mono_ns(*at_s),
                     bytes: sensors::garbage(&mut rng, *bytes),
                 }),
                 Fault::SonarDisconnect { at_s, duration_s } => {
