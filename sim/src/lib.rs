@@ -31,6 +31,7 @@ pub mod clock;
 pub mod geo;
 pub mod mission;
 pub mod photogrammetry;
+pub mod record;
 pub mod samples;
 pub mod scenario;
 pub mod sensors;

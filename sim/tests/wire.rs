@@ -99,3 +99,32 @@ fn sonar_and_ins_bytes_decode_to_what_was_simulated() {
     // Nothing that was sent is lost to the garbage.
     assert_eq!(dec.summary().bad_checksum, 0);
 }
+
+#[test]
+fn mcap_recording_holds_every_raw_chunk() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut s = common::short(3.0);
+    s.faults.push(Fault::Garbage { sensor: SensorId::Ins, at_s: 1.0, bytes: 50 });
+    let sim = Simulation::new(s).unwrap();
+    let summary = seafuse_sim::record::write_mcap(&sim, dir.path(), "sim").unwrap();
+    assert_eq!(summary.sonar_chunks as usize, sim.ping_count());
+    assert_eq!(summary.ins_chunks as usize, sim.ins().len());
+    assert_eq!(summary.pps_edges as usize, sim.pps().len());
+    let reader = seafuse::log::LogReader::open(&summary.file).unwrap();
+    let mut per_sensor = std::collections::BTreeMap::<String, (u64, u64)>::new();
+    let mut last = i64::MIN;
+    for msg in reader {
+        let msg = msg.unwrap();
+        let seafuse::log::Decoded::Raw(raw) = msg.decode().unwrap() else { panic!("not raw") };
+        assert!(raw.rx_utc_ns >= last);
+        last = raw.rx_utc_ns;
+        assert!(raw.rx_mono_ns.is_some());
+        let e = per_sensor.entry(raw.sensor).or_default();
+        e.0 += 1;
+        e.1 += raw.bytes.len() as u64;
+    }
+    assert_eq!(per_sensor["sonar"].0, summary.sonar_chunks);
+    assert_eq!(per_sensor["ins"].0, summary.ins_chunks + 1);
+    assert_eq!(per_sensor["pps"].0, summary.pps_edges);
+    assert_eq!(per_sensor.values().map(|v| v.1).sum::<u64>(), summary.bytes);
+}
