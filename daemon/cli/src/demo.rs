@@ -1,10 +1,361 @@
-//! `seafuse demo`.
+//! `seafuse demo`: a short simulated survey over the bundled wreck, run
+//! through the same pipeline the vehicle runs (as a replay of the raw log
+//! the simulator wrote), scored against the simulator's truth.
 
+use anyhow::Context;
+use seafuse::cloud::PointCloud;
+use seafuse::filters::{Score, Truth, score};
+use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
+use seafuse::registration::{self, Params, PreparedModel};
+use seafuse::service::{self, Mode};
+use seafuse::sounding::{Flags, Swath, soundings_cloud, utm_epsg};
+use seafuse_config::Config;
+use seafuse_sim::truth::Outlier;
+use seafuse_sim::{PingTruth, Scenario, Simulation};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
-#[derive(Debug, clap::Args)]
-pub struct Args {}
+/// The scenario the demo flies when none is given (built into the binary,
+/// so the demo runs from any directory).
+const NOMINAL: &str = include_str!("../../../sim/scenarios/nominal.toml");
 
-pub fn run(_args: Args) -> anyhow::Result<ExitCode> {
-    anyhow::bail!("seafuse demo is not built yet")
+#[derive(Debug, clap::Args)]
+pub struct Args {
+    /// Where the logs, truth and fused cloud go.
+    #[arg(long, default_value = "out/demo")]
+    pub out: PathBuf,
+    /// Another scenario file instead of the bundled nominal survey.
+    #[arg(long)]
+    pub scenario: Option<PathBuf>,
+    /// The report as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Bounds the demo holds itself to; exit status 1 when one is missed.
+pub const MIN_RECALL: f64 = 0.95;
+pub const MAX_GOOD_FLAGGED: f64 = 0.03;
+pub const MAX_REGISTERED_ERROR_M: f64 = 0.10;
+
+/// The demo's findings.
+#[derive(Debug, Clone, Serialize)]
+pub struct DemoReport {
+    pub scenario: String,
+    pub seconds_of_data: f64,
+    pub raw_log: String,
+    pub processed_log: String,
+    pub fused_cloud: String,
+    pub pings: u64,
+    pub no_nav_pings: u64,
+    pub soundings: u64,
+    pub accepted: u64,
+    pub filter_score: Score,
+    pub outlier_recall: f64,
+    pub outlier_precision: f64,
+    pub good_flagged_fraction: f64,
+    pub registration: Option<RegistrationSummary>,
+    pub failures: Vec<String>,
+}
+
+#[derive(Debug, Clone, Serialize)]
+pub struct RegistrationSummary {
+    pub fitness: f64,
+    pub inlier_rmse: f64,
+    pub converged: bool,
+    pub degenerate: Vec<String>,
+    /// Median / 95th percentile distance, metres, between each registered
+    /// accepted sounding and where its true seabed point lies in the model frame.
+    pub error_median_m: f64,
+    pub error_p95_m: f64,
+    /// Median distance of the soundings from truth before registration (navigation drift).
+    pub drift_median_m: f64,
+    pub seconds: f64,
+}
+
+pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let report = run_demo(&args.out, args.scenario.as_deref())?;
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&report)?);
+    } else {
+        print_report(&report);
+    }
+    Ok(if report.failures.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
+}
+
+/// Simulates, replays through the pipeline, registers and scores.
+pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoReport> {
+    let scenario = match scenario {
+        Some(p) => Scenario::from_file(p)?,
+        None => Scenario::from_toml(NOMINAL, "sim/scenarios/nominal.toml")?,
+    };
+    let name = scenario.name.clone();
+    std::fs::create_dir_all(out).with_context(|| format!("cannot create {}", out.display()))?;
+    let sim = Simulation::new(scenario)?;
+
+    // 1. The raw log, shaped as the vehicle records it.
+    let raw_dir = out.join("raw");
+    clean_dir(&raw_dir)?;
+    let recorded = seafuse_sim::record::write_mcap(&sim, &raw_dir, "demo")?;
+
+    // 2. Replayed through the service pipeline into a processed log.
+    let mut config = config_for(&sim);
+    let log_dir = out.join("log");
+    clean_dir(&log_dir)?;
+    config.log.dir = log_dir;
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
+    let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+    let run = runtime.block_on(service::run(
+        config,
+        Mode::Replay { path: recorded.file.clone(), speed: None },
+        stop_rx,
+        false,
+    ))?;
+    if let Some(e) = &run.log_error {
+        anyhow::bail!("processed log: {e}");
+    }
+    let processed = run
+        .log
+        .as_ref()
+        .and_then(|l| l.file.clone())
+        .context("the replay wrote no log")?;
+    let swaths = read_swaths(&processed)?;
+
+    // 3. Filters against the injected outliers.
+    let truth: BTreeMap<u32, PingTruth> =
+        (0..sim.ping_count()).filter_map(|i| sim.ping(i)).map(|(_, t)| (t.ping, t)).collect();
+    let (flags, labels) = labelled(&swaths, &truth);
+    let filter_score = score(&flags, &labels)?;
+    let outliers = [filter_score.spike, filter_score.water_column, filter_score.nadir];
+    let outlier_total: u64 = outliers.iter().map(|t| t.total).sum();
+    let outlier_flagged: u64 = outliers.iter().map(|t| t.flagged).sum();
+    let recall = if outlier_total == 0 { 1.0 } else { outlier_flagged as f64 / outlier_total as f64 };
+    let flagged_total = outlier_flagged + filter_score.good.flagged;
+    let precision = if flagged_total == 0 { 1.0 } else { outlier_flagged as f64 / flagged_total as f64 };
+    let good_flagged = filter_score.good.fraction();
+
+    // 4. Registration of the accepted soundings against the photogrammetry model.
+    let pg = seafuse_sim::photogrammetry::generate(&sim.scenario, &sim.world, sim.origin_utm);
+    let mut model = PointCloud::from_positions(
+        pg.points.iter().map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]).collect(),
+    );
+    model.colours = Some(pg.colours.clone());
+    let accepted = soundings_cloud(&swaths, true);
+    let utm_to_local = invert(&pg.local_to_utm_rows());
+    let registration = register_and_score(&model, &accepted, &swaths, &truth, &utm_to_local);
+
+    // 5. The fused cloud: registered soundings and the model, in the model frame.
+    let fused = out.join("fused.ply");
+    if let Ok((reg, _)) = &registration {
+        let mut cloud = accepted.clone();
+        for p in &mut cloud.positions {
+            *p = registration::transform_point(&reg.transform, *p);
+        }
+        let n_mbes = cloud.len();
+        cloud.positions.extend_from_slice(&model.positions);
+        let mut colours = vec![[40, 120, 255]; n_mbes];
+        colours.extend_from_slice(&pg.colours);
+        cloud.colours = Some(colours);
+        let mut source = vec![0.0; n_mbes];
+        source.resize(cloud.len(), 1.0);
+        for a in &mut cloud.attributes {
+            a.values.resize(cloud.positions.len(), 0.0);
+        }
+        cloud.set_attribute("source", seafuse::cloud::ScalarKind::U8, source)?;
+        seafuse::cloud::write_cloud(&fused, &cloud, None)?;
+    }
+    let _ = utm_epsg;
+
+    let mut failures = Vec::new();
+    if recall < MIN_RECALL {
+        failures.push(format!("outlier recall {recall:.3} < {MIN_RECALL}"));
+    }
+    if good_flagged > MAX_GOOD_FLAGGED {
+        failures.push(format!("good soundings flagged {good_flagged:.4} > {MAX_GOOD_FLAGGED}"));
+    }
+    let registration = match registration {
+        Ok((_, summary)) => {
+            if summary.error_median_m > MAX_REGISTERED_ERROR_M {
+                failures.push(format!(
+                    "registered soundings {:.3} m from truth > {MAX_REGISTERED_ERROR_M} m",
+                    summary.error_median_m
+                ));
+            }
+            Some(summary)
+        }
+        Err(e) => {
+            failures.push(format!("registration failed: {e}"));
+            None
+        }
+    };
+    let soundings = swaths.iter().map(|s| s.soundings.len() as u64).sum();
+    Ok(DemoReport {
+        scenario: name,
+        seconds_of_data: sim.duration(),
+        raw_log: recorded.file.display().to_string(),
+        processed_log: processed.display().to_string(),
+        fused_cloud: fused.display().to_string(),
+        pings: run.counters.pings,
+        no_nav_pings: run.counters.no_nav,
+        soundings,
+        accepted: accepted.len() as u64,
+        filter_score,
+        outlier_recall: recall,
+        outlier_precision: precision,
+        good_flagged_fraction: good_flagged,
+        registration,
+        failures,
+    })
+}
+
+fn clean_dir(dir: &Path) -> anyhow::Result<()> {
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).with_context(|| format!("cannot clear {}", dir.display()))?;
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))
+}
+
+/// The pipeline configuration that matches the simulated vehicle.
+pub fn config_for(sim: &Simulation) -> Config {
+    let mut c = Config::default();
+    c.vehicle.name = "demo".into();
+    c.health.socket = PathBuf::from("/nonexistent/demo.sock");
+    c.georef.utm_zone = sim.utm_zone;
+    c.georef.utm_south = !sim.north;
+    let s = &sim.scenario.sonar;
+    c.georef.sonar.lever_arm_m = s.lever_arm_m;
+    c.georef.sonar.roll_deg = s.mount_rpy_deg[0];
+    c.georef.sonar.pitch_deg = s.mount_rpy_deg[1];
+    c.georef.sonar.yaw_deg = s.mount_rpy_deg[2];
+    c.georef.ins.lever_arm_m = [0.0; 3];
+    c
+}
+
+/// Every swath on the processed log's swath topic, in order.
+pub fn read_swaths(path: &Path) -> anyhow::Result<Vec<Swath>> {
+    let reader = LogReader::open(path)?.with_topics([SWATH_TOPIC]);
+    let mut swaths = Vec::new();
+    for m in reader {
+        if let Decoded::Swath(s) = m?.decode()? {
+            swaths.push(s);
+        }
+    }
+    Ok(swaths)
+}
+
+fn labelled(swaths: &[Swath], truth: &BTreeMap<u32, PingTruth>) -> (Vec<Flags>, Vec<Truth>) {
+    let mut flags = Vec::new();
+    let mut labels = Vec::new();
+    for s in swaths {
+        let Some(t) = truth.get(&s.ping) else { continue };
+        for sounding in &s.soundings {
+            let Some(b) = t.beams.iter().find(|b| b.beam == sounding.beam) else { continue };
+            let label = match b.outlier {
+                Outlier::Spike => Truth::Spike,
+                Outlier::WaterColumn => Truth::WaterColumn,
+                Outlier::Nadir => Truth::Nadir,
+                Outlier::None if b.measured_range.is_finite() => Truth::Good,
+                Outlier::None => Truth::NoDetection,
+            };
+            flags.push(sounding.flags);
+            labels.push(label);
+        }
+    }
+    (flags, labels)
+}
+
+fn register_and_score(
+    model: &PointCloud,
+    accepted: &PointCloud,
+    swaths: &[Swath],
+    truth: &BTreeMap<u32, PingTruth>,
+    utm_to_local: &[[f64; 4]; 4],
+) -> anyhow::Result<(registration::Registration, RegistrationSummary)> {
+    let started = std::time::Instant::now();
+    let params = Params::default();
+    let prepared = PreparedModel::new(model, &params)?;
+    let reg = registration::register(&prepared, accepted, &params)?;
+    let seconds = started.elapsed().as_secs_f64();
+    let mut errors = Vec::new();
+    let mut drift = Vec::new();
+    for s in swaths {
+        let Some(t) = truth.get(&s.ping) else { continue };
+        for sounding in s.accepted() {
+            let Some(b) = t.beams.iter().find(|b| b.beam == sounding.beam && b.outlier == Outlier::None)
+            else {
+                continue;
+            };
+            let measured = [sounding.easting, sounding.northing, -sounding.depth];
+            let true_utm = [b.point_utm[0], b.point_utm[1], -b.point_utm[2]];
+            let got = registration::transform_point(&reg.transform, measured);
+            let want = registration::transform_point(utm_to_local, true_utm);
+            errors.push(dist(got, want));
+            drift.push(dist(measured, true_utm));
+        }
+    }
+    let summary = RegistrationSummary {
+        fitness: reg.metrics.fitness,
+        inlier_rmse: reg.metrics.inlier_rmse,
+        converged: reg.converged,
+        degenerate: reg.degenerate.iter().map(|d| d.name().to_string()).collect(),
+        error_median_m: percentile(&mut errors, 0.5),
+        error_p95_m: percentile(&mut errors, 0.95),
+        drift_median_m: percentile(&mut drift, 0.5),
+        seconds,
+    };
+    Ok((reg, summary))
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() - 1) as f64 * q).round() as usize;
+    v.get(i).copied().unwrap_or(f64::NAN)
+}
+
+/// Inverse of a rigid (rotation, possibly scaled, plus translation) 4×4.
+fn invert(m: &[[f64; 4]; 4]) -> [[f64; 4]; 4] {
+    let a = nalgebra::Matrix4::from_fn(|i, j| m[i][j]);
+    let inv = a.try_inverse().unwrap_or_else(nalgebra::Matrix4::identity);
+    std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]))
+}
+
+fn print_report(r: &DemoReport) {
+    println!("seafuse demo: scenario {} ({:.0} s of survey data)", r.scenario, r.seconds_of_data);
+    println!("  pings              {:>10} ({} without navigation)", r.pings, r.no_nav_pings);
+    println!("  soundings          {:>10} ({} accepted)", r.soundings, r.accepted);
+    println!(
+        "  filters vs truth   recall {:.3} of {} injected outliers (spike {:.3}, water column {:.3}, nadir {:.3}); precision {:.3}; good flagged {:.2} %",
+        r.outlier_recall,
+        r.filter_score.spike.total + r.filter_score.water_column.total + r.filter_score.nadir.total,
+        r.filter_score.spike.fraction(),
+        r.filter_score.water_column.fraction(),
+        r.filter_score.nadir.fraction(),
+        r.outlier_precision,
+        100.0 * r.good_flagged_fraction
+    );
+    match &r.registration {
+        Some(g) => println!(
+            "  registration       fitness {:.3}, inlier RMSE {:.4} m, converged {}, degenerate {:?}; soundings vs truth: median {:.3} m, p95 {:.3} m (navigation drift before: {:.3} m); {:.2} s",
+            g.fitness, g.inlier_rmse, g.converged, g.degenerate, g.error_median_m, g.error_p95_m, g.drift_median_m, g.seconds
+        ),
+        None => println!("  registration       failed"),
+    }
+    println!("  raw log            {}", r.raw_log);
+    println!("  processed log      {}", r.processed_log);
+    println!("  fused cloud        {}", r.fused_cloud);
+    if r.failures.is_empty() {
+        println!("  result             all within bounds");
+    } else {
+        for f in &r.failures {
+            println!("  OUT OF BOUNDS      {f}");
+        }
+    }
 }

@@ -355,13 +355,15 @@ fn georef_reason(e: &GeorefError) -> String {
 pub fn ping_observation(ping: &Ping, time_utc_ns: i64) -> Option<PingObservation> {
     let sound_speed_mps = f64::from(ping.sound_velocity_mps()?);
     if let Some(raw) = &ping.raw_detections {
+        // 7027 steers every beam of the ping along track by the transmit angle.
+        let along = f64::from(raw.tx_angle_rad);
         let beams = raw
             .detections
             .iter()
             .map(|d| BeamObservation {
                 beam: d.beam,
                 angle_rad: f64::from(d.rx_angle_rad),
-                along_angle_rad: 0.0,
+                along_angle_rad: if along.is_finite() { along } else { 0.0 },
                 range: BeamRange::DetectionSample(f64::from(d.detection_point)),
                 quality: d.quality,
                 detected: d.detection_point > 0.0,
