@@ -173,5 +173,16 @@ fn framing(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, framing);
+fn time_conversion(c: &mut Criterion) {
+    let t0 = 1_765_000_000_123_456_789i64;
+    c.bench_function("s7k_time_round_trip", |b| {
+        let mut ns = t0;
+        b.iter(|| {
+            ns += 33_333_333;
+            black_box(SevenKTime::from_unix_ns(black_box(ns)).to_unix_ns().unwrap())
+        })
+    });
+}
+
+criterion_group!(benches, framing, time_conversion);
 criterion_main!(benches);

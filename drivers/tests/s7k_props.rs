@@ -287,8 +287,10 @@ fn truncation_at_every_byte_is_reported_never_panics() {
     let (a, b, c) = (&recs[0], &recs[1], &recs[2]);
     for k in 0..b.len() {
         // Cut record in the middle of the stream: its neighbours survive.
+        // Fed in pieces, as a live stream cut by a reconnect would be.
         let stream = [a.as_slice(), &b[..k], c].concat();
-        let (got, bad, dec) = decode_chunked(&stream, &[], StreamMode::File, Flavour::Reson);
+        let cuts = [a.len() + k / 2, a.len() + k + 3, a.len() + k + 100];
+        let (got, bad, dec) = decode_chunked(&stream, &cuts, StreamMode::File, Flavour::Reson);
         let got: Vec<&Vec<u8>> = got.iter().map(|(_, _, x)| x).collect();
         assert_eq!(got, vec![a, c], "cut at {k}");
         assert_eq!(dec.summary().skipped_bytes, k as u64, "cut at {k}");
