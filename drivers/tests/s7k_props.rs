@@ -286,6 +286,18 @@ fn truncation_at_every_byte_is_reported_never_panics() {
     let recs = sample_stream();
     let (a, b, c) = (&recs[0], &recs[1], &recs[2]);
     for k in 0..b.len() {
+        // Live stream, no end in sight: the record after the cut one comes
+        // out without waiting for the cut one's claimed size.
+        let live = [a.as_slice(), &b[..k], c, &a[..10]].concat();
+        let mut dec = S7kDecoder::new(Flavour::Reson);
+        let mut seen = Vec::new();
+        dec.push(&live, &mut |d| {
+            if let Decoded::Record { offset, .. } = d {
+                seen.push(offset)
+            }
+        });
+        assert_eq!(seen, vec![0, (a.len() + k) as u64], "cut at {k}");
+        assert_eq!(dec.summary().skipped_bytes, k as u64, "cut at {k}");
         // Cut record in the middle of the stream: its neighbours survive.
         // Fed in pieces, as a live stream cut by a reconnect would be.
         let stream = [a.as_slice(), &b[..k], c].concat();
@@ -307,6 +319,20 @@ fn truncation_at_every_byte_is_reported_never_panics() {
             assert_eq!(bad[0].0, a.len() as u64, "cut at {k}");
             assert!(bad[0].1.contains("truncated"), "{}", bad[0].1);
         }
+    }
+}
+
+#[test]
+fn cut_network_packet_loses_only_itself() {
+    let recs = sample_stream();
+    let mut enc = NetworkEncoder::default();
+    let p: Vec<Vec<u8>> = recs.iter().map(|r| enc.encode(r)).collect();
+    for k in (0..p[1].len()).step_by(7) {
+        let stream = [p[0].as_slice(), &p[1][..k], &p[2]].concat();
+        let (got, _bad, _) =
+            decode_chunked(&stream, &[p[0].len() + k + 5], StreamMode::Network, Flavour::Auto);
+        let got: Vec<&Vec<u8>> = got.iter().map(|(_, _, x)| x).collect();
+        assert_eq!(got, vec![&recs[0], &recs[2]], "cut at {k}");
     }
 }
 

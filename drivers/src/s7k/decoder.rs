@@ -41,6 +41,8 @@ struct FrameScanner {
     /// What `Flavour::Auto` settled on after its first valid record.
     locked: Option<Flavour>,
     max_len: usize,
+    /// Stream offset before which [`FrameScanner::lookahead`] found no valid record.
+    lookahead_from: u64,
     summary: DecodeSummary,
     finder: memmem::Finder<'static>,
 }
@@ -84,6 +86,31 @@ impl FrameScanner {
         None
     }
 
+    /// While the record at `start` waits for more bytes: the start of the
+    /// first complete, valid record after it, if one has already arrived.
+    /// Candidates already found invalid are not examined again
+    /// (`lookahead_from`), so waiting for a large record stays linear.
+    fn lookahead(&mut self, d: &[u8], start: usize, base: u64) -> Option<usize> {
+        let resume =
+            usize::try_from(self.lookahead_from.saturating_sub(base)).unwrap_or(usize::MAX);
+        let mut from = resume.max(start + 1);
+        loop {
+            let Some(c) = self.find_candidate(d, from) else {
+                let checked = d.len().saturating_sub(7).max(start + 1);
+                self.lookahead_from = base + checked as u64;
+                return None;
+            };
+            match self.attempt(d.get(c..).unwrap_or_default(), false) {
+                Attempt::Ok(_) => return Some(c),
+                Attempt::NeedMore => {
+                    self.lookahead_from = base + c as u64;
+                    return None;
+                }
+                Attempt::Bad(_) => from = c + 1,
+            }
+        }
+    }
+
     /// Decodes every whole record of `d` (which begins at stream offset
     /// `base`); returns how many bytes are consumed. Unless `eof`, a possible
     /// record start cut off by the end of `d` is left unconsumed.
@@ -112,7 +139,17 @@ impl FrameScanner {
                     pos += frame.bytes.len();
                     sink(Decoded::Record { offset: base + start as u64, frame });
                 }
-                Attempt::NeedMore => return pos,
+                Attempt::NeedMore => {
+                    let Some(next) = self.lookahead(d, start, base) else { return pos };
+                    // A record cut short (e.g. by a sonar reconnect) is not
+                    // waited for once a whole valid record follows it.
+                    let offset = base + start as u64;
+                    let error = FrameError::Interrupted { have: (next - start) as u64 };
+                    self.summary.issue(offset, error.to_string());
+                    sink(Decoded::Bad { offset, error });
+                    self.summary.skipped_bytes += (next - start) as u64;
+                    pos = next;
+                }
                 Attempt::Bad(error) => {
                     let offset = base + start as u64;
                     if matches!(error, FrameError::BadChecksum { .. }) {
@@ -182,6 +219,7 @@ impl S7kDecoder {
                 flavour,
                 locked: None,
                 max_len: DEFAULT_MAX_RECORD_LEN,
+                lookahead_from: 0,
                 summary: DecodeSummary::new("s7k"),
                 finder: memmem::Finder::new(&[0xFF, 0xFF, 0x00, 0x00]).into_owned(),
             },
@@ -326,13 +364,26 @@ impl S7kDecoder {
                 pos += 1;
                 continue;
             }
-            pos += packet.len();
             if nf.total_packets == 1 {
-                // Common case: the whole transmission in one packet, decoded in place.
+                // Common case: the whole transmission in one packet, decoded
+                // in place. Network frames carry no checksum, so a packet cut
+                // short (and so running into the next ones) shows only in its
+                // record; then resync instead of swallowing what follows.
+                if !matches!(self.scanner.attempt(payload, true), Attempt::Ok(_)) {
+                    let e = FrameError::BadNetworkFrame {
+                        field: "payload",
+                        value: u64::from(nf.packet_size),
+                    };
+                    self.bad(offset, e, sink);
+                    pos += 1;
+                    continue;
+                }
+                pos += packet.len();
                 let n = self.scanner.scan(payload, payload_base, true, sink);
                 debug_assert_eq!(n, payload.len());
                 continue;
             }
+            pos += packet.len();
             match self.reassembler.add(&nf, payload, offset, max_total, &mut dropped) {
                 Reassembled::Complete { payload, offset } => {
                     self.scanner.scan(&payload, offset + NF_LEN as u64, true, sink);

@@ -69,6 +69,8 @@ pub enum FrameError {
     BadChecksum { stored: u32, computed: u32 },
     #[error("truncated record: {have} of {need} bytes")]
     Truncated { have: u64, need: u64 },
+    #[error("record cut short after {have} bytes: a whole record follows")]
+    Interrupted { have: u64 },
     #[error("implausible record size {size} (limit {max} bytes)")]
     BadSize { size: u32, max: u64 },
     #[error("bad header field {field} = {value}")]
