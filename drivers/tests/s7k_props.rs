@@ -502,6 +502,17 @@ fn decode_summary_counts_by_record_id() {
     assert_eq!(s.records.get("7027"), Some(&1));
     assert_eq!(s.records.get("1013"), Some(&1));
     assert_eq!(s.errors_total, 0);
+    let (all, s2) = decode_all(&stream, StreamMode::File, Flavour::Auto);
+    assert_eq!(s2.skipped_bytes, 8);
+    assert_eq!(
+        all.iter().map(|r| (r.offset, r.header.record_type)).collect::<Vec<_>>(),
+        vec![
+            (4, 7000),
+            (4 + recs[0].len() as u64, 7027),
+            (4 + (recs[0].len() + recs[1].len()) as u64, 1013)
+        ]
+    );
+    assert!(matches!(all[2].record, Ok(Record::Heading(Heading { heading_rad: 1.0 }))));
     let json = serde_json::to_value(&s).unwrap();
     assert_eq!(json["records"]["7027"], 1);
 }

@@ -134,6 +134,41 @@ pub fn decode_summary(bytes: &[u8], mode: StreamMode, flavour: Flavour) -> Decod
     summary
 }
 
+/// One record decoded and owned (see [`decode_all`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OwnedRecord {
+    /// Byte offset of the record in the stream.
+    pub offset: u64,
+    pub header: RecordHeader,
+    /// The typed record, or why its body does not fit its layout.
+    pub record: Result<Record, S7kError>,
+    pub optional: Option<Vec<u8>>,
+}
+
+/// Decodes a whole stream held in memory into owned records plus the tally.
+/// Convenient for tests and tools; the pipeline uses [`S7kDecoder`] directly.
+pub fn decode_all(
+    bytes: &[u8],
+    mode: StreamMode,
+    flavour: Flavour,
+) -> (Vec<OwnedRecord>, DecodeSummary) {
+    let mut dec = S7kDecoder::with_mode(flavour, mode);
+    let mut out = Vec::new();
+    let mut sink = |d: Decoded<'_>| {
+        if let Decoded::Record { offset, frame } = d {
+            out.push(OwnedRecord {
+                offset,
+                header: frame.header,
+                record: frame.record(),
+                optional: frame.optional.map(<[u8]>::to_vec),
+            });
+        }
+    };
+    dec.push(bytes, &mut sink);
+    dec.finish(&mut sink);
+    (out, dec.summary().clone())
+}
+
 /// [`decode_summary`] of a `.s7k` file's bytes (bare DRFs, flavour detected).
 pub fn decode_file_summary(bytes: &[u8]) -> DecodeSummary {
     decode_summary(bytes, StreamMode::File, Flavour::Auto)
