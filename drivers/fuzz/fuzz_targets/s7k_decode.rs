@@ -21,7 +21,8 @@ fuzz_target!(|data: &[u8]| {
             records += 1;
             if let Ok(r) = frame.record() {
                 let body = r.encode_body();
-                let again = Record::decode(r.record_type(), &body).expect("re-encoded body decodes");
+                let again =
+                    Record::decode(r.record_type(), &body).expect("re-encoded body decodes");
                 assert_eq!(again.encode_body(), body);
             }
         }

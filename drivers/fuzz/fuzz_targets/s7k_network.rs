@@ -8,7 +8,8 @@ use seafuse_drivers::s7k::{Decoded, Flavour, S7kDecoder, StreamMode};
 fuzz_target!(|data: &[u8]| {
     let Some((&c, data)) = data.split_first() else { return };
     let chunk = usize::from(c) * 13 + 1;
-    let mut dec = S7kDecoder::with_mode(Flavour::Auto, StreamMode::Network).with_max_record_len(1 << 20);
+    let mut dec =
+        S7kDecoder::with_mode(Flavour::Auto, StreamMode::Network).with_max_record_len(1 << 20);
     let mut records = 0u64;
     let mut sink = |d: Decoded<'_>| {
         if let Decoded::Record { frame, .. } = d {
