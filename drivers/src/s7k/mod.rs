@@ -69,6 +69,8 @@ pub enum FrameError {
     BadChecksum { stored: u32, computed: u32 },
     #[error("truncated record: {have} of {need} bytes")]
     Truncated { have: u64, need: u64 },
+    #[error("record cut short after {have} bytes: a whole record follows")]
+    Interrupted { have: u64 },
     #[error("implausible record size {size} (limit {max} bytes)")]
     BadSize { size: u32, max: u64 },
     #[error("bad header field {field} = {value}")]
@@ -130,6 +132,41 @@ pub fn decode_summary(bytes: &[u8], mode: StreamMode, flavour: Flavour) -> Decod
     }
     summary.errors.sort_by_key(|e| e.offset);
     summary
+}
+
+/// One record decoded and owned (see [`decode_all`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct OwnedRecord {
+    /// Byte offset of the record in the stream.
+    pub offset: u64,
+    pub header: RecordHeader,
+    /// The typed record, or why its body does not fit its layout.
+    pub record: Result<Record, S7kError>,
+    pub optional: Option<Vec<u8>>,
+}
+
+/// Decodes a whole stream held in memory into owned records plus the tally.
+/// Convenient for tests and tools; the pipeline uses [`S7kDecoder`] directly.
+pub fn decode_all(
+    bytes: &[u8],
+    mode: StreamMode,
+    flavour: Flavour,
+) -> (Vec<OwnedRecord>, DecodeSummary) {
+    let mut dec = S7kDecoder::with_mode(flavour, mode);
+    let mut out = Vec::new();
+    let mut sink = |d: Decoded<'_>| {
+        if let Decoded::Record { offset, frame } = d {
+            out.push(OwnedRecord {
+                offset,
+                header: frame.header,
+                record: frame.record(),
+                optional: frame.optional.map(<[u8]>::to_vec),
+            });
+        }
+    };
+    dec.push(bytes, &mut sink);
+    dec.finish(&mut sink);
+    (out, dec.summary().clone())
 }
 
 /// [`decode_summary`] of a `.s7k` file's bytes (bare DRFs, flavour detected).
