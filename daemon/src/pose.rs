@@ -313,6 +313,8 @@ pub struct NavSample {
     pub time_utc_ns: i64,
     /// `(lat_deg, lon_deg)` WGS84.
     pub lat_lon_deg: Option<(f64, f64)>,
+    /// `(easting, northing)` already in the configured UTM zone.
+    pub grid: Option<(f64, f64)>,
     /// Depth, metres, positive down.
     pub depth: Option<f64>,
     /// `(roll, pitch, heading)` radians.
@@ -440,6 +442,9 @@ impl NavBuffer {
         let t = s.time_utc_ns;
         if let Some((lat, lon)) = s.lat_lon_deg {
             self.push_fix(t, lat, lon)?;
+        }
+        if let Some((e, n)) = s.grid {
+            self.push_grid_fix(t, e, n)?;
         }
         if let Some(d) = s.depth {
             self.push_depth(t, d)?;

@@ -324,3 +324,49 @@ fn a_ping_between_two_fixes_at_1_5_m_per_s_is_georeferenced_where_it_should() {
     assert!(mm(x.northing, N0 + 0.6 + UTM_K0 * 0.5) && mm(x.easting, E_CM) && mm(x.depth, 36.0));
     assert_eq!(s.time_utc_ns, T0 + 400_000_000);
 }
+
+mod flat_seabed_property {
+    use super::*;
+    use nalgebra::{UnitQuaternion, Vector3};
+    use proptest::prelude::*;
+
+    proptest! {
+        /// Any attitude, mounting, lever arms and beam: a flat seabed at a
+        /// known depth comes out at that depth and at the horizontal place
+        /// an independent rotation library (nalgebra's roll-pitch-yaw)
+        /// puts it.
+        #[test]
+        fn lands_on_the_plane_where_nalgebra_puts_it(
+            roll in -20.0f64..20.0, pitch in -20.0f64..20.0, heading in 0.0f64..360.0,
+            m_roll in -5.0f64..5.0, m_pitch in -5.0f64..5.0, m_yaw in -180.0f64..180.0,
+            lever in proptest::array::uniform3(-1.0f64..1.0), ins in proptest::array::uniform3(-1.0f64..1.0),
+            angle in -60.0f64..60.0, along in -5.0f64..5.0,
+        ) {
+            let depth = 80.0;
+            let seabed = 87.0;
+            let r_nb = UnitQuaternion::from_euler_angles(roll.to_radians(), pitch.to_radians(), heading.to_radians());
+            let r_vs = UnitQuaternion::from_euler_angles(m_roll.to_radians(), m_pitch.to_radians(), m_yaw.to_radians());
+            let (a, s) = (angle.to_radians(), along.to_radians());
+            let u = Vector3::new(s.sin(), s.cos() * a.sin(), s.cos() * a.cos());
+            let dir = r_nb * (r_vs * u);
+            prop_assume!(dir.z > 0.3);
+            let sonar = r_nb * (Vector3::from(lever) - Vector3::from(ins));
+            let range = (seabed - depth - sonar.z) / dir.z;
+            prop_assume!(range > 0.5);
+            let hit = sonar + dir * range;
+
+            let g = Georeferencer::new(&mounted(lever, [m_roll, m_pitch, m_yaw], ins));
+            let n = nav(E_CM, N0, depth, roll, pitch, heading);
+            let x = g.georeference(&ping(vec![beam(0, angle, along, BeamRange::Slant(range))]), &n).unwrap().soundings[0];
+            prop_assert!(mm(x.depth, seabed), "depth {}", x.depth);
+            prop_assert!(mm(x.northing, N0 + UTM_K0 * hit.x), "northing {} vs {}", x.northing - N0, UTM_K0 * hit.x);
+            prop_assert!(mm(x.easting, E_CM + UTM_K0 * hit.y), "easting {} vs {}", x.easting - E_CM, UTM_K0 * hit.y);
+            // Level-frame distances: the horizontal hit rotated by -heading.
+            let (sh, ch) = heading.to_radians().sin_cos();
+            let rel = hit - sonar;
+            prop_assert!((f64::from(x.along) - (ch * rel.x + sh * rel.y)).abs() < 1e-4);
+            prop_assert!((f64::from(x.across) - (-sh * rel.x + ch * rel.y)).abs() < 1e-4);
+            prop_assert!((f64::from(x.below_sonar) - rel.z).abs() < 1e-4);
+        }
+    }
+}
