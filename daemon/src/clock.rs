@@ -500,6 +500,12 @@ impl Clock {
         self.pps.as_ref()
     }
 
+    /// State of the PPS fit at sensor time `sensor_ns` (`Unlocked` when PPS
+    /// is disabled), for health reporting.
+    pub fn state(&self, sensor_ns: i64) -> ClockState {
+        self.pps.as_ref().map_or(ClockState::Unlocked, |c| c.state(sensor_ns))
+    }
+
     /// UTC of a sample stamped `sensor_ns` by the sensor and received by
     /// the host at `host_receive_utc_ns`.
     pub fn to_utc(&self, sensor_ns: i64, host_receive_utc_ns: i64) -> UtcTime {

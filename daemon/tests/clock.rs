@@ -9,7 +9,7 @@ use seafuse_config::TimeConfig;
 
 const S: i64 = 1_000_000_000;
 /// 2026-12-12T08:00:00Z.
-const T0_UTC_S: i64 = 1_796_803_200;
+const T0_UTC_S: i64 = 1_797_062_400;
 
 /// A sensor clock that started at boot (offset of about -T0) and gains
 /// `drift` seconds per second, with Gaussian jitter on each PPS stamp.
@@ -215,7 +215,9 @@ fn without_pps_the_host_receive_time_is_used_at_lower_quality() {
     assert_eq!(t.quality, TimeQuality::Pps);
     assert!((t.utc_ns - utc).abs() < 100_000);
     // PPS disabled in the config: always host time.
+    assert_eq!(clock.state(sim.sensor_at(utc)), ClockState::Locked);
     let mut off = Clock::new(&TimeConfig { use_pps: false, ..cfg });
+    assert_eq!(off.state(0), ClockState::Unlocked);
     assert!(off.add_pps(0, T0_UTC_S).is_none());
     assert_eq!(off.to_utc(0, 1_000).quality, TimeQuality::HostLatency);
 }

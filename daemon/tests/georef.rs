@@ -8,7 +8,7 @@ use seafuse::sounding::Flags;
 use seafuse_config::{GeorefConfig, InsMountingConfig, SonarMountingConfig, UncertaintyConfig};
 
 const C: f64 = 1500.0;
-const T0: i64 = 1_796_803_200_000_000_000;
+const T0: i64 = 1_797_062_400_000_000_000;
 /// On the central meridian of zone 33: convergence 0, scale exactly k0.
 const E_CM: f64 = 500_000.0;
 const N0: f64 = 3_975_000.0;

@@ -7,7 +7,7 @@ use seafuse_config::GeorefConfig;
 use std::f64::consts::PI;
 
 const S: i64 = 1_000_000_000;
-const T0: i64 = 1_796_803_200 * S;
+const T0: i64 = 1_797_062_400 * S;
 
 fn cfg33() -> GeorefConfig {
     GeorefConfig { utm_zone: 33, ..GeorefConfig::default() }
