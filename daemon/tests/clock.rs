@@ -227,3 +227,41 @@ fn a_bad_label_is_an_error_not_a_panic() {
     let mut clock = SensorClock::new(&TimeConfig::default());
     assert_eq!(clock.add_pps(0, i64::MAX), Err(ClockError::Label(i64::MAX)));
 }
+
+#[test]
+fn pps_edges_are_paired_with_the_second_the_next_message_names() {
+    let mut p = PpsPairer::new(LabelOrder::MessageFollowsEdge, 0.95);
+    let host = 5_000 * S; // host clock at the edge of T0
+    assert_eq!(p.push_edge(host), None);
+    // ZDA for T0 arrives 120 ms after its edge.
+    assert_eq!(p.push_label(T0_UTC_S * S, host + 120_000_000), Some((host, T0_UTC_S)));
+    // A second message for the same second pairs nothing more.
+    assert_eq!(p.push_label(T0_UTC_S * S, host + 130_000_000), None);
+    // A 10 Hz fix at .1 labels nothing; a message too long after the edge neither.
+    p.push_edge(host + S);
+    assert_eq!(p.push_label((T0_UTC_S + 1) * S + 100_000_000, host + S + 150_000_000), None);
+    assert_eq!(p.push_label((T0_UTC_S + 1) * S, host + 2 * S + 10), None);
+    // Announcing receivers: the message comes first.
+    let mut q = PpsPairer::new(LabelOrder::MessagePrecedesEdge, 0.95);
+    assert_eq!(q.push_label((T0_UTC_S + 2) * S, host + S + 600_000_000), None);
+    assert_eq!(q.push_edge(host + 2 * S), Some((host + 2 * S, T0_UTC_S + 2)));
+    assert_eq!(q.push_edge(host + 3 * S), None);
+}
+
+#[test]
+fn paired_host_pps_drives_the_host_clock_fit() {
+    // Host monotonic clock 12 ppm slow, booted an hour ago; ZDA 80-300 ms
+    // after each edge. Pairs feed the host clock's fit end to end.
+    let cfg = TimeConfig::default();
+    let mut sim = SimClock::new(9, -(T0_UTC_S * S) + 3600 * S, -12e-6, 5e-6);
+    let mut pairer = PpsPairer::new(LabelOrder::MessageFollowsEdge, 0.95);
+    let mut clock = SensorClock::new(&cfg);
+    for s in 0..30 {
+        let edge = sim.pps(T0_UTC_S + s);
+        pairer.push_edge(edge);
+        let lag = 80_000_000 + (s % 7) * 30_000_000;
+        let (e, label) = pairer.push_label((T0_UTC_S + s) * S, edge + lag).unwrap();
+        assert_eq!(clock.add_pps(e, label).unwrap(), PpsOutcome::Accepted);
+    }
+    assert!(max_error_s(&clock, &sim, 5.0, 30.0) < 20e-6);
+}
