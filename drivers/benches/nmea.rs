@@ -6,12 +6,15 @@ use seafuse_drivers::RxTime;
 use seafuse_drivers::nmea::NmeaDecoder;
 use std::hint::black_box;
 
+mod common;
+use common::ThreadCpuTime;
+
 fn corpus(rel: &str, copies: usize) -> Vec<u8> {
     let one = std::fs::read(seafuse_fixtures::fixture(rel)).unwrap();
     one.repeat(copies)
 }
 
-fn decode(c: &mut Criterion, name: &str, data: &[u8]) {
+fn decode(c: &mut Criterion<ThreadCpuTime>, name: &str, data: &[u8]) {
     let mut dec = NmeaDecoder::new();
     let mut out = Vec::new();
     dec.feed(data, RxTime::default(), &mut out);
@@ -42,10 +45,14 @@ fn decode(c: &mut Criterion, name: &str, data: &[u8]) {
     g.finish();
 }
 
-fn benches(c: &mut Criterion) {
+fn benches(c: &mut Criterion<ThreadCpuTime>) {
     decode(c, "nmea_s330_stamped", &corpus("nmea/openrvdas/NBP1406_s330-2014-08-01", 24));
     decode(c, "nmea_hemi_bare", &corpus("nmea/gpsd/hemi.log", 400));
 }
 
-criterion_group!(nmea, benches);
+criterion_group! {
+    name = nmea;
+    config = Criterion::default().with_measurement(ThreadCpuTime::new());
+    targets = benches
+}
 criterion_main!(nmea);

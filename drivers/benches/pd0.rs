@@ -6,7 +6,10 @@ use seafuse_drivers::RxTime;
 use seafuse_drivers::pd0::Pd0Decoder;
 use std::hint::black_box;
 
-fn benches(c: &mut Criterion) {
+mod common;
+use common::ThreadCpuTime;
+
+fn benches(c: &mut Criterion<ThreadCpuTime>) {
     let one = std::fs::read(seafuse_fixtures::fixture("pd0/ooi-glider-dvl/LA101636.PD0")).unwrap();
     let data = one.repeat(64);
     let mut dec = Pd0Decoder::new();
@@ -39,5 +42,9 @@ fn benches(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(pd0, benches);
+criterion_group! {
+    name = pd0;
+    config = Criterion::default().with_measurement(ThreadCpuTime::new());
+    targets = benches
+}
 criterion_main!(pd0);

@@ -98,6 +98,23 @@ pub fn checksum(body: &[u8]) -> u8 {
     body.iter().fold(0u8, |acc, &b| acc ^ b)
 }
 
+/// XOR checksum and whether every byte is printable ASCII, in one pass.
+fn checksum_and_printable(body: &[u8]) -> (u8, bool) {
+    let mut sum = 0u8;
+    let mut odd = 0u8;
+    for &b in body {
+        sum ^= b;
+        // Printable is 0x20..=0x7E: below 0x20 or at/above 0x7F sets a flag.
+        odd |= u8::from(b < 0x20) | u8::from(b > 0x7e);
+    }
+    (sum, odd == 0)
+}
+
+fn not_printable(body: &[u8]) -> NmeaError {
+    let pos = body.iter().position(|&b| !(0x20..=0x7e).contains(&b)).unwrap_or(0);
+    NmeaError::NotPrintable { pos: pos + 1, byte: body.get(pos).copied().unwrap_or(0) }
+}
+
 fn hex_digit(b: u8) -> Option<u8> {
     match b {
         b'0'..=b'9' => Some(b - b'0'),
@@ -344,17 +361,27 @@ impl NmeaDecoder {
         self.pending_rx = map.at(keep_start);
     }
 
+    /// Records a problem; the text is only built while it will be kept, so
+    /// a stream of garbage costs counting, not formatting.
+    fn note(&mut self, offset: u64, reason: impl FnOnce() -> String) {
+        if self.problems.errors.len() < crate::summary::MAX_KEPT_ISSUES {
+            self.problems.issue(offset, reason());
+        } else {
+            self.problems.errors_total += 1;
+        }
+    }
+
     fn junk(&mut self, bytes: &[u8], offset: u64, what: &str) {
         let t = trim(bytes);
         if !t.is_empty() {
             self.skipped += t.len() as u64;
-            self.problems.issue(offset, format!("{} bytes {what}", t.len()));
+            self.note(offset, || format!("{} bytes {what}", t.len()));
         }
     }
 
-    fn reject(&mut self, len: usize, offset: u64, reason: String) {
+    fn reject(&mut self, len: usize, offset: u64, reason: impl FnOnce() -> String) {
         self.skipped += len as u64;
-        self.problems.issue(offset, reason);
+        self.note(offset, reason);
     }
 
     /// One line (no terminator): optional host stamp, then one or more sentences.
@@ -420,24 +447,23 @@ impl NmeaDecoder {
                 if matches!(e, NmeaError::BadChecksum { .. }) {
                     self.bad_checksum += 1;
                 }
-                self.reject(seg.len(), offset, e.to_string());
+                self.reject(seg.len(), offset, || e.to_string());
                 return;
             }
         };
         if d.checksum == Checksum::Unchecked && interrupted {
-            self.reject(
-                seg.len(),
-                offset,
-                "sentence without checksum cut off before its line ended".into(),
-            );
+            self.reject(seg.len(), offset, || {
+                "sentence without checksum cut off before its line ended".to_string()
+            });
             return;
         }
         if d.trailing > 0 {
             self.skipped += d.trailing as u64;
-            self.problems.issue(offset, format!("{} bytes after the checksum", d.trailing));
+            let n = d.trailing;
+            self.note(offset, || format!("{n} bytes after the checksum"));
         }
         if let Some(e) = &d.field_error {
-            self.problems.issue(offset, e.to_string());
+            self.note(offset, || e.to_string());
         }
         if d.checksum == Checksum::Unchecked {
             self.unchecked += 1;
