@@ -349,3 +349,22 @@ fn overlong_lines_are_bounded_and_resync() {
     assert_eq!(out.len(), 1);
     assert_eq!(dec.summary().skipped_bytes, 10 * MAX_LINE_LEN as u64);
 }
+
+#[test]
+fn records_carry_the_receive_time_of_their_first_byte() {
+    let a = RxTime { mono_ns: 1, utc_ns: 10 };
+    let b = RxTime { mono_ns: 2, utc_ns: 20 };
+    let s1 = encode(*b"GP", &Sentence::Hdt(Hdt { heading_deg: Some(1.0) }));
+    let s2 = encode(*b"GP", &Sentence::Hdt(Hdt { heading_deg: Some(2.0) }));
+    let text = format!("{s1}{s2}");
+    // The first sentence starts in chunk a and ends in chunk b; the second starts in b.
+    let cut = s1.len() - 3;
+    let mut dec = NmeaDecoder::new();
+    let mut out = Vec::new();
+    dec.feed(&text.as_bytes()[..cut], a, &mut out);
+    assert!(out.is_empty());
+    dec.feed(&text.as_bytes()[cut..], b, &mut out);
+    assert_eq!(out.len(), 2);
+    assert_eq!((out[0].rx, out[0].offset), (a, 0));
+    assert_eq!((out[1].rx, out[1].offset), (b, s1.len() as u64));
+}

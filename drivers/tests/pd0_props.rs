@@ -217,3 +217,24 @@ proptest! {
         prop_assert_eq!(dec.summary().bytes, stream.len() as u64);
     }
 }
+
+#[test]
+fn ensembles_carry_the_receive_time_of_their_first_byte() {
+    let bytes =
+        std::fs::read(seafuse_fixtures::fixture("pd0/ooi-glider-dvl/LB180210_50.PD0")).unwrap();
+    let (all, _) = decode_pd0(&bytes, RxTime::default());
+    let second = all[1].offset as usize;
+    let a = RxTime { mono_ns: 1, utc_ns: 10 };
+    let b = RxTime { mono_ns: 2, utc_ns: 20 };
+    let mut dec = Pd0Decoder::new();
+    let mut out = Vec::new();
+    // Chunk a ends 5 bytes into the second ensemble.
+    dec.feed(&bytes[..second + 5], a, &mut out);
+    dec.feed(&bytes[second + 5..], b, &mut out);
+    dec.finish(&mut out);
+    assert_eq!(out.len(), 50);
+    assert_eq!(out[0].rx, a);
+    assert_eq!(out[1].rx, a);
+    assert_eq!(out[2].rx, b);
+    assert_eq!(out[1].sensor_time_ns(), all[1].sensor_time_ns());
+}

@@ -174,20 +174,22 @@ fn frame(seg: &[u8]) -> Result<Frame<'_>, NmeaError> {
                 _ => None,
             }
             .ok_or_else(|| NmeaError::ChecksumField(String::from_utf8_lossy(hh).into_owned()))?;
-            let computed = checksum(body);
+            let (computed, printable) = checksum_and_printable(body);
             if computed != stated {
                 return Err(NmeaError::BadChecksum { computed, stated });
             }
+            if !printable {
+                return Err(not_printable(body));
+            }
             (body, Checksum::Valid, trim(hh.get(2..).unwrap_or(&[])).len())
         }
-        None => (after, Checksum::Unchecked, 0),
+        None => {
+            if !checksum_and_printable(after).1 {
+                return Err(not_printable(after));
+            }
+            (after, Checksum::Unchecked, 0)
+        }
     };
-    if let Some(pos) = body.iter().position(|&b| !(0x20..=0x7e).contains(&b)) {
-        return Err(NmeaError::NotPrintable {
-            pos: pos + 1,
-            byte: body.get(pos).copied().unwrap_or(0),
-        });
-    }
     Ok(Frame { start, body, checksum, trailing })
 }
 
