@@ -292,6 +292,18 @@ impl CanSignalTable {
     /// configured signal is rejected whole: a length mismatch means the
     /// table and the bus disagree, and half a frame's values would mislead.
     pub fn decode(&self, frame: &CanFrame) -> Result<Vec<CanSignalValue>, CanDecodeError> {
+        let mut out = Vec::new();
+        self.decode_into(frame, &mut out)?;
+        Ok(out)
+    }
+
+    /// [`Self::decode`] appending to `out` (no allocation per frame); on
+    /// error nothing is appended. Returns the number of values.
+    pub fn decode_into(
+        &self,
+        frame: &CanFrame,
+        out: &mut Vec<CanSignalValue>,
+    ) -> Result<usize, CanDecodeError> {
         if frame.error {
             return Err(CanDecodeError::ErrorFrame { id: frame.id });
         }
@@ -303,24 +315,25 @@ impl CanSignalTable {
             return Err(CanDecodeError::Remote { id: frame.id });
         }
         let payload = frame.payload();
-        signals
-            .iter()
-            .map(|s| {
-                let value = s.decode(payload).ok_or_else(|| CanDecodeError::Short {
-                    id: frame.id,
-                    signal: s.name.to_string(),
-                    start: s.start,
-                    end: s.start + s.length,
-                    len: frame.len,
-                })?;
-                Ok(CanSignalValue {
-                    name: s.name.clone(),
-                    value,
-                    unit: s.unit.clone(),
-                    id: frame.id,
-                })
+        if let Some(s) = signals.iter().find(|s| s.start + s.length > payload.len()) {
+            return Err(CanDecodeError::Short {
+                id: frame.id,
+                signal: s.name.to_string(),
+                start: s.start,
+                end: s.start + s.length,
+                len: frame.len,
+            });
+        }
+        let before = out.len();
+        out.extend(signals.iter().filter_map(|s| {
+            Some(CanSignalValue {
+                name: s.name.clone(),
+                value: s.decode(payload)?,
+                unit: s.unit.clone(),
+                id: frame.id,
             })
-            .collect()
+        }));
+        Ok(out.len() - before)
     }
 }
 
@@ -357,11 +370,10 @@ impl CanDecoder {
     /// Decodes one frame; failures are counted, not returned.
     pub fn decode_frame(&mut self, frame: &CanFrame, out: &mut Vec<CanSignalValue>) {
         self.counts.frames += 1;
-        match self.table.decode(frame) {
-            Ok(values) => {
+        match self.table.decode_into(frame, out) {
+            Ok(n) => {
                 self.counts.decoded_frames += 1;
-                self.counts.values += values.len() as u64;
-                out.extend(values);
+                self.counts.values += n as u64;
             }
             Err(CanDecodeError::UnknownId { .. }) => self.counts.unknown_id += 1,
             Err(CanDecodeError::Short { .. }) => self.counts.short += 1,
