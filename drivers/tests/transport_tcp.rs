@@ -1,7 +1,9 @@
 //! The sonar TCP client against a real loopback listener.
 
 use seafuse_config::SonarTcpConfig;
-use seafuse_drivers::transport::{SourceEvent, SourceExit, SourceMessage, TcpSource};
+use seafuse_drivers::transport::{
+    SourceEvent, SourceEventRecord, SourceExit, SourceMessage, TcpSource,
+};
 use std::time::Duration;
 use tokio::io::AsyncWriteExt;
 use tokio::net::TcpListener;
@@ -273,4 +275,40 @@ async fn a_blocked_consumer_does_not_stall_another_source() {
     );
     assert!(sonar_stats.snapshot_now().dropped_chunks <= 1);
     flood.abort();
+}
+
+#[tokio::test]
+async fn a_reset_connection_is_a_counted_read_error_and_reconnects() {
+    let listener = TcpListener::bind("127.0.0.1:0").await.unwrap();
+    let source = TcpSource::new(&config(listener.local_addr().unwrap().to_string()));
+    let stats = source.stats();
+    let (tx, mut rx) = mpsc::channel(16);
+    let (stop_tx, stop) = watch::channel(false);
+    let task = tokio::spawn(source.run(tx, stop));
+    let (sonar, _) = listener.accept().await.unwrap();
+    assert!(matches!(next(&mut rx).await, SourceMessage::Event(_)));
+    // Zero linger: close sends RST, the read fails with ECONNRESET.
+    sonar.set_zero_linger().unwrap();
+    drop(sonar);
+    let reason = match next(&mut rx).await {
+        SourceMessage::Event(SourceEventRecord {
+            event: SourceEvent::Disconnected { reason },
+            ..
+        }) => reason,
+        other => panic!("expected Disconnected, got {other:?}"),
+    };
+    assert!(reason.starts_with("read error"), "{reason}");
+    let (_sonar, _) = tokio::time::timeout(HANG, listener.accept()).await.unwrap().unwrap();
+    loop {
+        if let SourceMessage::Event(e) = next(&mut rx).await
+            && matches!(e.event, SourceEvent::Connected { .. })
+        {
+            break;
+        }
+    }
+    let snap = stats.snapshot_now();
+    assert_eq!((snap.io_errors, snap.reconnects), (1, 1));
+    assert!(snap.last_error.unwrap().contains("read error"));
+    stop_tx.send(true).unwrap();
+    assert_eq!(tokio::time::timeout(HANG, task).await.unwrap().unwrap(), SourceExit::Shutdown);
 }

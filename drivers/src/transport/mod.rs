@@ -34,7 +34,7 @@ pub use udp::{UdpBindError, UdpSource};
 
 use crate::RxTime;
 use bytes::Bytes;
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
@@ -63,7 +63,7 @@ pub struct RawChunk {
 }
 
 /// Something that happened to a source's connection.
-#[derive(Debug, Clone, PartialEq, Eq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(tag = "event", rename_all = "snake_case")]
 pub enum SourceEvent {
     /// Device opened / connection established; `peer` names it.
@@ -445,6 +445,17 @@ mod tests {
         let r = outlet.chunk(RxTime::now(), Bytes::from_static(b"b"), &mut stop).await;
         assert_eq!(r, Err(Stop::Shutdown));
         assert_eq!(stats.snapshot(0).dropped_chunks, 1);
+    }
+
+    #[test]
+    fn events_serialise_tagged_and_back() {
+        let e = SourceEvent::Reconnecting { attempt: 2, delay_ms: 200, reason: "refused".into() };
+        let text = serde_json::to_string(&e).unwrap();
+        assert_eq!(
+            text,
+            r#"{"event":"reconnecting","attempt":2,"delay_ms":200,"reason":"refused"}"#
+        );
+        assert_eq!(serde_json::from_str::<SourceEvent>(&text).unwrap(), e);
     }
 
     #[tokio::test]
