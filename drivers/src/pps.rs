@@ -12,7 +12,10 @@
 //! is checked in tests.
 
 use crate::RxTime;
-use crate::transport::{Backoff, SourceStats};
+use crate::transport::{
+    Backoff, RawChunk, SourceEvent, SourceEventRecord, SourceMessage, SourceStats,
+};
+use bytes::Bytes;
 use seafuse_config::PpsConfig;
 use serde::Serialize;
 use std::fs::File;
@@ -191,7 +194,8 @@ pub const FETCH_TIMEOUT: Duration = Duration::from_millis(1500);
 /// Runs the blocking fetch loop on its own std thread.
 ///
 /// Backpressure: edges are sent with `blocking_send` (one per second; the
-/// thread waits rather than drop). If the device cannot be opened or fails,
+/// thread waits rather than drop, and at shutdown a full channel holds the
+/// thread until the consumer drains or drops its receiver). If the device cannot be opened or fails,
 /// the error is recorded in the stats and the device reopened on a backoff
 /// (0.5 s doubling to 10 s) until shutdown.
 #[derive(Debug)]
@@ -226,30 +230,88 @@ impl PpsSource {
         tx: mpsc::Sender<PpsEdge>,
         shutdown: watch::Receiver<bool>,
     ) -> std::io::Result<std::thread::JoinHandle<PpsFilterCounts>> {
-        std::thread::Builder::new()
-            .name(format!("pps-{}", self.name))
-            .spawn(move || self.run_blocking(tx, shutdown))
+        std::thread::Builder::new().name(format!("pps-{}", self.name)).spawn(move || {
+            self.run_blocking(shutdown, 1, |emit| match emit {
+                Emit::Edge(edge) => tx.blocking_send(edge).is_ok(),
+                Emit::Event(_) => true,
+            })
+        })
     }
 
+    /// Like [`Self::spawn`], but into the raw stream every other source
+    /// uses: each accepted edge is one [`RawChunk`] holding a
+    /// [`PpsEdge::to_record`] (received time = chunk rx time), and the
+    /// device's open/lost/retry are [`SourceEvent`]s. So PPS is logged under
+    /// `/raw/<name>` and replayed exactly like bytes from a port.
+    pub fn spawn_raw(
+        self,
+        tx: mpsc::Sender<SourceMessage>,
+        shutdown: watch::Receiver<bool>,
+    ) -> std::io::Result<std::thread::JoinHandle<PpsFilterCounts>> {
+        let sensor = self.name.clone();
+        let mut offset: u64 = 0;
+        std::thread::Builder::new().name(format!("pps-{}", self.name)).spawn(move || {
+            self.run_blocking(shutdown, PPS_RECORD_LEN, |emit| {
+                let msg = match emit {
+                    Emit::Edge(edge) => {
+                        let chunk = RawChunk {
+                            sensor: sensor.clone(),
+                            rx: edge.received,
+                            offset,
+                            bytes: Bytes::copy_from_slice(&edge.to_record()),
+                        };
+                        offset += PPS_RECORD_LEN as u64;
+                        SourceMessage::Chunk(chunk)
+                    }
+                    Emit::Event(event) => SourceMessage::Event(SourceEventRecord {
+                        sensor: sensor.clone(),
+                        at: RxTime::now(),
+                        event,
+                    }),
+                };
+                tx.blocking_send(msg).is_ok()
+            })
+        })
+    }
+
+    /// The fetch loop; `emit` returns `false` when nobody listens any more.
     fn run_blocking(
         self,
-        tx: mpsc::Sender<PpsEdge>,
         shutdown: watch::Receiver<bool>,
+        record_len: usize,
+        mut emit: impl FnMut(Emit) -> bool,
     ) -> PpsFilterCounts {
         let stop = || *shutdown.borrow() || shutdown.has_changed().is_err();
         let mut filter = PpsEdgeFilter::new();
         let mut backoff = Backoff::new(Duration::from_millis(500), Duration::from_secs(10));
+        let retry = |backoff: &mut Backoff, reason: String, emit: &mut dyn FnMut(Emit) -> bool| {
+            let delay = backoff.next_delay();
+            let event = SourceEvent::Reconnecting {
+                attempt: backoff.attempt(),
+                delay_ms: u64::try_from(delay.as_millis()).unwrap_or(u64::MAX),
+                reason,
+            };
+            let listening = emit(Emit::Event(event));
+            sleep_unless(delay, &stop);
+            listening
+        };
         while !stop() {
             let device = match PpsDevice::open(&self.device) {
                 Ok(d) => d,
                 Err(e) => {
                     tracing::warn!(sensor = %self.name, error = %e, "PPS unavailable");
                     self.stats.record_open_failure(&e.to_string());
-                    sleep_unless(backoff.next_delay(), &stop);
+                    if !retry(&mut backoff, e.to_string(), &mut emit) {
+                        return filter.counts();
+                    }
                     continue;
                 }
             };
             self.stats.record_connected();
+            let peer = self.device.display().to_string();
+            if !emit(Emit::Event(SourceEvent::Connected { peer })) {
+                return filter.counts();
+            }
             loop {
                 if stop() {
                     return filter.counts();
@@ -259,8 +321,8 @@ impl PpsSource {
                         let received = RxTime::now();
                         if let Some(edge) = filter.accept(fetch, received) {
                             backoff.reset();
-                            self.stats.record_rx(received, 1);
-                            if tx.blocking_send(edge).is_err() {
+                            self.stats.record_rx(received, record_len);
+                            if !emit(Emit::Edge(edge)) {
                                 return filter.counts();
                             }
                         }
@@ -268,15 +330,58 @@ impl PpsSource {
                     // No pulse: the stale age grows, the device stays open.
                     Err(PpsError::Timeout { .. }) => {}
                     Err(e) => {
-                        self.stats.record_io_error(&e.to_string());
+                        let reason = e.to_string();
+                        self.stats.record_io_error(&reason);
                         self.stats.record_disconnected();
-                        sleep_unless(backoff.next_delay(), &stop);
+                        let lost = SourceEvent::Disconnected { reason: reason.clone() };
+                        if !emit(Emit::Event(lost)) || !retry(&mut backoff, reason, &mut emit) {
+                            return filter.counts();
+                        }
                         break;
                     }
                 }
             }
         }
         filter.counts()
+    }
+}
+
+enum Emit {
+    Edge(PpsEdge),
+    Event(SourceEvent),
+}
+
+/// Size of one PPS edge in the raw stream.
+pub const PPS_RECORD_LEN: usize = 16;
+
+/// A raw PPS record that is not [`PPS_RECORD_LEN`] bytes.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("PPS raw record at byte {offset} is {len} bytes, expected 16")]
+pub struct PpsRecordError {
+    pub offset: u64,
+    pub len: usize,
+}
+
+impl PpsEdge {
+    /// The edge as logged raw: assert ns (i64 LE), sequence (u32 LE), 4
+    /// reserved zero bytes. The receive time travels as the chunk's rx.
+    pub fn to_record(&self) -> [u8; PPS_RECORD_LEN] {
+        let mut out = [0u8; PPS_RECORD_LEN];
+        out[..8].copy_from_slice(&self.host_utc_ns.to_le_bytes());
+        out[8..12].copy_from_slice(&self.sequence.to_le_bytes());
+        out
+    }
+
+    /// Reads a raw PPS chunk back (live or from a log replay).
+    pub fn from_chunk(chunk: &RawChunk) -> Result<PpsEdge, PpsRecordError> {
+        let bad = PpsRecordError { offset: chunk.offset, len: chunk.bytes.len() };
+        let record: &[u8; PPS_RECORD_LEN] = chunk.bytes.as_ref().try_into().map_err(|_| bad)?;
+        let [a0, a1, a2, a3, a4, a5, a6, a7, s0, s1, s2, s3, ..] = *record;
+        Ok(PpsEdge {
+            host_utc_ns: i64::from_le_bytes([a0, a1, a2, a3, a4, a5, a6, a7]),
+            sequence: u32::from_le_bytes([s0, s1, s2, s3]),
+            received: chunk.rx,
+        })
     }
 }
 
@@ -320,6 +425,21 @@ mod tests {
         let b = f.accept(PpsFetch { sequence: 8, assert_ns: 1_001_000_000_100 }, rx());
         assert_eq!(b.map(|e| e.sequence), Some(8));
         assert_eq!(f.counts(), PpsFilterCounts { accepted: 2, repeated: 1, zero: 1 });
+    }
+
+    #[test]
+    fn raw_record_round_trip_and_wrong_size() {
+        let edge = PpsEdge { host_utc_ns: -5, sequence: 0xDEAD_BEEF, received: rx() };
+        let chunk = RawChunk {
+            sensor: "pps".into(),
+            rx: rx(),
+            offset: 32,
+            bytes: Bytes::copy_from_slice(&edge.to_record()),
+        };
+        assert_eq!(PpsEdge::from_chunk(&chunk).unwrap(), edge);
+        let short = RawChunk { bytes: Bytes::from_static(&[0; 15]), ..chunk };
+        let e = PpsEdge::from_chunk(&short).unwrap_err();
+        assert_eq!(e, PpsRecordError { offset: 32, len: 15 });
     }
 
     #[test]

@@ -77,3 +77,31 @@ fn a_device_that_fails_fetch_is_closed_counted_and_retried() {
     stop_tx.send(true).unwrap();
     thread.join().unwrap();
 }
+
+#[test]
+fn the_raw_stream_variant_reports_retries_as_events() {
+    use seafuse_drivers::transport::{SourceEvent, SourceMessage};
+    let config = PpsConfig { name: "pps".into(), device: PathBuf::from("/dev/null") };
+    let source = PpsSource::new(&config);
+    let (tx, mut rx) = mpsc::channel(16);
+    let (stop_tx, stop) = watch::channel(false);
+    let thread = source.spawn_raw(tx, stop).unwrap();
+    let mut events = Vec::new();
+    while events.len() < 3 {
+        match rx.blocking_recv() {
+            Some(SourceMessage::Event(e)) => {
+                assert_eq!(&*e.sensor, "pps");
+                events.push(e.event);
+            }
+            other => panic!("unexpected {other:?}"),
+        }
+    }
+    assert_eq!(events[0], SourceEvent::Connected { peer: "/dev/null".into() });
+    assert!(
+        matches!(&events[1], SourceEvent::Disconnected { reason } if reason.contains("PPS_FETCH"))
+    );
+    assert!(matches!(&events[2], SourceEvent::Reconnecting { attempt: 1, delay_ms: 500, .. }));
+    stop_tx.send(true).unwrap();
+    drop(rx);
+    thread.join().unwrap();
+}
