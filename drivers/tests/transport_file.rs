@@ -91,3 +91,16 @@ async fn shutdown_stops_a_paced_replay() {
     let exit = tokio::time::timeout(std::time::Duration::from_secs(10), task).await.unwrap();
     assert_eq!(exit.unwrap().unwrap(), SourceExit::Shutdown);
 }
+
+#[tokio::test]
+async fn one_byte_chunks_are_not_mistaken_for_end_of_file() {
+    let (file, want) = file_with(37);
+    let source = FileSource::new("replay", file.path()).with_chunk_size(1);
+    let (tx, rx) = mpsc::channel(4);
+    let (_stop_tx, stop) = watch::channel(false);
+    let task = tokio::spawn(source.run(tx, stop));
+    let (sizes, got, _) = drain(rx).await;
+    task.await.unwrap().unwrap();
+    assert_eq!(sizes, vec![1; 37]);
+    assert!(got == want);
+}

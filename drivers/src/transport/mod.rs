@@ -369,7 +369,9 @@ where
     use tokio::io::AsyncReadExt;
     let mut buf = bytes::BytesMut::with_capacity(read_size);
     loop {
-        if buf.capacity() < read_size / 4 {
+        // `split` leaves only the unused capacity behind; with none left a
+        // read would return 0 and look like EOF.
+        if buf.capacity() < (read_size / 4).max(1) {
             buf.reserve(read_size);
         }
         let read = tokio::select! {
