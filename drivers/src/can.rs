@@ -473,7 +473,8 @@ impl CanFrameSocket {
     }
 }
 
-type Opener = Box<dyn FnMut() -> std::io::Result<(CanFrameSocket, String)> + Send>;
+/// Opens (or reopens) the socket a [`CanSource`] reads, naming it for events.
+pub type CanOpener = Box<dyn FnMut() -> std::io::Result<(CanFrameSocket, String)> + Send>;
 
 /// Reads CAN frames into the raw stream: one chunk per frame (16 bytes, the
 /// wire form), so each frame has its own receive time in the log.
@@ -488,7 +489,7 @@ type Opener = Box<dyn FnMut() -> std::io::Result<(CanFrameSocket, String)> + Sen
 /// counted by the kernel (`ip -s link show can0`).
 pub struct CanSource {
     name: Arc<str>,
-    opener: Opener,
+    opener: CanOpener,
     backoff: Backoff,
     stats: Arc<SourceStats>,
 }
@@ -503,7 +504,7 @@ impl CanSource {
     /// The configured SocketCAN interface.
     pub fn new(config: &CanConfig) -> Self {
         let interface = config.interface.clone();
-        let opener: Opener = Box::new(move || {
+        let opener: CanOpener = Box::new(move || {
             CanFrameSocket::open_interface(&interface).map(|s| (s, interface.clone())).map_err(
                 |e| std::io::Error::new(e.kind(), format!("CAN interface {interface}: {e}")),
             )
@@ -513,7 +514,7 @@ impl CanSource {
 
     /// Any socket source, e.g. socketpairs in tests; `opener` is called for
     /// the first open and for every reopen.
-    pub fn with_opener(name: &str, config: &CanConfig, opener: Opener) -> Self {
+    pub fn with_opener(name: &str, config: &CanConfig, opener: CanOpener) -> Self {
         Self {
             name: name.into(),
             opener,
