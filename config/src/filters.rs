@@ -382,6 +382,7 @@ pub struct SpikeFilterConfig {
     /// Unless at least this many neighbours lie within the threshold of the
     /// sounding itself: a wreck's corner disagrees with the median of its
     /// window but is backed by its neighbours on the wreck; a spike is not.
+    /// 0 = the plain median test.
     pub min_support: u32,
     /// Within this angle of nadir the support rule does not apply: a nadir
     /// artefact repeats from ping to ping and backs itself up. Nadir

@@ -8,7 +8,7 @@ mod filters_crafted;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use seafuse::filters::FilterChain;
 use seafuse::sounding::Swath;
-use seafuse_config::FiltersConfig;
+use seafuse_config::{FilterKind, FiltersConfig};
 
 fn default_chain(c: &mut Criterion) {
     // 200 pings over the wreck: seabed, wreck, no-detection beams and
@@ -44,5 +44,41 @@ fn default_chain(c: &mut Criterion) {
     group.finish();
 }
 
-criterion_group!(benches, default_chain);
+/// Each filter alone, to see where the chain's time goes.
+fn single_filters(c: &mut Criterion) {
+    let swaths: Vec<Swath> = filters_crafted::survey_line(11, 600)
+        .into_iter()
+        .skip(200)
+        .take(50)
+        .map(|(s, _)| s)
+        .collect();
+    let soundings: usize = swaths.iter().map(|s| s.soundings.len()).sum();
+    let mut group = c.benchmark_group("filters_alone");
+    group.throughput(Throughput::Elements(soundings as u64));
+    for kind in FilterKind::ALL {
+        let mut config = FiltersConfig::default();
+        config.order = vec![kind];
+        config.quality.enabled = kind == FilterKind::Quality;
+        config.static_box.enabled = kind == FilterKind::Box;
+        config.cutoff.enabled = kind == FilterKind::Cutoff;
+        config.height.enabled = kind == FilterKind::Height;
+        config.slope.enabled = kind == FilterKind::Slope;
+        config.spike.enabled = kind == FilterKind::Spike;
+        config.density.enabled = kind == FilterKind::Density;
+        group.bench_function(kind.name(), |b| {
+            b.iter_batched(
+                || swaths.clone(),
+                |swaths| {
+                    let mut chain = FilterChain::from_config(&config).unwrap();
+                    let n: usize = swaths.into_iter().filter_map(|s| chain.push(s)).count();
+                    n + chain.flush().len()
+                },
+                criterion::BatchSize::LargeInput,
+            )
+        });
+    }
+    group.finish();
+}
+
+criterion_group!(benches, default_chain, single_filters);
 criterion_main!(benches);

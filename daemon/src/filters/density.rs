@@ -25,9 +25,10 @@ pub struct DensityFilter {
     /// Bin sizes in the primary (angle rad / across m) and secondary (range / vertical m) axes.
     size: (f32, f32),
     min_samples: u32,
-    order: Vec<u32>,
-    best: Vec<u32>,
-    run: Vec<(i64, u32)>,
+    /// Positioned soundings: (primary, secondary) in bin units, index, usable.
+    points: Vec<(f32, f32, u32, bool)>,
+    /// Indices into `points` not yet dense enough on any grid.
+    sparse: Vec<u32>,
 }
 
 impl DensityFilter {
@@ -44,68 +45,61 @@ impl DensityFilter {
             binning: config.binning,
             size,
             min_samples: config.min_samples,
-            order: Vec::new(),
-            best: Vec::new(),
-            run: Vec::new(),
+            points: Vec::new(),
+            sparse: Vec::new(),
         }
     }
 
     pub fn apply(&mut self, swath: &mut Swath, count: &mut FilterCount) {
-        let soundings = &swath.soundings;
         let (binning, size) = (self.binning, self.size);
-        let coords = |s: &Sounding| coords(binning, size, s);
-        self.order.clear();
-        self.order
-            .extend((0..soundings.len() as u32).filter(|&i| has_position(&soundings[i as usize])));
-        let primary = |i: u32| coords(&soundings[i as usize]).0;
-        if !self.order.windows(2).all(|w| primary(w[0]) <= primary(w[1])) {
-            let mut keyed: Vec<(f32, u32)> = self.order.iter().map(|&i| (primary(i), i)).collect();
-            keyed.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.cmp(&b.1)));
-            self.order.clear();
-            self.order.extend(keyed.into_iter().map(|(_, i)| i));
-        }
-
-        self.best.clear();
-        self.best.resize(soundings.len(), 0);
-        for (off_p, off_q) in [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (0.5, 0.5)] {
-            let mut k = 0;
-            while k < self.order.len() {
-                let bin_p = |i: u32| (coords(&soundings[i as usize]).0 + off_p).floor() as i64;
-                let p = bin_p(self.order[k]);
-                self.run.clear();
-                while let Some(&i) = self.order.get(k) {
-                    if bin_p(i) != p {
-                        break;
-                    }
-                    let q = (coords(&soundings[i as usize]).1 + off_q).floor() as i64;
-                    self.run.push((q, i));
-                    k += 1;
-                }
-                self.run.sort_unstable();
-                let mut g = 0;
-                while g < self.run.len() {
-                    let q = self.run[g].0;
-                    let end = g + self.run[g..].iter().take_while(|r| r.0 == q).count();
-                    let members = &self.run[g..end];
-                    let good =
-                        members.iter().filter(|r| usable(&soundings[r.1 as usize])).count() as u32;
-                    for r in members {
-                        // A sounding counts itself even if an earlier filter rejected it.
-                        let own = u32::from(!usable(&soundings[r.1 as usize]));
-                        let b = &mut self.best[r.1 as usize];
-                        *b = (*b).max(good + own);
-                    }
-                    g = end;
-                }
+        self.points.clear();
+        for (i, s) in swath.soundings.iter().enumerate() {
+            if has_position(s) {
+                let (p, q) = coords(binning, size, s);
+                self.points.push((p, q, i as u32, usable(s)));
             }
         }
+        // Beams usually come in angle order already; sorting is then a check.
+        if !self.points.windows(2).all(|w| w[0].0 <= w[1].0) {
+            self.points.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.2.cmp(&b.2)));
+        }
+        count.seen += self.points.len() as u64;
 
-        count.seen += self.order.len() as u64;
-        for &i in &self.order {
-            if self.best[i as usize] < self.min_samples {
-                if let Some(s) = swath.soundings.get_mut(i as usize) {
-                    flag(s, Flags::DENSITY, count);
-                }
+        self.sparse.clear();
+        self.sparse.extend(0..self.points.len() as u32);
+        let points = &self.points;
+        for (off_p, off_q) in [(0.0, 0.0), (0.5, 0.0), (0.0, 0.5), (0.5, 0.5)] {
+            let min = self.min_samples;
+            self.sparse.retain(|&k| {
+                let k = k as usize;
+                let (p, q, _, _) = points[k];
+                let (bp, bq) = ((p + off_p).floor(), (q + off_q).floor());
+                let same = |o: &&(f32, f32, u32, bool)| o.3 && (o.1 + off_q).floor() == bq;
+                // Points are sorted by primary coordinate: the bin's members
+                // are a contiguous run either side of this one.
+                let left = points[..k]
+                    .iter()
+                    .rev()
+                    .take_while(|o| (o.0 + off_p).floor() == bp)
+                    .filter(same)
+                    .count();
+                let right = points[k + 1..]
+                    .iter()
+                    .take_while(|o| (o.0 + off_p).floor() == bp)
+                    .filter(same)
+                    .count();
+                // A sounding counts itself even if an earlier filter rejected it.
+                let n = (left + right) as u32 + 1;
+                n < min
+            });
+            if self.sparse.is_empty() {
+                break;
+            }
+        }
+        for &k in &self.sparse {
+            let i = self.points[k as usize].2 as usize;
+            if let Some(s) = swath.soundings.get_mut(i) {
+                flag(s, Flags::DENSITY, count);
             }
         }
     }

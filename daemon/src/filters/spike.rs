@@ -154,21 +154,6 @@ impl SpikeFilter {
                 continue;
             }
             count.seen += 1;
-            let b = usize::from(s.beam);
-            let lo = b.saturating_sub(self.across);
-            self.neighbours.clear();
-            for row in &others {
-                let hi = (b + self.across + 1).min(row.len());
-                if lo < hi {
-                    self.neighbours.extend(row[lo..hi].iter().copied().filter(|v| v.is_finite()));
-                }
-            }
-            let hi = (b + self.across + 1).min(centre.depth.len());
-            for (k, v) in centre.depth.get(lo..hi).unwrap_or(&[]).iter().enumerate() {
-                if lo + k != b && v.is_finite() {
-                    self.neighbours.push(*v);
-                }
-            }
             let d = s.depth as f32;
             let threshold = self.threshold.max(self.fraction * s.below_sonar);
             if let Some(reference) = nadir_reference.filter(|_| s.angle.abs() < self.nadir.0) {
@@ -176,6 +161,41 @@ impl SpikeFilter {
                     flag(s, Flags::SPIKE, count);
                 }
                 continue;
+            }
+            let b = usize::from(s.beam);
+            let lo = b.saturating_sub(self.across);
+            let window = |row: &'_ [f32]| -> std::ops::Range<usize> {
+                let hi = (b + self.across + 1).min(row.len());
+                lo.min(hi)..hi
+            };
+
+            // Most soundings lie on a surface their neighbours share: once
+            // `min_support` of them agree it is no spike, whatever the
+            // median, so the median is only needed for the few that remain.
+            if self.min_support > 0 {
+                let mut support = 0;
+                let agree = |v: &f32| (v - d).abs() <= threshold;
+                for row in &others {
+                    support += row[window(row)].iter().filter(|v| agree(v)).count();
+                }
+                let r = window(&centre.depth);
+                support += centre.depth[r.clone()].iter().filter(|v| agree(v)).count();
+                // The sounding itself is in the centre row and agrees with itself.
+                support -= usize::from(r.contains(&b) && centre.depth[b].is_finite());
+                if support >= self.min_support {
+                    continue;
+                }
+            }
+
+            self.neighbours.clear();
+            for row in &others {
+                self.neighbours.extend(row[window(row)].iter().copied().filter(|v| v.is_finite()));
+            }
+            let r = window(&centre.depth);
+            for (k, v) in centre.depth[r.clone()].iter().enumerate() {
+                if r.start + k != b && v.is_finite() {
+                    self.neighbours.push(*v);
+                }
             }
             let n = self.neighbours.len();
             if n < 3 {
@@ -191,7 +211,7 @@ impl SpikeFilter {
             // A window cut short (swath edge, first ping) asks for
             // proportionally less backing.
             let needed = (self.min_support * n).div_ceil(self.full_window);
-            if support < needed {
+            if support < needed || self.min_support == 0 {
                 flag(s, Flags::SPIKE, count);
             }
         }

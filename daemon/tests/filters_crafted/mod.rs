@@ -130,9 +130,28 @@ fn seabed_hit(ox: f64, od: f64, dx: f64, dd: f64, y: f64) -> Option<f64> {
             return None;
         }
     }
-    for _ in 0..24 {
-        let mid = 0.5 * (lo + hi);
-        if g(mid) < 0.0 { lo = mid } else { hi = mid }
+    // Illinois (regula falsi with halving): converges in a few steps.
+    let (mut glo, mut ghi) = (g(lo), g(hi));
+    let mut side = 0;
+    for _ in 0..40 {
+        let t = (lo * ghi - hi * glo) / (ghi - glo);
+        let gt = g(t);
+        if gt.abs() < 1e-7 || hi - lo < 1e-7 {
+            return Some(t);
+        }
+        if gt < 0.0 {
+            (lo, glo) = (t, gt);
+            if side == -1 {
+                ghi *= 0.5;
+            }
+            side = -1;
+        } else {
+            (hi, ghi) = (t, gt);
+            if side == 1 {
+                glo *= 0.5;
+            }
+            side = 1;
+        }
     }
     Some(0.5 * (lo + hi))
 }
@@ -169,9 +188,7 @@ pub fn survey_line(seed: u64, pings: usize) -> Vec<(Swath, SwathTruth)> {
                 inject[b] = Inject::Spike;
             } else if u < 0.007 {
                 let group = if rng.gen_bool(0.3) { rng.gen_range(2..=3) } else { 1 };
-                for k in b..(b + group).min(BEAMS) {
-                    inject[k] = Inject::WaterColumn;
-                }
+                inject[b..(b + group).min(BEAMS)].iter_mut().for_each(|i| *i = Inject::WaterColumn);
                 b += group;
                 continue;
             }
