@@ -75,20 +75,20 @@ impl DensityFilter {
                 let (p, q, _, _) = points[k];
                 let (bp, bq) = ((p + off_p).floor(), (q + off_q).floor());
                 let same = |o: &&(f32, f32, u32, bool)| o.3 && (o.1 + off_q).floor() == bq;
+                let in_bin = |o: &&(f32, f32, u32, bool)| (o.0 + off_p).floor() == bp;
                 // Points are sorted by primary coordinate: the bin's members
-                // are a contiguous run either side of this one.
-                let left = points[..k]
-                    .iter()
-                    .rev()
-                    .take_while(|o| (o.0 + off_p).floor() == bp)
-                    .filter(same)
-                    .count();
+                // are a contiguous run either side of this one. A sounding
+                // counts itself even if an earlier filter rejected it, so it
+                // needs `min - 1` usable others; stop looking once found.
+                let need = min.saturating_sub(1) as usize;
+                let left =
+                    points[..k].iter().rev().take_while(in_bin).filter(same).take(need).count();
                 let right = points[k + 1..]
                     .iter()
-                    .take_while(|o| (o.0 + off_p).floor() == bp)
+                    .take_while(in_bin)
                     .filter(same)
+                    .take(need - left)
                     .count();
-                // A sounding counts itself even if an earlier filter rejected it.
                 let n = (left + right) as u32 + 1;
                 n < min
             });

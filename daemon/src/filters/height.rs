@@ -29,7 +29,9 @@ pub struct HeightFilter {
     ring: Vec<f32>,
     slot: usize,
     bin_of: Vec<u32>,
+    occupied: Vec<bool>,
     starts: Vec<u32>,
+    fill: Vec<u32>,
     values: Vec<f32>,
     estimate: Vec<f32>,
     scratch: Vec<f32>,
@@ -50,7 +52,9 @@ impl HeightFilter {
             ring: vec![f32::NAN; window * bins],
             slot: 0,
             bin_of: Vec::new(),
+            occupied: vec![false; bins],
             starts: vec![0; bins + 1],
+            fill: Vec::with_capacity(bins),
             values: Vec::new(),
             estimate: vec![f32::NAN; bins],
             scratch: Vec::with_capacity(window),
@@ -62,7 +66,8 @@ impl HeightFilter {
         b.clamp(0.0, (self.bins - 1) as f32) as u32
     }
 
-    /// The current estimate for the bin holding `across`, NaN if untrusted.
+    /// The estimate for the bin holding `across` at the last ping, NaN if
+    /// untrusted or that ping had no sounding there.
     pub fn estimate_at(&self, across: f32) -> f32 {
         self.estimate.get(self.bin(across) as usize).copied().unwrap_or(f32::NAN)
     }
@@ -73,6 +78,12 @@ impl HeightFilter {
         bin_of.clear();
         bin_of.extend(swath.soundings.iter().map(|s| self.bin(s.across)));
         self.bin_of = bin_of;
+        self.occupied.iter_mut().for_each(|o| *o = false);
+        for (s, &b) in swath.soundings.iter().zip(&self.bin_of) {
+            if has_position(s) {
+                self.occupied[b as usize] = true;
+            }
+        }
 
         // Counting sort of usable depths by bin.
         self.starts.iter_mut().for_each(|c| *c = 0);
@@ -86,10 +97,11 @@ impl HeightFilter {
         }
         self.values.clear();
         self.values.resize(self.starts[self.bins] as usize, 0.0);
-        let mut fill: Vec<u32> = self.starts[..self.bins].to_vec();
+        self.fill.clear();
+        self.fill.extend_from_slice(&self.starts[..self.bins]);
         for (s, &b) in swath.soundings.iter().zip(&self.bin_of) {
             if usable(s) {
-                let at = &mut fill[b as usize];
+                let at = &mut self.fill[b as usize];
                 self.values[*at as usize] = s.depth as f32;
                 *at += 1;
             }
@@ -103,6 +115,11 @@ impl HeightFilter {
         self.slot = (self.slot + 1) % self.window;
 
         for b in 0..self.bins {
+            // Only bins this ping has soundings in need an estimate now.
+            if !self.occupied[b] {
+                self.estimate[b] = f32::NAN;
+                continue;
+            }
             self.scratch.clear();
             self.scratch.extend(
                 (0..self.window).map(|w| self.ring[w * self.bins + b]).filter(|v| v.is_finite()),
