@@ -4,7 +4,7 @@
 //! between pings), over a seabed at ~60 m with a cross and along slope and
 //! sand ripples (4 cm, 0.8 m wavelength). Half way along lies a wreck: a
 //! box (2.4 m × 8 m, 3.5 m proud, flat top, vertical walls, sharp corners)
-//! and beside it a cylinder lying along track (radius 1.9 m, ~3.7 m proud).
+//! and beside it a cylinder lying along track (radius 2.4 m, 4.7 m proud).
 //! The vehicle follows the bottom at 6 m and climbs 2.5 m over the wreck,
 //! with a 0.8 m wobble and ±2° roll: its altitude above the seabed swings
 //! between about 5 and 9.5 m, above the wreck tops down to about 4 m.
@@ -52,9 +52,9 @@ fn seabed(x: f64, y: f64) -> f64 {
 
 const BOX_X: (f64, f64) = (-3.0, -0.6);
 const BOX_Y: (f64, f64) = (16.0, 24.0);
-const CYL_X: f64 = 2.6;
+const CYL_X: f64 = 3.0;
 const CYL_Y: (f64, f64) = (18.0, 29.0);
-const CYL_R: f64 = 1.9;
+const CYL_R: f64 = 2.4;
 const TRACK_M: f64 = 45.0;
 
 fn box_top() -> f64 {
