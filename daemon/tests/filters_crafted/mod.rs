@@ -7,7 +7,7 @@
 //! and beside it a cylinder lying along track (radius 2.4 m, 4.7 m proud).
 //! The vehicle follows the bottom at 6 m and climbs 2.5 m over the wreck,
 //! with a 0.8 m wobble and ±2° roll: its altitude above the seabed swings
-//! between about 5 and 9.5 m, above the wreck tops down to about 4 m.
+//! between about 5 and 9.5 m, above the wreck tops down to about 3 m.
 //!
 //! The MB2250: 512 beams evenly over ±60°, 10 m maximum range (beams
 //! further out report no detection, quality 0), range noise
