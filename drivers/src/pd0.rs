@@ -1,1 +1,0 @@
-//! Teledyne RDI PD0 binary ensembles (DVL); encoder for the simulator.
