@@ -172,7 +172,9 @@ impl Default for QualityFilterConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            require: QualityRequirement::Either,
+            // Quality 3 (both filters passed) is a good 7027 detection;
+            // Reson and BlueView processing treat anything less as poor.
+            require: QualityRequirement::Both,
             zero_is_no_detection: true,
             max_uncertainty_m: 0.0,
         }

@@ -27,9 +27,9 @@
 //! 7027 `quality`: bit 0 = the brightness filter passed, bit 1 = the
 //! colinearity filter passed; 0 = no detection (flagged
 //! [`Flags::NO_DETECTION`] unless `zero_is_no_detection = false`). A detection
-//! that does not pass the bits `[filters.quality] require` asks for is
-//! flagged [`Flags::QUALITY`]; so is one whose uncertainty exceeds
-//! `max_uncertainty_m` when that is set.
+//! that does not pass the bits `[filters.quality] require` asks for (by
+//! default both: quality 3) is flagged [`Flags::QUALITY`]; so is one whose
+//! uncertainty exceeds `max_uncertainty_m` when that is set.
 
 mod cutoff;
 mod density;

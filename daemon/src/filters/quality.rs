@@ -83,6 +83,8 @@ mod tests {
     fn the_7027_quality_bits_are_read_as_documented() {
         let q = [0, 1, 2, 3];
         let mut c = QualityFilterConfig::default();
+        assert_eq!(run(&c, &q), (vec![0], vec![1, 2]));
+        c.require = QualityRequirement::Either;
         assert_eq!(run(&c, &q), (vec![0], vec![]));
         c.require = QualityRequirement::Brightness;
         assert_eq!(run(&c, &q), (vec![0], vec![2]));

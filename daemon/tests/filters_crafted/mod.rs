@@ -11,8 +11,8 @@
 //!
 //! The MB2250: 512 beams evenly over ±60°, 10 m maximum range (beams
 //! further out report no detection, quality 0), range noise
-//! σ = 6 mm + 0.4 % × range × tan²(angle). Quality 3 on detections, 1 on
-//! 5 % of the outer ones (brightness passed, colinearity failed: still good).
+//! σ = 6 mm + 0.4 % × range × tan²(angle). Quality 3 on detections, 1
+//! (colinearity failed) on 0.1 % of the good ones, as the simulator does.
 //!
 //! Injected outliers (the truth says which), none of which the sonar marks:
 //! - spikes: 0.4 % of beams, range off by ±0.5 … 3 m;
@@ -257,8 +257,7 @@ pub fn survey_line(seed: u64, pings: usize) -> Vec<(Swath, SwathTruth)> {
             }
             let quality = if !detected {
                 0
-            } else if kind == Truth::Good && theta.abs() > 40f64.to_radians() && rng.gen_bool(0.05)
-            {
+            } else if kind == Truth::Good && rng.gen_bool(0.001) {
                 1
             } else {
                 3
