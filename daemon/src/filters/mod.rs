@@ -31,6 +31,16 @@
 //! default both: quality 3) is flagged [`Flags::QUALITY`]; so is one whose
 //! uncertainty exceeds `max_uncertainty_m` when that is set.
 
+//!
+//! # Evaluation
+//! [`score`] compares flags with ground truth ([`Truth`] per sounding) and
+//! gives recall per outlier kind, precision and the fraction of good
+//! soundings flagged. `daemon/tests/filters_eval.rs` scores the default
+//! chain on crafted swaths over a wreck, `daemon/tests/filters_sim.rs` on
+//! the simulator's nominal scenario; both assert recall ≥ 0.98 and ≤ 2 %
+//! of good soundings flagged (on the wreck too) and print the figures with
+//! `cargo test -p seafuse --release --test filters_eval --test filters_sim -- --nocapture`.
+
 mod cutoff;
 mod density;
 mod height;
