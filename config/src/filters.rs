@@ -172,7 +172,9 @@ impl Default for QualityFilterConfig {
     fn default() -> Self {
         Self {
             enabled: true,
-            require: QualityRequirement::Either,
+            // Quality 3 (both filters passed) is a good 7027 detection;
+            // Reson and BlueView processing treat anything less as poor.
+            require: QualityRequirement::Both,
             zero_is_no_detection: true,
             max_uncertainty_m: 0.0,
         }
@@ -382,6 +384,7 @@ pub struct SpikeFilterConfig {
     /// Unless at least this many neighbours lie within the threshold of the
     /// sounding itself: a wreck's corner disagrees with the median of its
     /// window but is backed by its neighbours on the wreck; a spike is not.
+    /// 0 = the plain median test.
     pub min_support: u32,
     /// Within this angle of nadir the support rule does not apply: a nadir
     /// artefact repeats from ping to ping and backs itself up. Nadir

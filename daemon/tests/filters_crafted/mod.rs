@@ -4,15 +4,15 @@
 //! between pings), over a seabed at ~60 m with a cross and along slope and
 //! sand ripples (4 cm, 0.8 m wavelength). Half way along lies a wreck: a
 //! box (2.4 m × 8 m, 3.5 m proud, flat top, vertical walls, sharp corners)
-//! and beside it a cylinder lying along track (radius 1.9 m, ~3.7 m proud).
+//! and beside it a cylinder lying along track (radius 2.4 m, 4.7 m proud).
 //! The vehicle follows the bottom at 6 m and climbs 2.5 m over the wreck,
 //! with a 0.8 m wobble and ±2° roll: its altitude above the seabed swings
-//! between about 5 and 9.5 m, above the wreck tops down to about 4 m.
+//! between about 5 and 9.5 m, above the wreck tops down to about 3 m.
 //!
 //! The MB2250: 512 beams evenly over ±60°, 10 m maximum range (beams
 //! further out report no detection, quality 0), range noise
-//! σ = 6 mm + 0.4 % × range × tan²(angle). Quality 3 on detections, 1 on
-//! 5 % of the outer ones (brightness passed, colinearity failed: still good).
+//! σ = 6 mm + 0.4 % × range × tan²(angle). Quality 3 on detections, 1
+//! (colinearity failed) on 0.1 % of the good ones, as the simulator does.
 //!
 //! Injected outliers (the truth says which), none of which the sonar marks:
 //! - spikes: 0.4 % of beams, range off by ±0.5 … 3 m;
@@ -52,9 +52,9 @@ fn seabed(x: f64, y: f64) -> f64 {
 
 const BOX_X: (f64, f64) = (-3.0, -0.6);
 const BOX_Y: (f64, f64) = (16.0, 24.0);
-const CYL_X: f64 = 2.6;
+const CYL_X: f64 = 3.0;
 const CYL_Y: (f64, f64) = (18.0, 29.0);
-const CYL_R: f64 = 1.9;
+const CYL_R: f64 = 2.4;
 const TRACK_M: f64 = 45.0;
 
 fn box_top() -> f64 {
@@ -130,9 +130,28 @@ fn seabed_hit(ox: f64, od: f64, dx: f64, dd: f64, y: f64) -> Option<f64> {
             return None;
         }
     }
-    for _ in 0..24 {
-        let mid = 0.5 * (lo + hi);
-        if g(mid) < 0.0 { lo = mid } else { hi = mid }
+    // Illinois (regula falsi with halving): converges in a few steps.
+    let (mut glo, mut ghi) = (g(lo), g(hi));
+    let mut side = 0;
+    for _ in 0..40 {
+        let t = (lo * ghi - hi * glo) / (ghi - glo);
+        let gt = g(t);
+        if gt.abs() < 1e-7 || hi - lo < 1e-7 {
+            return Some(t);
+        }
+        if gt < 0.0 {
+            (lo, glo) = (t, gt);
+            if side == -1 {
+                ghi *= 0.5;
+            }
+            side = -1;
+        } else {
+            (hi, ghi) = (t, gt);
+            if side == 1 {
+                glo *= 0.5;
+            }
+            side = 1;
+        }
     }
     Some(0.5 * (lo + hi))
 }
@@ -169,9 +188,7 @@ pub fn survey_line(seed: u64, pings: usize) -> Vec<(Swath, SwathTruth)> {
                 inject[b] = Inject::Spike;
             } else if u < 0.007 {
                 let group = if rng.gen_bool(0.3) { rng.gen_range(2..=3) } else { 1 };
-                for k in b..(b + group).min(BEAMS) {
-                    inject[k] = Inject::WaterColumn;
-                }
+                inject[b..(b + group).min(BEAMS)].iter_mut().for_each(|i| *i = Inject::WaterColumn);
                 b += group;
                 continue;
             }
@@ -240,8 +257,7 @@ pub fn survey_line(seed: u64, pings: usize) -> Vec<(Swath, SwathTruth)> {
             }
             let quality = if !detected {
                 0
-            } else if kind == Truth::Good && theta.abs() > 40f64.to_radians() && rng.gen_bool(0.05)
-            {
+            } else if kind == Truth::Good && rng.gen_bool(0.001) {
                 1
             } else {
                 3
