@@ -39,7 +39,7 @@ impl Default for RegistrationConfig {
             estimate_scale: false,
             min_fitness: 0.5,
             min_overlap: 200,
-            degenerate_ratio: 0.01,
+            degenerate_ratio: 1e-4,
         }
     }
 }

@@ -193,7 +193,8 @@ pub fn icp(source: &[[f32; 3]], target: &Target, init: Pose, params: &IcpParams)
         tau =
             (4.0 * sigma).clamp((0.7 * tau).max(params.min_distance), tau.max(params.min_distance));
         let step = omega.norm() * radius + v.norm() + ds.abs() * radius;
-        if step < 1e-5 {
+        // A tenth of a millimetre per voxel metre: below that, correspondences only flicker.
+        if step < 1e-3 * params.min_distance && out.max_distance <= params.min_distance * 1.0001 {
             out.converged = true;
             break;
         }

@@ -69,7 +69,7 @@ impl Default for Params {
             min_fitness: 0.5,
             min_overlap: 200,
             max_icp_points: 30_000,
-            degenerate_ratio: 0.01,
+            degenerate_ratio: 1e-4,
         }
     }
 }
@@ -243,7 +243,14 @@ fn prepare_soundings(
         if l > 0 {
             grid = grid.coarsen();
         }
-        levels.push(stride_cap(grid.centroids(), cap));
+        if l == 0 {
+            // The finest level matches raw soundings: centroids of noisy
+            // soundings in voxels smaller than the noise are biased towards
+            // the voxel centres, raw soundings are not.
+            levels.push(stride_cap(all.clone(), cap));
+        } else {
+            levels.push(stride_cap(grid.centroids(), cap));
+        }
     }
     PreparedSoundings { origin, all, levels, fine }
 }

@@ -240,10 +240,22 @@ pub fn generate(p: &SceneParams) -> Scene {
         for ix in 0..nx {
             let x = -p.model_half[0] + (ix as f64 + r.uniform()) * p.model_spacing;
             let y = -p.model_half[1] + (iy as f64 + r.uniform()) * p.model_spacing;
-            let z = site_terrain.height(x, y) + p.model_noise * r.normal();
+            let h = site_terrain.height(x, y);
+            let z = h + p.model_noise * r.normal();
             positions.push([x, y, z]);
             let shade = (120.0 + 60.0 * (z - site_terrain.seabed(x, y))).clamp(0.0, 255.0) as u8;
             colours.push([shade, shade / 2 + 60, 90]);
+            // Photogrammetry sees the wreck's sides too: fill height steps with wall points.
+            for (dx, dy) in [(p.model_spacing, 0.0), (0.0, p.model_spacing)] {
+                let step = site_terrain.height(x + dx, y + dy) - h;
+                let walls = (step.abs() / p.model_spacing) as usize;
+                for k in 1..walls {
+                    let f = k as f64 / walls as f64;
+                    let wz = h + step * f + p.model_noise * r.normal();
+                    positions.push([x + 0.5 * dx, y + 0.5 * dy, wz]);
+                    colours.push([shade, shade, shade]);
+                }
+            }
         }
     }
     let model =
