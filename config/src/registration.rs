@@ -37,7 +37,7 @@ impl Default for RegistrationConfig {
             coarse_cell_m: None,
             yaw_step_deg: None,
             estimate_scale: false,
-            min_fitness: 0.5,
+            min_fitness: 0.7,
             min_overlap: 200,
             degenerate_ratio: 1e-4,
         }

@@ -26,6 +26,8 @@ pub struct Metrics {
     pub rmse: f64,
     pub mean_distance: f64,
     pub std_distance: f64,
+    /// Soundings over the model within one voxel of its surface (the acceptance test).
+    pub within_voxel: usize,
     /// Soundings evaluated.
     pub soundings: usize,
 }
@@ -36,6 +38,7 @@ pub fn evaluate(
     pose: &Pose,
     threshold: f64,
     footprint: f64,
+    voxel: f64,
 ) -> Metrics {
     let mut m = Metrics { threshold, footprint, soundings: source.len(), ..Default::default() };
     let (t2, f2) = ((threshold * threshold) as f32, (footprint * footprint) as f32);
@@ -53,6 +56,9 @@ pub fn evaluate(
             + (p.z - q[2] as f64) * n[2] as f64)
             .abs();
         m.overlapping += 1;
+        if d <= voxel {
+            m.within_voxel += 1;
+        }
         sum += d;
         sq += d * d;
         if d2 <= t2 && d <= threshold {

@@ -48,7 +48,7 @@ pub struct Params {
     pub candidates: usize,
     /// Estimate a scale factor (PG models of uncertain scale).
     pub estimate_scale: bool,
-    /// Least fraction of overlapping soundings that must fit the model.
+    /// Least fraction of soundings over the model that lie within one voxel of its surface.
     pub min_fitness: f64,
     /// Least number of soundings over the model.
     pub min_overlap: usize,
@@ -66,7 +66,7 @@ impl Default for Params {
             yaw_step_deg: None,
             candidates: 6,
             estimate_scale: false,
-            min_fitness: 0.5,
+            min_fitness: 0.7,
             min_overlap: 200,
             max_icp_points: 30_000,
             degenerate_ratio: 1e-4,
@@ -327,16 +327,17 @@ fn finish(
     let sigma = if fine.sigma.is_finite() { fine.sigma } else { level.voxel };
     let threshold = (3.0 * sigma).max(level.voxel);
     let footprint = 4.0 * level.voxel;
-    let metrics = metrics::evaluate(&sound.all, &level.target(), &fine.pose, threshold, footprint);
+    let metrics = metrics::evaluate(&sound.all, &level.target(), &fine.pose, threshold, footprint, level.voxel);
     seconds.metrics = t.elapsed().as_secs_f64();
     let min_overlap = params.min_overlap.min(sound.all.len() / 4).max(10);
     if metrics.overlapping < min_overlap
-        || (metrics.correspondences as f64) < params.min_fitness * metrics.overlapping as f64
+        || (metrics.within_voxel as f64) < params.min_fitness * metrics.overlapping as f64
     {
+        // Judged at one voxel, not at the adaptive threshold, which widens as a bad fit gets worse.
         return Err(RegistrationError::NoOverlap {
             overlapping: metrics.overlapping,
-            matched: metrics.correspondences,
-            threshold,
+            matched: metrics.within_voxel,
+            threshold: level.voxel,
             min_overlap,
             min_fitness: params.min_fitness,
         });
@@ -415,6 +416,7 @@ pub fn register(
                 &out.pose,
                 judge.voxel,
                 4.0 * judge.voxel,
+                judge.voxel,
             );
             reports.push(CandidateReport {
                 yaw_deg: cand.yaw.to_degrees(),
