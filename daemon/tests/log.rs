@@ -395,7 +395,15 @@ fn low_free_space_stops_cleanly_with_a_finished_file() {
     let bytes = disk.written.lock().unwrap().clone();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("finished before stopping");
     assert_eq!(summary.stats.unwrap().message_count, 10);
+    // Space freed: retry opens a new file on the next message.
+    assert!(!w.retry(), "still under the floor");
+    disk.free.store(1 << 30, Ordering::Relaxed);
+    assert!(w.retry());
+    w.write_raw("nav", 3_000, b"back").unwrap();
+    assert_eq!(w.state(), &LogState::Logging);
+    assert_eq!(w.health().files, 2);
     // Below the floor from the start: the first write fails, nothing opens.
+    disk.free.store(50 << 20, Ordering::Relaxed);
     let mut w = LogWriter::with_storage(settings_with_floor(), Box::new(disk.clone()));
     assert!(w.write_raw("nav", 1, b"x").is_err());
     assert!(matches!(w.state(), LogState::Failed { .. }));

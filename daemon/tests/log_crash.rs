@@ -95,18 +95,35 @@ const PY_STREAM: &str = r#"
 import json, sys
 from mcap.stream_reader import StreamReader
 from mcap.records import Channel, Message
-topics, counts, err = {}, {}, None
+from mcap.records import Schema
+try:  # optional: decode raw channels with Google's protobuf, from the file's own schema
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+except ImportError:
+    descriptor_pb2 = None
+topics, schemas, classes, counts, err, decoded = {}, {}, {}, {}, None, None
 try:
     with open(sys.argv[1], "rb") as f:
         for r in StreamReader(f, validate_crcs=True).records:
-            if isinstance(r, Channel):
+            if isinstance(r, Schema):
+                schemas[r.id] = r
+            elif isinstance(r, Channel):
                 topics[r.id] = r.topic
+                s = schemas.get(r.schema_id)
+                if descriptor_pb2 and s is not None and s.encoding == "protobuf":
+                    pool = descriptor_pool.DescriptorPool()
+                    for fd in descriptor_pb2.FileDescriptorSet.FromString(s.data).file:
+                        pool.Add(fd)
+                    classes[r.id] = message_factory.GetMessageClass(pool.FindMessageTypeByName(s.name))
             elif isinstance(r, Message):
                 t = topics[r.channel_id]
                 counts[t] = counts.get(t, 0) + 1
+                if r.channel_id in classes:
+                    m = classes[r.channel_id].FromString(r.data)
+                    decoded = decoded or {}
+                    decoded[t] = decoded.get(t, 0) + len(m.data)
 except Exception as e:
     err = type(e).__name__ + ": " + str(e)
-print(json.dumps({"counts": counts, "error": err}))
+print(json.dumps({"counts": counts, "error": err, "protobuf_data_bytes": decoded}))
 "#;
 
 const PY_INDEXED: &str = r#"
@@ -253,6 +270,25 @@ fn sigkill_leaves_every_flushed_message_readable() {
                 Some(*n),
                 "python StreamReader on {topic}: {py}"
             );
+        }
+        // With Google's protobuf installed, the raw channels decode through
+        // the schema stored in the file, to exactly the bytes written.
+        if let Some(by_topic) = py["protobuf_data_bytes"].as_object() {
+            for (topic, g) in &got {
+                let expect: usize = g
+                    .iter()
+                    .map(|(seq, _)| {
+                        if topic == "/raw/sonar" {
+                            sonar_payload(*seq).len()
+                        } else {
+                            format!("$GPGGA,{seq}").len()
+                        }
+                    })
+                    .sum();
+                assert_eq!(by_topic[topic].as_u64(), Some(expect as u64), "{topic}");
+            }
+        } else {
+            eprintln!("(python protobuf not installed: raw schema not cross-checked)");
         }
     }
 

@@ -468,6 +468,23 @@ impl LogWriter {
         }
     }
 
+    /// After a failure (an operator freed disk space), lets the next
+    /// message open a new file. Returns false if free space is still under
+    /// the floor or logging had not failed.
+    pub fn retry(&mut self) -> bool {
+        if !matches!(self.state, LogState::Failed { .. }) {
+            return false;
+        }
+        if let Some(free) = self.storage.free_bytes()
+            && free < self.settings.min_free_bytes
+        {
+            return false;
+        }
+        tracing::warn!("MCAP log restarting after failure");
+        self.state = LogState::Waiting;
+        true
+    }
+
     pub fn state(&self) -> &LogState {
         &self.state
     }
