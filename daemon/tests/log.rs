@@ -482,3 +482,89 @@ fn the_writer_can_move_to_a_blocking_thread() {
     fn is_send<T: Send>() {}
     is_send::<LogWriter>();
 }
+
+mod exact {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn any_f64() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            any::<u64>().prop_map(f64::from_bits),
+            Just(f64::NAN),
+            Just(-f64::NAN),
+            Just(f64::from_bits(0x7ff0_0000_0000_0001)),
+            Just(-0.0),
+            Just(f64::INFINITY),
+            -1e7..1e7f64,
+        ]
+    }
+
+    fn any_f32() -> impl Strategy<Value = f32> {
+        prop_oneof![any::<u32>().prop_map(f32::from_bits), -100.0..100.0f32]
+    }
+
+    prop_compose! {
+        fn any_sounding()(
+            beam in any::<u16>(),
+            e in any_f64(), n in any_f64(), d in any_f64(),
+            f in prop::array::uniform6(any_f32()),
+            quality in any::<u32>(), flags in any::<u16>(),
+        ) -> Sounding {
+            Sounding {
+                ping: 0, beam, easting: e, northing: n, depth: d,
+                angle: f[0], range: f[1], across: f[2], along: f[3], below_sonar: f[4],
+                uncertainty: f[5], quality, flags: Flags(flags),
+            }
+        }
+    }
+
+    prop_compose! {
+        fn any_swath()(
+            ping in any::<u32>(),
+            time in any::<i64>(),
+            zone in any::<i8>(),
+            p in prop::array::uniform7(any_f64()),
+            soundings in prop::collection::vec(any_sounding(), 0..40),
+        ) -> Swath {
+            let soundings = soundings.into_iter().map(|s| Sounding { ping, ..s }).collect();
+            Swath {
+                ping,
+                time_utc_ns: time,
+                utm_zone: zone,
+                pose: VehiclePose {
+                    easting: p[0], northing: p[1], depth: p[2], altitude: p[3],
+                    roll: p[4], pitch: p[5], heading: p[6],
+                },
+                soundings,
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Any swath, any pose, any bit pattern: read back bit for bit.
+        #[test]
+        fn swaths_and_poses_round_trip_bit_for_bit(swath in any_swath()) {
+            let disk = FillingDisk { written: Arc::default(), limit: usize::MAX, free: Arc::new(AtomicU64::new(u64::MAX)) };
+            let mut w = LogWriter::with_storage(settings(), Box::new(disk.clone()));
+            w.write_swath(&swath).unwrap();
+            let pose = PoseRecord { time_utc_ns: swath.time_utc_ns, utm_zone: swath.utm_zone, pose: swath.pose };
+            w.write_pose(&pose).unwrap();
+            w.finish().unwrap();
+            let bytes = disk.written.lock().unwrap().clone();
+            let len = bytes.len() as u64;
+            let msgs: Vec<_> = LogReader::from_reader(std::io::Cursor::new(bytes), "mem", len)
+                .map(Result::unwrap)
+                .collect();
+            prop_assert_eq!(msgs.len(), 2);
+            let Decoded::Swath(back) = msgs[0].decode().unwrap() else { panic!("not a swath") };
+            same_swath(&swath, &back);
+            let Decoded::Pose(p) = msgs[1].decode().unwrap() else { panic!("not a pose") };
+            prop_assert_eq!(p.time_utc_ns, pose.time_utc_ns);
+            prop_assert_eq!(p.utm_zone, pose.utm_zone);
+            prop_assert_eq!(format!("{:?}", p.pose), format!("{:?}", pose.pose));
+            let bits = |v: &VehiclePose| [v.easting, v.northing, v.depth, v.altitude, v.roll, v.pitch, v.heading].map(f64::to_bits);
+            prop_assert_eq!(bits(&p.pose), bits(&pose.pose));
+        }
+    }
+}

@@ -25,6 +25,10 @@ pub(crate) struct Exact(pub f64);
 
 impl Serialize for Exact {
     fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        if self.0.is_nan() && self.0.to_bits() != f64::NAN.to_bits() {
+            // A NaN with a sign or payload: keep its bits.
+            return s.collect_str(&format_args!("NaN:{:016x}", self.0.to_bits()));
+        }
         s.collect_str(&self.0)
     }
 }
@@ -32,9 +36,11 @@ impl Serialize for Exact {
 impl<'de> Deserialize<'de> for Exact {
     fn deserialize<D: Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
         let text = <std::borrow::Cow<'de, str>>::deserialize(d)?;
-        text.parse::<f64>()
-            .map(Exact)
-            .map_err(|_| D::Error::custom(format!("not a number: {text:?}")))
+        let parsed = match text.strip_prefix("NaN:") {
+            Some(hex) => u64::from_str_radix(hex, 16).ok().map(f64::from_bits),
+            None => text.parse::<f64>().ok(),
+        };
+        parsed.map(Exact).ok_or_else(|| D::Error::custom(format!("not a number: {text:?}")))
     }
 }
 
@@ -709,22 +715,32 @@ pub(crate) const OBJECT_SCHEMA: &str = r#"{"type":"object"}"#;
 const B64: &[u8; 64] = b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789+/";
 
 pub(crate) fn base64_encode(data: &[u8], out: &mut String) {
+    let mut bytes = std::mem::take(out).into_bytes();
+    base64_encode_bytes(data, &mut bytes);
+    // Only ASCII from the table went in, so this never fails; the check is
+    // a fast scan and keeps the crate free of `unsafe`.
+    *out = String::from_utf8(bytes).unwrap_or_default();
+}
+
+fn base64_encode_bytes(data: &[u8], out: &mut Vec<u8>) {
     out.clear();
     out.reserve(data.len().div_ceil(3) * 4);
-    let sym = |v: u32| char::from(B64[(v & 63) as usize]);
+    let sym = |v: u32| B64[(v & 63) as usize];
     let mut chunks = data.chunks_exact(3);
     for c in &mut chunks {
-        let v = u32::from(c[0]) << 16 | u32::from(c[1]) << 8 | u32::from(c[2]);
-        out.extend([sym(v >> 18), sym(v >> 12), sym(v >> 6), sym(v)]);
+        if let [a, b, c] = *c {
+            let v = u32::from(a) << 16 | u32::from(b) << 8 | u32::from(c);
+            out.extend_from_slice(&[sym(v >> 18), sym(v >> 12), sym(v >> 6), sym(v)]);
+        }
     }
     match *chunks.remainder() {
         [a] => {
             let v = u32::from(a) << 16;
-            out.extend([sym(v >> 18), sym(v >> 12), '=', '=']);
+            out.extend_from_slice(&[sym(v >> 18), sym(v >> 12), b'=', b'=']);
         }
         [a, b] => {
             let v = u32::from(a) << 16 | u32::from(b) << 8;
-            out.extend([sym(v >> 18), sym(v >> 12), sym(v >> 6), '=']);
+            out.extend_from_slice(&[sym(v >> 18), sym(v >> 12), sym(v >> 6), b'=']);
         }
         _ => {}
     }
@@ -807,7 +823,17 @@ mod tests {
 
     #[test]
     fn exact_f64_survives_json() {
-        for v in [0.1, -0.0, f64::NAN, f64::INFINITY, 6_123_456.789_012_345, 1e-310, f64::MAX] {
+        for v in [
+            0.1,
+            -0.0,
+            f64::NAN,
+            -f64::NAN,
+            f64::from_bits(0x7ff0_0000_0000_0001),
+            f64::INFINITY,
+            6_123_456.789_012_345,
+            1e-310,
+            f64::MAX,
+        ] {
             let s = serde_json::to_string(&Exact(v)).unwrap();
             let back: Exact = serde_json::from_str(&s).unwrap();
             assert_eq!(back.0.to_bits(), v.to_bits(), "{s}");

@@ -137,8 +137,8 @@ mod tests {
     #[test]
     fn utc_stamps() {
         assert_eq!(utc_stamp(0), "19700101T000000Z");
-        // 2026-12-12T08:03:43Z
-        assert_eq!(utc_stamp(1_796_976_223_000_000_000), "20261212T080343Z");
+        // 2026-12-11T08:03:43Z
+        assert_eq!(utc_stamp(1_796_976_223_000_000_000), "20261211T080343Z");
         // 2000-02-29T23:59:59Z
         assert_eq!(utc_stamp(951_868_799_999_999_999), "20000229T235959Z");
         assert_eq!(file_name("{vehicle}_{utc}.mcap", "gavia", 0), "gavia_19700101T000000Z.mcap");
