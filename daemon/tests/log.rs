@@ -435,14 +435,19 @@ fn recover_rewrites_a_cut_file_into_a_finished_one() {
     // Cut inside the last chunk as well.
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..(lens[1] + lens[2]) / 2]).unwrap();
-    for (input, expect) in [(&file, 30), (&cut, 20)] {
+    // A power cut can also leave zeroed blocks past the last good write.
+    let zeroed = dir.path().join("zeroed.mcap");
+    let mut z = bytes[..(lens[1] + lens[2]) / 2].to_vec();
+    z.extend(std::iter::repeat_n(0u8, 8192));
+    std::fs::write(&zeroed, &z).unwrap();
+    for (input, expect) in [(&file, 30), (&cut, 20), (&zeroed, 20)] {
         let out = dir
             .path()
             .join(format!("{}.recovered.mcap", input.file_stem().unwrap().to_string_lossy()));
         let report = recover(input, &out).unwrap();
         assert_eq!(report.messages, expect, "{report:?}");
         assert!(!report.input_finished);
-        assert!(report.stopped.is_some() == (expect == 20) || expect == 30);
+        assert!(report.stopped.is_some(), "no footer in any of them: {report:?}");
         let out_bytes = std::fs::read(&out).unwrap();
         let summary =
             mcap::Summary::read(&out_bytes).unwrap().expect("recovered file has a summary");

@@ -13,7 +13,7 @@
 //!
 //! Publish time equals log time. Every processed message carries, beside
 //! Foxglove's fields, a `seafuse_*` object with its values exact (see
-//! [`encode`]), so [`LogReader`] gives back bit-identical values.
+//! `log/encode.rs`), so [`LogReader`] gives back bit-identical values.
 //!
 //! # Durability
 //! Chunks are zstd-compressed in memory and appended whole; nothing written
@@ -30,6 +30,23 @@
 //! logging: [`LogWriter`] turns [`LogState::Failed`] with the reason, logs
 //! it once at error level, and from then on counts messages as dropped.
 //! Nothing panics, and the caller keeps running.
+
+//! # Using it from the service
+//! One sink task owns the [`LogWriter`] on a blocking thread
+//! (`tokio::task::spawn_blocking` or `std::thread`): a chunk close costs a
+//! zstd frame end plus one `fdatasync` (measured 10-100 ms on a busy disk),
+//! which must never stall the ping path. Feed it through a bounded channel
+//! whose sender blocks for raw data (raw is never dropped before it is
+//! logged) and drops-and-counts for processed data; wake at least every
+//! half flush period to call [`LogWriter::tick`]; publish
+//! [`LogWriter::health`] to the health state; call [`LogWriter::finish`]
+//! on SIGTERM. Replay and export read with [`LogReader`] and
+//! [`LogMessage::decode`].
+//!
+//! # Costs (see `daemon/benches/log.rs`)
+//! Per message, after warm-up: no allocation for raw, pose, fix and log
+//! lines beyond the library's index entry; swaths reuse their point,
+//! base64 and JSON buffers.
 
 mod encode;
 mod reader;
