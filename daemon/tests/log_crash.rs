@@ -40,7 +40,12 @@ fn sonar_payload(i: u64) -> Vec<u8> {
 #[ignore = "helper process for sigkill_leaves_every_flushed_message_readable"]
 fn crash_child() {
     let Ok(dir) = std::env::var(ENV_DIR) else {
-        panic!("crash_child is started by sigkill_leaves_every_flushed_message_readable");
+        // Not a test on its own: `cargo test -- --ignored` runs for other
+        // suites must not fail here.
+        eprintln!(
+            "crash_child only runs as the child of sigkill_leaves_every_flushed_message_readable"
+        );
+        return;
     };
     let cfg = LogConfig {
         dir: dir.into(),
