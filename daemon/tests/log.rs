@@ -395,7 +395,15 @@ fn low_free_space_stops_cleanly_with_a_finished_file() {
     let bytes = disk.written.lock().unwrap().clone();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("finished before stopping");
     assert_eq!(summary.stats.unwrap().message_count, 10);
+    // Space freed: retry opens a new file on the next message.
+    assert!(!w.retry(), "still under the floor");
+    disk.free.store(1 << 30, Ordering::Relaxed);
+    assert!(w.retry());
+    w.write_raw("nav", 3_000, b"back").unwrap();
+    assert_eq!(w.state(), &LogState::Logging);
+    assert_eq!(w.health().files, 2);
     // Below the floor from the start: the first write fails, nothing opens.
+    disk.free.store(50 << 20, Ordering::Relaxed);
     let mut w = LogWriter::with_storage(settings_with_floor(), Box::new(disk.clone()));
     assert!(w.write_raw("nav", 1, b"x").is_err());
     assert!(matches!(w.state(), LogState::Failed { .. }));
@@ -427,14 +435,19 @@ fn recover_rewrites_a_cut_file_into_a_finished_one() {
     // Cut inside the last chunk as well.
     let cut = dir.path().join("cut.mcap");
     std::fs::write(&cut, &bytes[..(lens[1] + lens[2]) / 2]).unwrap();
-    for (input, expect) in [(&file, 30), (&cut, 20)] {
+    // A power cut can also leave zeroed blocks past the last good write.
+    let zeroed = dir.path().join("zeroed.mcap");
+    let mut z = bytes[..(lens[1] + lens[2]) / 2].to_vec();
+    z.extend(std::iter::repeat_n(0u8, 8192));
+    std::fs::write(&zeroed, &z).unwrap();
+    for (input, expect) in [(&file, 30), (&cut, 20), (&zeroed, 20)] {
         let out = dir
             .path()
             .join(format!("{}.recovered.mcap", input.file_stem().unwrap().to_string_lossy()));
         let report = recover(input, &out).unwrap();
         assert_eq!(report.messages, expect, "{report:?}");
         assert!(!report.input_finished);
-        assert!(report.stopped.is_some() == (expect == 20) || expect == 30);
+        assert!(report.stopped.is_some(), "no footer in any of them: {report:?}");
         let out_bytes = std::fs::read(&out).unwrap();
         let summary =
             mcap::Summary::read(&out_bytes).unwrap().expect("recovered file has a summary");
@@ -473,4 +486,90 @@ fn recover_handles_the_mcap_crates_unclosed_chunk() {
 fn the_writer_can_move_to_a_blocking_thread() {
     fn is_send<T: Send>() {}
     is_send::<LogWriter>();
+}
+
+mod exact {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn any_f64() -> impl Strategy<Value = f64> {
+        prop_oneof![
+            any::<u64>().prop_map(f64::from_bits),
+            Just(f64::NAN),
+            Just(-f64::NAN),
+            Just(f64::from_bits(0x7ff0_0000_0000_0001)),
+            Just(-0.0),
+            Just(f64::INFINITY),
+            -1e7..1e7f64,
+        ]
+    }
+
+    fn any_f32() -> impl Strategy<Value = f32> {
+        prop_oneof![any::<u32>().prop_map(f32::from_bits), -100.0..100.0f32]
+    }
+
+    prop_compose! {
+        fn any_sounding()(
+            beam in any::<u16>(),
+            e in any_f64(), n in any_f64(), d in any_f64(),
+            f in prop::array::uniform6(any_f32()),
+            quality in any::<u32>(), flags in any::<u16>(),
+        ) -> Sounding {
+            Sounding {
+                ping: 0, beam, easting: e, northing: n, depth: d,
+                angle: f[0], range: f[1], across: f[2], along: f[3], below_sonar: f[4],
+                uncertainty: f[5], quality, flags: Flags(flags),
+            }
+        }
+    }
+
+    prop_compose! {
+        fn any_swath()(
+            ping in any::<u32>(),
+            time in any::<i64>(),
+            zone in any::<i8>(),
+            p in prop::array::uniform7(any_f64()),
+            soundings in prop::collection::vec(any_sounding(), 0..40),
+        ) -> Swath {
+            let soundings = soundings.into_iter().map(|s| Sounding { ping, ..s }).collect();
+            Swath {
+                ping,
+                time_utc_ns: time,
+                utm_zone: zone,
+                pose: VehiclePose {
+                    easting: p[0], northing: p[1], depth: p[2], altitude: p[3],
+                    roll: p[4], pitch: p[5], heading: p[6],
+                },
+                soundings,
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        /// Any swath, any pose, any bit pattern: read back bit for bit.
+        #[test]
+        fn swaths_and_poses_round_trip_bit_for_bit(swath in any_swath()) {
+            let disk = FillingDisk { written: Arc::default(), limit: usize::MAX, free: Arc::new(AtomicU64::new(u64::MAX)) };
+            let mut w = LogWriter::with_storage(settings(), Box::new(disk.clone()));
+            w.write_swath(&swath).unwrap();
+            let pose = PoseRecord { time_utc_ns: swath.time_utc_ns, utm_zone: swath.utm_zone, pose: swath.pose };
+            w.write_pose(&pose).unwrap();
+            w.finish().unwrap();
+            let bytes = disk.written.lock().unwrap().clone();
+            let len = bytes.len() as u64;
+            let msgs: Vec<_> = LogReader::from_reader(std::io::Cursor::new(bytes), "mem", len)
+                .map(Result::unwrap)
+                .collect();
+            prop_assert_eq!(msgs.len(), 2);
+            let Decoded::Swath(back) = msgs[0].decode().unwrap() else { panic!("not a swath") };
+            same_swath(&swath, &back);
+            let Decoded::Pose(p) = msgs[1].decode().unwrap() else { panic!("not a pose") };
+            prop_assert_eq!(p.time_utc_ns, pose.time_utc_ns);
+            prop_assert_eq!(p.utm_zone, pose.utm_zone);
+            prop_assert_eq!(format!("{:?}", p.pose), format!("{:?}", pose.pose));
+            let bits = |v: &VehiclePose| [v.easting, v.northing, v.depth, v.altitude, v.roll, v.pitch, v.heading].map(f64::to_bits);
+            prop_assert_eq!(bits(&p.pose), bits(&pose.pose));
+        }
+    }
 }
