@@ -29,6 +29,7 @@
 
 pub mod clock;
 pub mod geo;
+pub mod live;
 pub mod mission;
 pub mod photogrammetry;
 pub mod record;

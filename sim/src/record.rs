@@ -43,7 +43,11 @@ pub struct RecordSummary {
 
 /// Writes the raw channels of a whole simulated mission into `dir` and
 /// returns the file (rotation is disabled by the settings used here).
-pub fn write_mcap(sim: &Simulation, dir: &Path, vehicle: &str) -> Result<RecordSummary, RecordError> {
+pub fn write_mcap(
+    sim: &Simulation,
+    dir: &Path,
+    vehicle: &str,
+) -> Result<RecordSummary, RecordError> {
     let cfg = LogConfig {
         dir: dir.to_path_buf(),
         // Simulated data arrive faster than real time: chunks by size only.
