@@ -28,10 +28,7 @@ fn bench(c: &mut Criterion) {
     g.sample_size(10);
     g.bench_function("first_200_pings_all_samples", |b| {
         b.iter(|| {
-            sim.samples()
-                .filter(|s| matches!(s, seafuse_sim::Sample::Sonar(..)))
-                .take(200)
-                .count()
+            sim.samples().filter(|s| matches!(s, seafuse_sim::Sample::Sonar(..))).take(200).count()
         })
     });
     g.finish();

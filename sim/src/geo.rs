@@ -158,6 +158,76 @@ fn days_from_civil(y: i64, m: i64, d: i64) -> i64 {
     era * 146_097 + doe - 719_468
 }
 
+/// The mission frame (true east-north-up metres at the origin) mapped onto
+/// the UTM grid: origin plus the projection's local Jacobian, which carries
+/// the grid convergence (grid north is not true north off the central
+/// meridian) and the point scale factor (~0.9996). Within ±50 m of the
+/// origin the linear map is within a millimetre of the projection; truth
+/// and every sensor output go through the same map, so they agree exactly.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GridMap {
+    pub origin_utm: [f64; 2],
+    /// d(easting, northing) / d(east, north).
+    pub jacobian: [[f64; 2]; 2],
+    inverse: [[f64; 2]; 2],
+}
+
+impl GridMap {
+    pub fn new(lat_deg: f64, lon_deg: f64, zone: u8) -> Self {
+        let e2 = F * (2.0 - F);
+        let phi = lat_deg.to_radians();
+        let w = (1.0 - e2 * phi.sin().powi(2)).sqrt();
+        // Meridional and prime-vertical radii of curvature.
+        let m = A * (1.0 - e2) / (w * w * w);
+        let n = A / w;
+        let h = 50.0;
+        let dlat = (h / m).to_degrees();
+        let dlon = (h / (n * phi.cos())).to_degrees();
+        let p = |la: f64, lo: f64| to_utm(la, lo, zone);
+        let (ee, ne) = p(lat_deg, lon_deg + dlon);
+        let (ew, nw) = p(lat_deg, lon_deg - dlon);
+        let (en, nn) = p(lat_deg + dlat, lon_deg);
+        let (es, ns) = p(lat_deg - dlat, lon_deg);
+        let j = [
+            [(ee - ew) / (2.0 * h), (en - es) / (2.0 * h)],
+            [(ne - nw) / (2.0 * h), (nn - ns) / (2.0 * h)],
+        ];
+        let det = j[0][0] * j[1][1] - j[0][1] * j[1][0];
+        let inverse = [[j[1][1] / det, -j[0][1] / det], [-j[1][0] / det, j[0][0] / det]];
+        let (e0, n0) = p(lat_deg, lon_deg);
+        Self { origin_utm: [e0, n0], jacobian: j, inverse }
+    }
+
+    /// Mission (east, north) metres to UTM (easting, northing).
+    pub fn to_utm(&self, x: f64, y: f64) -> [f64; 2] {
+        let j = &self.jacobian;
+        [
+            self.origin_utm[0] + j[0][0] * x + j[0][1] * y,
+            self.origin_utm[1] + j[1][0] * x + j[1][1] * y,
+        ]
+    }
+
+    /// UTM (easting, northing) to mission (east, north) metres.
+    pub fn from_utm(&self, e: f64, n: f64) -> [f64; 2] {
+        let (de, dn) = (e - self.origin_utm[0], n - self.origin_utm[1]);
+        let i = &self.inverse;
+        [i[0][0] * de + i[0][1] * dn, i[1][0] * de + i[1][1] * dn]
+    }
+
+    /// Meridian convergence: the bearing of grid north clockwise from true
+    /// north, radians (Karney's γ; grid bearing = true bearing − γ).
+    pub fn convergence(&self) -> f64 {
+        // The Jacobian maps true north onto the grid at bearing −γ.
+        -self.jacobian[0][1].atan2(self.jacobian[1][1])
+    }
+
+    /// Point scale factor.
+    pub fn scale(&self) -> f64 {
+        (self.jacobian[0][0] * self.jacobian[1][1] - self.jacobian[0][1] * self.jacobian[1][0])
+            .sqrt()
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -190,6 +260,28 @@ mod tests {
             assert!((e - e2).abs() < 1e-4 && (n - n2).abs() < 1e-4, "{lat} {lon}");
             assert!((lat - lat2).abs() < 1e-9 && (lon - lon2).abs() < 1e-9);
         }
+    }
+
+    #[test]
+    fn grid_map_matches_the_projection_over_a_site() {
+        let g = GridMap::new(35.821, 14.575, 33);
+        // West of the central meridian in the northern hemisphere, grid
+        // north lies west of true north: negative convergence.
+        assert!(g.convergence() < 0.0 && g.convergence() > -0.01, "{}", g.convergence());
+        assert!((g.scale() - 0.9996).abs() < 2e-4, "{}", g.scale());
+        // 50 m east and north (a wreck site): the linear map stays within a
+        // millimetre of the projection (the convergence changes by ~1e-7
+        // rad per metre, so the map is meant for sites, not whole zones).
+        let e2 = F * (2.0 - F);
+        let phi = 35.821f64.to_radians();
+        let w = (1.0 - e2 * phi.sin().powi(2)).sqrt();
+        let dlat = (50.0 * w * w * w / (A * (1.0 - e2))).to_degrees();
+        let dlon = (50.0 * w / (A * phi.cos())).to_degrees();
+        let (e, n) = to_utm(35.821 + dlat, 14.575 + dlon, 33);
+        let [e2_, n2_] = g.to_utm(50.0, 50.0);
+        assert!((e - e2_).abs() < 1e-3 && (n - n2_).abs() < 1e-3, "{} {}", e - e2_, n - n2_);
+        let [x, y] = g.from_utm(e2_, n2_);
+        assert!((x - 50.0).abs() < 1e-9 && (y - 50.0).abs() < 1e-9);
     }
 
     #[test]

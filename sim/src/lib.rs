@@ -168,8 +168,8 @@ pub fn write_run(sim: &Simulation, dir: &Path) -> Result<RunSummary, SimError> {
             w,
             "{},{:.4},{:.4},{:.4},{:.5},{:.5},{:.5},{:.5},{:.5},{}",
             clock::utc_ns(sim.start_utc_ns, st.t),
-            sim.origin_utm[0] + st.pos.x,
-            sim.origin_utm[1] + st.pos.y,
+            sim.grid.to_utm(st.pos.x, st.pos.y)[0],
+            sim.grid.to_utm(st.pos.x, st.pos.y)[1],
             -st.pos.z,
             st.roll.to_degrees(),
             st.pitch.to_degrees(),
@@ -217,7 +217,7 @@ pub fn write_run(sim: &Simulation, dir: &Path) -> Result<RunSummary, SimError> {
     jsonl(&dir.join("pps.jsonl"), sim.pps().iter())?;
     jsonl(&dir.join("events.jsonl"), sim.events().iter())?;
 
-    let pg = photogrammetry::generate(&sim.scenario, &sim.world, sim.origin_utm);
+    let pg = photogrammetry::generate(&sim.scenario, &sim.world, &sim.grid);
     pg.write_ply(&dir.join("photogrammetry.ply"))?;
 
     let summary = RunSummary {

@@ -8,7 +8,9 @@
 //! frame: east, north, up) and `Rz(yaw)` turns counter-clockwise seen from
 //! above by `photogrammetry.yaw_deg`. So with `yaw_deg = 180` the model's x
 //! axis points west. Local z is up. [`PgModel::local_to_utm`] gives the same as
-//! a 4×4 matrix onto (easting, northing, z up = −depth).
+//! a 4×4 matrix onto (easting, northing, z up = −depth); it includes the
+//! UTM grid convergence and point scale (~0.9996), so it is a similarity,
+//! not a rigid transform.
 
 use std::io::{BufWriter, Write};
 use std::path::Path;
@@ -18,6 +20,7 @@ use rand::Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::SimError;
+use crate::geo::GridMap;
 use crate::scenario::Scenario;
 use crate::world::{Surface, Vec3, World};
 
@@ -33,8 +36,8 @@ pub struct PgModel {
     pub origin: Vec3,
     pub yaw: f64,
     pub scale: f64,
-    /// UTM of the mission frame origin.
-    pub origin_utm: [f64; 2],
+    /// Mission frame to UTM grid.
+    pub grid: GridMap,
 }
 
 impl PgModel {
@@ -50,11 +53,19 @@ impl PgModel {
     /// Local (x, y, z, 1) to (easting, northing, z up, 1).
     pub fn local_to_utm(&self) -> Matrix4<f64> {
         let r = self.rotation() / self.scale;
-        let t = self.origin + Vec3::new(self.origin_utm[0], self.origin_utm[1], 0.0);
-        let mut m = Matrix4::identity();
-        m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
-        m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
-        m
+        let mut local_to_mission = Matrix4::identity();
+        local_to_mission.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+        local_to_mission.fixed_view_mut::<3, 1>(0, 3).copy_from(&self.origin);
+        let j = &self.grid.jacobian;
+        let o = &self.grid.origin_utm;
+        #[rustfmt::skip]
+        let mission_to_utm = Matrix4::new(
+            j[0][0], j[0][1], 0.0, o[0],
+            j[1][0], j[1][1], 0.0, o[1],
+            0.0, 0.0, 1.0, 0.0,
+            0.0, 0.0, 0.0, 1.0,
+        );
+        mission_to_utm * local_to_mission
     }
 
     /// Row-major 4×4 of [`PgModel::local_to_utm`].
@@ -110,7 +121,7 @@ fn colour(rng: &mut impl Rng, p: &Vec3, surface: Surface) -> [u8; 3] {
 }
 
 /// Builds the PG model of the scenario's wreck.
-pub fn generate(scenario: &Scenario, world: &World, origin_utm: [f64; 2]) -> PgModel {
+pub fn generate(scenario: &Scenario, world: &World, grid: &GridMap) -> PgModel {
     let cfg = &scenario.photogrammetry;
     let mut rng = crate::sensors::rng_for(scenario.seed, "photogrammetry");
     let centre = [scenario.wreck.east_m, scenario.wreck.north_m];
@@ -133,7 +144,7 @@ pub fn generate(scenario: &Scenario, world: &World, origin_utm: [f64; 2]) -> PgM
         origin,
         yaw,
         scale: cfg.scale,
-        origin_utm,
+        grid: *grid,
     };
     let mask = NearMask::new(world, &lo, &hi, margin);
     let rot_inv = Rotation3::from_axis_angle(&Vector3::z_axis(), -yaw).into_inner();

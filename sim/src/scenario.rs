@@ -413,8 +413,9 @@ pub struct PhotogrammetryConfig {
     pub noise_m: f64,
     /// Local frame origin relative to the wreck centre, metres east, north, up.
     pub origin_offset_m: [f64; 3],
-    /// Rotation of the local frame about the vertical, degrees: local x
-    /// points this many degrees clockwise from east... see `photogrammetry`.
+    /// Rotation of the local frame about the vertical, degrees,
+    /// counter-clockwise seen from above: local x points this far
+    /// anticlockwise from east (180: west). See [`crate::photogrammetry`].
     pub yaw_deg: f64,
     /// Scale error of the model (1.0: true scale).
     pub scale: f64,

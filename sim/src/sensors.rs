@@ -7,6 +7,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, StandardNormal};
 
 use crate::clock::{SensorClock, utc_ns};
+use crate::geo::GridMap;
 use crate::mission::{TrueState, ned_to_enu, rotation_zyx, wrap_2pi};
 use crate::samples::{DvlSample, InsSample, PpsEdge, SonarBeam, SonarPing, Stamp};
 use crate::scenario::{DvlConfig, InsConfig, SonarConfig};
@@ -77,7 +78,7 @@ impl Multibeam {
         ping: u32,
         st: &TrueState,
         stamp: Stamp,
-        origin_utm: [f64; 2],
+        grid: &GridMap,
     ) -> (SonarPing, PingTruth) {
         let c = &self.cfg;
         let mut rng = ChaCha8Rng::from_seed(seed_bytes(self.seed));
@@ -126,7 +127,8 @@ impl Multibeam {
             };
             if let Some(h) = hit.filter(|h| h.t >= c.min_range_m && h.t <= c.max_range_m) {
                 bt.surface = Some(h.surface);
-                bt.point_utm = [origin_utm[0] + h.point.x, origin_utm[1] + h.point.y, -h.point.z];
+                let [e, n] = grid.to_utm(h.point.x, h.point.y);
+                bt.point_utm = [e, n, -h.point.z];
                 bt.true_range = h.t;
                 let cos_inc = h.normal.dot(&(-d)).clamp(0.05, 1.0);
                 let tan_inc = (1.0 - cos_inc * cos_inc).sqrt() / cos_inc;
@@ -192,7 +194,10 @@ impl Multibeam {
             PingTruth {
                 ping,
                 utc_ns: stamp.utc_ns,
-                sonar_utm: [origin_utm[0] + origin.x, origin_utm[1] + origin.y, -origin.z],
+                sonar_utm: {
+                    let [e, n] = grid.to_utm(origin.x, origin.y);
+                    [e, n, -origin.z]
+                },
                 beams: truth,
             },
         )
@@ -215,7 +220,7 @@ pub struct InsModel<'a> {
     pub cfg: &'a InsConfig,
     pub zone: u8,
     pub north: bool,
-    pub origin_utm: [f64; 2],
+    pub grid: GridMap,
 }
 
 impl InsModel<'_> {
@@ -239,8 +244,7 @@ impl InsModel<'_> {
                 + c.heading_bias_deg.to_radians()
                 + c.heading_noise_deg.to_radians() * normal(rng),
         );
-        let easting = self.origin_utm[0] + nav_x;
-        let northing = self.origin_utm[1] + nav_y;
+        let [easting, northing] = self.grid.to_utm(nav_x, nav_y);
         let (lat, lon) = crate::geo::from_utm(easting, northing, self.zone, self.north);
         let vel = [st.vel.x, st.vel.y, st.vel.z];
         (

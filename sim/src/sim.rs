@@ -71,6 +71,8 @@ pub struct Simulation {
     pub north: bool,
     /// UTM easting / northing of the mission frame's origin.
     pub origin_utm: [f64; 2],
+    /// Mission frame to UTM grid (convergence and scale included).
+    pub grid: crate::geo::GridMap,
     pings: Vec<PingSlot>,
     pings_lost: u64,
     ins: Vec<(InsSample, InsTruth)>,
@@ -108,7 +110,7 @@ impl Simulation {
         })?;
         let zone = scenario.utm_zone();
         let north = scenario.origin.lat_deg >= 0.0;
-        let (e0, n0) = crate::geo::to_utm(scenario.origin.lat_deg, scenario.origin.lon_deg, zone);
+        let grid = crate::geo::GridMap::new(scenario.origin.lat_deg, scenario.origin.lon_deg, zone);
         let seabed_probe = crate::world::Seabed::new(
             &scenario.seabed,
             [scenario.wreck.east_m, scenario.wreck.north_m],
@@ -132,7 +134,8 @@ impl Simulation {
             start_utc_ns,
             utm_zone: zone,
             north,
-            origin_utm: [e0, n0],
+            origin_utm: grid.origin_utm,
+            grid,
             pings: Vec::new(),
             pings_lost: 0,
             ins: Vec::new(),
@@ -212,12 +215,8 @@ impl Simulation {
         // INS.
         let ins_clock = self.clock(SensorId::Ins);
         let mut rng = sensors::rng_for(seed, "ins");
-        let model = InsModel {
-            cfg: &s.ins,
-            zone: self.utm_zone,
-            north: self.north,
-            origin_utm: self.origin_utm,
-        };
+        let model =
+            InsModel { cfg: &s.ins, zone: self.utm_zone, north: self.north, grid: self.grid };
         let dt = 1.0 / s.ins.rate_hz;
         let mut k: u64 = 0;
         let mut last_host = i64::MIN;
@@ -316,7 +315,7 @@ impl Simulation {
     pub fn ping(&self, i: usize) -> Option<(SonarPing, PingTruth)> {
         let slot = self.pings.get(i)?;
         let st = self.trajectory.at(slot.t);
-        Some(self.multibeam.ping(&self.world, slot.ping, &st, slot.stamp, self.origin_utm))
+        Some(self.multibeam.ping(&self.world, slot.ping, &st, slot.stamp, &self.grid))
     }
 
     pub fn ins(&self) -> &[(InsSample, InsTruth)] {

@@ -13,7 +13,7 @@ fn model_points_lie_on_the_wreck_within_the_noise() {
     s.photogrammetry.yaw_deg = 180.0;
     s.photogrammetry.noise_m = 0.005;
     let sim = Simulation::new(s).unwrap();
-    let pg = generate(&sim.scenario, &sim.world, sim.origin_utm);
+    let pg = generate(&sim.scenario, &sim.world, &sim.grid);
     assert!(pg.points.len() > 20_000, "{}", pg.points.len());
     let mut wreck = 0;
     let mut sum_sq = 0.0;
@@ -30,12 +30,12 @@ fn model_points_lie_on_the_wreck_within_the_noise() {
     assert!(wreck * 3 > pg.points.len(), "wreck {wreck} of {}", pg.points.len());
     // 180°: the local frame's x axis points west.
     let m = pg.local_to_utm();
-    assert!((m[(0, 0)] + 1.0).abs() < 1e-12 && (m[(1, 1)] + 1.0).abs() < 1e-12);
+    assert!((m[(0, 0)] + 1.0).abs() < 1e-2 && (m[(1, 1)] + 1.0).abs() < 1e-2);
     // The matrix and to_mission agree.
     let q = pg.to_mission(&Vec3::new(1.0, 2.0, 3.0));
     let u = m * nalgebra::Vector4::new(1.0, 2.0, 3.0, 1.0);
-    assert!((u.x - (q.x + sim.origin_utm[0])).abs() < 1e-6);
-    assert!((u.y - (q.y + sim.origin_utm[1])).abs() < 1e-6);
+    let [e, n] = sim.grid.to_utm(q.x, q.y);
+    assert!((u.x - e).abs() < 1e-6 && (u.y - n).abs() < 1e-6);
     assert!((u.z - q.z).abs() < 1e-9);
     // Rust on the wreck is redder than the sand is.
     let (mut red_w, mut red_s, mut nw, mut ns) = (0.0, 0.0, 0.0, 0.0);

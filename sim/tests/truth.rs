@@ -8,7 +8,8 @@ use seafuse_sim::world::{Surface, Vec3};
 use seafuse_sim::{Outlier, Sample, Simulation};
 
 fn mission_point(sim: &Simulation, utm: [f64; 3]) -> Vec3 {
-    Vec3::new(utm[0] - sim.origin_utm[0], utm[1] - sim.origin_utm[1], -utm[2])
+    let [x, y] = sim.grid.from_utm(utm[0], utm[1]);
+    Vec3::new(x, y, -utm[2])
 }
 
 #[test]
@@ -122,8 +123,9 @@ fn nav_error_is_what_the_ins_reported_minus_the_truth() {
     let t0 = sim.start_utc_ns;
     for (ins, err) in sim.ins() {
         let st = sim.trajectory.at((ins.stamp.utc_ns - t0) as f64 * 1e-9);
-        let e = ins.easting - (sim.origin_utm[0] + st.pos.x);
-        let n = ins.northing - (sim.origin_utm[1] + st.pos.y);
+        // Errors are true metres east / north (the mission frame), not grid.
+        let [x, y] = sim.grid.from_utm(ins.easting, ins.northing);
+        let (e, n) = (x - st.pos.x, y - st.pos.y);
         assert!((e - err.error_east).abs() < 1e-6 && (n - err.error_north).abs() < 1e-6);
         assert!((ins.depth + st.pos.z - err.error_depth).abs() < 1e-9);
         // lat/lon and easting/northing agree.

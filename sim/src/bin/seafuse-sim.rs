@@ -17,6 +17,9 @@ struct Args {
     /// Override the scenario's seed.
     #[arg(long)]
     seed: Option<u64>,
+    /// Also write the raw sensor channels as an MCAP log (as the daemon records them).
+    #[arg(long)]
+    mcap: bool,
 }
 
 fn main() -> ExitCode {
@@ -39,8 +42,15 @@ fn run(args: Args) -> Result<(), seafuse_sim::SimError> {
     let sim = seafuse_sim::Simulation::new(scenario)?;
     let prepared = t0.elapsed();
     let summary = seafuse_sim::write_run(&sim, &args.out)?;
+    let truth_done = t0.elapsed();
+    if args.mcap {
+        let rec = seafuse_sim::record::write_mcap(&sim, &args.out, "sim").map_err(|e| {
+            seafuse_sim::SimError::Parse { file: "mcap".into(), message: e.to_string() }
+        })?;
+        eprintln!("{}: {} bytes of raw sensor data", rec.file.display(), rec.bytes);
+    }
     eprintln!(
-        "{}: {:.1} s of mission, {} pings, {} detections ({} on the wreck), {} PG points; prepared in {:.2} s, total {:.2} s",
+        "{}: {:.1} s of mission, {} pings, {} detections ({} on the wreck), {} PG points; prepared in {:.2} s, truth and model written in {:.2} s, total {:.2} s",
         summary.scenario,
         summary.duration_s,
         summary.counts.pings,
@@ -48,6 +58,7 @@ fn run(args: Args) -> Result<(), seafuse_sim::SimError> {
         summary.counts.wreck_detections,
         summary.pg_points,
         prepared.as_secs_f64(),
+        truth_done.as_secs_f64(),
         t0.elapsed().as_secs_f64()
     );
     Ok(())
