@@ -115,11 +115,8 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
     if let Some(e) = &run.log_error {
         anyhow::bail!("processed log: {e}");
     }
-    let processed = run
-        .log
-        .as_ref()
-        .and_then(|l| l.file.clone())
-        .context("the replay wrote no log")?;
+    let processed =
+        run.log.as_ref().and_then(|l| l.file.clone()).context("the replay wrote no log")?;
     let swaths = read_swaths(&processed)?;
 
     // 3. Filters against the injected outliers.
@@ -130,9 +127,11 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
     let outliers = [filter_score.spike, filter_score.water_column, filter_score.nadir];
     let outlier_total: u64 = outliers.iter().map(|t| t.total).sum();
     let outlier_flagged: u64 = outliers.iter().map(|t| t.flagged).sum();
-    let recall = if outlier_total == 0 { 1.0 } else { outlier_flagged as f64 / outlier_total as f64 };
+    let recall =
+        if outlier_total == 0 { 1.0 } else { outlier_flagged as f64 / outlier_total as f64 };
     let flagged_total = outlier_flagged + filter_score.good.flagged;
-    let precision = if flagged_total == 0 { 1.0 } else { outlier_flagged as f64 / flagged_total as f64 };
+    let precision =
+        if flagged_total == 0 { 1.0 } else { outlier_flagged as f64 / flagged_total as f64 };
     let good_flagged = filter_score.good.fraction();
 
     // 4. Registration of the accepted soundings against the photogrammetry model.
@@ -282,7 +281,8 @@ fn register_and_score(
     for s in swaths {
         let Some(t) = truth.get(&s.ping) else { continue };
         for sounding in s.accepted() {
-            let Some(b) = t.beams.iter().find(|b| b.beam == sounding.beam && b.outlier == Outlier::None)
+            let Some(b) =
+                t.beams.iter().find(|b| b.beam == sounding.beam && b.outlier == Outlier::None)
             else {
                 continue;
             };
@@ -344,7 +344,14 @@ fn print_report(r: &DemoReport) {
     match &r.registration {
         Some(g) => println!(
             "  registration       fitness {:.3}, inlier RMSE {:.4} m, converged {}, degenerate {:?}; soundings vs truth: median {:.3} m, p95 {:.3} m (navigation drift before: {:.3} m); {:.2} s",
-            g.fitness, g.inlier_rmse, g.converged, g.degenerate, g.error_median_m, g.error_p95_m, g.drift_median_m, g.seconds
+            g.fitness,
+            g.inlier_rmse,
+            g.converged,
+            g.degenerate,
+            g.error_median_m,
+            g.error_p95_m,
+            g.drift_median_m,
+            g.seconds
         ),
         None => println!("  registration       failed"),
     }
