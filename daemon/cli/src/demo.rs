@@ -103,7 +103,7 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
     let mut config = config_for(&sim);
     let log_dir = out.join("log");
     clean_dir(&log_dir)?;
-    config.log.dir = log_dir;
+    config.log.dir = log_dir.clone();
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let run = runtime.block_on(service::run(
@@ -115,8 +115,7 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
     if let Some(e) = &run.log_error {
         anyhow::bail!("processed log: {e}");
     }
-    let processed =
-        run.log.as_ref().and_then(|l| l.file.clone()).context("the replay wrote no log")?;
+    let processed = newest_mcap(&log_dir)?.context("the replay wrote no log")?;
     let swaths = read_swaths(&processed)?;
 
     // 3. Filters against the injected outliers.
@@ -135,7 +134,7 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
     let good_flagged = filter_score.good.fraction();
 
     // 4. Registration of the accepted soundings against the photogrammetry model.
-    let pg = seafuse_sim::photogrammetry::generate(&sim.scenario, &sim.world, sim.origin_utm);
+    let pg = seafuse_sim::photogrammetry::generate(&sim.scenario, &sim.world, &sim.grid);
     let mut model = PointCloud::from_positions(
         pg.points.iter().map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]).collect(),
     );
@@ -206,6 +205,17 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         registration,
         failures,
     })
+}
+
+/// The newest `.mcap` file in `dir` (file names carry their UTC start).
+pub fn newest_mcap(dir: &Path) -> anyhow::Result<Option<PathBuf>> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("cannot list {}", dir.display()))?
+        .filter_map(|e| e.ok().map(|e| e.path()))
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    Ok(files.pop())
 }
 
 fn clean_dir(dir: &Path) -> anyhow::Result<()> {

@@ -1,0 +1,267 @@
+//! The real `seafused` process fed live by the simulator's raw streams: the
+//! sonar over a loopback TCP socket, the INS over a pseudo-terminal opened
+//! by path. SIGTERM must give a finished MCAP holding every byte sent, and
+//! a replay of that log must reproduce its processed outputs exactly;
+//! SIGKILL must leave a file a standard reader and `seafuse recover` can use.
+
+use seafuse::log::{Decoded, LogReader, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
+use seafuse_sim::wire::Wire;
+use seafuse_sim::{Scenario, SensorId, Simulation};
+use std::collections::BTreeMap;
+use std::io::Write;
+use std::net::TcpListener;
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+const NOMINAL: &str = include_str!("../../sim/scenarios/nominal.toml");
+/// Seconds of the nominal survey fed to the service.
+const FEED_S: f64 = 20.0;
+
+struct Feed {
+    sonar: Vec<Vec<u8>>,
+    ins: Vec<Vec<u8>>,
+    /// The interleaving: true = sonar chunk next.
+    order: Vec<bool>,
+}
+
+fn feed() -> (Feed, Simulation) {
+    let scenario = Scenario::from_toml(NOMINAL, "nominal.toml").unwrap();
+    let sim = Simulation::new(scenario).unwrap();
+    let mut wire = Wire::new();
+    let mut f = Feed { sonar: Vec::new(), ins: Vec::new(), order: Vec::new() };
+    let end = sim.start_utc_ns + (FEED_S * 1e9) as i64;
+    for sample in sim.samples() {
+        let Some(chunk) = wire.encode(&sample) else { continue };
+        if chunk.host_ns > end {
+            break;
+        }
+        match chunk.sensor {
+            SensorId::Sonar => {
+                f.sonar.push(chunk.bytes);
+                f.order.push(true);
+            }
+            SensorId::Ins => {
+                f.ins.push(chunk.bytes);
+                f.order.push(false);
+            }
+            _ => {}
+        }
+    }
+    (f, sim)
+}
+
+fn config(dir: &Path, sonar_addr: &str, ins_path: &str) -> PathBuf {
+    let text = format!(
+        r#"
+[vehicle]
+name = "test"
+[log]
+dir = "{log}"
+flush_period_s = 0.5
+[health]
+socket = "{sock}"
+[georef]
+utm_zone = 33
+[georef.sonar]
+lever_arm_m = [0.6, 0.0, 0.25]
+[georef.ins]
+lever_arm_m = [0.0, 0.0, 0.0]
+[sensors.sonar]
+name = "sonar"
+address = "{sonar_addr}"
+[[sensors.serial]]
+name = "ins"
+path = "{ins_path}"
+baud = 115200
+format = "nmea"
+"#,
+        log = dir.join("log").display(),
+        sock = dir.join("health.sock").display(),
+    );
+    let path = dir.join("seafused.toml");
+    std::fs::write(&path, text).unwrap();
+    path
+}
+
+struct Live {
+    child: Child,
+    _slave: serialport::TTYPort,
+    master: serialport::TTYPort,
+    sonar: std::net::TcpStream,
+}
+
+fn start(dir: &Path) -> Live {
+    let listener = TcpListener::bind("127.0.0.1:0").unwrap();
+    let addr = listener.local_addr().unwrap().to_string();
+    let (master, slave) = serialport::TTYPort::pair().unwrap();
+    let ins_path = serialport::SerialPort::name(&slave).unwrap();
+    let cfg = config(dir, &addr, &ins_path);
+    let child = Command::new(env!("CARGO_BIN_EXE_seafused"))
+        .arg("--config")
+        .arg(&cfg)
+        .stdout(Stdio::null())
+        .stderr(Stdio::inherit())
+        .spawn()
+        .unwrap();
+    listener.set_nonblocking(false).unwrap();
+    let (sonar, _) = listener.accept().unwrap();
+    Live { child, _slave: slave, master, sonar }
+}
+
+fn send(live: &mut Live, f: &Feed) -> (usize, usize) {
+    let (mut si, mut ii) = (0, 0);
+    let (mut sonar_bytes, mut ins_bytes) = (0, 0);
+    for &is_sonar in &f.order {
+        if is_sonar {
+            live.sonar.write_all(&f.sonar[si]).unwrap();
+            sonar_bytes += f.sonar[si].len();
+            si += 1;
+        } else {
+            live.master.write_all(&f.ins[ii]).unwrap();
+            ins_bytes += f.ins[ii].len();
+            ii += 1;
+            // A real INS line is paced by its baud rate; give the pty's
+            // small buffer time to drain into the service.
+            std::thread::sleep(Duration::from_micros(300));
+        }
+    }
+    live.master.flush().unwrap();
+    (sonar_bytes, ins_bytes)
+}
+
+fn log_file(dir: &Path) -> PathBuf {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("log"))
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    assert_eq!(files.len(), 1, "{files:?}");
+    files.remove(0)
+}
+
+fn wait_exit(child: &mut Child, within: Duration) -> std::process::ExitStatus {
+    let t = Instant::now();
+    loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            return s;
+        }
+        assert!(t.elapsed() < within, "seafused did not exit within {within:?}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Raw bytes per sensor, and the processed messages' payloads per topic, in order.
+fn contents(path: &Path) -> (BTreeMap<String, usize>, BTreeMap<String, Vec<Vec<u8>>>) {
+    let mut raw = BTreeMap::new();
+    let mut processed: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
+    for m in LogReader::open(path).unwrap() {
+        let Ok(m) = m else { break };
+        let topic = m.topic().to_string();
+        if topic.starts_with(RAW_PREFIX) {
+            if let Ok(Decoded::Raw(r)) = m.decode() {
+                *raw.entry(r.sensor).or_insert(0) += r.bytes.len();
+            }
+        } else if topic == SWATH_TOPIC || topic == POSE_TOPIC || topic == "/nav/fix" {
+            processed.entry(topic).or_default().push(m.data.clone());
+        }
+    }
+    (raw, processed)
+}
+
+#[test]
+fn sigterm_finishes_the_log_and_replay_reproduces_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (f, _sim) = feed();
+    let mut live = start(dir.path());
+    let (sonar_bytes, ins_bytes) = send(&mut live, &f);
+    // Let the last bytes through the pty and the pipeline.
+    std::thread::sleep(Duration::from_millis(1500));
+    let pid = live.child.id() as i32;
+    // SAFETY: signalling our own child process.
+    unsafe { libc::kill(pid, libc::SIGTERM) };
+    let status = wait_exit(&mut live.child, Duration::from_secs(20));
+    assert!(status.success(), "seafused exit: {status:?}");
+
+    let path = log_file(dir.path());
+    let mut reader = LogReader::open(&path).unwrap();
+    for m in reader.by_ref() {
+        m.unwrap();
+    }
+    assert!(reader.finished(), "SIGTERM must leave a finished file with its summary");
+    let (raw, live_out) = contents(&path);
+    assert_eq!(raw.get("sonar"), Some(&sonar_bytes), "every sonar byte sent is logged raw");
+    assert_eq!(raw.get("ins"), Some(&ins_bytes), "every INS byte sent is logged raw");
+    let swaths = live_out.get(SWATH_TOPIC).map_or(0, Vec::len);
+    assert!(
+        swaths as f64 > 0.8 * f.sonar.len() as f64,
+        "{swaths} swaths from {} pings",
+        f.sonar.len()
+    );
+
+    let replay_dir = dir.path().join("replay");
+    let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
+        .arg("--config")
+        .arg(dir.path().join("seafused.toml"))
+        .arg("--replay")
+        .arg(&path)
+        .arg("--log-dir")
+        .arg(&replay_dir)
+        .arg("--no-health-socket")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut replayed: Vec<PathBuf> =
+        std::fs::read_dir(&replay_dir).unwrap().map(|e| e.unwrap().path()).collect();
+    replayed.sort();
+    let (replay_raw, replay_out) = contents(&replayed[0]);
+    assert_eq!(replay_raw, raw, "replay logs the same raw bytes");
+    for topic in [SWATH_TOPIC, POSE_TOPIC, "/nav/fix"] {
+        let a = live_out.get(topic).map_or(&[][..], Vec::as_slice);
+        let b = replay_out.get(topic).map_or(&[][..], Vec::as_slice);
+        assert_eq!(a.len(), b.len(), "{topic}: message count live vs replay");
+        assert!(a == b, "{topic}: replayed outputs differ from live");
+    }
+}
+
+#[test]
+fn sigkill_leaves_a_readable_log_and_recover_finishes_it() {
+    let dir = tempfile::tempdir().unwrap();
+    let (f, _sim) = feed();
+    let mut live = start(dir.path());
+    let (sonar_bytes, _) = send(&mut live, &f);
+    // Longer than the flush period: everything sent is in closed chunks.
+    std::thread::sleep(Duration::from_millis(2500));
+    live.child.kill().unwrap();
+    let _ = live.child.wait();
+
+    let path = log_file(dir.path());
+    let mut reader = LogReader::open(&path).unwrap();
+    let mut sonar = 0;
+    for m in reader.by_ref() {
+        let Ok(m) = m else { break };
+        if let Ok(Decoded::Raw(r)) = m.decode()
+            && r.sensor == "sonar"
+        {
+            sonar += r.bytes.len();
+        }
+    }
+    assert!(!reader.finished(), "a killed writer cannot have written the summary");
+    assert_eq!(sonar, sonar_bytes, "every sonar byte older than the flush period survives");
+
+    let fixed = dir.path().join("fixed.mcap");
+    let out = Command::new(env!("CARGO_BIN_EXE_seafuse"))
+        .arg("recover")
+        .arg(&path)
+        .arg("--out")
+        .arg(&fixed)
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let mut reader = LogReader::open(&fixed).unwrap();
+    for m in reader.by_ref() {
+        m.unwrap();
+    }
+    assert!(reader.finished());
+}
