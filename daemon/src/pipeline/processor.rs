@@ -12,10 +12,11 @@ use seafuse_drivers::s7k::{Decoded, Flavour, Ping, PingAssembler, S7kDecoder, St
 use seafuse_drivers::{DecodeSummary, RxTime};
 use std::collections::VecDeque;
 
-/// A ping waits at most this long (in data time: the newest navigation or
-/// ping time seen) for navigation that covers it, before it is declared
-/// `no_nav`. Keeps latency bounded when a navigation source dies.
-const MAX_PING_HOLD_NS: i64 = 1_000_000_000;
+/// A ping waits at most this long (host receive time, which the log keeps,
+/// so a replay decides exactly as the live run did) for navigation that
+/// covers it, before it is declared `no_nav`. Keeps latency bounded when a
+/// navigation source dies.
+const MAX_PING_HOLD_NS: u64 = 1_000_000_000;
 /// Pings held at once; beyond this the oldest is resolved immediately.
 const MAX_HELD_PINGS: usize = 256;
 /// DVL beam angle of the Gavia's RDI DVL (Janus configuration).
@@ -120,8 +121,10 @@ pub struct Processor {
     nav: NavBuffer,
     georef: Georeferencer,
     filters: FilterChain,
-    held: VecDeque<(i64, Ping)>,
-    newest_data_ns: i64,
+    /// Pings waiting for navigation: ping time, host arrival (monotonic ns), ping.
+    held: VecDeque<(i64, u64, Ping)>,
+    /// Host monotonic receive time of the latest chunk.
+    now_mono_ns: u64,
     counters: ProcessorCounters,
     // Scratch buffers reused across calls: no allocation per chunk.
     pings: Vec<Ping>,
@@ -139,7 +142,7 @@ impl Processor {
             georef: Georeferencer::new(&config.georef),
             filters: FilterChain::from_config(&config.filters)?,
             held: VecDeque::new(),
-            newest_data_ns: i64::MIN,
+            now_mono_ns: 0,
             counters: ProcessorCounters::default(),
             pings: Vec::new(),
             nav_scratch: Vec::new(),
@@ -191,6 +194,7 @@ impl Processor {
 
     /// Feeds bytes received from input `sensor` at `rx`.
     pub fn push(&mut self, sensor: usize, rx: RxTime, bytes: &[u8], out: &mut Vec<Output>) {
+        self.now_mono_ns = self.now_mono_ns.max(rx.mono_ns);
         let Some(s) = self.sensors.get_mut(sensor) else { return };
         match &mut s.decoder {
             Decoder::S7k { .. } => self.decode_s7k(sensor, Some(bytes)),
@@ -247,7 +251,7 @@ impl Processor {
             self.decode_s7k(sensor, None);
             self.absorb(sensor, out);
         }
-        while let Some((t, ping)) = self.held.pop_front() {
+        while let Some((t, _, ping)) = self.held.pop_front() {
             self.resolve(t, ping, out);
         }
         for swath in self.filters.flush() {
@@ -262,7 +266,6 @@ impl Processor {
             match self.nav.push(&sample) {
                 Ok(()) => {
                     self.counters.nav_samples += 1;
-                    self.newest_data_ns = self.newest_data_ns.max(sample.time_utc_ns);
                     out.push(Output::Nav { sensor, sample });
                 }
                 Err(_) => self.counters.nav_rejected += 1,
@@ -271,10 +274,7 @@ impl Processor {
         for ping in std::mem::take(&mut self.pings) {
             self.counters.pings += 1;
             match ping.time_unix_ns() {
-                Ok(t) => {
-                    self.newest_data_ns = self.newest_data_ns.max(t);
-                    self.held.push_back((t, ping));
-                }
+                Ok(t) => self.held.push_back((t, self.now_mono_ns, ping)),
                 Err(e) => {
                     self.counters.no_nav += 1;
                     out.push(Output::NoNav {
@@ -290,13 +290,13 @@ impl Processor {
 
     fn release(&mut self, out: &mut Vec<Output>) {
         let covered = self.nav.newest_complete_ns();
-        while let Some(&(t, _)) = self.held.front() {
+        while let Some(&(t, arrived, _)) = self.held.front() {
             let nav_ready = covered.is_some_and(|c| c >= t);
-            let waited_enough = self.newest_data_ns.saturating_sub(t) > MAX_PING_HOLD_NS;
+            let waited_enough = self.now_mono_ns.saturating_sub(arrived) > MAX_PING_HOLD_NS;
             if !(nav_ready || waited_enough || self.held.len() > MAX_HELD_PINGS) {
                 break;
             }
-            if let Some((t, ping)) = self.held.pop_front() {
+            if let Some((t, _, ping)) = self.held.pop_front() {
                 self.resolve(t, ping, out);
             }
         }
