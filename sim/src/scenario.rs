@@ -471,7 +471,27 @@ pub enum Fault {
     SonarDisconnect { at_s: f64, duration_s: f64 },
 }
 
+/// The shipped scenarios, built in so `seafuse demo` needs no files.
+pub const BUILTIN: [(&str, &str); 3] = [
+    ("nominal", include_str!("../scenarios/nominal.toml")),
+    ("hard", include_str!("../scenarios/hard.toml")),
+    ("faults", include_str!("../scenarios/faults.toml")),
+];
+
 impl Scenario {
+    /// A shipped scenario by name (`nominal`, `hard`, `faults`).
+    pub fn builtin(name: &str) -> Result<Self, SimError> {
+        let (_, text) =
+            BUILTIN.iter().find(|(n, _)| *n == name).ok_or_else(|| SimError::Parse {
+                file: name.to_string(),
+                message: format!(
+                    "no built-in scenario {name:?} (have: {})",
+                    BUILTIN.map(|(n, _)| n).join(", ")
+                ),
+            })?;
+        Self::from_toml(text, &format!("sim/scenarios/{name}.toml"))
+    }
+
     /// Reads and validates a scenario file.
     pub fn from_file(path: &Path) -> Result<Self, SimError> {
         let text = std::fs::read_to_string(path)

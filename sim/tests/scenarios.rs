@@ -23,6 +23,14 @@ fn shipped_scenarios_load_and_say_what_they_promise() {
 }
 
 #[test]
+fn built_in_scenarios_are_the_shipped_files() {
+    for name in ["nominal", "hard", "faults"] {
+        assert_eq!(Scenario::builtin(name).unwrap(), common::load(name));
+    }
+    assert!(Scenario::builtin("nope").unwrap_err().to_string().contains("nominal"));
+}
+
+#[test]
 fn unknown_keys_are_rejected_with_their_name() {
     let err = Scenario::from_toml("[sonar]\nbeemz = 3\n", "x.toml").unwrap_err().to_string();
     assert!(err.contains("x.toml") && err.contains("beemz"), "{err}");
