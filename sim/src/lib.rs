@@ -28,6 +28,7 @@
 //! - Photogrammetry: see [`photogrammetry`].
 
 pub mod clock;
+pub mod files;
 pub mod geo;
 pub mod live;
 pub mod mission;

@@ -297,6 +297,12 @@ impl Simulation {
         self.events.sort_by_key(StreamEvent::host_ns);
     }
 
+    /// What `sensor`'s clock reads at the true UTC `utc_ns` (PPS: the host clock).
+    pub fn sensor_time_ns(&self, sensor: SensorId, utc_ns: i64) -> i64 {
+        let t = (utc_ns - self.start_utc_ns) as f64 * 1e-9;
+        self.clock(sensor).read_ns(self.start_utc_ns, t)
+    }
+
     /// Mission duration, seconds.
     pub fn duration(&self) -> f64 {
         self.trajectory.duration()

@@ -128,3 +128,24 @@ fn mcap_recording_holds_every_raw_chunk() {
     assert_eq!(per_sensor["pps"].0, summary.pps_edges);
     assert_eq!(per_sensor.values().map(|v| v.1).sum::<u64>(), summary.bytes);
 }
+
+#[test]
+fn recorded_s7k_and_nmea_files_decode() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = Simulation::new(common::short(2.0)).unwrap();
+    let files = seafuse_sim::files::write_recorded(&sim, dir.path()).unwrap();
+    let bytes = std::fs::read(&files.s7k).unwrap();
+    let summary = seafuse_drivers::s7k::decode_file_summary(&bytes);
+    assert_eq!(summary.skipped_bytes, 0, "{summary:?}");
+    assert_eq!(summary.errors_total, 0, "{summary:?}");
+    let n = |k: &str| summary.records.get(k).copied().unwrap_or(0);
+    assert_eq!(n("7200"), 1);
+    assert_eq!(n("7027"), sim.ping_count() as u64);
+    assert_eq!(n("7000"), sim.ping_count() as u64);
+    assert_eq!(n("1015"), sim.ins().len() as u64);
+    assert_eq!(n("1016"), sim.ins().len() as u64);
+    let nmea = std::fs::read(&files.nmea).unwrap();
+    let s = seafuse_drivers::nmea::decode_nmea_summary(&nmea);
+    assert_eq!(s.records.get("GGA").copied(), Some(sim.ins().len() as u64));
+    assert_eq!(s.skipped_bytes, 0);
+}

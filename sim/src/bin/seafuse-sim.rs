@@ -20,6 +20,9 @@ struct Args {
     /// Also write the raw sensor channels as an MCAP log (as the daemon records them).
     #[arg(long)]
     mcap: bool,
+    /// Also write the mission as recorded files: `sonar.s7k` and `ins.nmea`.
+    #[arg(long)]
+    files: bool,
 }
 
 fn main() -> ExitCode {
@@ -48,6 +51,10 @@ fn run(args: Args) -> Result<(), seafuse_sim::SimError> {
             seafuse_sim::SimError::Parse { file: "mcap".into(), message: e.to_string() }
         })?;
         eprintln!("{}: {} bytes of raw sensor data", rec.file.display(), rec.bytes);
+    }
+    if args.files {
+        let f = seafuse_sim::files::write_recorded(&sim, &args.out)?;
+        eprintln!("{}, {}: {} pings", f.s7k.display(), f.nmea.display(), f.pings);
     }
     eprintln!(
         "{}: {:.1} s of mission, {} pings, {} detections ({} on the wreck), {} PG points; prepared in {:.2} s, truth and model written in {:.2} s, total {:.2} s",
