@@ -19,18 +19,26 @@ fn decode(c: &mut Criterion<ThreadCpuTime>, name: &str, data: &[u8]) {
     let mut out = Vec::new();
     dec.feed(data, RxTime::default(), &mut out);
     let n = out.len() as u64;
-    eprintln!("{name}: {} bytes, {n} sentences per iteration", data.len());
+    eprintln!(
+        "{name}: {} bytes, {n} sentences per iteration, {} B per record",
+        data.len(),
+        std::mem::size_of::<seafuse_drivers::nmea::NmeaRecord>()
+    );
     let mut g = c.benchmark_group(name);
     g.throughput(Throughput::Bytes(data.len() as u64));
     g.bench_function("bytes", |b| {
         b.iter(|| {
             let mut dec = NmeaDecoder::new();
-            let mut out = Vec::with_capacity(n as usize);
+            // As the daemon does: records are handed on after each read.
+            let mut out = Vec::new();
+            let mut total = 0;
             for chunk in data.chunks(64 * 1024) {
                 dec.feed(black_box(chunk), RxTime::default(), &mut out);
+                total += out.len();
+                out.clear();
             }
             dec.finish(&mut out);
-            black_box(out.len())
+            black_box(total + out.len())
         })
     });
     g.throughput(Throughput::Elements(n));

@@ -22,12 +22,16 @@ fn benches(c: &mut Criterion<ThreadCpuTime>) {
     g.bench_function("bytes", |b| {
         b.iter(|| {
             let mut dec = Pd0Decoder::new();
-            let mut out = Vec::with_capacity(n as usize);
+            // As the daemon does: records are handed on after each read.
+            let mut out = Vec::new();
+            let mut total = 0;
             for chunk in data.chunks(64 * 1024) {
                 dec.feed(black_box(chunk), RxTime::default(), &mut out);
+                total += out.len();
+                out.clear();
             }
             dec.finish(&mut out);
-            black_box(out.len())
+            black_box(total + out.len())
         })
     });
     g.throughput(Throughput::Elements(n));
