@@ -368,3 +368,19 @@ fn records_carry_the_receive_time_of_their_first_byte() {
     assert_eq!((out[0].rx, out[0].offset), (a, 0));
     assert_eq!((out[1].rx, out[1].offset), (b, s1.len() as u64));
 }
+
+#[test]
+fn a_sentence_starting_mid_line_gets_its_own_chunk_time() {
+    let rx = |n: u64| RxTime { mono_ns: n, utc_ns: n as i64 };
+    let s = encode(*b"GP", &Sentence::Hdt(Hdt { heading_deg: Some(3.0) }));
+    // Junk, then the sentence, on one line arriving one byte per read.
+    let text = format!("junk junk {s}");
+    let mut dec = NmeaDecoder::new();
+    let mut out = Vec::new();
+    for (i, b) in text.as_bytes().iter().enumerate() {
+        dec.feed(std::slice::from_ref(b), rx(i as u64), &mut out);
+    }
+    assert_eq!(out.len(), 1);
+    assert_eq!(out[0].offset, 10);
+    assert_eq!(out[0].rx, rx(10));
+}

@@ -250,19 +250,34 @@ pub fn parse_sentence(text: &[u8]) -> Result<Parsed, NmeaError> {
     Ok(Parsed { talker: d.talker, checksum: d.checksum, sentence: d.sentence })
 }
 
-/// Which receive time applies to a stream offset: bytes buffered from an
-/// earlier chunk keep that chunk's time.
+/// Which receive time applies to a stream offset: bytes buffered from
+/// earlier chunks keep the time of the chunk they came in.
 #[derive(Clone, Copy)]
-struct RxMap {
+struct RxMap<'a> {
     chunk_start: u64,
-    earlier: RxTime,
+    /// (stream offset, receive time) of each earlier chunk in the line buffer.
+    earlier: &'a [(u64, RxTime)],
     current: RxTime,
 }
 
-impl RxMap {
+impl RxMap<'_> {
     fn at(&self, offset: u64) -> RxTime {
-        if offset < self.chunk_start { self.earlier } else { self.current }
+        if offset >= self.chunk_start {
+            return self.current;
+        }
+        self.earlier
+            .iter()
+            .rev()
+            .find(|(start, _)| *start <= offset)
+            .or(self.earlier.first())
+            .map_or(self.current, |(_, rx)| *rx)
     }
+}
+
+/// Drops chunk entries wholly before `from`, keeping the one that covers it.
+fn trim_chunks(chunks: &mut Vec<(u64, RxTime)>, from: u64) {
+    let keep = chunks.iter().rposition(|(start, _)| *start <= from).unwrap_or(0);
+    chunks.drain(..keep);
 }
 
 /// Streaming NMEA decoder. See the module documentation.
@@ -270,7 +285,7 @@ impl RxMap {
 pub struct NmeaDecoder {
     pending: Vec<u8>,
     pending_start: u64,
-    pending_rx: RxTime,
+    pending_chunks: Vec<(u64, RxTime)>,
     fed: u64,
     skipped: u64,
     bad_checksum: u64,
@@ -290,13 +305,18 @@ impl NmeaDecoder {
     pub fn feed(&mut self, chunk: &[u8], rx: RxTime, out: &mut Vec<NmeaRecord>) {
         let chunk_start = self.fed;
         self.fed += chunk.len() as u64;
-        let map = RxMap { chunk_start, earlier: self.pending_rx, current: rx };
+        let mut earlier = std::mem::take(&mut self.pending_chunks);
+        let map = RxMap { chunk_start, earlier: &earlier, current: rx };
         let mut pos = 0usize;
         if !self.pending.is_empty() {
             match memchr::memchr2(b'\n', b'\r', chunk) {
                 None => {
                     self.pending.extend_from_slice(chunk);
+                    earlier.push((chunk_start, rx));
+                    let map = RxMap { chunk_start: self.fed, earlier: &earlier, current: rx };
                     self.guard_pending(map, out);
+                    trim_chunks(&mut earlier, self.pending_start);
+                    self.pending_chunks = earlier;
                     return;
                 }
                 Some(end) => {
@@ -327,9 +347,11 @@ impl NmeaDecoder {
         if !tail.is_empty() {
             self.pending.extend_from_slice(tail);
             self.pending_start = chunk_start + (pos + at) as u64;
-            self.pending_rx = rx;
-            let map = RxMap { chunk_start, earlier: rx, current: rx };
+            let map = RxMap { chunk_start, earlier: &[], current: rx };
             self.guard_pending(map, out);
+            earlier.clear();
+            earlier.push((self.pending_start, rx));
+            self.pending_chunks = earlier;
         }
     }
 
@@ -340,8 +362,8 @@ impl NmeaDecoder {
             return;
         }
         let line = std::mem::take(&mut self.pending);
-        let map =
-            RxMap { chunk_start: self.fed, earlier: self.pending_rx, current: self.pending_rx };
+        let chunks = std::mem::take(&mut self.pending_chunks);
+        let map = RxMap { chunk_start: self.fed, earlier: &chunks, current: RxTime::default() };
         self.line(&line, self.pending_start, map, true, out);
     }
 
@@ -360,7 +382,6 @@ impl NmeaDecoder {
         let keep_start = self.pending_start + keep_from as u64;
         self.pending = keep.to_vec();
         self.pending_start = keep_start;
-        self.pending_rx = map.at(keep_start);
     }
 
     /// Records a problem; the text is only built while it will be kept, so
