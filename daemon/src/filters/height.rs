@@ -39,7 +39,9 @@ pub struct HeightFilter {
 
 impl HeightFilter {
     pub fn new(config: &HeightFilterConfig) -> Self {
-        let bin_width = config.bin_width_m as f32;
+        // Validation keeps bins ≥ 1 cm; the floor also bounds the state if
+        // a caller skips it.
+        let bin_width = (config.bin_width_m as f32).max(0.01);
         let bins = ((2.0 * ACROSS_EXTENT_M / bin_width).ceil() as usize).max(1);
         let window = config.window_pings.max(1) as usize;
         Self {

@@ -129,10 +129,11 @@ impl FilterCounts {
 }
 
 /// Whether a sounding has a detection the geometric filters can judge.
+/// Depths are compared in f32: one that does not fit is no detection.
 pub(crate) fn has_position(s: &Sounding) -> bool {
     !s.flags.contains(Flags::NO_DETECTION)
         && s.range > 0.0
-        && s.depth.is_finite()
+        && (s.depth as f32).is_finite()
         && s.range.is_finite()
         && s.across.is_finite()
         && s.below_sonar.is_finite()

@@ -179,9 +179,13 @@ impl SpikeFilter {
                     support += row[window(row)].iter().filter(|v| agree(v)).count();
                 }
                 let r = window(&centre.depth);
-                support += centre.depth[r.clone()].iter().filter(|v| agree(v)).count();
-                // The sounding itself is in the centre row and agrees with itself.
-                support -= usize::from(r.contains(&b) && centre.depth[b].is_finite());
+                let start = r.start;
+                // The sounding itself is in the centre row: it does not back itself.
+                support += centre.depth[r]
+                    .iter()
+                    .enumerate()
+                    .filter(|(k, v)| start + k != b && agree(v))
+                    .count();
                 if support >= self.min_support {
                     continue;
                 }
