@@ -79,7 +79,11 @@ pub fn process_files(
     inputs.push(Input { name: "sonar".into(), format: StreamFormat::S7k, network: false });
     contents.push(sonar_bytes);
 
-    let mut processor = Processor::new(config, inputs)?;
+    // Whole files go in navigation first, so the navigation buffer must hold
+    // the whole recording rather than the live service's recent window.
+    let mut config = config.clone();
+    config.georef.nav_history_s = f64::from(u32::MAX);
+    let mut processor = Processor::new(&config, inputs)?;
     let mut out = Vec::new();
     let mut swaths = Vec::new();
     let rx = RxTime::default();
