@@ -110,7 +110,7 @@ impl SceneParams {
             model_spacing: 0.042,
             survey_half: 16.0,
             beams: 256,
-            ping_spacing: 0.05,
+            ping_spacing: 0.15,
             range_noise: 0.05,
             ..SceneParams::small(seed)
         }
