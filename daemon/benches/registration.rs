@@ -23,7 +23,9 @@ fn load_and_prepare(c: &mut Criterion) {
     let params = Params::default();
     let mut g = c.benchmark_group("model");
     g.sample_size(10);
-    g.bench_function("load_1m_binary_ply", |b| b.iter(|| black_box(cloud::read_ply(&path).unwrap().len())));
+    g.bench_function("load_1m_binary_ply", |b| {
+        b.iter(|| black_box(cloud::read_ply(&path).unwrap().len()))
+    });
     let loaded = cloud::read_ply(&path).unwrap();
     g.bench_function("prepare_1m", |b| {
         b.iter(|| black_box(PreparedModel::new(&loaded, &params).unwrap().levels.len()))
@@ -45,22 +47,40 @@ fn register_and_refine(c: &mut Criterion) {
     let model = PreparedModel::new(&scene.model, &params).unwrap();
     let reg = registration::register(&model, &scene.soundings, &params).unwrap();
     let (rot, trans) = testscene::errors(&scene, &reg.transform);
-    eprintln!("cold register: rotation error {rot:.4} deg, translation error {trans:.4} m, {:?}", reg.seconds);
+    eprintln!(
+        "cold register: rotation error {rot:.4} deg, translation error {trans:.4} m, {:?}",
+        reg.seconds
+    );
 
     // 20,000 consecutive soundings (about one pass over the wreck).
     let start = scene.soundings.len() / 2 - 10_000;
-    let recent = PointCloud::from_positions(scene.soundings.positions[start..start + 20_000].to_vec());
+    let recent =
+        PointCloud::from_positions(scene.soundings.positions[start..start + 20_000].to_vec());
     let warm = registration::refine(&model, &recent, &reg.transform, &params).unwrap();
     let (rot, trans) = testscene::errors(&scene, &warm.transform);
-    eprintln!("warm start: rotation error {rot:.4} deg, translation error {trans:.4} m, {:?}", warm.seconds);
+    eprintln!(
+        "warm start: rotation error {rot:.4} deg, translation error {trans:.4} m, {:?}",
+        warm.seconds
+    );
 
     let mut g = c.benchmark_group("registration");
     g.sample_size(10);
     g.bench_function("register_cold_bench_scene", |b| {
-        b.iter(|| black_box(registration::register(&model, &scene.soundings, &params).unwrap().metrics.fitness))
+        b.iter(|| {
+            black_box(
+                registration::register(&model, &scene.soundings, &params).unwrap().metrics.fitness,
+            )
+        })
     });
     g.bench_function("refine_20k_vs_model", |b| {
-        b.iter(|| black_box(registration::refine(&model, &recent, &reg.transform, &params).unwrap().metrics.fitness))
+        b.iter(|| {
+            black_box(
+                registration::refine(&model, &recent, &reg.transform, &params)
+                    .unwrap()
+                    .metrics
+                    .fitness,
+            )
+        })
     });
     g.finish();
 }

@@ -11,7 +11,9 @@ use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let dir = PathBuf::from(args.next().ok_or("usage: register_scene OUT_DIR [SEED] [small|large] [yaw_deg]")?);
+    let dir = PathBuf::from(
+        args.next().ok_or("usage: register_scene OUT_DIR [SEED] [small|large] [yaw_deg]")?,
+    );
     let seed: u64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(1);
     let size = args.next().unwrap_or_else(|| "large".into());
     let mut p = if size == "small" { SceneParams::small(seed) } else { SceneParams::large(seed) };
@@ -32,6 +34,11 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
         "soundings": scene.soundings.len(),
     });
     std::fs::write(dir.join("truth.json"), serde_json::to_string_pretty(&truth)?)?;
-    println!("{} model points, {} soundings, yaw {:.1} deg", scene.model.len(), scene.soundings.len(), p.yaw_deg);
+    println!(
+        "{} model points, {} soundings, yaw {:.1} deg",
+        scene.model.len(),
+        scene.soundings.len(),
+        p.yaw_deg
+    );
     Ok(())
 }

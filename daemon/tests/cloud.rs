@@ -6,14 +6,22 @@ use seafuse::cloud::{self, CloudError, Location, PointCloud, ScalarKind};
 use std::path::Path;
 
 fn sample() -> PointCloud {
-    let positions: Vec<[f64; 3]> =
-        (0..50).map(|i| [456_123.456 + i as f64 * 0.01, 3_987_654.321 - i as f64 * 0.02, -57.25 + i as f64 * 0.001]).collect();
+    let positions: Vec<[f64; 3]> = (0..50)
+        .map(|i| {
+            [
+                456_123.456 + i as f64 * 0.01,
+                3_987_654.321 - i as f64 * 0.02,
+                -57.25 + i as f64 * 0.001,
+            ]
+        })
+        .collect();
     let mut c = PointCloud::from_positions(positions);
     c.colours = Some((0..50).map(|i| [i as u8, 200, 255 - i as u8]).collect());
     c.set_attribute("ping", ScalarKind::U32, (0..50).map(|i| 1000.0 + i as f64).collect()).unwrap();
     c.set_attribute("beam", ScalarKind::U16, (0..50).map(|i| (i % 512) as f64).collect()).unwrap();
     c.set_attribute("flags", ScalarKind::U16, (0..50).map(|i| (i % 3) as f64).collect()).unwrap();
-    c.set_attribute("uncertainty", ScalarKind::F32, (0..50).map(|i| 0.01 * i as f64).collect()).unwrap();
+    c.set_attribute("uncertainty", ScalarKind::F32, (0..50).map(|i| 0.01 * i as f64).collect())
+        .unwrap();
     c
 }
 
@@ -55,8 +63,10 @@ fn las_and_laz_round_trip_with_crs_and_extra_bytes() {
         assert_eq!(back.colours, c.colours);
         assert_eq!(back.attribute("ping").unwrap().values, c.attribute("ping").unwrap().values);
         let reader = las::Reader::from_path(&path).unwrap();
-        let geokeys = reader.header().all_vlrs().find(|v| v.record_id == 34735).expect("GeoKeyDirectory");
-        let keys: Vec<u16> = geokeys.data.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
+        let geokeys =
+            reader.header().all_vlrs().find(|v| v.record_id == 34735).expect("GeoKeyDirectory");
+        let keys: Vec<u16> =
+            geokeys.data.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
         assert_eq!(keys.last(), Some(&32633));
     }
 }
@@ -73,9 +83,17 @@ fn xyz_round_trip_and_dialects() {
 
     let text = "# SonarWiz export\nx,y,z\n\n456000.5,3980000.25,-57.5\n456001.5 , 3980001.25 , -57.75 // note\n456002\t3980002\t-58\n";
     let back = cloud::read_xyz_str(Path::new("m.txt"), text).unwrap();
-    assert_eq!(back.positions, vec![[456000.5, 3980000.25, -57.5], [456001.5, 3980001.25, -57.75], [456002.0, 3980002.0, -58.0]]);
+    assert_eq!(
+        back.positions,
+        vec![
+            [456000.5, 3980000.25, -57.5],
+            [456001.5, 3980001.25, -57.75],
+            [456002.0, 3980002.0, -58.0]
+        ]
+    );
     assert!(back.colours.is_none());
-    let frac = cloud::read_xyz_str(Path::new("c.txt"), "0 0 0 1.0 0.5 0.0\n1 1 1 0.0 0.0 1.0\n").unwrap();
+    let frac =
+        cloud::read_xyz_str(Path::new("c.txt"), "0 0 0 1.0 0.5 0.0\n1 1 1 0.0 0.0 1.0\n").unwrap();
     assert_eq!(frac.colours.unwrap(), vec![[255, 128, 0], [0, 0, 255]]);
 }
 
@@ -98,7 +116,11 @@ fn ply_binary_both_endians_and_ascii_with_skipped_elements() {
         for (i, p) in pts.iter().enumerate() {
             b.extend_from_slice(&f32b(p[0]));
             b.extend_from_slice(&f32b(p[1]));
-            b.extend_from_slice(&if le { (p[2] as f64).to_le_bytes() } else { (p[2] as f64).to_be_bytes() });
+            b.extend_from_slice(&if le {
+                (p[2] as f64).to_le_bytes()
+            } else {
+                (p[2] as f64).to_be_bytes()
+            });
             for v in [0.0f32, 0.0, 1.0] {
                 b.extend_from_slice(&f32b(v));
             }
@@ -112,7 +134,9 @@ fn ply_binary_both_endians_and_ascii_with_skipped_elements() {
         assert_eq!(c.attribute("quality").unwrap().values, vec![7.0, 7.0]);
     }
     let mut a = header("ascii", "", 2);
-    a.push_str("9 2 0 1\n1.5 -2.25 3.125 0 0 1 0 20 30 255\n4 5 -6.5 0 0 1 10 20 30 255\n3 0 1 2\n");
+    a.push_str(
+        "9 2 0 1\n1.5 -2.25 3.125 0 0 1 0 20 30 255\n4 5 -6.5 0 0 1 10 20 30 255\n3 0 1 2\n",
+    );
     let c = cloud::read_ply_bytes(Path::new("m.ply"), a.as_bytes()).unwrap();
     assert_eq!(c.positions[1], [4.0, 5.0, -6.5]);
 }
@@ -130,7 +154,8 @@ fn bad_files_name_file_and_line_or_offset() {
     let mut b = b"ply\nformat binary_little_endian 1.0\nelement vertex 3\nproperty float x\nproperty float y\nproperty float z\nend_header\n".to_vec();
     let body = b.len() as u64;
     b.extend_from_slice(&[0u8; 12 * 2 + 5]);
-    let (file, at, reason) = parse_error(cloud::read_ply_bytes(Path::new("wreck.ply"), &b).unwrap_err());
+    let (file, at, reason) =
+        parse_error(cloud::read_ply_bytes(Path::new("wreck.ply"), &b).unwrap_err());
     assert_eq!(file, "wreck.ply");
     assert_eq!(at, Location::Offset(body + 24), "{reason}");
 
@@ -145,13 +170,16 @@ fn bad_files_name_file_and_line_or_offset() {
     assert_eq!(at, Location::Line(9), "{reason}");
 
     // XYZ with two columns on line 3.
-    let (file, at, _) = parse_error(cloud::read_xyz_str(Path::new("mbes.xyz"), "1 2 3\n\n4 5\n").unwrap_err());
+    let (file, at, _) =
+        parse_error(cloud::read_xyz_str(Path::new("mbes.xyz"), "1 2 3\n\n4 5\n").unwrap_err());
     assert_eq!((file.as_str(), at), ("mbes.xyz", Location::Line(3)));
-    let (_, at, _) = parse_error(cloud::read_xyz_str(Path::new("mbes.xyz"), "1 2 3\n4 5 nope\n").unwrap_err());
+    let (_, at, _) =
+        parse_error(cloud::read_xyz_str(Path::new("mbes.xyz"), "1 2 3\n4 5 nope\n").unwrap_err());
     assert_eq!(at, Location::Line(2));
 
     // Not a PLY at all, and a missing file: both name the file.
-    let (_, at, _) = parse_error(cloud::read_ply_bytes(Path::new("x.ply"), b"solid stl\n").unwrap_err());
+    let (_, at, _) =
+        parse_error(cloud::read_ply_bytes(Path::new("x.ply"), b"solid stl\n").unwrap_err());
     assert_eq!(at, Location::Line(1));
     let e = cloud::read_cloud(Path::new("/nonexistent/model.ply")).unwrap_err();
     assert!(e.to_string().contains("/nonexistent/model.ply"), "{e}");

@@ -42,7 +42,7 @@ impl HeightMap {
             let ix = (((p[0] as f64 - lo[0]) / cell) as usize).min(nx - 1);
             let iy = (((p[1] as f64 - lo[1]) / cell) as usize).min(ny - 1);
             if let Some(c) = z.get_mut(iy * nx + ix)
-                && !(p[2] <= *c)
+                && (c.is_nan() || p[2] > *c)
             {
                 *c = p[2];
             }

@@ -327,7 +327,14 @@ fn finish(
     let sigma = if fine.sigma.is_finite() { fine.sigma } else { level.voxel };
     let threshold = (3.0 * sigma).max(level.voxel);
     let footprint = 4.0 * level.voxel;
-    let metrics = metrics::evaluate(&sound.all, &level.target(), &fine.pose, threshold, footprint, level.voxel);
+    let metrics = metrics::evaluate(
+        &sound.all,
+        &level.target(),
+        &fine.pose,
+        threshold,
+        footprint,
+        level.voxel,
+    );
     seconds.metrics = t.elapsed().as_secs_f64();
     let min_overlap = params.min_overlap.min(sound.all.len() / 4).max(10);
     if metrics.overlapping < min_overlap
