@@ -101,6 +101,30 @@ impl HeightMap {
         self.z.get(iy * self.nx + ix).copied().filter(|v| !v.is_nan())
     }
 
+    /// Whether the cell under (x, y) or one of its eight neighbours is occupied:
+    /// a cheap test that spares far-off points a tree search.
+    pub fn near(&self, x: f64, y: f64) -> bool {
+        let fx = ((x - self.origin[0]) / self.cell).floor();
+        let fy = ((y - self.origin[1]) / self.cell).floor();
+        if fx < -1.0 || fy < -1.0 || fx > self.nx as f64 || fy > self.ny as f64 {
+            return false;
+        }
+        let (ix, iy) = (fx as i64, fy as i64);
+        for dy in -1..=1 {
+            for dx in -1..=1 {
+                let (cx, cy) = (ix + dx, iy + dy);
+                if cx >= 0 && cy >= 0 && (cx as usize) < self.nx && (cy as usize) < self.ny {
+                    if let Some(z) = self.z.get(cy as usize * self.nx + cx as usize)
+                        && !z.is_nan()
+                    {
+                        return true;
+                    }
+                }
+            }
+        }
+        false
+    }
+
     /// Occupied cells as (centre x, centre y, z, hp).
     fn cells(&self) -> Vec<[f64; 4]> {
         let mut out = Vec::new();

@@ -69,6 +69,20 @@ pub struct Target<'a> {
     pub points: &'a [[f32; 3]],
     pub normals: &'a [[f32; 3]],
     pub tree: &'a Tree,
+    /// The model's horizontal footprint, to skip the tree search for points off it.
+    pub footprint: Option<&'a super::coarse::HeightMap>,
+}
+
+impl Target<'_> {
+    #[inline]
+    pub fn nearest(&self, p: &Vector3<f64>) -> Option<(usize, f32)> {
+        if let Some(f) = self.footprint
+            && !f.near(p.x, p.y)
+        {
+            return None;
+        }
+        self.tree.nearest(&[p.x as f32, p.y as f32, p.z as f32])
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -207,8 +221,7 @@ fn collect(source: &[[f32; 3]], target: &Target, pose: &Pose, tau: f64, matches:
     let tau2 = (tau * tau) as f32;
     for sp in source {
         let p = pose.apply(sp);
-        let q32 = [p.x as f32, p.y as f32, p.z as f32];
-        let Some((i, d2)) = target.tree.nearest(&q32) else { continue };
+        let Some((i, d2)) = target.nearest(&p) else { continue };
         if d2 > tau2 {
             continue;
         }

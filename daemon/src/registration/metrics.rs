@@ -45,8 +45,7 @@ pub fn evaluate(
     let (mut in_sq, mut sum, mut sq) = (0.0f64, 0.0f64, 0.0f64);
     for sp in source {
         let p = pose.apply(sp);
-        let q32 = [p.x as f32, p.y as f32, p.z as f32];
-        let Some((i, d2)) = target.tree.nearest(&q32) else { continue };
+        let Some((i, d2)) = target.nearest(&p) else { continue };
         if d2 > f2 {
             continue;
         }

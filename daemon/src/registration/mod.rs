@@ -104,8 +104,13 @@ pub struct ModelLevel {
 }
 
 impl ModelLevel {
-    fn target(&self) -> Target<'_> {
-        Target { points: &self.points, normals: &self.normals, tree: &self.tree }
+    fn target<'a>(&'a self, footprint: &'a HeightMap) -> Target<'a> {
+        Target {
+            points: &self.points,
+            normals: &self.normals,
+            tree: &self.tree,
+            footprint: Some(footprint),
+        }
     }
 }
 
@@ -290,13 +295,13 @@ fn multires(
         let (Some(level), Some(src)) = (model.levels.get(l), sound.levels.get(l)) else { continue };
         let max_distance = if l == start_level { first_distance } else { 3.0 * level.voxel };
         let p = IcpParams {
-            max_iterations: if l == 0 { 30 } else { 20 },
+            max_iterations: if l == 0 { 20 } else { 12 },
             max_distance,
             min_distance: level.voxel,
             estimate_scale: params.estimate_scale,
             degenerate_ratio: params.degenerate_ratio,
         };
-        let out = icp::icp(src, &level.target(), pose, &p);
+        let out = icp::icp(src, &level.target(&model.heights), pose, &p);
         pose = out.pose;
         last = Some(out);
     }
@@ -329,7 +334,7 @@ fn finish(
     let footprint = 4.0 * level.voxel;
     let metrics = metrics::evaluate(
         &sound.all,
-        &level.target(),
+        &level.target(&model.heights),
         &fine.pose,
         threshold,
         footprint,
@@ -405,13 +410,13 @@ pub fn register(
         for cand in &found {
             let pose = Pose::from_yaw(cand.yaw, cand.translation);
             let p = IcpParams {
-                max_iterations: 30,
+                max_iterations: 20,
                 max_distance: 2.0 * c,
                 min_distance: level.voxel,
                 estimate_scale: false,
                 degenerate_ratio: params.degenerate_ratio,
             };
-            let out = icp::icp(src, &level.target(), pose, &p);
+            let out = icp::icp(src, &level.target(&model.heights), pose, &p);
             // Judged one level finer, where a wrong yaw no longer hides in the voxel size.
             let (judge, judge_src) = match (model.levels.get(top - 1), sound.levels.get(top - 1)) {
                 (Some(l), Some(s)) if top > 0 => (l, s),
@@ -419,7 +424,7 @@ pub fn register(
             };
             let m = metrics::evaluate(
                 judge_src,
-                &judge.target(),
+                &judge.target(&model.heights),
                 &out.pose,
                 judge.voxel,
                 4.0 * judge.voxel,
