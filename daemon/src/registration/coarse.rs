@@ -113,12 +113,14 @@ impl HeightMap {
         for dy in -1..=1 {
             for dx in -1..=1 {
                 let (cx, cy) = (ix + dx, iy + dy);
-                if cx >= 0 && cy >= 0 && (cx as usize) < self.nx && (cy as usize) < self.ny {
-                    if let Some(z) = self.z.get(cy as usize * self.nx + cx as usize)
-                        && !z.is_nan()
-                    {
-                        return true;
-                    }
+                if cx >= 0
+                    && cy >= 0
+                    && (cx as usize) < self.nx
+                    && (cy as usize) < self.ny
+                    && let Some(z) = self.z.get(cy as usize * self.nx + cx as usize)
+                    && !z.is_nan()
+                {
+                    return true;
                 }
             }
         }
