@@ -168,7 +168,7 @@ impl std::fmt::Display for Location {
 
 #[derive(Debug, thiserror::Error)]
 pub enum CloudError {
-    #[error("{}: {source}", path.display())]
+    #[error("cannot read or write {}", path.display())]
     Io { path: PathBuf, source: std::io::Error },
     #[error("{}, {at}: {reason}", path.display())]
     Parse { path: PathBuf, at: Location, reason: String },
