@@ -152,8 +152,12 @@ fn wait_exit(child: &mut Child, within: Duration) -> std::process::ExitStatus {
     }
 }
 
-/// Raw bytes per sensor, and the processed messages' payloads per topic, in order.
-fn contents(path: &Path) -> (BTreeMap<String, usize>, BTreeMap<String, Vec<Vec<u8>>>) {
+/// Raw bytes per sensor.
+type RawBytes = BTreeMap<String, usize>;
+/// Processed messages' payloads per topic, in order.
+type Processed = BTreeMap<String, Vec<Vec<u8>>>;
+
+fn contents(path: &Path) -> (RawBytes, Processed) {
     let mut raw = BTreeMap::new();
     let mut processed: BTreeMap<String, Vec<Vec<u8>>> = BTreeMap::new();
     for m in LogReader::open(path).unwrap() {
