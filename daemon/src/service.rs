@@ -149,6 +149,9 @@ pub async fn run(
             tasks.spawn(async move { replay(reader, speed, tx, stop).await });
         }
     }
+    // Live, the service runs until told to stop even with no source
+    // configured (or all of them gone); a replay ends with its recording.
+    let mut keep_open = matches!(mode, Mode::Live).then(|| tx.clone());
     drop(tx);
 
     let (health_tx, health_rx) = watch::channel(HealthSnapshot::default());
@@ -191,6 +194,7 @@ pub async fn run(
         r = &mut core => r,
         _ = async { let _ = shutdown.wait_for(|s| *s).await; } => {
             let _ = stop_sources_tx.send(true);
+            keep_open.take();
             core.await
         }
     };
