@@ -10,8 +10,10 @@
 //!   positive, pitch bow up positive), `VTG` (course and speed over ground),
 //!   and once per second of INS time a `ZDA` (the UTC label PPS pairs with).
 //!   All times are the INS clock's.
-//! - DVL: not yet. The PD0 encoder (drivers::pd0) has not landed; DVL
-//!   samples are produced as typed values only.
+//! - DVL: one Teledyne RDI PD0 ensemble per sample (fixed leader, variable
+//!   leader with the DVL clock's time, bottom track with the four vertical
+//!   beam ranges in cm, 0 = no bottom lock, and the velocity over ground in
+//!   ship coordinates, mm/s), as an ExplorerDVL sends it.
 //! - PPS: not bytes; see [`pps_edge`] for the drivers' edge value.
 //! - Garbage faults: the random bytes, on the named sensor's line.
 
@@ -21,9 +23,12 @@ use seafuse_drivers::s7k::{
     SevenKTime, SonarSettings,
 };
 
-use crate::samples::{InsSample, PpsEdge, SonarPing, StreamEvent};
+use crate::samples::{DvlSample, InsSample, PpsEdge, SonarPing, StreamEvent};
 use crate::scenario::SensorId;
 use crate::sim::Sample;
+use seafuse_drivers::pd0::{
+    self, BAD_VELOCITY, BottomTrack, Ensemble, FixedLeader, VariableLeader,
+};
 
 /// The 7k device id the simulated MB2250 uses in its record headers.
 pub const SONAR_DEVICE_ID: u32 = 2250;
@@ -90,7 +95,13 @@ impl Wire {
                     bytes: bytes.clone(),
                 })
             }
-            Sample::Dvl(_) | Sample::Pps(_) | Sample::Event(_) => None,
+            Sample::Dvl(d) => Some(RawChunk {
+                sensor: SensorId::Dvl,
+                host_ns: d.stamp.host_ns,
+                host_mono_ns: d.stamp.host_mono_ns,
+                bytes: dvl(d),
+            }),
+            Sample::Pps(_) | Sample::Event(_) => None,
         }
     }
 
@@ -270,4 +281,59 @@ mod tests {
         assert_eq!(civil_from_days(19_886), (2024, 6, 12));
         assert_eq!(civil_from_days(11_016), (2000, 2, 29));
     }
+}
+
+/// One DVL sample as a PD0 ensemble.
+pub fn dvl(d: &DvlSample) -> Vec<u8> {
+    let ns = d.stamp.sensor_ns;
+    let secs = ns.div_euclid(1_000_000_000);
+    let (year, month, day) = civil_from_days(secs.div_euclid(86_400));
+    let sod = secs.rem_euclid(86_400);
+    let hundredths = (ns.rem_euclid(1_000_000_000) / 10_000_000) as u8;
+    let rtc = [
+        (year % 100) as u8,
+        month,
+        day,
+        (sod / 3600) as u8,
+        (sod / 60 % 60) as u8,
+        (sod % 60) as u8,
+        hundredths,
+    ];
+    let range_cm = d
+        .beam_range
+        .map(|r| r.map_or(0u32, |m| (m * 100.0).round().clamp(0.0, 16_777_215.0) as u32));
+    let mm_s = |v: f64| (v * 1000.0).round().clamp(-32_767.0, 32_767.0) as i16;
+    let locked = d.altitude.is_some();
+    let velocity = if locked {
+        [mm_s(d.vel_body[1]), mm_s(d.vel_body[0]), mm_s(-d.vel_body[2]), 0]
+    } else {
+        [BAD_VELOCITY; 4]
+    };
+    let ensemble = Ensemble {
+        fixed_leader: Some(FixedLeader {
+            firmware_version: 51,
+            beams: 4,
+            cells: 0,
+            pings_per_ensemble: 1,
+            // Ship coordinates (EX bits 3-4 = 10), tilts and bin mapping used.
+            coord_transform: 0b0001_0111,
+            ..FixedLeader::default()
+        }),
+        variable_leader: Some(VariableLeader {
+            ensemble_number: d.ensemble,
+            rtc,
+            sound_speed_m_s: 1500,
+            ..VariableLeader::default()
+        }),
+        bottom_track: Some(BottomTrack {
+            pings_per_ensemble: 1,
+            range_lsw_cm: range_cm.map(|r| (r & 0xFFFF) as u16),
+            range_msb: Some(range_cm.map(|r| (r >> 16) as u8)),
+            velocity_mm_s: velocity,
+            percent_good: if locked { [100; 4] } else { [0; 4] },
+            ..BottomTrack::default()
+        }),
+        ..Ensemble::default()
+    };
+    pd0::encode_ensemble(&ensemble).unwrap_or_default()
 }

@@ -155,17 +155,17 @@ impl NavExtractor {
         })
     }
 
-    /// DVL altitude and velocity from a PD0 ensemble.
-    pub fn pd0(&mut self, e: &Ensemble, janus_deg: f64) -> Option<NavSample> {
+    /// DVL altitude from a PD0 ensemble.
+    pub fn pd0(&mut self, e: &Ensemble) -> Option<NavSample> {
         let time_utc_ns = e.sensor_time_ns().unwrap_or_else(|| self.host_time(e.rx));
-        let altitude = pd0_altitude(e, janus_deg)?;
+        let altitude = pd0_altitude(e)?;
         Some(NavSample { time_utc_ns, altitude: Some(altitude), ..NavSample::default() })
     }
 }
 
-/// Altitude above the seabed from bottom-track slant ranges: the mean of the
-/// valid beams' ranges times the cosine of the beam (Janus) angle.
-pub fn pd0_altitude(e: &Ensemble, janus_deg: f64) -> Option<f64> {
+/// Altitude above the seabed from bottom track: the mean of the valid
+/// beams' ranges (RDI reports them as vertical ranges already).
+pub fn pd0_altitude(e: &Ensemble) -> Option<f64> {
     let bt = e.bottom_track.as_ref()?;
     let ranges: Vec<f64> = (0..4)
         .filter_map(|b| bt.range_cm(b))
@@ -175,6 +175,5 @@ pub fn pd0_altitude(e: &Ensemble, janus_deg: f64) -> Option<f64> {
     if ranges.is_empty() {
         return None;
     }
-    let mean = ranges.iter().sum::<f64>() / ranges.len() as f64;
-    Some(mean * janus_deg.to_radians().cos())
+    Some(ranges.iter().sum::<f64>() / ranges.len() as f64)
 }

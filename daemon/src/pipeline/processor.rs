@@ -19,8 +19,6 @@ use std::collections::VecDeque;
 const MAX_PING_HOLD_NS: u64 = 1_000_000_000;
 /// Pings held at once; beyond this the oldest is resolved immediately.
 const MAX_HELD_PINGS: usize = 256;
-/// DVL beam angle of the Gavia's RDI DVL (Janus configuration).
-const DVL_JANUS_DEG: f64 = 30.0;
 
 /// One byte stream the processor decodes.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -206,8 +204,7 @@ impl Processor {
             Decoder::Pd0(d) => {
                 let mut ensembles = Vec::new();
                 d.feed(bytes, rx, &mut ensembles);
-                self.nav_scratch
-                    .extend(ensembles.iter().filter_map(|e| s.nav.pd0(e, DVL_JANUS_DEG)));
+                self.nav_scratch.extend(ensembles.iter().filter_map(|e| s.nav.pd0(e)));
             }
             Decoder::Pd6(d) => {
                 let mut records = Vec::new();
