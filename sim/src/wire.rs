@@ -271,18 +271,6 @@ fn civil_from_days(z: i64) -> (i64, u8, u8) {
     (if m <= 2 { y + 1 } else { y }, m, d)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    #[test]
-    fn civil_dates() {
-        assert_eq!(civil_from_days(0), (1970, 1, 1));
-        assert_eq!(civil_from_days(19_886), (2024, 6, 12));
-        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
-    }
-}
-
 /// One DVL sample as a PD0 ensemble.
 pub fn dvl(d: &DvlSample) -> Vec<u8> {
     let ns = d.stamp.sensor_ns;
@@ -336,4 +324,16 @@ pub fn dvl(d: &DvlSample) -> Vec<u8> {
         ..Ensemble::default()
     };
     pd0::encode_ensemble(&ensemble).unwrap_or_default()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn civil_dates() {
+        assert_eq!(civil_from_days(0), (1970, 1, 1));
+        assert_eq!(civil_from_days(19_886), (2024, 6, 12));
+        assert_eq!(civil_from_days(11_016), (2000, 2, 29));
+    }
 }
