@@ -95,6 +95,17 @@ pub struct PingTruth {
     pub beams: Vec<BeamTruth>,
 }
 
+impl PingTruth {
+    /// The truth of beam number `beam`. Beams are stored in beam order, so
+    /// this is an index, with a search only if a ping was built otherwise.
+    pub fn beam(&self, beam: u16) -> Option<&BeamTruth> {
+        match self.beams.get(usize::from(beam)) {
+            Some(b) if b.beam == beam => Some(b),
+            _ => self.beams.iter().find(|b| b.beam == beam),
+        }
+    }
+}
+
 /// INS error at one of its outputs.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct InsTruth {

@@ -102,7 +102,7 @@ fn decode_and_process_simulated_recordings() {
                 continue;
             }
             let Some(t) = truth.get(&(ping[i] as u32)) else { continue };
-            let Some(b) = t.beams.iter().find(|b| f64::from(b.beam) == beam[i]) else { continue };
+            let Some(b) = t.beam(beam[i] as u16) else { continue };
             let p = cloud.positions[i];
             let d = ((p[0] - b.point_utm[0]).powi(2)
                 + (p[1] - b.point_utm[1]).powi(2)

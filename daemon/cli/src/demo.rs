@@ -266,7 +266,7 @@ fn labelled(swaths: &[Swath], truth: &BTreeMap<u32, PingTruth>) -> (Vec<Flags>, 
     for s in swaths {
         let Some(t) = truth.get(&s.ping) else { continue };
         for sounding in &s.soundings {
-            let Some(b) = t.beams.iter().find(|b| b.beam == sounding.beam) else { continue };
+            let Some(b) = t.beam(sounding.beam) else { continue };
             let label = match b.outlier {
                 Outlier::Spike => Truth::Spike,
                 Outlier::WaterColumn => Truth::WaterColumn,
@@ -300,9 +300,7 @@ fn register_and_score(
     for s in swaths {
         let Some(t) = truth.get(&s.ping) else { continue };
         for sounding in s.accepted() {
-            let Some(b) =
-                t.beams.iter().find(|b| b.beam == sounding.beam && b.outlier == Outlier::None)
-            else {
+            let Some(b) = t.beam(sounding.beam).filter(|b| b.outlier == Outlier::None) else {
                 continue;
             };
             let measured = [sounding.easting, sounding.northing, -sounding.depth];
