@@ -217,19 +217,6 @@ fn format_name(f: StreamFormat) -> String {
     .to_string()
 }
 
-/// The format a stream's first bytes show, for recorded sensors the
-/// configuration does not name.
-pub fn sniff_input(name: &str, bytes: &[u8]) -> Input {
-    let (format, network) = match bytes {
-        [5, 0, 36, 0, ..] => (StreamFormat::S7k, true),
-        [5, 0, _, _, 0xFF, 0xFF, 0, 0, ..] => (StreamFormat::S7k, false),
-        [0x7F, 0x7F, ..] => (StreamFormat::Pd0, false),
-        [b':', ..] => (StreamFormat::Pd6, false),
-        _ => (StreamFormat::Nmea, false),
-    };
-    Input { name: name.to_string(), format, network }
-}
-
 async fn replay(
     mut reader: LogReader,
     speed: Option<f64>,
@@ -326,7 +313,7 @@ impl Core {
     fn input_for(&mut self, sensor: &str, bytes: &[u8]) -> usize {
         match self.processor.input_index(sensor) {
             Some(i) => i,
-            None => self.processor.add_input(sniff_input(sensor, bytes)),
+            None => self.processor.add_input(Input::sniff(sensor, bytes)),
         }
     }
 

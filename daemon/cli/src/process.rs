@@ -32,16 +32,6 @@ pub struct Args {
     json: bool,
 }
 
-/// Guesses a navigation file's format from its first bytes.
-pub fn sniff_format(bytes: &[u8]) -> StreamFormat {
-    let start = bytes.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(0);
-    match bytes.get(start..start + 2) {
-        Some([0x7F, 0x7F]) => StreamFormat::Pd0,
-        Some([b':', _]) => StreamFormat::Pd6,
-        _ => StreamFormat::Nmea,
-    }
-}
-
 /// What `process` did.
 #[derive(Debug, serde::Serialize)]
 pub struct Summary {
@@ -67,11 +57,7 @@ pub fn process_files(
     for (i, path) in nav.iter().enumerate() {
         let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        inputs.push(Input {
-            name: format!("nav{i}"),
-            format: sniff_format(&bytes),
-            network: false,
-        });
+        inputs.push(Input::sniff(&format!("nav{i}"), &bytes));
         contents.push(bytes);
     }
     let sonar_bytes =

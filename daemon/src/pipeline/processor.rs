@@ -31,6 +31,21 @@ pub struct Input {
 }
 
 impl Input {
+    /// The input a stream's first bytes show: for recorded sensors the
+    /// configuration does not name, and for navigation files given without
+    /// a format. Text formats may start after blank lines.
+    pub fn sniff(name: &str, bytes: &[u8]) -> Input {
+        let text_start = bytes.iter().position(|b| !b.is_ascii_whitespace()).unwrap_or(0);
+        let (format, network) = match (bytes, bytes.get(text_start)) {
+            ([5, 0, 36, 0, ..], _) => (StreamFormat::S7k, true),
+            ([5, 0, _, _, 0xFF, 0xFF, 0, 0, ..], _) => (StreamFormat::S7k, false),
+            ([0x7F, 0x7F, ..], _) => (StreamFormat::Pd0, false),
+            (_, Some(b':')) => (StreamFormat::Pd6, false),
+            _ => (StreamFormat::Nmea, false),
+        };
+        Input { name: name.to_string(), format, network }
+    }
+
     /// Every input the configuration names: the sonar, serial and UDP sensors.
     pub fn from_config(config: &Config) -> Vec<Input> {
         let mut inputs = Vec::new();
@@ -398,4 +413,25 @@ pub fn ping_observation(ping: &Ping, time_utc_ns: i64) -> Option<PingObservation
         sample_rate_hz: 0.0,
         beams,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn sniff_tells_the_formats_apart() {
+        let f = |b: &[u8]| {
+            let i = Input::sniff("x", b);
+            (i.format, i.network)
+        };
+        assert_eq!(f(&[5, 0, 36, 0, 1, 0, 0, 0]), (StreamFormat::S7k, true));
+        assert_eq!(f(&[5, 0, 60, 0, 0xFF, 0xFF, 0, 0]), (StreamFormat::S7k, false));
+        assert_eq!(f(&[0x7F, 0x7F, 0x10, 0]), (StreamFormat::Pd0, false));
+        assert_eq!(f(b"\r\n:SA,  +1.25, -0.50, 123.00\r\n"), (StreamFormat::Pd6, false));
+        assert_eq!(
+            f(b"$INGGA,120000.00,3549.26,N,01434.50,E,1,,,-51.0,M,,,,*hh\r\n"),
+            (StreamFormat::Nmea, false)
+        );
+    }
 }
