@@ -142,6 +142,9 @@ pub struct Processor {
     // Scratch buffers reused across calls: no allocation per chunk.
     pings: Vec<Ping>,
     nav_scratch: Vec<NavSample>,
+    nmea_scratch: Vec<seafuse_drivers::nmea::NmeaRecord>,
+    pd0_scratch: Vec<seafuse_drivers::pd0::Ensemble>,
+    pd6_scratch: Vec<seafuse_drivers::pd6::Pd6Record>,
 }
 
 impl Processor {
@@ -159,6 +162,9 @@ impl Processor {
             counters: ProcessorCounters::default(),
             pings: Vec::new(),
             nav_scratch: Vec::new(),
+            nmea_scratch: Vec::new(),
+            pd0_scratch: Vec::new(),
+            pd6_scratch: Vec::new(),
         })
     }
 
@@ -208,26 +214,42 @@ impl Processor {
     /// Feeds bytes received from input `sensor` at `rx`.
     pub fn push(&mut self, sensor: usize, rx: RxTime, bytes: &[u8], out: &mut Vec<Output>) {
         self.now_mono_ns = self.now_mono_ns.max(rx.mono_ns);
+        self.decode(sensor, rx, Some(bytes));
+        self.absorb(sensor, out);
+    }
+
+    /// Runs input `sensor`'s decoder on `bytes`, or to the end of its stream
+    /// with `None`, collecting navigation (and, for 7k, completed pings).
+    fn decode(&mut self, sensor: usize, rx: RxTime, bytes: Option<&[u8]>) {
         let Some(s) = self.sensors.get_mut(sensor) else { return };
+        let nav = &mut self.nav_scratch;
         match &mut s.decoder {
-            Decoder::S7k { .. } => self.decode_s7k(sensor, Some(bytes)),
+            Decoder::S7k { .. } => self.decode_s7k(sensor, bytes),
             Decoder::Nmea(d) => {
-                let mut records = Vec::new();
-                d.feed(bytes, rx, &mut records);
-                self.nav_scratch.extend(records.iter().filter_map(|r| s.nav.nmea(r)));
+                let records = &mut self.nmea_scratch;
+                match bytes {
+                    Some(b) => d.feed(b, rx, records),
+                    None => d.finish(records),
+                }
+                nav.extend(records.drain(..).filter_map(|r| s.nav.nmea(&r)));
             }
             Decoder::Pd0(d) => {
-                let mut ensembles = Vec::new();
-                d.feed(bytes, rx, &mut ensembles);
-                self.nav_scratch.extend(ensembles.iter().filter_map(|e| s.nav.pd0(e)));
+                let ensembles = &mut self.pd0_scratch;
+                match bytes {
+                    Some(b) => d.feed(b, rx, ensembles),
+                    None => d.finish(ensembles),
+                }
+                nav.extend(ensembles.drain(..).filter_map(|e| s.nav.pd0(&e)));
             }
             Decoder::Pd6(d) => {
-                let mut records = Vec::new();
-                d.feed(bytes, rx, &mut records);
-                self.nav_scratch.extend(records.iter().filter_map(|r| s.nav.pd6(r)));
+                let records = &mut self.pd6_scratch;
+                match bytes {
+                    Some(b) => d.feed(b, rx, records),
+                    None => d.finish(records),
+                }
+                nav.extend(records.drain(..).filter_map(|r| s.nav.pd6(&r)));
             }
         }
-        self.absorb(sensor, out);
     }
 
     /// Runs a 7k input's decoder on `bytes`, or to the end of its stream
@@ -260,7 +282,7 @@ impl Processor {
     /// End of all input: every held ping is resolved, the filters drained.
     pub fn finish(&mut self, out: &mut Vec<Output>) {
         for sensor in 0..self.sensors.len() {
-            self.decode_s7k(sensor, None);
+            self.decode(sensor, RxTime::default(), None);
             self.absorb(sensor, out);
         }
         while let Some((t, _, ping)) = self.held.pop_front() {
@@ -433,5 +455,27 @@ mod tests {
             f(b"$INGGA,120000.00,3549.26,N,01434.50,E,1,,,-51.0,M,,,,*hh\r\n"),
             (StreamFormat::Nmea, false)
         );
+    }
+
+    #[test]
+    fn a_last_sentence_without_newline_still_counts_at_the_end() {
+        let gga = seafuse_drivers::nmea::encode(
+            *b"IN",
+            &seafuse_drivers::nmea::Sentence::Gga(seafuse_drivers::nmea::Gga {
+                time: Some(seafuse_drivers::nmea::TimeOfDay::from_hms_milli(12, 0, 0, 0)),
+                lat: Some(35.82),
+                lon: Some(14.575),
+                quality: Some(1),
+                altitude_m: Some(-51.0),
+                ..Default::default()
+            }),
+        );
+        let cut = gga.trim_end();
+        let input = Input { name: "ins".into(), format: StreamFormat::Nmea, network: false };
+        let mut p = Processor::new(&Config::default(), vec![input]).unwrap();
+        let mut out = Vec::new();
+        p.push(0, RxTime::default(), cut.as_bytes(), &mut out);
+        p.finish(&mut out);
+        assert_eq!(p.counters().nav_samples, 1, "{cut:?}");
     }
 }
