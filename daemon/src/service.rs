@@ -186,7 +186,7 @@ pub async fn run(
         }
     };
     let core = tokio::spawn(core(processor, writer, rx, core_tx));
-    let health = tokio::spawn(health_task(core_rx, sources, health_tx, notifier, shutdown.clone()));
+    let health = tokio::spawn(health_task(core_rx, sources, health_tx, notifier));
 
     // Live: run until told to stop. Replay: until the recording is done (or told to stop).
     let mut core = core;
@@ -226,7 +226,8 @@ async fn replay(
     use seafuse_drivers::transport::SourceExit;
     let start = Instant::now();
     let mut first_log_time = None;
-    let mut offsets: Vec<(String, u64)> = Vec::new();
+    // Stream offset per sensor, as a live source counts it.
+    let mut offsets: std::collections::BTreeMap<String, u64> = std::collections::BTreeMap::new();
     for item in reader.by_ref() {
         if *stop.borrow_and_update() {
             return SourceExit::Shutdown;
@@ -251,16 +252,7 @@ async fn replay(
         }
         let msg = if is_raw {
             let Ok(crate::log::Decoded::Raw(raw)) = message.decode() else { continue };
-            let offset = match offsets.iter_mut().find(|(s, _)| *s == raw.sensor) {
-                Some((_, o)) => o,
-                None => {
-                    offsets.push((raw.sensor.clone(), 0));
-                    match offsets.last_mut() {
-                        Some((_, o)) => o,
-                        None => continue,
-                    }
-                }
-            };
+            let offset = offsets.entry(raw.sensor.clone()).or_insert(0u64);
             let chunk = RawChunk {
                 sensor: raw.sensor.as_str().into(),
                 rx: RxTime { mono_ns: raw.rx_mono_ns.unwrap_or(0), utc_ns: raw.rx_utc_ns },
@@ -531,7 +523,6 @@ async fn health_task(
     sources: Vec<SourceHandle>,
     out: watch::Sender<HealthSnapshot>,
     notifier: Option<Notifier>,
-    _shutdown: watch::Receiver<bool>,
 ) {
     let started = Instant::now();
     let mut gate = WatchdogGate::default();

@@ -8,7 +8,7 @@ use seafuse::filters::{Score, Truth, score};
 use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
 use seafuse::registration::{self, Params, PreparedModel};
 use seafuse::service::{self, Mode};
-use seafuse::sounding::{Flags, Swath, soundings_cloud, utm_epsg};
+use seafuse::sounding::{Flags, Swath, soundings_cloud};
 use seafuse_config::Config;
 use seafuse_sim::truth::Outlier;
 use seafuse_sim::{PingTruth, Scenario, Simulation};
@@ -169,7 +169,6 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         cloud.set_attribute("source", seafuse::cloud::ScalarKind::U8, source)?;
         seafuse::cloud::write_cloud(&fused, &cloud, None)?;
     }
-    let _ = utm_epsg;
 
     let mut failures = Vec::new();
     if recall < MIN_RECALL {

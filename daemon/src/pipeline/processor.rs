@@ -2,7 +2,7 @@
 
 use super::nav::NavExtractor;
 use crate::filters::{FilterChain, FilterCounts, FilterError};
-use crate::georef::{BeamObservation, BeamRange, GeorefError, Georeferencer, PingObservation};
+use crate::georef::{BeamObservation, BeamRange, Georeferencer, PingObservation};
 use crate::pose::{NavBuffer, NavSample, NoNav, PoseError};
 use crate::sounding::Swath;
 use seafuse_config::{Config, StreamFormat};
@@ -357,7 +357,7 @@ impl Processor {
                 out.push(Output::NoNav {
                     ping: ping.ping_number,
                     time_utc_ns: t,
-                    reason: georef_reason(&e),
+                    reason: e.to_string(),
                 });
             }
         }
@@ -377,10 +377,6 @@ impl Processor {
         self.counters.soundings += swath.soundings.len() as u64;
         out.push(Output::Swath(swath));
     }
-}
-
-fn georef_reason(e: &GeorefError) -> String {
-    e.to_string()
 }
 
 /// The beams of a ping as georeferencing needs them: 7027 detections
