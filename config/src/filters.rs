@@ -496,13 +496,7 @@ impl DensityFilterConfig {
 #[cfg(test)]
 mod tests {
     use crate::Config;
-
-    fn problems(toml: &str) -> String {
-        match Config::from_toml_str(toml, "t.toml") {
-            Ok(_) => String::new(),
-            Err(e) => e.to_string(),
-        }
-    }
+    use crate::validate::problems;
 
     #[test]
     fn defaults_are_valid_and_run_every_filter() {

@@ -318,14 +318,7 @@ impl SensorsConfig {
 
 #[cfg(test)]
 mod tests {
-    use crate::Config;
-
-    fn problems(toml: &str) -> String {
-        match Config::from_toml_str(toml, "t.toml") {
-            Ok(_) => String::new(),
-            Err(e) => e.to_string(),
-        }
-    }
+    use crate::validate::problems;
 
     #[test]
     fn can_standard_id_must_fit_11_bits_unless_extended() {

@@ -70,3 +70,12 @@ impl Validator {
         self.problems
     }
 }
+
+/// Test helper: every problem `toml` has, as the error text (empty when valid).
+#[cfg(test)]
+pub(crate) fn problems(toml: &str) -> String {
+    match crate::Config::from_toml_str(toml, "t.toml") {
+        Ok(_) => String::new(),
+        Err(e) => e.to_string(),
+    }
+}
