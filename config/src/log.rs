@@ -40,6 +40,13 @@ pub struct LogConfig {
     /// Stop logging (finishing the file cleanly, loud in health) when the
     /// log directory's file system has less than this free, MiB.
     pub min_free_mib: u64,
+    /// Data waiting for the log writer thread, KiB. Past it, raw data
+    /// waits (the pipeline slows, sources back up: raw is never dropped
+    /// before it is logged) and processed outputs are dropped and counted.
+    pub queue_kib: u64,
+    /// After logging failed (full disk), try again this often, seconds;
+    /// a retry starts a new file once free space is back above `min_free_mib`.
+    pub retry_period_s: f64,
     /// File name: `{vehicle}` and `{utc}` (start time of the file,
     /// `YYYYMMDDTHHMMSSZ`) are replaced; must contain `{utc}` and end in `.mcap`.
     pub file_name: String,
@@ -56,6 +63,8 @@ impl Default for LogConfig {
             zstd_level: 3,
             fsync: FsyncPolicy::Data,
             min_free_mib: 256,
+            queue_kib: 64 * 1024,
+            retry_period_s: 10.0,
             file_name: "{vehicle}_{utc}.mcap".to_string(),
         }
     }
@@ -90,6 +99,13 @@ impl LogConfig {
             self.min_free_mib,
             "must be at most 1048576",
         );
+        v.check(
+            (64..=4 << 20).contains(&self.queue_kib),
+            "log.queue_kib",
+            self.queue_kib,
+            "must be between 64 and 4194304",
+        );
+        v.range("log.retry_period_s", self.retry_period_s, 0.1, 3600.0);
         let name = &self.file_name;
         let ok = name.contains("{utc}")
             && name.ends_with(".mcap")

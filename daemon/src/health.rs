@@ -7,8 +7,9 @@
 //! answer carrying `"ok": true|false`.
 
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::Duration;
 use tokio::io::{AsyncBufReadExt, AsyncReadExt, AsyncWriteExt, BufReader};
 use tokio::net::{UnixListener, UnixStream};
@@ -80,6 +81,9 @@ pub struct PipelineHealth {
     /// Median and 99th percentile ping latency (receive to filtered), milliseconds.
     pub latency_p50_ms: f64,
     pub latency_p99_ms: f64,
+    /// The core task's progress counter (what the watchdog follows).
+    #[serde(default)]
+    pub heartbeat: u64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -105,7 +109,26 @@ pub struct LogHealth {
     pub chunks: u64,
     pub messages: u64,
     pub disk_free_bytes: Option<u64>,
+    /// Why logging is stopped, while it is.
     pub error: Option<String>,
+    /// The latest write error of this run, kept after logging resumed.
+    #[serde(default)]
+    pub last_error: Option<String>,
+    /// Times logging stopped (full disk) in this run.
+    #[serde(default)]
+    pub failures: u64,
+    /// Messages lost while logging was stopped.
+    #[serde(default)]
+    pub lost_messages: u64,
+    /// Processed messages dropped because the log thread was behind.
+    #[serde(default)]
+    pub dropped_processed: u64,
+    /// Data waiting for the log thread, KiB.
+    #[serde(default)]
+    pub queued_kib: u64,
+    /// Files started in this run.
+    #[serde(default)]
+    pub files: u32,
 }
 
 /// Everything the operator can ask about, as of `time_utc_ns`.
@@ -119,6 +142,56 @@ pub struct HealthSnapshot {
     pub filters: Vec<FilterHealth>,
     pub registration: RegistrationHealth,
     pub log: LogHealth,
+    /// Answers added by workers (see [`HealthShared`]): each key is also a
+    /// request kind, `{"request": "<key>"}`.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub extra: BTreeMap<String, serde_json::Value>,
+}
+
+/// What workers outside the core (registration, coverage) contribute to
+/// health; the health task copies it into every snapshot. Cheap to clone.
+#[derive(Debug, Clone, Default)]
+pub struct HealthShared {
+    inner: Arc<Mutex<SharedFields>>,
+}
+
+#[derive(Debug, Default)]
+struct SharedFields {
+    registration: Option<RegistrationHealth>,
+    extra: BTreeMap<String, serde_json::Value>,
+}
+
+impl HealthShared {
+    /// The registration worker's state, answered by `registration`.
+    pub fn set_registration(&self, r: RegistrationHealth) {
+        self.with(|f| f.registration = Some(r));
+    }
+
+    /// An answer of its own: `{"request": key}` returns `{key: value}`.
+    pub fn set(&self, key: &str, value: serde_json::Value) {
+        self.with(|f| {
+            f.extra.insert(key.to_string(), value);
+        });
+    }
+
+    /// Copies the contributions into `snapshot`.
+    pub fn apply(&self, snapshot: &mut HealthSnapshot) {
+        self.with(|f| {
+            if let Some(r) = &f.registration {
+                snapshot.registration = r.clone();
+            }
+            for (k, v) in &f.extra {
+                snapshot.extra.insert(k.clone(), v.clone());
+            }
+        });
+    }
+
+    fn with(&self, f: impl FnOnce(&mut SharedFields)) {
+        match self.inner.lock() {
+            Ok(mut g) => f(&mut g),
+            Err(e) => f(&mut e.into_inner()),
+        }
+    }
 }
 
 /// Sensors silent for longer than this are stale.
@@ -187,10 +260,15 @@ pub fn answer(line: &[u8], snapshot: &HealthSnapshot) -> serde_json::Value {
         "filters" => json!({"filters": snapshot.filters}),
         "registration" => json!({"registration": snapshot.registration}),
         "log" => json!({"log": snapshot.log}),
-        other => {
-            return json!({"ok": false, "error": format!(
-                "unknown request {other:?}; known: status, sensors, time, filters, registration, log")});
-        }
+        other => match snapshot.extra.get(other) {
+            Some(v) => json!({other: v}),
+            None => {
+                let mut known = vec!["status", "sensors", "time", "filters", "registration", "log"];
+                known.extend(snapshot.extra.keys().map(String::as_str));
+                return json!({"ok": false, "error": format!(
+                    "unknown request {other:?}; known: {}", known.join(", "))});
+            }
+        },
     };
     let mut body = body;
     if let Some(map) = body.as_object_mut() {

@@ -31,6 +31,12 @@ impl Notifier {
         Some(Self { socket, addr })
     }
 
+    /// To the datagram socket at `path` (what `NOTIFY_SOCKET` names).
+    pub fn to_path(path: &std::path::Path) -> std::io::Result<Self> {
+        let addr = SocketAddr::from_pathname(path)?;
+        Ok(Self { socket: UnixDatagram::unbound()?, addr })
+    }
+
     fn send(&self, message: &str) -> std::io::Result<()> {
         self.socket.send_to_addr(message.as_bytes(), &self.addr).map(|_| ())
     }

@@ -1,22 +1,45 @@
 //! The running service: sources → [`Processor`] → sinks (MCAP log, health).
 //!
-//! One task per source (sonar TCP, serial ports, UDP; or the replay of a
-//! recording) sends raw chunks into one bounded channel whose policy is to
-//! *wait*: raw data is never dropped before it is logged. The core task
-//! logs every chunk raw, then hands it to the [`Processor`], then logs the
-//! processed outputs; one task doing both in arrival order is what makes a
-//! replay of the log reproduce the live run's outputs exactly. A health
-//! task assembles snapshots for the operator socket from shared counters,
-//! and pings systemd's watchdog only while the core task's heartbeat moves.
+//! One task per source (sonar TCP, serial ports, UDP, CAN; or the replay of
+//! a recording) sends raw chunks into one bounded channel whose policy is
+//! to *wait*: raw data is never dropped before it is logged. The core task
+//! queues every chunk raw for the log thread ([`LogSink`], waiting for room),
+//! then hands it to the [`Processor`], then queues the processed outputs
+//! (dropped and counted if the log thread is behind; in a replay they wait
+//! too). One task doing both in arrival order is what makes a replay of the
+//! log reproduce the live run's outputs exactly. A health task assembles
+//! snapshots for the operator socket and the `/health` topic, and pings
+//! systemd's watchdog only while the core task's heartbeat moves: a core
+//! blocked by a stalled disk stops the pings.
+//!
+//! # Channels and their policies
+//! | from → to | bound | when full |
+//! |---|---|---|
+//! | sources → core | [`RAW_QUEUE`] chunks | the source waits (kernel buffers fill) |
+//! | core → log thread, raw | `log.queue_kib` | the core waits |
+//! | core → log thread, processed | `log.queue_kib` | dropped, counted (`dropped_processed`); replay waits |
+//! | core → swath workers ([`SwathTap`]) | per tap | dropped, counted per tap |
+//! | health → log thread (`/health`) | `log.queue_kib` | dropped, counted |
+//!
+//! # Adding a worker (registration)
+//! A worker that consumes filtered swaths gets a [`SwathTap`] from
+//! [`SwathTap::channel`], put in [`Extensions::swath_taps`] (or pushed to
+//! `taps` in [`run_with`] where marked), and runs on its own thread or task
+//! reading the receiver. The core only ever `try_send`s into it, so a slow
+//! worker loses swaths (counted in health) and never stalls the ping path.
+//! It writes its results with a [`LogHandle`] using [`Policy::DropNewest`]
+//! (or [`LogHandle::offer`]) and publishes health through [`HealthShared`].
 
 use crate::health::{
-    FilterHealth, HealthSnapshot, LogHealth as LogHealthView, PipelineHealth, SensorHealth,
-    ServerLimits,
+    FilterHealth, HealthShared, HealthSnapshot, LogHealth as LogHealthView, PipelineHealth,
+    SensorHealth, ServerLimits,
 };
-use crate::log::{Fix, LogReader, LogWriter, PoseRecord};
+use crate::log::{Entry, Fix, LogHandle, LogReader, LogSink, Policy, SinkStatus, Storage};
 use crate::notify::{Notifier, WatchdogGate};
 use crate::pipeline::{Input, Output, Processor, ProcessorCounters, ProcessorError};
+use crate::sounding::Swath;
 use seafuse_config::{Config, FilterKind, StreamFormat};
+use seafuse_drivers::can::{CanDecoder, CanOpener, CanSignalTable, CanSource};
 use seafuse_drivers::transport::{
     RawChunk, SourceEvent, SourceEventRecord, SourceMessage, SourceStats, TcpSource, UdpSource,
 };
@@ -24,15 +47,18 @@ use seafuse_drivers::{RxTime, rx::monotonic_ns};
 use serde_json::json;
 use std::collections::VecDeque;
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 use tokio::sync::{mpsc, watch};
 
 /// Raw chunks in flight between sources and the core task. At the MB2250's
 /// ~1 MB/s this is several seconds of data before a source has to wait.
-const RAW_QUEUE: usize = 4096;
+pub const RAW_QUEUE: usize = 4096;
 /// Topic of source connection events, replayed like raw data.
 pub const EVENTS_TOPIC: &str = "/raw_events";
+/// Topic of the periodic health snapshots (`health.snapshot_period_s`).
+pub const HEALTH_TOPIC: &str = "/health";
 /// How often the core task publishes its status and beats its heart.
 const HEARTBEAT: Duration = Duration::from_millis(250);
 /// Ping latencies kept for the percentiles.
@@ -63,8 +89,71 @@ pub enum ServiceError {
 #[derive(Debug, Clone)]
 pub struct RunReport {
     pub counters: ProcessorCounters,
+    /// The log's final figures, if it finished cleanly.
     pub log: Option<crate::log::LogHealth>,
+    /// Why the log did not finish cleanly (it had failed and not recovered).
     pub log_error: Option<String>,
+    /// The last log write error of the run, even if logging recovered.
+    pub log_last_error: Option<String>,
+    /// Processed values dropped because a consumer fell behind.
+    pub dropped_processed: u64,
+}
+
+/// A consumer of filtered swaths (the registration worker): the core
+/// offers each swath with `try_send`, so a full tap loses the swath
+/// (counted) and never waits.
+#[derive(Debug, Clone)]
+pub struct SwathTap {
+    name: String,
+    tx: mpsc::Sender<Arc<Swath>>,
+    dropped: Arc<AtomicU64>,
+}
+
+impl SwathTap {
+    /// A tap holding up to `capacity` swaths, and the worker's end.
+    pub fn channel(name: &str, capacity: usize) -> (SwathTap, mpsc::Receiver<Arc<Swath>>) {
+        let (tx, rx) = mpsc::channel(capacity.max(1));
+        (SwathTap { name: name.to_string(), tx, dropped: Arc::default() }, rx)
+    }
+
+    /// Hands over `swath` if there is room; false (and counted) if not.
+    pub fn offer(&self, swath: &Arc<Swath>) -> bool {
+        match self.tx.try_send(swath.clone()) {
+            Ok(()) => true,
+            Err(mpsc::error::TrySendError::Full(_)) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+                false
+            }
+            // The worker has gone: nothing to count against the pipeline.
+            Err(mpsc::error::TrySendError::Closed(_)) => false,
+        }
+    }
+
+    pub fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// Swaths this tap could not take.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+}
+
+/// What a caller can plug into [`run_with`]; `Default` is the plain service.
+#[derive(Default)]
+pub struct Extensions {
+    /// Log storage instead of `log.dir` (tests: a disk that fills or stalls).
+    pub storage: Option<Box<dyn Storage>>,
+    /// Opens the CAN socket instead of `sensors.can.interface` (tests: a socketpair).
+    pub can_opener: Option<CanOpener>,
+    /// Consumers of filtered swaths.
+    pub swath_taps: Vec<SwathTap>,
+    /// Fields other workers add to health answers.
+    pub health: HealthShared,
+    /// systemd notification instead of `NOTIFY_SOCKET`.
+    pub notifier: Option<Notifier>,
+    /// Watchdog period instead of `WATCHDOG_USEC`.
+    pub watchdog_period: Option<Duration>,
 }
 
 /// The core task's view, published for the health task.
@@ -74,7 +163,6 @@ struct CoreStatus {
     counters: ProcessorCounters,
     filters: Vec<FilterHealth>,
     sensors: Vec<(String, String, seafuse_drivers::DecodeSummary)>,
-    log: LogHealthView,
     latency_p50_ms: f64,
     latency_p99_ms: f64,
 }
@@ -90,14 +178,36 @@ struct SourceHandle {
 pub async fn run(
     config: Config,
     mode: Mode,
+    shutdown: watch::Receiver<bool>,
+    serve_health: bool,
+) -> Result<RunReport, ServiceError> {
+    run_with(config, mode, shutdown, serve_health, Extensions::default()).await
+}
+
+/// [`run`] with [`Extensions`].
+pub async fn run_with(
+    config: Config,
+    mode: Mode,
     mut shutdown: watch::Receiver<bool>,
     serve_health: bool,
+    mut ext: Extensions,
 ) -> Result<RunReport, ServiceError> {
     let (tx, rx) = mpsc::channel::<SourceMessage>(RAW_QUEUE);
     let (stop_sources_tx, stop_sources) = watch::channel(false);
     let mut inputs = Input::from_config(&config);
     let mut sources = Vec::new();
     let mut tasks = tokio::task::JoinSet::new();
+    let can = match &config.sensors.can {
+        Some(c) => Some(CanInput {
+            name: c.name.clone(),
+            decoder: CanDecoder::new(
+                CanSignalTable::from_config(c)
+                    .map_err(|e| ServiceError::Source(format!("sensors.can: {e}")))?,
+            ),
+            values: Vec::new(),
+        }),
+        None => None,
+    };
 
     match &mode {
         Mode::Live => {
@@ -130,6 +240,20 @@ pub async fn run(
                 });
                 tasks.spawn(src.run(tx.clone(), stop_sources.clone()));
             }
+            if let Some(c) = &config.sensors.can {
+                // A missing interface is not fatal: the source retries on
+                // its backoff and health shows it disconnected.
+                let src = match ext.can_opener.take() {
+                    Some(opener) => CanSource::with_opener(&c.name, c, opener),
+                    None => CanSource::new(c),
+                };
+                sources.push(SourceHandle {
+                    name: c.name.clone(),
+                    kind: "can".into(),
+                    stats: src.stats(),
+                });
+                tasks.spawn(src.run(tx.clone(), stop_sources.clone()));
+            }
         }
         Mode::Replay { path, speed } => {
             let reader = LogReader::open(path)?;
@@ -137,6 +261,7 @@ pub async fn run(
             for c in reader.channels() {
                 if let Some(name) = c.topic.strip_prefix(crate::log::RAW_PREFIX)
                     && !inputs.iter().any(|i| i.name == name)
+                    && can.as_ref().is_none_or(|c| c.name != name)
                 {
                     tracing::info!(
                         "replay: sensor {name} not in the configuration; detecting its format"
@@ -171,22 +296,61 @@ pub async fn run(
         None
     };
 
-    let notifier = Notifier::from_env();
+    let notifier = ext.notifier.take().or_else(Notifier::from_env);
     if let Some(n) = &notifier {
         let _ = n.ready();
     }
 
     let (core_tx, core_rx) = watch::channel(CoreStatus::default());
     let processor = Processor::new(&config, std::mem::take(&mut inputs))?;
-    let writer = match LogWriter::create(&config.log, &config.vehicle.name) {
-        Ok(w) => Some(w),
+    let sink = match ext.storage.take() {
+        Some(storage) => LogSink::with_storage(&config.log, &config.vehicle.name, storage),
+        None => LogSink::start(&config.log, &config.vehicle.name),
+    };
+    let sink = match sink {
+        Ok(s) => Some(s),
         Err(e) => {
             tracing::error!("log disabled: {e}");
             None
         }
     };
-    let core = tokio::spawn(core(processor, writer, rx, core_tx));
-    let health = tokio::spawn(health_task(core_rx, sources, health_tx, notifier));
+    let log = sink.as_ref().map(LogSink::handle);
+    let log_status = sink.as_ref().map(LogSink::status_cell);
+    // Workers on filtered swaths (registration) join here: push a SwathTap
+    // and spawn the worker with `log.clone()` for its outputs.
+    let taps = std::mem::take(&mut ext.swath_taps);
+    let tap_drops: Vec<(String, Arc<AtomicU64>)> =
+        taps.iter().map(|t| (t.name.clone(), t.dropped.clone())).collect();
+    // Live outputs give way to raw data; a replay has no deadline, so it loses nothing.
+    let processed_policy = match mode {
+        Mode::Live => Policy::DropNewest,
+        Mode::Replay { .. } => Policy::Wait,
+    };
+    let core = Core {
+        processor,
+        log: log.clone(),
+        processed_policy,
+        taps,
+        can,
+        outputs: Vec::new(),
+        entries: Vec::new(),
+        latencies: VecDeque::new(),
+    };
+    let core = tokio::spawn(core_task(core, rx, core_tx));
+    let health = tokio::spawn(health_task(HealthInputs {
+        core: core_rx,
+        sources,
+        out: health_tx,
+        notifier,
+        watchdog_period: ext.watchdog_period.or_else(crate::notify::watchdog_period),
+        log,
+        log_status,
+        tap_drops: tap_drops.clone(),
+        shared: ext.health.clone(),
+        snapshot_period: Duration::from_secs_f64(
+            config.health.snapshot_period_s.clamp(0.1, 3600.0),
+        ),
+    }));
 
     // Live: run until told to stop. Replay: until the recording is done (or told to stop).
     let mut core = core;
@@ -204,7 +368,25 @@ pub async fn run(
     if let Some(t) = socket_task {
         t.abort();
     }
-    result.map_err(|e| ServiceError::Source(format!("core task: {e}")))
+    let counters = result.map_err(|e| ServiceError::Source(format!("core task: {e}")))?;
+    let tap_dropped: u64 = tap_drops.iter().map(|(_, d)| d.load(Ordering::Relaxed)).sum();
+    let (log, log_error, log_last_error, sink_dropped) = match sink {
+        Some(sink) => {
+            let (result, status) = sink.finish().await;
+            match result {
+                Ok(h) => (Some(h), None, status.last_error, status.dropped_processed),
+                Err(e) => (None, Some(e.to_string()), status.last_error, status.dropped_processed),
+            }
+        }
+        None => (None, Some("log could not be opened".into()), None, 0),
+    };
+    Ok(RunReport {
+        counters,
+        log,
+        log_error,
+        log_last_error,
+        dropped_processed: sink_dropped + tap_dropped,
+    })
 }
 
 fn format_name(f: StreamFormat) -> String {
@@ -293,11 +475,37 @@ fn event_from_json(v: &serde_json::Value) -> Option<SourceMessage> {
     Some(SourceMessage::Event(SourceEventRecord { sensor: sensor.into(), at, event }))
 }
 
+/// The configured CAN bus: logged raw, decoded for health (its signals
+/// feed nothing in the pipeline yet).
+struct CanInput {
+    name: String,
+    decoder: CanDecoder,
+    values: Vec<seafuse_drivers::can::CanSignalValue>,
+}
+
+impl CanInput {
+    fn summary(&self) -> seafuse_drivers::DecodeSummary {
+        let c = self.decoder.counts();
+        let mut s = seafuse_drivers::DecodeSummary::new("can");
+        s.bytes = c.frames * seafuse_drivers::can::CAN_FRAME_LEN as u64 + c.skipped_bytes;
+        s.skipped_bytes = c.skipped_bytes;
+        s.errors_total = c.short + c.error_frames;
+        s.records.insert("frames".into(), c.frames);
+        s.records.insert("decoded".into(), c.decoded_frames);
+        s.records.insert("unknown_id".into(), c.unknown_id);
+        s
+    }
+}
+
 struct Core {
     processor: Processor,
-    writer: Option<LogWriter>,
-    log_error: Option<String>,
+    log: Option<LogHandle>,
+    processed_policy: Policy,
+    taps: Vec<SwathTap>,
+    can: Option<CanInput>,
     outputs: Vec<Output>,
+    /// Processed outputs of the current chunk, queued after its raw bytes.
+    entries: Vec<Entry>,
     latencies: VecDeque<u64>,
 }
 
@@ -309,27 +517,30 @@ impl Core {
         }
     }
 
-    fn log<T>(&mut self, r: Result<T, crate::log::LogError>) {
-        if let Err(e) = r
-            && self.log_error.is_none()
-        {
-            tracing::error!("log: {e}");
-            self.log_error = Some(e.to_string());
-        }
-    }
-
-    fn on_message(&mut self, msg: SourceMessage) {
+    async fn on_message(&mut self, msg: SourceMessage) {
         match msg {
             SourceMessage::Chunk(c) => {
-                if let Some(w) = self.writer.as_mut() {
-                    let r = w.write_raw_rx(&c.sensor, c.rx.utc_ns, Some(c.rx.mono_ns), &c.bytes);
-                    self.log(r);
+                if let Some(log) = &self.log {
+                    let raw = Entry::Raw {
+                        sensor: c.sensor.clone(),
+                        rx_utc_ns: c.rx.utc_ns,
+                        rx_mono_ns: Some(c.rx.mono_ns),
+                        bytes: c.bytes.clone(),
+                    };
+                    // Raw waits for room: never dropped before it is logged.
+                    log.send(raw, Policy::Wait).await;
+                }
+                if let Some(can) = self.can.as_mut().filter(|can| *can.name == *c.sensor) {
+                    can.decoder.decode_chunk(&c.bytes, &mut can.values);
+                    can.values.clear();
+                    return;
                 }
                 let i = self.input_for(&c.sensor, &c.bytes);
                 let mut outputs = std::mem::take(&mut self.outputs);
                 self.processor.push(i, c.rx, &c.bytes, &mut outputs);
                 self.emit(&mut outputs, Some(c.rx));
                 self.outputs = outputs;
+                self.send_entries().await;
             }
             SourceMessage::Event(e) => {
                 let value = event_to_json(&e);
@@ -339,9 +550,14 @@ impl Core {
                         | SourceEvent::Disconnected { .. }
                         | SourceEvent::EndOfStream
                 );
-                if deterministic && let Some(w) = self.writer.as_mut() {
-                    let r = w.write_json(EVENTS_TOPIC, e.at.utc_ns, &value);
-                    self.log(r);
+                if deterministic && let Some(log) = &self.log {
+                    // Replayed like raw data, so treated like it.
+                    let entry = Entry::Json {
+                        topic: EVENTS_TOPIC.to_string(),
+                        time_utc_ns: e.at.utc_ns,
+                        value,
+                    };
+                    log.send(entry, Policy::Wait).await;
                 }
                 if let SourceEvent::Disconnected { .. } = e.event
                     && let Some(i) = self.processor.input_index(&e.sensor)
@@ -350,11 +566,23 @@ impl Core {
                     self.processor.reset_stream(i, &mut outputs);
                     self.emit(&mut outputs, None);
                     self.outputs = outputs;
+                    self.send_entries().await;
                 }
             }
         }
     }
 
+    async fn send_entries(&mut self) {
+        let Some(log) = &self.log else {
+            self.entries.clear();
+            return;
+        };
+        for entry in self.entries.drain(..) {
+            log.send(entry, self.processed_policy).await;
+        }
+    }
+
+    /// Turns outputs into log entries (and swaths for the taps).
     fn emit(&mut self, outputs: &mut Vec<Output>, rx: Option<RxTime>) {
         for o in outputs.drain(..) {
             match o {
@@ -365,41 +593,34 @@ impl Core {
                         }
                         self.latencies.push_back(monotonic_ns().saturating_sub(rx.mono_ns));
                     }
-                    if let Some(w) = self.writer.as_mut() {
-                        let pose = PoseRecord {
-                            time_utc_ns: s.time_utc_ns,
-                            utm_zone: s.utm_zone,
-                            pose: s.pose,
-                        };
-                        let r = w.write_pose(&pose).and_then(|()| w.write_swath(&s));
-                        self.log(r);
+                    let swath = Arc::new(s);
+                    for tap in &self.taps {
+                        tap.offer(&swath);
+                    }
+                    if self.log.is_some() {
+                        self.entries.push(Entry::Swath(swath));
                     }
                 }
                 Output::Nav { sample, .. } => {
-                    if let (Some((lat, lon)), Some(w)) = (sample.lat_lon_deg, self.writer.as_mut())
-                    {
-                        let fix = Fix {
+                    if let (Some((lat, lon)), true) = (sample.lat_lon_deg, self.log.is_some()) {
+                        self.entries.push(Entry::Fix(Fix {
                             time_utc_ns: sample.time_utc_ns,
                             latitude_deg: lat,
                             longitude_deg: lon,
                             altitude_m: -sample.depth.unwrap_or(0.0),
                             horizontal_std_m: None,
                             vertical_std_m: None,
-                        };
-                        let r = w.write_fix(&fix);
-                        self.log(r);
+                        }));
                     }
                 }
                 Output::NoNav { ping, time_utc_ns, reason } => {
-                    if let Some(w) = self.writer.as_mut() {
-                        let text = format!("ping {ping}: no navigation: {reason}");
-                        let r = w.write_log(
+                    if self.log.is_some() {
+                        self.entries.push(Entry::Log {
                             time_utc_ns,
-                            crate::log::LogLevel::Warning,
-                            "pipeline",
-                            &text,
-                        );
-                        self.log(r);
+                            level: crate::log::LogLevel::Warning,
+                            name: "pipeline".into(),
+                            text: format!("ping {ping}: no navigation: {reason}"),
+                        });
                     }
                 }
             }
@@ -415,7 +636,7 @@ impl Core {
                 FilterHealth { filter: k.name().to_string(), seen: c.seen, flagged: c.flagged }
             })
             .collect();
-        let sensors = self
+        let mut sensors: Vec<_> = self
             .processor
             .inputs()
             .enumerate()
@@ -424,80 +645,40 @@ impl Core {
                 Some((input.name.clone(), format_name(input.format), s))
             })
             .collect();
+        if let Some(can) = &self.can {
+            sensors.push((can.name.clone(), "can".into(), can.summary()));
+        }
         let mut sorted: Vec<u64> = self.latencies.iter().copied().collect();
         sorted.sort_unstable();
         let pct = |q: f64| {
             let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
             sorted.get(i).map_or(0.0, |&ns| ns as f64 / 1e6)
         };
-        let log = match &self.writer {
-            Some(w) => {
-                let h = w.health();
-                let failed = matches!(h.state, crate::log::LogState::Failed { .. });
-                LogHealthView {
-                    state: if failed { "failed".into() } else { "ok".into() },
-                    file: h.file.as_ref().map(|p| p.display().to_string()),
-                    bytes: h.total_bytes,
-                    chunks: h.chunks,
-                    messages: h.messages.values().sum(),
-                    disk_free_bytes: h.disk_free_bytes,
-                    error: match &h.state {
-                        crate::log::LogState::Failed { reason, .. } => Some(reason.clone()),
-                        _ => self.log_error.clone(),
-                    },
-                }
-            }
-            None => LogHealthView {
-                state: "failed".into(),
-                error: Some("log could not be opened".into()),
-                ..Default::default()
-            },
-        };
         CoreStatus {
             heartbeat,
             counters: self.processor.counters().clone(),
             filters,
             sensors,
-            log,
             latency_p50_ms: pct(0.5),
             latency_p99_ms: pct(0.99),
         }
     }
 }
 
-async fn core(
-    processor: Processor,
-    writer: Option<LogWriter>,
+async fn core_task(
+    mut core: Core,
     mut rx: mpsc::Receiver<SourceMessage>,
     status: watch::Sender<CoreStatus>,
-) -> RunReport {
-    let mut core = Core {
-        processor,
-        writer,
-        log_error: None,
-        outputs: Vec::new(),
-        latencies: VecDeque::new(),
-    };
+) -> ProcessorCounters {
     let mut heartbeat = 0u64;
     let mut beat = tokio::time::interval(HEARTBEAT);
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
-        let flush_due = core.writer.as_ref().and_then(LogWriter::next_flush_due);
         tokio::select! {
             msg = rx.recv() => match msg {
-                Some(m) => core.on_message(m),
+                Some(m) => core.on_message(m).await,
                 None => break,
             },
-            _ = async {
-                match flush_due {
-                    Some(t) => tokio::time::sleep_until(t.into()).await,
-                    None => std::future::pending().await,
-                }
-            } => {
-                if let Some(w) = core.writer.as_mut() {
-                    w.tick();
-                }
-            }
             _ = beat.tick() => {
                 heartbeat += 1;
                 let _ = status.send(core.status(heartbeat));
@@ -507,31 +688,77 @@ async fn core(
     let mut outputs = std::mem::take(&mut core.outputs);
     core.processor.finish(&mut outputs);
     core.emit(&mut outputs, None);
+    core.send_entries().await;
     let _ = status.send(core.status(heartbeat + 1));
-    let (log, log_error) = match core.writer.take() {
-        Some(w) => match w.finish() {
-            Ok(h) => (Some(h), core.log_error.take()),
-            Err(e) => (None, Some(e.to_string())),
-        },
-        None => (None, Some("log could not be opened".into())),
-    };
-    RunReport { counters: core.processor.counters().clone(), log, log_error }
+    core.processor.counters().clone()
 }
 
-async fn health_task(
-    mut core: watch::Receiver<CoreStatus>,
+struct HealthInputs {
+    core: watch::Receiver<CoreStatus>,
     sources: Vec<SourceHandle>,
     out: watch::Sender<HealthSnapshot>,
     notifier: Option<Notifier>,
-) {
+    watchdog_period: Option<Duration>,
+    log: Option<LogHandle>,
+    log_status: Option<Arc<Mutex<SinkStatus>>>,
+    tap_drops: Vec<(String, Arc<AtomicU64>)>,
+    shared: HealthShared,
+    snapshot_period: Duration,
+}
+
+fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>) -> LogHealthView {
+    let Some(cell) = status else {
+        return LogHealthView {
+            state: "failed".into(),
+            error: Some("log could not be opened".into()),
+            ..Default::default()
+        };
+    };
+    let s = cell.lock().map(|s| s.clone()).unwrap_or_else(|e| e.into_inner().clone());
+    let h = &s.writer;
+    let (state, error) = match &h.state {
+        crate::log::LogState::Failed { reason, .. } => ("failed", Some(reason.clone())),
+        _ => ("ok", None),
+    };
+    LogHealthView {
+        state: state.into(),
+        file: h.file.as_ref().map(|p| p.display().to_string()),
+        bytes: h.total_bytes,
+        chunks: h.chunks,
+        messages: h.messages.values().sum(),
+        disk_free_bytes: h.disk_free_bytes,
+        error,
+        last_error: s.last_error.clone(),
+        failures: s.failures,
+        lost_messages: h.dropped,
+        dropped_processed: s.dropped_processed,
+        queued_kib: s.queued_kib,
+        files: h.files,
+    }
+}
+
+async fn health_task(h: HealthInputs) {
+    let HealthInputs {
+        mut core,
+        sources,
+        out,
+        notifier,
+        watchdog_period,
+        log,
+        log_status,
+        tap_drops,
+        shared,
+        snapshot_period,
+    } = h;
     let started = Instant::now();
     let mut gate = WatchdogGate::default();
-    let period = crate::notify::watchdog_period()
+    let period = watchdog_period
         .map_or(Duration::from_millis(500), |p| (p / 2).min(Duration::from_millis(500)));
     let mut tick = tokio::time::interval(period);
     let mut last_chunks: Vec<(u64, Instant)> =
         sources.iter().map(|_| (0, Instant::now())).collect();
     let mut rates: Vec<f64> = vec![0.0; sources.len()];
+    let mut last_snapshot_logged: Option<Instant> = None;
     loop {
         tick.tick().await;
         let status = core.borrow_and_update().clone();
@@ -566,7 +793,9 @@ async fn health_task(
                 reconnects: snap.reconnects,
             });
         }
-        let snapshot = HealthSnapshot {
+        let log_health = log_view(log_status.as_ref());
+        let tap_dropped: u64 = tap_drops.iter().map(|(_, d)| d.load(Ordering::Relaxed)).sum();
+        let mut snapshot = HealthSnapshot {
             time_utc_ns: RxTime::now().utc_ns,
             uptime_s: started.elapsed().as_secs_f64(),
             sensors,
@@ -575,17 +804,20 @@ async fn health_task(
                 pings: status.counters.pings,
                 soundings: status.counters.soundings,
                 no_nav_pings: status.counters.no_nav,
-                dropped_processed: 0,
+                dropped_processed: log_health.dropped_processed + tap_dropped,
                 latency_p50_ms: status.latency_p50_ms,
                 latency_p99_ms: status.latency_p99_ms,
+                heartbeat: status.heartbeat,
             },
             filters: status.filters.clone(),
             registration: crate::health::RegistrationHealth {
                 state: "disabled".into(),
                 ..Default::default()
             },
-            log: status.log.clone(),
+            log: log_health,
+            extra: Default::default(),
         };
+        shared.apply(&mut snapshot);
         if let Some(n) = &notifier {
             if gate.should_ping(status.heartbeat) {
                 let _ = n.watchdog();
@@ -598,6 +830,18 @@ async fn health_task(
                 reasons.first().map(|r| format!("; {r}")).unwrap_or_default()
             );
             let _ = n.status(&line);
+        }
+        if let Some(log) = &log
+            && last_snapshot_logged.is_none_or(|t| t.elapsed() >= snapshot_period)
+            && let Ok(value) = serde_json::to_value(&snapshot)
+        {
+            last_snapshot_logged = Some(Instant::now());
+            let entry = Entry::Json {
+                topic: HEALTH_TOPIC.to_string(),
+                time_utc_ns: snapshot.time_utc_ns,
+                value,
+            };
+            log.offer(entry);
         }
         let _ = out.send(snapshot);
     }

@@ -32,16 +32,15 @@
 //! Nothing panics, and the caller keeps running.
 
 //! # Using it from the service
-//! One sink task owns the [`LogWriter`] on a blocking thread
-//! (`tokio::task::spawn_blocking` or `std::thread`): a chunk close costs a
-//! zstd frame end plus one `fdatasync` (measured 10-100 ms on a busy disk),
-//! which must never stall the ping path. Feed it through a bounded channel
-//! whose sender blocks for raw data (raw is never dropped before it is
-//! logged) and drops-and-counts for processed data; wake at least every
-//! half flush period to call [`LogWriter::tick`]; publish
-//! [`LogWriter::health`] to the health state; call [`LogWriter::finish`]
-//! on SIGTERM. Replay and export read with [`LogReader`] and
-//! [`LogMessage::decode`].
+//! [`LogSink`] owns the [`LogWriter`] on its own thread: a chunk close
+//! costs a zstd frame end plus one `fdatasync` (measured 10-100 ms on a
+//! busy disk), which must never stall the ping path. Producers hold a
+//! [`LogHandle`] and send [`Entry`]s with a [`Policy`]: raw data waits for
+//! room (never dropped before it is logged), processed data is dropped and
+//! counted when the queue is full. The thread ticks chunk deadlines,
+//! publishes [`SinkStatus`] for health, retries after a failure, and
+//! finishes the file on [`LogSink::finish`] (SIGTERM). Replay and export
+//! read with [`LogReader`] and [`LogMessage::decode`].
 //!
 //! # Costs (see `daemon/benches/log.rs`)
 //! Per message, after warm-up: no allocation for raw, pose, fix and log
@@ -51,12 +50,14 @@
 mod encode;
 mod reader;
 mod recover;
+mod sink;
 mod storage;
 mod writer;
 
 pub use encode::{Fix, LogLevel, LogLine, POINT_STRIDE, PoseRecord};
 pub use reader::{ChannelInfo, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover};
+pub use sink::{Entry, LogHandle, LogSink, Policy, SinkCounters, SinkError, SinkStatus, WriteFn};
 pub use storage::{DirStorage, NewFile, Storage, file_name, free_bytes, utc_stamp};
 pub use writer::{
     FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, POSE_TOPIC,

@@ -470,13 +470,14 @@ impl LogWriter {
 
     /// After a failure (an operator freed disk space), lets the next
     /// message open a new file. Returns false if free space is still under
-    /// the floor or logging had not failed.
+    /// the floor (or under one chunk, so a disk that is still full does not
+    /// collect an empty file per retry) or logging had not failed.
     pub fn retry(&mut self) -> bool {
         if !matches!(self.state, LogState::Failed { .. }) {
             return false;
         }
         if let Some(free) = self.storage.free_bytes()
-            && free < self.settings.min_free_bytes
+            && free < self.settings.min_free_bytes.max(self.settings.chunk_bytes)
         {
             return false;
         }
@@ -487,6 +488,10 @@ impl LogWriter {
 
     pub fn state(&self) -> &LogState {
         &self.state
+    }
+
+    pub fn settings(&self) -> &LogSettings {
+        &self.settings
     }
 
     /// The file being written, if any.
