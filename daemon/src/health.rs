@@ -102,7 +102,7 @@ pub struct RegistrationHealth {
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LogHealth {
-    /// `ok`, `failed`, `disabled`.
+    /// `ok`, `failed` (stopped: full disk), `stalled` (stuck in a write).
     pub state: String,
     pub file: Option<String>,
     pub bytes: u64,
@@ -208,8 +208,12 @@ impl HealthSnapshot {
             }
             reasons.push(why);
         };
-        if self.log.state == "failed" {
-            let why = format!("log failed: {}", self.log.error.as_deref().unwrap_or("unknown"));
+        if self.log.state == "failed" || self.log.state == "stalled" {
+            let why = format!(
+                "log {}: {}",
+                self.log.state,
+                self.log.error.as_deref().unwrap_or("unknown")
+            );
             worsen(Overall::Failed, why, &mut reasons);
         }
         for s in &self.sensors {

@@ -706,7 +706,11 @@ struct HealthInputs {
     snapshot_period: Duration,
 }
 
-fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>) -> LogHealthView {
+/// The log thread is taken as stuck in a write (a hung disk) when it has
+/// not refreshed its figures for this long.
+const LOG_STALLED_AFTER: Duration = Duration::from_secs(2);
+
+fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>, log: Option<&LogHandle>) -> LogHealthView {
     let Some(cell) = status else {
         return LogHealthView {
             state: "failed".into(),
@@ -716,8 +720,16 @@ fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>) -> LogHealthView {
     };
     let s = cell.lock().map(|s| s.clone()).unwrap_or_else(|e| e.into_inner().clone());
     let h = &s.writer;
+    let stalled = s.refreshed_at.elapsed();
     let (state, error) = match &h.state {
         crate::log::LogState::Failed { reason, .. } => ("failed", Some(reason.clone())),
+        _ if stalled >= LOG_STALLED_AFTER => (
+            "stalled",
+            Some(format!(
+                "log writer stuck in a write for {:.1} s (disk not responding)",
+                stalled.as_secs_f64()
+            )),
+        ),
         _ => ("ok", None),
     };
     LogHealthView {
@@ -732,7 +744,7 @@ fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>) -> LogHealthView {
         failures: s.failures,
         lost_messages: h.dropped,
         dropped_processed: s.dropped_processed,
-        queued_kib: s.queued_kib,
+        queued_kib: log.map_or(s.queued_kib, LogHandle::queued_kib),
         files: h.files,
     }
 }
@@ -793,7 +805,7 @@ async fn health_task(h: HealthInputs) {
                 reconnects: snap.reconnects,
             });
         }
-        let log_health = log_view(log_status.as_ref());
+        let log_health = log_view(log_status.as_ref(), log.as_ref());
         let tap_dropped: u64 = tap_drops.iter().map(|(_, d)| d.load(Ordering::Relaxed)).sum();
         let mut snapshot = HealthSnapshot {
             time_utc_ns: RxTime::now().utc_ns,

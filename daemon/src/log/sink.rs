@@ -144,6 +144,9 @@ pub struct SinkStatus {
     pub dropped_processed: u64,
     pub failed_writes: u64,
     pub failures: u64,
+    /// When the thread last published this; a thread stuck in a write
+    /// (a hung disk) stops refreshing it.
+    pub refreshed_at: Instant,
 }
 
 enum Msg {
@@ -200,6 +203,11 @@ impl LogHandle {
     pub fn counters(&self) -> &Arc<SinkCounters> {
         &self.counters
     }
+
+    /// KiB waiting for the log thread right now.
+    pub fn queued_kib(&self) -> u64 {
+        u64::from(self.capacity_kib).saturating_sub(self.permits.available_permits() as u64)
+    }
 }
 
 /// The log thread; [`LogSink::finish`] ends it and finishes the file.
@@ -251,6 +259,7 @@ impl LogSink {
             dropped_processed: 0,
             failed_writes: 0,
             failures: 0,
+            refreshed_at: Instant::now(),
         }));
         let (tx, rx) = std_mpsc::channel();
         let (done_tx, done) = oneshot::channel();
@@ -395,6 +404,7 @@ impl Publisher {
             dropped_processed: self.counters.dropped_processed.load(Ordering::Relaxed),
             failed_writes: self.counters.failed_writes.load(Ordering::Relaxed),
             failures: self.counters.failures.load(Ordering::Relaxed),
+            refreshed_at: Instant::now(),
         };
         match self.status.lock() {
             Ok(mut s) => *s = status,

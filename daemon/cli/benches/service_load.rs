@@ -1,0 +1,151 @@
+//! Load bench: the real `seafused` fed by the simulator at 10× the MB2250's
+//! top rate (512 beams, 30 pings/s → 300 pings/s) over loopback TCP and a
+//! pty, for the whole nominal survey (~31 s at that rate). Prints per-ping
+//! latency p50/p99 (receive to filtered swath, from the service's own
+//! window of the last 4096 pings, sampled every second), CPU use and peak
+//! RSS of the service process, and checks no raw byte was lost.
+//!
+//! `cargo bench -p seafuse-cli --bench service_load` (`-- --lines N` for
+//! a shorter survey, default 4 each way; `-- --speed F` for another rate
+//! factor, default 10).
+
+#[path = "../../../tests/tests/support/feed.rs"]
+mod feed;
+
+use seafuse_sim::live::{self, Pace};
+use std::process::{Command, Stdio};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+fn proc_cpu_s(pid: u32) -> Option<f64> {
+    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
+    // Fields after the `(comm)`: state is field 3, utime 14, stime 15.
+    let rest = stat.rsplit_once(") ")?.1;
+    let f: Vec<&str> = rest.split_whitespace().collect();
+    let utime: f64 = f.get(11)?.parse().ok()?;
+    let stime: f64 = f.get(12)?.parse().ok()?;
+    // SAFETY: sysconf has no preconditions.
+    let tck = unsafe { libc::sysconf(libc::_SC_CLK_TCK) } as f64;
+    Some((utime + stime) / tck)
+}
+
+fn proc_status_kib(pid: u32, key: &str) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines().find_map(|l| l.strip_prefix(key)?.trim().strip_suffix("kB")?.trim().parse().ok())
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len().max(1) - 1) as f64 * q).round() as usize;
+    v.get(i).copied().unwrap_or(f64::NAN)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |name: &str| {
+        args.iter()
+            .position(|a| a == name)
+            .and_then(|i| args.get(i + 1))
+            .and_then(|v| v.parse().ok())
+    };
+    let speed: f64 = arg("--speed").unwrap_or(10.0);
+    let lines: u32 = arg("--lines").unwrap_or(4);
+    let dir = tempfile::tempdir().unwrap();
+    let sim = Arc::new(feed::simulation(30.0, 40.0, lines));
+    let feed_handle = live::start(
+        sim,
+        "127.0.0.1:0".parse().unwrap(),
+        Pace::Speed(speed),
+        Some(Duration::from_secs(30)),
+    )
+    .unwrap();
+    let ep = feed_handle.endpoints.clone();
+    let cfg = feed::config(dir.path(), &ep.sonar.to_string(), &ep.ins, "");
+    let socket = dir.path().join("health.sock");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_seafused"))
+        .arg("--config")
+        .arg(&cfg)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .unwrap();
+    let pid = child.id();
+    while feed::try_status(&socket).is_none() {
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let t0 = Instant::now();
+    let cpu0 = proc_cpu_s(pid).unwrap_or(0.0);
+    let feed_thread = std::thread::spawn(move || feed_handle.join());
+    let (mut p50s, mut p99s) = (Vec::new(), Vec::new());
+    let mut max_p99 = 0.0f64;
+    let mut last_pings = 0;
+    while !feed_thread.is_finished() {
+        std::thread::sleep(Duration::from_secs(1));
+        if let Some(s) = feed::try_status(&socket) {
+            let p = &s["pipeline"];
+            let pings = p["pings"].as_u64().unwrap_or(0);
+            if pings > last_pings + 10 {
+                let p50 = p["latency_p50_ms"].as_f64().unwrap_or(f64::NAN);
+                let p99 = p["latency_p99_ms"].as_f64().unwrap_or(f64::NAN);
+                p50s.push(p50);
+                p99s.push(p99);
+                max_p99 = max_p99.max(p99);
+            }
+            last_pings = pings;
+        }
+    }
+    let report = feed_thread.join().unwrap();
+    let feed_s = t0.elapsed().as_secs_f64();
+    let cpu_feed = proc_cpu_s(pid).unwrap_or(0.0) - cpu0;
+    // Let the pipeline finish what is queued.
+    let t = Instant::now();
+    let mut status = serde_json::Value::Null;
+    while t.elapsed() < Duration::from_secs(60) {
+        status = feed::try_status(&socket).unwrap_or_default();
+        if status["pipeline"]["pings"].as_u64() >= Some(report.pings_sent) {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(100));
+    }
+    let catch_up_s = t.elapsed().as_secs_f64();
+    let hwm = proc_status_kib(pid, "VmHWM:").unwrap_or(0);
+    // SAFETY: signalling our own child process.
+    unsafe { libc::kill(pid as i32, libc::SIGTERM) };
+    let exit = child.wait().unwrap();
+    let (raw, files) = feed::raw_bytes_in(&dir.path().join("log"));
+    let sonar_ok = raw.get("sonar").copied() == Some(report.sonar_bytes);
+    let ins_ok = raw.get("ins").copied() == Some(report.ins_bytes);
+    let p = &status["pipeline"];
+    println!("service_load: speed {speed}x of a 30 pings/s MB2250 (512 beams)");
+    println!(
+        "  fed        {} pings, {:.1} MB sonar, {:.1} kB INS in {feed_s:.1} s = {:.0} pings/s ({} unsent, {} INS bytes lost at the pty)",
+        report.pings_sent,
+        report.sonar_bytes as f64 / 1e6,
+        report.ins_bytes as f64 / 1e3,
+        report.pings_sent as f64 / feed_s,
+        report.pings_unsent,
+        report.ins_bytes_lost,
+    );
+    println!(
+        "  processed  {} pings, {} soundings, {} no-nav; caught up {catch_up_s:.1} s after the feed ended",
+        p["pings"], p["soundings"], p["no_nav_pings"]
+    );
+    println!(
+        "  latency    p50 {:.2} ms, p99 {:.2} ms (median over 1 s samples of the service's window); worst p99 sample {max_p99:.2} ms",
+        percentile(&mut p50s, 0.5),
+        percentile(&mut p99s, 0.5),
+    );
+    println!(
+        "  cpu        {:.0} % of one core during the feed ({cpu_feed:.1} s CPU in {feed_s:.1} s)",
+        100.0 * cpu_feed / feed_s
+    );
+    println!("  memory     peak RSS {:.1} MiB", hwm as f64 / 1024.0);
+    println!(
+        "  log        {} file(s), all finished: {}; dropped processed {}; raw sonar complete: {sonar_ok}, raw INS complete: {ins_ok}",
+        files.len(),
+        files.iter().all(|f| f.1),
+        p["dropped_processed"],
+    );
+    println!("  exit       {exit:?}");
+    assert!(sonar_ok && ins_ok, "raw data lost: logged {raw:?}, fed {report:?}");
+}
