@@ -1,19 +1,42 @@
 #!/usr/bin/env bash
-# Installs seafused on the vehicle's payload computer (run as root from the
-# repository root after `cargo build --release`).
+# Installs seafused on the vehicle's payload computer: run as root from the
+# repository root after `cargo build --release`.
+#
+#   PREFIX   where the binaries go (default /usr/local; the unit follows)
+#   BIN_DIR  where the built binaries are (default target/release)
+#   DESTDIR  stage the same tree under this directory instead, touching
+#            nothing on the running system (no user, no ownership, no
+#            systemctl): for packaging, and for the test that runs this script.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+destdir=${DESTDIR:-}
 prefix=${PREFIX:-/usr/local}
-install -d "$prefix/bin"
-install -m 0755 target/release/seafused target/release/seafuse "$prefix/bin/"
-getent group seafuse >/dev/null || groupadd --system seafuse
-getent passwd seafuse >/dev/null || useradd --system --gid seafuse --groups dialout \
-  --home-dir /var/lib/seafuse --shell /usr/sbin/nologin seafuse
-install -d -m 0750 -o seafuse -g seafuse /var/lib/seafuse /var/lib/seafuse/log
-install -d -m 0755 /etc/seafuse
+bin_dir=${BIN_DIR:-target/release}
+root=$destdir
+
+install -d "$root$prefix/bin" "$root/etc/seafuse" "$root/etc/systemd/system"
+install -m 0755 "$bin_dir/seafused" "$bin_dir/seafuse" "$root$prefix/bin/"
+if [ -z "$destdir" ]; then
+  getent group seafuse >/dev/null || groupadd --system seafuse
+  getent passwd seafuse >/dev/null || useradd --system --gid seafuse --groups dialout \
+    --home-dir /var/lib/seafuse --shell /usr/sbin/nologin seafuse
+  install -d -m 0750 -o seafuse -g seafuse /var/lib/seafuse /var/lib/seafuse/log
+else
+  install -d -m 0750 "$root/var/lib/seafuse" "$root/var/lib/seafuse/log"
+fi
 # Never overwrite an integrator's configuration.
-[ -e /etc/seafuse/seafused.toml ] || install -m 0640 -g seafuse deploy/seafused.toml /etc/seafuse/seafused.toml
-"$prefix/bin/seafused" --check-config /etc/seafuse/seafused.toml
-install -m 0644 deploy/seafused.service /etc/systemd/system/seafused.service
-systemctl daemon-reload
-echo "installed; start with: systemctl enable --now seafused"
+config=$root/etc/seafuse/seafused.toml
+if [ ! -e "$config" ]; then
+  install -m 0640 deploy/seafused.toml "$config"
+  [ -n "$destdir" ] || chgrp seafuse "$config"
+fi
+"$root$prefix/bin/seafused" --check-config "$config"
+# The unit names the binaries where they were installed.
+sed "s|/usr/local/bin/|$prefix/bin/|g" deploy/seafused.service >"$root/etc/systemd/system/seafused.service"
+chmod 0644 "$root/etc/systemd/system/seafused.service"
+if [ -z "$destdir" ]; then
+  systemctl daemon-reload
+  echo "installed; start with: systemctl enable --now seafused"
+else
+  echo "staged under $destdir"
+fi

@@ -63,6 +63,8 @@ pub const HEALTH_TOPIC: &str = "/health";
 const HEARTBEAT: Duration = Duration::from_millis(250);
 /// Ping latencies kept for the percentiles.
 const LATENCY_WINDOW: usize = 4096;
+/// Pings timed at once (far more than the filters and the hold queue keep).
+const MAX_PINGS_IN_FLIGHT: usize = 4096;
 
 /// Where the bytes come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -334,6 +336,9 @@ pub async fn run_with(
         can,
         outputs: Vec::new(),
         entries: Vec::new(),
+        arrivals: VecDeque::new(),
+        pings_assembled: 0,
+        pings_resolved: 0,
         latencies: VecDeque::new(),
     };
     let core = tokio::spawn(core_task(core, rx, core_tx));
@@ -506,6 +511,10 @@ struct Core {
     outputs: Vec<Output>,
     /// Processed outputs of the current chunk, queued after its raw bytes.
     entries: Vec<Entry>,
+    /// Host arrival (monotonic ns) of pings not yet out of the filters.
+    arrivals: VecDeque<u64>,
+    pings_assembled: u64,
+    pings_resolved: u64,
     latencies: VecDeque<u64>,
 }
 
@@ -582,17 +591,39 @@ impl Core {
         }
     }
 
+    /// Per-ping latency: the host time the chunk completing a ping arrived,
+    /// to the host time the ping left the filters (as a swath, or resolved
+    /// as no-nav or empty). Pings resolve in arrival order, so the counters'
+    /// deltas pair arrivals with resolutions without touching the pings.
+    fn time_pings(&mut self, rx: Option<RxTime>) {
+        let c = self.processor.counters();
+        let (assembled, resolved) = (c.pings, c.swaths + c.no_nav + c.empty_pings);
+        let now = monotonic_ns();
+        if let Some(rx) = rx.filter(|r| r.mono_ns > 0) {
+            for _ in self.pings_assembled..assembled {
+                if self.arrivals.len() >= MAX_PINGS_IN_FLIGHT {
+                    self.arrivals.pop_front();
+                }
+                self.arrivals.push_back(rx.mono_ns);
+            }
+        }
+        for _ in self.pings_resolved..resolved {
+            let Some(arrived) = self.arrivals.pop_front() else { break };
+            if self.latencies.len() >= LATENCY_WINDOW {
+                self.latencies.pop_front();
+            }
+            self.latencies.push_back(now.saturating_sub(arrived));
+        }
+        self.pings_assembled = assembled;
+        self.pings_resolved = resolved;
+    }
+
     /// Turns outputs into log entries (and swaths for the taps).
     fn emit(&mut self, outputs: &mut Vec<Output>, rx: Option<RxTime>) {
+        self.time_pings(rx);
         for o in outputs.drain(..) {
             match o {
                 Output::Swath(s) => {
-                    if let Some(rx) = rx.filter(|r| r.mono_ns > 0) {
-                        if self.latencies.len() >= LATENCY_WINDOW {
-                            self.latencies.pop_front();
-                        }
-                        self.latencies.push_back(monotonic_ns().saturating_sub(rx.mono_ns));
-                    }
                     let swath = Arc::new(s);
                     for tap in &self.taps {
                         tap.offer(&swath);

@@ -495,3 +495,112 @@ fn can_frames_are_logged_raw_and_the_bus_shows_in_health() {
     assert_eq!(raw.get("can"), Some(&(40 * 16)), "every CAN frame logged raw");
     drop(bus);
 }
+
+// ------------------------------------------------- a real full file system
+
+/// A tmpfs mounted for the test, unmounted when dropped.
+struct Tmpfs(PathBuf);
+
+impl Tmpfs {
+    /// None where this process may not mount (not root, no CAP_SYS_ADMIN).
+    fn mount(at: &Path, size: &str) -> Option<Tmpfs> {
+        std::fs::create_dir_all(at).unwrap();
+        let ok = std::process::Command::new("mount")
+            .args(["-t", "tmpfs", "-o", &format!("size={size}"), "tmpfs"])
+            .arg(at)
+            .stderr(std::process::Stdio::null())
+            .status()
+            .is_ok_and(|s| s.success());
+        ok.then(|| Tmpfs(at.to_path_buf()))
+    }
+
+    fn resize(&self, size: &str) {
+        let ok = std::process::Command::new("mount")
+            .args(["-o", &format!("remount,size={size}")])
+            .arg(&self.0)
+            .status()
+            .unwrap();
+        assert!(ok.success());
+    }
+}
+
+impl Drop for Tmpfs {
+    fn drop(&mut self) {
+        let _ = std::process::Command::new("umount").arg("-l").arg(&self.0).status();
+    }
+}
+
+/// The real `seafused` logging onto a 2 MiB tmpfs: the kernel's ENOSPC, not
+/// an injected one, through the real directory storage and statvfs.
+#[test]
+fn a_real_full_file_system_stops_logging_and_growing_it_resumes_logging() {
+    let dir = tempfile::tempdir().unwrap();
+    let log_dir = dir.path().join("log");
+    let Some(fs) = Tmpfs::mount(&log_dir, "2m") else {
+        eprintln!("SKIPPING: cannot mount a tmpfs here (the injected-ENOSPC test covers the path)");
+        return;
+    };
+    let mut sonar = Sonar::start(pings(), Duration::from_millis(5));
+    let socket = dir.path().join("health.sock");
+    let cfg = dir.path().join("seafused.toml");
+    std::fs::write(
+        &cfg,
+        format!(
+            "[log]\ndir = \"{}\"\nflush_period_s = 0.1\nchunk_size_kib = 64\nmin_free_mib = 0\n\
+             retry_period_s = 0.2\n[health]\nsocket = \"{}\"\n[georef]\nutm_zone = 33\n\
+             [sensors.sonar]\nname = \"sonar\"\naddress = \"{}\"\n",
+            log_dir.display(),
+            socket.display(),
+            sonar.addr
+        ),
+    )
+    .unwrap();
+    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_seafused"))
+        .arg("--config")
+        .arg(&cfg)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::null())
+        .spawn()
+        .unwrap();
+    let log = || {
+        feed::try_status(&socket)
+            .map(|_| feed::ask(&socket, b"{\"request\":\"log\"}\n")["log"].clone())
+    };
+    let pings =
+        || feed::try_status(&socket).and_then(|s| s["pipeline"]["pings"].as_u64()).unwrap_or(0);
+    wait_until(Duration::from_secs(30), "the tmpfs to fill", || {
+        log().is_some_and(|l| l["state"] == "failed")
+    });
+    let l = log().unwrap();
+    assert!(l["error"].as_str().unwrap().contains("No space left on device"), "{l}");
+    let status = feed::try_status(&socket).unwrap();
+    assert_eq!(status["state"], "failed", "{status}");
+    let before = pings();
+    wait_until(Duration::from_secs(20), "pings while the disk is full", || pings() > before + 50);
+
+    fs.resize("64m");
+    wait_until(Duration::from_secs(20), "logging to resume", || {
+        log().is_some_and(|l| l["state"] == "ok")
+    });
+    let resumed = log().unwrap()["messages"].as_u64().unwrap();
+    wait_until(Duration::from_secs(20), "messages after the retry", || {
+        log().is_some_and(|l| l["messages"].as_u64().unwrap() > resumed + 50)
+    });
+    sonar.stop();
+    // SAFETY: signalling our own child process.
+    unsafe { libc::kill(child.id() as i32, libc::SIGTERM) };
+    let t = Instant::now();
+    let status = loop {
+        if let Some(s) = child.try_wait().unwrap() {
+            break s;
+        }
+        assert!(t.elapsed() < Duration::from_secs(20), "seafused did not exit");
+        std::thread::sleep(Duration::from_millis(50));
+    };
+    assert!(status.success(), "logging had recovered, so the exit is clean: {status:?}");
+    let (raw, files) = feed::raw_bytes_in(&log_dir);
+    assert!(files.len() >= 2, "{files:?}");
+    assert!(files.last().unwrap().1, "the file after the retry is finished: {files:?}");
+    assert!(raw.get("sonar").copied().unwrap_or(0) > 1 << 20, "{raw:?}");
+    drop(fs);
+}

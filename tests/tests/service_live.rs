@@ -174,6 +174,68 @@ fn contents(path: &Path) -> (RawBytes, Processed) {
     (raw, processed)
 }
 
+/// Field 1 (`bytes data`) of a `seafuse.RawBytes` protobuf message.
+fn protobuf_bytes_field(msg: &[u8]) -> &[u8] {
+    assert_eq!(msg.first(), Some(&0x0a), "field 1, length-delimited");
+    let (mut len, mut shift, mut i) = (0usize, 0, 1);
+    loop {
+        let b = msg[i];
+        len |= usize::from(b & 0x7f) << shift;
+        i += 1;
+        if b & 0x80 == 0 {
+            break;
+        }
+        shift += 7;
+    }
+    &msg[i..i + len]
+}
+
+/// Python `mcap` StreamReader over a cut-off file: message counts per topic
+/// and raw payload bytes (field 1 of each protobuf message) until the cut.
+const PY_STREAM: &str = r#"
+import json, sys
+from mcap.stream_reader import StreamReader
+from mcap.records import Channel, Message
+def field1(b):
+    assert b[0] == 0x0a
+    n, s, i = 0, 0, 1
+    while True:
+        n |= (b[i] & 0x7f) << s
+        i += 1
+        if b[i - 1] < 0x80:
+            return n
+        s += 7
+topics, counts, raw, err = {}, {}, {}, None
+try:
+    with open(sys.argv[1], "rb") as f:
+        for r in StreamReader(f, validate_crcs=True).records:
+            if isinstance(r, Channel):
+                topics[r.id] = r.topic
+            elif isinstance(r, Message):
+                t = topics[r.channel_id]
+                counts[t] = counts.get(t, 0) + 1
+                if t.startswith("/raw/"):
+                    raw[t] = raw.get(t, 0) + field1(r.data)
+except Exception as e:
+    err = type(e).__name__ + ": " + str(e)
+print(json.dumps({"counts": counts, "raw_bytes": raw, "error": err}))
+"#;
+
+fn python_mcap() -> bool {
+    let ok = Command::new("python3")
+        .args(["-c", "import mcap, zstandard"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var_os("SEAFUSE_REQUIRE_PYTHON_MCAP").is_none(),
+            "SEAFUSE_REQUIRE_PYTHON_MCAP is set but python3 cannot import mcap and zstandard"
+        );
+        eprintln!("SKIPPING the Python StreamReader check: pip install mcap zstandard");
+    }
+    ok
+}
+
 #[test]
 fn sigterm_finishes_the_log_and_replay_reproduces_it() {
     let dir = tempfile::tempdir().unwrap();
@@ -253,6 +315,30 @@ fn sigkill_leaves_a_readable_log_and_recover_finishes_it() {
     }
     assert!(!reader.finished(), "a killed writer cannot have written the summary");
     assert_eq!(sonar, sonar_bytes, "every sonar byte older than the flush period survives");
+
+    // The standard readers agree: the `mcap` crate's streaming reader...
+    let bytes = std::fs::read(&path).unwrap();
+    let stream =
+        mcap::MessageStream::new_with_options(&bytes, mcap::read::Options::IgnoreEndMagic.into())
+            .unwrap();
+    let mut rust_sonar = 0;
+    for m in stream {
+        let Ok(m) = m else { break };
+        if m.channel.topic == "/raw/sonar" {
+            rust_sonar += protobuf_bytes_field(&m.data).len();
+        }
+    }
+    assert_eq!(rust_sonar, sonar_bytes, "mcap::MessageStream recovers every sonar byte");
+    // ...and Python's `mcap` StreamReader (required in CI).
+    if python_mcap() {
+        let out = Command::new("python3").args(["-c", PY_STREAM]).arg(&path).output().unwrap();
+        assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+        let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+        eprintln!("python StreamReader: {v}");
+        assert_eq!(v["raw_bytes"]["/raw/sonar"].as_u64(), Some(sonar_bytes as u64), "{v}");
+        assert!(v["counts"]["/raw/ins"].as_u64().unwrap_or(0) > 0, "{v}");
+        assert!(v["counts"]["/mbes/swath"].as_u64().unwrap_or(0) > 0, "{v}");
+    }
 
     let fixed = dir.path().join("fixed.mcap");
     let out = Command::new(env!("CARGO_BIN_EXE_seafuse"))

@@ -377,7 +377,11 @@ impl Thread {
         }
         let Thread { writer, mut out, .. } = self;
         let last = writer.health();
-        let result = writer.finish();
+        let mut result = writer.finish();
+        if let Ok(h) = &mut result {
+            // The file just finished, for the caller's report.
+            h.file = h.file.take().or_else(|| last.file.clone());
+        }
         match &result {
             Ok(h) => out.publish(h.clone()),
             Err(e) => {
