@@ -42,14 +42,9 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 
 fn main() {
     let args: Vec<String> = std::env::args().collect();
-    let arg = |name: &str| {
-        args.iter()
-            .position(|a| a == name)
-            .and_then(|i| args.get(i + 1))
-            .and_then(|v| v.parse().ok())
-    };
-    let speed: f64 = arg("--speed").unwrap_or(10.0);
-    let lines: u32 = arg("--lines").unwrap_or(4);
+    let arg = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1));
+    let speed: f64 = arg("--speed").and_then(|v| v.parse().ok()).unwrap_or(10.0);
+    let lines: u32 = arg("--lines").and_then(|v| v.parse().ok()).unwrap_or(4);
     let dir = tempfile::tempdir().unwrap();
     let sim = Arc::new(feed::simulation(30.0, 40.0, lines));
     let feed_handle = live::start(
