@@ -293,14 +293,20 @@ fn a_stalled_log_disk_stops_the_watchdog_and_a_moving_one_feeds_it() {
 
     sonar.stop();
     let sent = sonar.sent.load(Ordering::Relaxed);
-    let report = svc.finish();
-    assert!(report.log_error.is_none(), "{:?}", report.log_error);
-    let (raw, files) = feed::raw_bytes_in(&dir.path().join("log"));
-    assert!(files.iter().all(|(_, finished)| *finished), "{files:?}");
     let ping_bytes: u64 = {
         let p = pings();
         p.iter().cycle().take(sent as usize).map(|b| b.len() as u64).sum()
     };
+    // Stop only once the service has read all that was sent (bytes still
+    // in the socket at SIGTERM were never received).
+    wait_until(Duration::from_secs(20), "the service to read every byte", || {
+        let s = feed::ask(&svc.socket, b"{\"request\":\"sensors\"}\n");
+        s["sensors"][0]["bytes"].as_u64() == Some(ping_bytes)
+    });
+    let report = svc.finish();
+    assert!(report.log_error.is_none(), "{:?}", report.log_error);
+    let (raw, files) = feed::raw_bytes_in(&dir.path().join("log"));
+    assert!(files.iter().all(|(_, finished)| *finished), "{files:?}");
     assert_eq!(
         raw.get("sonar").copied().unwrap_or(0),
         ping_bytes,
@@ -493,6 +499,18 @@ fn can_frames_are_logged_raw_and_the_bus_shows_in_health() {
     assert!(report.log_error.is_none());
     let (raw, _) = feed::raw_bytes_in(&dir.path().join("log"));
     assert_eq!(raw.get("can"), Some(&(40 * 16)), "every CAN frame logged raw");
+    // Health snapshots are in the log too, on /health.
+    let (_, files) = feed::raw_bytes_in(&dir.path().join("log"));
+    let mut snapshots = 0;
+    for m in seafuse::log::LogReader::open(&files[0].0).unwrap() {
+        let m = m.unwrap();
+        if m.topic() == seafuse::service::HEALTH_TOPIC {
+            let s: seafuse::health::HealthSnapshot = serde_json::from_slice(&m.data).unwrap();
+            assert!(s.sensors.iter().any(|x| x.name == "can"));
+            snapshots += 1;
+        }
+    }
+    assert!(snapshots >= 1, "no /health snapshot in the log");
     drop(bus);
 }
 
@@ -575,6 +593,15 @@ fn a_real_full_file_system_stops_logging_and_growing_it_resumes_logging() {
     assert!(l["error"].as_str().unwrap().contains("No space left on device"), "{l}");
     let status = feed::try_status(&socket).unwrap();
     assert_eq!(status["state"], "failed", "{status}");
+    // The operator's view: loud, and a non-zero exit for scripts.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_seafuse"))
+        .args(["health", "--socket"])
+        .arg(&socket)
+        .output()
+        .unwrap();
+    let table = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(1), "{table}");
+    assert!(table.contains("ERROR") && table.contains("No space left on device"), "{table}");
     let before = pings();
     wait_until(Duration::from_secs(20), "pings while the disk is full", || pings() > before + 50);
 
@@ -603,4 +630,40 @@ fn a_real_full_file_system_stops_logging_and_growing_it_resumes_logging() {
     assert!(files.last().unwrap().1, "the file after the retry is finished: {files:?}");
     assert!(raw.get("sonar").copied().unwrap_or(0) > 1 << 20, "{raw:?}");
     drop(fs);
+}
+
+// ------------------------------------------------------- a slow worker
+
+/// A worker on filtered swaths that never keeps up (the registration
+/// worker's slot): it loses swaths, counted, and the ping path loses
+/// nothing.
+#[test]
+fn a_swath_worker_that_falls_behind_loses_swaths_not_pings() {
+    let dir = tempfile::tempdir().unwrap();
+    let sim = feed::simulation(20.0, 10.0, 1);
+    let recorded = seafuse_sim::record::write_mcap(&sim, &dir.path().join("raw"), "test").unwrap();
+    let mut config = seafuse_cli::demo::config_for(&sim);
+    config.log.dir = dir.path().join("log");
+    let run = |ext: Extensions| {
+        let runtime = tokio::runtime::Builder::new_multi_thread()
+            .worker_threads(2)
+            .enable_all()
+            .build()
+            .unwrap();
+        let (_stop, stop_rx) = tokio::sync::watch::channel(false);
+        let mode = Mode::Replay { path: recorded.file.clone(), speed: None };
+        runtime.block_on(run_with(config.clone(), mode, stop_rx, false, ext)).unwrap()
+    };
+    let plain = run(Extensions::default());
+    assert!(plain.counters.swaths > 20, "{:?}", plain.counters);
+    assert_eq!(plain.dropped_processed, 0);
+
+    // Holds two swaths and is never read.
+    let (tap, worker) = seafuse::service::SwathTap::channel("registration", 2);
+    let probe = tap.clone();
+    let tapped = run(Extensions { swath_taps: vec![tap], ..Default::default() });
+    assert_eq!(tapped.counters, plain.counters, "the ping path is unchanged");
+    assert_eq!(probe.dropped(), plain.counters.swaths - 2);
+    assert_eq!(tapped.dropped_processed, plain.counters.swaths - 2);
+    assert_eq!(worker.len(), 2);
 }

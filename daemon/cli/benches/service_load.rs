@@ -7,7 +7,7 @@
 //!
 //! `cargo bench -p seafuse-cli --bench service_load` (`-- --lines N` for
 //! a shorter survey, default 4 each way; `-- --speed F` for another rate
-//! factor, default 10).
+//! factor, default 10; `-- --fsync none|data|full` for another sync policy).
 
 #[path = "../../../tests/tests/support/feed.rs"]
 mod feed;
@@ -45,6 +45,8 @@ fn main() {
     let arg = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1));
     let speed: f64 = arg("--speed").and_then(|v| v.parse().ok()).unwrap_or(10.0);
     let lines: u32 = arg("--lines").and_then(|v| v.parse().ok()).unwrap_or(4);
+    // e.g. `--fsync none` to see what the disk's syncs cost.
+    let log_extra = arg("--fsync").map(|f| format!("fsync = \"{f}\"")).unwrap_or_default();
     let dir = tempfile::tempdir().unwrap();
     let sim = Arc::new(feed::simulation(30.0, 40.0, lines));
     let feed_handle = live::start(
@@ -55,7 +57,7 @@ fn main() {
     )
     .unwrap();
     let ep = feed_handle.endpoints.clone();
-    let cfg = feed::config(dir.path(), &ep.sonar.to_string(), &ep.ins, "");
+    let cfg = feed::config(dir.path(), &ep.sonar.to_string(), &ep.ins, &log_extra);
     let socket = dir.path().join("health.sock");
     let mut child = Command::new(env!("CARGO_BIN_EXE_seafused"))
         .arg("--config")

@@ -175,6 +175,18 @@ fn table(a: &serde_json::Map<String, Value>) -> String {
                 .map(|e| format!(" ERROR: {e}"))
                 .unwrap_or_default()
         );
+        let _ = writeln!(
+            out,
+            "     queue {} KiB, {} processed dropped, {} stops, {} messages lost{}",
+            num(l, "queued_kib"),
+            num(l, "dropped_processed"),
+            num(l, "failures"),
+            num(l, "lost_messages"),
+            l.get("last_error")
+                .and_then(Value::as_str)
+                .map(|e| format!("; last error: {e}"))
+                .unwrap_or_default()
+        );
     }
     out
 }
