@@ -137,6 +137,13 @@ mod tests {
     }
 
     #[test]
+    fn queue_and_retry_are_checked() {
+        let e = crate::validate::problems("[log]\nqueue_kib = 1\nretry_period_s = 0.0\n");
+        assert!(e.contains("log.queue_kib = 1"), "{e}");
+        assert!(e.contains("log.retry_period_s = 0"), "{e}");
+    }
+
+    #[test]
     fn bad_file_name_is_named() {
         let err = Config::from_toml_str("[log]\nfile_name = \"x/{utc}.mcap\"\n", "t.toml")
             .unwrap_err()

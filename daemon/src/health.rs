@@ -450,6 +450,41 @@ mod tests {
     }
 
     #[test]
+    fn workers_add_request_kinds_and_registration() {
+        let shared = HealthShared::default();
+        shared.set("coverage", serde_json::json!({"percent": 42.0}));
+        shared.set_registration(RegistrationHealth { state: "lost".into(), ..Default::default() });
+        let mut s = HealthSnapshot::default();
+        shared.apply(&mut s);
+        let a = answer(b"{\"request\":\"coverage\"}", &s);
+        assert_eq!(a["ok"], true, "{a}");
+        assert_eq!(a["coverage"]["percent"], 42.0);
+        let a = answer(b"{\"request\":\"registration\"}", &s);
+        assert_eq!(a["registration"]["state"], "lost");
+        let (overall, reasons) = s.assess();
+        assert_eq!(overall, Overall::Degraded, "{reasons:?}");
+        let a = answer(b"{\"request\":\"nothing\"}", &s);
+        assert!(a["error"].as_str().unwrap().contains("coverage"), "{a}");
+    }
+
+    #[test]
+    fn a_stopped_or_stalled_log_fails_the_service() {
+        for state in ["failed", "stalled"] {
+            let s = HealthSnapshot {
+                log: LogHealth {
+                    state: state.into(),
+                    error: Some("disk".into()),
+                    ..Default::default()
+                },
+                ..Default::default()
+            };
+            let (overall, reasons) = s.assess();
+            assert_eq!(overall, Overall::Failed);
+            assert_eq!(reasons, vec![format!("log {state}: disk")]);
+        }
+    }
+
+    #[test]
     fn a_stale_sonar_fails_the_service() {
         let (overall, reasons) = stale_sonar().assess();
         assert_eq!(overall, Overall::Failed);
