@@ -1,13 +1,14 @@
 //! seafuse: the processing and service library behind `seafused` and `seafuse`.
 //!
 //! Pure stages, no I/O: [`geodesy`], [`clock`], [`pose`], [`georef`],
-//! [`filters`], [`registration`]. Data types shared between them:
+//! [`filters`], [`registration`], [`fusion`]. Data types shared between them:
 //! [`sounding`]. Files: [`cloud`] (PLY, XYZ, LAS/LAZ point clouds) and
 //! [`log`] (the MCAP log). The running service: [`pipeline`], [`health`].
 
 pub mod clock;
 pub mod cloud;
 pub mod filters;
+pub mod fusion;
 pub mod geodesy;
 pub mod georef;
 pub mod health;
