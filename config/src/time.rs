@@ -8,6 +8,7 @@
 
 use crate::Validator;
 use serde::{Deserialize, Serialize};
+use std::collections::BTreeMap;
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -40,6 +41,35 @@ pub struct TimeConfig {
     pub step_confirm_pairs: u32,
     /// 1-sigma uncertainty reported for host-receive-time stamps (no PPS), seconds.
     pub host_latency_sigma_s: f64,
+    /// Take every sensor's own time stamps as UTC, unchanged (sensors
+    /// disciplined to UTC themselves, or recorded files that carry no host
+    /// receive times). Off: each sensor's clock is fitted to the host's
+    /// receive times, and the host clock to UTC with PPS.
+    pub trust_sensor_clocks: bool,
+    /// Per sensor (by name): the mean delay from a measurement to the host
+    /// receiving its first byte, seconds; sensors not named use
+    /// `default_latency_s`. Subtracted from receive times before a sensor's
+    /// clock is fitted to them, so it sets that clock's offset directly.
+    pub latency_s: BTreeMap<String, f64>,
+    /// Sliding window of a sensor clock's fit to receive times, seconds
+    /// (at most 128 bins of it are kept).
+    pub receive_window_s: f64,
+    /// Receive times are gathered per this much sensor time and their
+    /// median offset is one point of a sensor clock's fit, seconds.
+    pub receive_bin_s: f64,
+    /// A receive-time point further than this from a sensor clock's fit is
+    /// kept out of it (or starts a step), seconds.
+    pub receive_outlier_s: f64,
+    /// A sensor clock's fit to receive times counts as locked when its
+    /// residual sigma is at most this, seconds.
+    pub receive_lock_sigma_s: f64,
+}
+
+impl TimeConfig {
+    /// The configured transport latency of sensor `name`, seconds.
+    pub fn latency_of(&self, name: &str) -> f64 {
+        self.latency_s.get(name).copied().unwrap_or(self.default_latency_s)
+    }
 }
 
 impl Default for TimeConfig {
@@ -56,6 +86,12 @@ impl Default for TimeConfig {
             outlier_threshold_s: 1e-3,
             step_confirm_pairs: 3,
             host_latency_sigma_s: 0.01,
+            trust_sensor_clocks: false,
+            latency_s: BTreeMap::new(),
+            receive_window_s: 120.0,
+            receive_bin_s: 1.0,
+            receive_outlier_s: 0.01,
+            receive_lock_sigma_s: 0.002,
         }
     }
 }
@@ -82,5 +118,12 @@ impl TimeConfig {
             "must be between 2 and 60",
         );
         v.range("time.host_latency_sigma_s", self.host_latency_sigma_s, 0.0, 10.0);
+        for (name, l) in &self.latency_s {
+            v.range(&format!("time.latency_s.{name}"), *l, -1.0, 1.0);
+        }
+        v.range("time.receive_window_s", self.receive_window_s, 2.0, 3600.0);
+        v.range("time.receive_bin_s", self.receive_bin_s, 0.05, 60.0);
+        v.range("time.receive_outlier_s", self.receive_outlier_s, 1e-5, 0.4);
+        v.range("time.receive_lock_sigma_s", self.receive_lock_sigma_s, 1e-7, 0.1);
     }
 }

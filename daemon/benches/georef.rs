@@ -23,7 +23,14 @@ fn ping(i: u32) -> PingObservation {
             }
         })
         .collect();
-    PingObservation { ping: i, time_utc_ns: 0, sound_speed_mps: 1500.0, sample_rate_hz: 0.0, beams }
+    PingObservation {
+        ping: i,
+        time_utc_ns: 0,
+        sound_speed_mps: 1500.0,
+        sample_rate_hz: 0.0,
+        beams,
+        ..PingObservation::default()
+    }
 }
 
 fn nav(i: u32) -> NavPose {

@@ -26,8 +26,11 @@
 //! Combined in quadrature: range resolution along the beam (vertical part
 //! `σr · |cos β|`, β the angle of the beam from the vertical), half the
 //! beam width as angular sigma across the footprint (`r · σθ · sin β`),
-//! roll and pitch sigma times the across- and along-track distance, and
-//! the navigation depth sigma. Heading and horizontal position do not
+//! roll and pitch sigma times the across- and along-track distance, the
+//! navigation depth sigma, and the ping's timing uncertainty `σt` times how
+//! fast the sounding moves vertically with the vehicle's motion
+//! (`σt · |ḋ + across · ṙ − along · ṗ|`: a sounding timed with host receive
+//! times instead of PPS carries it). Heading and horizontal position do not
 //! move a sounding vertically; [`Georeferencer::horizontal_uncertainty`]
 //! gives the horizontal counterpart from the same sounding.
 //!
@@ -70,7 +73,7 @@ pub struct BeamObservation {
 }
 
 /// One ping: its beams and what is needed to turn them into ranges.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct PingObservation {
     pub ping: u32,
     /// UTC of the transmit, nanoseconds since the Unix epoch.
@@ -80,6 +83,13 @@ pub struct PingObservation {
     /// Sample rate for `BeamRange::DetectionSample`, Hz (0 if unused).
     pub sample_rate_hz: f64,
     pub beams: Vec<BeamObservation>,
+    /// 1-sigma uncertainty of `time_utc_ns`, seconds (the clock model's:
+    /// microseconds with PPS, milliseconds on host receive times).
+    pub time_sigma_s: f64,
+    /// Roll rate (rad/s), pitch rate (rad/s) and depth rate (m/s) of the
+    /// vehicle at the ping: with `time_sigma_s`, how far a timing error
+    /// moves a sounding vertically.
+    pub motion: [f64; 3],
 }
 
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -229,6 +239,8 @@ impl Georeferencer {
         let sample_rate = ping.sample_rate_hz;
         let sig = self.sigma;
         let fixed_var = sig.depth * sig.depth;
+        let [roll_rate, pitch_rate, depth_rate] = ping.motion;
+        let time_sigma = if ping.time_sigma_s.is_finite() { ping.time_sigma_s } else { 0.0 };
 
         for b in &ping.beams {
             let range = match b.range {
@@ -267,7 +279,8 @@ impl Georeferencer {
                 + (sig.range * vz).powi(2)
                 + range * range * sig.beam_angle * sig.beam_angle * horiz2
                 + (sig.roll * across).powi(2)
-                + (sig.pitch * along).powi(2);
+                + (sig.pitch * along).powi(2)
+                + (time_sigma * (depth_rate + across * roll_rate - along * pitch_rate)).powi(2);
             out.push(Sounding {
                 ping: id,
                 beam: b.beam,

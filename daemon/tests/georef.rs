@@ -67,7 +67,14 @@ fn beam(beam: u16, angle_deg: f64, along_deg: f64, range: BeamRange) -> BeamObse
 }
 
 fn ping(beams: Vec<BeamObservation>) -> PingObservation {
-    PingObservation { ping: 7, time_utc_ns: T0, sound_speed_mps: C, sample_rate_hz: 0.0, beams }
+    PingObservation {
+        ping: 7,
+        time_utc_ns: T0,
+        sound_speed_mps: C,
+        sample_rate_hz: 0.0,
+        beams,
+        ..PingObservation::default()
+    }
 }
 
 fn mm(a: f64, b: f64) -> bool {

@@ -376,12 +376,17 @@ impl PpsEdge {
     pub fn from_chunk(chunk: &RawChunk) -> Result<PpsEdge, PpsRecordError> {
         let bad = PpsRecordError { offset: chunk.offset, len: chunk.bytes.len() };
         let record: &[u8; PPS_RECORD_LEN] = chunk.bytes.as_ref().try_into().map_err(|_| bad)?;
+        Ok(Self::from_record(record, chunk.rx))
+    }
+
+    /// One raw record, received (fetched) at `received`.
+    pub fn from_record(record: &[u8; PPS_RECORD_LEN], received: RxTime) -> PpsEdge {
         let [a0, a1, a2, a3, a4, a5, a6, a7, s0, s1, s2, s3, ..] = *record;
-        Ok(PpsEdge {
+        PpsEdge {
             host_utc_ns: i64::from_le_bytes([a0, a1, a2, a3, a4, a5, a6, a7]),
             sequence: u32::from_le_bytes([s0, s1, s2, s3]),
-            received: chunk.rx,
-        })
+            received,
+        }
     }
 }
 

@@ -3,11 +3,10 @@
 //! receive times (realtime as log time, monotonic alongside), written by
 //! `seafuse::log::LogWriter` itself so the file has the live log's shape.
 //!
-//! Sensors: `sonar` (7k network transmissions), `ins` (NMEA). PPS edges go
-//! on `/raw/pps` as one JSON object per edge, the drivers' `PpsEdge`
-//! (`host_utc_ns`, `sequence`, `received`): the pipeline's own PPS record
-//! format is not fixed yet, so this is provisional. DVL bytes follow when
-//! the PD0 encoder lands (see [`crate::wire`]).
+//! Sensors: `sonar` (7k network transmissions), `ins` (NMEA), `dvl` (PD0).
+//! PPS edges go on `/raw/pps` exactly as the live `PpsSource` logs them:
+//! one 16-byte [`seafuse_drivers::pps::PpsEdge::to_record`] per message,
+//! received (log time) when the fetch returned.
 
 use std::path::{Path, PathBuf};
 
@@ -64,10 +63,16 @@ pub fn write_mcap(
     for sample in sim.samples() {
         if let Sample::Pps(e) = &sample {
             let edge = crate::wire::pps_edge(e);
-            let json = serde_json::to_vec(&edge).unwrap_or_default();
-            log.write_raw_rx("pps", e.host_ns, Some(e.host_mono_ns), &json)?;
+            let record = edge.to_record();
+            let rx = edge.received;
+            log.write_raw_rx(
+                sensor_name(crate::SensorId::Pps),
+                rx.utc_ns,
+                Some(rx.mono_ns),
+                &record,
+            )?;
             summary.pps_edges += 1;
-            summary.bytes += json.len() as u64;
+            summary.bytes += record.len() as u64;
             continue;
         }
         let Some(chunk) = wire.encode(&sample) else { continue };

@@ -373,9 +373,11 @@ pub struct ClocksConfig {
 impl Default for ClocksConfig {
     fn default() -> Self {
         Self {
+            // A free-running sonar clock far off UTC: without the clock
+            // model its pings would be posed 0.35 s (half a metre) late.
             sonar: ClockConfig {
-                offset_s: 0.0125,
-                drift_ppm: 15.0,
+                offset_s: 0.35,
+                drift_ppm: 20.0,
                 latency_s: 0.004,
                 latency_jitter_s: 0.0005,
             },
@@ -391,8 +393,9 @@ impl Default for ClocksConfig {
                 latency_s: 0.006,
                 latency_jitter_s: 0.0005,
             },
+            // The host's realtime clock, NTP-set to a few milliseconds.
             host: ClockConfig {
-                offset_s: 0.35,
+                offset_s: 0.0021,
                 drift_ppm: 8.0,
                 latency_s: 0.0,
                 latency_jitter_s: 0.0,

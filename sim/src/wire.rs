@@ -8,13 +8,16 @@
 //! - INS: NMEA 0183 with talker `IN` at the INS rate: `GGA` (position, time
 //!   of day, altitude = −depth), `PASHR` (heading true, roll starboard down
 //!   positive, pitch bow up positive), `VTG` (course and speed over ground),
-//!   and once per second of INS time a `ZDA` (the UTC label PPS pairs with).
-//!   All times are the INS clock's.
+//!   and once per second of INS time a `ZDA` naming that whole second (the
+//!   UTC label the PPS edge that began it is paired with, sent with the
+//!   first output after the edge as a GNSS-aided INS does). All times are
+//!   the INS clock's.
 //! - DVL: one Teledyne RDI PD0 ensemble per sample (fixed leader, variable
 //!   leader with the DVL clock's time, bottom track with the four vertical
 //!   beam ranges in cm, 0 = no bottom lock, and the velocity over ground in
 //!   ship coordinates, mm/s), as an ExplorerDVL sends it.
-//! - PPS: not bytes; see [`pps_edge`] for the drivers' edge value.
+//! - PPS: the drivers' edge ([`pps_edge`]) as the live source logs it,
+//!   [`seafuse_drivers::pps::PpsEdge::to_record`].
 //! - Garbage faults: the random bytes, on the named sensor's line.
 
 use seafuse_drivers::nmea::{self, Gga, Pashr, Sentence, TimeOfDay, Vtg, Zda};
@@ -130,7 +133,7 @@ impl Wire {
             self.last_zda_second = Some(second);
             let (y, m, d) = civil_from_days(t.div_euclid(NS_PER_DAY));
             let zda = Zda {
-                time: Some(time_of_day(t)),
+                time: Some(time_of_day(second * 1_000_000_000)),
                 day: Some(d),
                 month: Some(m),
                 year: u16::try_from(y).ok(),

@@ -78,6 +78,7 @@ fn daemon_georeferencing_of_simulated_pings_hits_the_true_points() {
                     detected: b.detection_sample.is_some(),
                 })
                 .collect(),
+            ..PingObservation::default()
         };
         let swath = georef.georeference(&obs, &nav).unwrap();
         for (snd, (b, bt)) in swath.soundings.iter().zip(ping.beams.iter().zip(&truth.beams)) {

@@ -244,6 +244,11 @@ pub fn config_for(sim: &Simulation) -> Config {
     c.georef.sonar.pitch_deg = s.mount_rpy_deg[1];
     c.georef.sonar.yaw_deg = s.mount_rpy_deg[2];
     c.georef.ins.lever_arm_m = [0.0; 3];
+    // The transport latencies an integrator would have measured.
+    let clocks = &sim.scenario.clocks;
+    for (sensor, clock) in [("sonar", &clocks.sonar), ("ins", &clocks.ins), ("dvl", &clocks.dvl)] {
+        c.time.latency_s.insert(sensor.to_string(), clock.latency_s);
+    }
     c
 }
 

@@ -9,8 +9,12 @@
 
 mod nav;
 mod processor;
+mod time;
 
-pub use nav::{NavExtractor, pd0_altitude};
+pub use nav::{NavExtractor, SampleTime, pd0_altitude};
 pub use processor::{
     Input, Output, Processor, ProcessorCounters, ProcessorError, ping_observation,
+};
+pub use time::{
+    ClockCountersView, PpsSnapshot, QualityCounts, SensorClockSnapshot, TimeModel, TimeSnapshot,
 };

@@ -10,34 +10,51 @@ use seafuse_drivers::s7k::{Record, RecordHeader};
 
 const NS_PER_DAY: i64 = 86_400_000_000_000;
 
+/// Where a navigation sample's time comes from; the processor's clock
+/// model turns it into UTC.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SampleTime {
+    /// The sensor's own time stamp, on its clock.
+    Sensor(i64),
+    /// No time of its own: the receive time of its bytes.
+    Received(RxTime),
+    /// A host time stamp written beside the line by a logger (realtime).
+    HostStamped(i64),
+}
+
 /// Turns one sensor's records into [`NavSample`]s, remembering the date
 /// (NMEA time-of-day sentences need the last ZDA/RMC date).
 #[derive(Debug, Clone, Default)]
 pub struct NavExtractor {
     date: Option<Date>,
-    /// Host receive latency assumed for records without their own time, ns.
-    latency_ns: i64,
     /// The DVL's own time from the last PD6 `:TS` group.
     pd6_time_ns: Option<i64>,
 }
 
 impl NavExtractor {
-    pub fn new(latency_s: f64) -> Self {
-        Self { date: None, latency_ns: (latency_s * 1e9).round() as i64, pd6_time_ns: None }
+    pub fn new() -> Self {
+        Self::default()
     }
 
-    fn host_time(&self, rx: RxTime) -> i64 {
-        rx.utc_ns.saturating_sub(self.latency_ns)
+    /// The time of a sentence: its own full time, or its time of day on the
+    /// last known date (or the host's date, correcting a midnight
+    /// roll-over), or where it has none, the receive (or logger) time.
+    fn sentence_time(&self, r: &NmeaRecord) -> SampleTime {
+        match self.sentence_sensor_time(r) {
+            Some(t) => SampleTime::Sensor(t),
+            None => match r.host_time_ns {
+                Some(t) => SampleTime::HostStamped(t),
+                None => SampleTime::Received(r.rx),
+            },
+        }
     }
 
-    /// UTC of a sentence: its own full time, its time of day on the last
-    /// known date (or the host's date, correcting a midnight roll-over), or
-    /// the host receive time.
-    fn sentence_time(&self, r: &NmeaRecord) -> i64 {
-        let host = r.host_time_ns.unwrap_or_else(|| self.host_time(r.rx));
-        match r.sensor_time() {
-            Some(SensorTime::Utc(t)) => t,
-            Some(SensorTime::TimeOfDay(tod)) => {
+    /// The sensor's own time stamp of a sentence, on its clock, if it has one.
+    pub fn sentence_sensor_time(&self, r: &NmeaRecord) -> Option<i64> {
+        let host = r.host_time_ns.unwrap_or(r.rx.utc_ns);
+        match r.sensor_time()? {
+            SensorTime::Utc(t) => Some(t),
+            SensorTime::TimeOfDay(tod) => Some({
                 let on_date = self.date.and_then(|d| d.utc_ns(tod));
                 on_date.unwrap_or_else(|| {
                     let day_start = host.div_euclid(NS_PER_DAY) * NS_PER_DAY;
@@ -51,18 +68,14 @@ impl NavExtractor {
                         t
                     }
                 })
-            }
-            None => host,
+            }),
         }
     }
 
-    /// The navigation in one NMEA sentence, if any.
-    ///
-    /// Conventions: a submerged vehicle's INS reports depth as negative GGA
-    /// altitude; PASHR / PSXN,23 roll is positive starboard down after the
-    /// sign fold documented on the driver types; DPT from a downward DVL is
-    /// altitude above the seabed.
-    pub fn nmea(&mut self, r: &NmeaRecord) -> Option<NavSample> {
+    /// Takes the date from ZDA and RMC (NMEA time-of-day sentences need it);
+    /// call for every sentence, before [`Self::nmea`] and
+    /// [`Self::sentence_sensor_time`].
+    pub fn note_date(&mut self, r: &NmeaRecord) {
         if let Sentence::Zda(z) = &r.sentence
             && let Some(d) = z.date()
         {
@@ -73,8 +86,19 @@ impl NavExtractor {
         {
             self.date = Some(d);
         }
-        let time_utc_ns = self.sentence_time(r);
-        let mut s = NavSample { time_utc_ns, ..NavSample::default() };
+    }
+
+    /// The navigation in one NMEA sentence, if any.
+    ///
+    /// Conventions: a submerged vehicle's INS reports depth as negative GGA
+    /// altitude; PASHR / PSXN,23 roll is positive starboard down after the
+    /// sign fold documented on the driver types; DPT from a downward DVL is
+    /// altitude above the seabed.
+    /// `time_utc_ns` of the sample is left 0: the time is the second value.
+    pub fn nmea(&mut self, r: &NmeaRecord) -> Option<(NavSample, SampleTime)> {
+        self.note_date(r);
+        let time = self.sentence_time(r);
+        let mut s = NavSample::default();
         match &r.sentence {
             Sentence::Gga(g) => {
                 if g.quality == Some(0) {
@@ -103,10 +127,11 @@ impl NavExtractor {
             Sentence::Dpt(d) => s.altitude = Some(d.depth_m?),
             _ => return None,
         }
-        Some(s)
+        Some((s, time))
     }
 
-    /// Navigation records embedded in the 7k stream (1003, 1012+1013, 1015, 1016).
+    /// Navigation records embedded in the 7k stream (1003, 1012+1013, 1015,
+    /// 1016), with `time_utc_ns` set to the sonar's own time stamp.
     pub fn s7k(&mut self, header: &RecordHeader, record: &Record, out: &mut Vec<NavSample>) {
         let Ok(t) = header.time.to_unix_ns() else { return };
         let mut s = NavSample { time_utc_ns: t, ..NavSample::default() };
@@ -140,7 +165,7 @@ impl NavExtractor {
     }
 
     /// DVL altitude from PD6 `:BD` range to bottom, on the last `:TS` time.
-    pub fn pd6(&mut self, r: &Pd6Record) -> Option<NavSample> {
+    pub fn pd6(&mut self, r: &Pd6Record) -> Option<(NavSample, SampleTime)> {
         if let Some(t) = r.group.sensor_time_ns() {
             self.pd6_time_ns = Some(t);
             return None;
@@ -148,18 +173,17 @@ impl NavExtractor {
         let Pd6::Distance { reference: Reference::Bottom, range_to_bottom_m, .. } = r.group else {
             return None;
         };
-        (range_to_bottom_m > 0.0).then(|| NavSample {
-            time_utc_ns: self.pd6_time_ns.unwrap_or_else(|| self.host_time(r.rx)),
-            altitude: Some(range_to_bottom_m),
-            ..NavSample::default()
+        let time = self.pd6_time_ns.map_or(SampleTime::Received(r.rx), SampleTime::Sensor);
+        (range_to_bottom_m > 0.0).then(|| {
+            (NavSample { altitude: Some(range_to_bottom_m), ..NavSample::default() }, time)
         })
     }
 
     /// DVL altitude from a PD0 ensemble.
-    pub fn pd0(&mut self, e: &Ensemble) -> Option<NavSample> {
-        let time_utc_ns = e.sensor_time_ns().unwrap_or_else(|| self.host_time(e.rx));
+    pub fn pd0(&mut self, e: &Ensemble) -> Option<(NavSample, SampleTime)> {
+        let time = e.sensor_time_ns().map_or(SampleTime::Received(e.rx), SampleTime::Sensor);
         let altitude = pd0_altitude(e)?;
-        Some(NavSample { time_utc_ns, altitude: Some(altitude), ..NavSample::default() })
+        Some((NavSample { altitude: Some(altitude), ..NavSample::default() }, time))
     }
 }
 

@@ -1,13 +1,17 @@
 //! The processing chain as one synchronous state machine.
 
-use super::nav::NavExtractor;
+use super::nav::{NavExtractor, SampleTime};
+use super::time::{QualityCounts, TimeModel, TimeSnapshot};
+use crate::clock::UtcTime;
 use crate::filters::{FilterChain, FilterCounts, FilterError};
 use crate::georef::{BeamObservation, BeamRange, Georeferencer, PingObservation};
 use crate::pose::{NavBuffer, NavSample, NoNav, PoseError};
 use crate::sounding::Swath;
 use seafuse_config::{Config, StreamFormat};
 use seafuse_drivers::nmea::NmeaDecoder;
+use seafuse_drivers::nmea::Sentence;
 use seafuse_drivers::pd0::Pd0Decoder;
+use seafuse_drivers::pps::{PPS_RECORD_LEN, PpsEdge};
 use seafuse_drivers::s7k::{Decoded, Flavour, Ping, PingAssembler, S7kDecoder, StreamMode};
 use seafuse_drivers::{DecodeSummary, RxTime};
 use std::collections::VecDeque;
@@ -93,23 +97,49 @@ pub struct ProcessorCounters {
     pub nav_rejected: u64,
     /// Pings whose records did not yield detections.
     pub empty_pings: u64,
+    /// How each ping's time was put on UTC.
+    pub ping_time: QualityCounts,
+    /// PPS edges read from the PPS input.
+    pub pps_edges: u64,
+    /// Bytes of the PPS input that did not make a whole record at the end.
+    pub pps_bad_bytes: u64,
 }
 
 enum Decoder {
-    S7k { decoder: Box<S7kDecoder>, pings: PingAssembler },
+    S7k {
+        decoder: Box<S7kDecoder>,
+        pings: PingAssembler,
+    },
     Nmea(NmeaDecoder),
     Pd0(Pd0Decoder),
     Pd6(seafuse_drivers::pd6::Pd6Decoder),
+    /// The PPS source's raw records ([`PpsEdge::to_record`]).
+    Pps {
+        partial: Vec<u8>,
+    },
 }
 
 struct Sensor {
     input: Input,
     decoder: Decoder,
     nav: NavExtractor,
+    /// Receive time of the latest bytes (what the end-of-stream flush uses).
+    last_rx: RxTime,
+    /// The latest sensor time stamp given to the clock model.
+    last_stamp: Option<i64>,
 }
 
 impl Sensor {
-    fn new(input: Input, latency_s: f64) -> Self {
+    fn new(input: Input, pps_name: &str) -> Self {
+        if input.name == pps_name {
+            return Sensor {
+                input,
+                decoder: Decoder::Pps { partial: Vec::new() },
+                nav: NavExtractor::new(),
+                last_rx: RxTime::default(),
+                last_stamp: None,
+            };
+        }
         let decoder = match input.format {
             StreamFormat::S7k => Decoder::S7k {
                 decoder: Box::new(S7kDecoder::with_mode(
@@ -122,7 +152,13 @@ impl Sensor {
             StreamFormat::Pd0 => Decoder::Pd0(Pd0Decoder::new()),
             StreamFormat::Pd6 => Decoder::Pd6(seafuse_drivers::pd6::Pd6Decoder::new()),
         };
-        Sensor { input, decoder, nav: NavExtractor::new(latency_s) }
+        Sensor {
+            input,
+            decoder,
+            nav: NavExtractor::new(),
+            last_rx: RxTime::default(),
+            last_stamp: None,
+        }
     }
 }
 
@@ -130,18 +166,21 @@ impl Sensor {
 /// georeference → filters.
 pub struct Processor {
     sensors: Vec<Sensor>,
-    latency_s: f64,
+    /// The input carrying PPS edges.
+    pps_name: String,
+    time: TimeModel,
     nav: NavBuffer,
     georef: Georeferencer,
     filters: FilterChain,
     /// Pings waiting for navigation: ping time, host arrival (monotonic ns), ping.
-    held: VecDeque<(i64, u64, Ping)>,
+    held: VecDeque<(UtcTime, u64, Ping)>,
     /// Host monotonic receive time of the latest chunk.
     now_mono_ns: u64,
     counters: ProcessorCounters,
     // Scratch buffers reused across calls: no allocation per chunk.
     pings: Vec<Ping>,
-    nav_scratch: Vec<NavSample>,
+    nav_scratch: Vec<(NavSample, SampleTime)>,
+    s7k_nav_scratch: Vec<NavSample>,
     nmea_scratch: Vec<seafuse_drivers::nmea::NmeaRecord>,
     pd0_scratch: Vec<seafuse_drivers::pd0::Ensemble>,
     pd6_scratch: Vec<seafuse_drivers::pd6::Pd6Record>,
@@ -149,11 +188,17 @@ pub struct Processor {
 
 impl Processor {
     pub fn new(config: &Config, inputs: Vec<Input>) -> Result<Self, ProcessorError> {
-        let latency_s = config.time.default_latency_s;
-        let sensors = inputs.into_iter().map(|input| Sensor::new(input, latency_s)).collect();
+        let pps_name = config.sensors.pps.as_ref().map_or("pps", |p| p.name.as_str()).to_string();
+        let mut time = TimeModel::new(&config.time);
+        let sensors: Vec<Sensor> =
+            inputs.into_iter().map(|input| Sensor::new(input, &pps_name)).collect();
+        for (i, s) in sensors.iter().enumerate() {
+            time.add_sensor(i, &s.input.name);
+        }
         Ok(Self {
             sensors,
-            latency_s,
+            pps_name,
+            time,
             nav: NavBuffer::new(&config.georef)?,
             georef: Georeferencer::new(&config.georef),
             filters: FilterChain::from_config(&config.filters)?,
@@ -162,6 +207,7 @@ impl Processor {
             counters: ProcessorCounters::default(),
             pings: Vec::new(),
             nav_scratch: Vec::new(),
+            s7k_nav_scratch: Vec::new(),
             nmea_scratch: Vec::new(),
             pd0_scratch: Vec::new(),
             pd6_scratch: Vec::new(),
@@ -175,9 +221,10 @@ impl Processor {
     /// Adds an input (a recorded sensor the configuration does not name);
     /// returns its index.
     pub fn add_input(&mut self, input: Input) -> usize {
-        let latency = self.latency_s;
-        self.sensors.push(Sensor::new(input, latency));
-        self.sensors.len() - 1
+        let index = self.sensors.len();
+        self.time.add_sensor(index, &input.name);
+        self.sensors.push(Sensor::new(input, &self.pps_name));
+        index
     }
 
     /// Index of the input named `name`.
@@ -193,6 +240,17 @@ impl Processor {
         self.filters.counts()
     }
 
+    /// The clock model: PPS state, and per sensor its offset, drift and
+    /// uncertainty (what health's `time` answer shows).
+    pub fn time_snapshot(&self) -> TimeSnapshot {
+        self.time.snapshot()
+    }
+
+    /// The clock model itself, for tests and tools.
+    pub fn time_model(&self) -> &TimeModel {
+        &self.time
+    }
+
     /// The decoder's running summary for input `sensor`.
     pub fn decode_summary(&self, sensor: usize) -> Option<DecodeSummary> {
         let s = self.sensors.get(sensor)?;
@@ -201,37 +259,65 @@ impl Processor {
             Decoder::Nmea(d) => d.summary(),
             Decoder::Pd0(d) => d.summary().clone(),
             Decoder::Pd6(d) => d.summary().clone(),
+            Decoder::Pps { .. } => DecodeSummary::default(),
         })
     }
 
     /// The sonar stream was cut (TCP reconnect): a half-received record is
     /// reported as truncated and dropped; everything complete was decoded.
     pub fn reset_stream(&mut self, sensor: usize, out: &mut Vec<Output>) {
-        self.decode_s7k(sensor, None);
-        self.absorb(sensor, out);
+        let rx = self.sensors.get(sensor).map_or_else(RxTime::default, |s| s.last_rx);
+        self.decode_s7k(sensor, rx, None);
+        self.absorb(sensor, rx, out);
     }
 
     /// Feeds bytes received from input `sensor` at `rx`.
     pub fn push(&mut self, sensor: usize, rx: RxTime, bytes: &[u8], out: &mut Vec<Output>) {
         self.now_mono_ns = self.now_mono_ns.max(rx.mono_ns);
+        self.time.on_receive(rx);
+        if let Some(s) = self.sensors.get_mut(sensor) {
+            s.last_rx = rx;
+        }
         self.decode(sensor, rx, Some(bytes));
-        self.absorb(sensor, out);
+        self.absorb(sensor, rx, out);
     }
 
     /// Runs input `sensor`'s decoder on `bytes`, or to the end of its stream
     /// with `None`, collecting navigation (and, for 7k, completed pings).
     fn decode(&mut self, sensor: usize, rx: RxTime, bytes: Option<&[u8]>) {
+        if matches!(self.sensors.get(sensor).map(|s| &s.decoder), Some(Decoder::S7k { .. })) {
+            return self.decode_s7k(sensor, rx, bytes);
+        }
         let Some(s) = self.sensors.get_mut(sensor) else { return };
         let nav = &mut self.nav_scratch;
+        let time = &mut self.time;
         match &mut s.decoder {
-            Decoder::S7k { .. } => self.decode_s7k(sensor, bytes),
+            Decoder::S7k { .. } => {}
             Decoder::Nmea(d) => {
                 let records = &mut self.nmea_scratch;
                 match bytes {
                     Some(b) => d.feed(b, rx, records),
                     None => d.finish(records),
                 }
-                nav.extend(records.drain(..).filter_map(|r| s.nav.nmea(&r)));
+                for r in records.drain(..) {
+                    s.nav.note_date(&r);
+                    if let Some(stamp) = s.nav.sentence_sensor_time(&r) {
+                        // A ZDA names the second its PPS edge began, and is
+                        // sent well after it: a label, not a sample time.
+                        let label_only = matches!(r.sentence, Sentence::Zda(_));
+                        if !label_only && s.last_stamp != Some(stamp) {
+                            s.last_stamp = Some(stamp);
+                            time.observe(sensor, stamp, r.rx);
+                        }
+                        if matches!(
+                            r.sentence,
+                            Sentence::Zda(_) | Sentence::Rmc(_) | Sentence::Gga(_)
+                        ) {
+                            time.label(stamp, r.rx);
+                        }
+                    }
+                    nav.extend(s.nav.nmea(&r));
+                }
             }
             Decoder::Pd0(d) => {
                 let ensembles = &mut self.pd0_scratch;
@@ -239,7 +325,15 @@ impl Processor {
                     Some(b) => d.feed(b, rx, ensembles),
                     None => d.finish(ensembles),
                 }
-                nav.extend(ensembles.drain(..).filter_map(|e| s.nav.pd0(&e)));
+                for e in ensembles.drain(..) {
+                    if let Some(stamp) = e.sensor_time_ns()
+                        && s.last_stamp != Some(stamp)
+                    {
+                        s.last_stamp = Some(stamp);
+                        time.observe(sensor, stamp, e.rx);
+                    }
+                    nav.extend(s.nav.pd0(&e));
+                }
             }
             Decoder::Pd6(d) => {
                 let records = &mut self.pd6_scratch;
@@ -247,25 +341,59 @@ impl Processor {
                     Some(b) => d.feed(b, rx, records),
                     None => d.finish(records),
                 }
-                nav.extend(records.drain(..).filter_map(|r| s.nav.pd6(&r)));
+                for r in records.drain(..) {
+                    if let Some(stamp) = r.group.sensor_time_ns()
+                        && s.last_stamp != Some(stamp)
+                    {
+                        s.last_stamp = Some(stamp);
+                        time.observe(sensor, stamp, r.rx);
+                    }
+                    nav.extend(s.nav.pd6(&r));
+                }
+            }
+            Decoder::Pps { partial } => {
+                let Some(b) = bytes else {
+                    self.counters.pps_bad_bytes += partial.len() as u64;
+                    partial.clear();
+                    return;
+                };
+                partial.extend_from_slice(b);
+                let whole = partial.len() / PPS_RECORD_LEN * PPS_RECORD_LEN;
+                for record in partial.get(..whole).unwrap_or_default().chunks_exact(PPS_RECORD_LEN)
+                {
+                    if let Ok(r) = <&[u8; PPS_RECORD_LEN]>::try_from(record) {
+                        self.counters.pps_edges += 1;
+                        time.pps_edge(&PpsEdge::from_record(r, rx));
+                    }
+                }
+                partial.drain(..whole);
             }
         }
     }
 
     /// Runs a 7k input's decoder on `bytes`, or to the end of its stream
     /// with `None`, collecting navigation and completed pings.
-    fn decode_s7k(&mut self, sensor: usize, bytes: Option<&[u8]>) {
-        let Some(Sensor { decoder: Decoder::S7k { decoder, pings }, nav, .. }) =
+    fn decode_s7k(&mut self, sensor: usize, rx: RxTime, bytes: Option<&[u8]>) {
+        let Some(Sensor { decoder: Decoder::S7k { decoder, pings }, nav, last_stamp, .. }) =
             self.sensors.get_mut(sensor)
         else {
             return;
         };
-        let nav_out = &mut self.nav_scratch;
+        let nav_out = &mut self.s7k_nav_scratch;
         let ping_out = &mut self.pings;
+        let time = &mut self.time;
         let mut sink = |d: Decoded<'_>| {
             if let Decoded::Record { frame, .. } = d
                 && let Ok(record) = frame.record()
             {
+                // The records of one ping share its time tag; the first
+                // one's arrival is the ping's receive time.
+                if let Ok(stamp) = frame.header.time.to_unix_ns()
+                    && *last_stamp != Some(stamp)
+                {
+                    *last_stamp = Some(stamp);
+                    time.observe(sensor, stamp, rx);
+                }
                 nav.s7k(&frame.header, &record, nav_out);
                 pings.push(&frame.header, record, ping_out);
             }
@@ -277,13 +405,16 @@ impl Processor {
                 pings.flush(ping_out);
             }
         }
+        self.nav_scratch
+            .extend(self.s7k_nav_scratch.drain(..).map(|n| (n, SampleTime::Sensor(n.time_utc_ns))));
     }
 
     /// End of all input: every held ping is resolved, the filters drained.
     pub fn finish(&mut self, out: &mut Vec<Output>) {
         for sensor in 0..self.sensors.len() {
-            self.decode(sensor, RxTime::default(), None);
-            self.absorb(sensor, out);
+            let rx = self.sensors.get(sensor).map_or_else(RxTime::default, |s| s.last_rx);
+            self.decode(sensor, rx, None);
+            self.absorb(sensor, rx, out);
         }
         while let Some((t, _, ping)) = self.held.pop_front() {
             self.resolve(t, ping, out);
@@ -295,8 +426,14 @@ impl Processor {
 
     /// Takes what the last decode produced: navigation into the buffer,
     /// pings into the hold queue; then releases every ping that can be posed.
-    fn absorb(&mut self, sensor: usize, out: &mut Vec<Output>) {
-        for sample in std::mem::take(&mut self.nav_scratch) {
+    fn absorb(&mut self, sensor: usize, rx: RxTime, out: &mut Vec<Output>) {
+        let mut nav = std::mem::take(&mut self.nav_scratch);
+        for (mut sample, stamp) in nav.drain(..) {
+            sample.time_utc_ns = match stamp {
+                SampleTime::Sensor(t) => self.time.sensor_to_utc(sensor, t, rx).utc_ns,
+                SampleTime::Received(r) => self.time.receive_to_utc(sensor, r).utc_ns,
+                SampleTime::HostStamped(t) => t,
+            };
             match self.nav.push(&sample) {
                 Ok(()) => {
                     self.counters.nav_samples += 1;
@@ -305,10 +442,15 @@ impl Processor {
                 Err(_) => self.counters.nav_rejected += 1,
             }
         }
+        self.nav_scratch = nav;
         for ping in std::mem::take(&mut self.pings) {
             self.counters.pings += 1;
             match ping.time_unix_ns() {
-                Ok(t) => self.held.push_back((t, self.now_mono_ns, ping)),
+                Ok(stamp) => {
+                    let t = self.time.sensor_to_utc(sensor, stamp, rx);
+                    self.counters.ping_time.add(t.quality);
+                    self.held.push_back((t, self.now_mono_ns, ping));
+                }
                 Err(e) => {
                     self.counters.no_nav += 1;
                     out.push(Output::NoNav {
@@ -325,7 +467,7 @@ impl Processor {
     fn release(&mut self, out: &mut Vec<Output>) {
         let covered = self.nav.newest_complete_ns();
         while let Some(&(t, arrived, _)) = self.held.front() {
-            let nav_ready = covered.is_some_and(|c| c >= t);
+            let nav_ready = covered.is_some_and(|c| c >= t.utc_ns);
             let waited_enough = self.now_mono_ns.saturating_sub(arrived) > MAX_PING_HOLD_NS;
             if !(nav_ready || waited_enough || self.held.len() > MAX_HELD_PINGS) {
                 break;
@@ -336,15 +478,18 @@ impl Processor {
         }
     }
 
-    fn resolve(&mut self, t: i64, ping: Ping, out: &mut Vec<Output>) {
+    fn resolve(&mut self, time: UtcTime, ping: Ping, out: &mut Vec<Output>) {
+        let t = time.utc_ns;
         let pose = match self.nav.pose_at(t) {
             Ok(p) => p,
             Err(reason) => return self.no_nav(&ping, t, &reason, out),
         };
-        let Some(obs) = ping_observation(&ping, t) else {
+        let Some(mut obs) = ping_observation(&ping, t) else {
             self.counters.empty_pings += 1;
             return;
         };
+        obs.time_sigma_s = time.sigma_s;
+        obs.motion = self.motion_at(t);
         match self.georef.georeference(&obs, &pose) {
             Ok(swath) => {
                 if let Some(filtered) = self.filters.push(swath) {
@@ -361,6 +506,21 @@ impl Processor {
                 });
             }
         }
+    }
+
+    /// How fast the seabed under the sonar appears to move vertically per
+    /// second of timing error: `[roll rate rad/s, pitch rate rad/s, depth
+    /// rate m/s]` from the navigation 0.1 s either side of `t` (zeros where
+    /// that is not covered).
+    fn motion_at(&self, t: i64) -> [f64; 3] {
+        const H_NS: i64 = 100_000_000;
+        let (Ok(a), Ok(b)) = (self.nav.pose_at(t - H_NS), self.nav.pose_at(t + H_NS)) else {
+            return [0.0; 3];
+        };
+        let (ra, pa, _) = a.attitude.to_euler();
+        let (rb, pb, _) = b.attitude.to_euler();
+        let dt = 2.0 * H_NS as f64 / 1e9;
+        [(rb - ra) / dt, (pb - pa) / dt, (b.depth - a.depth) / dt]
     }
 
     fn no_nav(&mut self, ping: &Ping, t: i64, reason: &NoNav, out: &mut Vec<Output>) {
@@ -405,6 +565,7 @@ pub fn ping_observation(ping: &Ping, time_utc_ns: i64) -> Option<PingObservation
             sound_speed_mps,
             sample_rate_hz: f64::from(raw.sample_rate_hz),
             beams,
+            ..PingObservation::default()
         });
     }
     let bathy = ping.bathymetry.as_ref()?;
@@ -430,6 +591,7 @@ pub fn ping_observation(ping: &Ping, time_utc_ns: i64) -> Option<PingObservation
         sound_speed_mps,
         sample_rate_hz: 0.0,
         beams,
+        ..PingObservation::default()
     })
 }
 
