@@ -50,9 +50,14 @@ pub struct ClockHealth {
     pub sensor: String,
     /// `unlocked`, `locking`, `locked`, `holdover`, `no_pps`.
     pub state: String,
+    /// UTC minus the clock's reading, seconds (host: minus host realtime).
     pub offset_s: f64,
     pub drift_ppm: f64,
     pub uncertainty_s: f64,
+    /// How its latest sample was put on UTC: `pps`, `pps_locking`,
+    /// `pps_holdover`, `host_latency` (no PPS: lower quality), `sensor_time`.
+    #[serde(default)]
+    pub quality: String,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

@@ -77,6 +77,7 @@ struct CoreStatus {
     log: LogHealthView,
     latency_p50_ms: f64,
     latency_p99_ms: f64,
+    time: crate::health::TimeHealth,
 }
 
 struct SourceHandle {
@@ -129,6 +130,18 @@ pub async fn run(
                     stats: src.stats(),
                 });
                 tasks.spawn(src.run(tx.clone(), stop_sources.clone()));
+            }
+            // PPS edges join the raw stream as 16-byte records on their own
+            // thread; the processor knows the input by its name.
+            if let Some(p) = config.sensors.pps.as_ref().filter(|_| config.time.use_pps) {
+                let src = seafuse_drivers::pps::PpsSource::new(p);
+                sources.push(SourceHandle {
+                    name: p.name.clone(),
+                    kind: "pps".into(),
+                    stats: src.stats(),
+                });
+                src.spawn_raw(tx.clone(), stop_sources.clone())
+                    .map_err(|e| ServiceError::Source(format!("PPS {}: {e}", p.name)))?;
             }
         }
         Mode::Replay { path, speed } => {
@@ -461,6 +474,7 @@ impl Core {
             log,
             latency_p50_ms: pct(0.5),
             latency_p99_ms: pct(0.99),
+            time: self.processor.time_snapshot().health(),
         }
     }
 }
@@ -570,7 +584,7 @@ async fn health_task(
             time_utc_ns: RxTime::now().utc_ns,
             uptime_s: started.elapsed().as_secs_f64(),
             sensors,
-            time: crate::health::TimeHealth { pps_state: "absent".into(), ..Default::default() },
+            time: status.time.clone(),
             pipeline: PipelineHealth {
                 pings: status.counters.pings,
                 soundings: status.counters.soundings,

@@ -140,6 +140,18 @@ fn table(a: &serde_json::Map<String, Value>) -> String {
     }
     if let Some(t) = a.get("time").and_then(|t| t.get("time")) {
         let _ = writeln!(out, "time: PPS {}", num(t, "pps_state"));
+        for c in t.get("clocks").and_then(Value::as_array).into_iter().flatten() {
+            let _ = writeln!(
+                out,
+                "  {:<10} {:<9} {:<13} offset {} s, drift {} ppm, ±{} s",
+                num(c, "sensor"),
+                num(c, "state"),
+                num(c, "quality"),
+                num(c, "offset_s"),
+                num(c, "drift_ppm"),
+                num(c, "uncertainty_s")
+            );
+        }
     }
     let _ = write!(out, "filters:");
     for f in a

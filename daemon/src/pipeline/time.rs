@@ -379,3 +379,39 @@ impl TimeModel {
         TimeSnapshot { pps, sensors }
     }
 }
+
+impl TimeSnapshot {
+    /// The health socket's `time` answer: PPS `absent` (none configured or
+    /// none seen), `ok` (host fit locking or locked) or `lost` (holdover or
+    /// unlocked after edges were seen); a `host` clock line for the host
+    /// against PPS, then one per sensor clock.
+    pub fn health(&self) -> crate::health::TimeHealth {
+        use crate::health::{ClockHealth, TimeHealth};
+        let pps_state = match self.pps.state {
+            "no_pps" => "absent",
+            "locked" | "locking" => "ok",
+            _ => "lost",
+        };
+        let host = ClockHealth {
+            sensor: "host".into(),
+            state: self.pps.state.into(),
+            offset_s: self.pps.host_offset_s.unwrap_or(0.0),
+            drift_ppm: self.pps.drift_ppm.unwrap_or(0.0),
+            uncertainty_s: self.pps.uncertainty_s.unwrap_or(0.0),
+            quality: if self.pps.state == "no_pps" { "host_latency" } else { "pps" }.into(),
+        };
+        let sensors = self.sensors.iter().filter(|s| s.quality != "none").map(|s| ClockHealth {
+            sensor: s.sensor.clone(),
+            state: s.state.into(),
+            offset_s: s.offset_s.unwrap_or(0.0),
+            drift_ppm: s.drift_ppm.unwrap_or(0.0),
+            uncertainty_s: s.uncertainty_s.unwrap_or(0.0),
+            quality: s.quality.into(),
+        });
+        TimeHealth {
+            pps_state: pps_state.into(),
+            pps_edges: self.pps.edges,
+            clocks: std::iter::once(host).chain(sensors).collect(),
+        }
+    }
+}
