@@ -63,6 +63,8 @@ pub const HEALTH_TOPIC: &str = "/health";
 const HEARTBEAT: Duration = Duration::from_millis(250);
 /// Ping latencies kept for the percentiles.
 const LATENCY_WINDOW: usize = 4096;
+/// Pings timed at once (far more than the filters and the hold queue keep).
+const MAX_PINGS_IN_FLIGHT: usize = 4096;
 
 /// Where the bytes come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -347,6 +349,9 @@ pub async fn run_with(
         can,
         outputs: Vec::new(),
         entries: Vec::new(),
+        arrivals: VecDeque::new(),
+        pings_assembled: 0,
+        pings_resolved: 0,
         latencies: VecDeque::new(),
     };
     let core = tokio::spawn(core_task(core, rx, core_tx));
@@ -519,6 +524,10 @@ struct Core {
     outputs: Vec<Output>,
     /// Processed outputs of the current chunk, queued after its raw bytes.
     entries: Vec<Entry>,
+    /// Host arrival (monotonic ns) of pings not yet out of the filters.
+    arrivals: VecDeque<u64>,
+    pings_assembled: u64,
+    pings_resolved: u64,
     latencies: VecDeque<u64>,
 }
 
@@ -595,17 +604,39 @@ impl Core {
         }
     }
 
+    /// Per-ping latency: the host time the chunk completing a ping arrived,
+    /// to the host time the ping left the filters (as a swath, or resolved
+    /// as no-nav or empty). Pings resolve in arrival order, so the counters'
+    /// deltas pair arrivals with resolutions without touching the pings.
+    fn time_pings(&mut self, rx: Option<RxTime>) {
+        let c = self.processor.counters();
+        let (assembled, resolved) = (c.pings, c.swaths + c.no_nav + c.empty_pings);
+        let now = monotonic_ns();
+        if let Some(rx) = rx.filter(|r| r.mono_ns > 0) {
+            for _ in self.pings_assembled..assembled {
+                if self.arrivals.len() >= MAX_PINGS_IN_FLIGHT {
+                    self.arrivals.pop_front();
+                }
+                self.arrivals.push_back(rx.mono_ns);
+            }
+        }
+        for _ in self.pings_resolved..resolved {
+            let Some(arrived) = self.arrivals.pop_front() else { break };
+            if self.latencies.len() >= LATENCY_WINDOW {
+                self.latencies.pop_front();
+            }
+            self.latencies.push_back(now.saturating_sub(arrived));
+        }
+        self.pings_assembled = assembled;
+        self.pings_resolved = resolved;
+    }
+
     /// Turns outputs into log entries (and swaths for the taps).
     fn emit(&mut self, outputs: &mut Vec<Output>, rx: Option<RxTime>) {
+        self.time_pings(rx);
         for o in outputs.drain(..) {
             match o {
                 Output::Swath(s) => {
-                    if let Some(rx) = rx.filter(|r| r.mono_ns > 0) {
-                        if self.latencies.len() >= LATENCY_WINDOW {
-                            self.latencies.pop_front();
-                        }
-                        self.latencies.push_back(monotonic_ns().saturating_sub(rx.mono_ns));
-                    }
                     let swath = Arc::new(s);
                     for tap in &self.taps {
                         tap.offer(&swath);
@@ -720,7 +751,11 @@ struct HealthInputs {
     snapshot_period: Duration,
 }
 
-fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>) -> LogHealthView {
+/// The log thread is taken as stuck in a write (a hung disk) when it has
+/// not refreshed its figures for this long.
+const LOG_STALLED_AFTER: Duration = Duration::from_secs(2);
+
+fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>, log: Option<&LogHandle>) -> LogHealthView {
     let Some(cell) = status else {
         return LogHealthView {
             state: "failed".into(),
@@ -730,8 +765,16 @@ fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>) -> LogHealthView {
     };
     let s = cell.lock().map(|s| s.clone()).unwrap_or_else(|e| e.into_inner().clone());
     let h = &s.writer;
+    let stalled = s.refreshed_at.elapsed();
     let (state, error) = match &h.state {
         crate::log::LogState::Failed { reason, .. } => ("failed", Some(reason.clone())),
+        _ if stalled >= LOG_STALLED_AFTER => (
+            "stalled",
+            Some(format!(
+                "log writer stuck in a write for {:.1} s (disk not responding)",
+                stalled.as_secs_f64()
+            )),
+        ),
         _ => ("ok", None),
     };
     LogHealthView {
@@ -746,7 +789,7 @@ fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>) -> LogHealthView {
         failures: s.failures,
         lost_messages: h.dropped,
         dropped_processed: s.dropped_processed,
-        queued_kib: s.queued_kib,
+        queued_kib: log.map_or(s.queued_kib, LogHandle::queued_kib),
         files: h.files,
     }
 }
@@ -807,7 +850,7 @@ async fn health_task(h: HealthInputs) {
                 reconnects: snap.reconnects,
             });
         }
-        let log_health = log_view(log_status.as_ref());
+        let log_health = log_view(log_status.as_ref(), log.as_ref());
         let tap_dropped: u64 = tap_drops.iter().map(|(_, d)| d.load(Ordering::Relaxed)).sum();
         let mut snapshot = HealthSnapshot {
             time_utc_ns: RxTime::now().utc_ns,
