@@ -65,6 +65,8 @@ pub struct RunReport {
     pub counters: ProcessorCounters,
     pub log: Option<crate::log::LogHealth>,
     pub log_error: Option<String>,
+    /// The clock model at the end of the run.
+    pub time: crate::pipeline::TimeSnapshot,
 }
 
 /// The core task's view, published for the health task.
@@ -529,7 +531,12 @@ async fn core(
         },
         None => (None, Some("log could not be opened".into())),
     };
-    RunReport { counters: core.processor.counters().clone(), log, log_error }
+    RunReport {
+        counters: core.processor.counters().clone(),
+        log,
+        log_error,
+        time: core.processor.time_snapshot(),
+    }
 }
 
 async fn health_task(

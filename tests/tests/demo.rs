@@ -23,6 +23,16 @@ fn demo_runs_within_bounds() {
     assert!(
         g["wreck_error_median_m"].as_f64().unwrap() < g["wreck_drift_median_m"].as_f64().unwrap()
     );
+    // The sonar clock runs 0.35 s fast and 20 ppm off: the clock model must
+    // have found it, with most pings on PPS-disciplined time.
+    let c = &r["clock"];
+    assert_eq!(c["pps_state"], "locked", "{c}");
+    assert!(c["sonar_offset_error_us"].as_f64().unwrap().abs() < 100.0, "{c}");
+    assert!((c["sonar_offset_truth_s"].as_f64().unwrap() + 0.35).abs() < 0.01, "{c}");
+    assert!(
+        c["ping_time"]["pps"].as_u64().unwrap() as f64 > 0.9 * r["pings"].as_f64().unwrap(),
+        "{c}"
+    );
     for f in ["raw_log", "processed_log", "fused_cloud"] {
         assert!(std::path::Path::new(r[f].as_str().unwrap()).is_file(), "{f}: {r}");
     }

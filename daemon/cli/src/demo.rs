@@ -59,8 +59,28 @@ pub struct DemoReport {
     pub outlier_precision: f64,
     pub good_flagged_fraction: f64,
     pub registration: Option<RegistrationSummary>,
+    pub clock: ClockSummary,
     pub failures: Vec<String>,
 }
+
+/// The clock model against the simulated clocks.
+#[derive(Debug, Clone, Serialize)]
+pub struct ClockSummary {
+    /// How the pings were put on UTC.
+    pub ping_time: seafuse::pipeline::QualityCounts,
+    /// Host clock state against PPS at the end.
+    pub pps_state: String,
+    /// UTC minus the sonar's time stamp at the last ping: estimated, true.
+    pub sonar_offset_s: f64,
+    pub sonar_offset_truth_s: f64,
+    /// Their difference, microseconds.
+    pub sonar_offset_error_us: f64,
+}
+
+/// Pings that must be on PPS-disciplined time, and the sonar offset error
+/// allowed (issue 5: better than 100 µs).
+const MIN_PPS_PINGS: f64 = 0.9;
+const MAX_SONAR_OFFSET_ERROR_US: f64 = 100.0;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct RegistrationSummary {
@@ -170,7 +190,30 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         seafuse::cloud::write_cloud(&fused, &cloud, None)?;
     }
 
+    let sonar = run.time.sensors.iter().find(|s| s.sensor == seafuse_sim::SensorId::Sonar.name());
+    let last_ping = sim.ping_count().checked_sub(1).and_then(|i| sim.ping(i));
+    let truth_offset =
+        last_ping.map_or(f64::NAN, |(p, _)| (p.stamp.utc_ns - p.stamp.sensor_ns) as f64 / 1e9);
+    let estimated = sonar.and_then(|s| s.offset_s).unwrap_or(f64::NAN);
+    let clock = ClockSummary {
+        ping_time: run.counters.ping_time,
+        pps_state: run.time.pps.state.to_string(),
+        sonar_offset_s: estimated,
+        sonar_offset_truth_s: truth_offset,
+        sonar_offset_error_us: (estimated - truth_offset) * 1e6,
+    };
+
     let mut failures = Vec::new();
+    let on_pps = clock.ping_time.pps as f64 / run.counters.pings.max(1) as f64;
+    if on_pps < MIN_PPS_PINGS {
+        failures.push(format!("only {on_pps:.3} of the pings on PPS time (< {MIN_PPS_PINGS})"));
+    }
+    if !(clock.sonar_offset_error_us.abs() <= MAX_SONAR_OFFSET_ERROR_US) {
+        failures.push(format!(
+            "sonar clock offset off by {:.1} µs (> {MAX_SONAR_OFFSET_ERROR_US})",
+            clock.sonar_offset_error_us
+        ));
+    }
     if recall < MIN_RECALL {
         failures.push(format!("outlier recall {recall:.3} < {MIN_RECALL}"));
     }
@@ -209,6 +252,7 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         outlier_precision: precision,
         good_flagged_fraction: good_flagged,
         registration,
+        clock,
         failures,
     })
 }
@@ -383,6 +427,21 @@ fn print_report(r: &DemoReport) {
             g.seconds
         ),
         None => println!("  registration       failed"),
+    }
+    {
+        let c = &r.clock;
+        println!(
+            "  clock              PPS {}; pings on PPS time {} of {} (locking {}, holdover {}, host time {}); sonar offset {:.6} s vs true {:.6} s ({:+.1} µs)",
+            c.pps_state,
+            c.ping_time.pps,
+            r.pings,
+            c.ping_time.pps_locking,
+            c.ping_time.pps_holdover,
+            c.ping_time.host_latency,
+            c.sonar_offset_s,
+            c.sonar_offset_truth_s,
+            c.sonar_offset_error_us
+        );
     }
     println!("  raw log            {}", r.raw_log);
     println!("  processed log      {}", r.processed_log);
