@@ -208,7 +208,8 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
     if on_pps < MIN_PPS_PINGS {
         failures.push(format!("only {on_pps:.3} of the pings on PPS time (< {MIN_PPS_PINGS})"));
     }
-    if !(clock.sonar_offset_error_us.abs() <= MAX_SONAR_OFFSET_ERROR_US) {
+    let offset_ok = clock.sonar_offset_error_us.abs() <= MAX_SONAR_OFFSET_ERROR_US;
+    if !offset_ok {
         failures.push(format!(
             "sonar clock offset off by {:.1} µs (> {MAX_SONAR_OFFSET_ERROR_US})",
             clock.sonar_offset_error_us
