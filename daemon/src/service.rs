@@ -99,6 +99,8 @@ pub struct RunReport {
     pub log_last_error: Option<String>,
     /// Processed values dropped because a consumer fell behind.
     pub dropped_processed: u64,
+    /// The clock model at the end of the run.
+    pub time: crate::pipeline::TimeSnapshot,
 }
 
 /// A consumer of filtered swaths (the registration worker): the core
@@ -386,7 +388,7 @@ pub async fn run_with(
     if let Some(t) = socket_task {
         t.abort();
     }
-    let counters = result.map_err(|e| ServiceError::Source(format!("core task: {e}")))?;
+    let (counters, time) = result.map_err(|e| ServiceError::Source(format!("core task: {e}")))?;
     let tap_dropped: u64 = tap_drops.iter().map(|(_, d)| d.load(Ordering::Relaxed)).sum();
     let (log, log_error, log_last_error, sink_dropped) = match sink {
         Some(sink) => {
@@ -404,6 +406,7 @@ pub async fn run_with(
         log_error,
         log_last_error,
         dropped_processed: sink_dropped + tap_dropped,
+        time,
     })
 }
 
@@ -714,7 +717,7 @@ async fn core_task(
     mut core: Core,
     mut rx: mpsc::Receiver<SourceMessage>,
     status: watch::Sender<CoreStatus>,
-) -> ProcessorCounters {
+) -> (ProcessorCounters, crate::pipeline::TimeSnapshot) {
     let mut heartbeat = 0u64;
     let mut beat = tokio::time::interval(HEARTBEAT);
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
@@ -735,7 +738,7 @@ async fn core_task(
     core.emit(&mut outputs, None);
     core.send_entries().await;
     let _ = status.send(core.status(heartbeat + 1));
-    core.processor.counters().clone()
+    (core.processor.counters().clone(), core.processor.time_snapshot())
 }
 
 struct HealthInputs {
