@@ -1,18 +1,22 @@
 //! seafuse: the processing and service library behind `seafused` and `seafuse`.
 //!
 //! Pure stages, no I/O: [`geodesy`], [`clock`], [`pose`], [`georef`],
-//! [`filters`], [`registration`], [`fusion`]. Data types shared between them:
+//! [`filters`], [`registration`], [`fusion`], [`coverage`], [`change`],
+//! [`modem`]. Data types shared between them:
 //! [`sounding`]. Files: [`cloud`] (PLY, XYZ, LAS/LAZ point clouds) and
 //! [`log`] (the MCAP log). The running service: [`pipeline`], [`health`].
 
+pub mod change;
 pub mod clock;
 pub mod cloud;
+pub mod coverage;
 pub mod filters;
 pub mod fusion;
 pub mod geodesy;
 pub mod georef;
 pub mod health;
 pub mod log;
+pub mod modem;
 pub mod notify;
 pub mod pipeline;
 pub mod pose;
