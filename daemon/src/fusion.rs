@@ -79,6 +79,10 @@ pub struct FusionModel {
     sigma: Vec<f32>,
     colours: Option<Vec<[u8; 3]>>,
     tree: Tree,
+    /// Cells of `max_distance` holding model points: a sounding with none in
+    /// its 27 neighbouring cells has no model point within `max_distance`,
+    /// and the tree (slow for queries far outside it) is not asked.
+    occupied: std::collections::HashSet<voxel::VoxelKey, voxel::KeyBuild>,
     /// Estimated spacing of the model's points, metres.
     pub spacing: f64,
     params: FusionParams,
@@ -132,7 +136,9 @@ impl FusionModel {
         }
         let colours = cloud.colours.clone().filter(|c| c.len() == points.len());
         let tree = Tree::new(&points);
-        Ok(FusionModel { origin, points, normals, sigma, colours, tree, spacing, params })
+        let reach = params.max_distance as f32;
+        let occupied = points.iter().map(|p| voxel::pack(voxel::voxel_of(*p, reach))).collect();
+        Ok(FusionModel { origin, points, normals, sigma, colours, tree, occupied, spacing, params })
     }
 
     pub fn len(&self) -> usize {
@@ -157,6 +163,17 @@ impl FusionModel {
     pub fn fuse(&self, p: [f64; 3]) -> Option<Fused> {
         let local = [0, 1, 2].map(|k| (p[k] - self.origin[k]) as f32);
         if !local.iter().all(|v| v.is_finite()) {
+            return None;
+        }
+        let c = voxel::voxel_of(local, self.params.max_distance as f32);
+        let near = (-1..=1).any(|dz| {
+            (-1..=1).any(|dy| {
+                (-1..=1).any(|dx| {
+                    self.occupied.contains(&voxel::pack([c[0] + dx, c[1] + dy, c[2] + dz]))
+                })
+            })
+        });
+        if !near {
             return None;
         }
         let (i, d2) = self.tree.nearest(&local)?;
@@ -223,6 +240,94 @@ fn voxel_planes(grid: &VoxelGrid, coarse: &VoxelGrid) -> Vec<([f32; 3], f32)> {
         out.push((n, var.max(0.0).sqrt() as f32));
     }
     out
+}
+
+/// One `/registration/correction` message, the fields fusion needs.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct Correction {
+    pub time_utc_ns: i64,
+    pub accepted: bool,
+    pub state: String,
+    /// Row-major 4×4: raw sounding (easting, northing, z up) to the model frame.
+    pub transform: [[f64; 4]; 4],
+    pub fitness: Option<f64>,
+    pub inlier_rmse: Option<f64>,
+}
+
+/// Parses one correction message (see the contract in the README); the
+/// error names the field.
+pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
+    let time_utc_ns = v
+        .get("time_utc_ns")
+        .and_then(serde_json::Value::as_i64)
+        .ok_or("time_utc_ns: missing or not an integer")?;
+    let accepted = v.get("accepted").and_then(serde_json::Value::as_bool).unwrap_or(false);
+    let state = v.get("state").and_then(serde_json::Value::as_str).unwrap_or("").to_string();
+    let mut transform = [[0.0; 4]; 4];
+    let t = v.get("transform").and_then(serde_json::Value::as_array);
+    match t {
+        Some(t) if t.len() == 16 => {
+            for (k, x) in t.iter().enumerate() {
+                let x = x.as_f64().filter(|x| x.is_finite());
+                let x = x.ok_or_else(|| format!("transform[{k}]: not a finite number"))?;
+                if let Some(cell) = transform.get_mut(k / 4).and_then(|r| r.get_mut(k % 4)) {
+                    *cell = x;
+                }
+            }
+        }
+        // A rejected attempt may carry no transform; it is never applied.
+        _ if !accepted => transform = IDENTITY,
+        _ => return Err("transform: expected 16 numbers (row-major 4x4)".into()),
+    }
+    let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+    Ok(Correction {
+        time_utc_ns,
+        accepted,
+        state,
+        transform,
+        fitness: num("fitness"),
+        inlier_rmse: num("inlier_rmse"),
+    })
+}
+
+pub const IDENTITY: [[f64; 4]; 4] =
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+
+/// Accepted corrections by time: a sounding with ping time t takes the
+/// transform of the latest accepted update with time ≤ t, none before the first.
+#[derive(Debug, Clone, Default)]
+pub struct CorrectionTrack {
+    accepted: Vec<(i64, [[f64; 4]; 4])>,
+}
+
+impl CorrectionTrack {
+    pub fn new<'a>(corrections: impl IntoIterator<Item = &'a Correction>) -> Self {
+        let mut accepted: Vec<(i64, [[f64; 4]; 4])> = corrections
+            .into_iter()
+            .filter(|c| c.accepted)
+            .map(|c| (c.time_utc_ns, c.transform))
+            .collect();
+        // Stable: two updates at one time keep log order, and the later wins.
+        accepted.sort_by_key(|(t, _)| *t);
+        CorrectionTrack { accepted }
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.accepted.is_empty()
+    }
+
+    pub fn len(&self) -> usize {
+        self.accepted.len()
+    }
+
+    pub fn at(&self, time_utc_ns: i64) -> Option<&[[f64; 4]; 4]> {
+        let n = self.accepted.partition_point(|(t, _)| *t <= time_utc_ns);
+        n.checked_sub(1).and_then(|i| self.accepted.get(i)).map(|(_, m)| m)
+    }
+
+    pub fn last(&self) -> Option<&[[f64; 4]; 4]> {
+        self.accepted.last().map(|(_, m)| m)
+    }
 }
 
 #[cfg(test)]
@@ -310,6 +415,29 @@ mod tests {
         );
         let p = FusionParams { max_distance: -1.0, ..Default::default() };
         assert!(FusionModel::new(&plane_model(), p).is_err());
+    }
+
+    #[test]
+    fn corrections_apply_from_their_time_on() {
+        let mk = |t: i64, accepted: bool, dx: f64| {
+            serde_json::json!({"time_utc_ns": t, "accepted": accepted, "state": "tracking",
+                "transform": [1.0, 0.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]})
+        };
+        let cs: Vec<Correction> = [mk(20, true, 2.0), mk(10, true, 1.0), mk(15, false, 9.0)]
+            .iter()
+            .map(|v| parse_correction(v).unwrap())
+            .collect();
+        let track = CorrectionTrack::new(&cs);
+        assert_eq!(track.len(), 2);
+        assert!(track.at(9).is_none());
+        assert_eq!(track.at(10).unwrap()[0][3], 1.0);
+        assert_eq!(track.at(19).unwrap()[0][3], 1.0);
+        assert_eq!(track.at(25).unwrap()[0][3], 2.0);
+        let bad = serde_json::json!({"time_utc_ns": 1, "accepted": true, "transform": [1.0]});
+        assert!(parse_correction(&bad).unwrap_err().contains("transform"));
+        let rejected = serde_json::json!({"time_utc_ns": 1, "accepted": false, "transform": null});
+        assert_eq!(parse_correction(&rejected).unwrap().transform, IDENTITY);
+        assert!(parse_correction(&serde_json::json!({})).unwrap_err().contains("time_utc_ns"));
     }
 
     #[test]

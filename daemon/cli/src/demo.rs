@@ -145,6 +145,12 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         pg.points.iter().map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]).collect(),
     );
     model.colours = Some(pg.colours.clone());
+    // The model and its true placement, for `seafuse export` / `report` on this log.
+    pg.write_ply(&out.join("photogrammetry.ply"))?;
+    let rows = pg.local_to_utm_rows();
+    let text: String =
+        rows.iter().map(|r| format!("{} {} {} {}\n", r[0], r[1], r[2], r[3])).collect();
+    std::fs::write(out.join("model_to_utm.txt"), text)?;
     let accepted = soundings_cloud(&swaths, true);
     let utm_to_local = invert(&pg.local_to_utm_rows());
     let registration = register_and_score(&model, &accepted, &swaths, &truth, &utm_to_local);

@@ -10,3 +10,4 @@ pub mod process;
 pub mod recover;
 pub mod register;
 pub mod report;
+pub mod survey;

@@ -3,7 +3,10 @@
 //! Written as LAS 1.2 point format 3 (xyz, GPS time, RGB): the format every
 //! reader (CloudCompare, PDAL, laspy) accepts and that may carry a GeoTIFF
 //! CRS key. Named attributes go in Extra Bytes (as doubles, described by
-//! the standard Extra Bytes VLR) so `ping`, `beam`, `flags`… survive.
+//! the standard Extra Bytes VLR) so `ping`, `beam`, `flags`… survive. An
+//! attribute named `source` is also written as each point's Point Source ID
+//! (seafuse's fused exports: 1 = multibeam, 2 = photogrammetry), which
+//! CloudCompare and PDAL show and filter on without reading Extra Bytes.
 
 use super::{Attribute, CloudError, PointCloud, ScalarKind};
 use las::{Builder, Color, Transform, Vector, Version, Vlr, point::Format};
@@ -157,6 +160,7 @@ pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Resu
         builder.vlrs.push(extra_bytes_vlr(&cloud.attributes));
     }
     let header = builder.into_header().map_err(|e| las_err(path, e))?;
+    let source = cloud.attribute("source");
     let mut writer = las::Writer::from_path(path, header).map_err(|e| las_err(path, e))?;
     for (i, p) in cloud.positions.iter().enumerate() {
         let color = cloud.colours.as_ref().and_then(|c| c.get(i)).map(|c| Color {
@@ -176,6 +180,9 @@ pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Resu
             gps_time: Some(0.0),
             color: Some(color.unwrap_or(Color { red: 0, green: 0, blue: 0 })),
             extra_bytes,
+            point_source_id: source
+                .and_then(|a| a.values.get(i))
+                .map_or(0, |v| v.clamp(0.0, f64::from(u16::MAX)) as u16),
             ..Default::default()
         };
         writer.write_point(point).map_err(|e| las_err(path, format!("point {i}: {e}")))?;

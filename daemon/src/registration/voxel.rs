@@ -28,7 +28,8 @@ impl Hasher for KeyHasher {
     }
 }
 
-pub type KeyMap<V> = HashMap<VoxelKey, V, BuildHasherDefault<KeyHasher>>;
+pub type KeyBuild = BuildHasherDefault<KeyHasher>;
+pub type KeyMap<V> = HashMap<VoxelKey, V, KeyBuild>;
 
 const BIAS: i64 = 1 << 20;
 

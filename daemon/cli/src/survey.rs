@@ -1,0 +1,324 @@
+//! What `seafuse export` and `seafuse report` share: the survey as the log
+//! holds it (`/mbes/swath` and `/registration/correction`), the
+//! photogrammetry model and where it sits, and the fused soundings.
+//!
+//! Frames. Soundings are logged raw on the UTM grid. A correction maps a
+//! raw sounding into the model's frame (the contract in `notes`: latest
+//! accepted update at or before the ping). The model's placement on the UTM
+//! grid, `P` (model frame → UTM), comes from, in order:
+//! 1. `--model-to-utm FILE` (16 numbers, row-major);
+//! 2. the model file itself when its coordinates are UTM-sized
+//!    (georeferenced model): `P` = identity;
+//! 3. the inverse of the last accepted correction in the log (the model is
+//!    placed where the navigation put it at that moment);
+//! 4. a rigid registration of all accepted soundings against the model, as
+//!    `seafuse register` computes it (same story, over the whole survey).
+//!
+//! A corrected sounding on the UTM grid is `P · T(t) · raw`; a sounding
+//! without a correction (before the first acceptance, or a log with none)
+//! stays raw and is marked `corrected = 0`. Fusion compares the exported
+//! position, brought into the model frame by `P⁻¹`, with the model.
+
+use anyhow::Context;
+use seafuse::cloud::{self, PointCloud, ScalarKind};
+use seafuse::fusion::{self, Correction, CorrectionTrack, FusionModel, FusionParams};
+use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
+use seafuse::registration::{self, Params, PreparedModel, Registration, transform_point};
+use seafuse::sounding::{Swath, soundings_cloud};
+use std::path::{Path, PathBuf};
+
+pub const CORRECTION_TOPIC: &str = "/registration/correction";
+
+/// Point source ids (LAS Point Source ID, PLY/XYZ `source` attribute).
+pub const SOURCE_MULTIBEAM: f64 = 1.0;
+pub const SOURCE_PHOTOGRAMMETRY: f64 = 2.0;
+
+/// How to find the model and where it sits (shared by export and report).
+#[derive(Debug, Clone, clap::Args)]
+pub struct ModelArgs {
+    /// Photogrammetry model (PLY, XYZ/TXT, LAS/LAZ). Default: `registration.model` of --config.
+    #[arg(long)]
+    pub model: Option<PathBuf>,
+    /// The model's placement on the UTM grid: 16 numbers, row-major 4×4, model frame → UTM.
+    #[arg(long)]
+    pub model_to_utm: Option<PathBuf>,
+    /// The seafused configuration the log was recorded with (for `registration.model`).
+    #[arg(long, default_value = "/etc/seafuse/seafused.toml")]
+    pub config: PathBuf,
+}
+
+/// The log's contents that products need.
+pub struct Survey {
+    pub swaths: Vec<Swath>,
+    /// Every correction message, accepted or not, in log order.
+    pub corrections: Vec<Correction>,
+    pub track: CorrectionTrack,
+    pub utm_zone: Option<i8>,
+}
+
+impl Survey {
+    pub fn epsg(&self) -> Option<u32> {
+        self.utm_zone.and_then(seafuse::sounding::utm_epsg)
+    }
+
+    pub fn soundings(&self) -> usize {
+        self.swaths.iter().map(|s| s.soundings.len()).sum()
+    }
+}
+
+/// Reads swaths and corrections from a processed log.
+pub fn read_survey(log: &Path) -> anyhow::Result<Survey> {
+    let reader = LogReader::open(log)
+        .with_context(|| format!("cannot open {}", log.display()))?
+        .with_topics([SWATH_TOPIC, CORRECTION_TOPIC]);
+    let mut swaths = Vec::new();
+    let mut corrections = Vec::new();
+    for m in reader {
+        let m = m.with_context(|| format!("reading {}", log.display()))?;
+        match m.decode()? {
+            Decoded::Swath(s) => swaths.push(s),
+            Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
+                let c = fusion::parse_correction(&v).map_err(|e| {
+                    anyhow::anyhow!(
+                        "{}: {CORRECTION_TOPIC} message {}: {e}",
+                        log.display(),
+                        m.sequence
+                    )
+                })?;
+                corrections.push(c);
+            }
+            _ => {}
+        }
+    }
+    let utm_zone = swaths.first().map(|s| s.utm_zone);
+    if let Some(z) = utm_zone
+        && let Some(other) = swaths.iter().find(|s| s.utm_zone != z)
+    {
+        anyhow::bail!(
+            "{}: swaths in UTM zones {z} and {} (ping {}); export one zone at a time",
+            log.display(),
+            other.utm_zone,
+            other.ping
+        );
+    }
+    let track = CorrectionTrack::new(&corrections);
+    Ok(Survey { swaths, corrections, track, utm_zone })
+}
+
+/// The model, in its own frame, and its placement on the grid.
+pub struct Model {
+    pub path: PathBuf,
+    pub cloud: PointCloud,
+    /// Model frame → UTM.
+    pub to_utm: [[f64; 4]; 4],
+    pub from_utm: [[f64; 4]; 4],
+    /// Which rule placed it (see the module doc), for the notes.
+    pub placement: String,
+    /// The whole-survey registration when rule 4 placed it.
+    pub registration: Option<Registration>,
+}
+
+/// The model path: `--model`, else `registration.model` in `--config`.
+pub fn model_path(args: &ModelArgs) -> anyhow::Result<Option<PathBuf>> {
+    if let Some(p) = &args.model {
+        return Ok(Some(p.clone()));
+    }
+    if !args.config.is_file() {
+        return Ok(None);
+    }
+    let config = seafuse_config::Config::load(&args.config)
+        .with_context(|| format!("cannot read {}", args.config.display()))?;
+    Ok(config.registration.model.clone())
+}
+
+pub fn read_matrix(path: &Path) -> anyhow::Result<[[f64; 4]; 4]> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    let values: Vec<f64> = text
+        .split(|c: char| c.is_whitespace() || c == ',' || c == '[' || c == ']')
+        .filter(|w| !w.is_empty())
+        .map(|w| w.parse::<f64>().with_context(|| format!("{}: bad number {w:?}", path.display())))
+        .collect::<anyhow::Result<_>>()?;
+    if values.len() != 16 {
+        anyhow::bail!(
+            "{}: expected 16 numbers (4×4 row-major), found {}",
+            path.display(),
+            values.len()
+        );
+    }
+    Ok(std::array::from_fn(|i| std::array::from_fn(|j| values[i * 4 + j])))
+}
+
+pub fn invert(m: &[[f64; 4]; 4]) -> anyhow::Result<[[f64; 4]; 4]> {
+    let a = nalgebra::Matrix4::from_fn(|i, j| m[i][j]);
+    let inv = a.try_inverse().context("the transform is not invertible")?;
+    Ok(std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)])))
+}
+
+/// UTM-sized coordinates: easting within the zone's false-easting band and
+/// a northing that is not near zero (local frames are centred near 0).
+fn looks_georeferenced(cloud: &PointCloud) -> bool {
+    let c = cloud.centre();
+    (100_000.0..900_000.0).contains(&c[0]) && (10_000.0..10_000_000.0).contains(&c[1])
+}
+
+/// The registration `seafuse register` computes for these soundings and this model
+/// (default parameters): the one function both the command and the report call.
+pub fn register_clouds(model: &PointCloud, soundings: &PointCloud) -> anyhow::Result<Registration> {
+    let params = Params::default();
+    let prepared = PreparedModel::new(model, &params)?;
+    Ok(registration::register(&prepared, soundings, &params)?)
+}
+
+/// Loads the model and places it (module doc).
+pub fn load_model(args: &ModelArgs, survey: &Survey) -> anyhow::Result<Option<Model>> {
+    let Some(path) = model_path(args)? else { return Ok(None) };
+    let cloud = cloud::read_cloud(&path)?;
+    let (to_utm, placement, reg) = if let Some(file) = &args.model_to_utm {
+        (read_matrix(file)?, format!("placed on the grid by {}", file.display()), None)
+    } else if looks_georeferenced(&cloud) {
+        (fusion::IDENTITY, "georeferenced (UTM coordinates in the file)".to_string(), None)
+    } else if let Some(last) = survey.track.last() {
+        (invert(last)?, "placed by the last accepted registration correction".to_string(), None)
+    } else {
+        let accepted = soundings_cloud(&survey.swaths, true);
+        let reg = register_clouds(&cloud, &accepted)
+            .context("the model is in a local frame and the log has no accepted correction: registering the whole survey to place it failed (give --model-to-utm)")?;
+        (
+            invert(&reg.transform)?,
+            "placed by one rigid registration of all accepted soundings (the log has no accepted correction)"
+                .to_string(),
+            Some(reg),
+        )
+    };
+    let from_utm = invert(&to_utm)?;
+    Ok(Some(Model { path, cloud, to_utm, from_utm, placement, registration: reg }))
+}
+
+/// Which sounding positions to write.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum SoundingsKind {
+    Raw,
+    Corrected,
+}
+
+/// The multibeam part of the fused cloud, on the UTM grid (x = easting,
+/// y = northing, z = elevation, negative down), with attributes `ping`,
+/// `beam`, `flags` (0 = accepted), `uncertainty` (TPU, m), `time` (ping
+/// UTC, s), `corrected` (1 when a correction was applied), `distance`
+/// (signed, m, NaN unmatched), `model_index` (nearest model point, −1
+/// unmatched), `model_sigma`, `source` = 1; colours from the model where
+/// within the colour distance, else 0.
+pub fn fused_soundings(
+    survey: &Survey,
+    model: Option<(&Model, &FusionModel)>,
+    kind: SoundingsKind,
+    accepted_only: bool,
+) -> PointCloud {
+    let n: usize = survey
+        .swaths
+        .iter()
+        .map(|w| w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()).count())
+        .sum();
+    let mut positions = Vec::with_capacity(n);
+    let mut colours = Vec::with_capacity(n);
+    let names = [
+        ("ping", ScalarKind::U32),
+        ("beam", ScalarKind::U16),
+        ("flags", ScalarKind::U16),
+        ("uncertainty", ScalarKind::F32),
+        ("time", ScalarKind::F64),
+        ("corrected", ScalarKind::U8),
+        ("distance", ScalarKind::F32),
+        ("model_index", ScalarKind::I32),
+        ("model_sigma", ScalarKind::F32),
+        ("source", ScalarKind::U8),
+    ];
+    let mut cols: Vec<Vec<f64>> = names.iter().map(|_| Vec::with_capacity(n)).collect();
+    for w in &survey.swaths {
+        let correction = match kind {
+            SoundingsKind::Corrected => survey.track.at(w.time_utc_ns),
+            SoundingsKind::Raw => None,
+        };
+        for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {
+            let raw = [s.easting, s.northing, -s.depth];
+            let (utm, in_model) = match (correction, model) {
+                (Some(t), Some((m, _))) => {
+                    let q = transform_point(t, raw);
+                    (transform_point(&m.to_utm, q), Some(q))
+                }
+                // No model to place it: the correction's frame is the only frame there is.
+                (Some(t), None) => (transform_point(t, raw), None),
+                (None, Some((m, _))) => (raw, Some(transform_point(&m.from_utm, raw))),
+                (None, None) => (raw, None),
+            };
+            let fused = match (in_model, model) {
+                (Some(q), Some((_, f))) => f.fuse(q),
+                _ => None,
+            };
+            positions.push(utm);
+            colours.push(fused.and_then(|f| f.colour).unwrap_or([0, 0, 0]));
+            let values = [
+                f64::from(s.ping),
+                f64::from(s.beam),
+                f64::from(s.flags.0),
+                f64::from(s.uncertainty),
+                w.time_utc_ns as f64 * 1e-9,
+                f64::from(u8::from(correction.is_some())),
+                fused.map_or(f64::NAN, |f| f64::from(f.distance)),
+                fused.map_or(-1.0, |f| f64::from(f.index)),
+                fused.map_or(f64::NAN, |f| f64::from(f.model_sigma)),
+                SOURCE_MULTIBEAM,
+            ];
+            for (c, v) in cols.iter_mut().zip(values) {
+                c.push(v);
+            }
+        }
+    }
+    let mut cloud = PointCloud::from_positions(positions);
+    cloud.colours = Some(colours);
+    for ((name, kind), values) in names.iter().zip(cols) {
+        // Lengths match by construction.
+        let _ = cloud.set_attribute(name, *kind, values);
+    }
+    cloud
+}
+
+/// The model's points on the UTM grid with the same attributes as the
+/// soundings (`source` = 2, `model_index` = own index, the rest 0 / NaN).
+pub fn model_points(model: &Model, like: &PointCloud) -> PointCloud {
+    let n = model.cloud.len();
+    let mut cloud = PointCloud::from_positions(
+        model.cloud.positions.iter().map(|p| transform_point(&model.to_utm, *p)).collect(),
+    );
+    cloud.colours = Some(model.cloud.colours.clone().unwrap_or_else(|| vec![[0, 0, 0]; n]));
+    for a in &like.attributes {
+        let values = match a.name.as_str() {
+            "source" => vec![SOURCE_PHOTOGRAMMETRY; n],
+            "model_index" => (0..n).map(|i| i as f64).collect(),
+            "distance" | "model_sigma" | "time" | "uncertainty" => vec![f64::NAN; n],
+            _ => vec![0.0; n],
+        };
+        let _ = cloud.set_attribute(&a.name, a.kind, values);
+    }
+    cloud
+}
+
+/// Appends `b` to `a` (same attributes in the same order, as the two functions above give).
+pub fn concat(mut a: PointCloud, b: PointCloud) -> PointCloud {
+    a.positions.extend(b.positions);
+    match (&mut a.colours, b.colours) {
+        (Some(ca), Some(cb)) => ca.extend(cb),
+        (ca, _) => *ca = None,
+    }
+    for (x, y) in a.attributes.iter_mut().zip(b.attributes) {
+        x.values.extend(y.values);
+    }
+    a
+}
+
+/// Prepares the model for fusion, in its own frame.
+pub fn fusion_model(model: &Model) -> anyhow::Result<FusionModel> {
+    FusionModel::new(&model.cloud, FusionParams::default())
+        .with_context(|| format!("cannot prepare {} for fusion", model.path.display()))
+}
