@@ -6,6 +6,7 @@
 //! Each section lives in its own module and owns its own `validate`, so a
 //! capability adds its settings without touching the others.
 
+mod coverage;
 mod filters;
 mod georef;
 mod health;
@@ -15,6 +16,7 @@ mod sensors;
 mod time;
 mod validate;
 
+pub use coverage::*;
 pub use filters::*;
 pub use georef::*;
 pub use health::*;
@@ -47,6 +49,8 @@ pub struct Config {
     pub log: LogConfig,
     /// The health socket.
     pub health: HealthConfig,
+    /// Coverage of the model's footprint and the modem summary.
+    pub coverage: CoverageConfig,
 }
 
 /// Vehicle identity.
@@ -90,6 +94,7 @@ impl Config {
         self.registration.validate(&mut v);
         self.log.validate(&mut v);
         self.health.validate(&mut v);
+        self.coverage.validate(&mut v);
         v.into_problems()
     }
 

@@ -315,6 +315,93 @@ impl CoverageGrid {
     }
 }
 
+/// What the health socket answers to `coverage`.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, serde::Deserialize)]
+pub struct CoverageView {
+    /// `disabled`, `no_model`, `tracking`, or why it is off.
+    pub state: String,
+    pub cell_m: f64,
+    pub min_soundings: u32,
+    pub footprint_area_m2: f64,
+    pub covered_fraction: f64,
+    pub soundings: u64,
+    pub gaps: usize,
+    pub largest_gap_area_m2: Option<f64>,
+    pub largest_gap_centre: Option<[f64; 2]>,
+    /// Whether soundings are brought into the model frame by a correction
+    /// (`corrected`), by the configured placement (`placed`) or taken as they
+    /// are on a georeferenced model (`georeferenced`).
+    pub frame: String,
+    pub map: Vec<String>,
+}
+
+/// The service's coverage: the grid, the map from raw soundings into the
+/// model frame, and the last view (recomputed at most once per status period).
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    grid: CoverageGrid,
+    /// UTM → model frame from the configured placement (`None`: georeferenced model).
+    placement: Option<[[f64; 4]; 4]>,
+    /// The latest accepted registration correction (raw → model frame), when fed.
+    correction: Option<[[f64; 4]; 4]>,
+    map_width: usize,
+}
+
+impl Tracker {
+    /// `model_xy`: the model's points (x, y, model frame); `utm_to_model`:
+    /// inverse of the model's placement on the grid, `None` for a georeferenced model.
+    pub fn new(
+        model_xy: &[[f64; 2]],
+        params: CoverageParams,
+        utm_to_model: Option<[[f64; 4]; 4]>,
+        map_width: usize,
+    ) -> Result<Self, CoverageError> {
+        Ok(Tracker {
+            grid: CoverageGrid::from_model(model_xy, params)?,
+            placement: utm_to_model,
+            correction: None,
+            map_width,
+        })
+    }
+
+    /// The registration's latest accepted correction (raw UTM → model frame):
+    /// later swaths are counted where it puts them.
+    pub fn set_correction(&mut self, raw_to_model: Option<[[f64; 4]; 4]>) {
+        self.correction = raw_to_model;
+    }
+
+    pub fn add_swath(&mut self, swath: &Swath) {
+        let m = self.correction.as_ref().or(self.placement.as_ref());
+        self.grid.add_swath(swath, m);
+    }
+
+    pub fn grid(&self) -> &CoverageGrid {
+        &self.grid
+    }
+
+    pub fn view(&self) -> CoverageView {
+        let s = self.grid.summary();
+        let frame = match (&self.correction, &self.placement) {
+            (Some(_), _) => "corrected",
+            (None, Some(_)) => "placed",
+            (None, None) => "georeferenced",
+        };
+        CoverageView {
+            state: "tracking".into(),
+            cell_m: s.cell_m,
+            min_soundings: s.min_soundings,
+            footprint_area_m2: s.footprint_area_m2,
+            covered_fraction: s.covered_fraction,
+            soundings: s.soundings,
+            gaps: s.gaps,
+            largest_gap_area_m2: s.largest_gap.map(|g| g.area_m2),
+            largest_gap_centre: s.largest_gap.map(|g| g.centre),
+            frame: frame.into(),
+            map: self.grid.map(self.map_width),
+        }
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

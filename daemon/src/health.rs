@@ -119,6 +119,9 @@ pub struct HealthSnapshot {
     pub filters: Vec<FilterHealth>,
     pub registration: RegistrationHealth,
     pub log: LogHealth,
+    /// Coverage of the model's footprint (see [`crate::coverage`]).
+    #[serde(default)]
+    pub coverage: crate::coverage::CoverageView,
 }
 
 /// Sensors silent for longer than this are stale.
@@ -180,16 +183,21 @@ pub fn answer(line: &[u8], snapshot: &HealthSnapshot) -> serde_json::Value {
         "status" => {
             let (overall, reasons) = snapshot.assess();
             json!({"state": overall, "reasons": reasons, "uptime_s": snapshot.uptime_s,
-                   "time_utc_ns": snapshot.time_utc_ns, "pipeline": snapshot.pipeline})
+                   "time_utc_ns": snapshot.time_utc_ns, "pipeline": snapshot.pipeline,
+                   "coverage": {"state": snapshot.coverage.state,
+                                "covered_fraction": snapshot.coverage.covered_fraction,
+                                "largest_gap_area_m2": snapshot.coverage.largest_gap_area_m2,
+                                "largest_gap_centre": snapshot.coverage.largest_gap_centre}})
         }
         "sensors" => json!({"sensors": snapshot.sensors}),
         "time" => json!({"time": snapshot.time}),
         "filters" => json!({"filters": snapshot.filters}),
         "registration" => json!({"registration": snapshot.registration}),
         "log" => json!({"log": snapshot.log}),
+        "coverage" => json!({"coverage": snapshot.coverage}),
         other => {
             return json!({"ok": false, "error": format!(
-                "unknown request {other:?}; known: status, sensors, time, filters, registration, log")});
+                "unknown request {other:?}; known: status, sensors, time, filters, registration, log, coverage")});
         }
     };
     let mut body = body;
@@ -348,7 +356,7 @@ mod tests {
     #[test]
     fn every_request_kind_answers_ok() {
         let s = HealthSnapshot::default();
-        for r in ["status", "sensors", "time", "filters", "registration", "log"] {
+        for r in ["status", "sensors", "time", "filters", "registration", "log", "coverage"] {
             let a = answer(format!("{{\"request\":\"{r}\"}}").as_bytes(), &s);
             assert_eq!(a["ok"], true, "{r}: {a}");
             assert_eq!(a["request"], r);

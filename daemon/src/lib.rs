@@ -4,7 +4,8 @@
 //! [`filters`], [`registration`], [`fusion`], [`coverage`], [`change`],
 //! [`modem`]. Data types shared between them:
 //! [`sounding`]. Files: [`cloud`] (PLY, XYZ, LAS/LAZ point clouds) and
-//! [`log`] (the MCAP log). The running service: [`pipeline`], [`health`].
+//! [`log`] (the MCAP log). The running service: [`pipeline`], [`health`],
+//! [`onsite`] (coverage and the modem summary while the survey runs).
 
 pub mod change;
 pub mod clock;
@@ -18,6 +19,7 @@ pub mod health;
 pub mod log;
 pub mod modem;
 pub mod notify;
+pub mod onsite;
 pub mod pipeline;
 pub mod pose;
 pub mod registration;

@@ -77,6 +77,7 @@ struct CoreStatus {
     log: LogHealthView,
     latency_p50_ms: f64,
     latency_p99_ms: f64,
+    coverage: crate::coverage::CoverageView,
 }
 
 struct SourceHandle {
@@ -185,7 +186,8 @@ pub async fn run(
             None
         }
     };
-    let core = tokio::spawn(core(processor, writer, rx, core_tx));
+    let onsite = crate::onsite::Onsite::from_config(&config);
+    let core = tokio::spawn(core(processor, writer, rx, core_tx, onsite));
     let health = tokio::spawn(health_task(core_rx, sources, health_tx, notifier));
 
     // Live: run until told to stop. Replay: until the recording is done (or told to stop).
@@ -299,6 +301,7 @@ struct Core {
     log_error: Option<String>,
     outputs: Vec<Output>,
     latencies: VecDeque<u64>,
+    onsite: crate::onsite::Onsite,
 }
 
 impl Core {
@@ -364,6 +367,15 @@ impl Core {
                             self.latencies.pop_front();
                         }
                         self.latencies.push_back(monotonic_ns().saturating_sub(rx.mono_ns));
+                    }
+                    let logging = self.writer.is_some() && self.log_error.is_none();
+                    let free = self.writer.as_ref().and_then(|w| w.health().disk_free_bytes);
+                    if let Some(m) = self.onsite.on_swath(&s, logging, free)
+                        && let Some(w) = self.writer.as_mut()
+                    {
+                        let value = crate::onsite::modem_json(&m);
+                        let r = w.write_json(crate::onsite::MODEM_TOPIC, s.time_utc_ns, &value);
+                        self.log(r);
                     }
                     if let Some(w) = self.writer.as_mut() {
                         let pose = PoseRecord {
@@ -461,6 +473,7 @@ impl Core {
             log,
             latency_p50_ms: pct(0.5),
             latency_p99_ms: pct(0.99),
+            coverage: self.onsite.view(),
         }
     }
 }
@@ -470,6 +483,7 @@ async fn core(
     writer: Option<LogWriter>,
     mut rx: mpsc::Receiver<SourceMessage>,
     status: watch::Sender<CoreStatus>,
+    onsite: crate::onsite::Onsite,
 ) -> RunReport {
     let mut core = Core {
         processor,
@@ -477,6 +491,7 @@ async fn core(
         log_error: None,
         outputs: Vec::new(),
         latencies: VecDeque::new(),
+        onsite,
     };
     let mut heartbeat = 0u64;
     let mut beat = tokio::time::interval(HEARTBEAT);
@@ -585,6 +600,7 @@ async fn health_task(
                 ..Default::default()
             },
             log: status.log.clone(),
+            coverage: status.coverage.clone(),
         };
         if let Some(n) = &notifier {
             if gate.should_ping(status.heartbeat) {

@@ -20,7 +20,8 @@ pub struct Args {
     json: bool,
 }
 
-const REQUESTS: [&str; 6] = ["status", "sensors", "time", "filters", "registration", "log"];
+const REQUESTS: [&str; 7] =
+    ["status", "sensors", "time", "filters", "registration", "log", "coverage"];
 
 /// Sends each request on one connection and collects the answers.
 pub fn query(socket: &std::path::Path) -> anyhow::Result<serde_json::Map<String, Value>> {
@@ -160,6 +161,32 @@ fn table(a: &serde_json::Map<String, Value>) -> String {
             num(r, "fitness"),
             num(r, "inlier_rmse")
         );
+    }
+    if let Some(c) = a.get("coverage").and_then(|c| c.get("coverage")) {
+        let pct = c.get("covered_fraction").and_then(Value::as_f64).unwrap_or(0.0) * 100.0;
+        let gap = match (
+            c.get("largest_gap_area_m2").and_then(Value::as_f64),
+            c.get("largest_gap_centre").and_then(Value::as_array),
+        ) {
+            (Some(a), Some(p)) => format!(
+                "largest gap {a:.1} m² at ({}, {}) m",
+                p.first().and_then(Value::as_f64).map_or("?".into(), |v| format!("{v:.1}")),
+                p.get(1).and_then(Value::as_f64).map_or("?".into(), |v| format!("{v:.1}"))
+            ),
+            _ => "no gap".to_string(),
+        };
+        let _ = writeln!(
+            out,
+            "coverage: {} {pct:.1} % of {} m² at >= {} soundings per {} m cell, {gap} (model frame, {})",
+            num(c, "state"),
+            num(c, "footprint_area_m2"),
+            num(c, "min_soundings"),
+            num(c, "cell_m"),
+            num(c, "frame")
+        );
+        for line in c.get("map").and_then(Value::as_array).into_iter().flatten() {
+            let _ = writeln!(out, "  |{}", line.as_str().unwrap_or(""));
+        }
     }
     if let Some(l) = a.get("log").and_then(|l| l.get("log")) {
         let _ = writeln!(

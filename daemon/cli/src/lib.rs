@@ -5,6 +5,7 @@
 pub mod decode;
 pub mod demo;
 pub mod export;
+pub mod figures;
 pub mod health;
 pub mod process;
 pub mod recover;

@@ -1,0 +1,80 @@
+//! `[coverage]`: the coverage grid over the photogrammetry model's
+//! footprint kept while the survey runs, and the compact status summary
+//! for the acoustic modem. The model is `registration.model`.
+
+use crate::Validator;
+use serde::{Deserialize, Serialize};
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct CoverageConfig {
+    /// Keep the grid (needs `registration.model`).
+    pub enabled: bool,
+    /// Grid cell, metres.
+    pub cell_m: f64,
+    /// Accepted soundings a cell needs to count as covered.
+    pub min_soundings: u32,
+    /// Width of the character map in the health answer, characters.
+    pub map_width: usize,
+    /// The model's placement on the UTM grid (16 numbers, row-major 4×4,
+    /// model frame → UTM). Leave out for a georeferenced model.
+    pub model_to_utm: Option<Vec<f64>>,
+    /// Period of the modem status summary (`/health/modem`), seconds of survey data.
+    pub modem_period_s: f64,
+}
+
+impl Default for CoverageConfig {
+    fn default() -> Self {
+        Self {
+            enabled: true,
+            cell_m: 0.25,
+            min_soundings: 5,
+            map_width: 60,
+            model_to_utm: None,
+            modem_period_s: 60.0,
+        }
+    }
+}
+
+impl CoverageConfig {
+    pub(crate) fn validate(&self, v: &mut Validator) {
+        v.range("coverage.cell_m", self.cell_m, 0.01, 10.0);
+        v.check(
+            (1..=10_000).contains(&self.min_soundings),
+            "coverage.min_soundings",
+            self.min_soundings,
+            "must be between 1 and 10000",
+        );
+        v.check(
+            (8..=400).contains(&self.map_width),
+            "coverage.map_width",
+            self.map_width,
+            "must be between 8 and 400",
+        );
+        if let Some(m) = &self.model_to_utm {
+            v.check(
+                m.len() == 16 && m.iter().all(|x| x.is_finite()),
+                "coverage.model_to_utm",
+                format!("{} numbers", m.len()),
+                "must be 16 finite numbers (row-major 4x4)",
+            );
+        }
+        v.range("coverage.modem_period_s", self.modem_period_s, 1.0, 3600.0);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::Config;
+
+    #[test]
+    fn bad_values_are_named() {
+        let text = "[coverage]\ncell_m = 0\nmin_soundings = 0\nmodel_to_utm = [1.0, 2.0]\n";
+        let c = Config::from_toml_str(text, "c.toml").unwrap();
+        let problems: Vec<String> = c.validate().iter().map(|p| p.to_string()).collect();
+        let all = problems.join("\n");
+        for key in ["coverage.cell_m", "coverage.min_soundings", "coverage.model_to_utm"] {
+            assert!(all.contains(key), "{key} missing from {all}");
+        }
+    }
+}

@@ -1,0 +1,222 @@
+//! The products the service keeps while the survey runs: the coverage grid
+//! over the model's footprint ([`crate::coverage`]) and the periodic modem
+//! status summary ([`crate::modem`]), logged on [`MODEM_TOPIC`]. The core
+//! task calls [`Onsite::on_swath`] with every filtered swath; everything
+//! here is bookkeeping on data time, so a replay gives the same summaries.
+
+use crate::coverage::{CoverageParams, CoverageView, Tracker};
+use crate::modem::{self, ModemStatus};
+use crate::sounding::Swath;
+use seafuse_config::Config;
+
+/// Topic of the modem summaries (JSON: the 48 bytes as hex, and the fields).
+pub const MODEM_TOPIC: &str = "/health/modem";
+
+/// Coverage and the modem summary, as the core task holds them.
+#[derive(Debug)]
+pub struct Onsite {
+    tracker: Option<Tracker>,
+    /// Why there is no tracker (`disabled`, `no_model`, or the error).
+    state: String,
+    period_ns: i64,
+    next_modem_ns: Option<i64>,
+    soundings: u64,
+    accepted: u64,
+    pings: u32,
+}
+
+fn invert(m: &[[f64; 4]; 4]) -> Option<[[f64; 4]; 4]> {
+    let a = nalgebra::Matrix4::from_fn(|i, j| m[i][j]);
+    let inv = a.try_inverse()?;
+    Some(std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)])))
+}
+
+impl Onsite {
+    /// Reads `registration.model` when coverage is enabled. Never fails the
+    /// service: a missing or unreadable model leaves coverage off, and says why.
+    pub fn from_config(config: &Config) -> Self {
+        let c = &config.coverage;
+        let period_ns = (c.modem_period_s * 1e9) as i64;
+        let mut me = Onsite {
+            tracker: None,
+            state: String::new(),
+            period_ns: period_ns.max(1),
+            next_modem_ns: None,
+            soundings: 0,
+            accepted: 0,
+            pings: 0,
+        };
+        if !c.enabled {
+            me.state = "disabled".into();
+            return me;
+        }
+        let Some(path) = &config.registration.model else {
+            me.state = "no_model".into();
+            return me;
+        };
+        let placement = c.model_to_utm.as_ref().map(|v| {
+            let m: [[f64; 4]; 4] = std::array::from_fn(|i| {
+                std::array::from_fn(|j| v.get(i * 4 + j).copied().unwrap_or(0.0))
+            });
+            m
+        });
+        let utm_to_model = match placement.as_ref().map(invert) {
+            Some(None) => {
+                me.state = "coverage.model_to_utm is not invertible".into();
+                return me;
+            }
+            Some(Some(m)) => Some(m),
+            None => None,
+        };
+        let cloud = match crate::cloud::read_cloud(path) {
+            Ok(c) => c,
+            Err(e) => {
+                tracing::error!("coverage off: {e}");
+                me.state = format!("model unreadable: {e}");
+                return me;
+            }
+        };
+        let xy: Vec<[f64; 2]> = cloud.positions.iter().map(|p| [p[0], p[1]]).collect();
+        let params = CoverageParams { cell_m: c.cell_m, min_soundings: c.min_soundings };
+        match Tracker::new(&xy, params, utm_to_model, c.map_width) {
+            Ok(t) => {
+                me.tracker = Some(t);
+                me.state = "tracking".into();
+            }
+            Err(e) => {
+                tracing::error!("coverage off: {e}");
+                me.state = e.to_string();
+            }
+        }
+        me
+    }
+
+    /// The registration's latest accepted correction (raw → model frame),
+    /// for the on-board registration to feed.
+    pub fn set_correction(&mut self, raw_to_model: Option<[[f64; 4]; 4]>) {
+        if let Some(t) = self.tracker.as_mut() {
+            t.set_correction(raw_to_model);
+        }
+    }
+
+    /// Counts a filtered swath. Returns the modem summary when one is due
+    /// (every `coverage.modem_period_s` of data time, the first at the first swath).
+    pub fn on_swath(
+        &mut self,
+        swath: &Swath,
+        logging: bool,
+        disk_free_bytes: Option<u64>,
+    ) -> Option<ModemStatus> {
+        self.pings = self.pings.saturating_add(1);
+        self.soundings += swath.soundings.len() as u64;
+        self.accepted += swath.accepted().count() as u64;
+        if let Some(t) = self.tracker.as_mut() {
+            t.add_swath(swath);
+        }
+        let due = self.next_modem_ns.is_none_or(|d| swath.time_utc_ns >= d);
+        if !due {
+            return None;
+        }
+        self.next_modem_ns = Some(swath.time_utc_ns.saturating_add(self.period_ns));
+        let mut m = ModemStatus::unknown(
+            u32::try_from(swath.time_utc_ns.div_euclid(1_000_000_000)).unwrap_or(0),
+        );
+        m.flags = modem::FLAG_SONAR
+            | if swath.pose.easting.is_finite() { modem::FLAG_NAV } else { 0 }
+            | if logging { modem::FLAG_LOGGING } else { modem::FLAG_FAILED };
+        m.pings = self.pings;
+        m.accepted = u32::try_from(self.accepted).unwrap_or(u32::MAX);
+        m.accepted_permille = modem::u16_of(
+            (self.soundings > 0).then(|| self.accepted as f64 / self.soundings as f64),
+            1e-3,
+        );
+        if let Some(t) = &self.tracker {
+            m.set_coverage(&t.grid().summary());
+        }
+        m.depth_dm = modem::u16_of(Some(swath.pose.depth), 0.1);
+        m.free_100mb = modem::u16_of(disk_free_bytes.map(|b| b as f64), 1e8);
+        Some(m)
+    }
+
+    pub fn view(&self) -> CoverageView {
+        match &self.tracker {
+            Some(t) => t.view(),
+            None => CoverageView { state: self.state.clone(), ..Default::default() },
+        }
+    }
+}
+
+/// The JSON written on [`MODEM_TOPIC`]: the bytes as sent, and what they say.
+pub fn modem_json(m: &ModemStatus) -> serde_json::Value {
+    let bytes = m.encode();
+    let hex: String = bytes.iter().map(|b| format!("{b:02x}")).collect();
+    serde_json::json!({"size": bytes.len(), "hex": hex, "status": m})
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sounding::{Flags, Sounding, VehiclePose};
+
+    fn swath(ping: u32, t_s: i64, x: f64) -> Swath {
+        let s = Sounding {
+            ping,
+            beam: 0,
+            easting: x,
+            northing: 0.5,
+            depth: 10.0,
+            angle: 0.0,
+            range: 1.0,
+            across: 0.0,
+            along: 0.0,
+            below_sonar: 1.0,
+            quality: 0,
+            uncertainty: 0.05,
+            flags: Flags::default(),
+        };
+        Swath {
+            ping,
+            time_utc_ns: t_s * 1_000_000_000,
+            pose: VehiclePose { depth: 4.0, ..Default::default() },
+            utm_zone: 33,
+            soundings: vec![s; 10],
+        }
+    }
+
+    #[test]
+    fn modem_summary_every_period_of_data_time_with_coverage() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = dir.path().join("m.xyz");
+        std::fs::write(&model, "0.1 0.1 0\n0.9 0.1 0\n0.1 0.9 0\n0.9 0.9 0\n").unwrap();
+        let mut c = Config::default();
+        c.registration.model = Some(model);
+        c.coverage.cell_m = 0.5;
+        c.coverage.min_soundings = 5;
+        c.coverage.modem_period_s = 10.0;
+        let mut o = Onsite::from_config(&c);
+        assert_eq!(o.view().state, "tracking");
+        let first = o.on_swath(&swath(1, 100, 0.25), true, Some(5_000_000_000)).unwrap();
+        assert_eq!(first.covered_permille, 250);
+        assert!(o.on_swath(&swath(2, 105, 0.75), true, None).is_none());
+        let second = o.on_swath(&swath(3, 110, 0.75), true, None).unwrap();
+        assert_eq!(second.pings, 3);
+        assert_eq!(second.covered_permille, 500);
+        assert_eq!(second.depth_dm, 40);
+        assert_eq!(first.free_100mb, 50);
+        let v = o.view();
+        assert!((v.covered_fraction - 0.5).abs() < 1e-12);
+        assert_eq!(v.frame, "georeferenced");
+        let j = modem_json(&second);
+        assert_eq!(j["size"], 48);
+        assert_eq!(j["hex"].as_str().unwrap().len(), 96);
+    }
+
+    #[test]
+    fn no_model_is_reported_not_fatal() {
+        let o = Onsite::from_config(&Config::default());
+        assert_eq!(o.view().state, "no_model");
+        let mut c = Config::default();
+        c.registration.model = Some("/nonexistent/model.ply".into());
+        assert!(Onsite::from_config(&c).view().state.contains("unreadable"));
+    }
+}
