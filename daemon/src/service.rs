@@ -170,6 +170,7 @@ struct CoreStatus {
     latency_p50_ms: f64,
     latency_p99_ms: f64,
     time: crate::health::TimeHealth,
+    coverage: crate::coverage::CoverageView,
 }
 
 struct SourceHandle {
@@ -355,6 +356,8 @@ pub async fn run_with(
         pings_assembled: 0,
         pings_resolved: 0,
         latencies: VecDeque::new(),
+        onsite: crate::onsite::Onsite::from_config(&config),
+        log_status: log_status.clone(),
     };
     let core = tokio::spawn(core_task(core, rx, core_tx));
     let health = tokio::spawn(health_task(HealthInputs {
@@ -532,9 +535,23 @@ struct Core {
     pings_assembled: u64,
     pings_resolved: u64,
     latencies: VecDeque<u64>,
+    onsite: crate::onsite::Onsite,
+    /// What the log thread last published: the modem summary reports it.
+    log_status: Option<Arc<std::sync::Mutex<crate::log::SinkStatus>>>,
 }
 
 impl Core {
+    /// Whether the log is writing, and the free space under it.
+    fn log_state(&self) -> (bool, Option<u64>) {
+        let Some(cell) = &self.log_status else { return (false, None) };
+        let status = match cell.lock() {
+            Ok(g) => g,
+            Err(e) => e.into_inner(),
+        };
+        let logging = !matches!(status.writer.state, crate::log::LogState::Failed { .. });
+        (logging, status.writer.disk_free_bytes)
+    }
+
     fn input_for(&mut self, sensor: &str, bytes: &[u8]) -> usize {
         match self.processor.input_index(sensor) {
             Some(i) => i,
@@ -644,6 +661,16 @@ impl Core {
                     for tap in &self.taps {
                         tap.offer(&swath);
                     }
+                    let (logging, free) = self.log_state();
+                    if let Some(m) = self.onsite.on_swath(&swath, logging, free)
+                        && self.log.is_some()
+                    {
+                        self.entries.push(Entry::Json {
+                            topic: crate::onsite::MODEM_TOPIC.to_string(),
+                            time_utc_ns: swath.time_utc_ns,
+                            value: crate::onsite::modem_json(&m),
+                        });
+                    }
                     if self.log.is_some() {
                         self.entries.push(Entry::Swath(swath));
                     }
@@ -709,6 +736,7 @@ impl Core {
             latency_p50_ms: pct(0.5),
             latency_p99_ms: pct(0.99),
             time: self.processor.time_snapshot().health(),
+            coverage: self.onsite.view(),
         }
     }
 }
@@ -876,6 +904,7 @@ async fn health_task(h: HealthInputs) {
             },
             log: log_health,
             extra: Default::default(),
+            coverage: status.coverage.clone(),
         };
         shared.apply(&mut snapshot);
         if let Some(n) = &notifier {

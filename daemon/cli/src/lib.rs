@@ -5,8 +5,10 @@
 pub mod decode;
 pub mod demo;
 pub mod export;
+pub mod figures;
 pub mod health;
 pub mod process;
 pub mod recover;
 pub mod register;
 pub mod report;
+pub mod survey;
