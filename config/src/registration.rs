@@ -27,6 +27,8 @@ pub struct RegistrationConfig {
     pub min_overlap: usize,
     /// Hessian eigenvalue ratio below which a direction is reported as unconstrained.
     pub degenerate_ratio: f64,
+    /// On-board incremental registration (`[registration.onboard]`).
+    pub onboard: OnboardConfig,
 }
 
 impl Default for RegistrationConfig {
@@ -40,6 +42,7 @@ impl Default for RegistrationConfig {
             min_fitness: 0.7,
             min_overlap: 200,
             degenerate_ratio: 1e-4,
+            onboard: OnboardConfig::default(),
         }
     }
 }
@@ -63,6 +66,163 @@ impl RegistrationConfig {
             self.min_overlap,
             "must be at least 10",
         );
+        self.onboard.validate(v);
+    }
+}
+
+// ---------------------------------------------------------------------------
+// On-board incremental registration (`[registration.onboard]`, owned by the
+// on-board tracker; kept apart from the library's keys above).
+
+/// `[registration.onboard]`: the drift tracker that runs while the survey does.
+///
+/// Times are data time (ping time), never the host clock, so a replay
+/// decides exactly as the live run did.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct OnboardConfig {
+    /// Run the tracker when a model is configured.
+    pub enabled: bool,
+    /// Registration attempts per second of data time while over the model.
+    pub rate_hz: f64,
+    /// Voxel of the map of recent soundings, metres.
+    pub map_voxel_m: f64,
+    /// Soundings kept per map voxel.
+    pub map_points_per_voxel: usize,
+    /// Most voxels the map holds (the oldest go first).
+    pub map_max_voxels: usize,
+    /// Soundings older than this (data time) leave the map, seconds.
+    pub map_max_age_s: f64,
+    /// Map soundings over the model footprint needed before an attempt.
+    pub min_overlap_soundings: usize,
+    /// Map soundings registered per update at most (a fixed-stride subset).
+    pub max_update_soundings: usize,
+    /// Quality gate: least fitness (correspondences / soundings registered).
+    pub min_fitness: f64,
+    /// Quality gate: largest inlier RMSE, metres.
+    pub max_inlier_rmse_m: f64,
+    /// Quality gate: least correspondences.
+    pub min_correspondences: usize,
+    /// Jump gate: largest Mahalanobis distance of a change from the last
+    /// accepted correction (covariances of both plus the allowed drift).
+    pub jump_gate_sigma: f64,
+    /// How fast the navigation error may grow, m/s (the jump gate's process noise).
+    pub drift_mps: f64,
+    /// How fast the heading error may grow, degrees/s.
+    pub drift_deg_per_s: f64,
+    /// Eigenvalue ratio (of the scaled Hessian) below which a direction gets no correction.
+    pub degenerate_ratio: f64,
+    /// Tracking turns `lost` after this long without an accepted update, seconds.
+    pub lost_after_s: f64,
+    /// Or after this many rejected updates in a row.
+    pub lost_after_rejections: usize,
+    /// Undo the estimated drift rate across the map's time span before registering.
+    pub deskew: bool,
+    /// Model local frame to UTM (easting, northing, z up), row-major 4x4:
+    /// where the photogrammetry model sits. Left out, the first acquisition
+    /// anchors it (corrections then track drift since that moment).
+    pub model_to_utm: Option<[f64; 16]>,
+    /// Swaths queued for the tracker before new ones are dropped (live only;
+    /// a replay waits instead, so it is decided by data alone).
+    pub queue_swaths: usize,
+    /// Fused soundings: nearest model colour within this distance, metres.
+    pub fusion_max_distance_m: f64,
+}
+
+impl Default for OnboardConfig {
+    fn default() -> Self {
+        OnboardConfig {
+            enabled: true,
+            rate_hz: 2.0,
+            map_voxel_m: 0.05,
+            map_points_per_voxel: 2,
+            map_max_voxels: 150_000,
+            map_max_age_s: 12.0,
+            min_overlap_soundings: 8000,
+            max_update_soundings: 20_000,
+            min_fitness: 0.5,
+            max_inlier_rmse_m: 0.06,
+            min_correspondences: 2000,
+            jump_gate_sigma: 5.0,
+            drift_mps: 0.1,
+            drift_deg_per_s: 0.05,
+            degenerate_ratio: 1e-3,
+            lost_after_s: 10.0,
+            lost_after_rejections: 6,
+            deskew: true,
+            model_to_utm: None,
+            queue_swaths: 200,
+            fusion_max_distance_m: 0.1,
+        }
+    }
+}
+
+impl OnboardConfig {
+    pub(crate) fn validate(&self, v: &mut Validator) {
+        let k = |s: &str| format!("registration.onboard.{s}");
+        v.range(&k("rate_hz"), self.rate_hz, 0.01, 50.0);
+        v.range(&k("map_voxel_m"), self.map_voxel_m, 0.005, 2.0);
+        v.check(
+            (1..=64).contains(&self.map_points_per_voxel),
+            &k("map_points_per_voxel"),
+            self.map_points_per_voxel,
+            "must be between 1 and 64",
+        );
+        v.check(
+            (1000..=10_000_000).contains(&self.map_max_voxels),
+            &k("map_max_voxels"),
+            self.map_max_voxels,
+            "must be between 1000 and 10000000",
+        );
+        v.range(&k("map_max_age_s"), self.map_max_age_s, 0.5, 600.0);
+        v.check(
+            self.min_overlap_soundings >= 50,
+            &k("min_overlap_soundings"),
+            self.min_overlap_soundings,
+            "must be at least 50",
+        );
+        v.check(
+            self.max_update_soundings >= 100,
+            &k("max_update_soundings"),
+            self.max_update_soundings,
+            "must be at least 100",
+        );
+        v.range(&k("min_fitness"), self.min_fitness, 0.0, 1.0);
+        v.range(&k("max_inlier_rmse_m"), self.max_inlier_rmse_m, 0.001, 5.0);
+        v.check(
+            self.min_correspondences >= 50,
+            &k("min_correspondences"),
+            self.min_correspondences,
+            "must be at least 50",
+        );
+        v.range(&k("jump_gate_sigma"), self.jump_gate_sigma, 1.0, 100.0);
+        v.range(&k("drift_mps"), self.drift_mps, 0.0, 10.0);
+        v.range(&k("drift_deg_per_s"), self.drift_deg_per_s, 0.0, 10.0);
+        v.range(&k("degenerate_ratio"), self.degenerate_ratio, 0.0, 0.5);
+        v.range(&k("lost_after_s"), self.lost_after_s, 0.1, 3600.0);
+        v.check(
+            self.lost_after_rejections >= 1,
+            &k("lost_after_rejections"),
+            self.lost_after_rejections,
+            "must be at least 1",
+        );
+        if let Some(m) = &self.model_to_utm {
+            let finite = m.iter().all(|x| x.is_finite());
+            let last_row = m[12] == 0.0 && m[13] == 0.0 && m[14] == 0.0 && m[15] == 1.0;
+            v.check(
+                finite && last_row,
+                &k("model_to_utm"),
+                format!("{m:?}"),
+                "must be 16 finite numbers, row-major, last row 0 0 0 1",
+            );
+        }
+        v.check(
+            (1..=100_000).contains(&self.queue_swaths),
+            &k("queue_swaths"),
+            self.queue_swaths,
+            "must be between 1 and 100000",
+        );
+        v.range(&k("fusion_max_distance_m"), self.fusion_max_distance_m, 0.0, 10.0);
     }
 }
 
@@ -80,6 +240,29 @@ mod tests {
         c.validate(&mut v);
         let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
         assert_eq!(keys, vec!["registration.voxel_m", "registration.min_fitness"]);
+    }
+
+    #[test]
+    fn onboard_keys_parse_and_bad_values_are_named() {
+        let c: RegistrationConfig =
+            toml::from_str("[onboard]\nrate_hz = 4.0\nmap_voxel_m = 0.1\n").unwrap();
+        assert_eq!(c.onboard.rate_hz, 4.0);
+        assert!(toml::from_str::<RegistrationConfig>("[onboard]\nrate = 4.0").is_err());
+        let mut c = RegistrationConfig::default();
+        c.onboard.rate_hz = 0.0;
+        c.onboard.min_correspondences = 3;
+        c.onboard.model_to_utm = Some([1.0; 16]);
+        let mut v = Validator::default();
+        c.validate(&mut v);
+        let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
+        assert_eq!(
+            keys,
+            vec![
+                "registration.onboard.rate_hz",
+                "registration.onboard.min_correspondences",
+                "registration.onboard.model_to_utm"
+            ]
+        );
     }
 
     #[test]

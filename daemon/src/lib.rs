@@ -13,6 +13,7 @@ pub mod georef;
 pub mod health;
 pub mod log;
 pub mod notify;
+pub mod onboard;
 pub mod pipeline;
 pub mod pose;
 pub mod registration;

@@ -9,6 +9,8 @@
 //! | `/nav/pose` | `foxglove.PoseInFrame` (JSON) | pose time |
 //! | `/nav/fix` | `foxglove.LocationFix` (JSON) | fix time |
 //! | `/log` | `foxglove.Log` (JSON) | line time |
+//! | `/registration/correction` | `seafuse.RegistrationUpdate` (JSON, see `onboard::Update`) | update data time |
+//! | `/mbes/fused` | `foxglove.PointCloud` (JSON, layout in `log/registration.rs`) | ping time |
 //! | others (`/registration/state`, `/health`) | `seafuse.<topic>` `{"type":"object"}` (JSON) | caller's time |
 //!
 //! Publish time equals log time. Every processed message carries, beside
@@ -51,10 +53,12 @@
 mod encode;
 mod reader;
 mod recover;
+mod registration;
 mod storage;
 mod writer;
 
 pub use encode::{Fix, LogLevel, LogLine, POINT_STRIDE, PoseRecord};
+pub use registration::{FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TOPIC, fused_points};
 pub use reader::{ChannelInfo, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover};
 pub use storage::{DirStorage, NewFile, Storage, file_name, free_bytes, utc_stamp};

@@ -128,6 +128,13 @@ impl Kind {
             Kind::Pose => json("foxglove.PoseInFrame", encode::POSE_IN_FRAME_SCHEMA),
             Kind::Fix => json("foxglove.LocationFix", encode::LOCATION_FIX_SCHEMA),
             Kind::Log => json("foxglove.Log", encode::LOG_SCHEMA),
+            // The on-board registration's channels keep the names their readers expect.
+            Kind::Json if topic == super::registration::REGISTRATION_TOPIC => {
+                json("seafuse.RegistrationUpdate", encode::OBJECT_SCHEMA)
+            }
+            Kind::Json if topic == super::registration::FUSED_TOPIC => {
+                json("foxglove.PointCloud", encode::POINT_CLOUD_SCHEMA)
+            }
             Kind::Json => {
                 let name = format!("seafuse{}", topic.replace('/', "."));
                 (name, "jsonschema", encode::OBJECT_SCHEMA.as_bytes().to_vec())

@@ -1,0 +1,744 @@
+//! The drift tracker: swaths in, navigation corrections out.
+//!
+//! `searching` → (enough of the map over the model, cold registration
+//! passes the gates) → `tracking` (warm-started refinement at `rate_hz` of
+//! data time) → `lost` (no accepted update for `lost_after_s`, or
+//! `lost_after_rejections` rejections in a row) → `tracking` again when a
+//! refinement from the held correction, or failing that a cold
+//! registration, passes the gates.
+//!
+//! A correction `C` maps raw georeferenced soundings (easting, northing,
+//! z up) to corrected ones: `C = P · T`, with `T` the registration (raw →
+//! model frame) and `P` the model's placement (model frame → UTM). Every
+//! update is judged against the last accepted correction as a 6-vector
+//! (translation of the model centre, then the rotation about it), so the
+//! gates and the covariance are in metres and radians where the wreck is.
+
+use super::map::VoxelMap;
+use crate::cloud::PointCloud;
+use crate::registration::{self, Params, PreparedModel, RegistrationError};
+use crate::sounding::Swath;
+use nalgebra::{Matrix3, Matrix4, Matrix6, Rotation3, SymmetricEigen, Vector3, Vector6};
+use seafuse_config::OnboardConfig;
+use serde::Serialize;
+
+/// Row-major 4×4.
+pub type Mat4 = [[f64; 4]; 4];
+
+pub const IDENTITY: Mat4 =
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+
+/// The contract's axis names, in covariance order.
+pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TrackState {
+    Searching,
+    Tracking,
+    Lost,
+}
+
+impl TrackState {
+    pub fn name(self) -> &'static str {
+        match self {
+            TrackState::Searching => "searching",
+            TrackState::Tracking => "tracking",
+            TrackState::Lost => "lost",
+        }
+    }
+}
+
+/// One update attempt (or a periodic "not attempted"), as published on
+/// `/registration/correction`.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct Update {
+    pub time_utc_ns: i64,
+    /// State after this update.
+    pub state: TrackState,
+    pub accepted: bool,
+    /// Why it was rejected or not attempted (`None` when accepted).
+    pub reason: Option<String>,
+    /// Row-major 4×4: raw → corrected. The applied correction when
+    /// accepted; the candidate when rejected; the held one when not attempted.
+    pub transform: [f64; 16],
+    /// Row-major 6×6, order tx ty tz rx ry rz (metres, radians; rotations
+    /// about `centre_utm`).
+    pub covariance: Vec<f64>,
+    pub fitness: f64,
+    pub inlier_rmse: f64,
+    pub correspondences: usize,
+    /// Directions left at their last value (geometry does not constrain them).
+    pub degenerate: Vec<String>,
+    pub soundings_in_map: usize,
+    /// Map soundings over the model footprint.
+    pub overlap: usize,
+    /// Compute time of the registration, seconds (the only host-time value).
+    pub seconds: f64,
+    /// `acquire` (cold), `refine` (warm), or `none`.
+    pub kind: &'static str,
+    /// Mahalanobis distance of the change from the last accepted correction.
+    pub jump_sigma: Option<f64>,
+    /// Point the rotations and covariance refer to (easting, northing, z up).
+    pub centre_utm: [f64; 3],
+}
+
+/// Running counts for health.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize)]
+pub struct TrackerCounts {
+    pub attempts: u64,
+    pub accepted: u64,
+    pub rejected_quality: u64,
+    pub rejected_jump: u64,
+    pub failed: u64,
+    pub acquisitions: u64,
+    pub losses: u64,
+    pub swaths: u64,
+    pub soundings: u64,
+}
+
+impl TrackerCounts {
+    pub fn rejected(&self) -> u64 {
+        self.rejected_quality + self.rejected_jump + self.failed
+    }
+}
+
+#[derive(Debug, Clone)]
+struct Accepted {
+    time_ns: i64,
+    correction: Matrix4<f64>,
+    covariance: Matrix6<f64>,
+}
+
+/// The pure tracker. Feed it every filtered swath in ping order.
+pub struct Tracker {
+    config: OnboardConfig,
+    params: Params,
+    model: PreparedModel,
+    /// Model frame → UTM (`None` until the first acquisition anchors it).
+    placement: Option<Matrix4<f64>>,
+    /// The model's centre in UTM (known once placed).
+    centre: Option<Vector3<f64>>,
+    map: VoxelMap,
+    state: TrackState,
+    last: Option<Accepted>,
+    /// Displacement of the model centre by each accepted correction, for the drift rate.
+    history: Vec<(i64, Vector3<f64>)>,
+    last_attempt_ns: Option<i64>,
+    consecutive_rejections: usize,
+    counts: TrackerCounts,
+    last_update: Option<Update>,
+    /// Data time of the first swath (the navigation prior's start).
+    first_ns: Option<i64>,
+    /// The placement came from the first acquisition (no prior to gate against).
+    anchored: bool,
+}
+
+/// A registration outcome before the gates.
+struct Candidate {
+    kind: &'static str,
+    correction: Matrix4<f64>,
+    metrics: registration::metrics::Metrics,
+}
+
+impl Tracker {
+    /// `placement`: model frame → UTM (row-major), or `None` to anchor on the
+    /// first acquisition. The model is prepared by the caller (once).
+    /// The library's own acceptance (`params.min_fitness`) is lowered to
+    /// the tracker's quality gate, which judges every answer itself.
+    pub fn new(model: PreparedModel, params: Params, config: OnboardConfig) -> Self {
+        let params = Params { min_fitness: params.min_fitness.min(config.min_fitness), ..params };
+        let placement = config.model_to_utm.map(|m| Matrix4::from_row_slice(&m));
+        let centre = placement.map(|p| apply(&p, &Vector3::from(model.origin)));
+        let map = VoxelMap::new(
+            config.map_voxel_m,
+            config.map_points_per_voxel,
+            config.map_max_voxels,
+            config.map_max_age_s,
+        );
+        Tracker {
+            config,
+            params,
+            model,
+            placement,
+            centre,
+            map,
+            state: TrackState::Searching,
+            last: None,
+            history: Vec::new(),
+            last_attempt_ns: None,
+            consecutive_rejections: 0,
+            counts: TrackerCounts::default(),
+            last_update: None,
+            first_ns: None,
+            anchored: false,
+        }
+    }
+
+    pub fn state(&self) -> TrackState {
+        self.state
+    }
+
+    pub fn counts(&self) -> TrackerCounts {
+        self.counts
+    }
+
+    pub fn map(&self) -> &VoxelMap {
+        &self.map
+    }
+
+    pub fn model(&self) -> &PreparedModel {
+        &self.model
+    }
+
+    pub fn placement(&self) -> Option<Mat4> {
+        self.placement.as_ref().map(to_rows)
+    }
+
+    pub fn last_update(&self) -> Option<&Update> {
+        self.last_update.as_ref()
+    }
+
+    /// The correction in force (the latest accepted), with its time.
+    pub fn correction(&self) -> Option<(i64, Mat4)> {
+        self.last.as_ref().map(|a| (a.time_ns, to_rows(&a.correction)))
+    }
+
+    /// Adds a swath's accepted soundings and, when an update is due at this
+    /// ping's time, runs it.
+    pub fn push(&mut self, swath: &Swath) -> Option<Update> {
+        self.counts.swaths += 1;
+        self.first_ns.get_or_insert(swath.time_utc_ns);
+        for s in swath.accepted() {
+            if s.depth.is_finite() {
+                self.map.insert([s.easting, s.northing, -s.depth], swath.time_utc_ns);
+                self.counts.soundings += 1;
+            }
+        }
+        let now = swath.time_utc_ns;
+        let period = (1e9 / self.config.rate_hz) as i64;
+        if self.last_attempt_ns.is_some_and(|t| now - t < period) {
+            return None;
+        }
+        self.last_attempt_ns = Some(now);
+        let u = self.update(now);
+        self.last_update = Some(u.clone());
+        Some(u)
+    }
+
+    fn update(&mut self, now: i64) -> Update {
+        self.map.prune(now);
+        if self.state == TrackState::Tracking
+            && let Some(a) = &self.last
+            && (now - a.time_ns) as f64 * 1e-9 > self.config.lost_after_s
+        {
+            self.lose();
+        }
+        let rate = self.drift_rate();
+        let predicted = self.predicted(now, &rate);
+        // The map as if the whole of it had been navigated with the drift at `now`.
+        let deskew = |p: &[f64; 3], t: i64| -> [f64; 3] {
+            let dt = (t - now) as f64 * 1e-9;
+            [p[0] + rate.x * dt, p[1] + rate.y * dt, p[2] + rate.z * dt]
+        };
+        let mut over = Vec::new();
+        match &self.placement {
+            Some(p) => {
+                let to_model = p.try_inverse().unwrap_or_else(Matrix4::identity) * predicted;
+                let o = self.model.origin;
+                for mp in self.map.points() {
+                    let q = deskew(&mp.position, mp.time_utc_ns);
+                    let m = apply(&to_model, &Vector3::from(q));
+                    if self.model.heights.near(m.x - o[0], m.y - o[1]) {
+                        over.push(q);
+                    }
+                }
+            }
+            // Unplaced: nothing tells where the model is until it is found.
+            None => over.extend(self.map.points().map(|mp| deskew(&mp.position, mp.time_utc_ns))),
+        }
+        let overlap = if self.placement.is_some() { over.len() } else { 0 };
+        let base = self.base_update(now, overlap);
+        if over.len() < self.config.min_overlap_soundings {
+            return Update {
+                reason: Some(format!(
+                    "not attempted: {} map soundings over the model (need {})",
+                    over.len(),
+                    self.config.min_overlap_soundings
+                )),
+                ..base
+            };
+        }
+        self.counts.attempts += 1;
+        let cap = self.config.max_update_soundings.max(1);
+        let cloud = PointCloud::from_positions(if over.len() > cap {
+            let step = over.len() as f64 / cap as f64;
+            (0..cap).filter_map(|i| over.get((i as f64 * step) as usize).copied()).collect()
+        } else {
+            over
+        });
+        let start = std::time::Instant::now();
+        let candidate = self.register(&cloud, &predicted);
+        let seconds = start.elapsed().as_secs_f64();
+        let base = Update { seconds, ..base };
+        let c = match candidate {
+            Ok(c) => c,
+            Err(e) => {
+                self.counts.failed += 1;
+                self.reject();
+                return Update {
+                    state: self.state,
+                    kind: if self.last.is_some() { "refine" } else { "acquire" },
+                    reason: Some(e.to_string()),
+                    ..base
+                };
+            }
+        };
+        self.judge(now, c, &cloud, &predicted, base)
+    }
+
+    fn base_update(&self, now: i64, overlap: usize) -> Update {
+        let (transform, covariance) = match &self.last {
+            Some(a) => (flat16(&a.correction), flat36(&a.covariance)),
+            None => (flat16(&Matrix4::identity()), vec![0.0; 36]),
+        };
+        Update {
+            time_utc_ns: now,
+            state: self.state,
+            accepted: false,
+            reason: None,
+            transform,
+            covariance,
+            fitness: 0.0,
+            inlier_rmse: 0.0,
+            correspondences: 0,
+            degenerate: Vec::new(),
+            soundings_in_map: self.map.len(),
+            overlap,
+            seconds: 0.0,
+            kind: "none",
+            jump_sigma: None,
+            centre_utm: self.centre.map_or([0.0; 3], |c| c.into()),
+        }
+    }
+
+    /// Warm refinement from the prediction when one exists; a cold
+    /// registration when there is none or the warm one fails while lost.
+    fn register(
+        &mut self,
+        cloud: &PointCloud,
+        predicted: &Matrix4<f64>,
+    ) -> Result<Candidate, RegistrationError> {
+        let to_corrected = |reg: &registration::Registration, placement: &Option<Matrix4<f64>>| {
+            let t = Matrix4::from_fn(|i, j| reg.transform[i][j]);
+            match placement {
+                Some(p) => p * t,
+                None => Matrix4::identity(),
+            }
+        };
+        // A placed model gives a prior (the navigation, or the held
+        // correction): refine from it first. Only while searching or lost
+        // does a failed refinement fall back to the cold search.
+        if let Some(p) = &self.placement {
+            let initial = to_rows(&(inverse(p) * predicted));
+            let warm = registration::refine(&self.model, cloud, &initial, &self.params);
+            let tracking = self.state == TrackState::Tracking;
+            match warm {
+                Ok(reg) if tracking || self.passes_quality(&reg.metrics) => {
+                    let correction = to_corrected(&reg, &self.placement);
+                    return Ok(Candidate { kind: "refine", correction, metrics: reg.metrics });
+                }
+                Err(e) if tracking => return Err(e),
+                _ => {}
+            }
+        }
+        let reg = registration::register(&self.model, cloud, &self.params)?;
+        if self.placement.is_none() {
+            // Anchor: the model sits where the navigation put it at this moment.
+            let t = Matrix4::from_fn(|i, j| reg.transform[i][j]);
+            let p = inverse(&t);
+            self.centre = Some(apply(&p, &Vector3::from(self.model.origin)));
+            self.placement = Some(p);
+            self.anchored = true;
+        }
+        let correction = to_corrected(&reg, &self.placement);
+        Ok(Candidate { kind: "acquire", correction, metrics: reg.metrics })
+    }
+
+    fn passes_quality(&self, m: &registration::metrics::Metrics) -> bool {
+        self.quality_problem(m).is_none()
+    }
+
+    fn quality_problem(&self, m: &registration::metrics::Metrics) -> Option<String> {
+        let c = &self.config;
+        if m.fitness < c.min_fitness {
+            return Some(format!("quality: fitness {:.3} < {}", m.fitness, c.min_fitness));
+        }
+        if m.inlier_rmse > c.max_inlier_rmse_m {
+            return Some(format!(
+                "quality: inlier RMSE {:.4} m > {} m",
+                m.inlier_rmse, c.max_inlier_rmse_m
+            ));
+        }
+        if m.correspondences < c.min_correspondences {
+            return Some(format!(
+                "quality: {} correspondences < {}",
+                m.correspondences, c.min_correspondences
+            ));
+        }
+        None
+    }
+
+    fn judge(
+        &mut self,
+        now: i64,
+        c: Candidate,
+        cloud: &PointCloud,
+        predicted: &Matrix4<f64>,
+        base: Update,
+    ) -> Update {
+        let centre = self.centre.unwrap_or_else(|| Vector3::from(cloud.centre()));
+        let m = &c.metrics;
+        let mut u = Update {
+            kind: c.kind,
+            transform: flat16(&c.correction),
+            fitness: m.fitness,
+            inlier_rmse: m.inlier_rmse,
+            correspondences: m.correspondences,
+            ..base
+        };
+        if let Some(why) = self.quality_problem(m) {
+            self.counts.rejected_quality += 1;
+            self.reject();
+            u.state = self.state;
+            u.reason = Some(why);
+            return u;
+        }
+        let Some(placement) = self.placement else {
+            self.counts.failed += 1;
+            self.reject();
+            u.state = self.state;
+            u.reason = Some("model not placed".into());
+            return u;
+        };
+        let fit = information(&self.model, &placement, &c.correction, cloud, centre, m.inlier_rmse);
+        // Directions the geometry does not constrain keep their predicted value.
+        let (basis, degenerate) = constrained_basis(&fit.hessian, fit.radius, self.config.degenerate_ratio);
+        u.degenerate = degenerate.iter().map(|&i| AXES[i].to_string()).collect();
+        let delta = log_about(&(c.correction * inverse(predicted)), &centre);
+        let bb = &basis * basis.transpose();
+        let proj = Matrix6::from_fn(|i, j| bb[(i, j)]);
+        let filtered = proj * delta.vector;
+        let applied = exp_about(&filtered, delta.scale, &centre) * predicted;
+        let measured_cov = fit.covariance(&basis);
+        // Before the first acceptance the prior is the navigation itself,
+        // uncertain by the drift since the first swath.
+        let since = self.last.as_ref().map_or(self.first_ns.unwrap_or(now), |a| a.time_ns);
+        let growth = self.process_noise(((now - since) as f64 * 1e-9).max(0.0));
+        let held = self.last.as_ref().map_or(growth, |a| a.covariance + growth);
+        // Along unconstrained directions the correction is the held one, with its uncertainty.
+        let free = Matrix6::identity() - proj;
+        let covariance = measured_cov + free * held * free;
+        u.covariance = flat36(&covariance);
+        u.transform = flat16(&applied);
+        if self.last.is_some() || !self.anchored {
+            let allowed = measured_cov + proj * held * proj;
+            let d = basis.transpose() * filtered;
+            let s = basis.transpose() * allowed * &basis;
+            let m2 = s
+                .try_inverse()
+                .map(|inv| (d.transpose() * inv * &d)[(0, 0)])
+                .unwrap_or(f64::INFINITY);
+            let sigma = m2.max(0.0).sqrt();
+            u.jump_sigma = Some(sigma);
+            if !(sigma <= self.config.jump_gate_sigma) {
+                self.counts.rejected_jump += 1;
+                self.reject();
+                u.state = self.state;
+                u.reason = Some(format!(
+                    "jump: {sigma:.1} sigma from the last accepted correction (gate {})",
+                    self.config.jump_gate_sigma
+                ));
+                return u;
+            }
+        }
+        // Accepted.
+        if self.state != TrackState::Tracking {
+            self.counts.acquisitions += 1;
+        }
+        self.counts.accepted += 1;
+        self.consecutive_rejections = 0;
+        self.state = TrackState::Tracking;
+        self.history.push((now, apply(&applied, &centre) - centre));
+        let keep_from = now - 60_000_000_000;
+        self.history.retain(|(t, _)| *t >= keep_from);
+        self.last = Some(Accepted { time_ns: now, correction: applied, covariance });
+        u.state = self.state;
+        u.accepted = true;
+        u
+    }
+
+    fn reject(&mut self) {
+        self.consecutive_rejections += 1;
+        if self.state == TrackState::Tracking
+            && self.consecutive_rejections >= self.config.lost_after_rejections
+        {
+            self.lose();
+        }
+    }
+
+    fn lose(&mut self) {
+        self.state = TrackState::Lost;
+        self.counts.losses += 1;
+        self.consecutive_rejections = 0;
+    }
+
+    fn process_noise(&self, dt: f64) -> Matrix6<f64> {
+        // Never less than one update period of drift: the ICP covariance
+        // alone ignores correlated residuals and is optimistic.
+        let dt = dt.max(1.0 / self.config.rate_hz);
+        let t = (self.config.drift_mps * dt).powi(2);
+        let r = (self.config.drift_deg_per_s.to_radians() * dt).powi(2);
+        Matrix6::from_diagonal(&Vector6::new(t, t, t, r, r, r))
+    }
+
+    /// Rate of change of the model-centre displacement over the recent
+    /// accepted updates (least squares), clamped to the allowed drift.
+    fn drift_rate(&self) -> Vector3<f64> {
+        if !self.config.deskew || self.history.len() < 3 {
+            return Vector3::zeros();
+        }
+        let n = self.history.len() as f64;
+        let t0 = self.history.first().map_or(0, |h| h.0);
+        let ts: Vec<f64> = self.history.iter().map(|(t, _)| (t - t0) as f64 * 1e-9).collect();
+        let tm = ts.iter().sum::<f64>() / n;
+        let dm = self.history.iter().fold(Vector3::zeros(), |a, (_, d)| a + d) / n;
+        let (mut stt, mut std) = (0.0, Vector3::zeros());
+        for (t, (_, d)) in ts.iter().zip(&self.history) {
+            stt += (t - tm).powi(2);
+            std += (d - dm) * (t - tm);
+        }
+        if stt < 4.0 {
+            return Vector3::zeros();
+        }
+        let v = std / stt;
+        let max = self.config.drift_mps;
+        if v.norm() > max { v * (max / v.norm()) } else { v }
+    }
+
+    /// The last accepted correction carried forward at the drift rate.
+    fn predicted(&self, now: i64, rate: &Vector3<f64>) -> Matrix4<f64> {
+        match &self.last {
+            Some(a) => {
+                let dt = (now - a.time_ns) as f64 * 1e-9;
+                let mut shift = Matrix4::identity();
+                shift.fixed_view_mut::<3, 1>(0, 3).copy_from(&(rate * dt));
+                shift * a.correction
+            }
+            None => Matrix4::identity(),
+        }
+    }
+}
+
+/// The ICP normal equations at the answer, in corrected UTM coordinates.
+struct Information {
+    hessian: Matrix6<f64>,
+    /// Residual variance (point-to-plane), m².
+    variance: f64,
+    /// RMS distance of the soundings from the centre, metres (rotation scaling).
+    radius: f64,
+}
+
+impl Information {
+    /// `σ² H⁻¹` within the constrained subspace.
+    fn covariance(&self, basis: &nalgebra::DMatrix<f64>) -> Matrix6<f64> {
+        let hb = basis.transpose() * self.hessian * basis;
+        match hb.try_inverse() {
+            Some(inv) => {
+                let c = basis * inv * basis.transpose() * self.variance;
+                Matrix6::from_fn(|i, j| c[(i, j)])
+            }
+            None => Matrix6::zeros(),
+        }
+    }
+}
+
+fn information(
+    model: &PreparedModel,
+    placement: &Matrix4<f64>,
+    correction: &Matrix4<f64>,
+    cloud: &PointCloud,
+    centre: Vector3<f64>,
+    inlier_rmse: f64,
+) -> Information {
+    let mut h = Matrix6::zeros();
+    let (mut ssr, mut n, mut spread) = (0.0, 0usize, 0.0);
+    let Some(level) = model.levels.first() else {
+        return Information { hessian: h, variance: 0.0, radius: 1.0 };
+    };
+    let to_model = placement.try_inverse().unwrap_or_else(Matrix4::identity);
+    let rot = placement.fixed_view::<3, 3>(0, 0).into_owned();
+    let o = Vector3::from(model.origin);
+    let threshold = (3.0 * inlier_rmse).max(level.voxel);
+    let footprint2 = (4.0 * level.voxel).powi(2) as f32;
+    // About 20,000 soundings are plenty for a 6×6 and keep this a few milliseconds.
+    let stride = (cloud.len() / 20_000).max(1);
+    for p in cloud.positions.iter().step_by(stride) {
+        let c = apply(correction, &Vector3::from(*p));
+        let m = apply(&to_model, &c) - o;
+        let q32 = [m.x as f32, m.y as f32, m.z as f32];
+        let Some((i, d2)) = level.tree.nearest(&q32) else { continue };
+        if d2 > footprint2 {
+            continue;
+        }
+        let (Some(q), Some(nl)) = (level.points.get(i), level.normals.get(i)) else { continue };
+        let q_utm = apply(placement, &(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) + o));
+        let nu = rot * Vector3::new(nl[0] as f64, nl[1] as f64, nl[2] as f64);
+        let Some(nu) = nu.try_normalize(1e-12) else { continue };
+        let r = nu.dot(&(c - q_utm));
+        if r.abs() > threshold {
+            continue;
+        }
+        let lever = c - centre;
+        let a = lever.cross(&nu);
+        let j = Vector6::new(nu.x, nu.y, nu.z, a.x, a.y, a.z);
+        h += j * j.transpose();
+        ssr += r * r;
+        spread += lever.norm_squared();
+        n += 1;
+    }
+    let variance = if n > 6 { ssr / (n - 6) as f64 } else { 0.0 };
+    let radius = if n > 0 { (spread / n as f64).sqrt().max(1e-3) } else { 1.0 };
+    Information { hessian: h, variance, radius }
+}
+
+/// Orthonormal basis (6×k) of the directions the Hessian constrains, with
+/// rotations weighed at the soundings' radius; and the axes left free.
+fn constrained_basis(
+    h: &Matrix6<f64>,
+    radius: f64,
+    ratio: f64,
+) -> (nalgebra::DMatrix<f64>, Vec<usize>) {
+    let s = Vector6::new(1.0, 1.0, 1.0, 1.0 / radius, 1.0 / radius, 1.0 / radius);
+    let hs = Matrix6::from_fn(|i, j| h[(i, j)] * s[i] * s[j]);
+    let eig = SymmetricEigen::new(hs);
+    let max = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
+    let mut cols = Vec::new();
+    let mut free = Vec::new();
+    for k in 0..6 {
+        let v = eig.eigenvectors.column(k).into_owned();
+        if max > 0.0 && eig.eigenvalues[k] >= ratio * max {
+            // Back to unscaled coordinates, then re-orthonormalised below.
+            cols.push(Vector6::from_fn(|i, _| v[i] * s[i]));
+        } else {
+            let mut best = 0;
+            for i in 1..6 {
+                if v[i].abs() > v[best].abs() {
+                    best = i;
+                }
+            }
+            if !free.contains(&best) {
+                free.push(best);
+            }
+        }
+    }
+    free.sort_unstable();
+    let mut basis = nalgebra::DMatrix::<f64>::zeros(6, cols.len());
+    for (k, c) in cols.iter().enumerate() {
+        basis.set_column(k, c);
+    }
+    // The constrained directions in unscaled coordinates are not orthogonal;
+    // an orthonormal basis of their span makes B·Bᵀ the projector.
+    let basis = if cols.is_empty() { basis } else { basis.qr().q() };
+    (basis, free)
+}
+
+/// A correction increment as translation of `centre` and rotation about it.
+struct Log6 {
+    vector: Vector6<f64>,
+    scale: f64,
+}
+
+fn log_about(d: &Matrix4<f64>, centre: &Vector3<f64>) -> Log6 {
+    let m = d.fixed_view::<3, 3>(0, 0).into_owned();
+    let scale = m.determinant().abs().cbrt().max(1e-12);
+    let r = Rotation3::from_matrix(&(m / scale));
+    let t = apply(d, centre) - centre;
+    let w = r.scaled_axis();
+    Log6 { vector: Vector6::new(t.x, t.y, t.z, w.x, w.y, w.z), scale }
+}
+
+fn exp_about(v: &Vector6<f64>, scale: f64, centre: &Vector3<f64>) -> Matrix4<f64> {
+    let r: Matrix3<f64> = *Rotation3::new(Vector3::new(v[3], v[4], v[5])).matrix() * scale;
+    let t = Vector3::new(v[0], v[1], v[2]) + centre - r * centre;
+    let mut m = Matrix4::identity();
+    m.fixed_view_mut::<3, 3>(0, 0).copy_from(&r);
+    m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
+    m
+}
+
+fn inverse(m: &Matrix4<f64>) -> Matrix4<f64> {
+    m.try_inverse().unwrap_or_else(Matrix4::identity)
+}
+
+fn apply(m: &Matrix4<f64>, p: &Vector3<f64>) -> Vector3<f64> {
+    (m * p.push(1.0)).xyz()
+}
+
+fn to_rows(m: &Matrix4<f64>) -> Mat4 {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+}
+
+fn flat16(m: &Matrix4<f64>) -> [f64; 16] {
+    std::array::from_fn(|k| m[(k / 4, k % 4)])
+}
+
+fn flat36(m: &Matrix6<f64>) -> Vec<f64> {
+    (0..36).map(|k| m[(k / 6, k % 6)]).collect()
+}
+
+/// Applies a row-major 4×4 to a point.
+pub fn transform(m: &Mat4, p: [f64; 3]) -> [f64; 3] {
+    registration::transform_point(m, p)
+}
+
+/// Row-major 16 → 4×4.
+pub fn rows(m: &[f64; 16]) -> Mat4 {
+    std::array::from_fn(|i| std::array::from_fn(|j| m[i * 4 + j]))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn log_and_exp_about_a_centre_round_trip() {
+        let centre = Vector3::new(450_000.0, 3_960_000.0, -57.0);
+        let v = Vector6::new(0.3, -0.2, 0.05, 0.001, -0.002, 0.01);
+        let m = exp_about(&v, 0.9996, &centre);
+        let l = log_about(&m, &centre);
+        assert!((l.vector - v).norm() < 1e-9, "{:?}", l.vector);
+        assert!((l.scale - 0.9996).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_flat_hessian_frees_the_lateral_directions() {
+        // Normals all up, soundings spread over a plane.
+        let mut h = Matrix6::zeros();
+        for i in -5..=5 {
+            for j in -5..=5 {
+                let lever = Vector3::new(i as f64, j as f64, 0.0);
+                let n = Vector3::z();
+                let a = lever.cross(&n);
+                let jv = Vector6::new(n.x, n.y, n.z, a.x, a.y, a.z);
+                h += jv * jv.transpose();
+            }
+        }
+        let (basis, free) = constrained_basis(&h, 4.0, 1e-3);
+        assert_eq!(free.iter().map(|&i| AXES[i]).collect::<Vec<_>>(), ["x", "y", "yaw"]);
+        assert_eq!(basis.ncols(), 3);
+        let p = &basis * basis.transpose();
+        let lateral = p * Vector6::new(1.0, 1.0, 0.0, 0.0, 0.0, 1.0);
+        assert!(lateral.norm() < 1e-9, "no lateral part survives: {lateral:?}");
+    }
+}

@@ -1,0 +1,257 @@
+//! The tracker on its own thread, beside the ping path.
+//!
+//! The core task offers every filtered swath through a bounded queue. Live,
+//! a full queue drops the swath for the tracker (counted; the swath itself
+//! is logged as always), so registration can never stall the pings. In a
+//! replay the core task waits instead, so the tracker sees every swath and
+//! its outputs depend on the data alone; this is the one place live and
+//! replay differ, and only the registration outputs are affected.
+//!
+//! The worker prepares the model itself (seconds for a dense model), so
+//! the service starts at once; swaths offered meanwhile queue (replay) or
+//! are dropped once the queue is full (live).
+
+use super::fuse::{Fused, FusionModel};
+use super::tracker::{Mat4, TrackState, Tracker, TrackerCounts, Update};
+use crate::cloud::read_cloud;
+use crate::registration::{Params, PreparedModel};
+use crate::sounding::Swath;
+use seafuse_config::RegistrationConfig;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+/// Results the core task logs.
+#[derive(Debug, Clone)]
+pub enum WorkerOutput {
+    Update(Update),
+    Fused(FusedSwath),
+}
+
+/// One swath with corrected coordinates and what fusion found.
+#[derive(Debug, Clone)]
+pub struct FusedSwath {
+    pub swath: Swath,
+    /// Time of the correction applied (the latest accepted at or before the ping).
+    pub correction_time_utc_ns: i64,
+    pub correction: Mat4,
+    /// Corrected (easting, northing, z up) per sounding, in swath order.
+    pub corrected: Vec<[f64; 3]>,
+    pub fused: Vec<Fused>,
+}
+
+/// What the health socket shows.
+#[derive(Debug, Clone, Default)]
+pub struct WorkerStatus {
+    /// `starting`, `searching`, `tracking`, `lost`, or `failed`.
+    pub state: String,
+    pub counts: TrackerCounts,
+    pub last: Option<Update>,
+    /// Last accepted correction and its time.
+    pub correction: Option<(i64, Mat4)>,
+    /// Data time of the newest swath the tracker has seen.
+    pub newest_swath_ns: Option<i64>,
+    pub map_soundings: usize,
+    pub map_voxels: usize,
+    pub map_bytes: usize,
+    pub error: Option<String>,
+}
+
+pub struct Worker {
+    tx: Option<SyncSender<Swath>>,
+    rx: Receiver<WorkerOutput>,
+    status: Arc<Mutex<WorkerStatus>>,
+    dropped: Arc<AtomicU64>,
+    wait_when_full: bool,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    /// Starts the worker when a model is configured and the tracker
+    /// enabled. `wait_when_full`: a replay (never drop).
+    pub fn spawn(config: &RegistrationConfig, wait_when_full: bool) -> Option<Worker> {
+        let path = config.model.clone()?;
+        if !config.onboard.enabled {
+            return None;
+        }
+        let (tx, swaths) = sync_channel::<Swath>(config.onboard.queue_swaths.max(1));
+        // Results are drained by the core task after every message; the
+        // bound only matters if the core task stalls, and then the worker waits.
+        let (out, rx) = sync_channel::<WorkerOutput>(4096);
+        let status =
+            Arc::new(Mutex::new(WorkerStatus { state: "starting".into(), ..Default::default() }));
+        let shared = status.clone();
+        let config = config.clone();
+        let handle = std::thread::Builder::new()
+            .name("registration".into())
+            .spawn(move || run(path, config, swaths, out, shared))
+            .ok()?;
+        Some(Worker {
+            tx: Some(tx),
+            rx,
+            status,
+            dropped: Arc::new(AtomicU64::new(0)),
+            wait_when_full,
+            handle: Some(handle),
+        })
+    }
+
+    /// Hands a swath to the tracker (drops and counts it when the queue is
+    /// full, unless this is a replay).
+    pub fn offer(&self, swath: &Swath) {
+        let Some(tx) = &self.tx else { return };
+        if self.wait_when_full {
+            let _ = tx.send(swath.clone());
+            return;
+        }
+        match tx.try_send(swath.clone()) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Results ready now.
+    pub fn drain(&self, mut f: impl FnMut(WorkerOutput)) {
+        while let Ok(o) = self.rx.try_recv() {
+            f(o);
+        }
+    }
+
+    /// Swaths the tracker never saw because its queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    pub fn status(&self) -> WorkerStatus {
+        self.status.lock().map(|s| s.clone()).unwrap_or_default()
+    }
+
+    /// Closes the queue, lets the tracker finish what is queued, and hands
+    /// over every remaining result.
+    pub fn finish(mut self, mut f: impl FnMut(WorkerOutput)) {
+        self.tx.take();
+        // Drain while the worker finishes so it never waits on a full result queue.
+        while let Ok(o) = self.rx.recv() {
+            f(o);
+        }
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn run(
+    path: std::path::PathBuf,
+    config: RegistrationConfig,
+    swaths: Receiver<Swath>,
+    out: SyncSender<WorkerOutput>,
+    status: Arc<Mutex<WorkerStatus>>,
+) {
+    let fail = |why: String| {
+        tracing::error!("registration: {why}");
+        if let Ok(mut s) = status.lock() {
+            s.state = "failed".into();
+            s.error = Some(why);
+        }
+        // Keep taking swaths so the core task never waits on a dead worker.
+        while swaths.recv().is_ok() {}
+    };
+    let cloud = match read_cloud(&path) {
+        Ok(c) => c,
+        Err(e) => return fail(format!("model {}: {e}", path.display())),
+    };
+    let params = params(&config);
+    let model = match PreparedModel::new(&cloud, &params) {
+        Ok(m) => m,
+        Err(e) => return fail(format!("model {}: {e}", path.display())),
+    };
+    let fusion = FusionModel::new(&cloud, model.origin);
+    drop(cloud);
+    let max_distance = config.onboard.fusion_max_distance_m;
+    let mut tracker = Tracker::new(model, params, config.onboard.clone());
+    publish(&status, &tracker, None);
+    while let Ok(swath) = swaths.recv() {
+        let time = swath.time_utc_ns;
+        if let Some(u) = tracker.push(&swath)
+            && out.send(WorkerOutput::Update(u)).is_err()
+        {
+            return;
+        }
+        if let Some(f) = fuse(&tracker, &fusion, swath, max_distance)
+            && out.send(WorkerOutput::Fused(f)).is_err()
+        {
+            return;
+        }
+        publish(&status, &tracker, Some(time));
+    }
+}
+
+/// The library's parameters from `[registration]`.
+pub fn params(c: &RegistrationConfig) -> Params {
+    Params {
+        voxel: c.voxel_m,
+        coarse_cell: c.coarse_cell_m,
+        yaw_step_deg: c.yaw_step_deg,
+        estimate_scale: c.estimate_scale,
+        min_fitness: c.min_fitness,
+        min_overlap: c.min_overlap,
+        degenerate_ratio: c.degenerate_ratio,
+        ..Params::default()
+    }
+}
+
+/// Corrected coordinates and fusion for one swath, once a correction exists.
+pub fn fuse(
+    tracker: &Tracker,
+    fusion: &FusionModel,
+    swath: Swath,
+    max_distance: f64,
+) -> Option<FusedSwath> {
+    let (time, correction) = tracker.correction()?;
+    let to_model = tracker.placement().map(|p| invert(&p))?;
+    let mut corrected = Vec::with_capacity(swath.soundings.len());
+    let mut fused = Vec::with_capacity(swath.soundings.len());
+    for s in &swath.soundings {
+        let c = super::tracker::transform(&correction, [s.easting, s.northing, -s.depth]);
+        corrected.push(c);
+        let unmatched = Fused { colour: None, distance: f64::NAN, index: None };
+        fused.push(if c.iter().all(|v| v.is_finite()) {
+            let m = super::tracker::transform(&to_model, c);
+            fusion.fuse(tracker.model(), m, max_distance)
+        } else {
+            unmatched
+        });
+    }
+    Some(FusedSwath { swath, correction_time_utc_ns: time, correction, corrected, fused })
+}
+
+fn invert(m: &Mat4) -> Mat4 {
+    let a = nalgebra::Matrix4::from_fn(|i, j| m[i][j]);
+    let inv = a.try_inverse().unwrap_or_else(nalgebra::Matrix4::identity);
+    std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]))
+}
+
+fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
+    if let Ok(mut s) = status.lock() {
+        s.state = match tracker.state() {
+            TrackState::Searching => "searching",
+            TrackState::Tracking => "tracking",
+            TrackState::Lost => "lost",
+        }
+        .into();
+        s.counts = tracker.counts();
+        if s.last.as_ref().map(|u| u.time_utc_ns) != tracker.last_update().map(|u| u.time_utc_ns) {
+            s.last = tracker.last_update().cloned();
+        }
+        s.correction = tracker.correction();
+        if newest.is_some() {
+            s.newest_swath_ns = newest;
+        }
+        s.map_soundings = tracker.map().len();
+        s.map_voxels = tracker.map().voxels();
+        s.map_bytes = tracker.map().heap_bytes();
+    }
+}

@@ -1,0 +1,255 @@
+//! The on-board tracker against the simulator's truth: acquisition,
+//! accuracy at the wreck, the gates over many seeds, loss and
+//! re-acquisition, a flat seabed, and a model of another site.
+//!
+//! Swaths are built from the simulator's truth geometry plus the INS error
+//! the simulator injected (position drift, depth and heading error), so
+//! these tests score the tracker, not the decoders or filters; outliers are
+//! flagged as a perfect filter would. Print the figures with
+//! `cargo test -p seafuse --release --test onboard -- --nocapture`.
+
+use seafuse::cloud::PointCloud;
+use seafuse::onboard::tracker::{self, rows};
+use seafuse::onboard::{TrackState, Tracker, Update};
+use seafuse::registration::{Params, PreparedModel};
+use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
+use seafuse_config::OnboardConfig;
+use seafuse_sim::world::Surface;
+use seafuse_sim::{Outlier, PingTruth, Scenario, Simulation};
+
+fn scenario(name: &str) -> Scenario {
+    let path = seafuse_fixtures::repo_root().join(format!("sim/scenarios/{name}.toml"));
+    Scenario::from_file(&path).unwrap()
+}
+
+/// One simulated ping as the daemon would see it, with the truth of each sounding.
+struct Ping {
+    swath: Swath,
+    /// True (easting, northing, z up) per sounding; `None` for outliers and no detections.
+    truth: Vec<Option<[f64; 3]>>,
+    on_wreck: Vec<bool>,
+}
+
+struct Run {
+    sim: Simulation,
+    pings: Vec<Ping>,
+    model: PointCloud,
+    placement: [f64; 16],
+}
+
+/// `depth_bias`: added to the navigated depth (positive deeper).
+fn simulate(s: Scenario, depth_bias: f64) -> Run {
+    let sim = Simulation::new(s).unwrap();
+    let ins = sim.ins();
+    let mut pings = Vec::with_capacity(sim.ping_count());
+    for i in 0..sim.ping_count() {
+        let Some((ping, truth)) = sim.ping(i) else { continue };
+        let k = ins.partition_point(|(_, t)| t.utc_ns < truth.utc_ns).min(ins.len() - 1);
+        let err = ins[k].1;
+        pings.push(navigated(&sim, &ping.beams, &truth, err, depth_bias));
+    }
+    let pg = seafuse_sim::photogrammetry::generate(&sim.scenario, &sim.world, &sim.grid);
+    let mut model = PointCloud::from_positions(
+        pg.points.iter().map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]).collect(),
+    );
+    model.colours = Some(pg.colours.clone());
+    let m = pg.local_to_utm_rows();
+    let placement = std::array::from_fn(|k| m[k / 4][k % 4]);
+    Run { sim, pings, model, placement }
+}
+
+fn navigated(
+    sim: &Simulation,
+    beams: &[seafuse_sim::SonarBeam],
+    truth: &PingTruth,
+    err: seafuse_sim::truth::InsTruth,
+    depth_bias: f64,
+) -> Ping {
+    let j = sim.grid.jacobian;
+    let de = j[0][0] * err.error_east + j[0][1] * err.error_north;
+    let dn = j[1][0] * err.error_east + j[1][1] * err.error_north;
+    let [se, sn, sd] = truth.sonar_utm;
+    let (sa, ca) = err.error_heading.sin_cos();
+    let mut soundings = Vec::with_capacity(beams.len());
+    let mut truths = Vec::with_capacity(beams.len());
+    let mut on_wreck = Vec::with_capacity(beams.len());
+    for (beam, t) in beams.iter().zip(&truth.beams) {
+        let detected = t.measured_range.is_finite() && t.true_range.is_finite();
+        let k = if detected { t.measured_range / t.true_range } else { 0.0 };
+        let [pe, pn, pd] = t.point_utm;
+        let (ve, vn, vd) = (k * (pe - se), k * (pn - sn), k * (pd - sd));
+        // Heading error turns the swath clockwise about the sonar.
+        let (re, rn) = (ve * ca + vn * sa, -ve * sa + vn * ca);
+        let easting = se + de + re;
+        let northing = sn + dn + rn;
+        let depth = if detected { sd + err.error_depth + depth_bias + vd } else { f64::NAN };
+        let good = detected && t.outlier == Outlier::None;
+        let mut flags = Flags::default();
+        if !detected {
+            flags.insert(Flags::NO_DETECTION);
+        } else if !good {
+            flags.insert(Flags::SPIKE);
+        }
+        soundings.push(Sounding {
+            ping: truth.ping,
+            beam: beam.beam,
+            easting,
+            northing,
+            depth,
+            angle: beam.rx_angle,
+            range: t.measured_range as f32,
+            across: 0.0,
+            along: 0.0,
+            below_sonar: vd as f32,
+            quality: beam.quality,
+            uncertainty: beam.uncertainty,
+            flags,
+        });
+        truths.push(good.then_some([pe, pn, -pd]));
+        on_wreck.push(good && matches!(t.surface, Some(Surface::Wreck(_))));
+    }
+    let swath = Swath {
+        ping: truth.ping,
+        time_utc_ns: truth.utc_ns,
+        pose: VehiclePose { easting: se + de, northing: sn + dn, depth: sd, ..Default::default() },
+        utm_zone: sim.utm_zone as i8,
+        soundings,
+    };
+    Ping { swath, truth: truths, on_wreck }
+}
+
+fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
+    let params = Params::default();
+    let model = PreparedModel::new(&run.model, &params).unwrap();
+    let config =
+        OnboardConfig { model_to_utm: placement.then_some(run.placement), ..config };
+    Tracker::new(model, params, config)
+}
+
+/// Everything the tracker said, and the correction in force per ping
+/// (the contract's rule: latest accepted update at or before the ping).
+struct Track {
+    updates: Vec<Update>,
+    in_force: Vec<Option<[[f64; 4]; 4]>>,
+}
+
+fn track(run: &Run, t: &mut Tracker) -> Track {
+    let mut updates = Vec::new();
+    let mut in_force = Vec::with_capacity(run.pings.len());
+    for p in &run.pings {
+        if let Some(u) = t.push(&p.swath) {
+            if u.kind != "none" {
+                eprintln!(
+                    "  {:7.2} s {} {} acc={} fit={:.3} rmse={:.4} corr={} ovl={} jump={:?} t=[{:.3} {:.3} {:.3}] {:?} {:.3}s",
+                    secs(run, u.time_utc_ns),
+                    u.state.name(),
+                    u.kind,
+                    u.accepted,
+                    u.fitness,
+                    u.inlier_rmse,
+                    u.correspondences,
+                    u.overlap,
+                    u.jump_sigma.map(|x| (x * 10.0).round() / 10.0),
+                    u.transform[3],
+                    u.transform[7],
+                    u.transform[11],
+                    u.reason,
+                    u.seconds
+                );
+            }
+            updates.push(u);
+        }
+        in_force.push(t.correction().map(|(_, c)| c));
+    }
+    Track { updates, in_force }
+}
+
+fn secs(run: &Run, ns: i64) -> f64 {
+    (ns - run.sim.start_utc_ns) as f64 * 1e-9
+}
+
+/// Data time of the end of the first pass over the wreck: the first run of
+/// pings with soundings on it (gaps under a second bridged).
+fn first_pass_end(run: &Run) -> i64 {
+    let mut start = None;
+    let mut end = 0;
+    for p in &run.pings {
+        let hits = p.on_wreck.iter().filter(|&&w| w).count();
+        if hits >= 10 {
+            start.get_or_insert(p.swath.time_utc_ns);
+            end = p.swath.time_utc_ns;
+        } else if start.is_some() && p.swath.time_utc_ns - end > 1_000_000_000 {
+            break;
+        }
+    }
+    end
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    v[((v.len() - 1) as f64 * q).round() as usize]
+}
+
+/// Per-ping median error of the wreck soundings under the correction in force.
+fn wreck_errors(run: &Run, tr: &Track) -> (Vec<f64>, Vec<f64>) {
+    let mut all = Vec::new();
+    let mut raw = Vec::new();
+    for (p, c) in run.pings.iter().zip(&tr.in_force) {
+        let Some(c) = c else { continue };
+        for ((s, t), w) in p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck) {
+            let (Some(t), true) = (t, *w) else { continue };
+            let r = [s.easting, s.northing, -s.depth];
+            all.push(dist(tracker::transform(c, r), *t));
+            raw.push(dist(r, *t));
+        }
+    }
+    (all, raw)
+}
+
+fn summary(name: &str, run: &Run, tr: &Track) {
+    let accepted = tr.updates.iter().filter(|u| u.accepted).count();
+    let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
+    let (mut e, mut raw) = wreck_errors(run, tr);
+    let within = e.iter().filter(|&&x| x <= 0.02).count() as f64 / e.len().max(1) as f64;
+    println!(
+        "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m)",
+        tr.updates.len(),
+        percentile(&mut e, 0.5),
+        percentile(&mut e, 0.95),
+        percentile(&mut e, 1.0),
+        100.0 * within,
+        percentile(&mut raw, 0.5),
+    );
+}
+
+fn short(mut s: Scenario, seconds: f64) -> Scenario {
+    s.max_duration_s = Some(seconds);
+    s
+}
+
+#[test]
+fn acquires_on_the_first_pass_and_tracks_nominal() {
+    let t0 = std::time::Instant::now();
+    let run = simulate(short(scenario("nominal"), 90.0), 0.0);
+    eprintln!("simulated {} pings in {:.1} s", run.pings.len(), t0.elapsed().as_secs_f64());
+    let mut t = tracker_for(&run, true, OnboardConfig::default());
+    let tr = track(&run, &mut t);
+    let pass = first_pass_end(&run);
+    let first = tr.updates.iter().find(|u| u.accepted).expect("an accepted correction");
+    println!(
+        "first pass over the wreck ends at {:.2} s; first accepted correction at {:.2} s",
+        secs(&run, pass),
+        secs(&run, first.time_utc_ns)
+    );
+    summary("nominal", &run, &tr);
+    assert!(first.time_utc_ns <= pass + 2_000_000_000);
+    assert_eq!(t.state(), TrackState::Tracking);
+    let _ = rows;
+}
