@@ -94,6 +94,21 @@ pub struct RegistrationHealth {
     pub inlier_rmse: Option<f64>,
     pub correspondences: Option<u64>,
     pub degenerate: Vec<String>,
+    /// Last accepted correction, row-major 4×4 (raw → corrected UTM).
+    #[serde(default)]
+    pub last_transform: Option<[f64; 16]>,
+    /// Data time since the last accepted correction, seconds.
+    #[serde(default)]
+    pub last_correction_age_s: Option<f64>,
+    /// Why the last update was rejected or not attempted.
+    #[serde(default)]
+    pub last_reason: Option<String>,
+    /// Swaths the tracker never saw (its queue was full).
+    #[serde(default)]
+    pub dropped_swaths: u64,
+    /// Soundings in the tracker's map.
+    #[serde(default)]
+    pub map_soundings: u64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

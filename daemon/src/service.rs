@@ -77,6 +77,7 @@ struct CoreStatus {
     log: LogHealthView,
     latency_p50_ms: f64,
     latency_p99_ms: f64,
+    registration: crate::health::RegistrationHealth,
 }
 
 struct SourceHandle {
@@ -185,7 +186,13 @@ pub async fn run(
             None
         }
     };
-    let core = tokio::spawn(core(processor, writer, rx, core_tx));
+    // On-board registration on its own thread; a replay waits for it so its
+    // results depend on the data alone (see `onboard::worker`).
+    let registration = crate::onboard::worker::Worker::spawn(
+        &config.registration,
+        matches!(mode, Mode::Replay { .. }),
+    );
+    let core = tokio::spawn(core(processor, writer, rx, core_tx, registration));
     let health = tokio::spawn(health_task(core_rx, sources, health_tx, notifier));
 
     // Live: run until told to stop. Replay: until the recording is done (or told to stop).
@@ -299,6 +306,7 @@ struct Core {
     log_error: Option<String>,
     outputs: Vec<Output>,
     latencies: VecDeque<u64>,
+    registration: Option<crate::onboard::worker::Worker>,
 }
 
 impl Core {
@@ -374,6 +382,9 @@ impl Core {
                         let r = w.write_pose(&pose).and_then(|()| w.write_swath(&s));
                         self.log(r);
                     }
+                    if let Some(reg) = &self.registration {
+                        reg.offer(&s);
+                    }
                 }
                 Output::Nav { sample, .. } => {
                     if let (Some((lat, lon)), Some(w)) = (sample.lat_lon_deg, self.writer.as_mut())
@@ -404,6 +415,23 @@ impl Core {
                 }
             }
         }
+    }
+
+    /// Logs what the registration worker has finished.
+    fn drain_registration(&mut self) {
+        let Some(reg) = self.registration.take() else { return };
+        reg.drain(|o| self.log_registration(o));
+        self.registration = Some(reg);
+    }
+
+    fn log_registration(&mut self, o: crate::onboard::worker::WorkerOutput) {
+        use crate::onboard::worker::WorkerOutput;
+        let Some(w) = self.writer.as_mut() else { return };
+        let r = match &o {
+            WorkerOutput::Update(u) => w.write_registration_update(u),
+            WorkerOutput::Fused(f) => w.write_fused(f),
+        };
+        self.log(r);
     }
 
     fn status(&self, heartbeat: u64) -> CoreStatus {
@@ -461,6 +489,7 @@ impl Core {
             log,
             latency_p50_ms: pct(0.5),
             latency_p99_ms: pct(0.99),
+            registration: crate::onboard::worker::health(self.registration.as_ref()),
         }
     }
 }
@@ -470,6 +499,7 @@ async fn core(
     writer: Option<LogWriter>,
     mut rx: mpsc::Receiver<SourceMessage>,
     status: watch::Sender<CoreStatus>,
+    registration: Option<crate::onboard::worker::Worker>,
 ) -> RunReport {
     let mut core = Core {
         processor,
@@ -477,6 +507,7 @@ async fn core(
         log_error: None,
         outputs: Vec::new(),
         latencies: VecDeque::new(),
+        registration,
     };
     let mut heartbeat = 0u64;
     let mut beat = tokio::time::interval(HEARTBEAT);
@@ -485,7 +516,10 @@ async fn core(
         let flush_due = core.writer.as_ref().and_then(LogWriter::next_flush_due);
         tokio::select! {
             msg = rx.recv() => match msg {
-                Some(m) => core.on_message(m),
+                Some(m) => {
+                    core.on_message(m);
+                    core.drain_registration();
+                }
                 None => break,
             },
             _ = async {
@@ -507,6 +541,9 @@ async fn core(
     let mut outputs = std::mem::take(&mut core.outputs);
     core.processor.finish(&mut outputs);
     core.emit(&mut outputs, None);
+    if let Some(reg) = core.registration.take() {
+        reg.finish(|o| core.log_registration(o));
+    }
     let _ = status.send(core.status(heartbeat + 1));
     let (log, log_error) = match core.writer.take() {
         Some(w) => match w.finish() {
@@ -580,10 +617,7 @@ async fn health_task(
                 latency_p99_ms: status.latency_p99_ms,
             },
             filters: status.filters.clone(),
-            registration: crate::health::RegistrationHealth {
-                state: "disabled".into(),
-                ..Default::default()
-            },
+            registration: status.registration.clone(),
             log: status.log.clone(),
         };
         if let Some(n) = &notifier {

@@ -9,7 +9,7 @@
 //! `cargo test -p seafuse --release --test onboard -- --nocapture`.
 
 use seafuse::cloud::PointCloud;
-use seafuse::onboard::tracker::{self, rows};
+use seafuse::onboard::tracker;
 use seafuse::onboard::{TrackState, Tracker, Update};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
@@ -121,8 +121,7 @@ fn navigated(
 fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
     let params = Params::default();
     let model = PreparedModel::new(&run.model, &params).unwrap();
-    let config =
-        OnboardConfig { model_to_utm: placement.then_some(run.placement), ..config };
+    let config = OnboardConfig { model_to_utm: placement.then_some(run.placement), ..config };
     Tracker::new(model, params, config)
 }
 
@@ -251,5 +250,4 @@ fn acquires_on_the_first_pass_and_tracks_nominal() {
     summary("nominal", &run, &tr);
     assert!(first.time_utc_ns <= pass + 2_000_000_000);
     assert_eq!(t.state(), TrackState::Tracking);
-    let _ = rows;
 }

@@ -32,6 +32,10 @@ pub struct Args {
     /// The report as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Also run the on-board drift tracker in the replay and score its
+    /// corrections against truth (slower: the replay waits for it).
+    #[arg(long)]
+    pub onboard: bool,
 }
 
 /// Bounds the demo holds itself to; exit status 1 when one is missed.
@@ -59,6 +63,8 @@ pub struct DemoReport {
     pub outlier_precision: f64,
     pub good_flagged_fraction: f64,
     pub registration: Option<RegistrationSummary>,
+    /// The on-board tracker's corrections against truth (`--onboard`).
+    pub onboard: Option<crate::demo_onboard::OnboardSummary>,
     pub failures: Vec<String>,
 }
 
@@ -81,7 +87,7 @@ pub struct RegistrationSummary {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let report = run_demo(&args.out, args.scenario.as_deref())?;
+    let report = run_demo_with(&args.out, args.scenario.as_deref(), args.onboard)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -92,6 +98,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
 /// Simulates, replays through the pipeline, registers and scores.
 pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoReport> {
+    run_demo_with(out, scenario, false)
+}
+
+/// [`run_demo`], with the on-board tracker in the replay when `onboard`.
+pub fn run_demo_with(
+    out: &Path,
+    scenario: Option<&Path>,
+    onboard: bool,
+) -> anyhow::Result<DemoReport> {
     let scenario = match scenario {
         Some(p) => Scenario::from_file(p)?,
         None => Scenario::from_toml(NOMINAL, "sim/scenarios/nominal.toml")?,
@@ -110,6 +125,9 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
     let log_dir = out.join("log");
     clean_dir(&log_dir)?;
     config.log.dir = log_dir.clone();
+    if onboard {
+        crate::demo_onboard::configure(&sim, out, &mut config)?;
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let run = runtime.block_on(service::run(
@@ -193,6 +211,15 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
             None
         }
     };
+    let onboard = if onboard {
+        let o = crate::demo_onboard::score(&sim, &processed, &swaths, &truth)?;
+        if o.accepted == 0 {
+            failures.push("on-board registration accepted no correction".into());
+        }
+        Some(o)
+    } else {
+        None
+    };
     let soundings = swaths.iter().map(|s| s.soundings.len() as u64).sum();
     Ok(DemoReport {
         scenario: name,
@@ -209,6 +236,7 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         outlier_precision: precision,
         good_flagged_fraction: good_flagged,
         registration,
+        onboard,
         failures,
     })
 }
@@ -378,6 +406,9 @@ fn print_report(r: &DemoReport) {
             g.seconds
         ),
         None => println!("  registration       failed"),
+    }
+    if let Some(o) = &r.onboard {
+        crate::demo_onboard::print(o);
     }
     println!("  raw log            {}", r.raw_log);
     println!("  processed log      {}", r.processed_log);

@@ -4,6 +4,7 @@
 
 pub mod decode;
 pub mod demo;
+pub mod demo_onboard;
 pub mod export;
 pub mod health;
 pub mod process;

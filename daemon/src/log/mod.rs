@@ -58,9 +58,9 @@ mod storage;
 mod writer;
 
 pub use encode::{Fix, LogLevel, LogLine, POINT_STRIDE, PoseRecord};
-pub use registration::{FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TOPIC, fused_points};
 pub use reader::{ChannelInfo, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover};
+pub use registration::{FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TOPIC, fused_points};
 pub use storage::{DirStorage, NewFile, Storage, file_name, free_bytes, utc_stamp};
 pub use writer::{
     FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, POSE_TOPIC,

@@ -96,7 +96,8 @@ impl LogMessage {
                     bytes: bytes.to_vec(),
                 }))
             }
-            ("foxglove.PointCloud", "json") => {
+            // `/mbes/fused` is a point cloud of another layout: plain JSON here.
+            ("foxglove.PointCloud", "json") if c.topic != super::registration::FUSED_TOPIC => {
                 encode::decode_swath(&self.data).map(Decoded::Swath).map_err(err)
             }
             ("foxglove.PoseInFrame", "json") => {

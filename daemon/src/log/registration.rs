@@ -109,10 +109,8 @@ pub fn fused_points(f: &FusedSwath) -> Vec<u8> {
 impl LogWriter {
     /// One tracker update on `/registration/correction`, at its data time.
     pub fn write_registration_update(&mut self, u: &Update) -> Result<(), LogError> {
-        let value = serde_json::to_value(u).map_err(|source| LogError::Encode {
-            topic: REGISTRATION_TOPIC.to_string(),
-            source,
-        })?;
+        let value = serde_json::to_value(u)
+            .map_err(|source| LogError::Encode { topic: REGISTRATION_TOPIC.to_string(), source })?;
         self.write_json(REGISTRATION_TOPIC, u.time_utc_ns, &value)
     }
 

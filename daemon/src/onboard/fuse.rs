@@ -57,9 +57,7 @@ impl FusionModel {
             && f64::from(d2).sqrt() <= 4.0 * level.voxel
             && let (Some(q), Some(n)) = (level.points.get(i), level.normals.get(i))
         {
-            out.distance = (0..3)
-                .map(|k| f64::from(l[k] - q[k]) * f64::from(n[k]))
-                .sum::<f64>();
+            out.distance = (0..3).map(|k| f64::from(l[k] - q[k]) * f64::from(n[k])).sum::<f64>();
         }
         out
     }

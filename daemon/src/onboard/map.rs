@@ -61,7 +61,10 @@ impl VoxelMap {
     pub fn insert(&mut self, position: [f64; 3], time_utc_ns: i64) {
         let Some(key) = self.key(&position) else { return };
         let cap = self.points_per_voxel;
-        let v = self.voxels.entry(key).or_insert_with(|| Voxel { points: Vec::new(), newest_ns: i64::MIN });
+        let v = self
+            .voxels
+            .entry(key)
+            .or_insert_with(|| Voxel { points: Vec::new(), newest_ns: i64::MIN });
         if v.points.len() >= cap {
             self.skipped_full += 1;
             return;

@@ -423,7 +423,8 @@ impl Tracker {
         };
         let fit = information(&self.model, &placement, &c.correction, cloud, centre, m.inlier_rmse);
         // Directions the geometry does not constrain keep their predicted value.
-        let (basis, degenerate) = constrained_basis(&fit.hessian, fit.radius, self.config.degenerate_ratio);
+        let (basis, degenerate) =
+            constrained_basis(&fit.hessian, fit.radius, self.config.degenerate_ratio);
         u.degenerate = degenerate.iter().map(|&i| AXES[i].to_string()).collect();
         let delta = log_about(&(c.correction * inverse(predicted)), &centre);
         let bb = &basis * basis.transpose();
@@ -451,7 +452,7 @@ impl Tracker {
                 .unwrap_or(f64::INFINITY);
             let sigma = m2.max(0.0).sqrt();
             u.jump_sigma = Some(sigma);
-            if !(sigma <= self.config.jump_gate_sigma) {
+            if sigma.is_nan() || sigma > self.config.jump_gate_sigma {
                 self.counts.rejected_jump += 1;
                 self.reject();
                 u.state = self.state;
@@ -521,7 +522,10 @@ impl Tracker {
         if stt < 4.0 {
             return Vector3::zeros();
         }
-        let v = std / stt;
+        // Horizontal only: depth comes from a pressure sensor that does not
+        // drift, and a vertical trend fed back through the deskew would
+        // reinforce itself.
+        let v = Vector3::new(std.x / stt, std.y / stt, 0.0);
         let max = self.config.drift_mps;
         if v.norm() > max { v * (max / v.norm()) } else { v }
     }

@@ -255,3 +255,38 @@ fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>)
         s.map_bytes = tracker.map().heap_bytes();
     }
 }
+
+/// The health socket's `registration` answer.
+pub fn health(worker: Option<&Worker>) -> crate::health::RegistrationHealth {
+    let Some(w) = worker else {
+        return crate::health::RegistrationHealth {
+            state: "disabled".into(),
+            ..Default::default()
+        };
+    };
+    let s = w.status();
+    let last = s.last.as_ref();
+    crate::health::RegistrationHealth {
+        state: s.state.clone(),
+        accepted_updates: s.counts.accepted,
+        rejected_updates: s.counts.rejected(),
+        last_correction: s.correction.map(|(_, m)| {
+            // At the model centre when known: translation there and yaw.
+            let c = last.map_or([0.0; 3], |u| u.centre_utm);
+            let d = super::tracker::transform(&m, c);
+            [d[0] - c[0], d[1] - c[1], c[2] - d[2], m[1][0].atan2(m[0][0]).to_degrees()]
+        }),
+        fitness: last.map(|u| u.fitness),
+        inlier_rmse: last.map(|u| u.inlier_rmse),
+        correspondences: last.map(|u| u.correspondences as u64),
+        degenerate: last.map(|u| u.degenerate.clone()).unwrap_or_default(),
+        last_transform: s.correction.map(|(_, m)| std::array::from_fn(|k| m[k / 4][k % 4])),
+        last_correction_age_s: match (s.correction, s.newest_swath_ns) {
+            (Some((t, _)), Some(n)) => Some((n - t) as f64 * 1e-9),
+            _ => None,
+        },
+        last_reason: s.error.clone().or_else(|| last.and_then(|u| u.reason.clone())),
+        dropped_swaths: w.dropped(),
+        map_soundings: s.map_soundings as u64,
+    }
+}

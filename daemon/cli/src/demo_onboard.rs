@@ -1,0 +1,152 @@
+//! `seafuse demo --onboard`: the on-board drift tracker in the replay,
+//! scored against the simulator's truth from what the log holds
+//! (`/mbes/swath` and `/registration/correction`, by the contract's rule:
+//! a sounding takes the latest accepted correction at or before its ping).
+
+use anyhow::Context;
+use seafuse::log::{Decoded, FUSED_TOPIC, LogReader, REGISTRATION_TOPIC};
+use seafuse::sounding::Swath;
+use seafuse_config::Config;
+use seafuse_sim::truth::Outlier;
+use seafuse_sim::{PingTruth, Simulation};
+use serde::Serialize;
+use std::collections::BTreeMap;
+use std::path::Path;
+
+#[derive(Debug, Clone, Serialize)]
+pub struct OnboardSummary {
+    pub updates: u64,
+    pub accepted: u64,
+    pub rejected: u64,
+    pub fused_swaths: u64,
+    /// Data time of the first accepted correction, seconds from the start.
+    pub first_accepted_s: Option<f64>,
+    /// Data time when the first pass over the wreck ends, seconds.
+    pub first_pass_end_s: Option<f64>,
+    /// Wreck soundings after the first acceptance, corrected, against truth.
+    pub wreck_error_median_m: f64,
+    pub wreck_error_p95_m: f64,
+    pub wreck_within_2cm: f64,
+    /// The same soundings uncorrected (navigation drift).
+    pub wreck_raw_median_m: f64,
+}
+
+/// Points the replay's configuration at the simulated model and its placement.
+pub fn configure(sim: &Simulation, out: &Path, config: &mut Config) -> anyhow::Result<()> {
+    let pg = seafuse_sim::photogrammetry::generate(&sim.scenario, &sim.world, &sim.grid);
+    let path = out.join("model.ply");
+    pg.write_ply(&path).with_context(|| format!("cannot write {}", path.display()))?;
+    let m = pg.local_to_utm_rows();
+    config.registration.model = Some(path);
+    config.registration.onboard.model_to_utm = Some(std::array::from_fn(|k| m[k / 4][k % 4]));
+    // One update a second keeps the demo's replay short on a small machine.
+    config.registration.onboard.rate_hz = 1.0;
+    Ok(())
+}
+
+pub fn score(
+    sim: &Simulation,
+    processed: &Path,
+    swaths: &[Swath],
+    truth: &BTreeMap<u32, PingTruth>,
+) -> anyhow::Result<OnboardSummary> {
+    let reader = LogReader::open(processed)?.with_topics([REGISTRATION_TOPIC, FUSED_TOPIC]);
+    let (mut updates, mut accepted, mut fused_swaths) = (0u64, Vec::new(), 0u64);
+    for m in reader {
+        let m = m?;
+        if m.topic() == FUSED_TOPIC {
+            fused_swaths += 1;
+            continue;
+        }
+        let Decoded::Json(v) = m.decode()? else { continue };
+        if v["kind"].as_str() == Some("none") {
+            continue;
+        }
+        updates += 1;
+        if v["accepted"].as_bool() == Some(true) {
+            let t = v["time_utc_ns"].as_i64().unwrap_or(i64::MAX);
+            let Some(a) = v["transform"].as_array() else { continue };
+            let f: Vec<f64> = a.iter().filter_map(|x| x.as_f64()).collect();
+            if f.len() == 16 {
+                let m: [[f64; 4]; 4] =
+                    std::array::from_fn(|i| std::array::from_fn(|j| f[i * 4 + j]));
+                accepted.push((t, m));
+            }
+        }
+    }
+    accepted.sort_by_key(|a| a.0);
+    let since = |ns: i64| (ns - sim.start_utc_ns) as f64 * 1e-9;
+    let (mut errors, mut raw) = (Vec::new(), Vec::new());
+    let mut pass: Option<(i64, i64)> = None;
+    let mut pass_done = false;
+    for s in swaths {
+        let Some(t) = truth.get(&s.ping) else { continue };
+        let on_wreck = |beam: u16| {
+            t.beam(beam).filter(|b| {
+                b.outlier == Outlier::None
+                    && matches!(b.surface, Some(seafuse_sim::world::Surface::Wreck(_)))
+            })
+        };
+        let hits = s.accepted().filter(|x| on_wreck(x.beam).is_some()).count();
+        if !pass_done {
+            if hits >= 10 {
+                let p = pass.get_or_insert((s.time_utc_ns, s.time_utc_ns));
+                p.1 = s.time_utc_ns;
+            } else if pass.is_some_and(|p| s.time_utc_ns - p.1 > 1_000_000_000) {
+                pass_done = true;
+            }
+        }
+        let k = accepted.partition_point(|a| a.0 <= s.time_utc_ns);
+        let Some((_, c)) = k.checked_sub(1).and_then(|i| accepted.get(i)) else { continue };
+        for x in s.accepted() {
+            let Some(b) = on_wreck(x.beam) else { continue };
+            let r = [x.easting, x.northing, -x.depth];
+            let want = [b.point_utm[0], b.point_utm[1], -b.point_utm[2]];
+            errors.push(dist(seafuse::registration::transform_point(c, r), want));
+            raw.push(dist(r, want));
+        }
+    }
+    let within = errors.iter().filter(|&&e| e <= 0.02).count() as f64 / errors.len().max(1) as f64;
+    Ok(OnboardSummary {
+        updates,
+        accepted: accepted.len() as u64,
+        rejected: updates - accepted.len() as u64,
+        fused_swaths,
+        first_accepted_s: accepted.first().map(|a| since(a.0)),
+        first_pass_end_s: pass.map(|p| since(p.1)),
+        wreck_error_median_m: percentile(&mut errors, 0.5),
+        wreck_error_p95_m: percentile(&mut errors, 0.95),
+        wreck_within_2cm: within,
+        wreck_raw_median_m: percentile(&mut raw, 0.5),
+    })
+}
+
+pub fn print(o: &OnboardSummary) {
+    let s = |x: Option<f64>| x.map_or("never".to_string(), |v| format!("{v:.2} s"));
+    println!(
+        "  on-board tracking  {} updates, {} accepted, {} rejected; first accepted {} (first pass over the wreck ends {}); wreck soundings corrected: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (uncorrected median {:.3} m); {} fused swaths",
+        o.updates,
+        o.accepted,
+        o.rejected,
+        s(o.first_accepted_s),
+        s(o.first_pass_end_s),
+        o.wreck_error_median_m,
+        o.wreck_error_p95_m,
+        100.0 * o.wreck_within_2cm,
+        o.wreck_raw_median_m,
+        o.fused_swaths
+    );
+}
+
+fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
+    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
+}
+
+fn percentile(v: &mut [f64], q: f64) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    v.sort_by(f64::total_cmp);
+    let i = ((v.len() - 1) as f64 * q).round() as usize;
+    v.get(i).copied().unwrap_or(f64::NAN)
+}
