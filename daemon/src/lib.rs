@@ -19,6 +19,7 @@ pub mod health;
 pub mod log;
 pub mod modem;
 pub mod notify;
+pub mod onboard;
 pub mod onsite;
 pub mod pipeline;
 pub mod pose;

@@ -171,6 +171,7 @@ struct CoreStatus {
     latency_p99_ms: f64,
     time: crate::health::TimeHealth,
     coverage: crate::coverage::CoverageView,
+    registration: crate::health::RegistrationHealth,
 }
 
 struct SourceHandle {
@@ -332,6 +333,12 @@ pub async fn run_with(
             None
         }
     };
+    // On-board registration on its own thread; a replay waits for it so its
+    // results depend on the data alone (see `onboard::worker`).
+    let registration = crate::onboard::worker::Worker::spawn(
+        &config.registration,
+        matches!(mode, Mode::Replay { .. }),
+    );
     let log = sink.as_ref().map(LogSink::handle);
     let log_status = sink.as_ref().map(LogSink::status_cell);
     // Workers on filtered swaths (registration) join here: push a SwathTap
@@ -358,6 +365,7 @@ pub async fn run_with(
         latencies: VecDeque::new(),
         onsite: crate::onsite::Onsite::from_config(&config),
         log_status: log_status.clone(),
+        registration,
     };
     let core = tokio::spawn(core_task(core, rx, core_tx));
     let health = tokio::spawn(health_task(HealthInputs {
@@ -538,6 +546,7 @@ struct Core {
     onsite: crate::onsite::Onsite,
     /// What the log thread last published: the modem summary reports it.
     log_status: Option<Arc<std::sync::Mutex<crate::log::SinkStatus>>>,
+    registration: Option<crate::onboard::worker::Worker>,
 }
 
 impl Core {
@@ -671,6 +680,9 @@ impl Core {
                             value: crate::onsite::modem_json(&m),
                         });
                     }
+                    if let Some(reg) = &self.registration {
+                        reg.offer(&swath);
+                    }
                     if self.log.is_some() {
                         self.entries.push(Entry::Swath(swath));
                     }
@@ -699,6 +711,33 @@ impl Core {
                 }
             }
         }
+    }
+
+    /// Logs what the registration worker has finished.
+    fn drain_registration(&mut self) {
+        let Some(reg) = self.registration.take() else { return };
+        reg.drain(|o| self.log_registration(o));
+        self.registration = Some(reg);
+    }
+
+    /// Registration outputs are processed data: queued after the chunk's
+    /// raw bytes under the processed policy, like swaths.
+    fn log_registration(&mut self, o: crate::onboard::worker::WorkerOutput) {
+        use crate::onboard::worker::WorkerOutput;
+        if self.log.is_none() {
+            return;
+        }
+        let (bytes, write): (usize, crate::log::WriteFn) = match o {
+            WorkerOutput::Update(u) => (
+                1024,
+                Box::new(move |w: &mut crate::log::LogWriter| w.write_registration_update(&u)),
+            ),
+            WorkerOutput::Fused(f) => {
+                let n = f.swath.soundings.len() * crate::log::FUSED_STRIDE;
+                (n, Box::new(move |w: &mut crate::log::LogWriter| w.write_fused(&f)))
+            }
+        };
+        self.entries.push(Entry::With { bytes, write });
     }
 
     fn status(&self, heartbeat: u64) -> CoreStatus {
@@ -737,6 +776,7 @@ impl Core {
             latency_p99_ms: pct(0.99),
             time: self.processor.time_snapshot().health(),
             coverage: self.onsite.view(),
+            registration: crate::onboard::worker::health(self.registration.as_ref()),
         }
     }
 }
@@ -752,7 +792,11 @@ async fn core_task(
     loop {
         tokio::select! {
             msg = rx.recv() => match msg {
-                Some(m) => core.on_message(m).await,
+                Some(m) => {
+                    core.on_message(m).await;
+                    core.drain_registration();
+                    core.send_entries().await;
+                }
                 None => break,
             },
             _ = beat.tick() => {
@@ -764,6 +808,9 @@ async fn core_task(
     let mut outputs = std::mem::take(&mut core.outputs);
     core.processor.finish(&mut outputs);
     core.emit(&mut outputs, None);
+    if let Some(reg) = core.registration.take() {
+        reg.finish(|o| core.log_registration(o));
+    }
     core.send_entries().await;
     let _ = status.send(core.status(heartbeat + 1));
     (core.processor.counters().clone(), core.processor.time_snapshot())
@@ -898,10 +945,7 @@ async fn health_task(h: HealthInputs) {
                 heartbeat: status.heartbeat,
             },
             filters: status.filters.clone(),
-            registration: crate::health::RegistrationHealth {
-                state: "disabled".into(),
-                ..Default::default()
-            },
+            registration: status.registration.clone(),
             log: log_health,
             extra: Default::default(),
             coverage: status.coverage.clone(),
