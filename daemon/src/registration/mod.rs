@@ -7,6 +7,8 @@
 //! - [`kdtree`]: the nearest-neighbour index;
 //! - [`coarse`]: gravity-aligned 4-DOF search, a full yaw sweep of
 //!   height-map cross-correlations;
+//! - [`features`], [`global`]: 6-DOF search for models that are not z-up,
+//!   FPFH correspondences and RANSAC;
 //! - [`icp`]: robust point-to-plane ICP with degeneracy-aware updates;
 //! - [`metrics`]: fitness, inlier RMSE and the cloud-to-cloud measures.
 //!
@@ -17,7 +19,9 @@
 //! (the on-board loop).
 
 pub mod coarse;
+pub mod features;
 mod fft;
+pub mod global;
 pub mod icp;
 pub mod kdtree;
 pub mod metrics;
@@ -32,8 +36,35 @@ use kdtree::Tree;
 use metrics::Metrics;
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
+use std::sync::OnceLock;
 use std::time::Instant;
 use voxel::VoxelGrid;
+
+/// Which coarse search runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CoarseMethod {
+    /// Gravity-aligned 4-DOF search when the model looks z-up; the 6-DOF
+    /// global search when it does not, or when the 4-DOF answer is not confident.
+    #[default]
+    Auto,
+    /// Only the gravity-aligned 4-DOF search (x, y, z, yaw).
+    Gravity,
+    /// Only the 6-DOF global search (FPFH + RANSAC).
+    Global,
+}
+
+impl std::str::FromStr for CoarseMethod {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        match s {
+            "auto" => Ok(CoarseMethod::Auto),
+            "gravity" => Ok(CoarseMethod::Gravity),
+            "global" => Ok(CoarseMethod::Global),
+            other => Err(format!("{other:?}: expected auto, gravity or global")),
+        }
+    }
+}
 
 /// Overrides; `Default` derives everything from the data.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -56,6 +87,17 @@ pub struct Params {
     pub max_icp_points: usize,
     /// Hessian eigenvalue ratio below which a direction is reported unconstrained.
     pub degenerate_ratio: f64,
+    /// Which coarse search runs.
+    pub coarse: CoarseMethod,
+    /// Angle between the model's and the soundings' seabed planes above
+    /// which the model is taken as not z-up (Auto goes straight to the global search).
+    pub max_tilt_deg: f64,
+    /// Global search voxel, metres (default: model horizontal diagonal / 100, at least 2 fine voxels).
+    pub global_voxel: Option<f64>,
+    /// RANSAC triples drawn by the global search.
+    pub global_iterations: usize,
+    /// Seed of the global search's sampler.
+    pub seed: u64,
 }
 
 impl Default for Params {
@@ -70,6 +112,11 @@ impl Default for Params {
             min_overlap: 200,
             max_icp_points: 30_000,
             degenerate_ratio: 1e-4,
+            coarse: CoarseMethod::Auto,
+            max_tilt_deg: 10.0,
+            global_voxel: None,
+            global_iterations: 60_000,
+            seed: 0x5EAF_05E,
         }
     }
 }
@@ -130,7 +177,14 @@ pub struct PreparedModel {
     pub coarse_cell: f64,
     /// Radius of the model's horizontal footprint about its centre, metres.
     pub radius: f64,
+    /// Normal of the model's seabed plane, on the side the wreck stands
+    /// proud of (model frame); `[0, 0, 1]` for a z-up model.
+    pub up: [f64; 3],
+    /// Voxel of the global search, metres.
+    pub global_voxel: f64,
     pub seconds: f64,
+    /// Descriptors for the global search, computed the first time it runs.
+    features: OnceLock<features::FeatureCloud>,
 }
 
 const LEVELS: usize = 3;
@@ -163,6 +217,9 @@ impl PreparedModel {
         let coarse_cell = params.coarse_cell.unwrap_or((diag_xy / 48.0).max(4.0 * v));
         let fine = levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
         let heights = HeightMap::new(fine, coarse_cell, 4.0 * coarse_cell);
+        let shape = levels.get(1).or(levels.first()).map(|l| l.points.as_slice()).unwrap_or(&[]);
+        let up = features::up_from_shape(shape).map(|(u, _)| u).unwrap_or(Vector3::z());
+        let global_voxel = params.global_voxel.unwrap_or((diag_xy / 100.0).max(2.0 * v));
         Ok(PreparedModel {
             origin,
             points: cloud.len(),
@@ -172,26 +229,56 @@ impl PreparedModel {
             heights,
             coarse_cell,
             radius: 0.5 * diag_xy,
+            up: up.into(),
+            global_voxel,
             seconds: start.elapsed().as_secs_f64(),
+            features: OnceLock::new(),
+        })
+    }
+
+    /// The model's global-search descriptors (computed once, then shared).
+    pub fn features(&self) -> &features::FeatureCloud {
+        self.features.get_or_init(|| {
+            let fine = self.levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
+            features::FeatureCloud::new(
+                fine,
+                self.global_voxel,
+                FEATURE_RADIUS * self.global_voxel,
+                Vector3::from(self.up),
+            )
         })
     }
 }
 
+/// FPFH radius in global voxels (Open3D's recipe: 5).
+const FEATURE_RADIUS: f64 = 5.0;
+
 /// A coarse hypothesis and how it verified.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct CandidateReport {
+    /// Which search proposed it: `gravity` or `global`.
+    pub method: CoarseMethod,
     pub yaw_deg: f64,
+    /// Angle of the hypothesis' rotation away from a pure yaw (0 for the gravity search).
+    pub tilt_deg: f64,
     pub translation: [f64; 3],
+    /// Gravity: correlation peak relative to the best; global: share of feature matches that agree.
     pub correlation: f64,
-    /// Soundings (coarse level) that fit after the coarse ICP.
+    /// Soundings (one level finer than the coarsest) that fit after the coarse ICP.
     pub inliers: usize,
+    /// Of those soundings, how many lie over the model.
+    pub overlapping: usize,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct Seconds {
     pub prepare_model: f64,
     pub prepare_soundings: f64,
+    /// Both coarse searches and the verification of their candidates.
     pub coarse: f64,
+    /// Of `coarse`: the gravity-aligned search, the global search (features + RANSAC).
+    pub coarse_gravity: f64,
+    pub coarse_global: f64,
     pub fine: f64,
     pub metrics: f64,
     pub total: f64,
@@ -211,6 +298,11 @@ pub struct Registration {
     pub eigen_ratios: [f64; 6],
     pub iterations: usize,
     pub voxel: f64,
+    /// The coarse search(es) that ran: `gravity`, `global`, or `auto` when both did.
+    pub coarse_method: CoarseMethod,
+    /// Angle between the model's and the soundings' seabed planes, degrees
+    /// (large: the model is not z-up).
+    pub model_tilt_deg: f64,
     pub candidates: Vec<CandidateReport>,
     pub seconds: Seconds,
 }
@@ -322,6 +414,7 @@ fn finish(
     sound: &PreparedSoundings,
     fine: icp::IcpOutcome,
     candidates: Vec<CandidateReport>,
+    coarse: (CoarseMethod, f64),
     mut seconds: Seconds,
     params: &Params,
 ) -> Result<Registration, RegistrationError> {
@@ -364,26 +457,83 @@ fn finish(
         eigen_ratios: fine.eigen_ratios,
         iterations: fine.iterations,
         voxel: model.voxel,
+        coarse_method: coarse.0,
+        model_tilt_deg: coarse.1,
         candidates,
         seconds,
     })
 }
 
-/// Registers soundings to the model with no initial alignment.
-pub fn register(
-    model: &PreparedModel,
-    soundings: &PointCloud,
-    params: &Params,
-) -> Result<Registration, RegistrationError> {
-    if soundings.len() < 10 {
-        return Err(RegistrationError::EmptySoundings(soundings.len()));
-    }
-    let mut seconds = Seconds { prepare_model: model.seconds, ..Default::default() };
-    let t = Instant::now();
-    let sound = prepare_soundings(model, soundings, params.max_icp_points);
-    seconds.prepare_soundings = t.elapsed().as_secs_f64();
+/// A coarse hypothesis after its ICP at the coarse level, judged one level finer.
+struct Verified {
+    pose: Pose,
+    report: CandidateReport,
+}
 
-    let t = Instant::now();
+fn verify(
+    model: &PreparedModel,
+    sound: &PreparedSoundings,
+    start: Pose,
+    method: CoarseMethod,
+    correlation: f64,
+    params: &Params,
+) -> Option<Verified> {
+    let top = model.levels.len() - 1;
+    let (level, src) = (model.levels.get(top)?, sound.levels.get(top)?);
+    let p = IcpParams {
+        max_iterations: 20,
+        max_distance: 2.0 * model.coarse_cell,
+        min_distance: level.voxel,
+        estimate_scale: params.estimate_scale,
+        degenerate_ratio: params.degenerate_ratio,
+    };
+    let out = icp::icp(src, &level.target(&model.heights), start, &p);
+    // Judged one level finer, where a wrong yaw no longer hides in the voxel size.
+    let (judge, judge_src) = match (model.levels.get(top - 1), sound.levels.get(top - 1)) {
+        (Some(l), Some(s)) if top > 0 => (l, s),
+        _ => (level, src),
+    };
+    let m = metrics::evaluate(
+        judge_src,
+        &judge.target(&model.heights),
+        &out.pose,
+        judge.voxel,
+        4.0 * judge.voxel,
+        judge.voxel,
+    );
+    let r = &start.rotation;
+    Some(Verified {
+        pose: out.pose,
+        report: CandidateReport {
+            method,
+            yaw_deg: r[(1, 0)].atan2(r[(0, 0)]).to_degrees(),
+            tilt_deg: r[(2, 2)].clamp(-1.0, 1.0).acos().to_degrees(),
+            translation: start.translation.into(),
+            correlation,
+            inliers: m.correspondences,
+            overlapping: m.overlapping,
+        },
+    })
+}
+
+/// Whether a verified candidate is a confident answer: enough of the
+/// soundings lie over the model and most of those fit it.
+fn confident(v: &Verified, sound: &PreparedSoundings, params: &Params) -> bool {
+    let n = sound.levels.get(sound.levels.len().saturating_sub(2)).map_or(0, Vec::len);
+    let r = &v.report;
+    r.overlapping * 5 >= n && (r.inliers as f64) >= params.min_fitness * r.overlapping as f64
+}
+
+/// Angle (degrees) between two unit vectors taken as unsigned plane normals.
+fn plane_angle_deg(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
+    a.dot(&b).abs().clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+fn gravity_candidates(
+    model: &PreparedModel,
+    sound: &PreparedSoundings,
+    params: &Params,
+) -> Vec<Verified> {
     let c = model.coarse_cell;
     let sound_map = HeightMap::new(&sound.fine, 0.5 * c, 4.0 * c);
     let yaw_step = params
@@ -399,59 +549,114 @@ pub fn register(
             yaw_separation: 4.0 * yaw_step,
         },
     );
-    if found.is_empty() {
-        return Err(RegistrationError::NoCandidate);
-    }
-    // Verify each hypothesis with ICP at the coarsest level; keep the one most soundings fit.
-    let top = model.levels.len() - 1;
-    let mut best: Option<(usize, Pose)> = None;
-    let mut reports = Vec::with_capacity(found.len());
-    if let (Some(level), Some(src)) = (model.levels.get(top), sound.levels.get(top)) {
-        for cand in &found {
+    found
+        .iter()
+        .filter_map(|cand| {
             let pose = Pose::from_yaw(cand.yaw, cand.translation);
-            let p = IcpParams {
-                max_iterations: 20,
-                max_distance: 2.0 * c,
-                min_distance: level.voxel,
-                estimate_scale: false,
-                degenerate_ratio: params.degenerate_ratio,
-            };
-            let out = icp::icp(src, &level.target(&model.heights), pose, &p);
-            // Judged one level finer, where a wrong yaw no longer hides in the voxel size.
-            let (judge, judge_src) = match (model.levels.get(top - 1), sound.levels.get(top - 1)) {
-                (Some(l), Some(s)) if top > 0 => (l, s),
-                _ => (level, src),
-            };
-            let m = metrics::evaluate(
-                judge_src,
-                &judge.target(&model.heights),
-                &out.pose,
-                judge.voxel,
-                4.0 * judge.voxel,
-                judge.voxel,
-            );
-            reports.push(CandidateReport {
-                yaw_deg: cand.yaw.to_degrees(),
-                translation: cand.translation.into(),
-                correlation: cand.score,
-                inliers: m.correspondences,
-            });
-            if best.as_ref().is_none_or(|(n, _)| m.correspondences > *n) {
-                best = Some((m.correspondences, out.pose));
-            }
+            verify(model, sound, pose, CoarseMethod::Gravity, cand.score, params)
+        })
+        .collect()
+}
+
+fn global_candidates(
+    model: &PreparedModel,
+    sound: &PreparedSoundings,
+    params: &Params,
+) -> Vec<Verified> {
+    let target = model.features();
+    let g = model.global_voxel;
+    // Soundings are georeferenced: their up is gravity.
+    let source = features::FeatureCloud::new(&sound.fine, g, FEATURE_RADIUS * g, Vector3::z());
+    let ransac = global::RansacParams {
+        iterations: params.global_iterations,
+        seed: params.seed,
+        inlier_distance: 1.5 * g,
+        edge_ratio: 0.9,
+        min_edge: 2.0 * g,
+        estimate_scale: params.estimate_scale,
+        max_scale: 1.25,
+        hypotheses: params.candidates.max(1),
+    };
+    let found = global::ransac(&source, target, &ransac);
+    let total = source.len().max(1) as f64;
+    found
+        .iter()
+        .filter_map(|h| {
+            verify(model, sound, h.pose, CoarseMethod::Global, h.inliers as f64 / total, params)
+        })
+        .collect()
+}
+
+/// Registers soundings to the model with no initial alignment.
+///
+/// The coarse stage follows `params.coarse`. In `Auto`, the model counts as
+/// z-up when its seabed plane and the soundings' lie within
+/// `max_tilt_deg`; then the gravity-aligned 4-DOF search runs, and the
+/// 6-DOF global search only if none of its candidates is confident (most
+/// soundings over the model fit it). A model that is not z-up goes straight
+/// to the global search. Every candidate, whichever search proposed it, is
+/// verified the same way and the one most soundings fit wins.
+pub fn register(
+    model: &PreparedModel,
+    soundings: &PointCloud,
+    params: &Params,
+) -> Result<Registration, RegistrationError> {
+    if soundings.len() < 10 {
+        return Err(RegistrationError::EmptySoundings(soundings.len()));
+    }
+    let mut seconds = Seconds { prepare_model: model.seconds, ..Default::default() };
+    let t = Instant::now();
+    let sound = prepare_soundings(model, soundings, params.max_icp_points);
+    seconds.prepare_soundings = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let sound_up = sound
+        .levels
+        .get(1)
+        .and_then(|l| features::up_from_shape(l))
+        .map(|(u, _)| if u.z < 0.0 { -u } else { u })
+        .unwrap_or(Vector3::z());
+    let tilt = plane_angle_deg(Vector3::from(model.up), sound_up);
+    let z_up = tilt <= params.max_tilt_deg;
+    let mut verified = Vec::new();
+    let mut ran = (false, false);
+    if params.coarse == CoarseMethod::Gravity || (params.coarse == CoarseMethod::Auto && z_up) {
+        let tg = Instant::now();
+        verified = gravity_candidates(model, &sound, params);
+        ran.0 = true;
+        seconds.coarse_gravity = tg.elapsed().as_secs_f64();
+    }
+    let settled = verified.iter().any(|v| confident(v, &sound, params));
+    if params.coarse == CoarseMethod::Global || (params.coarse == CoarseMethod::Auto && !settled) {
+        let tg = Instant::now();
+        verified.extend(global_candidates(model, &sound, params));
+        ran.1 = true;
+        seconds.coarse_global = tg.elapsed().as_secs_f64();
+    }
+    let method = match ran {
+        (true, true) => CoarseMethod::Auto,
+        (false, true) => CoarseMethod::Global,
+        _ => CoarseMethod::Gravity,
+    };
+    let mut best: Option<&Verified> = None;
+    for v in &verified {
+        if best.is_none_or(|b| v.report.inliers > b.report.inliers) {
+            best = Some(v);
         }
     }
-    let Some((_, pose)) = best else {
+    let Some(pose) = best.map(|b| b.pose) else {
         return Err(RegistrationError::NoCandidate);
     };
+    let reports: Vec<CandidateReport> = verified.iter().map(|v| v.report).collect();
     seconds.coarse = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
+    let top = model.levels.len() - 1;
     let start = top.saturating_sub(1);
-    let first = model.levels.get(start).map(|l| 3.0 * l.voxel).unwrap_or(c);
+    let first = model.levels.get(start).map(|l| 3.0 * l.voxel).unwrap_or(model.coarse_cell);
     let fine = multires(model, &sound, pose, start, first, params);
     seconds.fine = t.elapsed().as_secs_f64();
-    finish(model, &sound, fine, reports, seconds, params)
+    finish(model, &sound, fine, reports, (method, tilt), seconds, params)
 }
 
 /// Re-registers from a previous answer (`initial`: absolute 4×4, row-major,
@@ -475,7 +680,7 @@ pub fn refine(
     let first = model.levels.get(start).map(|l| 3.0 * l.voxel).unwrap_or(model.voxel);
     let fine = multires(model, &sound, pose, start, first, params);
     seconds.fine = t.elapsed().as_secs_f64();
-    finish(model, &sound, fine, Vec::new(), seconds, params)
+    finish(model, &sound, fine, Vec::new(), (CoarseMethod::Auto, f64::NAN), seconds, params)
 }
 
 /// Applies a 4×4 row-major transform to an absolute point.
