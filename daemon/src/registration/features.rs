@@ -9,8 +9,6 @@
 
 use super::normals;
 use super::voxel::VoxelGrid;
-use kiddo::SquaredEuclidean;
-use kiddo::immutable::float::kdtree::ImmutableKdTree;
 use nalgebra::{Matrix3, SymmetricEigen, Vector3};
 use std::collections::HashMap;
 
@@ -23,13 +21,23 @@ pub struct FeatureCloud {
     pub voxel: f64,
     pub points: Vec<[f32; 3]>,
     pub normals: Vec<[f32; 3]>,
+    /// Points worth matching (indices into `points`): the most curved,
+    /// where descriptors are distinctive.
+    pub keypoints: Vec<u32>,
+    /// One descriptor per keypoint.
     pub features: Vec<Fpfh>,
 }
 
 impl FeatureCloud {
     /// Voxelises `points` at `voxel`, orients normals towards `up`, and
     /// describes each voxel's neighbourhood within `radius`.
-    pub fn new(points: &[[f32; 3]], voxel: f64, radius: f64, up: Vector3<f64>) -> Self {
+    pub fn new(
+        points: &[[f32; 3]],
+        voxel: f64,
+        radius: f64,
+        up: Vector3<f64>,
+        max_keypoints: usize,
+    ) -> Self {
         let grid = VoxelGrid::from_points(points, voxel as f32);
         let n = normals::estimate(&grid);
         let centroids = grid.centroids();
@@ -41,8 +49,18 @@ impl FeatureCloud {
                 if d < 0.0 { v.map(|x| -x) } else { *v }
             })
             .collect();
-        let features = fpfh(&centroids, &normals, radius);
-        FeatureCloud { voxel, points: centroids, normals, features }
+        // Flat seabed looks the same everywhere and only dilutes the matches:
+        // keep the more curved half, at most `max_keypoints`.
+        let mut order: Vec<u32> = (0..centroids.len() as u32).collect();
+        order.sort_by(|&a, &b| {
+            let ca = n.curvature.get(a as usize).copied().unwrap_or(0.0);
+            let cb = n.curvature.get(b as usize).copied().unwrap_or(0.0);
+            cb.total_cmp(&ca).then(a.cmp(&b))
+        });
+        order.truncate((centroids.len() / 2).max(centroids.len().min(64)).min(max_keypoints));
+        order.sort_unstable();
+        let features = fpfh(&centroids, &normals, radius, &order);
+        FeatureCloud { voxel, points: centroids, normals, features, keypoints: order }
     }
 
     pub fn len(&self) -> usize {
@@ -161,7 +179,8 @@ fn pair_features(
     let (mut n1, mut n2) = (n1, n2);
     let a1 = n1.dot(&dp) / f4;
     let a2 = n2.dot(&dp) / f4;
-    let f3 = if a1.abs().acos() > a2.abs().acos() {
+    // acos is decreasing: the larger |cos| is the smaller angle.
+    let f3 = if a1.abs() < a2.abs() {
         std::mem::swap(&mut n1, &mut n2);
         dp = -dp;
         -a2
@@ -190,82 +209,107 @@ fn v3(p: &[f32; 3]) -> Vector3<f64> {
 }
 
 /// FPFH descriptors (33 bins, each 11-bin block summing to 100, twice:
-/// own plus weighted neighbours) for every point.
-pub fn fpfh(points: &[[f32; 3]], normals: &[[f32; 3]], radius: f64) -> Vec<Fpfh> {
+/// own plus distance-weighted neighbours) of the points listed in `at`.
+pub fn fpfh(points: &[[f32; 3]], normals: &[[f32; 3]], radius: f64, at: &[u32]) -> Vec<Fpfh> {
     let buckets = Buckets::new(points, radius);
-    let mut neighbours: Vec<Vec<(u32, f32)>> = Vec::with_capacity(points.len());
     let mut scratch = Vec::new();
     let mut spfh = vec![[0.0f32; BINS]; points.len()];
+    let pi = std::f64::consts::PI;
     for (i, h) in spfh.iter_mut().enumerate() {
         buckets.within(points, i, &mut scratch);
-        let (Some(p), Some(n)) = (points.get(i), normals.get(i)) else {
-            neighbours.push(Vec::new());
+        let (Some(p), Some(n)) = (points.get(i), normals.get(i)) else { continue };
+        if scratch.is_empty() {
             continue;
-        };
-        if !scratch.is_empty() {
-            let inc = 100.0 / scratch.len() as f64;
-            let mut acc = [0.0f64; BINS];
-            for &(j, _) in &scratch {
-                let (Some(q), Some(m)) = (points.get(j as usize), normals.get(j as usize)) else {
-                    continue;
-                };
-                let f = pair_features(v3(p), v3(n), v3(q), v3(m));
-                let pi = std::f64::consts::PI;
-                acc[bin(f[0], -pi, pi)] += inc;
-                acc[11 + bin(f[1], -1.0, 1.0)] += inc;
-                acc[22 + bin(f[2], -1.0, 1.0)] += inc;
-            }
-            for (o, a) in h.iter_mut().zip(&acc) {
-                *o = *a as f32;
-            }
         }
-        neighbours.push(scratch.clone());
+        let inc = 100.0 / scratch.len() as f32;
+        for &(j, _) in &scratch {
+            let (Some(q), Some(m)) = (points.get(j as usize), normals.get(j as usize)) else {
+                continue;
+            };
+            let f = pair_features(v3(p), v3(n), v3(q), v3(m));
+            h[bin(f[0], -pi, pi)] += inc;
+            h[11 + bin(f[1], -1.0, 1.0)] += inc;
+            h[22 + bin(f[2], -1.0, 1.0)] += inc;
+        }
     }
-    let mut out = vec![[0.0f32; BINS]; points.len()];
-    for (i, o) in out.iter_mut().enumerate() {
-        let Some(list) = neighbours.get(i) else { continue };
+    let mut out = Vec::with_capacity(at.len());
+    for &i in at {
+        let i = i as usize;
+        buckets.within(points, i, &mut scratch);
         let mut acc = [0.0f64; BINS];
         let mut sums = [0.0f64; 3];
-        for &(j, d2) in list {
+        for &(j, d2) in &scratch {
             let Some(s) = spfh.get(j as usize) else { continue };
+            let w = 1.0 / d2 as f64;
             for (k, v) in s.iter().enumerate() {
-                let val = *v as f64 / d2 as f64;
+                let val = *v as f64 * w;
                 acc[k] += val;
                 sums[k / 11] += val;
             }
         }
         let own = spfh.get(i).copied().unwrap_or([0.0; BINS]);
+        let mut o = [0.0f32; BINS];
         for k in 0..BINS {
             let s = sums[k / 11];
             let nb = if s > 0.0 { acc[k] * 100.0 / s } else { 0.0 };
             o[k] = (nb + own[k] as f64) as f32;
         }
+        out.push(o);
     }
     out
 }
 
+/// Squared distance of two descriptors, in eight lanes so it vectorises
+/// (the lane order is fixed, so the sum is the same on every run).
+#[inline]
+fn dist2(a: &Fpfh, b: &Fpfh) -> f32 {
+    let mut acc = [0.0f32; 8];
+    for k in 0..4 {
+        for (l, slot) in acc.iter_mut().enumerate() {
+            let d = a[k * 8 + l] - b[k * 8 + l];
+            *slot += d * d;
+        }
+    }
+    let d = a[32] - b[32];
+    acc.iter().sum::<f32>() + d * d
+}
+
 /// Feature-space correspondences (source index, target index): mutual
 /// nearest neighbours, or one-way nearest when too few are mutual.
+///
+/// Exhaustive: in 33 dimensions a k-d tree prunes almost nothing, and one
+/// pass over all pairs gives both directions at once.
 pub fn correspond(source: &[Fpfh], target: &[Fpfh], min_mutual: usize) -> Vec<(u32, u32)> {
     if source.is_empty() || target.is_empty() {
         return Vec::new();
     }
-    let tt: ImmutableKdTree<f32, u32, BINS, 32> = ImmutableKdTree::new_from_slice(target);
-    let st: ImmutableKdTree<f32, u32, BINS, 32> = ImmutableKdTree::new_from_slice(source);
-    let forward: Vec<u32> =
-        source.iter().map(|f| tt.nearest_one::<SquaredEuclidean>(f).item).collect();
-    let backward: Vec<u32> =
-        target.iter().map(|f| st.nearest_one::<SquaredEuclidean>(f).item).collect();
+    let mut forward = vec![(f32::INFINITY, 0u32); source.len()];
+    let mut backward = vec![(f32::INFINITY, 0u32); target.len()];
+    for (i, f) in source.iter().enumerate() {
+        let mut best = (f32::INFINITY, 0u32);
+        for ((j, g), back) in target.iter().enumerate().zip(backward.iter_mut()) {
+            let d = dist2(f, g);
+            if d < best.0 {
+                best = (d, j as u32);
+            }
+            if d < back.0 {
+                *back = (d, i as u32);
+            }
+        }
+        if let Some(slot) = forward.get_mut(i) {
+            *slot = best;
+        }
+    }
     let mutual: Vec<(u32, u32)> = forward
         .iter()
         .enumerate()
-        .filter(|&(i, &j)| backward.get(j as usize) == Some(&(i as u32)))
-        .map(|(i, &j)| (i as u32, j))
+        .filter(|&(i, &(_, j))| backward.get(j as usize).map(|b| b.1) == Some(i as u32))
+        .map(|(i, &(_, j))| (i as u32, j))
         .collect();
     if mutual.len() >= min_mutual {
         mutual
     } else {
-        forward.iter().enumerate().map(|(i, &j)| (i as u32, j)).collect()
+        forward.iter().enumerate().map(|(i, &(_, j))| (i as u32, j)).collect()
     }
 }
 
@@ -290,18 +334,19 @@ mod tests {
     fn descriptors_do_not_change_under_rotation() {
         let pts = bumpy(50);
         let up = Vector3::z();
-        let a = FeatureCloud::new(&pts, 0.2, 1.0, up);
+        let a = FeatureCloud::new(&pts, 0.2, 1.0, up, usize::MAX);
         // A rotation that keeps voxel boundaries (90° about z, then a whole-voxel shift).
         let rot: Vec<[f32; 3]> = pts.iter().map(|p| [-p[1] + 10.0, p[0], p[2]]).collect();
-        let b = FeatureCloud::new(&rot, 0.2, 1.0, up);
+        let b = FeatureCloud::new(&rot, 0.2, 1.0, up, usize::MAX);
         assert_eq!(a.len(), b.len());
         // Match every descriptor of a to its nearest in b: most land on the same voxel.
+        assert_eq!(a.keypoints, (0..a.len() as u32).collect::<Vec<_>>());
         let pairs = correspond(&a.features, &b.features, 0);
         let good = pairs
             .iter()
             .filter(|&&(i, j)| {
-                let p = a.points[i as usize];
-                let q = b.points[j as usize];
+                let p = a.points[a.keypoints[i as usize] as usize];
+                let q = b.points[b.keypoints[j as usize] as usize];
                 ((-p[1] + 10.0 - q[0]).powi(2) + (p[0] - q[1]).powi(2)).sqrt() < 0.3
             })
             .count();

@@ -120,8 +120,8 @@ pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) ->
     let pairs: Vec<(Vector3<f64>, Vector3<f64>)> = corr
         .iter()
         .filter_map(|&(i, j)| {
-            let s = source.points.get(i as usize)?;
-            let t = target.points.get(j as usize)?;
+            let s = source.points.get(*source.keypoints.get(i as usize)? as usize)?;
+            let t = target.points.get(*target.keypoints.get(j as usize)? as usize)?;
             Some((v3(s), v3(t)))
         })
         .collect();
@@ -179,7 +179,8 @@ pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) ->
 
     let centre = pairs.iter().map(|(s, _)| *s).sum::<Vector3<f64>>() / n as f64;
     let mut out: Vec<Hypothesis> = Vec::new();
-    for (_, _, pose) in found {
+    // Most survivors are near-copies of a few answers: polish a bounded number.
+    for (_, _, pose) in found.into_iter().take(50 * p.hypotheses.max(1)) {
         if out.len() >= p.hypotheses {
             break;
         }
@@ -204,7 +205,7 @@ pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) ->
             out.push(Hypothesis { pose, inliers: count });
         }
     }
-    out.sort_by(|x, y| y.inliers.cmp(&x.inliers));
+    out.sort_by_key(|h| std::cmp::Reverse(h.inliers));
     out
 }
 

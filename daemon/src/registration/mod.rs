@@ -116,7 +116,7 @@ impl Default for Params {
             max_tilt_deg: 10.0,
             global_voxel: None,
             global_iterations: 60_000,
-            seed: 0x5EAF_05E,
+            seed: 0x05EA_F05E,
         }
     }
 }
@@ -245,6 +245,7 @@ impl PreparedModel {
                 self.global_voxel,
                 FEATURE_RADIUS * self.global_voxel,
                 Vector3::from(self.up),
+                MAX_KEYPOINTS,
             )
         })
     }
@@ -252,6 +253,8 @@ impl PreparedModel {
 
 /// FPFH radius in global voxels (Open3D's recipe: 5).
 const FEATURE_RADIUS: f64 = 5.0;
+/// Descriptors matched per cloud (matching costs their product).
+const MAX_KEYPOINTS: usize = 2500;
 
 /// A coarse hypothesis and how it verified.
 #[derive(Debug, Clone, Copy, Serialize)]
@@ -566,7 +569,13 @@ fn global_candidates(
     let target = model.features();
     let g = model.global_voxel;
     // Soundings are georeferenced: their up is gravity.
-    let source = features::FeatureCloud::new(&sound.fine, g, FEATURE_RADIUS * g, Vector3::z());
+    let source = features::FeatureCloud::new(
+        &sound.fine,
+        g,
+        FEATURE_RADIUS * g,
+        Vector3::z(),
+        MAX_KEYPOINTS,
+    );
     let ransac = global::RansacParams {
         iterations: params.global_iterations,
         seed: params.seed,
@@ -578,7 +587,7 @@ fn global_candidates(
         hypotheses: params.candidates.max(1),
     };
     let found = global::ransac(&source, target, &ransac);
-    let total = source.len().max(1) as f64;
+    let total = source.keypoints.len().max(1) as f64;
     found
         .iter()
         .filter_map(|h| {
