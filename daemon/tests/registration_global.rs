@@ -57,7 +57,7 @@ fn tilted_model_in_any_frame_registers() {
         let (rot, trans) = testscene::errors(&scene, &reg.transform);
         eprintln!("seed {seed}: rotation error {rot:.4} deg, translation error {trans:.4} m");
         assert_eq!(reg.coarse_method, CoarseMethod::Global);
-        assert!(reg.model_tilt_deg > 10.0);
+        assert!(reg.model_tilt_deg > 5.0);
         assert!(rot <= 0.02 && trans <= 0.01, "seed {seed}: {rot} deg {trans} m");
     }
 }
@@ -73,4 +73,47 @@ fn global_search_forced_on_a_z_up_model_and_repeatable() {
     let b = run(&scene, &params);
     assert_eq!(a.transform, b.transform);
     assert_eq!(a.metrics, b.metrics);
+}
+
+fn scale_of(m: &[[f64; 4]; 4]) -> f64 {
+    Matrix3::from_fn(|i, j| m[i][j]).determinant().cbrt()
+}
+
+#[test]
+fn model_of_uncertain_scale_is_recovered() {
+    let params = Params { estimate_scale: true, ..Params::default() };
+    for (seed, s, tilt) in [(21, 0.97, false), (22, 1.05, false), (23, 1.05, true)] {
+        let mut scene = testscene::generate(&test_scene(seed));
+        let r = if tilt {
+            *Rotation3::from_euler_angles(0.5, 0.3, -1.0).matrix()
+        } else {
+            Matrix3::identity()
+        };
+        move_model(&mut scene, r, Vector3::new(-3.0, 2.0, 0.5), s);
+        let reg = run(&scene, &params);
+        let (rot, trans) = testscene::errors(&scene, &reg.transform);
+        let rel = (reg.scale / s - 1.0).abs();
+        eprintln!(
+            "seed {seed} scale {s}: estimated {:.6} ({:.4} %), rotation error {rot:.4} deg, translation error {trans:.4} m",
+            reg.scale,
+            rel * 100.0
+        );
+        assert!((scale_of(&reg.transform) - reg.scale).abs() < 1e-9);
+        assert!(rel < 1e-3, "seed {seed}: scale {} for {s}", reg.scale);
+        assert!(trans <= 0.01 && rot <= 0.02, "seed {seed}: {rot} deg {trans} m");
+    }
+}
+
+#[test]
+fn z_up_models_stay_on_the_gravity_search() {
+    // The 4-DOF answer is confident on these, so the global search is not paid for.
+    for seed in [0, 1, 2] {
+        let mut p = test_scene(seed);
+        p.drop_half_lines = seed == 1;
+        let scene = testscene::generate(&p);
+        let reg = run(&scene, &Params::default());
+        assert_eq!(reg.coarse_method, CoarseMethod::Gravity, "seed {seed}");
+        assert!(reg.model_tilt_deg < 3.0, "seed {seed}: {}", reg.model_tilt_deg);
+        assert_eq!(reg.seconds.coarse_global, 0.0);
+    }
 }

@@ -114,6 +114,20 @@ pub fn up_from_shape(points: &[[f32; 3]]) -> Option<(Vector3<f64>, f64)> {
     Some((normal, skew.abs()))
 }
 
+/// The mean surface normal, each normal first turned to the side of
+/// `hint`: for a seabed survey, the direction the seabed faces. Less biased
+/// by a tall wreck than the plane through all points, since the wreck's
+/// sides cancel and its top faces up too.
+pub fn up_from_normals(normals: &[[f32; 3]], hint: Vector3<f64>) -> Option<Vector3<f64>> {
+    let mut sum = Vector3::zeros();
+    for n in normals {
+        let v = v3(n);
+        sum += if v.dot(&hint) < 0.0 { -v } else { v };
+    }
+    let norm = sum.norm();
+    (norm > 0.0).then(|| sum / norm)
+}
+
 /// Points binned in cubes of the search radius, for fixed-radius neighbours
 /// in a fixed order (cell by cell, insertion order within a cell).
 struct Buckets {

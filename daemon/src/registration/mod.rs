@@ -89,8 +89,9 @@ pub struct Params {
     pub degenerate_ratio: f64,
     /// Which coarse search runs.
     pub coarse: CoarseMethod,
-    /// Angle between the model's and the soundings' seabed planes above
-    /// which the model is taken as not z-up (Auto goes straight to the global search).
+    /// Difference between the seabed's inclination in the model and in the
+    /// soundings above which the model is taken as not z-up (Auto goes
+    /// straight to the global search).
     pub max_tilt_deg: f64,
     /// Global search voxel, metres (default: model horizontal diagonal / 100, at least 2 fine voxels).
     pub global_voxel: Option<f64>,
@@ -113,7 +114,7 @@ impl Default for Params {
             max_icp_points: 30_000,
             degenerate_ratio: 1e-4,
             coarse: CoarseMethod::Auto,
-            max_tilt_deg: 10.0,
+            max_tilt_deg: 5.0,
             global_voxel: None,
             global_iterations: 60_000,
             seed: 0x05EA_F05E,
@@ -217,8 +218,14 @@ impl PreparedModel {
         let coarse_cell = params.coarse_cell.unwrap_or((diag_xy / 48.0).max(4.0 * v));
         let fine = levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
         let heights = HeightMap::new(fine, coarse_cell, 4.0 * coarse_cell);
-        let shape = levels.get(1).or(levels.first()).map(|l| l.points.as_slice()).unwrap_or(&[]);
-        let up = features::up_from_shape(shape).map(|(u, _)| u).unwrap_or(Vector3::z());
+        let up = levels
+            .get(1)
+            .or(levels.first())
+            .and_then(|l| {
+                let (hint, _) = features::up_from_shape(&l.points)?;
+                features::up_from_normals(&l.normals, hint)
+            })
+            .unwrap_or(Vector3::z());
         let global_voxel = params.global_voxel.unwrap_or((diag_xy / 100.0).max(2.0 * v));
         Ok(PreparedModel {
             origin,
@@ -303,8 +310,8 @@ pub struct Registration {
     pub voxel: f64,
     /// The coarse search(es) that ran: `gravity`, `global`, or `auto` when both did.
     pub coarse_method: CoarseMethod,
-    /// Angle between the model's and the soundings' seabed planes, degrees
-    /// (large: the model is not z-up).
+    /// Difference between the seabed's inclination in the model frame and in
+    /// the soundings', degrees (large: the model is not z-up).
     pub model_tilt_deg: f64,
     pub candidates: Vec<CandidateReport>,
     pub seconds: Seconds,
@@ -487,7 +494,9 @@ fn verify(
         max_iterations: 20,
         max_distance: 2.0 * model.coarse_cell,
         min_distance: level.voxel,
-        estimate_scale: params.estimate_scale,
+        // Rigid here: with a free scale, a wrong placement can shrink until
+        // it fits somewhere. Scale is estimated from the winner on.
+        estimate_scale: false,
         degenerate_ratio: params.degenerate_ratio,
     };
     let out = icp::icp(src, &level.target(&model.heights), start, &p);
@@ -519,13 +528,34 @@ fn verify(
     })
 }
 
-/// Whether a verified candidate is a confident answer: enough of the
-/// soundings lie over the model and most of those fit it.
-fn confident(v: &Verified, sound: &PreparedSoundings, params: &Params) -> bool {
+/// Whether the best of the verified candidates is a confident answer:
+/// enough soundings lie over the model, most of those fit it, and every
+/// candidate that converged somewhere else fits clearly fewer (a seabed
+/// fits almost any placement; only the wreck tells them apart).
+fn confident(verified: &[Verified], sound: &PreparedSoundings, params: &Params) -> bool {
+    let Some(best) = verified.iter().max_by_key(|v| v.report.inliers) else { return false };
     let n = sound.levels.get(sound.levels.len().saturating_sub(2)).map_or(0, Vec::len);
-    let r = &v.report;
-    r.overlapping * 5 >= n && (r.inliers as f64) >= params.min_fitness * r.overlapping as f64
+    let r = &best.report;
+    let fits =
+        r.overlapping * 5 >= n && (r.inliers as f64) >= params.min_fitness * r.overlapping as f64;
+    let centre = sound
+        .fine
+        .iter()
+        .fold(Vector3::zeros(), |a, p| a + Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64))
+        / sound.fine.len().max(1) as f64;
+    let at = |p: &Pose| p.rotation * centre * p.scale + p.translation;
+    let unambiguous = verified.iter().all(|v| {
+        let moved = (at(&v.pose) - at(&best.pose)).norm();
+        let turned = (v.pose.rotation * best.pose.rotation.transpose()).trace();
+        let same = moved < 0.5 && turned > 1.0 + 2.0 * 1f64.to_radians().cos();
+        same || (v.report.inliers as f64) * AMBIGUITY_MARGIN <= r.inliers as f64
+    });
+    fits && unambiguous
 }
+
+/// The best candidate must fit this many times more soundings than any
+/// that converged elsewhere to skip the global search.
+const AMBIGUITY_MARGIN: f64 = 1.03;
 
 /// Angle (degrees) between two unit vectors taken as unsigned plane normals.
 fn plane_angle_deg(a: Vector3<f64>, b: Vector3<f64>) -> f64 {
@@ -619,13 +649,17 @@ pub fn register(
     seconds.prepare_soundings = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    let sound_up = sound
-        .levels
-        .get(1)
-        .and_then(|l| features::up_from_shape(l))
-        .map(|(u, _)| if u.z < 0.0 { -u } else { u })
-        .unwrap_or(Vector3::z());
-    let tilt = plane_angle_deg(Vector3::from(model.up), sound_up);
+    // The soundings' seabed normal, on the same footing as the model's.
+    let sound_up = {
+        let grid = VoxelGrid::from_points(&sound.fine, (2.0 * model.voxel) as f32);
+        features::up_from_normals(&normals::estimate(&grid).normals, Vector3::z())
+            .unwrap_or(Vector3::z())
+    };
+    // A yaw keeps each plane's angle to z, so a z-up model has the same
+    // seabed inclination as the soundings; any other rotation shows here
+    // (bar the rare tilt that happens to keep it, which the confidence test catches).
+    let z = Vector3::z();
+    let tilt = (plane_angle_deg(Vector3::from(model.up), z) - plane_angle_deg(sound_up, z)).abs();
     let z_up = tilt <= params.max_tilt_deg;
     let mut verified = Vec::new();
     let mut ran = (false, false);
@@ -635,7 +669,7 @@ pub fn register(
         ran.0 = true;
         seconds.coarse_gravity = tg.elapsed().as_secs_f64();
     }
-    let settled = verified.iter().any(|v| confident(v, &sound, params));
+    let settled = confident(&verified, &sound, params);
     if params.coarse == CoarseMethod::Global || (params.coarse == CoarseMethod::Auto && !settled) {
         let tg = Instant::now();
         verified.extend(global_candidates(model, &sound, params));
