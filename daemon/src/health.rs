@@ -51,9 +51,14 @@ pub struct ClockHealth {
     pub sensor: String,
     /// `unlocked`, `locking`, `locked`, `holdover`, `no_pps`.
     pub state: String,
+    /// UTC minus the clock's reading, seconds (host: minus host realtime).
     pub offset_s: f64,
     pub drift_ppm: f64,
     pub uncertainty_s: f64,
+    /// How its latest sample was put on UTC: `pps`, `pps_locking`,
+    /// `pps_holdover`, `host_latency` (no PPS: lower quality), `sensor_time`.
+    #[serde(default)]
+    pub quality: String,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -98,6 +103,21 @@ pub struct RegistrationHealth {
     pub inlier_rmse: Option<f64>,
     pub correspondences: Option<u64>,
     pub degenerate: Vec<String>,
+    /// Last accepted correction, row-major 4×4 (raw → corrected UTM).
+    #[serde(default)]
+    pub last_transform: Option<[f64; 16]>,
+    /// Data time since the last accepted correction, seconds.
+    #[serde(default)]
+    pub last_correction_age_s: Option<f64>,
+    /// Why the last update was rejected or not attempted.
+    #[serde(default)]
+    pub last_reason: Option<String>,
+    /// Swaths the tracker never saw (its queue was full).
+    #[serde(default)]
+    pub dropped_swaths: u64,
+    /// Soundings in the tracker's map.
+    #[serde(default)]
+    pub map_soundings: u64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -146,6 +166,9 @@ pub struct HealthSnapshot {
     /// request kind, `{"request": "<key>"}`.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub extra: BTreeMap<String, serde_json::Value>,
+    /// Coverage of the model's footprint (see [`crate::coverage`]).
+    #[serde(default)]
+    pub coverage: crate::coverage::CoverageView,
 }
 
 /// What workers outside the core (registration, coverage) contribute to
@@ -257,17 +280,23 @@ pub fn answer(line: &[u8], snapshot: &HealthSnapshot) -> serde_json::Value {
         "status" => {
             let (overall, reasons) = snapshot.assess();
             json!({"state": overall, "reasons": reasons, "uptime_s": snapshot.uptime_s,
-                   "time_utc_ns": snapshot.time_utc_ns, "pipeline": snapshot.pipeline})
+                   "time_utc_ns": snapshot.time_utc_ns, "pipeline": snapshot.pipeline,
+                   "coverage": {"state": snapshot.coverage.state,
+                                "covered_fraction": snapshot.coverage.covered_fraction,
+                                "largest_gap_area_m2": snapshot.coverage.largest_gap_area_m2,
+                                "largest_gap_centre": snapshot.coverage.largest_gap_centre}})
         }
         "sensors" => json!({"sensors": snapshot.sensors}),
         "time" => json!({"time": snapshot.time}),
         "filters" => json!({"filters": snapshot.filters}),
         "registration" => json!({"registration": snapshot.registration}),
         "log" => json!({"log": snapshot.log}),
+        "coverage" => json!({"coverage": snapshot.coverage}),
         other => match snapshot.extra.get(other) {
             Some(v) => json!({other: v}),
             None => {
-                let mut known = vec!["status", "sensors", "time", "filters", "registration", "log"];
+                let mut known =
+                    vec!["status", "sensors", "time", "filters", "registration", "log", "coverage"];
                 known.extend(snapshot.extra.keys().map(String::as_str));
                 return json!({"ok": false, "error": format!(
                     "unknown request {other:?}; known: {}", known.join(", "))});
@@ -430,7 +459,7 @@ mod tests {
     #[test]
     fn every_request_kind_answers_ok() {
         let s = HealthSnapshot::default();
-        for r in ["status", "sensors", "time", "filters", "registration", "log"] {
+        for r in ["status", "sensors", "time", "filters", "registration", "log", "coverage"] {
             let a = answer(format!("{{\"request\":\"{r}\"}}").as_bytes(), &s);
             assert_eq!(a["ok"], true, "{r}: {a}");
             assert_eq!(a["request"], r);

@@ -99,6 +99,8 @@ pub struct RunReport {
     pub log_last_error: Option<String>,
     /// Processed values dropped because a consumer fell behind.
     pub dropped_processed: u64,
+    /// The clock model at the end of the run.
+    pub time: crate::pipeline::TimeSnapshot,
 }
 
 /// A consumer of filtered swaths (the registration worker): the core
@@ -167,6 +169,9 @@ struct CoreStatus {
     sensors: Vec<(String, String, seafuse_drivers::DecodeSummary)>,
     latency_p50_ms: f64,
     latency_p99_ms: f64,
+    time: crate::health::TimeHealth,
+    coverage: crate::coverage::CoverageView,
+    registration: crate::health::RegistrationHealth,
 }
 
 struct SourceHandle {
@@ -256,6 +261,18 @@ pub async fn run_with(
                 });
                 tasks.spawn(src.run(tx.clone(), stop_sources.clone()));
             }
+            // PPS edges join the raw stream as 16-byte records on their own
+            // thread; the processor knows the input by its name.
+            if let Some(p) = config.sensors.pps.as_ref().filter(|_| config.time.use_pps) {
+                let src = seafuse_drivers::pps::PpsSource::new(p);
+                sources.push(SourceHandle {
+                    name: p.name.clone(),
+                    kind: "pps".into(),
+                    stats: src.stats(),
+                });
+                src.spawn_raw(tx.clone(), stop_sources.clone())
+                    .map_err(|e| ServiceError::Source(format!("PPS {}: {e}", p.name)))?;
+            }
         }
         Mode::Replay { path, speed } => {
             let reader = LogReader::open(path)?;
@@ -316,6 +333,12 @@ pub async fn run_with(
             None
         }
     };
+    // On-board registration on its own thread; a replay waits for it so its
+    // results depend on the data alone (see `onboard::worker`).
+    let registration = crate::onboard::worker::Worker::spawn(
+        &config.registration,
+        matches!(mode, Mode::Replay { .. }),
+    );
     let log = sink.as_ref().map(LogSink::handle);
     let log_status = sink.as_ref().map(LogSink::status_cell);
     // Workers on filtered swaths (registration) join here: push a SwathTap
@@ -340,6 +363,9 @@ pub async fn run_with(
         pings_assembled: 0,
         pings_resolved: 0,
         latencies: VecDeque::new(),
+        onsite: crate::onsite::Onsite::from_config(&config),
+        log_status: log_status.clone(),
+        registration,
     };
     let core = tokio::spawn(core_task(core, rx, core_tx));
     let health = tokio::spawn(health_task(HealthInputs {
@@ -373,7 +399,7 @@ pub async fn run_with(
     if let Some(t) = socket_task {
         t.abort();
     }
-    let counters = result.map_err(|e| ServiceError::Source(format!("core task: {e}")))?;
+    let (counters, time) = result.map_err(|e| ServiceError::Source(format!("core task: {e}")))?;
     let tap_dropped: u64 = tap_drops.iter().map(|(_, d)| d.load(Ordering::Relaxed)).sum();
     let (log, log_error, log_last_error, sink_dropped) = match sink {
         Some(sink) => {
@@ -391,6 +417,7 @@ pub async fn run_with(
         log_error,
         log_last_error,
         dropped_processed: sink_dropped + tap_dropped,
+        time,
     })
 }
 
@@ -516,9 +543,24 @@ struct Core {
     pings_assembled: u64,
     pings_resolved: u64,
     latencies: VecDeque<u64>,
+    onsite: crate::onsite::Onsite,
+    /// What the log thread last published: the modem summary reports it.
+    log_status: Option<Arc<std::sync::Mutex<crate::log::SinkStatus>>>,
+    registration: Option<crate::onboard::worker::Worker>,
 }
 
 impl Core {
+    /// Whether the log is writing, and the free space under it.
+    fn log_state(&self) -> (bool, Option<u64>) {
+        let Some(cell) = &self.log_status else { return (false, None) };
+        let status = match cell.lock() {
+            Ok(g) => g,
+            Err(e) => e.into_inner(),
+        };
+        let logging = !matches!(status.writer.state, crate::log::LogState::Failed { .. });
+        (logging, status.writer.disk_free_bytes)
+    }
+
     fn input_for(&mut self, sensor: &str, bytes: &[u8]) -> usize {
         match self.processor.input_index(sensor) {
             Some(i) => i,
@@ -628,6 +670,19 @@ impl Core {
                     for tap in &self.taps {
                         tap.offer(&swath);
                     }
+                    let (logging, free) = self.log_state();
+                    if let Some(m) = self.onsite.on_swath(&swath, logging, free)
+                        && self.log.is_some()
+                    {
+                        self.entries.push(Entry::Json {
+                            topic: crate::onsite::MODEM_TOPIC.to_string(),
+                            time_utc_ns: swath.time_utc_ns,
+                            value: crate::onsite::modem_json(&m),
+                        });
+                    }
+                    if let Some(reg) = &self.registration {
+                        reg.offer(&swath);
+                    }
                     if self.log.is_some() {
                         self.entries.push(Entry::Swath(swath));
                     }
@@ -656,6 +711,33 @@ impl Core {
                 }
             }
         }
+    }
+
+    /// Logs what the registration worker has finished.
+    fn drain_registration(&mut self) {
+        let Some(reg) = self.registration.take() else { return };
+        reg.drain(|o| self.log_registration(o));
+        self.registration = Some(reg);
+    }
+
+    /// Registration outputs are processed data: queued after the chunk's
+    /// raw bytes under the processed policy, like swaths.
+    fn log_registration(&mut self, o: crate::onboard::worker::WorkerOutput) {
+        use crate::onboard::worker::WorkerOutput;
+        if self.log.is_none() {
+            return;
+        }
+        let (bytes, write): (usize, crate::log::WriteFn) = match o {
+            WorkerOutput::Update(u) => (
+                1024,
+                Box::new(move |w: &mut crate::log::LogWriter| w.write_registration_update(&u)),
+            ),
+            WorkerOutput::Fused(f) => {
+                let n = f.swath.soundings.len() * crate::log::FUSED_STRIDE;
+                (n, Box::new(move |w: &mut crate::log::LogWriter| w.write_fused(&f)))
+            }
+        };
+        self.entries.push(Entry::With { bytes, write });
     }
 
     fn status(&self, heartbeat: u64) -> CoreStatus {
@@ -692,6 +774,9 @@ impl Core {
             sensors,
             latency_p50_ms: pct(0.5),
             latency_p99_ms: pct(0.99),
+            time: self.processor.time_snapshot().health(),
+            coverage: self.onsite.view(),
+            registration: crate::onboard::worker::health(self.registration.as_ref()),
         }
     }
 }
@@ -700,14 +785,18 @@ async fn core_task(
     mut core: Core,
     mut rx: mpsc::Receiver<SourceMessage>,
     status: watch::Sender<CoreStatus>,
-) -> ProcessorCounters {
+) -> (ProcessorCounters, crate::pipeline::TimeSnapshot) {
     let mut heartbeat = 0u64;
     let mut beat = tokio::time::interval(HEARTBEAT);
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     loop {
         tokio::select! {
             msg = rx.recv() => match msg {
-                Some(m) => core.on_message(m).await,
+                Some(m) => {
+                    core.on_message(m).await;
+                    core.drain_registration();
+                    core.send_entries().await;
+                }
                 None => break,
             },
             _ = beat.tick() => {
@@ -719,9 +808,12 @@ async fn core_task(
     let mut outputs = std::mem::take(&mut core.outputs);
     core.processor.finish(&mut outputs);
     core.emit(&mut outputs, None);
+    if let Some(reg) = core.registration.take() {
+        reg.finish(|o| core.log_registration(o));
+    }
     core.send_entries().await;
     let _ = status.send(core.status(heartbeat + 1));
-    core.processor.counters().clone()
+    (core.processor.counters().clone(), core.processor.time_snapshot())
 }
 
 struct HealthInputs {
@@ -842,7 +934,7 @@ async fn health_task(h: HealthInputs) {
             time_utc_ns: RxTime::now().utc_ns,
             uptime_s: started.elapsed().as_secs_f64(),
             sensors,
-            time: crate::health::TimeHealth { pps_state: "absent".into(), ..Default::default() },
+            time: status.time.clone(),
             pipeline: PipelineHealth {
                 pings: status.counters.pings,
                 soundings: status.counters.soundings,
@@ -853,12 +945,10 @@ async fn health_task(h: HealthInputs) {
                 heartbeat: status.heartbeat,
             },
             filters: status.filters.clone(),
-            registration: crate::health::RegistrationHealth {
-                state: "disabled".into(),
-                ..Default::default()
-            },
+            registration: status.registration.clone(),
             log: log_health,
             extra: Default::default(),
+            coverage: status.coverage.clone(),
         };
         shared.apply(&mut snapshot);
         if let Some(n) = &notifier {

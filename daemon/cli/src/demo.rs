@@ -32,6 +32,10 @@ pub struct Args {
     /// The report as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Also run the on-board drift tracker in the replay and score its
+    /// corrections against truth (slower: the replay waits for it).
+    #[arg(long)]
+    pub onboard: bool,
 }
 
 /// Bounds the demo holds itself to; exit status 1 when one is missed.
@@ -59,8 +63,30 @@ pub struct DemoReport {
     pub outlier_precision: f64,
     pub good_flagged_fraction: f64,
     pub registration: Option<RegistrationSummary>,
+    pub clock: ClockSummary,
+    /// The on-board tracker's corrections against truth (`--onboard`).
+    pub onboard: Option<crate::demo_onboard::OnboardSummary>,
     pub failures: Vec<String>,
 }
+
+/// The clock model against the simulated clocks.
+#[derive(Debug, Clone, Serialize)]
+pub struct ClockSummary {
+    /// How the pings were put on UTC.
+    pub ping_time: seafuse::pipeline::QualityCounts,
+    /// Host clock state against PPS at the end.
+    pub pps_state: String,
+    /// UTC minus the sonar's time stamp at the last ping: estimated, true.
+    pub sonar_offset_s: f64,
+    pub sonar_offset_truth_s: f64,
+    /// Their difference, microseconds.
+    pub sonar_offset_error_us: f64,
+}
+
+/// Pings that must be on PPS-disciplined time, and the sonar offset error
+/// allowed (issue 5: better than 100 µs).
+const MIN_PPS_PINGS: f64 = 0.9;
+const MAX_SONAR_OFFSET_ERROR_US: f64 = 100.0;
 
 #[derive(Debug, Clone, Serialize)]
 pub struct RegistrationSummary {
@@ -81,7 +107,7 @@ pub struct RegistrationSummary {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let report = run_demo(&args.out, args.scenario.as_deref())?;
+    let report = run_demo_with(&args.out, args.scenario.as_deref(), args.onboard)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -92,6 +118,15 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 
 /// Simulates, replays through the pipeline, registers and scores.
 pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoReport> {
+    run_demo_with(out, scenario, false)
+}
+
+/// [`run_demo`], with the on-board tracker in the replay when `onboard`.
+pub fn run_demo_with(
+    out: &Path,
+    scenario: Option<&Path>,
+    onboard: bool,
+) -> anyhow::Result<DemoReport> {
     let scenario = match scenario {
         Some(p) => Scenario::from_file(p)?,
         None => Scenario::from_toml(NOMINAL, "sim/scenarios/nominal.toml")?,
@@ -110,6 +145,9 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
     let log_dir = out.join("log");
     clean_dir(&log_dir)?;
     config.log.dir = log_dir.clone();
+    if onboard {
+        crate::demo_onboard::configure(&sim, out, &mut config)?;
+    }
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let run = runtime.block_on(service::run(
@@ -145,6 +183,12 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         pg.points.iter().map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]).collect(),
     );
     model.colours = Some(pg.colours.clone());
+    // The model and its true placement, for `seafuse export` / `report` on this log.
+    pg.write_ply(&out.join("photogrammetry.ply"))?;
+    let rows = pg.local_to_utm_rows();
+    let text: String =
+        rows.iter().map(|r| format!("{} {} {} {}\n", r[0], r[1], r[2], r[3])).collect();
+    std::fs::write(out.join("model_to_utm.txt"), text)?;
     let accepted = soundings_cloud(&swaths, true);
     let utm_to_local = invert(&pg.local_to_utm_rows());
     let registration = register_and_score(&model, &accepted, &swaths, &truth, &utm_to_local);
@@ -170,7 +214,31 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         seafuse::cloud::write_cloud(&fused, &cloud, None)?;
     }
 
+    let sonar = run.time.sensors.iter().find(|s| s.sensor == seafuse_sim::SensorId::Sonar.name());
+    let last_ping = sim.ping_count().checked_sub(1).and_then(|i| sim.ping(i));
+    let truth_offset =
+        last_ping.map_or(f64::NAN, |(p, _)| (p.stamp.utc_ns - p.stamp.sensor_ns) as f64 / 1e9);
+    let estimated = sonar.and_then(|s| s.offset_s).unwrap_or(f64::NAN);
+    let clock = ClockSummary {
+        ping_time: run.counters.ping_time,
+        pps_state: run.time.pps.state.to_string(),
+        sonar_offset_s: estimated,
+        sonar_offset_truth_s: truth_offset,
+        sonar_offset_error_us: (estimated - truth_offset) * 1e6,
+    };
+
     let mut failures = Vec::new();
+    let on_pps = clock.ping_time.pps as f64 / run.counters.pings.max(1) as f64;
+    if on_pps < MIN_PPS_PINGS {
+        failures.push(format!("only {on_pps:.3} of the pings on PPS time (< {MIN_PPS_PINGS})"));
+    }
+    let offset_ok = clock.sonar_offset_error_us.abs() <= MAX_SONAR_OFFSET_ERROR_US;
+    if !offset_ok {
+        failures.push(format!(
+            "sonar clock offset off by {:.1} µs (> {MAX_SONAR_OFFSET_ERROR_US})",
+            clock.sonar_offset_error_us
+        ));
+    }
     if recall < MIN_RECALL {
         failures.push(format!("outlier recall {recall:.3} < {MIN_RECALL}"));
     }
@@ -193,6 +261,15 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
             None
         }
     };
+    let onboard = if onboard {
+        let o = crate::demo_onboard::score(&sim, &processed, &swaths, &truth)?;
+        if o.accepted == 0 {
+            failures.push("on-board registration accepted no correction".into());
+        }
+        Some(o)
+    } else {
+        None
+    };
     let soundings = swaths.iter().map(|s| s.soundings.len() as u64).sum();
     Ok(DemoReport {
         scenario: name,
@@ -209,6 +286,8 @@ pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoRepor
         outlier_precision: precision,
         good_flagged_fraction: good_flagged,
         registration,
+        clock,
+        onboard,
         failures,
     })
 }
@@ -244,6 +323,11 @@ pub fn config_for(sim: &Simulation) -> Config {
     c.georef.sonar.pitch_deg = s.mount_rpy_deg[1];
     c.georef.sonar.yaw_deg = s.mount_rpy_deg[2];
     c.georef.ins.lever_arm_m = [0.0; 3];
+    // The transport latencies an integrator would have measured.
+    let clocks = &sim.scenario.clocks;
+    for (sensor, clock) in [("sonar", &clocks.sonar), ("ins", &clocks.ins), ("dvl", &clocks.dvl)] {
+        c.time.latency_s.insert(sensor.to_string(), clock.latency_s);
+    }
     c
 }
 
@@ -378,6 +462,24 @@ fn print_report(r: &DemoReport) {
             g.seconds
         ),
         None => println!("  registration       failed"),
+    }
+    {
+        let c = &r.clock;
+        println!(
+            "  clock              PPS {}; pings on PPS time {} of {} (locking {}, holdover {}, host time {}); sonar offset {:.6} s vs true {:.6} s ({:+.1} µs)",
+            c.pps_state,
+            c.ping_time.pps,
+            r.pings,
+            c.ping_time.pps_locking,
+            c.ping_time.pps_holdover,
+            c.ping_time.host_latency,
+            c.sonar_offset_s,
+            c.sonar_offset_truth_s,
+            c.sonar_offset_error_us
+        );
+    }
+    if let Some(o) = &r.onboard {
+        crate::demo_onboard::print(o);
     }
     println!("  raw log            {}", r.raw_log);
     println!("  processed log      {}", r.processed_log);

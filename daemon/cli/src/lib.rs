@@ -4,9 +4,12 @@
 
 pub mod decode;
 pub mod demo;
+pub mod demo_onboard;
 pub mod export;
+pub mod figures;
 pub mod health;
 pub mod process;
 pub mod recover;
 pub mod register;
 pub mod report;
+pub mod survey;
