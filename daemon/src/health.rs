@@ -481,19 +481,19 @@ mod tests {
     #[test]
     fn workers_add_request_kinds_and_registration() {
         let shared = HealthShared::default();
-        shared.set("coverage", serde_json::json!({"percent": 42.0}));
+        shared.set("acoustic_link", serde_json::json!({"percent": 42.0}));
         shared.set_registration(RegistrationHealth { state: "lost".into(), ..Default::default() });
         let mut s = HealthSnapshot::default();
         shared.apply(&mut s);
-        let a = answer(b"{\"request\":\"coverage\"}", &s);
+        let a = answer(b"{\"request\":\"acoustic_link\"}", &s);
         assert_eq!(a["ok"], true, "{a}");
-        assert_eq!(a["coverage"]["percent"], 42.0);
+        assert_eq!(a["acoustic_link"]["percent"], 42.0);
         let a = answer(b"{\"request\":\"registration\"}", &s);
         assert_eq!(a["registration"]["state"], "lost");
         let (overall, reasons) = s.assess();
         assert_eq!(overall, Overall::Degraded, "{reasons:?}");
         let a = answer(b"{\"request\":\"nothing\"}", &s);
-        assert!(a["error"].as_str().unwrap().contains("coverage"), "{a}");
+        assert!(a["error"].as_str().unwrap().contains("acoustic_link"), "{a}");
     }
 
     #[test]

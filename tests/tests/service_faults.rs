@@ -472,7 +472,7 @@ fn can_frames_are_logged_raw_and_the_bus_shows_in_health() {
         Ok((CanFrameSocket::from_fd(fd)?, "socketpair".to_string()))
     });
     let shared = HealthShared::default();
-    shared.set("coverage", serde_json::json!({"cells": 3}));
+    shared.set("acoustic_link", serde_json::json!({"cells": 3}));
     let ext = Extensions { can_opener: Some(opener), health: shared, ..Default::default() };
     let svc = start(config, ext);
     let mut bus = std::fs::File::from(bus);
@@ -492,9 +492,9 @@ fn can_frames_are_logged_raw_and_the_bus_shows_in_health() {
         })
     });
     // A worker's own answer is a request kind of its own.
-    let a = feed::ask(&svc.socket, b"{\"request\":\"coverage\"}\n");
+    let a = feed::ask(&svc.socket, b"{\"request\":\"acoustic_link\"}\n");
     assert_eq!(a["ok"], true, "{a}");
-    assert_eq!(a["coverage"]["cells"], 3);
+    assert_eq!(a["acoustic_link"]["cells"], 3);
     let report = svc.finish();
     assert!(report.log_error.is_none());
     let (raw, _) = feed::raw_bytes_in(&dir.path().join("log"));
