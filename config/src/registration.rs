@@ -8,6 +8,70 @@ use crate::Validator;
 use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
+/// Which coarse search runs before the fine ICP.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CoarseSearch {
+    /// Gravity-aligned 4-DOF search for a z-up model, the 6-DOF global
+    /// search for one that is not or when the 4-DOF answer is not confident.
+    #[default]
+    Auto,
+    /// Only the 4-DOF search (x, y, z, yaw; roll and pitch from the INS).
+    Gravity,
+    /// Only the 6-DOF global search (FPFH features + RANSAC).
+    Global,
+}
+
+/// Approximate placement of a model kept in a local frame:
+/// `world = origin + scale · Rz(−heading) · local`, i.e. the model's +y axis
+/// points `heading_deg` clockwise from grid north.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelPlacement {
+    /// Where the model's local origin lies: easting, northing, height (metres, same CRS as the soundings).
+    pub origin: [f64; 3],
+    /// Grid heading of the model's +y axis, degrees clockwise from north.
+    #[serde(default)]
+    pub heading_deg: f64,
+    /// Metres in the world per model unit (a PG model of uncertain scale: about 1).
+    #[serde(default = "one")]
+    pub scale: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+impl ModelPlacement {
+    /// 4×4 row-major, model frame → world.
+    pub fn model_to_world(&self) -> [[f64; 4]; 4] {
+        let (s, c) = (-self.heading_deg.to_radians()).sin_cos();
+        let k = self.scale;
+        [
+            [k * c, -k * s, 0.0, self.origin[0]],
+            [k * s, k * c, 0.0, self.origin[1]],
+            [0.0, 0.0, k, self.origin[2]],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    }
+
+    /// 4×4 row-major, world → model frame (the registration's initial guess).
+    pub fn world_to_model(&self) -> [[f64; 4]; 4] {
+        let (s, c) = (-self.heading_deg.to_radians()).sin_cos();
+        let k = 1.0 / self.scale;
+        let o = self.origin;
+        // Rᵀ (w − o) / scale
+        let r = [[k * c, k * s, 0.0], [-k * s, k * c, 0.0], [0.0, 0.0, k]];
+        let t = [0, 1, 2].map(|i| -(r[i][0] * o[0] + r[i][1] * o[1] + r[i][2] * o[2]));
+        [
+            [r[0][0], r[0][1], r[0][2], t[0]],
+            [r[1][0], r[1][1], r[1][2], t[1]],
+            [r[2][0], r[2][1], r[2][2], t[2]],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    }
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RegistrationConfig {
@@ -27,6 +91,20 @@ pub struct RegistrationConfig {
     pub min_overlap: usize,
     /// Hessian eigenvalue ratio below which a direction is reported as unconstrained.
     pub degenerate_ratio: f64,
+    /// Which coarse search runs.
+    pub coarse: CoarseSearch,
+    /// Seabed inclination difference (model vs soundings) above which the
+    /// model counts as not z-up, degrees.
+    pub max_tilt_deg: f64,
+    /// Global search voxel, metres (default: model horizontal diagonal / 100).
+    pub global_voxel_m: Option<f64>,
+    /// RANSAC triples drawn by the global search.
+    pub global_iterations: usize,
+    /// Seed of the global search's sampler (same seed, same answer).
+    pub seed: u64,
+    /// Approximate placement of a model in a local frame; none for a
+    /// georeferenced model (same CRS as the soundings).
+    pub placement: Option<ModelPlacement>,
 }
 
 impl Default for RegistrationConfig {
@@ -40,11 +118,24 @@ impl Default for RegistrationConfig {
             min_fitness: 0.7,
             min_overlap: 200,
             degenerate_ratio: 1e-4,
+            coarse: CoarseSearch::Auto,
+            max_tilt_deg: 5.0,
+            global_voxel_m: None,
+            global_iterations: 60_000,
+            seed: 0x05EA_F05E,
+            placement: None,
         }
     }
 }
 
 impl RegistrationConfig {
+    /// This section's problems alone (for tools that take only `[registration]`).
+    pub fn problems(&self) -> Vec<crate::Problem> {
+        let mut v = Validator::default();
+        self.validate(&mut v);
+        v.into_problems()
+    }
+
     pub(crate) fn validate(&self, v: &mut Validator) {
         if let Some(x) = self.voxel_m {
             v.range("registration.voxel_m", x, 0.001, 10.0);
@@ -63,6 +154,28 @@ impl RegistrationConfig {
             self.min_overlap,
             "must be at least 10",
         );
+        v.range("registration.max_tilt_deg", self.max_tilt_deg, 0.0, 90.0);
+        if let Some(x) = self.global_voxel_m {
+            v.range("registration.global_voxel_m", x, 0.005, 20.0);
+        }
+        v.check(
+            (1_000..=10_000_000).contains(&self.global_iterations),
+            "registration.global_iterations",
+            self.global_iterations,
+            "must be between 1000 and 10000000",
+        );
+        if let Some(p) = &self.placement {
+            for (k, x) in p.origin.iter().enumerate() {
+                v.check(
+                    x.is_finite() && x.abs() < 1e8,
+                    &format!("registration.placement.origin[{k}]"),
+                    x,
+                    "must be a finite coordinate",
+                );
+            }
+            v.range("registration.placement.heading_deg", p.heading_deg, -360.0, 360.0);
+            v.range("registration.placement.scale", p.scale, 0.5, 2.0);
+        }
     }
 }
 
@@ -88,5 +201,57 @@ mod tests {
             toml::from_str("model = \"wreck.ply\"\nvoxel_m = 0.1\n").unwrap();
         assert_eq!(c.voxel_m, Some(0.1));
         assert!(toml::from_str::<RegistrationConfig>("voxle_m = 0.1").is_err());
+        let c: RegistrationConfig = toml::from_str(
+            "coarse = \"global\"\n[placement]\norigin = [456000.0, 3980000.0, -60.0]\nheading_deg = 90\n",
+        )
+        .unwrap();
+        assert_eq!(c.coarse, CoarseSearch::Global);
+        let p = c.placement.unwrap();
+        assert_eq!(p.scale, 1.0);
+        assert!(toml::from_str::<RegistrationConfig>("coarse = \"sideways\"").is_err());
+    }
+
+    #[test]
+    fn placement_maps_model_to_world_and_back() {
+        let p = ModelPlacement {
+            origin: [456_000.0, 3_980_000.0, -60.0],
+            heading_deg: 90.0,
+            scale: 1.02,
+        };
+        let (f, b) = (p.model_to_world(), p.world_to_model());
+        let apply = |m: &[[f64; 4]; 4], q: [f64; 3]| {
+            [0, 1, 2].map(|i| m[i][0] * q[0] + m[i][1] * q[1] + m[i][2] * q[2] + m[i][3])
+        };
+        // Heading 90°: the model's +y points east.
+        let w = apply(&f, [0.0, 10.0, 0.0]);
+        assert!((w[0] - 456_010.2).abs() < 1e-6 && (w[1] - 3_980_000.0).abs() < 1e-6, "{w:?}");
+        let back = apply(&b, w);
+        assert!(back.iter().zip([0.0, 10.0, 0.0]).all(|(a, e)| (a - e).abs() < 1e-6), "{back:?}");
+    }
+
+    #[test]
+    fn bad_placement_and_global_settings_are_named() {
+        let c = RegistrationConfig {
+            global_iterations: 5,
+            max_tilt_deg: 120.0,
+            placement: Some(ModelPlacement {
+                origin: [f64::NAN, 0.0, 0.0],
+                heading_deg: 0.0,
+                scale: 3.0,
+            }),
+            ..Default::default()
+        };
+        let mut v = Validator::default();
+        c.validate(&mut v);
+        let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
+        assert_eq!(
+            keys,
+            vec![
+                "registration.max_tilt_deg",
+                "registration.global_iterations",
+                "registration.placement.origin[0]",
+                "registration.placement.scale"
+            ]
+        );
     }
 }

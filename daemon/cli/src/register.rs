@@ -4,7 +4,7 @@
 
 use anyhow::Context;
 use seafuse::cloud::{self, PointCloud};
-use seafuse::registration::{self, Params, PreparedModel};
+use seafuse::registration::{self, CoarseMethod, Params, PreparedModel};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;
@@ -39,11 +39,90 @@ pub struct Args {
     #[arg(long)]
     pub yaw_step: Option<f64>,
     /// Estimate a scale factor as well (PG model of uncertain scale).
+    #[arg(long, alias = "scale")]
+    pub estimate_scale: bool,
+    /// Least fraction of soundings over the model that must fit it (default 0.7).
     #[arg(long)]
-    pub scale: bool,
-    /// Least fraction of soundings over the model that must fit it.
-    #[arg(long, default_value_t = Params::default().min_fitness)]
-    pub min_fitness: f64,
+    pub min_fitness: Option<f64>,
+    /// Least number of soundings over the model (default 200).
+    #[arg(long)]
+    pub min_overlap: Option<usize>,
+    /// Coarse search: auto (4-DOF for a z-up model, else or if unsure 6-DOF), gravity, global.
+    #[arg(long)]
+    pub coarse: Option<CoarseMethod>,
+    /// Seabed inclination difference above which the model is not z-up, degrees (default 5).
+    #[arg(long)]
+    pub max_tilt: Option<f64>,
+    /// Global search voxel, metres (default: model horizontal diagonal / 100).
+    #[arg(long)]
+    pub global_voxel: Option<f64>,
+    /// RANSAC triples drawn by the global search (default 60000).
+    #[arg(long)]
+    pub global_iterations: Option<usize>,
+    /// Seed of the global search's sampler.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Approximate placement of a local-frame model: its origin "E,N,Z" in the soundings' frame.
+    #[arg(long, value_name = "E,N,Z")]
+    pub placement_origin: Option<String>,
+    /// Placement heading: the model's +y axis, degrees clockwise from grid north.
+    #[arg(long, requires = "placement_origin")]
+    pub placement_heading: Option<f64>,
+    /// Placement scale: metres per model unit.
+    #[arg(long, requires = "placement_origin")]
+    pub placement_scale: Option<f64>,
+    /// Take the `[registration]` settings of a seafused config; the flags above override them.
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+}
+
+fn parse_origin(text: &str) -> anyhow::Result<[f64; 3]> {
+    let v: Vec<f64> = text
+        .split(',')
+        .map(|w| {
+            w.trim().parse::<f64>().with_context(|| format!("--placement-origin: bad number {w:?}"))
+        })
+        .collect::<anyhow::Result<_>>()?;
+    match v.as_slice() {
+        [e, n, z] => Ok([*e, *n, *z]),
+        [e, n] => Ok([*e, *n, 0.0]),
+        _ => anyhow::bail!("--placement-origin: expected E,N or E,N,Z, got {text:?}"),
+    }
+}
+
+/// Config section (or defaults), then the flags on top, validated as the service would.
+fn settings(args: &Args) -> anyhow::Result<Params> {
+    let mut c = match &args.config {
+        Some(path) => seafuse_config::Config::load(path)?.registration,
+        None => seafuse_config::RegistrationConfig::default(),
+    };
+    c.voxel_m = args.voxel.or(c.voxel_m);
+    c.coarse_cell_m = args.coarse_cell.or(c.coarse_cell_m);
+    c.yaw_step_deg = args.yaw_step.or(c.yaw_step_deg);
+    c.estimate_scale |= args.estimate_scale;
+    c.min_fitness = args.min_fitness.unwrap_or(c.min_fitness);
+    c.min_overlap = args.min_overlap.unwrap_or(c.min_overlap);
+    c.max_tilt_deg = args.max_tilt.unwrap_or(c.max_tilt_deg);
+    c.global_voxel_m = args.global_voxel.or(c.global_voxel_m);
+    c.global_iterations = args.global_iterations.unwrap_or(c.global_iterations);
+    c.seed = args.seed.unwrap_or(c.seed);
+    if let Some(o) = &args.placement_origin {
+        c.placement = Some(seafuse_config::ModelPlacement {
+            origin: parse_origin(o)?,
+            heading_deg: args.placement_heading.unwrap_or(0.0),
+            scale: args.placement_scale.unwrap_or(1.0),
+        });
+    }
+    let problems = c.problems();
+    if !problems.is_empty() {
+        let text: Vec<String> = problems.iter().map(|p| p.to_string()).collect();
+        anyhow::bail!("bad registration settings: {}", text.join("; "));
+    }
+    let mut params = Params::from_config(&c);
+    if let Some(m) = args.coarse {
+        params.coarse = m;
+    }
+    Ok(params)
 }
 
 fn read_transform(path: &PathBuf) -> anyhow::Result<[[f64; 4]; 4]> {
@@ -69,14 +148,7 @@ fn read_transform(path: &PathBuf) -> anyhow::Result<[[f64; 4]; 4]> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let params = Params {
-        voxel: args.voxel,
-        coarse_cell: args.coarse_cell,
-        yaw_step_deg: args.yaw_step,
-        estimate_scale: args.scale,
-        min_fitness: args.min_fitness,
-        ..Params::default()
-    };
+    let params = settings(&args)?;
     let t = Instant::now();
     let model_cloud = cloud::read_cloud(&args.model)?;
     let soundings = cloud::read_cloud(&args.soundings)?;

@@ -99,6 +99,36 @@ pub struct Params {
     pub global_iterations: usize,
     /// Seed of the global search's sampler.
     pub seed: u64,
+    /// An approximate answer (absolute 4×4 row-major, soundings → model),
+    /// e.g. from the model's configured placement: verified beside the
+    /// search's own candidates, so a wrong one costs nothing.
+    pub prior: Option<[[f64; 4]; 4]>,
+}
+
+impl Params {
+    /// The settings of a `[registration]` config section.
+    pub fn from_config(c: &seafuse_config::RegistrationConfig) -> Self {
+        Params {
+            voxel: c.voxel_m,
+            coarse_cell: c.coarse_cell_m,
+            yaw_step_deg: c.yaw_step_deg,
+            estimate_scale: c.estimate_scale,
+            min_fitness: c.min_fitness,
+            min_overlap: c.min_overlap,
+            degenerate_ratio: c.degenerate_ratio,
+            coarse: match c.coarse {
+                seafuse_config::CoarseSearch::Auto => CoarseMethod::Auto,
+                seafuse_config::CoarseSearch::Gravity => CoarseMethod::Gravity,
+                seafuse_config::CoarseSearch::Global => CoarseMethod::Global,
+            },
+            max_tilt_deg: c.max_tilt_deg,
+            global_voxel: c.global_voxel_m,
+            global_iterations: c.global_iterations,
+            seed: c.seed,
+            prior: c.placement.map(|p| p.world_to_model()),
+            ..Params::default()
+        }
+    }
 }
 
 impl Default for Params {
@@ -118,6 +148,7 @@ impl Default for Params {
             global_voxel: None,
             global_iterations: 60_000,
             seed: 0x05EA_F05E,
+            prior: None,
         }
     }
 }
@@ -263,11 +294,21 @@ const FEATURE_RADIUS: f64 = 5.0;
 /// Descriptors matched per cloud (matching costs their product).
 const MAX_KEYPOINTS: usize = 2500;
 
+/// Where a coarse hypothesis came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Proposer {
+    Gravity,
+    Global,
+    /// `Params::prior` (the model's configured placement).
+    Prior,
+}
+
 /// A coarse hypothesis and how it verified.
 #[derive(Debug, Clone, Copy, Serialize)]
 pub struct CandidateReport {
-    /// Which search proposed it: `gravity` or `global`.
-    pub method: CoarseMethod,
+    /// Which search proposed it.
+    pub method: Proposer,
     pub yaw_deg: f64,
     /// Angle of the hypothesis' rotation away from a pure yaw (0 for the gravity search).
     pub tilt_deg: f64,
@@ -484,7 +525,7 @@ fn verify(
     model: &PreparedModel,
     sound: &PreparedSoundings,
     start: Pose,
-    method: CoarseMethod,
+    method: Proposer,
     correlation: f64,
     params: &Params,
 ) -> Option<Verified> {
@@ -586,7 +627,7 @@ fn gravity_candidates(
         .iter()
         .filter_map(|cand| {
             let pose = Pose::from_yaw(cand.yaw, cand.translation);
-            verify(model, sound, pose, CoarseMethod::Gravity, cand.score, params)
+            verify(model, sound, pose, Proposer::Gravity, cand.score, params)
         })
         .collect()
 }
@@ -621,7 +662,7 @@ fn global_candidates(
     found
         .iter()
         .filter_map(|h| {
-            verify(model, sound, h.pose, CoarseMethod::Global, h.inliers as f64 / total, params)
+            verify(model, sound, h.pose, Proposer::Global, h.inliers as f64 / total, params)
         })
         .collect()
 }
@@ -662,10 +703,14 @@ pub fn register(
     let tilt = (plane_angle_deg(Vector3::from(model.up), z) - plane_angle_deg(sound_up, z)).abs();
     let z_up = tilt <= params.max_tilt_deg;
     let mut verified = Vec::new();
+    if let Some(prior) = &params.prior {
+        let pose = from_absolute(prior, model.origin, sound.origin);
+        verified.extend(verify(model, &sound, pose, Proposer::Prior, 1.0, params));
+    }
     let mut ran = (false, false);
     if params.coarse == CoarseMethod::Gravity || (params.coarse == CoarseMethod::Auto && z_up) {
         let tg = Instant::now();
-        verified = gravity_candidates(model, &sound, params);
+        verified.extend(gravity_candidates(model, &sound, params));
         ran.0 = true;
         seconds.coarse_gravity = tg.elapsed().as_secs_f64();
     }

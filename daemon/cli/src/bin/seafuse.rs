@@ -24,7 +24,7 @@ enum Command {
     /// Georeference and filter recorded sonar + navigation files into soundings.
     Process(process::Args),
     /// Register soundings against a photogrammetry model.
-    Register(register::Args),
+    Register(Box<register::Args>),
     /// Ask a running seafused how it is.
     Health(health::Args),
     /// Write the fused cloud from a log.
@@ -48,7 +48,7 @@ fn main() -> ExitCode {
         Command::Demo(a) => demo::run(a),
         Command::Decode(a) => decode::run(a),
         Command::Process(a) => process::run(a),
-        Command::Register(a) => register::run(a),
+        Command::Register(a) => register::run(*a),
         Command::Health(a) => health::run(a),
         Command::Export(a) => export::run(a),
         Command::Report(a) => report::run(a),
