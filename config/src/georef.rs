@@ -66,11 +66,25 @@ pub struct SonarMountingConfig {
     pub roll_deg: f64,
     pub pitch_deg: f64,
     pub yaw_deg: f64,
+    /// The sonar stabilises its receive beams for roll: the 7027 detection
+    /// angles are then across-track angles from the vertical, not from the
+    /// sonar's own z axis, and are turned back into the sonar frame with
+    /// the roll at the ping. Only pings whose 7027 `applied_roll` is zero
+    /// are taken as stabilised (the 7k DFD: "roll value applied to gates;
+    /// zero if roll stabilization is ON"); a non-zero one says this ping was
+    /// not, and its angles are used as they are.
+    pub roll_stabilised: bool,
 }
 
 impl Default for SonarMountingConfig {
     fn default() -> Self {
-        Self { lever_arm_m: [0.6, 0.0, 0.1], roll_deg: 0.0, pitch_deg: 0.0, yaw_deg: 0.0 }
+        Self {
+            lever_arm_m: [0.6, 0.0, 0.1],
+            roll_deg: 0.0,
+            pitch_deg: 0.0,
+            yaw_deg: 0.0,
+            roll_stabilised: false,
+        }
     }
 }
 

@@ -49,6 +49,7 @@ fn mounted(lever: [f64; 3], rpy_deg: [f64; 3], ins: [f64; 3]) -> GeorefConfig {
             roll_deg: rpy_deg[0],
             pitch_deg: rpy_deg[1],
             yaw_deg: rpy_deg[2],
+            roll_stabilised: false,
         },
         ins: InsMountingConfig { lever_arm_m: ins },
         ..GeorefConfig::default()
@@ -375,5 +376,71 @@ mod flat_seabed_property {
             prop_assert!((f64::from(x.across) - (-sh * rel.x + ch * rel.y)).abs() < 1e-4);
             prop_assert!((f64::from(x.below_sonar) - rel.z).abs() < 1e-4);
         }
+    }
+}
+
+#[test]
+fn roll_stabilised_7027_angles_are_turned_back_into_the_sonar_frame() {
+    use seafuse::pipeline::unstabilise;
+    // Vehicle rolled 5° starboard down, sonar mounted with a further 2° of
+    // roll, flat seabed 6 m below a sonar at the vehicle reference point.
+    let depth = 50.0;
+    let seabed = depth + 6.0;
+    let g = Georeferencer::new(&mounted([0.0; 3], [2.0, 0.0, 0.0], [0.0; 3]));
+    let pose = nav(E_CM, N0, depth, 5.0, 0.0, 0.0);
+    let sonar_roll = 7f64.to_radians();
+    // A stabilised sonar steers its beams to fixed angles from the vertical.
+    let earth_angles = [-60.0, -30.0, 0.0, 30.0, 60.0];
+    let slant = |deg: f64| 6.0 / f64::to_radians(deg).cos();
+    let stabilised = || {
+        ping(
+            earth_angles
+                .iter()
+                .enumerate()
+                .map(|(i, &a)| beam(i as u16, a, 0.0, BeamRange::Slant(slant(a))))
+                .collect(),
+        )
+    };
+    let mut obs = stabilised();
+    unstabilise(&mut obs, 0.0, sonar_roll);
+    let swath = g.georeference(&obs, &pose).unwrap();
+    for (s, &a) in swath.soundings.iter().zip(&earth_angles) {
+        let across = 6.0 * f64::to_radians(a).tan();
+        assert!(mm(s.depth, seabed), "beam at {a}°: depth {}", s.depth);
+        // Heading north: across track is east.
+        assert!(mm(s.easting, E_CM + across * UTM_K0), "beam at {a}°: easting {}", s.easting);
+        assert!(mm(s.northing, N0), "beam at {a}°: northing {}", s.northing);
+    }
+    // Taken as sonar-frame angles instead, every beam lands 7° to port:
+    // the error a stabilised sonar makes when this is not handled.
+    let raw = g.georeference(&stabilised(), &pose).unwrap();
+    let nadir = &raw.soundings[2];
+    assert!((nadir.easting - (E_CM - 6.0 * sonar_roll.tan() * UTM_K0)).abs() < 0.05, "{nadir:?}");
+    // A ping whose applied roll is non-zero was not stabilised: untouched.
+    let mut obs = stabilised();
+    unstabilise(&mut obs, 0.01, sonar_roll);
+    assert_eq!(obs, stabilised());
+}
+
+#[test]
+fn a_ping_timed_on_host_receive_time_carries_its_timing_uncertainty() {
+    let g = Georeferencer::new(&mounted([0.0; 3], [0.0; 3], [0.0; 3]));
+    let n = nav(E_CM, N0, 10.0, 0.0, 0.0, 0.0);
+    let beams = || {
+        vec![
+            beam(0, 0.0, 0.0, BeamRange::Slant(6.0)),
+            beam(1, 45.0, 0.0, BeamRange::Slant(6.0 * 2f64.sqrt())),
+        ]
+    };
+    let pps = g.georeference(&ping(beams()), &n).unwrap().soundings;
+    // 10 ms of timing sigma while rolling at 0.1 rad/s and sinking at 0.2 m/s.
+    let host = PingObservation { time_sigma_s: 0.01, motion: [0.1, 0.0, 0.2], ..ping(beams()) };
+    let host = g.georeference(&host, &n).unwrap().soundings;
+    for (p, h) in pps.iter().zip(&host) {
+        let timing = 0.01 * (0.2 + f64::from(p.across) * 0.1);
+        let want = (f64::from(p.uncertainty).powi(2) + timing * timing).sqrt();
+        assert!((f64::from(h.uncertainty) - want).abs() < 1e-6, "{} vs {want}", h.uncertainty);
+        assert!(h.uncertainty > p.uncertainty);
+        assert_eq!((h.easting, h.northing, h.depth), (p.easting, p.northing, p.depth));
     }
 }

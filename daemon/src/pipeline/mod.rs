@@ -13,7 +13,7 @@ mod time;
 
 pub use nav::{NavExtractor, SampleTime, pd0_altitude};
 pub use processor::{
-    Input, Output, Processor, ProcessorCounters, ProcessorError, ping_observation,
+    Input, Output, Processor, ProcessorCounters, ProcessorError, ping_observation, unstabilise,
 };
 pub use time::{
     ClockCountersView, PpsSnapshot, QualityCounts, SensorClockSnapshot, TimeModel, TimeSnapshot,

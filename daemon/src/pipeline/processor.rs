@@ -171,6 +171,8 @@ pub struct Processor {
     time: TimeModel,
     nav: NavBuffer,
     georef: Georeferencer,
+    /// `georef.sonar.roll_stabilised`, with the mounting roll (radians).
+    roll_stabilised: Option<f64>,
     filters: FilterChain,
     /// Pings waiting for navigation: ping time, host arrival (monotonic ns), ping.
     held: VecDeque<(UtcTime, u64, Ping)>,
@@ -201,6 +203,11 @@ impl Processor {
             time,
             nav: NavBuffer::new(&config.georef)?,
             georef: Georeferencer::new(&config.georef),
+            roll_stabilised: config
+                .georef
+                .sonar
+                .roll_stabilised
+                .then(|| config.georef.sonar.roll_deg.to_radians()),
             filters: FilterChain::from_config(&config.filters)?,
             held: VecDeque::new(),
             now_mono_ns: 0,
@@ -490,6 +497,9 @@ impl Processor {
         };
         obs.time_sigma_s = time.sigma_s;
         obs.motion = self.motion_at(t);
+        if let (Some(mount_roll), Some(raw)) = (self.roll_stabilised, &ping.raw_detections) {
+            unstabilise(&mut obs, raw.applied_roll_rad, pose.attitude.to_euler().0 + mount_roll);
+        }
         match self.georef.georeference(&obs, &pose) {
             Ok(swath) => {
                 if let Some(filtered) = self.filters.push(swath) {
@@ -536,6 +546,22 @@ impl Processor {
         self.counters.swaths += 1;
         self.counters.soundings += swath.soundings.len() as u64;
         out.push(Output::Swath(swath));
+    }
+}
+
+/// Turns roll-stabilised 7027 angles (across-track from the vertical) into
+/// the sonar frame the georeferencing works in, when the ping says it was
+/// stabilised (`applied_roll` zero). A beam at `θ` from the vertical, with
+/// the sonar rolled by `φ` (starboard down), left the sonar at `θ + φ` from
+/// its own z axis: with roll `φ` a beam along the sonar's z axis points
+/// `φ` to port. `sonar_roll_rad` is the vehicle roll at the ping plus the
+/// mounting roll; pitch and yaw of the mounting are taken as small.
+pub fn unstabilise(obs: &mut PingObservation, applied_roll_rad: f32, sonar_roll_rad: f64) {
+    if applied_roll_rad != 0.0 || !sonar_roll_rad.is_finite() {
+        return;
+    }
+    for b in &mut obs.beams {
+        b.angle_rad += sonar_roll_rad;
     }
 }
 
