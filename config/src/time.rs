@@ -51,6 +51,11 @@ pub struct TimeConfig {
     /// `default_latency_s`. Subtracted from receive times before a sensor's
     /// clock is fitted to them, so it sets that clock's offset directly.
     pub latency_s: BTreeMap<String, f64>,
+    /// Per sensor (by name): a known offset of its clock, UTC minus its time
+    /// stamps, seconds, applied where the stamps are taken as UTC
+    /// (`trust_sensor_clocks`, or `seafuse process` on recorded files, which
+    /// carry no receive times to fit the clocks to). Unnamed sensors: 0.
+    pub offset_s: BTreeMap<String, f64>,
     /// Sliding window of a sensor clock's fit to receive times, seconds
     /// (at most 128 bins of it are kept).
     pub receive_window_s: f64,
@@ -88,6 +93,7 @@ impl Default for TimeConfig {
             host_latency_sigma_s: 0.01,
             trust_sensor_clocks: false,
             latency_s: BTreeMap::new(),
+            offset_s: BTreeMap::new(),
             receive_window_s: 120.0,
             receive_bin_s: 1.0,
             receive_outlier_s: 0.01,
@@ -120,6 +126,9 @@ impl TimeConfig {
         v.range("time.host_latency_sigma_s", self.host_latency_sigma_s, 0.0, 10.0);
         for (name, l) in &self.latency_s {
             v.range(&format!("time.latency_s.{name}"), *l, -1.0, 1.0);
+        }
+        for (name, o) in &self.offset_s {
+            v.range(&format!("time.offset_s.{name}"), *o, -86400.0, 86400.0);
         }
         v.range("time.receive_window_s", self.receive_window_s, 2.0, 3600.0);
         v.range("time.receive_bin_s", self.receive_bin_s, 0.05, 60.0);

@@ -12,6 +12,10 @@ use std::process::ExitCode;
 #[derive(Debug, clap::Args)]
 pub struct Args {
     /// Configuration (mounting, filters, ...); MB2250-on-Gavia defaults without it.
+    /// Recorded files carry no receive times, so every time stamp is taken
+    /// as UTC; a sensor whose clock is known to be off gets
+    /// `[time.offset_s] <name> = UTC minus its stamps` (the sonar is
+    /// `sonar`, a navigation file is named by its file stem).
     #[arg(long)]
     config: Option<PathBuf>,
     /// The sonar recording (.s7k).
@@ -39,6 +43,8 @@ pub struct Summary {
     pub soundings: u64,
     pub accepted: u64,
     pub no_nav_pings: u64,
+    /// Navigation samples taken from the files (or the 7k stream).
+    pub nav_samples: u64,
     pub first_ping_utc_ns: Option<i64>,
     pub last_ping_utc_ns: Option<i64>,
     pub span_s: f64,
@@ -51,13 +57,19 @@ pub fn process_files(
     config: &Config,
     sonar: &Path,
     nav: &[PathBuf],
-) -> anyhow::Result<(Vec<Swath>, u64)> {
+) -> anyhow::Result<(Vec<Swath>, seafuse::pipeline::ProcessorCounters)> {
     let mut inputs = Vec::new();
     let mut contents = Vec::new();
     for (i, path) in nav.iter().enumerate() {
         let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        inputs.push(Input::sniff(&format!("nav{i}"), &bytes));
+        // Named by the file (`ins.nmea` is sensor `ins`, so `time.offset_s.ins`
+        // applies to it), unless two files share a name.
+        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
+        let taken =
+            stem.is_empty() || stem == "sonar" || inputs.iter().any(|i: &Input| i.name == stem);
+        let name = if taken { format!("nav{i}") } else { stem.to_string() };
+        inputs.push(Input::sniff(&name, &bytes));
         contents.push(bytes);
     }
     let sonar_bytes =
@@ -69,7 +81,11 @@ pub fn process_files(
     // the whole recording rather than the live service's recent window.
     let mut config = config.clone();
     config.georef.nav_history_s = f64::from(u32::MAX);
+    let sonar_index = inputs.len() - 1;
     let mut processor = Processor::new(&config, inputs)?;
+    if !nav.is_empty() {
+        processor.ignore_navigation(sonar_index);
+    }
     let mut out = Vec::new();
     let mut swaths = Vec::new();
     let rx = RxTime::default();
@@ -81,7 +97,7 @@ pub fn process_files(
     }
     processor.finish(&mut out);
     collect(&mut out, &mut swaths);
-    Ok((swaths, processor.counters().no_nav))
+    Ok((swaths, processor.counters().clone()))
 }
 
 fn collect(out: &mut Vec<Output>, swaths: &mut Vec<Swath>) {
@@ -97,7 +113,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
-    let (swaths, no_nav) = process_files(&config, &args.sonar, &args.nav)?;
+    let (swaths, counters) = process_files(&config, &args.sonar, &args.nav)?;
+    let no_nav = counters.no_nav;
     let cloud = soundings_cloud(&swaths, args.accepted_only);
     let epsg = swaths.first().and_then(|s| utm_epsg(s.utm_zone));
     seafuse::cloud::write_cloud(&args.out, &cloud, epsg)
@@ -111,6 +128,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         soundings,
         accepted,
         no_nav_pings: no_nav,
+        nav_samples: counters.nav_samples,
         first_ping_utc_ns: first,
         last_ping_utc_ns: last,
         span_s: match (first, last) {

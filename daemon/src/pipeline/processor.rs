@@ -127,6 +127,8 @@ struct Sensor {
     last_rx: RxTime,
     /// The latest sensor time stamp given to the clock model.
     last_stamp: Option<i64>,
+    /// Navigation in this input's records feeds the navigation buffer.
+    use_nav: bool,
 }
 
 impl Sensor {
@@ -138,6 +140,7 @@ impl Sensor {
                 nav: NavExtractor::new(),
                 last_rx: RxTime::default(),
                 last_stamp: None,
+                use_nav: false,
             };
         }
         let decoder = match input.format {
@@ -158,6 +161,7 @@ impl Sensor {
             nav: NavExtractor::new(),
             last_rx: RxTime::default(),
             last_stamp: None,
+            use_nav: true,
         }
     }
 }
@@ -232,6 +236,15 @@ impl Processor {
         self.time.add_sensor(index, &input.name);
         self.sensors.push(Sensor::new(input, &self.pps_name));
         index
+    }
+
+    /// Stops input `sensor`'s records from feeding the navigation buffer
+    /// (a 7k stream's embedded navigation when navigation files are given);
+    /// its time stamps still drive its clock.
+    pub fn ignore_navigation(&mut self, sensor: usize) {
+        if let Some(s) = self.sensors.get_mut(sensor) {
+            s.use_nav = false;
+        }
     }
 
     /// Index of the input named `name`.
@@ -323,7 +336,7 @@ impl Processor {
                             time.label(stamp, r.rx);
                         }
                     }
-                    nav.extend(s.nav.nmea(&r));
+                    nav.extend(s.nav.nmea(&r).filter(|_| s.use_nav));
                 }
             }
             Decoder::Pd0(d) => {
@@ -339,7 +352,7 @@ impl Processor {
                         s.last_stamp = Some(stamp);
                         time.observe(sensor, stamp, e.rx);
                     }
-                    nav.extend(s.nav.pd0(&e));
+                    nav.extend(s.nav.pd0(&e).filter(|_| s.use_nav));
                 }
             }
             Decoder::Pd6(d) => {
@@ -355,7 +368,7 @@ impl Processor {
                         s.last_stamp = Some(stamp);
                         time.observe(sensor, stamp, r.rx);
                     }
-                    nav.extend(s.nav.pd6(&r));
+                    nav.extend(s.nav.pd6(&r).filter(|_| s.use_nav));
                 }
             }
             Decoder::Pps { partial } => {
@@ -381,8 +394,9 @@ impl Processor {
     /// Runs a 7k input's decoder on `bytes`, or to the end of its stream
     /// with `None`, collecting navigation and completed pings.
     fn decode_s7k(&mut self, sensor: usize, rx: RxTime, bytes: Option<&[u8]>) {
-        let Some(Sensor { decoder: Decoder::S7k { decoder, pings }, nav, last_stamp, .. }) =
-            self.sensors.get_mut(sensor)
+        let Some(Sensor {
+            decoder: Decoder::S7k { decoder, pings }, nav, last_stamp, use_nav, ..
+        }) = self.sensors.get_mut(sensor)
         else {
             return;
         };
@@ -401,7 +415,9 @@ impl Processor {
                     *last_stamp = Some(stamp);
                     time.observe(sensor, stamp, rx);
                 }
-                nav.s7k(&frame.header, &record, nav_out);
+                if *use_nav {
+                    nav.s7k(&frame.header, &record, nav_out);
+                }
                 pings.push(&frame.header, record, ping_out);
             }
         };

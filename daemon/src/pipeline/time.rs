@@ -125,6 +125,8 @@ pub struct TimeSnapshot {
 struct SensorTime {
     name: String,
     latency_ns: i64,
+    /// `time.offset_s` of this sensor, for stamps taken as UTC.
+    trusted_offset_ns: i64,
     clock: ReceiveClock,
     last: Option<(i64, UtcTime)>,
     samples: QualityCounts,
@@ -164,6 +166,7 @@ impl TimeModel {
             self.sensors.push(SensorTime {
                 name: String::new(),
                 latency_ns: 0,
+                trusted_offset_ns: 0,
                 clock: ReceiveClock::new(&self.cfg),
                 last: None,
                 samples: QualityCounts::default(),
@@ -172,6 +175,8 @@ impl TimeModel {
         if let Some(s) = self.sensors.get_mut(index) {
             s.name = name.to_string();
             s.latency_ns = (self.cfg.latency_of(name) * 1e9).round() as i64;
+            let offset = self.cfg.offset_s.get(name).copied().unwrap_or(0.0);
+            s.trusted_offset_ns = (offset * 1e9).round() as i64;
         }
     }
 
@@ -258,7 +263,9 @@ impl TimeModel {
     /// `rx` is the receive time of the bytes it came in.
     pub fn sensor_to_utc(&mut self, sensor: usize, sensor_ns: i64, rx: RxTime) -> UtcTime {
         if self.trusted(rx) {
-            let t = UtcTime { utc_ns: sensor_ns, sigma_s: 0.0, quality: TimeQuality::SensorTime };
+            let offset = self.sensors.get(sensor).map_or(0, |s| s.trusted_offset_ns);
+            let utc_ns = sensor_ns.saturating_add(offset);
+            let t = UtcTime { utc_ns, sigma_s: 0.0, quality: TimeQuality::SensorTime };
             return self.record(sensor, sensor_ns, t);
         }
         let sigma = self.cfg.host_latency_sigma_s;
