@@ -53,6 +53,12 @@ fn index(sensor: SensorId) -> usize {
 
 /// Feeds every sample's bytes, as the log would hold them, into a processor.
 fn run(sim: &Simulation, config: &Config) -> (Processor, Vec<Swath>) {
+    let (p, swaths, _) = run_all(sim, config);
+    (p, swaths)
+}
+
+/// As [`run`], also returning the pings refused for lack of navigation.
+fn run_all(sim: &Simulation, config: &Config) -> (Processor, Vec<Swath>, Vec<u32>) {
     let inputs = vec![
         Input { name: "sonar".into(), format: StreamFormat::S7k, network: true },
         Input { name: "ins".into(), format: StreamFormat::Nmea, network: false },
@@ -63,11 +69,15 @@ fn run(sim: &Simulation, config: &Config) -> (Processor, Vec<Swath>) {
     let mut wire = Wire::new();
     let mut out = Vec::new();
     let mut swaths = Vec::new();
+    let mut no_nav = Vec::new();
     let mut take = |out: &mut Vec<Output>| {
-        swaths.extend(out.drain(..).filter_map(|o| match o {
-            Output::Swath(s) => Some(s),
-            _ => None,
-        }))
+        for o in out.drain(..) {
+            match o {
+                Output::Swath(s) => swaths.push(s),
+                Output::NoNav { ping, .. } => no_nav.push(ping),
+                Output::Nav { .. } => {}
+            }
+        }
     };
     for sample in sim.samples() {
         if let Sample::Pps(e) = &sample {
@@ -81,7 +91,7 @@ fn run(sim: &Simulation, config: &Config) -> (Processor, Vec<Swath>) {
     }
     p.finish(&mut out);
     take(&mut out);
-    (p, swaths)
+    (p, swaths, no_nav)
 }
 
 fn perfect_clocks(mut s: Scenario) -> Scenario {
@@ -205,4 +215,40 @@ fn steps_and_pps_loss_are_ridden_through() {
     assert_eq!(sonar.counters.steps, 1, "{sonar:?}");
     let q = model.counters().ping_time;
     assert!(q.pps_holdover > 200, "{q:?}");
+}
+
+#[test]
+fn pings_beyond_the_extrapolation_limit_are_no_nav_never_guessed() {
+    // The INS goes silent for 3 s: pings up to 200 ms (the default
+    // `georef.max_extrapolation_s`) past its last fix are carried on, later
+    // ones are refused, counted and kept raw (no swath), until it returns.
+    let mut s = scenario();
+    let (start, duration) = (30.0, 3.0);
+    s.faults = vec![Fault::Dropout { sensor: SensorId::Ins, start_s: start, duration_s: duration }];
+    let sim = Simulation::new(s).unwrap();
+    let (p, swaths, no_nav) = run_all(&sim, &config_for(&sim, false));
+    let t0 = sim.start_utc_ns;
+    let times: BTreeMap<u32, f64> = (0..sim.ping_count())
+        .filter_map(|i| sim.ping(i))
+        .map(|(x, _)| (x.ping, (x.stamp.utc_ns - t0) as f64 / 1e9))
+        .collect();
+    let mission_s = |ping: u32| times[&ping];
+    let ins_period = 1.0 / sim.scenario.ins.rate_hz;
+    let last_fix = (start / ins_period).ceil() * ins_period - ins_period;
+    for &ping in &no_nav {
+        let t = mission_s(ping);
+        assert!(t > last_fix + 0.2 - 1e-3 && t < start + duration, "ping {ping} at {t:.3} s");
+    }
+    let swath_pings: std::collections::BTreeSet<u32> = swaths.iter().map(|s| s.ping).collect();
+    let mut refused_window = 0;
+    for (&ping, &t) in &times {
+        if t > last_fix + 0.21 && t < start + duration - 0.01 {
+            refused_window += 1;
+            assert!(no_nav.contains(&ping), "ping {ping} at {t:.3} s was posed");
+            assert!(!swath_pings.contains(&ping));
+        }
+    }
+    println!("{} pings refused (no_nav) in the {duration} s INS gap", no_nav.len());
+    assert!(refused_window > 40, "{refused_window}");
+    assert_eq!(p.counters().no_nav, no_nav.len() as u64);
 }
