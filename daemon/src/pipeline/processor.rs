@@ -658,6 +658,26 @@ mod tests {
     }
 
     #[test]
+    fn pps_records_split_across_chunks_are_read_whole_and_a_cut_one_counted() {
+        let input = Input { name: "pps".into(), format: StreamFormat::Nmea, network: false };
+        let mut p = Processor::new(&Config::default(), vec![input]).unwrap();
+        let edge = PpsEdge {
+            host_utc_ns: 1_718_182_801_000_002_000,
+            sequence: 7,
+            received: RxTime { mono_ns: 600_000_050_000, utc_ns: 1_718_182_801_000_052_000 },
+        };
+        let record = edge.to_record();
+        let mut out = Vec::new();
+        p.push(0, edge.received, &record[..5], &mut out);
+        p.push(0, edge.received, &record[5..], &mut out);
+        p.push(0, edge.received, &record[..3], &mut out);
+        assert_eq!(p.counters().pps_edges, 1);
+        assert_eq!(p.time_snapshot().pps.edges, 1);
+        p.finish(&mut out);
+        assert_eq!(p.counters().pps_bad_bytes, 3);
+    }
+
+    #[test]
     fn a_last_sentence_without_newline_still_counts_at_the_end() {
         let gga = seafuse_drivers::nmea::encode(
             *b"IN",
