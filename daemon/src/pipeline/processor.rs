@@ -127,6 +127,8 @@ struct Sensor {
     last_rx: RxTime,
     /// The latest sensor time stamp given to the clock model.
     last_stamp: Option<i64>,
+    /// Navigation in this input's records feeds the navigation buffer.
+    use_nav: bool,
 }
 
 impl Sensor {
@@ -138,6 +140,7 @@ impl Sensor {
                 nav: NavExtractor::new(),
                 last_rx: RxTime::default(),
                 last_stamp: None,
+                use_nav: false,
             };
         }
         let decoder = match input.format {
@@ -158,6 +161,7 @@ impl Sensor {
             nav: NavExtractor::new(),
             last_rx: RxTime::default(),
             last_stamp: None,
+            use_nav: true,
         }
     }
 }
@@ -171,6 +175,8 @@ pub struct Processor {
     time: TimeModel,
     nav: NavBuffer,
     georef: Georeferencer,
+    /// `georef.sonar.roll_stabilised`, with the mounting roll (radians).
+    roll_stabilised: Option<f64>,
     filters: FilterChain,
     /// Pings waiting for navigation: ping time, host arrival (monotonic ns), ping.
     held: VecDeque<(UtcTime, u64, Ping)>,
@@ -201,6 +207,11 @@ impl Processor {
             time,
             nav: NavBuffer::new(&config.georef)?,
             georef: Georeferencer::new(&config.georef),
+            roll_stabilised: config
+                .georef
+                .sonar
+                .roll_stabilised
+                .then(|| config.georef.sonar.roll_deg.to_radians()),
             filters: FilterChain::from_config(&config.filters)?,
             held: VecDeque::new(),
             now_mono_ns: 0,
@@ -225,6 +236,15 @@ impl Processor {
         self.time.add_sensor(index, &input.name);
         self.sensors.push(Sensor::new(input, &self.pps_name));
         index
+    }
+
+    /// Stops input `sensor`'s records from feeding the navigation buffer
+    /// (a 7k stream's embedded navigation when navigation files are given);
+    /// its time stamps still drive its clock.
+    pub fn ignore_navigation(&mut self, sensor: usize) {
+        if let Some(s) = self.sensors.get_mut(sensor) {
+            s.use_nav = false;
+        }
     }
 
     /// Index of the input named `name`.
@@ -316,7 +336,7 @@ impl Processor {
                             time.label(stamp, r.rx);
                         }
                     }
-                    nav.extend(s.nav.nmea(&r));
+                    nav.extend(s.nav.nmea(&r).filter(|_| s.use_nav));
                 }
             }
             Decoder::Pd0(d) => {
@@ -332,7 +352,7 @@ impl Processor {
                         s.last_stamp = Some(stamp);
                         time.observe(sensor, stamp, e.rx);
                     }
-                    nav.extend(s.nav.pd0(&e));
+                    nav.extend(s.nav.pd0(&e).filter(|_| s.use_nav));
                 }
             }
             Decoder::Pd6(d) => {
@@ -348,7 +368,7 @@ impl Processor {
                         s.last_stamp = Some(stamp);
                         time.observe(sensor, stamp, r.rx);
                     }
-                    nav.extend(s.nav.pd6(&r));
+                    nav.extend(s.nav.pd6(&r).filter(|_| s.use_nav));
                 }
             }
             Decoder::Pps { partial } => {
@@ -374,8 +394,9 @@ impl Processor {
     /// Runs a 7k input's decoder on `bytes`, or to the end of its stream
     /// with `None`, collecting navigation and completed pings.
     fn decode_s7k(&mut self, sensor: usize, rx: RxTime, bytes: Option<&[u8]>) {
-        let Some(Sensor { decoder: Decoder::S7k { decoder, pings }, nav, last_stamp, .. }) =
-            self.sensors.get_mut(sensor)
+        let Some(Sensor {
+            decoder: Decoder::S7k { decoder, pings }, nav, last_stamp, use_nav, ..
+        }) = self.sensors.get_mut(sensor)
         else {
             return;
         };
@@ -394,7 +415,9 @@ impl Processor {
                     *last_stamp = Some(stamp);
                     time.observe(sensor, stamp, rx);
                 }
-                nav.s7k(&frame.header, &record, nav_out);
+                if *use_nav {
+                    nav.s7k(&frame.header, &record, nav_out);
+                }
                 pings.push(&frame.header, record, ping_out);
             }
         };
@@ -490,6 +513,9 @@ impl Processor {
         };
         obs.time_sigma_s = time.sigma_s;
         obs.motion = self.motion_at(t);
+        if let (Some(mount_roll), Some(raw)) = (self.roll_stabilised, &ping.raw_detections) {
+            unstabilise(&mut obs, raw.applied_roll_rad, pose.attitude.to_euler().0 + mount_roll);
+        }
         match self.georef.georeference(&obs, &pose) {
             Ok(swath) => {
                 if let Some(filtered) = self.filters.push(swath) {
@@ -536,6 +562,22 @@ impl Processor {
         self.counters.swaths += 1;
         self.counters.soundings += swath.soundings.len() as u64;
         out.push(Output::Swath(swath));
+    }
+}
+
+/// Turns roll-stabilised 7027 angles (across-track from the vertical) into
+/// the sonar frame the georeferencing works in, when the ping says it was
+/// stabilised (`applied_roll` zero). A beam at `θ` from the vertical, with
+/// the sonar rolled by `φ` (starboard down), left the sonar at `θ + φ` from
+/// its own z axis: with roll `φ` a beam along the sonar's z axis points
+/// `φ` to port. `sonar_roll_rad` is the vehicle roll at the ping plus the
+/// mounting roll; pitch and yaw of the mounting are taken as small.
+pub fn unstabilise(obs: &mut PingObservation, applied_roll_rad: f32, sonar_roll_rad: f64) {
+    if applied_roll_rad != 0.0 || !sonar_roll_rad.is_finite() {
+        return;
+    }
+    for b in &mut obs.beams {
+        b.angle_rad += sonar_roll_rad;
     }
 }
 
@@ -613,6 +655,26 @@ mod tests {
             f(b"$INGGA,120000.00,3549.26,N,01434.50,E,1,,,-51.0,M,,,,*hh\r\n"),
             (StreamFormat::Nmea, false)
         );
+    }
+
+    #[test]
+    fn pps_records_split_across_chunks_are_read_whole_and_a_cut_one_counted() {
+        let input = Input { name: "pps".into(), format: StreamFormat::Nmea, network: false };
+        let mut p = Processor::new(&Config::default(), vec![input]).unwrap();
+        let edge = PpsEdge {
+            host_utc_ns: 1_718_182_801_000_002_000,
+            sequence: 7,
+            received: RxTime { mono_ns: 600_000_050_000, utc_ns: 1_718_182_801_000_052_000 },
+        };
+        let record = edge.to_record();
+        let mut out = Vec::new();
+        p.push(0, edge.received, &record[..5], &mut out);
+        p.push(0, edge.received, &record[5..], &mut out);
+        p.push(0, edge.received, &record[..3], &mut out);
+        assert_eq!(p.counters().pps_edges, 1);
+        assert_eq!(p.time_snapshot().pps.edges, 1);
+        p.finish(&mut out);
+        assert_eq!(p.counters().pps_bad_bytes, 3);
     }
 
     #[test]
