@@ -106,6 +106,9 @@ pub struct OnboardConfig {
     /// Jump gate: largest Mahalanobis distance of a change from the last
     /// accepted correction (covariances of both plus the allowed drift).
     pub jump_gate_sigma: f64,
+    /// Factor on the ICP covariance (σ² H⁻¹ ignores correlated residuals)
+    /// before it weighs an update against the held correction.
+    pub measurement_inflation: f64,
     /// How fast the navigation error may grow, m/s (the jump gate's process noise).
     pub drift_mps: f64,
     /// How fast the heading error may grow, degrees/s.
@@ -141,11 +144,12 @@ impl Default for OnboardConfig {
             min_overlap_soundings: 8000,
             max_update_soundings: 20_000,
             min_fitness: 0.5,
-            max_inlier_rmse_m: 0.06,
+            max_inlier_rmse_m: 0.04,
             min_correspondences: 2000,
             jump_gate_sigma: 5.0,
+            measurement_inflation: 100.0,
             drift_mps: 0.1,
-            drift_deg_per_s: 0.05,
+            drift_deg_per_s: 0.005,
             degenerate_ratio: 1e-3,
             lost_after_s: 10.0,
             lost_after_rejections: 6,
@@ -196,6 +200,7 @@ impl OnboardConfig {
             "must be at least 50",
         );
         v.range(&k("jump_gate_sigma"), self.jump_gate_sigma, 1.0, 100.0);
+        v.range(&k("measurement_inflation"), self.measurement_inflation, 1.0, 1e6);
         v.range(&k("drift_mps"), self.drift_mps, 0.0, 10.0);
         v.range(&k("drift_deg_per_s"), self.drift_deg_per_s, 0.0, 10.0);
         v.range(&k("degenerate_ratio"), self.degenerate_ratio, 0.0, 0.5);

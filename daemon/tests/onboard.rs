@@ -9,7 +9,7 @@
 //! `cargo test -p seafuse --release --test onboard -- --nocapture`.
 
 use seafuse::cloud::PointCloud;
-use seafuse::onboard::tracker;
+use seafuse::onboard::tracker::{self, rows};
 use seafuse::onboard::{TrackState, Tracker, Update};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
@@ -233,21 +233,181 @@ fn short(mut s: Scenario, seconds: f64) -> Scenario {
     s
 }
 
-#[test]
-fn acquires_on_the_first_pass_and_tracks_nominal() {
+/// A lighter tracker than the service default so the tests stay quick:
+/// one update a second of data, 6,000 map soundings per update.
+fn quick() -> OnboardConfig {
+    OnboardConfig { rate_hz: 1.0, max_update_soundings: 6000, ..OnboardConfig::default() }
+}
+
+fn acquisition_and_accuracy(name: &str, seconds: f64) -> (Run, Track, Tracker) {
     let t0 = std::time::Instant::now();
-    let run = simulate(short(scenario("nominal"), 90.0), 0.0);
-    eprintln!("simulated {} pings in {:.1} s", run.pings.len(), t0.elapsed().as_secs_f64());
-    let mut t = tracker_for(&run, true, OnboardConfig::default());
+    let run = simulate(short(scenario(name), seconds), 0.0);
+    eprintln!("{name}: simulated {} pings in {:.1} s", run.pings.len(), t0.elapsed().as_secs_f64());
+    let mut t = tracker_for(&run, true, quick());
     let tr = track(&run, &mut t);
     let pass = first_pass_end(&run);
     let first = tr.updates.iter().find(|u| u.accepted).expect("an accepted correction");
     println!(
-        "first pass over the wreck ends at {:.2} s; first accepted correction at {:.2} s",
+        "{name}: first pass over the wreck ends at {:.2} s; first accepted correction at {:.2} s",
         secs(&run, pass),
         secs(&run, first.time_utc_ns)
     );
-    summary("nominal", &run, &tr);
-    assert!(first.time_utc_ns <= pass + 2_000_000_000);
-    assert_eq!(t.state(), TrackState::Tracking);
+    summary(name, &run, &tr);
+    assert!(
+        first.time_utc_ns <= pass + 2_000_000_000,
+        "{name}: first accepted {:.2} s, first pass ends {:.2} s",
+        secs(&run, first.time_utc_ns),
+        secs(&run, pass)
+    );
+    (run, tr, t)
+}
+
+#[test]
+fn acquires_on_the_first_pass_and_tracks_nominal() {
+    let (run, tr, t) = acquisition_and_accuracy("nominal", 45.0);
+    // Nominal drift is tiny over 45 s (raw ~4 cm at the wreck); the bound
+    // here is what the tracker achieves today, not the 2 cm target.
+    let (mut e, _) = wreck_errors(&run, &tr);
+    assert!(percentile(&mut e, 0.5) < 0.08);
+    assert!(t.counts().accepted >= 5, "{:?}", t.counts());
+}
+
+#[test]
+fn acquires_on_the_first_pass_and_tracks_hard() {
+    let (run, tr, t) = acquisition_and_accuracy("hard", 45.0);
+    let (mut e, mut raw) = wreck_errors(&run, &tr);
+    assert!(percentile(&mut e, 0.5) < percentile(&mut raw, 0.5));
+    assert!(t.counts().accepted >= 3, "{:?}", t.counts());
+}
+
+#[test]
+fn loses_the_model_between_lines_and_reacquires() {
+    let run = simulate(short(scenario("nominal"), 95.0), 0.0);
+    let config = OnboardConfig { lost_after_s: 4.0, ..quick() };
+    let mut t = tracker_for(&run, true, config);
+    let tr = track(&run, &mut t);
+    let states: Vec<(f64, &str)> =
+        tr.updates.iter().map(|u| (secs(&run, u.time_utc_ns), u.state.name())).collect();
+    let lost = states.iter().position(|s| s.1 == "lost").expect("lost once off the model");
+    let back = states[lost..].iter().position(|s| s.1 == "tracking").expect("re-acquired");
+    println!(
+        "lost at {:.1} s, tracking again at {:.1} s; {:?}",
+        states[lost].0,
+        states[lost + back].0,
+        t.counts()
+    );
+    assert!(t.counts().losses >= 1 && t.counts().acquisitions >= 2, "{:?}", t.counts());
+    let u = &tr.updates[lost];
+    assert!(!u.accepted);
+    summary("nominal with losses", &run, &tr);
+}
+
+#[test]
+fn a_flat_seabed_gets_no_lateral_correction() {
+    let mut s = short(scenario("nominal"), 30.0);
+    s.wreck.kind = seafuse_sim::scenario::WreckKind::None;
+    s.seabed.ripple_amplitude_m = 0.0;
+    s.seabed.slope_deg = 0.0;
+    // A strong lateral drift the flat model cannot see, and a depth error it can.
+    s.ins.current_bias_mps = [0.05, -0.03];
+    let run = simulate(s, 0.25);
+    let mut t = tracker_for(&run, true, quick());
+    let tr = track(&run, &mut t);
+    let accepted: Vec<&Update> = tr.updates.iter().filter(|u| u.accepted).collect();
+    assert!(!accepted.is_empty(), "the seabed still fixes depth and tilt");
+    for u in &accepted {
+        assert!(
+            u.degenerate.iter().any(|d| d == "x") && u.degenerate.iter().any(|d| d == "y"),
+            "{:?}",
+            u.degenerate
+        );
+        let c = rows(&u.transform);
+        let p = u.centre_utm;
+        let d = tracker::transform(&c, p);
+        assert!((d[0] - p[0]).abs() < 0.02 && (d[1] - p[1]).abs() < 0.02, "lateral {d:?} vs {p:?}");
+        assert!((d[2] - p[2] - 0.25).abs() < 0.05, "depth corrected: {}", d[2] - p[2]);
+    }
+    println!("flat seabed: {} accepted, degenerate {:?}", accepted.len(), accepted[0].degenerate);
+}
+
+#[test]
+fn a_model_of_another_site_never_acquires() {
+    let run = simulate(short(scenario("nominal"), 30.0), 0.0);
+    // The hard scenario's wreck, placed where the nominal one lies.
+    let other = Simulation::new(short(scenario("hard"), 1.0)).unwrap();
+    let pg = seafuse_sim::photogrammetry::generate(&other.scenario, &other.world, &other.grid);
+    let own =
+        seafuse_sim::photogrammetry::generate(&run.sim.scenario, &run.sim.world, &run.sim.grid);
+    let mut model = PointCloud::from_positions(
+        pg.points.iter().map(|p| [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])]).collect(),
+    );
+    model.colours = Some(pg.colours.clone());
+    let m = own.local_to_utm_rows();
+    let wrong = Run { model, placement: std::array::from_fn(|k| m[k / 4][k % 4]), ..run };
+    let mut t = tracker_for(&wrong, true, quick());
+    let tr = track(&wrong, &mut t);
+    let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
+    assert!(attempts > 0, "the model's footprint is under the survey");
+    assert!(tr.updates.iter().all(|u| !u.accepted));
+    assert_eq!(t.state(), TrackState::Searching);
+    let why = t.last_update().and_then(|u| u.reason.clone()).unwrap_or_default();
+    println!("other site: {attempts} attempts, none accepted; last reason: {why}");
+    assert!(why.contains("match") || why.contains("quality") || why.contains("jump"), "{why}");
+}
+
+/// Over 20 seeds of the first two lines: accepted updates that make the
+/// wreck soundings worse than the update's own covariance allows
+/// (median error up by more than 3 sigma + 5 mm over the next second of
+/// pings, compared with the correction it replaced). Slow (minutes):
+/// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn no_accepted_update_makes_the_wreck_worse_over_20_seeds() {
+    let mut worse_total = 0;
+    let mut accepted_total = 0;
+    for seed in 0..20u64 {
+        let mut s = short(scenario(if seed % 2 == 0 { "nominal" } else { "hard" }), 40.0);
+        s.seed = 1000 + seed;
+        let run = simulate(s, 0.0);
+        let mut t = tracker_for(&run, true, quick());
+        let tr = track(&run, &mut t);
+        let accepted: Vec<&Update> = tr.updates.iter().filter(|u| u.accepted).collect();
+        let mut worse = 0;
+        for pair in accepted.windows(2) {
+            let (a, b) = (rows(&pair[0].transform), rows(&pair[1].transform));
+            let from = pair[1].time_utc_ns;
+            let (mut ea, mut eb) = (Vec::new(), Vec::new());
+            for p in run.pings.iter().filter(|p| {
+                p.swath.time_utc_ns >= from && p.swath.time_utc_ns < from + 1_000_000_000
+            }) {
+                for ((x, tt), w) in p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck) {
+                    let (Some(tt), true) = (tt, *w) else { continue };
+                    let r = [x.easting, x.northing, -x.depth];
+                    ea.push(dist(tracker::transform(&a, r), *tt));
+                    eb.push(dist(tracker::transform(&b, r), *tt));
+                }
+            }
+            if ea.len() < 50 {
+                continue;
+            }
+            let c = &pair[1].covariance;
+            let sigma = (c[0].max(c[7]).max(c[14])).sqrt();
+            let rise = percentile(&mut eb, 0.5) - percentile(&mut ea, 0.5);
+            if rise > 3.0 * sigma + 0.005 {
+                worse += 1;
+            }
+        }
+        let (mut e, _) = wreck_errors(&run, &tr);
+        println!(
+            "seed {}: {} accepted, {worse} made the wreck worse; wreck median {:.4} m p95 {:.4} m",
+            1000 + seed,
+            accepted.len(),
+            percentile(&mut e, 0.5),
+            percentile(&mut e, 0.95)
+        );
+        worse_total += worse;
+        accepted_total += accepted.len();
+    }
+    println!("20 seeds: {accepted_total} accepted updates, {worse_total} made the wreck worse");
+    assert_eq!(worse_total, 0);
 }

@@ -430,27 +430,42 @@ impl Tracker {
         let bb = &basis * basis.transpose();
         let proj = Matrix6::from_fn(|i, j| bb[(i, j)]);
         let filtered = proj * delta.vector;
-        let applied = exp_about(&filtered, delta.scale, &centre) * predicted;
-        let measured_cov = fit.covariance(&basis);
-        // Before the first acceptance the prior is the navigation itself,
-        // uncertain by the drift since the first swath.
+        // The ICP covariance ignores correlated residuals and model error:
+        // inflated, it is the measurement noise of a Kalman update of the
+        // held correction within the constrained directions.
+        let measured_cov = fit.covariance(&basis) * self.config.measurement_inflation;
         let since = self.last.as_ref().map_or(self.first_ns.unwrap_or(now), |a| a.time_ns);
         let growth = self.process_noise(((now - since) as f64 * 1e-9).max(0.0));
         let held = self.last.as_ref().map_or(growth, |a| a.covariance + growth);
+        let pb = basis.transpose() * held * &basis;
+        let rb = basis.transpose() * measured_cov * &basis;
+        let db = basis.transpose() * filtered;
+        let innovation = &pb + &rb;
+        let Some(s_inv) = innovation.clone().try_inverse() else {
+            self.counts.failed += 1;
+            self.reject();
+            u.state = self.state;
+            u.reason = Some("singular innovation covariance".into());
+            return u;
+        };
+        let gated = self.last.is_some() || !self.anchored;
+        let sigma = (db.transpose() * &s_inv * &db)[(0, 0)].max(0.0).sqrt();
+        let (step, post) = if gated {
+            let k = &pb * &s_inv;
+            let eye = nalgebra::DMatrix::<f64>::identity(k.nrows(), k.ncols());
+            (&basis * (&k * &db), &basis * ((eye - &k) * &pb) * basis.transpose())
+        } else {
+            // Anchored on this very answer: nothing to blend with.
+            (&basis * &db, &basis * &rb * basis.transpose())
+        };
+        let step = Vector6::from_fn(|i, _| step[(i, 0)]);
+        let applied = exp_about(&step, delta.scale, &centre) * predicted;
         // Along unconstrained directions the correction is the held one, with its uncertainty.
         let free = Matrix6::identity() - proj;
-        let covariance = measured_cov + free * held * free;
+        let covariance = Matrix6::from_fn(|i, j| post[(i, j)]) + free * held * free;
         u.covariance = flat36(&covariance);
         u.transform = flat16(&applied);
-        if self.last.is_some() || !self.anchored {
-            let allowed = measured_cov + proj * held * proj;
-            let d = basis.transpose() * filtered;
-            let s = basis.transpose() * allowed * &basis;
-            let m2 = s
-                .try_inverse()
-                .map(|inv| (d.transpose() * inv * &d)[(0, 0)])
-                .unwrap_or(f64::INFINITY);
-            let sigma = m2.max(0.0).sqrt();
+        if gated {
             u.jump_sigma = Some(sigma);
             if sigma.is_nan() || sigma > self.config.jump_gate_sigma {
                 self.counts.rejected_jump += 1;
@@ -628,25 +643,18 @@ fn constrained_basis(
     let eig = SymmetricEigen::new(hs);
     let max = eig.eigenvalues.iter().fold(0.0f64, |a, &b| a.max(b));
     let mut cols = Vec::new();
-    let mut free = Vec::new();
+    let mut scaled = Vec::new();
     for k in 0..6 {
         let v = eig.eigenvectors.column(k).into_owned();
         if max > 0.0 && eig.eigenvalues[k] >= ratio * max {
             // Back to unscaled coordinates, then re-orthonormalised below.
             cols.push(Vector6::from_fn(|i, _| v[i] * s[i]));
-        } else {
-            let mut best = 0;
-            for i in 1..6 {
-                if v[i].abs() > v[best].abs() {
-                    best = i;
-                }
-            }
-            if !free.contains(&best) {
-                free.push(best);
-            }
+            scaled.push(v);
         }
     }
-    free.sort_unstable();
+    // An axis is free when most of it lies outside the constrained span.
+    let free: Vec<usize> =
+        (0..6).filter(|&i| scaled.iter().map(|v| v[i] * v[i]).sum::<f64>() < 0.5).collect();
     let mut basis = nalgebra::DMatrix::<f64>::zeros(6, cols.len());
     for (k, c) in cols.iter().enumerate() {
         basis.set_column(k, c);

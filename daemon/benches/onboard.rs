@@ -1,0 +1,96 @@
+//! The on-board tracker's update: 20,000 new soundings (40 swaths of 500)
+//! against the ~500,000-point bench model, warm-started from tracking,
+//! through `Tracker::push` (map insert, prune, overlap, deskew, refine,
+//! covariance, gates). One iteration = 40 swaths, the last one updating.
+//!
+//! cargo bench -p seafuse --bench onboard -- --warm-up-time 1 --measurement-time 3
+
+use criterion::{Criterion, criterion_group, criterion_main};
+use seafuse::onboard::Tracker;
+use seafuse::registration::testscene::{self, SceneParams};
+use seafuse::registration::{Params, PreparedModel};
+use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
+use seafuse_config::OnboardConfig;
+use std::hint::black_box;
+
+fn swath(i: usize, points: &[[f64; 3]]) -> Swath {
+    let soundings = points
+        .iter()
+        .enumerate()
+        .map(|(b, p)| Sounding {
+            ping: i as u32,
+            beam: b as u16,
+            easting: p[0],
+            northing: p[1],
+            depth: -p[2],
+            angle: 0.0,
+            range: 0.0,
+            across: 0.0,
+            along: 0.0,
+            below_sonar: 0.0,
+            quality: 3,
+            uncertainty: 0.02,
+            flags: Flags::default(),
+        })
+        .collect();
+    Swath {
+        ping: i as u32,
+        time_utc_ns: i as i64 * 50_000_000,
+        pose: VehiclePose::default(),
+        utm_zone: 33,
+        soundings,
+    }
+}
+
+fn update(c: &mut Criterion) {
+    let scene = testscene::generate(&SceneParams::large(2));
+    eprintln!("model points: {}, soundings: {}", scene.model.len(), scene.soundings.len());
+    let params = Params::default();
+    let model = PreparedModel::new(&scene.model, &params).unwrap();
+    let t = nalgebra::Matrix4::from_fn(|i, j| scene.truth[i][j]);
+    let p = t.try_inverse().unwrap();
+    let config = OnboardConfig {
+        rate_hz: 0.5,
+        model_to_utm: Some(std::array::from_fn(|k| p[(k / 4, k % 4)])),
+        map_max_age_s: 2.0,
+        // The bench scene is noisier than the simulated MB2250.
+        max_inlier_rmse_m: 0.2,
+        min_fitness: 0.3,
+        ..OnboardConfig::default()
+    };
+    let mut tracker = Tracker::new(model, params, config);
+    let chunks: Vec<&[[f64; 3]]> = scene.soundings.positions.chunks(500).collect();
+    let mut i = 0usize;
+    let mut next = |tracker: &mut Tracker| {
+        let mut last = None;
+        for _ in 0..40 {
+            let s = swath(i, chunks[i % chunks.len()]);
+            i += 1;
+            if let Some(u) = tracker.push(&s) {
+                last = Some(u);
+            }
+        }
+        last
+    };
+    for _ in 0..6 {
+        if let Some(u) = next(&mut tracker) {
+            eprintln!(
+                "warm-up: {} {} accepted={} {:?}",
+                u.state.name(),
+                u.kind,
+                u.accepted,
+                u.reason
+            );
+        }
+    }
+    let mut g = c.benchmark_group("onboard");
+    g.sample_size(10);
+    g.bench_function("update_20k_soundings_vs_500k_model", |b| {
+        b.iter(|| black_box(next(&mut tracker).map(|u| u.accepted)))
+    });
+    g.finish();
+    eprintln!("{:?}", tracker.counts());
+}
+
+criterion_group!(benches, update);
+criterion_main!(benches);
