@@ -119,6 +119,10 @@ pub struct OnboardConfig {
     pub lost_after_s: f64,
     /// Or after this many rejected updates in a row.
     pub lost_after_rejections: usize,
+    /// Correct rotation too (roll, pitch, yaw). Off by default: the INS
+    /// attitude is better than what one pass over a wreck constrains, and
+    /// the drift to correct is the position's.
+    pub estimate_rotation: bool,
     /// Undo the estimated drift rate across the map's time span before registering.
     pub deskew: bool,
     /// Model local frame to UTM (easting, northing, z up), row-major 4x4:
@@ -153,6 +157,7 @@ impl Default for OnboardConfig {
             degenerate_ratio: 1e-3,
             lost_after_s: 10.0,
             lost_after_rejections: 6,
+            estimate_rotation: false,
             deskew: true,
             model_to_utm: None,
             queue_swaths: 200,

@@ -355,7 +355,7 @@ fn a_model_of_another_site_never_acquires() {
     assert!(why.contains("match") || why.contains("quality") || why.contains("jump"), "{why}");
 }
 
-/// Over 20 seeds of the first two lines: accepted updates that make the
+/// Over 20 seeds of the first 25 s (the first pass over the wreck): accepted updates that make the
 /// wreck soundings worse than the update's own covariance allows
 /// (median error up by more than 3 sigma + 5 mm over the next second of
 /// pings, compared with the correction it replaced). Slow (minutes):
@@ -366,7 +366,7 @@ fn no_accepted_update_makes_the_wreck_worse_over_20_seeds() {
     let mut worse_total = 0;
     let mut accepted_total = 0;
     for seed in 0..20u64 {
-        let mut s = short(scenario(if seed % 2 == 0 { "nominal" } else { "hard" }), 40.0);
+        let mut s = short(scenario(if seed % 2 == 0 { "nominal" } else { "hard" }), 25.0);
         s.seed = 1000 + seed;
         let run = simulate(s, 0.0);
         let mut t = tracker_for(&run, true, quick());

@@ -423,8 +423,22 @@ impl Tracker {
         };
         let fit = information(&self.model, &placement, &c.correction, cloud, centre, m.inlier_rmse);
         // Directions the geometry does not constrain keep their predicted value.
-        let (basis, degenerate) =
-            constrained_basis(&fit.hessian, fit.radius, self.config.degenerate_ratio);
+        let mut hessian = fit.hessian;
+        if !self.config.estimate_rotation {
+            // Translation only: the rotation stays at its held value, so
+            // only the translational block informs (no rotation to trade against).
+            for i in 3..6 {
+                for j in 0..6 {
+                    hessian[(i, j)] = 0.0;
+                    hessian[(j, i)] = 0.0;
+                }
+            }
+        }
+        let (basis, mut degenerate) =
+            constrained_basis(&hessian, fit.radius, self.config.degenerate_ratio);
+        if !self.config.estimate_rotation {
+            degenerate.retain(|&i| i < 3);
+        }
         u.degenerate = degenerate.iter().map(|&i| AXES[i].to_string()).collect();
         let delta = log_about(&(c.correction * inverse(predicted)), &centre);
         let bb = &basis * basis.transpose();
