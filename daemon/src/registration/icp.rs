@@ -4,7 +4,7 @@
 //!
 //! Sums run in one fixed order in f64, so results are bit-for-bit repeatable.
 
-use super::kdtree::Tree;
+use super::kdtree::{ColumnIndex, Tree};
 use nalgebra::{Matrix3, Rotation3, SMatrix, SVector, SymmetricEigen, Vector3};
 
 type Mat7 = SMatrix<f64, 7, 7>;
@@ -69,6 +69,8 @@ pub struct Target<'a> {
     pub points: &'a [[f32; 3]],
     pub normals: &'a [[f32; 3]],
     pub tree: &'a Tree,
+    /// The same points by column: the fast lookup, used when present.
+    pub columns: Option<&'a ColumnIndex>,
     /// The model's horizontal footprint, to skip the tree search for points off it.
     pub footprint: Option<&'a super::coarse::HeightMap>,
 }
@@ -76,6 +78,9 @@ pub struct Target<'a> {
 impl Target<'_> {
     #[inline]
     pub fn nearest(&self, p: &Vector3<f64>) -> Option<(usize, f32)> {
+        if let Some(c) = self.columns {
+            return c.nearest(&[p.x as f32, p.y as f32, p.z as f32]);
+        }
         if let Some(f) = self.footprint
             && !f.near(p.x, p.y)
         {
@@ -113,17 +118,70 @@ pub struct IcpOutcome {
     pub eigen_ratios: [f64; 6],
 }
 
-struct Match {
-    p: Vector3<f64>,
-    n: Vector3<f64>,
-    r: f64,
+/// How a run ends and how wide its kernel gets once the correspondence
+/// distance has shrunk to its floor.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Schedule {
+    /// Converged once a step moves the cloud (at its own radius) less than
+    /// this many floor distances.
+    pub tolerance: f64,
+    /// Kernel width at the floor, in robust sigmas of the residuals. One
+    /// sigma rejects hard but keeps only 44 % of least squares' efficiency on
+    /// Gaussian noise; three keep 91 % and still silence gross outliers
+    /// (weight 0.04 at six sigmas).
+    pub final_kernel: f64,
+    /// Robust sigma of a previous run on the same soundings: starts settled,
+    /// with the final kernel (NaN: none).
+    pub prior_sigma: f64,
+}
+
+impl Schedule {
+    /// Hypothesis checks and intermediate levels: robust, and tight enough.
+    pub const COARSE: Schedule =
+        Schedule { tolerance: 1e-3, final_kernel: 1.0, prior_sigma: f64::NAN };
+    /// An intermediate level on the way to the finest: only needs to land
+    /// well inside the next level's basin.
+    pub const PASS: Schedule =
+        Schedule { tolerance: 2e-2, final_kernel: 1.0, prior_sigma: f64::NAN };
+    /// The finest level: efficient near the solution, converged to a fifth
+    /// of a millimetre per voxel metre (below that correspondences only flicker).
+    pub const FINAL: Schedule =
+        Schedule { tolerance: 2e-3, final_kernel: 3.0, prior_sigma: f64::NAN };
 }
 
 /// Runs ICP from `init`; `source` points are in their own local frame.
 pub fn icp(source: &[[f32; 3]], target: &Target, init: Pose, params: &IcpParams) -> IcpOutcome {
+    icp_scheduled(source, target, init, params, &Schedule::COARSE)
+}
+
+/// Sums of one pass over the correspondences.
+struct Pass {
+    /// Upper triangle of Jᵀ W J, row by row, and Jᵀ W r.
+    h: [f64; 28],
+    g: [f64; 7],
+    count: usize,
+    /// Sum of matched points, and of their squared distances to the linearisation centre.
+    sum: Vector3<f64>,
+    spread: f64,
+}
+
+/// [`icp`] with an explicit [`Schedule`].
+///
+/// One pass over the soundings per iteration: each correspondence is found,
+/// weighted and summed at once. The kernel width and the rotation centre
+/// come from the previous iteration (any centre gives a valid Gauss-Newton
+/// step; the kernel only needs the residuals' scale), so no list of matches
+/// is kept, only their absolute residuals for the robust sigma.
+pub fn icp_scheduled(
+    source: &[[f32; 3]],
+    target: &Target,
+    init: Pose,
+    params: &IcpParams,
+    schedule: &Schedule,
+) -> IcpOutcome {
     let mut pose = init;
-    let mut tau = params.max_distance.max(params.min_distance);
-    let mut matches: Vec<Match> = Vec::with_capacity(source.len());
+    let floor = params.min_distance;
+    let mut tau = params.max_distance.max(floor);
     let mut abs_r: Vec<f64> = Vec::with_capacity(source.len());
     let mut out = IcpOutcome {
         pose,
@@ -135,49 +193,59 @@ pub fn icp(source: &[[f32; 3]], target: &Target, init: Pose, params: &IcpParams)
         degenerate: Vec::new(),
         eigen_ratios: [0.0; 6],
     };
+    if source.is_empty() {
+        out.degenerate = Dof::ALL.to_vec();
+        return out;
+    }
+    let mut mean = Vector3::zeros();
+    for p in source {
+        mean += Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+    }
+    mean /= source.len() as f64;
+    let mut centre = pose.rotation * mean * pose.scale + pose.translation;
+    let mut sigma = schedule.prior_sigma;
+    let mut settled = sigma.is_finite();
     for iteration in 0..params.max_iterations {
-        collect(source, target, &pose, tau, &mut matches);
-        out.iterations = iteration + 1;
-        out.correspondences = matches.len();
-        if matches.len() < 12 {
-            out.degenerate = Dof::ALL.to_vec();
-            break;
-        }
-        abs_r.clear();
-        abs_r.extend(matches.iter().map(|m| m.r.abs()));
-        let mid = abs_r.len() / 2;
-        abs_r.select_nth_unstable_by(mid, f64::total_cmp);
-        let sigma =
-            (1.4826 * abs_r.get(mid).copied().unwrap_or(0.0)).max(params.min_distance * 0.05);
-        out.sigma = sigma;
         // The kernel never gets narrower than a third of the current distance:
         // while misaligned, the seabed fits well and the wreck does not, and a
         // kernel scaled to the seabed alone would silence the wreck.
-        let kappa = sigma.max(tau / 3.0);
-        let kappa2 = kappa * kappa;
+        let width = if settled { schedule.final_kernel } else { 1.0 };
+        let kappa = if sigma.is_finite() { (width * sigma).max(tau / 3.0) } else { tau / 3.0 };
+        let pass = accumulate(
+            source,
+            target,
+            &pose,
+            tau,
+            kappa,
+            &centre,
+            params.estimate_scale,
+            &mut abs_r,
+        );
+        out.iterations = iteration + 1;
+        out.correspondences = pass.count;
+        if pass.count < 12 {
+            out.degenerate = Dof::ALL.to_vec();
+            break;
+        }
+        let mid = abs_r.len() / 2;
+        abs_r.select_nth_unstable_by(mid, f64::total_cmp);
+        sigma = (1.4826 * abs_r.get(mid).copied().unwrap_or(0.0)).max(floor * 0.05);
+        out.sigma = sigma;
 
-        let mut c = Vector3::zeros();
-        for m in &matches {
-            c += m.p;
-        }
-        c /= matches.len() as f64;
         let mut h = Mat7::zeros();
-        let mut g = Vec7::zeros();
-        let mut spread = 0.0;
-        for m in &matches {
-            let d = m.p - c;
-            spread += d.norm_squared();
-            let w = kappa2 / (kappa2 + m.r * m.r);
-            let w = w * w;
-            let a = d.cross(&m.n);
-            let dscale = if params.estimate_scale { m.n.dot(&d) } else { 0.0 };
-            let j = Vec7::from_column_slice(&[a.x, a.y, a.z, m.n.x, m.n.y, m.n.z, dscale]);
-            h += j * j.transpose() * w;
-            g += j * (w * m.r);
+        let mut k = 0;
+        for i in 0..7 {
+            for l in i..7 {
+                h[(i, l)] = pass.h[k];
+                h[(l, i)] = pass.h[k];
+                k += 1;
+            }
         }
+        let g = Vec7::from_column_slice(&pass.g);
+        let c = centre;
         // Rotations scaled to metres at the cloud's own radius so the
         // eigenvalues of rotation and translation compare.
-        let radius = (spread / matches.len() as f64).sqrt().max(1e-3);
+        let radius = (pass.spread / pass.count as f64).sqrt().max(1e-3);
         let mut s = Vec7::from_element(1.0);
         for k in 0..3 {
             s[k] = 1.0 / radius;
@@ -200,15 +268,20 @@ pub fn icp(source: &[[f32; 3]], target: &Target, init: Pose, params: &IcpParams)
             translation: rd * (pose.translation - c) * (1.0 + ds) + c + v,
             scale: pose.scale * (1.0 + ds),
         };
+        // The matched points, moved by this step: next iteration's centre.
+        centre = rd * (pass.sum / pass.count as f64 - c) * (1.0 + ds) + c + v;
         out.pose = pose;
         out.max_distance = tau;
-        // Shrink the distance to the residual spread, never below the voxel floor.
+        // Shrink the distance to the residual spread, never below the floor.
         // Shrinks by at most 30 % per iteration, so the basin narrows gradually.
-        tau =
-            (4.0 * sigma).clamp((0.7 * tau).max(params.min_distance), tau.max(params.min_distance));
+        let next = (4.0 * sigma).clamp((0.7 * tau).max(floor), tau.max(floor));
+        // Settled: the distance has stopped shrinking, at the floor or at
+        // the spread of the residuals (noisy soundings).
+        let was_settled = settled;
+        settled = settled || next >= tau * 0.99;
+        tau = next;
         let step = omega.norm() * radius + v.norm() + ds.abs() * radius;
-        // A tenth of a millimetre per voxel metre: below that, correspondences only flicker.
-        if step < 1e-3 * params.min_distance && out.max_distance <= params.min_distance * 1.0001 {
+        if step < schedule.tolerance * floor && was_settled {
             out.converged = true;
             break;
         }
@@ -216,11 +289,25 @@ pub fn icp(source: &[[f32; 3]], target: &Target, init: Pose, params: &IcpParams)
     out
 }
 
-fn collect(source: &[[f32; 3]], target: &Target, pose: &Pose, tau: f64, matches: &mut Vec<Match>) {
-    matches.clear();
+#[allow(clippy::too_many_arguments)]
+fn accumulate(
+    source: &[[f32; 3]],
+    target: &Target,
+    pose: &Pose,
+    tau: f64,
+    kappa: f64,
+    centre: &Vector3<f64>,
+    estimate_scale: bool,
+    abs_r: &mut Vec<f64>,
+) -> Pass {
+    abs_r.clear();
+    let mut pass = Pass { h: [0.0; 28], g: [0.0; 7], count: 0, sum: Vector3::zeros(), spread: 0.0 };
     let tau2 = (tau * tau) as f32;
+    let kappa2 = kappa * kappa;
+    let rot = pose.rotation * pose.scale;
+    let t = pose.translation;
     for sp in source {
-        let p = pose.apply(sp);
+        let p = rot * Vector3::new(sp[0] as f64, sp[1] as f64, sp[2] as f64) + t;
         let Some((i, d2)) = target.nearest(&p) else { continue };
         if d2 > tau2 {
             continue;
@@ -229,8 +316,27 @@ fn collect(source: &[[f32; 3]], target: &Target, pose: &Pose, tau: f64, matches:
         let n = Vector3::new(n[0] as f64, n[1] as f64, n[2] as f64);
         let q = Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64);
         let r = n.dot(&(p - q));
-        matches.push(Match { p, n, r });
+        abs_r.push(r.abs());
+        let d = p - centre;
+        pass.count += 1;
+        pass.sum += p;
+        pass.spread += d.norm_squared();
+        let w = kappa2 / (kappa2 + r * r);
+        let w = w * w;
+        let a = d.cross(&n);
+        let dscale = if estimate_scale { n.dot(&d) } else { 0.0 };
+        let j = [a.x, a.y, a.z, n.x, n.y, n.z, dscale];
+        let mut k = 0;
+        for (row, &ji) in j.iter().enumerate() {
+            let wi = w * ji;
+            pass.g[row] += wi * r;
+            for &jl in &j[row..] {
+                pass.h[k] += wi * jl;
+                k += 1;
+            }
+        }
     }
+    pass
 }
 
 /// Solves `H δ = g` only in the eigen-directions whose eigenvalue is at least

@@ -27,8 +27,8 @@ pub mod voxel;
 
 use crate::cloud::PointCloud;
 use coarse::HeightMap;
-use icp::{Dof, IcpParams, Pose, Target};
-use kdtree::Tree;
+use icp::{Dof, IcpParams, Pose, Schedule, Target};
+use kdtree::{ColumnIndex, Tree};
 use metrics::Metrics;
 use nalgebra::{Matrix3, Vector3};
 use serde::Serialize;
@@ -101,6 +101,7 @@ pub struct ModelLevel {
     pub points: Vec<[f32; 3]>,
     pub normals: Vec<[f32; 3]>,
     pub tree: Tree,
+    pub columns: ColumnIndex,
 }
 
 impl ModelLevel {
@@ -109,6 +110,7 @@ impl ModelLevel {
             points: &self.points,
             normals: &self.normals,
             tree: &self.tree,
+            columns: Some(&self.columns),
             footprint: Some(footprint),
         }
     }
@@ -158,7 +160,14 @@ impl PreparedModel {
             let n = normals::estimate(&grid);
             let points = grid.centroids();
             let tree = Tree::new(&points);
-            levels.push(ModelLevel { voxel: grid.size as f64, points, normals: n.normals, tree });
+            let columns = ColumnIndex::new(&points, grid.size);
+            levels.push(ModelLevel {
+                voxel: grid.size as f64,
+                points,
+                normals: n.normals,
+                tree,
+                columns,
+            });
         }
         let coarse_cell = params.coarse_cell.unwrap_or((diag_xy / 48.0).max(4.0 * v));
         let fine = levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
@@ -234,13 +243,18 @@ fn stride_cap(points: Vec<[f32; 3]>, cap: usize) -> Vec<[f32; 3]> {
     (0..cap).filter_map(|i| points.get((i as f64 * step) as usize).copied()).collect()
 }
 
+/// Block of the soundings' spatial order, in voxels: a block's share of the
+/// model's column index is a few kilobytes, so it stays in cache.
+const SORT_BLOCK_VOXELS: f32 = 8.0;
+
 fn prepare_soundings(
     model: &PreparedModel,
     soundings: &PointCloud,
     cap: usize,
 ) -> PreparedSoundings {
     let origin = soundings.centre();
-    let all = soundings.local_f32(origin);
+    let mut all = soundings.local_f32(origin);
+    voxel::spatial_order(&mut all, SORT_BLOCK_VOXELS * model.voxel as f32);
     let mut grid = VoxelGrid::from_points(&all, model.voxel as f32);
     let fine = grid.centroids();
     let mut levels = Vec::with_capacity(model.levels.len());
@@ -281,7 +295,8 @@ fn from_absolute(m: &[[f64; 4]; 4], model_origin: [f64; 3], sounding_origin: [f6
     Pose { rotation, translation, scale }
 }
 
-/// Runs ICP down the levels from `start_level` to the finest.
+/// Runs ICP down the levels from `start_level` to the finest, then
+/// polishes on every sounding.
 fn multires(
     model: &PreparedModel,
     sound: &PreparedSoundings,
@@ -290,7 +305,8 @@ fn multires(
     first_distance: f64,
     params: &Params,
 ) -> icp::IcpOutcome {
-    let mut last = None;
+    let mut last: Option<icp::IcpOutcome> = None;
+    let mut iterations = 0;
     for l in (0..=start_level.min(model.levels.len() - 1)).rev() {
         let (Some(level), Some(src)) = (model.levels.get(l), sound.levels.get(l)) else { continue };
         let max_distance = if l == start_level { first_distance } else { 3.0 * level.voxel };
@@ -301,11 +317,17 @@ fn multires(
             estimate_scale: params.estimate_scale,
             degenerate_ratio: params.degenerate_ratio,
         };
-        let out = icp::icp(src, &level.target(&model.heights), pose, &p);
+        let schedule = if l == 0 { Schedule::FINAL } else { Schedule::PASS };
+        let out = icp::icp_scheduled(src, &level.target(&model.heights), pose, &p, &schedule);
         pose = out.pose;
+        iterations += out.iterations;
         last = Some(out);
     }
-    last.unwrap_or(icp::IcpOutcome {
+    if let Some(out) = last.take() {
+        last =
+            Some(polish(model, &sound.all, sound.levels.first().map_or(0, Vec::len), out, params));
+    }
+    let mut out = last.unwrap_or(icp::IcpOutcome {
         pose,
         iterations: 0,
         converged: false,
@@ -314,7 +336,37 @@ fn multires(
         correspondences: 0,
         degenerate: Vec::new(),
         eigen_ratios: [0.0; 6],
-    })
+    });
+    out.iterations += iterations;
+    out
+}
+
+/// The last few iterations on every sounding, from an answer converged on a
+/// subset of them: the subset finds the basin cheaply, every sounding then
+/// brings the full statistical weight of the survey (the rotation error
+/// falls with the square root of the soundings used). `used` is the size
+/// of the subset; nothing is done when it was already every sounding.
+/// The returned `iterations` counts the polish only.
+fn polish(
+    model: &PreparedModel,
+    all: &[[f32; 3]],
+    used: usize,
+    from: icp::IcpOutcome,
+    params: &Params,
+) -> icp::IcpOutcome {
+    let Some(level) = model.levels.first() else { return from };
+    if used >= all.len() || !from.converged && from.iterations == 0 {
+        return icp::IcpOutcome { iterations: 0, ..from };
+    }
+    let p = IcpParams {
+        max_iterations: 8,
+        max_distance: from.max_distance,
+        min_distance: level.voxel,
+        estimate_scale: params.estimate_scale,
+        degenerate_ratio: params.degenerate_ratio,
+    };
+    let schedule = Schedule { prior_sigma: from.sigma, ..Schedule::FINAL };
+    icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule)
 }
 
 fn finish(
@@ -454,8 +506,17 @@ pub fn register(
     finish(model, &sound, fine, reports, seconds, params)
 }
 
+/// Soundings per pass of the warm start before the last polish on all of them.
+const WARM_SUBSET: usize = 5_000;
+
 /// Re-registers from a previous answer (`initial`: absolute 4×4, row-major,
-/// soundings → model frame), at the two finest levels only.
+/// soundings → model frame): the on-board loop's update.
+///
+/// Uses only what [`PreparedModel`] holds (no per-call preparation of the
+/// model) and touches the soundings as little as it can: a thinned subset
+/// settles at the second level and then the finest, and every sounding
+/// (up to `max_icp_points`) takes part only in the last iterations, from an
+/// answer already within a fraction of a voxel.
 pub fn refine(
     model: &PreparedModel,
     soundings: &PointCloud,
@@ -467,14 +528,37 @@ pub fn refine(
     }
     let mut seconds = Seconds { prepare_model: model.seconds, ..Default::default() };
     let t = Instant::now();
-    let sound = prepare_soundings(model, soundings, params.max_icp_points);
+    let origin = soundings.centre();
+    let mut all = soundings.local_f32(origin);
+    voxel::spatial_order(&mut all, SORT_BLOCK_VOXELS * model.voxel as f32);
+    let capped = stride_cap(all.clone(), params.max_icp_points);
+    let subset = stride_cap(capped.clone(), WARM_SUBSET);
     seconds.prepare_soundings = t.elapsed().as_secs_f64();
+
     let t = Instant::now();
-    let pose = from_absolute(initial, model.origin, sound.origin);
-    let start = 1.min(model.levels.len() - 1);
-    let first = model.levels.get(start).map(|l| 3.0 * l.voxel).unwrap_or(model.voxel);
-    let fine = multires(model, &sound, pose, start, first, params);
+    let mut pose = from_absolute(initial, model.origin, origin);
+    let mut iterations = 0;
+    let mut last = None;
+    for l in (0..model.levels.len().min(2)).rev() {
+        let Some(level) = model.levels.get(l) else { continue };
+        let p = IcpParams {
+            max_iterations: if l == 0 { 20 } else { 12 },
+            max_distance: 3.0 * level.voxel,
+            min_distance: level.voxel,
+            estimate_scale: params.estimate_scale,
+            degenerate_ratio: params.degenerate_ratio,
+        };
+        let schedule = if l == 0 { Schedule::FINAL } else { Schedule::PASS };
+        let out = icp::icp_scheduled(&subset, &level.target(&model.heights), pose, &p, &schedule);
+        pose = out.pose;
+        iterations += out.iterations;
+        last = Some(out);
+    }
+    let Some(out) = last else { return Err(RegistrationError::EmptyModel(0)) };
+    let mut fine = polish(model, &capped, subset.len(), out, params);
+    fine.iterations += iterations;
     seconds.fine = t.elapsed().as_secs_f64();
+    let sound = PreparedSoundings { origin, all, levels: Vec::new(), fine: Vec::new() };
     finish(model, &sound, fine, Vec::new(), seconds, params)
 }
 

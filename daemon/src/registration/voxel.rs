@@ -198,3 +198,28 @@ pub fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
     }
     (lo, hi)
 }
+
+/// Sorts points along a Z-order (Morton) curve of horizontal blocks of
+/// `block` metres, so that points close in the list are close on the
+/// ground: successive nearest-neighbour lookups then hit the same few
+/// cache lines of the model instead of jumping across the swath with every
+/// beam. Stable, so the result depends only on the input.
+pub fn spatial_order(points: &mut [[f32; 3]], block: f32) {
+    if points.len() < 2 || block.is_nan() || block <= 0.0 {
+        return;
+    }
+    let (lo, _) = bounds(points);
+    let spread = |v: u32| {
+        let mut x = v as u64 & 0xFFFF_FFFF;
+        x = (x | (x << 16)) & 0x0000_FFFF_0000_FFFF;
+        x = (x | (x << 8)) & 0x00FF_00FF_00FF_00FF;
+        x = (x | (x << 4)) & 0x0F0F_0F0F_0F0F_0F0F;
+        x = (x | (x << 2)) & 0x3333_3333_3333_3333;
+        (x | (x << 1)) & 0x5555_5555_5555_5555
+    };
+    points.sort_by_cached_key(|p| {
+        let ix = ((p[0] - lo[0]) / block).max(0.0) as u32;
+        let iy = ((p[1] - lo[1]) / block).max(0.0) as u32;
+        spread(ix) | (spread(iy) << 1)
+    });
+}
