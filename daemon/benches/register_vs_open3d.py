@@ -1,16 +1,26 @@
 #!/usr/bin/env python3
 """seafuse register vs Open3D 0.20 on the same files, side by side.
 
-Open3D's recipe is the one surveyors use ashore: centre the source on the
-target's bounding box, FPFH features, RANSAC on feature matches (mutual
-filter, edge-length 0.9 and distance checkers), then multi-scale
-point-to-plane ICP with a robust (Tukey) kernel. Both results are scored
-against the scene's truth: rotation error and translation error at the wreck.
+Each seeded scene (`register_scene` example: ~490k soundings, ~400k model
+points, yaw anywhere in [-180, 180), offsets up to 20 m, 5 cm range noise)
+is written to disk once; then `seafuse register --json` runs on it as a
+process, and Open3D's recipe runs on the same two files in this process.
+Both are timed from the files on disk to the answer (load, prepare, coarse,
+fine) and scored against the scene's truth: rotation error and translation
+error at the wreck.
 
-Not part of CI (Open3D is large). Setup and run:
+Open3D's recipe is the one surveyors use ashore, tuned to this data rather
+than left at defaults: centre the source on the target's bounding box, voxel
+0.4 m, normals over 2 voxels, FPFH over 5 voxels, RANSAC on feature matches
+(mutual filter, edge-length 0.9 and distance checkers, up to 1 M iterations
+at 0.999 confidence), then point-to-plane ICP at 0.4, 0.2 and 0.1 m with a
+Tukey kernel of one voxel and correspondences within 3 voxels.
+
+Not part of CI (Open3D is large, a run takes minutes). Setup and run, from
+the repository root:
   apt-get install -y libusb-1.0-0 libgomp1 && pip install open3d-cpu
-  cargo build --release -p seafuse-cli -p seafuse --bin seafuse --example register_scene
-  python3 daemon/benches/register_vs_open3d.py --seeds 1 2 3
+  cargo build --release -p seafuse-cli --bin seafuse -p seafuse --example register_scene
+  python3 daemon/benches/register_vs_open3d.py --seeds 1 2 3 --yaw-180-seed 4
 """
 import argparse, json, math, os, subprocess, sys, tempfile, time
 
@@ -26,9 +36,9 @@ def errors(est, truth):
     return rot, trans
 
 
-def run_seafuse(binary, d):
+def run_seafuse(binary, model, soundings):
     t0 = time.perf_counter()
-    out = subprocess.run([binary, "register", "--model", f"{d}/model.ply", "--soundings", f"{d}/soundings.xyz", "--json"],
+    out = subprocess.run([binary, "register", "--model", model, "--soundings", soundings, "--json"],
                          capture_output=True, text=True)
     wall = time.perf_counter() - t0
     if out.returncode != 0:
@@ -36,16 +46,14 @@ def run_seafuse(binary, d):
     return json.loads(out.stdout), wall, ""
 
 
-def run_open3d(d, voxel):
+def run_open3d(model, soundings, voxel):
     import open3d as o3d
     reg = o3d.pipelines.registration
-    t_load = time.perf_counter()
-    target = o3d.io.read_point_cloud(f"{d}/model.ply")
-    xyz = np.loadtxt(f"{d}/soundings.xyz", comments="#")[:, :3]
-    source = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(xyz))
     t0 = time.perf_counter()
-    load = t0 - t_load
-    # Bounding-box centring, as done ashore.
+    target = o3d.io.read_point_cloud(model)
+    source = o3d.io.read_point_cloud(soundings)
+    t_load = time.perf_counter()
+    # Bounding-box centring, as done ashore (and it keeps UTM out of float32 work).
     shift = target.get_axis_aligned_bounding_box().get_center() - source.get_axis_aligned_bounding_box().get_center()
     pre = np.eye(4)
     pre[:3, 3] = shift
@@ -76,47 +84,57 @@ def run_open3d(d, voxel):
     t1 = time.perf_counter()
     final = current @ pre
     return dict(transform=final.tolist(), fitness=icp.fitness, inlier_rmse=icp.inlier_rmse,
-                seconds=t1 - t0, coarse=t_coarse - t0, load=load)
+                total=t1 - t0, load=t_load - t0, coarse=t_coarse - t_load, fine=t1 - t_coarse)
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
+    ap.add_argument("--yaw-180-seed", type=int, nargs="*", default=[],
+                    help="extra seeds run with the yaw forced to 180 degrees")
     ap.add_argument("--size", default="large")
-    ap.add_argument("--yaw", type=float, default=None, help="force the yaw (degrees), e.g. 180")
+    ap.add_argument("--format", choices=["ply", "xyz"], default="ply",
+                    help="soundings file both tools read (the model is always PLY)")
     ap.add_argument("--open3d-voxel", type=float, default=0.4)
     ap.add_argument("--target", default="target/release")
     args = ap.parse_args()
     seafuse = os.path.join(args.target, "seafuse")
     gen = os.path.join(args.target, "examples", "register_scene")
+    runs = [(s, None) for s in args.seeds] + [(s, 180.0) for s in args.yaw_180_seed]
     rows = []
-    for seed in args.seeds:
+    for seed, yaw in runs:
         with tempfile.TemporaryDirectory() as d:
-            cmd = [gen, d, str(seed), args.size] + ([str(args.yaw)] if args.yaw is not None else [])
-            info = subprocess.run(cmd, check=True, capture_output=True, text=True).stdout.strip()
+            cmd = [gen, d, str(seed), args.size] + ([str(yaw)] if yaw is not None else [])
+            subprocess.run(cmd, check=True, capture_output=True, text=True)
             truth = json.load(open(f"{d}/truth.json"))
-            sf, sf_wall, err = run_seafuse(seafuse, d)
-            o3 = run_open3d(d, args.open3d_voxel)
-            row = dict(seed=seed, scene=info)
+            model, soundings = f"{d}/model.ply", f"{d}/soundings.{args.format}"
+            sf, sf_wall, err = run_seafuse(seafuse, model, soundings)
+            o3 = run_open3d(model, soundings, args.open3d_voxel)
+            row = dict(seed=seed, yaw_deg=truth["yaw_deg"], offset_m=float(np.linalg.norm(truth["offset"][:2])),
+                       model_points=truth["model_points"], soundings=truth["soundings"])
             if sf:
                 r, t = errors(sf["transform"], truth)
-                row["seafuse"] = dict(wall=sf_wall, register=sf["seconds"]["total"] + sf["seconds"]["prepare_model"],
-                                      rot_deg=r, trans_m=t, fitness=sf["fitness"])
+                row["seafuse"] = dict(total=sf_wall, stages=sf["seconds"], rot_deg=r, trans_m=t,
+                                      fitness=sf["fitness"])
             else:
-                row["seafuse"] = dict(wall=sf_wall, failed=err.strip())
+                row["seafuse"] = dict(total=sf_wall, failed=err.strip())
             r, t = errors(o3["transform"], truth)
-            row["open3d"] = dict(register=o3["seconds"], coarse=o3["coarse"], load=o3["load"], rot_deg=r, trans_m=t,
-                                 fitness=o3["fitness"])
+            row["open3d"] = dict(total=o3["total"], load=o3["load"], coarse=o3["coarse"], fine=o3["fine"],
+                                 rot_deg=r, trans_m=t, fitness=o3["fitness"])
             rows.append(row)
             print(json.dumps(row), flush=True)
-    print("\nseed  seafuse s (wall incl. load) rot° trans m | open3d s (excl. load) rot° trans m | speed-up")
+    print("\nTimes from files on disk to the answer (seafuse: the whole `seafuse register` process).")
+    print("| seed | yaw ° | offset m | model pts | soundings | seafuse s | rot ° | trans m "
+          "| Open3D s | rot ° | trans m | speed-up |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         s, o = r["seafuse"], r["open3d"]
+        head = f"| {r['seed']} | {r['yaw_deg']:.1f} | {r['offset_m']:.1f} | {r['model_points']} | {r['soundings']} "
         if "failed" in s:
-            print(f"{r['seed']:4}  seafuse FAILED: {s['failed']}")
+            print(head + f"| FAILED: {s['failed']} | | | {o['total']:.2f} | {o['rot_deg']:.4f} | {o['trans_m']:.4f} | |")
             continue
-        print(f"{r['seed']:4}  {s['register']:7.2f} ({s['wall']:6.2f}) {s['rot_deg']:8.4f} {s['trans_m']:7.4f} | "
-              f"{o['register']:7.2f} {o['rot_deg']:8.4f} {o['trans_m']:7.4f} | {o['register'] / s['register']:5.1f}x")
+        print(head + f"| {s['total']:.2f} | {s['rot_deg']:.4f} | {s['trans_m']:.4f} "
+              f"| {o['total']:.2f} | {o['rot_deg']:.4f} | {o['trans_m']:.4f} | {o['total'] / s['total']:.1f}× |")
 
 
 if __name__ == "__main__":

@@ -63,6 +63,18 @@ fn register_and_refine(c: &mut Criterion) {
         warm.seconds
     );
 
+    // CPU time of this thread, beside criterion's wall time: the machine
+    // the figures come from is shared, and the target is "one core".
+    let runs = 20;
+    let t0 = thread_cpu_seconds();
+    for _ in 0..runs {
+        black_box(registration::refine(&model, &recent, &reg.transform, &params).unwrap());
+    }
+    eprintln!(
+        "warm start: {:.1} ms CPU per update",
+        (thread_cpu_seconds() - t0) / runs as f64 * 1e3
+    );
+
     let mut g = c.benchmark_group("registration");
     g.sample_size(10);
     g.bench_function("register_cold_bench_scene", |b| {
@@ -83,6 +95,13 @@ fn register_and_refine(c: &mut Criterion) {
         })
     });
     g.finish();
+}
+
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime only writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 criterion_group!(benches, load_and_prepare, register_and_refine);

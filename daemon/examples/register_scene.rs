@@ -1,6 +1,7 @@
 //! Writes a synthetic registration scene for side-by-side comparisons
 //! (`daemon/benches/register_vs_open3d.py`): `model.ply` (local frame),
-//! `soundings.xyz` (UTM-like frame, z negative down) and `truth.json`
+//! `soundings.xyz` and `soundings.ply` (the same soundings, UTM-like frame,
+//! z negative down; the PLY in doubles) and `truth.json`
 //! (4×4 soundings → model, and the wreck position in the sounding frame).
 //!
 //! cargo run --release -p seafuse --example register_scene -- OUT_DIR [SEED] [small|large] [yaw_deg]
@@ -24,6 +25,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
     let scene = testscene::generate(&p);
     cloud::write_ply(&dir.join("model.ply"), &scene.model, None)?;
     cloud::write_xyz(&dir.join("soundings.xyz"), &scene.soundings, Some(32633))?;
+    let bare = cloud::PointCloud::from_positions(scene.soundings.positions.clone());
+    cloud::write_ply(&dir.join("soundings.ply"), &bare, None)?;
     let truth = serde_json::json!({
         "seed": seed,
         "yaw_deg": p.yaw_deg,

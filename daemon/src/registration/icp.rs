@@ -147,6 +147,15 @@ impl Schedule {
     /// of a millimetre per voxel metre (below that correspondences only flicker).
     pub const FINAL: Schedule =
         Schedule { tolerance: 2e-3, final_kernel: 3.0, prior_sigma: f64::NAN };
+    /// The last iterations on every sounding, from a converged answer: the
+    /// distance floor at two voxels and the kernel at six sigmas, nearly least
+    /// squares on the good matches (gross outliers are beyond the gate). A
+    /// gate of one voxel on soundings whose noise is half a voxel cuts the
+    /// residual distribution unevenly where the beams meet slopes obliquely,
+    /// and that shifts the answer in proportion to the noise (0.026° of yaw
+    /// on a half-lines scene with 5 cm noise, 0.019° with this schedule).
+    pub const POLISH: Schedule =
+        Schedule { tolerance: 2e-3, final_kernel: 6.0, prior_sigma: f64::NAN };
 }
 
 /// Runs ICP from `init`; `source` points are in their own local frame.

@@ -324,8 +324,7 @@ fn multires(
         last = Some(out);
     }
     if let Some(out) = last.take() {
-        last =
-            Some(polish(model, &sound.all, sound.levels.first().map_or(0, Vec::len), out, params));
+        last = Some(polish(model, &sound.all, out, params));
     }
     let mut out = last.unwrap_or(icp::IcpOutcome {
         pose,
@@ -341,6 +340,9 @@ fn multires(
     out
 }
 
+/// The polish's correspondence distance floor, in voxels (see [`Schedule::POLISH`]).
+const POLISH_FLOOR_VOXELS: f64 = 2.0;
+
 /// The last few iterations on every sounding, from an answer converged on a
 /// subset of them: the subset finds the basin cheaply, every sounding then
 /// brings the full statistical weight of the survey (the rotation error
@@ -350,22 +352,21 @@ fn multires(
 fn polish(
     model: &PreparedModel,
     all: &[[f32; 3]],
-    used: usize,
     from: icp::IcpOutcome,
     params: &Params,
 ) -> icp::IcpOutcome {
     let Some(level) = model.levels.first() else { return from };
-    if used >= all.len() || !from.converged && from.iterations == 0 {
+    if from.iterations == 0 || from.correspondences < 12 {
         return icp::IcpOutcome { iterations: 0, ..from };
     }
     let p = IcpParams {
         max_iterations: 8,
-        max_distance: from.max_distance,
-        min_distance: level.voxel,
+        max_distance: from.max_distance.max(POLISH_FLOOR_VOXELS * level.voxel),
+        min_distance: POLISH_FLOOR_VOXELS * level.voxel,
         estimate_scale: params.estimate_scale,
         degenerate_ratio: params.degenerate_ratio,
     };
-    let schedule = Schedule { prior_sigma: from.sigma, ..Schedule::FINAL };
+    let schedule = Schedule { prior_sigma: from.sigma, ..Schedule::POLISH };
     icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule)
 }
 
@@ -555,7 +556,7 @@ pub fn refine(
         last = Some(out);
     }
     let Some(out) = last else { return Err(RegistrationError::EmptyModel(0)) };
-    let mut fine = polish(model, &capped, subset.len(), out, params);
+    let mut fine = polish(model, &capped, out, params);
     fine.iterations += iterations;
     seconds.fine = t.elapsed().as_secs_f64();
     let sound = PreparedSoundings { origin, all, levels: Vec::new(), fine: Vec::new() };
