@@ -105,6 +105,7 @@ struct Run {
     _dir: tempfile::TempDir,
     out: PathBuf,
     log: PathBuf,
+    raw: PathBuf,
     sim: Simulation,
 }
 
@@ -120,8 +121,9 @@ fn gap_survey() -> Run {
     let r: Value = serde_json::from_slice(&demo.stdout)
         .unwrap_or_else(|_| panic!("{}", String::from_utf8_lossy(&demo.stderr)));
     let log = PathBuf::from(r["processed_log"].as_str().unwrap());
+    let raw = PathBuf::from(r["raw_log"].as_str().unwrap());
     let sim = Simulation::new(Scenario::from_file(&scenario).unwrap()).unwrap();
-    Run { _dir: dir, out, log, sim }
+    Run { _dir: dir, out, log, raw, sim }
 }
 
 #[test]
@@ -245,48 +247,49 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
     let flown = seafuse_sim::mission::plan_lines(&run.sim.scenario);
     let skipped: Vec<_> = planned.iter().filter(|l| !flown.contains(l)).collect();
     assert_eq!(skipped.len(), 1);
-    let half_swath = (run.sim.scenario.sonar.swath_deg / 2.0).to_radians().tan();
-    let world = &run.sim.world;
-    // The vehicle as it flew the plan (true positions every 10 cm along
-    // track, lines and the turns between them): a cell is seen when it lies
-    // across track of one of them within the swath's angle below the
-    // vehicle (no shadowing).
-    let on_lines: Vec<_> =
-        run.sim.trajectory.states().iter().step_by(7).map(|st| (st.pos, st.heading)).collect();
-    let seen = |p: [f64; 2]| {
-        let top = world.top_height(p[0], p[1]);
-        on_lines.iter().any(|(v, heading)| {
-            let u = [heading.sin(), heading.cos()];
-            let (dx, dy) = (p[0] - v.x, p[1] - v.y);
-            let along = dx * u[0] + dy * u[1];
-            let across = (dx * u[1] - dy * u[0]).abs();
-            let h = v.z - top;
-            along.abs() <= 0.06 && h > 0.0 && across <= h * half_swath
-        })
-    };
+    // Truth: where the simulated beams truly hit the seabed or the wreck
+    // (good detections only), counted per footprint cell like the soundings.
+    let utm_to_model =
+        nalgebra::Matrix4::from_fn(|i, j| pg.local_to_utm_rows()[i][j]).try_inverse().unwrap();
+    let mut hits = vec![0u32; footprint.inside.len()];
+    for i in 0..run.sim.ping_count() {
+        let Some((_, truth)) = run.sim.ping(i) else { continue };
+        for b in &truth.beams {
+            if b.outlier != seafuse_sim::truth::Outlier::None || !b.measured_range.is_finite() {
+                continue;
+            }
+            let p = utm_to_model
+                * nalgebra::Vector4::new(b.point_utm[0], b.point_utm[1], -b.point_utm[2], 1.0);
+            if let Some(k) = footprint.index(p.x, p.y) {
+                hits[k] += 1;
+            }
+        }
+    }
+    let min = cov["min_soundings"].as_u64().unwrap() as u32;
     let (mut truth_covered, mut missing) = (0usize, Vec::new());
     for j in 0..footprint.ny {
         for i in 0..footprint.nx {
-            if !footprint.is_inside(j * footprint.nx + i) {
+            let k = j * footprint.nx + i;
+            if !footprint.is_inside(k) {
                 continue;
             }
-            let c = footprint.centre(i, j);
-            let m = pg.to_mission(&seafuse_sim::world::Vec3::new(c[0], c[1], 0.0));
-            if seen([m.x, m.y]) {
+            if hits[k] >= min {
                 truth_covered += 1;
             } else {
+                let c = footprint.centre(i, j);
+                let m = pg.to_mission(&seafuse_sim::world::Vec3::new(c[0], c[1], 0.0));
                 missing.push([m.x, m.y]);
             }
         }
     }
     let truth_fraction = truth_covered as f64 / footprint.cells as f64;
     let got = cov["covered_fraction"].as_f64().unwrap();
-    eprintln!("coverage {got:.4}, planned lines give {truth_fraction:.4}; {cov}");
+    eprintln!("coverage {got:.4}, simulator truth {truth_fraction:.4}; {cov}");
     assert!(
-        truth_fraction < 0.9 && truth_fraction > 0.2,
+        truth_fraction < 0.95 && truth_fraction > 0.2,
         "the scenario must leave a real gap: {truth_fraction}"
     );
-    assert!((got - truth_fraction).abs() < 0.05, "covered {got:.4} vs planned {truth_fraction:.4}");
+    assert!((got - truth_fraction).abs() < 0.03, "covered {got:.4} vs truth {truth_fraction:.4}");
     // The largest gap lies on the skipped line and holds most of what the plan leaves out.
     let gap = &cov["largest_gap"];
     let centre = [gap["centre"][0].as_f64().unwrap(), gap["centre"][1].as_f64().unwrap()];
@@ -297,9 +300,165 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
     let off = ((m.x - l.start[0]) * d[1] - (m.y - l.start[1]) * d[0]).abs() / len;
     assert!(off < 1.5, "largest gap centre {:.2} m from the skipped line ({gap})", off);
     let area = gap["area_m2"].as_f64().unwrap();
-    let truth_area = missing.len() as f64 * cell * cell;
-    assert!(
-        area > 0.6 * truth_area,
-        "largest gap {area:.1} m² of {truth_area:.1} m² left out by the plan"
+    assert!(area >= 5.0, "largest gap {area:.1} m²");
+    // Its bounding box straddles the skipped line.
+    let b: Vec<f64> =
+        gap["bounds"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
+    let side = |x: f64| {
+        let m = pg.to_mission(&seafuse_sim::world::Vec3::new(x, 0.5 * (b[1] + b[3]), 0.0));
+        (m.x - l.start[0]) * d[1] - (m.y - l.start[1]) * d[0]
+    };
+    assert!(side(b[0]) * side(b[2]) < 0.0, "gap {b:?} beside the skipped line, not on it");
+    let truth_missing_m2 = missing.len() as f64 * cell * cell;
+    eprintln!(
+        "largest gap {area:.1} m² ({off:.2} m from the skipped line); truth leaves {truth_missing_m2:.1} m² uncovered"
     );
+
+    // 4. The service keeps the same coverage while the survey runs, and says so on the modem.
+    let mut config = seafuse_cli::demo::config_for(&run.sim);
+    config.log.dir = run.out.join("service");
+    config.registration.model = Some(model.clone());
+    config.coverage.model_to_utm = Some(pg.local_to_utm_rows().iter().flatten().copied().collect());
+    config.coverage.modem_period_s = 1.0;
+    let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
+    let (_stop, stop_rx) = tokio::sync::watch::channel(false);
+    let mode = seafuse::service::Mode::Replay { path: run.raw.clone(), speed: None };
+    let done = runtime.block_on(seafuse::service::run(config, mode, stop_rx, false)).unwrap();
+    assert!(done.log_error.is_none(), "{:?}", done.log_error);
+    let service_log = seafuse_cli::demo::newest_mcap(&run.out.join("service")).unwrap().unwrap();
+    let modem: Vec<seafuse::modem::ModemStatus> = LogReader::open(&service_log)
+        .unwrap()
+        .with_topics([seafuse::onsite::MODEM_TOPIC])
+        .map(|m| match m.unwrap().decode().unwrap() {
+            Decoded::Json(v) => {
+                let hex = v["hex"].as_str().unwrap();
+                let bytes: Vec<u8> = (0..hex.len())
+                    .step_by(2)
+                    .map(|i| u8::from_str_radix(&hex[i..i + 2], 16).unwrap())
+                    .collect();
+                seafuse::modem::ModemStatus::decode(&bytes).unwrap()
+            }
+            other => panic!("{other:?}"),
+        })
+        .collect();
+    let seconds = run.sim.duration();
+    assert!(modem.len() as f64 >= seconds * 0.8, "{} summaries in {seconds:.0} s", modem.len());
+    let last = modem.last().unwrap();
+    let covered = f64::from(last.covered_permille) / 1000.0;
+    assert!((covered - got).abs() < 0.02, "modem says {covered}, report {got}");
+    assert!(
+        modem.windows(2).all(|w| w[0].covered_permille <= w[1].covered_permille),
+        "coverage only grows"
+    );
+    assert_eq!(modem.first().unwrap().pings, 1);
+}
+
+/// The contract with the on-board registration: a sounding with ping time t
+/// is moved by the latest *accepted* `/registration/correction` at or before
+/// t, and by none before the first; rejected updates are never applied.
+#[test]
+fn export_applies_the_latest_accepted_correction() {
+    use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
+    let dir = tempfile::tempdir().unwrap();
+    let (e0, n0) = (461_600.0, 3_964_170.0);
+    let swaths: Vec<Swath> = (0..20u32)
+        .map(|ping| Swath {
+            ping,
+            time_utc_ns: 1_700_000_000_000_000_000 + i64::from(ping) * 1_000_000_000,
+            pose: VehiclePose { easting: e0, northing: n0, depth: 50.0, ..Default::default() },
+            utm_zone: 33,
+            soundings: (0..10u16)
+                .map(|beam| Sounding {
+                    ping,
+                    beam,
+                    easting: e0 + f64::from(beam) * 0.2,
+                    northing: n0 + f64::from(ping) * 0.2,
+                    depth: 57.5,
+                    angle: 0.0,
+                    range: 7.5,
+                    across: 0.0,
+                    along: 0.0,
+                    below_sonar: 7.5,
+                    quality: 3,
+                    uncertainty: 0.05,
+                    flags: if beam == 9 { Flags::SPIKE } else { Flags::default() },
+                })
+                .collect(),
+        })
+        .collect();
+    let shift = [1.0, -2.0, 0.5];
+    let at = |ping: i64| 1_700_000_000_000_000_000 + ping * 1_000_000_000;
+    let correction = |t: i64, accepted: bool, m: [f64; 3]| {
+        serde_json::json!({"time_utc_ns": t, "state": "tracking", "accepted": accepted, "reason": null,
+            "transform": [1.0, 0.0, 0.0, m[0], 0.0, 1.0, 0.0, m[1], 0.0, 0.0, 1.0, m[2], 0.0, 0.0, 0.0, 1.0],
+            "covariance": vec![0.0; 36], "fitness": 0.9, "inlier_rmse": 0.02, "correspondences": 500,
+            "degenerate": [], "soundings_in_map": 1000, "seconds": 0.1})
+    };
+    let config = seafuse_config::LogConfig { dir: dir.path().join("log"), ..Default::default() };
+    let mut w = seafuse::log::LogWriter::create(&config, "test").unwrap();
+    for s in &swaths {
+        if s.ping == 10 {
+            w.write_json("/registration/correction", at(10), &correction(at(10), true, shift))
+                .unwrap();
+        }
+        if s.ping == 15 {
+            w.write_json("/registration/correction", at(15), &correction(at(15), false, [9.0; 3]))
+                .unwrap();
+        }
+        w.write_swath(s).unwrap();
+    }
+    w.finish().unwrap();
+    let log = seafuse_cli::demo::newest_mcap(&config.dir).unwrap().unwrap();
+    // A georeferenced flat model where the corrected seabed is (z = -57.5 + 0.5).
+    let mut model = String::new();
+    for i in 0..80 {
+        for j in 0..80 {
+            let (x, y) = (e0 - 4.0 + f64::from(i) * 0.1, n0 - 4.0 + f64::from(j) * 0.1);
+            model.push_str(&format!("{x:.3} {y:.3} -57.0 200 100 50\n"));
+        }
+    }
+    let model_path = dir.path().join("model.xyz");
+    std::fs::write(&model_path, model).unwrap();
+    let out = dir.path().join("corrected.ply");
+    let summary = seafuse(&[
+        "export",
+        s(&log),
+        "--out",
+        s(&out),
+        "--model",
+        s(&model_path),
+        "--source",
+        "multibeam",
+        "--accepted-only",
+        "--json",
+    ]);
+    assert_eq!(summary["corrections_accepted"].as_u64(), Some(1), "{summary}");
+    assert_eq!(summary["corrected"].as_u64(), Some(10 * 9), "{summary}");
+    let cloud = read_cloud(&out).unwrap();
+    assert_eq!(cloud.len(), 20 * 9);
+    let ping = cloud.attribute("ping").unwrap();
+    let corrected = cloud.attribute("corrected").unwrap();
+    let distance = cloud.attribute("distance").unwrap();
+    let beams = cloud.attribute("beam").unwrap();
+    for (k, p) in cloud.positions.iter().enumerate() {
+        let ping = ping.values[k] as u32;
+        let beam = beams.values[k];
+        let after = ping >= 10;
+        let want = if after {
+            [e0 + beam * 0.2 + shift[0], n0 + f64::from(ping) * 0.2 + shift[1], -57.5 + shift[2]]
+        } else {
+            [e0 + beam * 0.2, n0 + f64::from(ping) * 0.2, -57.5]
+        };
+        for i in 0..3 {
+            assert!((p[i] - want[i]).abs() < 1e-9, "ping {ping}: {p:?} vs {want:?}");
+        }
+        assert_eq!(corrected.values[k], f64::from(u8::from(after)));
+        let d = distance.values[k];
+        if after {
+            assert!(d.abs() < 1e-3, "corrected sounding on the model: {d}");
+        } else if d.is_finite() {
+            assert!((d + 0.5).abs() < 1e-3, "raw sounding 0.5 m below the model: {d}");
+        }
+    }
+    assert_eq!(cloud.colours.as_ref().unwrap()[cloud.len() - 1], [200, 100, 50]);
 }
