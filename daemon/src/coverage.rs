@@ -252,7 +252,7 @@ impl CoverageGrid {
             });
         }
         // Stable: equal sizes keep row order.
-        gaps.sort_by(|a, b| b.cells.cmp(&a.cells));
+        gaps.sort_by_key(|g| std::cmp::Reverse(g.cells));
         gaps
     }
 
@@ -297,15 +297,12 @@ impl CoverageGrid {
                         }
                     }
                 }
-                let ch = if inside == 0 {
-                    ' '
-                } else {
-                    match covered * 10 / inside {
-                        0 => '.',
-                        1..=4 => '-',
-                        5..=8 => '+',
-                        _ => '#',
-                    }
+                let ch = match (covered * 10).checked_div(inside) {
+                    None => ' ',
+                    Some(0) => '.',
+                    Some(1..=4) => '-',
+                    Some(5..=8) => '+',
+                    Some(_) => '#',
                 };
                 line.push(ch);
             }

@@ -291,9 +291,10 @@ mod tests {
 
     #[test]
     fn fits_a_modem_frame() {
-        assert!(SIZE <= 64);
-        assert_eq!(ModemStatus::unknown(0).encode().len(), SIZE);
-        assert_eq!(std::mem::size_of::<[u8; SIZE]>(), 48);
+        const { assert!(SIZE <= 64) };
+        let bytes = ModemStatus::unknown(0).encode();
+        assert!(bytes.len() <= 64);
+        assert_eq!(bytes.len(), 48);
     }
 
     #[test]

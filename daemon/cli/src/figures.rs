@@ -156,6 +156,9 @@ fn css(c: [u8; 3]) -> String {
     format!("#{:02x}{:02x}{:02x}", c[0], c[1], c[2])
 }
 
+/// A colour bar: ramp, value at its bottom, value at its top, label.
+pub type ColourBar<'a> = (fn(f64) -> [u8; 3], f64, f64, &'a str);
+
 /// A map: the raster over `extent` = [x0, y0, x1, y1] (metres, labelled
 /// relative to x0, y0), a colour bar from `bar` (`None` for a categorical
 /// legend given in `legend`), and optional point markers with labels.
@@ -164,7 +167,7 @@ pub struct MapFigure<'a> {
     pub raster: &'a Raster,
     pub extent: [f64; 4],
     pub axis_label: (&'a str, &'a str),
-    pub bar: Option<(fn(f64) -> [u8; 3], f64, f64, &'a str)>,
+    pub bar: Option<ColourBar<'a>>,
     pub legend: Vec<([u8; 3], String)>,
     pub markers: Vec<([f64; 2], String)>,
     pub boxes: Vec<[f64; 4]>,

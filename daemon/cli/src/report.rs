@@ -222,13 +222,14 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     };
 
     // Pictures.
-    let mut figs = Vec::new();
-    figs.push(depth_map(&fused, &accepted_idx));
-    figs.push(distance_map(&fused, &accepted_idx, &model));
-    figs.push(coverage_map(&coverage, &numbers.coverage));
-    figs.push(change_map(&change, &coverage));
-    figs.push(correction_chart(&survey, &model));
-    figs.push(histogram(&signed, signed_mean));
+    let figs = [
+        depth_map(&fused, &accepted_idx),
+        distance_map(&fused, &accepted_idx, &model),
+        coverage_map(&coverage, &numbers.coverage),
+        change_map(&change, &coverage),
+        correction_chart(&survey, &model),
+        histogram(&signed, signed_mean),
+    ];
 
     let html = page(&numbers, &figs, &coverage.map(100));
     let html_path = args.out.join("report.html");
