@@ -121,7 +121,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let mut notes = vec![format!("Model {}: {}.", model.path.display(), model.placement)];
     if survey.track.is_empty() {
         notes.push(format!(
-            "The log has no accepted {} message: the soundings are shown as navigated (uncorrected).",
+            "The log has no accepted {} message: the soundings are shown as navigated (uncorrected), so navigation drift shows in the distances and the change map as well as real change.",
             survey::CORRECTION_TOPIC
         ));
     }
