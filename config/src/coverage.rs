@@ -69,10 +69,8 @@ mod tests {
 
     #[test]
     fn bad_values_are_named() {
-        let text = "[coverage]\ncell_m = 0\nmin_soundings = 0\nmodel_to_utm = [1.0, 2.0]\n";
-        let c = Config::from_toml_str(text, "c.toml").unwrap();
-        let problems: Vec<String> = c.validate().iter().map(|p| p.to_string()).collect();
-        let all = problems.join("\n");
+        let text = "[coverage]\ncell_m = 0.0\nmin_soundings = 0\nmodel_to_utm = [1.0, 2.0]\n";
+        let all = Config::from_toml_str(text, "c.toml").unwrap_err().to_string();
         for key in ["coverage.cell_m", "coverage.min_soundings", "coverage.model_to_utm"] {
             assert!(all.contains(key), "{key} missing from {all}");
         }
