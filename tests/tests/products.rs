@@ -325,10 +325,16 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
     let mode = seafuse::service::Mode::Replay { path: run.raw.clone(), speed: None };
     let done = runtime.block_on(seafuse::service::run(config, mode, stop_rx, false)).unwrap();
     assert!(done.log_error.is_none(), "{:?}", done.log_error);
-    let service_log = seafuse_cli::demo::newest_mcap(&run.out.join("service")).unwrap().unwrap();
-    let modem: Vec<seafuse::modem::ModemStatus> = LogReader::open(&service_log)
+    // The replay may rotate into several files: read them in the order written.
+    let mut service_logs: Vec<std::path::PathBuf> = std::fs::read_dir(run.out.join("service"))
         .unwrap()
-        .with_topics([seafuse::onsite::MODEM_TOPIC])
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    seafuse::log::sort_log_files(&mut service_logs);
+    let modem: Vec<seafuse::modem::ModemStatus> = service_logs
+        .iter()
+        .flat_map(|f| LogReader::open(f).unwrap().with_topics([seafuse::onsite::MODEM_TOPIC]))
         .map(|m| match m.unwrap().decode().unwrap() {
             Decoded::Json(v) => {
                 let hex = v["hex"].as_str().unwrap();

@@ -136,7 +136,7 @@ fn log_file(dir: &Path) -> PathBuf {
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
         .collect();
-    files.sort();
+    seafuse::log::sort_log_files(&mut files);
     assert_eq!(files.len(), 1, "{files:?}");
     files.remove(0)
 }

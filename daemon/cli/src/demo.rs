@@ -299,7 +299,7 @@ pub fn newest_mcap(dir: &Path) -> anyhow::Result<Option<PathBuf>> {
         .filter_map(|e| e.ok().map(|e| e.path()))
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
         .collect();
-    files.sort();
+    seafuse::log::sort_log_files(&mut files);
     Ok(files.pop())
 }
 

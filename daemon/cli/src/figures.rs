@@ -323,11 +323,13 @@ pub fn nice_step(raw: f64) -> f64 {
     }
     let p = 10f64.powf(raw.log10().floor());
     let f = raw / p;
-    (if f < 1.5 {
+    // Geometric midpoints between 1, 2, 5 and 10: a step is never more
+    // than a factor sqrt(2.5) away from the one asked for.
+    (if f < std::f64::consts::SQRT_2 {
         1.0
-    } else if f < 3.5 {
+    } else if f < 10f64.sqrt() {
         2.0
-    } else if f < 7.5 {
+    } else if f < 50f64.sqrt() {
         5.0
     } else {
         10.0

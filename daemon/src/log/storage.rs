@@ -41,6 +41,22 @@ impl DirStorage {
     }
 }
 
+/// Sorts log file paths in the order they were started: by name, with a
+/// same-second `-1`, `-2`, ... after the file it follows (plain name order
+/// would put `x-1.mcap` before `x.mcap`).
+pub fn sort_log_files(files: &mut [std::path::PathBuf]) {
+    fn key(p: &Path) -> (String, u32) {
+        let stem = p.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
+        match stem.rsplit_once('-') {
+            Some((head, n)) if !n.is_empty() && n.bytes().all(|b| b.is_ascii_digit()) => {
+                (head.to_string(), n.parse().unwrap_or(u32::MAX))
+            }
+            _ => (stem, 0),
+        }
+    }
+    files.sort_by_cached_key(|p| key(p));
+}
+
 impl Storage for DirStorage {
     fn create(&mut self, name: &str) -> io::Result<NewFile> {
         let (stem, ext) = name.rsplit_once('.').unwrap_or((name, ""));

@@ -107,7 +107,7 @@ pub fn raw_bytes_in(dir: &Path) -> (std::collections::BTreeMap<String, u64>, Vec
         .map(|e| e.unwrap().path())
         .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
         .collect();
-    files.sort();
+    seafuse::log::sort_log_files(&mut files);
     let mut raw = std::collections::BTreeMap::new();
     let mut finished = Vec::new();
     for f in files {
