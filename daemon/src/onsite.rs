@@ -23,6 +23,16 @@ pub struct Onsite {
     soundings: u64,
     accepted: u64,
     pings: u32,
+    registration: Registration,
+}
+
+/// What the modem reports of the on-board registration.
+#[derive(Debug, Clone, Copy, Default)]
+struct Registration {
+    /// Modem code of the latest state (0 none, 1 searching, 2 tracking, 3 lost).
+    state: u8,
+    /// The correction in force: data time, fitness, inlier RMSE, translation.
+    accepted: Option<(i64, f64, f64, [f64; 3])>,
 }
 
 fn invert(m: &[[f64; 4]; 4]) -> Option<[[f64; 4]; 4]> {
@@ -45,6 +55,7 @@ impl Onsite {
             soundings: 0,
             accepted: 0,
             pings: 0,
+            registration: Registration::default(),
         };
         if !c.enabled {
             me.state = "disabled".into();
@@ -99,6 +110,25 @@ impl Onsite {
         }
     }
 
+    /// A registration update (from the on-board worker): `state` is the
+    /// modem code (1 searching, 2 tracking, 3 lost); an accepted update
+    /// becomes the correction the modem reports, with its quality.
+    pub fn on_registration(
+        &mut self,
+        time_utc_ns: i64,
+        state: u8,
+        accepted: bool,
+        fitness: f64,
+        inlier_rmse: f64,
+        raw_to_corrected: &[f64; 16],
+    ) {
+        self.registration.state = state;
+        if accepted {
+            let t = [raw_to_corrected[3], raw_to_corrected[7], raw_to_corrected[11]];
+            self.registration.accepted = Some((time_utc_ns, fitness, inlier_rmse, t));
+        }
+    }
+
     /// Counts a filtered swath. Returns the modem summary when one is due
     /// (every `coverage.modem_period_s` of data time, the first at the first swath).
     pub fn on_swath(
@@ -132,6 +162,14 @@ impl Onsite {
         );
         if let Some(t) = &self.tracker {
             m.set_coverage(&t.grid().summary());
+        }
+        m.registration_state = self.registration.state;
+        if let Some((t, fitness, rmse, shift)) = self.registration.accepted {
+            m.fitness_permille = modem::u16_of(Some(fitness), 1e-3);
+            m.inlier_rmse_mm = modem::u16_of(Some(rmse), 1e-3);
+            m.correction_mm = shift.map(|v| modem::i16_of(Some(v), 1e-3));
+            let age_s = (swath.time_utc_ns.saturating_sub(t)) as f64 / 1e9;
+            m.correction_age_s = modem::u16_of(Some(age_s.max(0.0)), 1.0);
         }
         m.depth_dm = modem::u16_of(Some(swath.pose.depth), 0.1);
         m.free_100mb = modem::u16_of(disk_free_bytes.map(|b| b as f64), 1e8);
@@ -181,6 +219,26 @@ mod tests {
             utm_zone: 33,
             soundings: vec![s; 10],
         }
+    }
+
+    #[test]
+    fn modem_summary_carries_the_correction_in_force() {
+        let mut o = Onsite::from_config(&Config::default());
+        let first = o.on_swath(&swath(1, 100, 0.0), true, None).unwrap();
+        assert_eq!(first.registration_state, 0);
+        assert_eq!(first.fitness_permille, modem::U16_UNKNOWN);
+        let mut t = [0.0; 16];
+        (t[0], t[5], t[10], t[15]) = (1.0, 1.0, 1.0, 1.0);
+        (t[3], t[7], t[11]) = (0.123, -0.045, 0.01);
+        o.on_registration(150 * 1_000_000_000, 2, true, 0.81, 0.034, &t);
+        // A rejected update changes the state, not the correction reported.
+        o.on_registration(155 * 1_000_000_000, 3, false, 0.1, 0.5, &[0.0; 16]);
+        let m = o.on_swath(&swath(2, 170, 0.0), true, None).unwrap();
+        assert_eq!(m.registration_state, 3);
+        assert_eq!(m.fitness_permille, 810);
+        assert_eq!(m.inlier_rmse_mm, 34);
+        assert_eq!(m.correction_mm, [123, -45, 10]);
+        assert_eq!(m.correction_age_s, 20);
     }
 
     #[test]
