@@ -24,6 +24,8 @@ pub struct Onsite {
     accepted: u64,
     pings: u32,
     registration: Registration,
+    /// `coverage.model_to_utm` inverted; none when the model is in UTM.
+    utm_to_model: Option<[[f64; 4]; 4]>,
 }
 
 /// What the modem reports of the on-board registration.
@@ -56,6 +58,7 @@ impl Onsite {
             accepted: 0,
             pings: 0,
             registration: Registration::default(),
+            utm_to_model: None,
         };
         if !c.enabled {
             me.state = "disabled".into();
@@ -79,6 +82,7 @@ impl Onsite {
             Some(Some(m)) => Some(m),
             None => None,
         };
+        me.utm_to_model = utm_to_model;
         let cloud = match crate::cloud::read_cloud(path) {
             Ok(c) => c,
             Err(e) => {
@@ -126,6 +130,15 @@ impl Onsite {
         if accepted {
             let t = [raw_to_corrected[3], raw_to_corrected[7], raw_to_corrected[11]];
             self.registration.accepted = Some((time_utc_ns, fitness, inlier_rmse, t));
+            // Later swaths count where the correction puts them.
+            let c = nalgebra::Matrix4::from_row_slice(raw_to_corrected);
+            let raw_to_model = match &self.utm_to_model {
+                Some(m) => nalgebra::Matrix4::from_fn(|i, j| m[i][j]) * c,
+                None => c,
+            };
+            self.set_correction(Some(std::array::from_fn(|i| {
+                std::array::from_fn(|j| raw_to_model[(i, j)])
+            })));
         }
     }
 
@@ -267,6 +280,27 @@ mod tests {
         let j = modem_json(&second);
         assert_eq!(j["size"], 48);
         assert_eq!(j["hex"].as_str().unwrap().len(), 96);
+    }
+
+    #[test]
+    fn coverage_counts_soundings_where_the_accepted_correction_puts_them() {
+        let dir = tempfile::tempdir().unwrap();
+        let model = dir.path().join("m.xyz");
+        std::fs::write(&model, "0.1 0.1 0\n0.9 0.1 0\n0.1 0.9 0\n0.9 0.9 0\n").unwrap();
+        let mut c = Config::default();
+        c.registration.model = Some(model);
+        c.coverage.cell_m = 0.5;
+        c.coverage.min_soundings = 5;
+        let mut o = Onsite::from_config(&c);
+        // Raw soundings at x = -0.25: off the footprint until corrected.
+        o.on_swath(&swath(1, 100, -0.25), true, None);
+        assert_eq!(o.view().covered_fraction, 0.0);
+        let mut t = [0.0; 16];
+        (t[0], t[5], t[10], t[15]) = (1.0, 1.0, 1.0, 1.0);
+        t[3] = 0.5;
+        o.on_registration(101 * 1_000_000_000, 2, true, 0.9, 0.02, &t);
+        o.on_swath(&swath(2, 102, -0.25), true, None);
+        assert!((o.view().covered_fraction - 0.25).abs() < 1e-12);
     }
 
     #[test]
