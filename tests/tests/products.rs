@@ -326,12 +326,7 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
     let done = runtime.block_on(seafuse::service::run(config, mode, stop_rx, false)).unwrap();
     assert!(done.log_error.is_none(), "{:?}", done.log_error);
     // The replay may rotate into several files: read them in the order written.
-    let mut service_logs: Vec<std::path::PathBuf> = std::fs::read_dir(run.out.join("service"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    seafuse::log::sort_log_files(&mut service_logs);
+    let service_logs = seafuse::log::log_files_in(&run.out.join("service")).unwrap();
     let modem: Vec<seafuse::modem::ModemStatus> = service_logs
         .iter()
         .flat_map(|f| LogReader::open(f).unwrap().with_topics([seafuse::onsite::MODEM_TOPIC]))

@@ -131,12 +131,7 @@ fn send(live: &mut Live, f: &Feed) -> (usize, usize) {
 }
 
 fn log_file(dir: &Path) -> PathBuf {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir.join("log"))
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    seafuse::log::sort_log_files(&mut files);
+    let mut files = seafuse::log::log_files_in(&dir.join("log")).unwrap();
     assert_eq!(files.len(), 1, "{files:?}");
     files.remove(0)
 }

@@ -294,12 +294,8 @@ pub fn run_demo_with(
 
 /// The newest `.mcap` file in `dir` (file names carry their UTC start).
 pub fn newest_mcap(dir: &Path) -> anyhow::Result<Option<PathBuf>> {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .with_context(|| format!("cannot list {}", dir.display()))?
-        .filter_map(|e| e.ok().map(|e| e.path()))
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    seafuse::log::sort_log_files(&mut files);
+    let mut files = seafuse::log::log_files_in(dir)
+        .with_context(|| format!("cannot list {}", dir.display()))?;
     Ok(files.pop())
 }
 

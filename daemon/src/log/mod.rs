@@ -62,7 +62,9 @@ pub use reader::{ChannelInfo, Decoded, LogMessage, LogReadError, LogReader, RawR
 pub use recover::{RecoverError, RecoverReport, recover};
 pub use registration::{FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TOPIC, fused_points};
 pub use sink::{Entry, LogHandle, LogSink, Policy, SinkCounters, SinkError, SinkStatus, WriteFn};
-pub use storage::{DirStorage, NewFile, Storage, file_name, free_bytes, sort_log_files, utc_stamp};
+pub use storage::{
+    DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, sort_log_files, utc_stamp,
+};
 pub use writer::{
     FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, POSE_TOPIC,
     RAW_PREFIX, SWATH_TOPIC,

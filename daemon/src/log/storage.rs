@@ -57,6 +57,19 @@ pub fn sort_log_files(files: &mut [std::path::PathBuf]) {
     files.sort_by_cached_key(|p| key(p));
 }
 
+/// The `.mcap` files of a log directory, in the order they were started.
+pub fn log_files_in(dir: &Path) -> io::Result<Vec<std::path::PathBuf>> {
+    let mut files = Vec::new();
+    for entry in std::fs::read_dir(dir)? {
+        let path = entry?.path();
+        if path.extension().is_some_and(|e| e == "mcap") {
+            files.push(path);
+        }
+    }
+    sort_log_files(&mut files);
+    Ok(files)
+}
+
 impl Storage for DirStorage {
     fn create(&mut self, name: &str) -> io::Result<NewFile> {
         let (stem, ext) = name.rsplit_once('.').unwrap_or((name, ""));

@@ -102,12 +102,7 @@ format = "nmea"
 /// Raw bytes per sensor in every MCAP file of `dir`, and whether each file
 /// is finished (has its summary).
 pub fn raw_bytes_in(dir: &Path) -> (std::collections::BTreeMap<String, u64>, Vec<(PathBuf, bool)>) {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    seafuse::log::sort_log_files(&mut files);
+    let files = seafuse::log::log_files_in(dir).unwrap();
     let mut raw = std::collections::BTreeMap::new();
     let mut finished = Vec::new();
     for f in files {
