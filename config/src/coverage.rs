@@ -16,9 +16,9 @@ pub struct CoverageConfig {
     pub min_soundings: u32,
     /// Width of the character map in the health answer, characters.
     pub map_width: usize,
-    /// The model's placement on the UTM grid (16 numbers, row-major 4×4,
-    /// model frame → UTM). Leave out for a georeferenced model.
-    pub model_to_utm: Option<Vec<f64>>,
+    /// Retired: the placement is `registration.placement` (validation says so).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_to_utm: Option<crate::registration::Moved>,
     /// Period of the modem status summary (`/health/modem`), seconds of survey data.
     pub modem_period_s: f64,
 }
@@ -51,14 +51,7 @@ impl CoverageConfig {
             self.map_width,
             "must be between 8 and 400",
         );
-        if let Some(m) = &self.model_to_utm {
-            v.check(
-                m.len() == 16 && m.iter().all(|x| x.is_finite()),
-                "coverage.model_to_utm",
-                format!("{} numbers", m.len()),
-                "must be 16 finite numbers (row-major 4x4)",
-            );
-        }
+        crate::registration::moved_to_placement(v, "coverage.model_to_utm", self.model_to_utm);
         v.range("coverage.modem_period_s", self.modem_period_s, 1.0, 3600.0);
     }
 }
@@ -74,5 +67,7 @@ mod tests {
         for key in ["coverage.cell_m", "coverage.min_soundings", "coverage.model_to_utm"] {
             assert!(all.contains(key), "{key} missing from {all}");
         }
+        // The retired placement key says where the placement went.
+        assert!(all.contains("registration.placement"), "{all}");
     }
 }

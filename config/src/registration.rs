@@ -22,13 +22,18 @@ pub enum CoarseSearch {
     Global,
 }
 
-/// Approximate placement of a model kept in a local frame:
+/// Where the photogrammetry model sits: the one placement every consumer
+/// uses (the offline registration's prior, the on-board tracker, coverage,
+/// the demo). Either `origin`, `heading_deg` and `scale`:
 /// `world = origin + scale · Rz(−heading) · local`, i.e. the model's +y axis
-/// points `heading_deg` clockwise from grid north.
+/// points `heading_deg` clockwise from grid north; or, for any other
+/// rigid placement (a survey-control fit, a tilted frame), the full
+/// `matrix` instead.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelPlacement {
     /// Where the model's local origin lies: easting, northing, height (metres, same CRS as the soundings).
+    #[serde(default)]
     pub origin: [f64; 3],
     /// Grid heading of the model's +y axis, degrees clockwise from north.
     #[serde(default)]
@@ -36,6 +41,10 @@ pub struct ModelPlacement {
     /// Metres in the world per model unit (a PG model of uncertain scale: about 1).
     #[serde(default = "one")]
     pub scale: f64,
+    /// Model frame → world (easting, northing, z up), 16 numbers row-major,
+    /// last row `0 0 0 1`; given, it replaces `origin`, `heading_deg` and `scale`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub matrix: Option<[f64; 16]>,
 }
 
 fn one() -> f64 {
@@ -43,8 +52,26 @@ fn one() -> f64 {
 }
 
 impl ModelPlacement {
+    /// The simple placement: origin, heading, scale.
+    pub fn new(origin: [f64; 3], heading_deg: f64, scale: f64) -> Self {
+        ModelPlacement { origin, heading_deg, scale, matrix: None }
+    }
+
+    /// A full model → world matrix (row-major 4×4).
+    pub fn from_matrix(m: [[f64; 4]; 4]) -> Self {
+        ModelPlacement {
+            origin: [0.0; 3],
+            heading_deg: 0.0,
+            scale: 1.0,
+            matrix: Some(std::array::from_fn(|k| m[k / 4][k % 4])),
+        }
+    }
+
     /// 4×4 row-major, model frame → world.
     pub fn model_to_world(&self) -> [[f64; 4]; 4] {
+        if let Some(m) = &self.matrix {
+            return std::array::from_fn(|i| std::array::from_fn(|j| m[i * 4 + j]));
+        }
         let (s, c) = (-self.heading_deg.to_radians()).sin_cos();
         let k = self.scale;
         [
@@ -57,6 +84,9 @@ impl ModelPlacement {
 
     /// 4×4 row-major, world → model frame (the registration's initial guess).
     pub fn world_to_model(&self) -> [[f64; 4]; 4] {
+        if self.matrix.is_some() {
+            return invert_affine(&self.model_to_world()).unwrap_or(IDENTITY);
+        }
         let (s, c) = (-self.heading_deg.to_radians()).sin_cos();
         let k = 1.0 / self.scale;
         let o = self.origin;
@@ -70,6 +100,91 @@ impl ModelPlacement {
             [0.0, 0.0, 0.0, 1.0],
         ]
     }
+
+    fn validate(&self, v: &mut Validator) {
+        for (k, x) in self.origin.iter().enumerate() {
+            v.check(
+                x.is_finite() && x.abs() < 1e8,
+                &format!("registration.placement.origin[{k}]"),
+                x,
+                "must be a finite coordinate",
+            );
+        }
+        v.range("registration.placement.heading_deg", self.heading_deg, -360.0, 360.0);
+        v.range("registration.placement.scale", self.scale, 0.5, 2.0);
+        let Some(m) = &self.matrix else { return };
+        let simple = self.origin == [0.0; 3] && self.heading_deg == 0.0 && self.scale == 1.0;
+        v.check(
+            simple,
+            "registration.placement.matrix",
+            "(given)",
+            "give either matrix or origin/heading_deg/scale, not both",
+        );
+        let finite = m.iter().all(|x| x.is_finite() && x.abs() < 1e8);
+        let last_row = m[12] == 0.0 && m[13] == 0.0 && m[14] == 0.0 && m[15] == 1.0;
+        v.check(
+            finite && last_row && invert_affine(&self.model_to_world()).is_some(),
+            "registration.placement.matrix",
+            format!("{m:?}"),
+            "must be 16 finite numbers, row-major, last row 0 0 0 1, invertible",
+        );
+    }
+}
+
+const IDENTITY: [[f64; 4]; 4] =
+    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
+
+/// Inverse of `[A t; 0 1]`, `None` when `A` is (nearly) singular.
+fn invert_affine(m: &[[f64; 4]; 4]) -> Option<[[f64; 4]; 4]> {
+    let a = |i: usize, j: usize| m[i][j];
+    let cof = |i: usize, j: usize| {
+        let (r0, r1) = ([1, 0, 0][i], [2, 2, 1][i]);
+        let (c0, c1) = ([1, 0, 0][j], [2, 2, 1][j]);
+        a(r0, c0) * a(r1, c1) - a(r0, c1) * a(r1, c0)
+    };
+    let det = a(0, 0) * cof(0, 0) - a(0, 1) * cof(0, 1) + a(0, 2) * cof(0, 2);
+    let scale = (0..3).flat_map(|i| (0..3).map(move |j| a(i, j).abs())).fold(0.0, f64::max);
+    if !(det.is_finite() && det.abs() > 1e-9 * scale.powi(3)) {
+        return None;
+    }
+    // inv(A)[i][j] = (-1)^(i+j) cof(j, i) / det
+    let sign = |i: usize, j: usize| if (i + j).is_multiple_of(2) { 1.0 } else { -1.0 };
+    let r: [[f64; 3]; 3] =
+        std::array::from_fn(|i| std::array::from_fn(|j| sign(i, j) * cof(j, i) / det));
+    let t = [0, 1, 2].map(|i| -(r[i][0] * m[0][3] + r[i][1] * m[1][3] + r[i][2] * m[2][3]));
+    Some([
+        [r[0][0], r[0][1], r[0][2], t[0]],
+        [r[1][0], r[1][1], r[1][2], t[1]],
+        [r[2][0], r[2][1], r[2][2], t[2]],
+        [0.0, 0.0, 0.0, 1.0],
+    ])
+}
+
+/// A key that has moved: still parsed, so validation can name where it went.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Moved;
+
+impl<'de> Deserialize<'de> for Moved {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> Result<Self, D::Error> {
+        serde::de::IgnoredAny::deserialize(d).map(|_| Moved)
+    }
+}
+
+impl Serialize for Moved {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        s.serialize_none()
+    }
+}
+
+/// Records the problem of a retired placement key, if it was given.
+pub(crate) fn moved_to_placement(v: &mut Validator, key: &str, given: Option<Moved>) {
+    v.check(
+        given.is_none(),
+        key,
+        "(given)",
+        "was removed: the model's placement is registration.placement \
+         (origin, heading_deg, scale, or matrix = 16 numbers model frame -> UTM)",
+    );
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -104,8 +219,11 @@ pub struct RegistrationConfig {
     pub global_iterations: usize,
     /// Seed of the global search's sampler (same seed, same answer).
     pub seed: u64,
-    /// Approximate placement of a model in a local frame; none for a
-    /// georeferenced model (same CRS as the soundings).
+    /// Where the model sits (`[registration.placement]`), the one key every
+    /// consumer reads. Left out: the model is taken as georeferenced (same
+    /// CRS as the soundings) by the offline registration and coverage, and
+    /// the on-board tracker anchors it at its first acquisition (its
+    /// corrections then track the drift since that moment).
     pub placement: Option<ModelPlacement>,
 }
 
@@ -168,16 +286,7 @@ impl RegistrationConfig {
             "must be between 1000 and 10000000",
         );
         if let Some(p) = &self.placement {
-            for (k, x) in p.origin.iter().enumerate() {
-                v.check(
-                    x.is_finite() && x.abs() < 1e8,
-                    &format!("registration.placement.origin[{k}]"),
-                    x,
-                    "must be a finite coordinate",
-                );
-            }
-            v.range("registration.placement.heading_deg", p.heading_deg, -360.0, 360.0);
-            v.range("registration.placement.scale", p.scale, 0.5, 2.0);
+            p.validate(v);
         }
         self.onboard.validate(v);
     }
@@ -238,10 +347,9 @@ pub struct OnboardConfig {
     pub estimate_rotation: bool,
     /// Undo the estimated drift rate across the map's time span before registering.
     pub deskew: bool,
-    /// Model local frame to UTM (easting, northing, z up), row-major 4x4:
-    /// where the photogrammetry model sits. Left out, the first acquisition
-    /// anchors it (corrections then track drift since that moment).
-    pub model_to_utm: Option<[f64; 16]>,
+    /// Retired: the placement is `registration.placement` (validation says so).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub model_to_utm: Option<Moved>,
     /// Swaths queued for the tracker before new ones are dropped (live only;
     /// a replay waits instead, so it is decided by data alone).
     pub queue_swaths: usize,
@@ -329,16 +437,7 @@ impl OnboardConfig {
             self.lost_after_rejections,
             "must be at least 1",
         );
-        if let Some(m) = &self.model_to_utm {
-            let finite = m.iter().all(|x| x.is_finite());
-            let last_row = m[12] == 0.0 && m[13] == 0.0 && m[14] == 0.0 && m[15] == 1.0;
-            v.check(
-                finite && last_row,
-                &k("model_to_utm"),
-                format!("{m:?}"),
-                "must be 16 finite numbers, row-major, last row 0 0 0 1",
-            );
-        }
+        moved_to_placement(v, &k("model_to_utm"), self.model_to_utm);
         v.check(
             (1..=100_000).contains(&self.queue_swaths),
             &k("queue_swaths"),
@@ -374,7 +473,7 @@ mod tests {
         let mut c = RegistrationConfig::default();
         c.onboard.rate_hz = 0.0;
         c.onboard.min_correspondences = 3;
-        c.onboard.model_to_utm = Some([1.0; 16]);
+        c.onboard.model_to_utm = Some(Moved);
         let mut v = Validator::default();
         c.validate(&mut v);
         let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
@@ -406,11 +505,7 @@ mod tests {
 
     #[test]
     fn placement_maps_model_to_world_and_back() {
-        let p = ModelPlacement {
-            origin: [456_000.0, 3_980_000.0, -60.0],
-            heading_deg: 90.0,
-            scale: 1.02,
-        };
+        let p = ModelPlacement::new([456_000.0, 3_980_000.0, -60.0], 90.0, 1.02);
         let (f, b) = (p.model_to_world(), p.world_to_model());
         let apply = |m: &[[f64; 4]; 4], q: [f64; 3]| {
             [0, 1, 2].map(|i| m[i][0] * q[0] + m[i][1] * q[1] + m[i][2] * q[2] + m[i][3])
@@ -427,11 +522,7 @@ mod tests {
         let c = RegistrationConfig {
             global_iterations: 5,
             max_tilt_deg: 120.0,
-            placement: Some(ModelPlacement {
-                origin: [f64::NAN, 0.0, 0.0],
-                heading_deg: 0.0,
-                scale: 3.0,
-            }),
+            placement: Some(ModelPlacement::new([f64::NAN, 0.0, 0.0], 0.0, 3.0)),
             ..Default::default()
         };
         let mut v = Validator::default();
@@ -446,5 +537,56 @@ mod tests {
                 "registration.placement.scale"
             ]
         );
+    }
+
+    #[test]
+    fn a_full_matrix_places_the_model_and_round_trips() {
+        // 180° about z plus a UTM offset: what the demo's photogrammetry sits on.
+        let m = [
+            [-1.0, 0.0, 0.0, 461_610.5],
+            [0.0, -1.0, 0.0, 3_964_177.25],
+            [0.0, 0.0, 1.0, -57.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ];
+        let text = format!(
+            "[placement]\nmatrix = [{}]\n",
+            m.iter().flatten().map(|x| x.to_string()).collect::<Vec<_>>().join(", ")
+        );
+        let c: RegistrationConfig = toml::from_str(&text).unwrap();
+        let p = c.placement.unwrap();
+        assert_eq!(p.model_to_world(), m);
+        let back = p.world_to_model();
+        let w = [461_612.5, 3_964_180.25, -55.0];
+        let l = [0, 1, 2]
+            .map(|i| back[i][0] * w[0] + back[i][1] * w[1] + back[i][2] * w[2] + back[i][3]);
+        assert!(
+            (l[0] + 2.0).abs() < 1e-9 && (l[1] + 3.0).abs() < 1e-9 && (l[2] - 2.0).abs() < 1e-9
+        );
+        assert!(c.problems().is_empty(), "{:?}", c.problems());
+    }
+
+    #[test]
+    fn a_bad_or_doubled_matrix_is_named() {
+        let mut singular = ModelPlacement::from_matrix([[0.0; 4]; 4]);
+        singular.matrix = singular.matrix.map(|mut m| {
+            m[15] = 1.0;
+            m
+        });
+        let doubled = ModelPlacement { heading_deg: 30.0, ..ModelPlacement::from_matrix(IDENTITY) };
+        for p in [singular, doubled] {
+            let c = RegistrationConfig { placement: Some(p), ..Default::default() };
+            let keys: Vec<String> = c.problems().into_iter().map(|p| p.key).collect();
+            assert_eq!(keys, vec!["registration.placement.matrix"], "{p:?}");
+        }
+    }
+
+    #[test]
+    fn the_retired_onboard_placement_names_the_new_key() {
+        let c: RegistrationConfig =
+            toml::from_str("[onboard]\nmodel_to_utm = [1, 0, 0, 0]\n").unwrap();
+        let problems = c.problems();
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].key, "registration.onboard.model_to_utm");
+        assert!(problems[0].reason.contains("registration.placement"), "{problems:?}");
     }
 }

@@ -48,17 +48,16 @@ fn update(c: &mut Criterion) {
     let params = Params::default();
     let model = PreparedModel::new(&scene.model, &params).unwrap();
     let t = nalgebra::Matrix4::from_fn(|i, j| scene.truth[i][j]);
-    let p = t.try_inverse().unwrap();
     let config = OnboardConfig {
         rate_hz: 0.5,
-        model_to_utm: Some(std::array::from_fn(|k| p[(k / 4, k % 4)])),
         map_max_age_s: 2.0,
         // The bench scene is noisier than the simulated MB2250.
         max_inlier_rmse_m: 0.2,
         min_fitness: 0.3,
         ..OnboardConfig::default()
     };
-    let mut tracker = Tracker::new(model, params, config);
+    let prior = Some(std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)])));
+    let mut tracker = Tracker::new(model, Params { prior, ..params }, config);
     let chunks: Vec<&[[f64; 3]]> = scene.soundings.positions.chunks(500).collect();
     let mut i = 0usize;
     let mut next = |tracker: &mut Tracker| {

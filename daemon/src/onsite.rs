@@ -24,7 +24,7 @@ pub struct Onsite {
     accepted: u64,
     pings: u32,
     registration: Registration,
-    /// `coverage.model_to_utm` inverted; none when the model is in UTM.
+    /// `registration.placement` inverted; none when the model is in UTM.
     utm_to_model: Option<[[f64; 4]; 4]>,
 }
 
@@ -68,15 +68,10 @@ impl Onsite {
             me.state = "no_model".into();
             return me;
         };
-        let placement = c.model_to_utm.as_ref().map(|v| {
-            let m: [[f64; 4]; 4] = std::array::from_fn(|i| {
-                std::array::from_fn(|j| v.get(i * 4 + j).copied().unwrap_or(0.0))
-            });
-            m
-        });
+        let placement = config.registration.placement.map(|p| p.model_to_world());
         let utm_to_model = match placement.as_ref().map(invert) {
             Some(None) => {
-                me.state = "coverage.model_to_utm is not invertible".into();
+                me.state = "registration.placement is not invertible".into();
                 return me;
             }
             Some(Some(m)) => Some(m),

@@ -121,7 +121,10 @@ fn navigated(
 fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
     let params = Params::default();
     let model = PreparedModel::new(&run.model, &params).unwrap();
-    let config = OnboardConfig { model_to_utm: placement.then_some(run.placement), ..config };
+    let prior = placement.then(|| {
+        seafuse_config::ModelPlacement::from_matrix(rows(&run.placement)).world_to_model()
+    });
+    let params = Params { prior, ..params };
     Tracker::new(model, params, config)
 }
 

@@ -37,3 +37,45 @@ fn a_bad_config_is_refused_naming_the_key() {
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("log.flush_period_s") && err.contains("60"), "{err}");
 }
+
+#[test]
+fn the_retired_placement_keys_are_refused_naming_registration_placement() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("old.toml");
+    std::fs::write(
+        &path,
+        "[coverage]\nmodel_to_utm = [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]\n\
+         [registration.onboard]\nmodel_to_utm = [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]\n",
+    )
+    .unwrap();
+    let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
+        .arg("--check-config")
+        .arg(&path)
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    let err = String::from_utf8_lossy(&out.stderr);
+    for key in ["coverage.model_to_utm", "registration.onboard.model_to_utm"] {
+        assert!(err.contains(key), "{key}: {err}");
+    }
+    assert!(err.contains("registration.placement"), "{err}");
+
+    // The example's commented placement, switched on, checks clean in both forms.
+    let example = std::fs::read_to_string(repo_root().join("deploy/seafused.toml")).unwrap();
+    for uncomment in [
+        &["# [registration.placement]", "# matrix = "][..],
+        &["# [registration.placement]", "# origin = "],
+    ] {
+        let mut text = example.clone();
+        for line in uncomment {
+            text = text.replace(line, &line[2..]);
+        }
+        std::fs::write(&path, text).unwrap();
+        let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
+            .arg("--check-config")
+            .arg(&path)
+            .output()
+            .unwrap();
+        assert!(out.status.success(), "{uncomment:?}: {}", String::from_utf8_lossy(&out.stderr));
+    }
+}

@@ -318,7 +318,8 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
     let mut config = seafuse_cli::demo::config_for(&run.sim);
     config.log.dir = run.out.join("service");
     config.registration.model = Some(model.clone());
-    config.coverage.model_to_utm = Some(pg.local_to_utm_rows().iter().flatten().copied().collect());
+    config.registration.placement =
+        Some(seafuse_config::ModelPlacement::from_matrix(pg.local_to_utm_rows()));
     config.coverage.modem_period_s = 1.0;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let (_stop, stop_rx) = tokio::sync::watch::channel(false);

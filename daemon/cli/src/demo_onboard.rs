@@ -38,7 +38,7 @@ pub fn configure(sim: &Simulation, out: &Path, config: &mut Config) -> anyhow::R
     pg.write_ply(&path).with_context(|| format!("cannot write {}", path.display()))?;
     let m = pg.local_to_utm_rows();
     config.registration.model = Some(path);
-    config.registration.onboard.model_to_utm = Some(std::array::from_fn(|k| m[k / 4][k % 4]));
+    config.registration.placement = Some(seafuse_config::ModelPlacement::from_matrix(m));
     // One update a second keeps the demo's replay short on a small machine.
     config.registration.onboard.rate_hz = 1.0;
     Ok(())

@@ -107,11 +107,11 @@ fn settings(args: &Args) -> anyhow::Result<Params> {
     c.global_iterations = args.global_iterations.unwrap_or(c.global_iterations);
     c.seed = args.seed.unwrap_or(c.seed);
     if let Some(o) = &args.placement_origin {
-        c.placement = Some(seafuse_config::ModelPlacement {
-            origin: parse_origin(o)?,
-            heading_deg: args.placement_heading.unwrap_or(0.0),
-            scale: args.placement_scale.unwrap_or(1.0),
-        });
+        c.placement = Some(seafuse_config::ModelPlacement::new(
+            parse_origin(o)?,
+            args.placement_heading.unwrap_or(0.0),
+            args.placement_scale.unwrap_or(1.0),
+        ));
     }
     let problems = c.problems();
     if !problems.is_empty() {

@@ -142,13 +142,13 @@ struct Candidate {
 }
 
 impl Tracker {
-    /// `placement`: model frame → UTM (row-major), or `None` to anchor on the
-    /// first acquisition. The model is prepared by the caller (once).
+    /// The placement (model frame → UTM) is the inverse of `params.prior`
+    /// (`registration.placement`); `None` anchors on the first acquisition. The model is prepared by the caller (once).
     /// The library's own acceptance (`params.min_fitness`) is lowered to
     /// the tracker's quality gate, which judges every answer itself.
     pub fn new(model: PreparedModel, params: Params, config: OnboardConfig) -> Self {
         let params = Params { min_fitness: params.min_fitness.min(config.min_fitness), ..params };
-        let placement = config.model_to_utm.map(|m| Matrix4::from_row_slice(&m));
+        let placement = params.prior.map(|m| inverse(&Matrix4::from_fn(|i, j| m[i][j])));
         let centre = placement.map(|p| apply(&p, &Vector3::from(model.origin)));
         let map = VoxelMap::new(
             config.map_voxel_m,

@@ -199,6 +199,8 @@ pub fn params(c: &RegistrationConfig) -> Params {
         min_fitness: c.min_fitness,
         min_overlap: c.min_overlap,
         degenerate_ratio: c.degenerate_ratio,
+        // The tracker's placement (model → UTM) is this prior's inverse.
+        prior: c.placement.map(|p| p.world_to_model()),
         ..Params::default()
     }
 }
