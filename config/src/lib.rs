@@ -76,6 +76,12 @@ impl Config {
         Ok(config)
     }
 
+    /// The configuration as TOML, which [`Config::from_toml_str`] reads back.
+    pub fn to_toml_string(&self) -> Result<String, ConfigError> {
+        toml::to_string(self)
+            .map_err(|e| ConfigError::Parse { file: "(written)".into(), message: e.to_string() })
+    }
+
     /// Reads, parses and validates a configuration file.
     pub fn load(path: &Path) -> Result<Self, ConfigError> {
         let text = std::fs::read_to_string(path)
@@ -140,6 +146,19 @@ mod tests {
         let err = Config::from_toml_str("[vehicle]\nname = \"a b\"\n", "bad.toml").unwrap_err();
         let text = err.to_string();
         assert!(text.contains("vehicle.name") && text.contains("a b"), "{text}");
+    }
+
+    #[test]
+    fn a_written_config_reads_back_the_same() {
+        let mut c = Config::default();
+        c.registration.placement = Some(ModelPlacement::from_matrix([
+            [0.0, -1.0, 0.0, 461_610.5],
+            [1.0, 0.0, 0.0, 3_964_177.25],
+            [0.0, 0.0, 1.0, -57.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ]));
+        let text = c.to_toml_string().unwrap();
+        assert_eq!(Config::from_toml_str(&text, "w.toml").unwrap(), c, "{text}");
     }
 
     #[test]

@@ -725,14 +725,9 @@ impl Core {
     fn log_registration(&mut self, o: crate::onboard::worker::WorkerOutput) {
         use crate::onboard::worker::WorkerOutput;
         if let WorkerOutput::Update(u) = &o {
-            let state = match u.state {
-                crate::onboard::TrackState::Searching => 1,
-                crate::onboard::TrackState::Tracking => 2,
-                crate::onboard::TrackState::Lost => 3,
-            };
             self.onsite.on_registration(
                 u.time_utc_ns,
-                state,
+                crate::onboard::modem_code(u.state),
                 u.accepted,
                 u.fitness,
                 u.inlier_rmse,

@@ -1,16 +1,35 @@
-//! The on-board tracker through the real service: `seafuse demo --onboard`
-//! on a 40 s cut of the nominal survey replays the raw log through
-//! `service::run` with registration on, and the log must hold accepted
-//! corrections and fused swaths that bring the wreck soundings to truth.
+//! The on-board tracker through the real service: `seafuse demo` on a 40 s
+//! cut of the nominal survey replays the raw log through `service::run`
+//! with registration on, and the log must hold accepted corrections and
+//! fused swaths that bring the wreck soundings to truth. The same raw log
+//! replayed again by `seafused --replay` must give the same registration
+//! topics, bit for bit.
 
+use seafuse::log::{FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
+use std::path::Path;
 use std::process::Command;
 
+/// `(log time, message bytes)` of `topic`, in the order written, over every file in `dir`.
+fn messages(dir: &Path, topic: &str) -> Vec<(u64, Vec<u8>)> {
+    let mut out = Vec::new();
+    for f in seafuse::log::log_files_in(dir).unwrap() {
+        let bytes = std::fs::read(&f).unwrap();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic == topic {
+                out.push((m.log_time, m.data.into_owned()));
+            }
+        }
+    }
+    out
+}
+
 #[test]
-fn replay_publishes_corrections_that_fix_the_wreck() {
+fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = seafuse_fixtures::repo_root().join("sim/scenarios/onboard_short.toml");
     let out = Command::new(env!("CARGO_BIN_EXE_seafuse"))
-        .args(["demo", "--onboard", "--json", "--scenario"])
+        .args(["demo", "--json", "--scenario"])
         .arg(&scenario)
         .arg("--out")
         .arg(dir.path())
@@ -32,4 +51,37 @@ fn replay_publishes_corrections_that_fix_the_wreck() {
     let raw = o["wreck_raw_median_m"].as_f64().unwrap();
     assert!(raw > 0.05, "the scenario drifts enough to need correcting: {o}");
     assert!(median < 0.7 * raw, "{o}");
+
+    // The demo's raw log once more, through the service binary, with the
+    // configuration the demo's replay ran with.
+    let again = dir.path().join("again");
+    let status = Command::new(env!("CARGO_BIN_EXE_seafused"))
+        .arg("--config")
+        .arg(r["config"].as_str().unwrap())
+        .arg("--replay")
+        .arg(r["raw_log"].as_str().unwrap())
+        .arg("--log-dir")
+        .arg(&again)
+        .arg("--no-health-socket")
+        .stderr(std::process::Stdio::null())
+        .status()
+        .unwrap();
+    assert!(status.success());
+    let first_log = Path::new(r["processed_log"].as_str().unwrap()).parent().unwrap();
+    for topic in [REGISTRATION_TOPIC, FUSED_TOPIC] {
+        let (a, b) = (messages(first_log, topic), messages(&again, topic));
+        assert!(!a.is_empty(), "{topic}: nothing logged");
+        assert_eq!(a.len(), b.len(), "{topic}: message counts differ");
+        for (i, (x, y)) in a.iter().zip(&b).enumerate() {
+            assert!(x == y, "{topic}: message {i} differs between the two replays");
+        }
+    }
+    // Host compute time lives on its own diagnostics topic, not in the corrections.
+    let (updates, timing) =
+        (messages(first_log, REGISTRATION_TOPIC), messages(first_log, REGISTRATION_TIMING_TOPIC));
+    let u: serde_json::Value = serde_json::from_slice(&updates[0].1).unwrap();
+    assert!(u.get("seconds").is_none(), "{u}");
+    assert!(!timing.is_empty());
+    let t: serde_json::Value = serde_json::from_slice(&timing[0].1).unwrap();
+    assert!(t["seconds"].as_f64().unwrap() > 0.0, "{t}");
 }

@@ -32,9 +32,12 @@ pub struct Args {
     /// The report as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Also run the on-board drift tracker in the replay and score its
-    /// corrections against truth (slower: the replay waits for it).
+    /// Leave the on-board drift tracker out of the replay (by default it
+    /// runs, and its corrections are scored against truth).
     #[arg(long)]
+    pub no_onboard: bool,
+    /// The default; kept so older scripts still run.
+    #[arg(long, hide = true, conflicts_with = "no_onboard")]
     pub onboard: bool,
 }
 
@@ -54,6 +57,8 @@ pub struct DemoReport {
     pub raw_log: String,
     pub processed_log: String,
     pub fused_cloud: String,
+    /// The configuration the replay ran with (`seafused --config`).
+    pub config: String,
     pub pings: u64,
     pub no_nav_pings: u64,
     pub soundings: u64,
@@ -64,7 +69,7 @@ pub struct DemoReport {
     pub good_flagged_fraction: f64,
     pub registration: Option<RegistrationSummary>,
     pub clock: ClockSummary,
-    /// The on-board tracker's corrections against truth (`--onboard`).
+    /// The on-board tracker's corrections against truth (none with `--no-onboard`).
     pub onboard: Option<crate::demo_onboard::OnboardSummary>,
     pub failures: Vec<String>,
 }
@@ -107,7 +112,7 @@ pub struct RegistrationSummary {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let report = run_demo_with(&args.out, args.scenario.as_deref(), args.onboard)?;
+    let report = run_demo_with(&args.out, args.scenario.as_deref(), !args.no_onboard)?;
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {
@@ -116,9 +121,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(if report.failures.is_empty() { ExitCode::SUCCESS } else { ExitCode::FAILURE })
 }
 
-/// Simulates, replays through the pipeline, registers and scores.
+/// Simulates, replays through the pipeline (with the on-board tracker),
+/// registers and scores.
 pub fn run_demo(out: &Path, scenario: Option<&Path>) -> anyhow::Result<DemoReport> {
-    run_demo_with(out, scenario, false)
+    run_demo_with(out, scenario, true)
 }
 
 /// [`run_demo`], with the on-board tracker in the replay when `onboard`.
@@ -148,6 +154,11 @@ pub fn run_demo_with(
     if onboard {
         crate::demo_onboard::configure(&sim, out, &mut config)?;
     }
+    // The configuration the replay ran with, so `seafused --replay
+    // RAW --config out/seafused.toml` reproduces the processed log.
+    let config_file = out.join("seafused.toml");
+    std::fs::write(&config_file, config.to_toml_string()?)
+        .with_context(|| format!("cannot write {}", config_file.display()))?;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
     let run = runtime.block_on(service::run(
@@ -277,6 +288,7 @@ pub fn run_demo_with(
         raw_log: recorded.file.display().to_string(),
         processed_log: processed.display().to_string(),
         fused_cloud: fused.display().to_string(),
+        config: config_file.display().to_string(),
         pings: run.counters.pings,
         no_nav_pings: run.counters.no_nav,
         soundings,
@@ -479,6 +491,7 @@ fn print_report(r: &DemoReport) {
     }
     println!("  raw log            {}", r.raw_log);
     println!("  processed log      {}", r.processed_log);
+    println!("  replay config      {}", r.config);
     println!("  fused cloud        {}", r.fused_cloud);
     if r.failures.is_empty() {
         println!("  result             all within bounds");

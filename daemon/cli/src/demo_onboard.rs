@@ -1,10 +1,12 @@
-//! `seafuse demo --onboard`: the on-board drift tracker in the replay,
+//! `seafuse demo` (unless `--no-onboard`): the on-board drift tracker in the replay,
 //! scored against the simulator's truth from what the log holds
 //! (`/mbes/swath` and `/registration/correction`, by the contract's rule:
 //! a sounding takes the latest accepted correction at or before its ping).
 
 use anyhow::Context;
-use seafuse::log::{Decoded, FUSED_TOPIC, LogReader, REGISTRATION_TOPIC};
+use seafuse::log::{
+    Decoded, FUSED_TOPIC, LogReader, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC,
+};
 use seafuse::sounding::Swath;
 use seafuse_config::Config;
 use seafuse_sim::truth::Outlier;
@@ -29,6 +31,9 @@ pub struct OnboardSummary {
     pub wreck_within_2cm: f64,
     /// The same soundings uncorrected (navigation drift).
     pub wreck_raw_median_m: f64,
+    /// Host compute time per attempted update (`/registration/timing`), seconds.
+    pub update_seconds_median: f64,
+    pub update_seconds_max: f64,
 }
 
 /// Points the replay's configuration at the simulated model and its placement.
@@ -50,15 +55,25 @@ pub fn score(
     swaths: &[Swath],
     truth: &BTreeMap<u32, PingTruth>,
 ) -> anyhow::Result<OnboardSummary> {
-    let reader = LogReader::open(processed)?.with_topics([REGISTRATION_TOPIC, FUSED_TOPIC]);
+    let reader = LogReader::open(processed)?.with_topics([
+        REGISTRATION_TOPIC,
+        FUSED_TOPIC,
+        REGISTRATION_TIMING_TOPIC,
+    ]);
     let (mut updates, mut accepted, mut fused_swaths) = (0u64, Vec::new(), 0u64);
+    let mut seconds = Vec::new();
     for m in reader {
         let m = m?;
         if m.topic() == FUSED_TOPIC {
             fused_swaths += 1;
             continue;
         }
+        let timing = m.topic() == REGISTRATION_TIMING_TOPIC;
         let Decoded::Json(v) = m.decode()? else { continue };
+        if timing {
+            seconds.extend(v["seconds"].as_f64());
+            continue;
+        }
         if v["kind"].as_str() == Some("none") {
             continue;
         }
@@ -118,13 +133,15 @@ pub fn score(
         wreck_error_p95_m: percentile(&mut errors, 0.95),
         wreck_within_2cm: within,
         wreck_raw_median_m: percentile(&mut raw, 0.5),
+        update_seconds_median: percentile(&mut seconds, 0.5),
+        update_seconds_max: seconds.iter().copied().fold(f64::NAN, f64::max),
     })
 }
 
 pub fn print(o: &OnboardSummary) {
     let s = |x: Option<f64>| x.map_or("never".to_string(), |v| format!("{v:.2} s"));
     println!(
-        "  on-board tracking  {} updates, {} accepted, {} rejected; first accepted {} (first pass over the wreck ends {}); wreck soundings corrected: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (uncorrected median {:.3} m); {} fused swaths",
+        "  on-board tracking  {} updates, {} accepted, {} rejected; first accepted {} (first pass over the wreck ends {}); wreck soundings corrected: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (uncorrected median {:.3} m); {} fused swaths; update compute median {:.3} s, max {:.3} s",
         o.updates,
         o.accepted,
         o.rejected,
@@ -134,7 +151,9 @@ pub fn print(o: &OnboardSummary) {
         o.wreck_error_p95_m,
         100.0 * o.wreck_within_2cm,
         o.wreck_raw_median_m,
-        o.fused_swaths
+        o.fused_swaths,
+        o.update_seconds_median,
+        o.update_seconds_max
     );
 }
 

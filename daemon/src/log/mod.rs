@@ -9,7 +9,8 @@
 //! | `/nav/pose` | `foxglove.PoseInFrame` (JSON) | pose time |
 //! | `/nav/fix` | `foxglove.LocationFix` (JSON) | fix time |
 //! | `/log` | `foxglove.Log` (JSON) | line time |
-//! | `/registration/correction` | `seafuse.RegistrationUpdate` (JSON, see `onboard::Update`) | update data time |
+//! | `/registration/correction` | `seafuse.RegistrationUpdate` (JSON, see `onboard::Update`, without `seconds`) | update data time |
+//! | `/registration/timing` | `seafuse.<topic>` (JSON: `time_utc_ns`, `kind`, `seconds` of host compute, `soundings_in_map`, `accepted`); diagnostics, the only registration topic not identical between replays | update data time |
 //! | `/mbes/fused` | `foxglove.PointCloud` (JSON, layout in `log/registration.rs`) | ping time |
 //! | others (`/registration/state`, `/health`) | `seafuse.<topic>` `{"type":"object"}` (JSON) | caller's time |
 //!
@@ -60,7 +61,9 @@ mod writer;
 pub use encode::{Fix, LogLevel, LogLine, POINT_STRIDE, PoseRecord};
 pub use reader::{ChannelInfo, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover};
-pub use registration::{FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TOPIC, fused_points};
+pub use registration::{
+    FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, fused_points,
+};
 pub use sink::{Entry, LogHandle, LogSink, Policy, SinkCounters, SinkError, SinkStatus, WriteFn};
 pub use storage::{
     DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, sort_log_files, utc_stamp,

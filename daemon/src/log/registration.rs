@@ -23,6 +23,9 @@ use crate::onboard::worker::FusedSwath;
 use serde::Serialize;
 
 pub const REGISTRATION_TOPIC: &str = "/registration/correction";
+/// Host compute time of each update: diagnostics, the one registration
+/// output that differs between two replays of the same log.
+pub const REGISTRATION_TIMING_TOPIC: &str = "/registration/timing";
 pub const FUSED_TOPIC: &str = "/mbes/fused";
 pub const FUSED_STRIDE: usize = 64;
 
@@ -96,22 +99,39 @@ pub fn fused_points(f: &FusedSwath) -> Vec<u8> {
         for v in [c[0], c[1], c[2], s.easting, s.northing, -s.depth] {
             out.extend_from_slice(&v.to_le_bytes());
         }
-        out.extend_from_slice(&(fu.distance as f32).to_le_bytes());
+        out.extend_from_slice(&fu.map_or(f32::NAN, |f| f.distance).to_le_bytes());
         out.extend_from_slice(&s.ping.to_le_bytes());
         out.extend_from_slice(&s.beam.to_le_bytes());
         out.extend_from_slice(&s.flags.0.to_le_bytes());
-        out.extend_from_slice(&fu.colour.unwrap_or([0, 0, 0]));
+        out.extend_from_slice(&fu.and_then(|f| f.colour).unwrap_or([0, 0, 0]));
         out.push(0);
     }
     out
 }
 
 impl LogWriter {
-    /// One tracker update on `/registration/correction`, at its data time.
+    /// One tracker update on `/registration/correction`, at its data time,
+    /// with everything but its host compute time, which goes to
+    /// `/registration/timing` (attempted updates only): the correction
+    /// topic then depends on the data alone.
     pub fn write_registration_update(&mut self, u: &Update) -> Result<(), LogError> {
-        let value = serde_json::to_value(u)
+        let mut value = serde_json::to_value(u)
             .map_err(|source| LogError::Encode { topic: REGISTRATION_TOPIC.to_string(), source })?;
-        self.write_json(REGISTRATION_TOPIC, u.time_utc_ns, &value)
+        if let Some(o) = value.as_object_mut() {
+            o.remove("seconds");
+        }
+        self.write_json(REGISTRATION_TOPIC, u.time_utc_ns, &value)?;
+        if u.kind == "none" {
+            return Ok(());
+        }
+        let timing = serde_json::json!({
+            "time_utc_ns": u.time_utc_ns,
+            "kind": u.kind,
+            "seconds": u.seconds,
+            "soundings_in_map": u.soundings_in_map,
+            "accepted": u.accepted,
+        });
+        self.write_json(REGISTRATION_TIMING_TOPIC, u.time_utc_ns, &timing)
     }
 
     /// Corrected soundings of one swath on `/mbes/fused`, at ping time.

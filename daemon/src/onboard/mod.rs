@@ -4,17 +4,26 @@
 //! - [`map`]: the bounded voxel map of recent accepted soundings;
 //! - [`tracker`]: the pure state machine (`searching`, `tracking`, `lost`),
 //!   its gates, covariance and degeneracy handling, driven by data time;
-//! - [`fuse`]: colour and signed distance from the model per sounding;
-//! - [`worker`]: the service's thread around the tracker.
+//! - [`worker`]: the service's thread around the tracker, which also fuses
+//!   corrected soundings with the model through [`crate::fusion`].
 //!
 //! Everything but the worker is pure: the same swaths give the same
-//! updates, bit for bit (the reported compute `seconds` aside).
+//! updates, bit for bit. The one host-time value, an update's compute
+//! `seconds`, is logged apart (`/registration/timing`), so the
+//! registration topics of two replays are identical.
 
-pub mod fuse;
 pub mod map;
 pub mod tracker;
 pub mod worker;
 
-pub use fuse::{Fused, FusionModel};
 pub use map::VoxelMap;
 pub use tracker::{Mat4, TrackState, Tracker, TrackerCounts, Update};
+
+/// The state as the modem summary codes it (0 is "no registration").
+pub fn modem_code(state: TrackState) -> u8 {
+    match state {
+        TrackState::Searching => 1,
+        TrackState::Tracking => 2,
+        TrackState::Lost => 3,
+    }
+}

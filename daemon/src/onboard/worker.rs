@@ -11,9 +11,9 @@
 //! the service starts at once; swaths offered meanwhile queue (replay) or
 //! are dropped once the queue is full (live).
 
-use super::fuse::{Fused, FusionModel};
-use super::tracker::{Mat4, TrackState, Tracker, TrackerCounts, Update};
+use super::tracker::{Mat4, Tracker, TrackerCounts, Update};
 use crate::cloud::read_cloud;
+use crate::fusion::{Fused, FusionModel, FusionParams};
 use crate::registration::{Params, PreparedModel};
 use crate::sounding::Swath;
 use seafuse_config::RegistrationConfig;
@@ -38,7 +38,9 @@ pub struct FusedSwath {
     pub correction: Mat4,
     /// Corrected (easting, northing, z up) per sounding, in swath order.
     pub corrected: Vec<[f64; 3]>,
-    pub fused: Vec<Fused>,
+    /// What [`crate::fusion`] found per sounding (`None`: no model point
+    /// within `fusion.max_distance`).
+    pub fused: Vec<Option<Fused>>,
 }
 
 /// What the health socket shows.
@@ -168,9 +170,11 @@ fn run(
         Ok(m) => m,
         Err(e) => return fail(format!("model {}: {e}", path.display())),
     };
-    let fusion = FusionModel::new(&cloud, model.origin);
+    let fusion = match FusionModel::new(&cloud, fusion_params(&config)) {
+        Ok(f) => f,
+        Err(e) => return fail(format!("model {}: {e}", path.display())),
+    };
     drop(cloud);
-    let max_distance = config.onboard.fusion_max_distance_m;
     let mut tracker = Tracker::new(model, params, config.onboard.clone());
     publish(&status, &tracker, None);
     while let Ok(swath) = swaths.recv() {
@@ -180,7 +184,7 @@ fn run(
         {
             return;
         }
-        if let Some(f) = fuse(&tracker, &fusion, swath, max_distance)
+        if let Some(f) = fuse(&tracker, &fusion, swath)
             && out.send(WorkerOutput::Fused(f)).is_err()
         {
             return;
@@ -205,13 +209,17 @@ pub fn params(c: &RegistrationConfig) -> Params {
     }
 }
 
+/// Fusion settings from `[registration.onboard]`: the colour within
+/// `fusion_max_distance_m`; the signed distance out to the library's
+/// default reach (wider, so a changed wreck still shows).
+pub fn fusion_params(c: &RegistrationConfig) -> FusionParams {
+    let colour_distance = c.onboard.fusion_max_distance_m;
+    let max_distance = FusionParams::default().max_distance.max(colour_distance);
+    FusionParams { colour_distance, max_distance }
+}
+
 /// Corrected coordinates and fusion for one swath, once a correction exists.
-pub fn fuse(
-    tracker: &Tracker,
-    fusion: &FusionModel,
-    swath: Swath,
-    max_distance: f64,
-) -> Option<FusedSwath> {
+pub fn fuse(tracker: &Tracker, fusion: &FusionModel, swath: Swath) -> Option<FusedSwath> {
     let (time, correction) = tracker.correction()?;
     let to_model = tracker.placement().map(|p| invert(&p))?;
     let mut corrected = Vec::with_capacity(swath.soundings.len());
@@ -219,13 +227,7 @@ pub fn fuse(
     for s in &swath.soundings {
         let c = super::tracker::transform(&correction, [s.easting, s.northing, -s.depth]);
         corrected.push(c);
-        let unmatched = Fused { colour: None, distance: f64::NAN, index: None };
-        fused.push(if c.iter().all(|v| v.is_finite()) {
-            let m = super::tracker::transform(&to_model, c);
-            fusion.fuse(tracker.model(), m, max_distance)
-        } else {
-            unmatched
-        });
+        fused.push(fusion.fuse(super::tracker::transform(&to_model, c)));
     }
     Some(FusedSwath { swath, correction_time_utc_ns: time, correction, corrected, fused })
 }
@@ -238,12 +240,7 @@ fn invert(m: &Mat4) -> Mat4 {
 
 fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
     if let Ok(mut s) = status.lock() {
-        s.state = match tracker.state() {
-            TrackState::Searching => "searching",
-            TrackState::Tracking => "tracking",
-            TrackState::Lost => "lost",
-        }
-        .into();
+        s.state = tracker.state().name().into();
         s.counts = tracker.counts();
         if s.last.as_ref().map(|u| u.time_utc_ns) != tracker.last_update().map(|u| u.time_utc_ns) {
             s.last = tracker.last_update().cloned();
