@@ -1,13 +1,18 @@
 //! Load bench: the real `seafused` fed by the simulator at 10× the MB2250's
 //! top rate (512 beams, 30 pings/s → 300 pings/s) over loopback TCP and a
-//! pty, for the whole nominal survey (~31 s at that rate). Prints per-ping
-//! latency p50/p99 (receive to filtered swath, from the service's own
-//! window of the last 4096 pings, sampled every second), CPU use and peak
-//! RSS of the service process, and checks no raw byte was lost.
+//! pty, for the whole nominal survey (~31 s at that rate), once with the
+//! on-board registration off and once with it on (the simulated wreck's
+//! photogrammetry model and its placement), in the same conditions. Prints
+//! per-ping latency p50/p99 (receive to filtered swath, from the service's
+//! own window of the last 4096 pings, sampled every second), CPU use and
+//! peak RSS of the service process, the tracker's updates and their compute
+//! time (`/registration/timing`), the swaths its queue dropped (sampled
+//! live from health), and checks no raw byte was lost.
 //!
 //! `cargo bench -p seafuse-cli --bench service_load` (`-- --lines N` for
 //! a shorter survey, default 4 each way; `-- --speed F` for another rate
-//! factor, default 10; `-- --fsync none|data|full` for another sync policy).
+//! factor, default 10; `-- --fsync none|data|full` for another sync policy;
+//! `-- --registration off|on|both`, default both).
 
 #[path = "../../../tests/tests/support/feed.rs"]
 mod feed;
@@ -40,15 +45,60 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.get(i).copied().unwrap_or(f64::NAN)
 }
 
-fn main() {
-    let args: Vec<String> = std::env::args().collect();
-    let arg = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1));
-    let speed: f64 = arg("--speed").and_then(|v| v.parse().ok()).unwrap_or(10.0);
-    let lines: u32 = arg("--lines").and_then(|v| v.parse().ok()).unwrap_or(4);
-    // e.g. `--fsync none` to see what the disk's syncs cost.
-    let log_extra = arg("--fsync").map(|f| format!("fsync = \"{f}\"")).unwrap_or_default();
+struct Figures {
+    p50: f64,
+    p99: f64,
+    worst_p99: f64,
+    cpu_percent: f64,
+    peak_rss_mib: f64,
+    pings: u64,
+    dropped_processed: u64,
+    /// Registration: attempted updates, accepted, compute seconds (median, max, total).
+    updates: usize,
+    accepted: usize,
+    update_s: (f64, f64, f64),
+    /// Swaths the tracker's queue dropped: samples taken while the feed ran, and at the end.
+    dropped_live: Vec<u64>,
+    dropped_swaths: u64,
+}
+
+/// The registration's updates as the log holds them: (accepted, compute seconds).
+fn timings(dir: &std::path::Path) -> Vec<(bool, f64)> {
+    let mut out = Vec::new();
+    for f in seafuse::log::log_files_in(dir).unwrap_or_default() {
+        let Ok(reader) = seafuse::log::LogReader::open(&f) else { continue };
+        for m in reader.with_topics([seafuse::log::REGISTRATION_TIMING_TOPIC]).flatten() {
+            if let Ok(seafuse::log::Decoded::Json(v)) = m.decode() {
+                out.push((v["accepted"] == true, v["seconds"].as_f64().unwrap_or(f64::NAN)));
+            }
+        }
+    }
+    out
+}
+
+/// The simulated wreck's photogrammetry model and its placement, as config.
+fn registration_config(dir: &std::path::Path, sim: &seafuse_sim::Simulation) -> String {
+    let pg = seafuse_sim::photogrammetry::generate(&sim.scenario, &sim.world, &sim.grid);
+    let model = dir.join("model.ply");
+    pg.write_ply(&model).unwrap();
+    let m = pg.local_to_utm_rows();
+    let matrix: Vec<String> = m.iter().flatten().map(|v| format!("{v:?}")).collect();
+    format!(
+        "[registration]\nmodel = \"{}\"\n[registration.placement]\nmatrix = [{}]\n",
+        model.display(),
+        matrix.join(", ")
+    )
+}
+
+fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figures {
     let dir = tempfile::tempdir().unwrap();
-    let sim = Arc::new(feed::simulation(30.0, 40.0, lines));
+    let sim = feed::simulation(30.0, 40.0, lines);
+    let extra = if registration {
+        format!("{log_extra}\n{}", registration_config(dir.path(), &sim))
+    } else {
+        log_extra.to_string()
+    };
+    let sim = Arc::new(sim);
     let feed_handle = live::start(
         sim,
         "127.0.0.1:0".parse().unwrap(),
@@ -57,7 +107,7 @@ fn main() {
     )
     .unwrap();
     let ep = feed_handle.endpoints.clone();
-    let cfg = feed::config(dir.path(), &ep.sonar.to_string(), &ep.ins, &log_extra);
+    let cfg = feed::config(dir.path(), &ep.sonar.to_string(), &ep.ins, &extra);
     let socket = dir.path().join("health.sock");
     let mut child = Command::new(env!("CARGO_BIN_EXE_seafused"))
         .arg("--config")
@@ -76,6 +126,7 @@ fn main() {
     let (mut p50s, mut p99s) = (Vec::new(), Vec::new());
     let mut max_p99 = 0.0f64;
     let mut last_pings = 0;
+    let mut dropped_live = Vec::new();
     while !feed_thread.is_finished() {
         std::thread::sleep(Duration::from_secs(1));
         if let Some(s) = feed::try_status(&socket) {
@@ -89,6 +140,9 @@ fn main() {
                 max_p99 = max_p99.max(p99);
             }
             last_pings = pings;
+            if let Some(d) = s["registration"]["dropped_swaths"].as_u64() {
+                dropped_live.push(d);
+            }
         }
     }
     let report = feed_thread.join().unwrap();
@@ -113,7 +167,8 @@ fn main() {
     let sonar_ok = raw.get("sonar").copied() == Some(report.sonar_bytes);
     let ins_ok = raw.get("ins").copied() == Some(report.ins_bytes);
     let p = &status["pipeline"];
-    println!("service_load: speed {speed}x of a 30 pings/s MB2250 (512 beams)");
+    let on = if registration { "on" } else { "off" };
+    println!("service_load: registration {on}, speed {speed}x of a 30 pings/s MB2250 (512 beams)");
     println!(
         "  fed        {} pings, {:.1} MB sonar, {:.1} kB INS in {feed_s:.1} s = {:.0} pings/s ({} unsent, {} INS bytes lost at the pty)",
         report.pings_sent,
@@ -127,10 +182,10 @@ fn main() {
         "  processed  {} pings, {} soundings, {} no-nav; caught up {catch_up_s:.1} s after the feed ended",
         p["pings"], p["soundings"], p["no_nav_pings"]
     );
+    let figures_p50 = percentile(&mut p50s, 0.5);
+    let figures_p99 = percentile(&mut p99s, 0.5);
     println!(
-        "  latency    p50 {:.2} ms, p99 {:.2} ms (median over 1 s samples of the service's window); worst p99 sample {max_p99:.2} ms",
-        percentile(&mut p50s, 0.5),
-        percentile(&mut p99s, 0.5),
+        "  latency    p50 {figures_p50:.2} ms, p99 {figures_p99:.2} ms (median over 1 s samples of the service's window); worst p99 sample {max_p99:.2} ms",
     );
     println!(
         "  cpu        {:.0} % of one core during the feed ({cpu_feed:.1} s CPU in {feed_s:.1} s)",
@@ -143,6 +198,81 @@ fn main() {
         files.iter().all(|f| f.1),
         p["dropped_processed"],
     );
+    let t = timings(&dir.path().join("log"));
+    let mut secs: Vec<f64> = t.iter().map(|x| x.1).collect();
+    let total: f64 = secs.iter().sum();
+    let update_s = (percentile(&mut secs, 0.5), secs.last().copied().unwrap_or(f64::NAN), total);
+    let r = &status["registration"];
+    let dropped_swaths = r["dropped_swaths"].as_u64().unwrap_or(0);
+    if registration {
+        println!(
+            "  tracker    state {}; {} updates attempted, {} accepted; compute per update median {:.1} ms, max {:.1} ms, total {:.1} s",
+            r["state"],
+            t.len(),
+            t.iter().filter(|x| x.0).count(),
+            update_s.0 * 1e3,
+            update_s.1 * 1e3,
+            update_s.2
+        );
+        println!(
+            "  worker     swaths dropped by its queue: {dropped_swaths} at the end; live samples {:?}",
+            dropped_live
+        );
+    }
     println!("  exit       {exit:?}");
     assert!(sonar_ok && ins_ok, "raw data lost: logged {raw:?}, fed {report:?}");
+    Figures {
+        p50: figures_p50,
+        p99: figures_p99,
+        worst_p99: max_p99,
+        cpu_percent: 100.0 * cpu_feed / feed_s,
+        peak_rss_mib: hwm as f64 / 1024.0,
+        pings: p["pings"].as_u64().unwrap_or(0),
+        dropped_processed: p["dropped_processed"].as_u64().unwrap_or(0),
+        updates: t.len(),
+        accepted: t.iter().filter(|x| x.0).count(),
+        update_s,
+        dropped_live,
+        dropped_swaths,
+    }
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1));
+    let speed: f64 = arg("--speed").and_then(|v| v.parse().ok()).unwrap_or(10.0);
+    let lines: u32 = arg("--lines").and_then(|v| v.parse().ok()).unwrap_or(4);
+    // e.g. `--fsync none` to see what the disk's syncs cost.
+    let log_extra = arg("--fsync").map(|f| format!("fsync = \"{f}\"")).unwrap_or_default();
+    let modes: &[bool] = match arg("--registration").map(String::as_str) {
+        Some("off") => &[false],
+        Some("on") => &[true],
+        _ => &[false, true],
+    };
+    let runs: Vec<(bool, Figures)> =
+        modes.iter().map(|&r| (r, run_once(speed, lines, &log_extra, r))).collect();
+    println!("service_load summary ({speed}x, {lines} lines each way)");
+    println!(
+        "  registration | p50 ms | p99 ms | worst p99 ms | cpu % | peak RSS MiB | pings | dropped processed | updates (accepted) | compute median / max / total | tracker swaths dropped"
+    );
+    for (r, f) in &runs {
+        println!(
+            "  {:<12} | {:>6.2} | {:>6.2} | {:>12.2} | {:>5.0} | {:>12.1} | {:>5} | {:>17} | {:>7} ({:>4}) | {:.1} ms / {:.1} ms / {:.1} s | {} (live max {})",
+            if *r { "on" } else { "off" },
+            f.p50,
+            f.p99,
+            f.worst_p99,
+            f.cpu_percent,
+            f.peak_rss_mib,
+            f.pings,
+            f.dropped_processed,
+            f.updates,
+            f.accepted,
+            f.update_s.0 * 1e3,
+            f.update_s.1 * 1e3,
+            f.update_s.2,
+            f.dropped_swaths,
+            f.dropped_live.iter().max().copied().unwrap_or(0),
+        );
+    }
 }

@@ -171,7 +171,14 @@ pub fn run_demo_with(
         anyhow::bail!("processed log: {e}");
     }
     let processed = newest_mcap(&log_dir)?.context("the replay wrote no log")?;
-    let swaths = read_swaths(&processed)?;
+    // Every file of the replay: the log may rotate (its first file is named
+    // by whichever entry came first, data or host time).
+    let processed_files = seafuse::log::log_files_in(&log_dir)
+        .with_context(|| format!("cannot list {}", log_dir.display()))?;
+    let mut swaths = Vec::new();
+    for f in &processed_files {
+        swaths.extend(read_swaths(f)?);
+    }
 
     // 3. Filters against the injected outliers.
     let truth: BTreeMap<u32, PingTruth> =
@@ -273,7 +280,7 @@ pub fn run_demo_with(
         }
     };
     let onboard = if onboard {
-        let o = crate::demo_onboard::score(&sim, &processed, &swaths, &truth)?;
+        let o = crate::demo_onboard::score(&sim, &processed_files, &swaths, &truth)?;
         if o.accepted == 0 {
             failures.push("on-board registration accepted no correction".into());
         }

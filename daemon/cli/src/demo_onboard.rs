@@ -51,18 +51,21 @@ pub fn configure(sim: &Simulation, out: &Path, config: &mut Config) -> anyhow::R
 
 pub fn score(
     sim: &Simulation,
-    processed: &Path,
+    processed: &[std::path::PathBuf],
     swaths: &[Swath],
     truth: &BTreeMap<u32, PingTruth>,
 ) -> anyhow::Result<OnboardSummary> {
-    let reader = LogReader::open(processed)?.with_topics([
-        REGISTRATION_TOPIC,
-        FUSED_TOPIC,
-        REGISTRATION_TIMING_TOPIC,
-    ]);
     let (mut updates, mut accepted, mut fused_swaths) = (0u64, Vec::new(), 0u64);
     let mut seconds = Vec::new();
-    for m in reader {
+    let mut messages = Vec::new();
+    for f in processed {
+        messages.push(LogReader::open(f)?.with_topics([
+            REGISTRATION_TOPIC,
+            FUSED_TOPIC,
+            REGISTRATION_TIMING_TOPIC,
+        ]));
+    }
+    for m in messages.into_iter().flatten() {
         let m = m?;
         if m.topic() == FUSED_TOPIC {
             fused_swaths += 1;

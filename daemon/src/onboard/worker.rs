@@ -176,10 +176,12 @@ fn run(
     };
     drop(cloud);
     let mut tracker = Tracker::new(model, params, config.onboard.clone());
-    publish(&status, &tracker, None);
+    publish(&status, &tracker, None, true);
     while let Ok(swath) = swaths.recv() {
         let time = swath.time_utc_ns;
-        if let Some(u) = tracker.push(&swath)
+        let update = tracker.push(&swath);
+        let updated = update.is_some();
+        if let Some(u) = update
             && out.send(WorkerOutput::Update(u)).is_err()
         {
             return;
@@ -189,7 +191,7 @@ fn run(
         {
             return;
         }
-        publish(&status, &tracker, Some(time));
+        publish(&status, &tracker, Some(time), updated);
     }
 }
 
@@ -238,7 +240,9 @@ fn invert(m: &Mat4) -> Mat4 {
     std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]))
 }
 
-fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
+/// `map_sizes`: also refresh the map's size, which walks every voxel
+/// (too dear per swath; once per update keeps health current enough).
+fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>, map_sizes: bool) {
     if let Ok(mut s) = status.lock() {
         s.state = tracker.state().name().into();
         s.counts = tracker.counts();
@@ -251,7 +255,9 @@ fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>)
         }
         s.map_soundings = tracker.map().len();
         s.map_voxels = tracker.map().voxels();
-        s.map_bytes = tracker.map().heap_bytes();
+        if map_sizes {
+            s.map_bytes = tracker.map().heap_bytes();
+        }
     }
 }
 

@@ -1,0 +1,196 @@
+//! Memory over a long mission with the on-board registration running: the
+//! real pipeline (`Processor`: decoding, clock, georeferencing, filters),
+//! the real registration worker (tracker + fusion, on its own thread) and
+//! the real log writer (every raw chunk, swath, correction and fused swath
+//! encoded, into storage that discards the bytes, so no 5 GB file is
+//! written) on simulated data generated on the fly, as fast as the machine
+//! goes. Every `--sample-min` simulated minutes it prints the process's
+//! resident memory (`/proc/self/status` VmRSS) beside the tracker's map
+//! size and heap bytes: a flat series is the evidence that nothing grows
+//! with mission length.
+//!
+//! `cargo bench -p seafuse-cli --bench mission_memory` runs 120 simulated
+//! minutes of the nominal survey flown as repeated crosshatch passes over
+//! the wreck (lines 0.05 m apart, so every line crosses it), thinned to
+//! `--ping-hz 5` (of the MB2250's 30; all 512 beams) and `--rate-hz 0.5`
+//! registration updates per second of data (of 2), so it finishes in
+//! minutes on two shared cores. `-- --minutes M --ping-hz H --rate-hz R
+//! --sample-min N` change them. The worker waits for every swath (replay
+//! policy), so it sees all of them: the worst case for its memory.
+
+use seafuse::log::{LogSettings, LogWriter, NewFile, Storage};
+use seafuse::onboard::worker::{Worker, WorkerOutput, WorkerStatus};
+use seafuse::pipeline::{Input, Output, Processor};
+use seafuse_drivers::rx::RxTime;
+use seafuse_sim::wire::Wire;
+use seafuse_sim::{Sample, Scenario, Simulation};
+use std::io::{self, Write};
+use std::sync::Arc;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::time::Instant;
+
+const NOMINAL: &str = include_str!("../../../sim/scenarios/nominal.toml");
+
+/// Log files that count their bytes and keep none.
+struct Discard(Arc<AtomicU64>);
+
+struct Counting(Arc<AtomicU64>);
+
+impl Write for Counting {
+    fn write(&mut self, b: &[u8]) -> io::Result<usize> {
+        self.0.fetch_add(b.len() as u64, Ordering::Relaxed);
+        Ok(b.len())
+    }
+    fn flush(&mut self) -> io::Result<()> {
+        Ok(())
+    }
+}
+
+impl Storage for Discard {
+    fn create(&mut self, name: &str) -> io::Result<NewFile> {
+        Ok(NewFile {
+            path: name.into(),
+            writer: Box::new(Counting(self.0.clone())),
+            sync: Box::new(|_| Ok(())),
+        })
+    }
+    fn free_bytes(&self) -> Option<u64> {
+        Some(u64::MAX / 2)
+    }
+}
+
+fn rss_kib() -> u64 {
+    let s = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    s.lines()
+        .find_map(|l| l.strip_prefix("VmRSS:")?.trim().strip_suffix("kB")?.trim().parse().ok())
+        .unwrap_or(0)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args().collect();
+    let arg = |name: &str| args.iter().position(|a| a == name).and_then(|i| args.get(i + 1));
+    let minutes: f64 = arg("--minutes").and_then(|v| v.parse().ok()).unwrap_or(120.0);
+    let ping_hz: f64 = arg("--ping-hz").and_then(|v| v.parse().ok()).unwrap_or(5.0);
+    let rate_hz: f64 = arg("--rate-hz").and_then(|v| v.parse().ok()).unwrap_or(0.5);
+    let sample_min: f64 = arg("--sample-min").and_then(|v| v.parse().ok()).unwrap_or(10.0);
+
+    // A line with its run-in, run-out and turn takes about 39 s.
+    let lines = ((minutes * 60.0 / 39.0 / 2.0).ceil() as u32).max(1);
+    let text = NOMINAL
+        .replace("ping_period_s = 0.05", &format!("ping_period_s = {}", 1.0 / ping_hz))
+        .replace("line_spacing_m = 4.0", "line_spacing_m = 0.05")
+        .replace("lines_per_direction = 4", &format!("lines_per_direction = {lines}"));
+    let scenario = Scenario::from_toml(&text, "mission_memory.toml").unwrap();
+    let sim = Simulation::new(scenario).unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let mut config = seafuse_cli::demo::config_for(&sim);
+    seafuse_cli::demo_onboard::configure(&sim, dir.path(), &mut config).unwrap();
+    config.registration.onboard.rate_hz = rate_hz;
+    let end_ns = sim.start_utc_ns + (minutes * 60e9) as i64;
+    println!(
+        "mission_memory: {minutes} simulated min ({:.0} min of mission available), {ping_hz} pings/s x {} beams, registration every {:.1} s of data",
+        sim.duration() / 60.0,
+        sim.scenario.sonar.beams,
+        1.0 / rate_hz
+    );
+
+    let written = Arc::new(AtomicU64::new(0));
+    let settings = LogSettings::from_config(&config.log, &config.vehicle.name);
+    let mut log = LogWriter::with_storage(settings, Box::new(Discard(written.clone())));
+    let mut processor = Processor::new(&config, Vec::new()).unwrap();
+    let worker = Worker::spawn(&config.registration, true).expect("registration configured");
+    let mut wire = Wire::new();
+    let mut outputs = Vec::new();
+    let mut n = Counts::default();
+    let started = Instant::now();
+    let mut next_sample_ns = sim.start_utc_ns;
+    println!(
+        "  sim min | wall s | RSS MiB | map soundings | map voxels | map heap MiB | pings | swaths | updates (accepted) | fused swaths | log MB written | tracker state"
+    );
+    let row = |t_ns: i64, s: &WorkerStatus, n: &Counts| {
+        println!(
+            "  {:>7.0} | {:>6.0} | {:>7.1} | {:>13} | {:>10} | {:>12.2} | {:>6} | {:>6} | {:>7} ({:>7}) | {:>12} | {:>14.0} | {}",
+            (t_ns - sim.start_utc_ns) as f64 / 60e9,
+            started.elapsed().as_secs_f64(),
+            rss_kib() as f64 / 1024.0,
+            s.map_soundings,
+            s.map_voxels,
+            s.map_bytes as f64 / (1024.0 * 1024.0),
+            n.pings,
+            n.swaths,
+            n.updates,
+            n.accepted,
+            n.fused,
+            written.load(Ordering::Relaxed) as f64 / 1e6,
+            s.state
+        );
+    };
+    let mut last_ns = sim.start_utc_ns;
+    for sample in sim.samples() {
+        let (name, rx, bytes) = match &sample {
+            Sample::Pps(e) => {
+                let edge = seafuse_sim::wire::pps_edge(e);
+                let name = seafuse_sim::record::sensor_name(seafuse_sim::SensorId::Pps);
+                (name, edge.received, edge.to_record().to_vec())
+            }
+            _ => {
+                let Some(c) = wire.encode(&sample) else { continue };
+                let rx = RxTime { mono_ns: c.host_mono_ns, utc_ns: c.host_ns };
+                (seafuse_sim::record::sensor_name(c.sensor), rx, c.bytes)
+            }
+        };
+        if rx.utc_ns > end_ns {
+            break;
+        }
+        last_ns = rx.utc_ns;
+        n.pings += u64::from(matches!(&sample, Sample::Sonar(..)));
+        log.write_raw_rx(name, rx.utc_ns, Some(rx.mono_ns), &bytes).unwrap();
+        let i = match processor.input_index(name) {
+            Some(i) => i,
+            None => processor.add_input(Input::sniff(name, &bytes)),
+        };
+        processor.push(i, rx, &bytes, &mut outputs);
+        for o in outputs.drain(..) {
+            if let Output::Swath(s) = o {
+                n.swaths += 1;
+                worker.offer(&s);
+                log.write_swath(&s).unwrap();
+            }
+        }
+        worker.drain(|o| n.log(o, &mut log));
+        log.tick();
+        if rx.utc_ns >= next_sample_ns {
+            row(rx.utc_ns, &worker.status(), &n);
+            next_sample_ns += (sample_min * 60e9) as i64;
+        }
+    }
+    let status = worker.status();
+    worker.finish(|o| n.log(o, &mut log));
+    row(last_ns, &status, &n);
+    log.finish().unwrap();
+}
+
+#[derive(Default)]
+struct Counts {
+    pings: u64,
+    swaths: u64,
+    updates: u64,
+    accepted: u64,
+    fused: u64,
+}
+
+impl Counts {
+    fn log(&mut self, o: WorkerOutput, log: &mut LogWriter) {
+        match o {
+            WorkerOutput::Update(u) => {
+                self.updates += 1;
+                self.accepted += u64::from(u.accepted);
+                log.write_registration_update(&u).unwrap();
+            }
+            WorkerOutput::Fused(f) => {
+                self.fused += 1;
+                log.write_fused(&f).unwrap();
+            }
+        }
+    }
+}
