@@ -355,6 +355,9 @@ pub struct OnboardConfig {
     pub queue_swaths: usize,
     /// Fused soundings: nearest model colour within this distance, metres.
     pub fusion_max_distance_m: f64,
+    /// Scheduling niceness of the tracker's thread (0 to 19): it takes
+    /// only the CPU the ping path leaves.
+    pub worker_nice: i32,
 }
 
 impl Default for OnboardConfig {
@@ -383,6 +386,7 @@ impl Default for OnboardConfig {
             model_to_utm: None,
             queue_swaths: 200,
             fusion_max_distance_m: 0.1,
+            worker_nice: 10,
         }
     }
 }
@@ -445,6 +449,12 @@ impl OnboardConfig {
             "must be between 1 and 100000",
         );
         v.range(&k("fusion_max_distance_m"), self.fusion_max_distance_m, 0.0, 10.0);
+        v.check(
+            (0..=19).contains(&self.worker_nice),
+            &k("worker_nice"),
+            self.worker_nice,
+            "must be between 0 and 19",
+        );
     }
 }
 

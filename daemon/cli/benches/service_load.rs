@@ -140,8 +140,11 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
                 max_p99 = max_p99.max(p99);
             }
             last_pings = pings;
-            if let Some(d) = s["registration"]["dropped_swaths"].as_u64() {
-                dropped_live.push(d);
+            if registration {
+                let r = feed::ask(&socket, b"{\"request\":\"registration\"}\n");
+                if let Some(d) = r["registration"]["dropped_swaths"].as_u64() {
+                    dropped_live.push(d);
+                }
             }
         }
     }
@@ -160,6 +163,7 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
     }
     let catch_up_s = t.elapsed().as_secs_f64();
     let hwm = proc_status_kib(pid, "VmHWM:").unwrap_or(0);
+    let answer = feed::ask(&socket, b"{\"request\":\"registration\"}\n");
     // SAFETY: signalling our own child process.
     unsafe { libc::kill(pid as i32, libc::SIGTERM) };
     let exit = child.wait().unwrap();
@@ -202,7 +206,7 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
     let mut secs: Vec<f64> = t.iter().map(|x| x.1).collect();
     let total: f64 = secs.iter().sum();
     let update_s = (percentile(&mut secs, 0.5), secs.last().copied().unwrap_or(f64::NAN), total);
-    let r = &status["registration"];
+    let r = &answer["registration"];
     let dropped_swaths = r["dropped_swaths"].as_u64().unwrap_or(0);
     if registration {
         println!(

@@ -152,6 +152,7 @@ fn run(
     out: SyncSender<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
 ) {
+    lower_priority(config.onboard.worker_nice);
     let fail = |why: String| {
         tracing::error!("registration: {why}");
         if let Ok(mut s) = status.lock() {
@@ -192,6 +193,22 @@ fn run(
             return;
         }
         publish(&status, &tracker, Some(time), updated);
+    }
+}
+
+/// Runs this thread at niceness `nice`, so the tracker and fusion take only
+/// the CPU the ping path (the core task, the log writer) leaves: on a
+/// two-core vehicle computer a registration update must not delay pings.
+fn lower_priority(nice: i32) {
+    // SAFETY: gettid and setpriority take plain integers and touch no
+    // memory of ours; on Linux PRIO_PROCESS with a thread id affects only
+    // that thread. Failure (not permitted) leaves the priority as it was.
+    let r = unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, nice)
+    };
+    if r != 0 {
+        tracing::warn!("registration: cannot lower the worker's priority to nice {nice}");
     }
 }
 
