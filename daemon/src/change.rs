@@ -14,7 +14,7 @@
 //! wreck is now above the model (growth, sediment, debris); negative =
 //! below (collapse, scour).
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ChangeParams {
@@ -63,7 +63,7 @@ pub struct ChangeCell {
     pub changed: bool,
 }
 
-#[derive(Debug, Clone, PartialEq, Serialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ChangeSummary {
     pub cell_m: f64,
     pub k: f64,
@@ -77,6 +77,17 @@ pub struct ChangeSummary {
     /// Largest |mean| among changed cells (signed), metres.
     pub largest_change_m: Option<f64>,
     pub largest_change_at: Option<[f64; 2]>,
+}
+
+/// What the health socket and the modem say of change while the survey runs.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct ChangeView {
+    /// Fused soundings counted (accepted, with a signed distance).
+    pub soundings: u64,
+    /// Mean signed distance of those soundings to the model, metres.
+    pub mean_distance_m: Option<f64>,
+    /// Per-cell judgement (`None` before the first fused sounding).
+    pub summary: Option<ChangeSummary>,
 }
 
 /// Signed distances per cell, in a sparse map ordered by cell (deterministic).
@@ -112,7 +123,7 @@ impl ChangeGrid {
         a.model2 += model_sigma * model_sigma;
     }
 
-    /// Every cell with at least `min_soundings`, in (y, x) order... i.e. the map's order.
+    /// Every cell with at least `min_soundings`, in cell order (x index, then y).
     pub fn cells(&self) -> Vec<ChangeCell> {
         let c = self.params.cell_m;
         self.cells
@@ -134,6 +145,19 @@ impl ChangeGrid {
                 }
             })
             .collect()
+    }
+
+    /// Soundings added and their mean signed distance (all cells, judged or
+    /// not), summed in cell order so the result does not depend on arrival.
+    pub fn mean_distance(&self) -> (u64, Option<f64>) {
+        let (n, sum) =
+            self.cells.values().fold((0u64, 0.0), |(n, s), a| (n + u64::from(a.n), s + a.sum));
+        (n, (n > 0).then(|| sum / n as f64))
+    }
+
+    pub fn view(&self) -> ChangeView {
+        let (soundings, mean_distance_m) = self.mean_distance();
+        ChangeView { soundings, mean_distance_m, summary: (soundings > 0).then(|| self.summary()) }
     }
 
     pub fn summary(&self) -> ChangeSummary {

@@ -330,6 +330,10 @@ pub struct CoverageView {
     /// are on a georeferenced model (`georeferenced`).
     pub frame: String,
     pub map: Vec<String>,
+    /// Change since the photogrammetry survey, from the corrected soundings
+    /// the on-board registration fused (see [`crate::onsite`]).
+    #[serde(default)]
+    pub change: crate::change::ChangeView,
 }
 
 /// The service's coverage: the grid, the map from raw soundings into the
@@ -395,6 +399,7 @@ impl Tracker {
             largest_gap_centre: s.largest_gap.map(|g| g.centre),
             frame: frame.into(),
             map: self.grid.map(self.map_width),
+            change: Default::default(),
         }
     }
 }

@@ -153,6 +153,13 @@ impl FusionModel {
         self.params
     }
 
+    /// The model's scatter about its local plane at each of its points (1
+    /// sigma, metres), in the order of the cloud given: what a fused
+    /// sounding's `model_sigma` is, for callers that matched by index.
+    pub fn model_sigmas(&self) -> &[f32] {
+        &self.sigma
+    }
+
     /// The model point's normal (unit), as used for the signed distance.
     pub fn normal(&self, index: usize) -> Option<[f32; 3]> {
         self.normals.get(index).copied()

@@ -162,6 +162,12 @@ impl ModemStatus {
         }
     }
 
+    /// Fills the change fields; unknown until a fused sounding has been counted.
+    pub fn set_change(&mut self, c: &crate::change::ChangeView) {
+        self.mean_distance_mm = i16_of(c.mean_distance_m, 1e-3);
+        self.changed_cells = u16_of(c.summary.as_ref().map(|s| s.changed_cells as f64), 1.0);
+    }
+
     pub fn encode(&self) -> [u8; SIZE] {
         let mut b = [0u8; SIZE];
         let mut at = 0usize;

@@ -1,11 +1,22 @@
 //! The products the service keeps while the survey runs: the coverage grid
-//! over the model's footprint ([`crate::coverage`]) and the periodic modem
-//! status summary ([`crate::modem`]), logged on [`MODEM_TOPIC`]. The core
-//! task calls [`Onsite::on_swath`] with every filtered swath; everything
-//! here is bookkeeping on data time, so a replay gives the same summaries.
+//! over the model's footprint ([`crate::coverage`]), the change since the
+//! photogrammetry survey ([`crate::change`]) and the periodic modem status
+//! summary ([`crate::modem`]), logged on [`MODEM_TOPIC`]. The core task
+//! calls [`Onsite::on_swath`] with every filtered swath and
+//! [`Onsite::on_fused`] with every swath the on-board registration has
+//! corrected and fused; everything here is bookkeeping on data time.
+//!
+//! Change needs corrected soundings, so it starts with the first accepted
+//! correction: until then the modem's mean-distance and changed-cell fields
+//! stay unknown. The combined uncertainty of a cell uses the sounding's TPU
+//! and the model's scatter at the model point fusion matched
+//! ([`crate::fusion::FusionModel::model_sigmas`], the same numbers the
+//! report uses).
 
+use crate::change::{ChangeGrid, ChangeParams};
 use crate::coverage::{CoverageParams, CoverageView, Tracker};
 use crate::modem::{self, ModemStatus};
+use crate::onboard::worker::FusedSwath;
 use crate::sounding::Swath;
 use seafuse_config::Config;
 
@@ -26,6 +37,16 @@ pub struct Onsite {
     registration: Registration,
     /// `coverage.model_to_utm` inverted; none when the model is in UTM.
     utm_to_model: Option<[[f64; 4]; 4]>,
+    change: Option<LiveChange>,
+}
+
+/// Signed distances per cell of the model frame, from the fused soundings.
+#[derive(Debug)]
+struct LiveChange {
+    grid: ChangeGrid,
+    /// The model's scatter at each model point (empty when it could not be
+    /// estimated: then only the soundings' TPU counts).
+    model_sigma: Vec<f32>,
 }
 
 /// What the modem reports of the on-board registration.
@@ -59,6 +80,7 @@ impl Onsite {
             pings: 0,
             registration: Registration::default(),
             utm_to_model: None,
+            change: None,
         };
         if !c.enabled {
             me.state = "disabled".into();
@@ -91,6 +113,19 @@ impl Onsite {
                 return me;
             }
         };
+        let model_sigma = match crate::fusion::FusionModel::new(&cloud, Default::default()) {
+            Ok(f) => f.model_sigmas().to_vec(),
+            Err(e) => {
+                tracing::warn!(
+                    "change: no model scatter ({e}); judged on the soundings' TPU alone"
+                );
+                Vec::new()
+            }
+        };
+        // Default parameters: the report judges change the same way.
+        if let Ok(grid) = ChangeGrid::new(ChangeParams::default()) {
+            me.change = Some(LiveChange { grid, model_sigma });
+        }
         let xy: Vec<[f64; 2]> = cloud.positions.iter().map(|p| [p[0], p[1]]).collect();
         let params = CoverageParams { cell_m: c.cell_m, min_soundings: c.min_soundings };
         match Tracker::new(&xy, params, utm_to_model, c.map_width) {
@@ -142,6 +177,23 @@ impl Onsite {
         }
     }
 
+    /// Adds the accepted soundings of a swath the on-board registration
+    /// corrected and fused (its signed distances to the model) to the change grid.
+    pub fn on_fused(&mut self, f: &FusedSwath) {
+        let Some(c) = self.change.as_mut() else { return };
+        for ((s, p), fu) in f.swath.soundings.iter().zip(&f.corrected).zip(&f.fused) {
+            if !s.flags.accepted() || !fu.distance.is_finite() {
+                continue;
+            }
+            let m = match &self.utm_to_model {
+                Some(t) => crate::registration::transform_point(t, *p),
+                None => *p,
+            };
+            let sigma = fu.index.and_then(|i| c.model_sigma.get(i)).map_or(0.0, |v| f64::from(*v));
+            c.grid.add(m[0], m[1], fu.distance, f64::from(s.uncertainty), sigma);
+        }
+    }
+
     /// Counts a filtered swath. Returns the modem summary when one is due
     /// (every `coverage.modem_period_s` of data time, the first at the first swath).
     pub fn on_swath(
@@ -176,6 +228,9 @@ impl Onsite {
         if let Some(t) = &self.tracker {
             m.set_coverage(&t.grid().summary());
         }
+        if let Some(c) = &self.change {
+            m.set_change(&c.grid.view());
+        }
         m.registration_state = self.registration.state;
         if let Some((t, fitness, rmse, shift)) = self.registration.accepted {
             m.fitness_permille = modem::u16_of(Some(fitness), 1e-3);
@@ -190,10 +245,14 @@ impl Onsite {
     }
 
     pub fn view(&self) -> CoverageView {
-        match &self.tracker {
+        let mut v = match &self.tracker {
             Some(t) => t.view(),
             None => CoverageView { state: self.state.clone(), ..Default::default() },
+        };
+        if let Some(c) = &self.change {
+            v.change = c.grid.view();
         }
+        v
     }
 }
 
@@ -301,6 +360,81 @@ mod tests {
         o.on_registration(101 * 1_000_000_000, 2, true, 0.9, 0.02, &t);
         o.on_swath(&swath(2, 102, -0.25), true, None);
         assert!((o.view().covered_fraction - 0.25).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_bump_on_the_wreck_shows_in_the_change_the_health_and_the_modem() {
+        // A flat 4 m x 4 m model (5 cm spacing, no scatter), georeferenced.
+        let dir = tempfile::tempdir().unwrap();
+        let model = dir.path().join("m.xyz");
+        let mut text = String::new();
+        for j in 0..80 {
+            for i in 0..80 {
+                text.push_str(&format!("{} {} 0\n", f64::from(i) * 0.05, f64::from(j) * 0.05));
+            }
+        }
+        std::fs::write(&model, text).unwrap();
+        let mut c = Config::default();
+        c.registration.model = Some(model);
+        c.coverage.modem_period_s = 1.0;
+        let mut o = Onsite::from_config(&c);
+        let before = o.on_swath(&swath(1, 100, 1.0), true, None).unwrap();
+        assert_eq!(before.mean_distance_mm, modem::I16_UNKNOWN, "no fused sounding yet");
+        assert_eq!(before.changed_cells, modem::U16_UNKNOWN);
+        assert_eq!(o.view().change.summary, None);
+        // Corrected soundings on a 5 cm grid, TPU 5 cm, +-2 cm noise, and a
+        // 1 m square 30 cm above the model (new debris): four 0.5 m cells.
+        // The soundings at x = 0.5..1.0 are flagged and must not count.
+        let mut ping = 2;
+        for j in 0..80 {
+            let mut sw = swath(ping, 100 + i64::from(ping), 0.0);
+            sw.soundings.clear();
+            let (mut corrected, mut fused) = (Vec::new(), Vec::new());
+            for i in 0..80 {
+                let (x, y) = (f64::from(i) * 0.05, f64::from(j) * 0.05);
+                let bump =
+                    if (1.0..2.0).contains(&x) && (1.0..2.0).contains(&y) { 0.3 } else { 0.0 };
+                let noise = if (i + j) % 2 == 0 { 0.02 } else { -0.02 };
+                let mut s = swath(ping, 0, x).soundings[0];
+                s.beam = i as u16;
+                if (0.5..1.0).contains(&x) {
+                    s.flags = Flags::SPIKE;
+                }
+                sw.soundings.push(s);
+                corrected.push([x, y, bump + noise]);
+                fused.push(crate::onboard::Fused {
+                    colour: None,
+                    distance: if (0.5..1.0).contains(&x) { 5.0 } else { bump + noise },
+                    index: Some((j * 80 + i) as usize),
+                });
+            }
+            let f = FusedSwath {
+                swath: sw,
+                correction_time_utc_ns: 0,
+                correction: crate::fusion::IDENTITY,
+                corrected,
+                fused,
+            };
+            o.on_fused(&f);
+            ping += 1;
+        }
+        let v = o.view().change;
+        let summary = v.summary.clone().unwrap();
+        assert_eq!(v.soundings, 80 * 70);
+        assert_eq!(summary.cells, 56, "64 cells less the flagged column: {summary:?}");
+        assert_eq!(summary.changed_cells, 4, "{summary:?}");
+        assert_eq!((summary.changed_above, summary.changed_below), (4, 0));
+        assert!((summary.largest_change_m.unwrap() - 0.3).abs() < 1e-9);
+        let centre = summary.largest_change_at.unwrap();
+        assert!((1.0..2.0).contains(&centre[0]) && (1.0..2.0).contains(&centre[1]), "{centre:?}");
+        // 400 soundings 0.3 m up among 5600; the noise cancels in pairs.
+        let mean = v.mean_distance_m.unwrap();
+        assert!((mean - 400.0 * 0.3 / 5600.0).abs() < 1e-9, "{mean}");
+        let m = o.on_swath(&swath(ping, 200, 1.0), true, None).unwrap();
+        assert_eq!(m.mean_distance_mm, (mean * 1000.0).round() as i16);
+        assert_eq!(m.changed_cells, 4);
+        let back = ModemStatus::decode(&m.encode()).unwrap();
+        assert_eq!((back.mean_distance_mm, back.changed_cells), (21, 4));
     }
 
     #[test]

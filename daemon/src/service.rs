@@ -739,6 +739,9 @@ impl Core {
                 &u.transform,
             );
         }
+        if let WorkerOutput::Fused(f) = &o {
+            self.onsite.on_fused(f);
+        }
         if self.log.is_none() {
             return;
         }

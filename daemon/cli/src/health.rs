@@ -199,6 +199,7 @@ fn table(a: &serde_json::Map<String, Value>) -> String {
         for line in c.get("map").and_then(Value::as_array).into_iter().flatten() {
             let _ = writeln!(out, "  |{}", line.as_str().unwrap_or(""));
         }
+        let _ = writeln!(out, "change: {}", change_line(c.get("change")));
     }
     if let Some(l) = a.get("log").and_then(|l| l.get("log")) {
         let _ = writeln!(
@@ -228,4 +229,56 @@ fn table(a: &serde_json::Map<String, Value>) -> String {
         );
     }
     out
+}
+
+/// The live change summary in one line (see `seafuse::change::ChangeView`).
+fn change_line(c: Option<&Value>) -> String {
+    let Some(c) = c else { return "not reported".into() };
+    let f = |v: Option<&Value>| v.and_then(Value::as_f64);
+    let (Some(mean), Some(s)) =
+        (f(c.get("mean_distance_m")), c.get("summary").filter(|s| !s.is_null()))
+    else {
+        return "unknown until the on-board registration corrects and fuses soundings".into();
+    };
+    let largest = match (
+        f(s.get("largest_change_m")),
+        s.get("largest_change_at").and_then(Value::as_array),
+    ) {
+        (Some(d), Some(p)) => format!(
+            ", largest {d:+.3} m at ({}, {}) m",
+            f(p.first()).map_or("?".into(), |v| format!("{v:.1}")),
+            f(p.get(1)).map_or("?".into(), |v| format!("{v:.1}"))
+        ),
+        _ => String::new(),
+    };
+    format!(
+        "mean distance to the model {mean:+.3} m over {} soundings; {} of {} cells ({} m) changed beyond {}x the combined uncertainty ({} above, {} below){largest}",
+        num(c, "soundings"),
+        num(s, "changed_cells"),
+        num(s, "cells"),
+        num(s, "cell_m"),
+        num(s, "k"),
+        num(s, "changed_above"),
+        num(s, "changed_below"),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn change_line_says_unknown_then_the_numbers() {
+        let view = seafuse::change::ChangeView::default();
+        let v = serde_json::to_value(&view).unwrap();
+        assert!(change_line(Some(&v)).starts_with("unknown until"), "{}", change_line(Some(&v)));
+        let mut g = seafuse::change::ChangeGrid::new(Default::default()).unwrap();
+        for k in 0..20 {
+            g.add(0.1 + f64::from(k) * 0.01, 0.1, 0.4, 0.05, 0.01);
+        }
+        let line = change_line(Some(&serde_json::to_value(g.view()).unwrap()));
+        assert!(line.contains("mean distance to the model +0.400 m over 20 soundings"), "{line}");
+        assert!(line.contains("1 of 1 cells"), "{line}");
+        assert!(line.contains("largest +0.400 m at (0.2, 0.2) m"), "{line}");
+    }
 }
