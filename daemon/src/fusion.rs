@@ -79,10 +79,14 @@ pub struct FusionModel {
     sigma: Vec<f32>,
     colours: Option<Vec<[u8; 3]>>,
     tree: Tree,
-    /// Cells of `max_distance` holding model points: a sounding with none in
-    /// its 27 neighbouring cells has no model point within `max_distance`,
-    /// and the tree (slow for queries far outside it) is not asked.
-    occupied: std::collections::HashSet<voxel::VoxelKey, voxel::KeyBuild>,
+    /// Cells of `max_distance` holding model points, with the box their
+    /// points span. The distance from a sounding to the nearest box among
+    /// its 27 neighbouring cells is a lower bound on its distance to the
+    /// model; beyond `max_distance` the tree is not asked. That matters: a
+    /// nearest-point query a metre off a dense surface (2 cm spacing) visits
+    /// thousands of points, and most soundings near the model's edge are
+    /// such queries.
+    occupied: voxel::KeyMap<[[f32; 3]; 2]>,
     /// Estimated spacing of the model's points, metres.
     pub spacing: f64,
     params: FusionParams,
@@ -137,7 +141,14 @@ impl FusionModel {
         let colours = cloud.colours.clone().filter(|c| c.len() == points.len());
         let tree = Tree::new(&points);
         let reach = params.max_distance as f32;
-        let occupied = points.iter().map(|p| voxel::pack(voxel::voxel_of(*p, reach))).collect();
+        let mut occupied: voxel::KeyMap<[[f32; 3]; 2]> = Default::default();
+        for p in &points {
+            let b = occupied.entry(voxel::pack(voxel::voxel_of(*p, reach))).or_insert([*p, *p]);
+            for k in 0..3 {
+                b[0][k] = b[0][k].min(p[k]);
+                b[1][k] = b[1][k].max(p[k]);
+            }
+        }
         Ok(FusionModel { origin, points, normals, sigma, colours, tree, occupied, spacing, params })
     }
 
@@ -172,11 +183,20 @@ impl FusionModel {
         if !local.iter().all(|v| v.is_finite()) {
             return None;
         }
-        let c = voxel::voxel_of(local, self.params.max_distance as f32);
+        let reach = self.params.max_distance as f32;
+        let c = voxel::voxel_of(local, reach);
         let near = (-1..=1).any(|dz| {
             (-1..=1).any(|dy| {
                 (-1..=1).any(|dx| {
-                    self.occupied.contains(&voxel::pack([c[0] + dx, c[1] + dy, c[2] + dz]))
+                    self.occupied.get(&voxel::pack([c[0] + dx, c[1] + dy, c[2] + dz])).is_some_and(
+                        |b| {
+                            let d2: f32 = (0..3)
+                                .map(|k| (b[0][k] - local[k]).max(local[k] - b[1][k]).max(0.0))
+                                .map(|d| d * d)
+                                .sum();
+                            d2 <= reach * reach
+                        },
+                    )
                 })
             })
         });
@@ -205,9 +225,26 @@ impl FusionModel {
         })
     }
 
-    /// [`FusionModel::fuse`] for every position, in order.
+    /// [`FusionModel::fuse`] for every position, in order, spread over the
+    /// cores (each position on its own, so the result does not depend on
+    /// how many there are).
     pub fn fuse_all(&self, positions: &[[f64; 3]]) -> Vec<Option<Fused>> {
-        positions.iter().map(|p| self.fuse(*p)).collect()
+        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(16);
+        if threads < 2 || positions.len() < 20_000 {
+            return positions.iter().map(|p| self.fuse(*p)).collect();
+        }
+        let chunk = positions.len().div_ceil(threads);
+        std::thread::scope(|s| {
+            let parts: Vec<_> = positions
+                .chunks(chunk)
+                .map(|c| s.spawn(move || c.iter().map(|p| self.fuse(*p)).collect::<Vec<_>>()))
+                .collect();
+            let mut out = Vec::with_capacity(positions.len());
+            for p in parts {
+                out.extend(p.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
+            }
+            out
+        })
     }
 }
 

@@ -30,9 +30,10 @@ pub enum Source {
 pub struct Args {
     /// The processed log (MCAP) with `/mbes/swath` (and `/registration/correction`).
     pub log: PathBuf,
-    /// Output file; the format follows the extension (.ply, .las, .laz, .xyz).
-    #[arg(long)]
-    pub out: PathBuf,
+    /// Output file; the format follows the extension (.ply, .las, .laz,
+    /// .xyz). Repeat it to write several formats from one pass over the log.
+    #[arg(long, required = true)]
+    pub out: Vec<PathBuf>,
     #[command(flatten)]
     pub model: ModelArgs,
     /// Sounding positions: as navigated, or corrected by the registration.
@@ -50,7 +51,10 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    CloudFormat::from_path(&args.out)?;
+    let started = std::time::Instant::now();
+    for out in &args.out {
+        CloudFormat::from_path(out)?;
+    }
     let survey = survey::read_survey(&args.log)?;
     let mut notes = Vec::new();
     let model = survey::load_model(&args.model, &survey)?;
@@ -88,14 +92,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         (_, None) => PointCloud::default(),
     };
     let epsg = survey.epsg();
+    let prepare_seconds = started.elapsed().as_secs_f64();
     if epsg.is_none() {
         notes.push("the log has no swaths: no UTM zone to record".to_string());
     }
-    cloud::write_cloud(&args.out, &cloud, epsg)
-        .with_context(|| format!("cannot write {}", args.out.display()))?;
+    let mut seconds = Vec::with_capacity(args.out.len());
+    for out in &args.out {
+        let started = std::time::Instant::now();
+        cloud::write_cloud(out, &cloud, epsg)
+            .with_context(|| format!("cannot write {}", out.display()))?;
+        seconds.push(started.elapsed().as_secs_f64());
+    }
     let n_pg = cloud.len() - n_mbes;
+    let outs: Vec<String> = args.out.iter().map(|p| p.display().to_string()).collect();
     let summary = serde_json::json!({
-        "out": args.out.display().to_string(),
+        "out": outs,
+        "write_seconds": seconds,
+        "prepare_seconds": prepare_seconds,
         "epsg": epsg,
         "points": cloud.len(),
         "multibeam": n_mbes,
@@ -111,7 +124,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         println!(
             "seafuse export: {} points to {} ({} multibeam, {} of them corrected and {} matched to the model; {} photogrammetry), EPSG:{}",
             cloud.len(),
-            args.out.display(),
+            outs.join(", "),
             n_mbes,
             corrected,
             matched,

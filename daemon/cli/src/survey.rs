@@ -235,6 +235,8 @@ pub fn fused_soundings(
         ("source", ScalarKind::U8),
     ];
     let mut cols: Vec<Vec<f64>> = names.iter().map(|_| Vec::with_capacity(n)).collect();
+    // Positions first, then fusion over all of them at once (on every core).
+    let mut in_model: Vec<[f64; 3]> = Vec::with_capacity(if model.is_some() { n } else { 0 });
     for w in &survey.swaths {
         let correction = match kind {
             SoundingsKind::Corrected => survey.track.at(w.time_utc_ns),
@@ -242,22 +244,21 @@ pub fn fused_soundings(
         };
         for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {
             let raw = [s.easting, s.northing, -s.depth];
-            let (utm, in_model) = match (correction, model) {
+            let utm = match (correction, model) {
                 (Some(t), Some((m, _))) => {
                     let q = transform_point(t, raw);
-                    (transform_point(&m.to_utm, q), Some(q))
+                    in_model.push(q);
+                    transform_point(&m.to_utm, q)
                 }
                 // No model to place it: the correction's frame is the only frame there is.
-                (Some(t), None) => (transform_point(t, raw), None),
-                (None, Some((m, _))) => (raw, Some(transform_point(&m.from_utm, raw))),
-                (None, None) => (raw, None),
-            };
-            let fused = match (in_model, model) {
-                (Some(q), Some((_, f))) => f.fuse(q),
-                _ => None,
+                (Some(t), None) => transform_point(t, raw),
+                (None, Some((m, _))) => {
+                    in_model.push(transform_point(&m.from_utm, raw));
+                    raw
+                }
+                (None, None) => raw,
             };
             positions.push(utm);
-            colours.push(fused.and_then(|f| f.colour).unwrap_or([0, 0, 0]));
             let values = [
                 f64::from(s.ping),
                 f64::from(s.beam),
@@ -265,14 +266,26 @@ pub fn fused_soundings(
                 f64::from(s.uncertainty),
                 w.time_utc_ns as f64 * 1e-9,
                 f64::from(u8::from(correction.is_some())),
-                fused.map_or(f64::NAN, |f| f64::from(f.distance)),
-                fused.map_or(-1.0, |f| f64::from(f.index)),
-                fused.map_or(f64::NAN, |f| f64::from(f.model_sigma)),
-                SOURCE_MULTIBEAM,
             ];
             for (c, v) in cols.iter_mut().zip(values) {
                 c.push(v);
             }
+        }
+    }
+    let fused = match model {
+        Some((_, f)) => f.fuse_all(&in_model),
+        None => vec![None; positions.len()],
+    };
+    for f in &fused {
+        colours.push(f.and_then(|f| f.colour).unwrap_or([0, 0, 0]));
+        let values = [
+            f.map_or(f64::NAN, |f| f64::from(f.distance)),
+            f.map_or(-1.0, |f| f64::from(f.index)),
+            f.map_or(f64::NAN, |f| f64::from(f.model_sigma)),
+            SOURCE_MULTIBEAM,
+        ];
+        for (c, v) in cols.iter_mut().skip(6).zip(values) {
+            c.push(v);
         }
     }
     let mut cloud = PointCloud::from_positions(positions);

@@ -2,8 +2,10 @@
 //!
 //! Written as LAS 1.2 point format 3 (xyz, GPS time, RGB): the format every
 //! reader (CloudCompare, PDAL, laspy) accepts and that may carry a GeoTIFF
-//! CRS key. Named attributes go in Extra Bytes (as doubles, described by
-//! the standard Extra Bytes VLR) so `ping`, `beam`, `flags`… survive. An
+//! CRS key. Named attributes go in Extra Bytes (each in its own scalar
+//! type, described by the standard Extra Bytes VLR) so `ping`, `beam`,
+//! `flags`… survive; a 3.7 M point fused export is then 68 bytes a point
+//! rather than 114 with every attribute a double. An
 //! attribute named `source` is also written as each point's Point Source ID
 //! (seafuse's fused exports: 1 = multibeam, 2 = photogrammetry), which
 //! CloudCompare and PDAL show and filter on without reading Extra Bytes.
@@ -74,9 +76,9 @@ pub fn read_las(path: &Path) -> Result<PointCloud, CloudError> {
     let mut colours16: Vec<[u16; 3]> = Vec::new();
     let mut attributes: Vec<Attribute> = extras
         .iter()
-        .map(|(name, _, _)| Attribute {
+        .map(|(name, ty, _)| Attribute {
             name: name.clone(),
-            kind: ScalarKind::F64,
+            kind: kind_of(*ty),
             values: Vec::with_capacity(n),
         })
         .collect();
@@ -116,11 +118,52 @@ fn geokeys(epsg: u32) -> Vlr {
     }
 }
 
+/// LAS 1.4 Extra Bytes data type of an attribute kind (table 24).
+fn las_type(kind: ScalarKind) -> u8 {
+    match kind {
+        ScalarKind::U8 => 1,
+        ScalarKind::I8 => 2,
+        ScalarKind::U16 => 3,
+        ScalarKind::I16 => 4,
+        ScalarKind::U32 => 5,
+        ScalarKind::I32 => 6,
+        ScalarKind::F32 => 9,
+        ScalarKind::F64 => 10,
+    }
+}
+
+fn kind_of(ty: u8) -> ScalarKind {
+    match ty {
+        1 => ScalarKind::U8,
+        2 => ScalarKind::I8,
+        3 => ScalarKind::U16,
+        4 => ScalarKind::I16,
+        5 => ScalarKind::U32,
+        6 => ScalarKind::I32,
+        9 => ScalarKind::F32,
+        _ => ScalarKind::F64,
+    }
+}
+
+/// One value in its kind, little-endian; integers saturate (NaN → 0), as in PLY.
+fn put_value(out: &mut Vec<u8>, kind: ScalarKind, v: f64) {
+    match kind {
+        ScalarKind::U8 => out.push(v as u8),
+        ScalarKind::I8 => out.extend_from_slice(&(v as i8).to_le_bytes()),
+        ScalarKind::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
+        ScalarKind::I16 => out.extend_from_slice(&(v as i16).to_le_bytes()),
+        ScalarKind::U32 => out.extend_from_slice(&(v as u32).to_le_bytes()),
+        ScalarKind::I32 => out.extend_from_slice(&(v as i32).to_le_bytes()),
+        ScalarKind::F32 => out.extend_from_slice(&(v as f32).to_le_bytes()),
+        ScalarKind::F64 => out.extend_from_slice(&v.to_le_bytes()),
+    }
+}
+
 fn extra_bytes_vlr(attributes: &[Attribute]) -> Vlr {
     let mut data = Vec::with_capacity(DESCRIPTOR * attributes.len());
     for a in attributes {
         let mut d = [0u8; DESCRIPTOR];
-        d[2] = 10; // double
+        d[2] = las_type(a.kind);
         let name = a.name.as_bytes();
         let n = name.len().min(31);
         d[4..4 + n].copy_from_slice(&name[..n]);
@@ -142,8 +185,9 @@ pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Resu
     }
     let mut builder = Builder::from(Version::new(1, 2));
     let mut format = Format::new(3).map_err(|e| las_err(path, e))?;
-    format.extra_bytes = u16::try_from(cloud.attributes.len() * 8)
-        .map_err(|_| las_err(path, "too many attributes"))?;
+    let extra_size: usize = cloud.attributes.iter().map(|a| a.kind.size()).sum();
+    format.extra_bytes =
+        u16::try_from(extra_size).map_err(|_| las_err(path, "too many attributes"))?;
     builder.point_format = format;
     builder.system_identifier = "seafuse".to_string();
     builder.generating_software = "seafuse".to_string();
@@ -162,18 +206,22 @@ pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Resu
     let header = builder.into_header().map_err(|e| las_err(path, e))?;
     let source = cloud.attribute("source");
     let mut writer = las::Writer::from_path(path, header).map_err(|e| las_err(path, e))?;
+    // Points go to the writer in batches of whole LAZ chunks (50 000
+    // points each), which the compressor spreads over the cores; the bytes
+    // written do not depend on how many there are.
+    const BATCH: usize = 8 * 50_000;
+    let mut batch = Vec::with_capacity(BATCH.min(cloud.len()));
     for (i, p) in cloud.positions.iter().enumerate() {
         let color = cloud.colours.as_ref().and_then(|c| c.get(i)).map(|c| Color {
             red: c[0] as u16 * 257,
             green: c[1] as u16 * 257,
             blue: c[2] as u16 * 257,
         });
-        let mut extra_bytes = Vec::with_capacity(cloud.attributes.len() * 8);
+        let mut extra_bytes = Vec::with_capacity(extra_size);
         for a in &cloud.attributes {
-            extra_bytes
-                .extend_from_slice(&a.values.get(i).copied().unwrap_or(f64::NAN).to_le_bytes());
+            put_value(&mut extra_bytes, a.kind, a.values.get(i).copied().unwrap_or(f64::NAN));
         }
-        let point = las::Point {
+        batch.push(las::Point {
             x: p[0],
             y: p[1],
             z: p[2],
@@ -184,8 +232,13 @@ pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Resu
                 .and_then(|a| a.values.get(i))
                 .map_or(0, |v| v.clamp(0.0, f64::from(u16::MAX)) as u16),
             ..Default::default()
-        };
-        writer.write_point(point).map_err(|e| las_err(path, format!("point {i}: {e}")))?;
+        });
+        if batch.len() == BATCH || i + 1 == cloud.len() {
+            writer
+                .write_points(&batch)
+                .map_err(|e| las_err(path, format!("points {}..={i}: {e}", i + 1 - batch.len())))?;
+            batch.clear();
+        }
     }
     writer.close().map_err(|e| las_err(path, e))
 }
