@@ -10,8 +10,7 @@
 //! correction: until then the modem's mean-distance and changed-cell fields
 //! stay unknown. The combined uncertainty of a cell uses the sounding's TPU
 //! and the model's scatter at the model point fusion matched
-//! ([`crate::fusion::FusionModel::model_sigmas`], the same numbers the
-//! report uses).
+//! ([`crate::fusion::Fused::model_sigma`], the same numbers the report uses).
 
 use crate::change::{ChangeGrid, ChangeParams};
 use crate::coverage::{CoverageParams, CoverageView, Tracker};
@@ -44,9 +43,6 @@ pub struct Onsite {
 #[derive(Debug)]
 struct LiveChange {
     grid: ChangeGrid,
-    /// The model's scatter at each model point (empty when it could not be
-    /// estimated: then only the soundings' TPU counts).
-    model_sigma: Vec<f32>,
 }
 
 /// What the modem reports of the on-board registration.
@@ -108,18 +104,9 @@ impl Onsite {
                 return me;
             }
         };
-        let model_sigma = match crate::fusion::FusionModel::new(&cloud, Default::default()) {
-            Ok(f) => f.model_sigmas().to_vec(),
-            Err(e) => {
-                tracing::warn!(
-                    "change: no model scatter ({e}); judged on the soundings' TPU alone"
-                );
-                Vec::new()
-            }
-        };
         // Default parameters: the report judges change the same way.
         if let Ok(grid) = ChangeGrid::new(ChangeParams::default()) {
-            me.change = Some(LiveChange { grid, model_sigma });
+            me.change = Some(LiveChange { grid });
         }
         let xy: Vec<[f64; 2]> = cloud.positions.iter().map(|p| [p[0], p[1]]).collect();
         let params = CoverageParams { cell_m: c.cell_m, min_soundings: c.min_soundings };
@@ -177,6 +164,7 @@ impl Onsite {
     pub fn on_fused(&mut self, f: &FusedSwath) {
         let Some(c) = self.change.as_mut() else { return };
         for ((s, p), fu) in f.swath.soundings.iter().zip(&f.corrected).zip(&f.fused) {
+            let Some(fu) = fu else { continue };
             if !s.flags.accepted() || !fu.distance.is_finite() {
                 continue;
             }
@@ -184,8 +172,8 @@ impl Onsite {
                 Some(t) => crate::registration::transform_point(t, *p),
                 None => *p,
             };
-            let sigma = fu.index.and_then(|i| c.model_sigma.get(i)).map_or(0.0, |v| f64::from(*v));
-            c.grid.add(m[0], m[1], fu.distance, f64::from(s.uncertainty), sigma);
+            let sigma = f64::from(fu.model_sigma);
+            c.grid.add(m[0], m[1], f64::from(fu.distance), f64::from(s.uncertainty), sigma);
         }
     }
 
@@ -397,11 +385,13 @@ mod tests {
                 }
                 sw.soundings.push(s);
                 corrected.push([x, y, bump + noise]);
-                fused.push(crate::onboard::Fused {
+                fused.push(Some(crate::fusion::Fused {
+                    index: (j * 80 + i) as u32,
+                    nearest: 0.0,
+                    distance: if (0.5..1.0).contains(&x) { 5.0 } else { (bump + noise) as f32 },
                     colour: None,
-                    distance: if (0.5..1.0).contains(&x) { 5.0 } else { bump + noise },
-                    index: Some((j * 80 + i) as usize),
-                });
+                    model_sigma: 0.0,
+                }));
             }
             let f = FusedSwath {
                 swath: sw,
@@ -419,12 +409,13 @@ mod tests {
         assert_eq!(summary.cells, 56, "64 cells less the flagged column: {summary:?}");
         assert_eq!(summary.changed_cells, 4, "{summary:?}");
         assert_eq!((summary.changed_above, summary.changed_below), (4, 0));
-        assert!((summary.largest_change_m.unwrap() - 0.3).abs() < 1e-9);
+        // Distances travel as f32, as they do from fusion.
+        assert!((summary.largest_change_m.unwrap() - 0.3).abs() < 1e-6);
         let centre = summary.largest_change_at.unwrap();
         assert!((1.0..2.0).contains(&centre[0]) && (1.0..2.0).contains(&centre[1]), "{centre:?}");
         // 400 soundings 0.3 m up among 5600; the noise cancels in pairs.
         let mean = v.mean_distance_m.unwrap();
-        assert!((mean - 400.0 * 0.3 / 5600.0).abs() < 1e-9, "{mean}");
+        assert!((mean - 400.0 * 0.3 / 5600.0).abs() < 1e-6, "{mean}");
         let m = o.on_swath(&swath(ping, 200, 1.0), true, None).unwrap();
         assert_eq!(m.mean_distance_mm, (mean * 1000.0).round() as i16);
         assert_eq!(m.changed_cells, 4);
