@@ -128,6 +128,13 @@ pub fn plan_lines(s: &Scenario) -> Vec<Line> {
     lines
 }
 
+/// The whole planned track as a dense horizontal polyline (mission frame,
+/// 5 cm apart): the flown lines and the turns between them, as the
+/// trajectory follows them before drift.
+pub fn planned_track(s: &Scenario) -> Vec<[f64; 2]> {
+    Path::new(&plan_lines(s)).pts
+}
+
 /// A dense horizontal polyline of the whole planned track.
 struct Path {
     pts: Vec<[f64; 2]>,

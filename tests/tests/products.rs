@@ -1,14 +1,17 @@
-//! Fused products on a simulated survey (`sim/scenarios/gap.toml`: three
-//! parallel lines, the middle one over the wreck skipped), run the way a
-//! surveyor would: `seafuse demo` writes the logs, the model and its
-//! placement; `seafuse export` writes PLY / LAS / LAZ, read back by
-//! independent readers (Python `laspy` + `lazrs`, `plyfile`); `seafuse
-//! report` gives numbers that must equal `seafuse register --json` on the
-//! exported soundings, and a coverage whose gap is where the skipped line
-//! would have been, with the covered fraction the planned lines predict.
+//! Fused products run the way a surveyor would. On the nominal demo (what
+//! the README's `seafuse demo` writes): `seafuse export` to PLY, LAS and
+//! LAZ in one pass, read back by independent readers (Python `laspy` +
+//! `lazrs`, `plyfile`) with the right counts per source, the attributes and
+//! the CRS. On `sim/scenarios/gap.toml` (three parallel lines, the middle
+//! one over the wreck skipped): `seafuse report` gives numbers that must
+//! equal `seafuse register --json` on the exported soundings, and a
+//! coverage whose covered fraction and largest gap match both the
+//! simulator's beam hits and the planned track's geometry; the service,
+//! replaying it with the on-board registration, reports coverage and change
+//! on the modem.
 
 use seafuse::cloud::read_cloud;
-use seafuse::coverage::Footprint;
+use seafuse::coverage::{CoverageGrid, CoverageParams, Footprint};
 use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
 use seafuse_sim::{Scenario, Simulation};
 use serde_json::Value;
@@ -92,13 +95,31 @@ out["easting_min"] = float(x.min())
 print(json.dumps(out))
 "#;
 
-fn read_back(path: &Path, kind: &str, epsg: u64) -> Value {
-    let out = Command::new("python3")
+/// Starts the read-back of one file; the readers run side by side.
+fn read_back(path: &Path, kind: &str, epsg: u64) -> std::process::Child {
+    Command::new("python3")
         .args(["-c", READ_BACK, s(path), kind, &epsg.to_string()])
-        .output()
-        .unwrap();
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap()
+}
+
+fn read_back_result(path: &Path, child: std::process::Child) -> Value {
+    let out = child.wait_with_output().unwrap();
     assert!(out.status.success(), "{}: {}", path.display(), String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
+}
+
+fn swath_soundings(log: &Path) -> u64 {
+    LogReader::open(log)
+        .unwrap()
+        .with_topics([SWATH_TOPIC])
+        .map(|m| match m.unwrap().decode().unwrap() {
+            Decoded::Swath(s) => s.soundings.len() as u64,
+            _ => 0,
+        })
+        .sum()
 }
 
 struct Run {
@@ -109,14 +130,17 @@ struct Run {
     sim: Simulation,
 }
 
-fn gap_survey() -> Run {
+/// `seafuse demo` on a scenario (`None`: the nominal survey, the README's command).
+fn survey(scenario: Option<&str>) -> Run {
     let dir = tempfile::tempdir().unwrap();
     let out = dir.path().join("demo");
-    let scenario = seafuse_fixtures::repo_root().join("sim/scenarios/gap.toml");
-    let demo = Command::new(env!("CARGO_BIN_EXE_seafuse"))
-        .args(["demo", "--json", "--scenario", s(&scenario), "--out", s(&out)])
-        .output()
-        .unwrap();
+    let scenario =
+        seafuse_fixtures::repo_root().join(scenario.unwrap_or("sim/scenarios/nominal.toml"));
+    let mut args = vec!["demo", "--json", "--out", s(&out)];
+    if !scenario.ends_with("nominal.toml") {
+        args.extend_from_slice(&["--scenario", s(&scenario)]);
+    }
+    let demo = Command::new(env!("CARGO_BIN_EXE_seafuse")).args(&args).output().unwrap();
     // The demo's own bounds (recall, registration) are not this test's business; its files are.
     let r: Value = serde_json::from_slice(&demo.stdout)
         .unwrap_or_else(|_| panic!("{}", String::from_utf8_lossy(&demo.stderr)));
@@ -127,47 +151,43 @@ fn gap_survey() -> Run {
 }
 
 #[test]
-fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
-    let run = gap_survey();
+fn export_of_the_nominal_demo_reads_back_in_independent_readers() {
+    let run = survey(None);
     let model = run.out.join("photogrammetry.ply");
     let place = run.out.join("model_to_utm.txt");
     let model_points = read_cloud(&model).unwrap().len() as u64;
-    let swath_soundings: u64 = LogReader::open(&run.log)
-        .unwrap()
-        .with_topics([SWATH_TOPIC])
-        .map(|m| match m.unwrap().decode().unwrap() {
-            Decoded::Swath(s) => s.soundings.len() as u64,
-            _ => 0,
-        })
-        .sum();
-    let common = ["--model", s(&model), "--model-to-utm", s(&place)];
-
-    // 1. Export to PLY, LAS and LAZ; read back independently.
-    let python = python_has("laspy, lazrs, plyfile, numpy");
-    for ext in ["ply", "las", "laz"] {
-        let file = run.out.join(format!("fused.{ext}"));
-        let mut args = vec!["export", s(&run.log), "--out", s(&file), "--json"];
-        args.extend_from_slice(&common);
-        let summary = seafuse(&args);
-        assert_eq!(summary["multibeam"].as_u64(), Some(swath_soundings), "{summary}");
-        assert_eq!(summary["photogrammetry"].as_u64(), Some(model_points), "{summary}");
-        assert_eq!(summary["epsg"].as_u64(), Some(32633), "{summary}");
-        assert_eq!(
-            summary["corrected"].as_u64(),
-            Some(0),
-            "no corrections in a demo log: {summary}"
-        );
-        let notes = summary["notes"].to_string();
-        assert!(
-            notes.contains("uncorrected"),
-            "the export must say the soundings are uncorrected: {notes}"
-        );
-        let matched = summary["matched"].as_u64().unwrap();
-        assert!(matched > 50_000, "soundings over the model: {summary}");
-        if !python {
-            continue;
-        }
-        let back = read_back(&file, if ext == "ply" { "ply" } else { "las" }, 32633);
+    let swath_soundings = swath_soundings(&run.log);
+    // One pass over the log writes all three formats.
+    let files: Vec<PathBuf> =
+        ["ply", "las", "laz"].iter().map(|e| run.out.join(format!("fused.{e}"))).collect();
+    let mut args = vec!["export", s(&run.log), "--json", "--model", s(&model), "--model-to-utm"];
+    args.push(s(&place));
+    for f in &files {
+        args.extend_from_slice(&["--out", s(f)]);
+    }
+    let summary = seafuse(&args);
+    eprintln!("{summary}");
+    assert_eq!(summary["multibeam"].as_u64(), Some(swath_soundings), "{summary}");
+    assert_eq!(summary["photogrammetry"].as_u64(), Some(model_points), "{summary}");
+    assert_eq!(summary["epsg"].as_u64(), Some(32633), "{summary}");
+    assert_eq!(summary["corrected"].as_u64(), Some(0), "no corrections in a demo log: {summary}");
+    let notes = summary["notes"].to_string();
+    assert!(
+        notes.contains("uncorrected"),
+        "the export must say the soundings are uncorrected: {notes}"
+    );
+    let matched = summary["matched"].as_u64().unwrap();
+    assert!(matched > 200_000, "soundings over the model: {summary}");
+    if !python_has("laspy, lazrs, plyfile, numpy") {
+        return;
+    }
+    let children: Vec<_> = files
+        .iter()
+        .map(|f| read_back(f, if f.extension().unwrap() == "ply" { "ply" } else { "las" }, 32633))
+        .collect();
+    for (file, child) in files.iter().zip(children) {
+        let back = read_back_result(file, child);
+        let ext = file.extension().unwrap().to_str().unwrap();
         assert_eq!(back["multibeam"].as_u64(), Some(swath_soundings), "{ext}: {back}");
         assert_eq!(back["photogrammetry"].as_u64(), Some(model_points), "{ext}: {back}");
         assert_eq!(back["epsg"].as_u64(), Some(32633), "{ext}: {back}");
@@ -182,8 +202,16 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
             assert_eq!(back["model_type"].as_u64(), Some(1), "projected CRS: {back}");
         }
     }
+}
 
-    // 2. The report's registration numbers are `seafuse register`'s on the exported soundings.
+#[test]
+fn report_and_coverage_on_a_survey_with_a_skipped_line() {
+    let run = survey(Some("sim/scenarios/gap.toml"));
+    let model = run.out.join("photogrammetry.ply");
+    let place = run.out.join("model_to_utm.txt");
+    let common = ["--model", s(&model), "--model-to-utm", s(&place)];
+
+    // 1. The report's registration numbers are `seafuse register`'s on the exported soundings.
     let accepted = run.out.join("accepted.ply");
     seafuse(&[
         "export",
@@ -233,7 +261,7 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
         report["flagged_fraction"].as_array().unwrap().iter().find(|f| f[0] == "spike").unwrap();
     assert!(spike[1].as_f64().unwrap() > 0.001, "{spike}");
 
-    // 3. Coverage against the planned lines.
+    // 2. Coverage against the simulator's beam hits and the planned track.
     let cov = &report["coverage"];
     let pg =
         seafuse_sim::photogrammetry::generate(&run.sim.scenario, &run.sim.world, &run.sim.grid);
@@ -290,7 +318,7 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
         "the scenario must leave a real gap: {truth_fraction}"
     );
     assert!((got - truth_fraction).abs() < 0.03, "covered {got:.4} vs truth {truth_fraction:.4}");
-    // The largest gap lies on the skipped line and holds most of what the plan leaves out.
+    // The largest gap lies in the skipped line's strip (nearer it than the flown lines).
     let gap = &cov["largest_gap"];
     let centre = [gap["centre"][0].as_f64().unwrap(), gap["centre"][1].as_f64().unwrap()];
     let m = pg.to_mission(&seafuse_sim::world::Vec3::new(centre[0], centre[1], 0.0));
@@ -298,28 +326,169 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
     let d = [l.end[0] - l.start[0], l.end[1] - l.start[1]];
     let len = (d[0] * d[0] + d[1] * d[1]).sqrt();
     let off = ((m.x - l.start[0]) * d[1] - (m.y - l.start[1]) * d[0]).abs() / len;
-    assert!(off < 1.5, "largest gap centre {:.2} m from the skipped line ({gap})", off);
+    // Checked after every figure is printed.
+    let spacing = run.sim.scenario.mission.line_spacing_m;
+    let mut checks = vec![(
+        off < 0.5 * spacing,
+        format!("largest gap centre {off:.2} m from the skipped line ({gap})"),
+    )];
     let area = gap["area_m2"].as_f64().unwrap();
-    assert!(area >= 5.0, "largest gap {area:.1} m²");
-    // Its bounding box straddles the skipped line.
+    checks.push((area >= 5.0, format!("largest gap {area:.1} m²")));
     let b: Vec<f64> =
         gap["bounds"].as_array().unwrap().iter().map(|v| v.as_f64().unwrap()).collect();
-    let side = |x: f64| {
-        let m = pg.to_mission(&seafuse_sim::world::Vec3::new(x, 0.5 * (b[1] + b[3]), 0.0));
-        (m.x - l.start[0]) * d[1] - (m.y - l.start[1]) * d[0]
-    };
-    assert!(side(b[0]) * side(b[2]) < 0.0, "gap {b:?} beside the skipped line, not on it");
     let truth_missing_m2 = missing.len() as f64 * cell * cell;
     eprintln!(
         "largest gap {area:.1} m² ({off:.2} m from the skipped line); truth leaves {truth_missing_m2:.1} m² uncovered"
     );
 
-    // 4. The service keeps the same coverage while the survey runs, and says so on the modem.
+    // The planned track's geometry (no beams, no ray casting): a footprint
+    // cell is covered when a swath of the planned lines or of the turns
+    // between them reaches the model's top surface there, the vehicle
+    // flying the planned altitude above the model (or above the seabed,
+    // taken as the model's 5th percentile height, off it).
+    let to_mission = |p: [f64; 3]| pg.to_mission(&seafuse_sim::world::Vec3::new(p[0], p[1], p[2]));
+    let mut top = vec![f64::NEG_INFINITY; footprint.inside.len()];
+    let mut foot = vec![f64::INFINITY; footprint.inside.len()];
+    let mut ground = std::collections::HashMap::new();
+    let mut heights = Vec::with_capacity(pg.points.len());
+    for p in &pg.points {
+        let p = p.map(f64::from);
+        if let Some(k) = footprint.index(p[0], p[1]) {
+            top[k] = top[k].max(p[2]);
+            foot[k] = foot[k].min(p[2]);
+        }
+        let m = to_mission(p);
+        let key = ((m.x / cell).floor() as i64, (m.y / cell).floor() as i64);
+        let g = ground.entry(key).or_insert(f64::NEG_INFINITY);
+        *g = m.z.max(*g);
+        heights.push(m.z);
+    }
+    heights.sort_by(f64::total_cmp);
+    let seabed = heights[heights.len() / 20];
+    let planned = seafuse_sim::planned::PlannedSwaths::new(&run.sim.scenario, |x, y| {
+        let key = ((x / cell).floor() as i64, (y / cell).floor() as i64);
+        ground.get(&key).copied().unwrap_or(seabed)
+    });
+    // Cells within this of a planned swath's edge are not judged.
+    const EDGE: f64 = 0.5;
+    let mut swept = vec![false; footprint.inside.len()];
+    let mut edge = vec![false; footprint.inside.len()];
+    let mut predicted =
+        CoverageGrid::new(footprint.clone(), CoverageParams { cell_m: cell, min_soundings: min });
+    for j in 0..footprint.ny {
+        for i in 0..footprint.nx {
+            let k = j * footprint.nx + i;
+            if !footprint.is_inside(k) {
+                continue;
+            }
+            let c = footprint.centre(i, j);
+            // A cell is reached when its top or its foot is (a hull side in
+            // the cell may be sounded low down where its top is out of reach).
+            let (t, f) = (to_mission([c[0], c[1], top[k]]), to_mission([c[0], c[1], foot[k]]));
+            let reached = |margin: f64| {
+                planned.reaches(t.x, t.y, t.z, margin) || planned.reaches(f.x, f.y, f.z, margin)
+            };
+            swept[k] = reached(0.0);
+            edge[k] = reached(EDGE) && !reached(-EDGE);
+            if swept[k] {
+                for _ in 0..min {
+                    predicted.add(c[0], c[1]);
+                }
+            }
+        }
+    }
+    // The accepted soundings per cell, as the report counts them.
+    let mut sounded =
+        CoverageGrid::new(footprint.clone(), CoverageParams { cell_m: cell, min_soundings: min });
+    for p in &read_cloud(&accepted).unwrap().positions {
+        let q = utm_to_model * nalgebra::Vector4::new(p[0], p[1], p[2], 1.0);
+        sounded.add(q.x, q.y);
+    }
+    assert_eq!(Some(sounded.summary().covered_cells as u64), cov["covered_cells"].as_u64());
+    let (mut bare, mut bare_unsounded, mut lost, mut lost_unhit) = (0usize, 0usize, 0usize, 0usize);
+    let mut bare_offsets = Vec::new();
+    for j in 0..footprint.ny {
+        for i in 0..footprint.nx {
+            let k = j * footprint.nx + i;
+            if !footprint.is_inside(k) {
+                continue;
+            }
+            let is_sounded = sounded.count(i, j).unwrap() >= min;
+            if edge[k] {
+                continue;
+            }
+            if !swept[k] {
+                bare += 1;
+                bare_unsounded += usize::from(!is_sounded);
+                let c = footprint.centre(i, j);
+                let m = to_mission([c[0], c[1], top[k]]);
+                bare_offsets
+                    .push(((m.x - l.start[0]) * d[1] - (m.y - l.start[1]) * d[0]).abs() / len);
+            } else if !is_sounded {
+                lost += 1;
+                lost_unhit += usize::from(hits[k] < min);
+            }
+        }
+    }
+    let plan = predicted.summary();
+    let edges = edge.iter().filter(|e| **e).count();
+    eprintln!(
+        "planned track: coverage {:.4} ({edges} cells within {EDGE} m of a swath edge; {bare} cells bare, {bare_unsounded} of them unsounded); \
+         {lost} swept cells unsounded, {lost_unhit} of them never hit by a good beam either; largest planned gap {:?}",
+        plan.covered_fraction, plan.largest_gap
+    );
+    // The largest gap is the one the plan leaves.
+    let plan_gap = plan.largest_gap.unwrap();
+    let apart = ((plan_gap.centre[0] - centre[0]).powi(2)
+        + (plan_gap.centre[1] - centre[1]).powi(2))
+    .sqrt();
+    eprintln!("largest gap {apart:.2} m from the planned one ({:.1} m² planned)", plan_gap.area_m2);
+    checks.push((
+        apart < 2.0,
+        format!("largest gap at {centre:?}, the plan's at {:?}", plan_gap.centre),
+    ));
+    let pb = plan_gap.bounds;
+    let overlap = b[0] < pb[2] && pb[0] < b[2] && b[1] < pb[3] && pb[1] < b[3];
+    checks.push((overlap, format!("largest gap {b:?} does not overlap the plan's {pb:?}")));
+    for (ok, what) in checks {
+        assert!(ok, "{what}");
+    }
+    // The survey cannot cover more than its swaths reach.
+    assert!(
+        got <= plan.covered_fraction + 0.005,
+        "covered {got:.4} > planned {:.4}",
+        plan.covered_fraction
+    );
+    // The plan leaves a real hole, on the skipped line's strip (between
+    // the flown lines either side of it), and the survey finds it:
+    // most of the cells the plan leaves bare have no soundings (39 of 51
+    // when written; the rest are sounded by swaths reaching more than
+    // 0.5 m past the plan's edge, which the flat-seabed reach does not model).
+    assert!(bare as f64 * cell * cell >= 0.5, "{bare} bare cells");
+    assert!(
+        bare_unsounded as f64 >= 0.7 * bare as f64,
+        "{bare_unsounded} of {bare} bare cells unsounded"
+    );
+    assert!(
+        bare_offsets.iter().all(|&o| o < spacing),
+        "bare cells off the skipped line: {bare_offsets:?}"
+    );
+    // Where the plan's swaths reach and the survey still has no soundings,
+    // mostly no good beam landed either (296 of 382 when written): the
+    // wreck's acoustic shadows, which a plan of lines cannot know; the rest
+    // had good beams the filters flagged or too few to count.
+    assert!(lost_unhit as f64 >= 0.7 * lost as f64, "{lost_unhit} of {lost} shadowed");
+
+    // 3. The service keeps the same coverage while the survey runs, and says so on the modem.
     let mut config = seafuse_cli::demo::config_for(&run.sim);
     config.log.dir = run.out.join("service");
     config.registration.model = Some(model.clone());
     config.coverage.model_to_utm = Some(pg.local_to_utm_rows().iter().flatten().copied().collect());
     config.coverage.modem_period_s = 1.0;
+    // The on-board registration corrects and fuses, so change is live too.
+    let rows = pg.local_to_utm_rows();
+    config.registration.onboard.model_to_utm = Some(std::array::from_fn(|k| rows[k / 4][k % 4]));
+    config.registration.onboard.rate_hz = 1.0;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let (_stop, stop_rx) = tokio::sync::watch::channel(false);
     let mode = seafuse::service::Mode::Replay { path: run.raw.clone(), speed: None };
@@ -352,6 +521,19 @@ fn export_report_and_coverage_on_a_survey_with_a_skipped_line() {
         "coverage only grows"
     );
     assert_eq!(modem.first().unwrap().pings, 1);
+    // Change: unknown until the first accepted correction, then known; the
+    // wreck has not changed since the simulated photogrammetry survey.
+    let first = modem.first().unwrap();
+    assert_eq!(first.mean_distance_mm, seafuse::modem::I16_UNKNOWN);
+    assert_eq!(first.changed_cells, seafuse::modem::U16_UNKNOWN);
+    eprintln!("last modem summary: {last:?}");
+    assert_eq!(last.registration_state, 2, "tracking at the end: {last:?}");
+    assert_ne!(last.mean_distance_mm, seafuse::modem::I16_UNKNOWN, "{last:?}");
+    assert_ne!(last.changed_cells, seafuse::modem::U16_UNKNOWN, "{last:?}");
+    assert!(last.mean_distance_mm.abs() < 50, "mean distance {} mm", last.mean_distance_mm);
+    // Fewer than a tenth of the model's 0.5 m cells flagged on an unchanged wreck.
+    let cells_05 = cov["footprint_area_m2"].as_f64().unwrap() / 0.25;
+    assert!(f64::from(last.changed_cells) < 0.1 * cells_05, "{} changed cells", last.changed_cells);
 }
 
 /// The contract with the on-board registration: a sounding with ping time t
