@@ -256,6 +256,9 @@ fn report_and_coverage_on_a_survey_with_a_skipped_line() {
         assert!(html.contains(&format!(">{shown}<")), "{k} {shown} not on the page");
     }
     assert!(html.contains("data:image/png;base64,"), "pictures inline");
+    // What the vehicle said live: the demo's replay has no on-board correction.
+    assert!(html.contains("on board, last modem summary"), "live summary row");
+    assert!(html.contains("change unknown (no on-board correction yet)"), "live change row");
     assert!(!html.contains("src=\"http") && !html.contains("href=\"http"), "self-contained");
     let spike =
         report["flagged_fraction"].as_array().unwrap().iter().find(|f| f[0] == "spike").unwrap();
@@ -488,7 +491,8 @@ fn report_and_coverage_on_a_survey_with_a_skipped_line() {
     // The on-board registration corrects and fuses, so change is live too.
     let rows = pg.local_to_utm_rows();
     config.registration.onboard.model_to_utm = Some(std::array::from_fn(|k| rows[k / 4][k % 4]));
-    config.registration.onboard.rate_hz = 1.0;
+    // One update every 4 s of data: enough to track, and a short replay.
+    config.registration.onboard.rate_hz = 0.25;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let (_stop, stop_rx) = tokio::sync::watch::channel(false);
     let mode = seafuse::service::Mode::Replay { path: run.raw.clone(), speed: None };
@@ -644,4 +648,42 @@ fn export_applies_the_latest_accepted_correction() {
         }
     }
     assert_eq!(cloud.colours.as_ref().unwrap()[cloud.len() - 1], [200, 100, 50]);
+
+    // The same model in a local frame with its placement: corrections are
+    // UTM to UTM (the tracker's `C = P · T`), so nothing moves.
+    let o = [e0 - 100.0, n0 - 200.0, -50.0];
+    let mut local = String::new();
+    for i in 0..80 {
+        for j in 0..80 {
+            let (x, y) = (96.0 + f64::from(i) * 0.1, 196.0 + f64::from(j) * 0.1);
+            local.push_str(&format!("{x:.3} {y:.3} -7.0 200 100 50\n"));
+        }
+    }
+    let local_path = dir.path().join("local.xyz");
+    std::fs::write(&local_path, local).unwrap();
+    let place = dir.path().join("place.txt");
+    std::fs::write(&place, format!("1 0 0 {} 0 1 0 {} 0 0 1 {} 0 0 0 1", o[0], o[1], o[2]))
+        .unwrap();
+    let placed = dir.path().join("placed.ply");
+    seafuse(&[
+        "export",
+        s(&log),
+        "--out",
+        s(&placed),
+        "--model",
+        s(&local_path),
+        "--model-to-utm",
+        s(&place),
+        "--source",
+        "multibeam",
+        "--accepted-only",
+        "--json",
+    ]);
+    let again = read_cloud(&placed).unwrap();
+    let d2 = again.attribute("distance").unwrap();
+    for (k, (a, b)) in cloud.positions.iter().zip(&again.positions).enumerate() {
+        assert!((0..3).all(|i| (a[i] - b[i]).abs() < 1e-6), "{a:?} vs {b:?}");
+        let (x, y) = (distance.values[k], d2.values[k]);
+        assert!(x.is_nan() && y.is_nan() || (x - y).abs() < 1e-4, "distance {x} vs {y}");
+    }
 }

@@ -39,6 +39,8 @@ pub fn configure(sim: &Simulation, out: &Path, config: &mut Config) -> anyhow::R
     let m = pg.local_to_utm_rows();
     config.registration.model = Some(path);
     config.registration.onboard.model_to_utm = Some(std::array::from_fn(|k| m[k / 4][k % 4]));
+    // Coverage and change on board count in the same model frame.
+    config.coverage.model_to_utm = Some(m.iter().flatten().copied().collect());
     // One update a second keeps the demo's replay short on a small machine.
     config.registration.onboard.rate_hz = 1.0;
     Ok(())

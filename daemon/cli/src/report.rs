@@ -98,6 +98,30 @@ pub struct ReportNumbers {
     pub fusion: FusionNumbers,
     pub coverage: CoverageSummary,
     pub change: ChangeSummary,
+    /// The last modem summary the service logged (`/health/modem`): what
+    /// the operator saw on board at the end, change included.
+    pub onboard: Option<seafuse::modem::ModemStatus>,
+}
+
+/// The last `/health/modem` summary in the log, decoded from the bytes as sent.
+fn last_modem(log: &std::path::Path) -> anyhow::Result<Option<seafuse::modem::ModemStatus>> {
+    let reader = seafuse::log::LogReader::open(log)
+        .with_context(|| format!("cannot open {}", log.display()))?
+        .with_topics([seafuse::onsite::MODEM_TOPIC]);
+    let mut last = None;
+    for m in reader {
+        let m = m.with_context(|| format!("reading {}", log.display()))?;
+        if let seafuse::log::Decoded::Json(v) = m.decode()? {
+            let hex = v.get("hex").and_then(serde_json::Value::as_str).unwrap_or("");
+            let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
+                .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
+                .collect();
+            if let Some(s) = bytes.and_then(|b| seafuse::modem::ModemStatus::decode(&b).ok()) {
+                last = Some(s);
+            }
+        }
+    }
+    Ok(last)
 }
 
 fn stats(v: &mut [f64]) -> (f64, f64, f64) {
@@ -219,6 +243,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         coverage: coverage.summary(),
         change: change.summary(),
+        onboard: last_modem(&args.log)?,
     };
 
     // Pictures.
@@ -227,7 +252,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         distance_map(&fused, &accepted_idx, &model),
         coverage_map(&coverage, &numbers.coverage),
         change_map(&change, &coverage),
-        correction_chart(&survey, &model),
+        correction_chart(&survey),
         histogram(&signed, signed_mean),
     ];
 
@@ -459,7 +484,7 @@ fn change_map(change: &ChangeGrid, coverage: &CoverageGrid) -> String {
     .svg()
 }
 
-fn correction_chart(survey: &survey::Survey, model: &survey::Model) -> String {
+fn correction_chart(survey: &survey::Survey) -> String {
     let t0 = survey.swaths.first().map_or(0, |s| s.time_utc_ns);
     let centre = {
         let mut c = [0.0; 3];
@@ -476,7 +501,8 @@ fn correction_chart(survey: &survey::Survey, model: &survey::Model) -> String {
         ("up".into(), [60, 140, 60], Vec::new()),
     ];
     for c in survey.corrections.iter().filter(|c| c.accepted) {
-        let moved = transform_point(&model.to_utm, transform_point(&c.transform, centre));
+        // Corrections map raw UTM to corrected UTM (`survey` module doc).
+        let moved = transform_point(&c.transform, centre);
         let t = (c.time_utc_ns - t0) as f64 * 1e-9 / 60.0;
         for (k, s) in series.iter_mut().enumerate() {
             s.2.push([t, moved[k] - centre[k]]);
@@ -623,6 +649,7 @@ fn page(n: &ReportNumbers, figs: &[String], map: &[String]) -> String {
             ),
         ),
         ("largest change, m", ch.largest_change_m.map_or("–".into(), |v| format!("{v:+.3}"))),
+        ("on board, last modem summary", onboard_line(n.onboard.as_ref())),
     ] {
         let _ = write!(h, "<tr><th>{k}</th><td class=\"n\">{}</td></tr>", esc(&v));
     }
@@ -639,4 +666,17 @@ fn page(n: &ReportNumbers, figs: &[String], map: &[String]) -> String {
     h.push_str(env!("CARGO_PKG_VERSION"));
     h.push_str(".</p></body></html>\n");
     h
+}
+
+/// What the vehicle reported live (the modem summary's coverage and change).
+fn onboard_line(m: Option<&seafuse::modem::ModemStatus>) -> String {
+    use seafuse::modem::{from_i16, from_u16};
+    let Some(m) = m else { return "no /health/modem summary in the log".into() };
+    let covered = from_u16(m.covered_permille, 1e-3)
+        .map_or("coverage unknown".into(), |c| format!("{:.1} % covered", 100.0 * c));
+    let change = match (from_i16(m.mean_distance_mm, 1e-3), from_u16(m.changed_cells, 1.0)) {
+        (Some(d), Some(c)) => format!("mean distance {d:+.3} m, {c} changed cells"),
+        _ => "change unknown (no on-board correction yet)".into(),
+    };
+    format!("{covered}; {change}")
 }

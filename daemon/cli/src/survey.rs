@@ -2,22 +2,21 @@
 //! holds it (`/mbes/swath` and `/registration/correction`), the
 //! photogrammetry model and where it sits, and the fused soundings.
 //!
-//! Frames. Soundings are logged raw on the UTM grid. A correction maps a
-//! raw sounding into the model's frame (the contract in `notes`: latest
-//! accepted update at or before the ping). The model's placement on the UTM
-//! grid, `P` (model frame → UTM), comes from, in order:
+//! Frames. Soundings are logged raw on the UTM grid. A correction `C` (the
+//! on-board tracker's `/registration/correction`, latest accepted update at
+//! or before the ping) maps a raw sounding to a corrected one, both on the
+//! UTM grid (`C = P · T`, see `seafuse::onboard::tracker`). The model's
+//! placement on the UTM grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
 //! 2. the model file itself when its coordinates are UTM-sized
 //!    (georeferenced model): `P` = identity;
-//! 3. the inverse of the last accepted correction in the log (the model is
-//!    placed where the navigation put it at that moment);
-//! 4. a rigid registration of all accepted soundings against the model, as
-//!    `seafuse register` computes it (same story, over the whole survey).
+//! 3. a rigid registration of all accepted soundings (as navigated) against
+//!    the model, as `seafuse register` computes it.
 //!
-//! A corrected sounding on the UTM grid is `P · T(t) · raw`; a sounding
-//! without a correction (before the first acceptance, or a log with none)
-//! stays raw and is marked `corrected = 0`. Fusion compares the exported
-//! position, brought into the model frame by `P⁻¹`, with the model.
+//! A corrected sounding on the UTM grid is `C(t) · raw`; a sounding without
+//! a correction (before the first acceptance, or a log with none) stays raw
+//! and is marked `corrected = 0`. Fusion compares the exported position,
+//! brought into the model frame by `P⁻¹`, with the model.
 
 use anyhow::Context;
 use seafuse::cloud::{self, PointCloud, ScalarKind};
@@ -178,15 +177,13 @@ pub fn load_model(args: &ModelArgs, survey: &Survey) -> anyhow::Result<Option<Mo
         (read_matrix(file)?, format!("placed on the grid by {}", file.display()), None)
     } else if looks_georeferenced(&cloud) {
         (fusion::IDENTITY, "georeferenced (UTM coordinates in the file)".to_string(), None)
-    } else if let Some(last) = survey.track.last() {
-        (invert(last)?, "placed by the last accepted registration correction".to_string(), None)
     } else {
         let accepted = soundings_cloud(&survey.swaths, true);
         let reg = register_clouds(&cloud, &accepted)
-            .context("the model is in a local frame and the log has no accepted correction: registering the whole survey to place it failed (give --model-to-utm)")?;
+            .context("the model is in a local frame: registering the whole survey to place it failed (give --model-to-utm)")?;
         (
             invert(&reg.transform)?,
-            "placed by one rigid registration of all accepted soundings (the log has no accepted correction)"
+            "placed by one rigid registration of all accepted soundings as navigated (give --model-to-utm for the survey's placement)"
                 .to_string(),
             Some(reg),
         )
@@ -244,20 +241,10 @@ pub fn fused_soundings(
         };
         for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {
             let raw = [s.easting, s.northing, -s.depth];
-            let utm = match (correction, model) {
-                (Some(t), Some((m, _))) => {
-                    let q = transform_point(t, raw);
-                    in_model.push(q);
-                    transform_point(&m.to_utm, q)
-                }
-                // No model to place it: the correction's frame is the only frame there is.
-                (Some(t), None) => transform_point(t, raw),
-                (None, Some((m, _))) => {
-                    in_model.push(transform_point(&m.from_utm, raw));
-                    raw
-                }
-                (None, None) => raw,
-            };
+            let utm = correction.map_or(raw, |t| transform_point(t, raw));
+            if let Some((m, _)) = model {
+                in_model.push(transform_point(&m.from_utm, utm));
+            }
             positions.push(utm);
             let values = [
                 f64::from(s.ping),
