@@ -48,6 +48,11 @@ fn bench(c: &mut Criterion) {
         prepared.levels[0].points.len(),
         prepared.voxel
     );
+    let s = prepared.stages;
+    println!(
+        "prepare stages: local {:.3} s, spacing {:.3} s, voxel {:.3} s, normals {:.3} s, index {:.3} s, heights {:.3} s, up {:.3} s",
+        s.local, s.spacing, s.voxel, s.normals, s.index, s.heights, s.up
+    );
 
     let mut g = c.benchmark_group("model_load");
     g.sample_size(10);

@@ -26,6 +26,7 @@ pub mod icp;
 pub mod kdtree;
 pub mod metrics;
 pub mod normals;
+mod par;
 pub mod testscene;
 pub mod voxel;
 
@@ -217,36 +218,70 @@ pub struct PreparedModel {
     /// Voxel of the global search, metres.
     pub global_voxel: f64,
     pub seconds: f64,
+    /// Of `seconds`, per stage.
+    pub stages: PrepareSeconds,
     /// Descriptors for the global search, computed the first time it runs.
     features: OnceLock<features::FeatureCloud>,
 }
 
 const LEVELS: usize = 3;
 
+/// Where [`PreparedModel::new`] spends its time, seconds.
+#[derive(Debug, Clone, Copy, Default, Serialize)]
+pub struct PrepareSeconds {
+    /// Shifting to the local origin, to f32.
+    pub local: f64,
+    /// Point spacing and extent (what every parameter follows from).
+    pub spacing: f64,
+    /// Binning into the fine voxels and merging into the coarser levels.
+    pub voxel: f64,
+    /// Normals, all levels.
+    pub normals: f64,
+    /// k-d trees and column indexes, all levels.
+    pub index: f64,
+    /// The coarse search's height map.
+    pub heights: f64,
+    /// The seabed's up direction.
+    pub up: f64,
+}
+
 impl PreparedModel {
     pub fn new(cloud: &PointCloud, params: &Params) -> Result<Self, RegistrationError> {
         let start = Instant::now();
+        let mut stages = PrepareSeconds::default();
+        let lap = |t: &mut Instant| {
+            let s = t.elapsed().as_secs_f64();
+            *t = Instant::now();
+            s
+        };
+        let mut t = Instant::now();
         if cloud.len() < 10 {
             return Err(RegistrationError::EmptyModel(cloud.len()));
         }
         let origin = cloud.centre();
         let local = cloud.local_f32(origin);
+        stages.local = lap(&mut t);
         let spacing = voxel::surface_spacing(&local) as f64;
         let (lo, hi) = voxel::bounds(&local);
         let diag = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2) + (hi[2] - lo[2]).powi(2))
             .sqrt() as f64;
         let diag_xy = ((hi[0] - lo[0]).powi(2) + (hi[1] - lo[1]).powi(2)).sqrt() as f64;
         let v = params.voxel.unwrap_or((2.0 * spacing).max(diag / 500.0)).max(1e-3);
+        stages.spacing = lap(&mut t);
         let mut grid = VoxelGrid::from_points(&local, v as f32);
+        stages.voxel = lap(&mut t);
         let mut levels = Vec::with_capacity(LEVELS);
         for l in 0..LEVELS {
             if l > 0 {
                 grid = grid.coarsen();
+                stages.voxel += lap(&mut t);
             }
             let n = normals::estimate(&grid);
+            stages.normals += lap(&mut t);
             let points = grid.centroids();
             let tree = Tree::new(&points);
             let columns = ColumnIndex::new(&points, grid.size);
+            stages.index += lap(&mut t);
             levels.push(ModelLevel {
                 voxel: grid.size as f64,
                 points,
@@ -258,6 +293,7 @@ impl PreparedModel {
         let coarse_cell = params.coarse_cell.unwrap_or((diag_xy / 48.0).max(4.0 * v));
         let fine = levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
         let heights = HeightMap::new(fine, coarse_cell, 4.0 * coarse_cell);
+        stages.heights = lap(&mut t);
         let up = levels
             .get(1)
             .or(levels.first())
@@ -266,6 +302,7 @@ impl PreparedModel {
                 features::up_from_normals(&l.normals, hint)
             })
             .unwrap_or(Vector3::z());
+        stages.up = lap(&mut t);
         let global_voxel = params.global_voxel.unwrap_or((diag_xy / 100.0).max(2.0 * v));
         Ok(PreparedModel {
             origin,
@@ -279,6 +316,7 @@ impl PreparedModel {
             up: up.into(),
             global_voxel,
             seconds: start.elapsed().as_secs_f64(),
+            stages,
             features: OnceLock::new(),
         })
     }

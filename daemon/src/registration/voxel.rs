@@ -2,7 +2,8 @@
 //! first and second moments so that normals and coarser levels come from the
 //! raw points without a second pass over them.
 
-use std::collections::HashMap;
+use super::par;
+use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 
 /// Integer voxel coordinates packed into one key.
@@ -99,6 +100,9 @@ impl Moments {
     }
 }
 
+/// Points binned per chunk by [`VoxelGrid::from_points`].
+pub const BIN_CHUNK: usize = 1 << 16;
+
 /// One centroid per occupied voxel, in order of first occupation (deterministic).
 #[derive(Debug, Clone, Default)]
 pub struct VoxelGrid {
@@ -110,7 +114,28 @@ pub struct VoxelGrid {
 
 impl VoxelGrid {
     /// Bins `points` into voxels of `size` metres.
+    ///
+    /// Runs of [`BIN_CHUNK`] points are binned on their own (in parallel),
+    /// then merged in order: the voxels keep the order in which the whole
+    /// list first occupies them, and each voxel's moments are summed chunk
+    /// by chunk, which depends on the chunk length only, not on the threads.
     pub fn from_points(points: &[[f32; 3]], size: f32) -> Self {
+        let parts = par::map_chunks(points, BIN_CHUNK, |c| Self::bin(c, size));
+        let mut parts = parts.into_iter();
+        let Some(mut g) = parts.next() else { return VoxelGrid { size, ..Default::default() } };
+        for part in parts {
+            g.index.reserve(part.len());
+            for (ijk, m) in part.ijk.iter().zip(&part.moments) {
+                let slot = g.slot(*ijk);
+                if let Some(gm) = g.moments.get_mut(slot) {
+                    gm.merge(m);
+                }
+            }
+        }
+        g
+    }
+
+    fn bin(points: &[[f32; 3]], size: f32) -> Self {
         let mut g = VoxelGrid { size, ..Default::default() };
         g.index.reserve(points.len() / 4);
         for &p in points {
@@ -177,8 +202,7 @@ pub fn surface_spacing(points: &[[f32; 3]]) -> f32 {
     // Coarse voxels each holding many points: the occupied count estimates area.
     let mut spacing = 0.0;
     for _ in 0..4 {
-        let g = VoxelGrid::from_points(points, size);
-        let area = g.len() as f32 * size * size;
+        let area = occupied(points, size) as f32 * size * size;
         spacing = (area / points.len() as f32).sqrt();
         if spacing * 4.0 < size {
             break;
@@ -186,6 +210,15 @@ pub fn surface_spacing(points: &[[f32; 3]]) -> f32 {
         size *= 2.0;
     }
     spacing
+}
+
+/// Number of voxels of `size` that hold at least one point.
+fn occupied(points: &[[f32; 3]], size: f32) -> usize {
+    let mut keys: HashSet<VoxelKey, KeyBuild> = HashSet::default();
+    for &p in points {
+        keys.insert(pack(voxel_of(p, size)));
+    }
+    keys.len()
 }
 
 pub fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
