@@ -257,3 +257,30 @@ pub fn spatial_order(points: &mut [[f32; 3]], block: f32) {
         spread(ix) | (spread(iy) << 1)
     });
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunked_binning_keeps_the_serial_voxel_order_and_moments() {
+        let mut r = crate::registration::testscene::Rng::new(2);
+        let pts: Vec<[f32; 3]> = (0..3 * BIN_CHUNK + 17)
+            .map(|_| {
+                [r.range(-4.0, 4.0) as f32, r.range(-4.0, 4.0) as f32, r.range(0.0, 0.01) as f32]
+            })
+            .collect();
+        let chunked = VoxelGrid::from_points(&pts, 0.2);
+        let serial = VoxelGrid::bin(&pts, 0.2);
+        assert_eq!(chunked.ijk, serial.ijk);
+        for (a, b) in chunked.moments.iter().zip(&serial.moments) {
+            assert_eq!(a.count, b.count);
+            for k in 0..3 {
+                assert!((a.sum[k] - b.sum[k]).abs() < 1e-9 * (1.0 + b.sum[k].abs()));
+            }
+        }
+        // Spacing from occupied voxels: 64 m² shared among the points.
+        let s = surface_spacing(&pts);
+        assert!((s - (64.0 / pts.len() as f32).sqrt()).abs() < 0.1 * s, "{s}");
+    }
+}
