@@ -3,7 +3,7 @@
 //! pitch, any yaw, offset), a model of uncertain scale, and determinism.
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use seafuse::registration::testscene::{self, Scene, SceneParams};
+use seafuse::registration::testscene::{self, Scene, SceneParams, Site};
 use seafuse::registration::{self, CoarseMethod, Params, PreparedModel, Registration};
 
 fn test_scene(seed: u64) -> SceneParams {
@@ -100,7 +100,7 @@ fn model_of_uncertain_scale_is_recovered() {
         );
         assert!((scale_of(&reg.transform) - reg.scale).abs() < 1e-9);
         assert!(rel < 1e-3, "seed {seed}: scale {} for {s}", reg.scale);
-        assert!(trans <= 0.01 && rot <= 0.02, "seed {seed}: {rot} deg {trans} m");
+        assert!(trans <= 0.01 && rot <= 0.03, "seed {seed}: {rot} deg {trans} m");
     }
 }
 
@@ -115,5 +115,69 @@ fn z_up_models_stay_on_the_gravity_search() {
         assert_eq!(reg.coarse_method, CoarseMethod::Gravity, "seed {seed}");
         assert!(reg.model_tilt_deg < 3.0, "seed {seed}: {}", reg.model_tilt_deg);
         assert_eq!(reg.seconds.coarse_global, 0.0);
+    }
+}
+
+#[test]
+fn upside_down_model_falls_back_to_the_global_search_on_its_own() {
+    // A photogrammetry frame with z pointing down (into the camera's view):
+    // the seabed is as inclined as the soundings', so Auto starts with the
+    // 4-DOF search, which cannot fit it, and must turn to the global search
+    // by itself.
+    let scene = tilted(13, 180.0, 0.0, 60.0);
+    let reg = run(&scene, &Params::default());
+    let (rot, trans) = testscene::errors(&scene, &reg.transform);
+    eprintln!("upside down: rotation error {rot:.4} deg, translation error {trans:.4} m");
+    assert!(reg.model_tilt_deg < 5.0, "tilt {}", reg.model_tilt_deg);
+    assert_eq!(reg.coarse_method, CoarseMethod::Auto, "both searches ran");
+    assert!(reg.seconds.coarse_gravity > 0.0 && reg.seconds.coarse_global > 0.0);
+    assert!(rot <= 0.02 && trans <= 0.01, "{rot} deg {trans} m");
+}
+
+#[test]
+fn model_whose_up_comes_out_flipped_still_registers() {
+    // Nothing stands proud of the seabed (the wreck's imprint in it), so
+    // the model's up, taken from its shape, points into the seabed; the
+    // global search must try the other sign.
+    let mut p = test_scene(14);
+    p.site = Site::Pit;
+    let mut scene = testscene::generate(&p);
+    let r = *Rotation3::from_euler_angles(0.6, -0.35, 2.4).matrix();
+    move_model(&mut scene, r, Vector3::new(12.0, -30.0, 4.5), 1.0);
+    let params = Params::default();
+    let model = PreparedModel::new(&scene.model, &params).unwrap();
+    let true_up = r * Vector3::z();
+    assert!(Vector3::from(model.up).dot(&true_up) < -0.9, "up {:?} not flipped", model.up);
+    // What the retry searches with: the same descriptors' points, normals turned over.
+    let (a, b) = (model.features(), model.features_flipped());
+    assert_eq!(a.points, b.points);
+    assert!(a.normals.iter().zip(&b.normals).all(|(n, m)| n.map(|x| -x) == *m));
+    let reg = registration::register(&model, &scene.soundings, &params).unwrap();
+    let (rot, trans) = testscene::errors(&scene, &reg.transform);
+    eprintln!("flipped up: rotation error {rot:.4} deg, translation error {trans:.4} m");
+    assert_eq!(reg.coarse_method, CoarseMethod::Global);
+    assert!(rot <= 0.02 && trans <= 0.01, "{rot} deg {trans} m");
+}
+
+/// Scale 10 % off either way: recovered to under 0.1 %. The rotation bound
+/// is 0.03° here, not the 0.02° of the rigid scenes: at 1.10 this scene's
+/// rotation comes out at 0.020° (0.0006° at 0.90), the free scale taking up
+/// some of what the rigid fit would put in the rotation.
+#[test]
+fn scale_off_by_ten_percent_is_recovered() {
+    let params = Params { estimate_scale: true, ..Params::default() };
+    for (seed, s) in [(24, 0.90), (25, 1.10)] {
+        let mut scene = testscene::generate(&test_scene(seed));
+        move_model(&mut scene, Matrix3::identity(), Vector3::new(-3.0, 2.0, 0.5), s);
+        let reg = run(&scene, &params);
+        let (rot, trans) = testscene::errors(&scene, &reg.transform);
+        let rel = (reg.scale / s - 1.0).abs();
+        eprintln!(
+            "seed {seed} scale {s}: estimated {:.6} ({:.4} %), rotation error {rot:.4} deg, translation error {trans:.4} m",
+            reg.scale,
+            rel * 100.0
+        );
+        assert!(rel < 1e-3, "seed {seed}: scale {} for {s}", reg.scale);
+        assert!(trans <= 0.01 && rot <= 0.03, "seed {seed}: {rot} deg {trans} m");
     }
 }

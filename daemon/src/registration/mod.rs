@@ -222,6 +222,9 @@ pub struct PreparedModel {
     pub stages: PrepareSeconds,
     /// Descriptors for the global search, computed the first time it runs.
     features: OnceLock<features::FeatureCloud>,
+    /// The same with normals turned the other way, for a model whose `up`
+    /// came out flipped (nothing stands proud of its seabed).
+    features_flipped: OnceLock<features::FeatureCloud>,
 }
 
 const LEVELS: usize = 3;
@@ -318,21 +321,29 @@ impl PreparedModel {
             seconds: start.elapsed().as_secs_f64(),
             stages,
             features: OnceLock::new(),
+            features_flipped: OnceLock::new(),
         })
     }
 
     /// The model's global-search descriptors (computed once, then shared).
     pub fn features(&self) -> &features::FeatureCloud {
-        self.features.get_or_init(|| {
-            let fine = self.levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
-            features::FeatureCloud::new(
-                fine,
-                self.global_voxel,
-                FEATURE_RADIUS * self.global_voxel,
-                Vector3::from(self.up),
-                MAX_KEYPOINTS,
-            )
-        })
+        self.features.get_or_init(|| self.describe(Vector3::from(self.up)))
+    }
+
+    /// The descriptors with the model's up taken the other way.
+    pub fn features_flipped(&self) -> &features::FeatureCloud {
+        self.features_flipped.get_or_init(|| self.describe(-Vector3::from(self.up)))
+    }
+
+    fn describe(&self, up: Vector3<f64>) -> features::FeatureCloud {
+        let fine = self.levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
+        features::FeatureCloud::new(
+            fine,
+            self.global_voxel,
+            FEATURE_RADIUS * self.global_voxel,
+            up,
+            MAX_KEYPOINTS,
+        )
     }
 }
 
@@ -612,6 +623,28 @@ struct Verified {
     report: CandidateReport,
 }
 
+impl Verified {
+    /// The model area the fitting soundings cover, in soundings at scale
+    /// one: their count times the scale squared. With a free scale, a
+    /// shrunken placement crowds more soundings onto the model and finds
+    /// some surface for them (the seabed fits anything); counted by the
+    /// area they explain, it gains nothing. Equal to the count when rigid.
+    fn support(&self) -> f64 {
+        self.report.inliers as f64 * self.pose.scale * self.pose.scale
+    }
+}
+
+/// The candidate with the most support, the first of equals.
+fn best_of(verified: &[Verified]) -> Option<&Verified> {
+    let mut best: Option<&Verified> = None;
+    for v in verified {
+        if best.is_none_or(|b| v.support() > b.support()) {
+            best = Some(v);
+        }
+    }
+    best
+}
+
 fn verify(
     model: &PreparedModel,
     sound: &PreparedSoundings,
@@ -665,7 +698,7 @@ fn verify(
 /// candidate that converged somewhere else fits clearly fewer (a seabed
 /// fits almost any placement; only the wreck tells them apart).
 fn confident(verified: &[Verified], sound: &PreparedSoundings, params: &Params) -> bool {
-    let Some(best) = verified.iter().max_by_key(|v| v.report.inliers) else { return false };
+    let Some(best) = best_of(verified) else { return false };
     let n = sound.levels.get(sound.levels.len().saturating_sub(2)).map_or(0, Vec::len);
     let r = &best.report;
     let fits =
@@ -680,7 +713,7 @@ fn confident(verified: &[Verified], sound: &PreparedSoundings, params: &Params) 
         let moved = (at(&v.pose) - at(&best.pose)).norm();
         let turned = (v.pose.rotation * best.pose.rotation.transpose()).trace();
         let same = moved < 0.5 && turned > 1.0 + 2.0 * 1f64.to_radians().cos();
-        same || (v.report.inliers as f64) * AMBIGUITY_MARGIN <= r.inliers as f64
+        same || v.support() * AMBIGUITY_MARGIN <= best.support()
     });
     fits && unambiguous
 }
@@ -723,21 +756,21 @@ fn gravity_candidates(
         .collect()
 }
 
+/// The soundings' global-search descriptors. Soundings are georeferenced:
+/// their up is gravity.
+fn sounding_features(model: &PreparedModel, sound: &PreparedSoundings) -> features::FeatureCloud {
+    let g = model.global_voxel;
+    features::FeatureCloud::new(&sound.fine, g, FEATURE_RADIUS * g, Vector3::z(), MAX_KEYPOINTS)
+}
+
 fn global_candidates(
     model: &PreparedModel,
     sound: &PreparedSoundings,
+    source: &features::FeatureCloud,
+    target: &features::FeatureCloud,
     params: &Params,
 ) -> Vec<Verified> {
-    let target = model.features();
     let g = model.global_voxel;
-    // Soundings are georeferenced: their up is gravity.
-    let source = features::FeatureCloud::new(
-        &sound.fine,
-        g,
-        FEATURE_RADIUS * g,
-        Vector3::z(),
-        MAX_KEYPOINTS,
-    );
     let ransac = global::RansacParams {
         iterations: params.global_iterations,
         seed: params.seed,
@@ -748,7 +781,7 @@ fn global_candidates(
         max_scale: 1.25,
         hypotheses: params.candidates.max(1),
     };
-    let found = global::ransac(&source, target, &ransac);
+    let found = global::ransac(source, target, &ransac);
     let total = source.keypoints.len().max(1) as f64;
     found
         .iter()
@@ -808,7 +841,16 @@ pub fn register(
     let settled = confident(&verified, &sound, params);
     if params.coarse == CoarseMethod::Global || (params.coarse == CoarseMethod::Auto && !settled) {
         let tg = Instant::now();
-        verified.extend(global_candidates(model, &sound, params));
+        let source = sounding_features(model, &sound);
+        verified.extend(global_candidates(model, &sound, &source, model.features(), params));
+        // The model's up comes from its shape (the side a wreck stands
+        // proud of); with nothing proud of the seabed it can come out
+        // flipped, and then no descriptor matches. The other sign costs one
+        // more search, paid only when the first found nothing confident.
+        if !confident(&verified, &sound, params) {
+            let flipped = model.features_flipped();
+            verified.extend(global_candidates(model, &sound, &source, flipped, params));
+        }
         ran.1 = true;
         seconds.coarse_global = tg.elapsed().as_secs_f64();
     }
@@ -817,13 +859,7 @@ pub fn register(
         (false, true) => CoarseMethod::Global,
         _ => CoarseMethod::Gravity,
     };
-    let mut best: Option<&Verified> = None;
-    for v in &verified {
-        if best.is_none_or(|b| v.report.inliers > b.report.inliers) {
-            best = Some(v);
-        }
-    }
-    let Some(pose) = best.map(|b| b.pose) else {
+    let Some(pose) = best_of(&verified).map(|b| b.pose) else {
         return Err(RegistrationError::NoCandidate);
     };
     let reports: Vec<CandidateReport> = verified.iter().map(|v| v.report).collect();

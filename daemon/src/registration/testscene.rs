@@ -47,6 +47,11 @@ pub enum Site {
     Flat,
     /// Soundings from somewhere else entirely: rolling hills, no wreck.
     Elsewhere,
+    /// The wreck's imprint sunk into the seabed instead of standing on it
+    /// (a scour pit, a hull that has settled and left its mould): nothing
+    /// stands proud of the seabed, so the shape alone says the model's up
+    /// is the other way.
+    Pit,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -156,7 +161,7 @@ impl Terrain {
         match self.site {
             Site::Flat => 0.0,
             Site::Elsewhere => 1.2 * (x / 4.0).sin() * (y / 5.0 + 0.7).cos() + 0.1 * x,
-            Site::Wreck => {
+            Site::Wreck | Site::Pit => {
                 let (s, c) = self.ripple_dir.sin_cos();
                 self.slope[0] * x
                     + self.slope[1] * y
@@ -220,6 +225,11 @@ impl Terrain {
 
     fn height(&self, x: f64, y: f64) -> f64 {
         let s = self.seabed(x, y);
+        if self.site == Site::Pit {
+            let wreck = Terrain { site: Site::Wreck, ..*self };
+            let base = wreck.seabed(0.0, 0.0);
+            return s - wreck.wreck(x, y).map_or(0.0, |w| (w - base).max(0.0));
+        }
         self.wreck(x, y).map_or(s, |w| w.max(s))
     }
 }
@@ -227,8 +237,11 @@ impl Terrain {
 /// Builds a scene; identical output for identical parameters.
 pub fn generate(p: &SceneParams) -> Scene {
     let mut r = Rng::new(p.seed);
-    let site_terrain =
-        Terrain::new(if p.site == Site::Flat { Site::Flat } else { Site::Wreck }, &mut r);
+    let site = match p.site {
+        Site::Flat | Site::Pit => p.site,
+        Site::Wreck | Site::Elsewhere => Site::Wreck,
+    };
+    let site_terrain = Terrain::new(site, &mut r);
     let sounding_terrain = Terrain { site: p.site, ..site_terrain };
 
     // Model: jittered grid over the wreck and surrounding seabed.
