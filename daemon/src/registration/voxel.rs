@@ -2,7 +2,8 @@
 //! first and second moments so that normals and coarser levels come from the
 //! raw points without a second pass over them.
 
-use std::collections::HashMap;
+use super::par;
+use std::collections::{HashMap, HashSet};
 use std::hash::{BuildHasherDefault, Hasher};
 
 /// Integer voxel coordinates packed into one key.
@@ -99,6 +100,9 @@ impl Moments {
     }
 }
 
+/// Points binned per chunk by [`VoxelGrid::from_points`].
+pub const BIN_CHUNK: usize = 1 << 16;
+
 /// One centroid per occupied voxel, in order of first occupation (deterministic).
 #[derive(Debug, Clone, Default)]
 pub struct VoxelGrid {
@@ -110,7 +114,28 @@ pub struct VoxelGrid {
 
 impl VoxelGrid {
     /// Bins `points` into voxels of `size` metres.
+    ///
+    /// Runs of [`BIN_CHUNK`] points are binned on their own (in parallel),
+    /// then merged in order: the voxels keep the order in which the whole
+    /// list first occupies them, and each voxel's moments are summed chunk
+    /// by chunk, which depends on the chunk length only, not on the threads.
     pub fn from_points(points: &[[f32; 3]], size: f32) -> Self {
+        let parts = par::map_chunks(points, BIN_CHUNK, |c| Self::bin(c, size));
+        let mut parts = parts.into_iter();
+        let Some(mut g) = parts.next() else { return VoxelGrid { size, ..Default::default() } };
+        for part in parts {
+            g.index.reserve(part.len());
+            for (ijk, m) in part.ijk.iter().zip(&part.moments) {
+                let slot = g.slot(*ijk);
+                if let Some(gm) = g.moments.get_mut(slot) {
+                    gm.merge(m);
+                }
+            }
+        }
+        g
+    }
+
+    fn bin(points: &[[f32; 3]], size: f32) -> Self {
         let mut g = VoxelGrid { size, ..Default::default() };
         g.index.reserve(points.len() / 4);
         for &p in points {
@@ -177,8 +202,7 @@ pub fn surface_spacing(points: &[[f32; 3]]) -> f32 {
     // Coarse voxels each holding many points: the occupied count estimates area.
     let mut spacing = 0.0;
     for _ in 0..4 {
-        let g = VoxelGrid::from_points(points, size);
-        let area = g.len() as f32 * size * size;
+        let area = occupied(points, size) as f32 * size * size;
         spacing = (area / points.len() as f32).sqrt();
         if spacing * 4.0 < size {
             break;
@@ -186,6 +210,15 @@ pub fn surface_spacing(points: &[[f32; 3]]) -> f32 {
         size *= 2.0;
     }
     spacing
+}
+
+/// Number of voxels of `size` that hold at least one point.
+fn occupied(points: &[[f32; 3]], size: f32) -> usize {
+    let mut keys: HashSet<VoxelKey, KeyBuild> = HashSet::default();
+    for &p in points {
+        keys.insert(pack(voxel_of(p, size)));
+    }
+    keys.len()
 }
 
 pub fn bounds(points: &[[f32; 3]]) -> ([f32; 3], [f32; 3]) {
@@ -223,4 +256,31 @@ pub fn spatial_order(points: &mut [[f32; 3]], block: f32) {
         let iy = ((p[1] - lo[1]) / block).max(0.0) as u32;
         spread(ix) | (spread(iy) << 1)
     });
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn chunked_binning_keeps_the_serial_voxel_order_and_moments() {
+        let mut r = crate::registration::testscene::Rng::new(2);
+        let pts: Vec<[f32; 3]> = (0..3 * BIN_CHUNK + 17)
+            .map(|_| {
+                [r.range(-4.0, 4.0) as f32, r.range(-4.0, 4.0) as f32, r.range(0.0, 0.01) as f32]
+            })
+            .collect();
+        let chunked = VoxelGrid::from_points(&pts, 0.2);
+        let serial = VoxelGrid::bin(&pts, 0.2);
+        assert_eq!(chunked.ijk, serial.ijk);
+        for (a, b) in chunked.moments.iter().zip(&serial.moments) {
+            assert_eq!(a.count, b.count);
+            for k in 0..3 {
+                assert!((a.sum[k] - b.sum[k]).abs() < 1e-9 * (1.0 + b.sum[k].abs()));
+            }
+        }
+        // Spacing from occupied voxels: 64 m² shared among the points.
+        let s = surface_spacing(&pts);
+        assert!((s - (64.0 / pts.len() as f32).sqrt()).abs() < 0.1 * s, "{s}");
+    }
 }
