@@ -27,6 +27,9 @@ struct Ping {
     swath: Swath,
     /// True (easting, northing, z up) per sounding; `None` for outliers and no detections.
     truth: Vec<Option<[f64; 3]>>,
+    /// Where the sounding would be with an exact range: the truth moved by
+    /// the navigation error alone (what a navigation correction can remove).
+    nav_only: Vec<[f64; 3]>,
     on_wreck: Vec<bool>,
 }
 
@@ -73,6 +76,7 @@ fn navigated(
     let mut soundings = Vec::with_capacity(beams.len());
     let mut truths = Vec::with_capacity(beams.len());
     let mut on_wreck = Vec::with_capacity(beams.len());
+    let mut nav_only = Vec::with_capacity(beams.len());
     for (beam, t) in beams.iter().zip(&truth.beams) {
         let detected = t.measured_range.is_finite() && t.true_range.is_finite();
         let k = if detected { t.measured_range / t.true_range } else { 0.0 };
@@ -83,6 +87,8 @@ fn navigated(
         let easting = se + de + re;
         let northing = sn + dn + rn;
         let depth = if detected { sd + err.error_depth + depth_bias + vd } else { f64::NAN };
+        let (te, tn) = ((pe - se) * ca + (pn - sn) * sa, -(pe - se) * sa + (pn - sn) * ca);
+        nav_only.push([se + de + te, sn + dn + tn, -(pd + err.error_depth + depth_bias)]);
         let good = detected && t.outlier == Outlier::None;
         let mut flags = Flags::default();
         if !detected {
@@ -115,7 +121,7 @@ fn navigated(
         utm_zone: sim.utm_zone as i8,
         soundings,
     };
-    Ping { swath, truth: truths, on_wreck }
+    Ping { swath, truth: truths, nav_only, on_wreck }
 }
 
 fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
@@ -125,8 +131,9 @@ fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
     Tracker::new(model, params, config)
 }
 
-/// Everything the tracker said, and the correction in force per ping
-/// (the contract's rule: latest accepted update at or before the ping).
+/// Everything the tracker said, and the correction in force per ping (the
+/// latest accepted update at or before the ping, carried forward to it at
+/// its drift rate: what `onboard::worker::fuse` applies).
 struct Track {
     updates: Vec<Update>,
     in_force: Vec<Option<[[f64; 4]; 4]>>,
@@ -158,7 +165,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
             }
             updates.push(u);
         }
-        in_force.push(t.correction().map(|(_, c)| c));
+        in_force.push(t.correction_at(p.swath.time_utc_ns));
     }
     Track { updates, in_force }
 }
@@ -196,35 +203,53 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-/// Per-ping median error of the wreck soundings under the correction in force.
-fn wreck_errors(run: &Run, tr: &Track) -> (Vec<f64>, Vec<f64>) {
-    let mut all = Vec::new();
-    let mut raw = Vec::new();
+/// Errors of the wreck soundings under the correction in force, from the
+/// first accepted correction on.
+struct WreckErrors {
+    /// Corrected sounding to truth (range noise included).
+    corrected: Vec<f64>,
+    /// The same soundings uncorrected.
+    raw: Vec<f64>,
+    /// The correction's own error: the navigation-only position corrected, to truth.
+    navigation: Vec<f64>,
+}
+
+fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
+    let mut e = WreckErrors { corrected: Vec::new(), raw: Vec::new(), navigation: Vec::new() };
     for (p, c) in run.pings.iter().zip(&tr.in_force) {
         let Some(c) = c else { continue };
-        for ((s, t), w) in p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck) {
+        for (((s, t), w), n) in
+            p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck).zip(&p.nav_only)
+        {
             let (Some(t), true) = (t, *w) else { continue };
             let r = [s.easting, s.northing, -s.depth];
-            all.push(dist(tracker::transform(c, r), *t));
-            raw.push(dist(r, *t));
+            e.corrected.push(dist(tracker::transform(c, r), *t));
+            e.raw.push(dist(r, *t));
+            e.navigation.push(dist(tracker::transform(c, *n), *t));
         }
     }
-    (all, raw)
+    e
+}
+
+fn within(v: &[f64], d: f64) -> f64 {
+    100.0 * v.iter().filter(|&&x| x <= d).count() as f64 / v.len().max(1) as f64
 }
 
 fn summary(name: &str, run: &Run, tr: &Track) {
     let accepted = tr.updates.iter().filter(|u| u.accepted).count();
     let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
-    let (mut e, mut raw) = wreck_errors(run, tr);
-    let within = e.iter().filter(|&&x| x <= 0.02).count() as f64 / e.len().max(1) as f64;
+    let mut e = wreck_errors(run, tr);
     println!(
-        "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m)",
+        "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m); correction error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
         tr.updates.len(),
-        percentile(&mut e, 0.5),
-        percentile(&mut e, 0.95),
-        percentile(&mut e, 1.0),
-        100.0 * within,
-        percentile(&mut raw, 0.5),
+        percentile(&mut e.corrected, 0.5),
+        percentile(&mut e.corrected, 0.95),
+        percentile(&mut e.corrected, 1.0),
+        within(&e.corrected, 0.02),
+        percentile(&mut e.raw, 0.5),
+        percentile(&mut e.navigation, 0.5),
+        percentile(&mut e.navigation, 0.95),
+        within(&e.navigation, 0.02),
     );
 }
 
@@ -267,7 +292,7 @@ fn acquires_on_the_first_pass_and_tracks_nominal() {
     let (run, tr, t) = acquisition_and_accuracy("nominal", 45.0);
     // Nominal drift is tiny over 45 s (raw ~4 cm at the wreck); the bound
     // here is what the tracker achieves today, not the 2 cm target.
-    let (mut e, _) = wreck_errors(&run, &tr);
+    let mut e = wreck_errors(&run, &tr).corrected;
     assert!(percentile(&mut e, 0.5) < 0.08);
     assert!(t.counts().accepted >= 5, "{:?}", t.counts());
 }
@@ -275,8 +300,8 @@ fn acquires_on_the_first_pass_and_tracks_nominal() {
 #[test]
 fn acquires_on_the_first_pass_and_tracks_hard() {
     let (run, tr, t) = acquisition_and_accuracy("hard", 45.0);
-    let (mut e, mut raw) = wreck_errors(&run, &tr);
-    assert!(percentile(&mut e, 0.5) < percentile(&mut raw, 0.5));
+    let mut e = wreck_errors(&run, &tr);
+    assert!(percentile(&mut e.corrected, 0.5) < percentile(&mut e.raw, 0.5));
     assert!(t.counts().accepted >= 3, "{:?}", t.counts());
 }
 
@@ -397,7 +422,7 @@ fn no_accepted_update_makes_the_wreck_worse_over_20_seeds() {
                 worse += 1;
             }
         }
-        let (mut e, _) = wreck_errors(&run, &tr);
+        let mut e = wreck_errors(&run, &tr).corrected;
         println!(
             "seed {}: {} accepted, {worse} made the wreck worse; wreck median {:.4} m p95 {:.4} m",
             1000 + seed,

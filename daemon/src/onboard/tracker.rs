@@ -81,6 +81,10 @@ pub struct Update {
     pub jump_sigma: Option<f64>,
     /// Point the rotations and covariance refer to (easting, northing, z up).
     pub centre_utm: [f64; 3],
+    /// Estimated drift of the correction, m/s (easting, northing, up): a
+    /// sounding `dt` seconds after this update is corrected by `transform`
+    /// shifted by `drift_mps · dt` (see [`carried_forward`]).
+    pub drift_mps: [f64; 3],
 }
 
 /// Running counts for health.
@@ -108,6 +112,8 @@ struct Accepted {
     time_ns: i64,
     correction: Matrix4<f64>,
     covariance: Matrix6<f64>,
+    /// Drift rate estimated with this update, m/s.
+    rate: Vector3<f64>,
 }
 
 /// The pure tracker. Feed it every filtered swath in ping order.
@@ -202,6 +208,21 @@ impl Tracker {
     /// The correction in force (the latest accepted), with its time.
     pub fn correction(&self) -> Option<(i64, Mat4)> {
         self.last.as_ref().map(|a| (a.time_ns, to_rows(&a.correction)))
+    }
+
+    /// The correction for a sounding pinged at `time_utc_ns`: the latest
+    /// accepted one carried forward at its drift rate (a held correction
+    /// lags a drifting navigation by the drift since the update).
+    pub fn correction_at(&self, time_utc_ns: i64) -> Option<Mat4> {
+        let a = self.last.as_ref()?;
+        let dt = self.extrapolation_s(time_utc_ns - a.time_ns);
+        Some(carried_forward(&to_rows(&a.correction), &a.rate.into(), dt))
+    }
+
+    /// Seconds the held correction is carried forward: never backwards, and
+    /// no further than the tracker holds it before calling itself lost.
+    pub fn extrapolation_s(&self, since_update_ns: i64) -> f64 {
+        (since_update_ns as f64 * 1e-9).clamp(0.0, self.config.lost_after_s)
     }
 
     /// Adds a swath's accepted soundings and, when an update is due at this
@@ -319,6 +340,7 @@ impl Tracker {
             kind: "none",
             jump_sigma: None,
             centre_utm: self.centre.map_or([0.0; 3], |c| c.into()),
+            drift_mps: self.last.as_ref().map_or([0.0; 3], |a| a.rate.into()),
         }
     }
 
@@ -502,7 +524,9 @@ impl Tracker {
         self.history.push((now, apply(&applied, &centre) - centre));
         let keep_from = now - 60_000_000_000;
         self.history.retain(|(t, _)| *t >= keep_from);
-        self.last = Some(Accepted { time_ns: now, correction: applied, covariance });
+        let rate = self.drift_rate();
+        self.last = Some(Accepted { time_ns: now, correction: applied, covariance, rate });
+        u.drift_mps = rate.into();
         u.state = self.state;
         u.accepted = true;
         u
@@ -721,6 +745,16 @@ fn flat16(m: &Matrix4<f64>) -> [f64; 16] {
 
 fn flat36(m: &Matrix6<f64>) -> Vec<f64> {
     (0..36).map(|k| m[(k / 6, k % 6)]).collect()
+}
+
+/// A correction carried `dt` seconds forward at `drift_mps`: the rule that
+/// turns an accepted update into the correction of a later sounding.
+pub fn carried_forward(correction: &Mat4, drift_mps: &[f64; 3], dt: f64) -> Mat4 {
+    let mut m = *correction;
+    for (row, v) in m.iter_mut().zip(drift_mps) {
+        row[3] += v * dt;
+    }
+    m
 }
 
 /// Applies a row-major 4×4 to a point.

@@ -33,8 +33,9 @@ pub enum WorkerOutput {
 #[derive(Debug, Clone)]
 pub struct FusedSwath {
     pub swath: Swath,
-    /// Time of the correction applied (the latest accepted at or before the ping).
+    /// Time of the latest accepted update at or before the ping.
     pub correction_time_utc_ns: i64,
+    /// That update's correction carried forward to the ping at its drift rate.
     pub correction: Mat4,
     /// Corrected (easting, northing, z up) per sounding, in swath order.
     pub corrected: Vec<[f64; 3]>,
@@ -210,7 +211,8 @@ pub fn fuse(
     swath: Swath,
     max_distance: f64,
 ) -> Option<FusedSwath> {
-    let (time, correction) = tracker.correction()?;
+    let (time, _) = tracker.correction()?;
+    let correction = tracker.correction_at(swath.time_utc_ns)?;
     let to_model = tracker.placement().map(|p| invert(&p))?;
     let mut corrected = Vec::with_capacity(swath.soundings.len());
     let mut fused = Vec::with_capacity(swath.soundings.len());

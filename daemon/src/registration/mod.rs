@@ -467,7 +467,7 @@ fn multires(
         last = Some(out);
     }
     if let Some(out) = last.take() {
-        last = Some(polish(model, &sound.all, out, params));
+        last = Some(polish(model, &sound.all, out, params, POLISH_FLOOR_VOXELS));
     }
     let mut out = last.unwrap_or(icp::IcpOutcome {
         pose,
@@ -497,6 +497,7 @@ fn polish(
     all: &[[f32; 3]],
     from: icp::IcpOutcome,
     params: &Params,
+    floor_voxels: f64,
 ) -> icp::IcpOutcome {
     let Some(level) = model.levels.first() else { return from };
     if from.iterations == 0 || from.correspondences < 12 {
@@ -504,8 +505,8 @@ fn polish(
     }
     let p = IcpParams {
         max_iterations: 8,
-        max_distance: from.max_distance.max(POLISH_FLOOR_VOXELS * level.voxel),
-        min_distance: POLISH_FLOOR_VOXELS * level.voxel,
+        max_distance: from.max_distance.max(floor_voxels * level.voxel),
+        min_distance: floor_voxels * level.voxel,
         estimate_scale: params.estimate_scale,
         degenerate_ratio: params.degenerate_ratio,
     };
@@ -803,6 +804,14 @@ pub fn register(
 /// Soundings per pass of the warm start before the last polish on all of them.
 const WARM_SUBSET: usize = 5_000;
 
+/// The warm start's polish keeps the finest level's one-voxel floor. Its
+/// soundings are a few seconds of one pass, still carrying the drift within
+/// that span: at two voxels, soundings along the wreck's edges reach
+/// centroids on the neighbouring face and pull the translation (on-board
+/// nominal test, wreck median 5.2 cm at two voxels, 2.2 cm at one; the
+/// two-voxel floor was the regression regfine's merge brought).
+const WARM_POLISH_FLOOR_VOXELS: f64 = 1.0;
+
 /// Re-registers from a previous answer (`initial`: absolute 4×4, row-major,
 /// soundings → model frame): the on-board loop's update.
 ///
@@ -849,7 +858,7 @@ pub fn refine(
         last = Some(out);
     }
     let Some(out) = last else { return Err(RegistrationError::EmptyModel(0)) };
-    let mut fine = polish(model, &capped, out, params);
+    let mut fine = polish(model, &capped, out, params, WARM_POLISH_FLOOR_VOXELS);
     fine.iterations += iterations;
     seconds.fine = t.elapsed().as_secs_f64();
     let sound = PreparedSoundings { origin, all, levels: Vec::new(), fine: Vec::new() };
