@@ -238,6 +238,16 @@ pub struct OnboardConfig {
     pub estimate_rotation: bool,
     /// Undo the estimated drift rate across the map's time span before registering.
     pub deskew: bool,
+    /// Fit the drift rate with every update (translation and rate together
+    /// over the map); off, the rate is the trend of the accepted corrections.
+    pub fit_drift_rate: bool,
+    /// Random walk of the drift rate, m/s per √s (the fitted rate's prior
+    /// grows by it between updates).
+    pub drift_rate_sigma_mps: f64,
+    /// Soundings after the latest accepted update get its correction
+    /// carried forward at the drift rate for at most this long, seconds
+    /// (between passes over the model the rate is all there is).
+    pub max_extrapolation_s: f64,
     /// Model local frame to UTM (easting, northing, z up), row-major 4x4:
     /// where the photogrammetry model sits. Left out, the first acquisition
     /// anchors it (corrections then track drift since that moment).
@@ -272,6 +282,9 @@ impl Default for OnboardConfig {
             lost_after_rejections: 6,
             estimate_rotation: false,
             deskew: true,
+            fit_drift_rate: true,
+            drift_rate_sigma_mps: 0.003,
+            max_extrapolation_s: 60.0,
             model_to_utm: None,
             queue_swaths: 200,
             fusion_max_distance_m: 0.1,
@@ -321,6 +334,8 @@ impl OnboardConfig {
         v.range(&k("measurement_inflation"), self.measurement_inflation, 1.0, 1e6);
         v.range(&k("drift_mps"), self.drift_mps, 0.0, 10.0);
         v.range(&k("drift_deg_per_s"), self.drift_deg_per_s, 0.0, 10.0);
+        v.range(&k("drift_rate_sigma_mps"), self.drift_rate_sigma_mps, 1e-5, 1.0);
+        v.range(&k("max_extrapolation_s"), self.max_extrapolation_s, 0.0, 3600.0);
         v.range(&k("degenerate_ratio"), self.degenerate_ratio, 0.0, 0.5);
         v.range(&k("lost_after_s"), self.lost_after_s, 0.1, 3600.0);
         v.check(

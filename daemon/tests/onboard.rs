@@ -212,10 +212,17 @@ struct WreckErrors {
     raw: Vec<f64>,
     /// The correction's own error: the navigation-only position corrected, to truth.
     navigation: Vec<f64>,
+    /// What a perfect correction would leave: the sonar's range noise.
+    floor: Vec<f64>,
 }
 
 fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
-    let mut e = WreckErrors { corrected: Vec::new(), raw: Vec::new(), navigation: Vec::new() };
+    let mut e = WreckErrors {
+        corrected: Vec::new(),
+        raw: Vec::new(),
+        navigation: Vec::new(),
+        floor: Vec::new(),
+    };
     for (p, c) in run.pings.iter().zip(&tr.in_force) {
         let Some(c) = c else { continue };
         for (((s, t), w), n) in
@@ -226,6 +233,7 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
             e.corrected.push(dist(tracker::transform(c, r), *t));
             e.raw.push(dist(r, *t));
             e.navigation.push(dist(tracker::transform(c, *n), *t));
+            e.floor.push(dist(r, *n));
         }
     }
     e
@@ -380,59 +388,130 @@ fn a_model_of_another_site_never_acquires() {
     assert!(why.contains("match") || why.contains("quality") || why.contains("jump"), "{why}");
 }
 
-/// Over 20 seeds of the first 25 s (the first pass over the wreck): accepted updates that make the
-/// wreck soundings worse than the update's own covariance allows
-/// (median error up by more than 3 sigma + 5 mm over the next second of
-/// pings, compared with the correction it replaced). Slow (minutes):
-/// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn no_accepted_update_makes_the_wreck_worse_over_20_seeds() {
-    let mut worse_total = 0;
-    let mut accepted_total = 0;
-    for seed in 0..20u64 {
-        let mut s = short(scenario(if seed % 2 == 0 { "nominal" } else { "hard" }), 25.0);
-        s.seed = 1000 + seed;
+/// What a set of seeded runs of one scenario gave.
+#[derive(Default)]
+struct Seeded {
+    accepted: usize,
+    /// Accepted updates that made the wreck worse than their covariance allows.
+    worse: usize,
+    corrected: Vec<f64>,
+    navigation: Vec<f64>,
+    raw: Vec<f64>,
+    floor: Vec<f64>,
+    /// Seeds whose first accepted correction came later than 2 s after the first pass.
+    late: usize,
+}
+
+/// Runs `seeds` seeds of the first `seconds` of a scenario and scores every
+/// accepted update: it makes the wreck worse when, over the pings until
+/// the next accepted update (at most a second), the median correction
+/// error under it exceeds the one under the correction it replaced
+/// (carried forward the same way) by more than 3 sigma of its covariance
+/// plus 5 mm.
+fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
+    let mut out = Seeded::default();
+    for seed in seeds {
+        let mut s = short(scenario(name), seconds);
+        s.seed = seed;
         let run = simulate(s, 0.0);
         let mut t = tracker_for(&run, true, quick());
         let tr = track(&run, &mut t);
         let accepted: Vec<&Update> = tr.updates.iter().filter(|u| u.accepted).collect();
+        let in_force = |u: &Update, at: i64| {
+            let dt = t.extrapolation_s(at - u.time_utc_ns);
+            tracker::carried_forward(&rows(&u.transform), &u.drift_mps, dt)
+        };
         let mut worse = 0;
-        for pair in accepted.windows(2) {
-            let (a, b) = (rows(&pair[0].transform), rows(&pair[1].transform));
-            let from = pair[1].time_utc_ns;
+        for (k, pair) in accepted.windows(2).enumerate() {
+            let (a, b) = (pair[0], pair[1]);
+            let from = b.time_utc_ns;
+            let until =
+                accepted.get(k + 2).map_or(i64::MAX, |n| n.time_utc_ns).min(from + 1_000_000_000);
             let (mut ea, mut eb) = (Vec::new(), Vec::new());
-            for p in run.pings.iter().filter(|p| {
-                p.swath.time_utc_ns >= from && p.swath.time_utc_ns < from + 1_000_000_000
-            }) {
-                for ((x, tt), w) in p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck) {
+            for p in run
+                .pings
+                .iter()
+                .filter(|p| p.swath.time_utc_ns >= from && p.swath.time_utc_ns < until)
+            {
+                let (ca, cb) = (in_force(a, p.swath.time_utc_ns), in_force(b, p.swath.time_utc_ns));
+                for ((tt, w), n) in p.truth.iter().zip(&p.on_wreck).zip(&p.nav_only) {
                     let (Some(tt), true) = (tt, *w) else { continue };
-                    let r = [x.easting, x.northing, -x.depth];
-                    ea.push(dist(tracker::transform(&a, r), *tt));
-                    eb.push(dist(tracker::transform(&b, r), *tt));
+                    ea.push(dist(tracker::transform(&ca, *n), *tt));
+                    eb.push(dist(tracker::transform(&cb, *n), *tt));
                 }
             }
             if ea.len() < 50 {
                 continue;
             }
-            let c = &pair[1].covariance;
+            let c = &b.covariance;
             let sigma = (c[0].max(c[7]).max(c[14])).sqrt();
             let rise = percentile(&mut eb, 0.5) - percentile(&mut ea, 0.5);
             if rise > 3.0 * sigma + 0.005 {
                 worse += 1;
             }
         }
-        let mut e = wreck_errors(&run, &tr).corrected;
+        let pass = first_pass_end(&run);
+        if accepted.first().is_none_or(|u| u.time_utc_ns > pass + 2_000_000_000) {
+            out.late += 1;
+        }
+        let mut e = wreck_errors(&run, &tr);
         println!(
-            "seed {}: {} accepted, {worse} made the wreck worse; wreck median {:.4} m p95 {:.4} m",
-            1000 + seed,
+            "{name} seed {seed}: {} accepted, {worse} made the wreck worse; correction error median {:.4} m p95 {:.4} m; soundings median {:.4} m",
             accepted.len(),
-            percentile(&mut e, 0.5),
-            percentile(&mut e, 0.95)
+            percentile(&mut e.navigation, 0.5),
+            percentile(&mut e.navigation, 0.95),
+            percentile(&mut e.corrected, 0.5),
         );
-        worse_total += worse;
-        accepted_total += accepted.len();
+        out.worse += worse;
+        out.accepted += accepted.len();
+        out.corrected.append(&mut e.corrected);
+        out.navigation.append(&mut e.navigation);
+        out.raw.append(&mut e.raw);
+        out.floor.append(&mut e.floor);
     }
-    println!("20 seeds: {accepted_total} accepted updates, {worse_total} made the wreck worse");
-    assert_eq!(worse_total, 0);
+    let n = &mut out.navigation;
+    let (nm, np) = (percentile(n, 0.5), percentile(n, 0.95));
+    let c = &mut out.corrected;
+    let (cm, cp) = (percentile(c, 0.5), percentile(c, 0.95));
+    println!(
+        "{name}: {} accepted updates, {} made the wreck worse, {} late first corrections; wreck from the first accepted correction on: correction error median {nm:.4} m, p95 {np:.4} m, {:.1} % within 2 cm; corrected soundings median {cm:.4} m, p95 {cp:.4} m, {:.1} % within 2 cm (raw median {:.4} m; range noise alone: median {:.4} m, {:.1} % within 2 cm)",
+        out.accepted,
+        out.worse,
+        out.late,
+        within(&out.navigation, 0.02),
+        within(&out.corrected, 0.02),
+        percentile(&mut out.raw, 0.5),
+        percentile(&mut out.floor, 0.5),
+        within(&out.floor, 0.02),
+    );
+    out
+}
+
+/// Four seeds each of nominal and hard, the first 20 s (the first pass
+/// over the wreck): no accepted update makes the wreck worse, every first
+/// correction comes in time, and the correction's own error is within the
+/// 2 cm the survey needs at the median. The 20-seed figures come from the
+/// ignored test below.
+#[test]
+fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
+    for name in ["nominal", "hard"] {
+        let mut r = seeded(name, 2000..2004, 20.0);
+        assert_eq!(r.worse, 0, "{name}");
+        assert_eq!(r.late, 0, "{name}");
+        assert!(r.accepted >= 20, "{name}: {}", r.accepted);
+        assert!(percentile(&mut r.navigation, 0.5) < 0.02, "{name}");
+    }
+}
+
+/// The same over 20 seeds per scenario and 50 s (two passes over the
+/// wreck, a gap between them), for the figures. Slow (minutes):
+/// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn no_accepted_update_makes_the_wreck_worse_over_20_seeds_per_scenario() {
+    for name in ["nominal", "hard"] {
+        let r = seeded(name, 1000..1020, 50.0);
+        assert_eq!(r.worse, 0, "{name}");
+        assert_eq!(r.late, 0, "{name}");
+    }
 }

@@ -114,6 +114,8 @@ struct Accepted {
     covariance: Matrix6<f64>,
     /// Drift rate estimated with this update, m/s.
     rate: Vector3<f64>,
+    /// Its variance per horizontal axis, (m/s)².
+    rate_var: f64,
 }
 
 /// The pure tracker. Feed it every filtered swath in ping order.
@@ -145,6 +147,8 @@ struct Candidate {
     kind: &'static str,
     correction: Matrix4<f64>,
     metrics: registration::metrics::Metrics,
+    /// Drift rate fitted with the correction (see [`fit_drift`]), m/s, and its variance.
+    rate: Option<(Vector3<f64>, f64)>,
 }
 
 impl Tracker {
@@ -220,9 +224,9 @@ impl Tracker {
     }
 
     /// Seconds the held correction is carried forward: never backwards, and
-    /// no further than the tracker holds it before calling itself lost.
+    /// no further than `max_extrapolation_s`.
     pub fn extrapolation_s(&self, since_update_ns: i64) -> f64 {
-        (since_update_ns as f64 * 1e-9).clamp(0.0, self.config.lost_after_s)
+        (since_update_ns as f64 * 1e-9).clamp(0.0, self.config.max_extrapolation_s)
     }
 
     /// Adds a swath's accepted soundings and, when an update is due at this
@@ -262,6 +266,7 @@ impl Tracker {
             let dt = (t - now) as f64 * 1e-9;
             [p[0] + rate.x * dt, p[1] + rate.y * dt, p[2] + rate.z * dt]
         };
+        let age = |t: i64| (t - now) as f64 * 1e-9;
         let mut over = Vec::new();
         match &self.placement {
             Some(p) => {
@@ -271,12 +276,16 @@ impl Tracker {
                     let q = deskew(&mp.position, mp.time_utc_ns);
                     let m = apply(&to_model, &Vector3::from(q));
                     if self.model.heights.near(m.x - o[0], m.y - o[1]) {
-                        over.push(q);
+                        over.push((q, age(mp.time_utc_ns)));
                     }
                 }
             }
             // Unplaced: nothing tells where the model is until it is found.
-            None => over.extend(self.map.points().map(|mp| deskew(&mp.position, mp.time_utc_ns))),
+            None => over.extend(
+                self.map
+                    .points()
+                    .map(|mp| (deskew(&mp.position, mp.time_utc_ns), age(mp.time_utc_ns))),
+            ),
         }
         let overlap = if self.placement.is_some() { over.len() } else { 0 };
         let base = self.base_update(now, overlap);
@@ -292,14 +301,25 @@ impl Tracker {
         }
         self.counts.attempts += 1;
         let cap = self.config.max_update_soundings.max(1);
-        let cloud = PointCloud::from_positions(if over.len() > cap {
+        let picked: Vec<([f64; 3], f64)> = if over.len() > cap {
             let step = over.len() as f64 / cap as f64;
             (0..cap).filter_map(|i| over.get((i as f64 * step) as usize).copied()).collect()
         } else {
             over
-        });
+        };
+        let ages: Vec<f64> = picked.iter().map(|p| p.1).collect();
+        let cloud = PointCloud::from_positions(picked.into_iter().map(|p| p.0).collect());
         let start = std::time::Instant::now();
-        let candidate = self.register(&cloud, &predicted);
+        let candidate = self.register(&cloud, &predicted).map(|c| {
+            if self.config.fit_drift_rate
+                && self.config.deskew
+                && let Some(p) = self.placement
+            {
+                self.with_drift_fit(c, &p, &cloud, &ages, &predicted, &rate)
+            } else {
+                c
+            }
+        });
         let seconds = start.elapsed().as_secs_f64();
         let base = Update { seconds, ..base };
         let c = match candidate {
@@ -368,7 +388,12 @@ impl Tracker {
             match warm {
                 Ok(reg) if tracking || self.passes_quality(&reg.metrics) => {
                     let correction = to_corrected(&reg, &self.placement);
-                    return Ok(Candidate { kind: "refine", correction, metrics: reg.metrics });
+                    return Ok(Candidate {
+                        kind: "refine",
+                        correction,
+                        metrics: reg.metrics,
+                        rate: None,
+                    });
                 }
                 Err(e) if tracking => return Err(e),
                 _ => {}
@@ -384,7 +409,7 @@ impl Tracker {
             self.anchored = true;
         }
         let correction = to_corrected(&reg, &self.placement);
-        Ok(Candidate { kind: "acquire", correction, metrics: reg.metrics })
+        Ok(Candidate { kind: "acquire", correction, metrics: reg.metrics, rate: None })
     }
 
     fn passes_quality(&self, m: &registration::metrics::Metrics) -> bool {
@@ -524,8 +549,12 @@ impl Tracker {
         self.history.push((now, apply(&applied, &centre) - centre));
         let keep_from = now - 60_000_000_000;
         self.history.retain(|(t, _)| *t >= keep_from);
-        let rate = self.drift_rate();
-        self.last = Some(Accepted { time_ns: now, correction: applied, covariance, rate });
+        let (rate, rate_var) = match c.rate {
+            Some((v, var)) => (clamp_rate(v, self.config.drift_mps), var),
+            None => (self.history_rate(), self.config.drift_mps.powi(2)),
+        };
+        self.last =
+            Some(Accepted { time_ns: now, correction: applied, covariance, rate, rate_var });
         u.drift_mps = rate.into();
         u.state = self.state;
         u.accepted = true;
@@ -556,9 +585,18 @@ impl Tracker {
         Matrix6::from_diagonal(&Vector6::new(t, t, t, r, r, r))
     }
 
-    /// Rate of change of the model-centre displacement over the recent
-    /// accepted updates (least squares), clamped to the allowed drift.
+    /// The drift rate in force: the latest accepted update's.
     fn drift_rate(&self) -> Vector3<f64> {
+        match &self.last {
+            Some(a) if self.config.deskew => a.rate,
+            _ => Vector3::zeros(),
+        }
+    }
+
+    /// Rate of change of the model-centre displacement over the recent
+    /// accepted updates (least squares), clamped to the allowed drift: the
+    /// rate when it is not fitted with each update.
+    fn history_rate(&self) -> Vector3<f64> {
         if !self.config.deskew || self.history.len() < 3 {
             return Vector3::zeros();
         }
@@ -578,9 +616,68 @@ impl Tracker {
         // Horizontal only: depth comes from a pressure sensor that does not
         // drift, and a vertical trend fed back through the deskew would
         // reinforce itself.
-        let v = Vector3::new(std.x / stt, std.y / stt, 0.0);
-        let max = self.config.drift_mps;
-        if v.norm() > max { v * (max / v.norm()) } else { v }
+        clamp_rate(Vector3::new(std.x / stt, std.y / stt, 0.0), self.config.drift_mps)
+    }
+
+    /// The candidate refitted for translation and drift rate together (the
+    /// rotation stays the candidate's, or the held one when rotation is not
+    /// corrected).
+    fn with_drift_fit(
+        &self,
+        c: Candidate,
+        placement: &Matrix4<f64>,
+        cloud: &PointCloud,
+        ages: &[f64],
+        predicted: &Matrix4<f64>,
+        rate: &Vector3<f64>,
+    ) -> Candidate {
+        let centre = self.centre.unwrap_or_else(|| Vector3::from(cloud.centre()));
+        let start = if self.config.estimate_rotation {
+            c.correction
+        } else {
+            // The held rotation, moved so the model centre lands where the candidate puts it.
+            let mut m = *predicted;
+            let shift = apply(&c.correction, &centre) - apply(predicted, &centre);
+            let t = m.fixed_view::<3, 1>(0, 3) + shift;
+            m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
+            m
+        };
+        // A constant-velocity model: the rate's variance grows between
+        // updates by the rate's own random walk; unknown before the first.
+        let rate_var = match &self.last {
+            Some(a) => {
+                let dt = (self.last_attempt_ns.unwrap_or(a.time_ns) - a.time_ns) as f64 * 1e-9;
+                a.rate_var + self.config.drift_rate_sigma_mps.powi(2) * dt.max(0.0)
+            }
+            None => self.config.drift_mps.powi(2),
+        };
+        let prior = DriftPrior {
+            rate_sigma: rate_var.sqrt(),
+            inflation: self.config.measurement_inflation,
+        };
+        let Some(f) =
+            fit_drift(&self.model, placement, &start, cloud, ages, c.metrics.inlier_rmse, &prior)
+        else {
+            return c;
+        };
+        // Only where the geometry constrains the translation does it tell
+        // the rate: a flat seabed's noisy normals would otherwise invent a
+        // lateral drift (the judge drops the translation there; the rate
+        // must stay too).
+        let fit = information(&self.model, placement, &start, cloud, centre, c.metrics.inlier_rmse);
+        let mut hessian = Matrix3::from_fn(|i, j| fit.hessian[(i, j)]);
+        let full = Matrix6::from_fn(|i, j| if i < 3 && j < 3 { hessian[(i, j)] } else { 0.0 });
+        let (basis, free) = constrained_basis(&full, fit.radius, self.config.degenerate_ratio);
+        let bb = &basis * basis.transpose();
+        hessian = Matrix3::from_fn(|i, j| bb[(i, j)]);
+        let shift = hessian * f.shift;
+        let dv = hessian * Vector3::new(f.rate.x, f.rate.y, 0.0);
+        let rate_var =
+            if free.iter().any(|&i| i < 2) { prior.rate_sigma.powi(2) } else { f.rate_var };
+        let mut correction = start;
+        let t = correction.fixed_view::<3, 1>(0, 3) + shift;
+        correction.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
+        Candidate { correction, rate: Some((rate + Vector3::new(dv.x, dv.y, 0.0), rate_var)), ..c }
     }
 
     /// The last accepted correction carried forward at the drift rate.
@@ -595,6 +692,116 @@ impl Tracker {
             None => Matrix4::identity(),
         }
     }
+}
+
+fn clamp_rate(v: Vector3<f64>, max: f64) -> Vector3<f64> {
+    if v.norm() > max { v * (max / v.norm()) } else { v }
+}
+
+/// How much the drift rate may change between updates, and the factor on
+/// the residuals' variance (correlated residuals) in [`fit_drift`].
+struct DriftPrior {
+    rate_sigma: f64,
+    inflation: f64,
+}
+
+struct DriftFit {
+    /// Added to the correction's translation, metres.
+    shift: Vector3<f64>,
+    /// Added to the drift rate (easting, northing), m/s.
+    rate: nalgebra::Vector2<f64>,
+    /// The rate's posterior variance (the larger axis), (m/s)².
+    rate_var: f64,
+}
+
+/// Translation and horizontal drift rate fitted together, point to plane,
+/// over the map: a sounding `age` seconds old (negative) moves by
+/// `shift + rate · age`. The navigation drifts nearly at a constant rate
+/// (a current the DVL does not see), so a map spanning seconds of it is
+/// sheared: a translation alone fits its middle, seconds behind the
+/// vehicle; the rate makes the fit hold at the newest ping. The rate is
+/// weakly observed by one pass, so it has a prior (no change, with
+/// `rate_sigma`), and the data's weight is divided by the inflation.
+/// `None` when too few soundings match.
+fn fit_drift(
+    model: &PreparedModel,
+    placement: &Matrix4<f64>,
+    correction: &Matrix4<f64>,
+    cloud: &PointCloud,
+    ages: &[f64],
+    inlier_rmse: f64,
+    prior: &DriftPrior,
+) -> Option<DriftFit> {
+    type M5 = nalgebra::Matrix5<f64>;
+    type V5 = nalgebra::Vector5<f64>;
+    let level = model.levels.first()?;
+    let to_model = placement.try_inverse()?;
+    let rot = placement.fixed_view::<3, 3>(0, 0).into_owned();
+    let o = Vector3::from(model.origin);
+    let sigma = inlier_rmse.max(0.2 * level.voxel);
+    let kappa2 = (3.0 * sigma).powi(2);
+    let data_weight = 1.0 / (sigma * sigma * prior.inflation.max(1.0));
+    let rate_info = 1.0 / prior.rate_sigma.max(1e-6).powi(2);
+    // A weak prior on the translation (half a metre) keeps directions the
+    // geometry does not constrain from wandering; the judge drops them anyway.
+    let shift_info = 4.0;
+    let stride = (cloud.len() / 20_000).max(1);
+    let mut x = V5::zeros();
+    let mut matched = 0;
+    let mut rate_var = prior.rate_sigma.powi(2);
+    // The gate narrows from three voxels to one, as the fine ICP's does.
+    for gate in [3.0, 2.0, 1.5, 1.0, 1.0, 1.0] {
+        let gate2 = ((gate * level.voxel).powi(2)) as f32;
+        let mut h = M5::zeros();
+        let mut g = V5::zeros();
+        matched = 0;
+        for (p, &age) in cloud.positions.iter().zip(ages).step_by(stride) {
+            let c = apply(correction, &Vector3::from(*p))
+                + Vector3::new(x[0] + x[3] * age, x[1] + x[4] * age, x[2]);
+            let m = apply(&to_model, &c) - o;
+            let Some((i, d2)) = level.columns.nearest(&[m.x as f32, m.y as f32, m.z as f32]) else {
+                continue;
+            };
+            if d2 > gate2 {
+                continue;
+            }
+            let (Some(q), Some(nl)) = (level.points.get(i), level.normals.get(i)) else { continue };
+            let q_utm =
+                apply(placement, &(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) + o));
+            let Some(n) =
+                (rot * Vector3::new(nl[0] as f64, nl[1] as f64, nl[2] as f64)).try_normalize(1e-12)
+            else {
+                continue;
+            };
+            let r = n.dot(&(c - q_utm));
+            let w = kappa2 / (kappa2 + r * r);
+            let w = w * w * data_weight;
+            let j = V5::new(n.x, n.y, n.z, n.x * age, n.y * age);
+            h += j * j.transpose() * w;
+            g += j * (w * r);
+            matched += 1;
+        }
+        if matched < 50 {
+            return None;
+        }
+        // Priors pull the total (x), not the step, back to zero.
+        let p = V5::new(shift_info, shift_info, shift_info, rate_info, rate_info);
+        let hp = h + M5::from_diagonal(&p);
+        let gp = g + p.component_mul(&x);
+        let chol = hp.cholesky()?;
+        let step = chol.solve(&(-gp));
+        let cov = chol.inverse();
+        rate_var = cov[(3, 3)].max(cov[(4, 4)]);
+        x += step;
+        if step.norm() < 1e-5 {
+            break;
+        }
+    }
+    (matched >= 50).then(|| DriftFit {
+        shift: Vector3::new(x[0], x[1], x[2]),
+        rate: nalgebra::Vector2::new(x[3], x[4]),
+        rate_var,
+    })
 }
 
 /// The ICP normal equations at the answer, in corrected UTM coordinates.
