@@ -83,6 +83,27 @@ fn update(c: &mut Criterion) {
             );
         }
     }
+    // CPU time of this thread beside criterion's wall time: the machine the
+    // figures come from is shared, and the target is "one core".
+    // Only steps whose update ran count (a stretch off the model is not attempted).
+    let (mut cpu, mut attempted, mut accepted, mut worst) = (0.0, 0, 0, 0.0f64);
+    for _ in 0..30 {
+        let t0 = thread_cpu_seconds();
+        let u = black_box(next(&mut tracker));
+        let dt = thread_cpu_seconds() - t0;
+        if let Some(u) = u.filter(|u| u.kind != "none") {
+            cpu += dt;
+            worst = worst.max(dt);
+            attempted += 1;
+            accepted += usize::from(u.accepted);
+        }
+    }
+    eprintln!(
+        "update: {:.1} ms CPU (worst {:.1} ms) per 20,000 new soundings and one update, over {attempted} attempted updates ({accepted} accepted)",
+        cpu / attempted.max(1) as f64 * 1e3,
+        worst * 1e3
+    );
+
     let mut g = c.benchmark_group("onboard");
     g.sample_size(10);
     g.bench_function("update_20k_soundings_vs_500k_model", |b| {
@@ -90,6 +111,13 @@ fn update(c: &mut Criterion) {
     });
     g.finish();
     eprintln!("{:?}", tracker.counts());
+}
+
+fn thread_cpu_seconds() -> f64 {
+    let mut ts = libc::timespec { tv_sec: 0, tv_nsec: 0 };
+    // SAFETY: clock_gettime only writes the timespec it is given.
+    unsafe { libc::clock_gettime(libc::CLOCK_THREAD_CPUTIME_ID, &mut ts) };
+    ts.tv_sec as f64 + ts.tv_nsec as f64 * 1e-9
 }
 
 criterion_group!(benches, update);

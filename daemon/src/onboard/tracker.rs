@@ -149,6 +149,8 @@ struct Candidate {
     metrics: registration::metrics::Metrics,
     /// Drift rate fitted with the correction (see [`fit_drift`]), m/s, and its variance.
     rate: Option<(Vector3<f64>, f64)>,
+    /// The normal equations at the correction, when the drift fit needed them already.
+    information: Option<Information>,
 }
 
 impl Tracker {
@@ -393,6 +395,7 @@ impl Tracker {
                         correction,
                         metrics: reg.metrics,
                         rate: None,
+                        information: None,
                     });
                 }
                 Err(e) if tracking => return Err(e),
@@ -409,7 +412,13 @@ impl Tracker {
             self.anchored = true;
         }
         let correction = to_corrected(&reg, &self.placement);
-        Ok(Candidate { kind: "acquire", correction, metrics: reg.metrics, rate: None })
+        Ok(Candidate {
+            kind: "acquire",
+            correction,
+            metrics: reg.metrics,
+            rate: None,
+            information: None,
+        })
     }
 
     fn passes_quality(&self, m: &registration::metrics::Metrics) -> bool {
@@ -468,7 +477,12 @@ impl Tracker {
             u.reason = Some("model not placed".into());
             return u;
         };
-        let fit = information(&self.model, &placement, &c.correction, cloud, centre, m.inlier_rmse);
+        let fit = match c.information {
+            Some(f) => f,
+            None => {
+                information(&self.model, &placement, &c.correction, cloud, centre, m.inlier_rmse)
+            }
+        };
         // Directions the geometry does not constrain keep their predicted value.
         let mut hessian = fit.hessian;
         if !self.config.estimate_rotation {
@@ -677,7 +691,13 @@ impl Tracker {
         let mut correction = start;
         let t = correction.fixed_view::<3, 1>(0, 3) + shift;
         correction.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
-        Candidate { correction, rate: Some((rate + Vector3::new(dv.x, dv.y, 0.0), rate_var)), ..c }
+        Candidate {
+            correction,
+            rate: Some((rate + Vector3::new(dv.x, dv.y, 0.0), rate_var)),
+            // A shift this small leaves the correspondences as they were.
+            information: Some(fit),
+            ..c
+        }
     }
 
     /// The last accepted correction carried forward at the drift rate.
@@ -745,12 +765,14 @@ fn fit_drift(
     // A weak prior on the translation (half a metre) keeps directions the
     // geometry does not constrain from wandering; the judge drops them anyway.
     let shift_info = 4.0;
-    let stride = (cloud.len() / 20_000).max(1);
+    // Five parameters: 10,000 soundings are plenty, and keep this a few milliseconds.
+    let stride = cloud.len().div_ceil(10_000).max(1);
     let mut x = V5::zeros();
     let mut matched = 0;
     let mut rate_var = prior.rate_sigma.powi(2);
-    // The gate narrows from three voxels to one, as the fine ICP's does.
-    for gate in [3.0, 2.0, 1.5, 1.0, 1.0, 1.0] {
+    // From a converged refinement: the gate at two voxels catches the
+    // shear of a wrong rate, then the finest level's one.
+    for gate in [2.0, 1.0, 1.0, 1.0] {
         let gate2 = ((gate * level.voxel).powi(2)) as f32;
         let mut h = M5::zeros();
         let mut g = V5::zeros();
@@ -793,7 +815,7 @@ fn fit_drift(
         let cov = chol.inverse();
         rate_var = cov[(3, 3)].max(cov[(4, 4)]);
         x += step;
-        if step.norm() < 1e-5 {
+        if step.norm() < 1e-4 {
             break;
         }
     }
@@ -851,7 +873,8 @@ fn information(
         let c = apply(correction, &Vector3::from(*p));
         let m = apply(&to_model, &c) - o;
         let q32 = [m.x as f32, m.y as f32, m.z as f32];
-        let Some((i, d2)) = level.tree.nearest(&q32) else { continue };
+        // The column index is exact within a voxel, the residual gate here.
+        let Some((i, d2)) = level.columns.nearest(&q32) else { continue };
         if d2 > footprint2 {
             continue;
         }
