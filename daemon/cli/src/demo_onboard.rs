@@ -1,7 +1,9 @@
 //! `seafuse demo --onboard`: the on-board drift tracker in the replay,
 //! scored against the simulator's truth from what the log holds
 //! (`/mbes/swath` and `/registration/correction`, by the contract's rule:
-//! a sounding takes the latest accepted correction at or before its ping).
+//! a sounding takes the latest accepted correction at or before its ping,
+//! carried forward to the ping at the update's `drift_mps`, as
+//! `/mbes/fused` does).
 
 use anyhow::Context;
 use seafuse::log::{Decoded, FUSED_TOPIC, LogReader, REGISTRATION_TOPIC};
@@ -67,15 +69,21 @@ pub fn score(
             let t = v["time_utc_ns"].as_i64().unwrap_or(i64::MAX);
             let Some(a) = v["transform"].as_array() else { continue };
             let f: Vec<f64> = a.iter().filter_map(|x| x.as_f64()).collect();
+            let d: Vec<f64> = v["drift_mps"]
+                .as_array()
+                .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
+                .unwrap_or_default();
+            let drift = [0, 1, 2].map(|k| d.get(k).copied().unwrap_or(0.0));
             if f.len() == 16 {
                 let m: [[f64; 4]; 4] =
                     std::array::from_fn(|i| std::array::from_fn(|j| f[i * 4 + j]));
-                accepted.push((t, m));
+                accepted.push((t, m, drift));
             }
         }
     }
     accepted.sort_by_key(|a| a.0);
     let since = |ns: i64| (ns - sim.start_utc_ns) as f64 * 1e-9;
+    let max_extrapolation_s = seafuse_config::OnboardConfig::default().max_extrapolation_s;
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
     let mut pass: Option<(i64, i64)> = None;
     let mut pass_done = false;
@@ -97,7 +105,11 @@ pub fn score(
             }
         }
         let k = accepted.partition_point(|a| a.0 <= s.time_utc_ns);
-        let Some((_, c)) = k.checked_sub(1).and_then(|i| accepted.get(i)) else { continue };
+        let Some((at, c, drift)) = k.checked_sub(1).and_then(|i| accepted.get(i)) else {
+            continue;
+        };
+        let dt = ((s.time_utc_ns - at) as f64 * 1e-9).clamp(0.0, max_extrapolation_s);
+        let c = &seafuse::onboard::tracker::carried_forward(c, drift, dt);
         for x in s.accepted() {
             let Some(b) = on_wreck(x.beam) else { continue };
             let r = [x.easting, x.northing, -x.depth];
