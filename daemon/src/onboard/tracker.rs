@@ -13,6 +13,13 @@
 //! update is judged against the last accepted correction as a 6-vector
 //! (translation of the model centre, then the rotation about it), so the
 //! gates and the covariance are in metres and radians where the wreck is.
+//!
+//! The navigation drifts at a nearly constant rate, so each update fits the
+//! translation and that rate together over the map (`fit_drift`, a
+//! constant-velocity state with a random-walk prior on the rate), the map
+//! is deskewed with the rate, and a sounding is corrected with the latest
+//! accepted correction carried forward to its own ping time
+//! ([`Tracker::correction_at`], [`carried_forward`]).
 
 use super::map::VoxelMap;
 use crate::cloud::PointCloud;
