@@ -11,9 +11,9 @@
 //! the service starts at once; swaths offered meanwhile queue (replay) or
 //! are dropped once the queue is full (live).
 
-use super::fuse::{Fused, FusionModel};
-use super::tracker::{Mat4, TrackState, Tracker, TrackerCounts, Update};
+use super::tracker::{Mat4, Tracker, TrackerCounts, Update};
 use crate::cloud::read_cloud;
+use crate::fusion::{Fused, FusionModel, FusionParams};
 use crate::registration::{Params, PreparedModel};
 use crate::sounding::Swath;
 use seafuse_config::RegistrationConfig;
@@ -39,7 +39,9 @@ pub struct FusedSwath {
     pub correction: Mat4,
     /// Corrected (easting, northing, z up) per sounding, in swath order.
     pub corrected: Vec<[f64; 3]>,
-    pub fused: Vec<Fused>,
+    /// What [`crate::fusion`] found per sounding (`None`: no model point
+    /// within `fusion.max_distance`).
+    pub fused: Vec<Option<Fused>>,
 }
 
 /// What the health socket shows.
@@ -151,6 +153,7 @@ fn run(
     out: SyncSender<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
 ) {
+    lower_priority(config.onboard.worker_nice);
     let fail = |why: String| {
         tracing::error!("registration: {why}");
         if let Ok(mut s) = status.lock() {
@@ -169,24 +172,44 @@ fn run(
         Ok(m) => m,
         Err(e) => return fail(format!("model {}: {e}", path.display())),
     };
-    let fusion = FusionModel::new(&cloud, model.origin);
+    let fusion = match FusionModel::new(&cloud, fusion_params(&config)) {
+        Ok(f) => f,
+        Err(e) => return fail(format!("model {}: {e}", path.display())),
+    };
     drop(cloud);
-    let max_distance = config.onboard.fusion_max_distance_m;
     let mut tracker = Tracker::new(model, params, config.onboard.clone());
-    publish(&status, &tracker, None);
+    publish(&status, &tracker, None, true);
     while let Ok(swath) = swaths.recv() {
         let time = swath.time_utc_ns;
-        if let Some(u) = tracker.push(&swath)
+        let update = tracker.push(&swath);
+        let updated = update.is_some();
+        if let Some(u) = update
             && out.send(WorkerOutput::Update(u)).is_err()
         {
             return;
         }
-        if let Some(f) = fuse(&tracker, &fusion, swath, max_distance)
+        if let Some(f) = fuse(&tracker, &fusion, swath)
             && out.send(WorkerOutput::Fused(f)).is_err()
         {
             return;
         }
-        publish(&status, &tracker, Some(time));
+        publish(&status, &tracker, Some(time), updated);
+    }
+}
+
+/// Runs this thread at niceness `nice`, so the tracker and fusion take only
+/// the CPU the ping path (the core task, the log writer) leaves: on a
+/// two-core vehicle computer a registration update must not delay pings.
+fn lower_priority(nice: i32) {
+    // SAFETY: gettid and setpriority take plain integers and touch no
+    // memory of ours; on Linux PRIO_PROCESS with a thread id affects only
+    // that thread. Failure (not permitted) leaves the priority as it was.
+    let r = unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, nice)
+    };
+    if r != 0 {
+        tracing::warn!("registration: cannot lower the worker's priority to nice {nice}");
     }
 }
 
@@ -200,17 +223,23 @@ pub fn params(c: &RegistrationConfig) -> Params {
         min_fitness: c.min_fitness,
         min_overlap: c.min_overlap,
         degenerate_ratio: c.degenerate_ratio,
+        // The tracker's placement (model → UTM) is this prior's inverse.
+        prior: c.placement.map(|p| p.world_to_model()),
         ..Params::default()
     }
 }
 
+/// Fusion settings from `[registration.onboard]`: the colour within
+/// `fusion_max_distance_m`; the signed distance out to the library's
+/// default reach (wider, so a changed wreck still shows).
+pub fn fusion_params(c: &RegistrationConfig) -> FusionParams {
+    let colour_distance = c.onboard.fusion_max_distance_m;
+    let max_distance = FusionParams::default().max_distance.max(colour_distance);
+    FusionParams { colour_distance, max_distance }
+}
+
 /// Corrected coordinates and fusion for one swath, once a correction exists.
-pub fn fuse(
-    tracker: &Tracker,
-    fusion: &FusionModel,
-    swath: Swath,
-    max_distance: f64,
-) -> Option<FusedSwath> {
+pub fn fuse(tracker: &Tracker, fusion: &FusionModel, swath: Swath) -> Option<FusedSwath> {
     let (time, _) = tracker.correction()?;
     let correction = tracker.correction_at(swath.time_utc_ns)?;
     let to_model = tracker.placement().map(|p| invert(&p))?;
@@ -219,13 +248,7 @@ pub fn fuse(
     for s in &swath.soundings {
         let c = super::tracker::transform(&correction, [s.easting, s.northing, -s.depth]);
         corrected.push(c);
-        let unmatched = Fused { colour: None, distance: f64::NAN, index: None };
-        fused.push(if c.iter().all(|v| v.is_finite()) {
-            let m = super::tracker::transform(&to_model, c);
-            fusion.fuse(tracker.model(), m, max_distance)
-        } else {
-            unmatched
-        });
+        fused.push(fusion.fuse(super::tracker::transform(&to_model, c)));
     }
     Some(FusedSwath { swath, correction_time_utc_ns: time, correction, corrected, fused })
 }
@@ -236,14 +259,11 @@ fn invert(m: &Mat4) -> Mat4 {
     std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]))
 }
 
-fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
+/// `map_sizes`: also refresh the map's size, which walks every voxel
+/// (too dear per swath; once per update keeps health current enough).
+fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>, map_sizes: bool) {
     if let Ok(mut s) = status.lock() {
-        s.state = match tracker.state() {
-            TrackState::Searching => "searching",
-            TrackState::Tracking => "tracking",
-            TrackState::Lost => "lost",
-        }
-        .into();
+        s.state = tracker.state().name().into();
         s.counts = tracker.counts();
         if s.last.as_ref().map(|u| u.time_utc_ns) != tracker.last_update().map(|u| u.time_utc_ns) {
             s.last = tracker.last_update().cloned();
@@ -254,7 +274,9 @@ fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>)
         }
         s.map_soundings = tracker.map().len();
         s.map_voxels = tracker.map().voxels();
-        s.map_bytes = tracker.map().heap_bytes();
+        if map_sizes {
+            s.map_bytes = tracker.map().heap_bytes();
+        }
     }
 }
 
