@@ -27,6 +27,9 @@ struct Ping {
     swath: Swath,
     /// True (easting, northing, z up) per sounding; `None` for outliers and no detections.
     truth: Vec<Option<[f64; 3]>>,
+    /// Where the sounding would be with an exact range: the truth moved by
+    /// the navigation error alone (what a navigation correction can remove).
+    nav_only: Vec<[f64; 3]>,
     on_wreck: Vec<bool>,
 }
 
@@ -73,6 +76,7 @@ fn navigated(
     let mut soundings = Vec::with_capacity(beams.len());
     let mut truths = Vec::with_capacity(beams.len());
     let mut on_wreck = Vec::with_capacity(beams.len());
+    let mut nav_only = Vec::with_capacity(beams.len());
     for (beam, t) in beams.iter().zip(&truth.beams) {
         let detected = t.measured_range.is_finite() && t.true_range.is_finite();
         let k = if detected { t.measured_range / t.true_range } else { 0.0 };
@@ -83,6 +87,8 @@ fn navigated(
         let easting = se + de + re;
         let northing = sn + dn + rn;
         let depth = if detected { sd + err.error_depth + depth_bias + vd } else { f64::NAN };
+        let (te, tn) = ((pe - se) * ca + (pn - sn) * sa, -(pe - se) * sa + (pn - sn) * ca);
+        nav_only.push([se + de + te, sn + dn + tn, -(pd + err.error_depth + depth_bias)]);
         let good = detected && t.outlier == Outlier::None;
         let mut flags = Flags::default();
         if !detected {
@@ -115,7 +121,7 @@ fn navigated(
         utm_zone: sim.utm_zone as i8,
         soundings,
     };
-    Ping { swath, truth: truths, on_wreck }
+    Ping { swath, truth: truths, nav_only, on_wreck }
 }
 
 fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
@@ -128,8 +134,9 @@ fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
     Tracker::new(model, params, config)
 }
 
-/// Everything the tracker said, and the correction in force per ping
-/// (the contract's rule: latest accepted update at or before the ping).
+/// Everything the tracker said, and the correction in force per ping (the
+/// latest accepted update at or before the ping, carried forward to it at
+/// its drift rate: what `onboard::worker::fuse` applies).
 struct Track {
     updates: Vec<Update>,
     in_force: Vec<Option<[[f64; 4]; 4]>>,
@@ -161,7 +168,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
             }
             updates.push(u);
         }
-        in_force.push(t.correction().map(|(_, c)| c));
+        in_force.push(t.correction_at(p.swath.time_utc_ns));
     }
     Track { updates, in_force }
 }
@@ -199,35 +206,61 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     v[((v.len() - 1) as f64 * q).round() as usize]
 }
 
-/// Per-ping median error of the wreck soundings under the correction in force.
-fn wreck_errors(run: &Run, tr: &Track) -> (Vec<f64>, Vec<f64>) {
-    let mut all = Vec::new();
-    let mut raw = Vec::new();
+/// Errors of the wreck soundings under the correction in force, from the
+/// first accepted correction on.
+struct WreckErrors {
+    /// Corrected sounding to truth (range noise included).
+    corrected: Vec<f64>,
+    /// The same soundings uncorrected.
+    raw: Vec<f64>,
+    /// The correction's own error: the navigation-only position corrected, to truth.
+    navigation: Vec<f64>,
+    /// What a perfect correction would leave: the sonar's range noise.
+    floor: Vec<f64>,
+}
+
+fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
+    let mut e = WreckErrors {
+        corrected: Vec::new(),
+        raw: Vec::new(),
+        navigation: Vec::new(),
+        floor: Vec::new(),
+    };
     for (p, c) in run.pings.iter().zip(&tr.in_force) {
         let Some(c) = c else { continue };
-        for ((s, t), w) in p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck) {
+        for (((s, t), w), n) in
+            p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck).zip(&p.nav_only)
+        {
             let (Some(t), true) = (t, *w) else { continue };
             let r = [s.easting, s.northing, -s.depth];
-            all.push(dist(tracker::transform(c, r), *t));
-            raw.push(dist(r, *t));
+            e.corrected.push(dist(tracker::transform(c, r), *t));
+            e.raw.push(dist(r, *t));
+            e.navigation.push(dist(tracker::transform(c, *n), *t));
+            e.floor.push(dist(r, *n));
         }
     }
-    (all, raw)
+    e
+}
+
+fn within(v: &[f64], d: f64) -> f64 {
+    100.0 * v.iter().filter(|&&x| x <= d).count() as f64 / v.len().max(1) as f64
 }
 
 fn summary(name: &str, run: &Run, tr: &Track) {
     let accepted = tr.updates.iter().filter(|u| u.accepted).count();
     let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
-    let (mut e, mut raw) = wreck_errors(run, tr);
-    let within = e.iter().filter(|&&x| x <= 0.02).count() as f64 / e.len().max(1) as f64;
+    let mut e = wreck_errors(run, tr);
     println!(
-        "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m)",
+        "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m); correction error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
         tr.updates.len(),
-        percentile(&mut e, 0.5),
-        percentile(&mut e, 0.95),
-        percentile(&mut e, 1.0),
-        100.0 * within,
-        percentile(&mut raw, 0.5),
+        percentile(&mut e.corrected, 0.5),
+        percentile(&mut e.corrected, 0.95),
+        percentile(&mut e.corrected, 1.0),
+        within(&e.corrected, 0.02),
+        percentile(&mut e.raw, 0.5),
+        percentile(&mut e.navigation, 0.5),
+        percentile(&mut e.navigation, 0.95),
+        within(&e.navigation, 0.02),
     );
 }
 
@@ -270,7 +303,7 @@ fn acquires_on_the_first_pass_and_tracks_nominal() {
     let (run, tr, t) = acquisition_and_accuracy("nominal", 45.0);
     // Nominal drift is tiny over 45 s (raw ~4 cm at the wreck); the bound
     // here is what the tracker achieves today, not the 2 cm target.
-    let (mut e, _) = wreck_errors(&run, &tr);
+    let mut e = wreck_errors(&run, &tr).corrected;
     assert!(percentile(&mut e, 0.5) < 0.08);
     assert!(t.counts().accepted >= 5, "{:?}", t.counts());
 }
@@ -278,8 +311,8 @@ fn acquires_on_the_first_pass_and_tracks_nominal() {
 #[test]
 fn acquires_on_the_first_pass_and_tracks_hard() {
     let (run, tr, t) = acquisition_and_accuracy("hard", 45.0);
-    let (mut e, mut raw) = wreck_errors(&run, &tr);
-    assert!(percentile(&mut e, 0.5) < percentile(&mut raw, 0.5));
+    let mut e = wreck_errors(&run, &tr);
+    assert!(percentile(&mut e.corrected, 0.5) < percentile(&mut e.raw, 0.5));
     assert!(t.counts().accepted >= 3, "{:?}", t.counts());
 }
 
@@ -358,59 +391,130 @@ fn a_model_of_another_site_never_acquires() {
     assert!(why.contains("match") || why.contains("quality") || why.contains("jump"), "{why}");
 }
 
-/// Over 20 seeds of the first 25 s (the first pass over the wreck): accepted updates that make the
-/// wreck soundings worse than the update's own covariance allows
-/// (median error up by more than 3 sigma + 5 mm over the next second of
-/// pings, compared with the correction it replaced). Slow (minutes):
-/// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
-#[test]
-#[ignore]
-fn no_accepted_update_makes_the_wreck_worse_over_20_seeds() {
-    let mut worse_total = 0;
-    let mut accepted_total = 0;
-    for seed in 0..20u64 {
-        let mut s = short(scenario(if seed % 2 == 0 { "nominal" } else { "hard" }), 25.0);
-        s.seed = 1000 + seed;
+/// What a set of seeded runs of one scenario gave.
+#[derive(Default)]
+struct Seeded {
+    accepted: usize,
+    /// Accepted updates that made the wreck worse than their covariance allows.
+    worse: usize,
+    corrected: Vec<f64>,
+    navigation: Vec<f64>,
+    raw: Vec<f64>,
+    floor: Vec<f64>,
+    /// Seeds whose first accepted correction came later than 2 s after the first pass.
+    late: usize,
+}
+
+/// Runs `seeds` seeds of the first `seconds` of a scenario and scores every
+/// accepted update: it makes the wreck worse when, over the pings until
+/// the next accepted update (at most a second), the median correction
+/// error under it exceeds the one under the correction it replaced
+/// (carried forward the same way) by more than 3 sigma of its covariance
+/// plus 5 mm.
+fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
+    let mut out = Seeded::default();
+    for seed in seeds {
+        let mut s = short(scenario(name), seconds);
+        s.seed = seed;
         let run = simulate(s, 0.0);
         let mut t = tracker_for(&run, true, quick());
         let tr = track(&run, &mut t);
         let accepted: Vec<&Update> = tr.updates.iter().filter(|u| u.accepted).collect();
+        let in_force = |u: &Update, at: i64| {
+            let dt = t.extrapolation_s(at - u.time_utc_ns);
+            tracker::carried_forward(&rows(&u.transform), &u.drift_mps, dt)
+        };
         let mut worse = 0;
-        for pair in accepted.windows(2) {
-            let (a, b) = (rows(&pair[0].transform), rows(&pair[1].transform));
-            let from = pair[1].time_utc_ns;
+        for (k, pair) in accepted.windows(2).enumerate() {
+            let (a, b) = (pair[0], pair[1]);
+            let from = b.time_utc_ns;
+            let until =
+                accepted.get(k + 2).map_or(i64::MAX, |n| n.time_utc_ns).min(from + 1_000_000_000);
             let (mut ea, mut eb) = (Vec::new(), Vec::new());
-            for p in run.pings.iter().filter(|p| {
-                p.swath.time_utc_ns >= from && p.swath.time_utc_ns < from + 1_000_000_000
-            }) {
-                for ((x, tt), w) in p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck) {
+            for p in run
+                .pings
+                .iter()
+                .filter(|p| p.swath.time_utc_ns >= from && p.swath.time_utc_ns < until)
+            {
+                let (ca, cb) = (in_force(a, p.swath.time_utc_ns), in_force(b, p.swath.time_utc_ns));
+                for ((tt, w), n) in p.truth.iter().zip(&p.on_wreck).zip(&p.nav_only) {
                     let (Some(tt), true) = (tt, *w) else { continue };
-                    let r = [x.easting, x.northing, -x.depth];
-                    ea.push(dist(tracker::transform(&a, r), *tt));
-                    eb.push(dist(tracker::transform(&b, r), *tt));
+                    ea.push(dist(tracker::transform(&ca, *n), *tt));
+                    eb.push(dist(tracker::transform(&cb, *n), *tt));
                 }
             }
             if ea.len() < 50 {
                 continue;
             }
-            let c = &pair[1].covariance;
+            let c = &b.covariance;
             let sigma = (c[0].max(c[7]).max(c[14])).sqrt();
             let rise = percentile(&mut eb, 0.5) - percentile(&mut ea, 0.5);
             if rise > 3.0 * sigma + 0.005 {
                 worse += 1;
             }
         }
-        let (mut e, _) = wreck_errors(&run, &tr);
+        let pass = first_pass_end(&run);
+        if accepted.first().is_none_or(|u| u.time_utc_ns > pass + 2_000_000_000) {
+            out.late += 1;
+        }
+        let mut e = wreck_errors(&run, &tr);
         println!(
-            "seed {}: {} accepted, {worse} made the wreck worse; wreck median {:.4} m p95 {:.4} m",
-            1000 + seed,
+            "{name} seed {seed}: {} accepted, {worse} made the wreck worse; correction error median {:.4} m p95 {:.4} m; soundings median {:.4} m",
             accepted.len(),
-            percentile(&mut e, 0.5),
-            percentile(&mut e, 0.95)
+            percentile(&mut e.navigation, 0.5),
+            percentile(&mut e.navigation, 0.95),
+            percentile(&mut e.corrected, 0.5),
         );
-        worse_total += worse;
-        accepted_total += accepted.len();
+        out.worse += worse;
+        out.accepted += accepted.len();
+        out.corrected.append(&mut e.corrected);
+        out.navigation.append(&mut e.navigation);
+        out.raw.append(&mut e.raw);
+        out.floor.append(&mut e.floor);
     }
-    println!("20 seeds: {accepted_total} accepted updates, {worse_total} made the wreck worse");
-    assert_eq!(worse_total, 0);
+    let n = &mut out.navigation;
+    let (nm, np) = (percentile(n, 0.5), percentile(n, 0.95));
+    let c = &mut out.corrected;
+    let (cm, cp) = (percentile(c, 0.5), percentile(c, 0.95));
+    println!(
+        "{name}: {} accepted updates, {} made the wreck worse, {} late first corrections; wreck from the first accepted correction on: correction error median {nm:.4} m, p95 {np:.4} m, {:.1} % within 2 cm; corrected soundings median {cm:.4} m, p95 {cp:.4} m, {:.1} % within 2 cm (raw median {:.4} m; range noise alone: median {:.4} m, {:.1} % within 2 cm)",
+        out.accepted,
+        out.worse,
+        out.late,
+        within(&out.navigation, 0.02),
+        within(&out.corrected, 0.02),
+        percentile(&mut out.raw, 0.5),
+        percentile(&mut out.floor, 0.5),
+        within(&out.floor, 0.02),
+    );
+    out
+}
+
+/// Four seeds each of nominal and hard, the first 20 s (the first pass
+/// over the wreck): no accepted update makes the wreck worse, every first
+/// correction comes in time, and the correction's own error is within the
+/// 2 cm the survey needs at the median. The 20-seed figures come from the
+/// ignored test below.
+#[test]
+fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
+    for name in ["nominal", "hard"] {
+        let mut r = seeded(name, 2000..2004, 20.0);
+        assert_eq!(r.worse, 0, "{name}");
+        assert_eq!(r.late, 0, "{name}");
+        assert!(r.accepted >= 20, "{name}: {}", r.accepted);
+        assert!(percentile(&mut r.navigation, 0.5) < 0.02, "{name}");
+    }
+}
+
+/// The same over 20 seeds per scenario and 50 s (two passes over the
+/// wreck, a gap between them), for the figures. Slow (minutes):
+/// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
+#[test]
+#[ignore]
+fn no_accepted_update_makes_the_wreck_worse_over_20_seeds_per_scenario() {
+    for name in ["nominal", "hard"] {
+        let r = seeded(name, 1000..1020, 50.0);
+        assert_eq!(r.worse, 0, "{name}");
+        assert_eq!(r.late, 0, "{name}");
+    }
 }
