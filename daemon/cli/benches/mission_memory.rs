@@ -11,7 +11,7 @@
 //!
 //! `cargo bench -p seafuse-cli --bench mission_memory` runs 120 simulated
 //! minutes of the nominal survey flown as repeated crosshatch passes over
-//! the wreck (lines 0.05 m apart, so every line crosses it), thinned to
+//! the wreck (lines 0.5 m apart, the closest the simulator flies, so lines cross the wreck for about the first and last half hour of each direction), thinned to
 //! `--ping-hz 5` (of the MB2250's 30; all 512 beams) and `--rate-hz 0.5`
 //! registration updates per second of data (of 2), so it finishes in
 //! minutes on two shared cores. `-- --minutes M --ping-hz H --rate-hz R
@@ -74,14 +74,21 @@ fn main() {
     let rate_hz: f64 = arg("--rate-hz").and_then(|v| v.parse().ok()).unwrap_or(0.5);
     let sample_min: f64 = arg("--sample-min").and_then(|v| v.parse().ok()).unwrap_or(10.0);
 
-    // A line with its run-in, run-out and turn takes about 39 s.
-    let lines = ((minutes * 60.0 / 39.0 / 2.0).ceil() as u32).max(1);
-    let text = NOMINAL
-        .replace("ping_period_s = 0.05", &format!("ping_period_s = {}", 1.0 / ping_hz))
-        .replace("line_spacing_m = 4.0", "line_spacing_m = 0.05")
-        .replace("lines_per_direction = 4", &format!("lines_per_direction = {lines}"));
-    let scenario = Scenario::from_toml(&text, "mission_memory.toml").unwrap();
-    let sim = Simulation::new(scenario).unwrap();
+    let mission = |lines: u32| {
+        let text = NOMINAL
+            .replace("ping_period_s = 0.05", &format!("ping_period_s = {}", 1.0 / ping_hz))
+            .replace("line_spacing_m = 4.0", "line_spacing_m = 0.5")
+            .replace("lines_per_direction = 4", &format!("lines_per_direction = {lines}"));
+        Simulation::new(Scenario::from_toml(&text, "mission_memory.toml").unwrap()).unwrap()
+    };
+    // Lines each way until the mission lasts long enough (a line with its
+    // run-in, run-out and turn takes about half a minute).
+    let mut lines = ((minutes * 60.0 / 40.0 / 2.0).ceil() as u32).max(1);
+    let mut sim = mission(lines);
+    while sim.duration() < minutes * 60.0 {
+        lines += ((minutes * 60.0 - sim.duration()) / 30.0 / 2.0).ceil().max(1.0) as u32;
+        sim = mission(lines);
+    }
     let dir = tempfile::tempdir().unwrap();
     let mut config = seafuse_cli::demo::config_for(&sim);
     seafuse_cli::demo_onboard::configure(&sim, dir.path(), &mut config).unwrap();
