@@ -12,7 +12,8 @@
 //! `cargo bench -p seafuse-cli --bench service_load` (`-- --lines N` for
 //! a shorter survey, default 4 each way; `-- --speed F` for another rate
 //! factor, default 10; `-- --fsync none|data|full` for another sync policy;
-//! `-- --registration off|on|both`, default both).
+//! `-- --registration off|on|both`, default both; `-- --extra TOML` appends
+//! to the service's config, `\n` for new lines).
 
 #[path = "../../../tests/tests/support/feed.rs"]
 mod feed;
@@ -127,6 +128,7 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
     let mut max_p99 = 0.0f64;
     let mut last_pings = 0;
     let mut dropped_live = Vec::new();
+    let mut states = Vec::new();
     while !feed_thread.is_finished() {
         std::thread::sleep(Duration::from_secs(1));
         if let Some(s) = feed::try_status(&socket) {
@@ -145,6 +147,14 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
                 if let Some(d) = r["registration"]["dropped_swaths"].as_u64() {
                     dropped_live.push(d);
                 }
+                states.push(
+                    r["registration"]["state"]
+                        .as_str()
+                        .unwrap_or("?")
+                        .chars()
+                        .next()
+                        .unwrap_or('?'),
+                );
             }
         }
     }
@@ -186,6 +196,13 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
         "  processed  {} pings, {} soundings, {} no-nav; caught up {catch_up_s:.1} s after the feed ended",
         p["pings"], p["soundings"], p["no_nav_pings"]
     );
+    println!(
+        "  p99 series {:?} ms (1 s samples)",
+        p99s.iter().map(|v| v.round()).collect::<Vec<_>>()
+    );
+    if registration {
+        println!("  state      {:?} (registration state per sample)", states);
+    }
     let figures_p50 = percentile(&mut p50s, 0.5);
     let figures_p99 = percentile(&mut p99s, 0.5);
     println!(
@@ -247,7 +264,11 @@ fn main() {
     let speed: f64 = arg("--speed").and_then(|v| v.parse().ok()).unwrap_or(10.0);
     let lines: u32 = arg("--lines").and_then(|v| v.parse().ok()).unwrap_or(4);
     // e.g. `--fsync none` to see what the disk's syncs cost.
-    let log_extra = arg("--fsync").map(|f| format!("fsync = \"{f}\"")).unwrap_or_default();
+    let mut log_extra = arg("--fsync").map(|f| format!("fsync = \"{f}\"")).unwrap_or_default();
+    // More TOML for the service's config, e.g. `--extra "[coverage]\nenabled = false"`.
+    if let Some(extra) = arg("--extra") {
+        log_extra = format!("{log_extra}\n{}", extra.replace("\\n", "\n"));
+    }
     let modes: &[bool] = match arg("--registration").map(String::as_str) {
         Some("off") => &[false],
         Some("on") => &[true],
