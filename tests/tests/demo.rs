@@ -1,6 +1,6 @@
 //! The README's first command end to end: `seafuse demo` simulates the
-//! nominal survey, replays it through the pipeline and must stay within
-//! its bounds against the simulator's truth.
+//! nominal survey, replays it through the pipeline with the on-board
+//! tracker and must stay within its bounds against the simulator's truth.
 
 use std::process::Command;
 
@@ -33,7 +33,14 @@ fn demo_runs_within_bounds() {
         c["ping_time"]["pps"].as_u64().unwrap() as f64 > 0.9 * r["pings"].as_f64().unwrap(),
         "{c}"
     );
-    for f in ["raw_log", "processed_log", "fused_cloud"] {
+    // The on-board tracker runs by default and is scored against truth.
+    let o = &r["onboard"];
+    assert!(o["accepted"].as_u64().unwrap() > 0, "{o}");
+    assert!(
+        o["wreck_error_median_m"].as_f64().unwrap() < o["wreck_raw_median_m"].as_f64().unwrap(),
+        "{o}"
+    );
+    for f in ["raw_log", "processed_log", "fused_cloud", "config"] {
         assert!(std::path::Path::new(r[f].as_str().unwrap()).is_file(), "{f}: {r}");
     }
 }

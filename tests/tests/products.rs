@@ -114,7 +114,8 @@ fn gap_survey() -> Run {
     let out = dir.path().join("demo");
     let scenario = seafuse_fixtures::repo_root().join("sim/scenarios/gap.toml");
     let demo = Command::new(env!("CARGO_BIN_EXE_seafuse"))
-        .args(["demo", "--json", "--scenario", s(&scenario), "--out", s(&out)])
+        // As before the demo ran the on-board tracker by default.
+        .args(["demo", "--json", "--no-onboard", "--scenario", s(&scenario), "--out", s(&out)])
         .output()
         .unwrap();
     // The demo's own bounds (recall, registration) are not this test's business; its files are.

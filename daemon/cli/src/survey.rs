@@ -7,6 +7,7 @@
 //! accepted update at or before the ping). The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
+//!    or else `registration.placement` of `--config`, when that file exists;
 //! 2. the model file itself when its coordinates are UTM-sized
 //!    (georeferenced model): `P` = identity;
 //! 3. the inverse of the last accepted correction in the log (the model is
@@ -42,7 +43,8 @@ pub struct ModelArgs {
     /// The model's placement on the UTM grid: 16 numbers, row-major 4×4, model frame → UTM.
     #[arg(long)]
     pub model_to_utm: Option<PathBuf>,
-    /// The seafused configuration the log was recorded with (for `registration.model`).
+    /// The seafused configuration the log was recorded with (for
+    /// `registration.model` and `registration.placement`).
     #[arg(long, default_value = "/etc/seafuse/seafused.toml")]
     pub config: PathBuf,
 }
@@ -131,6 +133,16 @@ pub fn model_path(args: &ModelArgs) -> anyhow::Result<Option<PathBuf>> {
     Ok(config.registration.model.clone())
 }
 
+/// `registration.placement` of `--config`, when the file exists and has one.
+pub fn configured_placement(args: &ModelArgs) -> anyhow::Result<Option<[[f64; 4]; 4]>> {
+    if !args.config.is_file() {
+        return Ok(None);
+    }
+    let config = seafuse_config::Config::load(&args.config)
+        .with_context(|| format!("cannot read {}", args.config.display()))?;
+    Ok(config.registration.placement.map(|p| p.model_to_world()))
+}
+
 pub fn read_matrix(path: &Path) -> anyhow::Result<[[f64; 4]; 4]> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
@@ -176,6 +188,9 @@ pub fn load_model(args: &ModelArgs, survey: &Survey) -> anyhow::Result<Option<Mo
     let cloud = cloud::read_cloud(&path)?;
     let (to_utm, placement, reg) = if let Some(file) = &args.model_to_utm {
         (read_matrix(file)?, format!("placed on the grid by {}", file.display()), None)
+    } else if let Some(m) = configured_placement(args)? {
+        let by = format!("placed by registration.placement of {}", args.config.display());
+        (m, by, None)
     } else if looks_georeferenced(&cloud) {
         (fusion::IDENTITY, "georeferenced (UTM coordinates in the file)".to_string(), None)
     } else if let Some(last) = survey.track.last() {
