@@ -49,6 +49,9 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
 struct Figures {
     p50: f64,
     p99: f64,
+    /// p99 of the service's window at the last sample: the last 4096 pings,
+    /// well after start-up (model loading) in a full-length run.
+    p99_last: f64,
     worst_p99: f64,
     cpu_percent: f64,
     peak_rss_mib: f64,
@@ -129,6 +132,7 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
     let mut last_pings = 0;
     let mut dropped_live = Vec::new();
     let mut states = Vec::new();
+    let mut queued = Vec::new();
     while !feed_thread.is_finished() {
         std::thread::sleep(Duration::from_secs(1));
         if let Some(s) = feed::try_status(&socket) {
@@ -142,6 +146,7 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
                 max_p99 = max_p99.max(p99);
             }
             last_pings = pings;
+            queued.push(s["log"]["queued_kib"].as_u64().unwrap_or(0) / 1024);
             if registration {
                 let r = feed::ask(&socket, b"{\"request\":\"registration\"}\n");
                 if let Some(d) = r["registration"]["dropped_swaths"].as_u64() {
@@ -200,9 +205,11 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
         "  p99 series {:?} ms (1 s samples)",
         p99s.iter().map(|v| v.round()).collect::<Vec<_>>()
     );
+    println!("  log queue  {queued:?} MiB (per sample)");
     if registration {
         println!("  state      {:?} (registration state per sample)", states);
     }
+    let p99_last = p99s.last().copied().unwrap_or(f64::NAN);
     let figures_p50 = percentile(&mut p50s, 0.5);
     let figures_p99 = percentile(&mut p99s, 0.5);
     println!(
@@ -243,6 +250,7 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
     println!("  exit       {exit:?}");
     assert!(sonar_ok && ins_ok, "raw data lost: logged {raw:?}, fed {report:?}");
     Figures {
+        p99_last,
         p50: figures_p50,
         p99: figures_p99,
         worst_p99: max_p99,
@@ -278,14 +286,15 @@ fn main() {
         modes.iter().map(|&r| (r, run_once(speed, lines, &log_extra, r))).collect();
     println!("service_load summary ({speed}x, {lines} lines each way)");
     println!(
-        "  registration | p50 ms | p99 ms | worst p99 ms | cpu % | peak RSS MiB | pings | dropped processed | updates (accepted) | compute median / max / total | tracker swaths dropped"
+        "  registration | p50 ms | p99 ms | p99 last window ms | worst p99 ms | cpu % | peak RSS MiB | pings | dropped processed | updates (accepted) | compute median / max / total | tracker swaths dropped"
     );
     for (r, f) in &runs {
         println!(
-            "  {:<12} | {:>6.2} | {:>6.2} | {:>12.2} | {:>5.0} | {:>12.1} | {:>5} | {:>17} | {:>7} ({:>4}) | {:.1} ms / {:.1} ms / {:.1} s | {} (live max {})",
+            "  {:<12} | {:>6.2} | {:>6.2} | {:>18.2} | {:>12.2} | {:>5.0} | {:>12.1} | {:>5} | {:>17} | {:>7} ({:>4}) | {:.1} ms / {:.1} ms / {:.1} s | {} (live max {})",
             if *r { "on" } else { "off" },
             f.p50,
             f.p99,
+            f.p99_last,
             f.worst_p99,
             f.cpu_percent,
             f.peak_rss_mib,
