@@ -3,8 +3,9 @@
 //! photogrammetry model and where it sits, and the fused soundings.
 //!
 //! Frames. Soundings are logged raw on the UTM grid. A correction maps a
-//! raw sounding into the model's frame (the contract in `notes`: latest
-//! accepted update at or before the ping). The model's placement on the UTM
+//! raw sounding to its corrected place on the UTM grid (the latest
+//! accepted update at or before the ping; `onboard::tracker`'s `C = P · T`),
+//! which equals the model's frame only for a georeferenced model. The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
 //!    or else `registration.placement` of `--config`, when that file exists;
@@ -258,9 +259,12 @@ pub fn fused_soundings(
         for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {
             let raw = [s.easting, s.northing, -s.depth];
             let (utm, in_model) = match (correction, model) {
+                // An on-board correction maps raw UTM to corrected UTM
+                // (`onboard::tracker`: C = P · T); the model frame is then
+                // the placement's inverse away.
                 (Some(t), Some((m, _))) => {
-                    let q = transform_point(t, raw);
-                    (transform_point(&m.to_utm, q), Some(q))
+                    let u = transform_point(t, raw);
+                    (u, Some(transform_point(&m.from_utm, u)))
                 }
                 // No model to place it: the correction's frame is the only frame there is.
                 (Some(t), None) => (transform_point(t, raw), None),
