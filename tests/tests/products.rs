@@ -138,7 +138,8 @@ fn survey(scenario: Option<&str>) -> Run {
         seafuse_fixtures::repo_root().join(scenario.unwrap_or("sim/scenarios/nominal.toml"));
     let mut args = vec!["demo", "--json", "--out", s(&out)];
     if !scenario.ends_with("nominal.toml") {
-        args.extend_from_slice(&["--scenario", s(&scenario)]);
+        // Coverage needs no corrections; the service run below tracks on its own.
+        args.extend_from_slice(&["--no-onboard", "--scenario", s(&scenario)]);
     }
     let demo = Command::new(env!("CARGO_BIN_EXE_seafuse")).args(&args).output().unwrap();
     // The demo's own bounds (recall, registration) are not this test's business; its files are.
