@@ -292,10 +292,15 @@ pub struct Correction {
     pub time_utc_ns: i64,
     pub accepted: bool,
     pub state: String,
-    /// Row-major 4×4: raw sounding (easting, northing, z up) to the model frame.
+    /// Row-major 4×4: raw sounding (easting, northing, z up) to corrected,
+    /// on the UTM grid (`onboard::tracker`'s `C = P · T`).
     pub transform: [[f64; 4]; 4],
     pub fitness: Option<f64>,
     pub inlier_rmse: Option<f64>,
+    /// Drift of the correction, m/s (easting, northing, up); zero when not logged.
+    pub drift_mps: [f64; 3],
+    /// How far ahead the drift is carried, s (unbounded when not logged).
+    pub max_extrapolation_s: f64,
 }
 
 /// Parses one correction message (see the contract in the README); the
@@ -324,6 +329,23 @@ pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
         _ => return Err("transform: expected 16 numbers (row-major 4x4)".into()),
     }
     let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+    let mut drift_mps = [0.0; 3];
+    if let Some(d) = v.get("drift_mps").filter(|d| !d.is_null()) {
+        let d = d.as_array().filter(|d| d.len() == 3).ok_or("drift_mps: expected 3 numbers")?;
+        for (k, (x, out)) in d.iter().zip(&mut drift_mps).enumerate() {
+            *out = x
+                .as_f64()
+                .filter(|x| x.is_finite())
+                .ok_or_else(|| format!("drift_mps[{k}]: not a finite number"))?;
+        }
+    }
+    let max_extrapolation_s = match v.get("max_extrapolation_s").filter(|x| !x.is_null()) {
+        None => f64::INFINITY,
+        Some(x) => x
+            .as_f64()
+            .filter(|x| *x >= 0.0)
+            .ok_or("max_extrapolation_s: expected a number of seconds >= 0")?,
+    };
     Ok(Correction {
         time_utc_ns,
         accepted,
@@ -331,6 +353,8 @@ pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
         transform,
         fitness: num("fitness"),
         inlier_rmse: num("inlier_rmse"),
+        drift_mps,
+        max_extrapolation_s,
     })
 }
 
@@ -338,21 +362,20 @@ pub const IDENTITY: [[f64; 4]; 4] =
     [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
 
 /// Accepted corrections by time: a sounding with ping time t takes the
-/// transform of the latest accepted update with time ≤ t, none before the first.
+/// latest accepted update with time ≤ t carried forward to t at its drift
+/// rate (the rule `/mbes/fused` applies on board,
+/// [`crate::onboard::tracker::carried_forward`]), none before the first.
 #[derive(Debug, Clone, Default)]
 pub struct CorrectionTrack {
-    accepted: Vec<(i64, [[f64; 4]; 4])>,
+    accepted: Vec<Correction>,
 }
 
 impl CorrectionTrack {
     pub fn new<'a>(corrections: impl IntoIterator<Item = &'a Correction>) -> Self {
-        let mut accepted: Vec<(i64, [[f64; 4]; 4])> = corrections
-            .into_iter()
-            .filter(|c| c.accepted)
-            .map(|c| (c.time_utc_ns, c.transform))
-            .collect();
+        let mut accepted: Vec<Correction> =
+            corrections.into_iter().filter(|c| c.accepted).cloned().collect();
         // Stable: two updates at one time keep log order, and the later wins.
-        accepted.sort_by_key(|(t, _)| *t);
+        accepted.sort_by_key(|c| c.time_utc_ns);
         CorrectionTrack { accepted }
     }
 
@@ -364,13 +387,12 @@ impl CorrectionTrack {
         self.accepted.len()
     }
 
-    pub fn at(&self, time_utc_ns: i64) -> Option<&[[f64; 4]; 4]> {
-        let n = self.accepted.partition_point(|(t, _)| *t <= time_utc_ns);
-        n.checked_sub(1).and_then(|i| self.accepted.get(i)).map(|(_, m)| m)
-    }
-
-    pub fn last(&self) -> Option<&[[f64; 4]; 4]> {
-        self.accepted.last().map(|(_, m)| m)
+    /// The correction for a ping at `time_utc_ns`.
+    pub fn at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
+        let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
+        let c = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
+        let dt = ((time_utc_ns - c.time_utc_ns) as f64 * 1e-9).clamp(0.0, c.max_extrapolation_s);
+        Some(crate::onboard::tracker::carried_forward(&c.transform, &c.drift_mps, dt))
     }
 }
 
@@ -482,6 +504,24 @@ mod tests {
         let rejected = serde_json::json!({"time_utc_ns": 1, "accepted": false, "transform": null});
         assert_eq!(parse_correction(&rejected).unwrap().transform, IDENTITY);
         assert!(parse_correction(&serde_json::json!({})).unwrap_err().contains("time_utc_ns"));
+    }
+
+    #[test]
+    fn corrections_are_carried_forward_at_their_drift_up_to_the_cap() {
+        let mut v = serde_json::json!({"time_utc_ns": 1_000_000_000i64, "accepted": true,
+            "transform": [1.0, 0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            "drift_mps": [0.01, -0.02, 0.0], "max_extrapolation_s": 10.0});
+        let cs = [parse_correction(&v).unwrap()];
+        let track = CorrectionTrack::new(&cs);
+        let at = |s: f64| track.at((s * 1e9) as i64).unwrap();
+        assert_eq!(at(1.0)[0][3], 0.5);
+        assert!((at(3.0)[0][3] - 0.52).abs() < 1e-12 && (at(3.0)[1][3] + 0.04).abs() < 1e-12);
+        // Past the cap the correction stays where the cap left it.
+        assert!((at(100.0)[0][3] - 0.6).abs() < 1e-12, "{:?}", at(100.0));
+        v["drift_mps"] = serde_json::json!([0.1]);
+        assert!(parse_correction(&v).unwrap_err().contains("drift_mps"));
+        v["drift_mps"] = serde_json::json!([0.1, 0.0, "x"]);
+        assert!(parse_correction(&v).unwrap_err().contains("drift_mps[2]"));
     }
 
     #[test]

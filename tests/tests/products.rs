@@ -111,10 +111,12 @@ fn read_back_result(path: &Path, child: std::process::Child) -> Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
-fn swath_soundings(log: &Path) -> u64 {
-    LogReader::open(log)
+/// Soundings on `/mbes/swath` over every file of a log directory.
+fn swath_soundings(log_dir: &Path) -> u64 {
+    seafuse::log::log_files_in(log_dir)
         .unwrap()
-        .with_topics([SWATH_TOPIC])
+        .iter()
+        .flat_map(|f| LogReader::open(f).unwrap().with_topics([SWATH_TOPIC]))
         .map(|m| match m.unwrap().decode().unwrap() {
             Decoded::Swath(s) => s.soundings.len() as u64,
             _ => 0,
@@ -145,7 +147,8 @@ fn survey(scenario: Option<&str>) -> Run {
     // The demo's own bounds (recall, registration) are not this test's business; its files are.
     let r: Value = serde_json::from_slice(&demo.stdout)
         .unwrap_or_else(|_| panic!("{}", String::from_utf8_lossy(&demo.stderr)));
-    let log = PathBuf::from(r["processed_log"].as_str().unwrap());
+    // The replay's log directory: export and report take all of its files.
+    let log = PathBuf::from(r["processed_log"].as_str().unwrap()).parent().unwrap().to_path_buf();
     let raw = PathBuf::from(r["raw_log"].as_str().unwrap());
     let sim = Simulation::new(Scenario::from_file(&scenario).unwrap()).unwrap();
     Run { _dir: dir, out, log, raw, sim }
@@ -171,12 +174,10 @@ fn export_of_the_nominal_demo_reads_back_in_independent_readers() {
     assert_eq!(summary["multibeam"].as_u64(), Some(swath_soundings), "{summary}");
     assert_eq!(summary["photogrammetry"].as_u64(), Some(model_points), "{summary}");
     assert_eq!(summary["epsg"].as_u64(), Some(32633), "{summary}");
-    assert_eq!(summary["corrected"].as_u64(), Some(0), "no corrections in a demo log: {summary}");
-    let notes = summary["notes"].to_string();
-    assert!(
-        notes.contains("uncorrected"),
-        "the export must say the soundings are uncorrected: {notes}"
-    );
+    // The demo's replay runs the on-board tracker: from its first accepted
+    // update on, the soundings are exported corrected.
+    let corrected = summary["corrected"].as_u64().unwrap();
+    assert!(corrected > swath_soundings / 2, "{corrected} corrected: {summary}");
     let matched = summary["matched"].as_u64().unwrap();
     assert!(matched > 200_000, "soundings over the model: {summary}");
     if !python_has("laspy, lazrs, plyfile, numpy") {

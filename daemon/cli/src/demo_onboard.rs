@@ -83,25 +83,17 @@ pub fn score(
             continue;
         }
         updates += 1;
-        if v["accepted"].as_bool() == Some(true) {
-            let t = v["time_utc_ns"].as_i64().unwrap_or(i64::MAX);
-            let Some(a) = v["transform"].as_array() else { continue };
-            let f: Vec<f64> = a.iter().filter_map(|x| x.as_f64()).collect();
-            let d: Vec<f64> = v["drift_mps"]
-                .as_array()
-                .map(|a| a.iter().filter_map(|x| x.as_f64()).collect())
-                .unwrap_or_default();
-            let drift = [0, 1, 2].map(|k| d.get(k).copied().unwrap_or(0.0));
-            if f.len() == 16 {
-                let m: [[f64; 4]; 4] =
-                    std::array::from_fn(|i| std::array::from_fn(|j| f[i * 4 + j]));
-                accepted.push((t, m, drift));
-            }
+        let c = seafuse::fusion::parse_correction(&v)
+            .map_err(|e| anyhow::anyhow!("{REGISTRATION_TOPIC}: {e}"))?;
+        if c.accepted {
+            accepted.push(c);
         }
     }
-    accepted.sort_by_key(|a| a.0);
+    accepted.sort_by_key(|c| c.time_utc_ns);
     let since = |ns: i64| (ns - sim.start_utc_ns) as f64 * 1e-9;
-    let max_extrapolation_s = seafuse_config::OnboardConfig::default().max_extrapolation_s;
+    // The same rule as /mbes/fused and `seafuse export`: the latest accepted
+    // update carried forward to the ping at its drift rate.
+    let track = seafuse::fusion::CorrectionTrack::new(&accepted);
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
     let mut pass: Option<(i64, i64)> = None;
     let mut pass_done = false;
@@ -122,12 +114,7 @@ pub fn score(
                 pass_done = true;
             }
         }
-        let k = accepted.partition_point(|a| a.0 <= s.time_utc_ns);
-        let Some((at, c, drift)) = k.checked_sub(1).and_then(|i| accepted.get(i)) else {
-            continue;
-        };
-        let dt = ((s.time_utc_ns - at) as f64 * 1e-9).clamp(0.0, max_extrapolation_s);
-        let c = &seafuse::onboard::tracker::carried_forward(c, drift, dt);
+        let Some(c) = &track.at(s.time_utc_ns) else { continue };
         for x in s.accepted() {
             let Some(b) = on_wreck(x.beam) else { continue };
             let r = [x.easting, x.northing, -x.depth];
@@ -142,7 +129,7 @@ pub fn score(
         accepted: accepted.len() as u64,
         rejected: updates - accepted.len() as u64,
         fused_swaths,
-        first_accepted_s: accepted.first().map(|a| since(a.0)),
+        first_accepted_s: accepted.first().map(|a| since(a.time_utc_ns)),
         first_pass_end_s: pass.map(|p| since(p.1)),
         wreck_error_median_m: percentile(&mut errors, 0.5),
         wreck_error_p95_m: percentile(&mut errors, 0.95),

@@ -28,8 +28,10 @@ pub enum Source {
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The processed log (MCAP) with `/mbes/swath` (and `/registration/correction`).
-    pub log: PathBuf,
+    /// The processed log (MCAP) with `/mbes/swath` (and `/registration/correction`):
+    /// its file, its files when it rotated (any order), or its directory.
+    #[arg(required = true)]
+    pub log: Vec<PathBuf>,
     /// Output file; the format follows the extension (.ply, .las, .laz,
     /// .xyz). Repeat it to write several formats from one pass over the log.
     #[arg(long, required = true)]
@@ -55,7 +57,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     for out in &args.out {
         CloudFormat::from_path(out)?;
     }
-    let survey = survey::read_survey(&args.log)?;
+    let survey = survey::read_survey(&survey::log_files(&args.log)?)?;
     let mut notes = Vec::new();
     let model = survey::load_model(&args.model, &survey)?;
     if model.is_none() && args.source != Source::Multibeam {

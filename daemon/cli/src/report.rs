@@ -26,8 +26,10 @@ use std::process::ExitCode;
 
 #[derive(Debug, clap::Args)]
 pub struct Args {
-    /// The processed log (MCAP).
-    pub log: PathBuf,
+    /// The processed log (MCAP): its file, its files when it rotated (any
+    /// order), or its directory.
+    #[arg(required = true)]
+    pub log: Vec<PathBuf>,
     /// Directory for report.html and report.json (created).
     #[arg(long)]
     pub out: PathBuf,
@@ -104,20 +106,22 @@ pub struct ReportNumbers {
 }
 
 /// The last `/health/modem` summary in the log, decoded from the bytes as sent.
-fn last_modem(log: &std::path::Path) -> anyhow::Result<Option<seafuse::modem::ModemStatus>> {
-    let reader = seafuse::log::LogReader::open(log)
-        .with_context(|| format!("cannot open {}", log.display()))?
-        .with_topics([seafuse::onsite::MODEM_TOPIC]);
+fn last_modem(logs: &[PathBuf]) -> anyhow::Result<Option<seafuse::modem::ModemStatus>> {
     let mut last = None;
-    for m in reader {
-        let m = m.with_context(|| format!("reading {}", log.display()))?;
-        if let seafuse::log::Decoded::Json(v) = m.decode()? {
-            let hex = v.get("hex").and_then(serde_json::Value::as_str).unwrap_or("");
-            let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
-                .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
-                .collect();
-            if let Some(s) = bytes.and_then(|b| seafuse::modem::ModemStatus::decode(&b).ok()) {
-                last = Some(s);
+    for log in logs {
+        let reader = seafuse::log::LogReader::open(log)
+            .with_context(|| format!("cannot open {}", log.display()))?
+            .with_topics([seafuse::onsite::MODEM_TOPIC]);
+        for m in reader {
+            let m = m.with_context(|| format!("reading {}", log.display()))?;
+            if let seafuse::log::Decoded::Json(v) = m.decode()? {
+                let hex = v.get("hex").and_then(serde_json::Value::as_str).unwrap_or("");
+                let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
+                    .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
+                    .collect();
+                if let Some(s) = bytes.and_then(|b| seafuse::modem::ModemStatus::decode(&b).ok()) {
+                    last = Some(s);
+                }
             }
         }
     }
@@ -138,7 +142,8 @@ fn stats(v: &mut [f64]) -> (f64, f64, f64) {
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
-    let survey = survey::read_survey(&args.log)?;
+    let logs = survey::log_files(&args.log)?;
+    let survey = survey::read_survey(&logs)?;
     let model = survey::load_model(&args.model, &survey)?
         .context("no photogrammetry model: give --model (or a --config with registration.model)")?;
     let fusion = survey::fusion_model(&model)?;
@@ -220,7 +225,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         })
         .collect();
     let numbers = ReportNumbers {
-        log: args.log.display().to_string(),
+        log: logs.iter().map(|l| l.display().to_string()).collect::<Vec<_>>().join(" "),
         model: model.path.display().to_string(),
         placement: model.placement.clone(),
         epsg: survey.epsg(),
@@ -243,7 +248,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         coverage: coverage.summary(),
         change: change.summary(),
-        onboard: last_modem(&args.log)?,
+        onboard: last_modem(&logs)?,
     };
 
     // Pictures.

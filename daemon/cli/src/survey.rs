@@ -67,13 +67,46 @@ impl Survey {
     }
 }
 
-/// Reads swaths and corrections from a processed log.
-pub fn read_survey(log: &Path) -> anyhow::Result<Survey> {
+/// The log files named on the command line, in the order the service wrote
+/// them: a directory stands for its `.mcap` files, and a shell glob's name
+/// order (`x-1.mcap` before `x.mcap`) is put right.
+pub fn log_files(logs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
+    let mut files = Vec::new();
+    for l in logs {
+        if l.is_dir() {
+            let found = seafuse::log::log_files_in(l)
+                .with_context(|| format!("cannot list {}", l.display()))?;
+            anyhow::ensure!(!found.is_empty(), "{}: no .mcap log files in it", l.display());
+            files.extend(found);
+        } else {
+            files.push(l.clone());
+        }
+    }
+    anyhow::ensure!(!files.is_empty(), "no log given");
+    seafuse::log::sort_log_files(&mut files);
+    Ok(files)
+}
+
+/// Reads swaths and corrections from the files of one processed log
+/// (several when it rotated), in the order written.
+pub fn read_survey(logs: &[PathBuf]) -> anyhow::Result<Survey> {
+    let mut swaths = Vec::new();
+    let mut corrections = Vec::new();
+    for log in logs {
+        read_into(log, &mut swaths, &mut corrections)?;
+    }
+    let log = logs.first().map_or(Path::new("log"), PathBuf::as_path);
+    finish_survey(log, swaths, corrections)
+}
+
+fn read_into(
+    log: &Path,
+    swaths: &mut Vec<seafuse::sounding::Swath>,
+    corrections: &mut Vec<Correction>,
+) -> anyhow::Result<()> {
     let reader = LogReader::open(log)
         .with_context(|| format!("cannot open {}", log.display()))?
         .with_topics([SWATH_TOPIC, CORRECTION_TOPIC]);
-    let mut swaths = Vec::new();
-    let mut corrections = Vec::new();
     for m in reader {
         let m = m.with_context(|| format!("reading {}", log.display()))?;
         match m.decode()? {
@@ -91,6 +124,14 @@ pub fn read_survey(log: &Path) -> anyhow::Result<Survey> {
             _ => {}
         }
     }
+    Ok(())
+}
+
+fn finish_survey(
+    log: &Path,
+    swaths: Vec<seafuse::sounding::Swath>,
+    corrections: Vec<Correction>,
+) -> anyhow::Result<Survey> {
     let utm_zone = swaths.first().map(|s| s.utm_zone);
     if let Some(z) = utm_zone
         && let Some(other) = swaths.iter().find(|s| s.utm_zone != z)
@@ -256,7 +297,7 @@ pub fn fused_soundings(
         };
         for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {
             let raw = [s.easting, s.northing, -s.depth];
-            let utm = correction.map_or(raw, |t| transform_point(t, raw));
+            let utm = correction.map_or(raw, |t| transform_point(&t, raw));
             if let Some((m, _)) = model {
                 in_model.push(transform_point(&m.from_utm, utm));
             }

@@ -92,6 +92,9 @@ pub struct Update {
     /// sounding `dt` seconds after this update is corrected by `transform`
     /// shifted by `drift_mps · dt` (see [`carried_forward`]).
     pub drift_mps: [f64; 3],
+    /// How far ahead `drift_mps` is carried: a sounding more than this
+    /// after the update takes the correction as it stood then.
+    pub max_extrapolation_s: f64,
 }
 
 /// Running counts for health.
@@ -370,6 +373,7 @@ impl Tracker {
             jump_sigma: None,
             centre_utm: self.centre.map_or([0.0; 3], |c| c.into()),
             drift_mps: self.last.as_ref().map_or([0.0; 3], |a| a.rate.into()),
+            max_extrapolation_s: self.config.max_extrapolation_s,
         }
     }
 
