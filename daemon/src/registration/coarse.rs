@@ -197,71 +197,34 @@ pub fn search(model: &HeightMap, soundings: &HeightMap, params: &SearchParams) -
     let steps = steps + steps % 2;
     let yaws: Vec<f64> =
         (0..steps).map(|i| i as f64 * 2.0 * std::f64::consts::PI / steps as f64).collect();
-    // (peak value, sub-cell shift x, y) per yaw
-    let mut peaks: Vec<(f64, f64, f64)> = Vec::with_capacity(steps);
-    let mut grid = vec![Complex::default(); n * n];
-    let mut weight = vec![[0.0f64; 2]; n * n];
-    for pair in yaws.chunks(2) {
-        grid.iter_mut().for_each(|g| *g = Complex::default());
-        weight.iter_mut().for_each(|w| *w = [0.0; 2]);
-        for (slot, &yaw) in pair.iter().enumerate() {
-            let (s, co) = yaw.sin_cos();
-            for q in &cells {
-                let (dx, dy) = (q[0] - centre[0], q[1] - centre[1]);
-                let xr = co * dx - s * dy;
-                let yr = s * dx + co * dy;
-                let ix = ((xr / c).floor() as i64).rem_euclid(n as i64) as usize;
-                let iy = ((yr / c).floor() as i64).rem_euclid(n as i64) as usize;
-                let i = iy * n + ix;
-                if let (Some(g), Some(w)) = (grid.get_mut(i), weight.get_mut(i)) {
-                    if slot == 0 {
-                        g.re += q[3];
-                    } else {
-                        g.im += q[3];
-                    }
-                    w[slot] += 1.0;
-                }
-            }
+    // (peak value, sub-cell shift x, y) per yaw. Each yaw's correlation is
+    // independent of the others: runs of yaws go to the cores, each with its
+    // own buffers, and come back in yaw order (bit-identical on any core count).
+    let peaks: Vec<(f64, f64, f64)> = super::par::map_chunks(&yaws, YAWS_PER_TASK, |run| {
+        let mut peaks = Vec::with_capacity(run.len());
+        let mut column = Vec::new();
+        let mut grid = vec![Complex::default(); n * n];
+        let mut weight = vec![[0.0f64; 2]; n * n];
+        for pair in run.chunks(2) {
+            correlate_pair(
+                pair,
+                &cells,
+                centre,
+                c,
+                n,
+                &fft,
+                &fa,
+                &mut grid,
+                &mut weight,
+                &mut column,
+                &mut peaks,
+            );
         }
-        for (g, w) in grid.iter_mut().zip(&weight) {
-            if w[0] > 0.0 {
-                g.re /= w[0];
-            }
-            if w[1] > 0.0 {
-                g.im /= w[1];
-            }
-        }
-        fft.run_2d(&mut grid, false, &mut column);
-        for (g, a) in grid.iter_mut().zip(&fa) {
-            *g = a.mul(g.conj());
-        }
-        fft.run_2d(&mut grid, true, &mut column);
-        for slot in 0..pair.len() {
-            let value = |i: usize| {
-                let g = grid[i];
-                if slot == 0 { g.re } else { -g.im }
-            };
-            let mut best = 0usize;
-            let mut best_v = f64::NEG_INFINITY;
-            for i in 0..n * n {
-                let v = value(i);
-                if v > best_v {
-                    best_v = v;
-                    best = i;
-                }
-            }
-            let (bx, by) = (best % n, best / n);
-            let at = |x: usize, y: usize| value((y % n) * n + (x % n));
-            let sub = |m: f64, z: f64, p: f64| {
-                let d = m - 2.0 * z + p;
-                if d < 0.0 { (0.5 * (m - p) / d).clamp(-0.5, 0.5) } else { 0.0 }
-            };
-            let ox = sub(at(bx + n - 1, by), best_v, at(bx + 1, by));
-            let oy = sub(at(bx, by + n - 1), best_v, at(bx, by + 1));
-            let signed = |k: usize| if k >= n / 2 { k as f64 - n as f64 } else { k as f64 };
-            peaks.push((best_v / n as f64 / n as f64, signed(bx) + ox, signed(by) + oy));
-        }
-    }
+        peaks
+    })
+    .into_iter()
+    .flatten()
+    .collect();
 
     let mut order: Vec<usize> = (0..peaks.len()).collect();
     order.sort_by(|&a, &b| peaks[b].0.total_cmp(&peaks[a].0).then(a.cmp(&b)));
@@ -293,6 +256,87 @@ pub fn search(model: &HeightMap, soundings: &HeightMap, params: &SearchParams) -
             Some(Candidate { yaw, translation: Vector3::new(tx, ty, dz), score: v / top })
         })
         .collect()
+}
+
+/// Yaws correlated per task: enough to pay for a task's buffers (the grid
+/// is up to 1024² cells), few enough to share the sweep between cores.
+const YAWS_PER_TASK: usize = 16;
+
+/// Correlates two yaws at once (one as the real part, one as the imaginary)
+/// with the model's spectrum `fa`; pushes each yaw's peak.
+#[allow(clippy::too_many_arguments)]
+fn correlate_pair(
+    pair: &[f64],
+    cells: &[[f64; 4]],
+    centre: [f64; 2],
+    c: f64,
+    n: usize,
+    fft: &Fft,
+    fa: &[Complex],
+    grid: &mut [Complex],
+    weight: &mut [[f64; 2]],
+    column: &mut Vec<Complex>,
+    peaks: &mut Vec<(f64, f64, f64)>,
+) {
+    grid.iter_mut().for_each(|g| *g = Complex::default());
+    weight.iter_mut().for_each(|w| *w = [0.0; 2]);
+    for (slot, &yaw) in pair.iter().enumerate() {
+        let (s, co) = yaw.sin_cos();
+        for q in cells {
+            let (dx, dy) = (q[0] - centre[0], q[1] - centre[1]);
+            let xr = co * dx - s * dy;
+            let yr = s * dx + co * dy;
+            let ix = ((xr / c).floor() as i64).rem_euclid(n as i64) as usize;
+            let iy = ((yr / c).floor() as i64).rem_euclid(n as i64) as usize;
+            let i = iy * n + ix;
+            if let (Some(g), Some(w)) = (grid.get_mut(i), weight.get_mut(i)) {
+                if slot == 0 {
+                    g.re += q[3];
+                } else {
+                    g.im += q[3];
+                }
+                w[slot] += 1.0;
+            }
+        }
+    }
+    for (g, w) in grid.iter_mut().zip(weight.iter()) {
+        if w[0] > 0.0 {
+            g.re /= w[0];
+        }
+        if w[1] > 0.0 {
+            g.im /= w[1];
+        }
+    }
+    fft.run_2d(grid, false, column);
+    for (g, a) in grid.iter_mut().zip(fa) {
+        *g = a.mul(g.conj());
+    }
+    fft.run_2d(grid, true, column);
+    for slot in 0..pair.len() {
+        let value = |i: usize| {
+            let g = grid[i];
+            if slot == 0 { g.re } else { -g.im }
+        };
+        let mut best = 0usize;
+        let mut best_v = f64::NEG_INFINITY;
+        for i in 0..n * n {
+            let v = value(i);
+            if v > best_v {
+                best_v = v;
+                best = i;
+            }
+        }
+        let (bx, by) = (best % n, best / n);
+        let at = |x: usize, y: usize| value((y % n) * n + (x % n));
+        let sub = |m: f64, z: f64, p: f64| {
+            let d = m - 2.0 * z + p;
+            if d < 0.0 { (0.5 * (m - p) / d).clamp(-0.5, 0.5) } else { 0.0 }
+        };
+        let ox = sub(at(bx + n - 1, by), best_v, at(bx + 1, by));
+        let oy = sub(at(bx, by + n - 1), best_v, at(bx, by + 1));
+        let signed = |k: usize| if k >= n / 2 { k as f64 - n as f64 } else { k as f64 };
+        peaks.push((best_v / n as f64 / n as f64, signed(bx) + ox, signed(by) + oy));
+    }
 }
 
 /// Median model-minus-sounding height over overlapping cells.

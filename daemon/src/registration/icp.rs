@@ -133,20 +133,35 @@ pub struct Schedule {
     /// Robust sigma of a previous run on the same soundings: starts settled,
     /// with the final kernel (NaN: none).
     pub prior_sigma: f64,
+    /// Solve for the translation alone, rotation and scale held (a settle
+    /// after a converged run; degeneracy is then that run's to report).
+    pub translation_only: bool,
 }
 
 impl Schedule {
     /// Hypothesis checks and intermediate levels: robust, and tight enough.
-    pub const COARSE: Schedule =
-        Schedule { tolerance: 1e-3, final_kernel: 1.0, prior_sigma: f64::NAN };
+    pub const COARSE: Schedule = Schedule {
+        tolerance: 1e-3,
+        final_kernel: 1.0,
+        prior_sigma: f64::NAN,
+        translation_only: false,
+    };
     /// An intermediate level on the way to the finest: only needs to land
     /// well inside the next level's basin.
-    pub const PASS: Schedule =
-        Schedule { tolerance: 2e-2, final_kernel: 1.0, prior_sigma: f64::NAN };
+    pub const PASS: Schedule = Schedule {
+        tolerance: 2e-2,
+        final_kernel: 1.0,
+        prior_sigma: f64::NAN,
+        translation_only: false,
+    };
     /// The finest level: efficient near the solution, converged to a fifth
     /// of a millimetre per voxel metre (below that correspondences only flicker).
-    pub const FINAL: Schedule =
-        Schedule { tolerance: 2e-3, final_kernel: 3.0, prior_sigma: f64::NAN };
+    pub const FINAL: Schedule = Schedule {
+        tolerance: 2e-3,
+        final_kernel: 3.0,
+        prior_sigma: f64::NAN,
+        translation_only: false,
+    };
     /// The last iterations on every sounding, from a converged answer: the
     /// distance floor at two voxels and the kernel at six sigmas, nearly least
     /// squares on the good matches (gross outliers are beyond the gate). A
@@ -154,8 +169,23 @@ impl Schedule {
     /// residual distribution unevenly where the beams meet slopes obliquely,
     /// and that shifts the answer in proportion to the noise (0.026° of yaw
     /// on a half-lines scene with 5 cm noise, 0.019° with this schedule).
-    pub const POLISH: Schedule =
-        Schedule { tolerance: 2e-3, final_kernel: 6.0, prior_sigma: f64::NAN };
+    pub const POLISH: Schedule = Schedule {
+        tolerance: 2e-3,
+        final_kernel: 6.0,
+        prior_sigma: f64::NAN,
+        translation_only: false,
+    };
+    /// After [`Schedule::POLISH`], offline: the translation alone, at two
+    /// sigmas. The wide polish kernel still lets the tails of the residuals
+    /// on the wreck's oblique faces pull the translation by a few tenths of a
+    /// millimetre on full-coverage surveys; a tight kernel on the rotation
+    /// too would cost rotation on half-coverage, noisy ones (0.019° → 0.025°).
+    pub const SETTLE: Schedule = Schedule {
+        tolerance: 2e-3,
+        final_kernel: 2.0,
+        prior_sigma: f64::NAN,
+        translation_only: true,
+    };
 }
 
 /// Runs ICP from `init`; `source` points are in their own local frame.
@@ -220,7 +250,7 @@ pub fn icp_scheduled(
         // kernel scaled to the seabed alone would silence the wreck.
         let width = if settled { schedule.final_kernel } else { 1.0 };
         let kappa = if sigma.is_finite() { (width * sigma).max(tau / 3.0) } else { tau / 3.0 };
-        let pass = accumulate(
+        let pass = accumulate_chunked(
             source,
             target,
             &pose,
@@ -260,8 +290,12 @@ pub fn icp_scheduled(
             s[k] = 1.0 / radius;
         }
         s[6] = 1.0 / radius;
-        let hs = Mat7::from_fn(|i, j| h[(i, j)] * s[i] * s[j]);
-        let gs = Vec7::from_fn(|i, _| g[i] * s[i]);
+        // Held parameters drop out of the normal equations (the rotation is
+        // parameters 0-2, scale 6): their eigenvectors then have zero eigenvalues.
+        let held = |i: usize| schedule.translation_only && !(3..6).contains(&i);
+        let hs =
+            Mat7::from_fn(|i, j| if held(i) || held(j) { 0.0 } else { h[(i, j)] * s[i] * s[j] });
+        let gs = Vec7::from_fn(|i, _| if held(i) { 0.0 } else { g[i] * s[i] });
         let n_dof = if params.estimate_scale { 7 } else { 6 };
         let (delta_s, degenerate, ratios) =
             constrained_solve(&hs, &gs, n_dof, params.degenerate_ratio);
@@ -296,6 +330,50 @@ pub fn icp_scheduled(
         }
     }
     out
+}
+
+/// Soundings per task of a pass. A cloud no larger than this (an on-board
+/// update's) is summed on the calling thread alone, exactly as [`accumulate`]
+/// sums it; a larger one (an offline survey) goes to the cores in runs of
+/// this length, summed in run order, so the answer depends on this length
+/// only and is bit-identical on any number of cores.
+const PASS_CHUNK: usize = 65_536;
+
+#[allow(clippy::too_many_arguments)]
+fn accumulate_chunked(
+    source: &[[f32; 3]],
+    target: &Target,
+    pose: &Pose,
+    tau: f64,
+    kappa: f64,
+    centre: &Vector3<f64>,
+    estimate_scale: bool,
+    abs_r: &mut Vec<f64>,
+) -> Pass {
+    if source.len() <= PASS_CHUNK {
+        return accumulate(source, target, pose, tau, kappa, centre, estimate_scale, abs_r);
+    }
+    let parts = super::par::map_chunks(source, PASS_CHUNK, |run| {
+        let mut abs = Vec::with_capacity(run.len());
+        let pass = accumulate(run, target, pose, tau, kappa, centre, estimate_scale, &mut abs);
+        (pass, abs)
+    });
+    abs_r.clear();
+    let mut total =
+        Pass { h: [0.0; 28], g: [0.0; 7], count: 0, sum: Vector3::zeros(), spread: 0.0 };
+    for (p, abs) in parts {
+        for (t, v) in total.h.iter_mut().zip(p.h) {
+            *t += v;
+        }
+        for (t, v) in total.g.iter_mut().zip(p.g) {
+            *t += v;
+        }
+        total.count += p.count;
+        total.sum += p.sum;
+        total.spread += p.spread;
+        abs_r.extend(abs);
+    }
+    total
 }
 
 #[allow(clippy::too_many_arguments)]

@@ -516,7 +516,8 @@ fn multires(
         last = Some(out);
     }
     if let Some(out) = last.take() {
-        last = Some(polish(model, &sound.all, out, params, POLISH_FLOOR_VOXELS));
+        let polished = polish(model, &sound.all, out, params, POLISH_FLOOR_VOXELS);
+        last = Some(settle(model, &sound.all, polished, params));
     }
     let mut out = last.unwrap_or(icp::IcpOutcome {
         pose,
@@ -561,6 +562,39 @@ fn polish(
     };
     let schedule = Schedule { prior_sigma: from.sigma, ..Schedule::POLISH };
     icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule)
+}
+
+/// The offline answer's last step: the translation alone at a tight kernel
+/// on every sounding ([`Schedule::SETTLE`]), from the polished answer whose
+/// rotation, degeneracy and eigenvalues it keeps.
+fn settle(
+    model: &PreparedModel,
+    all: &[[f32; 3]],
+    from: icp::IcpOutcome,
+    params: &Params,
+) -> icp::IcpOutcome {
+    let Some(level) = model.levels.first() else { return from };
+    if from.correspondences < 12 || !from.sigma.is_finite() {
+        return from;
+    }
+    let p = IcpParams {
+        max_iterations: 8,
+        max_distance: POLISH_FLOOR_VOXELS * level.voxel,
+        min_distance: POLISH_FLOOR_VOXELS * level.voxel,
+        estimate_scale: false,
+        degenerate_ratio: params.degenerate_ratio,
+    };
+    let schedule = Schedule { prior_sigma: from.sigma, ..Schedule::SETTLE };
+    let out = icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule);
+    if out.correspondences < 12 {
+        return from;
+    }
+    icp::IcpOutcome {
+        iterations: from.iterations + out.iterations,
+        degenerate: from.degenerate,
+        eigen_ratios: from.eigen_ratios,
+        ..out
+    }
 }
 
 fn finish(
