@@ -349,6 +349,8 @@ pub struct OnboardConfig {
     pub deskew: bool,
     /// Fit the drift rate with every update (translation and rate together
     /// over the map); off, the rate is the trend of the accepted corrections.
+    /// Either way the rate is estimated only with `deskew` on (without it
+    /// corrections are held, not carried forward).
     pub fit_drift_rate: bool,
     /// Random walk of the drift rate, m/s per √s (the fitted rate's prior
     /// grows by it between updates).

@@ -303,8 +303,8 @@ pub struct Correction {
     pub max_extrapolation_s: f64,
 }
 
-/// Parses one correction message (see the contract in the README); the
-/// error names the field.
+/// Parses one correction message (the fields of
+/// [`crate::onboard::tracker::Update`]); the error names the field.
 pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
     let time_utc_ns = v
         .get("time_utc_ns")
@@ -391,8 +391,9 @@ impl CorrectionTrack {
     pub fn at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
         let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
         let c = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
-        let dt = ((time_utc_ns - c.time_utc_ns) as f64 * 1e-9).clamp(0.0, c.max_extrapolation_s);
-        Some(crate::onboard::tracker::carried_forward(&c.transform, &c.drift_mps, dt))
+        use crate::onboard::tracker::{carried_forward, extrapolation_s};
+        let dt = extrapolation_s(time_utc_ns - c.time_utc_ns, c.max_extrapolation_s);
+        Some(carried_forward(&c.transform, &c.drift_mps, dt))
     }
 }
 

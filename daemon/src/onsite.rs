@@ -54,12 +54,6 @@ struct Registration {
     accepted: Option<(i64, f64, f64, [f64; 3])>,
 }
 
-fn invert(m: &[[f64; 4]; 4]) -> Option<[[f64; 4]; 4]> {
-    let a = nalgebra::Matrix4::from_fn(|i, j| m[i][j]);
-    let inv = a.try_inverse()?;
-    Some(std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)])))
-}
-
 impl Onsite {
     /// Reads `registration.model` when coverage is enabled. Never fails the
     /// service: a missing or unreadable model leaves coverage off, and says why.
@@ -78,6 +72,11 @@ impl Onsite {
             utm_to_model: None,
             change: None,
         };
+        // Change needs no footprint: it follows the fused soundings even
+        // with coverage off. Default parameters: the report judges change the same way.
+        if let Ok(grid) = ChangeGrid::new(ChangeParams::default()) {
+            me.change = Some(LiveChange { grid });
+        }
         if !c.enabled {
             me.state = "disabled".into();
             return me;
@@ -86,15 +85,8 @@ impl Onsite {
             me.state = "no_model".into();
             return me;
         };
-        let placement = config.registration.placement.map(|p| p.model_to_world());
-        let utm_to_model = match placement.as_ref().map(invert) {
-            Some(None) => {
-                me.state = "registration.placement is not invertible".into();
-                return me;
-            }
-            Some(Some(m)) => Some(m),
-            None => None,
-        };
+        // Validation has refused a placement that cannot be inverted.
+        let utm_to_model = config.registration.placement.map(|p| p.world_to_model());
         me.utm_to_model = utm_to_model;
         let cloud = match crate::cloud::read_cloud(path) {
             Ok(c) => c,
@@ -104,10 +96,6 @@ impl Onsite {
                 return me;
             }
         };
-        // Default parameters: the report judges change the same way.
-        if let Ok(grid) = ChangeGrid::new(ChangeParams::default()) {
-            me.change = Some(LiveChange { grid });
-        }
         let xy: Vec<[f64; 2]> = cloud.positions.iter().map(|p| [p[0], p[1]]).collect();
         let params = CoverageParams { cell_m: c.cell_m, min_soundings: c.min_soundings };
         match Tracker::new(&xy, params, utm_to_model, c.map_width) {
@@ -163,15 +151,14 @@ impl Onsite {
     /// corrected and fused (its signed distances to the model) to the change grid.
     pub fn on_fused(&mut self, f: &FusedSwath) {
         let Some(c) = self.change.as_mut() else { return };
-        for ((s, p), fu) in f.swath.soundings.iter().zip(&f.corrected).zip(&f.fused) {
+        // Binned where fusion measured the distance: in the tracker's model
+        // frame, which is the configured placement's or, without one, the
+        // tracker's anchor at its first acquisition.
+        for ((s, m), fu) in f.swath.soundings.iter().zip(&f.in_model).zip(&f.fused) {
             let Some(fu) = fu else { continue };
             if !s.flags.accepted() || !fu.distance.is_finite() {
                 continue;
             }
-            let m = match &self.utm_to_model {
-                Some(t) => crate::registration::transform_point(t, *p),
-                None => *p,
-            };
             let sigma = f64::from(fu.model_sigma);
             c.grid.add(m[0], m[1], f64::from(fu.distance), f64::from(s.uncertainty), sigma);
         }
@@ -397,6 +384,7 @@ mod tests {
                 swath: sw,
                 correction_time_utc_ns: 0,
                 correction: crate::fusion::IDENTITY,
+                in_model: corrected.clone(),
                 corrected,
                 fused,
             };

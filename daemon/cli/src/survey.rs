@@ -5,10 +5,12 @@
 //! Frames. Soundings are logged raw on the UTM grid. A correction `C` (the
 //! on-board tracker's `/registration/correction`, latest accepted update at
 //! or before the ping) maps a raw sounding to a corrected one, both on the
-//! UTM grid (`C = P · T`, see `seafuse::onboard::tracker`). The model's
-//! placement on the UTM grid, `P` (model frame → UTM), comes from, in order:
+//! UTM grid (`C = P · T`, see `seafuse::onboard::tracker`), carried
+//! forward to the ping at its drift rate. The model's placement on the UTM
+//! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
-//!    or else `registration.placement` of `--config`, when that file exists;
+//!    or else `registration.placement` of `--config`, when the model is
+//!    that config's `registration.model`;
 //! 2. the model file itself when its coordinates are UTM-sized
 //!    (georeferenced model): `P` = identity;
 //! 3. a rigid registration of all accepted soundings (as navigated) against
@@ -156,31 +158,39 @@ pub struct Model {
     pub from_utm: [[f64; 4]; 4],
     /// Which rule placed it (see the module doc), for the notes.
     pub placement: String,
-    /// The whole-survey registration when rule 4 placed it.
+    /// The whole-survey registration when the last rule placed it.
     pub registration: Option<Registration>,
 }
 
-/// The model path: `--model`, else `registration.model` in `--config`.
-pub fn model_path(args: &ModelArgs) -> anyhow::Result<Option<PathBuf>> {
-    if let Some(p) = &args.model {
-        return Ok(Some(p.clone()));
-    }
-    if !args.config.is_file() {
-        return Ok(None);
-    }
-    let config = seafuse_config::Config::load(&args.config)
-        .with_context(|| format!("cannot read {}", args.config.display()))?;
-    Ok(config.registration.model.clone())
-}
+/// A model file and, when known, its placement (model → UTM).
+type ModelAndPlacement = (Option<PathBuf>, Option<[[f64; 4]; 4]>);
 
-/// `registration.placement` of `--config`, when the file exists and has one.
-pub fn configured_placement(args: &ModelArgs) -> anyhow::Result<Option<[[f64; 4]; 4]>> {
-    if !args.config.is_file() {
-        return Ok(None);
-    }
-    let config = seafuse_config::Config::load(&args.config)
-        .with_context(|| format!("cannot read {}", args.config.display()))?;
-    Ok(config.registration.placement.map(|p| p.model_to_world()))
+/// The model and, when it is the configured one, its configured placement:
+/// `--model`, else `registration.model` of `--config` (read once). A
+/// `--model` that is not the configured model takes no placement from the
+/// config, since `registration.placement` says where *that* model sits.
+fn configured_model(args: &ModelArgs) -> anyhow::Result<ModelAndPlacement> {
+    let config = if args.config.is_file() {
+        Some(
+            seafuse_config::Config::load(&args.config)
+                .with_context(|| format!("cannot read {}", args.config.display()))?,
+        )
+    } else {
+        None
+    };
+    let configured = config.as_ref().and_then(|c| c.registration.model.clone());
+    let path = args.model.clone().or_else(|| configured.clone());
+    let same = |a: &Path, b: &Path| match (a.canonicalize(), b.canonicalize()) {
+        (Ok(a), Ok(b)) => a == b,
+        _ => a == b,
+    };
+    let placement = match (&path, &configured, &config) {
+        (Some(p), Some(c), Some(cfg)) if same(p, c) => {
+            cfg.registration.placement.map(|p| p.model_to_world())
+        }
+        _ => None,
+    };
+    Ok((path, placement))
 }
 
 pub fn read_matrix(path: &Path) -> anyhow::Result<[[f64; 4]; 4]> {
@@ -224,11 +234,12 @@ pub fn register_clouds(model: &PointCloud, soundings: &PointCloud) -> anyhow::Re
 
 /// Loads the model and places it (module doc).
 pub fn load_model(args: &ModelArgs, survey: &Survey) -> anyhow::Result<Option<Model>> {
-    let Some(path) = model_path(args)? else { return Ok(None) };
+    let (path, configured_placement) = configured_model(args)?;
+    let Some(path) = path else { return Ok(None) };
     let cloud = cloud::read_cloud(&path)?;
     let (to_utm, placement, reg) = if let Some(file) = &args.model_to_utm {
         (read_matrix(file)?, format!("placed on the grid by {}", file.display()), None)
-    } else if let Some(m) = configured_placement(args)? {
+    } else if let Some(m) = configured_placement {
         let by = format!("placed by registration.placement of {}", args.config.display());
         (m, by, None)
     } else if looks_georeferenced(&cloud) {

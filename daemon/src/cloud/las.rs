@@ -145,20 +145,6 @@ fn kind_of(ty: u8) -> ScalarKind {
     }
 }
 
-/// One value in its kind, little-endian; integers saturate (NaN → 0), as in PLY.
-fn put_value(out: &mut Vec<u8>, kind: ScalarKind, v: f64) {
-    match kind {
-        ScalarKind::U8 => out.push(v as u8),
-        ScalarKind::I8 => out.extend_from_slice(&(v as i8).to_le_bytes()),
-        ScalarKind::U16 => out.extend_from_slice(&(v as u16).to_le_bytes()),
-        ScalarKind::I16 => out.extend_from_slice(&(v as i16).to_le_bytes()),
-        ScalarKind::U32 => out.extend_from_slice(&(v as u32).to_le_bytes()),
-        ScalarKind::I32 => out.extend_from_slice(&(v as i32).to_le_bytes()),
-        ScalarKind::F32 => out.extend_from_slice(&(v as f32).to_le_bytes()),
-        ScalarKind::F64 => out.extend_from_slice(&v.to_le_bytes()),
-    }
-}
-
 fn extra_bytes_vlr(attributes: &[Attribute]) -> Vlr {
     let mut data = Vec::with_capacity(DESCRIPTOR * attributes.len());
     for a in attributes {
@@ -219,7 +205,11 @@ pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Resu
         });
         let mut extra_bytes = Vec::with_capacity(extra_size);
         for a in &cloud.attributes {
-            put_value(&mut extra_bytes, a.kind, a.values.get(i).copied().unwrap_or(f64::NAN));
+            super::ply::put_scalar(
+                &mut extra_bytes,
+                a.values.get(i).copied().unwrap_or(f64::NAN),
+                a.kind,
+            );
         }
         batch.push(las::Point {
             x: p[0],

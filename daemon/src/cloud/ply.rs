@@ -569,7 +569,8 @@ fn read_ascii(
 }
 
 #[inline]
-fn put_scalar(out: &mut Vec<u8>, v: f64, kind: ScalarKind) {
+/// One value in its kind, little-endian; integers round and saturate (NaN → 0).
+pub(super) fn put_scalar(out: &mut Vec<u8>, v: f64, kind: ScalarKind) {
     match kind {
         ScalarKind::U8 => out.push(v.round().clamp(0.0, 255.0) as u8),
         ScalarKind::I8 => out.push(v.round().clamp(-128.0, 127.0) as i8 as u8),

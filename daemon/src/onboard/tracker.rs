@@ -238,7 +238,7 @@ impl Tracker {
     /// Seconds the held correction is carried forward: never backwards, and
     /// no further than `max_extrapolation_s`.
     pub fn extrapolation_s(&self, since_update_ns: i64) -> f64 {
-        (since_update_ns as f64 * 1e-9).clamp(0.0, self.config.max_extrapolation_s)
+        extrapolation_s(since_update_ns, self.config.max_extrapolation_s)
     }
 
     /// Adds a swath's accepted soundings and, when an update is due at this
@@ -986,6 +986,12 @@ fn flat16(m: &Matrix4<f64>) -> [f64; 16] {
 
 fn flat36(m: &Matrix6<f64>) -> Vec<f64> {
     (0..36).map(|k| m[(k / 6, k % 6)]).collect()
+}
+
+/// Seconds a correction made `since_update_ns` ago is carried forward: never
+/// backwards, never beyond `max_s` (the tracker's rule, and the log readers').
+pub fn extrapolation_s(since_update_ns: i64, max_s: f64) -> f64 {
+    (since_update_ns as f64 * 1e-9).clamp(0.0, max_s)
 }
 
 /// A correction carried `dt` seconds forward at `drift_mps`: the rule that

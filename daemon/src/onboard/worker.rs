@@ -42,6 +42,9 @@ pub struct FusedSwath {
     /// What [`crate::fusion`] found per sounding (`None`: no model point
     /// within `fusion.max_distance`).
     pub fused: Vec<Option<Fused>>,
+    /// Each corrected sounding in the model's frame, where its `fused`
+    /// distance was measured (the tracker's placement, anchored or configured).
+    pub in_model: Vec<[f64; 3]>,
 }
 
 /// What the health socket shows.
@@ -167,7 +170,9 @@ fn run(
         Ok(c) => c,
         Err(e) => return fail(format!("model {}: {e}", path.display())),
     };
-    let params = params(&config);
+    // Every `[registration]` setting, the coarse and global search's included:
+    // a cold acquisition on board searches as `seafuse register` does.
+    let params = Params::from_config(&config);
     let model = match PreparedModel::new(&cloud, &params) {
         Ok(m) => m,
         Err(e) => return fail(format!("model {}: {e}", path.display())),
@@ -213,22 +218,6 @@ fn lower_priority(nice: i32) {
     }
 }
 
-/// The library's parameters from `[registration]`.
-pub fn params(c: &RegistrationConfig) -> Params {
-    Params {
-        voxel: c.voxel_m,
-        coarse_cell: c.coarse_cell_m,
-        yaw_step_deg: c.yaw_step_deg,
-        estimate_scale: c.estimate_scale,
-        min_fitness: c.min_fitness,
-        min_overlap: c.min_overlap,
-        degenerate_ratio: c.degenerate_ratio,
-        // The tracker's placement (model → UTM) is this prior's inverse.
-        prior: c.placement.map(|p| p.world_to_model()),
-        ..Params::default()
-    }
-}
-
 /// Fusion settings from `[registration.onboard]`: the colour within
 /// `fusion_max_distance_m`; the signed distance out to the library's
 /// default reach (wider, so a changed wreck still shows).
@@ -245,12 +234,15 @@ pub fn fuse(tracker: &Tracker, fusion: &FusionModel, swath: Swath) -> Option<Fus
     let to_model = tracker.placement().map(|p| invert(&p))?;
     let mut corrected = Vec::with_capacity(swath.soundings.len());
     let mut fused = Vec::with_capacity(swath.soundings.len());
+    let mut in_model = Vec::with_capacity(swath.soundings.len());
     for s in &swath.soundings {
         let c = super::tracker::transform(&correction, [s.easting, s.northing, -s.depth]);
         corrected.push(c);
-        fused.push(fusion.fuse(super::tracker::transform(&to_model, c)));
+        let m = super::tracker::transform(&to_model, c);
+        in_model.push(m);
+        fused.push(fusion.fuse(m));
     }
-    Some(FusedSwath { swath, correction_time_utc_ns: time, correction, corrected, fused })
+    Some(FusedSwath { swath, correction_time_utc_ns: time, correction, corrected, fused, in_model })
 }
 
 fn invert(m: &Mat4) -> Mat4 {

@@ -175,7 +175,8 @@ impl Schedule {
         prior_sigma: f64::NAN,
         translation_only: false,
     };
-    /// After [`Schedule::POLISH`], offline: the translation alone, at two
+    /// After [`Schedule::POLISH`] in a cold registration (offline, or an
+    /// on-board acquisition; never the warm refine): the translation alone, at two
     /// sigmas. The wide polish kernel still lets the tails of the residuals
     /// on the wreck's oblique faces pull the translation by a few tenths of a
     /// millimetre on full-coverage surveys; a tight kernel on the rotation

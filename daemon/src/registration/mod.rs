@@ -564,7 +564,8 @@ fn polish(
     icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule)
 }
 
-/// The offline answer's last step: the translation alone at a tight kernel
+/// A cold registration's last step (offline, or an on-board acquisition;
+/// the warm refine stops at its polish): the translation alone at a tight kernel
 /// on every sounding ([`Schedule::SETTLE`]), from the polished answer whose
 /// rotation, degeneracy and eigenvalues it keeps.
 fn settle(

@@ -12,8 +12,9 @@ pub fn threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, MAX_THREADS)
 }
 
-/// The model is prepared at start-up, with the machine to itself; beyond a
-/// few threads the merge and the memory bandwidth dominate.
+/// Beyond a few threads the merge and the memory bandwidth dominate. On
+/// board the threads are the registration worker's, and inherit its
+/// lowered priority (`registration.onboard.worker_nice`).
 const MAX_THREADS: usize = 8;
 
 /// `f` applied to each `chunk`-long run of `items` (the last may be
