@@ -32,8 +32,10 @@ pub enum CoarseSearch {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelPlacement {
-    /// Where the model's local origin lies: easting, northing, height (metres, same CRS as the soundings).
-    #[serde(default)]
+    /// Where the model's local origin lies: easting, northing, height
+    /// (metres, same CRS as the soundings). Required unless `matrix` is
+    /// given: left out, it reads as unset (NaN), never as (0, 0, 0).
+    #[serde(default = "unset_origin")]
     pub origin: [f64; 3],
     /// Grid heading of the model's +y axis, degrees clockwise from north.
     #[serde(default)]
@@ -49,6 +51,10 @@ pub struct ModelPlacement {
 
 fn one() -> f64 {
     1.0
+}
+
+fn unset_origin() -> [f64; 3] {
+    [f64::NAN; 3]
 }
 
 impl ModelPlacement {
@@ -102,18 +108,29 @@ impl ModelPlacement {
     }
 
     fn validate(&self, v: &mut Validator) {
-        for (k, x) in self.origin.iter().enumerate() {
+        let unset = self.origin.iter().all(|x| x.is_nan());
+        if self.matrix.is_none() && unset {
             v.check(
-                x.is_finite() && x.abs() < 1e8,
-                &format!("registration.placement.origin[{k}]"),
-                x,
-                "must be a finite coordinate",
+                false,
+                "registration.placement.origin",
+                "(not given)",
+                "required: where the model's local origin lies (easting, northing, height), unless matrix is given",
             );
+        } else if self.matrix.is_none() {
+            for (k, x) in self.origin.iter().enumerate() {
+                v.check(
+                    x.is_finite() && x.abs() < 1e8,
+                    &format!("registration.placement.origin[{k}]"),
+                    x,
+                    "must be a finite coordinate",
+                );
+            }
         }
         v.range("registration.placement.heading_deg", self.heading_deg, -360.0, 360.0);
         v.range("registration.placement.scale", self.scale, 0.5, 2.0);
         let Some(m) = &self.matrix else { return };
-        let simple = self.origin == [0.0; 3] && self.heading_deg == 0.0 && self.scale == 1.0;
+        let simple =
+            (unset || self.origin == [0.0; 3]) && self.heading_deg == 0.0 && self.scale == 1.0;
         v.check(
             simple,
             "registration.placement.matrix",
@@ -564,6 +581,21 @@ mod tests {
                 "registration.placement.scale"
             ]
         );
+    }
+
+    #[test]
+    fn a_placement_without_origin_is_refused_not_put_at_utm_zero() {
+        let c: RegistrationConfig = toml::from_str("[placement]\nheading_deg = 30.0\n").unwrap();
+        let mut v = Validator::default();
+        c.validate(&mut v);
+        let problems = v.into_problems();
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].key, "registration.placement.origin");
+        let c: RegistrationConfig =
+            toml::from_str("[placement]\norigin = [461000.0, 3964000.0, -50.0]\n").unwrap();
+        let mut v = Validator::default();
+        c.validate(&mut v);
+        assert!(v.into_problems().is_empty());
     }
 
     #[test]
