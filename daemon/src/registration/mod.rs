@@ -587,7 +587,9 @@ fn settle(
     };
     let schedule = Schedule { prior_sigma: from.sigma, ..Schedule::SETTLE };
     let out = icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule);
-    if out.correspondences < 12 {
+    // A settle that does not come to rest is no refinement (soundings a
+    // rigid transform cannot fit, e.g. a survey bent by drift): keep the polish.
+    if out.correspondences < 12 || !out.converged {
         return from;
     }
     icp::IcpOutcome {
