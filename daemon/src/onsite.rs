@@ -283,15 +283,21 @@ mod tests {
         assert_eq!(m.correction_age_s, 20);
     }
 
-    #[test]
-    fn modem_summary_every_period_of_data_time_with_coverage() {
-        let dir = tempfile::tempdir().unwrap();
-        let model = dir.path().join("m.xyz");
+    /// Coverage over a 1 m square model (four points) in 0.5 m cells of 5 soundings.
+    fn one_metre_square(dir: &std::path::Path) -> Config {
+        let model = dir.join("m.xyz");
         std::fs::write(&model, "0.1 0.1 0\n0.9 0.1 0\n0.1 0.9 0\n0.9 0.9 0\n").unwrap();
         let mut c = Config::default();
         c.registration.model = Some(model);
         c.coverage.cell_m = 0.5;
         c.coverage.min_soundings = 5;
+        c
+    }
+
+    #[test]
+    fn modem_summary_every_period_of_data_time_with_coverage() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut c = one_metre_square(dir.path());
         c.coverage.modem_period_s = 10.0;
         let mut o = Onsite::from_config(&c);
         assert_eq!(o.view().state, "tracking");
@@ -314,12 +320,7 @@ mod tests {
     #[test]
     fn coverage_counts_soundings_where_the_accepted_correction_puts_them() {
         let dir = tempfile::tempdir().unwrap();
-        let model = dir.path().join("m.xyz");
-        std::fs::write(&model, "0.1 0.1 0\n0.9 0.1 0\n0.1 0.9 0\n0.9 0.9 0\n").unwrap();
-        let mut c = Config::default();
-        c.registration.model = Some(model);
-        c.coverage.cell_m = 0.5;
-        c.coverage.min_soundings = 5;
+        let c = one_metre_square(dir.path());
         let mut o = Onsite::from_config(&c);
         // Raw soundings at x = -0.25: off the footprint until corrected.
         o.on_swath(&swath(1, 100, -0.25), true, None);

@@ -105,29 +105,6 @@ pub struct ReportNumbers {
     pub onboard: Option<seafuse::modem::ModemStatus>,
 }
 
-/// The last `/health/modem` summary in the log, decoded from the bytes as sent.
-fn last_modem(logs: &[PathBuf]) -> anyhow::Result<Option<seafuse::modem::ModemStatus>> {
-    let mut last = None;
-    for log in logs {
-        let reader = seafuse::log::LogReader::open(log)
-            .with_context(|| format!("cannot open {}", log.display()))?
-            .with_topics([seafuse::onsite::MODEM_TOPIC]);
-        for m in reader {
-            let m = m.with_context(|| format!("reading {}", log.display()))?;
-            if let seafuse::log::Decoded::Json(v) = m.decode()? {
-                let hex = v.get("hex").and_then(serde_json::Value::as_str).unwrap_or("");
-                let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
-                    .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
-                    .collect();
-                if let Some(s) = bytes.and_then(|b| seafuse::modem::ModemStatus::decode(&b).ok()) {
-                    last = Some(s);
-                }
-            }
-        }
-    }
-    Ok(last)
-}
-
 fn stats(v: &mut [f64]) -> (f64, f64, f64) {
     if v.is_empty() {
         return (f64::NAN, f64::NAN, f64::NAN);
@@ -248,7 +225,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         coverage: coverage.summary(),
         change: change.summary(),
-        onboard: last_modem(&logs)?,
+        onboard: survey.last_modem,
     };
 
     // Pictures.

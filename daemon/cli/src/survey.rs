@@ -25,6 +25,8 @@ use anyhow::Context;
 use seafuse::cloud::{self, PointCloud, ScalarKind};
 use seafuse::fusion::{self, Correction, CorrectionTrack, FusionModel, FusionParams};
 use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
+use seafuse::modem::ModemStatus;
+use seafuse::onsite::MODEM_TOPIC;
 use seafuse::registration::{self, Params, PreparedModel, Registration, transform_point};
 use seafuse::sounding::{Swath, soundings_cloud};
 use std::path::{Path, PathBuf};
@@ -57,6 +59,9 @@ pub struct Survey {
     pub corrections: Vec<Correction>,
     pub track: CorrectionTrack,
     pub utm_zone: Option<i8>,
+    /// The last `/health/modem` summary (what the operator saw on board at
+    /// the end), decoded from the bytes as sent.
+    pub last_modem: Option<ModemStatus>,
 }
 
 impl Survey {
@@ -89,51 +94,36 @@ pub fn log_files(logs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     Ok(files)
 }
 
-/// Reads swaths and corrections from the files of one processed log
-/// (several when it rotated), in the order written.
+/// Reads swaths, corrections and the last modem summary from the files of
+/// one processed log (several when it rotated), in the order written.
 pub fn read_survey(logs: &[PathBuf]) -> anyhow::Result<Survey> {
-    let mut swaths = Vec::new();
-    let mut corrections = Vec::new();
+    let (mut swaths, mut corrections, mut last_modem) = (Vec::new(), Vec::new(), None);
     for log in logs {
-        read_into(log, &mut swaths, &mut corrections)?;
-    }
-    let log = logs.first().map_or(Path::new("log"), PathBuf::as_path);
-    finish_survey(log, swaths, corrections)
-}
-
-fn read_into(
-    log: &Path,
-    swaths: &mut Vec<seafuse::sounding::Swath>,
-    corrections: &mut Vec<Correction>,
-) -> anyhow::Result<()> {
-    let reader = LogReader::open(log)
-        .with_context(|| format!("cannot open {}", log.display()))?
-        .with_topics([SWATH_TOPIC, CORRECTION_TOPIC]);
-    for m in reader {
-        let m = m.with_context(|| format!("reading {}", log.display()))?;
-        match m.decode()? {
-            Decoded::Swath(s) => swaths.push(s),
-            Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
-                let c = fusion::parse_correction(&v).map_err(|e| {
-                    anyhow::anyhow!(
-                        "{}: {CORRECTION_TOPIC} message {}: {e}",
-                        log.display(),
-                        m.sequence
-                    )
-                })?;
-                corrections.push(c);
+        let reader = LogReader::open(log)
+            .with_context(|| format!("cannot open {}", log.display()))?
+            .with_topics([SWATH_TOPIC, CORRECTION_TOPIC, MODEM_TOPIC]);
+        for m in reader {
+            let m = m.with_context(|| format!("reading {}", log.display()))?;
+            match m.decode()? {
+                Decoded::Swath(s) => swaths.push(s),
+                Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
+                    let c = fusion::parse_correction(&v).map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {CORRECTION_TOPIC} message {}: {e}",
+                            log.display(),
+                            m.sequence
+                        )
+                    })?;
+                    corrections.push(c);
+                }
+                Decoded::Json(v) if m.topic() == MODEM_TOPIC => {
+                    last_modem = modem_of(&v).or(last_modem);
+                }
+                _ => {}
             }
-            _ => {}
         }
     }
-    Ok(())
-}
-
-fn finish_survey(
-    log: &Path,
-    swaths: Vec<seafuse::sounding::Swath>,
-    corrections: Vec<Correction>,
-) -> anyhow::Result<Survey> {
+    let log = logs.first().map_or(Path::new("log"), PathBuf::as_path);
     let utm_zone = swaths.first().map(|s| s.utm_zone);
     if let Some(z) = utm_zone
         && let Some(other) = swaths.iter().find(|s| s.utm_zone != z)
@@ -146,7 +136,17 @@ fn finish_survey(
         );
     }
     let track = CorrectionTrack::new(&corrections);
-    Ok(Survey { swaths, corrections, track, utm_zone })
+    Ok(Survey { swaths, corrections, track, utm_zone, last_modem })
+}
+
+/// A `/health/modem` message's 48 bytes (its `hex` field), decoded; none
+/// when they do not decode (the CRC catches a damaged one).
+fn modem_of(v: &serde_json::Value) -> Option<ModemStatus> {
+    let hex = v.get("hex").and_then(serde_json::Value::as_str)?;
+    let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
+        .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
+        .collect();
+    ModemStatus::decode(&bytes?).ok()
 }
 
 /// The model, in its own frame, and its placement on the grid.
