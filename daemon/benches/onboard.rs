@@ -1,7 +1,9 @@
 //! The on-board tracker's update: 20,000 new soundings (40 swaths of 500)
-//! against the ~500,000-point bench model, warm-started from tracking,
-//! through `Tracker::push` (map insert, prune, overlap, deskew, refine,
-//! covariance, gates). One iteration = 40 swaths, the last one updating.
+//! against a 500,000-point model (the bench scene, sampled denser),
+//! warm-started from tracking, through `Tracker::push` (map insert, prune,
+//! overlap, deskew, refine, drift fit, covariance, gates). One step = 40
+//! swaths, the last one updating. Prints the issue's figures in one line
+//! (mean, p50, p99 and max CPU per update over at least 50 updates), then criterion's.
 //!
 //! cargo bench -p seafuse --bench onboard -- --warm-up-time 1 --measurement-time 3
 
@@ -43,8 +45,11 @@ fn swath(i: usize, points: &[[f64; 3]]) -> Swath {
 }
 
 fn update(c: &mut Criterion) {
-    let scene = testscene::generate(&SceneParams::large(2));
-    eprintln!("model points: {}, soundings: {}", scene.model.len(), scene.soundings.len());
+    // The issue's 500,000-point model: the bench scene's model at 37 mm
+    // instead of 42 mm (404k points).
+    let scene = testscene::generate(&SceneParams { model_spacing: 0.037, ..SceneParams::large(2) });
+    let model_points = scene.model.len();
+    eprintln!("model points: {model_points}, soundings: {}", scene.soundings.len());
     let params = Params::default();
     let model = PreparedModel::new(&scene.model, &params).unwrap();
     let t = nalgebra::Matrix4::from_fn(|i, j| scene.truth[i][j]);
@@ -85,22 +90,32 @@ fn update(c: &mut Criterion) {
     // CPU time of this thread beside criterion's wall time: the machine the
     // figures come from is shared, and the target is "one core".
     // Only steps whose update ran count (a stretch off the model is not attempted).
-    let (mut cpu, mut attempted, mut accepted, mut worst) = (0.0, 0, 0, 0.0f64);
-    for _ in 0..30 {
+    let mut cpu_ms = Vec::new();
+    let (mut accepted, mut overlap) = (0usize, 0usize);
+    for _ in 0..72 {
         let t0 = thread_cpu_seconds();
         let u = black_box(next(&mut tracker));
         let dt = thread_cpu_seconds() - t0;
         if let Some(u) = u.filter(|u| u.kind != "none") {
-            cpu += dt;
-            worst = worst.max(dt);
-            attempted += 1;
+            cpu_ms.push(dt * 1e3);
             accepted += usize::from(u.accepted);
+            overlap += u.overlap;
         }
     }
+    let n = cpu_ms.len().max(1);
+    let mean = cpu_ms.iter().sum::<f64>() / n as f64;
+    cpu_ms.sort_by(f64::total_cmp);
+    // Nearest rank.
+    let rank = |q: f64| cpu_ms.get(((q * n as f64).ceil() as usize).clamp(1, n) - 1).copied();
     eprintln!(
-        "update: {:.1} ms CPU (worst {:.1} ms) per 20,000 new soundings and one update, over {attempted} attempted updates ({accepted} accepted)",
-        cpu / attempted.max(1) as f64 * 1e3,
-        worst * 1e3
+        "update CPU per 40 swaths (20,000 new soundings) and one update against a {model_points}-point model: \
+         mean {mean:.1} ms, p50 {:.1} ms, p99 {:.1} ms, max {:.1} ms, over {} updates ({accepted} accepted, \
+         {:.0} map soundings over the model on average)",
+        rank(0.5).unwrap_or(f64::NAN),
+        rank(0.99).unwrap_or(f64::NAN),
+        cpu_ms.last().copied().unwrap_or(f64::NAN),
+        cpu_ms.len(),
+        overlap as f64 / n as f64,
     );
 
     let mut g = c.benchmark_group("onboard");

@@ -3,9 +3,46 @@
 //! up, bounded twice: soundings leave after `max_age` of data time, and past
 //! `max_voxels` the voxels touched longest ago go first.
 //!
-//! A `BTreeMap` keyed by voxel index keeps every output in one fixed order.
+//! Every voxel owns a fixed slot of `points_per_voxel` soundings in one flat
+//! array, so an update inserts 20,000 soundings and prunes the map without
+//! allocating or walking a tree (the `BTreeMap` of one `Vec` per voxel it
+//! replaced took a quarter of an update's time). A hash index finds a
+//! voxel's slot and is never iterated: the soundings come out in slot order,
+//! which depends on the data alone, so every output keeps one fixed order.
 
-use std::collections::BTreeMap;
+use std::collections::HashMap;
+use std::hash::{BuildHasherDefault, Hasher};
+
+/// A multiply-rotate hash of the voxel index: SipHash's resistance to chosen
+/// keys buys nothing for soundings, and it was half the map's time.
+#[derive(Default)]
+struct VoxelHasher(u64);
+
+impl Hasher for VoxelHasher {
+    fn write(&mut self, bytes: &[u8]) {
+        for c in bytes.chunks(8) {
+            let mut w = [0u8; 8];
+            if let Some(w) = w.get_mut(..c.len()) {
+                w.copy_from_slice(c);
+            }
+            self.write_u64(u64::from_le_bytes(w));
+        }
+    }
+
+    fn write_u64(&mut self, x: u64) {
+        self.0 = (self.0.rotate_left(26) ^ x).wrapping_mul(0x9E37_79B9_7F4A_7C15);
+    }
+
+    fn write_usize(&mut self, x: usize) {
+        self.write_u64(x as u64);
+    }
+
+    fn finish(&self) -> u64 {
+        // The table takes its buckets from the low bits and its tags from the
+        // top seven: fold the well-mixed high half into both.
+        self.0 ^ (self.0 >> 29)
+    }
+}
 
 /// One sounding in the map: raw georeferenced position (easting, northing,
 /// z up) and its ping time.
@@ -15,9 +52,11 @@ pub struct MapPoint {
     pub time_utc_ns: i64,
 }
 
-#[derive(Debug, Clone)]
-struct Voxel {
-    points: Vec<MapPoint>,
+#[derive(Debug, Clone, Copy)]
+struct Slot {
+    key: [i64; 3],
+    /// Soundings held (0: the slot is free).
+    len: usize,
     newest_ns: i64,
 }
 
@@ -27,7 +66,13 @@ pub struct VoxelMap {
     points_per_voxel: usize,
     max_voxels: usize,
     max_age_ns: i64,
-    voxels: BTreeMap<[i64; 3], Voxel>,
+    /// Voxel → its slot. Looked up only, never iterated.
+    index: HashMap<[i64; 3], usize, BuildHasherDefault<VoxelHasher>>,
+    slots: Vec<Slot>,
+    /// `points_per_voxel` entries per slot, the first `len` of them held.
+    store: Vec<MapPoint>,
+    /// Slots emptied by the pruning, reused last-freed first.
+    free: Vec<usize>,
     points: usize,
     /// Soundings refused because their voxel was full.
     pub skipped_full: u64,
@@ -43,7 +88,10 @@ impl VoxelMap {
             points_per_voxel: points_per_voxel.max(1),
             max_voxels: max_voxels.max(1),
             max_age_ns: (max_age_s * 1e9) as i64,
-            voxels: BTreeMap::new(),
+            index: HashMap::default(),
+            slots: Vec::new(),
+            store: Vec::new(),
+            free: Vec::new(),
             points: 0,
             skipped_full: 0,
             aged_out: 0,
@@ -61,49 +109,99 @@ impl VoxelMap {
     pub fn insert(&mut self, position: [f64; 3], time_utc_ns: i64) {
         let Some(key) = self.key(&position) else { return };
         let cap = self.points_per_voxel;
-        let v = self
-            .voxels
-            .entry(key)
-            .or_insert_with(|| Voxel { points: Vec::new(), newest_ns: i64::MIN });
-        if v.points.len() >= cap {
+        let slot = match self.index.get(&key) {
+            Some(&s) => s,
+            None => {
+                let fresh = Slot { key, len: 0, newest_ns: i64::MIN };
+                let s = match self.free.pop() {
+                    Some(s) => s,
+                    None => {
+                        self.slots.push(fresh);
+                        let empty = MapPoint { position: [0.0; 3], time_utc_ns: i64::MIN };
+                        self.store.resize(self.slots.len() * cap, empty);
+                        self.slots.len() - 1
+                    }
+                };
+                if let Some(v) = self.slots.get_mut(s) {
+                    *v = fresh;
+                }
+                self.index.insert(key, s);
+                s
+            }
+        };
+        let Some(v) = self.slots.get_mut(slot) else { return };
+        if v.len >= cap {
             self.skipped_full += 1;
             return;
         }
-        v.points.push(MapPoint { position, time_utc_ns });
-        v.newest_ns = v.newest_ns.max(time_utc_ns);
-        self.points += 1;
+        if let Some(p) = self.store.get_mut(slot * cap + v.len) {
+            *p = MapPoint { position, time_utc_ns };
+            v.len += 1;
+            v.newest_ns = v.newest_ns.max(time_utc_ns);
+            self.points += 1;
+        }
     }
 
     /// Drops soundings older than the age limit at data time `now_ns`, then
     /// the voxels touched longest ago until the voxel cap holds.
     pub fn prune(&mut self, now_ns: i64) {
         let oldest = now_ns.saturating_sub(self.max_age_ns);
-        let mut removed = 0u64;
-        self.voxels.retain(|_, v| {
-            let before = v.points.len();
-            v.points.retain(|p| p.time_utc_ns >= oldest);
-            removed += (before - v.points.len()) as u64;
-            !v.points.is_empty()
-        });
-        self.points -= removed as usize;
-        self.aged_out += removed;
-        if self.voxels.len() > self.max_voxels {
-            let mut by_age: Vec<(i64, [i64; 3])> =
-                self.voxels.iter().map(|(k, v)| (v.newest_ns, *k)).collect();
+        let cap = self.points_per_voxel;
+        let mut removed = 0usize;
+        for (s, (v, held)) in self.slots.iter_mut().zip(self.store.chunks_mut(cap)).enumerate() {
+            if v.len == 0 {
+                continue;
+            }
+            let before = v.len;
+            let mut kept = 0;
+            for i in 0..before {
+                if let Some(&p) = held.get(i)
+                    && p.time_utc_ns >= oldest
+                {
+                    if let Some(dst) = held.get_mut(kept) {
+                        *dst = p;
+                    }
+                    kept += 1;
+                }
+            }
+            v.len = kept;
+            removed += before - kept;
+            if kept == 0 {
+                self.index.remove(&v.key);
+                self.free.push(s);
+            }
+        }
+        self.points -= removed;
+        self.aged_out += removed as u64;
+        let occupied = self.index.len();
+        if occupied > self.max_voxels {
+            let mut by_age: Vec<(i64, [i64; 3], usize)> = self
+                .slots
+                .iter()
+                .enumerate()
+                .filter(|(_, v)| v.len > 0)
+                .map(|(s, v)| (v.newest_ns, v.key, s))
+                .collect();
             by_age.sort_unstable();
-            let excess = self.voxels.len() - self.max_voxels;
-            for (_, k) in by_age.into_iter().take(excess) {
-                if let Some(v) = self.voxels.remove(&k) {
-                    self.points -= v.points.len();
+            for &(_, key, s) in by_age.iter().take(occupied - self.max_voxels) {
+                if let Some(v) = self.slots.get_mut(s) {
+                    self.points -= v.len;
+                    v.len = 0;
+                    self.index.remove(&key);
+                    self.free.push(s);
                     self.evicted_voxels += 1;
                 }
             }
         }
     }
 
-    /// Every sounding, in voxel order.
+    /// Every sounding, in slot order.
     pub fn points(&self) -> impl Iterator<Item = &MapPoint> {
-        self.voxels.values().flat_map(|v| v.points.iter())
+        let cap = self.points_per_voxel;
+        self.slots
+            .iter()
+            .zip(self.store.chunks(cap))
+            .flat_map(|(v, held)| held.get(..v.len).unwrap_or(&[]).iter())
     }
 
     pub fn len(&self) -> usize {
@@ -115,19 +213,23 @@ impl VoxelMap {
     }
 
     pub fn voxels(&self) -> usize {
-        self.voxels.len()
+        self.index.len()
     }
 
     /// Approximate heap bytes held (for the memory figures).
     pub fn heap_bytes(&self) -> usize {
-        let per_voxel = std::mem::size_of::<[i64; 3]>() + std::mem::size_of::<Voxel>() + 16;
-        self.voxels.len() * per_voxel
-            + self.voxels.values().map(|v| v.points.capacity()).sum::<usize>()
-                * std::mem::size_of::<MapPoint>()
+        let index = self.index.capacity() * (std::mem::size_of::<([i64; 3], usize)>() + 1);
+        index
+            + self.slots.capacity() * std::mem::size_of::<Slot>()
+            + self.store.capacity() * std::mem::size_of::<MapPoint>()
+            + self.free.capacity() * std::mem::size_of::<usize>()
     }
 
     pub fn clear(&mut self) {
-        self.voxels.clear();
+        self.index.clear();
+        self.slots.clear();
+        self.store.clear();
+        self.free.clear();
         self.points = 0;
     }
 }
@@ -160,6 +262,31 @@ mod tests {
         assert_eq!(m.voxels(), 1000);
         assert!(m.points().all(|p| p.time_utc_ns >= 500));
         assert_eq!(m.evicted_voxels, 500);
+    }
+
+    #[test]
+    fn emptied_voxels_are_reused_so_a_long_survey_holds_its_memory() {
+        let mut m = VoxelMap::new(0.1, 2, 1000, 1.0);
+        let mut bytes = Vec::new();
+        for pass in 0..20i64 {
+            let t = pass * 2_000_000_000;
+            // Each pass over new ground, and two soundings per voxel.
+            for i in 0..500 {
+                let x = (pass * 500 + i) as f64 * 0.1 + 0.05;
+                m.insert([x, 0.05, 0.0], t);
+                m.insert([x, 0.06, 0.0], t);
+            }
+            m.prune(t);
+            assert_eq!(m.len(), 1000);
+            assert_eq!(m.voxels(), 500);
+            bytes.push(m.heap_bytes());
+        }
+        // Two passes' worth of slots at most (the hash index's tombstones
+        // only lower its reported capacity).
+        assert!(bytes.iter().all(|&b| b <= bytes[1]), "{bytes:?}");
+        assert_eq!(m.aged_out, 19 * 1000);
+        let last: Vec<f64> = m.points().map(|p| p.position[0]).collect();
+        assert!(last.iter().all(|&x| x > 19.0 * 50.0), "only the last pass is held");
     }
 
     #[test]
