@@ -183,22 +183,28 @@ fn run(
     };
     drop(cloud);
     let mut tracker = Tracker::new(model, params, config.onboard.clone());
-    publish(&status, &tracker, None, true);
+    publish(&status, &tracker, None);
+    // UTM → model frame, inverted once per placement (it is set once, or
+    // anchored by the first acquisition), not once per swath.
+    let mut frame: Option<(Mat4, Mat4)> = None;
     while let Ok(swath) = swaths.recv() {
         let time = swath.time_utc_ns;
-        let update = tracker.push(&swath);
-        let updated = update.is_some();
-        if let Some(u) = update
+        if let Some(u) = tracker.push(&swath)
             && out.send(WorkerOutput::Update(u)).is_err()
         {
             return;
         }
-        if let Some(f) = fuse(&tracker, &fusion, swath)
+        let placement = tracker.placement();
+        if placement != frame.map(|f| f.0) {
+            frame = placement.map(|p| (p, invert(&p)));
+        }
+        if let Some((_, to_model)) = &frame
+            && let Some(f) = fuse(&tracker, &fusion, to_model, swath)
             && out.send(WorkerOutput::Fused(f)).is_err()
         {
             return;
         }
-        publish(&status, &tracker, Some(time), updated);
+        publish(&status, &tracker, Some(time));
     }
 }
 
@@ -227,18 +233,23 @@ pub fn fusion_params(c: &RegistrationConfig) -> FusionParams {
     FusionParams { colour_distance, max_distance }
 }
 
-/// Corrected coordinates and fusion for one swath, once a correction exists.
-pub fn fuse(tracker: &Tracker, fusion: &FusionModel, swath: Swath) -> Option<FusedSwath> {
+/// Corrected coordinates and fusion for one swath, once a correction exists;
+/// `to_model`: the inverse of the tracker's placement (UTM → model frame).
+pub fn fuse(
+    tracker: &Tracker,
+    fusion: &FusionModel,
+    to_model: &Mat4,
+    swath: Swath,
+) -> Option<FusedSwath> {
     let (time, _) = tracker.correction()?;
     let correction = tracker.correction_at(swath.time_utc_ns)?;
-    let to_model = tracker.placement().map(|p| invert(&p))?;
     let mut corrected = Vec::with_capacity(swath.soundings.len());
     let mut fused = Vec::with_capacity(swath.soundings.len());
     let mut in_model = Vec::with_capacity(swath.soundings.len());
     for s in &swath.soundings {
         let c = super::tracker::transform(&correction, [s.easting, s.northing, -s.depth]);
         corrected.push(c);
-        let m = super::tracker::transform(&to_model, c);
+        let m = super::tracker::transform(to_model, c);
         in_model.push(m);
         fused.push(fusion.fuse(m));
     }
@@ -251,9 +262,7 @@ fn invert(m: &Mat4) -> Mat4 {
     std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]))
 }
 
-/// `map_sizes`: also refresh the map's size, which walks every voxel
-/// (too dear per swath; once per update keeps health current enough).
-fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>, map_sizes: bool) {
+fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
     if let Ok(mut s) = status.lock() {
         s.state = tracker.state().name().into();
         s.counts = tracker.counts();
@@ -266,9 +275,7 @@ fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>,
         }
         s.map_soundings = tracker.map().len();
         s.map_voxels = tracker.map().voxels();
-        if map_sizes {
-            s.map_bytes = tracker.map().heap_bytes();
-        }
+        s.map_bytes = tracker.map().heap_bytes();
     }
 }
 

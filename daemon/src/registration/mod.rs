@@ -516,7 +516,7 @@ fn multires(
         last = Some(out);
     }
     if let Some(out) = last.take() {
-        let polished = polish(model, &sound.all, out, params, POLISH_FLOOR_VOXELS);
+        let polished = polish(model, &sound.all, out, params, POLISH_FLOOR_VOXELS, 8);
         last = Some(settle(model, &sound.all, polished, params));
     }
     let mut out = last.unwrap_or(icp::IcpOutcome {
@@ -548,13 +548,14 @@ fn polish(
     from: icp::IcpOutcome,
     params: &Params,
     floor_voxels: f64,
+    max_iterations: usize,
 ) -> icp::IcpOutcome {
     let Some(level) = model.levels.first() else { return from };
     if from.iterations == 0 || from.correspondences < 12 {
         return icp::IcpOutcome { iterations: 0, ..from };
     }
     let p = IcpParams {
-        max_iterations: 8,
+        max_iterations,
         max_distance: from.max_distance.max(floor_voxels * level.voxel),
         min_distance: floor_voxels * level.voxel,
         estimate_scale: params.estimate_scale,
@@ -915,6 +916,19 @@ pub fn register(
 /// Soundings per pass of the warm start before the last polish on all of them.
 const WARM_SUBSET: usize = 5_000;
 
+/// Iterations of the finest level on the subset. From a warm start it
+/// converges in 5-9 or not at all: on noisy soundings a 5,000 subset's
+/// correspondences flicker and the steps never fall under the tolerance, so
+/// a third of the bench's updates spent 20 iterations there (their worst
+/// case) for the polish on every sounding to decide the answer anyway.
+const WARM_FINE_ITERATIONS: usize = 10;
+
+/// Iterations of the warm start's polish on every sounding. It starts
+/// within a fraction of a voxel and either converges in 3-6 iterations or
+/// flickers between correspondences; the iterations past 5 were the worst
+/// updates' last fifth of their time.
+const WARM_POLISH_ITERATIONS: usize = 5;
+
 /// The warm start's polish keeps the finest level's one-voxel floor. Its
 /// soundings are a few seconds of one pass, still carrying the drift within
 /// that span: at two voxels, soundings along the wreck's edges reach
@@ -956,7 +970,7 @@ pub fn refine(
     for l in (0..model.levels.len().min(2)).rev() {
         let Some(level) = model.levels.get(l) else { continue };
         let p = IcpParams {
-            max_iterations: if l == 0 { 20 } else { 12 },
+            max_iterations: if l == 0 { WARM_FINE_ITERATIONS } else { 12 },
             max_distance: 3.0 * level.voxel,
             min_distance: level.voxel,
             estimate_scale: params.estimate_scale,
@@ -969,7 +983,8 @@ pub fn refine(
         last = Some(out);
     }
     let Some(out) = last else { return Err(RegistrationError::EmptyModel(0)) };
-    let mut fine = polish(model, &capped, out, params, WARM_POLISH_FLOOR_VOXELS);
+    let mut fine =
+        polish(model, &capped, out, params, WARM_POLISH_FLOOR_VOXELS, WARM_POLISH_ITERATIONS);
     fine.iterations += iterations;
     seconds.fine = t.elapsed().as_secs_f64();
     let sound = PreparedSoundings { origin, all, levels: Vec::new(), fine: Vec::new() };
