@@ -382,7 +382,7 @@ mod tests {
                 }));
             }
             let f = FusedSwath {
-                swath: sw,
+                swath: std::sync::Arc::new(sw),
                 correction_time_utc_ns: 0,
                 correction: crate::fusion::IDENTITY,
                 in_model: corrected.clone(),

@@ -160,6 +160,7 @@ fn main() {
         for o in outputs.drain(..) {
             if let Output::Swath(s) = o {
                 n.swaths += 1;
+                let s = Arc::new(s);
                 worker.offer(&s);
                 log.write_swath(&s).unwrap();
             }

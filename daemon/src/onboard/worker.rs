@@ -32,7 +32,7 @@ pub enum WorkerOutput {
 /// One swath with corrected coordinates and what fusion found.
 #[derive(Debug, Clone)]
 pub struct FusedSwath {
-    pub swath: Swath,
+    pub swath: Arc<Swath>,
     /// Time of the latest accepted update at or before the ping.
     pub correction_time_utc_ns: i64,
     /// That update's correction carried forward to the ping at its drift rate.
@@ -65,7 +65,7 @@ pub struct WorkerStatus {
 }
 
 pub struct Worker {
-    tx: Option<SyncSender<Swath>>,
+    tx: Option<SyncSender<Arc<Swath>>>,
     rx: Receiver<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
     dropped: Arc<AtomicU64>,
@@ -81,7 +81,7 @@ impl Worker {
         if !config.onboard.enabled {
             return None;
         }
-        let (tx, swaths) = sync_channel::<Swath>(config.onboard.queue_swaths.max(1));
+        let (tx, swaths) = sync_channel::<Arc<Swath>>(config.onboard.queue_swaths.max(1));
         // Results are drained by the core task after every message; the
         // bound only matters if the core task stalls, and then the worker waits.
         let (out, rx) = sync_channel::<WorkerOutput>(4096);
@@ -104,8 +104,9 @@ impl Worker {
     }
 
     /// Hands a swath to the tracker (drops and counts it when the queue is
-    /// full, unless this is a replay).
-    pub fn offer(&self, swath: &Swath) {
+    /// full, unless this is a replay). Shared, not copied: the ping path
+    /// only bumps a count.
+    pub fn offer(&self, swath: &Arc<Swath>) {
         let Some(tx) = &self.tx else { return };
         if self.wait_when_full {
             let _ = tx.send(swath.clone());
@@ -152,7 +153,7 @@ impl Worker {
 fn run(
     path: std::path::PathBuf,
     config: RegistrationConfig,
-    swaths: Receiver<Swath>,
+    swaths: Receiver<Arc<Swath>>,
     out: SyncSender<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
 ) {
@@ -239,7 +240,7 @@ pub fn fuse(
     tracker: &Tracker,
     fusion: &FusionModel,
     to_model: &Mat4,
-    swath: Swath,
+    swath: Arc<Swath>,
 ) -> Option<FusedSwath> {
     let (time, _) = tracker.correction()?;
     let correction = tracker.correction_at(swath.time_utc_ns)?;
