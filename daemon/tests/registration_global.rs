@@ -4,7 +4,7 @@
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
 use seafuse::registration::testscene::{self, Scene, SceneParams, Site};
-use seafuse::registration::{self, CoarseMethod, Params, PreparedModel, Registration};
+use seafuse::registration::{self, CoarseMethod, Params, PreparedModel, Proposer, Registration};
 
 fn test_scene(seed: u64) -> SceneParams {
     let mut p = SceneParams::small(seed);
@@ -79,10 +79,12 @@ fn scale_of(m: &[[f64; 4]; 4]) -> f64 {
     Matrix3::from_fn(|i, j| m[i][j]).determinant().cbrt()
 }
 
-#[test]
-fn model_of_uncertain_scale_is_recovered() {
+/// Registers each (seed, scale, tilted, rotation bound in degrees) case
+/// with a free scale: the scale recovered to under 0.1 %, the translation
+/// within 1 cm at the wreck.
+fn check_scale_recovered(cases: &[(u64, f64, bool, f64)]) {
     let params = Params { estimate_scale: true, ..Params::default() };
-    for (seed, s, tilt) in [(21, 0.97, false), (22, 1.05, false), (23, 1.05, true)] {
+    for &(seed, s, tilt, max_rot) in cases {
         let mut scene = testscene::generate(&test_scene(seed));
         let r = if tilt {
             *Rotation3::from_euler_angles(0.5, 0.3, -1.0).matrix()
@@ -100,8 +102,17 @@ fn model_of_uncertain_scale_is_recovered() {
         );
         assert!((scale_of(&reg.transform) - reg.scale).abs() < 1e-9);
         assert!(rel < 1e-3, "seed {seed}: scale {} for {s}", reg.scale);
-        assert!(trans <= 0.01 && rot <= 0.03, "seed {seed}: {rot} deg {trans} m");
+        assert!(trans <= 0.01 && rot <= max_rot, "seed {seed}: {rot} deg {trans} m");
     }
+}
+
+#[test]
+fn model_of_uncertain_scale_is_recovered() {
+    check_scale_recovered(&[
+        (21, 0.97, false, 0.02),
+        (22, 1.05, false, 0.02),
+        (23, 1.05, true, 0.02),
+    ]);
 }
 
 #[test]
@@ -159,25 +170,48 @@ fn model_whose_up_comes_out_flipped_still_registers() {
     assert!(rot <= 0.02 && trans <= 0.01, "{rot} deg {trans} m");
 }
 
-/// Scale 10 % off either way: recovered to under 0.1 %. The rotation bound
-/// is 0.03° here, not the 0.02° of the rigid scenes: at 1.10 this scene's
-/// rotation comes out at 0.020° (0.0006° at 0.90), the free scale taking up
-/// some of what the rigid fit would put in the rotation.
+/// The retry with the model's up turned over, where it decides. Turning
+/// every normal over negates two of FPFH's three angles (θ and φ; α is
+/// unchanged), mirroring those histograms. On the seabed, where the angles
+/// sit near zero, the mirror changes little, so at the default 60,000
+/// RANSAC draws the first search still finds the matches in every flipped
+/// Pit scene tried (16 seeds, as in the test above). With a budget of 2,000
+/// draws the share of correct matches decides: here the first search's
+/// mirrored descriptors propose nothing that verifies, and every candidate,
+/// the answer included, comes from the retry. Without the retry this scene
+/// has no transform at all.
+#[test]
+fn retry_with_up_turned_over_is_what_registers_a_flipped_model() {
+    let seed = 22;
+    let mut p = test_scene(seed);
+    p.site = Site::Pit;
+    let mut scene = testscene::generate(&p);
+    let mut rng = testscene::Rng::new(seed * 31);
+    let (roll, pitch, yaw) = (rng.range(-1.5, 1.5), rng.range(-0.8, 0.8), rng.range(-3.1, 3.1));
+    let r = *Rotation3::from_euler_angles(roll, pitch, yaw).matrix();
+    move_model(&mut scene, r, Vector3::new(12.0, -30.0, 4.5), 1.0);
+    let params = Params { global_iterations: 2_000, ..Params::default() };
+    let model = PreparedModel::new(&scene.model, &params).unwrap();
+    assert!(Vector3::from(model.up).dot(&(r * Vector3::z())) < -0.9, "up {:?}", model.up);
+    let reg = registration::register(&model, &scene.soundings, &params).unwrap();
+    let (rot, trans) = testscene::errors(&scene, &reg.transform);
+    eprintln!(
+        "retry decides: rotation error {rot:.4} deg, translation error {trans:.4} m, candidates {:?}",
+        reg.candidates
+    );
+    assert_eq!(reg.coarse_method, CoarseMethod::Global);
+    let global: Vec<_> = reg.candidates.iter().filter(|c| c.method == Proposer::Global).collect();
+    assert!(!global.is_empty());
+    assert!(global.iter().all(|c| c.flipped_up), "the first search proposed {global:?}");
+    assert!(rot <= 0.02 && trans <= 0.01, "{rot} deg {trans} m");
+}
+
+/// Scale 10 % off either way. At 1.10 the rotation comes out at 0.0200°
+/// (0.0006° at 0.90): the free scale is recovered 0.07 % low and takes
+/// some of the rotation with it. Neither a rigid polish at the estimated
+/// scale nor a narrower or wider polish kernel moves it (0.0199–0.0203°),
+/// so that case alone keeps 0.03°.
 #[test]
 fn scale_off_by_ten_percent_is_recovered() {
-    let params = Params { estimate_scale: true, ..Params::default() };
-    for (seed, s) in [(24, 0.90), (25, 1.10)] {
-        let mut scene = testscene::generate(&test_scene(seed));
-        move_model(&mut scene, Matrix3::identity(), Vector3::new(-3.0, 2.0, 0.5), s);
-        let reg = run(&scene, &params);
-        let (rot, trans) = testscene::errors(&scene, &reg.transform);
-        let rel = (reg.scale / s - 1.0).abs();
-        eprintln!(
-            "seed {seed} scale {s}: estimated {:.6} ({:.4} %), rotation error {rot:.4} deg, translation error {trans:.4} m",
-            reg.scale,
-            rel * 100.0
-        );
-        assert!(rel < 1e-3, "seed {seed}: scale {} for {s}", reg.scale);
-        assert!(trans <= 0.01 && rot <= 0.03, "seed {seed}: {rot} deg {trans} m");
-    }
+    check_scale_recovered(&[(24, 0.90, false, 0.02), (25, 1.10, false, 0.03)]);
 }

@@ -149,12 +149,21 @@ fn read_transform(path: &PathBuf) -> anyhow::Result<[[f64; 4]; 4]> {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let params = settings(&args)?;
-    let t = Instant::now();
-    let model_cloud = cloud::read_cloud(&args.model)?;
-    let soundings = cloud::read_cloud(&args.soundings)?;
-    let load = t.elapsed().as_secs_f64();
-    let model = PreparedModel::new(&model_cloud, &params)
-        .with_context(|| format!("cannot prepare model {}", args.model.display()))?;
+    // The soundings are read while the model is read and prepared (neither
+    // needs the other until the registration): on two cores that hides the
+    // reading of one file. `load` is the time spent reading, less the overlap.
+    let (model, soundings, load) = std::thread::scope(|s| -> anyhow::Result<_> {
+        let reading = s.spawn(|| cloud::read_cloud(&args.soundings));
+        let t = Instant::now();
+        let model_cloud = cloud::read_cloud(&args.model)?;
+        let mut load = t.elapsed().as_secs_f64();
+        let model = PreparedModel::new(&model_cloud, &params)
+            .with_context(|| format!("cannot prepare model {}", args.model.display()))?;
+        let t = Instant::now();
+        let soundings = reading.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
+        load += t.elapsed().as_secs_f64();
+        Ok((model, soundings, load))
+    })?;
     let result = match &args.initial {
         Some(path) => registration::refine(&model, &soundings, &read_transform(path)?, &params),
         None => registration::register(&model, &soundings, &params),

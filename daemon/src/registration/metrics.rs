@@ -32,6 +32,23 @@ pub struct Metrics {
     pub soundings: usize,
 }
 
+/// Soundings per task: a cloud no larger than this (an on-board update's,
+/// a candidate's check) is measured on the calling thread alone; a larger
+/// one (an offline survey) goes to the cores in runs of this length, summed
+/// in run order, so the figures are bit-identical on any number of cores.
+const CHUNK: usize = 65_536;
+
+/// Sums over one run of soundings.
+#[derive(Default)]
+struct Sums {
+    overlapping: usize,
+    within_voxel: usize,
+    correspondences: usize,
+    in_sq: f64,
+    sum: f64,
+    sq: f64,
+}
+
 pub fn evaluate(
     source: &[[f32; 3]],
     target: &Target,
@@ -41,8 +58,48 @@ pub fn evaluate(
     voxel: f64,
 ) -> Metrics {
     let mut m = Metrics { threshold, footprint, soundings: source.len(), ..Default::default() };
+    let run = |part: &[[f32; 3]]| sums(part, target, pose, threshold, footprint, voxel);
+    let s = if source.len() <= CHUNK {
+        run(source)
+    } else {
+        super::par::map_chunks(source, CHUNK, run).into_iter().fold(Sums::default(), |mut a, b| {
+            a.overlapping += b.overlapping;
+            a.within_voxel += b.within_voxel;
+            a.correspondences += b.correspondences;
+            a.in_sq += b.in_sq;
+            a.sum += b.sum;
+            a.sq += b.sq;
+            a
+        })
+    };
+    m.overlapping = s.overlapping;
+    m.within_voxel = s.within_voxel;
+    m.correspondences = s.correspondences;
+    if m.soundings > 0 {
+        m.fitness = m.correspondences as f64 / m.soundings as f64;
+    }
+    if m.correspondences > 0 {
+        m.inlier_rmse = (s.in_sq / m.correspondences as f64).sqrt();
+    }
+    if m.overlapping > 0 {
+        let n = m.overlapping as f64;
+        m.rmse = (s.sq / n).sqrt();
+        m.mean_distance = s.sum / n;
+        m.std_distance = (s.sq / n - m.mean_distance * m.mean_distance).max(0.0).sqrt();
+    }
+    m
+}
+
+fn sums(
+    source: &[[f32; 3]],
+    target: &Target,
+    pose: &Pose,
+    threshold: f64,
+    footprint: f64,
+    voxel: f64,
+) -> Sums {
+    let mut s = Sums::default();
     let (t2, f2) = ((threshold * threshold) as f32, (footprint * footprint) as f32);
-    let (mut in_sq, mut sum, mut sq) = (0.0f64, 0.0f64, 0.0f64);
     for sp in source {
         let p = pose.apply(sp);
         let Some((i, d2)) = target.nearest(&p) else { continue };
@@ -54,28 +111,16 @@ pub fn evaluate(
             + (p.y - q[1] as f64) * n[1] as f64
             + (p.z - q[2] as f64) * n[2] as f64)
             .abs();
-        m.overlapping += 1;
+        s.overlapping += 1;
         if d <= voxel {
-            m.within_voxel += 1;
+            s.within_voxel += 1;
         }
-        sum += d;
-        sq += d * d;
+        s.sum += d;
+        s.sq += d * d;
         if d2 <= t2 && d <= threshold {
-            m.correspondences += 1;
-            in_sq += d * d;
+            s.correspondences += 1;
+            s.in_sq += d * d;
         }
     }
-    if m.soundings > 0 {
-        m.fitness = m.correspondences as f64 / m.soundings as f64;
-    }
-    if m.correspondences > 0 {
-        m.inlier_rmse = (in_sq / m.correspondences as f64).sqrt();
-    }
-    if m.overlapping > 0 {
-        let n = m.overlapping as f64;
-        m.rmse = (sq / n).sqrt();
-        m.mean_distance = sum / n;
-        m.std_distance = (sq / n - m.mean_distance * m.mean_distance).max(0.0).sqrt();
-    }
-    m
+    s
 }

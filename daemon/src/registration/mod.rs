@@ -229,6 +229,8 @@ pub struct PreparedModel {
 
 const LEVELS: usize = 3;
 
+type Points = Vec<[f32; 3]>;
+
 /// Where [`PreparedModel::new`] spends its time, seconds.
 #[derive(Debug, Clone, Copy, Default, Serialize)]
 pub struct PrepareSeconds {
@@ -273,7 +275,8 @@ impl PreparedModel {
         stages.spacing = lap(&mut t);
         let mut grid = VoxelGrid::from_points(&local, v as f32);
         stages.voxel = lap(&mut t);
-        let mut levels = Vec::with_capacity(LEVELS);
+        // Centroids and normals per level, fine to coarse.
+        let mut raw: Vec<(f64, Points, Points)> = Vec::with_capacity(LEVELS);
         for l in 0..LEVELS {
             if l > 0 {
                 grid = grid.coarsen();
@@ -281,31 +284,47 @@ impl PreparedModel {
             }
             let n = normals::estimate(&grid);
             stages.normals += lap(&mut t);
-            let points = grid.centroids();
-            let tree = Tree::new(&points);
-            let columns = ColumnIndex::new(&points, grid.size);
-            stages.index += lap(&mut t);
-            levels.push(ModelLevel {
-                voxel: grid.size as f64,
-                points,
-                normals: n.normals,
-                tree,
-                columns,
-            });
+            raw.push((grid.size as f64, grid.centroids(), n.normals));
         }
         let coarse_cell = params.coarse_cell.unwrap_or((diag_xy / 48.0).max(4.0 * v));
-        let fine = levels.first().map(|l| l.points.as_slice()).unwrap_or(&[]);
-        let heights = HeightMap::new(fine, coarse_cell, 4.0 * coarse_cell);
-        stages.heights = lap(&mut t);
-        let up = levels
-            .get(1)
-            .or(levels.first())
-            .and_then(|l| {
-                let (hint, _) = features::up_from_shape(&l.points)?;
-                features::up_from_normals(&l.normals, hint)
+        // The k-d trees are built on a thread of their own while this one
+        // builds the column indexes, the height map and the up direction:
+        // each is a serial pass, and none needs another.
+        let (trees, columns, heights, up, (t_heights, t_up)) = std::thread::scope(|s| {
+            let trees = s.spawn(|| raw.iter().map(|(_, p, _)| Tree::new(p)).collect::<Vec<_>>());
+            let columns: Vec<ColumnIndex> =
+                raw.iter().map(|(size, p, _)| ColumnIndex::new(p, *size as f32)).collect();
+            let mut t = Instant::now();
+            let fine = raw.first().map(|l| l.1.as_slice()).unwrap_or(&[]);
+            let heights = HeightMap::new(fine, coarse_cell, 4.0 * coarse_cell);
+            let t_heights = lap(&mut t);
+            let up = raw
+                .get(1)
+                .or(raw.first())
+                .and_then(|(_, points, normals)| {
+                    let (hint, _) = features::up_from_shape(points)?;
+                    features::up_from_normals(normals, hint)
+                })
+                .unwrap_or(Vector3::z());
+            let t_up = lap(&mut t);
+            let trees = trees.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic));
+            (trees, columns, heights, up, (t_heights, t_up))
+        });
+        stages.heights = t_heights;
+        stages.up = t_up;
+        stages.index = lap(&mut t) - t_heights - t_up;
+        let levels: Vec<ModelLevel> = raw
+            .into_iter()
+            .zip(trees)
+            .zip(columns)
+            .map(|(((voxel, points, normals), tree), columns)| ModelLevel {
+                voxel,
+                points,
+                normals,
+                tree,
+                columns,
             })
-            .unwrap_or(Vector3::z());
-        stages.up = lap(&mut t);
+            .collect();
         let global_voxel = params.global_voxel.unwrap_or((diag_xy / 100.0).max(2.0 * v));
         Ok(PreparedModel {
             origin,
@@ -377,6 +396,9 @@ pub struct CandidateReport {
     pub inliers: usize,
     /// Of those soundings, how many lie over the model.
     pub overlapping: usize,
+    /// Proposed by the global search's retry with the model's up turned
+    /// over (its first search had found nothing confident).
+    pub flipped_up: bool,
 }
 
 #[derive(Debug, Clone, Copy, Default, Serialize)]
@@ -423,7 +445,8 @@ struct PreparedSoundings {
     all: Vec<[f32; 3]>,
     /// Capped voxel centroids per model level (same voxel sizes).
     levels: Vec<Vec<[f32; 3]>>,
-    /// Uncapped fine centroids (for the height map).
+    /// Uncapped centroids at the second level's voxel (for the height map
+    /// and the descriptors).
     fine: Vec<[f32; 3]>,
 }
 
@@ -439,31 +462,34 @@ fn stride_cap(points: Vec<[f32; 3]>, cap: usize) -> Vec<[f32; 3]> {
 /// model's column index is a few kilobytes, so it stays in cache.
 const SORT_BLOCK_VOXELS: f32 = 8.0;
 
+/// The soundings for [`register`], and their seabed's up direction (from
+/// the normals of the second level, on the same footing as the model's).
 fn prepare_soundings(
     model: &PreparedModel,
     soundings: &PointCloud,
     cap: usize,
-) -> PreparedSoundings {
+) -> (PreparedSoundings, Vector3<f64>) {
     let origin = soundings.centre();
     let mut all = soundings.local_f32(origin);
     voxel::spatial_order(&mut all, SORT_BLOCK_VOXELS * model.voxel as f32);
-    let mut grid = VoxelGrid::from_points(&all, model.voxel as f32);
-    let fine = grid.centroids();
+    // The finest level matches raw soundings: centroids of noisy soundings
+    // in voxels smaller than the noise are biased towards the voxel
+    // centres, raw soundings are not. So binning starts at the second
+    // level (a quarter of the voxels to hash, and what the searches and
+    // the up direction need).
     let mut levels = Vec::with_capacity(model.levels.len());
-    for l in 0..model.levels.len() {
-        if l > 0 {
+    levels.push(stride_cap(all.clone(), cap));
+    let mut grid = VoxelGrid::from_points(&all, (2.0 * model.voxel) as f32);
+    let fine = grid.centroids();
+    let up = features::up_from_normals(&normals::estimate(&grid).normals, Vector3::z())
+        .unwrap_or(Vector3::z());
+    for l in 1..model.levels.len() {
+        if l > 1 {
             grid = grid.coarsen();
         }
-        if l == 0 {
-            // The finest level matches raw soundings: centroids of noisy
-            // soundings in voxels smaller than the noise are biased towards
-            // the voxel centres, raw soundings are not.
-            levels.push(stride_cap(all.clone(), cap));
-        } else {
-            levels.push(stride_cap(grid.centroids(), cap));
-        }
+        levels.push(stride_cap(grid.centroids(), cap));
     }
-    PreparedSoundings { origin, all, levels, fine }
+    (PreparedSoundings { origin, all, levels, fine }, up)
 }
 
 fn to_absolute(pose: &Pose, model_origin: [f64; 3], sounding_origin: [f64; 3]) -> [[f64; 4]; 4] {
@@ -564,6 +590,13 @@ fn polish(
     icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule)
 }
 
+/// The settle comes to rest at a tenth of [`Schedule::SETTLE`]'s step: a
+/// translation-only step is cheap to take and the survey's half-million
+/// soundings still resolve it (seed 3 of the Open3D scenes 0.34 -> 0.25 mm
+/// at the wreck, two or three more passes); the on-board refine never settles.
+const SETTLE_TOLERANCE: f64 = 2e-4;
+const SETTLE_ITERATIONS: usize = 20;
+
 /// A cold registration's last step (offline, or an on-board acquisition;
 /// the warm refine stops at its polish): the translation alone at a tight kernel
 /// on every sounding ([`Schedule::SETTLE`]), from the polished answer whose
@@ -579,13 +612,14 @@ fn settle(
         return from;
     }
     let p = IcpParams {
-        max_iterations: 8,
+        max_iterations: SETTLE_ITERATIONS,
         max_distance: POLISH_FLOOR_VOXELS * level.voxel,
         min_distance: POLISH_FLOOR_VOXELS * level.voxel,
         estimate_scale: false,
         degenerate_ratio: params.degenerate_ratio,
     };
-    let schedule = Schedule { prior_sigma: from.sigma, ..Schedule::SETTLE };
+    let schedule =
+        Schedule { prior_sigma: from.sigma, tolerance: SETTLE_TOLERANCE, ..Schedule::SETTLE };
     let out = icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule);
     // A settle that does not come to rest is no refinement (soundings a
     // rigid transform cannot fit, e.g. a survey bent by drift): keep the polish.
@@ -727,6 +761,7 @@ fn verify(
             correlation,
             inliers: m.correspondences,
             overlapping: m.overlapping,
+            flipped_up: false,
         },
     })
 }
@@ -785,13 +820,29 @@ fn gravity_candidates(
             yaw_separation: 4.0 * yaw_step,
         },
     );
-    found
-        .iter()
-        .filter_map(|cand| {
-            let pose = Pose::from_yaw(cand.yaw, cand.translation);
-            verify(model, sound, pose, Proposer::Gravity, cand.score, params)
-        })
-        .collect()
+    let starts: Vec<(Pose, f64)> =
+        found.iter().map(|c| (Pose::from_yaw(c.yaw, c.translation), c.score)).collect();
+    verify_all(model, sound, &starts, Proposer::Gravity, params)
+}
+
+/// [`verify`] on each start (pose, correlation), one candidate per task: each
+/// check is small enough to run on one thread, and they are independent, so
+/// the result is the serial one whatever the number of cores.
+fn verify_all(
+    model: &PreparedModel,
+    sound: &PreparedSoundings,
+    starts: &[(Pose, f64)],
+    method: Proposer,
+    params: &Params,
+) -> Vec<Verified> {
+    par::map_chunks(starts, 1, |run| {
+        run.iter()
+            .filter_map(|(pose, score)| verify(model, sound, *pose, method, *score, params))
+            .collect::<Vec<_>>()
+    })
+    .into_iter()
+    .flatten()
+    .collect()
 }
 
 /// The soundings' global-search descriptors. Soundings are georeferenced:
@@ -821,12 +872,9 @@ fn global_candidates(
     };
     let found = global::ransac(source, target, &ransac);
     let total = source.keypoints.len().max(1) as f64;
-    found
-        .iter()
-        .filter_map(|h| {
-            verify(model, sound, h.pose, Proposer::Global, h.inliers as f64 / total, params)
-        })
-        .collect()
+    let starts: Vec<(Pose, f64)> =
+        found.iter().map(|h| (h.pose, h.inliers as f64 / total)).collect();
+    verify_all(model, sound, &starts, Proposer::Global, params)
 }
 
 /// Registers soundings to the model with no initial alignment.
@@ -848,16 +896,10 @@ pub fn register(
     }
     let mut seconds = Seconds { prepare_model: model.seconds, ..Default::default() };
     let t = Instant::now();
-    let sound = prepare_soundings(model, soundings, params.max_icp_points);
+    let (sound, sound_up) = prepare_soundings(model, soundings, params.max_icp_points);
     seconds.prepare_soundings = t.elapsed().as_secs_f64();
 
     let t = Instant::now();
-    // The soundings' seabed normal, on the same footing as the model's.
-    let sound_up = {
-        let grid = VoxelGrid::from_points(&sound.fine, (2.0 * model.voxel) as f32);
-        features::up_from_normals(&normals::estimate(&grid).normals, Vector3::z())
-            .unwrap_or(Vector3::z())
-    };
     // A yaw keeps each plane's angle to z, so a z-up model has the same
     // seabed inclination as the soundings; any other rotation shows here
     // (bar the rare tilt that happens to keep it, which the confidence test catches).
@@ -887,7 +929,14 @@ pub fn register(
         // more search, paid only when the first found nothing confident.
         if !confident(&verified, &sound, params) {
             let flipped = model.features_flipped();
-            verified.extend(global_candidates(model, &sound, &source, flipped, params));
+            verified.extend(
+                global_candidates(model, &sound, &source, flipped, params).into_iter().map(
+                    |mut v| {
+                        v.report.flipped_up = true;
+                        v
+                    },
+                ),
+            );
         }
         ran.1 = true;
         seconds.coarse_global = tg.elapsed().as_secs_f64();

@@ -251,16 +251,68 @@ pub fn spatial_order(points: &mut [[f32; 3]], block: f32) {
         x = (x | (x << 2)) & 0x3333_3333_3333_3333;
         (x | (x << 1)) & 0x5555_5555_5555_5555
     };
-    points.sort_by_cached_key(|p| {
-        let ix = ((p[0] - lo[0]) / block).max(0.0) as u32;
-        let iy = ((p[1] - lo[1]) / block).max(0.0) as u32;
-        spread(ix) | (spread(iy) << 1)
-    });
+    let keys: Vec<u64> = par::map_chunks(points, BIN_CHUNK, |run| {
+        run.iter()
+            .map(|p| {
+                let ix = ((p[0] - lo[0]) / block).max(0.0) as u32;
+                let iy = ((p[1] - lo[1]) / block).max(0.0) as u32;
+                spread(ix) | (spread(iy) << 1)
+            })
+            .collect::<Vec<_>>()
+    })
+    .concat();
+    let order = radix_order(&keys);
+    let sorted: Vec<[f32; 3]> =
+        order.iter().filter_map(|&i| points.get(i as usize).copied()).collect();
+    points.copy_from_slice(&sorted);
+}
+
+/// Indices of `keys` in ascending key order, equal keys in index order (a
+/// stable LSD radix sort, 16 bits a pass; passes whose digit is the same
+/// for every key are skipped, so a survey's few-thousand blocks take two).
+fn radix_order(keys: &[u64]) -> Vec<u32> {
+    let mut order: Vec<u32> = (0..keys.len() as u32).collect();
+    let mut next = vec![0u32; keys.len()];
+    let key = |i: u32| keys.get(i as usize).copied().unwrap_or(0);
+    for shift in [0u32, 16, 32, 48] {
+        let digit = |i: u32| ((key(i) >> shift) & 0xFFFF) as usize;
+        let mut count = vec![0usize; 1 << 16];
+        for &i in &order {
+            count[digit(i)] += 1;
+        }
+        if count.contains(&keys.len()) {
+            continue;
+        }
+        let mut at = 0;
+        for c in count.iter_mut() {
+            let n = *c;
+            *c = at;
+            at += n;
+        }
+        for &i in &order {
+            let d = digit(i);
+            next[count[d]] = i;
+            count[d] += 1;
+        }
+        std::mem::swap(&mut order, &mut next);
+    }
+    order
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn radix_order_is_a_stable_sort() {
+        let mut r = crate::registration::testscene::Rng::new(5);
+        let keys: Vec<u64> = (0..50_000)
+            .map(|_| (r.range(0.0, 3000.0) as u64) << (r.range(0.0, 3.0) as u64 * 20))
+            .collect();
+        let mut expected: Vec<u32> = (0..keys.len() as u32).collect();
+        expected.sort_by_key(|&i| keys[i as usize]);
+        assert_eq!(radix_order(&keys), expected);
+    }
 
     #[test]
     fn chunked_binning_keeps_the_serial_voxel_order_and_moments() {
