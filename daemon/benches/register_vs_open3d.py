@@ -21,8 +21,9 @@ the repository root:
   apt-get install -y libusb-1.0-0 libgomp1 && pip install open3d-cpu
   cargo build --release -p seafuse-cli --bin seafuse -p seafuse --example register_scene
   python3 daemon/benches/register_vs_open3d.py --seeds 1 2 3 --yaw-180-seed 4
+(add --seeds 1 2 3 5 6 7 8 for more scenes; --open3d-runs sets Open3D's repeats, 3 by default).
 """
-import argparse, json, math, os, subprocess, sys, tempfile, time
+import argparse, json, math, os, resource, subprocess, sys, tempfile, time
 
 import numpy as np
 
@@ -36,19 +37,27 @@ def errors(est, truth):
     return rot, trans
 
 
+def cpu_seconds(who):
+    r = resource.getrusage(who)
+    return r.ru_utime + r.ru_stime
+
+
 def run_seafuse(binary, model, soundings):
+    c0 = cpu_seconds(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     out = subprocess.run([binary, "register", "--model", model, "--soundings", soundings, "--json"],
                          capture_output=True, text=True)
     wall = time.perf_counter() - t0
+    cpu = cpu_seconds(resource.RUSAGE_CHILDREN) - c0
     if out.returncode != 0:
-        return None, wall, out.stdout + out.stderr
-    return json.loads(out.stdout), wall, ""
+        return None, wall, cpu, out.stdout + out.stderr
+    return json.loads(out.stdout), wall, cpu, ""
 
 
 def run_open3d(model, soundings, voxel):
     import open3d as o3d
     reg = o3d.pipelines.registration
+    c0 = cpu_seconds(resource.RUSAGE_SELF)
     t0 = time.perf_counter()
     target = o3d.io.read_point_cloud(model)
     source = o3d.io.read_point_cloud(soundings)
@@ -82,9 +91,10 @@ def run_open3d(model, soundings, voxel):
                                    reg.ICPConvergenceCriteria(max_iteration=50))
         current = icp.transformation
     t1 = time.perf_counter()
+    cpu = cpu_seconds(resource.RUSAGE_SELF) - c0
     final = current @ pre
     return dict(transform=final.tolist(), fitness=icp.fitness, inlier_rmse=icp.inlier_rmse,
-                total=t1 - t0, load=t_load - t0, coarse=t_coarse - t_load, fine=t1 - t_coarse)
+                total=t1 - t0, cpu=cpu, load=t_load - t0, coarse=t_coarse - t_load, fine=t1 - t_coarse)
 
 
 def main():
@@ -96,6 +106,9 @@ def main():
     ap.add_argument("--format", choices=["ply", "xyz"], default="ply",
                     help="soundings file both tools read (the model is always PLY)")
     ap.add_argument("--open3d-voxel", type=float, default=0.4)
+    ap.add_argument("--open3d-runs", type=int, default=3,
+                    help="Open3D is not deterministic (its RANSAC draws on threads): "
+                         "run it this many times and compare against its best")
     ap.add_argument("--target", default="target/release")
     args = ap.parse_args()
     seafuse = os.path.join(args.target, "seafuse")
@@ -108,25 +121,32 @@ def main():
             subprocess.run(cmd, check=True, capture_output=True, text=True)
             truth = json.load(open(f"{d}/truth.json"))
             model, soundings = f"{d}/model.ply", f"{d}/soundings.{args.format}"
-            sf, sf_wall, err = run_seafuse(seafuse, model, soundings)
-            o3 = run_open3d(model, soundings, args.open3d_voxel)
+            sf, sf_wall, sf_cpu, err = run_seafuse(seafuse, model, soundings)
+            o3s = [run_open3d(model, soundings, args.open3d_voxel) for _ in range(max(1, args.open3d_runs))]
             row = dict(seed=seed, yaw_deg=truth["yaw_deg"], offset_m=float(np.linalg.norm(truth["offset"][:2])),
                        model_points=truth["model_points"], soundings=truth["soundings"])
             if sf:
                 r, t = errors(sf["transform"], truth)
-                row["seafuse"] = dict(total=sf_wall, stages=sf["seconds"], rot_deg=r, trans_m=t,
+                row["seafuse"] = dict(total=sf_wall, cpu=sf_cpu, stages=sf["seconds"], rot_deg=r, trans_m=t,
                                       fitness=sf["fitness"])
             else:
                 row["seafuse"] = dict(total=sf_wall, failed=err.strip())
-            r, t = errors(o3["transform"], truth)
-            row["open3d"] = dict(total=o3["total"], load=o3["load"], coarse=o3["coarse"], fine=o3["fine"],
-                                 rot_deg=r, trans_m=t, fitness=o3["fitness"])
+            runs = []
+            for o3 in o3s:
+                r, t = errors(o3["transform"], truth)
+                runs.append(dict(total=o3["total"], cpu=o3["cpu"], load=o3["load"], coarse=o3["coarse"], fine=o3["fine"],
+                                 rot_deg=r, trans_m=t, fitness=o3["fitness"]))
+            # Against Open3D's best: its fastest time, and its best rotation
+            # and best translation (possibly from different runs).
+            row["open3d"] = dict(total=min(x["total"] for x in runs), cpu=min(x["cpu"] for x in runs), rot_deg=min(x["rot_deg"] for x in runs),
+                                 trans_m=min(x["trans_m"] for x in runs), runs=runs)
             rows.append(row)
             print(json.dumps(row), flush=True)
-    print("\nTimes from files on disk to the answer (seafuse: the whole `seafuse register` process).")
+    print("\nTimes from files on disk to the answer (seafuse: the whole `seafuse register` process;"
+          " Open3D: its fastest run, its best rotation and best translation over the runs).")
     print("| seed | yaw ° | offset m | model pts | soundings | seafuse s | rot ° | trans m "
-          "| Open3D s | rot ° | trans m | speed-up |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "| Open3D s | rot ° | trans m | speed-up | CPU s seafuse / Open3D |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         s, o = r["seafuse"], r["open3d"]
         head = f"| {r['seed']} | {r['yaw_deg']:.1f} | {r['offset_m']:.1f} | {r['model_points']} | {r['soundings']} "
@@ -134,7 +154,8 @@ def main():
             print(head + f"| FAILED: {s['failed']} | | | {o['total']:.2f} | {o['rot_deg']:.4f} | {o['trans_m']:.4f} | |")
             continue
         print(head + f"| {s['total']:.2f} | {s['rot_deg']:.4f} | {s['trans_m']:.4f} "
-              f"| {o['total']:.2f} | {o['rot_deg']:.4f} | {o['trans_m']:.4f} | {o['total'] / s['total']:.1f}× |")
+              f"| {o['total']:.2f} | {o['rot_deg']:.4f} | {o['trans_m']:.4f} | {o['total'] / s['total']:.1f}× "
+              f"| {s['cpu']:.2f} / {o['cpu']:.2f} |")
 
 
 if __name__ == "__main__":

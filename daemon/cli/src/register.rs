@@ -158,11 +158,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let model_cloud = cloud::read_cloud(&args.model)?;
         let mut load = t.elapsed().as_secs_f64();
         let model = PreparedModel::new(&model_cloud, &params)
-            .with_context(|| format!("cannot prepare model {}", args.model.display()))?;
+            .with_context(|| format!("cannot prepare model {}", args.model.display()));
         let t = Instant::now();
+        // A file that cannot be read is named before a model that cannot be prepared.
         let soundings = reading.join().unwrap_or_else(|panic| std::panic::resume_unwind(panic))?;
         load += t.elapsed().as_secs_f64();
-        Ok((model, soundings, load))
+        Ok((model?, soundings, load))
     })?;
     let result = match &args.initial {
         Some(path) => registration::refine(&model, &soundings, &read_transform(path)?, &params),
