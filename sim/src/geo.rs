@@ -1,123 +1,37 @@
-//! The little geodesy the simulator needs on its own: WGS84 latitude and
-//! longitude to and from UTM (Krüger series to sixth order, Karney 2011,
-//! sub-millimetre within a zone), and UTC text to Unix time.
+//! The geodesy the simulator needs: WGS84 latitude and longitude to and
+//! from UTM in the scenario's zone, the mission frame's linear map onto the
+//! grid, and UTC text to Unix time.
 //!
-//! Kept inside the simulator on purpose: truth must not depend on the
-//! daemon's `geodesy` module it is used to test.
+//! The projection itself is the daemon's (`seafuse::geodesy`), so there is
+//! one Krüger series in the workspace. Truth still has a check of its own:
+//! the published UTM example below, and the daemon's geodesy tests against
+//! Karney's published test set.
 
-const A: f64 = 6_378_137.0;
-const F: f64 = 1.0 / 298.257_223_563;
-const K0: f64 = 0.9996;
-const FALSE_EASTING: f64 = 500_000.0;
-const FALSE_NORTHING_SOUTH: f64 = 10_000_000.0;
+use seafuse::geodesy::{Utm, UtmZone, WGS84_A as A, WGS84_F as F};
 
-struct Series {
-    e: f64,
-    big_a: f64,
-    alpha: [f64; 6],
-    beta: [f64; 6],
-}
-
-fn series() -> Series {
-    let n = F / (2.0 - F);
-    let n2 = n * n;
-    let n3 = n2 * n;
-    let n4 = n3 * n;
-    let n5 = n4 * n;
-    let n6 = n5 * n;
-    let big_a = A / (1.0 + n) * (1.0 + n2 / 4.0 + n4 / 64.0 + n6 / 256.0);
-    let alpha = [
-        n / 2.0 - 2.0 * n2 / 3.0 + 5.0 * n3 / 16.0 + 41.0 * n4 / 180.0 - 127.0 * n5 / 288.0
-            + 7891.0 * n6 / 37800.0,
-        13.0 * n2 / 48.0 - 3.0 * n3 / 5.0 + 557.0 * n4 / 1440.0 + 281.0 * n5 / 630.0
-            - 1_983_433.0 * n6 / 1_935_360.0,
-        61.0 * n3 / 240.0 - 103.0 * n4 / 140.0
-            + 15061.0 * n5 / 26880.0
-            + 167_603.0 * n6 / 181_440.0,
-        49561.0 * n4 / 161_280.0 - 179.0 * n5 / 168.0 + 6_601_661.0 * n6 / 7_257_600.0,
-        34729.0 * n5 / 80640.0 - 3_418_889.0 * n6 / 1_995_840.0,
-        212_378_941.0 * n6 / 319_334_400.0,
-    ];
-    let beta = [
-        n / 2.0 - 2.0 * n2 / 3.0 + 37.0 * n3 / 96.0 - n4 / 360.0 - 81.0 * n5 / 512.0
-            + 96199.0 * n6 / 604_800.0,
-        n2 / 48.0 + n3 / 15.0 - 437.0 * n4 / 1440.0 + 46.0 * n5 / 105.0
-            - 1_118_711.0 * n6 / 3_870_720.0,
-        17.0 * n3 / 480.0 - 37.0 * n4 / 840.0 - 209.0 * n5 / 4480.0 + 5569.0 * n6 / 90720.0,
-        4397.0 * n4 / 161_280.0 - 11.0 * n5 / 504.0 - 830_251.0 * n6 / 7_257_600.0,
-        4583.0 * n5 / 161_280.0 - 108_847.0 * n6 / 3_991_680.0,
-        20_648_693.0 * n6 / 638_668_800.0,
-    ];
-    Series { e: (F * (2.0 - F)).sqrt(), big_a, alpha, beta }
-}
-
-/// The standard UTM zone of a longitude (no Norway/Svalbard exceptions).
+/// The standard UTM zone of a longitude (no Norway/Svalbard exceptions:
+/// a scenario names its zone, or takes this one).
 pub fn standard_zone(lon_deg: f64) -> u8 {
     let z = ((lon_deg + 180.0) / 6.0).floor() as i64 + 1;
     z.clamp(1, 60) as u8
 }
 
-fn central_meridian(zone: u8) -> f64 {
-    (f64::from(zone) * 6.0 - 183.0).to_radians()
-}
-
 /// WGS84 latitude/longitude (degrees) to UTM easting/northing in `zone`
-/// (northern hemisphere when `lat_deg >= 0`).
+/// (northern hemisphere when `lat_deg >= 0`). NaN for a zone outside
+/// 1..=60 or a latitude off the globe, which a validated scenario never
+/// gives.
 pub fn to_utm(lat_deg: f64, lon_deg: f64, zone: u8) -> (f64, f64) {
-    let s = series();
-    let phi = lat_deg.to_radians();
-    let lam = lon_deg.to_radians() - central_meridian(zone);
-    let tau = phi.tan();
-    let sigma = (s.e * (s.e * tau / (1.0 + tau * tau).sqrt()).atanh()).sinh();
-    let tau_p = tau * (1.0 + sigma * sigma).sqrt() - sigma * (1.0 + tau * tau).sqrt();
-    let xi_p = tau_p.atan2(lam.cos());
-    let eta_p = (lam.sin() / (tau_p * tau_p + lam.cos().powi(2)).sqrt()).asinh();
-    let mut xi = xi_p;
-    let mut eta = eta_p;
-    for (j, a) in s.alpha.iter().enumerate() {
-        let k = 2.0 * (j as f64 + 1.0);
-        xi += a * (k * xi_p).sin() * (k * eta_p).cosh();
-        eta += a * (k * xi_p).cos() * (k * eta_p).sinh();
-    }
-    let easting = FALSE_EASTING + K0 * s.big_a * eta;
-    let mut northing = K0 * s.big_a * xi;
-    if lat_deg < 0.0 {
-        northing += FALSE_NORTHING_SOUTH;
-    }
-    (easting, northing)
+    UtmZone::new(zone, lat_deg >= 0.0)
+        .and_then(|z| Utm::new(z).forward(lat_deg, lon_deg))
+        .map_or((f64::NAN, f64::NAN), |p| (p.easting, p.northing))
 }
 
-/// UTM easting/northing in `zone` back to WGS84 latitude/longitude (degrees).
+/// UTM easting/northing in `zone` back to WGS84 latitude/longitude
+/// (degrees); NaN as for [`to_utm`].
 pub fn from_utm(easting: f64, northing: f64, zone: u8, north: bool) -> (f64, f64) {
-    let s = series();
-    let y = if north { northing } else { northing - FALSE_NORTHING_SOUTH };
-    let xi = y / (K0 * s.big_a);
-    let eta = (easting - FALSE_EASTING) / (K0 * s.big_a);
-    let mut xi_p = xi;
-    let mut eta_p = eta;
-    for (j, b) in s.beta.iter().enumerate() {
-        let k = 2.0 * (j as f64 + 1.0);
-        xi_p -= b * (k * xi).sin() * (k * eta).cosh();
-        eta_p -= b * (k * xi).cos() * (k * eta).sinh();
-    }
-    let tau_p = xi_p.sin() / (eta_p.sinh().powi(2) + xi_p.cos().powi(2)).sqrt();
-    // Newton on tau'(tau) = tau_p (Karney 2011, eq. 19-21).
-    let e2 = s.e * s.e;
-    let mut tau = tau_p;
-    for _ in 0..8 {
-        let sq = (1.0 + tau * tau).sqrt();
-        let sigma = (s.e * (s.e * tau / sq).atanh()).sinh();
-        let tp = tau * (1.0 + sigma * sigma).sqrt() - sigma * sq;
-        let d = (tau_p - tp) / (1.0 + tp * tp).sqrt() * (1.0 + (1.0 - e2) * tau * tau)
-            / ((1.0 - e2) * sq);
-        tau += d;
-        if d.abs() < 1e-14 {
-            break;
-        }
-    }
-    let lat = tau.atan().to_degrees();
-    let lon = (central_meridian(zone) + eta_p.sinh().atan2(xi_p.cos())).to_degrees();
-    (lat, lon)
+    UtmZone::new(zone, north)
+        .and_then(|z| Utm::new(z).reverse(easting, northing))
+        .unwrap_or((f64::NAN, f64::NAN))
 }
 
 /// `YYYY-MM-DDTHH:MM:SSZ` (optionally with fractional seconds) to Unix

@@ -10,15 +10,12 @@ use seafuse::pose::{Attitude, NavPose};
 use seafuse_config::GeorefConfig;
 use seafuse_sim::{Outlier, Simulation};
 
+/// The projection is the daemon's own; what the simulator adds is the
+/// mission frame's linear map onto the grid, which must carry the same
+/// convergence and scale as the projection at the origin.
 #[test]
-fn utm_agrees_with_seafuse_geodesy_to_a_tenth_of_a_millimetre() {
+fn grid_map_agrees_with_seafuse_geodesy() {
     let utm = Utm::new(UtmZone::new(33, true).unwrap());
-    for (lat, lon) in [(35.821, 14.575), (35.9, 14.1), (36.2, 15.9), (35.0, 12.05)] {
-        let theirs = utm.forward(lat, lon).unwrap();
-        let (e, n) = seafuse_sim::geo::to_utm(lat, lon, 33);
-        assert!((theirs.easting - e).abs() < 1e-4, "{lat} {lon}: {}", theirs.easting - e);
-        assert!((theirs.northing - n).abs() < 1e-4, "{lat} {lon}: {}", theirs.northing - n);
-    }
     let g = seafuse_sim::geo::GridMap::new(35.821, 14.575, 33);
     let at = utm.forward(35.821, 14.575).unwrap();
     assert!(
