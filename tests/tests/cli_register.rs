@@ -6,15 +6,28 @@ use seafuse::cloud::{self, PointCloud};
 use seafuse::registration::testscene::{self, Scene, SceneParams, Site};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
-use std::process::Command;
+use std::process::{Command, ExitStatus};
 
-fn seafuse(args: &[&str]) -> (std::process::ExitStatus, String, String) {
+fn seafuse(args: &[&str]) -> (ExitStatus, String, String) {
     let out = Command::new(env!("CARGO_BIN_EXE_seafuse")).args(args).output().unwrap();
     (
         out.status,
         String::from_utf8_lossy(&out.stdout).into_owned(),
         String::from_utf8_lossy(&out.stderr).into_owned(),
     )
+}
+
+/// `seafuse register --model <model> --soundings <soundings>` and `more`.
+fn register(model: &Path, soundings: &Path, more: &[&str]) -> (ExitStatus, String, String) {
+    let (model, soundings) = (model.to_str().unwrap(), soundings.to_str().unwrap());
+    seafuse(&[&["register", "--model", model, "--soundings", soundings], more].concat())
+}
+
+/// [`register`] with `--json`, its stdout parsed.
+fn register_json(model: &Path, soundings: &Path, more: &[&str]) -> (ExitStatus, Value, String) {
+    let (status, stdout, stderr) = register(model, soundings, &[&["--json"], more].concat());
+    let v = serde_json::from_str(&stdout).unwrap_or_else(|e| panic!("{e}: {stdout} {stderr}"));
+    (status, v, stderr)
 }
 
 fn scene(seed: u64, site: Site) -> Scene {
@@ -53,20 +66,12 @@ fn json_has_every_field_and_the_right_transform() {
     let (model, soundings) = write(dir.path(), &scene);
     let out_t = dir.path().join("t.txt");
     let out_c = dir.path().join("moved.ply");
-    let (status, stdout, stderr) = seafuse(&[
-        "register",
-        "--model",
-        model.to_str().unwrap(),
-        "--soundings",
-        soundings.to_str().unwrap(),
-        "--json",
-        "--out-transform",
-        out_t.to_str().unwrap(),
-        "--out-cloud",
-        out_c.to_str().unwrap(),
-    ]);
+    let (status, v, stderr) = register_json(
+        &model,
+        &soundings,
+        &["--out-transform", out_t.to_str().unwrap(), "--out-cloud", out_c.to_str().unwrap()],
+    );
     assert!(status.success(), "{stderr}");
-    let v: Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["ok"], true);
     for key in [
         "fitness",
@@ -112,15 +117,7 @@ fn json_has_every_field_and_the_right_transform() {
     assert!(moved.positions[100].iter().zip(q).all(|(a, b)| (a - b).abs() < 1e-3));
 
     // The readable summary names the same quantities.
-    let (status, stdout, _) = seafuse(&[
-        "register",
-        "--model",
-        model.to_str().unwrap(),
-        "--soundings",
-        soundings.to_str().unwrap(),
-        "--initial",
-        out_t.to_str().unwrap(),
-    ]);
+    let (status, stdout, _) = register(&model, &soundings, &["--initial", out_t.to_str().unwrap()]);
     assert!(status.success());
     for word in ["fitness", "inlier_rmse", "rmse", "degenerate", "seconds"] {
         assert!(stdout.contains(word), "{word} missing from {stdout}");
@@ -146,21 +143,15 @@ fn tilted_model_goes_to_the_global_search_and_flags_override() {
         scene.truth[i][3] = tt2[i];
     }
     let (model, soundings) = write(dir.path(), &scene);
-    let args = ["register", "--model", model.to_str().unwrap(), "--soundings"];
-    let (status, stdout, stderr) =
-        seafuse(&[&args[..], &[soundings.to_str().unwrap(), "--json"]].concat());
+    let (status, v, stderr) = register_json(&model, &soundings, &[]);
     assert!(status.success(), "{stderr}");
-    let v: Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["coarse_method"], "global");
     let (rot, trans) = testscene::errors(&scene, &matrix(&v["transform"]));
     assert!(rot < 0.02 && trans < 0.01, "{rot} deg {trans} m");
     assert!(v["seconds"]["coarse_global"].as_f64().unwrap() > 0.0);
 
     // Forcing the 4-DOF search on it cannot find the tilt: no transform, exit 2.
-    let (status, stdout, _) = seafuse(
-        &[&args[..], &[soundings.to_str().unwrap(), "--json", "--coarse", "gravity"]].concat(),
-    );
-    let v: Value = serde_json::from_str(&stdout).unwrap();
+    let (status, v, _) = register_json(&model, &soundings, &["--coarse", "gravity"]);
     if status.code() == Some(2) {
         assert_eq!(v["ok"], false);
         assert!(v.get("transform").is_none());
@@ -171,12 +162,10 @@ fn tilted_model_goes_to_the_global_search_and_flags_override() {
     }
 
     // Out-of-range overrides are named.
-    let (status, _, stderr) =
-        seafuse(&[&args[..], &[soundings.to_str().unwrap(), "--global-iterations", "3"]].concat());
+    let (status, _, stderr) = register(&model, &soundings, &["--global-iterations", "3"]);
     assert_eq!(status.code(), Some(1));
     assert!(stderr.contains("registration.global_iterations"), "{stderr}");
-    let (status, _, stderr) =
-        seafuse(&[&args[..], &[soundings.to_str().unwrap(), "--placement-origin", "1,x"]].concat());
+    let (status, _, stderr) = register(&model, &soundings, &["--placement-origin", "1,x"]);
     assert_eq!(status.code(), Some(1));
     assert!(stderr.contains("--placement-origin"), "{stderr}");
 }
@@ -187,18 +176,9 @@ fn no_overlap_gives_a_clear_failure_and_no_transform() {
     let scene = scene(5, Site::Elsewhere);
     let (model, soundings) = write(dir.path(), &scene);
     let out_t = dir.path().join("t.txt");
-    let (status, stdout, _) = seafuse(&[
-        "register",
-        "--model",
-        model.to_str().unwrap(),
-        "--soundings",
-        soundings.to_str().unwrap(),
-        "--json",
-        "--out-transform",
-        out_t.to_str().unwrap(),
-    ]);
+    let (status, v, _) =
+        register_json(&model, &soundings, &["--out-transform", out_t.to_str().unwrap()]);
     assert_eq!(status.code(), Some(2));
-    let v: Value = serde_json::from_str(&stdout).unwrap();
     assert_eq!(v["ok"], false);
     assert!(v.get("transform").is_none());
     assert!(v["error"].as_str().unwrap().contains("match"), "{}", v["error"]);
@@ -225,24 +205,12 @@ fn bad_files_name_the_file_and_where() {
     for (name, bytes, where_) in cases {
         let path = dir.path().join(name);
         std::fs::write(&path, &bytes).unwrap();
-        let (status, _, stderr) = seafuse(&[
-            "register",
-            "--model",
-            path.to_str().unwrap(),
-            "--soundings",
-            good.to_str().unwrap(),
-        ]);
+        let (status, _, stderr) = register(&path, &good, &[]);
         assert_eq!(status.code(), Some(1), "{name}: {stderr}");
         assert!(stderr.contains(name), "{name}: {stderr}");
         assert!(stderr.contains(where_), "{name}: expected {where_:?} in {stderr}");
     }
-    let (status, _, stderr) = seafuse(&[
-        "register",
-        "--model",
-        good.to_str().unwrap(),
-        "--soundings",
-        dir.path().join("missing.xyz").to_str().unwrap(),
-    ]);
+    let (status, _, stderr) = register(&good, &dir.path().join("missing.xyz"), &[]);
     assert_eq!(status.code(), Some(1));
     assert!(stderr.contains("missing.xyz"), "{stderr}");
 }
