@@ -39,18 +39,8 @@ impl Default for CoverageConfig {
 impl CoverageConfig {
     pub(crate) fn validate(&self, v: &mut Validator) {
         v.range("coverage.cell_m", self.cell_m, 0.01, 10.0);
-        v.check(
-            (1..=10_000).contains(&self.min_soundings),
-            "coverage.min_soundings",
-            self.min_soundings,
-            "must be between 1 and 10000",
-        );
-        v.check(
-            (8..=400).contains(&self.map_width),
-            "coverage.map_width",
-            self.map_width,
-            "must be between 8 and 400",
-        );
+        v.int_range("coverage.min_soundings", self.min_soundings, 1, 10_000);
+        v.int_range("coverage.map_width", self.map_width, 8, 400);
         crate::registration::moved_to_placement(v, "coverage.model_to_utm", self.model_to_utm);
         v.range("coverage.modem_period_s", self.modem_period_s, 1.0, 3600.0);
     }

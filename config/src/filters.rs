@@ -329,12 +329,7 @@ impl HeightFilterConfig {
         v.positive("filters.height.max_above_m", self.max_above_m);
         v.positive("filters.height.max_below_m", self.max_below_m);
         v.range("filters.height.bin_width_m", self.bin_width_m, 0.01, 10.0);
-        v.check(
-            (1..=64).contains(&self.window_pings),
-            "filters.height.window_pings",
-            self.window_pings,
-            "must be 1..=64",
-        );
+        v.int_range("filters.height.window_pings", self.window_pings, 1, 64);
         v.check(
             self.min_pings >= 1 && self.min_pings <= self.window_pings,
             "filters.height.min_pings",
@@ -413,18 +408,8 @@ impl Default for SpikeFilterConfig {
 
 impl SpikeFilterConfig {
     fn validate(&self, v: &mut Validator) {
-        v.check(
-            (1..=16).contains(&self.across_beams),
-            "filters.spike.across_beams",
-            self.across_beams,
-            "must be 1..=16",
-        );
-        v.check(
-            self.along_pings <= 3,
-            "filters.spike.along_pings",
-            self.along_pings,
-            "must be 0..=3",
-        );
+        v.int_range("filters.spike.across_beams", self.across_beams, 1, 16);
+        v.int_range("filters.spike.along_pings", self.along_pings, 0, 3);
         v.positive("filters.spike.threshold_m", self.threshold_m);
         v.range("filters.spike.threshold_fraction", self.threshold_fraction, 0.0, 1.0);
         v.range("filters.spike.nadir_half_angle_deg", self.nadir_half_angle_deg, 0.0, 30.0);
@@ -484,12 +469,7 @@ impl DensityFilterConfig {
         v.range("filters.density.range_bin_m", self.range_bin_m, 0.001, 100.0);
         v.range("filters.density.across_bin_m", self.across_bin_m, 0.001, 100.0);
         v.range("filters.density.vertical_bin_m", self.vertical_bin_m, 0.001, 100.0);
-        v.check(
-            (1..=1000).contains(&self.min_samples),
-            "filters.density.min_samples",
-            self.min_samples,
-            "must be 1..=1000",
-        );
+        v.int_range("filters.density.min_samples", self.min_samples, 1, 1000);
     }
 }
 

@@ -28,12 +28,7 @@ impl Default for HealthConfig {
 impl HealthConfig {
     pub(crate) fn validate(&self, v: &mut Validator) {
         v.check(!self.socket.as_os_str().is_empty(), "health.socket", "\"\"", "must be a path");
-        v.check(
-            (64..=1 << 20).contains(&self.max_request_bytes),
-            "health.max_request_bytes",
-            self.max_request_bytes,
-            "must be between 64 and 1048576",
-        );
+        v.int_range("health.max_request_bytes", self.max_request_bytes, 64, 1 << 20);
         v.range("health.snapshot_period_s", self.snapshot_period_s, 0.1, 3600.0);
     }
 }

@@ -74,37 +74,17 @@ impl LogConfig {
     pub(crate) fn validate(&self, v: &mut Validator) {
         v.check(!self.dir.as_os_str().is_empty(), "log.dir", "\"\"", "must be a directory path");
         v.range("log.flush_period_s", self.flush_period_s, 0.05, 5.0);
-        v.check(
-            (64..=1 << 20).contains(&self.chunk_size_kib),
-            "log.chunk_size_kib",
-            self.chunk_size_kib,
-            "must be between 64 and 1048576",
-        );
-        v.check(
-            (1..=1 << 20).contains(&self.rotate_size_mib),
-            "log.rotate_size_mib",
-            self.rotate_size_mib,
-            "must be between 1 and 1048576",
-        );
+        v.int_range("log.chunk_size_kib", self.chunk_size_kib, 64, 1 << 20);
+        v.int_range("log.rotate_size_mib", self.rotate_size_mib, 1, 1 << 20);
         v.range("log.rotate_duration_s", self.rotate_duration_s, 10.0, 86400.0);
-        v.check(
-            (1..=19).contains(&self.zstd_level),
-            "log.zstd_level",
-            self.zstd_level,
-            "must be 1..=19",
-        );
+        v.int_range("log.zstd_level", self.zstd_level, 1, 19);
         v.check(
             self.min_free_mib <= 1 << 20,
             "log.min_free_mib",
             self.min_free_mib,
             "must be at most 1048576",
         );
-        v.check(
-            (64..=4 << 20).contains(&self.queue_kib),
-            "log.queue_kib",
-            self.queue_kib,
-            "must be between 64 and 4194304",
-        );
+        v.int_range("log.queue_kib", self.queue_kib, 64, 4 << 20);
         v.range("log.retry_period_s", self.retry_period_s, 0.1, 3600.0);
         let name = &self.file_name;
         let ok = name.contains("{utc}")

@@ -286,22 +286,12 @@ impl RegistrationConfig {
         }
         v.range("registration.min_fitness", self.min_fitness, 0.0, 1.0);
         v.range("registration.degenerate_ratio", self.degenerate_ratio, 0.0, 0.5);
-        v.check(
-            self.min_overlap >= 10,
-            "registration.min_overlap",
-            self.min_overlap,
-            "must be at least 10",
-        );
+        v.at_least("registration.min_overlap", self.min_overlap, 10);
         v.range("registration.max_tilt_deg", self.max_tilt_deg, 0.0, 90.0);
         if let Some(x) = self.global_voxel_m {
             v.range("registration.global_voxel_m", x, 0.005, 20.0);
         }
-        v.check(
-            (1_000..=10_000_000).contains(&self.global_iterations),
-            "registration.global_iterations",
-            self.global_iterations,
-            "must be between 1000 and 10000000",
-        );
+        v.int_range("registration.global_iterations", self.global_iterations, 1_000, 10_000_000);
         if let Some(p) = &self.placement {
             p.validate(v);
         }
@@ -428,39 +418,14 @@ impl OnboardConfig {
         let k = |s: &str| format!("registration.onboard.{s}");
         v.range(&k("rate_hz"), self.rate_hz, 0.01, 50.0);
         v.range(&k("map_voxel_m"), self.map_voxel_m, 0.005, 2.0);
-        v.check(
-            (1..=64).contains(&self.map_points_per_voxel),
-            &k("map_points_per_voxel"),
-            self.map_points_per_voxel,
-            "must be between 1 and 64",
-        );
-        v.check(
-            (1000..=10_000_000).contains(&self.map_max_voxels),
-            &k("map_max_voxels"),
-            self.map_max_voxels,
-            "must be between 1000 and 10000000",
-        );
+        v.int_range(&k("map_points_per_voxel"), self.map_points_per_voxel, 1, 64);
+        v.int_range(&k("map_max_voxels"), self.map_max_voxels, 1000, 10_000_000);
         v.range(&k("map_max_age_s"), self.map_max_age_s, 0.5, 600.0);
-        v.check(
-            self.min_overlap_soundings >= 50,
-            &k("min_overlap_soundings"),
-            self.min_overlap_soundings,
-            "must be at least 50",
-        );
-        v.check(
-            self.max_update_soundings >= 100,
-            &k("max_update_soundings"),
-            self.max_update_soundings,
-            "must be at least 100",
-        );
+        v.at_least(&k("min_overlap_soundings"), self.min_overlap_soundings, 50);
+        v.at_least(&k("max_update_soundings"), self.max_update_soundings, 100);
         v.range(&k("min_fitness"), self.min_fitness, 0.0, 1.0);
         v.range(&k("max_inlier_rmse_m"), self.max_inlier_rmse_m, 0.001, 5.0);
-        v.check(
-            self.min_correspondences >= 50,
-            &k("min_correspondences"),
-            self.min_correspondences,
-            "must be at least 50",
-        );
+        v.at_least(&k("min_correspondences"), self.min_correspondences, 50);
         v.range(&k("jump_gate_sigma"), self.jump_gate_sigma, 1.0, 100.0);
         v.range(&k("measurement_inflation"), self.measurement_inflation, 1.0, 1e6);
         v.range(&k("drift_mps"), self.drift_mps, 0.0, 10.0);
@@ -469,26 +434,11 @@ impl OnboardConfig {
         v.range(&k("max_extrapolation_s"), self.max_extrapolation_s, 0.0, 3600.0);
         v.range(&k("degenerate_ratio"), self.degenerate_ratio, 0.0, 0.5);
         v.range(&k("lost_after_s"), self.lost_after_s, 0.1, 3600.0);
-        v.check(
-            self.lost_after_rejections >= 1,
-            &k("lost_after_rejections"),
-            self.lost_after_rejections,
-            "must be at least 1",
-        );
+        v.at_least(&k("lost_after_rejections"), self.lost_after_rejections, 1);
         moved_to_placement(v, &k("model_to_utm"), self.model_to_utm);
-        v.check(
-            (1..=100_000).contains(&self.queue_swaths),
-            &k("queue_swaths"),
-            self.queue_swaths,
-            "must be between 1 and 100000",
-        );
+        v.int_range(&k("queue_swaths"), self.queue_swaths, 1, 100_000);
         v.range(&k("fusion_max_distance_m"), self.fusion_max_distance_m, 0.0, 10.0);
-        v.check(
-            (0..=19).contains(&self.worker_nice),
-            &k("worker_nice"),
-            self.worker_nice,
-            "must be between 0 and 19",
-        );
+        v.int_range(&k("worker_nice"), self.worker_nice, 0, 19);
     }
 }
 

@@ -221,13 +221,8 @@ impl SensorsConfig {
         for (i, s) in self.serial.iter().enumerate() {
             let k = |f: &str| format!("sensors.serial[{i}].{f}");
             name(v, k("name"), &s.name);
-            v.check(
-                (300..=4_000_000).contains(&s.baud),
-                &k("baud"),
-                s.baud,
-                "must be between 300 and 4000000",
-            );
-            v.check((5..=8).contains(&s.data_bits), &k("data_bits"), s.data_bits, "must be 5..=8");
+            v.int_range(&k("baud"), s.baud, 300, 4_000_000);
+            v.int_range(&k("data_bits"), s.data_bits, 5, 8);
             v.check((1..=2).contains(&s.stop_bits), &k("stop_bits"), s.stop_bits, "must be 1 or 2");
             v.positive(&k("reopen_initial_s"), s.reopen_initial_s);
             v.check(

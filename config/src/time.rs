@@ -106,23 +106,13 @@ impl TimeConfig {
     pub(crate) fn validate(&self, v: &mut Validator) {
         v.range("time.default_latency_s", self.default_latency_s, -1.0, 1.0);
         v.range("time.window_s", self.window_s, 2.0, 3600.0);
-        v.check(
-            (2..=128).contains(&self.lock_min_pairs),
-            "time.lock_min_pairs",
-            self.lock_min_pairs,
-            "must be between 2 and 128",
-        );
+        v.int_range("time.lock_min_pairs", self.lock_min_pairs, 2, 128);
         v.range("time.lock_max_sigma_s", self.lock_max_sigma_s, 1e-9, 0.1);
         v.range("time.pps_timeout_s", self.pps_timeout_s, 1.0, 60.0);
         v.range("time.max_holdover_s", self.max_holdover_s, 0.0, 86400.0);
         v.range("time.holdover_drift_ppm", self.holdover_drift_ppm, 0.0, 1000.0);
         v.range("time.outlier_threshold_s", self.outlier_threshold_s, 1e-6, 0.4);
-        v.check(
-            (2..=60).contains(&self.step_confirm_pairs),
-            "time.step_confirm_pairs",
-            self.step_confirm_pairs,
-            "must be between 2 and 60",
-        );
+        v.int_range("time.step_confirm_pairs", self.step_confirm_pairs, 2, 60);
         v.range("time.host_latency_sigma_s", self.host_latency_sigma_s, 0.0, 10.0);
         for (name, l) in &self.latency_s {
             v.range(&format!("time.latency_s.{name}"), *l, -1.0, 1.0);

@@ -55,6 +55,18 @@ impl Validator {
         self.check(ok, key, value, &format!("must be between {min} and {max}"));
     }
 
+    /// Records a problem unless `min <= value <= max`, for counts, sizes and
+    /// levels (whole numbers, so no NaN to think of).
+    pub fn int_range<T: PartialOrd + fmt::Display>(&mut self, key: &str, value: T, min: T, max: T) {
+        let ok = value >= min && value <= max;
+        self.check(ok, key, &value, &format!("must be between {min} and {max}"));
+    }
+
+    /// Records a problem unless `value >= min`.
+    pub fn at_least<T: PartialOrd + fmt::Display>(&mut self, key: &str, value: T, min: T) {
+        self.check(value >= min, key, &value, &format!("must be at least {min}"));
+    }
+
     /// Records a problem unless `value > 0` and finite.
     pub fn positive(&mut self, key: &str, value: f64) {
         self.check(value > 0.0 && value.is_finite(), key, value, "must be a positive number");
@@ -77,5 +89,27 @@ pub(crate) fn problems(toml: &str) -> String {
     match crate::Config::from_toml_str(toml, "t.toml") {
         Ok(_) => String::new(),
         Err(e) => e.to_string(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn integer_checks_name_key_value_and_bounds() {
+        let mut v = Validator::default();
+        v.int_range("log.zstd_level", 20u32, 1, 19);
+        v.int_range("log.zstd_level", 19u32, 1, 19);
+        v.at_least("registration.min_overlap", 9usize, 10);
+        v.at_least("registration.min_overlap", 10usize, 10);
+        let p: Vec<String> = v.into_problems().iter().map(|p| p.to_string()).collect();
+        assert_eq!(
+            p,
+            [
+                "log.zstd_level = 20: must be between 1 and 19",
+                "registration.min_overlap = 9: must be at least 10"
+            ]
+        );
     }
 }
