@@ -26,3 +26,4 @@ pub mod pose;
 pub mod registration;
 pub mod service;
 pub mod sounding;
+pub mod transform;

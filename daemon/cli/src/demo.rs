@@ -208,7 +208,7 @@ pub fn run_demo_with(
         rows.iter().map(|r| format!("{} {} {} {}\n", r[0], r[1], r[2], r[3])).collect();
     std::fs::write(out.join("model_to_utm.txt"), text)?;
     let accepted = soundings_cloud(&swaths, true);
-    let utm_to_local = invert(&pg.local_to_utm_rows());
+    let utm_to_local = seafuse::transform::inverse(&rows).unwrap_or(seafuse::fusion::IDENTITY);
     let registration = register_and_score(&model, &accepted, &swaths, &truth, &utm_to_local);
 
     // 5. The fused cloud: registered soundings and the model, in the model frame.
@@ -439,13 +439,6 @@ fn percentile(v: &mut [f64], q: f64) -> f64 {
     v.sort_by(f64::total_cmp);
     let i = ((v.len() - 1) as f64 * q).round() as usize;
     v.get(i).copied().unwrap_or(f64::NAN)
-}
-
-/// Inverse of a rigid (rotation, possibly scaled, plus translation) 4×4.
-fn invert(m: &[[f64; 4]; 4]) -> [[f64; 4]; 4] {
-    let a = nalgebra::Matrix4::from_fn(|i, j| m[i][j]);
-    let inv = a.try_inverse().unwrap_or_else(nalgebra::Matrix4::identity);
-    std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]))
 }
 
 fn print_report(r: &DemoReport) {

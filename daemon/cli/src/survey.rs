@@ -211,10 +211,8 @@ pub fn read_matrix(path: &Path) -> anyhow::Result<[[f64; 4]; 4]> {
     Ok(std::array::from_fn(|i| std::array::from_fn(|j| values[i * 4 + j])))
 }
 
-pub fn invert(m: &[[f64; 4]; 4]) -> anyhow::Result<[[f64; 4]; 4]> {
-    let a = nalgebra::Matrix4::from_fn(|i, j| m[i][j]);
-    let inv = a.try_inverse().context("the transform is not invertible")?;
-    Ok(std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)])))
+fn invert(m: &[[f64; 4]; 4]) -> anyhow::Result<[[f64; 4]; 4]> {
+    seafuse::transform::inverse(m).context("the transform is not invertible")
 }
 
 /// UTM-sized coordinates: easting within the zone's false-easting band and
