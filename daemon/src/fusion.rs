@@ -23,6 +23,7 @@
 use crate::cloud::PointCloud;
 use crate::registration::kdtree::Tree;
 use crate::registration::normals::normal_of;
+use crate::registration::par;
 use crate::registration::voxel::{self, Moments, VoxelGrid};
 
 /// How far a sounding may be from the model and still be fused.
@@ -226,27 +227,23 @@ impl FusionModel {
     }
 
     /// [`FusionModel::fuse`] for every position, in order, spread over the
-    /// cores (each position on its own, so the result does not depend on
-    /// how many there are).
+    /// cores in fixed runs (`registration::par`; each position on its own,
+    /// so the result does not depend on how many cores there are).
     pub fn fuse_all(&self, positions: &[[f64; 3]]) -> Vec<Option<Fused>> {
-        let threads = std::thread::available_parallelism().map_or(1, |n| n.get()).min(16);
-        if threads < 2 || positions.len() < 20_000 {
-            return positions.iter().map(|p| self.fuse(*p)).collect();
-        }
-        let chunk = positions.len().div_ceil(threads);
-        std::thread::scope(|s| {
-            let parts: Vec<_> = positions
-                .chunks(chunk)
-                .map(|c| s.spawn(move || c.iter().map(|p| self.fuse(*p)).collect::<Vec<_>>()))
-                .collect();
-            let mut out = Vec::with_capacity(positions.len());
-            for p in parts {
-                out.extend(p.join().unwrap_or_else(|e| std::panic::resume_unwind(e)));
-            }
-            out
-        })
+        self.fuse_all_with(positions, par::threads())
+    }
+
+    fn fuse_all_with(&self, positions: &[[f64; 3]], threads: usize) -> Vec<Option<Fused>> {
+        let runs = par::map_chunks_with(positions, FUSE_RUN, threads, |run| {
+            run.iter().map(|p| self.fuse(*p)).collect::<Vec<_>>()
+        });
+        runs.into_iter().flatten().collect()
     }
 }
+
+/// Positions per run of [`FusionModel::fuse_all`]: fewer than this are
+/// fused on the calling thread, where starting threads would cost more.
+const FUSE_RUN: usize = 20_000;
 
 /// Normal (oriented, see the module doc) and plane scatter per voxel.
 fn block(grid: &VoxelGrid, ijk: [i32; 3], r: i32) -> Moments {
@@ -533,5 +530,28 @@ mod tests {
         let a = FusionModel::new(&c, FusionParams::default()).unwrap().fuse_all(&q);
         let b = FusionModel::new(&c, FusionParams::default()).unwrap().fuse_all(&q);
         assert_eq!(a, b);
+    }
+
+    #[test]
+    fn fuse_all_is_bit_identical_on_any_thread_count() {
+        let c = plane_model();
+        let model = FusionModel::new(&c, FusionParams::default()).unwrap();
+        // A full run and a short last one; misses (None) among the hits.
+        let q: Vec<[f64; 3]> = (0..FUSE_RUN + 777)
+            .map(|i| {
+                let f = i as f64;
+                [
+                    500_000.0 + (f * 0.37) % 2.0,
+                    4_000_000.0 + (f * 0.011) % 2.0,
+                    10.0 + (f % 7.0) * 0.3,
+                ]
+            })
+            .collect();
+        let one: Vec<_> = q.iter().map(|p| model.fuse(*p)).collect();
+        assert!(one.iter().any(Option::is_some) && one.iter().any(Option::is_none));
+        let bits = |v: &[Option<Fused>]| format!("{v:?}");
+        for threads in [1, 2, 8] {
+            assert_eq!(bits(&model.fuse_all_with(&q, threads)), bits(&one), "{threads} threads");
+        }
     }
 }

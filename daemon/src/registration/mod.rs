@@ -26,7 +26,7 @@ pub mod icp;
 pub mod kdtree;
 pub mod metrics;
 pub mod normals;
-mod par;
+pub(crate) mod par;
 pub mod testscene;
 pub mod voxel;
 
