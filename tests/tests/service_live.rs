@@ -5,7 +5,6 @@
 //! SIGKILL must leave a file a standard reader and `seafuse recover` can use.
 
 use seafuse::log::{Decoded, LogReader, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
-use seafuse_sim::wire::Wire;
 use seafuse_sim::{Scenario, SensorId, Simulation};
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -14,74 +13,22 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
-const NOMINAL: &str = include_str!("../../sim/scenarios/nominal.toml");
+#[path = "support/feed.rs"]
+mod feed;
+
 /// Seconds of the nominal survey fed to the service.
 const FEED_S: f64 = 20.0;
 
-struct Feed {
-    sonar: Vec<Vec<u8>>,
-    ins: Vec<Vec<u8>>,
-    /// The interleaving: true = sonar chunk next.
-    order: Vec<bool>,
+/// The sonar's and the INS's chunks, in arrival order.
+type Feed = Vec<(SensorId, Vec<u8>)>;
+
+fn nominal_feed() -> Feed {
+    let scenario = Scenario::from_toml(feed::NOMINAL, "nominal.toml").unwrap();
+    feed::chunks(&Simulation::new(scenario).unwrap(), FEED_S)
 }
 
-fn feed() -> (Feed, Simulation) {
-    let scenario = Scenario::from_toml(NOMINAL, "nominal.toml").unwrap();
-    let sim = Simulation::new(scenario).unwrap();
-    let mut wire = Wire::new();
-    let mut f = Feed { sonar: Vec::new(), ins: Vec::new(), order: Vec::new() };
-    let end = sim.start_utc_ns + (FEED_S * 1e9) as i64;
-    for sample in sim.samples() {
-        let Some(chunk) = wire.encode(&sample) else { continue };
-        if chunk.host_ns > end {
-            break;
-        }
-        match chunk.sensor {
-            SensorId::Sonar => {
-                f.sonar.push(chunk.bytes);
-                f.order.push(true);
-            }
-            SensorId::Ins => {
-                f.ins.push(chunk.bytes);
-                f.order.push(false);
-            }
-            _ => {}
-        }
-    }
-    (f, sim)
-}
-
-fn config(dir: &Path, sonar_addr: &str, ins_path: &str) -> PathBuf {
-    let text = format!(
-        r#"
-[vehicle]
-name = "test"
-[log]
-dir = "{log}"
-flush_period_s = 0.5
-[health]
-socket = "{sock}"
-[georef]
-utm_zone = 33
-[georef.sonar]
-lever_arm_m = [0.6, 0.0, 0.25]
-[georef.ins]
-lever_arm_m = [0.0, 0.0, 0.0]
-[sensors.sonar]
-name = "sonar"
-address = "{sonar_addr}"
-[[sensors.serial]]
-name = "ins"
-path = "{ins_path}"
-baud = 115200
-format = "nmea"
-"#,
-        log = dir.join("log").display(),
-        sock = dir.join("health.sock").display(),
-    );
-    let path = dir.join("seafused.toml");
-    std::fs::write(&path, text).unwrap();
-    path
+fn sonar_chunks(f: &Feed) -> usize {
+    f.iter().filter(|(sensor, _)| *sensor == SensorId::Sonar).count()
 }
 
 struct Live {
@@ -96,7 +43,7 @@ fn start(dir: &Path) -> Live {
     let addr = listener.local_addr().unwrap().to_string();
     let (master, slave) = serialport::TTYPort::pair().unwrap();
     let ins_path = serialport::SerialPort::name(&slave).unwrap();
-    let cfg = config(dir, &addr, &ins_path);
+    let cfg = feed::config(dir, &addr, Path::new(&ins_path), "");
     let child = Command::new(env!("CARGO_BIN_EXE_seafused"))
         .arg("--config")
         .arg(&cfg)
@@ -110,17 +57,14 @@ fn start(dir: &Path) -> Live {
 }
 
 fn send(live: &mut Live, f: &Feed) -> (usize, usize) {
-    let (mut si, mut ii) = (0, 0);
     let (mut sonar_bytes, mut ins_bytes) = (0, 0);
-    for &is_sonar in &f.order {
-        if is_sonar {
-            live.sonar.write_all(&f.sonar[si]).unwrap();
-            sonar_bytes += f.sonar[si].len();
-            si += 1;
+    for (sensor, bytes) in f {
+        if *sensor == SensorId::Sonar {
+            live.sonar.write_all(bytes).unwrap();
+            sonar_bytes += bytes.len();
         } else {
-            live.master.write_all(&f.ins[ii]).unwrap();
-            ins_bytes += f.ins[ii].len();
-            ii += 1;
+            live.master.write_all(bytes).unwrap();
+            ins_bytes += bytes.len();
             // A real INS line is paced by its baud rate; give the pty's
             // small buffer time to drain into the service.
             std::thread::sleep(Duration::from_micros(300));
@@ -234,7 +178,7 @@ fn python_mcap() -> bool {
 #[test]
 fn sigterm_finishes_the_log_and_replay_reproduces_it() {
     let dir = tempfile::tempdir().unwrap();
-    let (f, _sim) = feed();
+    let f = nominal_feed();
     let mut live = start(dir.path());
     let (sonar_bytes, ins_bytes) = send(&mut live, &f);
     // Let the last bytes through the pty and the pipeline.
@@ -256,9 +200,9 @@ fn sigterm_finishes_the_log_and_replay_reproduces_it() {
     assert_eq!(raw.get("ins"), Some(&ins_bytes), "every INS byte sent is logged raw");
     let swaths = live_out.get(SWATH_TOPIC).map_or(0, Vec::len);
     assert!(
-        swaths as f64 > 0.8 * f.sonar.len() as f64,
+        swaths as f64 > 0.8 * sonar_chunks(&f) as f64,
         "{swaths} swaths from {} pings",
-        f.sonar.len()
+        sonar_chunks(&f)
     );
 
     let replay_dir = dir.path().join("replay");
@@ -289,7 +233,7 @@ fn sigterm_finishes_the_log_and_replay_reproduces_it() {
 #[test]
 fn sigkill_leaves_a_readable_log_and_recover_finishes_it() {
     let dir = tempfile::tempdir().unwrap();
-    let (f, _sim) = feed();
+    let f = nominal_feed();
     let mut live = start(dir.path());
     let (sonar_bytes, _) = send(&mut live, &f);
     // Longer than the flush period: everything sent is in closed chunks.
