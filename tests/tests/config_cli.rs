@@ -1,15 +1,17 @@
 //! `seafused --check-config` on the example config and on broken ones.
 
 use seafuse_tests::repo_root;
-use std::process::Command;
+use std::path::Path;
+use std::process::{Command, Output};
+
+/// `seafused --check-config <path>`.
+fn check_config(path: &Path) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_seafused")).arg("--check-config").arg(path).output().unwrap()
+}
 
 #[test]
 fn the_example_config_checks_clean() {
-    let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
-        .arg("--check-config")
-        .arg(repo_root().join("deploy/seafused.toml"))
-        .output()
-        .unwrap();
+    let out = check_config(&repo_root().join("deploy/seafused.toml"));
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
 }
 
@@ -18,21 +20,13 @@ fn a_bad_config_is_refused_naming_the_key() {
     let dir = tempfile::tempdir().unwrap();
     let path = dir.path().join("bad.toml");
     std::fs::write(&path, "[log]\nflush_period_s = 60.0\n[health]\nsokcet = \"/tmp/x\"\n").unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
-        .arg("--check-config")
-        .arg(&path)
-        .output()
-        .unwrap();
+    let out = check_config(&path);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("bad.toml") && err.contains("sokcet"), "{err}");
 
     std::fs::write(&path, "[log]\nflush_period_s = 60.0\n").unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
-        .arg("--check-config")
-        .arg(&path)
-        .output()
-        .unwrap();
+    let out = check_config(&path);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("log.flush_period_s") && err.contains("60"), "{err}");
@@ -48,11 +42,7 @@ fn the_retired_placement_keys_are_refused_naming_registration_placement() {
          [registration.onboard]\nmodel_to_utm = [1,0,0,0, 0,1,0,0, 0,0,1,0, 0,0,0,1]\n",
     )
     .unwrap();
-    let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
-        .arg("--check-config")
-        .arg(&path)
-        .output()
-        .unwrap();
+    let out = check_config(&path);
     assert_eq!(out.status.code(), Some(2));
     let err = String::from_utf8_lossy(&out.stderr);
     for key in ["coverage.model_to_utm", "registration.onboard.model_to_utm"] {
@@ -71,11 +61,7 @@ fn the_retired_placement_keys_are_refused_naming_registration_placement() {
             text = text.replace(line, &line[2..]);
         }
         std::fs::write(&path, text).unwrap();
-        let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
-            .arg("--check-config")
-            .arg(&path)
-            .output()
-            .unwrap();
+        let out = check_config(&path);
         assert!(out.status.success(), "{uncomment:?}: {}", String::from_utf8_lossy(&out.stderr));
     }
 }
