@@ -49,12 +49,7 @@ fn unit_exposure_is_low() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    let level = text
-        .lines()
-        .find_map(|l| l.split("Overall exposure level for seafused.service:").nth(1))
-        .and_then(|rest| rest.split_whitespace().next())
-        .and_then(|n| n.parse::<f64>().ok())
-        .unwrap_or_else(|| panic!("no exposure level in:\n{text}"));
+    let level = exposure_level(&text);
     eprintln!("systemd-analyze security exposure: {level}");
     assert!(level <= 2.5, "exposure {level} too high:\n{text}");
 }
@@ -139,12 +134,16 @@ fn install_script_stages_a_tree_whose_unit_verifies() {
         .output()
         .unwrap();
     let text = String::from_utf8_lossy(&out.stdout);
-    let level = text
-        .lines()
+    let level = exposure_level(&text);
+    eprintln!("installed unit: systemd-analyze security exposure {level}");
+    assert!(level <= 2.5, "{text}");
+}
+
+/// The overall exposure level `systemd-analyze security` gives the unit.
+fn exposure_level(text: &str) -> f64 {
+    text.lines()
         .find_map(|l| l.split("Overall exposure level for seafused.service:").nth(1))
         .and_then(|rest| rest.split_whitespace().next())
         .and_then(|n| n.parse::<f64>().ok())
-        .unwrap_or_else(|| panic!("no exposure level in:\n{text}"));
-    eprintln!("installed unit: systemd-analyze security exposure {level}");
-    assert!(level <= 2.5, "{text}");
+        .unwrap_or_else(|| panic!("no exposure level in:\n{text}"))
 }
