@@ -10,7 +10,7 @@ use std::collections::BTreeMap;
 use std::io::Write;
 use std::net::TcpListener;
 use std::path::{Path, PathBuf};
-use std::process::{Child, Command, Stdio};
+use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
 #[path = "support/feed.rs"]
@@ -44,13 +44,7 @@ fn start(dir: &Path) -> Live {
     let (master, slave) = serialport::TTYPort::pair().unwrap();
     let ins_path = serialport::SerialPort::name(&slave).unwrap();
     let cfg = feed::config(dir, &addr, Path::new(&ins_path), "");
-    let child = Command::new(env!("CARGO_BIN_EXE_seafused"))
-        .arg("--config")
-        .arg(&cfg)
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
+    let child = feed::spawn_seafused(&cfg);
     listener.set_nonblocking(false).unwrap();
     let (sonar, _) = listener.accept().unwrap();
     Live { child, _slave: slave, master, sonar }

@@ -14,7 +14,6 @@ use seafuse_sim::live::{self, Pace};
 use std::io::{BufRead, BufReader, Read, Write};
 use std::os::unix::net::UnixStream;
 use std::path::{Path, PathBuf};
-use std::process::{Command, Stdio};
 use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
@@ -132,13 +131,7 @@ fn ten_times_the_sonar_rate_loses_no_raw_byte_while_hundreds_of_clients_ask() {
     let ep = feed_handle.endpoints.clone();
     let cfg = feed::config(dir.path(), &ep.sonar.to_string(), &ep.ins, "");
     let socket = dir.path().join("health.sock");
-    let mut child = Command::new(env!("CARGO_BIN_EXE_seafused"))
-        .arg("--config")
-        .arg(&cfg)
-        .stdout(Stdio::null())
-        .stderr(Stdio::inherit())
-        .spawn()
-        .unwrap();
+    let mut child = feed::spawn_seafused(&cfg);
     let t = Instant::now();
     while feed::try_status(&socket).is_none() {
         assert!(t.elapsed() < Duration::from_secs(20), "health socket never answered");

@@ -99,6 +99,17 @@ format = "nmea"
     path
 }
 
+/// `seafused --config <config>`, its log on this test's stderr.
+pub fn spawn_seafused(config: &Path) -> std::process::Child {
+    std::process::Command::new(env!("CARGO_BIN_EXE_seafused"))
+        .arg("--config")
+        .arg(config)
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::inherit())
+        .spawn()
+        .unwrap()
+}
+
 /// Raw bytes per sensor in every MCAP file of `dir`, and whether each file
 /// is finished (has its summary).
 pub fn raw_bytes_in(dir: &Path) -> (std::collections::BTreeMap<String, u64>, Vec<(PathBuf, bool)>) {
