@@ -413,6 +413,9 @@ impl Default for OnboardConfig {
     }
 }
 
+/// The on-board map's bound on soundings held (at 32 bytes each, 1 GiB).
+const MAX_MAP_SOUNDINGS: usize = 1 << 25;
+
 impl OnboardConfig {
     pub(crate) fn validate(&self, v: &mut Validator) {
         let k = |s: &str| format!("registration.onboard.{s}");
@@ -420,6 +423,19 @@ impl OnboardConfig {
         v.range(&k("map_voxel_m"), self.map_voxel_m, 0.005, 2.0);
         v.int_range(&k("map_points_per_voxel"), self.map_points_per_voxel, 1, 64);
         v.int_range(&k("map_max_voxels"), self.map_max_voxels, 1000, 10_000_000);
+        // Every voxel reserves room for its full quota (32 bytes a sounding),
+        // so the product is the map's memory; 1 GiB is far past any payload
+        // computer's share for it.
+        let map_soundings = self.map_points_per_voxel.saturating_mul(self.map_max_voxels);
+        v.check(
+            map_soundings <= MAX_MAP_SOUNDINGS,
+            &k("map_max_voxels"),
+            self.map_max_voxels,
+            &format!(
+                "times map_points_per_voxel ({}) must stay at or under {MAX_MAP_SOUNDINGS} soundings (1 GiB)",
+                self.map_points_per_voxel
+            ),
+        );
         v.range(&k("map_max_age_s"), self.map_max_age_s, 0.5, 600.0);
         v.at_least(&k("min_overlap_soundings"), self.min_overlap_soundings, 50);
         v.at_least(&k("max_update_soundings"), self.max_update_soundings, 100);
@@ -531,6 +547,23 @@ mod tests {
                 "registration.placement.scale"
             ]
         );
+    }
+
+    #[test]
+    fn a_map_bound_beyond_a_gibibyte_is_refused_naming_both_keys() {
+        let mut c = RegistrationConfig::default();
+        c.onboard.map_points_per_voxel = 64;
+        c.onboard.map_max_voxels = 10_000_000;
+        let mut v = Validator::default();
+        c.validate(&mut v);
+        let problems = v.into_problems();
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].key, "registration.onboard.map_max_voxels");
+        assert!(problems[0].reason.contains("map_points_per_voxel (64)"), "{problems:?}");
+        c.onboard.map_max_voxels = 500_000;
+        let mut v = Validator::default();
+        c.validate(&mut v);
+        assert!(v.into_problems().is_empty());
     }
 
     #[test]

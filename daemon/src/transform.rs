@@ -2,8 +2,8 @@
 //! the CLI carry placements and registrations in.
 
 /// The inverse of a 4×4 transform (rigid, scaled or general affine), `None`
-/// when it is singular. One place for it, so every frame change and its
-/// undoing agree to the bit.
+/// when it is singular: the caller decides what a singular placement means,
+/// rather than this quietly answering identity.
 pub fn inverse(m: &[[f64; 4]; 4]) -> Option<[[f64; 4]; 4]> {
     let inv = nalgebra::Matrix4::from_fn(|i, j| m[i][j]).try_inverse()?;
     Some(std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)])))

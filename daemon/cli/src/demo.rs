@@ -208,7 +208,8 @@ pub fn run_demo_with(
         rows.iter().map(|r| format!("{} {} {} {}\n", r[0], r[1], r[2], r[3])).collect();
     std::fs::write(out.join("model_to_utm.txt"), text)?;
     let accepted = soundings_cloud(&swaths, true);
-    let utm_to_local = seafuse::transform::inverse(&rows).unwrap_or(seafuse::fusion::IDENTITY);
+    let utm_to_local = seafuse::transform::inverse(&rows)
+        .context("the simulated photogrammetry placement is not invertible")?;
     let registration = register_and_score(&model, &accepted, &swaths, &truth, &utm_to_local);
 
     // 5. The fused cloud: registered soundings and the model, in the model frame.

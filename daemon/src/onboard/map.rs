@@ -182,8 +182,17 @@ impl VoxelMap {
                 .filter(|(_, v)| v.len > 0)
                 .map(|(s, v)| (v.newest_ns, v.key, s))
                 .collect();
+            // Only the evicted few need ordering (their order decides which
+            // slot is reused first, so it must not depend on the selection's
+            // internals); a full sort of every occupied voxel ran each prune
+            // once the map was at its cap.
+            let evict = occupied - self.max_voxels;
+            if evict < by_age.len() {
+                by_age.select_nth_unstable(evict);
+                by_age.truncate(evict);
+            }
             by_age.sort_unstable();
-            for &(_, key, s) in by_age.iter().take(occupied - self.max_voxels) {
+            for &(_, key, s) in &by_age {
                 if let Some(v) = self.slots.get_mut(s) {
                     self.points -= v.len;
                     v.len = 0;
