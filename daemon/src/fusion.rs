@@ -395,6 +395,29 @@ impl CorrectionTrack {
         let dt = extrapolation_s(time_utc_ns - c.time_utc_ns, c.max_extrapolation_s);
         Some(carried_forward(&c.transform, &c.drift_mps, dt))
     }
+
+    /// The correction for a ping of a finished log, which may look both
+    /// ways: between two accepted updates, the corrected position blends
+    /// linearly in time from the earlier update's to the later one's (each
+    /// update describes the navigation at its own time, and the drift is
+    /// smooth between them, so the blend does not lean on a rate fitted from
+    /// one pass); after the last update, [`Self::at`]; none before the
+    /// first. For `seafuse export`, `report` and the demo's score; the live
+    /// `/mbes/fused` stays causal ([`Self::at`]'s rule).
+    ///
+    /// The blend is of the two matrices entry by entry, i.e. of the two
+    /// corrected positions of any sounding: exact for points, and within
+    /// the square of the small rotation between two updates of a rotation.
+    pub fn interpolated_at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
+        let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
+        let a = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
+        let Some(b) = self.accepted.get(n) else { return self.at(time_utc_ns) };
+        let span = (b.time_utc_ns - a.time_utc_ns) as f64;
+        let w = if span > 0.0 { (time_utc_ns - a.time_utc_ns) as f64 / span } else { 1.0 };
+        Some(std::array::from_fn(|i| {
+            std::array::from_fn(|j| (1.0 - w) * a.transform[i][j] + w * b.transform[i][j])
+        }))
+    }
 }
 
 #[cfg(test)]
@@ -523,6 +546,30 @@ mod tests {
         assert!(parse_correction(&v).unwrap_err().contains("drift_mps"));
         v["drift_mps"] = serde_json::json!([0.1, 0.0, "x"]);
         assert!(parse_correction(&v).unwrap_err().contains("drift_mps[2]"));
+    }
+
+    #[test]
+    fn a_finished_log_interpolates_between_updates_and_carries_after_the_last() {
+        let mk = |t: i64, dx: f64| {
+            serde_json::json!({"time_utc_ns": t, "accepted": true, "state": "tracking",
+                "transform": [1.0, 0.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                "drift_mps": [0.1, 0.0, 0.0], "max_extrapolation_s": 10.0})
+        };
+        let s = 1_000_000_000i64;
+        let cs: Vec<Correction> = [mk(10 * s, 1.0), mk(20 * s, 3.0)]
+            .iter()
+            .map(|v| parse_correction(v).unwrap())
+            .collect();
+        let track = CorrectionTrack::new(&cs);
+        assert!(track.interpolated_at(9 * s).is_none());
+        assert_eq!(track.interpolated_at(10 * s).unwrap()[0][3], 1.0);
+        // A quarter of the way: a quarter of the change, whatever the rate says.
+        assert!((track.interpolated_at(12 * s + s / 2).unwrap()[0][3] - 1.5).abs() < 1e-12);
+        assert!((track.at(12 * s + s / 2).unwrap()[0][3] - 1.25).abs() < 1e-12);
+        assert_eq!(track.interpolated_at(20 * s).unwrap()[0][3], 3.0);
+        // After the last, carried forward at its rate as on board.
+        assert_eq!(track.interpolated_at(25 * s), track.at(25 * s));
+        assert!((track.interpolated_at(25 * s).unwrap()[0][3] - 3.5).abs() < 1e-12);
     }
 
     #[test]

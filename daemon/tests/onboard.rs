@@ -30,6 +30,9 @@ struct Ping {
     /// Where the sounding would be with an exact range: the truth moved by
     /// the navigation error alone (what a navigation correction can remove).
     nav_only: Vec<[f64; 3]>,
+    /// The truth moved by the INS drift alone (no white noise): what a
+    /// rigid navigation correction is responsible for removing.
+    drifted: Vec<[f64; 3]>,
     on_wreck: Vec<bool>,
 }
 
@@ -49,7 +52,10 @@ fn simulate(s: Scenario, depth_bias: f64) -> Run {
         let Some((ping, truth)) = sim.ping(i) else { continue };
         let k = ins.partition_point(|(_, t)| t.utc_ns < truth.utc_ns).min(ins.len() - 1);
         let err = ins[k].1;
-        pings.push(navigated(&sim, &ping.beams, &truth, err, depth_bias));
+        // The drift of the INS sample the ping is navigated with, so that
+        // `nav_only - drifted` is that sample's white noise alone.
+        let drift = sim.drift_utm(err.utc_ns);
+        pings.push(navigated(&sim, &ping.beams, &truth, err, drift, depth_bias));
     }
     let pg = seafuse_sim::photogrammetry::generate(&sim.scenario, &sim.world, &sim.grid);
     let mut model = PointCloud::from_positions(
@@ -66,6 +72,7 @@ fn navigated(
     beams: &[seafuse_sim::SonarBeam],
     truth: &PingTruth,
     err: seafuse_sim::truth::InsTruth,
+    drift: [f64; 2],
     depth_bias: f64,
 ) -> Ping {
     let j = sim.grid.jacobian;
@@ -77,6 +84,7 @@ fn navigated(
     let mut truths = Vec::with_capacity(beams.len());
     let mut on_wreck = Vec::with_capacity(beams.len());
     let mut nav_only = Vec::with_capacity(beams.len());
+    let mut drifted = Vec::with_capacity(beams.len());
     for (beam, t) in beams.iter().zip(&truth.beams) {
         let detected = t.measured_range.is_finite() && t.true_range.is_finite();
         let k = if detected { t.measured_range / t.true_range } else { 0.0 };
@@ -89,6 +97,7 @@ fn navigated(
         let depth = if detected { sd + err.error_depth + depth_bias + vd } else { f64::NAN };
         let (te, tn) = ((pe - se) * ca + (pn - sn) * sa, -(pe - se) * sa + (pn - sn) * ca);
         nav_only.push([se + de + te, sn + dn + tn, -(pd + err.error_depth + depth_bias)]);
+        drifted.push([pe + drift[0], pn + drift[1], -(pd + depth_bias)]);
         let good = detected && t.outlier == Outlier::None;
         let mut flags = Flags::default();
         if !detected {
@@ -121,7 +130,7 @@ fn navigated(
         utm_zone: sim.utm_zone as i8,
         soundings,
     };
-    Ping { swath, truth: truths, nav_only, on_wreck }
+    Ping { swath, truth: truths, nav_only, drifted, on_wreck }
 }
 
 fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
@@ -140,6 +149,9 @@ fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
 struct Track {
     updates: Vec<Update>,
     in_force: Vec<Option<[[f64; 4]; 4]>>,
+    /// What a finished log gives each ping, looking both ways
+    /// (`fusion::CorrectionTrack::interpolated_at`, as export and report do).
+    offline: Vec<Option<[[f64; 4]; 4]>>,
 }
 
 fn track(run: &Run, t: &mut Tracker) -> Track {
@@ -170,7 +182,15 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         }
         in_force.push(t.correction_at(p.swath.time_utc_ns));
     }
-    Track { updates, in_force }
+    // Through the logged form, as `seafuse export` reads it.
+    let logged: Vec<seafuse::fusion::Correction> = updates
+        .iter()
+        .filter(|u| u.accepted)
+        .map(|u| seafuse::fusion::parse_correction(&serde_json::to_value(u).unwrap()).unwrap())
+        .collect();
+    let finished = seafuse::fusion::CorrectionTrack::new(&logged);
+    let offline = run.pings.iter().map(|p| finished.interpolated_at(p.swath.time_utc_ns)).collect();
+    Track { updates, in_force, offline }
 }
 
 fn secs(run: &Run, ns: i64) -> f64 {
@@ -213,10 +233,20 @@ struct WreckErrors {
     corrected: Vec<f64>,
     /// The same soundings uncorrected.
     raw: Vec<f64>,
-    /// The correction's own error: the navigation-only position corrected, to truth.
+    /// The navigation-only position corrected, to truth: the correction's
+    /// error plus the INS's white noise.
     navigation: Vec<f64>,
+    /// The correction's own error: the drift-only position corrected, to truth.
+    own: Vec<f64>,
+    /// Seconds from the accepted update in force to the ping, per `own`.
+    age: Vec<f64>,
+    /// The correction's own error offline (interpolated between updates).
+    offline: Vec<f64>,
     /// What a perfect correction would leave: the sonar's range noise.
     floor: Vec<f64>,
+    /// What no rigid correction can remove of the navigation: the INS's
+    /// white noise (navigation-only position to drift-only position).
+    white: Vec<f64>,
 }
 
 fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
@@ -224,19 +254,33 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
         corrected: Vec::new(),
         raw: Vec::new(),
         navigation: Vec::new(),
+        own: Vec::new(),
+        age: Vec::new(),
+        offline: Vec::new(),
         floor: Vec::new(),
+        white: Vec::new(),
     };
-    for (p, c) in run.pings.iter().zip(&tr.in_force) {
-        let Some(c) = c else { continue };
-        for (((s, t), w), n) in
-            p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck).zip(&p.nav_only)
+    let mut accepted = tr.updates.iter().filter(|u| u.accepted).map(|u| u.time_utc_ns).peekable();
+    let mut since = None;
+    for ((p, c), o) in run.pings.iter().zip(&tr.in_force).zip(&tr.offline) {
+        while let Some(t) = accepted.next_if(|&t| t <= p.swath.time_utc_ns) {
+            since = Some(t);
+        }
+        let (Some(c), Some(o)) = (c, o) else { continue };
+        let age = since.map_or(f64::NAN, |t| (p.swath.time_utc_ns - t) as f64 * 1e-9);
+        for ((((s, t), w), n), d) in
+            p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck).zip(&p.nav_only).zip(&p.drifted)
         {
             let (Some(t), true) = (t, *w) else { continue };
             let r = [s.easting, s.northing, -s.depth];
             e.corrected.push(dist(tracker::transform(c, r), *t));
             e.raw.push(dist(r, *t));
             e.navigation.push(dist(tracker::transform(c, *n), *t));
+            e.own.push(dist(tracker::transform(c, *d), *t));
+            e.offline.push(dist(tracker::transform(o, *d), *t));
+            e.age.push(age);
             e.floor.push(dist(r, *n));
+            e.white.push(dist(*n, *d));
         }
     }
     e
@@ -251,7 +295,7 @@ fn summary(name: &str, run: &Run, tr: &Track) {
     let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
     let mut e = wreck_errors(run, tr);
     println!(
-        "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m); correction error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
+        "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m); correction error with nav noise median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; the correction's own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
         tr.updates.len(),
         percentile(&mut e.corrected, 0.5),
         percentile(&mut e.corrected, 0.95),
@@ -261,6 +305,9 @@ fn summary(name: &str, run: &Run, tr: &Track) {
         percentile(&mut e.navigation, 0.5),
         percentile(&mut e.navigation, 0.95),
         within(&e.navigation, 0.02),
+        percentile(&mut e.own, 0.5),
+        percentile(&mut e.own, 0.95),
+        within(&e.own, 0.02),
     );
 }
 
@@ -399,8 +446,13 @@ struct Seeded {
     worse: usize,
     corrected: Vec<f64>,
     navigation: Vec<f64>,
+    own: Vec<f64>,
+    offline: Vec<f64>,
+    /// (seconds since the update in force, the correction's own error).
+    own_by_age: Vec<(f64, f64)>,
     raw: Vec<f64>,
     floor: Vec<f64>,
+    white: Vec<f64>,
     /// Seeds whose first accepted correction came later than 2 s after the first pass.
     late: usize,
 }
@@ -458,9 +510,14 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
             out.late += 1;
         }
         let mut e = wreck_errors(&run, &tr);
+        out.own_by_age.extend(e.age.iter().copied().zip(e.own.iter().copied()));
         println!(
-            "{name} seed {seed}: {} accepted, {worse} made the wreck worse; correction error median {:.4} m p95 {:.4} m; soundings median {:.4} m",
+            "{name} seed {seed}: {} accepted, {worse} made the wreck worse; own error median {:.4} m p95 {:.4} m p99 {:.4} m (offline p95 {:.4} m); with nav noise median {:.4} m p95 {:.4} m; soundings median {:.4} m",
             accepted.len(),
+            percentile(&mut e.own, 0.5),
+            percentile(&mut e.own, 0.95),
+            percentile(&mut e.own, 0.99),
+            percentile(&mut e.offline, 0.95),
             percentile(&mut e.navigation, 0.5),
             percentile(&mut e.navigation, 0.95),
             percentile(&mut e.corrected, 0.5),
@@ -469,31 +526,53 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
         out.accepted += accepted.len();
         out.corrected.append(&mut e.corrected);
         out.navigation.append(&mut e.navigation);
+        out.own.append(&mut e.own);
+        out.offline.append(&mut e.offline);
         out.raw.append(&mut e.raw);
         out.floor.append(&mut e.floor);
+        out.white.append(&mut e.white);
     }
+    let o = &mut out.own;
+    let (om, op, oq) = (percentile(o, 0.5), percentile(o, 0.95), percentile(o, 0.99));
     let n = &mut out.navigation;
     let (nm, np) = (percentile(n, 0.5), percentile(n, 0.95));
     let c = &mut out.corrected;
     let (cm, cp) = (percentile(c, 0.5), percentile(c, 0.95));
+    let w = &mut out.white;
+    let (wm, wp) = (percentile(w, 0.5), percentile(w, 0.95));
+    let f = &mut out.offline;
+    let (fm, fp, fq) = (percentile(f, 0.5), percentile(f, 0.95), percentile(f, 0.99));
     println!(
-        "{name}: {} accepted updates, {} made the wreck worse, {} late first corrections; wreck from the first accepted correction on: correction error median {nm:.4} m, p95 {np:.4} m, {:.1} % within 2 cm; corrected soundings median {cm:.4} m, p95 {cp:.4} m, {:.1} % within 2 cm (raw median {:.4} m; range noise alone: median {:.4} m, {:.1} % within 2 cm)",
+        "{name}: {} accepted updates, {} made the wreck worse, {} late first corrections; wreck from the first accepted correction on: the correction's own error median {om:.4} m, p95 {op:.4} m, p99 {oq:.4} m, {:.1} % within 2 cm (offline, interpolated between updates: median {fm:.4} m, p95 {fp:.4} m, p99 {fq:.4} m, {:.1} % within 2 cm); with the INS white noise median {nm:.4} m, p95 {np:.4} m, {:.1} % within 2 cm; corrected soundings median {cm:.4} m, p95 {cp:.4} m, {:.1} % within 2 cm (raw median {:.4} m; INS white noise alone: median {wm:.4} m, p95 {wp:.4} m; range noise alone: median {:.4} m, {:.1} % within 2 cm)",
         out.accepted,
         out.worse,
         out.late,
+        within(&out.own, 0.02),
+        within(&out.offline, 0.02),
         within(&out.navigation, 0.02),
         within(&out.corrected, 0.02),
         percentile(&mut out.raw, 0.5),
         percentile(&mut out.floor, 0.5),
         within(&out.floor, 0.02),
     );
+    // Where the own error comes from: how long the correction in force had been carried.
+    for (lo, hi) in [(0.0, 1.0), (1.0, 2.0), (2.0, 5.0), (5.0, f64::INFINITY)] {
+        let mut v: Vec<f64> =
+            out.own_by_age.iter().filter(|(a, _)| *a >= lo && *a < hi).map(|x| x.1).collect();
+        println!(
+            "{name}:   {lo}-{hi} s after the update in force: {} soundings, own error median {:.4} m, p95 {:.4} m",
+            v.len(),
+            percentile(&mut v, 0.5),
+            percentile(&mut v, 0.95)
+        );
+    }
     out
 }
 
 /// Four seeds each of nominal and hard, the first 20 s (the first pass
 /// over the wreck): no accepted update makes the wreck worse, every first
-/// correction comes in time, and the correction's own error is within the
-/// 2 cm the survey needs at the median. The 20-seed figures come from the
+/// correction comes in time, and the correction's error (with the INS
+/// noise) is within the 2 cm the survey needs at the median. The 20-seed figures come from the
 /// ignored test below.
 #[test]
 fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
@@ -503,6 +582,11 @@ fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
         assert_eq!(r.late, 0, "{name}");
         assert!(r.accepted >= 20, "{name}: {}", r.accepted);
         assert!(percentile(&mut r.navigation, 0.5) < 0.02, "{name}");
+        // The correction's own error is below the one with the INS noise,
+        // and a finished log, looking both ways, does no worse than live.
+        let own = percentile(&mut r.own, 0.95);
+        assert!(own < percentile(&mut r.navigation, 0.95), "{name}");
+        assert!(percentile(&mut r.offline, 0.95) <= own, "{name}");
     }
 }
 

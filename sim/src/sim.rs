@@ -324,6 +324,17 @@ impl Simulation {
         Some(self.multibeam.ping(&self.world, slot.ping, &st, slot.stamp, &self.grid))
     }
 
+    /// The INS drift alone (navigated minus true horizontal position,
+    /// without the INS's white noise) at the true UTC `utc_ns`, on the UTM
+    /// grid (easting, northing): a sounding navigated with the drift and
+    /// nothing else lies at its truth shifted by this.
+    pub fn drift_utm(&self, utc_ns: i64) -> [f64; 2] {
+        let t = (utc_ns - self.start_utc_ns) as f64 * 1e-9;
+        let [x, y] = self.trajectory.at(t).drift;
+        let j = &self.grid.jacobian;
+        [j[0][0] * x + j[0][1] * y, j[1][0] * x + j[1][1] * y]
+    }
+
     pub fn ins(&self) -> &[(InsSample, InsTruth)] {
         &self.ins
     }

@@ -3,7 +3,14 @@
 //! (`/mbes/swath` and `/registration/correction`, by the contract's rule:
 //! a sounding takes the latest accepted correction at or before its ping,
 //! carried forward to the ping at the update's `drift_mps`, as
-//! `/mbes/fused` does).
+//! `/mbes/fused` does), and as the finished log gives them to `seafuse
+//! export` (interpolated between updates, `CorrectionTrack::interpolated_at`).
+//!
+//! Beside the soundings' error, the correction's own error: the truth moved
+//! by the simulated INS drift alone, corrected, to the truth
+//! (`|C(t)·(truth + drift(t)) − truth|`). The rest of a sounding's error
+//! (range noise, the INS's white noise, timing) no rigid correction can
+//! remove: `floor` is the raw sounding against the drifted truth.
 
 use anyhow::Context;
 use seafuse::log::{
@@ -33,6 +40,21 @@ pub struct OnboardSummary {
     pub wreck_within_2cm: f64,
     /// The same soundings uncorrected (navigation drift).
     pub wreck_raw_median_m: f64,
+    /// The correction's own error at the wreck (live rule), from the first acceptance.
+    pub wreck_own_error_median_m: f64,
+    pub wreck_own_error_p95_m: f64,
+    pub wreck_own_within_2cm: f64,
+    /// What no rigid correction removes: raw sounding to truth + drift.
+    pub wreck_floor_median_m: f64,
+    pub wreck_floor_p95_m: f64,
+    /// Offline (the finished log, interpolated between updates): soundings
+    /// corrected against truth, and the correction's own error.
+    pub offline_wreck_error_median_m: f64,
+    pub offline_wreck_error_p95_m: f64,
+    pub offline_wreck_within_2cm: f64,
+    pub offline_own_error_median_m: f64,
+    pub offline_own_error_p95_m: f64,
+    pub offline_own_within_2cm: f64,
     /// Host compute time per attempted update (`/registration/timing`), seconds.
     pub update_seconds_median: f64,
     pub update_seconds_max: f64,
@@ -95,6 +117,8 @@ pub fn score(
     // update carried forward to the ping at its drift rate.
     let track = seafuse::fusion::CorrectionTrack::new(&accepted);
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
+    let (mut own, mut floor) = (Vec::new(), Vec::new());
+    let (mut offline, mut offline_own) = (Vec::new(), Vec::new());
     let mut pass: Option<(i64, i64)> = None;
     let mut pass_done = false;
     for s in swaths {
@@ -115,15 +139,24 @@ pub fn score(
             }
         }
         let Some(c) = &track.at(s.time_utc_ns) else { continue };
+        let o = track.interpolated_at(s.time_utc_ns).unwrap_or(*c);
+        let [de, dn] = sim.drift_utm(t.utc_ns);
+        let apply = seafuse::registration::transform_point;
         for x in s.accepted() {
             let Some(b) = on_wreck(x.beam) else { continue };
             let r = [x.easting, x.northing, -x.depth];
             let want = [b.point_utm[0], b.point_utm[1], -b.point_utm[2]];
-            errors.push(dist(seafuse::registration::transform_point(c, r), want));
+            let drifted = [want[0] + de, want[1] + dn, want[2]];
+            errors.push(dist(apply(c, r), want));
             raw.push(dist(r, want));
+            own.push(dist(apply(c, drifted), want));
+            floor.push(dist(r, drifted));
+            offline.push(dist(apply(&o, r), want));
+            offline_own.push(dist(apply(&o, drifted), want));
         }
     }
-    let within = errors.iter().filter(|&&e| e <= 0.02).count() as f64 / errors.len().max(1) as f64;
+    let within =
+        |v: &[f64]| v.iter().filter(|&&e| e <= 0.02).count() as f64 / v.len().max(1) as f64;
     Ok(OnboardSummary {
         updates,
         accepted: accepted.len() as u64,
@@ -133,8 +166,19 @@ pub fn score(
         first_pass_end_s: pass.map(|p| since(p.1)),
         wreck_error_median_m: percentile(&mut errors, 0.5),
         wreck_error_p95_m: percentile(&mut errors, 0.95),
-        wreck_within_2cm: within,
+        wreck_within_2cm: within(&errors),
         wreck_raw_median_m: percentile(&mut raw, 0.5),
+        wreck_own_error_median_m: percentile(&mut own, 0.5),
+        wreck_own_error_p95_m: percentile(&mut own, 0.95),
+        wreck_own_within_2cm: within(&own),
+        wreck_floor_median_m: percentile(&mut floor, 0.5),
+        wreck_floor_p95_m: percentile(&mut floor, 0.95),
+        offline_wreck_error_median_m: percentile(&mut offline, 0.5),
+        offline_wreck_error_p95_m: percentile(&mut offline, 0.95),
+        offline_wreck_within_2cm: within(&offline),
+        offline_own_error_median_m: percentile(&mut offline_own, 0.5),
+        offline_own_error_p95_m: percentile(&mut offline_own, 0.95),
+        offline_own_within_2cm: within(&offline_own),
         update_seconds_median: percentile(&mut seconds, 0.5),
         update_seconds_max: seconds.iter().copied().fold(f64::NAN, f64::max),
     })
@@ -156,6 +200,20 @@ pub fn print(o: &OnboardSummary) {
         o.fused_swaths,
         o.update_seconds_median,
         o.update_seconds_max
+    );
+    println!(
+        "  on-board accuracy  the correction's own error at the wreck: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (what no rigid correction removes: median {:.4} m, p95 {:.4} m); offline (interpolated between updates): soundings median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
+        o.wreck_own_error_median_m,
+        o.wreck_own_error_p95_m,
+        100.0 * o.wreck_own_within_2cm,
+        o.wreck_floor_median_m,
+        o.wreck_floor_p95_m,
+        o.offline_wreck_error_median_m,
+        o.offline_wreck_error_p95_m,
+        100.0 * o.offline_wreck_within_2cm,
+        o.offline_own_error_median_m,
+        o.offline_own_error_p95_m,
+        100.0 * o.offline_own_within_2cm,
     );
 }
 

@@ -3,10 +3,13 @@
 //! photogrammetry model and where it sits, and the fused soundings.
 //!
 //! Frames. Soundings are logged raw on the UTM grid. A correction `C` (the
-//! on-board tracker's `/registration/correction`, latest accepted update at
-//! or before the ping) maps a raw sounding to a corrected one, both on the
-//! UTM grid (`C = P · T`, see `seafuse::onboard::tracker`), carried
-//! forward to the ping at its drift rate. The model's placement on the UTM
+//! on-board tracker's accepted `/registration/correction` updates) maps a
+//! raw sounding to a corrected one, both on the UTM grid (`C = P · T`, see
+//! `seafuse::onboard::tracker`). A finished log looks both ways: a ping
+//! between two accepted updates takes the blend of the two, by time; after
+//! the last it takes the last carried forward to the ping at its drift rate
+//! (`fusion::CorrectionTrack::interpolated_at`). On board, `/mbes/fused`
+//! stays causal: only updates accepted at or before the ping. The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
 //!    or else `registration.placement` of `--config`, when the model is
@@ -303,7 +306,7 @@ pub fn fused_soundings(
     let mut in_model: Vec<[f64; 3]> = Vec::with_capacity(if model.is_some() { n } else { 0 });
     for w in &survey.swaths {
         let correction = match kind {
-            SoundingsKind::Corrected => survey.track.at(w.time_utc_ns),
+            SoundingsKind::Corrected => survey.track.interpolated_at(w.time_utc_ns),
             SoundingsKind::Raw => None,
         };
         for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {
