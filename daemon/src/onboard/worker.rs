@@ -32,7 +32,7 @@ pub enum WorkerOutput {
 /// One swath with corrected coordinates and what fusion found.
 #[derive(Debug, Clone)]
 pub struct FusedSwath {
-    pub swath: Swath,
+    pub swath: Arc<Swath>,
     /// Time of the latest accepted update at or before the ping.
     pub correction_time_utc_ns: i64,
     /// That update's correction carried forward to the ping at its drift rate.
@@ -65,7 +65,7 @@ pub struct WorkerStatus {
 }
 
 pub struct Worker {
-    tx: Option<SyncSender<Swath>>,
+    tx: Option<SyncSender<Arc<Swath>>>,
     rx: Receiver<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
     dropped: Arc<AtomicU64>,
@@ -81,7 +81,7 @@ impl Worker {
         if !config.onboard.enabled {
             return None;
         }
-        let (tx, swaths) = sync_channel::<Swath>(config.onboard.queue_swaths.max(1));
+        let (tx, swaths) = sync_channel::<Arc<Swath>>(config.onboard.queue_swaths.max(1));
         // Results are drained by the core task after every message; the
         // bound only matters if the core task stalls, and then the worker waits.
         let (out, rx) = sync_channel::<WorkerOutput>(4096);
@@ -104,8 +104,9 @@ impl Worker {
     }
 
     /// Hands a swath to the tracker (drops and counts it when the queue is
-    /// full, unless this is a replay).
-    pub fn offer(&self, swath: &Swath) {
+    /// full, unless this is a replay). Shared, not copied: the ping path
+    /// only bumps a count.
+    pub fn offer(&self, swath: &Arc<Swath>) {
         let Some(tx) = &self.tx else { return };
         if self.wait_when_full {
             let _ = tx.send(swath.clone());
@@ -152,7 +153,7 @@ impl Worker {
 fn run(
     path: std::path::PathBuf,
     config: RegistrationConfig,
-    swaths: Receiver<Swath>,
+    swaths: Receiver<Arc<Swath>>,
     out: SyncSender<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
 ) {
@@ -183,22 +184,28 @@ fn run(
     };
     drop(cloud);
     let mut tracker = Tracker::new(model, params, config.onboard.clone());
-    publish(&status, &tracker, None, true);
+    publish(&status, &tracker, None);
+    // UTM → model frame, inverted once per placement (it is set once, or
+    // anchored by the first acquisition), not once per swath.
+    let mut frame: Option<(Mat4, Mat4)> = None;
     while let Ok(swath) = swaths.recv() {
         let time = swath.time_utc_ns;
-        let update = tracker.push(&swath);
-        let updated = update.is_some();
-        if let Some(u) = update
+        if let Some(u) = tracker.push(&swath)
             && out.send(WorkerOutput::Update(u)).is_err()
         {
             return;
         }
-        if let Some(f) = fuse(&tracker, &fusion, swath)
+        let placement = tracker.placement();
+        if placement != frame.map(|f| f.0) {
+            frame = placement.map(|p| (p, invert(&p)));
+        }
+        if let Some((_, to_model)) = &frame
+            && let Some(f) = fuse(&tracker, &fusion, to_model, swath)
             && out.send(WorkerOutput::Fused(f)).is_err()
         {
             return;
         }
-        publish(&status, &tracker, Some(time), updated);
+        publish(&status, &tracker, Some(time));
     }
 }
 
@@ -227,18 +234,23 @@ pub fn fusion_params(c: &RegistrationConfig) -> FusionParams {
     FusionParams { colour_distance, max_distance }
 }
 
-/// Corrected coordinates and fusion for one swath, once a correction exists.
-pub fn fuse(tracker: &Tracker, fusion: &FusionModel, swath: Swath) -> Option<FusedSwath> {
+/// Corrected coordinates and fusion for one swath, once a correction exists;
+/// `to_model`: the inverse of the tracker's placement (UTM → model frame).
+pub fn fuse(
+    tracker: &Tracker,
+    fusion: &FusionModel,
+    to_model: &Mat4,
+    swath: Arc<Swath>,
+) -> Option<FusedSwath> {
     let (time, _) = tracker.correction()?;
     let correction = tracker.correction_at(swath.time_utc_ns)?;
-    let to_model = tracker.placement().map(|p| invert(&p))?;
     let mut corrected = Vec::with_capacity(swath.soundings.len());
     let mut fused = Vec::with_capacity(swath.soundings.len());
     let mut in_model = Vec::with_capacity(swath.soundings.len());
     for s in &swath.soundings {
         let c = super::tracker::transform(&correction, [s.easting, s.northing, -s.depth]);
         corrected.push(c);
-        let m = super::tracker::transform(&to_model, c);
+        let m = super::tracker::transform(to_model, c);
         in_model.push(m);
         fused.push(fusion.fuse(m));
     }
@@ -251,9 +263,7 @@ fn invert(m: &Mat4) -> Mat4 {
     std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]))
 }
 
-/// `map_sizes`: also refresh the map's size, which walks every voxel
-/// (too dear per swath; once per update keeps health current enough).
-fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>, map_sizes: bool) {
+fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
     if let Ok(mut s) = status.lock() {
         s.state = tracker.state().name().into();
         s.counts = tracker.counts();
@@ -266,9 +276,7 @@ fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>,
         }
         s.map_soundings = tracker.map().len();
         s.map_voxels = tracker.map().voxels();
-        if map_sizes {
-            s.map_bytes = tracker.map().heap_bytes();
-        }
+        s.map_bytes = tracker.map().heap_bytes();
     }
 }
 
