@@ -376,6 +376,11 @@ pub struct OnboardConfig {
     /// carried forward at the drift rate for at most this long, seconds
     /// (between passes over the model the rate is all there is).
     pub max_extrapolation_s: f64,
+    /// How long `/mbes/fused` holds a swath for the next accepted update at
+    /// or after its ping (to interpolate between the updates either side),
+    /// seconds of data time; 0 = the causal carry-forward. Only
+    /// `/mbes/fused` waits.
+    pub fused_lag_s: f64,
     /// Retired: the placement is `registration.placement` (validation says so).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model_to_utm: Option<Moved>,
@@ -415,6 +420,7 @@ impl Default for OnboardConfig {
             fit_drift_rate: true,
             drift_rate_sigma_mps: 0.003,
             max_extrapolation_s: 60.0,
+            fused_lag_s: 1.0,
             model_to_utm: None,
             queue_swaths: 200,
             fusion_max_distance_m: 0.1,
@@ -467,6 +473,7 @@ impl OnboardConfig {
         v.range(&k("drift_deg_per_s"), self.drift_deg_per_s, 0.0, 10.0);
         v.range(&k("drift_rate_sigma_mps"), self.drift_rate_sigma_mps, 1e-5, 1.0);
         v.range(&k("max_extrapolation_s"), self.max_extrapolation_s, 0.0, 3600.0);
+        v.range(&k("fused_lag_s"), self.fused_lag_s, 0.0, 10.0);
         v.range(&k("degenerate_ratio"), self.degenerate_ratio, 0.0, 0.5);
         v.range(&k("lost_after_s"), self.lost_after_s, 0.1, 3600.0);
         v.check(
@@ -529,6 +536,21 @@ mod tests {
                 "registration.onboard.model_to_utm"
             ]
         );
+    }
+
+    #[test]
+    fn fused_lag_defaults_to_a_second_and_is_bounded() {
+        assert_eq!(OnboardConfig::default().fused_lag_s, 1.0);
+        let c: RegistrationConfig = toml::from_str("[onboard]\nfused_lag_s = 0.0\n").unwrap();
+        assert_eq!(c.onboard.fused_lag_s, 0.0);
+        for bad in [-0.5, f64::NAN, 11.0] {
+            let mut c = RegistrationConfig::default();
+            c.onboard.fused_lag_s = bad;
+            let mut v = Validator::default();
+            c.validate(&mut v);
+            let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
+            assert_eq!(keys, vec!["registration.onboard.fused_lag_s"], "{bad}");
+        }
     }
 
     #[test]

@@ -412,12 +412,22 @@ impl CorrectionTrack {
         let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
         let a = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
         let Some(b) = self.accepted.get(n) else { return self.at(time_utc_ns) };
-        let span = (b.time_utc_ns - a.time_utc_ns) as f64;
-        let w = if span > 0.0 { (time_utc_ns - a.time_utc_ns) as f64 / span } else { 1.0 };
-        Some(std::array::from_fn(|i| {
-            std::array::from_fn(|j| (1.0 - w) * a.transform[i][j] + w * b.transform[i][j])
-        }))
+        Some(blend((a.time_utc_ns, &a.transform), (b.time_utc_ns, &b.transform), time_utc_ns))
     }
+}
+
+/// The correction at `time_utc_ns` between two accepted updates `a` and
+/// `b` (data time, correction), linear in time entry by entry: the rule of
+/// [`CorrectionTrack::interpolated_at`], and of the fixed-lag `/mbes/fused`
+/// on board ([`crate::onboard::lag`]). Two updates at one time: `b`.
+pub fn blend(
+    a: (i64, &[[f64; 4]; 4]),
+    b: (i64, &[[f64; 4]; 4]),
+    time_utc_ns: i64,
+) -> [[f64; 4]; 4] {
+    let span = (b.0 - a.0) as f64;
+    let w = if span > 0.0 { (time_utc_ns - a.0) as f64 / span } else { 1.0 };
+    std::array::from_fn(|i| std::array::from_fn(|j| (1.0 - w) * a.1[i][j] + w * b.1[i][j]))
 }
 
 #[cfg(test)]

@@ -4,6 +4,8 @@
 //! - [`map`]: the bounded voxel map of recent accepted soundings;
 //! - [`tracker`]: the pure state machine (`searching`, `tracking`, `lost`),
 //!   its gates, covariance and degeneracy handling, driven by data time;
+//! - [`lag`]: the fixed lag `/mbes/fused` waits for the update after a
+//!   ping, to interpolate between the updates either side of it;
 //! - [`worker`]: the service's thread around the tracker, which also fuses
 //!   corrected soundings with the model through [`crate::fusion`].
 //!
@@ -12,10 +14,12 @@
 //! `seconds`, is logged apart (`/registration/timing`), so the
 //! registration topics of two replays are identical.
 
+pub mod lag;
 pub mod map;
 pub mod tracker;
 pub mod worker;
 
+pub use lag::{FixedLag, LaggedCorrection, Released};
 pub use map::VoxelMap;
 pub use tracker::{Mat4, TrackState, Tracker, TrackerCounts, Update};
 

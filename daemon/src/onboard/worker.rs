@@ -11,6 +11,7 @@
 //! the service starts at once; swaths offered meanwhile queue (replay) or
 //! are dropped once the queue is full (live).
 
+use super::lag::{FixedLag, Released};
 use super::tracker::{Mat4, Tracker, TrackerCounts, Update};
 use crate::cloud::read_cloud;
 use crate::fusion::{Fused, FusionModel, FusionParams};
@@ -33,9 +34,13 @@ pub enum WorkerOutput {
 #[derive(Debug, Clone)]
 pub struct FusedSwath {
     pub swath: Arc<Swath>,
-    /// Time of the latest accepted update at or before the ping.
+    /// The accepted update the correction came from last: the one after the
+    /// ping (within `fused_lag_s`) when blended between the two either side
+    /// of it; else the latest at or before the ping.
     pub correction_time_utc_ns: i64,
-    /// That update's correction carried forward to the ping at its drift rate.
+    /// Blended by time between the accepted updates either side of the
+    /// ping ([`crate::fusion::blend`]); with none after it within the lag,
+    /// the latest before carried forward to the ping at its drift rate.
     pub correction: Mat4,
     /// Corrected (easting, northing, z up) per sounding, in swath order.
     pub corrected: Vec<[f64; 3]>,
@@ -188,25 +193,36 @@ fn run(
     // UTM → model frame, inverted once per placement (it is set once, or
     // anchored by the first acquisition), not once per swath.
     let mut frame: Option<(Mat4, Mat4)> = None;
+    // `/mbes/fused` waits here for the update after each ping (data time).
+    let mut lag = FixedLag::new(config.onboard.fused_lag_s);
+    let send = |ready: Vec<Released>, frame: &Option<(Mat4, Mat4)>| {
+        for r in ready {
+            if let (Some((_, to_model)), Some(c)) = (frame, r.correction) {
+                let f = fuse((c.latest_utc_ns(), c.correction), &fusion, to_model, r.swath);
+                out.send(WorkerOutput::Fused(f)).map_err(|_| ())?;
+            }
+        }
+        Ok::<(), ()>(())
+    };
     while let Ok(swath) = swaths.recv() {
         let time = swath.time_utc_ns;
-        if let Some(u) = tracker.push(&swath)
-            && out.send(WorkerOutput::Update(u)).is_err()
-        {
-            return;
+        if let Some(u) = tracker.push(&swath) {
+            lag.push_update(&u);
+            if out.send(WorkerOutput::Update(u)).is_err() {
+                return;
+            }
         }
         let placement = tracker.placement();
         if placement != frame.map(|f| f.0) {
             frame = placement.map(|p| (p, invert(&p)));
         }
-        if let Some((_, to_model)) = &frame
-            && let Some(f) = fuse(&tracker, &fusion, to_model, swath)
-            && out.send(WorkerOutput::Fused(f)).is_err()
-        {
+        lag.push_swath(swath);
+        if send(lag.ready(), &frame).is_err() {
             return;
         }
         publish(&status, &tracker, Some(time));
     }
+    let _ = send(lag.finish(), &frame);
 }
 
 /// Runs this thread at niceness `nice`, so the tracker and fusion take only
@@ -234,16 +250,15 @@ pub fn fusion_params(c: &RegistrationConfig) -> FusionParams {
     FusionParams { colour_distance, max_distance }
 }
 
-/// Corrected coordinates and fusion for one swath, once a correction exists;
+/// Corrected coordinates and fusion for one swath under `correction`
+/// (the time of the update it came from, and the matrix at the ping);
 /// `to_model`: the inverse of the tracker's placement (UTM → model frame).
 pub fn fuse(
-    tracker: &Tracker,
+    (time, correction): (i64, Mat4),
     fusion: &FusionModel,
     to_model: &Mat4,
     swath: Arc<Swath>,
-) -> Option<FusedSwath> {
-    let (time, _) = tracker.correction()?;
-    let correction = tracker.correction_at(swath.time_utc_ns)?;
+) -> FusedSwath {
     let mut corrected = Vec::with_capacity(swath.soundings.len());
     let mut fused = Vec::with_capacity(swath.soundings.len());
     let mut in_model = Vec::with_capacity(swath.soundings.len());
@@ -254,7 +269,7 @@ pub fn fuse(
         in_model.push(m);
         fused.push(fusion.fuse(m));
     }
-    Some(FusedSwath { swath, correction_time_utc_ns: time, correction, corrected, fused, in_model })
+    FusedSwath { swath, correction_time_utc_ns: time, correction, corrected, fused, in_model }
 }
 
 fn invert(m: &Mat4) -> Mat4 {
