@@ -10,12 +10,13 @@
 
 use seafuse::cloud::PointCloud;
 use seafuse::onboard::tracker::{self, rows};
-use seafuse::onboard::{TrackState, Tracker, Update};
+use seafuse::onboard::{FixedLag, TrackState, Tracker, Update};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
 use seafuse_config::OnboardConfig;
 use seafuse_sim::world::Surface;
 use seafuse_sim::{Outlier, PingTruth, Scenario, Simulation};
+use std::sync::Arc;
 
 fn scenario(name: &str) -> Scenario {
     let path = seafuse_fixtures::repo_root().join(format!("sim/scenarios/{name}.toml"));
@@ -152,13 +153,33 @@ struct Track {
     /// What a finished log gives each ping, looking both ways
     /// (`fusion::CorrectionTrack::interpolated_at`, as export and report do).
     offline: Vec<Option<[[f64; 4]; 4]>>,
+    /// What the fixed-lag `/mbes/fused` gives each ping (`onboard::FixedLag`
+    /// at the service's default `fused_lag_s`, fed as the worker feeds it).
+    lagged: Vec<Option<[[f64; 4]; 4]>>,
 }
 
 fn track(run: &Run, t: &mut Tracker) -> Track {
     let mut updates = Vec::new();
     let mut in_force = Vec::with_capacity(run.pings.len());
+    let mut lag = FixedLag::new(OnboardConfig::default().fused_lag_s);
+    let mut lagged = Vec::with_capacity(run.pings.len());
+    // No lag must be the causal rule exactly.
+    let mut causal = FixedLag::new(0.0);
     for p in &run.pings {
-        if let Some(u) = t.push(&p.swath) {
+        let update = t.push(&p.swath);
+        if let Some(u) = &update {
+            lag.push_update(u);
+            causal.push_update(u);
+        }
+        let swath = Arc::new(p.swath.clone());
+        lag.push_swath(swath.clone());
+        lagged.extend(lag.ready().into_iter().map(|r| r.correction.map(|c| c.correction)));
+        causal.push_swath(swath);
+        let now: Vec<_> = causal.ready().into_iter().map(|r| r.correction).collect();
+        let held = t.correction_at(p.swath.time_utc_ns);
+        assert_eq!(now.len(), 1);
+        assert_eq!(now[0].map(|c| c.correction), held);
+        if let Some(u) = update {
             if u.kind != "none" {
                 eprintln!(
                     "  {:7.2} s {} {} acc={} fit={:.3} rmse={:.4} corr={} ovl={} jump={:?} t=[{:.3} {:.3} {:.3}] {:?} {:.3}s",
@@ -180,8 +201,10 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
             }
             updates.push(u);
         }
-        in_force.push(t.correction_at(p.swath.time_utc_ns));
+        in_force.push(held);
     }
+    lagged.extend(lag.finish().into_iter().map(|r| r.correction.map(|c| c.correction)));
+    assert_eq!(lagged.len(), run.pings.len());
     // Through the logged form, as `seafuse export` reads it.
     let logged: Vec<seafuse::fusion::Correction> = updates
         .iter()
@@ -190,7 +213,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         .collect();
     let finished = seafuse::fusion::CorrectionTrack::new(&logged);
     let offline = run.pings.iter().map(|p| finished.interpolated_at(p.swath.time_utc_ns)).collect();
-    Track { updates, in_force, offline }
+    Track { updates, in_force, offline, lagged }
 }
 
 fn secs(run: &Run, ns: i64) -> f64 {
@@ -242,6 +265,11 @@ struct WreckErrors {
     age: Vec<f64>,
     /// The correction's own error offline (interpolated between updates).
     offline: Vec<f64>,
+    /// The correction's own error in the fixed-lag `/mbes/fused`.
+    lagged: Vec<f64>,
+    /// Soundings whose fixed-lag correction is not the offline one (no
+    /// update within the lag: carried forward).
+    lag_differs: usize,
     /// What a perfect correction would leave: the sonar's range noise.
     floor: Vec<f64>,
     /// What no rigid correction can remove of the navigation: the INS's
@@ -257,16 +285,18 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
         own: Vec::new(),
         age: Vec::new(),
         offline: Vec::new(),
+        lagged: Vec::new(),
+        lag_differs: 0,
         floor: Vec::new(),
         white: Vec::new(),
     };
     let mut accepted = tr.updates.iter().filter(|u| u.accepted).map(|u| u.time_utc_ns).peekable();
     let mut since = None;
-    for ((p, c), o) in run.pings.iter().zip(&tr.in_force).zip(&tr.offline) {
+    for (((p, c), o), l) in run.pings.iter().zip(&tr.in_force).zip(&tr.offline).zip(&tr.lagged) {
         while let Some(t) = accepted.next_if(|&t| t <= p.swath.time_utc_ns) {
             since = Some(t);
         }
-        let (Some(c), Some(o)) = (c, o) else { continue };
+        let (Some(c), Some(o), Some(l)) = (c, o, l) else { continue };
         let age = since.map_or(f64::NAN, |t| (p.swath.time_utc_ns - t) as f64 * 1e-9);
         for ((((s, t), w), n), d) in
             p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck).zip(&p.nav_only).zip(&p.drifted)
@@ -278,6 +308,8 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
             e.navigation.push(dist(tracker::transform(c, *n), *t));
             e.own.push(dist(tracker::transform(c, *d), *t));
             e.offline.push(dist(tracker::transform(o, *d), *t));
+            e.lagged.push(dist(tracker::transform(l, *d), *t));
+            e.lag_differs += usize::from(l != o);
             e.age.push(age);
             e.floor.push(dist(r, *n));
             e.white.push(dist(*n, *d));
@@ -448,6 +480,8 @@ struct Seeded {
     navigation: Vec<f64>,
     own: Vec<f64>,
     offline: Vec<f64>,
+    lagged: Vec<f64>,
+    lag_differs: usize,
     /// (seconds since the update in force, the correction's own error).
     own_by_age: Vec<(f64, f64)>,
     raw: Vec<f64>,
@@ -512,11 +546,12 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
         let mut e = wreck_errors(&run, &tr);
         out.own_by_age.extend(e.age.iter().copied().zip(e.own.iter().copied()));
         println!(
-            "{name} seed {seed}: {} accepted, {worse} made the wreck worse; own error median {:.4} m p95 {:.4} m p99 {:.4} m (offline p95 {:.4} m); with nav noise median {:.4} m p95 {:.4} m; soundings median {:.4} m",
+            "{name} seed {seed}: {} accepted, {worse} made the wreck worse; own error median {:.4} m p95 {:.4} m p99 {:.4} m (fixed lag p95 {:.4} m, offline p95 {:.4} m); with nav noise median {:.4} m p95 {:.4} m; soundings median {:.4} m",
             accepted.len(),
             percentile(&mut e.own, 0.5),
             percentile(&mut e.own, 0.95),
             percentile(&mut e.own, 0.99),
+            percentile(&mut e.lagged, 0.95),
             percentile(&mut e.offline, 0.95),
             percentile(&mut e.navigation, 0.5),
             percentile(&mut e.navigation, 0.95),
@@ -528,6 +563,8 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
         out.navigation.append(&mut e.navigation);
         out.own.append(&mut e.own);
         out.offline.append(&mut e.offline);
+        out.lag_differs += e.lag_differs;
+        out.lagged.append(&mut e.lagged);
         out.raw.append(&mut e.raw);
         out.floor.append(&mut e.floor);
         out.white.append(&mut e.white);
@@ -555,6 +592,25 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
         percentile(&mut out.floor, 0.5),
         within(&out.floor, 0.02),
     );
+    // The correction's own error by product: live (carried forward), the
+    // fixed-lag /mbes/fused, and the finished log (interpolated).
+    println!("{name}: own error       median      p95      p99  within 2 cm");
+    for (label, v) in
+        [("live", &mut out.own), ("fixed lag", &mut out.lagged), ("offline", &mut out.offline)]
+    {
+        println!(
+            "{name}:   {label:<10} {:.4} m {:.4} m {:.4} m {:9.1} %",
+            percentile(v, 0.5),
+            percentile(v, 0.95),
+            percentile(v, 0.99),
+            within(v, 0.02)
+        );
+    }
+    println!(
+        "{name}:   fixed lag not the offline correction (no update within the lag) on {} of {} soundings",
+        out.lag_differs,
+        out.lagged.len()
+    );
     // Where the own error comes from: how long the correction in force had been carried.
     for (lo, hi) in [(0.0, 1.0), (1.0, 2.0), (2.0, 5.0), (5.0, f64::INFINITY)] {
         let mut v: Vec<f64> =
@@ -571,9 +627,10 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
 
 /// Four seeds each of nominal and hard, the first 20 s (the first pass
 /// over the wreck): no accepted update makes the wreck worse, every first
-/// correction comes in time, and the correction's error (with the INS
-/// noise) is within the 2 cm the survey needs at the median. The 20-seed figures come from the
-/// ignored test below.
+/// correction comes in time, the correction's error (with the INS
+/// noise) is within the 2 cm the survey needs at the median, and neither
+/// the fixed-lag `/mbes/fused` nor a finished log does worse than live at
+/// p95. The 20-seed figures come from the ignored test below.
 #[test]
 fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
     for name in ["nominal", "hard"] {
@@ -587,6 +644,8 @@ fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
         let own = percentile(&mut r.own, 0.95);
         assert!(own < percentile(&mut r.navigation, 0.95), "{name}");
         assert!(percentile(&mut r.offline, 0.95) <= own, "{name}");
+        // The fixed-lag /mbes/fused, looking ahead at most a second, too.
+        assert!(percentile(&mut r.lagged, 0.95) <= own, "{name}");
     }
 }
 
