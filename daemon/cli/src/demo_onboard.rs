@@ -4,7 +4,9 @@
 //! a sounding takes the latest accepted correction at or before its ping,
 //! carried forward to the ping at the update's `drift_mps`, as
 //! `/mbes/fused` does), and as the finished log gives them to `seafuse
-//! export` (interpolated between updates, `CorrectionTrack::interpolated_at`).
+//! export` (interpolated between updates, `CorrectionTrack::interpolated_at`),
+//! and as `/mbes/fused` itself applied them (the fixed-lag product: the
+//! correction each fused swath carries).
 //!
 //! Beside the soundings' error, the correction's own error: the truth moved
 //! by the simulated INS drift alone, corrected, to the truth
@@ -55,6 +57,13 @@ pub struct OnboardSummary {
     pub offline_own_error_median_m: f64,
     pub offline_own_error_p95_m: f64,
     pub offline_own_within_2cm: f64,
+    /// `/mbes/fused` as logged (fixed lag, `registration.onboard.fused_lag_s`):
+    /// the wreck soundings of the fused swaths under the correction each
+    /// carries, and the correction's own error.
+    pub fused_wreck_error_median_m: f64,
+    pub fused_own_error_median_m: f64,
+    pub fused_own_error_p95_m: f64,
+    pub fused_own_within_2cm: f64,
     /// Host compute time per attempted update (`/registration/timing`), seconds.
     pub update_seconds_median: f64,
     pub update_seconds_max: f64,
@@ -80,6 +89,8 @@ pub fn score(
     truth: &BTreeMap<u32, PingTruth>,
 ) -> anyhow::Result<OnboardSummary> {
     let (mut updates, mut accepted, mut fused_swaths) = (0u64, Vec::new(), 0u64);
+    // The correction `/mbes/fused` applied, by ping.
+    let mut fused: BTreeMap<u32, [[f64; 4]; 4]> = BTreeMap::new();
     let mut seconds = Vec::new();
     let mut messages = Vec::new();
     for f in processed {
@@ -91,12 +102,25 @@ pub fn score(
     }
     for m in messages.into_iter().flatten() {
         let m = m?;
-        if m.topic() == FUSED_TOPIC {
+        let timing = m.topic() == REGISTRATION_TIMING_TOPIC;
+        let is_fused = m.topic() == FUSED_TOPIC;
+        let Decoded::Json(v) = m.decode()? else { continue };
+        if is_fused {
             fused_swaths += 1;
+            let h = &v["seafuse_fused"];
+            let c: Option<Vec<f64>> = h["correction"]
+                .as_array()
+                .filter(|c| c.len() == 16)
+                .and_then(|c| c.iter().map(serde_json::Value::as_f64).collect());
+            let ping = h["ping"].as_u64().and_then(|p| u32::try_from(p).ok());
+            let (Some(c), Some(ping)) = (c, ping) else {
+                anyhow::bail!(
+                    "{FUSED_TOPIC}: seafuse_fused.ping or .correction (16 numbers) missing"
+                );
+            };
+            fused.insert(ping, std::array::from_fn(|i| std::array::from_fn(|j| c[i * 4 + j])));
             continue;
         }
-        let timing = m.topic() == REGISTRATION_TIMING_TOPIC;
-        let Decoded::Json(v) = m.decode()? else { continue };
         if timing {
             seconds.extend(v["seconds"].as_f64());
             continue;
@@ -119,6 +143,7 @@ pub fn score(
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
     let (mut own, mut floor) = (Vec::new(), Vec::new());
     let (mut offline, mut offline_own) = (Vec::new(), Vec::new());
+    let (mut fused_errors, mut fused_own) = (Vec::new(), Vec::new());
     let mut pass: Option<(i64, i64)> = None;
     let mut pass_done = false;
     for s in swaths {
@@ -140,6 +165,7 @@ pub fn score(
         }
         let Some(c) = &track.at(s.time_utc_ns) else { continue };
         let o = track.interpolated_at(s.time_utc_ns).unwrap_or(*c);
+        let f = fused.get(&s.ping);
         let [de, dn] = sim.drift_utm(t.utc_ns);
         let apply = seafuse::registration::transform_point;
         for x in s.accepted() {
@@ -153,6 +179,10 @@ pub fn score(
             floor.push(dist(r, drifted));
             offline.push(dist(apply(&o, r), want));
             offline_own.push(dist(apply(&o, drifted), want));
+            if let Some(f) = f {
+                fused_errors.push(dist(apply(f, r), want));
+                fused_own.push(dist(apply(f, drifted), want));
+            }
         }
     }
     let within =
@@ -179,6 +209,10 @@ pub fn score(
         offline_own_error_median_m: percentile(&mut offline_own, 0.5),
         offline_own_error_p95_m: percentile(&mut offline_own, 0.95),
         offline_own_within_2cm: within(&offline_own),
+        fused_wreck_error_median_m: percentile(&mut fused_errors, 0.5),
+        fused_own_error_median_m: percentile(&mut fused_own, 0.5),
+        fused_own_error_p95_m: percentile(&mut fused_own, 0.95),
+        fused_own_within_2cm: within(&fused_own),
         update_seconds_median: percentile(&mut seconds, 0.5),
         update_seconds_max: seconds.iter().copied().fold(f64::NAN, f64::max),
     })
@@ -202,7 +236,7 @@ pub fn print(o: &OnboardSummary) {
         o.update_seconds_max
     );
     println!(
-        "  on-board accuracy  the correction's own error at the wreck: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (what no rigid correction removes: median {:.4} m, p95 {:.4} m); offline (interpolated between updates): soundings median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
+        "  on-board accuracy  the correction's own error at the wreck: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (what no rigid correction removes: median {:.4} m, p95 {:.4} m); offline (interpolated between updates): soundings median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; /mbes/fused (fixed lag): soundings median {:.4} m; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
         o.wreck_own_error_median_m,
         o.wreck_own_error_p95_m,
         100.0 * o.wreck_own_within_2cm,
@@ -214,6 +248,10 @@ pub fn print(o: &OnboardSummary) {
         o.offline_own_error_median_m,
         o.offline_own_error_p95_m,
         100.0 * o.offline_own_within_2cm,
+        o.fused_wreck_error_median_m,
+        o.fused_own_error_median_m,
+        o.fused_own_error_p95_m,
+        100.0 * o.fused_own_within_2cm,
     );
 }
 
