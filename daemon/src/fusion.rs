@@ -363,8 +363,9 @@ pub const IDENTITY: [[f64; 4]; 4] =
 
 /// Accepted corrections by time: a sounding with ping time t takes the
 /// latest accepted update with time ≤ t carried forward to t at its drift
-/// rate (the rule `/mbes/fused` applies on board,
-/// [`crate::onboard::tracker::carried_forward`]), none before the first.
+/// rate (the causal rule, [`crate::onboard::tracker::carried_forward`]:
+/// `/mbes/fused` on board with `fused_lag_s = 0`, or when no update comes
+/// within the lag), none before the first.
 #[derive(Debug, Clone, Default)]
 pub struct CorrectionTrack {
     accepted: Vec<Correction>,
@@ -403,7 +404,8 @@ impl CorrectionTrack {
     /// smooth between them, so the blend does not lean on a rate fitted from
     /// one pass); after the last update, [`Self::at`]; none before the
     /// first. For `seafuse export`, `report` and the demo's score; the live
-    /// `/mbes/fused` stays causal ([`Self::at`]'s rule).
+    /// `/mbes/fused` takes the same blend when the later update comes within
+    /// its fixed lag ([`crate::onboard::lag`]), else [`Self::at`]'s rule.
     ///
     /// The blend is of the two matrices entry by entry, i.e. of the two
     /// corrected positions of any sounding: exact for points, and within

@@ -146,7 +146,7 @@ fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
 
 /// Everything the tracker said, and the correction in force per ping (the
 /// latest accepted update at or before the ping, carried forward to it at
-/// its drift rate: what `onboard::worker::fuse` applies).
+/// its drift rate: `/mbes/fused` with no lag, `Tracker::correction_at`).
 struct Track {
     updates: Vec<Update>,
     in_force: Vec<Option<[[f64; 4]; 4]>>,

@@ -1,9 +1,9 @@
 //! `seafuse demo` (unless `--no-onboard`): the on-board drift tracker in the replay,
 //! scored against the simulator's truth from what the log holds
-//! (`/mbes/swath` and `/registration/correction`, by the contract's rule:
-//! a sounding takes the latest accepted correction at or before its ping,
-//! carried forward to the ping at the update's `drift_mps`, as
-//! `/mbes/fused` does), and as the finished log gives them to `seafuse
+//! (`/mbes/swath` and `/registration/correction`, by the causal rule: a
+//! sounding takes the latest accepted correction at or before its ping,
+//! carried forward to the ping at the update's `drift_mps`, as `/mbes/fused`
+//! does with `fused_lag_s = 0`), and as the finished log gives them to `seafuse
 //! export` (interpolated between updates, `CorrectionTrack::interpolated_at`),
 //! and as `/mbes/fused` itself applied them (the fixed-lag product: the
 //! correction each fused swath carries).
@@ -137,8 +137,8 @@ pub fn score(
     }
     accepted.sort_by_key(|c| c.time_utc_ns);
     let since = |ns: i64| (ns - sim.start_utc_ns) as f64 * 1e-9;
-    // The same rule as /mbes/fused and `seafuse export`: the latest accepted
-    // update carried forward to the ping at its drift rate.
+    // Live (causal): the latest accepted update carried forward to the ping
+    // at its drift rate; offline: blended between the updates either side.
     let track = seafuse::fusion::CorrectionTrack::new(&accepted);
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
     let (mut own, mut floor) = (Vec::new(), Vec::new());

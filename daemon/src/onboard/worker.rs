@@ -7,6 +7,9 @@
 //! its outputs depend on the data alone; this is the one place live and
 //! replay differ, and only the registration outputs are affected.
 //!
+//! Fused swaths wait in [`super::lag::FixedLag`] (at most `fused_lag_s` of
+//! data time) for the update after their ping; updates are sent at once.
+//!
 //! The worker prepares the model itself (seconds for a dense model), so
 //! the service starts at once; swaths offered meanwhile queue (replay) or
 //! are dropped once the queue is full (live).
