@@ -156,24 +156,36 @@ struct Track {
     /// What the fixed-lag `/mbes/fused` gives each ping (`onboard::FixedLag`
     /// at the service's default `fused_lag_s`, fed as the worker feeds it).
     lagged: Vec<Option<[[f64; 4]; 4]>>,
+    /// The same with a lag of two update periods ([`TWO_UPDATES_S`]).
+    lagged_two: Vec<Option<[[f64; 4]; 4]>>,
 }
+
+/// Two update periods of [`quick`] (1 Hz): the service's default lag
+/// (1 s) spans two of its 2 Hz updates, so one rejected update still finds
+/// the next within the lag; the default lag here spans only one.
+const TWO_UPDATES_S: f64 = 2.0;
 
 fn track(run: &Run, t: &mut Tracker) -> Track {
     let mut updates = Vec::new();
     let mut in_force = Vec::with_capacity(run.pings.len());
     let mut lag = FixedLag::new(OnboardConfig::default().fused_lag_s);
     let mut lagged = Vec::with_capacity(run.pings.len());
+    let mut lag_two = FixedLag::new(TWO_UPDATES_S);
+    let mut lagged_two = Vec::with_capacity(run.pings.len());
     // No lag must be the causal rule exactly.
     let mut causal = FixedLag::new(0.0);
     for p in &run.pings {
         let update = t.push(&p.swath);
         if let Some(u) = &update {
             lag.push_update(u);
+            lag_two.push_update(u);
             causal.push_update(u);
         }
         let swath = Arc::new(p.swath.clone());
         lag.push_swath(swath.clone());
         lagged.extend(lag.ready().into_iter().map(|r| r.correction.map(|c| c.correction)));
+        lag_two.push_swath(swath.clone());
+        lagged_two.extend(lag_two.ready().into_iter().map(|r| r.correction.map(|c| c.correction)));
         causal.push_swath(swath);
         let now: Vec<_> = causal.ready().into_iter().map(|r| r.correction).collect();
         let held = t.correction_at(p.swath.time_utc_ns);
@@ -205,6 +217,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
     }
     lagged.extend(lag.finish().into_iter().map(|r| r.correction.map(|c| c.correction)));
     assert_eq!(lagged.len(), run.pings.len());
+    lagged_two.extend(lag_two.finish().into_iter().map(|r| r.correction.map(|c| c.correction)));
     // Through the logged form, as `seafuse export` reads it.
     let logged: Vec<seafuse::fusion::Correction> = updates
         .iter()
@@ -213,7 +226,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         .collect();
     let finished = seafuse::fusion::CorrectionTrack::new(&logged);
     let offline = run.pings.iter().map(|p| finished.interpolated_at(p.swath.time_utc_ns)).collect();
-    Track { updates, in_force, offline, lagged }
+    Track { updates, in_force, offline, lagged, lagged_two }
 }
 
 fn secs(run: &Run, ns: i64) -> f64 {
@@ -270,6 +283,8 @@ struct WreckErrors {
     /// Soundings whose fixed-lag correction is not the offline one (no
     /// update within the lag: carried forward).
     lag_differs: usize,
+    /// The own error with a lag of two update periods.
+    lagged_two: Vec<f64>,
     /// What a perfect correction would leave: the sonar's range noise.
     floor: Vec<f64>,
     /// What no rigid correction can remove of the navigation: the INS's
@@ -287,16 +302,18 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
         offline: Vec::new(),
         lagged: Vec::new(),
         lag_differs: 0,
+        lagged_two: Vec::new(),
         floor: Vec::new(),
         white: Vec::new(),
     };
     let mut accepted = tr.updates.iter().filter(|u| u.accepted).map(|u| u.time_utc_ns).peekable();
     let mut since = None;
-    for (((p, c), o), l) in run.pings.iter().zip(&tr.in_force).zip(&tr.offline).zip(&tr.lagged) {
+    let products = tr.in_force.iter().zip(&tr.offline).zip(&tr.lagged).zip(&tr.lagged_two);
+    for (p, (((c, o), l), l2)) in run.pings.iter().zip(products) {
         while let Some(t) = accepted.next_if(|&t| t <= p.swath.time_utc_ns) {
             since = Some(t);
         }
-        let (Some(c), Some(o), Some(l)) = (c, o, l) else { continue };
+        let (Some(c), Some(o), Some(l), Some(l2)) = (c, o, l, l2) else { continue };
         let age = since.map_or(f64::NAN, |t| (p.swath.time_utc_ns - t) as f64 * 1e-9);
         for ((((s, t), w), n), d) in
             p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck).zip(&p.nav_only).zip(&p.drifted)
@@ -310,6 +327,7 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
             e.offline.push(dist(tracker::transform(o, *d), *t));
             e.lagged.push(dist(tracker::transform(l, *d), *t));
             e.lag_differs += usize::from(l != o);
+            e.lagged_two.push(dist(tracker::transform(l2, *d), *t));
             e.age.push(age);
             e.floor.push(dist(r, *n));
             e.white.push(dist(*n, *d));
@@ -482,6 +500,7 @@ struct Seeded {
     offline: Vec<f64>,
     lagged: Vec<f64>,
     lag_differs: usize,
+    lagged_two: Vec<f64>,
     /// (seconds since the update in force, the correction's own error).
     own_by_age: Vec<(f64, f64)>,
     raw: Vec<f64>,
@@ -564,6 +583,7 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
         out.own.append(&mut e.own);
         out.offline.append(&mut e.offline);
         out.lag_differs += e.lag_differs;
+        out.lagged_two.append(&mut e.lagged_two);
         out.lagged.append(&mut e.lagged);
         out.raw.append(&mut e.raw);
         out.floor.append(&mut e.floor);
@@ -594,12 +614,15 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
     );
     // The correction's own error by product: live (carried forward), the
     // fixed-lag /mbes/fused, and the finished log (interpolated).
-    println!("{name}: own error       median      p95      p99  within 2 cm");
-    for (label, v) in
-        [("live", &mut out.own), ("fixed lag", &mut out.lagged), ("offline", &mut out.offline)]
-    {
+    println!("{name}: own error           median      p95      p99  within 2 cm");
+    for (label, v) in [
+        ("live", &mut out.own),
+        ("fixed lag 1 s", &mut out.lagged),
+        ("fixed lag 2 s", &mut out.lagged_two),
+        ("offline", &mut out.offline),
+    ] {
         println!(
-            "{name}:   {label:<10} {:.4} m {:.4} m {:.4} m {:9.1} %",
+            "{name}:   {label:<14} {:.4} m {:.4} m {:.4} m {:9.1} %",
             percentile(v, 0.5),
             percentile(v, 0.95),
             percentile(v, 0.99),
