@@ -360,8 +360,9 @@ pub const IDENTITY: [[f64; 4]; 4] =
 
 /// Accepted corrections by time: a sounding with ping time t takes the
 /// latest accepted update with time ≤ t carried forward to t at its drift
-/// rate (the rule `/mbes/fused` applies on board,
-/// [`crate::onboard::tracker::carried_forward`]), none before the first.
+/// rate (the causal rule, [`crate::onboard::tracker::carried_forward`]:
+/// `/mbes/fused` on board with `fused_lag_s = 0`, or when no update comes
+/// within the lag), none before the first.
 #[derive(Debug, Clone, Default)]
 pub struct CorrectionTrack {
     accepted: Vec<Correction>,
@@ -392,6 +393,40 @@ impl CorrectionTrack {
         let dt = extrapolation_s(time_utc_ns - c.time_utc_ns, c.max_extrapolation_s);
         Some(carried_forward(&c.transform, &c.drift_mps, dt))
     }
+
+    /// The correction for a ping of a finished log, which may look both
+    /// ways: between two accepted updates, the corrected position blends
+    /// linearly in time from the earlier update's to the later one's (each
+    /// update describes the navigation at its own time, and the drift is
+    /// smooth between them, so the blend does not lean on a rate fitted from
+    /// one pass); after the last update, [`Self::at`]; none before the
+    /// first. For `seafuse export`, `report` and the demo's score; the live
+    /// `/mbes/fused` takes the same blend when the later update comes within
+    /// its fixed lag ([`crate::onboard::lag`]), else [`Self::at`]'s rule.
+    ///
+    /// The blend is of the two matrices entry by entry, i.e. of the two
+    /// corrected positions of any sounding: exact for points, and within
+    /// the square of the small rotation between two updates of a rotation.
+    pub fn interpolated_at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
+        let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
+        let a = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
+        let Some(b) = self.accepted.get(n) else { return self.at(time_utc_ns) };
+        Some(blend((a.time_utc_ns, &a.transform), (b.time_utc_ns, &b.transform), time_utc_ns))
+    }
+}
+
+/// The correction at `time_utc_ns` between two accepted updates `a` and
+/// `b` (data time, correction), linear in time entry by entry: the rule of
+/// [`CorrectionTrack::interpolated_at`], and of the fixed-lag `/mbes/fused`
+/// on board ([`crate::onboard::lag`]). Two updates at one time: `b`.
+pub fn blend(
+    a: (i64, &[[f64; 4]; 4]),
+    b: (i64, &[[f64; 4]; 4]),
+    time_utc_ns: i64,
+) -> [[f64; 4]; 4] {
+    let span = (b.0 - a.0) as f64;
+    let w = if span > 0.0 { (time_utc_ns - a.0) as f64 / span } else { 1.0 };
+    std::array::from_fn(|i| std::array::from_fn(|j| (1.0 - w) * a.1[i][j] + w * b.1[i][j]))
 }
 
 #[cfg(test)]
@@ -520,6 +555,30 @@ mod tests {
         assert!(parse_correction(&v).unwrap_err().contains("drift_mps"));
         v["drift_mps"] = serde_json::json!([0.1, 0.0, "x"]);
         assert!(parse_correction(&v).unwrap_err().contains("drift_mps[2]"));
+    }
+
+    #[test]
+    fn a_finished_log_interpolates_between_updates_and_carries_after_the_last() {
+        let mk = |t: i64, dx: f64| {
+            serde_json::json!({"time_utc_ns": t, "accepted": true, "state": "tracking",
+                "transform": [1.0, 0.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                "drift_mps": [0.1, 0.0, 0.0], "max_extrapolation_s": 10.0})
+        };
+        let s = 1_000_000_000i64;
+        let cs: Vec<Correction> = [mk(10 * s, 1.0), mk(20 * s, 3.0)]
+            .iter()
+            .map(|v| parse_correction(v).unwrap())
+            .collect();
+        let track = CorrectionTrack::new(&cs);
+        assert!(track.interpolated_at(9 * s).is_none());
+        assert_eq!(track.interpolated_at(10 * s).unwrap()[0][3], 1.0);
+        // A quarter of the way: a quarter of the change, whatever the rate says.
+        assert!((track.interpolated_at(12 * s + s / 2).unwrap()[0][3] - 1.5).abs() < 1e-12);
+        assert!((track.at(12 * s + s / 2).unwrap()[0][3] - 1.25).abs() < 1e-12);
+        assert_eq!(track.interpolated_at(20 * s).unwrap()[0][3], 3.0);
+        // After the last, carried forward at its rate as on board.
+        assert_eq!(track.interpolated_at(25 * s), track.at(25 * s));
+        assert!((track.interpolated_at(25 * s).unwrap()[0][3] - 3.5).abs() < 1e-12);
     }
 
     #[test]

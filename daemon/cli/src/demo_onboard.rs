@@ -1,9 +1,18 @@
 //! `seafuse demo` (unless `--no-onboard`): the on-board drift tracker in the replay,
 //! scored against the simulator's truth from what the log holds
-//! (`/mbes/swath` and `/registration/correction`, by the contract's rule:
-//! a sounding takes the latest accepted correction at or before its ping,
-//! carried forward to the ping at the update's `drift_mps`, as
-//! `/mbes/fused` does).
+//! (`/mbes/swath` and `/registration/correction`, by the causal rule: a
+//! sounding takes the latest accepted correction at or before its ping,
+//! carried forward to the ping at the update's `drift_mps`, as `/mbes/fused`
+//! does with `fused_lag_s = 0`), and as the finished log gives them to `seafuse
+//! export` (interpolated between updates, `CorrectionTrack::interpolated_at`),
+//! and as `/mbes/fused` itself applied them (the fixed-lag product: the
+//! correction each fused swath carries).
+//!
+//! Beside the soundings' error, the correction's own error: the truth moved
+//! by the simulated INS drift alone, corrected, to the truth
+//! (`|C(t)·(truth + drift(t)) − truth|`). The rest of a sounding's error
+//! (range noise, the INS's white noise, timing) no rigid correction can
+//! remove: `floor` is the raw sounding against the drifted truth.
 
 use anyhow::Context;
 use seafuse::log::{
@@ -33,6 +42,28 @@ pub struct OnboardSummary {
     pub wreck_within_2cm: f64,
     /// The same soundings uncorrected (navigation drift).
     pub wreck_raw_median_m: f64,
+    /// The correction's own error at the wreck (live rule), from the first acceptance.
+    pub wreck_own_error_median_m: f64,
+    pub wreck_own_error_p95_m: f64,
+    pub wreck_own_within_2cm: f64,
+    /// What no rigid correction removes: raw sounding to truth + drift.
+    pub wreck_floor_median_m: f64,
+    pub wreck_floor_p95_m: f64,
+    /// Offline (the finished log, interpolated between updates): soundings
+    /// corrected against truth, and the correction's own error.
+    pub offline_wreck_error_median_m: f64,
+    pub offline_wreck_error_p95_m: f64,
+    pub offline_wreck_within_2cm: f64,
+    pub offline_own_error_median_m: f64,
+    pub offline_own_error_p95_m: f64,
+    pub offline_own_within_2cm: f64,
+    /// `/mbes/fused` as logged (fixed lag, `registration.onboard.fused_lag_s`):
+    /// the wreck soundings of the fused swaths under the correction each
+    /// carries, and the correction's own error.
+    pub fused_wreck_error_median_m: f64,
+    pub fused_own_error_median_m: f64,
+    pub fused_own_error_p95_m: f64,
+    pub fused_own_within_2cm: f64,
     /// Host compute time per attempted update (`/registration/timing`), seconds.
     pub update_seconds_median: f64,
     pub update_seconds_max: f64,
@@ -58,6 +89,8 @@ pub fn score(
     truth: &BTreeMap<u32, PingTruth>,
 ) -> anyhow::Result<OnboardSummary> {
     let (mut updates, mut accepted, mut fused_swaths) = (0u64, Vec::new(), 0u64);
+    // The correction `/mbes/fused` applied, by ping.
+    let mut fused: BTreeMap<u32, [[f64; 4]; 4]> = BTreeMap::new();
     let mut seconds = Vec::new();
     let mut messages = Vec::new();
     for f in processed {
@@ -69,12 +102,25 @@ pub fn score(
     }
     for m in messages.into_iter().flatten() {
         let m = m?;
-        if m.topic() == FUSED_TOPIC {
+        let timing = m.topic() == REGISTRATION_TIMING_TOPIC;
+        let is_fused = m.topic() == FUSED_TOPIC;
+        let Decoded::Json(v) = m.decode()? else { continue };
+        if is_fused {
             fused_swaths += 1;
+            let h = &v["seafuse_fused"];
+            let c: Option<Vec<f64>> = h["correction"]
+                .as_array()
+                .filter(|c| c.len() == 16)
+                .and_then(|c| c.iter().map(serde_json::Value::as_f64).collect());
+            let ping = h["ping"].as_u64().and_then(|p| u32::try_from(p).ok());
+            let (Some(c), Some(ping)) = (c, ping) else {
+                anyhow::bail!(
+                    "{FUSED_TOPIC}: seafuse_fused.ping or .correction (16 numbers) missing"
+                );
+            };
+            fused.insert(ping, std::array::from_fn(|i| std::array::from_fn(|j| c[i * 4 + j])));
             continue;
         }
-        let timing = m.topic() == REGISTRATION_TIMING_TOPIC;
-        let Decoded::Json(v) = m.decode()? else { continue };
         if timing {
             seconds.extend(v["seconds"].as_f64());
             continue;
@@ -91,10 +137,13 @@ pub fn score(
     }
     accepted.sort_by_key(|c| c.time_utc_ns);
     let since = |ns: i64| (ns - sim.start_utc_ns) as f64 * 1e-9;
-    // The same rule as /mbes/fused and `seafuse export`: the latest accepted
-    // update carried forward to the ping at its drift rate.
+    // Live (causal): the latest accepted update carried forward to the ping
+    // at its drift rate; offline: blended between the updates either side.
     let track = seafuse::fusion::CorrectionTrack::new(&accepted);
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
+    let (mut own, mut floor) = (Vec::new(), Vec::new());
+    let (mut offline, mut offline_own) = (Vec::new(), Vec::new());
+    let (mut fused_errors, mut fused_own) = (Vec::new(), Vec::new());
     let mut pass: Option<(i64, i64)> = None;
     let mut pass_done = false;
     for s in swaths {
@@ -115,15 +164,29 @@ pub fn score(
             }
         }
         let Some(c) = &track.at(s.time_utc_ns) else { continue };
+        let o = track.interpolated_at(s.time_utc_ns).unwrap_or(*c);
+        let f = fused.get(&s.ping);
+        let [de, dn] = sim.drift_utm(t.utc_ns);
+        let apply = seafuse::registration::transform_point;
         for x in s.accepted() {
             let Some(b) = on_wreck(x.beam) else { continue };
             let r = [x.easting, x.northing, -x.depth];
             let want = [b.point_utm[0], b.point_utm[1], -b.point_utm[2]];
-            errors.push(dist(seafuse::registration::transform_point(c, r), want));
+            let drifted = [want[0] + de, want[1] + dn, want[2]];
+            errors.push(dist(apply(c, r), want));
             raw.push(dist(r, want));
+            own.push(dist(apply(c, drifted), want));
+            floor.push(dist(r, drifted));
+            offline.push(dist(apply(&o, r), want));
+            offline_own.push(dist(apply(&o, drifted), want));
+            if let Some(f) = f {
+                fused_errors.push(dist(apply(f, r), want));
+                fused_own.push(dist(apply(f, drifted), want));
+            }
         }
     }
-    let within = errors.iter().filter(|&&e| e <= 0.02).count() as f64 / errors.len().max(1) as f64;
+    let within =
+        |v: &[f64]| v.iter().filter(|&&e| e <= 0.02).count() as f64 / v.len().max(1) as f64;
     Ok(OnboardSummary {
         updates,
         accepted: accepted.len() as u64,
@@ -133,8 +196,23 @@ pub fn score(
         first_pass_end_s: pass.map(|p| since(p.1)),
         wreck_error_median_m: percentile(&mut errors, 0.5),
         wreck_error_p95_m: percentile(&mut errors, 0.95),
-        wreck_within_2cm: within,
+        wreck_within_2cm: within(&errors),
         wreck_raw_median_m: percentile(&mut raw, 0.5),
+        wreck_own_error_median_m: percentile(&mut own, 0.5),
+        wreck_own_error_p95_m: percentile(&mut own, 0.95),
+        wreck_own_within_2cm: within(&own),
+        wreck_floor_median_m: percentile(&mut floor, 0.5),
+        wreck_floor_p95_m: percentile(&mut floor, 0.95),
+        offline_wreck_error_median_m: percentile(&mut offline, 0.5),
+        offline_wreck_error_p95_m: percentile(&mut offline, 0.95),
+        offline_wreck_within_2cm: within(&offline),
+        offline_own_error_median_m: percentile(&mut offline_own, 0.5),
+        offline_own_error_p95_m: percentile(&mut offline_own, 0.95),
+        offline_own_within_2cm: within(&offline_own),
+        fused_wreck_error_median_m: percentile(&mut fused_errors, 0.5),
+        fused_own_error_median_m: percentile(&mut fused_own, 0.5),
+        fused_own_error_p95_m: percentile(&mut fused_own, 0.95),
+        fused_own_within_2cm: within(&fused_own),
         update_seconds_median: percentile(&mut seconds, 0.5),
         update_seconds_max: seconds.iter().copied().fold(f64::NAN, f64::max),
     })
@@ -156,6 +234,24 @@ pub fn print(o: &OnboardSummary) {
         o.fused_swaths,
         o.update_seconds_median,
         o.update_seconds_max
+    );
+    println!(
+        "  on-board accuracy  the correction's own error at the wreck: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (what no rigid correction removes: median {:.4} m, p95 {:.4} m); offline (interpolated between updates): soundings median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; /mbes/fused (fixed lag): soundings median {:.4} m; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
+        o.wreck_own_error_median_m,
+        o.wreck_own_error_p95_m,
+        100.0 * o.wreck_own_within_2cm,
+        o.wreck_floor_median_m,
+        o.wreck_floor_p95_m,
+        o.offline_wreck_error_median_m,
+        o.offline_wreck_error_p95_m,
+        100.0 * o.offline_wreck_within_2cm,
+        o.offline_own_error_median_m,
+        o.offline_own_error_p95_m,
+        100.0 * o.offline_own_within_2cm,
+        o.fused_wreck_error_median_m,
+        o.fused_own_error_median_m,
+        o.fused_own_error_p95_m,
+        100.0 * o.fused_own_within_2cm,
     );
 }
 
