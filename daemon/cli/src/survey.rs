@@ -9,7 +9,9 @@
 //! between two accepted updates takes the blend of the two, by time; after
 //! the last it takes the last carried forward to the ping at its drift rate
 //! (`fusion::CorrectionTrack::interpolated_at`). On board, `/mbes/fused`
-//! stays causal: only updates accepted at or before the ping. The model's placement on the UTM
+//! waits at most `registration.onboard.fused_lag_s` for the next accepted
+//! update and blends the same way, else carries the latest forward
+//! (`seafuse::onboard::lag`). The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
 //!    or else `registration.placement` of `--config`, when the model is

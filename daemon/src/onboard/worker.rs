@@ -217,7 +217,10 @@ fn run(
         }
         let placement = tracker.placement();
         if placement != frame.map(|f| f.0) {
-            frame = placement.map(|p| (p, invert(&p)));
+            // A placement is a validated rigid (or scaled) transform or the
+            // tracker's own anchor, so it is never singular.
+            frame = placement
+                .map(|p| (p, crate::transform::inverse(&p).unwrap_or(crate::fusion::IDENTITY)));
         }
         lag.push_swath(swath);
         if send(lag.ready(), &frame).is_err() {
@@ -273,12 +276,6 @@ pub fn fuse(
         fused.push(fusion.fuse(m));
     }
     FusedSwath { swath, correction_time_utc_ns: time, correction, corrected, fused, in_model }
-}
-
-fn invert(m: &Mat4) -> Mat4 {
-    let a = nalgebra::Matrix4::from_fn(|i, j| m[i][j]);
-    let inv = a.try_inverse().unwrap_or_else(nalgebra::Matrix4::identity);
-    std::array::from_fn(|i| std::array::from_fn(|j| inv[(i, j)]))
 }
 
 fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {

@@ -261,9 +261,16 @@ pub fn spatial_order(points: &mut [[f32; 3]], block: f32) {
             .collect::<Vec<_>>()
     })
     .concat();
-    let order = radix_order(&keys);
-    let sorted: Vec<[f32; 3]> =
-        order.iter().filter_map(|&i| points.get(i as usize).copied()).collect();
+    let sorted: Vec<[f32; 3]> = if u32::try_from(keys.len()).is_ok() {
+        let order = radix_order(&keys);
+        order.iter().filter_map(|&i| points.get(i as usize).copied()).collect()
+    } else {
+        // Past 4 billion soundings the radix sort's u32 indices would wrap:
+        // the same stable order from a plain sort.
+        let mut order: Vec<usize> = (0..keys.len()).collect();
+        order.sort_by_key(|&i| keys.get(i).copied().unwrap_or(0));
+        order.iter().filter_map(|&i| points.get(i).copied()).collect()
+    };
     points.copy_from_slice(&sorted);
 }
 
