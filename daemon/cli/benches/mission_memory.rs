@@ -15,7 +15,9 @@
 //! `--ping-hz 5` (of the MB2250's 30; all 512 beams) and `--rate-hz 0.5`
 //! registration updates per second of data (of 2), so it finishes in
 //! minutes on two shared cores. `-- --minutes M --ping-hz H --rate-hz R
-//! --sample-min N` change them. The worker waits for every swath (replay
+//! --sample-min N` change them; `-- --updates` also prints every attempted
+//! update (state, kind, accepted, fitness, RMSE, jump, reason) to stderr.
+//! The worker waits for every swath (replay
 //! policy), so it sees all of them: the worst case for its memory.
 
 use seafuse::log::{LogSettings, LogWriter, NewFile, Storage};
@@ -73,6 +75,7 @@ fn main() {
     let ping_hz: f64 = arg("--ping-hz").and_then(|v| v.parse().ok()).unwrap_or(5.0);
     let rate_hz: f64 = arg("--rate-hz").and_then(|v| v.parse().ok()).unwrap_or(0.5);
     let sample_min: f64 = arg("--sample-min").and_then(|v| v.parse().ok()).unwrap_or(10.0);
+    let print_updates = args.iter().any(|a| a == "--updates");
 
     let mission = |lines: u32| {
         let text = NOMINAL
@@ -108,7 +111,7 @@ fn main() {
     let worker = Worker::spawn(&config.registration, true).expect("registration configured");
     let mut wire = Wire::new();
     let mut outputs = Vec::new();
-    let mut n = Counts::default();
+    let mut n = Counts { print_updates, start_ns: sim.start_utc_ns, ..Default::default() };
     let started = Instant::now();
     let mut next_sample_ns = sim.start_utc_ns;
     println!(
@@ -180,6 +183,10 @@ fn main() {
 
 #[derive(Default)]
 struct Counts {
+    /// `--updates`: one stderr line per attempted update (why the tracker
+    /// accepted or refused it), to trace a loss over the long mission.
+    print_updates: bool,
+    start_ns: i64,
     pings: u64,
     swaths: u64,
     updates: u64,
@@ -193,6 +200,20 @@ impl Counts {
             WorkerOutput::Update(u) => {
                 self.updates += 1;
                 self.accepted += u64::from(u.accepted);
+                if self.print_updates && u.kind != "none" {
+                    eprintln!(
+                        "update {:.1} min {} {} accepted={} fitness={:.3} inlier_rmse={:.4} m correspondences={} jump_sigma={:?} {}",
+                        (u.time_utc_ns - self.start_ns) as f64 / 60e9,
+                        u.state.name(),
+                        u.kind,
+                        u.accepted,
+                        u.fitness,
+                        u.inlier_rmse,
+                        u.correspondences,
+                        u.jump_sigma,
+                        u.reason.as_deref().unwrap_or("")
+                    );
+                }
                 log.write_registration_update(&u).unwrap();
             }
             WorkerOutput::Fused(f) => {

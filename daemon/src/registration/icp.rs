@@ -181,8 +181,12 @@ impl Schedule {
     /// on the wreck's oblique faces pull the translation by a few tenths of a
     /// millimetre on full-coverage surveys; a tight kernel on the rotation
     /// too would cost rotation on half-coverage, noisy ones (0.019° → 0.025°).
+    /// It comes to rest at a tenth of the other schedules' step: a
+    /// translation-only step is cheap and half a million soundings still
+    /// resolve it (seed 3 of the Open3D scenes 0.34 → 0.25 mm at the wreck,
+    /// two or three more passes).
     pub const SETTLE: Schedule = Schedule {
-        tolerance: 2e-3,
+        tolerance: 2e-4,
         final_kernel: 2.0,
         prior_sigma: f64::NAN,
         translation_only: true,

@@ -591,11 +591,8 @@ fn polish(
     icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule)
 }
 
-/// The settle comes to rest at a tenth of [`Schedule::SETTLE`]'s step: a
-/// translation-only step is cheap to take and the survey's half-million
-/// soundings still resolve it (seed 3 of the Open3D scenes 0.34 -> 0.25 mm
-/// at the wreck, two or three more passes); the on-board refine never settles.
-const SETTLE_TOLERANCE: f64 = 2e-4;
+/// Iterations the settle may take to come to rest at [`Schedule::SETTLE`]'s
+/// tight step; the on-board refine never settles.
 const SETTLE_ITERATIONS: usize = 20;
 
 /// A cold registration's last step (offline, or an on-board acquisition;
@@ -619,8 +616,7 @@ fn settle(
         estimate_scale: false,
         degenerate_ratio: params.degenerate_ratio,
     };
-    let schedule =
-        Schedule { prior_sigma: from.sigma, tolerance: SETTLE_TOLERANCE, ..Schedule::SETTLE };
+    let schedule = Schedule { prior_sigma: from.sigma, ..Schedule::SETTLE };
     let out = icp::icp_scheduled(all, &level.target(&model.heights), from.pose, &p, &schedule);
     // A settle that does not come to rest is no refinement (soundings a
     // rigid transform cannot fit, e.g. a survey bent by drift): keep the polish.
