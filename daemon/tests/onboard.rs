@@ -10,7 +10,7 @@
 
 use seafuse::cloud::PointCloud;
 use seafuse::onboard::tracker::{self, rows};
-use seafuse::onboard::{FixedLag, TrackState, Tracker, Update};
+use seafuse::onboard::{FixedLag, LaggedCorrection, TrackState, Tracker, Update};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
 use seafuse_config::OnboardConfig;
@@ -155,22 +155,21 @@ struct Track {
     offline: Vec<Option<[[f64; 4]; 4]>>,
     /// What the fixed-lag `/mbes/fused` gives each ping (`onboard::FixedLag`
     /// at the service's default `fused_lag_s`, fed as the worker feeds it).
-    lagged: Vec<Option<[[f64; 4]; 4]>>,
-    /// The same with a lag of two update periods ([`TWO_UPDATES_S`]).
+    lagged: Vec<Option<LaggedCorrection>>,
+    /// The same with a longer lag ([`LONGER_LAG_S`]).
     lagged_two: Vec<Option<[[f64; 4]; 4]>>,
 }
 
-/// Two update periods of [`quick`] (1 Hz): the service's default lag
-/// (1 s) spans two of its 2 Hz updates, so one rejected update still finds
-/// the next within the lag; the default lag here spans only one.
-const TWO_UPDATES_S: f64 = 2.0;
+/// A lag twice the service's default (four of its 2 Hz updates): what
+/// waiting longer would buy.
+const LONGER_LAG_S: f64 = 2.0;
 
 fn track(run: &Run, t: &mut Tracker) -> Track {
     let mut updates = Vec::new();
     let mut in_force = Vec::with_capacity(run.pings.len());
     let mut lag = FixedLag::new(OnboardConfig::default().fused_lag_s);
     let mut lagged = Vec::with_capacity(run.pings.len());
-    let mut lag_two = FixedLag::new(TWO_UPDATES_S);
+    let mut lag_two = FixedLag::new(LONGER_LAG_S);
     let mut lagged_two = Vec::with_capacity(run.pings.len());
     // No lag must be the causal rule exactly.
     let mut causal = FixedLag::new(0.0);
@@ -183,7 +182,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         }
         let swath = Arc::new(p.swath.clone());
         lag.push_swath(swath.clone());
-        lagged.extend(lag.ready().into_iter().map(|r| r.correction.map(|c| c.correction)));
+        lagged.extend(lag.ready().into_iter().map(|r| r.correction));
         lag_two.push_swath(swath.clone());
         lagged_two.extend(lag_two.ready().into_iter().map(|r| r.correction.map(|c| c.correction)));
         causal.push_swath(swath);
@@ -193,8 +192,14 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         assert_eq!(now[0].map(|c| c.correction), held);
         if let Some(u) = update {
             if u.kind != "none" {
+                // The update's own error at the model centre.
+                let d = run.sim.drift_utm(u.time_utc_ns);
+                let d1 = run.sim.drift_utm(u.time_utc_ns + 100_000_000);
+                let c = u.centre_utm;
+                let at = tracker::transform(&rows(&u.transform), [c[0] + d[0], c[1] + d[1], c[2]]);
+                let err: [f64; 3] = std::array::from_fn(|k| at[k] - c[k]);
                 eprintln!(
-                    "  {:7.2} s {} {} acc={} fit={:.3} rmse={:.4} corr={} ovl={} jump={:?} t=[{:.3} {:.3} {:.3}] {:?} {:.3}s",
+                    "  {:7.2} s {} {} acc={} fit={:.3} rmse={:.4} corr={} ovl={} jump={:?} t=[{:.3} {:.3} {:.3}] err=[{:+.4} {:+.4} {:+.4}] rate=[{:+.4} {:+.4}] truth=[{:+.4} {:+.4}] {:?} {:.3}s",
                     secs(run, u.time_utc_ns),
                     u.state.name(),
                     u.kind,
@@ -207,21 +212,30 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
                     u.transform[3],
                     u.transform[7],
                     u.transform[11],
+                    err[0],
+                    err[1],
+                    err[2],
+                    u.drift_mps[0],
+                    u.drift_mps[1],
+                    -(d1[0] - d[0]) * 10.0,
+                    -(d1[1] - d[1]) * 10.0,
                     u.reason,
                     u.seconds
                 );
+            }
+            if std::env::var_os("ONBOARD_ALL_UPDATES").is_some() && u.kind == "none" {
+                eprintln!("  {:7.2} s {} none {:?}", secs(run, u.time_utc_ns), u.state.name(), u.reason);
             }
             updates.push(u);
         }
         in_force.push(held);
     }
-    lagged.extend(lag.finish().into_iter().map(|r| r.correction.map(|c| c.correction)));
+    lagged.extend(lag.finish().into_iter().map(|r| r.correction));
     assert_eq!(lagged.len(), run.pings.len());
     lagged_two.extend(lag_two.finish().into_iter().map(|r| r.correction.map(|c| c.correction)));
     // Through the logged form, as `seafuse export` reads it.
     let logged: Vec<seafuse::fusion::Correction> = updates
         .iter()
-        .filter(|u| u.accepted)
         .map(|u| seafuse::fusion::parse_correction(&serde_json::to_value(u).unwrap()).unwrap())
         .collect();
     let finished = seafuse::fusion::CorrectionTrack::new(&logged);
@@ -283,13 +297,31 @@ struct WreckErrors {
     /// Soundings whose fixed-lag correction is not the offline one (no
     /// update within the lag: carried forward).
     lag_differs: usize,
-    /// The own error with a lag of two update periods.
+    /// The own error with the longer lag.
     lagged_two: Vec<f64>,
     /// What a perfect correction would leave: the sonar's range noise.
     floor: Vec<f64>,
     /// What no rigid correction can remove of the navigation: the INS's
     /// white noise (navigation-only position to drift-only position).
     white: Vec<f64>,
+    /// Where the fixed-lag own error comes from, per sounding of `lagged`.
+    parts: Vec<Part>,
+}
+
+/// One wreck sounding's fixed-lag own error taken apart.
+#[derive(Clone, Copy)]
+struct Part {
+    /// Seconds since the first accepted correction of the run.
+    since_first: f64,
+    /// Seconds since the earlier accepted update the correction leans on.
+    since_update: f64,
+    /// Blended with a later update (else carried forward).
+    blended: bool,
+    /// The error vector (easting, northing, up), metres.
+    error: [f64; 3],
+    /// Of it, what the correction's rotation does about the model centre
+    /// (`|(R − I)(p − centre)|`): the translation alone cannot remove it.
+    rotation: f64,
 }
 
 fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
@@ -305,7 +337,10 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
         lagged_two: Vec::new(),
         floor: Vec::new(),
         white: Vec::new(),
+        parts: Vec::new(),
     };
+    let first = tr.updates.iter().find(|u| u.accepted).map(|u| u.time_utc_ns);
+    let centre = tr.updates.iter().find(|u| u.accepted).map_or([0.0; 3], |u| u.centre_utm);
     let mut accepted = tr.updates.iter().filter(|u| u.accepted).map(|u| u.time_utc_ns).peekable();
     let mut since = None;
     let products = tr.in_force.iter().zip(&tr.offline).zip(&tr.lagged).zip(&tr.lagged_two);
@@ -313,7 +348,10 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
         while let Some(t) = accepted.next_if(|&t| t <= p.swath.time_utc_ns) {
             since = Some(t);
         }
-        let (Some(c), Some(o), Some(l), Some(l2)) = (c, o, l, l2) else { continue };
+        let (Some(c), Some(o), Some(lc), Some(l2)) = (c, o, l, l2) else { continue };
+        let l = &lc.correction;
+        let since_first = first.map_or(f64::NAN, |t| (p.swath.time_utc_ns - t) as f64 * 1e-9);
+        let since_update = (p.swath.time_utc_ns - lc.earlier_utc_ns) as f64 * 1e-9;
         let age = since.map_or(f64::NAN, |t| (p.swath.time_utc_ns - t) as f64 * 1e-9);
         for ((((s, t), w), n), d) in
             p.swath.soundings.iter().zip(&p.truth).zip(&p.on_wreck).zip(&p.nav_only).zip(&p.drifted)
@@ -325,7 +363,19 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
             e.navigation.push(dist(tracker::transform(c, *n), *t));
             e.own.push(dist(tracker::transform(c, *d), *t));
             e.offline.push(dist(tracker::transform(o, *d), *t));
-            e.lagged.push(dist(tracker::transform(l, *d), *t));
+            let at = tracker::transform(l, *d);
+            e.lagged.push(dist(at, *t));
+            let lever: [f64; 3] = std::array::from_fn(|k| t[k] - centre[k]);
+            let turned: [f64; 3] = std::array::from_fn(|i| {
+                (0..3).map(|j| (l[i][j] - f64::from(u8::from(i == j))) * lever[j]).sum()
+            });
+            e.parts.push(Part {
+                since_first,
+                since_update,
+                blended: lc.later_utc_ns.is_some(),
+                error: std::array::from_fn(|k| at[k] - t[k]),
+                rotation: dist(turned, [0.0; 3]),
+            });
             e.lag_differs += usize::from(l != o);
             e.lagged_two.push(dist(tracker::transform(l2, *d), *t));
             e.age.push(age);
@@ -508,6 +558,9 @@ struct Seeded {
     white: Vec<f64>,
     /// Seeds whose first accepted correction came later than 2 s after the first pass.
     late: usize,
+    parts: Vec<Part>,
+    /// (first accepted correction, end of the first pass), seconds, per seed.
+    first: Vec<(f64, f64)>,
 }
 
 /// Runs `seeds` seeds of the first `seconds` of a scenario and scores every
@@ -516,13 +569,13 @@ struct Seeded {
 /// error under it exceeds the one under the correction it replaced
 /// (carried forward the same way) by more than 3 sigma of its covariance
 /// plus 5 mm.
-fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
+fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &OnboardConfig) -> Seeded {
     let mut out = Seeded::default();
     for seed in seeds {
         let mut s = short(scenario(name), seconds);
         s.seed = seed;
         let run = simulate(s, 0.0);
-        let mut t = tracker_for(&run, true, quick());
+        let mut t = tracker_for(&run, true, config.clone());
         let tr = track(&run, &mut t);
         let accepted: Vec<&Update> = tr.updates.iter().filter(|u| u.accepted).collect();
         let in_force = |u: &Update, at: i64| {
@@ -562,6 +615,10 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
         if accepted.first().is_none_or(|u| u.time_utc_ns > pass + 2_000_000_000) {
             out.late += 1;
         }
+        out.first.push((
+            accepted.first().map_or(f64::NAN, |u| secs(&run, u.time_utc_ns)),
+            secs(&run, pass),
+        ));
         let mut e = wreck_errors(&run, &tr);
         out.own_by_age.extend(e.age.iter().copied().zip(e.own.iter().copied()));
         println!(
@@ -588,6 +645,7 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
         out.raw.append(&mut e.raw);
         out.floor.append(&mut e.floor);
         out.white.append(&mut e.white);
+        out.parts.append(&mut e.parts);
     }
     let o = &mut out.own;
     let (om, op, oq) = (percentile(o, 0.5), percentile(o, 0.95), percentile(o, 0.99));
@@ -645,7 +703,51 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
             percentile(&mut v, 0.95)
         );
     }
+    breakdown(name, &out.parts);
+    let firsts: Vec<String> = out.first.iter().map(|(f, p)| format!("{f:.2}/{p:.2}")).collect();
+    println!("{name}: first accepted correction / first pass end, s: {}", firsts.join(" "));
     out
+}
+
+/// The fixed-lag own error taken apart: by time since the first accepted
+/// correction, by time since the update it leans on, blended against
+/// carried forward, per axis, and the rotation's share.
+fn breakdown(name: &str, parts: &[Part]) {
+    let row = |label: String, v: &mut Vec<f64>| {
+        println!(
+            "{name}:   {label:<34} {:7} soundings, median {:.4} m, p95 {:.4} m, p99 {:.4} m",
+            v.len(),
+            percentile(v, 0.5),
+            percentile(v, 0.95),
+            percentile(v, 0.99)
+        );
+    };
+    let norm = |p: &Part| dist(p.error, [0.0; 3]);
+    println!("{name}: fixed lag 1 s own error, taken apart");
+    for (lo, hi) in [(0.0, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, f64::INFINITY)] {
+        let mut v: Vec<f64> =
+            parts.iter().filter(|p| p.since_first >= lo && p.since_first < hi).map(norm).collect();
+        row(format!("{lo}-{hi} s after the first"), &mut v);
+    }
+    for (lo, hi) in [(0.0, 0.5), (0.5, 1.0), (1.0, 2.0), (2.0, 5.0), (5.0, f64::INFINITY)] {
+        let mut v: Vec<f64> = parts
+            .iter()
+            .filter(|p| p.since_update >= lo && p.since_update < hi)
+            .map(norm)
+            .collect();
+        row(format!("{lo}-{hi} s after the earlier update"), &mut v);
+    }
+    for (label, blended) in [("blended", true), ("carried forward", false)] {
+        let mut v: Vec<f64> = parts.iter().filter(|p| p.blended == blended).map(norm).collect();
+        row(label.to_string(), &mut v);
+    }
+    for (k, axis) in ["easting", "northing", "up"].iter().enumerate() {
+        let mut v: Vec<f64> = parts.iter().map(|p| p.error[k].abs()).collect();
+        let mean = parts.iter().map(|p| p.error[k]).sum::<f64>() / parts.len().max(1) as f64;
+        row(format!("|{axis}| (mean {mean:+.4} m)"), &mut v);
+    }
+    let mut v: Vec<f64> = parts.iter().map(|p| p.rotation).collect();
+    row("rotation about the centre".to_string(), &mut v);
 }
 
 /// Four seeds each of nominal and hard, the first 20 s (the first pass
@@ -657,7 +759,7 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64) -> Seeded {
 #[test]
 fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
     for name in ["nominal", "hard"] {
-        let mut r = seeded(name, 2000..2004, 20.0);
+        let mut r = seeded(name, 2000..2004, 20.0, &OnboardConfig::default());
         assert_eq!(r.worse, 0, "{name}");
         assert_eq!(r.late, 0, "{name}");
         assert!(r.accepted >= 20, "{name}: {}", r.accepted);
@@ -673,13 +775,18 @@ fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
 }
 
 /// The same over 20 seeds per scenario and 50 s (two passes over the
-/// wreck, a gap between them), for the figures. Slow (minutes):
+/// wreck, a gap between them), with the service's tracker, for the
+/// figures. Slow (tens of minutes):
 /// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
+/// While developing, `ONBOARD_SCENARIOS=hard ONBOARD_SEEDS=4` runs fewer
+/// (the seeds from 1000 on); the figures of record are the full run's.
 #[test]
 #[ignore]
 fn no_accepted_update_makes_the_wreck_worse_over_20_seeds_per_scenario() {
-    for name in ["nominal", "hard"] {
-        let r = seeded(name, 1000..1020, 50.0);
+    let seeds: u64 = std::env::var("ONBOARD_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let names = std::env::var("ONBOARD_SCENARIOS").unwrap_or_else(|_| "nominal,hard".into());
+    for name in names.split(',') {
+        let r = seeded(name, 1000..1000 + seeds, 50.0, &OnboardConfig::default());
         assert_eq!(r.worse, 0, "{name}");
         assert_eq!(r.late, 0, "{name}");
     }
