@@ -300,6 +300,17 @@ pub struct Correction {
     pub max_extrapolation_s: f64,
 }
 
+impl Correction {
+    fn carried(&self) -> Carried<'_> {
+        Carried {
+            time_utc_ns: self.time_utc_ns,
+            transform: &self.transform,
+            drift_mps: &self.drift_mps,
+            max_extrapolation_s: self.max_extrapolation_s,
+        }
+    }
+}
+
 /// Parses one correction message (the fields of
 /// [`crate::onboard::tracker::Update`]); the error names the field.
 pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
@@ -366,15 +377,29 @@ pub const IDENTITY: [[f64; 4]; 4] =
 #[derive(Debug, Clone, Default)]
 pub struct CorrectionTrack {
     accepted: Vec<Correction>,
+    /// Per accepted update: the tracker was lost (or searching) between the
+    /// accepted update before it and this one.
+    after_loss: Vec<bool>,
 }
 
 impl CorrectionTrack {
+    /// Give it every logged update, not only the accepted ones: the
+    /// rejected and not-attempted ones tell where the tracker lost the model.
     pub fn new<'a>(corrections: impl IntoIterator<Item = &'a Correction>) -> Self {
-        let mut accepted: Vec<Correction> =
-            corrections.into_iter().filter(|c| c.accepted).cloned().collect();
+        let mut all: Vec<&Correction> = corrections.into_iter().collect();
         // Stable: two updates at one time keep log order, and the later wins.
-        accepted.sort_by_key(|c| c.time_utc_ns);
-        CorrectionTrack { accepted }
+        all.sort_by_key(|c| c.time_utc_ns);
+        let (mut accepted, mut after_loss) = (Vec::new(), Vec::new());
+        let mut lost = false;
+        for c in all {
+            if c.accepted {
+                accepted.push(c.clone());
+                after_loss.push(std::mem::take(&mut lost));
+            } else if matches!(c.state.as_str(), "lost" | "searching") {
+                lost = true;
+            }
+        }
+        CorrectionTrack { accepted, after_loss }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -407,11 +432,46 @@ impl CorrectionTrack {
     /// The blend is of the two matrices entry by entry, i.e. of the two
     /// corrected positions of any sounding: exact for points, and within
     /// the square of the small rotation between two updates of a rotation.
+    ///
+    /// Never across a loss: when the tracker was lost between the two (the
+    /// log says so), the drift between them is unknown, so the ping takes
+    /// the nearer of the two in time, carried to it at its own rate
+    /// ([`across_loss`]), as `/mbes/fused` does within its lag.
     pub fn interpolated_at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
         let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
         let a = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
         let Some(b) = self.accepted.get(n) else { return self.at(time_utc_ns) };
+        if self.after_loss.get(n).copied().unwrap_or(false) {
+            return Some(across_loss(a.carried(), b.carried(), time_utc_ns).1);
+        }
         Some(blend((a.time_utc_ns, &a.transform), (b.time_utc_ns, &b.transform), time_utc_ns))
+    }
+}
+
+/// An accepted update as far as carrying it to another time needs.
+#[derive(Debug, Clone, Copy)]
+pub struct Carried<'a> {
+    pub time_utc_ns: i64,
+    pub transform: &'a [[f64; 4]; 4],
+    pub drift_mps: &'a [f64; 3],
+    pub max_extrapolation_s: f64,
+}
+
+/// The correction at `time_utc_ns` between two accepted updates `a` and
+/// `b` with a loss of the model between them: the nearer of the two in
+/// time, carried to the ping at its drift rate, `a` forwards (the
+/// tracker's rule) or `b` backwards (its rate was fitted over a map that
+/// reaches back before it), at most `max_extrapolation_s` either way.
+/// Blending would assume the drift stayed smooth through a stretch nobody
+/// measured. `true` with the correction when it is `b`'s.
+pub fn across_loss(a: Carried<'_>, b: Carried<'_>, time_utc_ns: i64) -> (bool, [[f64; 4]; 4]) {
+    use crate::onboard::tracker::{carried_forward, extrapolation_s};
+    if b.time_utc_ns.saturating_sub(time_utc_ns) < time_utc_ns.saturating_sub(a.time_utc_ns) {
+        let dt = -extrapolation_s(b.time_utc_ns - time_utc_ns, b.max_extrapolation_s);
+        (true, carried_forward(b.transform, b.drift_mps, dt))
+    } else {
+        let dt = extrapolation_s(time_utc_ns - a.time_utc_ns, a.max_extrapolation_s);
+        (false, carried_forward(a.transform, a.drift_mps, dt))
     }
 }
 
@@ -579,6 +639,44 @@ mod tests {
         // After the last, carried forward at its rate as on board.
         assert_eq!(track.interpolated_at(25 * s), track.at(25 * s));
         assert!((track.interpolated_at(25 * s).unwrap()[0][3] - 3.5).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_finished_log_never_interpolates_across_a_loss() {
+        let mk = |t: i64, accepted: bool, state: &str, dx: f64| {
+            serde_json::json!({"time_utc_ns": t, "accepted": accepted, "state": state,
+                "transform": [1.0, 0.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+                "drift_mps": [0.1, 0.0, 0.0], "max_extrapolation_s": 10.0})
+        };
+        let s = 1_000_000_000i64;
+        // Tracking at 10 s, a rejection that keeps tracking, then the model
+        // lost for minutes (the drift in between unknown), back at 200 s
+        // with a correction the blend would smear over the whole gap.
+        let cs: Vec<Correction> = [
+            mk(10 * s, true, "tracking", 1.0),
+            mk(11 * s, false, "tracking", 9.0),
+            mk(30 * s, false, "lost", 0.0),
+            mk(200 * s, true, "tracking", 8.0),
+            mk(201 * s, true, "tracking", 8.1),
+        ]
+        .iter()
+        .map(|v| parse_correction(v).unwrap())
+        .collect();
+        let track = CorrectionTrack::new(&cs);
+        assert_eq!(track.len(), 3);
+        let east = |t: i64| track.interpolated_at(t).unwrap()[0][3];
+        // Nearer the update before the loss: it, carried forward (at most 10 s).
+        assert!((east(12 * s) - 1.2).abs() < 1e-12);
+        assert!((east(100 * s) - 2.0).abs() < 1e-12, "{}", east(100 * s));
+        // Nearer the one after: it, carried back at its rate.
+        assert!((east(198 * s) - 7.8).abs() < 1e-12, "{}", east(198 * s));
+        assert!((east(150 * s) - 7.0).abs() < 1e-12, "{}", east(150 * s));
+        // Between two updates with no loss between them: the blend.
+        assert!((east(200 * s + s / 2) - 8.05).abs() < 1e-12);
+        // Without the rejected and lost updates the log cannot tell: blended.
+        let accepted: Vec<Correction> = cs.iter().filter(|c| c.accepted).cloned().collect();
+        let blind = CorrectionTrack::new(&accepted);
+        assert!((blind.interpolated_at(105 * s).unwrap()[0][3] - 4.5).abs() < 1e-9);
     }
 
     #[test]

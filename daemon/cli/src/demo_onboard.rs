@@ -89,6 +89,7 @@ pub fn score(
     truth: &BTreeMap<u32, PingTruth>,
 ) -> anyhow::Result<OnboardSummary> {
     let (mut updates, mut accepted, mut fused_swaths) = (0u64, Vec::new(), 0u64);
+    let mut logged = Vec::new();
     // The correction `/mbes/fused` applied, by ping.
     let mut fused: BTreeMap<u32, [[f64; 4]; 4]> = BTreeMap::new();
     let mut seconds = Vec::new();
@@ -132,14 +133,16 @@ pub fn score(
         let c = seafuse::fusion::parse_correction(&v)
             .map_err(|e| anyhow::anyhow!("{REGISTRATION_TOPIC}: {e}"))?;
         if c.accepted {
-            accepted.push(c);
+            accepted.push(c.clone());
         }
+        // All of them: the rejected and not-attempted ones mark a loss.
+        logged.push(c);
     }
     accepted.sort_by_key(|c| c.time_utc_ns);
     let since = |ns: i64| (ns - sim.start_utc_ns) as f64 * 1e-9;
     // Live (causal): the latest accepted update carried forward to the ping
     // at its drift rate; offline: blended between the updates either side.
-    let track = seafuse::fusion::CorrectionTrack::new(&accepted);
+    let track = seafuse::fusion::CorrectionTrack::new(&logged);
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
     let (mut own, mut floor) = (Vec::new(), Vec::new());
     let (mut offline, mut offline_own) = (Vec::new(), Vec::new());

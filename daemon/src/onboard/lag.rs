@@ -18,7 +18,7 @@
 //! corrections as the live run, bit for bit. Feed it as the worker does:
 //! the update a swath triggers (its time is the swath's) before the swath.
 
-use super::tracker::{self, Mat4, Update};
+use super::tracker::{self, Mat4, TrackState, Update};
 use crate::sounding::Swath;
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -36,7 +36,9 @@ pub struct LaggedCorrection {
     /// The latest accepted update at or before the ping.
     pub earlier_utc_ns: i64,
     /// The accepted update after the ping, within the lag, blended with the
-    /// earlier one; `None`: the earlier one carried forward.
+    /// earlier one (or, across a loss, carried back to the ping when it is
+    /// the nearer: [`crate::fusion::across_loss`]); `None`: the earlier one
+    /// carried forward.
     pub later_utc_ns: Option<i64>,
 }
 
@@ -63,6 +65,8 @@ struct Held {
     transform: Mat4,
     drift_mps: [f64; 3],
     max_extrapolation_s: f64,
+    /// The tracker was lost between the accepted update before and this one.
+    after_loss: bool,
 }
 
 impl Held {
@@ -70,6 +74,15 @@ impl Held {
     fn carried_to(&self, time_ns: i64) -> Mat4 {
         let dt = tracker::extrapolation_s(time_ns - self.time_ns, self.max_extrapolation_s);
         tracker::carried_forward(&self.transform, &self.drift_mps, dt)
+    }
+
+    fn carried(&self) -> crate::fusion::Carried<'_> {
+        crate::fusion::Carried {
+            time_utc_ns: self.time_ns,
+            transform: &self.transform,
+            drift_mps: &self.drift_mps,
+            max_extrapolation_s: self.max_extrapolation_s,
+        }
     }
 }
 
@@ -82,6 +95,8 @@ pub struct FixedLag {
     /// `CorrectionTrack`).
     accepted: VecDeque<Held>,
     newest_ns: Option<i64>,
+    /// An update since the last accepted one said the tracker was lost.
+    lost: bool,
 }
 
 impl FixedLag {
@@ -96,6 +111,7 @@ impl FixedLag {
             pending: VecDeque::with_capacity(max_pending.min(1024)),
             accepted: VecDeque::new(),
             newest_ns: None,
+            lost: false,
         }
     }
 
@@ -105,9 +121,11 @@ impl FixedLag {
         self.pending.push_back(swath);
     }
 
-    /// Takes an update; only accepted ones are ever applied.
+    /// Takes every update: only accepted ones are ever applied, the others
+    /// tell where the tracker lost the model (never blended across).
     pub fn push_update(&mut self, u: &Update) {
         if !u.accepted {
+            self.lost |= matches!(u.state, TrackState::Lost | TrackState::Searching);
             return;
         }
         let held = Held {
@@ -115,6 +133,7 @@ impl FixedLag {
             transform: tracker::rows(&u.transform),
             drift_mps: u.drift_mps,
             max_extrapolation_s: u.max_extrapolation_s,
+            after_loss: std::mem::take(&mut self.lost),
         };
         let at = self.accepted.partition_point(|h| h.time_ns <= held.time_ns);
         self.accepted.insert(at, held);
@@ -176,6 +195,15 @@ impl FixedLag {
         let b = self.accepted.get(n).filter(|b| b.time_ns.saturating_sub(t) <= self.lag_ns);
         // An update at the ping itself is the correction there, whichever follows.
         match b {
+            // Across a loss: the nearer of the two, carried to the ping.
+            Some(b) if a.time_ns < t && b.after_loss => {
+                let (later, correction) = crate::fusion::across_loss(a.carried(), b.carried(), t);
+                Some(LaggedCorrection {
+                    correction,
+                    earlier_utc_ns: a.time_ns,
+                    later_utc_ns: later.then_some(b.time_ns),
+                })
+            }
             Some(b) if a.time_ns < t => Some(LaggedCorrection {
                 correction: crate::fusion::blend(
                     (a.time_ns, &a.transform),
@@ -303,6 +331,29 @@ mod tests {
         assert_eq!(r.correction.unwrap().later_utc_ns, None);
         assert!((east(r) - (0.1 + 0.3 * 0.1)).abs() < 1e-12, "{}", east(r));
         assert!(lag.held_updates() <= 2);
+    }
+
+    #[test]
+    fn no_blend_across_a_loss() {
+        let mut lag = FixedLag::new(1.0);
+        lag.push_update(&update(0, 0.0, 0.01, true));
+        lag.push_swath(swath(0, 0));
+        // The model lost (no accepted update for long), then found again at
+        // 20 s: the swath just before takes the new update carried back.
+        let lost = Update { state: TrackState::Lost, ..update(12 * S, 5.0, 0.0, false) };
+        lag.push_update(&lost);
+        lag.push_swath(swath(1, 12 * S));
+        lag.push_swath(swath(2, 19 * S + S / 2));
+        lag.push_update(&update(20 * S, 2.0, 0.2, true));
+        lag.push_swath(swath(3, 20 * S));
+        let out: Vec<Released> = [lag.ready(), lag.finish()].concat();
+        assert_eq!(out.len(), 4);
+        // Nothing after within the lag: carried forward.
+        assert!((east(&out[1]) - 0.12).abs() < 1e-12, "{}", east(&out[1]));
+        let c = out[2].correction.unwrap();
+        assert_eq!(c.later_utc_ns, Some(20 * S));
+        // Not the blend of the two (1.95), which assumes a smooth drift through the loss.
+        assert!((east(&out[2]) - 1.9).abs() < 1e-12, "{}", east(&out[2]));
     }
 
     #[test]
