@@ -224,7 +224,12 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
                 );
             }
             if std::env::var_os("ONBOARD_ALL_UPDATES").is_some() && u.kind == "none" {
-                eprintln!("  {:7.2} s {} none {:?}", secs(run, u.time_utc_ns), u.state.name(), u.reason);
+                eprintln!(
+                    "  {:7.2} s {} none {:?}",
+                    secs(run, u.time_utc_ns),
+                    u.state.name(),
+                    u.reason
+                );
             }
             updates.push(u);
         }
@@ -779,14 +784,17 @@ fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
 /// figures. Slow (tens of minutes):
 /// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
 /// While developing, `ONBOARD_SCENARIOS=hard ONBOARD_SEEDS=4` runs fewer
-/// (the seeds from 1000 on); the figures of record are the full run's.
+/// (from `ONBOARD_FIRST_SEED`, 1000); the figures of record are the full
+/// run's. `ONBOARD_ALL_UPDATES=1` traces the not-attempted updates too.
 #[test]
 #[ignore]
 fn no_accepted_update_makes_the_wreck_worse_over_20_seeds_per_scenario() {
     let seeds: u64 = std::env::var("ONBOARD_SEEDS").ok().and_then(|s| s.parse().ok()).unwrap_or(20);
+    let first: u64 =
+        std::env::var("ONBOARD_FIRST_SEED").ok().and_then(|s| s.parse().ok()).unwrap_or(1000);
     let names = std::env::var("ONBOARD_SCENARIOS").unwrap_or_else(|_| "nominal,hard".into());
     for name in names.split(',') {
-        let r = seeded(name, 1000..1000 + seeds, 50.0, &OnboardConfig::default());
+        let r = seeded(name, first..first + seeds, 50.0, &OnboardConfig::default());
         assert_eq!(r.worse, 0, "{name}");
         assert_eq!(r.late, 0, "{name}");
     }
