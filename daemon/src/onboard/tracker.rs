@@ -668,17 +668,16 @@ impl Tracker {
             m
         };
         // A constant-velocity model: the rate's variance grows between
-        // updates by the rate's own random walk.
-        let (rate_var, rate_mean) = match &self.last {
+        // updates by the rate's own random walk; unknown before the first.
+        let rate_var = match &self.last {
             Some(a) => {
                 let dt = (self.last_attempt_ns.unwrap_or(a.time_ns) - a.time_ns) as f64 * 1e-9;
-                (a.rate_var + self.config.drift_rate_sigma_mps.powi(2) * dt.max(0.0), *rate)
+                a.rate_var + self.config.drift_rate_sigma_mps.powi(2) * dt.max(0.0)
             }
-            None => self.rate_since_start(&(apply(&start, &centre) - centre)),
+            None => self.config.drift_mps.powi(2),
         };
         let prior = DriftPrior {
             rate_sigma: rate_var.sqrt(),
-            rate_mean: nalgebra::Vector2::new(rate_mean.x - rate.x, rate_mean.y - rate.y),
             inflation: self.config.measurement_inflation,
         };
         let Some(f) =
@@ -712,34 +711,6 @@ impl Tracker {
         }
     }
 
-    /// The drift rate before the first accepted update, and its variance,
-    /// from the displacement `shift` the candidate finds at the model
-    /// centre. The navigation is the prior at the first swath (the judge
-    /// grows the translation's uncertainty from there), so a drift that
-    /// has grown to `shift` since then did so at `shift / T` on average.
-    /// The rate in force differs from that mean by its random walk over
-    /// `T` (variance `q T / 3` for the current value of a random walk
-    /// against its average), never more than the allowed drift. Without a
-    /// placement prior (anchored on this very update) the displacement is
-    /// zero by definition and says nothing: the rate is unknown.
-    fn rate_since_start(&self, shift: &Vector3<f64>) -> (f64, Vector3<f64>) {
-        let unknown = (self.config.drift_mps.powi(2), Vector3::zeros());
-        let (Some(first), Some(now)) = (self.first_ns, self.last_attempt_ns) else {
-            return unknown;
-        };
-        let span = (now - first) as f64 * 1e-9;
-        if self.anchored || self.placement.is_none() || span < 1.0 / self.config.rate_hz {
-            return unknown;
-        }
-        let var = self.config.drift_rate_sigma_mps.powi(2) * span / 3.0;
-        if var >= unknown.0 {
-            return unknown;
-        }
-        // Horizontal only, as the fitted rate: depth comes from a pressure
-        // sensor that does not drift.
-        (var, clamp_rate(Vector3::new(shift.x / span, shift.y / span, 0.0), self.config.drift_mps))
-    }
-
     /// The last accepted correction carried forward at the drift rate.
     fn predicted(&self, now: i64, rate: &Vector3<f64>) -> Matrix4<f64> {
         match &self.last {
@@ -762,8 +733,6 @@ fn clamp_rate(v: Vector3<f64>, max: f64) -> Vector3<f64> {
 /// the residuals' variance (correlated residuals) in [`fit_drift`].
 struct DriftPrior {
     rate_sigma: f64,
-    /// The prior's rate, less the one the map was deskewed with, m/s.
-    rate_mean: nalgebra::Vector2<f64>,
     inflation: f64,
 }
 
@@ -782,9 +751,8 @@ struct DriftFit {
 /// (a current the DVL does not see), so a map spanning seconds of it is
 /// sheared: a translation alone fits its middle, seconds behind the
 /// vehicle; the rate makes the fit hold at the newest ping. The rate is
-/// weakly observed by one pass, so it has a prior (`rate_mean`, with
-/// `rate_sigma`: no change once tracking, the average since the first
-/// swath before), and the data's weight is divided by the inflation.
+/// weakly observed by one pass, so it has a prior (no change, with
+/// `rate_sigma`), and the data's weight is divided by the inflation.
 /// `None` when too few soundings match.
 fn fit_drift(
     model: &PreparedModel,
@@ -849,11 +817,10 @@ fn fit_drift(
         if matched < 50 {
             return None;
         }
-        // Priors pull the total (x), not the step, back to their means.
+        // Priors pull the total (x), not the step, back to zero.
         let p = V5::new(shift_info, shift_info, shift_info, rate_info, rate_info);
-        let mean = V5::new(0.0, 0.0, 0.0, prior.rate_mean.x, prior.rate_mean.y);
         let hp = h + M5::from_diagonal(&p);
-        let gp = g + p.component_mul(&(x - mean));
+        let gp = g + p.component_mul(&x);
         let chol = hp.cholesky()?;
         let step = chol.solve(&(-gp));
         let cov = chol.inverse();
