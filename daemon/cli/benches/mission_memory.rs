@@ -16,7 +16,11 @@
 //! registration updates per second of data (of 2), so it finishes in
 //! minutes on two shared cores. `-- --minutes M --ping-hz H --rate-hz R
 //! --sample-min N` change them; `-- --updates` also prints every attempted
-//! update (state, kind, accepted, fitness, RMSE, jump, reason) to stderr.
+//! update (state, kind, accepted, fitness, RMSE, jump, own error, reason)
+//! to stderr. Each row also scores the accepted updates against the
+//! simulator's truth: the correction's own error at the model centre (the
+//! wreck), `|C(t)·(truth + drift(t)) − truth|`, so a re-acquisition can be
+//! told from an accepted wrong answer (`wrong` counts those over 2 cm).
 //! The worker waits for every swath (replay
 //! policy), so it sees all of them: the worst case for its memory.
 
@@ -112,14 +116,21 @@ fn main() {
     let mut wire = Wire::new();
     let mut outputs = Vec::new();
     let mut n = Counts { print_updates, start_ns: sim.start_utc_ns, ..Default::default() };
+    let drift = |t: i64| sim.drift_utm(t);
     let started = Instant::now();
     let mut next_sample_ns = sim.start_utc_ns;
     println!(
-        "  sim min | wall s | RSS MiB | map soundings | map voxels | map heap MiB | pings | swaths | updates (accepted) | fused swaths | log MB written | tracker state"
+        "  sim min | wall s | RSS MiB | map soundings | map voxels | map heap MiB | pings | swaths | updates (accepted) | fused swaths | log MB written | tracker state | own error cm: median max (wrong > 2 cm) of the updates accepted since the last row"
     );
-    let row = |t_ns: i64, s: &WorkerStatus, n: &Counts| {
+    let row = |t_ns: i64, s: &WorkerStatus, n: &mut Counts| {
+        let own = std::mem::take(&mut n.own_since_row);
+        let wrong = own.iter().filter(|&&e| e > 0.02).count();
+        let mut sorted = own.clone();
+        sorted.sort_by(f64::total_cmp);
+        let median = sorted.get(sorted.len() / 2).map_or(f64::NAN, |e| e * 100.0);
+        let max = sorted.last().map_or(f64::NAN, |e| e * 100.0);
         println!(
-            "  {:>7.0} | {:>6.0} | {:>7.1} | {:>13} | {:>10} | {:>12.2} | {:>6} | {:>6} | {:>7} ({:>7}) | {:>12} | {:>14.0} | {}",
+            "  {:>7.0} | {:>6.0} | {:>7.1} | {:>13} | {:>10} | {:>12.2} | {:>6} | {:>6} | {:>7} ({:>7}) | {:>12} | {:>14.0} | {:<9} | {median:.2} {max:.2} ({wrong} of {})",
             (t_ns - sim.start_utc_ns) as f64 / 60e9,
             started.elapsed().as_secs_f64(),
             rss_kib() as f64 / 1024.0,
@@ -132,7 +143,8 @@ fn main() {
             n.accepted,
             n.fused,
             written.load(Ordering::Relaxed) as f64 / 1e6,
-            s.state
+            s.state,
+            own.len()
         );
     };
     let mut last_ns = sim.start_utc_ns;
@@ -163,21 +175,36 @@ fn main() {
         for o in outputs.drain(..) {
             if let Output::Swath(s) = o {
                 n.swaths += 1;
+                n.vehicle = [s.pose.easting, s.pose.northing];
                 let s = Arc::new(s);
                 worker.offer(&s);
                 log.write_swath(&s).unwrap();
             }
         }
-        worker.drain(|o| n.log(o, &mut log));
+        worker.drain(|o| n.log(o, &mut log, &drift));
         log.tick();
         if rx.utc_ns >= next_sample_ns {
-            row(rx.utc_ns, &worker.status(), &n);
+            row(rx.utc_ns, &worker.status(), &mut n);
             next_sample_ns += (sample_min * 60e9) as i64;
         }
     }
     let status = worker.status();
-    worker.finish(|o| n.log(o, &mut log));
-    row(last_ns, &status, &n);
+    worker.finish(|o| n.log(o, &mut log, &drift));
+    row(last_ns, &status, &mut n);
+    let wrong = n.own_all.iter().filter(|&&e| e > 0.02).count();
+    n.own_all.sort_by(f64::total_cmp);
+    let pct = |q: f64| {
+        let k = ((n.own_all.len() as f64 - 1.0) * q).round().max(0.0) as usize;
+        n.own_all.get(k).map_or(f64::NAN, |e| e * 100.0)
+    };
+    println!(
+        "accepted {} of {} updates; own error at the wreck, cm: median {:.2}, p95 {:.2}, max {:.2}; {wrong} accepted over 2 cm",
+        n.accepted,
+        n.updates,
+        pct(0.5),
+        pct(0.95),
+        pct(1.0)
+    );
     log.finish().unwrap();
 }
 
@@ -192,17 +219,38 @@ struct Counts {
     updates: u64,
     accepted: u64,
     fused: u64,
+    /// Own error (metres) of each accepted update since the last row, and of all.
+    own_since_row: Vec<f64>,
+    own_all: Vec<f64>,
+    /// Navigated position of the latest swath (easting, northing).
+    vehicle: [f64; 2],
 }
 
 impl Counts {
-    fn log(&mut self, o: WorkerOutput, log: &mut LogWriter) {
+    fn log(&mut self, o: WorkerOutput, log: &mut LogWriter, drift: &dyn Fn(i64) -> [f64; 2]) {
         match o {
             WorkerOutput::Update(u) => {
                 self.updates += 1;
                 self.accepted += u64::from(u.accepted);
+                // The candidate's own error too, accepted or not.
+                let own = own_error(&u, drift);
+                // What the correction does at the wreck, beside what it should undo.
+                let shift = {
+                    let w = u.centre_utm;
+                    let p = seafuse::onboard::tracker::transform(
+                        &seafuse::onboard::tracker::rows(&u.transform),
+                        w,
+                    );
+                    [p[0] - w[0], p[1] - w[1]]
+                };
+                let d = drift(u.time_utc_ns);
+                if u.accepted {
+                    self.own_since_row.push(own);
+                    self.own_all.push(own);
+                }
                 if self.print_updates && u.kind != "none" {
                     eprintln!(
-                        "update {:.1} min {} {} accepted={} fitness={:.3} inlier_rmse={:.4} m correspondences={} jump_sigma={:?} {}",
+                        "update {:.1} min {} {} accepted={} fitness={:.3} inlier_rmse={:.4} m correspondences={} overlap={} jump_sigma={:?} own_error={:.3} m shift=[{:.3} {:.3}] drift=[{:.3} {:.3}] vehicle_from_centre=[{:.1} {:.1}] degenerate={:?} {}",
                         (u.time_utc_ns - self.start_ns) as f64 / 60e9,
                         u.state.name(),
                         u.kind,
@@ -210,7 +258,16 @@ impl Counts {
                         u.fitness,
                         u.inlier_rmse,
                         u.correspondences,
+                        u.overlap,
                         u.jump_sigma,
+                        own,
+                        shift[0],
+                        shift[1],
+                        d[0],
+                        d[1],
+                        self.vehicle[0] - u.centre_utm[0],
+                        self.vehicle[1] - u.centre_utm[1],
+                        u.degenerate,
                         u.reason.as_deref().unwrap_or("")
                     );
                 }
@@ -222,4 +279,16 @@ impl Counts {
             }
         }
     }
+}
+
+/// The correction's own error at the model centre (a point of the wreck,
+/// placed where it truly is): the truth moved by the INS drift alone at the
+/// update's time, corrected, against the truth. For a rejected update it
+/// scores the candidate.
+fn own_error(u: &seafuse::onboard::tracker::Update, drift: &dyn Fn(i64) -> [f64; 2]) -> f64 {
+    let c = seafuse::onboard::tracker::rows(&u.transform);
+    let w = u.centre_utm;
+    let [de, dn] = drift(u.time_utc_ns);
+    let p = seafuse::onboard::tracker::transform(&c, [w[0] + de, w[1] + dn, w[2]]);
+    ((p[0] - w[0]).powi(2) + (p[1] - w[1]).powi(2) + (p[2] - w[2]).powi(2)).sqrt()
 }
