@@ -128,6 +128,18 @@ struct Accepted {
     rate_var: f64,
 }
 
+/// An acquisition waiting for the next attempt to confirm it.
+#[derive(Debug, Clone)]
+struct Pending {
+    time_ns: i64,
+    /// The candidate as measured (before blending with the held correction).
+    correction: Matrix4<f64>,
+    /// Its measurement covariance (the inflated ICP one).
+    covariance: Matrix6<f64>,
+    rate: Vector3<f64>,
+    rate_var: f64,
+}
+
 /// The pure tracker. Feed it every filtered swath in ping order.
 pub struct Tracker {
     config: OnboardConfig,
@@ -150,6 +162,8 @@ pub struct Tracker {
     first_ns: Option<i64>,
     /// The placement came from the first acquisition (no prior to gate against).
     anchored: bool,
+    /// The last acquisition attempt's answer, awaiting confirmation.
+    pending: Option<Pending>,
 }
 
 /// A registration outcome before the gates.
@@ -194,6 +208,7 @@ impl Tracker {
             last_update: None,
             first_ns: None,
             anchored: false,
+            pending: None,
         }
     }
 
@@ -271,9 +286,12 @@ impl Tracker {
         {
             self.lose();
         }
+        let predicted = self.predicted(now);
+        // The map as if the whole of it had been navigated with the drift at
+        // `now`. Kept while lost too: a fast current's shear over the map's
+        // span outweighs what a held rate (clamped, and never carried past
+        // `max_extrapolation_s` in the prediction) can get wrong.
         let rate = self.drift_rate();
-        let predicted = self.predicted(now, &rate);
-        // The map as if the whole of it had been navigated with the drift at `now`.
         let deskew = |p: &[f64; 3], t: i64| -> [f64; 3] {
             let dt = (t - now) as f64 * 1e-9;
             [p[0] + rate.x * dt, p[1] + rate.y * dt, p[2] + rate.z * dt]
@@ -391,29 +409,30 @@ impl Tracker {
                 None => Matrix4::identity(),
             }
         };
-        // A placed model gives a prior (the navigation, or the held
-        // correction): refine from it first. Only while searching or lost
-        // does a failed refinement fall back to the cold search.
-        if let Some(p) = &self.placement {
+        // While tracking, the held correction is within the refinement's
+        // reach: refine from it. While searching or lost the prior (the
+        // navigation, or a correction held since the loss) is off by the
+        // drift since, metres after minutes, where a refinement settles in
+        // whichever ripple or plating lies nearest and can pass the quality
+        // gate there. So an acquisition is always the cold search, with the
+        // prior as one of its candidates: it wins only by verifying best.
+        let placement = self.placement;
+        if self.state == TrackState::Tracking
+            && let Some(p) = &placement
+        {
             let initial = to_rows(&(inverse(p) * predicted));
-            let warm = registration::refine(&self.model, cloud, &initial, &self.params);
-            let tracking = self.state == TrackState::Tracking;
-            match warm {
-                Ok(reg) if tracking || self.passes_quality(&reg.metrics) => {
-                    let correction = to_corrected(&reg, &self.placement);
-                    return Ok(Candidate {
-                        kind: "refine",
-                        correction,
-                        metrics: reg.metrics,
-                        rate: None,
-                        information: None,
-                    });
-                }
-                Err(e) if tracking => return Err(e),
-                _ => {}
-            }
+            let reg = registration::refine(&self.model, cloud, &initial, &self.params)?;
+            return Ok(Candidate {
+                kind: "refine",
+                correction: to_corrected(&reg, &placement),
+                metrics: reg.metrics,
+                rate: None,
+                information: None,
+            });
         }
-        let reg = registration::register(&self.model, cloud, &self.params)?;
+        let params =
+            Params { prior: placement.map(|p| to_rows(&(inverse(&p) * predicted))), ..self.params };
+        let reg = registration::register(&self.model, cloud, &params)?;
         if self.placement.is_none() {
             // Anchor: the model sits where the navigation put it at this moment.
             let t = Matrix4::from_fn(|i, j| reg.transform[i][j]);
@@ -430,10 +449,6 @@ impl Tracker {
             rate: None,
             information: None,
         })
-    }
-
-    fn passes_quality(&self, m: &registration::metrics::Metrics) -> bool {
-        self.quality_problem(m).is_none()
     }
 
     fn quality_problem(&self, m: &registration::metrics::Metrics) -> Option<String> {
@@ -564,6 +579,60 @@ impl Tracker {
                 return u;
             }
         }
+        // An acquisition (searching or lost) is applied only when the
+        // attempt before it found the same correction: one answer at the
+        // edge of the model can verify best in the wrong place (a ripple,
+        // the margin's seabed), and once applied every refinement after it
+        // starts there. The two are compared under the constant-velocity
+        // model (the earlier one carried forward at its fitted rate), within
+        // both measurements' covariances and the rate's.
+        if self.state != TrackState::Tracking {
+            let rate = c.rate.map_or((Vector3::zeros(), self.config.drift_mps.powi(2)), |r| r);
+            let confirmed = self.pending.take().and_then(|p| {
+                let dt = (now - p.time_ns) as f64 * 1e-9;
+                let period = 1.0 / self.config.rate_hz;
+                if dt > 1.5 * period {
+                    return None;
+                }
+                let mut carried = Matrix4::identity();
+                carried.fixed_view_mut::<3, 1>(0, 3).copy_from(&(p.rate * dt));
+                let d = log_about(&(c.correction * inverse(&(carried * p.correction))), &centre);
+                let drift = Matrix6::from_diagonal(&Vector6::new(
+                    p.rate_var * dt * dt,
+                    p.rate_var * dt * dt,
+                    0.0,
+                    0.0,
+                    0.0,
+                    0.0,
+                ));
+                let both = basis.transpose() * (p.covariance + measured_cov + drift) * &basis;
+                let db = basis.transpose() * (proj * d.vector);
+                let s = both.try_inverse()?;
+                Some((db.transpose() * s * &db)[(0, 0)].max(0.0).sqrt())
+            });
+            let agrees = confirmed.is_some_and(|x| x <= self.config.jump_gate_sigma);
+            if !agrees {
+                self.pending = Some(Pending {
+                    time_ns: now,
+                    correction: c.correction,
+                    covariance: measured_cov,
+                    rate: clamp_rate(rate.0, self.config.drift_mps),
+                    rate_var: rate.1,
+                });
+                self.counts.rejected_jump += 1;
+                self.reject();
+                u.state = self.state;
+                u.reason = Some(match confirmed {
+                    Some(x) => format!(
+                        "acquisition: {x:.1} sigma from the previous attempt's answer (gate {}); awaiting a second consistent answer",
+                        self.config.jump_gate_sigma
+                    ),
+                    None => "acquisition: awaiting a second consistent answer".into(),
+                });
+                return u;
+            }
+        }
+        self.pending = None;
         // Accepted.
         if self.state != TrackState::Tracking {
             self.counts.acquisitions += 1;
@@ -674,7 +743,7 @@ impl Tracker {
                 let dt = (self.last_attempt_ns.unwrap_or(a.time_ns) - a.time_ns) as f64 * 1e-9;
                 a.rate_var + self.config.drift_rate_sigma_mps.powi(2) * dt.max(0.0)
             }
-            None => self.config.drift_mps.powi(2),
+            _ => self.config.drift_mps.powi(2),
         };
         let prior = DriftPrior {
             rate_sigma: rate_var.sqrt(),
@@ -711,15 +780,13 @@ impl Tracker {
         }
     }
 
-    /// The last accepted correction carried forward at the drift rate.
-    fn predicted(&self, now: i64, rate: &Vector3<f64>) -> Matrix4<f64> {
-        match &self.last {
-            Some(a) => {
-                let dt = (now - a.time_ns) as f64 * 1e-9;
-                let mut shift = Matrix4::identity();
-                shift.fixed_view_mut::<3, 1>(0, 3).copy_from(&(rate * dt));
-                shift * a.correction
-            }
+    /// The last accepted correction carried forward at its drift rate, by
+    /// the rule soundings are corrected with ([`Tracker::correction_at`]):
+    /// at most `max_extrapolation_s`, so a rate held through a long loss
+    /// cannot carry the prediction off the site.
+    fn predicted(&self, now: i64) -> Matrix4<f64> {
+        match self.correction_at(now) {
+            Some(c) => Matrix4::from_fn(|i, j| c[i][j]),
             None => Matrix4::identity(),
         }
     }
