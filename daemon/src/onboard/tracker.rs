@@ -414,8 +414,10 @@ impl Tracker {
         // navigation, or a correction held since the loss) is off by the
         // drift since, metres after minutes, where a refinement settles in
         // whichever ripple or plating lies nearest and can pass the quality
-        // gate there. So an acquisition is always the cold search, with the
-        // prior as one of its candidates: it wins only by verifying best.
+        // gate there. So an acquisition is always the cold search, and
+        // without the prior among its candidates: at the model's edge the
+        // prior, refined where it stands, can verify best, and two
+        // attempts that both start from it would confirm each other.
         let placement = self.placement;
         if self.state == TrackState::Tracking
             && let Some(p) = &placement
@@ -430,8 +432,7 @@ impl Tracker {
                 information: None,
             });
         }
-        let params =
-            Params { prior: placement.map(|p| to_rows(&(inverse(&p) * predicted))), ..self.params };
+        let params = Params { prior: None, ..self.params };
         let reg = registration::register(&self.model, cloud, &params)?;
         if self.placement.is_none() {
             // Anchor: the model sits where the navigation put it at this moment.
