@@ -22,6 +22,12 @@ the repository root:
   cargo build --release -p seafuse-cli --bin seafuse -p seafuse --example register_scene
   python3 daemon/benches/register_vs_open3d.py --seeds 1 2 3 --yaw-180-seed 4
 (add --seeds 1 2 3 5 6 7 8 for more scenes; --open3d-runs sets Open3D's repeats, 3 by default).
+
+--range-noise 0 runs the same scenes without range noise: what is left is each
+tool's bias, which the 5 cm noise otherwise buries under the spread of the
+estimate. The scene is otherwise the same: the same noise draws are taken and
+scaled by the given value, so a run at half the noise shows how each error
+splits into bias and spread.
 """
 import argparse, json, math, os, resource, subprocess, sys, tempfile, time
 
@@ -109,6 +115,8 @@ def main():
     ap.add_argument("--open3d-runs", type=int, default=3,
                     help="Open3D is not deterministic (its RANSAC draws on threads): "
                          "run it this many times and compare against its best")
+    ap.add_argument("--range-noise", type=float, default=None,
+                    help="range noise at nadir, metres (default: the scene's own, 5 cm for large)")
     ap.add_argument("--target", default="target/release")
     args = ap.parse_args()
     seafuse = os.path.join(args.target, "seafuse")
@@ -117,7 +125,9 @@ def main():
     rows = []
     for seed, yaw in runs:
         with tempfile.TemporaryDirectory() as d:
-            cmd = [gen, d, str(seed), args.size] + ([str(yaw)] if yaw is not None else [])
+            cmd = [gen, d, str(seed), args.size, str(yaw) if yaw is not None else "-"]
+            if args.range_noise is not None:
+                cmd.append(str(args.range_noise))
             subprocess.run(cmd, check=True, capture_output=True, text=True)
             truth = json.load(open(f"{d}/truth.json"))
             model, soundings = f"{d}/model.ply", f"{d}/soundings.{args.format}"

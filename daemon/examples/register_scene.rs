@@ -4,7 +4,10 @@
 //! z negative down; the PLY in doubles) and `truth.json`
 //! (4×4 soundings → model, and the wreck position in the sounding frame).
 //!
-//! cargo run --release -p seafuse --example register_scene -- OUT_DIR [SEED] [small|large] [yaw_deg]
+//! cargo run --release -p seafuse --example register_scene -- OUT_DIR [SEED] [small|large] [yaw_deg|-] [range_noise_m]
+//!
+//! A range noise of 0 leaves only what the method itself gets wrong (its
+//! bias), which the noise otherwise hides under the estimate's spread.
 
 use seafuse::cloud;
 use seafuse::registration::testscene::{self, SceneParams};
@@ -12,14 +15,18 @@ use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
-    let dir = PathBuf::from(
-        args.next().ok_or("usage: register_scene OUT_DIR [SEED] [small|large] [yaw_deg]")?,
-    );
+    let dir =
+        PathBuf::from(args.next().ok_or(
+            "usage: register_scene OUT_DIR [SEED] [small|large] [yaw_deg|-] [range_noise_m]",
+        )?);
     let seed: u64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(1);
     let size = args.next().unwrap_or_else(|| "large".into());
     let mut p = if size == "small" { SceneParams::small(seed) } else { SceneParams::large(seed) };
-    if let Some(yaw) = args.next() {
+    if let Some(yaw) = args.next().filter(|a| a != "-") {
         p.yaw_deg = yaw.parse()?;
+    }
+    if let Some(noise) = args.next() {
+        p.range_noise = noise.parse()?;
     }
     std::fs::create_dir_all(&dir)?;
     let scene = testscene::generate(&p);
