@@ -467,10 +467,10 @@ pub struct Carried<'a> {
 pub fn across_loss(a: Carried<'_>, b: Carried<'_>, time_utc_ns: i64) -> (bool, [[f64; 4]; 4]) {
     use crate::onboard::tracker::{carried_forward, extrapolation_s};
     if b.time_utc_ns.saturating_sub(time_utc_ns) < time_utc_ns.saturating_sub(a.time_utc_ns) {
-        let dt = -extrapolation_s(b.time_utc_ns - time_utc_ns, b.max_extrapolation_s);
+        let dt = -extrapolation_s(b.time_utc_ns.saturating_sub(time_utc_ns), b.max_extrapolation_s);
         (true, carried_forward(b.transform, b.drift_mps, dt))
     } else {
-        let dt = extrapolation_s(time_utc_ns - a.time_utc_ns, a.max_extrapolation_s);
+        let dt = extrapolation_s(time_utc_ns.saturating_sub(a.time_utc_ns), a.max_extrapolation_s);
         (false, carried_forward(a.transform, a.drift_mps, dt))
     }
 }

@@ -6,7 +6,8 @@
 //! on-board tracker's accepted `/registration/correction` updates) maps a
 //! raw sounding to a corrected one, both on the UTM grid (`C = P · T`, see
 //! `seafuse::onboard::tracker`). A finished log looks both ways: a ping
-//! between two accepted updates takes the blend of the two, by time; after
+//! between two accepted updates takes the blend of the two, by time (with
+//! a loss between them, the nearer one carried to the ping); after
 //! the last it takes the last carried forward to the ping at its drift rate
 //! (`fusion::CorrectionTrack::interpolated_at`). On board, `/mbes/fused`
 //! waits at most `registration.onboard.fused_lag_s` for the next accepted

@@ -1,7 +1,9 @@
 //! The fixed-lag `/mbes/fused`: each swath waits, at most `fused_lag_s` of
 //! data time, for the next accepted update at or after its ping, and then
 //! takes the blend of the updates on either side
-//! ([`crate::fusion::blend`], the finished log's rule). A swath no update
+//! ([`crate::fusion::blend`], the finished log's rule), or, with a loss
+//! between them, the nearer one carried to the ping
+//! ([`crate::fusion::across_loss`]). A swath no update
 //! reaches within the lag takes the causal rule: the latest accepted
 //! update at or before its ping, carried forward at its drift rate
 //! ([`super::Tracker::correction_at`]).

@@ -4,8 +4,8 @@
 //! passes the gates) → `tracking` (warm-started refinement at `rate_hz` of
 //! data time) → `lost` (no accepted update for `lost_after_s`, or
 //! `lost_after_rejections` rejections in a row) → `tracking` again when a
-//! refinement from the held correction, or failing that a cold
-//! registration, passes the gates.
+//! cold registration (without the prior among its candidates) passes the
+//! gates and the next attempt finds the same correction.
 //!
 //! A correction `C` maps raw georeferenced soundings (easting, northing,
 //! z up) to corrected ones: `C = P · T`, with `T` the registration (raw →
@@ -164,6 +164,10 @@ pub struct Tracker {
     anchored: bool,
     /// The last acquisition attempt's answer, awaiting confirmation.
     pending: Option<Pending>,
+    /// Data time of the attempt before the one running: a pending answer
+    /// confirms only if it came from there (attempts are whole pings apart,
+    /// not exactly one period).
+    previous_attempt_ns: Option<i64>,
 }
 
 /// A registration outcome before the gates.
@@ -209,6 +213,7 @@ impl Tracker {
             first_ns: None,
             anchored: false,
             pending: None,
+            previous_attempt_ns: None,
         }
     }
 
@@ -272,7 +277,7 @@ impl Tracker {
         if self.last_attempt_ns.is_some_and(|t| now - t < period) {
             return None;
         }
-        self.last_attempt_ns = Some(now);
+        self.previous_attempt_ns = self.last_attempt_ns.replace(now);
         let u = self.update(now);
         self.last_update = Some(u.clone());
         Some(u)
@@ -359,7 +364,7 @@ impl Tracker {
                 self.reject();
                 return Update {
                     state: self.state,
-                    kind: if self.last.is_some() { "refine" } else { "acquire" },
+                    kind: if self.state == TrackState::Tracking { "refine" } else { "acquire" },
                     reason: Some(e.to_string()),
                     ..base
                 };
@@ -395,8 +400,8 @@ impl Tracker {
         }
     }
 
-    /// Warm refinement from the prediction when one exists; a cold
-    /// registration when there is none or the warm one fails while lost.
+    /// Warm refinement from the prediction while tracking; otherwise the
+    /// cold registration, without the prior.
     fn register(
         &mut self,
         cloud: &PointCloud,
@@ -590,11 +595,10 @@ impl Tracker {
         if self.state != TrackState::Tracking {
             let rate = c.rate.map_or((Vector3::zeros(), self.config.drift_mps.powi(2)), |r| r);
             let confirmed = self.pending.take().and_then(|p| {
-                let dt = (now - p.time_ns) as f64 * 1e-9;
-                let period = 1.0 / self.config.rate_hz;
-                if dt > 1.5 * period {
+                if self.previous_attempt_ns != Some(p.time_ns) {
                     return None;
                 }
+                let dt = (now - p.time_ns) as f64 * 1e-9;
                 let mut carried = Matrix4::identity();
                 carried.fixed_view_mut::<3, 1>(0, 3).copy_from(&(p.rate * dt));
                 let d = log_about(&(c.correction * inverse(&(carried * p.correction))), &centre);
