@@ -571,6 +571,29 @@ fn a_navigation_far_off_at_the_first_pass_acquires_the_right_correction() {
     assert!(median < 0.02 && p95 < 0.05, "median {median} m, p95 {p95} m");
 }
 
+/// Attempts come on whole pings, not exactly one period apart: with pings
+/// 0.25 s apart (every 5th of the simulated 20 Hz) against updates due
+/// every 1/7 s, each attempt is 0.25 s after the last (more than one and a
+/// half periods), and an acquisition must still be confirmed by the
+/// attempt after it.
+#[test]
+fn pings_slower_than_the_update_rate_still_acquire() {
+    let run = simulate(short(scenario("nominal"), 30.0), 0.0);
+    let config = OnboardConfig {
+        rate_hz: 7.0,
+        min_overlap_soundings: 3000,
+        max_update_soundings: 6000,
+        ..OnboardConfig::default()
+    };
+    let mut t = tracker_for(&run, true, config);
+    let updates: Vec<Update> =
+        run.pings.iter().step_by(5).filter_map(|p| t.push(&p.swath)).collect();
+    let attempted = updates.iter().filter(|u| u.kind != "none").count();
+    println!("pings 0.25 s apart: {attempted} attempts, {:?}", t.counts());
+    assert!(attempted >= 2, "{:?}", t.counts());
+    assert!(t.counts().accepted >= 1, "never acquired: {:?}", t.counts());
+}
+
 #[test]
 fn a_flat_seabed_gets_no_lateral_correction() {
     let mut s = short(scenario("nominal"), 30.0);
