@@ -492,9 +492,8 @@ fn report_and_coverage_on_a_survey_with_a_skipped_line() {
         Some(seafuse_config::ModelPlacement::from_matrix(pg.local_to_utm_rows()));
     config.coverage.modem_period_s = 1.0;
     // The on-board registration corrects and fuses (placed by the same key), so change is live too.
-    // One update every 2 s of data: enough to track (a re-acquisition
-    // needs two attempts in a row to agree), and a short replay.
-    config.registration.onboard.rate_hz = 0.5;
+    // One update every 4 s of data: enough to track, and a short replay.
+    config.registration.onboard.rate_hz = 0.25;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build().unwrap();
     let (_stop, stop_rx) = tokio::sync::watch::channel(false);
     let mode = seafuse::service::Mode::Replay { path: run.raw.clone(), speed: None };

@@ -4,8 +4,8 @@
 //! passes the gates) → `tracking` (warm-started refinement at `rate_hz` of
 //! data time) → `lost` (no accepted update for `lost_after_s`, or
 //! `lost_after_rejections` rejections in a row) → `tracking` again when a
-//! cold registration (without the prior among its candidates) passes the
-//! gates and the next attempt finds the same correction.
+//! refinement from the held correction, or failing that a cold
+//! registration, passes the gates.
 //!
 //! A correction `C` maps raw georeferenced soundings (easting, northing,
 //! z up) to corrected ones: `C = P · T`, with `T` the registration (raw →
@@ -128,18 +128,6 @@ struct Accepted {
     rate_var: f64,
 }
 
-/// An acquisition waiting for the next attempt to confirm it.
-#[derive(Debug, Clone)]
-struct Pending {
-    time_ns: i64,
-    /// The candidate as measured (before blending with the held correction).
-    correction: Matrix4<f64>,
-    /// Its measurement covariance (the inflated ICP one).
-    covariance: Matrix6<f64>,
-    rate: Vector3<f64>,
-    rate_var: f64,
-}
-
 /// The pure tracker. Feed it every filtered swath in ping order.
 pub struct Tracker {
     config: OnboardConfig,
@@ -162,12 +150,6 @@ pub struct Tracker {
     first_ns: Option<i64>,
     /// The placement came from the first acquisition (no prior to gate against).
     anchored: bool,
-    /// The last acquisition attempt's answer, awaiting confirmation.
-    pending: Option<Pending>,
-    /// Data time of the attempt before the one running: a pending answer
-    /// confirms only if it came from there (attempts are whole pings apart,
-    /// not exactly one period).
-    previous_attempt_ns: Option<i64>,
 }
 
 /// A registration outcome before the gates.
@@ -212,8 +194,6 @@ impl Tracker {
             last_update: None,
             first_ns: None,
             anchored: false,
-            pending: None,
-            previous_attempt_ns: None,
         }
     }
 
@@ -277,7 +257,7 @@ impl Tracker {
         if self.last_attempt_ns.is_some_and(|t| now - t < period) {
             return None;
         }
-        self.previous_attempt_ns = self.last_attempt_ns.replace(now);
+        self.last_attempt_ns = Some(now);
         let u = self.update(now);
         self.last_update = Some(u.clone());
         Some(u)
@@ -291,12 +271,9 @@ impl Tracker {
         {
             self.lose();
         }
-        let predicted = self.predicted(now);
-        // The map as if the whole of it had been navigated with the drift at
-        // `now`. Kept while lost too: a fast current's shear over the map's
-        // span outweighs what a held rate (clamped, and never carried past
-        // `max_extrapolation_s` in the prediction) can get wrong.
         let rate = self.drift_rate();
+        let predicted = self.predicted(now, &rate);
+        // The map as if the whole of it had been navigated with the drift at `now`.
         let deskew = |p: &[f64; 3], t: i64| -> [f64; 3] {
             let dt = (t - now) as f64 * 1e-9;
             [p[0] + rate.x * dt, p[1] + rate.y * dt, p[2] + rate.z * dt]
@@ -364,7 +341,7 @@ impl Tracker {
                 self.reject();
                 return Update {
                     state: self.state,
-                    kind: if self.state == TrackState::Tracking { "refine" } else { "acquire" },
+                    kind: if self.last.is_some() { "refine" } else { "acquire" },
                     reason: Some(e.to_string()),
                     ..base
                 };
@@ -400,8 +377,8 @@ impl Tracker {
         }
     }
 
-    /// Warm refinement from the prediction while tracking; otherwise the
-    /// cold registration, without the prior.
+    /// Warm refinement from the prediction when one exists; a cold
+    /// registration when there is none or the warm one fails while lost.
     fn register(
         &mut self,
         cloud: &PointCloud,
@@ -414,31 +391,29 @@ impl Tracker {
                 None => Matrix4::identity(),
             }
         };
-        // While tracking, the held correction is within the refinement's
-        // reach: refine from it. While searching or lost the prior (the
-        // navigation, or a correction held since the loss) is off by the
-        // drift since, metres after minutes, where a refinement settles in
-        // whichever ripple or plating lies nearest and can pass the quality
-        // gate there. So an acquisition is always the cold search, and
-        // without the prior among its candidates: at the model's edge the
-        // prior, refined where it stands, can verify best, and two
-        // attempts that both start from it would confirm each other.
-        let placement = self.placement;
-        if self.state == TrackState::Tracking
-            && let Some(p) = &placement
-        {
+        // A placed model gives a prior (the navigation, or the held
+        // correction): refine from it first. Only while searching or lost
+        // does a failed refinement fall back to the cold search.
+        if let Some(p) = &self.placement {
             let initial = to_rows(&(inverse(p) * predicted));
-            let reg = registration::refine(&self.model, cloud, &initial, &self.params)?;
-            return Ok(Candidate {
-                kind: "refine",
-                correction: to_corrected(&reg, &placement),
-                metrics: reg.metrics,
-                rate: None,
-                information: None,
-            });
+            let warm = registration::refine(&self.model, cloud, &initial, &self.params);
+            let tracking = self.state == TrackState::Tracking;
+            match warm {
+                Ok(reg) if tracking || self.passes_quality(&reg.metrics) => {
+                    let correction = to_corrected(&reg, &self.placement);
+                    return Ok(Candidate {
+                        kind: "refine",
+                        correction,
+                        metrics: reg.metrics,
+                        rate: None,
+                        information: None,
+                    });
+                }
+                Err(e) if tracking => return Err(e),
+                _ => {}
+            }
         }
-        let params = Params { prior: None, ..self.params };
-        let reg = registration::register(&self.model, cloud, &params)?;
+        let reg = registration::register(&self.model, cloud, &self.params)?;
         if self.placement.is_none() {
             // Anchor: the model sits where the navigation put it at this moment.
             let t = Matrix4::from_fn(|i, j| reg.transform[i][j]);
@@ -455,6 +430,10 @@ impl Tracker {
             rate: None,
             information: None,
         })
+    }
+
+    fn passes_quality(&self, m: &registration::metrics::Metrics) -> bool {
+        self.quality_problem(m).is_none()
     }
 
     fn quality_problem(&self, m: &registration::metrics::Metrics) -> Option<String> {
@@ -585,59 +564,6 @@ impl Tracker {
                 return u;
             }
         }
-        // An acquisition (searching or lost) is applied only when the
-        // attempt before it found the same correction: one answer at the
-        // edge of the model can verify best in the wrong place (a ripple,
-        // the margin's seabed), and once applied every refinement after it
-        // starts there. The two are compared under the constant-velocity
-        // model (the earlier one carried forward at its fitted rate), within
-        // both measurements' covariances and the rate's.
-        if self.state != TrackState::Tracking {
-            let rate = c.rate.map_or((Vector3::zeros(), self.config.drift_mps.powi(2)), |r| r);
-            let confirmed = self.pending.take().and_then(|p| {
-                if self.previous_attempt_ns != Some(p.time_ns) {
-                    return None;
-                }
-                let dt = (now - p.time_ns) as f64 * 1e-9;
-                let mut carried = Matrix4::identity();
-                carried.fixed_view_mut::<3, 1>(0, 3).copy_from(&(p.rate * dt));
-                let d = log_about(&(c.correction * inverse(&(carried * p.correction))), &centre);
-                let drift = Matrix6::from_diagonal(&Vector6::new(
-                    p.rate_var * dt * dt,
-                    p.rate_var * dt * dt,
-                    0.0,
-                    0.0,
-                    0.0,
-                    0.0,
-                ));
-                let both = basis.transpose() * (p.covariance + measured_cov + drift) * &basis;
-                let db = basis.transpose() * (proj * d.vector);
-                let s = both.try_inverse()?;
-                Some((db.transpose() * s * &db)[(0, 0)].max(0.0).sqrt())
-            });
-            let agrees = confirmed.is_some_and(|x| x <= self.config.jump_gate_sigma);
-            if !agrees {
-                self.pending = Some(Pending {
-                    time_ns: now,
-                    correction: c.correction,
-                    covariance: measured_cov,
-                    rate: clamp_rate(rate.0, self.config.drift_mps),
-                    rate_var: rate.1,
-                });
-                self.counts.rejected_jump += 1;
-                self.reject();
-                u.state = self.state;
-                u.reason = Some(match confirmed {
-                    Some(x) => format!(
-                        "acquisition: {x:.1} sigma from the previous attempt's answer (gate {}); awaiting a second consistent answer",
-                        self.config.jump_gate_sigma
-                    ),
-                    None => "acquisition: awaiting a second consistent answer".into(),
-                });
-                return u;
-            }
-        }
-        self.pending = None;
         // Accepted.
         if self.state != TrackState::Tracking {
             self.counts.acquisitions += 1;
@@ -748,7 +674,7 @@ impl Tracker {
                 let dt = (self.last_attempt_ns.unwrap_or(a.time_ns) - a.time_ns) as f64 * 1e-9;
                 a.rate_var + self.config.drift_rate_sigma_mps.powi(2) * dt.max(0.0)
             }
-            _ => self.config.drift_mps.powi(2),
+            None => self.config.drift_mps.powi(2),
         };
         let prior = DriftPrior {
             rate_sigma: rate_var.sqrt(),
@@ -785,13 +711,15 @@ impl Tracker {
         }
     }
 
-    /// The last accepted correction carried forward at its drift rate, by
-    /// the rule soundings are corrected with ([`Tracker::correction_at`]):
-    /// at most `max_extrapolation_s`, so a rate held through a long loss
-    /// cannot carry the prediction off the site.
-    fn predicted(&self, now: i64) -> Matrix4<f64> {
-        match self.correction_at(now) {
-            Some(c) => Matrix4::from_fn(|i, j| c[i][j]),
+    /// The last accepted correction carried forward at the drift rate.
+    fn predicted(&self, now: i64, rate: &Vector3<f64>) -> Matrix4<f64> {
+        match &self.last {
+            Some(a) => {
+                let dt = (now - a.time_ns) as f64 * 1e-9;
+                let mut shift = Matrix4::identity();
+                shift.fixed_view_mut::<3, 1>(0, 3).copy_from(&(rate * dt));
+                shift * a.correction
+            }
             None => Matrix4::identity(),
         }
     }
