@@ -21,6 +21,7 @@
 //! on the input order).
 
 use crate::cloud::PointCloud;
+use crate::onboard::TrackState;
 use crate::registration::kdtree::Tree;
 use crate::registration::normals::normal_of;
 use crate::registration::par;
@@ -395,7 +396,8 @@ impl CorrectionTrack {
             if c.accepted {
                 accepted.push(c.clone());
                 after_loss.push(std::mem::take(&mut lost));
-            } else if matches!(c.state.as_str(), "lost" | "searching") {
+            } else if [TrackState::Lost, TrackState::Searching].iter().any(|s| s.name() == c.state)
+            {
                 lost = true;
             }
         }
