@@ -416,9 +416,7 @@ impl CorrectionTrack {
     pub fn at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
         let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
         let c = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
-        use crate::onboard::tracker::{carried_forward, extrapolation_s};
-        let dt = extrapolation_s(time_utc_ns - c.time_utc_ns, c.max_extrapolation_s);
-        Some(carried_forward(&c.transform, &c.drift_mps, dt))
+        Some(c.carried().forward_to(time_utc_ns))
     }
 
     /// The correction for a ping of a finished log, which may look both
@@ -459,6 +457,19 @@ pub struct Carried<'a> {
     pub max_extrapolation_s: f64,
 }
 
+impl Carried<'_> {
+    /// The tracker's causal rule ([`crate::onboard::tracker::Tracker::correction_at`]):
+    /// carried forward at its drift rate, never backwards, at most
+    /// `max_extrapolation_s`. Log times are external input: the
+    /// difference saturates rather than overflow.
+    pub fn forward_to(&self, time_utc_ns: i64) -> [[f64; 4]; 4] {
+        use crate::onboard::tracker::{carried_forward, extrapolation_s};
+        let since = time_utc_ns.saturating_sub(self.time_utc_ns);
+        let dt = extrapolation_s(since, self.max_extrapolation_s);
+        carried_forward(self.transform, self.drift_mps, dt)
+    }
+}
+
 /// The correction at `time_utc_ns` between two accepted updates `a` and
 /// `b` with a loss of the model between them: the nearer of the two in
 /// time, carried to the ping at its drift rate, `a` forwards (the
@@ -472,8 +483,7 @@ pub fn across_loss(a: Carried<'_>, b: Carried<'_>, time_utc_ns: i64) -> (bool, [
         let dt = -extrapolation_s(b.time_utc_ns.saturating_sub(time_utc_ns), b.max_extrapolation_s);
         (true, carried_forward(b.transform, b.drift_mps, dt))
     } else {
-        let dt = extrapolation_s(time_utc_ns.saturating_sub(a.time_utc_ns), a.max_extrapolation_s);
-        (false, carried_forward(a.transform, a.drift_mps, dt))
+        (false, a.forward_to(time_utc_ns))
     }
 }
 
@@ -679,6 +689,18 @@ mod tests {
         let accepted: Vec<Correction> = cs.iter().filter(|c| c.accepted).cloned().collect();
         let blind = CorrectionTrack::new(&accepted);
         assert!((blind.interpolated_at(105 * s).unwrap()[0][3] - 4.5).abs() < 1e-9);
+    }
+
+    #[test]
+    fn log_times_at_the_ends_of_the_clock_carry_without_overflow() {
+        let v = serde_json::json!({"time_utc_ns": i64::MIN + 1, "accepted": true,
+            "state": "tracking",
+            "transform": [1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            "drift_mps": [0.1, 0.0, 0.0], "max_extrapolation_s": 10.0});
+        let track = CorrectionTrack::new(&[parse_correction(&v).unwrap()]);
+        // A garbage time far after the only update: carried the limit, no more.
+        let east = track.interpolated_at(i64::MAX).unwrap()[0][3];
+        assert!((east - 2.0).abs() < 1e-12, "{east}");
     }
 
     #[test]

@@ -72,12 +72,6 @@ struct Held {
 }
 
 impl Held {
-    /// The tracker's causal rule (`Tracker::correction_at`).
-    fn carried_to(&self, time_ns: i64) -> Mat4 {
-        let dt = tracker::extrapolation_s(time_ns - self.time_ns, self.max_extrapolation_s);
-        tracker::carried_forward(&self.transform, &self.drift_mps, dt)
-    }
-
     fn carried(&self) -> crate::fusion::Carried<'_> {
         crate::fusion::Carried {
             time_utc_ns: self.time_ns,
@@ -216,7 +210,7 @@ impl FixedLag {
                 later_utc_ns: Some(b.time_ns),
             }),
             _ => Some(LaggedCorrection {
-                correction: a.carried_to(t),
+                correction: a.carried().forward_to(t),
                 earlier_utc_ns: a.time_ns,
                 later_utc_ns: None,
             }),
