@@ -28,6 +28,17 @@ tool's bias, which the 5 cm noise otherwise buries under the spread of the
 estimate. The scene is otherwise the same: the same noise draws are taken and
 scaled by the given value, so a run at half the noise shows how each error
 splits into bias and spread.
+
+Each scene has one range-noise draw tied to its seed, so "better on this
+scene" is largely which tool that draw happens to favour. --noise-seed N
+keeps the scene (wreck, survey, truth transform) and takes another draw;
+--noise-draws K runs both tools on K draws per scene (noise seeds N .. N+K-1,
+N = 1 unless given) and prints, per scene, each tool's mean and RMS rotation
+and translation error over the draws, how many draws each tool wins, the
+times and the speed-up against Open3D's fastest run. Open3D runs once per
+draw there unless --open3d-runs is given (its run-to-run spread is part of
+its error). K = 1 without --noise-seed is the single-draw table above.
+  python3 daemon/benches/register_vs_open3d.py --noise-draws 3 --seeds 1 2 3 5 6 7 8 --yaw-180-seed 4
 """
 import argparse, json, math, os, resource, subprocess, sys, tempfile, time
 
@@ -103,6 +114,87 @@ def run_open3d(model, soundings, voxel):
                 total=t1 - t0, cpu=cpu, load=t_load - t0, coarse=t_coarse - t_load, fine=t1 - t_coarse)
 
 
+# An answer this far off is a failed registration, not an inaccurate one: it is
+# counted apart so that one failure does not stand in for a tool's spread.
+FAILED_ROT_DEG, FAILED_TRANS_M = 1.0, 0.1
+
+
+def write_scene(gen, d, seed, size, yaw, range_noise, noise_seed):
+    cmd = [gen, d, str(seed), size, str(yaw) if yaw is not None else "-",
+           str(range_noise) if range_noise is not None else "-"]
+    if noise_seed is not None:
+        cmd.append(str(noise_seed))
+    subprocess.run(cmd, check=True, capture_output=True, text=True)
+    return json.load(open(f"{d}/truth.json"))
+
+
+def stats(errs):
+    ok = [e for e in errs if e[0] <= FAILED_ROT_DEG and e[1] <= FAILED_TRANS_M]
+    if not ok:
+        return dict(n=0, failed=len(errs))
+    rot, trans = np.array([e[0] for e in ok]), np.array([e[1] for e in ok])
+    return dict(n=len(ok), failed=len(errs) - len(ok), rot_mean=float(rot.mean()),
+                rot_rms=float(np.sqrt((rot ** 2).mean())), trans_mean=float(trans.mean()),
+                trans_rms=float(np.sqrt((trans ** 2).mean())))
+
+
+def noise_draws(args, seafuse, gen, runs):
+    """Both tools over K range-noise draws of each scene."""
+    o3d_runs = args.open3d_runs if args.open3d_runs is not None else 1
+    base = args.noise_seed if args.noise_seed is not None else 1
+    rows = []
+    for seed, yaw in runs:
+        sf, o3, wins = [], [], [0, 0, 0, 0]
+        for k in range(args.noise_draws):
+            with tempfile.TemporaryDirectory() as d:
+                truth = write_scene(gen, d, seed, args.size, yaw, args.range_noise, base + k)
+                model, soundings = f"{d}/model.ply", f"{d}/soundings.{args.format}"
+                out, wall, cpu, err = run_seafuse(seafuse, model, soundings)
+                s = dict(total=wall, cpu=cpu, failed=err.strip()) if out is None else \
+                    dict(total=wall, cpu=cpu, err=errors(out["transform"], truth))
+                sf.append(s)
+                draw = []
+                for _ in range(max(1, o3d_runs)):
+                    o = run_open3d(model, soundings, args.open3d_voxel)
+                    draw.append(dict(total=o["total"], cpu=o["cpu"], err=errors(o["transform"], truth)))
+                o3.extend(draw)
+                if "err" in s:
+                    # Paired on the draw: seafuse against each Open3D run on it.
+                    for o in draw:
+                        wins[0] += s["err"][0] <= o["err"][0]
+                        wins[1] += s["err"][1] <= o["err"][1]
+                    wins[2] += len(draw)
+                print(json.dumps(dict(seed=seed, yaw_deg=truth["yaw_deg"], noise_seed=base + k,
+                                      seafuse=s, open3d=draw)), flush=True)
+        sfe = [x["err"] for x in sf if "err" in x]
+        rows.append(dict(seed=seed, yaw_deg=truth["yaw_deg"], seafuse=stats(sfe), sf_missing=len(sf) - len(sfe),
+                         open3d=stats([x["err"] for x in o3]), wins=wins,
+                         sf_time=float(np.mean([x["total"] for x in sf])), sf_cpu=float(np.mean([x["cpu"] for x in sf])),
+                         o3_fastest=min(x["total"] for x in o3), o3_time=float(np.mean([x["total"] for x in o3])),
+                         o3_cpu=float(np.mean([x["cpu"] for x in o3]))))
+    print(f"\n{args.noise_draws} range-noise draws per scene (noise seeds {base}..{base + args.noise_draws - 1}), "
+          f"Open3D {max(1, o3d_runs)} run(s) per draw. Rotation in degrees, translation in mm at the wreck; "
+          f"mean / RMS over the draws. Runs off by more than {FAILED_ROT_DEG}° or {FAILED_TRANS_M * 1000:.0f} mm "
+          "count as failed and are left out of mean and RMS. Wins: draws where seafuse's error is at or "
+          "below Open3D's (paired on the same draw). Speed-up: seafuse's mean time against Open3D's fastest run.")
+    print("| seed | yaw ° | seafuse rot mean / RMS | Open3D rot mean / RMS | seafuse trans mean / RMS "
+          "| Open3D trans mean / RMS | wins rot / trans | failed seafuse / Open3D | seafuse s | Open3D s fastest / mean "
+          "| speed-up | CPU s seafuse / Open3D |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        s, o, w = r["seafuse"], r["open3d"], r["wins"]
+        rot = lambda x: f"{x['rot_mean']:.4f} / {x['rot_rms']:.4f}" if x["n"] else "-"
+        tr = lambda x: f"{x['trans_mean'] * 1000:.2f} / {x['trans_rms'] * 1000:.2f}" if x["n"] else "-"
+        print(f"| {r['seed']} | {r['yaw_deg']:.1f} | {rot(s)} | {rot(o)} | {tr(s)} | {tr(o)} "
+              f"| {w[0]}/{w[2]} / {w[1]}/{w[2]} | {s['failed'] + r['sf_missing']} / {o['failed']} "
+              f"| {r['sf_time']:.2f} | {r['o3_fastest']:.2f} / {r['o3_time']:.2f} "
+              f"| {r['o3_fastest'] / r['sf_time']:.1f}× | {r['sf_cpu']:.2f} / {r['o3_cpu']:.2f} |")
+    better = lambda key: [r["seed"] for r in rows if r["seafuse"]["n"] and r["open3d"]["n"]
+                          and r["seafuse"][key] <= r["open3d"][key]]
+    for key in ("rot_mean", "rot_rms", "trans_mean", "trans_rms"):
+        print(f"seafuse at or below Open3D on {key}: {len(better(key))} of {len(rows)} scenes {better(key)}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3])
@@ -112,27 +204,31 @@ def main():
     ap.add_argument("--format", choices=["ply", "xyz"], default="ply",
                     help="soundings file both tools read (the model is always PLY)")
     ap.add_argument("--open3d-voxel", type=float, default=0.4)
-    ap.add_argument("--open3d-runs", type=int, default=3,
+    ap.add_argument("--open3d-runs", type=int, default=None,
                     help="Open3D is not deterministic (its RANSAC draws on threads): "
-                         "run it this many times and compare against its best")
+                         "run it this many times and compare against its best "
+                         "(default 3; 1 per draw with --noise-draws)")
     ap.add_argument("--range-noise", type=float, default=None,
                     help="range noise at nadir, metres (default: the scene's own, 5 cm for large)")
+    ap.add_argument("--noise-seed", type=int, default=None,
+                    help="range-noise draw of its own (default: the scene seed's own draw)")
+    ap.add_argument("--noise-draws", type=int, default=1,
+                    help="K > 1: both tools on K noise draws per scene, mean and RMS errors")
     ap.add_argument("--target", default="target/release")
     args = ap.parse_args()
     seafuse = os.path.join(args.target, "seafuse")
     gen = os.path.join(args.target, "examples", "register_scene")
     runs = [(s, None) for s in args.seeds] + [(s, 180.0) for s in args.yaw_180_seed]
+    if args.noise_draws > 1:
+        return noise_draws(args, seafuse, gen, runs)
+    open3d_runs = args.open3d_runs if args.open3d_runs is not None else 3
     rows = []
     for seed, yaw in runs:
         with tempfile.TemporaryDirectory() as d:
-            cmd = [gen, d, str(seed), args.size, str(yaw) if yaw is not None else "-"]
-            if args.range_noise is not None:
-                cmd.append(str(args.range_noise))
-            subprocess.run(cmd, check=True, capture_output=True, text=True)
-            truth = json.load(open(f"{d}/truth.json"))
+            truth = write_scene(gen, d, seed, args.size, yaw, args.range_noise, args.noise_seed)
             model, soundings = f"{d}/model.ply", f"{d}/soundings.{args.format}"
             sf, sf_wall, sf_cpu, err = run_seafuse(seafuse, model, soundings)
-            o3s = [run_open3d(model, soundings, args.open3d_voxel) for _ in range(max(1, args.open3d_runs))]
+            o3s = [run_open3d(model, soundings, args.open3d_voxel) for _ in range(max(1, open3d_runs))]
             row = dict(seed=seed, yaw_deg=truth["yaw_deg"], offset_m=float(np.linalg.norm(truth["offset"][:2])),
                        model_points=truth["model_points"], soundings=truth["soundings"])
             if sf:

@@ -72,6 +72,11 @@ pub struct SceneParams {
     pub ping_spacing: f64,
     /// Range noise at nadir (1 sigma), metres; grows as 1 / cos(beam angle).
     pub range_noise: f64,
+    /// Where the range-noise draws come from. `None`: the scene's own
+    /// generator, so each scene has one draw tied to its seed. `Some(k)`: a
+    /// generator of their own, so the same wreck, survey and truth can be
+    /// measured over many noise draws (an estimator's spread, not one draw).
+    pub noise_seed: Option<u64>,
     pub drop_half_lines: bool,
     pub crosshatch: bool,
     /// Model frame → sounding frame: yaw (degrees), then offset (metres), then the UTM base.
@@ -101,6 +106,7 @@ impl SceneParams {
             beams: 96,
             ping_spacing: 0.2,
             range_noise: 0.02,
+            noise_seed: None,
             drop_half_lines: false,
             crosshatch: false,
             yaw_deg,
@@ -283,6 +289,10 @@ pub fn generate(p: &SceneParams) -> Scene {
     let directions: &[f64] =
         if p.crosshatch { &[0.0, std::f64::consts::FRAC_PI_2] } else { &[0.0] };
     let mut ping_no = 0u32;
+    // After the line direction the scene's generator draws only range noise,
+    // so a generator of its own changes the draws and nothing else.
+    let mut own_noise =
+        p.noise_seed.map(|k| Rng::new(k.wrapping_mul(0xA24B_AED4_963E_E407) ^ p.seed));
     for &extra in directions {
         let (s, c) = (line_dir + extra).sin_cos();
         let along = [c, s];
@@ -306,7 +316,8 @@ pub fn generate(p: &SceneParams) -> Scene {
                     let Some(t) = cast(&sounding_terrain, [vx, vy, vz], d, p.altitude) else {
                         continue;
                     };
-                    let t = t + p.range_noise / ca * r.normal();
+                    let draw = own_noise.as_mut().unwrap_or(&mut r).normal();
+                    let t = t + p.range_noise / ca * draw;
                     soundings.push([vx + t * d[0], vy + t * d[1], vz + t * d[2]]);
                     pings.push(ping_no as f64);
                     beams.push(b as f64);
@@ -379,4 +390,26 @@ pub fn errors(scene: &Scene, estimate: &[[f64; 4]; 4]) -> (f64, f64) {
     let b = super::transform_point(&scene.truth, scene.wreck_in_soundings);
     let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
     (rot, d)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_noise_seed_redraws_the_noise_and_nothing_else() {
+        let scene = |noise_seed, range_noise| {
+            generate(&SceneParams { noise_seed, range_noise, ..SceneParams::small(3) })
+        };
+        let (own, a, b) = (scene(None, 0.02), scene(Some(1), 0.02), scene(Some(2), 0.02));
+        assert_eq!(a.model.positions, own.model.positions);
+        assert_eq!(a.truth, own.truth);
+        assert_eq!(a.wreck_in_soundings, own.wreck_in_soundings);
+        assert_eq!(a.soundings.len(), own.soundings.len());
+        assert_ne!(a.soundings.positions, own.soundings.positions);
+        assert_ne!(a.soundings.positions, b.soundings.positions);
+        assert_eq!(scene(Some(1), 0.02).soundings.positions, a.soundings.positions);
+        // Without noise the draws do not matter: the same rays hit the same seabed.
+        assert_eq!(scene(Some(1), 0.0).soundings.positions, scene(None, 0.0).soundings.positions);
+    }
 }
