@@ -39,6 +39,9 @@ times and the speed-up against Open3D's fastest run. Open3D runs once per
 draw there unless --open3d-runs is given (its run-to-run spread is part of
 its error). K = 1 without --noise-seed is the single-draw table above.
   python3 daemon/benches/register_vs_open3d.py --noise-draws 3 --seeds 1 2 3 5 6 7 8 --yaw-180-seed 4
+Each draw is also printed as one JSON line; --from-log FILE... prints the
+table from such lines of several runs (say noise seeds 1-3 and, with
+--noise-seed 4, 4-6) without running anything.
 """
 import argparse, json, math, os, resource, subprocess, sys, tempfile, time
 
@@ -142,9 +145,8 @@ def noise_draws(args, seafuse, gen, runs):
     """Both tools over K range-noise draws of each scene."""
     o3d_runs = args.open3d_runs if args.open3d_runs is not None else 1
     base = args.noise_seed if args.noise_seed is not None else 1
-    rows = []
+    records = []
     for seed, yaw in runs:
-        sf, o3, wins = [], [], [0, 0, 0, 0]
         for k in range(args.noise_draws):
             with tempfile.TemporaryDirectory() as d:
                 truth = write_scene(gen, d, seed, args.size, yaw, args.range_noise, base + k)
@@ -152,40 +154,56 @@ def noise_draws(args, seafuse, gen, runs):
                 out, wall, cpu, err = run_seafuse(seafuse, model, soundings)
                 s = dict(total=wall, cpu=cpu, failed=err.strip()) if out is None else \
                     dict(total=wall, cpu=cpu, err=errors(out["transform"], truth))
-                sf.append(s)
                 draw = []
                 for _ in range(max(1, o3d_runs)):
                     o = run_open3d(model, soundings, args.open3d_voxel)
                     draw.append(dict(total=o["total"], cpu=o["cpu"], err=errors(o["transform"], truth)))
-                o3.extend(draw)
-                if "err" in s:
-                    # Paired on the draw: seafuse against each Open3D run on it.
-                    for o in draw:
-                        wins[0] += s["err"][0] <= o["err"][0]
-                        wins[1] += s["err"][1] <= o["err"][1]
-                    wins[2] += len(draw)
-                print(json.dumps(dict(seed=seed, yaw_deg=truth["yaw_deg"], noise_seed=base + k,
-                                      seafuse=s, open3d=draw)), flush=True)
+                rec = dict(seed=seed, yaw_deg=truth["yaw_deg"], noise_seed=base + k, seafuse=s, open3d=draw)
+                records.append(rec)
+                print(json.dumps(rec), flush=True)
+    summarise(records)
+
+
+def summarise(records):
+    """The per-scene table from per-draw records (this run's, or JSON lines
+    logged by earlier runs: --from-log merges runs over other noise seeds)."""
+    scenes = {}
+    for rec in records:
+        scenes.setdefault((rec["seed"], round(rec["yaw_deg"], 6)), []).append(rec)
+    rows = []
+    for (seed, yaw), recs in scenes.items():
+        sf = [r["seafuse"] for r in recs]
+        o3 = [o for r in recs for o in r["open3d"]]
+        wins = [0, 0, 0]
+        for r in recs:
+            if "err" in r["seafuse"]:
+                # Paired on the draw: seafuse against each Open3D run on it.
+                for o in r["open3d"]:
+                    wins[0] += r["seafuse"]["err"][0] <= o["err"][0]
+                    wins[1] += r["seafuse"]["err"][1] <= o["err"][1]
+                wins[2] += len(r["open3d"])
         sfe = [x["err"] for x in sf if "err" in x]
-        rows.append(dict(seed=seed, yaw_deg=truth["yaw_deg"], seafuse=stats(sfe), sf_missing=len(sf) - len(sfe),
-                         open3d=stats([x["err"] for x in o3]), wins=wins,
+        rows.append(dict(seed=seed, yaw_deg=yaw, draws=sorted(r["noise_seed"] for r in recs),
+                         seafuse=stats(sfe), sf_missing=len(sf) - len(sfe),
+                         open3d=stats([x["err"] for x in o3]), o3_runs=len(o3), wins=wins,
                          sf_time=float(np.mean([x["total"] for x in sf])), sf_cpu=float(np.mean([x["cpu"] for x in sf])),
                          o3_fastest=min(x["total"] for x in o3), o3_time=float(np.mean([x["total"] for x in o3])),
                          o3_cpu=float(np.mean([x["cpu"] for x in o3]))))
-    print(f"\n{args.noise_draws} range-noise draws per scene (noise seeds {base}..{base + args.noise_draws - 1}), "
-          f"Open3D {max(1, o3d_runs)} run(s) per draw. Rotation in degrees, translation in mm at the wreck; "
-          f"mean / RMS over the draws. Runs off by more than {FAILED_ROT_DEG}° or {FAILED_TRANS_M * 1000:.0f} mm "
-          "count as failed and are left out of mean and RMS. Wins: draws where seafuse's error is at or "
-          "below Open3D's (paired on the same draw). Speed-up: seafuse's mean time against Open3D's fastest run.")
-    print("| seed | yaw ° | seafuse rot mean / RMS | Open3D rot mean / RMS | seafuse trans mean / RMS "
-          "| Open3D trans mean / RMS | wins rot / trans | failed seafuse / Open3D | seafuse s | Open3D s fastest / mean "
-          "| speed-up | CPU s seafuse / Open3D |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    draws = sorted({n for r in rows for n in r["draws"]})
+    print(f"\n{len(draws)} range-noise draws per scene (noise seeds {draws}). Rotation in degrees, translation "
+          f"in mm at the wreck; mean / RMS over the draws (Open3D: over all its runs). Runs off by more than "
+          f"{FAILED_ROT_DEG}° or {FAILED_TRANS_M * 1000:.0f} mm count as failed and are left out of mean and RMS. "
+          "Wins: Open3D runs whose error is at or above seafuse's on the same draw. "
+          "Speed-up: seafuse's mean time against Open3D's fastest run.")
+    print("| seed | yaw ° | draws | seafuse rot mean / RMS | Open3D rot mean / RMS | seafuse trans mean / RMS "
+          "| Open3D trans mean / RMS | seafuse wins rot / trans | failed seafuse / Open3D | seafuse s "
+          "| Open3D s fastest / mean | speed-up | CPU s seafuse / Open3D |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     for r in rows:
         s, o, w = r["seafuse"], r["open3d"], r["wins"]
         rot = lambda x: f"{x['rot_mean']:.4f} / {x['rot_rms']:.4f}" if x["n"] else "-"
         tr = lambda x: f"{x['trans_mean'] * 1000:.2f} / {x['trans_rms'] * 1000:.2f}" if x["n"] else "-"
-        print(f"| {r['seed']} | {r['yaw_deg']:.1f} | {rot(s)} | {rot(o)} | {tr(s)} | {tr(o)} "
+        print(f"| {r['seed']} | {r['yaw_deg']:.1f} | {len(r['draws'])} | {rot(s)} | {rot(o)} | {tr(s)} | {tr(o)} "
               f"| {w[0]}/{w[2]} / {w[1]}/{w[2]} | {s['failed'] + r['sf_missing']} / {o['failed']} "
               f"| {r['sf_time']:.2f} | {r['o3_fastest']:.2f} / {r['o3_time']:.2f} "
               f"| {r['o3_fastest'] / r['sf_time']:.1f}× | {r['sf_cpu']:.2f} / {r['o3_cpu']:.2f} |")
@@ -214,8 +232,18 @@ def main():
                     help="range-noise draw of its own (default: the scene seed's own draw)")
     ap.add_argument("--noise-draws", type=int, default=1,
                     help="K > 1: both tools on K noise draws per scene, mean and RMS errors")
+    ap.add_argument("--from-log", nargs="+", default=None,
+                    help="print the --noise-draws table from the per-draw JSON lines of earlier runs "
+                         "(e.g. two runs over noise seeds 1-3 and 4-6), running nothing")
     ap.add_argument("--target", default="target/release")
     args = ap.parse_args()
+    if args.from_log:
+        records = []
+        for path in args.from_log:
+            for line in open(path):
+                if line.startswith("{") and '"noise_seed"' in line:
+                    records.append(json.loads(line))
+        return summarise(records)
     seafuse = os.path.join(args.target, "seafuse")
     gen = os.path.join(args.target, "examples", "register_scene")
     runs = [(s, None) for s in args.seeds] + [(s, 180.0) for s in args.yaw_180_seed]
