@@ -2,7 +2,7 @@
 //! scenes, beside what least squares predicts for it: is the spread left
 //! over the estimator's (its weighting, its model surface), or the noise's?
 //!
-//! cargo run --release -p seafuse --example register_spread -- [DRAWS] [SEED ...] [--yaw-180 SEED ...]
+//! cargo run --release -p seafuse --example register_spread -- [DRAWS] [SEED ...] [--yaw-180 SEED ...] [--range-noise M]
 //!
 //! Each scene is `register_scene`'s large one (the Open3D side-by-side's),
 //! redrawn with noise seeds 1..=DRAWS. Per draw it prints the error's
@@ -47,13 +47,15 @@ struct Draw {
 fn main() -> Result<(), Box<dyn std::error::Error>> {
     let mut args = std::env::args().skip(1);
     let draws: u64 = args.next().map(|s| s.parse()).transpose()?.unwrap_or(3);
-    let (mut seeds, mut flipped) = (Vec::new(), false);
-    for a in args {
-        if a == "--yaw-180" {
-            flipped = true;
-            continue;
+    let (mut seeds, mut flipped, mut range_noise) = (Vec::new(), false, None);
+    while let Some(a) = args.next() {
+        match a.as_str() {
+            "--yaw-180" => flipped = true,
+            "--range-noise" => {
+                range_noise = Some(args.next().ok_or("--range-noise needs metres")?.parse::<f64>()?)
+            }
+            _ => seeds.push((a.parse::<u64>()?, flipped)),
         }
-        seeds.push((a.parse::<u64>()?, flipped));
     }
     if seeds.is_empty() {
         seeds = vec![(1, false), (2, false), (3, false)];
@@ -68,6 +70,9 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
                 p.yaw_deg = 180.0;
             }
             p.noise_seed = Some(k);
+            if let Some(noise) = range_noise {
+                p.range_noise = noise;
+            }
             let scene = testscene::generate(&p);
             let model = PreparedModel::new(&scene.model, &params)?;
             let reg = registration::register(&model, &scene.soundings, &params)?;
