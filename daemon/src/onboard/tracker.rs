@@ -5,7 +5,12 @@
 //! data time) → `lost` (no accepted update for `lost_after_s`, or
 //! `lost_after_rejections` rejections in a row) → `tracking` again when a
 //! refinement from the held correction, or failing that a cold
-//! registration, passes the gates.
+//! registration, passes the gates. A prediction whose uncertainty has
+//! outgrown the refinement's reach (the navigation alone, or a correction
+//! held through a long loss) is not trusted to say where the refinement
+//! settles: the answer must then be the only one within the prediction's
+//! 3σ, agree with a cold search made without it, or be found again by the
+//! next attempt.
 //!
 //! A correction `C` maps raw georeferenced soundings (easting, northing,
 //! z up) to corrected ones: `C = P · T`, with `T` the registration (raw →
@@ -128,6 +133,18 @@ struct Accepted {
     rate_var: f64,
 }
 
+/// An acquisition from an untrusted prediction waiting for the next attempt to confirm it.
+#[derive(Debug, Clone)]
+struct Pending {
+    time_ns: i64,
+    /// The candidate as measured (before blending with the held correction).
+    correction: Matrix4<f64>,
+    /// Its measurement covariance (the inflated ICP one).
+    covariance: Matrix6<f64>,
+    rate: Vector3<f64>,
+    rate_var: f64,
+}
+
 /// The pure tracker. Feed it every filtered swath in ping order.
 pub struct Tracker {
     config: OnboardConfig,
@@ -150,6 +167,11 @@ pub struct Tracker {
     first_ns: Option<i64>,
     /// The placement came from the first acquisition (no prior to gate against).
     anchored: bool,
+    /// The last unconfirmed acquisition's answer, awaiting the next attempt.
+    pending: Option<Pending>,
+    /// Data time of the attempt before the one running: a pending answer
+    /// confirms only if it came from there.
+    previous_attempt_ns: Option<i64>,
 }
 
 /// A registration outcome before the gates.
@@ -161,6 +183,9 @@ struct Candidate {
     rate: Option<(Vector3<f64>, f64)>,
     /// The normal equations at the correction, when the drift fit needed them already.
     information: Option<Information>,
+    /// An acquisition from an untrusted prediction that nothing in this
+    /// attempt confirmed: applied only if the next attempt finds it again.
+    unconfirmed: bool,
 }
 
 impl Tracker {
@@ -194,6 +219,8 @@ impl Tracker {
             last_update: None,
             first_ns: None,
             anchored: false,
+            pending: None,
+            previous_attempt_ns: None,
         }
     }
 
@@ -257,7 +284,7 @@ impl Tracker {
         if self.last_attempt_ns.is_some_and(|t| now - t < period) {
             return None;
         }
-        self.last_attempt_ns = Some(now);
+        self.previous_attempt_ns = self.last_attempt_ns.replace(now);
         let u = self.update(now);
         self.last_update = Some(u.clone());
         Some(u)
@@ -281,17 +308,7 @@ impl Tracker {
         let age = |t: i64| (t - now) as f64 * 1e-9;
         let mut over = Vec::new();
         match &self.placement {
-            Some(p) => {
-                let to_model = p.try_inverse().unwrap_or_else(Matrix4::identity) * predicted;
-                let o = self.model.origin;
-                for mp in self.map.points() {
-                    let q = deskew(&mp.position, mp.time_utc_ns);
-                    let m = apply(&to_model, &Vector3::from(q));
-                    if self.model.heights.near(m.x - o[0], m.y - o[1]) {
-                        over.push((q, age(mp.time_utc_ns)));
-                    }
-                }
-            }
+            Some(p) => over = self.over_model(p, &predicted, &rate, now),
             // Unplaced: nothing tells where the model is until it is found.
             None => over.extend(
                 self.map
@@ -322,7 +339,8 @@ impl Tracker {
         let ages: Vec<f64> = picked.iter().map(|p| p.1).collect();
         let cloud = PointCloud::from_positions(picked.into_iter().map(|p| p.0).collect());
         let start = std::time::Instant::now();
-        let candidate = self.register(&cloud, &predicted).map(|c| {
+        let trusted = self.prediction_trusted(now);
+        let candidate = self.register(&cloud, &predicted, &rate, now, trusted).map(|c| {
             if self.config.fit_drift_rate
                 && self.config.deskew
                 && let Some(p) = self.placement
@@ -331,6 +349,17 @@ impl Tracker {
             } else {
                 c
             }
+        });
+        // Judged on the soundings the candidate itself puts over the model:
+        // on the prediction's selection, a fit that drags the edge of the
+        // swath onto the model scores better than the right answer there,
+        // which leaves part of that selection off the model.
+        let candidate = candidate.map(|c| match &self.placement {
+            Some(p) => {
+                let metrics = self.metrics_under(p, &c.correction, &rate, now, &c.metrics);
+                Candidate { metrics, ..c }
+            }
+            None => c,
         });
         let seconds = start.elapsed().as_secs_f64();
         let base = Update { seconds, ..base };
@@ -348,6 +377,85 @@ impl Tracker {
             }
         };
         self.judge(now, c, &cloud, &predicted, base)
+    }
+
+    /// The map's soundings, deskewed to `now` at `rate`, that `correction`
+    /// puts over the model's footprint, each with its age (seconds, negative).
+    fn over_model(
+        &self,
+        placement: &Matrix4<f64>,
+        correction: &Matrix4<f64>,
+        rate: &Vector3<f64>,
+        now: i64,
+    ) -> Vec<([f64; 3], f64)> {
+        let to_model = inverse(placement) * correction;
+        let o = self.model.origin;
+        let mut over = Vec::new();
+        for mp in self.map.points() {
+            let age = (mp.time_utc_ns - now) as f64 * 1e-9;
+            let p = mp.position;
+            let q = [p[0] + rate.x * age, p[1] + rate.y * age, p[2] + rate.z * age];
+            let m = apply(&to_model, &Vector3::from(q));
+            if self.model.heights.near(m.x - o[0], m.y - o[1]) {
+                over.push((q, age));
+            }
+        }
+        over
+    }
+
+    /// The registration's figures again, on the soundings `correction`
+    /// puts over the model (the same fixed-stride cap as the registered
+    /// cloud, the same correspondence distance: three inlier RMSEs, at
+    /// least a voxel, within four voxels of a model point).
+    fn metrics_under(
+        &self,
+        placement: &Matrix4<f64>,
+        correction: &Matrix4<f64>,
+        rate: &Vector3<f64>,
+        now: i64,
+        registered: &registration::metrics::Metrics,
+    ) -> registration::metrics::Metrics {
+        let Some(level) = self.model.levels.first() else { return *registered };
+        let over = self.over_model(placement, correction, rate, now);
+        let stride = over.len().div_ceil(self.config.max_update_soundings.max(1)).max(1);
+        let to_model = inverse(placement);
+        let rot = placement.fixed_view::<3, 3>(0, 0).into_owned();
+        let o = Vector3::from(self.model.origin);
+        let threshold = (3.0 * registered.inlier_rmse).max(level.voxel);
+        let footprint2 = (4.0 * level.voxel).powi(2) as f32;
+        let (mut soundings, mut matched, mut ssr) = (0usize, 0usize, 0.0);
+        for (q, _) in over.iter().step_by(stride) {
+            soundings += 1;
+            let c = apply(correction, &Vector3::from(*q));
+            let m = apply(&to_model, &c) - o;
+            let Some((i, d2)) = level.columns.nearest(&[m.x as f32, m.y as f32, m.z as f32]) else {
+                continue;
+            };
+            if d2 > footprint2 {
+                continue;
+            }
+            let near = d2 <= (threshold * threshold) as f32;
+            let (Some(p), Some(nl)) = (level.points.get(i), level.normals.get(i)) else { continue };
+            let p_utm =
+                apply(placement, &(Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) + o));
+            let Some(n) =
+                (rot * Vector3::new(nl[0] as f64, nl[1] as f64, nl[2] as f64)).try_normalize(1e-12)
+            else {
+                continue;
+            };
+            let r = n.dot(&(c - p_utm));
+            if near && r.abs() <= threshold {
+                matched += 1;
+                ssr += r * r;
+            }
+        }
+        registration::metrics::Metrics {
+            fitness: if soundings > 0 { matched as f64 / soundings as f64 } else { 0.0 },
+            inlier_rmse: if matched > 0 { (ssr / matched as f64).sqrt() } else { 0.0 },
+            correspondences: matched,
+            soundings,
+            ..*registered
+        }
     }
 
     fn base_update(&self, now: i64, overlap: usize) -> Update {
@@ -379,10 +487,17 @@ impl Tracker {
 
     /// Warm refinement from the prediction when one exists; a cold
     /// registration when there is none or the warm one fails while lost.
+    /// A prediction off by more than the refinement reaches (`trusted`
+    /// false: searching or lost long enough) is no evidence for where the
+    /// refinement settles, so then the cold search runs without it and a
+    /// warm answer counts only where the cold one agrees.
     fn register(
         &mut self,
         cloud: &PointCloud,
         predicted: &Matrix4<f64>,
+        rate: &Vector3<f64>,
+        now: i64,
+        trusted: bool,
     ) -> Result<Candidate, RegistrationError> {
         let to_corrected = |reg: &registration::Registration, placement: &Option<Matrix4<f64>>| {
             let t = Matrix4::from_fn(|i, j| reg.transform[i][j]);
@@ -394,10 +509,16 @@ impl Tracker {
         // A placed model gives a prior (the navigation, or the held
         // correction): refine from it first. Only while searching or lost
         // does a failed refinement fall back to the cold search.
+        let tracking = self.state == TrackState::Tracking;
+        if !tracking
+            && !trusted
+            && let Some(p) = self.placement
+        {
+            return self.register_untrusted(cloud, predicted, &p, rate, now);
+        }
         if let Some(p) = &self.placement {
             let initial = to_rows(&(inverse(p) * predicted));
             let warm = registration::refine(&self.model, cloud, &initial, &self.params);
-            let tracking = self.state == TrackState::Tracking;
             match warm {
                 Ok(reg) if tracking || self.passes_quality(&reg.metrics) => {
                     let correction = to_corrected(&reg, &self.placement);
@@ -407,6 +528,7 @@ impl Tracker {
                         metrics: reg.metrics,
                         rate: None,
                         information: None,
+                        unconfirmed: false,
                     });
                 }
                 Err(e) if tracking => return Err(e),
@@ -429,7 +551,102 @@ impl Tracker {
             metrics: reg.metrics,
             rate: None,
             information: None,
+            unconfirmed: false,
         })
+    }
+
+    /// An acquisition from a prediction too old to trust. The cold search
+    /// runs without the prior among its candidates (at the model's edge
+    /// the prior, refined where it stands, can verify best in the wrong
+    /// place). A warm refinement that lands where the cold search did is
+    /// the same minimum found from two independent starts: taken at once.
+    /// Otherwise the better of the two, each scored on the soundings it
+    /// puts over the model, waits for the next attempt to find it again.
+    fn register_untrusted(
+        &self,
+        cloud: &PointCloud,
+        predicted: &Matrix4<f64>,
+        placement: &Matrix4<f64>,
+        rate: &Vector3<f64>,
+        now: i64,
+    ) -> Result<Candidate, RegistrationError> {
+        let corrected = |reg: &registration::Registration, kind: &'static str| {
+            let correction = placement * Matrix4::from_fn(|i, j| reg.transform[i][j]);
+            let metrics = self.metrics_under(placement, &correction, rate, now, &reg.metrics);
+            Candidate {
+                kind,
+                correction,
+                metrics,
+                rate: None,
+                information: None,
+                unconfirmed: true,
+            }
+        };
+        let refine_from = |start: &Matrix4<f64>| {
+            let initial = to_rows(&(inverse(placement) * start));
+            registration::refine(&self.model, cloud, &initial, &self.params)
+                .map(|r| corrected(&r, "refine"))
+        };
+        let centre = self.centre.unwrap_or_else(|| Vector3::from(cloud.centre()));
+        // Two starts that settle in the same minimum differ by far less
+        // than a voxel; neighbouring minima lie voxels apart.
+        let voxel = self.model.levels.first().map_or(self.model.voxel, |l| l.voxel);
+        let same = |a: &Candidate, b: &Candidate| {
+            (apply(&a.correction, &centre) - apply(&b.correction, &centre)).norm() <= voxel
+        };
+        let warm = refine_from(predicted);
+        // The prior puts the answer within 3σ of the prediction: when
+        // refinements started at that distance either side, east and north,
+        // all settle where the one from the prediction did, the data have
+        // one answer there, whatever the start.
+        if let Ok(w) = &warm
+            && self.quality_problem(&w.metrics).is_none()
+        {
+            let reach = 3.0 * self.prediction_sigma(now);
+            let unique = [(1.0, 0.0), (-1.0, 0.0), (0.0, 1.0), (0.0, -1.0)].iter().all(|(e, n)| {
+                let mut shift = Matrix4::identity();
+                shift[(0, 3)] = e * reach;
+                shift[(1, 3)] = n * reach;
+                refine_from(&(shift * predicted)).is_ok_and(|o| same(&o, w))
+            });
+            if unique {
+                return warm.map(|w| Candidate { unconfirmed: false, ..w });
+            }
+        }
+        let params = Params { prior: None, ..self.params };
+        let cold =
+            registration::register(&self.model, cloud, &params).map(|r| corrected(&r, "acquire"));
+        let (cold, warm) = match (cold, warm) {
+            (Ok(c), Ok(w)) => (c, w),
+            (Ok(c), Err(_)) => return Ok(c),
+            (Err(_), Ok(w)) => return Ok(w),
+            (Err(e), Err(_)) => return Err(e),
+        };
+        if same(&warm, &cold) {
+            return Ok(Candidate { unconfirmed: false, ..warm });
+        }
+        let score = |c: &Candidate| {
+            if self.quality_problem(&c.metrics).is_none() { c.metrics.fitness } else { -1.0 }
+        };
+        Ok(if score(&warm) >= score(&cold) { warm } else { cold })
+    }
+
+    /// The held correction's uncertainty since its update (or the
+    /// navigation's since the dive began), horizontal σ in metres.
+    fn prediction_sigma(&self, now: i64) -> f64 {
+        let since = self.last.as_ref().map_or(self.first_ns.unwrap_or(now), |a| a.time_ns);
+        let growth = self.process_noise(((now - since) as f64 * 1e-9).max(0.0));
+        let held = self.last.as_ref().map_or(growth, |a| a.covariance + growth);
+        held[(0, 0)].max(held[(1, 1)]).max(0.0).sqrt()
+    }
+
+    /// Whether a warm refinement from the prediction can be trusted to
+    /// find the right minimum: it starts on the model's second level with
+    /// correspondences out to three of its voxels, so the prediction must
+    /// lie within that at 3σ.
+    fn prediction_trusted(&self, now: i64) -> bool {
+        let reach = self.model.levels.get(1).or(self.model.levels.first()).map_or(0.0, |l| l.voxel);
+        3.0 * self.prediction_sigma(now) <= 3.0 * reach
     }
 
     fn passes_quality(&self, m: &registration::metrics::Metrics) -> bool {
@@ -564,6 +781,52 @@ impl Tracker {
                 return u;
             }
         }
+        // An answer from an untrusted prediction is applied only when
+        // the attempt before it found the same correction: one answer at the
+        // edge of the model can verify best in the wrong place, and once
+        // applied every refinement after it starts there. The two are
+        // compared under the constant-velocity model (the earlier one
+        // carried forward at its fitted rate), within both measurements'
+        // covariances and the rate's.
+        if c.unconfirmed {
+            let rate = c.rate.unwrap_or((Vector3::zeros(), self.config.drift_mps.powi(2)));
+            let confirmed = self.pending.take().and_then(|p| {
+                if self.previous_attempt_ns != Some(p.time_ns) {
+                    return None;
+                }
+                let dt = (now - p.time_ns) as f64 * 1e-9;
+                let mut carried = Matrix4::identity();
+                carried.fixed_view_mut::<3, 1>(0, 3).copy_from(&(p.rate * dt));
+                let d = log_about(&(c.correction * inverse(&(carried * p.correction))), &centre);
+                let v = p.rate_var * dt * dt;
+                let drift = Matrix6::from_diagonal(&Vector6::new(v, v, 0.0, 0.0, 0.0, 0.0));
+                let both = basis.transpose() * (p.covariance + measured_cov + drift) * &basis;
+                let db = basis.transpose() * (proj * d.vector);
+                let s = both.try_inverse()?;
+                Some((db.transpose() * s * &db)[(0, 0)].max(0.0).sqrt())
+            });
+            if !confirmed.is_some_and(|x| x <= self.config.jump_gate_sigma) {
+                self.pending = Some(Pending {
+                    time_ns: now,
+                    correction: c.correction,
+                    covariance: measured_cov,
+                    rate: clamp_rate(rate.0, self.config.drift_mps),
+                    rate_var: rate.1,
+                });
+                self.counts.rejected_jump += 1;
+                self.reject();
+                u.state = self.state;
+                u.reason = Some(match confirmed {
+                    Some(x) => format!(
+                        "acquisition: {x:.1} sigma from the previous attempt's answer (gate {}); awaiting a second consistent answer",
+                        self.config.jump_gate_sigma
+                    ),
+                    None => "acquisition: awaiting a second consistent answer".into(),
+                });
+                return u;
+            }
+        }
+        self.pending = None;
         // Accepted.
         if self.state != TrackState::Tracking {
             self.counts.acquisitions += 1;
@@ -602,11 +865,27 @@ impl Tracker {
     }
 
     fn process_noise(&self, dt: f64) -> Matrix6<f64> {
+        let c = &self.config;
         // Never less than one update period of drift: the ICP covariance
         // alone ignores correlated residuals and is optimistic.
-        let dt = dt.max(1.0 / self.config.rate_hz);
-        let t = (self.config.drift_mps * dt).powi(2);
-        let r = (self.config.drift_deg_per_s.to_radians() * dt).powi(2);
+        let dt = dt.max(1.0 / c.rate_hz);
+        let floor = (c.drift_mps / c.rate_hz).powi(2);
+        let most = (c.drift_mps * dt).powi(2);
+        // Held at a fitted rate, the correction errs by the rate's error
+        // times the time carried plus the rate's random walk integrated;
+        // past `max_extrapolation_s` it is held still while the drift goes
+        // on, at up to `drift_mps`. Never more than `drift_mps` the whole time.
+        let t = match &self.last {
+            Some(a) => {
+                let carried = dt.min(c.max_extrapolation_s);
+                let still = dt - carried;
+                let walk = c.drift_rate_sigma_mps.powi(2) * carried.powi(3) / 3.0;
+                (a.rate_var * carried * carried + walk + (c.drift_mps * still).powi(2))
+                    .clamp(floor, most)
+            }
+            None => most,
+        };
+        let r = (c.drift_deg_per_s.to_radians() * dt).powi(2);
         Matrix6::from_diagonal(&Vector6::new(t, t, t, r, r, r))
     }
 
@@ -711,11 +990,14 @@ impl Tracker {
         }
     }
 
-    /// The last accepted correction carried forward at the drift rate.
+    /// The last accepted correction carried forward at the drift rate, no
+    /// further than `max_extrapolation_s` (the rule soundings are corrected
+    /// by, [`Tracker::correction_at`]): a rate held through a long loss
+    /// would otherwise carry the prediction off the site.
     fn predicted(&self, now: i64, rate: &Vector3<f64>) -> Matrix4<f64> {
         match &self.last {
             Some(a) => {
-                let dt = (now - a.time_ns) as f64 * 1e-9;
+                let dt = self.extrapolation_s(now - a.time_ns);
                 let mut shift = Matrix4::identity();
                 shift.fixed_view_mut::<3, 1>(0, 3).copy_from(&(rate * dt));
                 shift * a.correction
