@@ -46,6 +46,13 @@ struct Run {
 
 /// `depth_bias`: added to the navigated depth (positive deeper).
 fn simulate(s: Scenario, depth_bias: f64) -> Run {
+    simulate_with(s, depth_bias, |_| [0.0, 0.0])
+}
+
+/// `nav_jump(seconds)`: added to the navigated easting and northing at
+/// that data time (an INS re-initialised off its track, a DVL dropout),
+/// on top of the simulated drift; a rigid correction must remove it too.
+fn simulate_with(s: Scenario, depth_bias: f64, nav_jump: impl Fn(f64) -> [f64; 2]) -> Run {
     let sim = Simulation::new(s).unwrap();
     let ins = sim.ins();
     let mut pings = Vec::with_capacity(sim.ping_count());
@@ -55,8 +62,11 @@ fn simulate(s: Scenario, depth_bias: f64) -> Run {
         let err = ins[k].1;
         // The drift of the INS sample the ping is navigated with, so that
         // `nav_only - drifted` is that sample's white noise alone.
-        let drift = sim.drift_utm(err.utc_ns);
-        pings.push(navigated(&sim, &ping.beams, &truth, err, drift, depth_bias));
+        let [de, dn] = sim.drift_utm(err.utc_ns);
+        let [je, jn] = nav_jump((truth.utc_ns - sim.start_utc_ns) as f64 * 1e-9);
+        let jump = [je, jn];
+        let drift = [de + je, dn + jn];
+        pings.push(navigated(&sim, &ping.beams, &truth, err, drift, jump, depth_bias));
     }
     let pg = seafuse_sim::photogrammetry::generate(&sim.scenario, &sim.world, &sim.grid);
     let mut model = PointCloud::from_positions(
@@ -74,11 +84,12 @@ fn navigated(
     truth: &PingTruth,
     err: seafuse_sim::truth::InsTruth,
     drift: [f64; 2],
+    jump: [f64; 2],
     depth_bias: f64,
 ) -> Ping {
     let j = sim.grid.jacobian;
-    let de = j[0][0] * err.error_east + j[0][1] * err.error_north;
-    let dn = j[1][0] * err.error_east + j[1][1] * err.error_north;
+    let de = j[0][0] * err.error_east + j[0][1] * err.error_north + jump[0];
+    let dn = j[1][0] * err.error_east + j[1][1] * err.error_north + jump[1];
     let [se, sn, sd] = truth.sonar_utm;
     let (sa, ca) = err.error_heading.sin_cos();
     let mut soundings = Vec::with_capacity(beams.len());
@@ -488,6 +499,99 @@ fn loses_the_model_between_lines_and_reacquires() {
     let u = &tr.updates[lost];
     assert!(!u.accepted);
     summary("nominal with losses", &run, &tr);
+}
+
+/// Own error of the wreck soundings pinged in `[from, until)` seconds,
+/// under the correction in force.
+fn own_errors_between(run: &Run, tr: &Track, from: f64, until: f64) -> Vec<f64> {
+    let mut own = Vec::new();
+    for (p, c) in run.pings.iter().zip(&tr.in_force) {
+        let t = secs(run, p.swath.time_utc_ns);
+        let (Some(c), true) = (c, t >= from && t < until) else { continue };
+        for ((tt, w), d) in p.truth.iter().zip(&p.on_wreck).zip(&p.drifted) {
+            if let (Some(tt), true) = (tt, *w) {
+                own.push(dist(tracker::transform(c, *d), *tt));
+            }
+        }
+    }
+    own
+}
+
+/// The navigation jumps 2.5 m while the vehicle is off the model (between
+/// the first and second passes), so the correction held through the loss
+/// is 2.5 m wrong when it returns. A refinement from it settles in the
+/// nearest ripple or plating and can pass the quality gate there; the
+/// re-acquisition must instead find the wreck where it is, and every
+/// correction accepted over the second and third passes must be right.
+#[test]
+fn a_return_after_the_navigation_jumped_reacquires_the_right_correction() {
+    let run = simulate_with(short(scenario("nominal"), 95.0), 0.0, |t| {
+        if t >= 38.0 { [1.5, -2.0] } else { [0.0, 0.0] }
+    });
+    let config = OnboardConfig { lost_after_s: 4.0, ..quick() };
+    let mut t = tracker_for(&run, true, config);
+    let tr = track(&run, &mut t);
+    assert!(t.counts().losses >= 1, "{:?}", t.counts());
+    let back = tr
+        .updates
+        .iter()
+        .find(|u| u.accepted && secs(&run, u.time_utc_ns) > 38.0)
+        .expect("re-acquired after the jump");
+    let mut own = own_errors_between(&run, &tr, secs(&run, back.time_utc_ns), 95.0);
+    let (median, p95) = (percentile(&mut own, 0.5), percentile(&mut own, 0.95));
+    println!(
+        "navigation jump: re-acquired at {:.2} s ({}); own error after: median {median:.4} m, p95 {p95:.4} m over {} soundings; {:?}",
+        secs(&run, back.time_utc_ns),
+        back.kind,
+        own.len(),
+        t.counts()
+    );
+    assert!(own.len() > 1000, "the second and third passes are scored");
+    assert!(median < 0.02 && p95 < 0.05, "median {median} m, p95 {p95} m");
+}
+
+/// The navigation is 2.5 m off from the dive's start (a surface fix that
+/// far out): the first acquisition must find the wreck, not the ripple
+/// nearest the navigation.
+#[test]
+fn a_navigation_far_off_at_the_first_pass_acquires_the_right_correction() {
+    let run = simulate_with(short(scenario("nominal"), 30.0), 0.0, |_| [1.5, -2.0]);
+    let mut t = tracker_for(&run, true, quick());
+    let tr = track(&run, &mut t);
+    let first = tr.updates.iter().find(|u| u.accepted).expect("acquired");
+    let mut own = own_errors_between(&run, &tr, secs(&run, first.time_utc_ns), 30.0);
+    let (median, p95) = (percentile(&mut own, 0.5), percentile(&mut own, 0.95));
+    println!(
+        "navigation 2.5 m off: acquired at {:.2} s ({}); own error after: median {median:.4} m, p95 {p95:.4} m; {:?}",
+        secs(&run, first.time_utc_ns),
+        first.kind,
+        t.counts()
+    );
+    assert!(first.time_utc_ns <= first_pass_end(&run) + 2_000_000_000);
+    assert!(median < 0.02 && p95 < 0.05, "median {median} m, p95 {p95} m");
+}
+
+/// Attempts come on whole pings, not exactly one period apart: with pings
+/// 0.25 s apart (every 5th of the simulated 20 Hz) against updates due
+/// every 1/7 s, each attempt is 0.25 s after the last (more than one and a
+/// half periods), and an acquisition must still be confirmed by the
+/// attempt after it.
+#[test]
+fn pings_slower_than_the_update_rate_still_acquire() {
+    let run = simulate(short(scenario("nominal"), 30.0), 0.0);
+    let config = OnboardConfig {
+        rate_hz: 7.0,
+        min_overlap_soundings: 3000,
+        max_update_soundings: 6000,
+        ..OnboardConfig::default()
+    };
+    let mut t = tracker_for(&run, true, config);
+    let updates: Vec<Update> =
+        run.pings.iter().step_by(5).filter_map(|p| t.push(&p.swath)).collect();
+    let attempted = updates.iter().filter(|u| u.kind != "none").count();
+    println!("pings 0.25 s apart: {attempted} attempts, {:?}", t.counts());
+    assert!(attempted >= 2, "{:?}", t.counts());
+    assert!(t.counts().accepted >= 1, "never acquired: {:?}", t.counts());
 }
 
 #[test]
