@@ -799,3 +799,41 @@ fn no_accepted_update_makes_the_wreck_worse_over_20_seeds_per_scenario() {
         assert_eq!(r.late, 0, "{name}");
     }
 }
+
+/// Refitting the same map says nothing new about the drift rate, so its
+/// σ must not shrink: the map is refitted every update from nearly the same
+/// soundings, and taking the previous update's rate as the next one's prior
+/// counts them again each time (the σ collapses while the mean is still
+/// the first seconds' error). Swaths with no soundings after the first
+/// accepted update on the hard scenario's first pass leave the map as it was.
+#[test]
+fn refitting_the_same_map_does_not_sharpen_the_drift_rate() {
+    let run = simulate(short(scenario("hard"), 20.0), 0.0);
+    let mut t = tracker_for(&run, true, OnboardConfig::default());
+    let mut last = None;
+    for p in &run.pings {
+        if t.push(&p.swath).is_some_and(|u| u.accepted) {
+            last = Some(p.swath.clone());
+            break;
+        }
+    }
+    let swath = last.expect("an accepted update on the first pass");
+    let mut sigma = Vec::new();
+    for k in 1..=5 {
+        let empty = Swath {
+            time_utc_ns: swath.time_utc_ns + k * 500_000_000,
+            soundings: Vec::new(),
+            ..swath.clone()
+        };
+        let u = t.push(&empty).expect("an update is due");
+        assert!(u.accepted, "{:?}", u.reason);
+        sigma.push(t.drift_rate_estimate().expect("a drift rate").1.sqrt());
+    }
+    println!("drift rate sigma, refitted: {sigma:.4?} m/s");
+    // The first refit may still move: it is deskewed with the rate just
+    // fitted, which changes the residuals and so the data's weight.
+    let settled = sigma[0];
+    for s in &sigma[1..] {
+        assert!(*s >= 0.9 * settled, "sigma {s:.4} from {settled:.4} m/s: {sigma:.4?}");
+    }
+}
