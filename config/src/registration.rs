@@ -359,9 +359,8 @@ pub struct OnboardConfig {
     /// Either way the rate is estimated only with `deskew` on (without it
     /// corrections are held, not carried forward).
     pub fit_drift_rate: bool,
-    /// Random walk of the drift rate, m/s per √s: what the soundings that
-    /// have left the map said about the rate (the fit's prior) is carried
-    /// to each update with this much more uncertainty per √s.
+    /// Random walk of the drift rate, m/s per √s (the fitted rate's prior
+    /// grows by it between updates).
     pub drift_rate_sigma_mps: f64,
     /// Soundings after the latest accepted update get its correction
     /// carried forward at the drift rate for at most this long, seconds

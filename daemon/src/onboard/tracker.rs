@@ -21,8 +21,7 @@
 //!
 //! The navigation drifts at a nearly constant rate, so each update fits the
 //! translation and that rate together over the map (`fit_drift`, a
-//! constant-velocity state with a random-walk rate, whose prior holds the
-//! soundings that have left the map so each counts once), the map
+//! constant-velocity state with a random-walk prior on the rate), the map
 //! is deskewed with the rate, and a sounding is corrected with the latest
 //! accepted correction carried forward to its own ping time
 //! ([`Tracker::correction_at`], [`carried_forward`]).
@@ -146,24 +145,6 @@ struct Pending {
     rate_var: f64,
 }
 
-type M5 = nalgebra::Matrix5<f64>;
-type V5 = nalgebra::Vector5<f64>;
-
-/// What the soundings that have left the drift fit said, as a Gaussian on
-/// (displacement of the model centre at `time_ns`, easting and northing
-/// drift rate): the fit's prior. A sounding leaves the fit once, a little
-/// before it leaves the map, and is folded in here with the weight it had
-/// in the fit; the fit takes only soundings pinged after `through_ns`, so
-/// each sounding informs the estimate exactly once, in the map or in here.
-#[derive(Debug, Clone)]
-struct DriftHistory {
-    time_ns: i64,
-    /// Soundings pinged at or before this are in `mean`/`cov`, never in a fit.
-    through_ns: i64,
-    mean: V5,
-    cov: M5,
-}
-
 /// The pure tracker. Feed it every filtered swath in ping order.
 pub struct Tracker {
     config: OnboardConfig,
@@ -178,8 +159,6 @@ pub struct Tracker {
     last: Option<Accepted>,
     /// Displacement of the model centre by each accepted correction, for the drift rate.
     history: Vec<(i64, Vector3<f64>)>,
-    /// The drift fit's prior (`None`: nothing known yet).
-    drift_history: Option<DriftHistory>,
     last_attempt_ns: Option<i64>,
     consecutive_rejections: usize,
     counts: TrackerCounts,
@@ -207,9 +186,6 @@ struct Candidate {
     /// An acquisition from an untrusted prediction that nothing in this
     /// attempt confirmed: applied only if the next attempt finds it again.
     unconfirmed: bool,
-    /// The drift fit's prior with the soundings about to leave the map
-    /// folded in: kept if the update is accepted.
-    drift_history: Option<DriftHistory>,
 }
 
 impl Tracker {
@@ -237,7 +213,6 @@ impl Tracker {
             state: TrackState::Searching,
             last: None,
             history: Vec::new(),
-            drift_history: None,
             last_attempt_ns: None,
             consecutive_rejections: 0,
             counts: TrackerCounts::default(),
@@ -271,12 +246,6 @@ impl Tracker {
 
     pub fn last_update(&self) -> Option<&Update> {
         self.last_update.as_ref()
-    }
-
-    /// The drift rate in force (m/s, easting, northing, up) and its
-    /// variance per horizontal axis, (m/s)²: each sounding counted once.
-    pub fn drift_rate_estimate(&self) -> Option<([f64; 3], f64)> {
-        self.last.as_ref().map(|a| (a.rate.into(), a.rate_var))
     }
 
     /// The correction in force (the latest accepted), with its time.
@@ -560,7 +529,6 @@ impl Tracker {
                         rate: None,
                         information: None,
                         unconfirmed: false,
-                        drift_history: None,
                     });
                 }
                 Err(e) if tracking => return Err(e),
@@ -584,7 +552,6 @@ impl Tracker {
             rate: None,
             information: None,
             unconfirmed: false,
-            drift_history: None,
         })
     }
 
@@ -613,7 +580,6 @@ impl Tracker {
                 rate: None,
                 information: None,
                 unconfirmed: true,
-                drift_history: None,
             }
         };
         let refine_from = |start: &Matrix4<f64>| {
@@ -877,9 +843,6 @@ impl Tracker {
         };
         self.last =
             Some(Accepted { time_ns: now, correction: applied, covariance, rate, rate_var });
-        if c.drift_history.is_some() {
-            self.drift_history = c.drift_history;
-        }
         u.drift_mps = rate.into();
         u.state = self.state;
         u.accepted = true;
@@ -960,54 +923,6 @@ impl Tracker {
         clamp_rate(Vector3::new(std.x / stt, std.y / stt, 0.0), self.config.drift_mps)
     }
 
-    /// The drift fit's prior at `now`: what the soundings that have left the
-    /// fit said, carried to `now` with the rate and its random walk. Not the
-    /// previous update's posterior: the map is refitted every update from
-    /// nearly the same soundings, and taking that as the prior counts each
-    /// sounding again at every update (the rate's variance collapses and its
-    /// mean holds on to the first seconds' error). After a loss only the
-    /// rate is kept: the displacement may have jumped. Before anything is
-    /// known: no drift, within the largest allowed.
-    fn drift_prior(&self, now: i64) -> DriftHistory {
-        let unknown = self.config.drift_mps.powi(2);
-        // Displacement unknown to a hundred metres: the soundings alone place it.
-        let root = M5::from_diagonal(&V5::new(1e4, 1e4, 1e4, unknown, unknown));
-        let Some(h) = &self.drift_history else {
-            return DriftHistory {
-                time_ns: now,
-                through_ns: i64::MIN,
-                mean: V5::zeros(),
-                cov: root,
-            };
-        };
-        let dt = ((now - h.time_ns) as f64 * 1e-9).max(0.0);
-        // Constant velocity with a random-walk rate: the displacement moves by
-        // the rate, and its variance by the rate's and the walk's.
-        let mut f = M5::identity();
-        f[(0, 3)] = dt;
-        f[(1, 4)] = dt;
-        let q = self.config.drift_rate_sigma_mps.powi(2);
-        let mut noise = M5::zeros();
-        for (p, v) in [(0, 3), (1, 4)] {
-            noise[(p, p)] = q * dt.powi(3) / 3.0;
-            noise[(p, v)] = q * dt * dt / 2.0;
-            noise[(v, p)] = q * dt * dt / 2.0;
-            noise[(v, v)] = q * dt;
-        }
-        let mean = f * h.mean;
-        let mut cov = f * h.cov * f.transpose() + noise;
-        if self.state != TrackState::Tracking {
-            for i in 0..3 {
-                for j in 0..5 {
-                    let v = if i == j { 1e4 } else { 0.0 };
-                    cov[(i, j)] = v;
-                    cov[(j, i)] = v;
-                }
-            }
-        }
-        DriftHistory { time_ns: now, through_ns: h.through_ns, mean, cov }
-    }
-
     /// The candidate refitted for translation and drift rate together (the
     /// rotation stays the candidate's, or the held one when rotation is not
     /// corrected).
@@ -1031,24 +946,19 @@ impl Tracker {
             m.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
             m
         };
-        let now = self.last_attempt_ns.unwrap_or(0);
-        let history = self.drift_prior(now);
-        let displacement = apply(&start, &centre) - centre;
-        // The fit's unknowns are relative to the candidate and the deskew rate.
-        let base = V5::new(displacement.x, displacement.y, displacement.z, rate.x, rate.y);
-        let period_ns = (1e9 / self.config.rate_hz) as i64;
-        let window_ns = (self.config.map_max_age_s * 1e9) as i64;
-        // Soundings the map will have pruned by the next attempt leave the fit now.
-        let fold_ns = now - window_ns + period_ns;
+        // A constant-velocity model: the rate's variance grows between
+        // updates by the rate's own random walk; unknown before the first.
+        let rate_var = match &self.last {
+            Some(a) => {
+                let dt = (self.last_attempt_ns.unwrap_or(a.time_ns) - a.time_ns) as f64 * 1e-9;
+                a.rate_var + self.config.drift_rate_sigma_mps.powi(2) * dt.max(0.0)
+            }
+            None => self.config.drift_mps.powi(2),
+        };
         let prior = DriftPrior {
-            base,
-            history: &history,
-            window_age: history.through_ns.saturating_sub(now) as f64 * 1e-9,
-            fold_age: (fold_ns - now) as f64 * 1e-9,
-            fold_ns,
+            rate_sigma: rate_var.sqrt(),
             inflation: self.config.measurement_inflation,
         };
-        let prior_var = history.cov[(3, 3)].max(history.cov[(4, 4)]);
         let Some(f) =
             fit_drift(&self.model, placement, &start, cloud, ages, c.metrics.inlier_rmse, &prior)
         else {
@@ -1065,18 +975,9 @@ impl Tracker {
         let bb = &basis * basis.transpose();
         hessian = Matrix3::from_fn(|i, j| bb[(i, j)]);
         let shift = hessian * f.shift;
-        // Where the geometry says nothing, the rate is the prior's.
-        let fitted = Vector3::new(f.rate.x, f.rate.y, 0.0);
-        let held = Vector3::new(history.mean[3] - rate.x, history.mean[4] - rate.y, 0.0);
-        let dv = hessian * fitted + (Matrix3::identity() - hessian) * held;
-        let lateral_free = free.iter().any(|&i| i < 2);
-        let rate_var = if lateral_free { prior_var } else { f.rate_var };
-        // A flat stretch tells nothing lateral: what is known stays as it was.
-        let folded = if lateral_free {
-            DriftHistory { through_ns: fold_ns.max(history.through_ns), ..history.clone() }
-        } else {
-            f.history
-        };
+        let dv = hessian * Vector3::new(f.rate.x, f.rate.y, 0.0);
+        let rate_var =
+            if free.iter().any(|&i| i < 2) { prior.rate_sigma.powi(2) } else { f.rate_var };
         let mut correction = start;
         let t = correction.fixed_view::<3, 1>(0, 3) + shift;
         correction.fixed_view_mut::<3, 1>(0, 3).copy_from(&t);
@@ -1085,7 +986,6 @@ impl Tracker {
             rate: Some((rate + Vector3::new(dv.x, dv.y, 0.0), rate_var)),
             // A shift this small leaves the correspondences as they were.
             information: Some(fit),
-            drift_history: Some(folded),
             ..c
         }
     }
@@ -1111,20 +1011,10 @@ fn clamp_rate(v: Vector3<f64>, max: f64) -> Vector3<f64> {
     if v.norm() > max { v * (max / v.norm()) } else { v }
 }
 
-/// The drift fit's prior and which soundings it already holds.
-struct DriftPrior<'a> {
-    /// Where the fit starts: the candidate's displacement of the model
-    /// centre and the rate the map was deskewed with (absolute, as `history`).
-    base: V5,
-    history: &'a DriftHistory,
-    /// Soundings this old or older (seconds, negative) are in `history`.
-    window_age: f64,
-    /// Soundings younger than `window_age` and this old or older leave the
-    /// fit with this update: folded into the returned history.
-    fold_age: f64,
-    /// The ping time `fold_age` stands for.
-    fold_ns: i64,
-    /// Factor on the residuals' variance (correlated residuals).
+/// How much the drift rate may change between updates, and the factor on
+/// the residuals' variance (correlated residuals) in [`fit_drift`].
+struct DriftPrior {
+    rate_sigma: f64,
     inflation: f64,
 }
 
@@ -1135,8 +1025,6 @@ struct DriftFit {
     rate: nalgebra::Vector2<f64>,
     /// The rate's posterior variance (the larger axis), (m/s)².
     rate_var: f64,
-    /// The prior with the leaving soundings folded in.
-    history: DriftHistory,
 }
 
 /// Translation and horizontal drift rate fitted together, point to plane,
@@ -1144,10 +1032,10 @@ struct DriftFit {
 /// `shift + rate · age`. The navigation drifts nearly at a constant rate
 /// (a current the DVL does not see), so a map spanning seconds of it is
 /// sheared: a translation alone fits its middle, seconds behind the
-/// vehicle; the rate makes the fit hold at the newest ping. One pass
-/// observes the rate weakly, so the soundings that have left the map still
-/// count, through the prior (each once, see [`DriftHistory`]); the data's
-/// weight is divided by the inflation. `None` when too few soundings match.
+/// vehicle; the rate makes the fit hold at the newest ping. The rate is
+/// weakly observed by one pass, so it has a prior (no change, with
+/// `rate_sigma`), and the data's weight is divided by the inflation.
+/// `None` when too few soundings match.
 fn fit_drift(
     model: &PreparedModel,
     placement: &Matrix4<f64>,
@@ -1157,6 +1045,8 @@ fn fit_drift(
     inlier_rmse: f64,
     prior: &DriftPrior,
 ) -> Option<DriftFit> {
+    type M5 = nalgebra::Matrix5<f64>;
+    type V5 = nalgebra::Vector5<f64>;
     let level = model.levels.first()?;
     let to_model = placement.try_inverse()?;
     let rot = placement.fixed_view::<3, 3>(0, 0).into_owned();
@@ -1164,9 +1054,7 @@ fn fit_drift(
     let sigma = inlier_rmse.max(0.2 * level.voxel);
     let kappa2 = (3.0 * sigma).powi(2);
     let data_weight = 1.0 / (sigma * sigma * prior.inflation.max(1.0));
-    let prior_info = prior.history.cov.cholesky()?.inverse();
-    // Where the prior is centred, relative to the fit's start.
-    let prior_at = prior.history.mean - prior.base;
+    let rate_info = 1.0 / prior.rate_sigma.max(1e-6).powi(2);
     // A weak prior on the translation (half a metre) keeps directions the
     // geometry does not constrain from wandering; the judge drops them anyway.
     let shift_info = 4.0;
@@ -1174,20 +1062,15 @@ fn fit_drift(
     let stride = cloud.len().div_ceil(10_000).max(1);
     let mut x = V5::zeros();
     let mut matched = 0;
-    let mut cov = prior.history.cov;
-    let (mut fold_h, mut fold_g, mut fold_at) = (M5::zeros(), V5::zeros(), x);
+    let mut rate_var = prior.rate_sigma.powi(2);
     // From a converged refinement: the gate at two voxels catches the
     // shear of a wrong rate, then the finest level's one.
     for gate in [2.0, 1.0, 1.0, 1.0] {
         let gate2 = ((gate * level.voxel).powi(2)) as f32;
         let mut h = M5::zeros();
         let mut g = V5::zeros();
-        let (mut hf, mut gf) = (M5::zeros(), V5::zeros());
         matched = 0;
         for (p, &age) in cloud.positions.iter().zip(ages).step_by(stride) {
-            if age <= prior.window_age {
-                continue;
-            }
             let c = apply(correction, &Vector3::from(*p))
                 + Vector3::new(x[0] + x[3] * age, x[1] + x[4] * age, x[2]);
             let m = apply(&to_model, &c) - o;
@@ -1209,48 +1092,30 @@ fn fit_drift(
             let w = kappa2 / (kappa2 + r * r);
             let w = w * w * data_weight;
             let j = V5::new(n.x, n.y, n.z, n.x * age, n.y * age);
-            let jj = j * j.transpose() * w;
-            h += jj;
+            h += j * j.transpose() * w;
             g += j * (w * r);
-            if age <= prior.fold_age {
-                hf += jj;
-                gf += j * (w * r);
-            }
             matched += 1;
         }
         if matched < 50 {
             return None;
         }
-        (fold_h, fold_g, fold_at) = (hf, gf, x);
-        // Priors pull the total (x), not the step, back to theirs.
-        let p = V5::new(shift_info, shift_info, shift_info, 0.0, 0.0);
-        let hp = h + M5::from_diagonal(&p) + prior_info;
-        let gp = g + p.component_mul(&x) + prior_info * (x - prior_at);
+        // Priors pull the total (x), not the step, back to zero.
+        let p = V5::new(shift_info, shift_info, shift_info, rate_info, rate_info);
+        let hp = h + M5::from_diagonal(&p);
+        let gp = g + p.component_mul(&x);
         let chol = hp.cholesky()?;
         let step = chol.solve(&(-gp));
-        cov = chol.inverse();
+        let cov = chol.inverse();
+        rate_var = cov[(3, 3)].max(cov[(4, 4)]);
         x += step;
         if step.norm() < 1e-4 {
             break;
         }
     }
-    // The leaving soundings' own quadratic about where they were last
-    // linearised, added to the prior's (information form, absolute).
-    let info = prior_info + fold_h;
-    let history = info.cholesky().map(|chol| {
-        let b = prior_info * prior.history.mean + fold_h * (prior.base + fold_at) - fold_g;
-        DriftHistory {
-            time_ns: prior.history.time_ns,
-            through_ns: prior.history.through_ns.max(prior.fold_ns),
-            mean: chol.solve(&b),
-            cov: chol.inverse(),
-        }
-    })?;
     (matched >= 50).then(|| DriftFit {
         shift: Vector3::new(x[0], x[1], x[2]),
         rate: nalgebra::Vector2::new(x[3], x[4]),
-        rate_var: cov[(3, 3)].max(cov[(4, 4)]),
-        history,
+        rate_var,
     })
 }
 
