@@ -258,7 +258,7 @@ impl Tracker {
     /// lags a drifting navigation by the drift since the update).
     pub fn correction_at(&self, time_utc_ns: i64) -> Option<Mat4> {
         let a = self.last.as_ref()?;
-        let dt = self.extrapolation_s(time_utc_ns - a.time_ns);
+        let dt = self.extrapolation_s(time_utc_ns.saturating_sub(a.time_ns));
         Some(carried_forward(&to_rows(&a.correction), &a.rate.into(), dt))
     }
 
@@ -281,7 +281,7 @@ impl Tracker {
         }
         let now = swath.time_utc_ns;
         let period = (1e9 / self.config.rate_hz) as i64;
-        if self.last_attempt_ns.is_some_and(|t| now - t < period) {
+        if self.last_attempt_ns.is_some_and(|t| now.saturating_sub(t) < period) {
             return None;
         }
         self.previous_attempt_ns = self.last_attempt_ns.replace(now);
@@ -294,7 +294,7 @@ impl Tracker {
         self.map.prune(now);
         if self.state == TrackState::Tracking
             && let Some(a) = &self.last
-            && (now - a.time_ns) as f64 * 1e-9 > self.config.lost_after_s
+            && seconds_between(now, a.time_ns) > self.config.lost_after_s
         {
             self.lose();
         }
@@ -302,10 +302,10 @@ impl Tracker {
         let predicted = self.predicted(now, &rate);
         // The map as if the whole of it had been navigated with the drift at `now`.
         let deskew = |p: &[f64; 3], t: i64| -> [f64; 3] {
-            let dt = (t - now) as f64 * 1e-9;
+            let dt = seconds_between(t, now);
             [p[0] + rate.x * dt, p[1] + rate.y * dt, p[2] + rate.z * dt]
         };
-        let age = |t: i64| (t - now) as f64 * 1e-9;
+        let age = |t: i64| seconds_between(t, now);
         let mut over = Vec::new();
         match &self.placement {
             Some(p) => over = self.over_model(p, &predicted, &rate, now),
@@ -329,13 +329,7 @@ impl Tracker {
             };
         }
         self.counts.attempts += 1;
-        let cap = self.config.max_update_soundings.max(1);
-        let picked: Vec<([f64; 3], f64)> = if over.len() > cap {
-            let step = over.len() as f64 / cap as f64;
-            (0..cap).filter_map(|i| over.get((i as f64 * step) as usize).copied()).collect()
-        } else {
-            over
-        };
+        let picked = thinned(over, self.config.max_update_soundings);
         let ages: Vec<f64> = picked.iter().map(|p| p.1).collect();
         let cloud = PointCloud::from_positions(picked.into_iter().map(|p| p.0).collect());
         let start = std::time::Instant::now();
@@ -392,7 +386,7 @@ impl Tracker {
         let o = self.model.origin;
         let mut over = Vec::new();
         for mp in self.map.points() {
-            let age = (mp.time_utc_ns - now) as f64 * 1e-9;
+            let age = seconds_between(mp.time_utc_ns, now);
             let p = mp.position;
             let q = [p[0] + rate.x * age, p[1] + rate.y * age, p[2] + rate.z * age];
             let m = apply(&to_model, &Vector3::from(q));
@@ -404,9 +398,10 @@ impl Tracker {
     }
 
     /// The registration's figures again, on the soundings `correction`
-    /// puts over the model (the same fixed-stride cap as the registered
-    /// cloud, the same correspondence distance: three inlier RMSEs, at
-    /// least a voxel, within four voxels of a model point).
+    /// puts over the model: thinned to the same cap as the registered cloud
+    /// ([`thinned`]), so counts compare with `min_correspondences` alike, and
+    /// with the registration's own correspondence distance (so rescoring a
+    /// rescored answer gives the same figures).
     fn metrics_under(
         &self,
         placement: &Matrix4<f64>,
@@ -416,15 +411,22 @@ impl Tracker {
         registered: &registration::metrics::Metrics,
     ) -> registration::metrics::Metrics {
         let Some(level) = self.model.levels.first() else { return *registered };
-        let over = self.over_model(placement, correction, rate, now);
-        let stride = over.len().div_ceil(self.config.max_update_soundings.max(1)).max(1);
+        let over = thinned(
+            self.over_model(placement, correction, rate, now),
+            self.config.max_update_soundings,
+        );
         let to_model = inverse(placement);
         let rot = placement.fixed_view::<3, 3>(0, 0).into_owned();
         let o = Vector3::from(self.model.origin);
-        let threshold = (3.0 * registered.inlier_rmse).max(level.voxel);
+        let threshold = if registered.threshold.is_finite() && registered.threshold > 0.0 {
+            registered.threshold
+        } else {
+            (3.0 * registered.inlier_rmse).max(level.voxel)
+        };
         let footprint2 = (4.0 * level.voxel).powi(2) as f32;
         let (mut soundings, mut matched, mut ssr) = (0usize, 0usize, 0.0);
-        for (q, _) in over.iter().step_by(stride) {
+        let (mut overlapping, mut within_voxel, mut sum, mut sum2) = (0usize, 0usize, 0.0, 0.0);
+        for (q, _) in &over {
             soundings += 1;
             let c = apply(correction, &Vector3::from(*q));
             let m = apply(&to_model, &c) - o;
@@ -444,15 +446,29 @@ impl Tracker {
                 continue;
             };
             let r = n.dot(&(c - p_utm));
+            overlapping += 1;
+            sum += r.abs();
+            sum2 += r * r;
+            if r.abs() <= level.voxel {
+                within_voxel += 1;
+            }
             if near && r.abs() <= threshold {
                 matched += 1;
                 ssr += r * r;
             }
         }
+        let per = |x: f64, n: usize| if n > 0 { x / n as f64 } else { 0.0 };
+        let mean_distance = per(sum, overlapping);
         registration::metrics::Metrics {
-            fitness: if soundings > 0 { matched as f64 / soundings as f64 } else { 0.0 },
-            inlier_rmse: if matched > 0 { (ssr / matched as f64).sqrt() } else { 0.0 },
+            fitness: per(matched as f64, soundings),
+            inlier_rmse: per(ssr, matched).sqrt(),
             correspondences: matched,
+            threshold,
+            overlapping,
+            rmse: per(sum2, overlapping).sqrt(),
+            mean_distance,
+            std_distance: (per(sum2, overlapping) - mean_distance * mean_distance).max(0.0).sqrt(),
+            within_voxel,
             soundings,
             ..*registered
         }
@@ -635,7 +651,7 @@ impl Tracker {
     /// navigation's since the dive began), horizontal σ in metres.
     fn prediction_sigma(&self, now: i64) -> f64 {
         let since = self.last.as_ref().map_or(self.first_ns.unwrap_or(now), |a| a.time_ns);
-        let growth = self.process_noise(((now - since) as f64 * 1e-9).max(0.0));
+        let growth = self.process_noise(seconds_between(now, since).max(0.0));
         let held = self.last.as_ref().map_or(growth, |a| a.covariance + growth);
         held[(0, 0)].max(held[(1, 1)]).max(0.0).sqrt()
     }
@@ -738,7 +754,7 @@ impl Tracker {
         // held correction within the constrained directions.
         let measured_cov = fit.covariance(&basis) * self.config.measurement_inflation;
         let since = self.last.as_ref().map_or(self.first_ns.unwrap_or(now), |a| a.time_ns);
-        let growth = self.process_noise(((now - since) as f64 * 1e-9).max(0.0));
+        let growth = self.process_noise(seconds_between(now, since).max(0.0));
         let held = self.last.as_ref().map_or(growth, |a| a.covariance + growth);
         let pb = basis.transpose() * held * &basis;
         let rb = basis.transpose() * measured_cov * &basis;
@@ -794,7 +810,7 @@ impl Tracker {
                 if self.previous_attempt_ns != Some(p.time_ns) {
                     return None;
                 }
-                let dt = (now - p.time_ns) as f64 * 1e-9;
+                let dt = seconds_between(now, p.time_ns);
                 let mut carried = Matrix4::identity();
                 carried.fixed_view_mut::<3, 1>(0, 3).copy_from(&(p.rate * dt));
                 let d = log_about(&(c.correction * inverse(&(carried * p.correction))), &centre);
@@ -835,7 +851,7 @@ impl Tracker {
         self.consecutive_rejections = 0;
         self.state = TrackState::Tracking;
         self.history.push((now, apply(&applied, &centre) - centre));
-        let keep_from = now - 60_000_000_000;
+        let keep_from = now.saturating_sub(60_000_000_000);
         self.history.retain(|(t, _)| *t >= keep_from);
         let (rate, rate_var) = match c.rate {
             Some((v, var)) => (clamp_rate(v, self.config.drift_mps), var),
@@ -906,7 +922,7 @@ impl Tracker {
         }
         let n = self.history.len() as f64;
         let t0 = self.history.first().map_or(0, |h| h.0);
-        let ts: Vec<f64> = self.history.iter().map(|(t, _)| (t - t0) as f64 * 1e-9).collect();
+        let ts: Vec<f64> = self.history.iter().map(|(t, _)| seconds_between(*t, t0)).collect();
         let tm = ts.iter().sum::<f64>() / n;
         let dm = self.history.iter().fold(Vector3::zeros(), |a, (_, d)| a + d) / n;
         let (mut stt, mut std) = (0.0, Vector3::zeros());
@@ -950,7 +966,7 @@ impl Tracker {
         // updates by the rate's own random walk; unknown before the first.
         let rate_var = match &self.last {
             Some(a) => {
-                let dt = (self.last_attempt_ns.unwrap_or(a.time_ns) - a.time_ns) as f64 * 1e-9;
+                let dt = seconds_between(self.last_attempt_ns.unwrap_or(a.time_ns), a.time_ns);
                 a.rate_var + self.config.drift_rate_sigma_mps.powi(2) * dt.max(0.0)
             }
             None => self.config.drift_mps.powi(2),
@@ -997,7 +1013,7 @@ impl Tracker {
     fn predicted(&self, now: i64, rate: &Vector3<f64>) -> Matrix4<f64> {
         match &self.last {
             Some(a) => {
-                let dt = self.extrapolation_s(now - a.time_ns);
+                let dt = self.extrapolation_s(now.saturating_sub(a.time_ns));
                 let mut shift = Matrix4::identity();
                 shift.fixed_view_mut::<3, 1>(0, 3).copy_from(&(rate * dt));
                 shift * a.correction
@@ -1005,6 +1021,23 @@ impl Tracker {
             None => Matrix4::identity(),
         }
     }
+}
+
+/// `a − b` in seconds. Ping times come from the sensors: a corrupt one
+/// saturates instead of overflowing.
+fn seconds_between(a: i64, b: i64) -> f64 {
+    a.saturating_sub(b) as f64 * 1e-9
+}
+
+/// At most `cap` of `over`, evenly spread over it: the one thinning rule for
+/// the cloud registered and the one rescored under a candidate.
+fn thinned(over: Vec<([f64; 3], f64)>, cap: usize) -> Vec<([f64; 3], f64)> {
+    let cap = cap.max(1);
+    if over.len() <= cap {
+        return over;
+    }
+    let step = over.len() as f64 / cap as f64;
+    (0..cap).filter_map(|i| over.get((i as f64 * step) as usize).copied()).collect()
 }
 
 fn clamp_rate(v: Vector3<f64>, max: f64) -> Vector3<f64> {
