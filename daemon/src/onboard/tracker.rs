@@ -437,14 +437,7 @@ impl Tracker {
                 continue;
             }
             let near = d2 <= (threshold * threshold) as f32;
-            let (Some(p), Some(nl)) = (level.points.get(i), level.normals.get(i)) else { continue };
-            let p_utm =
-                apply(placement, &(Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) + o));
-            let Some(n) =
-                (rot * Vector3::new(nl[0] as f64, nl[1] as f64, nl[2] as f64)).try_normalize(1e-12)
-            else {
-                continue;
-            };
+            let Some((p_utm, n)) = plane_utm(level, i, placement, &rot, &o) else { continue };
             let r = n.dot(&(c - p_utm));
             overlapping += 1;
             sum += r.abs();
@@ -1023,6 +1016,22 @@ impl Tracker {
     }
 }
 
+/// Point `i` of a model level and its unit normal on the UTM grid
+/// (`rot`: the placement's rotation, `origin`: the model's local origin):
+/// the plane every point-to-plane residual here is measured against.
+fn plane_utm(
+    level: &registration::ModelLevel,
+    i: usize,
+    placement: &Matrix4<f64>,
+    rot: &Matrix3<f64>,
+    origin: &Vector3<f64>,
+) -> Option<(Vector3<f64>, Vector3<f64>)> {
+    let (q, nl) = (level.points.get(i)?, level.normals.get(i)?);
+    let q_utm = apply(placement, &(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) + origin));
+    let n = (rot * Vector3::new(nl[0] as f64, nl[1] as f64, nl[2] as f64)).try_normalize(1e-12)?;
+    Some((q_utm, n))
+}
+
 /// `a − b` in seconds. Ping times come from the sensors: a corrupt one
 /// saturates instead of overflowing.
 fn seconds_between(a: i64, b: i64) -> f64 {
@@ -1113,14 +1122,7 @@ fn fit_drift(
             if d2 > gate2 {
                 continue;
             }
-            let (Some(q), Some(nl)) = (level.points.get(i), level.normals.get(i)) else { continue };
-            let q_utm =
-                apply(placement, &(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) + o));
-            let Some(n) =
-                (rot * Vector3::new(nl[0] as f64, nl[1] as f64, nl[2] as f64)).try_normalize(1e-12)
-            else {
-                continue;
-            };
+            let Some((q_utm, n)) = plane_utm(level, i, placement, &rot, &o) else { continue };
             let r = n.dot(&(c - q_utm));
             let w = kappa2 / (kappa2 + r * r);
             let w = w * w * data_weight;
@@ -1204,10 +1206,7 @@ fn information(
         if d2 > footprint2 {
             continue;
         }
-        let (Some(q), Some(nl)) = (level.points.get(i), level.normals.get(i)) else { continue };
-        let q_utm = apply(placement, &(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) + o));
-        let nu = rot * Vector3::new(nl[0] as f64, nl[1] as f64, nl[2] as f64);
-        let Some(nu) = nu.try_normalize(1e-12) else { continue };
+        let Some((q_utm, nu)) = plane_utm(level, i, placement, &rot, &o) else { continue };
         let r = nu.dot(&(c - q_utm));
         if r.abs() > threshold {
             continue;
