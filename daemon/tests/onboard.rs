@@ -548,6 +548,13 @@ fn a_return_after_the_navigation_jumped_reacquires_the_right_correction() {
     );
     assert!(own.len() > 1000, "the second and third passes are scored");
     assert!(median < 0.02 && p95 < 0.05, "median {median} m, p95 {p95} m");
+    // Answers held back for confirmation are counted as such, not as jumps.
+    let awaiting = tr
+        .updates
+        .iter()
+        .filter(|u| u.reason.as_deref().is_some_and(|r| r.contains("awaiting a second")))
+        .count() as u64;
+    assert_eq!(awaiting, t.counts().unconfirmed, "{:?}", t.counts());
 }
 
 /// The navigation is 2.5 m off from the dive's start (a surface fix that

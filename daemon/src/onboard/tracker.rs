@@ -109,6 +109,9 @@ pub struct TrackerCounts {
     pub accepted: u64,
     pub rejected_quality: u64,
     pub rejected_jump: u64,
+    /// Acquisitions from an untrusted prediction held back until the next
+    /// attempt finds the same answer: not applied, and not a jump.
+    pub unconfirmed: u64,
     pub failed: u64,
     pub acquisitions: u64,
     pub losses: u64,
@@ -118,7 +121,7 @@ pub struct TrackerCounts {
 
 impl TrackerCounts {
     pub fn rejected(&self) -> u64 {
-        self.rejected_quality + self.rejected_jump + self.failed
+        self.rejected_quality + self.rejected_jump + self.unconfirmed + self.failed
     }
 }
 
@@ -822,7 +825,7 @@ impl Tracker {
                     rate: clamp_rate(rate.0, self.config.drift_mps),
                     rate_var: rate.1,
                 });
-                self.counts.rejected_jump += 1;
+                self.counts.unconfirmed += 1;
                 self.reject();
                 u.state = self.state;
                 u.reason = Some(match confirmed {
