@@ -303,22 +303,15 @@ impl Tracker {
         }
         let rate = self.drift_rate();
         let predicted = self.predicted(now, &rate);
-        // The map as if the whole of it had been navigated with the drift at `now`.
-        let deskew = |p: &[f64; 3], t: i64| -> [f64; 3] {
-            let dt = seconds_between(t, now);
-            [p[0] + rate.x * dt, p[1] + rate.y * dt, p[2] + rate.z * dt]
-        };
-        let age = |t: i64| seconds_between(t, now);
-        let mut over = Vec::new();
-        match &self.placement {
-            Some(p) => over = self.over_model(p, &predicted, &rate, now),
+        let over = match &self.placement {
+            Some(p) => self.over_model(p, &predicted, &rate, now),
             // Unplaced: nothing tells where the model is until it is found.
-            None => over.extend(
-                self.map
-                    .points()
-                    .map(|mp| (deskew(&mp.position, mp.time_utc_ns), age(mp.time_utc_ns))),
-            ),
-        }
+            None => self
+                .map
+                .points()
+                .map(|mp| deskewed(&mp.position, mp.time_utc_ns, &rate, now))
+                .collect(),
+        };
         let overlap = if self.placement.is_some() { over.len() } else { 0 };
         let base = self.base_update(now, overlap);
         if over.len() < self.config.min_overlap_soundings {
@@ -389,9 +382,7 @@ impl Tracker {
         let o = self.model.origin;
         let mut over = Vec::new();
         for mp in self.map.points() {
-            let age = seconds_between(mp.time_utc_ns, now);
-            let p = mp.position;
-            let q = [p[0] + rate.x * age, p[1] + rate.y * age, p[2] + rate.z * age];
+            let (q, age) = deskewed(&mp.position, mp.time_utc_ns, rate, now);
             let m = apply(&to_model, &Vector3::from(q));
             if self.model.heights.near(m.x - o[0], m.y - o[1]) {
                 over.push((q, age));
@@ -582,8 +573,11 @@ impl Tracker {
         rate: &Vector3<f64>,
         now: i64,
     ) -> Result<Candidate, RegistrationError> {
+        let to_utm = |reg: &registration::Registration| {
+            placement * Matrix4::from_fn(|i, j| reg.transform[i][j])
+        };
         let corrected = |reg: &registration::Registration, kind: &'static str| {
-            let correction = placement * Matrix4::from_fn(|i, j| reg.transform[i][j]);
+            let correction = to_utm(reg);
             let metrics = self.metrics_under(placement, &correction, rate, now, &reg.metrics);
             Candidate {
                 kind,
@@ -597,16 +591,15 @@ impl Tracker {
         let refine_from = |start: &Matrix4<f64>| {
             let initial = to_rows(&(inverse(placement) * start));
             registration::refine(&self.model, cloud, &initial, &self.params)
-                .map(|r| corrected(&r, "refine"))
         };
         let centre = self.centre.unwrap_or_else(|| Vector3::from(cloud.centre()));
         // Two starts that settle in the same minimum differ by far less
         // than a voxel; neighbouring minima lie voxels apart.
         let voxel = self.model.levels.first().map_or(self.model.voxel, |l| l.voxel);
-        let same = |a: &Candidate, b: &Candidate| {
-            (apply(&a.correction, &centre) - apply(&b.correction, &centre)).norm() <= voxel
+        let same = |a: &Matrix4<f64>, b: &Matrix4<f64>| {
+            (apply(a, &centre) - apply(b, &centre)).norm() <= voxel
         };
-        let warm = refine_from(predicted);
+        let warm = refine_from(predicted).map(|r| corrected(&r, "refine"));
         // The prior puts the answer within 3σ of the prediction: when
         // refinements started at that distance either side, east and north,
         // all settle where the one from the prediction did, the data have
@@ -619,7 +612,8 @@ impl Tracker {
                 let mut shift = Matrix4::identity();
                 shift[(0, 3)] = e * reach;
                 shift[(1, 3)] = n * reach;
-                refine_from(&(shift * predicted)).is_ok_and(|o| same(&o, w))
+                // Only where each settles matters: not rescored.
+                refine_from(&(shift * predicted)).is_ok_and(|o| same(&to_utm(&o), &w.correction))
             });
             if unique {
                 return warm.map(|w| Candidate { unconfirmed: false, ..w });
@@ -634,7 +628,7 @@ impl Tracker {
             (Err(_), Ok(w)) => return Ok(w),
             (Err(e), Err(_)) => return Err(e),
         };
-        if same(&warm, &cold) {
+        if same(&warm.correction, &cold.correction) {
             return Ok(Candidate { unconfirmed: false, ..warm });
         }
         let score = |c: &Candidate| {
@@ -643,12 +637,18 @@ impl Tracker {
         Ok(if score(&warm) >= score(&cold) { warm } else { cold })
     }
 
-    /// The held correction's uncertainty since its update (or the
-    /// navigation's since the dive began), horizontal σ in metres.
-    fn prediction_sigma(&self, now: i64) -> f64 {
+    /// The prediction's covariance at `now`: the held correction's grown
+    /// by the process noise since its update (or, before the first, the
+    /// navigation's since the dive began).
+    fn held_covariance(&self, now: i64) -> Matrix6<f64> {
         let since = self.last.as_ref().map_or(self.first_ns.unwrap_or(now), |a| a.time_ns);
         let growth = self.process_noise(seconds_between(now, since).max(0.0));
-        let held = self.last.as_ref().map_or(growth, |a| a.covariance + growth);
+        self.last.as_ref().map_or(growth, |a| a.covariance + growth)
+    }
+
+    /// The prediction's horizontal σ at `now`, metres.
+    fn prediction_sigma(&self, now: i64) -> f64 {
+        let held = self.held_covariance(now);
         held[(0, 0)].max(held[(1, 1)]).max(0.0).sqrt()
     }
 
@@ -749,9 +749,7 @@ impl Tracker {
         // inflated, it is the measurement noise of a Kalman update of the
         // held correction within the constrained directions.
         let measured_cov = fit.covariance(&basis) * self.config.measurement_inflation;
-        let since = self.last.as_ref().map_or(self.first_ns.unwrap_or(now), |a| a.time_ns);
-        let growth = self.process_noise(seconds_between(now, since).max(0.0));
-        let held = self.last.as_ref().map_or(growth, |a| a.covariance + growth);
+        let held = self.held_covariance(now);
         let pb = basis.transpose() * held * &basis;
         let rb = basis.transpose() * measured_cov * &basis;
         let db = basis.transpose() * filtered;
@@ -1033,6 +1031,13 @@ fn plane_utm(
     let q_utm = apply(placement, &(Vector3::new(q[0] as f64, q[1] as f64, q[2] as f64) + origin));
     let n = (rot * Vector3::new(nl[0] as f64, nl[1] as f64, nl[2] as f64)).try_normalize(1e-12)?;
     Some((q_utm, n))
+}
+
+/// A map sounding as if the whole map had been navigated with the drift at
+/// `now`, with its age (seconds, negative).
+fn deskewed(p: &[f64; 3], time_utc_ns: i64, rate: &Vector3<f64>, now: i64) -> ([f64; 3], f64) {
+    let age = seconds_between(time_utc_ns, now);
+    ([p[0] + rate.x * age, p[1] + rate.y * age, p[2] + rate.z * age], age)
 }
 
 /// `a − b` in seconds. Ping times come from the sensors: a corrupt one
