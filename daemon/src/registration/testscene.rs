@@ -264,14 +264,21 @@ pub fn generate(p: &SceneParams) -> Scene {
             positions.push([x, y, z]);
             let shade = (120.0 + 60.0 * (z - site_terrain.seabed(x, y))).clamp(0.0, 255.0) as u8;
             colours.push([shade, shade / 2 + 60, 90]);
-            // Photogrammetry sees the wreck's sides too: fill height steps with wall points.
+            // Photogrammetry sees the wreck's sides too: fill height steps with wall points,
+            // each where the surface crosses its height between the two grid points. Put
+            // halfway across instead, they lie on the chord of a curved flank (up to a
+            // centimetre inside the fuselage's and the nose's), a model surface the
+            // soundings never see, and every estimator registered the wreck shifted
+            // towards the shrunken nose.
             for (dx, dy) in [(p.model_spacing, 0.0), (0.0, p.model_spacing)] {
                 let step = site_terrain.height(x + dx, y + dy) - h;
                 let walls = (step.abs() / p.model_spacing) as usize;
                 for k in 1..walls {
                     let f = k as f64 / walls as f64;
-                    let wz = h + step * f + p.model_noise * r.normal();
-                    positions.push([x + 0.5 * dx, y + 0.5 * dy, wz]);
+                    let wz = h + step * f;
+                    let s = crossing(&site_terrain, [x, y], [dx, dy], wz, step > 0.0);
+                    let wz = wz + p.model_noise * r.normal();
+                    positions.push([x + s * dx, y + s * dy, wz]);
                     colours.push([shade, shade, shade]);
                 }
             }
@@ -346,6 +353,24 @@ pub fn generate(p: &SceneParams) -> Scene {
     let _ = cloud.set_attribute("ping", crate::cloud::ScalarKind::U32, pings);
     let _ = cloud.set_attribute("beam", crate::cloud::ScalarKind::U16, beams);
     Scene { model, soundings: cloud, truth, wreck_in_soundings }
+}
+
+/// Fraction of the way from `a` to `a + d` (horizontally) at which the
+/// terrain's height crosses `z`, found by bisection; `rising`: the height at
+/// `a` is below `z` and at the far end above it (else the other way). A
+/// vertical step is found to within 1/4096 of the way, wherever it lies.
+fn crossing(terrain: &Terrain, a: [f64; 2], d: [f64; 2], z: f64, rising: bool) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..12 {
+        let mid = 0.5 * (lo + hi);
+        let below = terrain.height(a[0] + mid * d[0], a[1] + mid * d[1]) < z;
+        if below == rising {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
 }
 
 /// Distance along `d` from `o` to the terrain surface, or `None` if the beam
