@@ -57,6 +57,21 @@ def errors(est, truth):
     return rot, trans
 
 
+def signed_errors(est, truth):
+    """The error's sign per axis, model frame: rotation vector (degrees) and
+    displacement at the wreck (mm). A bias shows in these means over scenes
+    and draws; the norms above hide it."""
+    est, t = np.asarray(est), np.asarray(truth["transform"])
+    r = est[:3, :3] @ t[:3, :3].T
+    angle = math.acos(max(-1.0, min(1.0, (np.trace(r) - 1) / 2)))
+    axis = np.array([r[2, 1] - r[1, 2], r[0, 2] - r[2, 0], r[1, 0] - r[0, 1]])
+    s = np.linalg.norm(axis)
+    rv = axis / s * math.degrees(angle) if s > 0 else np.zeros(3)
+    w = np.append(np.asarray(truth["wreck_in_soundings"]), 1.0)
+    d = ((est @ w)[:3] - (t @ w)[:3]) * 1e3
+    return [float(x) for x in rv] + [float(x) for x in d]
+
+
 def cpu_seconds(who):
     r = resource.getrusage(who)
     return r.ru_utime + r.ru_stime
@@ -153,11 +168,13 @@ def noise_draws(args, seafuse, gen, runs):
                 model, soundings = f"{d}/model.ply", f"{d}/soundings.{args.format}"
                 out, wall, cpu, err = run_seafuse(seafuse, model, soundings)
                 s = dict(total=wall, cpu=cpu, failed=err.strip()) if out is None else \
-                    dict(total=wall, cpu=cpu, err=errors(out["transform"], truth))
+                    dict(total=wall, cpu=cpu, err=errors(out["transform"], truth),
+                                signed=signed_errors(out["transform"], truth))
                 draw = []
                 for _ in range(max(1, o3d_runs)):
                     o = run_open3d(model, soundings, args.open3d_voxel)
-                    draw.append(dict(total=o["total"], cpu=o["cpu"], err=errors(o["transform"], truth)))
+                    draw.append(dict(total=o["total"], cpu=o["cpu"], err=errors(o["transform"], truth),
+                                     signed=signed_errors(o["transform"], truth)))
                 rec = dict(seed=seed, yaw_deg=truth["yaw_deg"], noise_seed=base + k, seafuse=s, open3d=draw)
                 records.append(rec)
                 print(json.dumps(rec), flush=True)
@@ -211,6 +228,30 @@ def summarise(records):
                           and r["seafuse"][key] <= r["open3d"][key]]
     for key in ("rot_mean", "rot_rms", "trans_mean", "trans_rms"):
         print(f"seafuse at or below Open3D on {key}: {len(better(key))} of {len(rows)} scenes {better(key)}")
+    signed_table(scenes)
+
+
+def signed_table(scenes):
+    """Signed mean error per axis and scene, and over all scenes: a bias the
+    two tools share is the scene's (its truth, or its model against its
+    soundings), one they do not is the estimator's."""
+    ok = lambda x: "signed" in x and x["err"][0] <= FAILED_ROT_DEG and x["err"][1] <= FAILED_TRANS_M
+    rows = []
+    for (seed, yaw), recs in scenes.items():
+        sf = [r["seafuse"]["signed"] for r in recs if ok(r["seafuse"])]
+        o3 = [o["signed"] for r in recs for o in r["open3d"] if ok(o)]
+        rows.append((seed, yaw, sf, o3))
+    if not any(r[2] or r[3] for r in rows):
+        return
+    print("\nSigned mean error, model frame: rotation vector roll / pitch / yaw (degrees), "
+          "displacement at the wreck x / y / z (mm).")
+    print("| seed | yaw ° | seafuse r / p / y | seafuse x / y / z | Open3D r / p / y | Open3D x / y / z |")
+    print("|---|---|---|---|---|---|")
+    fmt = lambda v, a, b, f: " / ".join(f"{x:+{f}}" for x in np.mean(v, axis=0)[a:b]) if v else "-"
+    for seed, yaw, sf, o3 in rows + [("all", float("nan"), [v for r in rows for v in r[2]],
+                                      [v for r in rows for v in r[3]])]:
+        print(f"| {seed} | {yaw:.1f} | {fmt(sf, 0, 3, '.5f')} | {fmt(sf, 3, 6, '.3f')} "
+              f"| {fmt(o3, 0, 3, '.5f')} | {fmt(o3, 3, 6, '.3f')} |")
 
 
 def main():
