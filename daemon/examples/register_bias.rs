@@ -20,7 +20,11 @@
 //!   with the same gate there: what noise does through the matching alone;
 //! - `wide`: nearest centroid within four voxels: what the gate cuts;
 //! - `plane`: the gate on the point-to-plane residual (two voxels) instead
-//!   of on the distance to the centroid (the match itself within four).
+//!   of on the distance to the centroid (the match itself within four);
+//! - `lever`: the polish's matching and residual, but each sounding's lever
+//!   arm for the rotation taken where it lay before its range noise: what
+//!   the noise's component along the surface, correlated with its component
+//!   across it, does to the rotation (errors in variables).
 //!
 //! With noise seeds, the means at the end are over every scene and draw.
 
@@ -47,6 +51,7 @@ enum Mode {
     Oracle,
     Wide,
     Plane,
+    Lever,
 }
 
 impl Mode {
@@ -57,6 +62,7 @@ impl Mode {
             "oracle" => Mode::Oracle,
             "wide" => Mode::Wide,
             "plane" => Mode::Plane,
+            "lever" => Mode::Lever,
             _ => return Err(format!("unknown mode {s}")),
         })
     }
@@ -67,6 +73,7 @@ impl Mode {
             Mode::Oracle => "oracle",
             Mode::Wide => "wide gate",
             Mode::Plane => "plane gate",
+            Mode::Lever => "lever",
         }
     }
 }
@@ -134,7 +141,8 @@ fn main() -> Result<(), Box<dyn std::error::Error>> {
             // The same rays without their range noise (the noise draws come
             // after every ray is cast, so the soundings pair one to one).
             let clean = modes
-                .contains(&Mode::Oracle)
+                .iter()
+                .any(|m| matches!(m, Mode::Oracle | Mode::Lever))
                 .then(|| testscene::generate(&SceneParams { range_noise: 0.0, ..p }));
             let model = PreparedModel::new(&scene.model, &params)?;
             runs += 1.0;
@@ -227,12 +235,16 @@ fn step_from_truth(
     for (at, s) in scene.soundings.positions.iter().enumerate() {
         let p = Vector3::from(registration::transform_point(&scene.truth, *s)) - o;
         let pf = [p.x as f32, p.y as f32, p.z as f32];
-        let look = match (mode, clean.get(at)) {
-            (Mode::Oracle, Some(c)) => {
-                let pc = Vector3::from(registration::transform_point(&scene.truth, *c)) - o;
-                [pc.x as f32, pc.y as f32, pc.z as f32]
-            }
+        let p0 = clean
+            .get(at)
+            .map(|c| Vector3::from(registration::transform_point(&scene.truth, *c)) - o);
+        let look = match (mode, p0) {
+            (Mode::Oracle, Some(pc)) => [pc.x as f32, pc.y as f32, pc.z as f32],
             _ => pf,
+        };
+        let lever = match (mode, p0) {
+            (Mode::Lever, Some(pc)) => pc,
+            _ => p,
         };
         let Some((i, d2)) = level.columns.nearest(&look) else { continue };
         if d2 > gate2 {
@@ -263,7 +275,7 @@ fn step_from_truth(
         if mode == Mode::Plane && r.abs() > GATE_VOXELS * level.voxel {
             continue;
         }
-        matched.push((p, n, r, g));
+        matched.push((lever, n, r, g));
     }
     if matched.len() < 12 {
         return Vec::new();

@@ -422,6 +422,41 @@ mod tests {
     use super::*;
 
     #[test]
+    fn every_model_point_lies_on_the_surface_the_soundings_see() {
+        let p = SceneParams { model_noise: 0.0, ..SceneParams::small(4) };
+        let scene = generate(&p);
+        let mut r = Rng::new(p.seed);
+        let terrain = Terrain::new(Site::Wreck, &mut r);
+        // A wall point sits where the height crosses it: within the
+        // bisection's reach along the grid line, the surface is above it on
+        // one side and below it on the other (for a top point, at it).
+        let reach = 2.0 * p.model_spacing / 4096.0;
+        let (mut walls, mut off) = (0, Vec::new());
+        for q in &scene.model.positions {
+            let h = terrain.height(q[0], q[1]);
+            if (h - q[2]).abs() < 1e-9 {
+                continue;
+            }
+            walls += 1;
+            let brackets = |d: [f64; 2]| {
+                let a = terrain.height(q[0] - reach * d[0], q[1] - reach * d[1]) - q[2];
+                let b = terrain.height(q[0] + reach * d[0], q[1] + reach * d[1]) - q[2];
+                a * b <= 0.0
+            };
+            if !brackets([1.0, 0.0]) && !brackets([0.0, 1.0]) {
+                off.push(*q);
+            }
+        }
+        assert!(walls > 1000, "the wreck's sides are sampled: {walls}");
+        assert!(
+            off.is_empty(),
+            "{} of {walls} wall points off the surface, e.g. {:?}",
+            off.len(),
+            off.first()
+        );
+    }
+
+    #[test]
     fn a_noise_seed_redraws_the_noise_and_nothing_else() {
         let scene = |noise_seed, range_noise| {
             generate(&SceneParams { noise_seed, range_noise, ..SceneParams::small(3) })
