@@ -114,6 +114,10 @@ fn same(a: &Pose, b: &Pose, at: &Vector3<f64>, angle: f64, dist: f64) -> bool {
     cos.acos() < angle && (apply(a, at) - apply(b, at)).norm() < dist
 }
 
+/// Correspondences a hypothesis is drawn from: its own inliers before any
+/// other pair supports it.
+pub const SAMPLE: usize = 3;
+
 /// Searches poses taking `source` onto `target`; best first.
 pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) -> Vec<Hypothesis> {
     let corr = features::correspond(&source.features, &target.features, 30);

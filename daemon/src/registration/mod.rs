@@ -869,9 +869,43 @@ fn global_candidates(
     };
     let found = global::ransac(source, target, &ransac);
     let total = source.keypoints.len().max(1) as f64;
-    let starts: Vec<(Pose, f64)> =
-        found.iter().map(|h| (h.pose, h.inliers as f64 / total)).collect();
+    // A wrong placement still lands some matched keypoints near their
+    // partners by chance, and the best of many draws lands more: a
+    // hypothesis no better than that is no evidence, and verifying it lets
+    // a short budget answer wrong (a flipped Pit scene at 2,000 draws came
+    // out 144° off from 4 of 2,500 pairs) where it should find nothing.
+    // Chance, per pair: the share of the model's surface (one fine voxel
+    // face per centroid) within the inlier distance of its partner.
+    let area = model.levels.first().map_or(0.0, |l| l.points.len() as f64 * l.voxel * l.voxel);
+    let per_pair =
+        std::f64::consts::PI * ransac.inlier_distance.powi(2) / area.max(f64::MIN_POSITIVE);
+    let ceiling = chance_ceiling(total * per_pair.min(1.0), ransac.iterations);
+    let starts: Vec<(Pose, f64)> = found
+        .iter()
+        .filter(|h| h.inliers >= global::SAMPLE + ceiling)
+        .map(|h| (h.pose, h.inliers as f64 / total))
+        .collect();
     verify_all(model, sound, &starts, Proposer::Global, params)
+}
+
+/// Chance that the best of `draws` random placements finds this many
+/// coincidental inliers or more, at most.
+const CHANCE_LEVEL: f64 = 0.01;
+
+/// The fewest inliers, beyond a hypothesis's own sample, that the best of
+/// `draws` random placements reaches with probability under
+/// [`CHANCE_LEVEL`], when each reaches Poisson(`expected`) of them.
+fn chance_ceiling(expected: f64, draws: usize) -> usize {
+    let per_draw = CHANCE_LEVEL / draws.max(1) as f64;
+    let (mut pmf, mut tail) = ((-expected).exp(), 1.0);
+    for m in 0..100_000 {
+        if tail <= per_draw {
+            return m;
+        }
+        tail -= pmf;
+        pmf *= expected / (m + 1) as f64;
+    }
+    usize::MAX
 }
 
 /// Registers soundings to the model with no initial alignment.
