@@ -215,3 +215,42 @@ fn retry_with_up_turned_over_is_what_registers_a_flipped_model() {
 fn scale_off_by_ten_percent_is_recovered() {
     check_scale_recovered(&[(24, 0.90, false, 0.02), (25, 1.10, false, 0.03)]);
 }
+
+/// A short budget (2,000 RANSAC draws, the retry test's) either finds the
+/// right answer or fails clearly, never answers wrong: the 16 flipped Pit
+/// scenes session 4 tried at this budget, where 5 came out wrong while a
+/// hypothesis no better than chance could still be verified and win.
+#[test]
+fn a_short_global_budget_answers_right_or_not_at_all() {
+    let (mut right, mut none, mut wrong) = (0, 0, Vec::new());
+    for seed in 14..30 {
+        let mut p = test_scene(seed);
+        p.site = Site::Pit;
+        let mut scene = testscene::generate(&p);
+        let mut rng = testscene::Rng::new(seed * 31);
+        let (roll, pitch, yaw) = (rng.range(-1.5, 1.5), rng.range(-0.8, 0.8), rng.range(-3.1, 3.1));
+        let r = *Rotation3::from_euler_angles(roll, pitch, yaw).matrix();
+        move_model(&mut scene, r, Vector3::new(12.0, -30.0, 4.5), 1.0);
+        let params = Params { global_iterations: 2_000, ..Params::default() };
+        let model = PreparedModel::new(&scene.model, &params).unwrap();
+        match registration::register(&model, &scene.soundings, &params) {
+            Ok(reg) => {
+                let (rot, trans) = testscene::errors(&scene, &reg.transform);
+                eprintln!(
+                    "seed {seed}: rotation error {rot:.4} deg, translation error {trans:.4} m"
+                );
+                if rot <= 0.02 && trans <= 0.01 {
+                    right += 1;
+                } else {
+                    wrong.push((seed, rot, trans));
+                }
+            }
+            Err(e) => {
+                eprintln!("seed {seed}: {e}");
+                none += 1;
+            }
+        }
+    }
+    eprintln!("2,000 draws: {right} right, {none} no transform, {} wrong", wrong.len());
+    assert!(wrong.is_empty(), "answered wrong: {wrong:?}");
+}
