@@ -264,14 +264,21 @@ pub fn generate(p: &SceneParams) -> Scene {
             positions.push([x, y, z]);
             let shade = (120.0 + 60.0 * (z - site_terrain.seabed(x, y))).clamp(0.0, 255.0) as u8;
             colours.push([shade, shade / 2 + 60, 90]);
-            // Photogrammetry sees the wreck's sides too: fill height steps with wall points.
+            // Photogrammetry sees the wreck's sides too: fill height steps with wall points,
+            // each where the surface crosses its height between the two grid points. Put
+            // halfway across instead, they lie on the chord of a curved flank (up to a
+            // centimetre inside the fuselage's and the nose's), a model surface the
+            // soundings never see, and every estimator registered the wreck shifted
+            // towards the shrunken nose.
             for (dx, dy) in [(p.model_spacing, 0.0), (0.0, p.model_spacing)] {
                 let step = site_terrain.height(x + dx, y + dy) - h;
                 let walls = (step.abs() / p.model_spacing) as usize;
                 for k in 1..walls {
                     let f = k as f64 / walls as f64;
-                    let wz = h + step * f + p.model_noise * r.normal();
-                    positions.push([x + 0.5 * dx, y + 0.5 * dy, wz]);
+                    let wz = h + step * f;
+                    let s = crossing(&site_terrain, [x, y], [dx, dy], wz, step > 0.0);
+                    let wz = wz + p.model_noise * r.normal();
+                    positions.push([x + s * dx, y + s * dy, wz]);
                     colours.push([shade, shade, shade]);
                 }
             }
@@ -348,6 +355,24 @@ pub fn generate(p: &SceneParams) -> Scene {
     Scene { model, soundings: cloud, truth, wreck_in_soundings }
 }
 
+/// Fraction of the way from `a` to `a + d` (horizontally) at which the
+/// terrain's height crosses `z`, found by bisection; `rising`: the height at
+/// `a` is below `z` and at the far end above it (else the other way). A
+/// vertical step is found to within 1/4096 of the way, wherever it lies.
+fn crossing(terrain: &Terrain, a: [f64; 2], d: [f64; 2], z: f64, rising: bool) -> f64 {
+    let (mut lo, mut hi) = (0.0, 1.0);
+    for _ in 0..12 {
+        let mid = 0.5 * (lo + hi);
+        let below = terrain.height(a[0] + mid * d[0], a[1] + mid * d[1]) < z;
+        if below == rising {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
 /// Distance along `d` from `o` to the terrain surface, or `None` if the beam
 /// misses within the sonar's range.
 fn cast(terrain: &Terrain, o: [f64; 3], d: [f64; 3], altitude: f64) -> Option<f64> {
@@ -395,6 +420,41 @@ pub fn errors(scene: &Scene, estimate: &[[f64; 4]; 4]) -> (f64, f64) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn every_model_point_lies_on_the_surface_the_soundings_see() {
+        let p = SceneParams { model_noise: 0.0, ..SceneParams::small(4) };
+        let scene = generate(&p);
+        let mut r = Rng::new(p.seed);
+        let terrain = Terrain::new(Site::Wreck, &mut r);
+        // A wall point sits where the height crosses it: within the
+        // bisection's reach along the grid line, the surface is above it on
+        // one side and below it on the other (for a top point, at it).
+        let reach = 2.0 * p.model_spacing / 4096.0;
+        let (mut walls, mut off) = (0, Vec::new());
+        for q in &scene.model.positions {
+            let h = terrain.height(q[0], q[1]);
+            if (h - q[2]).abs() < 1e-9 {
+                continue;
+            }
+            walls += 1;
+            let brackets = |d: [f64; 2]| {
+                let a = terrain.height(q[0] - reach * d[0], q[1] - reach * d[1]) - q[2];
+                let b = terrain.height(q[0] + reach * d[0], q[1] + reach * d[1]) - q[2];
+                a * b <= 0.0
+            };
+            if !brackets([1.0, 0.0]) && !brackets([0.0, 1.0]) {
+                off.push(*q);
+            }
+        }
+        assert!(walls > 1000, "the wreck's sides are sampled: {walls}");
+        assert!(
+            off.is_empty(),
+            "{} of {walls} wall points off the surface, e.g. {:?}",
+            off.len(),
+            off.first()
+        );
+    }
 
     #[test]
     fn a_noise_seed_redraws_the_noise_and_nothing_else() {
