@@ -11,6 +11,7 @@
 //! which depends on the data alone, so every output keeps one fixed order.
 
 use std::collections::HashMap;
+use std::collections::hash_map::Entry;
 use std::hash::{BuildHasherDefault, Hasher};
 
 /// A multiply-rotate hash of the voxel index: SipHash's resistance to chosen
@@ -109,9 +110,11 @@ impl VoxelMap {
     pub fn insert(&mut self, position: [f64; 3], time_utc_ns: i64) {
         let Some(key) = self.key(&position) else { return };
         let cap = self.points_per_voxel;
-        let slot = match self.index.get(&key) {
-            Some(&s) => s,
-            None => {
+        // One probe of the index per sounding: a new voxel's slot goes in
+        // where the lookup found it missing.
+        let slot = match self.index.entry(key) {
+            Entry::Occupied(e) => *e.get(),
+            Entry::Vacant(e) => {
                 let fresh = Slot { key, len: 0, newest_ns: i64::MIN };
                 let s = match self.free.pop() {
                     Some(s) => s,
@@ -125,8 +128,7 @@ impl VoxelMap {
                 if let Some(v) = self.slots.get_mut(s) {
                     *v = fresh;
                 }
-                self.index.insert(key, s);
-                s
+                *e.insert(s)
             }
         };
         let Some(v) = self.slots.get_mut(slot) else { return };

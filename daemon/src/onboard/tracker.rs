@@ -175,6 +175,21 @@ pub struct Tracker {
     /// Data time of the attempt before the one running: a pending answer
     /// confirms only if it came from there.
     previous_attempt_ns: Option<i64>,
+    /// The map deskewed for the update running (see [`Deskewed`]).
+    deskewed: Deskewed,
+}
+
+/// The map's soundings deskewed once per update, in map order: both
+/// selections over the model (under the prediction, then under each
+/// candidate) deskew with the same rate to the same time, and walking the
+/// map for each cost as much as the selection itself. Kept between updates
+/// so its buffer is allocated once.
+#[derive(Debug, Default)]
+struct Deskewed {
+    /// The update's time and drift rate the soundings were deskewed with
+    /// (`None`: stale, the map has changed since).
+    at: Option<(i64, Vector3<f64>)>,
+    soundings: Vec<([f64; 3], f64)>,
 }
 
 /// A registration outcome before the gates.
@@ -224,6 +239,7 @@ impl Tracker {
             anchored: false,
             pending: None,
             previous_attempt_ns: None,
+            deskewed: Deskewed::default(),
         }
     }
 
@@ -275,6 +291,7 @@ impl Tracker {
     /// ping's time, runs it.
     pub fn push(&mut self, swath: &Swath) -> Option<Update> {
         self.counts.swaths += 1;
+        self.deskewed.at = None;
         self.first_ns.get_or_insert(swath.time_utc_ns);
         for s in swath.accepted() {
             if s.depth.is_finite() {
@@ -303,14 +320,15 @@ impl Tracker {
         }
         let rate = self.drift_rate();
         let predicted = self.predicted(now, &rate);
+        self.deskewed.soundings.clear();
+        self.deskewed
+            .soundings
+            .extend(self.map.points().map(|mp| deskewed(&mp.position, mp.time_utc_ns, &rate, now)));
+        self.deskewed.at = Some((now, rate));
         let over = match &self.placement {
             Some(p) => self.over_model(p, &predicted, &rate, now),
             // Unplaced: nothing tells where the model is until it is found.
-            None => self
-                .map
-                .points()
-                .map(|mp| deskewed(&mp.position, mp.time_utc_ns, &rate, now))
-                .collect(),
+            None => self.deskewed.soundings.clone(),
         };
         let overlap = if self.placement.is_some() { over.len() } else { 0 };
         let base = self.base_update(now, overlap);
@@ -380,15 +398,18 @@ impl Tracker {
     ) -> Vec<([f64; 3], f64)> {
         let to_model = inverse(placement) * correction;
         let o = self.model.origin;
-        let mut over = Vec::new();
-        for mp in self.map.points() {
-            let (q, age) = deskewed(&mp.position, mp.time_utc_ns, rate, now);
+        let over = |&(q, _): &([f64; 3], f64)| {
             let m = apply(&to_model, &Vector3::from(q));
-            if self.model.heights.near(m.x - o[0], m.y - o[1]) {
-                over.push((q, age));
-            }
+            self.model.heights.near(m.x - o[0], m.y - o[1])
+        };
+        if self.deskewed.at == Some((now, *rate)) {
+            return self.deskewed.soundings.iter().copied().filter(over).collect();
         }
-        over
+        self.map
+            .points()
+            .map(|mp| deskewed(&mp.position, mp.time_utc_ns, rate, now))
+            .filter(over)
+            .collect()
     }
 
     /// The registration's figures again, on the soundings `correction`
