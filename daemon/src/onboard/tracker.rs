@@ -192,6 +192,16 @@ struct Deskewed {
     soundings: Vec<([f64; 3], f64)>,
 }
 
+/// What one update attempt registers: the soundings over the model (and
+/// their ages), from the prediction, deskewed at `rate` to `now`.
+struct Attempt<'a> {
+    cloud: &'a PointCloud,
+    ages: &'a [f64],
+    predicted: Matrix4<f64>,
+    rate: Vector3<f64>,
+    now: i64,
+}
+
 /// A registration outcome before the gates.
 struct Candidate {
     kind: &'static str,
@@ -348,27 +358,8 @@ impl Tracker {
         let cloud = PointCloud::from_positions(picked.into_iter().map(|p| p.0).collect());
         let start = std::time::Instant::now();
         let trusted = self.prediction_trusted(now);
-        let candidate = self.register(&cloud, &predicted, &rate, now, trusted).map(|c| {
-            if self.config.fit_drift_rate
-                && self.config.deskew
-                && let Some(p) = self.placement
-            {
-                self.with_drift_fit(c, &p, &cloud, &ages, &predicted, &rate)
-            } else {
-                c
-            }
-        });
-        // Judged on the soundings the candidate itself puts over the model:
-        // on the prediction's selection, a fit that drags the edge of the
-        // swath onto the model scores better than the right answer there,
-        // which leaves part of that selection off the model.
-        let candidate = candidate.map(|c| match &self.placement {
-            Some(p) => {
-                let metrics = self.metrics_under(p, &c.correction, &rate, now, &c.metrics);
-                Candidate { metrics, ..c }
-            }
-            None => c,
-        });
+        let candidate =
+            self.register(&Attempt { cloud: &cloud, ages: &ages, predicted, rate, now }, trusted);
         let seconds = start.elapsed().as_secs_f64();
         let base = Update { seconds, ..base };
         let c = match candidate {
@@ -509,20 +500,34 @@ impl Tracker {
         }
     }
 
+    /// A registration's answer as [`Tracker::judge`] judges it: refitted
+    /// with the drift rate, and scored on the soundings it puts over the
+    /// model. On the prediction's selection, a fit that drags the edge of
+    /// the swath onto the model scores better than the right answer there,
+    /// which leaves part of that selection off the model.
+    fn as_judged(&self, c: Candidate, at: &Attempt) -> Candidate {
+        let Some(p) = self.placement else { return c };
+        let c = if self.config.fit_drift_rate && self.config.deskew {
+            self.with_drift_fit(c, &p, at.cloud, at.ages, &at.predicted, &at.rate)
+        } else {
+            c
+        };
+        let metrics = self.metrics_under(&p, &c.correction, &at.rate, at.now, &c.metrics);
+        Candidate { metrics, ..c }
+    }
+
     /// Warm refinement from the prediction when one exists; a cold
     /// registration when there is none or the warm one fails while lost.
     /// A prediction off by more than the refinement reaches (`trusted`
     /// false: searching or lost long enough) is no evidence for where the
     /// refinement settles, so then the cold search runs without it and a
     /// warm answer counts only where the cold one agrees.
-    fn register(
-        &mut self,
-        cloud: &PointCloud,
-        predicted: &Matrix4<f64>,
-        rate: &Vector3<f64>,
-        now: i64,
-        trusted: bool,
-    ) -> Result<Candidate, RegistrationError> {
+    /// While searching or lost, the warm answer is held to the quality gate
+    /// on the figures `judge` will see ([`Tracker::as_judged`]): passed on
+    /// its own figures and failed on the rescored ones, it cost the attempt
+    /// instead of falling back to the cold search.
+    fn register(&mut self, at: &Attempt, trusted: bool) -> Result<Candidate, RegistrationError> {
+        let (cloud, predicted, rate, now) = (at.cloud, &at.predicted, &at.rate, at.now);
         let to_corrected = |reg: &registration::Registration, placement: &Option<Matrix4<f64>>| {
             let t = Matrix4::from_fn(|i, j| reg.transform[i][j]);
             match placement {
@@ -538,25 +543,31 @@ impl Tracker {
             && !trusted
             && let Some(p) = self.placement
         {
-            return self.register_untrusted(cloud, predicted, &p, rate, now);
+            return self
+                .register_untrusted(cloud, predicted, &p, rate, now)
+                .map(|c| self.as_judged(c, at));
         }
         if let Some(p) = &self.placement {
             let initial = to_rows(&(inverse(p) * predicted));
             let warm = registration::refine(&self.model, cloud, &initial, &self.params);
             match warm {
-                Ok(reg) if tracking || self.passes_quality(&reg.metrics) => {
+                Ok(reg) => {
                     let correction = to_corrected(&reg, &self.placement);
-                    return Ok(Candidate {
+                    let c = Candidate {
                         kind: "refine",
                         correction,
                         metrics: reg.metrics,
                         rate: None,
                         information: None,
                         unconfirmed: false,
-                    });
+                    };
+                    let c = self.as_judged(c, at);
+                    if tracking || self.passes_quality(&c.metrics) {
+                        return Ok(c);
+                    }
                 }
                 Err(e) if tracking => return Err(e),
-                _ => {}
+                Err(_) => {}
             }
         }
         let reg = registration::register(&self.model, cloud, &self.params)?;
@@ -569,14 +580,15 @@ impl Tracker {
             self.anchored = true;
         }
         let correction = to_corrected(&reg, &self.placement);
-        Ok(Candidate {
+        let c = Candidate {
             kind: "acquire",
             correction,
             metrics: reg.metrics,
             rate: None,
             information: None,
             unconfirmed: false,
-        })
+        };
+        Ok(self.as_judged(c, at))
     }
 
     /// An acquisition from a prediction too old to trust. The cold search
