@@ -7,7 +7,7 @@
 //!
 //! cargo run --release -p seafuse --example register_bias -- [SEED ...] [--yaw-180 SEED ...]
 //!     [--range-noise M] [--noise-seed K ...] [--model-noise M] [--model-spacing M] [--voxel M]
-//!     [--modes centroids,raw,oracle,wide,plane] [--no-register]
+//!     [--modes centroids,raw,oracle,wide,plane,lever] [--no-register]
 //!
 //! Per seed and noise draw: the observed error (rotation vector, degrees;
 //! displacement at the wreck in the model frame, mm), then the step from the

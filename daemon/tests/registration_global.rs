@@ -217,9 +217,11 @@ fn scale_off_by_ten_percent_is_recovered() {
 }
 
 /// A short budget (2,000 RANSAC draws, the retry test's) either finds the
-/// right answer or fails clearly, never answers wrong: the 16 flipped Pit
-/// scenes session 4 tried at this budget, where 5 came out wrong while a
-/// hypothesis no better than chance could still be verified and win.
+/// right answer or fails clearly, never answers wrong: 16 flipped Pit
+/// scenes (upside-down, tilted, any yaw), where 8 came out wrong while a
+/// hypothesis no better than chance could still be verified and win. The
+/// chance rule must not buy that by refusing right answers too: most of
+/// these scenes have plenty of evidence at this budget.
 #[test]
 fn a_short_global_budget_answers_right_or_not_at_all() {
     let (mut right, mut none, mut wrong) = (0, 0, Vec::new());
@@ -253,4 +255,5 @@ fn a_short_global_budget_answers_right_or_not_at_all() {
     }
     eprintln!("2,000 draws: {right} right, {none} no transform, {} wrong", wrong.len());
     assert!(wrong.is_empty(), "answered wrong: {wrong:?}");
+    assert!(right >= 12, "{right} of 16 right: the rule refuses right answers");
 }

@@ -523,9 +523,11 @@ impl Tracker {
     /// refinement settles, so then the cold search runs without it and a
     /// warm answer counts only where the cold one agrees.
     /// While searching or lost, the warm answer is held to the quality gate
-    /// on the figures `judge` will see ([`Tracker::as_judged`]): passed on
-    /// its own figures and failed on the rescored ones, it cost the attempt
-    /// instead of falling back to the cold search.
+    /// on the figures `judge` will see ([`Tracker::as_judged`]), so one that
+    /// fails them falls back to the cold search instead of costing the
+    /// attempt in `judge`; and one that fails its own figures but passes the
+    /// rescored ones (the candidate's own selection can score the right
+    /// answer higher) is kept.
     fn register(&mut self, at: &Attempt, trusted: bool) -> Result<Candidate, RegistrationError> {
         let (cloud, predicted, rate, now) = (at.cloud, &at.predicted, &at.rate, at.now);
         let to_corrected = |reg: &registration::Registration, placement: &Option<Matrix4<f64>>| {

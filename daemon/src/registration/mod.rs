@@ -874,15 +874,22 @@ fn global_candidates(
     // hypothesis no better than that is no evidence, and verifying it lets
     // a short budget answer wrong (a flipped Pit scene at 2,000 draws came
     // out 144° off from 4 of 2,500 pairs) where it should find nothing.
-    // Chance, per pair: the share of the model's surface (one fine voxel
-    // face per centroid) within the inlier distance of its partner.
+    // Chance, per keypoint: the share of the model's surface (one fine voxel
+    // face per centroid) within the inlier distance of its partner. This
+    // errs high on purpose and by a known factor: every keypoint counts,
+    // not only the matched pairs, and every draw, not only those the cheap
+    // tests kept. Counted exactly, the 2,000-draw flip test lets through
+    // two 180° answers of 6 and 7 inliers (the wreck's own symmetry, which
+    // no chance figure can catch; the right ones have 150-260). The cost is
+    // a model whose surface is small against the inlier disc (λ in the
+    // hundreds: a long, thin pipeline), where this refuses right answers.
     let area = model.levels.first().map_or(0.0, |l| l.points.len() as f64 * l.voxel * l.voxel);
     let per_pair =
         std::f64::consts::PI * ransac.inlier_distance.powi(2) / area.max(f64::MIN_POSITIVE);
     let ceiling = chance_ceiling(total * per_pair.min(1.0), ransac.iterations);
     let starts: Vec<(Pose, f64)> = found
         .iter()
-        .filter(|h| h.inliers >= global::SAMPLE + ceiling)
+        .filter(|h| h.inliers >= global::SAMPLE.saturating_add(ceiling))
         .map(|h| (h.pose, h.inliers as f64 / total))
         .collect();
     verify_all(model, sound, &starts, Proposer::Global, params)
@@ -895,17 +902,39 @@ const CHANCE_LEVEL: f64 = 0.01;
 /// The fewest inliers, beyond a hypothesis's own sample, that the best of
 /// `draws` random placements reaches with probability under
 /// [`CHANCE_LEVEL`], when each reaches Poisson(`expected`) of them.
+///
+/// Summed from the far tail down in log space: `e^-λ` underflows past
+/// λ ≈ 745 (a long, thin model or a coarse global voxel gets there), and
+/// `1 − CDF` loses the small tail to cancellation long before that.
 fn chance_ceiling(expected: f64, draws: usize) -> usize {
     let per_draw = CHANCE_LEVEL / draws.max(1) as f64;
-    let (mut pmf, mut tail) = ((-expected).exp(), 1.0);
-    for m in 0..100_000 {
-        if tail <= per_draw {
-            return m;
-        }
-        tail -= pmf;
-        pmf *= expected / (m + 1) as f64;
+    // No figure to beat is no evidence: nothing passes.
+    if !expected.is_finite() {
+        return usize::MAX;
     }
-    usize::MAX
+    let lambda = expected.max(0.0);
+    if lambda == 0.0 {
+        return 1;
+    }
+    // Beyond λ + 40√λ + 60 the Poisson tail is below e^-700 whatever λ.
+    let top = (lambda + 40.0 * lambda.sqrt() + 60.0).ceil() as usize;
+    let ln_lambda = lambda.ln();
+    let mut ln_pmf = Vec::with_capacity(top + 1);
+    let mut ln_p = -lambda;
+    for m in 0..=top {
+        ln_pmf.push(ln_p);
+        ln_p += ln_lambda - ((m + 1) as f64).ln();
+    }
+    // P(X ≥ m) grows as m falls: the ceiling is the last m (coming down)
+    // whose tail is still within the level.
+    let mut tail = 0.0;
+    for (m, lp) in ln_pmf.iter().enumerate().rev() {
+        tail += lp.exp();
+        if tail > per_draw {
+            return m + 1;
+        }
+    }
+    0
 }
 
 /// Registers soundings to the model with no initial alignment.
@@ -1083,4 +1112,52 @@ pub fn rotation_error_deg(a: &[[f64; 4]; 4], b: &[[f64; 4]; 4]) -> f64 {
     let sb = rb.determinant().abs().cbrt().max(1e-12);
     let d = (ra / sa) * (rb / sb).transpose();
     ((d.trace() - 1.0) * 0.5).clamp(-1.0, 1.0).acos().to_degrees()
+}
+
+#[cfg(test)]
+mod chance_tests {
+    use super::chance_ceiling;
+
+    /// Direct `1 − CDF`, good while `e^-λ` and the tail are far from the
+    /// limits of f64.
+    fn direct(expected: f64, draws: usize) -> usize {
+        let per_draw = super::CHANCE_LEVEL / draws as f64;
+        let (mut pmf, mut tail) = ((-expected).exp(), 1.0);
+        let mut m = 0;
+        while tail > per_draw {
+            tail -= pmf;
+            m += 1;
+            pmf *= expected / m as f64;
+        }
+        m
+    }
+
+    #[test]
+    fn the_chance_ceiling_matches_the_poisson_tail_where_that_is_exact() {
+        for lambda in [0.01, 0.5, 2.0, 7.5, 30.0, 100.0] {
+            for draws in [1, 2_000, 60_000] {
+                assert_eq!(
+                    chance_ceiling(lambda, draws),
+                    direct(lambda, draws),
+                    "{lambda} {draws}"
+                );
+            }
+        }
+        assert_eq!(chance_ceiling(0.0, 60_000), 1);
+    }
+
+    #[test]
+    fn the_chance_ceiling_rises_with_the_expected_count_and_never_overflows() {
+        let mut last = 0;
+        for k in 0..4_000 {
+            let c = chance_ceiling(k as f64 * 0.5, 60_000);
+            assert!(c >= last, "fell at λ {}: {c} < {last}", k as f64 * 0.5);
+            assert!(c as f64 > k as f64 * 0.5, "at or below the mean at λ {}", k as f64 * 0.5);
+            last = c;
+        }
+        // Past e^-λ's underflow (λ ≈ 745) it keeps rising, and stays finite.
+        assert!(chance_ceiling(744.0, 60_000) > chance_ceiling(700.0, 60_000));
+        assert!(chance_ceiling(1e6, 60_000) < 1_100_000);
+        assert_eq!(chance_ceiling(f64::NAN, 10), usize::MAX);
+    }
 }
