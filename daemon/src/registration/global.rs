@@ -47,6 +47,16 @@ pub struct RansacParams {
     pub hypotheses: usize,
 }
 
+/// What a search drew from: the matched pairs, and the draws that passed
+/// the cheap tests and were scored, which is what chance has to beat.
+#[derive(Debug, Clone, Default)]
+pub struct Search {
+    /// Distinct poses, best first.
+    pub hypotheses: Vec<Hypothesis>,
+    pub pairs: usize,
+    pub scored: usize,
+}
+
 #[derive(Debug, Clone, Copy)]
 pub struct Hypothesis {
     pub pose: Pose,
@@ -119,7 +129,7 @@ fn same(a: &Pose, b: &Pose, at: &Vector3<f64>, angle: f64, dist: f64) -> bool {
 pub const SAMPLE: usize = 3;
 
 /// Searches poses taking `source` onto `target`; best first.
-pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) -> Vec<Hypothesis> {
+pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) -> Search {
     let corr = features::correspond(&source.features, &target.features, 30);
     let pairs: Vec<(Vector3<f64>, Vector3<f64>)> = corr
         .iter()
@@ -130,7 +140,7 @@ pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) ->
         })
         .collect();
     if pairs.len() < 3 {
-        return Vec::new();
+        return Search { pairs: pairs.len(), ..Search::default() };
     }
     let d2 = p.inlier_distance * p.inlier_distance;
     let mut rng = Sampler(p.seed);
@@ -138,6 +148,7 @@ pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) ->
     let (lo, hi) = if p.estimate_scale { (1.0 / p.max_scale, p.max_scale) } else { (1.0, 1.0) };
     // (inliers, iteration, pose) of every triple that passed the cheap tests.
     let mut found: Vec<(usize, usize, Pose)> = Vec::new();
+    let mut scored = 0usize;
     for iteration in 0..p.iterations {
         let a = rng.below(n);
         let b = rng.below(n);
@@ -174,6 +185,7 @@ pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) ->
         if src.iter().zip(&dst).any(|(s, t)| (apply(&pose, s) - t).norm_squared() > d2) {
             continue;
         }
+        scored += 1;
         let count = inliers(&pose, &pairs, d2);
         if count >= 3 {
             found.push((count, iteration, pose));
@@ -210,7 +222,7 @@ pub fn ransac(source: &FeatureCloud, target: &FeatureCloud, p: &RansacParams) ->
         }
     }
     out.sort_by_key(|h| std::cmp::Reverse(h.inliers));
-    out
+    Search { hypotheses: out, pairs: n, scored }
 }
 
 #[cfg(test)]

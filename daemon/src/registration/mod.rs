@@ -869,25 +869,28 @@ fn global_candidates(
     };
     let found = global::ransac(source, target, &ransac);
     let total = source.keypoints.len().max(1) as f64;
-    // A wrong placement still lands some matched keypoints near their
-    // partners by chance, and the best of many draws lands more: a
-    // hypothesis no better than that is no evidence, and verifying it lets
-    // a short budget answer wrong (a flipped Pit scene at 2,000 draws came
-    // out 144° off from 4 of 2,500 pairs) where it should find nothing.
-    // Chance, per keypoint: the share of the model's surface (one fine voxel
-    // face per centroid) within the inlier distance of its partner. This
-    // errs high on purpose and by a known factor: every keypoint counts,
-    // not only the matched pairs, and every draw, not only those the cheap
-    // tests kept. Counted exactly, the 2,000-draw flip test lets through
-    // two 180° answers of 6 and 7 inliers (the wreck's own symmetry, which
-    // no chance figure can catch; the right ones have 150-260). The cost is
-    // a model whose surface is small against the inlier disc (λ in the
-    // hundreds: a long, thin pipeline), where this refuses right answers.
-    let area = model.levels.first().map_or(0.0, |l| l.points.len() as f64 * l.voxel * l.voxel);
-    let per_pair =
-        std::f64::consts::PI * ransac.inlier_distance.powi(2) / area.max(f64::MIN_POSITIVE);
-    let ceiling = chance_ceiling(total * per_pair.min(1.0), ransac.iterations);
+    // A wrong placement still lands some matched pairs near their partners
+    // by chance, and the best of many draws lands more: a hypothesis no
+    // better than that is no evidence, and verifying it let a short budget
+    // answer wrong (a flipped Pit scene at 2,000 draws came out 144° off
+    // from 4 of about 2,500 pairs) where it should find nothing.
+    // Chance, per pair beyond the three that place it: its partner within
+    // the inlier distance, out of where a wrong placement can put it, over
+    // the model's surface or the soundings', the larger (one voxel face per
+    // centroid). Pairs, not keypoints, are counted, and only the draws the
+    // cheap tests kept: counted high, the figure refused the right answer
+    // of a 2-hour mission's first acquisition, and a wrong one was taken.
+    // A pose the wreck's own symmetry supports is no chance event; this
+    // cannot catch it (the verification has to).
+    let face = |points: usize, voxel: f64| points as f64 * voxel * voxel;
+    let model_area = model.levels.first().map_or(0.0, |l| face(l.points.len(), l.voxel));
+    let sound_area = model.levels.get(1).map_or(0.0, |l| face(sound.fine.len(), l.voxel));
+    let area = model_area.max(sound_area).max(f64::MIN_POSITIVE);
+    let per_pair = (std::f64::consts::PI * ransac.inlier_distance.powi(2) / area).min(1.0);
+    let others = found.pairs.saturating_sub(global::SAMPLE) as f64;
+    let ceiling = chance_ceiling(others * per_pair, found.scored);
     let starts: Vec<(Pose, f64)> = found
+        .hypotheses
         .iter()
         .filter(|h| h.inliers >= global::SAMPLE.saturating_add(ceiling))
         .map(|h| (h.pose, h.inliers as f64 / total))
