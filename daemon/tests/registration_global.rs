@@ -170,6 +170,20 @@ fn model_whose_up_comes_out_flipped_still_registers() {
     assert!(rot <= 0.02 && trans <= 0.01, "{rot} deg {trans} m");
 }
 
+/// A Pit scene whose model is rolled and pitched far enough that its up
+/// can come out pointing down, turned to any yaw and offset; with the
+/// rotation applied to the model.
+fn flipped_pit(seed: u64) -> (Scene, Matrix3<f64>) {
+    let mut p = test_scene(seed);
+    p.site = Site::Pit;
+    let mut scene = testscene::generate(&p);
+    let mut rng = testscene::Rng::new(seed * 31);
+    let (roll, pitch, yaw) = (rng.range(-1.5, 1.5), rng.range(-0.8, 0.8), rng.range(-3.1, 3.1));
+    let r = *Rotation3::from_euler_angles(roll, pitch, yaw).matrix();
+    move_model(&mut scene, r, Vector3::new(12.0, -30.0, 4.5), 1.0);
+    (scene, r)
+}
+
 /// The retry with the model's up turned over, where it decides. Turning
 /// every normal over negates two of FPFH's three angles (θ and φ; α is
 /// unchanged), mirroring those histograms. On the seabed, where the angles
@@ -182,14 +196,7 @@ fn model_whose_up_comes_out_flipped_still_registers() {
 /// has no transform at all.
 #[test]
 fn retry_with_up_turned_over_is_what_registers_a_flipped_model() {
-    let seed = 22;
-    let mut p = test_scene(seed);
-    p.site = Site::Pit;
-    let mut scene = testscene::generate(&p);
-    let mut rng = testscene::Rng::new(seed * 31);
-    let (roll, pitch, yaw) = (rng.range(-1.5, 1.5), rng.range(-0.8, 0.8), rng.range(-3.1, 3.1));
-    let r = *Rotation3::from_euler_angles(roll, pitch, yaw).matrix();
-    move_model(&mut scene, r, Vector3::new(12.0, -30.0, 4.5), 1.0);
+    let (scene, r) = flipped_pit(22);
     let params = Params { global_iterations: 2_000, ..Params::default() };
     let model = PreparedModel::new(&scene.model, &params).unwrap();
     assert!(Vector3::from(model.up).dot(&(r * Vector3::z())) < -0.9, "up {:?}", model.up);
@@ -228,13 +235,7 @@ fn scale_off_by_ten_percent_is_recovered() {
 fn a_short_global_budget_answers_right_or_not_at_all_but_for_the_wrecks_twin() {
     let (mut right, mut none, mut wrong) = (0, 0, Vec::new());
     for seed in 14..30 {
-        let mut p = test_scene(seed);
-        p.site = Site::Pit;
-        let mut scene = testscene::generate(&p);
-        let mut rng = testscene::Rng::new(seed * 31);
-        let (roll, pitch, yaw) = (rng.range(-1.5, 1.5), rng.range(-0.8, 0.8), rng.range(-3.1, 3.1));
-        let r = *Rotation3::from_euler_angles(roll, pitch, yaw).matrix();
-        move_model(&mut scene, r, Vector3::new(12.0, -30.0, 4.5), 1.0);
+        let (scene, _) = flipped_pit(seed);
         let params = Params { global_iterations: 2_000, ..Params::default() };
         let model = PreparedModel::new(&scene.model, &params).unwrap();
         match registration::register(&model, &scene.soundings, &params) {
