@@ -166,6 +166,8 @@ fn run(
     status: Arc<Mutex<WorkerStatus>>,
 ) {
     lower_priority(config.onboard.worker_nice);
+    // The ping path keeps a core whatever the worker starts.
+    crate::registration::par::spare_cores(1);
     let fail = |why: String| {
         tracing::error!("registration: {why}");
         if let Ok(mut s) = status.lock() {

@@ -4,12 +4,28 @@
 //! output depends on the chunk length only, and is bit-identical whatever
 //! the number of threads, one included.
 
+use std::cell::Cell;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicUsize, Ordering};
 
-/// Threads to use: what the machine offers, at most `MAX_THREADS`.
+thread_local! {
+    static SPARED: Cell<usize> = const { Cell::new(0) };
+}
+
+/// Work split from this thread from now on leaves `cores` of the machine's
+/// cores to other threads. Niceness alone does not keep a lower-priority
+/// split from delaying a thread that needs a core now: the on-board
+/// worker's start-up and cold searches, over both cores of a 2-core
+/// payload computer, held the ping path's p99 at 83 ms.
+pub fn spare_cores(cores: usize) {
+    SPARED.with(|c| c.set(cores));
+}
+
+/// Threads to use: what the machine offers less what this thread spares,
+/// at least one, at most `MAX_THREADS`.
 pub fn threads() -> usize {
-    std::thread::available_parallelism().map_or(1, |n| n.get()).clamp(1, MAX_THREADS)
+    let machine = std::thread::available_parallelism().map_or(1, |n| n.get());
+    machine.saturating_sub(SPARED.with(Cell::get)).clamp(1, MAX_THREADS)
 }
 
 /// Beyond a few threads the merge and the memory bandwidth dominate. On
