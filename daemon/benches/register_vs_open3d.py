@@ -228,7 +228,35 @@ def summarise(records):
                           and r["seafuse"][key] <= r["open3d"][key]]
     for key in ("rot_mean", "rot_rms", "trans_mean", "trans_rms"):
         print(f"seafuse at or below Open3D on {key}: {len(better(key))} of {len(rows)} scenes {better(key)}")
+    paired_table(scenes)
     signed_table(scenes)
+
+
+def paired_table(scenes):
+    """seafuse's error less Open3D's on the same draw, mean ± standard error,
+    per scene and pooled, with both tools' pooled RMS: whether a scene one
+    tool wins is beyond the draw-to-draw noise."""
+    pairs = {}
+    for (seed, _), recs in scenes.items():
+        pairs[seed] = [(r["seafuse"]["err"], o["err"]) for r in recs if "err" in r["seafuse"]
+                       for o in r["open3d"]]
+    pooled = [p for v in pairs.values() for p in v]
+    if len(pooled) < 2:
+        return
+    def diff(v, k, scale):
+        d = np.array([(a[k] - b[k]) * scale for a, b in v])
+        se = d.std(ddof=1) / np.sqrt(len(d)) if len(d) > 1 else float("nan")
+        return f"{d.mean():+.4f} ± {se:.4f}"
+    print("\nPaired on the draw: seafuse's error less Open3D's, mean ± standard error "
+          "(negative: seafuse better); rotation in degrees, translation in mm at the wreck.")
+    print("| seed | pairs | rotation | translation |")
+    print("|---|---|---|---|")
+    for seed, v in list(pairs.items()) + [("all", pooled)]:
+        if v:
+            print(f"| {seed} | {len(v)} | {diff(v, 0, 1.0)} | {diff(v, 1, 1000.0)} |")
+    rms = lambda k, i, scale: np.sqrt(np.mean([(p[i][k] * scale) ** 2 for p in pooled]))
+    print(f"pooled RMS, seafuse / Open3D: rotation {rms(0, 0, 1.0):.4f} / {rms(0, 1, 1.0):.4f}°, "
+          f"translation {rms(1, 0, 1000.0):.2f} / {rms(1, 1, 1000.0):.2f} mm")
 
 
 def signed_table(scenes):
