@@ -501,6 +501,42 @@ fn loses_the_model_between_lines_and_reacquires() {
     summary("nominal with losses", &run, &tr);
 }
 
+/// A search needs `min_overlap_soundings` over the model; a refinement
+/// from a trusted prediction (tracking, as the vehicle runs off the model
+/// or comes back to it) needs only as many as could pass the quality gate,
+/// and what it finds there is right.
+#[test]
+fn a_trusted_prediction_refines_on_fewer_soundings_than_a_search_needs() {
+    let mut s = short(scenario("hard"), 32.0);
+    s.seed = 1000;
+    let run = simulate(s, 0.0);
+    let config = OnboardConfig::default();
+    let search = config.min_overlap_soundings;
+    let gate = (config.min_correspondences as f64 / config.min_fitness).ceil() as usize;
+    let mut t = tracker_for(&run, true, config);
+    let tr = track(&run, &mut t);
+    let first = tr.updates.iter().position(|u| u.accepted).expect("an accepted correction");
+    for u in tr.updates.iter().take(first + 1).filter(|u| u.kind != "none") {
+        assert!(u.overlap >= search, "searched on {} soundings", u.overlap);
+    }
+    let few: Vec<&Update> =
+        tr.updates[first..].iter().filter(|u| u.accepted && u.overlap < search).collect();
+    assert!(!few.is_empty(), "no refinement on fewer than {search} soundings");
+    for u in &few {
+        assert!(u.overlap >= gate, "{} soundings", u.overlap);
+        let d = run.sim.drift_utm(u.time_utc_ns);
+        let c = u.centre_utm;
+        let at = tracker::transform(&rows(&u.transform), [c[0] + d[0], c[1] + d[1], c[2]]);
+        let err = dist(at, c);
+        println!(
+            "{:.2} s: {} soundings over the model, error {err:.4} m",
+            secs(&run, u.time_utc_ns),
+            u.overlap
+        );
+        assert!(err < 0.03, "{:.2} s: error {err:.4} m", secs(&run, u.time_utc_ns));
+    }
+}
+
 /// Own error of the wreck soundings pinged in `[from, until)` seconds,
 /// under the correction in force.
 fn own_errors_between(run: &Run, tr: &Track, from: f64, until: f64) -> Vec<f64> {

@@ -342,12 +342,12 @@ impl Tracker {
         };
         let overlap = if self.placement.is_some() { over.len() } else { 0 };
         let base = self.base_update(now, overlap);
-        if over.len() < self.config.min_overlap_soundings {
+        let needed = self.min_overlap(now);
+        if over.len() < needed {
             return Update {
                 reason: Some(format!(
-                    "not attempted: {} map soundings over the model (need {})",
+                    "not attempted: {} map soundings over the model (need {needed})",
                     over.len(),
-                    self.config.min_overlap_soundings
                 )),
                 ..base
             };
@@ -694,6 +694,23 @@ impl Tracker {
     fn prediction_trusted(&self, now: i64) -> bool {
         let reach = self.model.levels.get(1).or(self.model.levels.first()).map_or(0.0, |l| l.voxel);
         3.0 * self.prediction_sigma(now) <= 3.0 * reach
+    }
+
+    /// Map soundings over the model an attempt needs. A search (no
+    /// correction held, or one too uncertain to start from) needs
+    /// `min_overlap_soundings`: a small patch of the model can fit in the
+    /// wrong place. A refinement from a trusted prediction is blended with
+    /// it and gated against it, so it needs only as many as could pass the
+    /// quality gate: back over the model after a turn, the soundings pinged
+    /// before the first update carry the held correction, and at the
+    /// model's edge the count grows slowly (about 700 a second).
+    fn min_overlap(&self, now: i64) -> usize {
+        let c = &self.config;
+        if self.last.is_none() || !self.prediction_trusted(now) {
+            return c.min_overlap_soundings;
+        }
+        let gate = (c.min_correspondences as f64 / c.min_fitness.max(1e-3)).ceil() as usize;
+        gate.clamp(1, c.min_overlap_soundings)
     }
 
     fn passes_quality(&self, m: &registration::metrics::Metrics) -> bool {
