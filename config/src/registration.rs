@@ -371,6 +371,11 @@ pub struct OnboardConfig {
     /// seconds of data time; 0 = the causal carry-forward. Only
     /// `/mbes/fused` waits.
     pub fused_lag_s: f64,
+    /// How long `/mbes/fused` holds a swath whose latest accepted update is
+    /// older than `fused_lag_s` (the first pings back over the model after a
+    /// turn or a loss) for the next one, seconds of data time; never less
+    /// than `fused_lag_s`.
+    pub fused_return_wait_s: f64,
     /// Retired: the placement is `registration.placement` (validation says so).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub model_to_utm: Option<Moved>,
@@ -411,6 +416,7 @@ impl Default for OnboardConfig {
             drift_rate_sigma_mps: 0.003,
             max_extrapolation_s: 60.0,
             fused_lag_s: 1.0,
+            fused_return_wait_s: 6.0,
             model_to_utm: None,
             queue_swaths: 200,
             fusion_max_distance_m: 0.1,
@@ -455,6 +461,7 @@ impl OnboardConfig {
         v.range(&k("drift_rate_sigma_mps"), self.drift_rate_sigma_mps, 1e-5, 1.0);
         v.range(&k("max_extrapolation_s"), self.max_extrapolation_s, 0.0, 3600.0);
         v.range(&k("fused_lag_s"), self.fused_lag_s, 0.0, 10.0);
+        v.range(&k("fused_return_wait_s"), self.fused_return_wait_s, 0.0, 60.0);
         v.range(&k("degenerate_ratio"), self.degenerate_ratio, 0.0, 0.5);
         v.range(&k("lost_after_s"), self.lost_after_s, 0.1, 3600.0);
         v.at_least(&k("lost_after_rejections"), self.lost_after_rejections, 1);

@@ -178,9 +178,10 @@ const LONGER_LAG_S: f64 = 2.0;
 fn track(run: &Run, t: &mut Tracker) -> Track {
     let mut updates = Vec::new();
     let mut in_force = Vec::with_capacity(run.pings.len());
-    let mut lag = FixedLag::new(OnboardConfig::default().fused_lag_s);
+    let d = OnboardConfig::default();
+    let mut lag = FixedLag::with_return_wait(d.fused_lag_s, d.fused_return_wait_s);
     let mut lagged = Vec::with_capacity(run.pings.len());
-    let mut lag_two = FixedLag::new(LONGER_LAG_S);
+    let mut lag_two = FixedLag::with_return_wait(LONGER_LAG_S, d.fused_return_wait_s);
     let mut lagged_two = Vec::with_capacity(run.pings.len());
     // No lag must be the causal rule exactly.
     let mut causal = FixedLag::new(0.0);

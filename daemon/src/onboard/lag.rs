@@ -15,6 +15,14 @@
 //! updates a lag of one second costs `/mbes/fused` alone at most a second;
 //! the ping path, the processed topics and the health answer never wait.
 //!
+//! Back over the model after a turn or a loss, the update in force is
+//! seconds old and the next one comes only once enough of the new pass is
+//! in the map (seconds more at the model's edge): a swath whose latest
+//! accepted update is older than the lag waits up to `fused_return_wait_s`
+//! instead, so the first pings of a pass take the update measured with them
+//! rather than the old one carried across the gap at a rate the current
+//! has since changed. Off the model, `/mbes/fused` runs that much late.
+//!
 //! Pure and driven by data time only (the newest swath's time decides when
 //! the lag has run out), so a replay releases the same swaths with the same
 //! corrections as the live run, bit for bit. Feed it as the worker does:
@@ -85,6 +93,8 @@ impl Held {
 #[derive(Debug, Clone)]
 pub struct FixedLag {
     lag_ns: i64,
+    /// The wait of a swath whose latest accepted update is older than the lag.
+    return_ns: i64,
     max_pending: usize,
     pending: VecDeque<Arc<Swath>>,
     /// By time; two at one time keep arrival order (the later wins, as in
@@ -99,10 +109,20 @@ impl FixedLag {
     /// `lag_s`: how long a swath may wait, seconds of data time (0: the
     /// causal carry-forward, each swath released as it comes).
     pub fn new(lag_s: f64) -> Self {
-        let lag_s = if lag_s.is_finite() { lag_s.max(0.0) } else { 0.0 };
-        let max_pending = (lag_s * MAX_PING_RATE_HZ).ceil() as usize + 1;
+        Self::with_return_wait(lag_s, 0.0)
+    }
+
+    /// As [`FixedLag::new`], and a swath whose latest accepted update is
+    /// older than `lag_s` waits up to `return_wait_s` (never less than
+    /// `lag_s`) for the next one.
+    pub fn with_return_wait(lag_s: f64, return_wait_s: f64) -> Self {
+        let seconds = |x: f64| if x.is_finite() { x.max(0.0) } else { 0.0 };
+        let lag_s = seconds(lag_s);
+        let return_s = seconds(return_wait_s).max(lag_s);
+        let max_pending = (return_s * MAX_PING_RATE_HZ).ceil() as usize + 1;
         FixedLag {
             lag_ns: (lag_s * 1e9).round() as i64,
+            return_ns: (return_s * 1e9).round() as i64,
             max_pending,
             pending: VecDeque::with_capacity(max_pending.min(1024)),
             accepted: VecDeque::new(),
@@ -150,7 +170,8 @@ impl FixedLag {
         let mut out = Vec::new();
         while let Some(front) = self.pending.front() {
             let t = front.time_utc_ns;
-            let lag_out = self.newest_ns.is_some_and(|n| n.saturating_sub(t) >= self.lag_ns);
+            let wait = self.wait_ns(t);
+            let lag_out = self.newest_ns.is_some_and(|n| n.saturating_sub(t) >= wait);
             let full = self.pending.len() > self.max_pending;
             if !(lag_out || full || self.later_within_lag(t).is_some()) {
                 break;
@@ -179,16 +200,30 @@ impl FixedLag {
         Some(Released { swath, correction })
     }
 
-    /// The first accepted update after `t` and no later than `t` + lag.
+    /// How long a swath at `t` may wait: the lag, or the return wait when
+    /// the latest accepted update at or before `t` is older than the lag.
+    /// Updates come in time order before the swaths they are due at, so
+    /// this never changes once the swath is in.
+    fn wait_ns(&self, t: i64) -> i64 {
+        let n = self.accepted.partition_point(|h| h.time_ns <= t);
+        match n.checked_sub(1).and_then(|i| self.accepted.get(i)) {
+            Some(a) if t.saturating_sub(a.time_ns) > self.lag_ns => self.return_ns,
+            _ => self.lag_ns,
+        }
+    }
+
+    /// The first accepted update after `t` and within the wait of a swath at `t`.
     fn later_within_lag(&self, t: i64) -> Option<&Held> {
         let n = self.accepted.partition_point(|h| h.time_ns < t);
-        self.accepted.get(n).filter(|h| h.time_ns.saturating_sub(t) <= self.lag_ns)
+        let wait = self.wait_ns(t);
+        self.accepted.get(n).filter(|h| h.time_ns.saturating_sub(t) <= wait)
     }
 
     fn correction_at(&self, t: i64) -> Option<LaggedCorrection> {
         let n = self.accepted.partition_point(|h| h.time_ns <= t);
         let a = self.accepted.get(n.checked_sub(1)?)?;
-        let b = self.accepted.get(n).filter(|b| b.time_ns.saturating_sub(t) <= self.lag_ns);
+        let wait = self.wait_ns(t);
+        let b = self.accepted.get(n).filter(|b| b.time_ns.saturating_sub(t) <= wait);
         // An update at the ping itself is the correction there, whichever follows.
         match b {
             // Across a loss: the nearer of the two, carried to the ping.
@@ -418,6 +453,67 @@ mod tests {
             assert_eq!((c.earlier_utc_ns, c.later_utc_ns), (u.time_utc_ns, None));
         }
         assert!(lag.held_updates() <= 1);
+    }
+
+    /// Updates at 0 and 10 s on a linear drift: the swaths of the gap wait
+    /// for the one at 10 s and are blended (exact), not carried forward at
+    /// the fitted (wrong) rate; past the return wait, they are carried.
+    #[test]
+    fn after_a_gap_swaths_wait_for_the_update_of_the_new_pass() {
+        let mut lag = FixedLag::with_return_wait(1.0, 6.0);
+        lag.push_update(&update(0, 0.0, 0.3, true));
+        let mut out = Vec::new();
+        for k in 0..=100 {
+            let t = k * S / 10;
+            if k == 100 {
+                lag.push_update(&update(t, 1.0, 0.1, true));
+            }
+            lag.push_swath(swath(k as u32, t));
+            out.extend(lag.ready());
+        }
+        out.extend(lag.finish());
+        assert_eq!(out.len(), 101);
+        for r in &out {
+            let t = r.swath.time_utc_ns as f64 * 1e-9;
+            let c = r.correction.unwrap();
+            if t <= 1.0 {
+                // Fresh: the lag as before (no update within it: carried forward).
+                assert_eq!(c.later_utc_ns, None, "{t}");
+                assert!((east(r) - 0.3 * t).abs() < 1e-12, "{t}: {}", east(r));
+            } else if t < 4.0 {
+                // Stale, but the update at 10 s is beyond the return wait.
+                assert_eq!(c.later_utc_ns, None, "{t}");
+            } else {
+                assert!((east(r) - 0.1 * t).abs() < 1e-9, "{t}: {}", east(r));
+            }
+        }
+        // The swath at 4 s waited the full 6 s; nothing waits longer.
+        let mut lag = FixedLag::with_return_wait(1.0, 6.0);
+        lag.push_update(&update(0, 0.0, 0.0, true));
+        lag.push_swath(swath(0, 2 * S));
+        lag.push_swath(swath(1, 7 * S));
+        assert!(lag.ready().is_empty());
+        lag.push_swath(swath(2, 8 * S));
+        assert_eq!(lag.ready().len(), 1);
+    }
+
+    #[test]
+    fn a_return_wait_shorter_than_the_lag_is_the_lag() {
+        let mut a = FixedLag::with_return_wait(1.0, 0.2);
+        let mut b = FixedLag::new(1.0);
+        for lag in [&mut a, &mut b] {
+            lag.push_update(&update(0, 0.0, 0.1, true));
+        }
+        for k in 0..40 {
+            let t = k * S / 10;
+            let ra: Vec<_> = {
+                a.push_swath(swath(k as u32, t));
+                a.ready().into_iter().map(|r| (r.swath.ping, r.correction)).collect()
+            };
+            b.push_swath(swath(k as u32, t));
+            let rb: Vec<_> = b.ready().into_iter().map(|r| (r.swath.ping, r.correction)).collect();
+            assert_eq!(ra, rb);
+        }
     }
 
     #[test]

@@ -199,7 +199,8 @@ fn run(
     // anchored by the first acquisition), not once per swath.
     let mut frame: Option<(Mat4, Mat4)> = None;
     // `/mbes/fused` waits here for the update after each ping (data time).
-    let mut lag = FixedLag::new(config.onboard.fused_lag_s);
+    let mut lag =
+        FixedLag::with_return_wait(config.onboard.fused_lag_s, config.onboard.fused_return_wait_s);
     let send = |ready: Vec<Released>, frame: &Option<(Mat4, Mat4)>| {
         for r in ready {
             if let (Some((_, to_model)), Some(c)) = (frame, r.correction) {
