@@ -527,6 +527,22 @@ mod tests {
     }
 
     #[test]
+    fn fused_return_wait_defaults_to_six_seconds_and_is_bounded() {
+        assert_eq!(OnboardConfig::default().fused_return_wait_s, 6.0);
+        let c: RegistrationConfig =
+            toml::from_str("[onboard]\nfused_return_wait_s = 0.0\n").unwrap();
+        assert_eq!(c.onboard.fused_return_wait_s, 0.0);
+        for bad in [-1.0, f64::NAN, 61.0] {
+            let mut c = RegistrationConfig::default();
+            c.onboard.fused_return_wait_s = bad;
+            let mut v = Validator::default();
+            c.validate(&mut v);
+            let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
+            assert_eq!(keys, vec!["registration.onboard.fused_return_wait_s"], "{bad}");
+        }
+    }
+
+    #[test]
     fn parses_from_toml() {
         let c: RegistrationConfig =
             toml::from_str("model = \"wreck.ply\"\nvoxel_m = 0.1\n").unwrap();

@@ -165,9 +165,10 @@ struct Track {
     /// (`fusion::CorrectionTrack::interpolated_at`, as export and report do).
     offline: Vec<Option<[[f64; 4]; 4]>>,
     /// What the fixed-lag `/mbes/fused` gives each ping (`onboard::FixedLag`
-    /// at the service's default `fused_lag_s`, fed as the worker feeds it).
+    /// at the service's default `fused_lag_s` and `fused_return_wait_s`, fed
+    /// as the worker feeds it).
     lagged: Vec<Option<LaggedCorrection>>,
-    /// The same with a longer lag ([`LONGER_LAG_S`]).
+    /// The same with a longer lag ([`LONGER_LAG_S`]) and the same return wait.
     lagged_two: Vec<Option<[[f64; 4]; 4]>>,
 }
 
@@ -508,23 +509,25 @@ fn loses_the_model_between_lines_and_reacquires() {
 /// and what it finds there is right.
 #[test]
 fn a_trusted_prediction_refines_on_fewer_soundings_than_a_search_needs() {
-    let mut s = short(scenario("hard"), 32.0);
+    // Seed 1000 runs off the model at 30 s and is lost (10 s without an
+    // update) before it is back at 42 s.
+    let mut s = short(scenario("hard"), 50.0);
     s.seed = 1000;
     let run = simulate(s, 0.0);
     let config = OnboardConfig::default();
     let search = config.min_overlap_soundings;
-    let gate = (config.min_correspondences as f64 / config.min_fitness).ceil() as usize;
     let mut t = tracker_for(&run, true, config);
     let tr = track(&run, &mut t);
-    let first = tr.updates.iter().position(|u| u.accepted).expect("an accepted correction");
-    for u in tr.updates.iter().take(first + 1).filter(|u| u.kind != "none") {
+    assert!(t.counts().losses >= 1, "{:?}", t.counts());
+    // No search on fewer, before the first correction or after a loss.
+    for u in tr.updates.iter().filter(|u| u.kind == "acquire") {
         assert!(u.overlap >= search, "searched on {} soundings", u.overlap);
     }
     let few: Vec<&Update> =
-        tr.updates[first..].iter().filter(|u| u.accepted && u.overlap < search).collect();
+        tr.updates.iter().filter(|u| u.accepted && u.overlap < search).collect();
     assert!(!few.is_empty(), "no refinement on fewer than {search} soundings");
     for u in &few {
-        assert!(u.overlap >= gate, "{} soundings", u.overlap);
+        assert_eq!(u.kind, "refine");
         let d = run.sim.drift_utm(u.time_utc_ns);
         let c = u.centre_utm;
         let at = tracker::transform(&rows(&u.transform), [c[0] + d[0], c[1] + d[1], c[2]]);

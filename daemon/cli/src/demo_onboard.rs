@@ -57,7 +57,8 @@ pub struct OnboardSummary {
     pub offline_own_error_median_m: f64,
     pub offline_own_error_p95_m: f64,
     pub offline_own_within_2cm: f64,
-    /// `/mbes/fused` as logged (fixed lag, `registration.onboard.fused_lag_s`):
+    /// `/mbes/fused` as logged (fixed lag, `registration.onboard.fused_lag_s`,
+    /// `fused_return_wait_s` after a gap):
     /// the wreck soundings of the fused swaths under the correction each
     /// carries, and the correction's own error.
     pub fused_wreck_error_median_m: f64,

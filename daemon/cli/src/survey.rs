@@ -10,8 +10,8 @@
 //! a loss between them, the nearer one carried to the ping); after
 //! the last it takes the last carried forward to the ping at its drift rate
 //! (`fusion::CorrectionTrack::interpolated_at`). On board, `/mbes/fused`
-//! waits at most `registration.onboard.fused_lag_s` for the next accepted
-//! update and blends the same way, else carries the latest forward
+//! waits at most `registration.onboard.fused_lag_s` (after a gap
+//! `fused_return_wait_s`) for the next accepted update and blends the same way, else carries the latest forward
 //! (`seafuse::onboard::lag`). The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);

@@ -1,5 +1,5 @@
 //! The fixed-lag `/mbes/fused`: each swath waits, at most `fused_lag_s` of
-//! data time, for the next accepted update at or after its ping, and then
+//! data time (or `fused_return_wait_s` after a gap, below), for the next accepted update at or after its ping, and then
 //! takes the blend of the updates on either side
 //! ([`crate::fusion::blend`], the finished log's rule), or, with a loss
 //! between them, the nearer one carried to the ping
@@ -12,8 +12,8 @@
 //! or two a second, so a carried-forward correction grows wrong until the
 //! next update, most on the first pings after a gap; the update after the
 //! ping measures the navigation there instead of predicting it. At 2 Hz
-//! updates a lag of one second costs `/mbes/fused` alone at most a second;
-//! the ping path, the processed topics and the health answer never wait.
+//! updates a lag of one second costs `/mbes/fused` alone a second (the
+//! return wait below: up to six, after a gap); the ping path, the processed topics and the health answer never wait.
 //!
 //! Back over the model after a turn or a loss, the update in force is
 //! seconds old and the next one comes only once enough of the new pass is
@@ -114,12 +114,15 @@ impl FixedLag {
 
     /// As [`FixedLag::new`], and a swath whose latest accepted update is
     /// older than `lag_s` waits up to `return_wait_s` (never less than
-    /// `lag_s`) for the next one.
+    /// `lag_s`) for the next one. With a lag shorter than the update
+    /// period, that is every swath between updates; `lag_s` 0 is the
+    /// causal rule whatever `return_wait_s`.
     pub fn with_return_wait(lag_s: f64, return_wait_s: f64) -> Self {
         let seconds = |x: f64| if x.is_finite() { x.max(0.0) } else { 0.0 };
         let lag_s = seconds(lag_s);
-        let return_s = seconds(return_wait_s).max(lag_s);
-        let max_pending = (return_s * MAX_PING_RATE_HZ).ceil() as usize + 1;
+        // No lag is the causal rule: nothing waits, after a gap or not.
+        let return_s = if lag_s > 0.0 { seconds(return_wait_s).max(lag_s) } else { 0.0 };
+        let max_pending = ((return_s * MAX_PING_RATE_HZ).ceil() as usize).saturating_add(1);
         FixedLag {
             lag_ns: (lag_s * 1e9).round() as i64,
             return_ns: (return_s * 1e9).round() as i64,
@@ -202,8 +205,8 @@ impl FixedLag {
 
     /// How long a swath at `t` may wait: the lag, or the return wait when
     /// the latest accepted update at or before `t` is older than the lag.
-    /// Updates come in time order before the swaths they are due at, so
-    /// this never changes once the swath is in.
+    /// Fed in time order (updates before the swaths they are due at, as
+    /// the worker does), this never changes once the swath is in.
     fn wait_ns(&self, t: i64) -> i64 {
         let n = self.accepted.partition_point(|h| h.time_ns <= t);
         match n.checked_sub(1).and_then(|i| self.accepted.get(i)) {
@@ -483,11 +486,12 @@ mod tests {
             } else if t < 4.0 {
                 // Stale, but the update at 10 s is beyond the return wait.
                 assert_eq!(c.later_utc_ns, None, "{t}");
+                assert!((east(r) - 0.3 * t).abs() < 1e-12, "{t}: {}", east(r));
             } else {
                 assert!((east(r) - 0.1 * t).abs() < 1e-9, "{t}: {}", east(r));
             }
         }
-        // The swath at 4 s waited the full 6 s; nothing waits longer.
+        // A stale swath waits the full 6 s, and no longer.
         let mut lag = FixedLag::with_return_wait(1.0, 6.0);
         lag.push_update(&update(0, 0.0, 0.0, true));
         lag.push_swath(swath(0, 2 * S));
@@ -495,6 +499,22 @@ mod tests {
         assert!(lag.ready().is_empty());
         lag.push_swath(swath(2, 8 * S));
         assert_eq!(lag.ready().len(), 1);
+    }
+
+    #[test]
+    fn no_lag_is_causal_whatever_the_return_wait() {
+        let mut lag = FixedLag::with_return_wait(0.0, 6.0);
+        lag.push_update(&update(0, 0.0, 0.1, true));
+        for k in 0..40 {
+            if k == 30 {
+                lag.push_update(&update(3 * S, 1.0, 0.0, true));
+            }
+            lag.push_swath(swath(k as u32, k * S / 10));
+            let out = lag.ready();
+            assert_eq!(out.len(), 1, "released at once");
+            let want = if k < 30 { 0.1 * k as f64 / 10.0 } else { 1.0 };
+            assert!((east(&out[0]) - want).abs() < 1e-12, "{k}: {}", east(&out[0]));
+        }
     }
 
     #[test]

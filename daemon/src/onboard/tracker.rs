@@ -200,6 +200,8 @@ struct Attempt<'a> {
     predicted: Matrix4<f64>,
     rate: Vector3<f64>,
     now: i64,
+    /// Map soundings over the model (before thinning to `cloud`).
+    overlap: usize,
 }
 
 /// A registration outcome before the gates.
@@ -353,13 +355,16 @@ impl Tracker {
             };
         }
         self.counts.attempts += 1;
+        let overlap = over.len();
         let picked = thinned(over, self.config.max_update_soundings);
         let ages: Vec<f64> = picked.iter().map(|p| p.1).collect();
         let cloud = PointCloud::from_positions(picked.into_iter().map(|p| p.0).collect());
         let start = std::time::Instant::now();
         let trusted = self.prediction_trusted(now);
-        let candidate =
-            self.register(&Attempt { cloud: &cloud, ages: &ages, predicted, rate, now }, trusted);
+        let candidate = self.register(
+            &Attempt { cloud: &cloud, ages: &ages, predicted, rate, now, overlap },
+            trusted,
+        );
         let seconds = start.elapsed().as_secs_f64();
         let base = Update { seconds, ..base };
         let c = match candidate {
@@ -541,6 +546,9 @@ impl Tracker {
         // correction): refine from it first. Only while searching or lost
         // does a failed refinement fall back to the cold search.
         let tracking = self.state == TrackState::Tracking;
+        // Fewer soundings than a search needs (a refinement from a trusted
+        // prediction may run on them): the warm answer or nothing.
+        let searchable = at.overlap >= self.config.min_overlap_soundings;
         if !tracking
             && !trusted
             && let Some(p) = self.placement
@@ -564,11 +572,11 @@ impl Tracker {
                         unconfirmed: false,
                     };
                     let c = self.as_judged(c, at);
-                    if tracking || self.passes_quality(&c.metrics) {
+                    if tracking || !searchable || self.passes_quality(&c.metrics) {
                         return Ok(c);
                     }
                 }
-                Err(e) if tracking => return Err(e),
+                Err(e) if tracking || !searchable => return Err(e),
                 Err(_) => {}
             }
         }
@@ -700,17 +708,23 @@ impl Tracker {
     /// correction held, or one too uncertain to start from) needs
     /// `min_overlap_soundings`: a small patch of the model can fit in the
     /// wrong place. A refinement from a trusted prediction is blended with
-    /// it and gated against it, so it needs only as many as could pass the
-    /// quality gate: back over the model after a turn, the soundings pinged
-    /// before the first update carry the held correction, and at the
-    /// model's edge the count grows slowly (about 700 a second).
+    /// it and gated against it, so it needs only the count at which the
+    /// quality gate can pass at its least fitness (and never falls back to
+    /// a search on them, [`Tracker::register`]): back over the model after
+    /// a turn, the soundings pinged before the first update carry the held
+    /// correction, and at the model's edge the count grows slowly (about
+    /// 700 a second).
     fn min_overlap(&self, now: i64) -> usize {
         let c = &self.config;
         if self.last.is_none() || !self.prediction_trusted(now) {
             return c.min_overlap_soundings;
         }
-        let gate = (c.min_correspondences as f64 / c.min_fitness.max(1e-3)).ceil() as usize;
-        gate.clamp(1, c.min_overlap_soundings)
+        let gate = if c.min_fitness > 0.0 {
+            (c.min_correspondences as f64 / c.min_fitness).ceil() as usize
+        } else {
+            c.min_correspondences
+        };
+        gate.max(1).min(c.min_overlap_soundings)
     }
 
     fn passes_quality(&self, m: &registration::metrics::Metrics) -> bool {
