@@ -1,6 +1,7 @@
 //! The fixed-lag `/mbes/fused`: each swath waits, at most `fused_lag_s` of
-//! data time (or `fused_return_wait_s` after a gap, below), for the next accepted update at or after its ping, and then
-//! takes the blend of the updates on either side
+//! data time (or `fused_return_wait_s` after a gap, below), for the next
+//! accepted update at or after its ping, and then takes the blend of the
+//! updates on either side
 //! ([`crate::fusion::blend`], the finished log's rule), or, with a loss
 //! between them, the nearer one carried to the ping
 //! ([`crate::fusion::across_loss`]). A swath no update
@@ -12,8 +13,9 @@
 //! or two a second, so a carried-forward correction grows wrong until the
 //! next update, most on the first pings after a gap; the update after the
 //! ping measures the navigation there instead of predicting it. At 2 Hz
-//! updates a lag of one second costs `/mbes/fused` alone a second (the
-//! return wait below: up to six, after a gap); the ping path, the processed topics and the health answer never wait.
+//! updates a lag of one second costs `/mbes/fused` alone a second (up to
+//! six after a gap, below); the ping path, the processed topics and the
+//! health answer never wait.
 //!
 //! Back over the model after a turn or a loss, the update in force is
 //! seconds old and the next one comes only once enough of the new pass is

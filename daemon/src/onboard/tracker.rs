@@ -200,8 +200,8 @@ struct Attempt<'a> {
     predicted: Matrix4<f64>,
     rate: Vector3<f64>,
     now: i64,
-    /// Map soundings over the model (before thinning to `cloud`).
-    overlap: usize,
+    /// Map soundings the attempt was made on (before thinning to `cloud`).
+    over_count: usize,
 }
 
 /// A registration outcome before the gates.
@@ -355,14 +355,14 @@ impl Tracker {
             };
         }
         self.counts.attempts += 1;
-        let overlap = over.len();
+        let over_count = over.len();
         let picked = thinned(over, self.config.max_update_soundings);
         let ages: Vec<f64> = picked.iter().map(|p| p.1).collect();
         let cloud = PointCloud::from_positions(picked.into_iter().map(|p| p.0).collect());
         let start = std::time::Instant::now();
         let trusted = self.prediction_trusted(now);
         let candidate = self.register(
-            &Attempt { cloud: &cloud, ages: &ages, predicted, rate, now, overlap },
+            &Attempt { cloud: &cloud, ages: &ages, predicted, rate, now, over_count },
             trusted,
         );
         let seconds = start.elapsed().as_secs_f64();
@@ -548,7 +548,7 @@ impl Tracker {
         let tracking = self.state == TrackState::Tracking;
         // Fewer soundings than a search needs (a refinement from a trusted
         // prediction may run on them): the warm answer or nothing.
-        let searchable = at.overlap >= self.config.min_overlap_soundings;
+        let searchable = at.over_count >= self.config.min_overlap_soundings;
         if !tracking
             && !trusted
             && let Some(p) = self.placement
