@@ -482,9 +482,7 @@ mod tests {
         RegistrationConfig::default().validate(&mut v);
         assert!(v.into_problems().is_empty());
         let c = RegistrationConfig { min_fitness: 1.5, voxel_m: Some(-1.0), ..Default::default() };
-        let mut v = Validator::default();
-        c.validate(&mut v);
-        let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
+        let keys = problem_keys(&c);
         assert_eq!(keys, vec!["registration.voxel_m", "registration.min_fitness"]);
     }
 
@@ -498,9 +496,7 @@ mod tests {
         c.onboard.rate_hz = 0.0;
         c.onboard.min_correspondences = 3;
         c.onboard.model_to_utm = Some(Moved);
-        let mut v = Validator::default();
-        c.validate(&mut v);
-        let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
+        let keys = problem_keys(&c);
         assert_eq!(
             keys,
             vec![
@@ -511,34 +507,41 @@ mod tests {
         );
     }
 
-    #[test]
-    fn fused_lag_defaults_to_a_second_and_is_bounded() {
-        assert_eq!(OnboardConfig::default().fused_lag_s, 1.0);
-        let c: RegistrationConfig = toml::from_str("[onboard]\nfused_lag_s = 0.0\n").unwrap();
-        assert_eq!(c.onboard.fused_lag_s, 0.0);
-        for bad in [-0.5, f64::NAN, 11.0] {
-            let mut c = RegistrationConfig::default();
-            c.onboard.fused_lag_s = bad;
-            let mut v = Validator::default();
-            c.validate(&mut v);
-            let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
-            assert_eq!(keys, vec!["registration.onboard.fused_lag_s"], "{bad}");
-        }
+    /// The keys validation names for `c`, in order.
+    fn problem_keys(c: &RegistrationConfig) -> Vec<String> {
+        let mut v = Validator::default();
+        c.validate(&mut v);
+        v.into_problems().into_iter().map(|p| p.key).collect()
     }
 
     #[test]
-    fn fused_return_wait_defaults_to_six_seconds_and_is_bounded() {
-        assert_eq!(OnboardConfig::default().fused_return_wait_s, 6.0);
-        let c: RegistrationConfig =
-            toml::from_str("[onboard]\nfused_return_wait_s = 0.0\n").unwrap();
-        assert_eq!(c.onboard.fused_return_wait_s, 0.0);
-        for bad in [-1.0, f64::NAN, 61.0] {
-            let mut c = RegistrationConfig::default();
-            c.onboard.fused_return_wait_s = bad;
-            let mut v = Validator::default();
-            c.validate(&mut v);
-            let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
-            assert_eq!(keys, vec!["registration.onboard.fused_return_wait_s"], "{bad}");
+    fn fused_lag_and_return_wait_default_and_are_bounded() {
+        let d = OnboardConfig::default();
+        assert_eq!((d.fused_lag_s, d.fused_return_wait_s), (1.0, 6.0));
+        type Set = fn(&mut OnboardConfig, f64);
+        let keys: [(&str, Set, [f64; 3]); 2] = [
+            ("fused_lag_s", |c, x| c.fused_lag_s = x, [-0.5, f64::NAN, 11.0]),
+            ("fused_return_wait_s", |c, x| c.fused_return_wait_s = x, [-1.0, f64::NAN, 61.0]),
+        ];
+        for (key, set, bad) in keys {
+            let c: RegistrationConfig =
+                toml::from_str(&format!("[onboard]\n{key} = 0.0\n")).unwrap();
+            let mut zero = OnboardConfig::default();
+            set(&mut zero, 0.0);
+            assert_eq!(
+                (c.onboard.fused_lag_s, c.onboard.fused_return_wait_s),
+                (zero.fused_lag_s, zero.fused_return_wait_s),
+                "{key}"
+            );
+            for x in bad {
+                let mut c = RegistrationConfig::default();
+                set(&mut c.onboard, x);
+                assert_eq!(
+                    problem_keys(&c),
+                    vec![format!("registration.onboard.{key}")],
+                    "{key} {x}"
+                );
+            }
         }
     }
 
@@ -580,9 +583,7 @@ mod tests {
             placement: Some(ModelPlacement::new([f64::NAN, 0.0, 0.0], 0.0, 3.0)),
             ..Default::default()
         };
-        let mut v = Validator::default();
-        c.validate(&mut v);
-        let keys: Vec<String> = v.into_problems().into_iter().map(|p| p.key).collect();
+        let keys = problem_keys(&c);
         assert_eq!(
             keys,
             vec![

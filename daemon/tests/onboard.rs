@@ -205,12 +205,12 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         assert_eq!(now[0].map(|c| c.correction), held);
         if let Some(u) = update {
             if u.kind != "none" {
-                // The update's own error at the model centre.
                 let d = run.sim.drift_utm(u.time_utc_ns);
                 let d1 = run.sim.drift_utm(u.time_utc_ns + 100_000_000);
-                let c = u.centre_utm;
-                let at = tracker::transform(&rows(&u.transform), [c[0] + d[0], c[1] + d[1], c[2]]);
-                let err: [f64; 3] = std::array::from_fn(|k| at[k] - c[k]);
+                let err = centre_error(run, &u);
+                if std::env::var_os("ONBOARD_MAP_FIT").is_some() {
+                    map_fit(run, t, &u);
+                }
                 eprintln!(
                     "  {:7.2} s {} {} acc={} fit={:.3} rmse={:.4} corr={} ovl={} jump={:?} t=[{:.3} {:.3} {:.3}] err=[{:+.4} {:+.4} {:+.4}] rate=[{:+.4} {:+.4}] truth=[{:+.4} {:+.4}] {:?} {:.3}s",
                     secs(run, u.time_utc_ns),
@@ -259,6 +259,46 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
     let finished = seafuse::fusion::CorrectionTrack::new(&logged);
     let offline = run.pings.iter().map(|p| finished.interpolated_at(p.swath.time_utc_ns)).collect();
     Track { updates, in_force, offline, lagged, lagged_two }
+}
+
+/// An update's own error at the model centre (the correction applied to
+/// the centre as the drifted navigation sees it, less the centre), metres.
+fn centre_error(run: &Run, u: &Update) -> [f64; 3] {
+    let d = run.sim.drift_utm(u.time_utc_ns);
+    let c = u.centre_utm;
+    let at = tracker::transform(&rows(&u.transform), [c[0] + d[0], c[1] + d[1], c[2]]);
+    std::array::from_fn(|k| at[k] - c[k])
+}
+
+/// Traces what the map asks of a translation at the update's time under
+/// its drift rate: for the map soundings within 8 m of the model centre,
+/// the mean of (the simulated drift at each one's ping, carried to the
+/// update at the rate), less the true drift then. An update that matches
+/// it is the data's best answer; what is left is the rate's error over the
+/// soundings' age (`ONBOARD_MAP_FIT=1`).
+fn map_fit(run: &Run, t: &Tracker, u: &Update) {
+    let c = u.centre_utm;
+    let (mut east, mut north, mut age_sum, mut n) = (0.0, 0.0, 0.0, 0usize);
+    for mp in t.map().points() {
+        let (dx, dy) = (mp.position[0] - c[0], mp.position[1] - c[1]);
+        if dx * dx + dy * dy > 64.0 {
+            continue;
+        }
+        let age = (mp.time_utc_ns - u.time_utc_ns) as f64 * 1e-9;
+        let d = run.sim.drift_utm(mp.time_utc_ns);
+        east += -d[0] - u.drift_mps[0] * age;
+        north += -d[1] - u.drift_mps[1] * age;
+        age_sum -= age;
+        n += 1;
+    }
+    let now = run.sim.drift_utm(u.time_utc_ns);
+    let k = n.max(1) as f64;
+    eprintln!(
+        "    map within 8 m: {n} soundings, mean age {:.1} s; its best translation less the true one [{:+.4} {:+.4}]",
+        age_sum / k,
+        east / k + now[0],
+        north / k + now[1]
+    );
 }
 
 fn secs(run: &Run, ns: i64) -> f64 {
@@ -516,22 +556,28 @@ fn a_trusted_prediction_refines_on_fewer_soundings_than_a_search_needs() {
     let run = simulate(s, 0.0);
     let config = OnboardConfig::default();
     let search = config.min_overlap_soundings;
+    let gate = (config.min_correspondences as f64 / config.min_fitness).ceil() as usize;
     let mut t = tracker_for(&run, true, config);
     let tr = track(&run, &mut t);
     assert!(t.counts().losses >= 1, "{:?}", t.counts());
-    // No search on fewer, before the first correction or after a loss.
+    // No search on fewer, before the first correction or after a loss:
+    // back over the model after the loss, the untrusted prediction waits
+    // for `search` even with more than a refinement would need.
     for u in tr.updates.iter().filter(|u| u.kind == "acquire") {
         assert!(u.overlap >= search, "searched on {} soundings", u.overlap);
     }
+    assert!(
+        tr.updates.iter().any(|u| u.state.name() == "lost"
+            && u.kind == "none"
+            && (gate..search).contains(&u.overlap)),
+        "a search after the loss did not wait for {search} soundings"
+    );
     let few: Vec<&Update> =
         tr.updates.iter().filter(|u| u.accepted && u.overlap < search).collect();
     assert!(!few.is_empty(), "no refinement on fewer than {search} soundings");
     for u in &few {
         assert_eq!(u.kind, "refine");
-        let d = run.sim.drift_utm(u.time_utc_ns);
-        let c = u.centre_utm;
-        let at = tracker::transform(&rows(&u.transform), [c[0] + d[0], c[1] + d[1], c[2]]);
-        let err = dist(at, c);
+        let err = dist(centre_error(&run, u), [0.0; 3]);
         println!(
             "{:.2} s: {} soundings over the model, error {err:.4} m",
             secs(&run, u.time_utc_ns),

@@ -175,10 +175,10 @@ impl FixedLag {
         let mut out = Vec::new();
         while let Some(front) = self.pending.front() {
             let t = front.time_utc_ns;
-            let wait = self.wait_ns(t);
+            let wait = self.wait_ns(self.earlier(t), t);
             let lag_out = self.newest_ns.is_some_and(|n| n.saturating_sub(t) >= wait);
             let full = self.pending.len() > self.max_pending;
-            if !(lag_out || full || self.later_within_lag(t).is_some()) {
+            if !(lag_out || full || self.later_within(t, wait).is_some()) {
                 break;
             }
             if let Some(r) = self.release_front() {
@@ -205,29 +205,34 @@ impl FixedLag {
         Some(Released { swath, correction })
     }
 
-    /// How long a swath at `t` may wait: the lag, or the return wait when
-    /// the latest accepted update at or before `t` is older than the lag.
-    /// Fed in time order (updates before the swaths they are due at, as
-    /// the worker does), this never changes once the swath is in.
-    fn wait_ns(&self, t: i64) -> i64 {
+    /// The latest accepted update at or before `t`.
+    fn earlier(&self, t: i64) -> Option<&Held> {
         let n = self.accepted.partition_point(|h| h.time_ns <= t);
-        match n.checked_sub(1).and_then(|i| self.accepted.get(i)) {
+        self.accepted.get(n.checked_sub(1)?)
+    }
+
+    /// How long a swath at `t` may wait, given the latest accepted update
+    /// at or before it: the lag, or the return wait when that update is
+    /// older than the lag. Fed in time order (updates before the swaths
+    /// they are due at, as the worker does), this never changes once the
+    /// swath is in.
+    fn wait_ns(&self, earlier: Option<&Held>, t: i64) -> i64 {
+        match earlier {
             Some(a) if t.saturating_sub(a.time_ns) > self.lag_ns => self.return_ns,
             _ => self.lag_ns,
         }
     }
 
-    /// The first accepted update after `t` and within the wait of a swath at `t`.
-    fn later_within_lag(&self, t: i64) -> Option<&Held> {
+    /// The first accepted update after `t` and within `wait` of it.
+    fn later_within(&self, t: i64, wait: i64) -> Option<&Held> {
         let n = self.accepted.partition_point(|h| h.time_ns < t);
-        let wait = self.wait_ns(t);
         self.accepted.get(n).filter(|h| h.time_ns.saturating_sub(t) <= wait)
     }
 
     fn correction_at(&self, t: i64) -> Option<LaggedCorrection> {
         let n = self.accepted.partition_point(|h| h.time_ns <= t);
         let a = self.accepted.get(n.checked_sub(1)?)?;
-        let wait = self.wait_ns(t);
+        let wait = self.wait_ns(Some(a), t);
         let b = self.accepted.get(n).filter(|b| b.time_ns.saturating_sub(t) <= wait);
         // An update at the ping itself is the correction there, whichever follows.
         match b {

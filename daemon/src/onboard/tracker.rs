@@ -200,8 +200,9 @@ struct Attempt<'a> {
     predicted: Matrix4<f64>,
     rate: Vector3<f64>,
     now: i64,
-    /// Map soundings the attempt was made on (before thinning to `cloud`).
-    over_count: usize,
+    /// Enough soundings over the model for a search (a refinement from a
+    /// trusted prediction may run on fewer: [`Tracker::min_overlap`]).
+    searchable: bool,
 }
 
 /// A registration outcome before the gates.
@@ -355,14 +356,14 @@ impl Tracker {
             };
         }
         self.counts.attempts += 1;
-        let over_count = over.len();
+        let searchable = over.len() >= self.config.min_overlap_soundings;
         let picked = thinned(over, self.config.max_update_soundings);
         let ages: Vec<f64> = picked.iter().map(|p| p.1).collect();
         let cloud = PointCloud::from_positions(picked.into_iter().map(|p| p.0).collect());
         let start = std::time::Instant::now();
         let trusted = self.prediction_trusted(now);
         let candidate = self.register(
-            &Attempt { cloud: &cloud, ages: &ages, predicted, rate, now, over_count },
+            &Attempt { cloud: &cloud, ages: &ages, predicted, rate, now, searchable },
             trusted,
         );
         let seconds = start.elapsed().as_secs_f64();
@@ -546,9 +547,6 @@ impl Tracker {
         // correction): refine from it first. Only while searching or lost
         // does a failed refinement fall back to the cold search.
         let tracking = self.state == TrackState::Tracking;
-        // Fewer soundings than a search needs (a refinement from a trusted
-        // prediction may run on them): the warm answer or nothing.
-        let searchable = at.over_count >= self.config.min_overlap_soundings;
         if !tracking
             && !trusted
             && let Some(p) = self.placement
@@ -572,11 +570,12 @@ impl Tracker {
                         unconfirmed: false,
                     };
                     let c = self.as_judged(c, at);
-                    if tracking || !searchable || self.passes_quality(&c.metrics) {
+                    // Fewer soundings than a search needs: the warm answer or nothing.
+                    if tracking || !at.searchable || self.passes_quality(&c.metrics) {
                         return Ok(c);
                     }
                 }
-                Err(e) if tracking || !searchable => return Err(e),
+                Err(e) if tracking || !at.searchable => return Err(e),
                 Err(_) => {}
             }
         }

@@ -8,7 +8,8 @@
 //! replay differ, and only the registration outputs are affected.
 //!
 //! Fused swaths wait in [`super::lag::FixedLag`] (at most `fused_lag_s` of
-//! data time, `fused_return_wait_s` after a gap) for the update after their ping; updates are sent at once.
+//! data time, `fused_return_wait_s` after a gap) for the update after their
+//! ping; updates are sent at once.
 //!
 //! The worker prepares the model itself (seconds for a dense model), so
 //! the service starts at once; swaths offered meanwhile queue (replay) or
@@ -38,8 +39,9 @@ pub enum WorkerOutput {
 pub struct FusedSwath {
     pub swath: Arc<Swath>,
     /// The accepted update the correction came from last: the one after the
-    /// ping (within `fused_lag_s`, or `fused_return_wait_s` after a gap) when blended between the two either side
-    /// of it; else the latest at or before the ping.
+    /// ping (within `fused_lag_s`, or `fused_return_wait_s` after a gap) when
+    /// blended between the two either side of it; else the latest at or
+    /// before the ping.
     pub correction_time_utc_ns: i64,
     /// Blended by time between the accepted updates either side of the
     /// ping ([`crate::fusion::blend`]); with none after it within the lag,
