@@ -366,15 +366,16 @@ pub struct OnboardConfig {
     /// carried forward at the drift rate for at most this long, seconds
     /// (between passes over the model the rate is all there is).
     pub max_extrapolation_s: f64,
-    /// How long `/mbes/fused` holds a swath for the next accepted update at
-    /// or after its ping (to interpolate between the updates either side),
-    /// seconds of data time; 0 = the causal carry-forward. Only
-    /// `/mbes/fused` waits.
+    /// How long `/mbes/fused` holds a swath, seconds of data time, to take
+    /// the latest accepted update within that time after its ping carried
+    /// back to it (`seafuse::onboard::lag`); 0 = the causal carry-forward.
+    /// Only `/mbes/fused` waits.
     pub fused_lag_s: f64,
     /// How long `/mbes/fused` holds a swath whose latest accepted update is
     /// older than `fused_lag_s` (the first pings back over the model after a
-    /// turn or a loss) for the next one, seconds of data time; never less
-    /// than `fused_lag_s`.
+    /// turn or a loss), seconds of data time, and so how far back such a
+    /// swath may take an update; never less than `fused_lag_s`, at most
+    /// `map_max_age_s`.
     pub fused_return_wait_s: f64,
     /// Retired: the placement is `registration.placement` (validation says so).
     #[serde(skip_serializing_if = "Option::is_none")]
@@ -415,7 +416,7 @@ impl Default for OnboardConfig {
             fit_drift_rate: true,
             drift_rate_sigma_mps: 0.003,
             max_extrapolation_s: 60.0,
-            fused_lag_s: 1.0,
+            fused_lag_s: 3.0,
             fused_return_wait_s: 6.0,
             model_to_utm: None,
             queue_swaths: 200,
@@ -462,6 +463,20 @@ impl OnboardConfig {
         v.range(&k("max_extrapolation_s"), self.max_extrapolation_s, 0.0, 3600.0);
         v.range(&k("fused_lag_s"), self.fused_lag_s, 0.0, 10.0);
         v.range(&k("fused_return_wait_s"), self.fused_return_wait_s, 0.0, 60.0);
+        // A swath takes an update up to this long after its ping carried
+        // back: the ping must still be in that update's map.
+        let wait = self.fused_return_wait_s.max(self.fused_lag_s);
+        // Out-of-range values are reported above, once.
+        let reported = !(0.0..=60.0).contains(&wait);
+        v.check(
+            reported || wait <= self.map_max_age_s,
+            &k("fused_return_wait_s"),
+            self.fused_return_wait_s,
+            &format!(
+                "and fused_lag_s ({}) must not exceed map_max_age_s ({}): an update carried back further than its map reaches measured nothing there",
+                self.fused_lag_s, self.map_max_age_s
+            ),
+        );
         v.range(&k("degenerate_ratio"), self.degenerate_ratio, 0.0, 0.5);
         v.range(&k("lost_after_s"), self.lost_after_s, 0.1, 3600.0);
         v.at_least(&k("lost_after_rejections"), self.lost_after_rejections, 1);
@@ -517,7 +532,7 @@ mod tests {
     #[test]
     fn fused_lag_and_return_wait_default_and_are_bounded() {
         let d = OnboardConfig::default();
-        assert_eq!((d.fused_lag_s, d.fused_return_wait_s), (1.0, 6.0));
+        assert_eq!((d.fused_lag_s, d.fused_return_wait_s), (3.0, 6.0));
         type Set = fn(&mut OnboardConfig, f64);
         let keys: [(&str, Set, [f64; 3]); 2] = [
             ("fused_lag_s", |c, x| c.fused_lag_s = x, [-0.5, f64::NAN, 11.0]),
@@ -543,6 +558,14 @@ mod tests {
                 );
             }
         }
+        // Carried back no further than the map reaches.
+        let mut c = RegistrationConfig::default();
+        c.onboard.map_max_age_s = 4.0;
+        assert_eq!(problem_keys(&c), vec!["registration.onboard.fused_return_wait_s".to_string()]);
+        c.onboard.fused_return_wait_s = 4.0;
+        assert!(problem_keys(&c).is_empty());
+        c.onboard.fused_lag_s = 5.0;
+        assert_eq!(problem_keys(&c), vec!["registration.onboard.fused_return_wait_s".to_string()]);
     }
 
     #[test]

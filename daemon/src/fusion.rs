@@ -370,17 +370,154 @@ pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
 pub const IDENTITY: [[f64; 4]; 4] =
     [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
 
-/// Accepted corrections by time: a sounding with ping time t takes the
-/// latest accepted update with time ≤ t carried forward to t at its drift
-/// rate (the causal rule, [`crate::onboard::tracker::carried_forward`]:
-/// `/mbes/fused` on board with `fused_lag_s = 0`, or when no update comes
-/// within the lag), none before the first.
+/// How far ahead of a ping its correction may look for a later update,
+/// data time: `/mbes/fused`'s fixed lag on board, and what a finished log
+/// assumes (the service's defaults, [`LookAhead::service_default`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct LookAhead {
+    lag_ns: i64,
+    /// The look-ahead of a ping whose latest accepted update is older than the lag.
+    return_ns: i64,
+    /// How far the fallback across a gap may look (`/mbes/fused`: its wait; a
+    /// finished log: any distance).
+    reach: Reach,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Reach {
+    Wait,
+    Unbounded,
+}
+
+impl LookAhead {
+    /// `lag_s` ahead of each ping (0: none, the causal carry-forward), or
+    /// `return_wait_s` (never less than `lag_s`) for a ping whose latest
+    /// accepted update is older than `lag_s`: back over the model after a
+    /// turn or a loss. `lag_s` 0 is the causal rule whatever `return_wait_s`.
+    pub fn new(lag_s: f64, return_wait_s: f64) -> Self {
+        let seconds = |x: f64| if x.is_finite() { x.max(0.0) } else { 0.0 };
+        let lag_s = seconds(lag_s);
+        let return_s = if lag_s > 0.0 { seconds(return_wait_s).max(lag_s) } else { 0.0 };
+        LookAhead {
+            lag_ns: (lag_s * 1e9).round() as i64,
+            return_ns: (return_s * 1e9).round() as i64,
+            reach: Reach::Wait,
+        }
+    }
+
+    /// The service's `fused_lag_s` and `fused_return_wait_s` defaults, for
+    /// a finished log (which, having no lag, also falls back across a gap
+    /// of any length: [`CorrectionTrack::smoothed_at`]).
+    pub fn service_default() -> Self {
+        let d = seafuse_config::OnboardConfig::default();
+        LookAhead { reach: Reach::Unbounded, ..Self::new(d.fused_lag_s, d.fused_return_wait_s) }
+    }
+
+    /// The longest look-ahead, seconds.
+    pub fn longest_s(&self) -> f64 {
+        self.return_ns as f64 * 1e-9
+    }
+
+    /// How far a ping at `t` looks ahead, given the latest accepted update
+    /// at or before it: the lag, or the return wait when that update is
+    /// older than the lag.
+    pub fn wait_ns(&self, earlier_ns: Option<i64>, t: i64) -> i64 {
+        match earlier_ns {
+            Some(a) if t.saturating_sub(a) > self.lag_ns => self.return_ns,
+            _ => self.lag_ns,
+        }
+    }
+}
+
+/// An accepted update as the smoothed correction holds it.
+pub trait HeldUpdate {
+    fn carried(&self) -> Carried<'_>;
+    /// The tracker was lost between the accepted update before and this one.
+    fn after_loss(&self) -> bool;
+}
+
+/// Which updates a smoothed correction came from (indices into the slice).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Smoothed {
+    pub correction: [[f64; 4]; 4],
+    /// The latest accepted update at or before the ping.
+    pub earlier: usize,
+    /// The later update carried back to the ping, when it was.
+    pub later: Option<usize>,
+}
+
+/// The correction of a ping at `t` from accepted updates sorted by time
+/// (two at one time: the later in the slice wins), none before the first:
+///
+/// 1. The latest accepted update within the look-ahead after the ping, and
+///    before any later loss of the model, carried back to the ping at its
+///    drift rate. An update's transform is its fit at its own (newest) ping,
+///    where the map ends and the fitted drift rate extrapolates; carried
+///    back seconds, the ping sits inside that fit's map, with the pass's
+///    soundings on both sides of it, where the fit is best determined.
+///    Over 20 seeds per scenario this takes the p99 from 2.4–2.6 cm (the
+///    blend of the updates either side that it replaces) to under 1 cm.
+/// 2. When the tracker was lost between the update before the ping and the
+///    one after, nobody measured the drift in between: the nearer of the
+///    two sides (a loss is declared seconds after the model was left), the
+///    update before carried forward, or step 1 from the updates after.
+/// 3. With no update within the look-ahead: in a finished log, the nearer
+///    of the updates either side of the gap, carried to the ping
+///    ([`across_loss`]); on board (which cannot see that far), the update
+///    before carried forward, the causal rule.
+pub fn smoothed<H: HeldUpdate>(accepted: &[H], t: i64, look: LookAhead) -> Option<Smoothed> {
+    let n = accepted.partition_point(|h| h.carried().time_utc_ns <= t);
+    let earlier = n.checked_sub(1)?;
+    let a = accepted.get(earlier)?.carried();
+    let wait = look.wait_ns(Some(a.time_utc_ns), t);
+    let after = accepted.get(n..).unwrap_or_default();
+    let within = |h: &H| h.carried().time_utc_ns.saturating_sub(t) <= wait;
+    // Within the wait and on one side of any loss: the first update after
+    // the ping may follow one, those after it may not.
+    let chain =
+        after.iter().enumerate().take_while(|(k, h)| within(h) && (*k == 0 || !h.after_loss()));
+    let later = chain.count().checked_sub(1).map(|k| n + k);
+    let forward = Smoothed { correction: a.forward_to(t), earlier, later: None };
+    let Some(first) = after.first() else { return Some(forward) };
+    if let Some(k) = later
+        && let Some(h) = accepted.get(k)
+    {
+        if first.after_loss() && !later_is_nearer(a.time_utc_ns, first.carried().time_utc_ns, t) {
+            return Some(forward);
+        }
+        return Some(Smoothed { correction: h.carried().back_to(t), earlier, later });
+    }
+    if look.reach == Reach::Unbounded {
+        let (later, correction) = across_loss(a, first.carried(), t);
+        return Some(Smoothed { correction, earlier, later: later.then_some(n) });
+    }
+    Some(forward)
+}
+
+/// Accepted corrections by time. [`Self::at`]: a sounding with ping time t
+/// takes the latest accepted update with time ≤ t carried forward to t at
+/// its drift rate (the causal rule, [`crate::onboard::tracker::carried_forward`]:
+/// `/mbes/fused` on board with `fused_lag_s = 0`), none before the first.
+/// [`Self::smoothed_at`]: what a finished log gives it.
 #[derive(Debug, Clone, Default)]
 pub struct CorrectionTrack {
-    accepted: Vec<Correction>,
-    /// Per accepted update: the tracker was lost (or searching) between the
-    /// accepted update before it and this one.
-    after_loss: Vec<bool>,
+    accepted: Vec<Logged>,
+}
+
+#[derive(Debug, Clone)]
+struct Logged {
+    correction: Correction,
+    after_loss: bool,
+}
+
+impl HeldUpdate for Logged {
+    fn carried(&self) -> Carried<'_> {
+        self.correction.carried()
+    }
+
+    fn after_loss(&self) -> bool {
+        self.after_loss
+    }
 }
 
 impl CorrectionTrack {
@@ -390,18 +527,18 @@ impl CorrectionTrack {
         let mut all: Vec<&Correction> = corrections.into_iter().collect();
         // Stable: two updates at one time keep log order, and the later wins.
         all.sort_by_key(|c| c.time_utc_ns);
-        let (mut accepted, mut after_loss) = (Vec::new(), Vec::new());
+        let mut accepted = Vec::new();
         let mut lost = false;
         for c in all {
             if c.accepted {
-                accepted.push(c.clone());
-                after_loss.push(std::mem::take(&mut lost));
+                accepted
+                    .push(Logged { correction: c.clone(), after_loss: std::mem::take(&mut lost) });
             } else if [TrackState::Lost, TrackState::Searching].iter().any(|s| s.name() == c.state)
             {
                 lost = true;
             }
         }
-        CorrectionTrack { accepted, after_loss }
+        CorrectionTrack { accepted }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -412,40 +549,31 @@ impl CorrectionTrack {
         self.accepted.len()
     }
 
-    /// The correction for a ping at `time_utc_ns`.
+    /// The correction for a ping at `time_utc_ns`, causal.
     pub fn at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
-        let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
+        let n = self.accepted.partition_point(|c| c.correction.time_utc_ns <= time_utc_ns);
         let c = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
         Some(c.carried().forward_to(time_utc_ns))
     }
 
-    /// The correction for a ping of a finished log, which may look both
-    /// ways: between two accepted updates, the corrected position blends
-    /// linearly in time from the earlier update's to the later one's (each
-    /// update describes the navigation at its own time, and the drift is
-    /// smooth between them, so the blend does not lean on a rate fitted from
-    /// one pass); after the last update, [`Self::at`]; none before the
-    /// first. For `seafuse export`, `report` and the demo's score; the live
-    /// `/mbes/fused` takes the same blend when the later update comes within
-    /// its fixed lag ([`crate::onboard::lag`]), else [`Self::at`]'s rule.
+    /// The correction for a ping of a finished log, for `seafuse export`,
+    /// `report` and the demo's score: [`smoothed`] with the service's
+    /// default look-ahead, so it is what `/mbes/fused` gave the ping on
+    /// board wherever an update came within its lag (or return wait).
+    /// Where none did, the log looks as far as it must: across a gap of
+    /// any length, the nearer of the updates either side.
     ///
-    /// The blend is of the two matrices entry by entry, i.e. of the two
-    /// corrected positions of any sounding: exact for points, and within
-    /// the square of the small rotation between two updates of a rotation.
-    ///
-    /// Never across a loss: when the tracker was lost between the two (the
-    /// log says so), the drift between them is unknown, so the ping takes
-    /// the nearer of the two in time, carried to it at its own rate
-    /// ([`across_loss`]), as `/mbes/fused` does within its lag.
-    pub fn interpolated_at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
-        let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
-        let a = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
-        let Some(b) = self.accepted.get(n) else { return self.at(time_utc_ns) };
-        if self.after_loss.get(n).copied().unwrap_or(false) {
-            return Some(across_loss(a.carried(), b.carried(), time_utc_ns).1);
-        }
-        Some(blend((a.time_utc_ns, &a.transform), (b.time_utc_ns, &b.transform), time_utc_ns))
+    /// Without the rejected and lost updates a log cannot tell a loss;
+    /// give [`Self::new`] all of them.
+    pub fn smoothed_at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
+        smoothed(&self.accepted, time_utc_ns, LookAhead::service_default()).map(|s| s.correction)
     }
+}
+
+/// A ping at `t` between updates at `a` and `b` is nearer `b` (a tie: `a`).
+/// Log times are external input: the differences saturate.
+fn later_is_nearer(a: i64, b: i64, t: i64) -> bool {
+    b.saturating_sub(t) < t.saturating_sub(a)
 }
 
 /// An accepted update as far as carrying it to another time needs.
@@ -468,37 +596,31 @@ impl Carried<'_> {
         let dt = extrapolation_s(since, self.max_extrapolation_s);
         carried_forward(self.transform, self.drift_mps, dt)
     }
-}
 
-/// The correction at `time_utc_ns` between two accepted updates `a` and
-/// `b` with a loss of the model between them: the nearer of the two in
-/// time, carried to the ping at its drift rate, `a` forwards (the
-/// tracker's rule) or `b` backwards (its rate was fitted over a map that
-/// reaches back before it), at most `max_extrapolation_s` either way.
-/// Blending would assume the drift stayed smooth through a stretch nobody
-/// measured. `true` with the correction when it is `b`'s.
-pub fn across_loss(a: Carried<'_>, b: Carried<'_>, time_utc_ns: i64) -> (bool, [[f64; 4]; 4]) {
-    use crate::onboard::tracker::{carried_forward, extrapolation_s};
-    if b.time_utc_ns.saturating_sub(time_utc_ns) < time_utc_ns.saturating_sub(a.time_utc_ns) {
-        let dt = -extrapolation_s(b.time_utc_ns.saturating_sub(time_utc_ns), b.max_extrapolation_s);
-        (true, carried_forward(b.transform, b.drift_mps, dt))
-    } else {
-        (false, a.forward_to(time_utc_ns))
+    /// Carried back to an earlier ping at its drift rate (its rate was
+    /// fitted over a map that reaches back before it), at most
+    /// `max_extrapolation_s`, never forwards.
+    pub fn back_to(&self, time_utc_ns: i64) -> [[f64; 4]; 4] {
+        use crate::onboard::tracker::{carried_forward, extrapolation_s};
+        let before = self.time_utc_ns.saturating_sub(time_utc_ns);
+        let dt = -extrapolation_s(before, self.max_extrapolation_s);
+        carried_forward(self.transform, self.drift_mps, dt)
     }
 }
 
 /// The correction at `time_utc_ns` between two accepted updates `a` and
-/// `b` (data time, correction), linear in time entry by entry: the rule of
-/// [`CorrectionTrack::interpolated_at`], and of the fixed-lag `/mbes/fused`
-/// on board ([`crate::onboard::lag`]). Two updates at one time: `b`.
-pub fn blend(
-    a: (i64, &[[f64; 4]; 4]),
-    b: (i64, &[[f64; 4]; 4]),
-    time_utc_ns: i64,
-) -> [[f64; 4]; 4] {
-    let span = (b.0 - a.0) as f64;
-    let w = if span > 0.0 { (time_utc_ns - a.0) as f64 / span } else { 1.0 };
-    std::array::from_fn(|i| std::array::from_fn(|j| (1.0 - w) * a.1[i][j] + w * b.1[i][j]))
+/// `b` with a loss of the model (or a gap nobody measured) between them:
+/// the nearer of the two in time, carried to the ping at its drift rate,
+/// `a` forwards (the tracker's rule) or `b` backwards, at most
+/// `max_extrapolation_s` either way. Blending would assume the drift stayed
+/// smooth through a stretch nobody measured. `true` with the correction
+/// when it is `b`'s.
+pub fn across_loss(a: Carried<'_>, b: Carried<'_>, time_utc_ns: i64) -> (bool, [[f64; 4]; 4]) {
+    if later_is_nearer(a.time_utc_ns, b.time_utc_ns, time_utc_ns) {
+        (true, b.back_to(time_utc_ns))
+    } else {
+        (false, a.forward_to(time_utc_ns))
+    }
 }
 
 #[cfg(test)]
@@ -630,65 +752,89 @@ mod tests {
     }
 
     #[test]
-    fn a_finished_log_interpolates_between_updates_and_carries_after_the_last() {
+    fn a_finished_log_carries_the_latest_update_within_the_look_ahead_back() {
         let mk = |t: i64, dx: f64| {
             serde_json::json!({"time_utc_ns": t, "accepted": true, "state": "tracking",
                 "transform": [1.0, 0.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
                 "drift_mps": [0.1, 0.0, 0.0], "max_extrapolation_s": 10.0})
         };
         let s = 1_000_000_000i64;
-        let cs: Vec<Correction> = [mk(10 * s, 1.0), mk(20 * s, 3.0)]
+        let look = LookAhead::service_default();
+        assert_eq!(look.wait_ns(Some(0), s), 3 * s, "the service's fused_lag_s");
+        assert_eq!(look.wait_ns(Some(0), 4 * s), 6 * s, "and fused_return_wait_s");
+        // Every half second from 10 s, then a gap to 30 s.
+        let mut cs: Vec<Correction> = (0..=8)
+            .map(|k| parse_correction(&mk(10 * s + k * s / 2, 1.0 + 0.01 * k as f64)).unwrap())
+            .collect();
+        cs.push(parse_correction(&mk(30 * s, 3.0)).unwrap());
+        let track = CorrectionTrack::new(&cs);
+        let east = |t: i64| track.smoothed_at(t).unwrap()[0][3];
+        assert!(track.smoothed_at(10 * s - 1).is_none());
+        // 10.25 s: the update at 13 s (the latest within 3 s after), 2.75 s back.
+        assert!((east(10 * s + s / 4) - (1.06 - 0.275)).abs() < 1e-12, "{}", east(10 * s + s / 4));
+        // An update at the ping is carried back from a later one too.
+        assert!((east(13 * s + s / 2) - 1.03).abs() < 1e-12, "{}", east(13 * s + s / 2));
+        // 14.5 s: nothing within 3 s, the update before 0.5 s old: the gap's
+        // nearer side, the update at 14 s carried forward.
+        assert!((east(14 * s + s / 2) - 1.13).abs() < 1e-12, "{}", east(14 * s + s / 2));
+        // 25 s: the update before is old, so 6 s ahead: the one at 30 s, carried back.
+        assert!((east(25 * s) - 2.5).abs() < 1e-12, "{}", east(25 * s));
+        // 20 s: beyond any look-ahead, the nearer side of the gap, carried.
+        assert!((east(20 * s) - 1.68).abs() < 1e-12, "{}", east(20 * s));
+        assert!((east(23 * s) - 2.3).abs() < 1e-12, "{}", east(23 * s));
+        // After the last, carried forward at its rate as on board.
+        assert_eq!(track.smoothed_at(35 * s), track.at(35 * s));
+        assert!((east(35 * s) - 3.5).abs() < 1e-12);
+        // Two updates at one time: the later in the log.
+        let twins: Vec<Correction> = [mk(10 * s, 1.0), mk(11 * s, 2.0), mk(11 * s, 4.0)]
             .iter()
             .map(|v| parse_correction(v).unwrap())
             .collect();
-        let track = CorrectionTrack::new(&cs);
-        assert!(track.interpolated_at(9 * s).is_none());
-        assert_eq!(track.interpolated_at(10 * s).unwrap()[0][3], 1.0);
-        // A quarter of the way: a quarter of the change, whatever the rate says.
-        assert!((track.interpolated_at(12 * s + s / 2).unwrap()[0][3] - 1.5).abs() < 1e-12);
-        assert!((track.at(12 * s + s / 2).unwrap()[0][3] - 1.25).abs() < 1e-12);
-        assert_eq!(track.interpolated_at(20 * s).unwrap()[0][3], 3.0);
-        // After the last, carried forward at its rate as on board.
-        assert_eq!(track.interpolated_at(25 * s), track.at(25 * s));
-        assert!((track.interpolated_at(25 * s).unwrap()[0][3] - 3.5).abs() < 1e-12);
+        let track = CorrectionTrack::new(&twins);
+        assert!((track.smoothed_at(10 * s).unwrap()[0][3] - 3.9).abs() < 1e-12);
     }
 
     #[test]
-    fn a_finished_log_never_interpolates_across_a_loss() {
+    fn a_finished_log_never_carries_an_update_back_across_a_loss() {
         let mk = |t: i64, accepted: bool, state: &str, dx: f64| {
             serde_json::json!({"time_utc_ns": t, "accepted": accepted, "state": state,
                 "transform": [1.0, 0.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
                 "drift_mps": [0.1, 0.0, 0.0], "max_extrapolation_s": 10.0})
         };
         let s = 1_000_000_000i64;
-        // Tracking at 10 s, a rejection that keeps tracking, then the model
-        // lost for minutes (the drift in between unknown), back at 200 s
-        // with a correction the blend would smear over the whole gap.
+        // Tracking at 10 s, a rejection that keeps tracking, the model lost
+        // at 11 s and found again at 12.5 s with a correction far from the
+        // first (the navigation jumped); then lost for minutes, back at 200 s.
         let cs: Vec<Correction> = [
             mk(10 * s, true, "tracking", 1.0),
-            mk(11 * s, false, "tracking", 9.0),
+            mk(10 * s + s / 2, false, "tracking", 9.0),
+            mk(11 * s, false, "lost", 0.0),
+            mk(12 * s + s / 2, true, "tracking", 9.0),
             mk(30 * s, false, "lost", 0.0),
             mk(200 * s, true, "tracking", 8.0),
-            mk(201 * s, true, "tracking", 8.1),
+            mk(201 * s, true, "tracking", 8.2),
         ]
         .iter()
         .map(|v| parse_correction(v).unwrap())
         .collect();
         let track = CorrectionTrack::new(&cs);
-        assert_eq!(track.len(), 3);
-        let east = |t: i64| track.interpolated_at(t).unwrap()[0][3];
+        assert_eq!(track.len(), 4);
+        let east = |t: i64| track.smoothed_at(t).unwrap()[0][3];
         // Nearer the update before the loss: it, carried forward (at most 10 s).
-        assert!((east(12 * s) - 1.2).abs() < 1e-12);
-        assert!((east(100 * s) - 2.0).abs() < 1e-12, "{}", east(100 * s));
-        // Nearer the one after: it, carried back at its rate.
-        assert!((east(198 * s) - 7.8).abs() < 1e-12, "{}", east(198 * s));
+        assert!((east(11 * s) - 1.1).abs() < 1e-12, "{}", east(11 * s));
+        assert!((east(100 * s) - 10.0).abs() < 1e-12, "{}", east(100 * s));
+        // Nearer the side after: its latest update within the look-ahead,
+        // carried back at its rate (at most 10 s).
+        assert!((east(12 * s) - 8.95).abs() < 1e-12, "{}", east(12 * s));
+        assert!((east(198 * s) - 7.9).abs() < 1e-12, "{}", east(198 * s));
+        assert!((east(200 * s + s / 2) - 8.15).abs() < 1e-12);
+        // Beyond the look-ahead: the nearer side's own update.
         assert!((east(150 * s) - 7.0).abs() < 1e-12, "{}", east(150 * s));
-        // Between two updates with no loss between them: the blend.
-        assert!((east(200 * s + s / 2) - 8.05).abs() < 1e-12);
-        // Without the rejected and lost updates the log cannot tell: blended.
+        // Without the rejected and lost updates the log cannot tell: 11 s
+        // takes the update after the jump.
         let accepted: Vec<Correction> = cs.iter().filter(|c| c.accepted).cloned().collect();
         let blind = CorrectionTrack::new(&accepted);
-        assert!((blind.interpolated_at(105 * s).unwrap()[0][3] - 4.5).abs() < 1e-9);
+        assert!((blind.smoothed_at(11 * s).unwrap()[0][3] - 8.85).abs() < 1e-9);
     }
 
     #[test]
@@ -699,7 +845,7 @@ mod tests {
             "drift_mps": [0.1, 0.0, 0.0], "max_extrapolation_s": 10.0});
         let track = CorrectionTrack::new(&[parse_correction(&v).unwrap()]);
         // A garbage time far after the only update: carried the limit, no more.
-        let east = track.interpolated_at(i64::MAX).unwrap()[0][3];
+        let east = track.smoothed_at(i64::MAX).unwrap()[0][3];
         assert!((east - 2.0).abs() < 1e-12, "{east}");
     }
 

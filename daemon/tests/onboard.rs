@@ -161,20 +161,22 @@ fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
 struct Track {
     updates: Vec<Update>,
     in_force: Vec<Option<[[f64; 4]; 4]>>,
-    /// What a finished log gives each ping, looking both ways
-    /// (`fusion::CorrectionTrack::interpolated_at`, as export and report do).
+    /// What a finished log gives each ping, looking ahead
+    /// (`fusion::CorrectionTrack::smoothed_at`, as export and report do).
     offline: Vec<Option<[[f64; 4]; 4]>>,
     /// What the fixed-lag `/mbes/fused` gives each ping (`onboard::FixedLag`
     /// at the service's default `fused_lag_s` and `fused_return_wait_s`, fed
     /// as the worker feeds it).
     lagged: Vec<Option<LaggedCorrection>>,
-    /// The same with a longer lag ([`LONGER_LAG_S`]) and the same return wait.
+    /// The same with another lag ([`other_lag_s`]) and the same return wait.
     lagged_two: Vec<Option<[[f64; 4]; 4]>>,
 }
 
-/// A lag twice the service's default (four of its 2 Hz updates): what
-/// waiting longer would buy.
-const LONGER_LAG_S: f64 = 2.0;
+/// A third of the service's default lag, what waiting less costs (or
+/// `ONBOARD_OTHER_LAG`, seconds).
+fn other_lag_s() -> f64 {
+    std::env::var("ONBOARD_OTHER_LAG").ok().and_then(|s| s.parse().ok()).unwrap_or(1.0)
+}
 
 fn track(run: &Run, t: &mut Tracker) -> Track {
     let mut updates = Vec::new();
@@ -182,7 +184,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
     let d = OnboardConfig::default();
     let mut lag = FixedLag::with_return_wait(d.fused_lag_s, d.fused_return_wait_s);
     let mut lagged = Vec::with_capacity(run.pings.len());
-    let mut lag_two = FixedLag::with_return_wait(LONGER_LAG_S, d.fused_return_wait_s);
+    let mut lag_two = FixedLag::with_return_wait(other_lag_s(), d.fused_return_wait_s);
     let mut lagged_two = Vec::with_capacity(run.pings.len());
     // No lag must be the causal rule exactly.
     let mut causal = FixedLag::new(0.0);
@@ -257,7 +259,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         .map(|u| seafuse::fusion::parse_correction(&serde_json::to_value(u).unwrap()).unwrap())
         .collect();
     let finished = seafuse::fusion::CorrectionTrack::new(&logged);
-    let offline = run.pings.iter().map(|p| finished.interpolated_at(p.swath.time_utc_ns)).collect();
+    let offline = run.pings.iter().map(|p| finished.smoothed_at(p.swath.time_utc_ns)).collect();
     Track { updates, in_force, offline, lagged, lagged_two }
 }
 
@@ -348,7 +350,7 @@ struct WreckErrors {
     own: Vec<f64>,
     /// Seconds from the accepted update in force to the ping, per `own`.
     age: Vec<f64>,
-    /// The correction's own error offline (interpolated between updates).
+    /// The correction's own error in a finished log (`CorrectionTrack::smoothed_at`).
     offline: Vec<f64>,
     /// The correction's own error in the fixed-lag `/mbes/fused`.
     lagged: Vec<f64>,
@@ -373,8 +375,8 @@ struct Part {
     since_first: f64,
     /// Seconds since the earlier accepted update the correction leans on.
     since_update: f64,
-    /// Blended with a later update (else carried forward).
-    blended: bool,
+    /// A later update carried back (else the earlier carried forward).
+    carried_back: bool,
     /// The error vector (easting, northing, up), metres.
     error: [f64; 3],
     /// Of it, what the correction's rotation does about the model centre
@@ -430,7 +432,7 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
             e.parts.push(Part {
                 since_first,
                 since_update,
-                blended: lc.later_utc_ns.is_some(),
+                carried_back: lc.later_utc_ns.is_some(),
                 error: std::array::from_fn(|k| at[k] - t[k]),
                 rotation: dist(turned, [0.0; 3]),
             });
@@ -824,12 +826,13 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
         let mut e = wreck_errors(&run, &tr);
         out.own_by_age.extend(e.age.iter().copied().zip(e.own.iter().copied()));
         println!(
-            "{name} seed {seed}: {} accepted, {worse} made the wreck worse; own error median {:.4} m p95 {:.4} m p99 {:.4} m (fixed lag p95 {:.4} m, offline p95 {:.4} m); with nav noise median {:.4} m p95 {:.4} m; soundings median {:.4} m",
+            "{name} seed {seed}: {} accepted, {worse} made the wreck worse; own error median {:.4} m p95 {:.4} m p99 {:.4} m (fixed lag p95 {:.4} m, max {:.4} m, offline p95 {:.4} m); with nav noise median {:.4} m p95 {:.4} m; soundings median {:.4} m",
             accepted.len(),
             percentile(&mut e.own, 0.5),
             percentile(&mut e.own, 0.95),
             percentile(&mut e.own, 0.99),
             percentile(&mut e.lagged, 0.95),
+            e.lagged.iter().copied().fold(0.0, f64::max),
             percentile(&mut e.offline, 0.95),
             percentile(&mut e.navigation, 0.5),
             percentile(&mut e.navigation, 0.95),
@@ -860,7 +863,7 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
     let f = &mut out.offline;
     let (fm, fp, fq) = (percentile(f, 0.5), percentile(f, 0.95), percentile(f, 0.99));
     println!(
-        "{name}: {} accepted updates, {} made the wreck worse, {} late first corrections; wreck from the first accepted correction on: the correction's own error median {om:.4} m, p95 {op:.4} m, p99 {oq:.4} m, {:.1} % within 2 cm (offline, interpolated between updates: median {fm:.4} m, p95 {fp:.4} m, p99 {fq:.4} m, {:.1} % within 2 cm); with the INS white noise median {nm:.4} m, p95 {np:.4} m, {:.1} % within 2 cm; corrected soundings median {cm:.4} m, p95 {cp:.4} m, {:.1} % within 2 cm (raw median {:.4} m; INS white noise alone: median {wm:.4} m, p95 {wp:.4} m; range noise alone: median {:.4} m, {:.1} % within 2 cm)",
+        "{name}: {} accepted updates, {} made the wreck worse, {} late first corrections; wreck from the first accepted correction on: the correction's own error median {om:.4} m, p95 {op:.4} m, p99 {oq:.4} m, {:.1} % within 2 cm (offline, the finished log: median {fm:.4} m, p95 {fp:.4} m, p99 {fq:.4} m, {:.1} % within 2 cm); with the INS white noise median {nm:.4} m, p95 {np:.4} m, {:.1} % within 2 cm; corrected soundings median {cm:.4} m, p95 {cp:.4} m, {:.1} % within 2 cm (raw median {:.4} m; INS white noise alone: median {wm:.4} m, p95 {wp:.4} m; range noise alone: median {:.4} m, {:.1} % within 2 cm)",
         out.accepted,
         out.worse,
         out.late,
@@ -873,20 +876,25 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
         within(&out.floor, 0.02),
     );
     // The correction's own error by product: live (carried forward), the
-    // fixed-lag /mbes/fused, and the finished log (interpolated).
-    println!("{name}: own error           median      p95      p99  within 2 cm");
+    // fixed-lag /mbes/fused, and the finished log (the same smoother).
+    println!(
+        "{name}: own error            median      p95      p99      max  within 2 cm  over 2 cm"
+    );
+    let d = OnboardConfig::default();
     for (label, v) in [
-        ("live", &mut out.own),
-        ("fixed lag 1 s", &mut out.lagged),
-        ("fixed lag 2 s", &mut out.lagged_two),
-        ("offline", &mut out.offline),
+        ("live".to_string(), &mut out.own),
+        (format!("fixed lag {} s", d.fused_lag_s), &mut out.lagged),
+        (format!("fixed lag {} s", other_lag_s()), &mut out.lagged_two),
+        ("offline".to_string(), &mut out.offline),
     ] {
         println!(
-            "{name}:   {label:<14} {:.4} m {:.4} m {:.4} m {:9.1} %",
+            "{name}:   {label:<15} {:.4} m {:.4} m {:.4} m {:.4} m {:10.2} % {:10}",
             percentile(v, 0.5),
             percentile(v, 0.95),
             percentile(v, 0.99),
-            within(v, 0.02)
+            v.iter().copied().fold(0.0, f64::max),
+            within(v, 0.02),
+            v.iter().filter(|&&e| e > 0.02).count()
         );
     }
     println!(
@@ -912,8 +920,9 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
 }
 
 /// The fixed-lag own error taken apart: by time since the first accepted
-/// correction, by time since the update it leans on, blended against
-/// carried forward, per axis, and the rotation's share.
+/// correction, by time since the update before the ping, a later update
+/// carried back against the earlier carried forward, per axis, and the
+/// rotation's share.
 fn breakdown(name: &str, parts: &[Part]) {
     let row = |label: String, v: &mut Vec<f64>| {
         println!(
@@ -925,7 +934,7 @@ fn breakdown(name: &str, parts: &[Part]) {
         );
     };
     let norm = |p: &Part| dist(p.error, [0.0; 3]);
-    println!("{name}: fixed lag 1 s own error, taken apart");
+    println!("{name}: fixed lag {} s own error, taken apart", OnboardConfig::default().fused_lag_s);
     for (lo, hi) in [(0.0, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, f64::INFINITY)] {
         let mut v: Vec<f64> =
             parts.iter().filter(|p| p.since_first >= lo && p.since_first < hi).map(norm).collect();
@@ -939,8 +948,8 @@ fn breakdown(name: &str, parts: &[Part]) {
             .collect();
         row(format!("{lo}-{hi} s after the earlier update"), &mut v);
     }
-    for (label, blended) in [("blended", true), ("carried forward", false)] {
-        let mut v: Vec<f64> = parts.iter().filter(|p| p.blended == blended).map(norm).collect();
+    for (label, back) in [("carried back", true), ("carried forward", false)] {
+        let mut v: Vec<f64> = parts.iter().filter(|p| p.carried_back == back).map(norm).collect();
         row(label.to_string(), &mut v);
     }
     for (k, axis) in ["easting", "northing", "up"].iter().enumerate() {
@@ -955,9 +964,10 @@ fn breakdown(name: &str, parts: &[Part]) {
 /// Four seeds each of nominal and hard, the first 20 s (the first pass
 /// over the wreck): no accepted update makes the wreck worse, every first
 /// correction comes in time, the correction's error (with the INS
-/// noise) is within the 2 cm the survey needs at the median, and neither
-/// the fixed-lag `/mbes/fused` nor a finished log does worse than live at
-/// p95. The 20-seed figures come from the ignored test below.
+/// noise) is within the 2 cm the survey needs at the median, a finished
+/// log does no worse than live at p95, and the fixed-lag `/mbes/fused`
+/// (the finished log's correction) puts every wreck sounding within 2 cm.
+/// The 20-seed figures come from the ignored test below.
 #[test]
 fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
     for name in ["nominal", "hard"] {
@@ -967,12 +977,17 @@ fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
         assert!(r.accepted >= 20, "{name}: {}", r.accepted);
         assert!(percentile(&mut r.navigation, 0.5) < 0.02, "{name}");
         // The correction's own error is below the one with the INS noise,
-        // and a finished log, looking both ways, does no worse than live.
+        // and a finished log, looking ahead, does no worse than live.
         let own = percentile(&mut r.own, 0.95);
         assert!(own < percentile(&mut r.navigation, 0.95), "{name}");
         assert!(percentile(&mut r.offline, 0.95) <= own, "{name}");
-        // The fixed-lag /mbes/fused, looking ahead at most a second, too.
-        assert!(percentile(&mut r.lagged, 0.95) <= own, "{name}");
+        // The fixed-lag /mbes/fused puts every wreck sounding within the
+        // survey's 2 cm of truth from the first correction on (the blend
+        // of the updates either side, which it replaced, left hard's p95
+        // at 2.9 cm here), and is what the finished log gives.
+        let worst = r.lagged.iter().copied().fold(0.0, f64::max);
+        assert!(worst < 0.02, "{name}: /mbes/fused own error up to {worst} m");
+        assert_eq!(r.lag_differs, 0, "{name}");
     }
 }
 
@@ -982,7 +997,8 @@ fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
 /// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
 /// While developing, `ONBOARD_SCENARIOS=hard ONBOARD_SEEDS=4` runs fewer
 /// (from `ONBOARD_FIRST_SEED`, 1000); the figures of record are the full
-/// run's. `ONBOARD_ALL_UPDATES=1` traces the not-attempted updates too.
+/// run's. `ONBOARD_ALL_UPDATES=1` traces the not-attempted updates too;
+/// `ONBOARD_OTHER_LAG=2` sets the second lag the table compares.
 #[test]
 #[ignore]
 fn no_accepted_update_makes_the_wreck_worse_over_20_seeds_per_scenario() {
@@ -994,5 +1010,7 @@ fn no_accepted_update_makes_the_wreck_worse_over_20_seeds_per_scenario() {
         let r = seeded(name, first..first + seeds, 50.0, &OnboardConfig::default());
         assert_eq!(r.worse, 0, "{name}");
         assert_eq!(r.late, 0, "{name}");
+        let worst = r.lagged.iter().copied().fold(0.0, f64::max);
+        assert!(worst < 0.02, "{name}: /mbes/fused own error up to {worst} m");
     }
 }

@@ -542,9 +542,10 @@ fn report_and_coverage_on_a_survey_with_a_skipped_line() {
 }
 
 /// The contract with the on-board registration: a sounding with ping time t
-/// is moved by the *accepted* `/registration/correction` updates (blended
-/// between the two either side of t, the latest carried forward after the
-/// last), and by none before the first; rejected updates are never applied.
+/// is moved by the *accepted* `/registration/correction` updates (the latest
+/// within the look-ahead after t carried back to it, the latest carried
+/// forward after the last), and by none before the first; rejected updates
+/// are never applied.
 #[test]
 fn export_applies_the_latest_accepted_correction() {
     use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};

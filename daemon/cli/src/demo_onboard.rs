@@ -4,7 +4,8 @@
 //! sounding takes the latest accepted correction at or before its ping,
 //! carried forward to the ping at the update's `drift_mps`, as `/mbes/fused`
 //! does with `fused_lag_s = 0`), and as the finished log gives them to `seafuse
-//! export` (interpolated between updates, `CorrectionTrack::interpolated_at`),
+//! export` (the latest update within the lag carried back to the ping,
+//! `CorrectionTrack::smoothed_at`),
 //! and as `/mbes/fused` itself applied them (the fixed-lag product: the
 //! correction each fused swath carries).
 //!
@@ -49,7 +50,7 @@ pub struct OnboardSummary {
     /// What no rigid correction removes: raw sounding to truth + drift.
     pub wreck_floor_median_m: f64,
     pub wreck_floor_p95_m: f64,
-    /// Offline (the finished log, interpolated between updates): soundings
+    /// Offline (the finished log, looking ahead): soundings
     /// corrected against truth, and the correction's own error.
     pub offline_wreck_error_median_m: f64,
     pub offline_wreck_error_p95_m: f64,
@@ -142,7 +143,8 @@ pub fn score(
     accepted.sort_by_key(|c| c.time_utc_ns);
     let since = |ns: i64| (ns - sim.start_utc_ns) as f64 * 1e-9;
     // Live (causal): the latest accepted update carried forward to the ping
-    // at its drift rate; offline: blended between the updates either side.
+    // at its drift rate; offline: the latest update within the lag after it,
+    // carried back.
     let track = seafuse::fusion::CorrectionTrack::new(&logged);
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
     let (mut own, mut floor) = (Vec::new(), Vec::new());
@@ -168,7 +170,7 @@ pub fn score(
             }
         }
         let Some(c) = &track.at(s.time_utc_ns) else { continue };
-        let o = track.interpolated_at(s.time_utc_ns).unwrap_or(*c);
+        let o = track.smoothed_at(s.time_utc_ns).unwrap_or(*c);
         let f = fused.get(&s.ping);
         let [de, dn] = sim.drift_utm(t.utc_ns);
         let apply = seafuse::registration::transform_point;
@@ -240,7 +242,7 @@ pub fn print(o: &OnboardSummary) {
         o.update_seconds_max
     );
     println!(
-        "  on-board accuracy  the correction's own error at the wreck: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (what no rigid correction removes: median {:.4} m, p95 {:.4} m); offline (interpolated between updates): soundings median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; /mbes/fused (fixed lag): soundings median {:.4} m; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
+        "  on-board accuracy  the correction's own error at the wreck: median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm (what no rigid correction removes: median {:.4} m, p95 {:.4} m); finished log (the latest update within the lag, carried back): soundings median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; /mbes/fused (fixed lag): soundings median {:.4} m; own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
         o.wreck_own_error_median_m,
         o.wreck_own_error_p95_m,
         100.0 * o.wreck_own_within_2cm,

@@ -5,14 +5,13 @@
 //! Frames. Soundings are logged raw on the UTM grid. A correction `C` (the
 //! on-board tracker's accepted `/registration/correction` updates) maps a
 //! raw sounding to a corrected one, both on the UTM grid (`C = P · T`, see
-//! `seafuse::onboard::tracker`). A finished log looks both ways: a ping
-//! between two accepted updates takes the blend of the two, by time (with
-//! a loss between them, the nearer one carried to the ping); after
-//! the last it takes the last carried forward to the ping at its drift rate
-//! (`fusion::CorrectionTrack::interpolated_at`). On board, `/mbes/fused`
-//! waits at most `registration.onboard.fused_lag_s` (after a gap
-//! `fused_return_wait_s`) for the next accepted update and blends the same way, else carries the latest forward
-//! (`seafuse::onboard::lag`). The model's placement on the UTM
+//! `seafuse::onboard::tracker`). A finished log looks ahead: a ping takes
+//! the latest accepted update within the service's default lag after it
+//! carried back to it (across a loss or a longer gap, the nearer side; after
+//! the last, the last carried forward at its drift rate): what
+//! `/mbes/fused` gave it on board when the service ran with the default
+//! `fused_lag_s` and `fused_return_wait_s` (`fusion::CorrectionTrack::smoothed_at`,
+//! `seafuse::onboard::lag`). The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
 //!    or else `registration.placement` of `--config`, when the model is
@@ -307,7 +306,7 @@ pub fn fused_soundings(
     let mut in_model: Vec<[f64; 3]> = Vec::with_capacity(if model.is_some() { n } else { 0 });
     for w in &survey.swaths {
         let correction = match kind {
-            SoundingsKind::Corrected => survey.track.interpolated_at(w.time_utc_ns),
+            SoundingsKind::Corrected => survey.track.smoothed_at(w.time_utc_ns),
             SoundingsKind::Raw => None,
         };
         for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {

@@ -1,27 +1,27 @@
-//! The fixed-lag `/mbes/fused`: each swath waits, at most `fused_lag_s` of
-//! data time (or `fused_return_wait_s` after a gap, below), for the next
-//! accepted update at or after its ping, and then takes the blend of the
-//! updates on either side
-//! ([`crate::fusion::blend`], the finished log's rule), or, with a loss
-//! between them, the nearer one carried to the ping
-//! ([`crate::fusion::across_loss`]). A swath no update
-//! reaches within the lag takes the causal rule: the latest accepted
-//! update at or before its ping, carried forward at its drift rate
-//! ([`super::Tracker::correction_at`]).
+//! The fixed-lag `/mbes/fused`, a fixed-lag smoother: each swath waits
+//! `fused_lag_s` of data time (or `fused_return_wait_s` after a gap,
+//! below) and then takes the latest accepted update within that wait,
+//! carried back to its ping at the update's drift rate
+//! ([`crate::fusion::smoothed`], the finished log's rule too). With a loss
+//! of the model between the update before the ping and the one after, the
+//! nearer side decides: the update before carried forward, or the latest
+//! after the loss within the wait carried back. With no update within the
+//! wait, the causal rule: the latest accepted update at or before the ping,
+//! carried forward at its drift rate ([`super::Tracker::correction_at`]).
 //!
-//! Why wait: the drift rate fitted with an update is off by a millimetre
-//! or two a second, so a carried-forward correction grows wrong until the
-//! next update, most on the first pings after a gap; the update after the
-//! ping measures the navigation there instead of predicting it. At 2 Hz
-//! updates a lag of one second costs `/mbes/fused` alone a second (up to
-//! six after a gap, below); the ping path, the processed topics and the
-//! health answer never wait.
+//! Why wait and carry back: an update's transform is the fit of its map at
+//! the newest ping, where the map ends and the fitted drift rate (off by a
+//! millimetre or two a second) extrapolates. An update seconds after the
+//! ping fits a map with the pass's soundings on both sides of it, so there
+//! it measures the navigation instead of predicting it. A lag of 3 s costs
+//! `/mbes/fused` alone 3 s (up to six after a gap, below); the ping path,
+//! the processed topics and the health answer never wait.
 //!
 //! Back over the model after a turn or a loss, the update in force is
 //! seconds old and the next one comes only once enough of the new pass is
 //! in the map (seconds more at the model's edge): a swath whose latest
 //! accepted update is older than the lag waits up to `fused_return_wait_s`
-//! instead, so the first pings of a pass take the update measured with them
+//! instead, so the first pings of a pass take an update measured with them
 //! rather than the old one carried across the gap at a rate the current
 //! has since changed. Off the model, `/mbes/fused` runs that much late.
 //!
@@ -31,13 +31,14 @@
 //! the update a swath triggers (its time is the swath's) before the swath.
 
 use super::tracker::{self, Mat4, TrackState, Update};
+use crate::fusion::{Carried, HeldUpdate, LookAhead};
 use crate::sounding::Swath;
 use std::collections::VecDeque;
 use std::sync::Arc;
 
 /// Pings per second the pending queue is sized for: above the MB2250's 30,
 /// so only data whose clock stands still (the lag then never runs out) is
-/// released early, carried forward, instead of piling up.
+/// released early, instead of piling up.
 pub const MAX_PING_RATE_HZ: f64 = 50.0;
 
 /// The correction a released swath gets.
@@ -47,16 +48,15 @@ pub struct LaggedCorrection {
     pub correction: Mat4,
     /// The latest accepted update at or before the ping.
     pub earlier_utc_ns: i64,
-    /// The accepted update after the ping, within the lag, blended with the
-    /// earlier one (or, across a loss, carried back to the ping when it is
-    /// the nearer: [`crate::fusion::across_loss`]); `None`: the earlier one
-    /// carried forward.
+    /// The accepted update after the ping carried back to it: the latest
+    /// within the wait, and after a loss only when that side is the nearer;
+    /// `None`: the earlier one carried forward.
     pub later_utc_ns: Option<i64>,
 }
 
 impl LaggedCorrection {
-    /// The update the correction leans on most recently: the later one when
-    /// blended, else the one carried forward.
+    /// The update the correction comes from: the later one when carried
+    /// back, else the one carried forward.
     pub fn latest_utc_ns(&self) -> i64 {
         self.later_utc_ns.unwrap_or(self.earlier_utc_ns)
     }
@@ -81,56 +81,53 @@ struct Held {
     after_loss: bool,
 }
 
-impl Held {
-    fn carried(&self) -> crate::fusion::Carried<'_> {
-        crate::fusion::Carried {
+impl HeldUpdate for Held {
+    fn carried(&self) -> Carried<'_> {
+        Carried {
             time_utc_ns: self.time_ns,
             transform: &self.transform,
             drift_mps: &self.drift_mps,
             max_extrapolation_s: self.max_extrapolation_s,
         }
     }
+
+    fn after_loss(&self) -> bool {
+        self.after_loss
+    }
 }
 
 #[derive(Debug, Clone)]
 pub struct FixedLag {
-    lag_ns: i64,
-    /// The wait of a swath whose latest accepted update is older than the lag.
-    return_ns: i64,
+    look: LookAhead,
     max_pending: usize,
     pending: VecDeque<Arc<Swath>>,
     /// By time; two at one time keep arrival order (the later wins, as in
-    /// `CorrectionTrack`).
-    accepted: VecDeque<Held>,
+    /// `CorrectionTrack`). A few seconds' worth (pruned as swaths leave).
+    accepted: Vec<Held>,
     newest_ns: Option<i64>,
     /// An update since the last accepted one said the tracker was lost.
     lost: bool,
 }
 
 impl FixedLag {
-    /// `lag_s`: how long a swath may wait, seconds of data time (0: the
+    /// `lag_s`: how long a swath waits, seconds of data time (0: the
     /// causal carry-forward, each swath released as it comes).
     pub fn new(lag_s: f64) -> Self {
         Self::with_return_wait(lag_s, 0.0)
     }
 
     /// As [`FixedLag::new`], and a swath whose latest accepted update is
-    /// older than `lag_s` waits up to `return_wait_s` (never less than
-    /// `lag_s`) for the next one. With a lag shorter than the update
-    /// period, that is every swath between updates; `lag_s` 0 is the
-    /// causal rule whatever `return_wait_s`.
+    /// older than `lag_s` waits `return_wait_s` (never less than `lag_s`)
+    /// instead ([`LookAhead::new`]); `lag_s` 0 is the causal rule whatever
+    /// `return_wait_s`.
     pub fn with_return_wait(lag_s: f64, return_wait_s: f64) -> Self {
-        let seconds = |x: f64| if x.is_finite() { x.max(0.0) } else { 0.0 };
-        let lag_s = seconds(lag_s);
-        // No lag is the causal rule: nothing waits, after a gap or not.
-        let return_s = if lag_s > 0.0 { seconds(return_wait_s).max(lag_s) } else { 0.0 };
-        let max_pending = ((return_s * MAX_PING_RATE_HZ).ceil() as usize).saturating_add(1);
+        let look = LookAhead::new(lag_s, return_wait_s);
+        let max_pending = ((look.longest_s() * MAX_PING_RATE_HZ).ceil() as usize).saturating_add(1);
         FixedLag {
-            lag_ns: (lag_s * 1e9).round() as i64,
-            return_ns: (return_s * 1e9).round() as i64,
+            look,
             max_pending,
             pending: VecDeque::with_capacity(max_pending.min(1024)),
-            accepted: VecDeque::new(),
+            accepted: Vec::new(),
             newest_ns: None,
             lost: false,
         }
@@ -143,7 +140,7 @@ impl FixedLag {
     }
 
     /// Takes every update: only accepted ones are ever applied, the others
-    /// tell where the tracker lost the model (never blended across).
+    /// tell where the tracker lost the model (never carried back across).
     pub fn push_update(&mut self, u: &Update) {
         if !u.accepted {
             self.lost |= matches!(u.state, TrackState::Lost | TrackState::Searching);
@@ -175,10 +172,13 @@ impl FixedLag {
         let mut out = Vec::new();
         while let Some(front) = self.pending.front() {
             let t = front.time_utc_ns;
-            let wait = self.wait_ns(self.earlier(t), t);
+            let earlier = self.earlier_ns(t);
+            let wait = self.look.wait_ns(earlier, t);
+            // Fed in time order, no update still to come is within the
+            // wait once the newest swath is past it.
             let lag_out = self.newest_ns.is_some_and(|n| n.saturating_sub(t) >= wait);
             let full = self.pending.len() > self.max_pending;
-            if !(lag_out || full || self.later_within(t, wait).is_some()) {
+            if !(lag_out || full) {
                 break;
             }
             if let Some(r) = self.release_front() {
@@ -205,61 +205,20 @@ impl FixedLag {
         Some(Released { swath, correction })
     }
 
-    /// The latest accepted update at or before `t`.
-    fn earlier(&self, t: i64) -> Option<&Held> {
+    /// The time of the latest accepted update at or before `t`.
+    fn earlier_ns(&self, t: i64) -> Option<i64> {
         let n = self.accepted.partition_point(|h| h.time_ns <= t);
-        self.accepted.get(n.checked_sub(1)?)
-    }
-
-    /// How long a swath at `t` may wait, given the latest accepted update
-    /// at or before it: the lag, or the return wait when that update is
-    /// older than the lag. Fed in time order (updates before the swaths
-    /// they are due at, as the worker does), this never changes once the
-    /// swath is in.
-    fn wait_ns(&self, earlier: Option<&Held>, t: i64) -> i64 {
-        match earlier {
-            Some(a) if t.saturating_sub(a.time_ns) > self.lag_ns => self.return_ns,
-            _ => self.lag_ns,
-        }
-    }
-
-    /// The first accepted update after `t` and within `wait` of it.
-    fn later_within(&self, t: i64, wait: i64) -> Option<&Held> {
-        let n = self.accepted.partition_point(|h| h.time_ns < t);
-        self.accepted.get(n).filter(|h| h.time_ns.saturating_sub(t) <= wait)
+        self.accepted.get(n.checked_sub(1)?).map(|h| h.time_ns)
     }
 
     fn correction_at(&self, t: i64) -> Option<LaggedCorrection> {
-        let n = self.accepted.partition_point(|h| h.time_ns <= t);
-        let a = self.accepted.get(n.checked_sub(1)?)?;
-        let wait = self.wait_ns(Some(a), t);
-        let b = self.accepted.get(n).filter(|b| b.time_ns.saturating_sub(t) <= wait);
-        // An update at the ping itself is the correction there, whichever follows.
-        match b {
-            // Across a loss: the nearer of the two, carried to the ping.
-            Some(b) if a.time_ns < t && b.after_loss => {
-                let (later, correction) = crate::fusion::across_loss(a.carried(), b.carried(), t);
-                Some(LaggedCorrection {
-                    correction,
-                    earlier_utc_ns: a.time_ns,
-                    later_utc_ns: later.then_some(b.time_ns),
-                })
-            }
-            Some(b) if a.time_ns < t => Some(LaggedCorrection {
-                correction: crate::fusion::blend(
-                    (a.time_ns, &a.transform),
-                    (b.time_ns, &b.transform),
-                    t,
-                ),
-                earlier_utc_ns: a.time_ns,
-                later_utc_ns: Some(b.time_ns),
-            }),
-            _ => Some(LaggedCorrection {
-                correction: a.carried().forward_to(t),
-                earlier_utc_ns: a.time_ns,
-                later_utc_ns: None,
-            }),
-        }
+        let s = crate::fusion::smoothed(&self.accepted, t, self.look)?;
+        let time = |k: usize| self.accepted.get(k).map(|h| h.time_ns);
+        Some(LaggedCorrection {
+            correction: s.correction,
+            earlier_utc_ns: time(s.earlier)?,
+            later_utc_ns: s.later.and_then(time),
+        })
     }
 
     /// Keeps the updates a waiting or a coming swath can still use: the
@@ -320,7 +279,8 @@ mod tests {
     }
 
     /// Pings at 10 Hz from 0 to 3 s; updates (each before its swath) on a
-    /// linear drift of 0.1 m/s at 0, 1, 2 s, whose fitted rate is off (0.3).
+    /// linear drift of 0.1 m/s at 0, 1, 2 and 3 s, whose fitted rate is off
+    /// (0.3).
     fn drive(lag: &mut FixedLag, until_ns: i64) -> Vec<Released> {
         let mut out = Vec::new();
         for k in 0..=30 {
@@ -337,73 +297,182 @@ mod tests {
         out
     }
 
+    /// The update at `t_u` on [`drive`]'s drift (0.1 m/s, fitted rate 0.3),
+    /// carried to `t`.
+    fn carried(t_u: f64, t: f64) -> f64 {
+        0.1 * t_u + 0.3 * (t - t_u)
+    }
+
     #[test]
-    fn releases_in_swath_order_and_interpolation_is_exact_on_a_linear_drift() {
+    fn each_swath_takes_the_latest_update_within_the_lag_carried_back() {
         let mut lag = FixedLag::new(1.0);
         let mut out = drive(&mut lag, 3 * S);
         out.extend(lag.finish());
         let pings: Vec<u32> = out.iter().map(|r| r.swath.ping).collect();
         assert_eq!(pings, (0..=30).collect::<Vec<_>>());
         for r in &out {
-            let truth = 0.1 * (r.swath.time_utc_ns as f64 * 1e-9);
-            assert!((east(r) - truth).abs() < 1e-12, "ping {}: {}", r.swath.ping, east(r));
+            let t = r.swath.time_utc_ns as f64 * 1e-9;
+            // Updates every second: the latest within (t, t + 1] is the
+            // next whole second, or the one at 3 s, the last.
+            let t_u = (t.floor() + 1.0).min(3.0);
+            assert!((east(r) - carried(t_u, t)).abs() < 1e-12, "{t}: {}", east(r));
         }
-        // Blended between the updates either side, named by the later one.
-        let c = out[15].correction.unwrap();
+        // Named by the update before it and the one carried back, even an
+        // update at the ping itself (its fit extrapolates there).
+        let c = out[10].correction.unwrap();
         assert_eq!((c.earlier_utc_ns, c.later_utc_ns), (S, Some(2 * S)));
         assert_eq!(c.latest_utc_ns(), 2 * S);
-        // An update at the ping itself is taken as it is.
-        assert_eq!(out[10].correction.unwrap().later_utc_ns, None);
-        assert_eq!(east(&out[10]), 0.1 * (S as f64 * 1e-9));
+        // Nothing after the last: carried forward.
+        assert_eq!(out[30].correction.unwrap().later_utc_ns, None);
+        // With the rate right, exact on a linear drift.
+        let mut lag = FixedLag::new(1.5);
+        for k in 0..=30 {
+            let t = k * S / 10;
+            if k % 5 == 0 {
+                lag.push_update(&update(t, 0.1 * (t as f64 * 1e-9), 0.1, true));
+            }
+            lag.push_swath(swath(k as u32, t));
+            for r in lag.ready() {
+                let truth = 0.1 * (r.swath.time_utc_ns as f64 * 1e-9);
+                assert!((east(&r) - truth).abs() < 1e-12, "ping {}: {}", r.swath.ping, east(&r));
+            }
+        }
     }
 
     #[test]
-    fn swaths_wait_for_the_next_update_and_no_longer_than_the_lag() {
+    fn swaths_wait_the_lag_and_no_longer() {
         let mut lag = FixedLag::new(1.0);
         let out = drive(&mut lag, 15 * S / 10);
-        // Ping 0 has its update; 1-9 wait for the one at 1 s; 11-15 still wait.
-        assert_eq!(out.len(), 11);
-        assert_eq!(lag.pending(), 5);
-        // Past the lag with no update: carried forward at the fitted (wrong) rate.
-        lag.push_swath(swath(40, 21 * S / 10 + S / 20));
+        // Pings up to 0.5 s have waited their second; 0.6-1.5 s still wait.
+        assert_eq!(out.len(), 6);
+        assert_eq!(lag.pending(), 10);
+        lag.push_swath(swath(40, 26 * S / 10));
         let out = lag.ready();
-        assert_eq!(out.iter().map(|r| r.swath.ping).collect::<Vec<_>>(), vec![11]);
-        let r = &out[0];
+        assert_eq!(
+            out.iter().map(|r| r.swath.ping).collect::<Vec<_>>(),
+            (6..=15).collect::<Vec<_>>()
+        );
+        // 0.6 s: the update at 1 s, carried back.
+        assert_eq!(out[0].correction.unwrap().later_utc_ns, Some(S));
+        assert!((east(&out[0]) - carried(1.0, 0.6)).abs() < 1e-12, "{}", east(&out[0]));
+        // 1.1 s, no update within the lag: carried forward at the fitted (wrong) rate.
+        let r = &out[5];
         assert_eq!(r.correction.unwrap().later_utc_ns, None);
-        assert!((east(r) - (0.1 + 0.3 * 0.1)).abs() < 1e-12, "{}", east(r));
-        assert!(lag.held_updates() <= 2);
+        assert!((east(r) - carried(1.0, 1.1)).abs() < 1e-12, "{}", east(r));
+        assert_eq!(lag.held_updates(), 1);
     }
 
     #[test]
-    fn no_blend_across_a_loss() {
+    fn across_a_loss_the_nearer_side() {
         let mut lag = FixedLag::new(1.0);
         lag.push_update(&update(0, 0.0, 0.01, true));
         lag.push_swath(swath(0, 0));
+        lag.push_swath(swath(1, 6 * S / 10));
         // The model lost (no accepted update for long), then found again at
-        // 20 s: the swath just before takes the new update carried back.
-        let lost = Update { state: TrackState::Lost, ..update(12 * S, 5.0, 0.0, false) };
+        // 1.5 s, and the next update half a second on.
+        let lost = Update { state: TrackState::Lost, ..update(S, 5.0, 0.0, false) };
         lag.push_update(&lost);
-        lag.push_swath(swath(1, 12 * S));
-        lag.push_swath(swath(2, 19 * S + S / 2));
-        lag.push_update(&update(20 * S, 2.0, 0.2, true));
-        lag.push_swath(swath(3, 20 * S));
+        lag.push_swath(swath(2, S));
+        lag.push_update(&update(15 * S / 10, 2.0, 0.2, true));
+        lag.push_swath(swath(3, 15 * S / 10));
+        lag.push_update(&update(2 * S, 2.1, 0.2, true));
+        lag.push_swath(swath(4, 2 * S));
         let out: Vec<Released> = [lag.ready(), lag.finish()].concat();
-        assert_eq!(out.len(), 4);
-        // Nothing after within the lag: carried forward.
-        assert!((east(&out[1]) - 0.12).abs() < 1e-12, "{}", east(&out[1]));
+        assert_eq!(out.len(), 5);
+        // 0.6 s: nearer the update before the loss, carried forward.
+        assert_eq!(out[1].correction.unwrap().later_utc_ns, None);
+        assert!((east(&out[1]) - 0.006).abs() < 1e-12, "{}", east(&out[1]));
+        // 1 s: nearer the side after it, whose latest update within the
+        // lag is carried back, not the mean of the two sides.
         let c = out[2].correction.unwrap();
-        assert_eq!(c.later_utc_ns, Some(20 * S));
-        // Not the blend of the two (1.95), which assumes a smooth drift through the loss.
+        assert_eq!(c.later_utc_ns, Some(2 * S));
         assert!((east(&out[2]) - 1.9).abs() < 1e-12, "{}", east(&out[2]));
     }
 
+    /// The updates carried back stop at the next loss: one before it, then
+    /// the model lost and found again within the wait.
     #[test]
-    fn a_later_update_beyond_the_lag_is_not_blended() {
+    fn no_update_is_carried_back_across_a_loss() {
+        let mut lag = FixedLag::new(2.0);
+        lag.push_update(&update(0, 0.0, 0.0, true));
+        lag.push_swath(swath(0, 0));
+        lag.push_swath(swath(1, S / 10));
+        lag.push_update(&update(S / 2, 0.5, 0.1, true));
+        lag.push_swath(swath(2, S / 2));
+        lag.push_update(&Update { state: TrackState::Lost, ..update(S, 0.0, 0.0, false) });
+        lag.push_swath(swath(3, S));
+        lag.push_update(&update(3 * S / 2, 9.0, 0.0, true));
+        lag.push_swath(swath(4, 3 * S / 2));
+        let out: Vec<Released> = [lag.ready(), lag.finish()].concat();
+        // 0.1 s: the update at 0.5 s carried back, not the one after the loss.
+        let c = out[1].correction.unwrap();
+        assert_eq!(c.later_utc_ns, Some(S / 2));
+        assert!((east(&out[1]) - 0.46).abs() < 1e-12, "{}", east(&out[1]));
+    }
+
+    /// `/mbes/fused` gives a swath what a finished log of the same updates
+    /// gives its ping wherever an update came within the wait: losses,
+    /// stale pings, two updates at one time.
+    #[test]
+    fn the_fused_correction_is_the_finished_logs() {
+        let d = seafuse_config::OnboardConfig::default();
+        let mut lag = FixedLag::with_return_wait(d.fused_lag_s, d.fused_return_wait_s);
+        let mut logged = Vec::new();
+        let mut out = Vec::new();
+        let mut state = 12_345u64;
+        for k in 0..600i64 {
+            let t = k * S / 20;
+            // A deterministic mix: updates on most half seconds, a few
+            // rejected, lost stretches, a gap, and pairs at one time.
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1);
+            let r = (state >> 33) % 100;
+            let off_model = (200..320).contains(&k);
+            let mut updates = Vec::new();
+            if k % 10 == 0 && !off_model {
+                let e = 0.01 * k as f64 + 0.001 * r as f64;
+                updates.push(update(t, e, 0.02 * (r as f64 / 100.0 - 0.5), r >= 10));
+                if r >= 90 {
+                    updates.push(update(t, e + 0.5, 0.0, true));
+                }
+            }
+            if k % 10 == 5 && (r < 8 || k == 250) {
+                updates.push(Update { state: TrackState::Lost, ..update(t, 0.0, 0.0, false) });
+            }
+            for u in &updates {
+                lag.push_update(u);
+                logged.push(
+                    crate::fusion::parse_correction(&serde_json::to_value(u).unwrap()).unwrap(),
+                );
+            }
+            lag.push_swath(swath(k as u32, t));
+            out.extend(lag.ready());
+        }
+        out.extend(lag.finish());
+        assert_eq!(out.len(), 600);
+        let track = crate::fusion::CorrectionTrack::new(&logged);
+        let mut compared = 0;
+        for r in &out {
+            let Some(c) = r.correction else { continue };
+            if c.later_utc_ns.is_some() {
+                compared += 1;
+                assert_eq!(
+                    Some(c.correction),
+                    track.smoothed_at(r.swath.time_utc_ns),
+                    "ping {}",
+                    r.swath.ping
+                );
+            }
+        }
+        assert!(compared > 400, "{compared}");
+    }
+
+    #[test]
+    fn a_later_update_beyond_the_lag_is_not_used() {
         let mut lag = FixedLag::new(0.5);
         lag.push_update(&update(0, 0.0, 0.2, true));
         lag.push_swath(swath(0, 0));
         lag.push_swath(swath(1, S / 10));
-        assert_eq!(lag.ready().len(), 1);
+        assert!(lag.ready().is_empty());
         // A rejected update is never applied.
         lag.push_update(&update(S / 5, 9.0, 0.0, false));
         lag.push_swath(swath(2, S / 5));
@@ -412,10 +481,10 @@ mod tests {
         lag.push_swath(swath(3, 7 * S / 10));
         let out = lag.ready();
         assert_eq!(out.len(), 3);
+        assert_eq!(east(&out[0]), 0.0);
         // 0.6 s to the update: past the lag, carried forward.
-        assert!((east(&out[0]) - 0.02).abs() < 1e-12);
-        // 0.5 s to it: within the lag, blended.
-        assert!((east(&out[1]) - 2.0 / 7.0).abs() < 1e-12, "{}", east(&out[1]));
+        assert!((east(&out[1]) - 0.02).abs() < 1e-12);
+        // 0.5 s to it: within the lag, carried back (at its rate, 0).
         assert_eq!(east(&out[2]), 1.0);
     }
 
@@ -426,13 +495,12 @@ mod tests {
         lag.push_update(&update(S / 2, 0.5, 0.0, true));
         lag.push_swath(swath(1, S / 2));
         lag.push_swath(swath(2, S));
-        let out = lag.ready();
-        assert_eq!(out.len(), 2);
-        assert!(out[0].correction.is_none());
-        assert_eq!(lag.pending(), 1);
+        assert!(lag.ready().is_empty());
+        assert_eq!(lag.pending(), 3);
         let out = lag.finish();
-        assert_eq!(out.len(), 1);
-        assert_eq!(out[0].swath.ping, 2);
+        assert_eq!(out.iter().map(|r| r.swath.ping).collect::<Vec<_>>(), vec![0, 1, 2]);
+        assert!(out[0].correction.is_none());
+        assert_eq!(east(&out[2]), 0.5);
         assert_eq!(lag.pending(), 0);
         assert!(lag.finish().is_empty());
     }
@@ -465,9 +533,10 @@ mod tests {
         assert!(lag.held_updates() <= 1);
     }
 
-    /// Updates at 0 and 10 s on a linear drift: the swaths of the gap wait
-    /// for the one at 10 s and are blended (exact), not carried forward at
-    /// the fitted (wrong) rate; past the return wait, they are carried.
+    /// Updates at 0 and 10 s: the swaths of the gap within the return wait
+    /// of the one at 10 s take it carried back at its rate, not the one at
+    /// 0 s carried forward at its; past the return wait, they are carried
+    /// forward.
     #[test]
     fn after_a_gap_swaths_wait_for_the_update_of_the_new_pass() {
         let mut lag = FixedLag::with_return_wait(1.0, 6.0);
@@ -476,7 +545,7 @@ mod tests {
         for k in 0..=100 {
             let t = k * S / 10;
             if k == 100 {
-                lag.push_update(&update(t, 1.0, 0.1, true));
+                lag.push_update(&update(t, 1.0, 0.2, true));
             }
             lag.push_swath(swath(k as u32, t));
             out.extend(lag.ready());
@@ -495,7 +564,8 @@ mod tests {
                 assert_eq!(c.later_utc_ns, None, "{t}");
                 assert!((east(r) - 0.3 * t).abs() < 1e-12, "{t}: {}", east(r));
             } else {
-                assert!((east(r) - 0.1 * t).abs() < 1e-9, "{t}: {}", east(r));
+                assert_eq!(c.later_utc_ns, (t < 10.0).then_some(10 * S), "{t}");
+                assert!((east(r) - (1.0 + 0.2 * (t - 10.0))).abs() < 1e-9, "{t}: {}", east(r));
             }
         }
         // A stale swath waits the full 6 s, and no longer.

@@ -4,8 +4,8 @@
 //! - [`map`]: the bounded voxel map of recent accepted soundings;
 //! - [`tracker`]: the pure state machine (`searching`, `tracking`, `lost`),
 //!   its gates, covariance and degeneracy handling, driven by data time;
-//! - [`lag`]: the fixed lag `/mbes/fused` waits for the update after a
-//!   ping, to interpolate between the updates either side of it;
+//! - [`lag`]: the fixed lag `/mbes/fused` waits, to take an update from
+//!   seconds after a ping carried back to it (a fixed-lag smoother);
 //! - [`worker`]: the service's thread around the tracker, which also fuses
 //!   corrected soundings with the model through [`crate::fusion`].
 //!

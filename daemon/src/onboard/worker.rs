@@ -7,8 +7,8 @@
 //! its outputs depend on the data alone; this is the one place live and
 //! replay differ, and only the registration outputs are affected.
 //!
-//! Fused swaths wait in [`super::lag::FixedLag`] (at most `fused_lag_s` of
-//! data time, `fused_return_wait_s` after a gap) for the update after their
+//! Fused swaths wait in [`super::lag::FixedLag`] (`fused_lag_s` of data
+//! time, `fused_return_wait_s` after a gap) for the updates after their
 //! ping; updates are sent at once.
 //!
 //! The worker prepares the model itself (seconds for a dense model), so
@@ -38,14 +38,13 @@ pub enum WorkerOutput {
 #[derive(Debug, Clone)]
 pub struct FusedSwath {
     pub swath: Arc<Swath>,
-    /// The accepted update the correction came from last: the one after the
-    /// ping (within `fused_lag_s`, or `fused_return_wait_s` after a gap) when
-    /// blended between the two either side of it; else the latest at or
-    /// before the ping.
+    /// The accepted update the correction came from: the one after the ping
+    /// carried back to it (the latest within `fused_lag_s`, or
+    /// `fused_return_wait_s` after a gap); else the latest at or before the
+    /// ping.
     pub correction_time_utc_ns: i64,
-    /// Blended by time between the accepted updates either side of the
-    /// ping ([`crate::fusion::blend`]); with none after it within the lag,
-    /// the latest before carried forward to the ping at its drift rate.
+    /// That update carried to the ping at its drift rate
+    /// ([`crate::fusion::smoothed`]).
     pub correction: Mat4,
     /// Corrected (easting, northing, z up) per sounding, in swath order.
     pub corrected: Vec<[f64; 3]>,
@@ -200,7 +199,7 @@ fn run(
     // UTM → model frame, inverted once per placement (it is set once, or
     // anchored by the first acquisition), not once per swath.
     let mut frame: Option<(Mat4, Mat4)> = None;
-    // `/mbes/fused` waits here for the update after each ping (data time).
+    // `/mbes/fused` waits here for the updates after each ping (data time).
     let mut lag =
         FixedLag::with_return_wait(config.onboard.fused_lag_s, config.onboard.fused_return_wait_s);
     let send = |ready: Vec<Released>, frame: &Option<(Mat4, Mat4)>| {
