@@ -499,9 +499,16 @@ pub fn smoothed<H: HeldUpdate>(accepted: &[H], t: i64, look: LookAhead) -> Optio
 /// its drift rate (the causal rule, [`crate::onboard::tracker::carried_forward`]:
 /// `/mbes/fused` on board with `fused_lag_s = 0`), none before the first.
 /// [`Self::smoothed_at`]: what a finished log gives it.
-#[derive(Debug, Clone, Default)]
+#[derive(Debug, Clone)]
 pub struct CorrectionTrack {
     accepted: Vec<Logged>,
+    look: LookAhead,
+}
+
+impl Default for CorrectionTrack {
+    fn default() -> Self {
+        CorrectionTrack::new([])
+    }
 }
 
 #[derive(Debug, Clone)]
@@ -538,7 +545,7 @@ impl CorrectionTrack {
                 lost = true;
             }
         }
-        CorrectionTrack { accepted }
+        CorrectionTrack { accepted, look: LookAhead::service_default() }
     }
 
     pub fn is_empty(&self) -> bool {
@@ -566,7 +573,7 @@ impl CorrectionTrack {
     /// Without the rejected and lost updates a log cannot tell a loss;
     /// give [`Self::new`] all of them.
     pub fn smoothed_at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
-        smoothed(&self.accepted, time_utc_ns, LookAhead::service_default()).map(|s| s.correction)
+        smoothed(&self.accepted, time_utc_ns, self.look).map(|s| s.correction)
     }
 }
 
