@@ -301,17 +301,6 @@ pub struct Correction {
     pub max_extrapolation_s: f64,
 }
 
-impl Correction {
-    fn carried(&self) -> Carried<'_> {
-        Carried {
-            time_utc_ns: self.time_utc_ns,
-            transform: &self.transform,
-            drift_mps: &self.drift_mps,
-            max_extrapolation_s: self.max_extrapolation_s,
-        }
-    }
-}
-
 /// Parses one correction message (the fields of
 /// [`crate::onboard::tracker::Update`]); the error names the field.
 pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
@@ -429,11 +418,28 @@ impl LookAhead {
     }
 }
 
-/// An accepted update as the smoothed correction holds it.
-pub trait HeldUpdate {
-    fn carried(&self) -> Carried<'_>;
+/// An accepted update, as much of it as a correction needs: what
+/// `/mbes/fused` holds on board and a finished log reads back.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Held {
+    pub time_utc_ns: i64,
+    /// Row-major 4×4, raw → corrected, at `time_utc_ns`.
+    pub transform: [[f64; 4]; 4],
+    pub drift_mps: [f64; 3],
+    pub max_extrapolation_s: f64,
     /// The tracker was lost between the accepted update before and this one.
-    fn after_loss(&self) -> bool;
+    pub after_loss: bool,
+}
+
+impl Held {
+    pub fn carried(&self) -> Carried<'_> {
+        Carried {
+            time_utc_ns: self.time_utc_ns,
+            transform: &self.transform,
+            drift_mps: &self.drift_mps,
+            max_extrapolation_s: self.max_extrapolation_s,
+        }
+    }
 }
 
 /// Which updates a smoothed correction came from (indices into the slice).
@@ -465,24 +471,24 @@ pub struct Smoothed {
 ///    of the updates either side of the gap, carried to the ping
 ///    ([`across_loss`]); on board (which cannot see that far), the update
 ///    before carried forward, the causal rule.
-pub fn smoothed<H: HeldUpdate>(accepted: &[H], t: i64, look: LookAhead) -> Option<Smoothed> {
-    let n = accepted.partition_point(|h| h.carried().time_utc_ns <= t);
+pub fn smoothed(accepted: &[Held], t: i64, look: LookAhead) -> Option<Smoothed> {
+    let n = accepted.partition_point(|h| h.time_utc_ns <= t);
     let earlier = n.checked_sub(1)?;
     let a = accepted.get(earlier)?.carried();
     let wait = look.wait_ns(Some(a.time_utc_ns), t);
     let after = accepted.get(n..).unwrap_or_default();
-    let within = |h: &H| h.carried().time_utc_ns.saturating_sub(t) <= wait;
+    let within = |h: &Held| h.time_utc_ns.saturating_sub(t) <= wait;
     // Within the wait and on one side of any loss: the first update after
     // the ping may follow one, those after it may not.
     let chain =
-        after.iter().enumerate().take_while(|(k, h)| within(h) && (*k == 0 || !h.after_loss()));
+        after.iter().enumerate().take_while(|(k, h)| within(h) && (*k == 0 || !h.after_loss));
     let later = chain.count().checked_sub(1).map(|k| n + k);
     let forward = Smoothed { correction: a.forward_to(t), earlier, later: None };
     let Some(first) = after.first() else { return Some(forward) };
     if let Some(k) = later
         && let Some(h) = accepted.get(k)
     {
-        if first.after_loss() && !later_is_nearer(a.time_utc_ns, first.carried().time_utc_ns, t) {
+        if first.after_loss && !later_is_nearer(a.time_utc_ns, first.time_utc_ns, t) {
             return Some(forward);
         }
         return Some(Smoothed { correction: h.carried().back_to(t), earlier, later });
@@ -501,29 +507,13 @@ pub fn smoothed<H: HeldUpdate>(accepted: &[H], t: i64, look: LookAhead) -> Optio
 /// [`Self::smoothed_at`]: what a finished log gives it.
 #[derive(Debug, Clone)]
 pub struct CorrectionTrack {
-    accepted: Vec<Logged>,
+    accepted: Vec<Held>,
     look: LookAhead,
 }
 
 impl Default for CorrectionTrack {
     fn default() -> Self {
         CorrectionTrack::new([])
-    }
-}
-
-#[derive(Debug, Clone)]
-struct Logged {
-    correction: Correction,
-    after_loss: bool,
-}
-
-impl HeldUpdate for Logged {
-    fn carried(&self) -> Carried<'_> {
-        self.correction.carried()
-    }
-
-    fn after_loss(&self) -> bool {
-        self.after_loss
     }
 }
 
@@ -538,8 +528,13 @@ impl CorrectionTrack {
         let mut lost = false;
         for c in all {
             if c.accepted {
-                accepted
-                    .push(Logged { correction: c.clone(), after_loss: std::mem::take(&mut lost) });
+                accepted.push(Held {
+                    time_utc_ns: c.time_utc_ns,
+                    transform: c.transform,
+                    drift_mps: c.drift_mps,
+                    max_extrapolation_s: c.max_extrapolation_s,
+                    after_loss: std::mem::take(&mut lost),
+                });
             } else if [TrackState::Lost, TrackState::Searching].iter().any(|s| s.name() == c.state)
             {
                 lost = true;
@@ -558,7 +553,7 @@ impl CorrectionTrack {
 
     /// The correction for a ping at `time_utc_ns`, causal.
     pub fn at(&self, time_utc_ns: i64) -> Option<[[f64; 4]; 4]> {
-        let n = self.accepted.partition_point(|c| c.correction.time_utc_ns <= time_utc_ns);
+        let n = self.accepted.partition_point(|c| c.time_utc_ns <= time_utc_ns);
         let c = n.checked_sub(1).and_then(|i| self.accepted.get(i))?;
         Some(c.carried().forward_to(time_utc_ns))
     }

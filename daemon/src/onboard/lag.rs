@@ -31,7 +31,7 @@
 //! the update a swath triggers (its time is the swath's) before the swath.
 
 use super::tracker::{self, Mat4, TrackState, Update};
-use crate::fusion::{Carried, HeldUpdate, LookAhead};
+use crate::fusion::{Held, LookAhead};
 use crate::sounding::Swath;
 use std::collections::VecDeque;
 use std::sync::Arc;
@@ -68,32 +68,6 @@ impl LaggedCorrection {
 pub struct Released {
     pub swath: Arc<Swath>,
     pub correction: Option<LaggedCorrection>,
-}
-
-/// An accepted update, as much of it as a correction needs.
-#[derive(Debug, Clone, Copy)]
-struct Held {
-    time_ns: i64,
-    transform: Mat4,
-    drift_mps: [f64; 3],
-    max_extrapolation_s: f64,
-    /// The tracker was lost between the accepted update before and this one.
-    after_loss: bool,
-}
-
-impl HeldUpdate for Held {
-    fn carried(&self) -> Carried<'_> {
-        Carried {
-            time_utc_ns: self.time_ns,
-            transform: &self.transform,
-            drift_mps: &self.drift_mps,
-            max_extrapolation_s: self.max_extrapolation_s,
-        }
-    }
-
-    fn after_loss(&self) -> bool {
-        self.after_loss
-    }
 }
 
 #[derive(Debug, Clone)]
@@ -147,13 +121,13 @@ impl FixedLag {
             return;
         }
         let held = Held {
-            time_ns: u.time_utc_ns,
+            time_utc_ns: u.time_utc_ns,
             transform: tracker::rows(&u.transform),
             drift_mps: u.drift_mps,
             max_extrapolation_s: u.max_extrapolation_s,
             after_loss: std::mem::take(&mut self.lost),
         };
-        let at = self.accepted.partition_point(|h| h.time_ns <= held.time_ns);
+        let at = self.accepted.partition_point(|h| h.time_utc_ns <= held.time_utc_ns);
         self.accepted.insert(at, held);
     }
 
@@ -207,13 +181,13 @@ impl FixedLag {
 
     /// The time of the latest accepted update at or before `t`.
     fn earlier_ns(&self, t: i64) -> Option<i64> {
-        let n = self.accepted.partition_point(|h| h.time_ns <= t);
-        self.accepted.get(n.checked_sub(1)?).map(|h| h.time_ns)
+        let n = self.accepted.partition_point(|h| h.time_utc_ns <= t);
+        self.accepted.get(n.checked_sub(1)?).map(|h| h.time_utc_ns)
     }
 
     fn correction_at(&self, t: i64) -> Option<LaggedCorrection> {
         let s = crate::fusion::smoothed(&self.accepted, t, self.look)?;
-        let time = |k: usize| self.accepted.get(k).map(|h| h.time_ns);
+        let time = |k: usize| self.accepted.get(k).map(|h| h.time_utc_ns);
         Some(LaggedCorrection {
             correction: s.correction,
             earlier_utc_ns: time(s.earlier)?,
@@ -227,7 +201,7 @@ impl FixedLag {
         let Some(oldest) = self.pending.front().map(|s| s.time_utc_ns).or(self.newest_ns) else {
             return;
         };
-        let n = self.accepted.partition_point(|h| h.time_ns <= oldest);
+        let n = self.accepted.partition_point(|h| h.time_utc_ns <= oldest);
         let drop = n.saturating_sub(1);
         self.accepted.drain(..drop);
     }
