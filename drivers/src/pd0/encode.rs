@@ -5,6 +5,7 @@
 //! bottom track, then any raw blocks), with the optional tails each typed
 //! block carries, so decoding the output gives back the same ensemble.
 
+use super::parse::byte_sum;
 use super::*;
 
 fn put_u16(out: &mut Vec<u8>, v: u16) {
