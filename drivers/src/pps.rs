@@ -12,17 +12,21 @@
 //! is checked in tests.
 
 use crate::RxTime;
-use crate::transport::{
-    Backoff, RawChunk, SourceEvent, SourceEventRecord, SourceMessage, SourceStats,
-};
+use crate::transport::RawChunk;
+#[cfg(feature = "io")]
+use crate::transport::{Backoff, SourceEvent, SourceEventRecord, SourceMessage, SourceStats};
+#[cfg(feature = "io")]
 use bytes::Bytes;
+#[cfg(feature = "io")]
 use seafuse_config::PpsConfig;
 use serde::Serialize;
 use std::fs::File;
 use std::os::fd::AsRawFd;
 use std::path::{Path, PathBuf};
+#[cfg(feature = "io")]
 use std::sync::Arc;
 use std::time::Duration;
+#[cfg(feature = "io")]
 use tokio::sync::{mpsc, watch};
 
 /// `struct pps_ktime` from `<linux/pps.h>`.
@@ -198,6 +202,7 @@ pub const FETCH_TIMEOUT: Duration = Duration::from_millis(1500);
 /// thread until the consumer drains or drops its receiver). If the device cannot be opened or fails,
 /// the error is recorded in the stats and the device reopened on a backoff
 /// (0.5 s doubling to 10 s) until shutdown.
+#[cfg(feature = "io")]
 #[derive(Debug)]
 pub struct PpsSource {
     name: Arc<str>,
@@ -205,6 +210,7 @@ pub struct PpsSource {
     stats: Arc<SourceStats>,
 }
 
+#[cfg(feature = "io")]
 impl PpsSource {
     pub fn new(config: &PpsConfig) -> Self {
         Self {
@@ -346,6 +352,7 @@ impl PpsSource {
     }
 }
 
+#[cfg(feature = "io")]
 enum Emit {
     Edge(PpsEdge),
     Event(SourceEvent),
@@ -391,6 +398,7 @@ impl PpsEdge {
 }
 
 /// Sleeps in short steps so shutdown is seen promptly.
+#[cfg(feature = "io")]
 fn sleep_unless(total: Duration, stop: &impl Fn() -> bool) {
     let step = Duration::from_millis(50);
     let mut slept = Duration::ZERO;

@@ -2,12 +2,12 @@
 //! from UTM in the scenario's zone, the mission frame's linear map onto the
 //! grid, and UTC text to Unix time.
 //!
-//! The projection itself is the daemon's (`seafuse::geodesy`), so there is
+//! The projection itself is the daemon's (`seafuse_core::geodesy`), so there is
 //! one Krüger series in the workspace. Truth still has a check of its own:
 //! the published UTM example below, and the daemon's geodesy tests against
 //! Karney's published test set.
 
-use seafuse::geodesy::{Utm, UtmZone, WGS84_A as A, WGS84_F as F};
+use seafuse_core::geodesy::{Utm, UtmZone, WGS84_A as A, WGS84_F as F};
 
 /// The standard UTM zone of a longitude (no Norway/Svalbard exceptions:
 /// a scenario names its zone, or takes this one).

@@ -89,7 +89,7 @@ pub fn derive_seed(seed: u64, purpose: &str) -> u64 {
 
 /// Reads an ASCII point cloud, `x y z [anything]` per line (spaces, tabs or
 /// commas; `#` comments and blank lines skipped). The hook until
-/// `seafuse::cloud` reads PLY/LAS for the simulator too.
+/// `seafuse_core::cloud` reads PLY/LAS for the simulator too.
 pub fn load_cloud_xyz(path: &Path) -> Result<Vec<world::Vec3>, SimError> {
     let text = std::fs::read_to_string(path)
         .map_err(|source| SimError::Read { path: path.to_path_buf(), source })?;

@@ -1,7 +1,7 @@
 //! A simulated mission as the daemon's MCAP log would hold its raw
 //! channels: every sensor's bytes on `/raw/<sensor>` with their host
 //! receive times (realtime as log time, monotonic alongside), written by
-//! `seafuse::log::LogWriter` itself so the file has the live log's shape.
+//! `seafuse_log::LogWriter` itself so the file has the live log's shape.
 //!
 //! Sensors: `sonar` (7k network transmissions), `ins` (NMEA), `dvl` (PD0).
 //! PPS edges go on `/raw/pps` exactly as the live `PpsSource` logs them:
@@ -10,8 +10,8 @@
 
 use std::path::{Path, PathBuf};
 
-use seafuse::log::{LogError, LogWriter};
 use seafuse_config::LogConfig;
+use seafuse_log::{LogError, LogWriter};
 
 use crate::sim::{Sample, Simulation};
 use crate::wire::Wire;

@@ -4,10 +4,10 @@
 
 mod common;
 
-use seafuse::geodesy::{Utm, UtmZone};
-use seafuse::georef::{BeamObservation, BeamRange, Georeferencer, PingObservation};
-use seafuse::pose::{Attitude, NavPose};
 use seafuse_config::GeorefConfig;
+use seafuse_core::geodesy::{Utm, UtmZone};
+use seafuse_core::georef::{BeamObservation, BeamRange, Georeferencer, PingObservation};
+use seafuse_core::pose::{Attitude, NavPose};
 use seafuse_sim::{Outlier, Simulation};
 
 /// The projection is the daemon's own; what the simulator adds is the

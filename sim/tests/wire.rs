@@ -110,12 +110,12 @@ fn mcap_recording_holds_every_raw_chunk() {
     assert_eq!(summary.sonar_chunks as usize, sim.ping_count());
     assert_eq!(summary.ins_chunks as usize, sim.ins().len());
     assert_eq!(summary.pps_edges as usize, sim.pps().len());
-    let reader = seafuse::log::LogReader::open(&summary.file).unwrap();
+    let reader = seafuse_log::LogReader::open(&summary.file).unwrap();
     let mut per_sensor = std::collections::BTreeMap::<String, (u64, u64)>::new();
     let mut last = i64::MIN;
     for msg in reader {
         let msg = msg.unwrap();
-        let seafuse::log::Decoded::Raw(raw) = msg.decode().unwrap() else { panic!("not raw") };
+        let seafuse_log::Decoded::Raw(raw) = msg.decode().unwrap() else { panic!("not raw") };
         assert!(raw.rx_utc_ns >= last);
         last = raw.rx_utc_ns;
         assert!(raw.rx_mono_ns.is_some());

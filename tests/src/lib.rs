@@ -1,6 +1,34 @@
-//! Shared helpers for the workspace integration tests in `tests/tests/`.
-//! Those tests are declared as `[[test]]` targets of the `seafuse-cli`
-//! package so that Cargo builds the binaries they run; they find them with
-//! `env!("CARGO_BIN_EXE_seafused")`.
+//! Helpers for the end-to-end tests in `tests/tests/` and the load bench in
+//! `tests/benches/`, which run `seafused` and `seafuse` together.
+//!
+//! The binaries belong to other packages, so Cargo gives these tests no
+//! `CARGO_BIN_EXE_*`: [`binary`] finds them in the target directory the
+//! test itself was built into. `cargo test --workspace` builds them first
+//! (each binary's own package has integration tests); a run of this
+//! package alone needs `cargo build --bins` (same profile) before it.
+
+pub mod feed;
 
 pub use seafuse_fixtures::{fixture, repo_root};
+use std::path::PathBuf;
+
+/// The path of the workspace binary `name` (`seafused`, `seafuse`) built
+/// with the same profile as the running test or bench.
+///
+/// # Panics
+/// When the binary is not there, with the command that builds it: a test
+/// that silently ran an older binary would prove nothing.
+pub fn binary(name: &str) -> PathBuf {
+    // A test runs from target/<profile>/deps/, a bench likewise; the
+    // binaries sit in target/<profile>/.
+    let exe = std::env::current_exe().unwrap_or_default();
+    let profile_dir = exe.parent().and_then(|deps| deps.parent()).map(PathBuf::from);
+    let path = profile_dir.unwrap_or_default().join(name);
+    assert!(
+        path.is_file(),
+        "{} not built: run `cargo build --bins` with this test's profile (--release) first, \
+         or `cargo test --workspace`",
+        path.display()
+    );
+    path
+}

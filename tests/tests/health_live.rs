@@ -30,7 +30,7 @@ fn start(dir: &Path, extra: &str, notify: Option<&Path>) -> Service {
         socket.display()
     );
     std::fs::write(&cfg, text).unwrap();
-    let mut cmd = Command::new(env!("CARGO_BIN_EXE_seafused"));
+    let mut cmd = Command::new(seafuse_tests::binary("seafused"));
     cmd.arg("--config").arg(&cfg).stdout(Stdio::null()).stderr(Stdio::null());
     if let Some(n) = notify {
         cmd.env("NOTIFY_SOCKET", n).env("WATCHDOG_USEC", "400000");
@@ -56,7 +56,7 @@ fn ask(socket: &Path, line: &[u8]) -> serde_json::Value {
 }
 
 fn health_exit(socket: &Path) -> Option<i32> {
-    Command::new(env!("CARGO_BIN_EXE_seafuse"))
+    Command::new(seafuse_tests::binary("seafuse"))
         .args(["health", "--socket"])
         .arg(socket)
         .output()

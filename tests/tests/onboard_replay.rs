@@ -5,14 +5,14 @@
 //! replayed again by `seafused --replay` must give the same registration
 //! topics, bit for bit.
 
-use seafuse::log::{FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
+use seafuse_log::{FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
 use std::path::Path;
 use std::process::Command;
 
 /// `(log time, message bytes)` of `topic`, in the order written, over every file in `dir`.
 fn messages(dir: &Path, topic: &str) -> Vec<(u64, Vec<u8>)> {
     let mut out = Vec::new();
-    for f in seafuse::log::log_files_in(dir).unwrap() {
+    for f in seafuse_log::log_files_in(dir).unwrap() {
         let bytes = std::fs::read(&f).unwrap();
         for m in mcap::MessageStream::new(&bytes).unwrap() {
             let m = m.unwrap();
@@ -28,7 +28,7 @@ fn messages(dir: &Path, topic: &str) -> Vec<(u64, Vec<u8>)> {
 fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
     let dir = tempfile::tempdir().unwrap();
     let scenario = seafuse_fixtures::repo_root().join("sim/scenarios/onboard_short.toml");
-    let out = Command::new(env!("CARGO_BIN_EXE_seafuse"))
+    let out = Command::new(seafuse_tests::binary("seafuse"))
         .args(["demo", "--json", "--scenario"])
         .arg(&scenario)
         .arg("--out")
@@ -55,7 +55,7 @@ fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
     // The demo's raw log once more, through the service binary, with the
     // configuration the demo's replay ran with.
     let again = dir.path().join("again");
-    let status = Command::new(env!("CARGO_BIN_EXE_seafused"))
+    let status = Command::new(seafuse_tests::binary("seafused"))
         .arg("--config")
         .arg(r["config"].as_str().unwrap())
         .arg("--replay")

@@ -12,14 +12,13 @@
 //! - A CAN bus (a `SOCK_SEQPACKET` socketpair carrying `can_frame`s, as
 //!   this machine has no CAN): every frame logged raw, the bus in health.
 
-#[path = "support/feed.rs"]
-mod feed;
+use seafuse_tests::feed;
 
-use seafuse::health::HealthShared;
-use seafuse::log::{DirStorage, NewFile, Storage};
-use seafuse::notify::Notifier;
-use seafuse::service::{Extensions, Mode, run_with};
 use seafuse_config::{CanConfig, Config, SonarTcpConfig};
+use seafuse_core::health::HealthShared;
+use seafuse_log::{DirStorage, NewFile, Storage};
+use seafuse_service::notify::Notifier;
+use seafuse_service::{Extensions, Mode, run_with};
 use seafuse_sim::SensorId;
 use std::io::{self, Write};
 use std::net::TcpListener;
@@ -109,9 +108,8 @@ fn config(dir: &Path, sonar: &str) -> Config {
 struct Running {
     runtime: tokio::runtime::Runtime,
     stop: tokio::sync::watch::Sender<bool>,
-    task: tokio::task::JoinHandle<
-        Result<seafuse::service::RunReport, seafuse::service::ServiceError>,
-    >,
+    task:
+        tokio::task::JoinHandle<Result<seafuse_service::RunReport, seafuse_service::ServiceError>>,
     socket: PathBuf,
 }
 
@@ -130,7 +128,7 @@ fn start(config: Config, ext: Extensions) -> Running {
 }
 
 impl Running {
-    fn finish(self) -> seafuse::service::RunReport {
+    fn finish(self) -> seafuse_service::RunReport {
         self.stop.send(true).unwrap();
         let task = self.task;
         self.runtime
@@ -502,10 +500,10 @@ fn can_frames_are_logged_raw_and_the_bus_shows_in_health() {
     // Health snapshots are in the log too, on /health.
     let (_, files) = feed::raw_bytes_in(&dir.path().join("log"));
     let mut snapshots = 0;
-    for m in seafuse::log::LogReader::open(&files[0].0).unwrap() {
+    for m in seafuse_log::LogReader::open(&files[0].0).unwrap() {
         let m = m.unwrap();
-        if m.topic() == seafuse::service::HEALTH_TOPIC {
-            let s: seafuse::health::HealthSnapshot = serde_json::from_slice(&m.data).unwrap();
+        if m.topic() == seafuse_service::HEALTH_TOPIC {
+            let s: seafuse_core::health::HealthSnapshot = serde_json::from_slice(&m.data).unwrap();
             assert!(s.sensors.iter().any(|x| x.name == "can"));
             snapshots += 1;
         }
@@ -573,7 +571,7 @@ fn a_real_full_file_system_stops_logging_and_growing_it_resumes_logging() {
         ),
     )
     .unwrap();
-    let mut child = std::process::Command::new(env!("CARGO_BIN_EXE_seafused"))
+    let mut child = std::process::Command::new(seafuse_tests::binary("seafused"))
         .arg("--config")
         .arg(&cfg)
         .stdout(std::process::Stdio::null())
@@ -594,7 +592,7 @@ fn a_real_full_file_system_stops_logging_and_growing_it_resumes_logging() {
     let status = feed::try_status(&socket).unwrap();
     assert_eq!(status["state"], "failed", "{status}");
     // The operator's view: loud, and a non-zero exit for scripts.
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_seafuse"))
+    let out = std::process::Command::new(seafuse_tests::binary("seafuse"))
         .args(["health", "--socket"])
         .arg(&socket)
         .output()
@@ -659,7 +657,7 @@ fn a_swath_worker_that_falls_behind_loses_swaths_not_pings() {
     assert_eq!(plain.dropped_processed, 0);
 
     // Holds two swaths and is never read.
-    let (tap, worker) = seafuse::service::SwathTap::channel("registration", 2);
+    let (tap, worker) = seafuse_service::SwathTap::channel("registration", 2);
     let probe = tap.clone();
     let tapped = run(Extensions { swath_taps: vec![tap], ..Default::default() });
     assert_eq!(tapped.counters, plain.counters, "the ping path is unchanged");

@@ -4,7 +4,7 @@
 //! a replay of that log must reproduce its processed outputs exactly;
 //! SIGKILL must leave a file a standard reader and `seafuse recover` can use.
 
-use seafuse::log::{Decoded, LogReader, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
+use seafuse_log::{Decoded, LogReader, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
 use seafuse_sim::{Scenario, SensorId, Simulation};
 use std::collections::BTreeMap;
 use std::io::Write;
@@ -13,8 +13,7 @@ use std::path::{Path, PathBuf};
 use std::process::{Child, Command};
 use std::time::{Duration, Instant};
 
-#[path = "support/feed.rs"]
-mod feed;
+use seafuse_tests::feed;
 
 /// Seconds of the nominal survey fed to the service.
 const FEED_S: f64 = 20.0;
@@ -69,7 +68,7 @@ fn send(live: &mut Live, f: &Feed) -> (usize, usize) {
 }
 
 fn log_file(dir: &Path) -> PathBuf {
-    let mut files = seafuse::log::log_files_in(&dir.join("log")).unwrap();
+    let mut files = seafuse_log::log_files_in(&dir.join("log")).unwrap();
     assert_eq!(files.len(), 1, "{files:?}");
     files.remove(0)
 }
@@ -200,7 +199,7 @@ fn sigterm_finishes_the_log_and_replay_reproduces_it() {
     );
 
     let replay_dir = dir.path().join("replay");
-    let out = Command::new(env!("CARGO_BIN_EXE_seafused"))
+    let out = Command::new(seafuse_tests::binary("seafused"))
         .arg("--config")
         .arg(dir.path().join("seafused.toml"))
         .arg("--replay")
@@ -274,7 +273,7 @@ fn sigkill_leaves_a_readable_log_and_recover_finishes_it() {
     }
 
     let fixed = dir.path().join("fixed.mcap");
-    let out = Command::new(env!("CARGO_BIN_EXE_seafuse"))
+    let out = Command::new(seafuse_tests::binary("seafuse"))
         .arg("recover")
         .arg(&path)
         .arg("--out")

@@ -7,8 +7,7 @@
 //! asserted against the clock (`cargo bench -p seafuse-cli --bench
 //! service_load` measures them over 30 s).
 
-#[path = "support/feed.rs"]
-mod feed;
+use seafuse_tests::feed;
 
 use seafuse_sim::live::{self, Pace};
 use std::io::{BufRead, BufReader, Read, Write};

@@ -24,10 +24,10 @@
 //! The worker waits for every swath (replay
 //! policy), so it sees all of them: the worst case for its memory.
 
-use seafuse::log::{LogSettings, LogWriter, NewFile, Storage};
-use seafuse::onboard::worker::{Worker, WorkerOutput, WorkerStatus};
-use seafuse::pipeline::{Input, Output, Processor};
+use seafuse_core::pipeline::{Input, Output, Processor};
 use seafuse_drivers::rx::RxTime;
+use seafuse_log::{LogSettings, LogWriter, NewFile, Storage};
+use seafuse_service::worker::{Worker, WorkerOutput, WorkerStatus};
 use seafuse_sim::wire::Wire;
 use seafuse_sim::{Sample, Scenario, Simulation};
 use std::io::{self, Write};
@@ -237,8 +237,8 @@ impl Counts {
                 // What the correction does at the wreck, beside what it should undo.
                 let shift = {
                     let w = u.centre_utm;
-                    let p = seafuse::onboard::tracker::transform(
-                        &seafuse::onboard::tracker::rows(&u.transform),
+                    let p = seafuse_core::onboard::tracker::transform(
+                        &seafuse_core::onboard::tracker::rows(&u.transform),
                         w,
                     );
                     [p[0] - w[0], p[1] - w[1]]
@@ -285,10 +285,10 @@ impl Counts {
 /// placed where it truly is): the truth moved by the INS drift alone at the
 /// update's time, corrected, against the truth. For a rejected update it
 /// scores the candidate.
-fn own_error(u: &seafuse::onboard::tracker::Update, drift: &dyn Fn(i64) -> [f64; 2]) -> f64 {
-    let c = seafuse::onboard::tracker::rows(&u.transform);
+fn own_error(u: &seafuse_core::onboard::tracker::Update, drift: &dyn Fn(i64) -> [f64; 2]) -> f64 {
+    let c = seafuse_core::onboard::tracker::rows(&u.transform);
     let w = u.centre_utm;
     let [de, dn] = drift(u.time_utc_ns);
-    let p = seafuse::onboard::tracker::transform(&c, [w[0] + de, w[1] + dn, w[2]]);
+    let p = seafuse_core::onboard::tracker::transform(&c, [w[0] + de, w[1] + dn, w[2]]);
     ((p[0] - w[0]).powi(2) + (p[1] - w[1]).powi(2) + (p[2] - w[2]).powi(2)).sqrt()
 }

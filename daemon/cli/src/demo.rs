@@ -3,13 +3,13 @@
 //! the simulator wrote), scored against the simulator's truth.
 
 use anyhow::Context;
-use seafuse::cloud::PointCloud;
-use seafuse::filters::{Score, Truth, score};
-use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
-use seafuse::registration::{self, Params, PreparedModel};
-use seafuse::service::{self, Mode};
-use seafuse::sounding::{Flags, Swath, soundings_cloud};
 use seafuse_config::Config;
+use seafuse_core::cloud::PointCloud;
+use seafuse_core::filters::{Score, Truth, score};
+use seafuse_core::registration::{self, Params, PreparedModel};
+use seafuse_core::sounding::{Flags, Swath, soundings_cloud};
+use seafuse_log::{Decoded, LogReader, SWATH_TOPIC};
+use seafuse_service::Mode;
 use seafuse_sim::truth::Outlier;
 use seafuse_sim::{PingTruth, Scenario, Simulation};
 use serde::Serialize;
@@ -78,7 +78,7 @@ pub struct DemoReport {
 #[derive(Debug, Clone, Serialize)]
 pub struct ClockSummary {
     /// How the pings were put on UTC.
-    pub ping_time: seafuse::pipeline::QualityCounts,
+    pub ping_time: seafuse_core::pipeline::QualityCounts,
     /// Host clock state against PPS at the end.
     pub pps_state: String,
     /// UTC minus the sonar's time stamp at the last ping: estimated, true.
@@ -161,7 +161,7 @@ pub fn run_demo_with(
         .with_context(|| format!("cannot write {}", config_file.display()))?;
     let runtime = tokio::runtime::Builder::new_multi_thread().enable_all().build()?;
     let (_stop_tx, stop_rx) = tokio::sync::watch::channel(false);
-    let run = runtime.block_on(service::run(
+    let run = runtime.block_on(seafuse_service::run(
         config,
         Mode::Replay { path: recorded.file.clone(), speed: None },
         stop_rx,
@@ -173,7 +173,7 @@ pub fn run_demo_with(
     let processed = newest_mcap(&log_dir)?.context("the replay wrote no log")?;
     // Every file of the replay: the log may rotate (its first file is named
     // by whichever entry came first, data or host time).
-    let processed_files = seafuse::log::log_files_in(&log_dir)
+    let processed_files = seafuse_log::log_files_in(&log_dir)
         .with_context(|| format!("cannot list {}", log_dir.display()))?;
     let mut swaths = Vec::new();
     for f in &processed_files {
@@ -208,7 +208,7 @@ pub fn run_demo_with(
         rows.iter().map(|r| format!("{} {} {} {}\n", r[0], r[1], r[2], r[3])).collect();
     std::fs::write(out.join("model_to_utm.txt"), text)?;
     let accepted = soundings_cloud(&swaths, true);
-    let utm_to_local = seafuse::transform::inverse(&rows)
+    let utm_to_local = seafuse_core::transform::inverse(&rows)
         .context("the simulated photogrammetry placement is not invertible")?;
     let registration = register_and_score(&model, &accepted, &swaths, &truth, &utm_to_local);
 
@@ -229,8 +229,8 @@ pub fn run_demo_with(
         for a in &mut cloud.attributes {
             a.values.resize(cloud.positions.len(), 0.0);
         }
-        cloud.set_attribute("source", seafuse::cloud::ScalarKind::U8, source)?;
-        seafuse::cloud::write_cloud(&fused, &cloud, None)?;
+        cloud.set_attribute("source", seafuse_core::cloud::ScalarKind::U8, source)?;
+        seafuse_core::cloud::write_cloud(&fused, &cloud, None)?;
     }
 
     let sonar = run.time.sensors.iter().find(|s| s.sensor == seafuse_sim::SensorId::Sonar.name());
@@ -314,8 +314,8 @@ pub fn run_demo_with(
 
 /// The newest `.mcap` file in `dir` (file names carry their UTC start).
 pub fn newest_mcap(dir: &Path) -> anyhow::Result<Option<PathBuf>> {
-    let mut files = seafuse::log::log_files_in(dir)
-        .with_context(|| format!("cannot list {}", dir.display()))?;
+    let mut files =
+        seafuse_log::log_files_in(dir).with_context(|| format!("cannot list {}", dir.display()))?;
     Ok(files.pop())
 }
 

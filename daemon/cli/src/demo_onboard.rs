@@ -16,11 +16,9 @@
 //! remove: `floor` is the raw sounding against the drifted truth.
 
 use anyhow::Context;
-use seafuse::log::{
-    Decoded, FUSED_TOPIC, LogReader, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC,
-};
-use seafuse::sounding::Swath;
 use seafuse_config::Config;
+use seafuse_core::sounding::Swath;
+use seafuse_log::{Decoded, FUSED_TOPIC, LogReader, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
 use seafuse_sim::truth::Outlier;
 use seafuse_sim::{PingTruth, Simulation};
 use serde::Serialize;
@@ -132,7 +130,7 @@ pub fn score(
             continue;
         }
         updates += 1;
-        let c = seafuse::fusion::parse_correction(&v)
+        let c = seafuse_core::fusion::parse_correction(&v)
             .map_err(|e| anyhow::anyhow!("{REGISTRATION_TOPIC}: {e}"))?;
         if c.accepted {
             accepted.push(c.clone());
@@ -145,7 +143,7 @@ pub fn score(
     // Live (causal): the latest accepted update carried forward to the ping
     // at its drift rate; offline: the latest update within the lag after it,
     // carried back.
-    let track = seafuse::fusion::CorrectionTrack::new(&logged);
+    let track = seafuse_core::fusion::CorrectionTrack::new(&logged);
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
     let (mut own, mut floor) = (Vec::new(), Vec::new());
     let (mut offline, mut offline_own) = (Vec::new(), Vec::new());
@@ -173,7 +171,7 @@ pub fn score(
         let o = track.smoothed_at(s.time_utc_ns).unwrap_or(*c);
         let f = fused.get(&s.ping);
         let [de, dn] = sim.drift_utm(t.utc_ns);
-        let apply = seafuse::registration::transform_point;
+        let apply = seafuse_core::registration::transform_point;
         for x in s.accepted() {
             let Some(b) = on_wreck(x.beam) else { continue };
             let r = [x.easting, x.northing, -x.depth];

@@ -15,7 +15,7 @@
 
 use crate::survey::{self, ModelArgs, SoundingsKind};
 use anyhow::Context;
-use seafuse::cloud::{self, CloudFormat, PointCloud};
+use seafuse_core::cloud::{self, CloudFormat, PointCloud};
 use std::path::PathBuf;
 use std::process::ExitCode;
 

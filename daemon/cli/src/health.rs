@@ -231,7 +231,7 @@ fn table(a: &serde_json::Map<String, Value>) -> String {
     out
 }
 
-/// The live change summary in one line (see `seafuse::change::ChangeView`).
+/// The live change summary in one line (see `seafuse_core::change::ChangeView`).
 fn change_line(c: Option<&Value>) -> String {
     let Some(c) = c else { return "not reported".into() };
     let f = |v: Option<&Value>| v.and_then(Value::as_f64);
@@ -269,10 +269,10 @@ mod tests {
 
     #[test]
     fn change_line_says_unknown_then_the_numbers() {
-        let view = seafuse::change::ChangeView::default();
+        let view = seafuse_core::change::ChangeView::default();
         let v = serde_json::to_value(&view).unwrap();
         assert!(change_line(Some(&v)).starts_with("unknown until"), "{}", change_line(Some(&v)));
-        let mut g = seafuse::change::ChangeGrid::new(Default::default()).unwrap();
+        let mut g = seafuse_core::change::ChangeGrid::new(Default::default()).unwrap();
         for k in 0..20 {
             g.add(0.1 + f64::from(k) * 0.01, 0.1, 0.4, 0.05, 0.01);
         }

@@ -2,9 +2,9 @@
 //! pipeline the vehicle runs, into georeferenced, filtered soundings.
 
 use anyhow::Context;
-use seafuse::pipeline::{Input, Output, Processor};
-use seafuse::sounding::{Swath, soundings_cloud, utm_epsg};
 use seafuse_config::{Config, StreamFormat};
+use seafuse_core::pipeline::{Input, Output, Processor};
+use seafuse_core::sounding::{Swath, soundings_cloud, utm_epsg};
 use seafuse_drivers::RxTime;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -57,7 +57,7 @@ pub fn process_files(
     config: &Config,
     sonar: &Path,
     nav: &[PathBuf],
-) -> anyhow::Result<(Vec<Swath>, seafuse::pipeline::ProcessorCounters)> {
+) -> anyhow::Result<(Vec<Swath>, seafuse_core::pipeline::ProcessorCounters)> {
     let mut inputs = Vec::new();
     let mut contents = Vec::new();
     for (i, path) in nav.iter().enumerate() {
@@ -117,7 +117,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let no_nav = counters.no_nav;
     let cloud = soundings_cloud(&swaths, args.accepted_only);
     let epsg = swaths.first().and_then(|s| utm_epsg(s.utm_zone));
-    seafuse::cloud::write_cloud(&args.out, &cloud, epsg)
+    seafuse_core::cloud::write_cloud(&args.out, &cloud, epsg)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
     let soundings: u64 = swaths.iter().map(|s| s.soundings.len() as u64).sum();
     let accepted: u64 = swaths.iter().map(|s| s.accepted().count() as u64).sum();

@@ -24,7 +24,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         let stem = args.input.file_stem().map(|s| s.to_string_lossy().into_owned());
         args.input.with_file_name(format!("{}.recovered.mcap", stem.unwrap_or_default()))
     });
-    let report = seafuse::log::recover(&args.input, &out)
+    let report = seafuse_log::recover(&args.input, &out)
         .with_context(|| format!("recovering {}", args.input.display()))?;
     if args.json {
         let mut v = serde_json::to_value(&report)?;

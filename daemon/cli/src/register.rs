@@ -3,8 +3,8 @@
 //! surveyors quote; `--json` gives one JSON object for scripts.
 
 use anyhow::Context;
-use seafuse::cloud::{self, PointCloud};
-use seafuse::registration::{self, CoarseMethod, Params, PreparedModel};
+use seafuse_core::cloud::{self, PointCloud};
+use seafuse_core::registration::{self, CoarseMethod, Params, PreparedModel};
 use std::path::PathBuf;
 use std::process::ExitCode;
 use std::time::Instant;

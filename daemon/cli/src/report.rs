@@ -15,10 +15,10 @@
 use crate::figures::{self, Chart, MapFigure, Raster};
 use crate::survey::{self, ModelArgs, SoundingsKind};
 use anyhow::Context;
-use seafuse::change::{ChangeGrid, ChangeParams, ChangeSummary};
-use seafuse::coverage::{CoverageGrid, CoverageParams, CoverageSummary};
-use seafuse::registration::transform_point;
-use seafuse::sounding::{Flags, soundings_cloud};
+use seafuse_core::change::{ChangeGrid, ChangeParams, ChangeSummary};
+use seafuse_core::coverage::{CoverageGrid, CoverageParams, CoverageSummary};
+use seafuse_core::registration::transform_point;
+use seafuse_core::sounding::{Flags, soundings_cloud};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -102,7 +102,7 @@ pub struct ReportNumbers {
     pub change: ChangeSummary,
     /// The last modem summary the service logged (`/health/modem`): what
     /// the operator saw on board at the end, change included.
-    pub onboard: Option<seafuse::modem::ModemStatus>,
+    pub onboard: Option<seafuse_core::modem::ModemStatus>,
 }
 
 fn stats(v: &mut [f64]) -> (f64, f64, f64) {
@@ -303,7 +303,7 @@ fn extent_of(points: impl Iterator<Item = [f64; 2]>) -> [f64; 4] {
     [e[0].floor(), e[1].floor(), e[2].ceil(), e[3].ceil()]
 }
 
-fn depth_map(fused: &seafuse::cloud::PointCloud, idx: &[usize]) -> String {
+fn depth_map(fused: &seafuse_core::cloud::PointCloud, idx: &[usize]) -> String {
     let xy = || idx.iter().filter_map(|&i| fused.positions.get(i));
     let extent = extent_of(xy().map(|p| [p[0], p[1]]));
     let (nx, ny, _, depth) = grid_mean(xy().map(|p| ([p[0], p[1]], -p[2])), extent);
@@ -331,7 +331,7 @@ fn depth_map(fused: &seafuse::cloud::PointCloud, idx: &[usize]) -> String {
 const DISTANCE_RANGE_M: f64 = 0.3;
 
 fn distance_map(
-    fused: &seafuse::cloud::PointCloud,
+    fused: &seafuse_core::cloud::PointCloud,
     idx: &[usize],
     model: &survey::Model,
 ) -> String {
@@ -651,8 +651,8 @@ fn page(n: &ReportNumbers, figs: &[String], map: &[String]) -> String {
 }
 
 /// What the vehicle reported live (the modem summary's coverage and change).
-fn onboard_line(m: Option<&seafuse::modem::ModemStatus>) -> String {
-    use seafuse::modem::{from_i16, from_u16};
+fn onboard_line(m: Option<&seafuse_core::modem::ModemStatus>) -> String {
+    use seafuse_core::modem::{from_i16, from_u16};
     let Some(m) = m else { return "no /health/modem summary in the log".into() };
     let covered = from_u16(m.covered_permille, 1e-3)
         .map_or("coverage unknown".into(), |c| format!("{:.1} % covered", 100.0 * c));

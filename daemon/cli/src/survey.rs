@@ -5,13 +5,13 @@
 //! Frames. Soundings are logged raw on the UTM grid. A correction `C` (the
 //! on-board tracker's accepted `/registration/correction` updates) maps a
 //! raw sounding to a corrected one, both on the UTM grid (`C = P · T`, see
-//! `seafuse::onboard::tracker`). A finished log looks ahead: a ping takes
+//! `seafuse_core::onboard::tracker`). A finished log looks ahead: a ping takes
 //! the latest accepted update within the service's default lag after it
 //! carried back to it (across a loss or a longer gap, the nearer side; after
 //! the last, the last carried forward at its drift rate): what
 //! `/mbes/fused` gave it on board when the service ran with the default
 //! `fused_lag_s` and `fused_return_wait_s` (`fusion::CorrectionTrack::smoothed_at`,
-//! `seafuse::onboard::lag`). The model's placement on the UTM
+//! `seafuse_core::onboard::lag`). The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
 //!    or else `registration.placement` of `--config`, when the model is
@@ -27,13 +27,13 @@
 //! brought into the model frame by `P⁻¹`, with the model.
 
 use anyhow::Context;
-use seafuse::cloud::{self, PointCloud, ScalarKind};
-use seafuse::fusion::{self, Correction, CorrectionTrack, FusionModel, FusionParams};
-use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
-use seafuse::modem::ModemStatus;
-use seafuse::onsite::MODEM_TOPIC;
-use seafuse::registration::{self, Params, PreparedModel, Registration, transform_point};
-use seafuse::sounding::{Swath, soundings_cloud};
+use seafuse_core::cloud::{self, PointCloud, ScalarKind};
+use seafuse_core::fusion::{self, Correction, CorrectionTrack, FusionModel, FusionParams};
+use seafuse_core::modem::ModemStatus;
+use seafuse_core::onsite::MODEM_TOPIC;
+use seafuse_core::registration::{self, Params, PreparedModel, Registration, transform_point};
+use seafuse_core::sounding::{Swath, soundings_cloud};
+use seafuse_log::{Decoded, LogReader, SWATH_TOPIC};
 use std::path::{Path, PathBuf};
 
 pub const CORRECTION_TOPIC: &str = "/registration/correction";
@@ -71,7 +71,7 @@ pub struct Survey {
 
 impl Survey {
     pub fn epsg(&self) -> Option<u32> {
-        self.utm_zone.and_then(seafuse::sounding::utm_epsg)
+        self.utm_zone.and_then(seafuse_core::sounding::utm_epsg)
     }
 
     pub fn soundings(&self) -> usize {
@@ -86,7 +86,7 @@ pub fn log_files(logs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     let mut files = Vec::new();
     for l in logs {
         if l.is_dir() {
-            let found = seafuse::log::log_files_in(l)
+            let found = seafuse_log::log_files_in(l)
                 .with_context(|| format!("cannot list {}", l.display()))?;
             anyhow::ensure!(!found.is_empty(), "{}: no .mcap log files in it", l.display());
             files.extend(found);
@@ -95,7 +95,7 @@ pub fn log_files(logs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
         }
     }
     anyhow::ensure!(!files.is_empty(), "no log given");
-    seafuse::log::sort_log_files(&mut files);
+    seafuse_log::sort_log_files(&mut files);
     Ok(files)
 }
 
@@ -217,7 +217,7 @@ pub fn read_matrix(path: &Path) -> anyhow::Result<[[f64; 4]; 4]> {
 }
 
 fn invert(m: &[[f64; 4]; 4]) -> anyhow::Result<[[f64; 4]; 4]> {
-    seafuse::transform::inverse(m).context("the transform is not invertible")
+    seafuse_core::transform::inverse(m).context("the transform is not invertible")
 }
 
 /// UTM-sized coordinates: easting within the zone's false-easting band and

@@ -4,7 +4,7 @@
 //!
 //! The split: [`CanFrame`] parses the 16 bytes a SocketCAN raw socket
 //! gives, [`CanSignalTable`] / [`CanDecoder`] turn frames into
-//! [`CanSignalValue`]s (pure, no I/O), [`CanSource`] moves frames from a
+//! [`CanSignalValue`]s (pure, no I/O), `CanSource` (feature `io`) moves frames from a
 //! socket into the raw [`SourceMessage`](crate::transport::SourceMessage)
 //! stream (each chunk a whole number of 16-byte frames, logged before
 //! decoding), and [`CandumpReader`] reads `candump` output.
@@ -12,6 +12,7 @@
 mod candump;
 mod frame;
 mod signal;
+#[cfg(feature = "io")]
 mod socket;
 
 pub use candump::{CandumpError, CandumpReader, CandumpRecord, parse_candump_line};
@@ -22,4 +23,5 @@ pub use frame::{
 pub use signal::{
     CanDecodeCounts, CanDecodeError, CanDecoder, CanSignalTable, CanSignalValue, CanTableError,
 };
+#[cfg(feature = "io")]
 pub use socket::{CanFrameSocket, CanOpener, CanRead, CanSource};

@@ -20,16 +20,31 @@
 //! shutdown signal is abandoned and counted in `dropped_chunks`.
 
 mod backoff;
+#[cfg(feature = "io")]
 mod file;
+#[cfg(feature = "io")]
+mod outlet;
+#[cfg(feature = "io")]
 mod reconnect;
+#[cfg(feature = "io")]
 mod serial;
+#[cfg(feature = "io")]
 mod tcp;
+#[cfg(feature = "io")]
 mod udp;
 
 pub use backoff::Backoff;
+#[cfg(feature = "io")]
 pub use file::{FileSource, FileSourceError, Pacing};
+#[cfg(feature = "io")]
+pub use outlet::{Outlet, ShutdownWatch, shutdown_signalled};
+#[cfg(feature = "io")]
+pub(crate) use outlet::{PumpEnd, pump, sleep_or_shutdown};
+#[cfg(feature = "io")]
 pub use serial::{SerialError, SerialSource, serial_builder};
+#[cfg(feature = "io")]
 pub use tcp::TcpSource;
+#[cfg(feature = "io")]
 pub use udp::{UdpBindError, UdpSource};
 
 use crate::RxTime;
@@ -39,10 +54,6 @@ use std::sync::Arc;
 use std::sync::Mutex;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::Duration;
-use tokio::sync::{mpsc, watch};
-
-/// Shutdown signal for every source: `true` (or a dropped sender) means stop.
-pub type ShutdownWatch = watch::Receiver<bool>;
 
 /// How long a source keeps trying to hand over a chunk after shutdown was
 /// signalled, so a draining pipeline still gets the last bytes.
@@ -156,12 +167,14 @@ impl SourceStats {
         self.snapshot(crate::rx::monotonic_ns())
     }
 
+    #[cfg(feature = "io")]
     pub(crate) fn record_rx(&self, rx: RxTime, len: usize) {
         self.bytes.fetch_add(len as u64, Ordering::Relaxed);
         self.chunks.fetch_add(1, Ordering::Relaxed);
         self.last_rx_mono_ns.store(rx.mono_ns.max(1), Ordering::Relaxed);
     }
 
+    #[cfg(feature = "io")]
     pub(crate) fn record_connected(&self) {
         if self.connects.fetch_add(1, Ordering::Relaxed) > 0 {
             self.reconnects.fetch_add(1, Ordering::Relaxed);
@@ -169,43 +182,33 @@ impl SourceStats {
         self.connected.store(true, Ordering::Relaxed);
     }
 
+    #[cfg(feature = "io")]
     pub(crate) fn record_disconnected(&self) {
         self.connected.store(false, Ordering::Relaxed);
     }
 
+    #[cfg(feature = "io")]
     pub(crate) fn record_open_failure(&self, reason: &str) {
         self.open_failures.fetch_add(1, Ordering::Relaxed);
         self.set_error(reason);
     }
 
+    #[cfg(feature = "io")]
     pub(crate) fn record_io_error(&self, reason: &str) {
         self.io_errors.fetch_add(1, Ordering::Relaxed);
         self.set_error(reason);
     }
 
+    #[cfg(feature = "io")]
     pub(crate) fn record_dropped(&self) {
         self.dropped_chunks.fetch_add(1, Ordering::Relaxed);
     }
 
+    #[cfg(feature = "io")]
     fn set_error(&self, reason: &str) {
         if let Ok(mut e) = self.last_error.lock() {
             *e = Some(reason.to_string());
         }
-    }
-}
-
-/// Resolves once shutdown is signalled or the signal's sender is gone.
-pub async fn shutdown_signalled(shutdown: &mut ShutdownWatch) {
-    // `wait_for` errs when the sender is dropped: nobody can tell us to keep
-    // going any more, so that is a shutdown too.
-    let _ = shutdown.wait_for(|stop| *stop).await;
-}
-
-/// Sleeps `delay` unless shutdown comes first; `true` if shutdown came.
-pub(crate) async fn sleep_or_shutdown(delay: Duration, shutdown: &mut ShutdownWatch) -> bool {
-    tokio::select! {
-        _ = tokio::time::sleep(delay) => false,
-        _ = shutdown_signalled(shutdown) => true,
     }
 }
 
@@ -236,169 +239,13 @@ impl From<Stop> for SourceExit {
     }
 }
 
-/// The sending side shared by every source: stamps, counts and delivers.
-#[derive(Debug, Clone)]
-pub struct Outlet {
-    sensor: Arc<str>,
-    tx: mpsc::Sender<SourceMessage>,
-    stats: Arc<SourceStats>,
-    offset: u64,
-    /// The consumer already let a shutdown grace expire: it is not draining,
-    /// so later messages do not wait for it again.
-    gave_up: bool,
-}
-
-impl Outlet {
-    pub fn new(sensor: Arc<str>, tx: mpsc::Sender<SourceMessage>, stats: Arc<SourceStats>) -> Self {
-        Self { sensor, tx, stats, offset: 0, gave_up: false }
-    }
-
-    pub fn sensor(&self) -> &Arc<str> {
-        &self.sensor
-    }
-
-    pub fn stats(&self) -> &Arc<SourceStats> {
-        &self.stats
-    }
-
-    /// Counts and delivers bytes received at `rx`; awaits when the consumer
-    /// is full (see the module's backpressure policy).
-    pub async fn chunk(
-        &mut self,
-        rx: RxTime,
-        bytes: Bytes,
-        shutdown: &mut ShutdownWatch,
-    ) -> Result<(), Stop> {
-        if bytes.is_empty() {
-            return Ok(());
-        }
-        self.stats.record_rx(rx, bytes.len());
-        let offset = self.offset;
-        self.offset = self.offset.saturating_add(bytes.len() as u64);
-        let msg = SourceMessage::Chunk(RawChunk { sensor: self.sensor.clone(), rx, offset, bytes });
-        self.deliver(msg, shutdown, true).await
-    }
-
-    /// Delivers a connection event (also reflected in the counters).
-    pub async fn event(
-        &mut self,
-        event: SourceEvent,
-        shutdown: &mut ShutdownWatch,
-    ) -> Result<(), Stop> {
-        match &event {
-            SourceEvent::Connected { .. } => self.stats.record_connected(),
-            SourceEvent::Disconnected { .. } | SourceEvent::EndOfStream => {
-                self.stats.record_disconnected()
-            }
-            SourceEvent::Reconnecting { .. } => {}
-        }
-        let msg = SourceMessage::Event(SourceEventRecord {
-            sensor: self.sensor.clone(),
-            at: RxTime::now(),
-            event,
-        });
-        self.deliver(msg, shutdown, false).await
-    }
-
-    async fn deliver(
-        &mut self,
-        msg: SourceMessage,
-        shutdown: &mut ShutdownWatch,
-        is_data: bool,
-    ) -> Result<(), Stop> {
-        // Fast path: no await at all while the consumer keeps up.
-        let msg = match self.tx.try_send(msg) {
-            Ok(()) => return Ok(()),
-            Err(mpsc::error::TrySendError::Closed(_)) => return Err(Stop::Closed),
-            Err(mpsc::error::TrySendError::Full(_)) if self.gave_up => {
-                if is_data {
-                    self.stats.record_dropped();
-                }
-                return Err(Stop::Shutdown);
-            }
-            Err(mpsc::error::TrySendError::Full(msg)) => msg,
-        };
-        let stopping = *shutdown.borrow();
-        if !stopping {
-            let permit = tokio::select! {
-                p = self.tx.reserve() => Some(p),
-                _ = shutdown_signalled(shutdown) => None,
-            };
-            match permit {
-                Some(Ok(permit)) => {
-                    permit.send(msg);
-                    return Ok(());
-                }
-                Some(Err(_)) => return Err(Stop::Closed),
-                None => {}
-            }
-        }
-        // Shutting down with a full consumer: give it a bounded grace.
-        match self.tx.send_timeout(msg, SHUTDOWN_GRACE).await {
-            Ok(()) => Ok(()),
-            Err(mpsc::error::SendTimeoutError::Closed(_)) => Err(Stop::Closed),
-            Err(mpsc::error::SendTimeoutError::Timeout(_)) => {
-                self.gave_up = true;
-                if is_data {
-                    self.stats.record_dropped();
-                }
-                Err(Stop::Shutdown)
-            }
-        }
-    }
-}
-
-/// How a byte-stream read loop ended.
-#[derive(Debug)]
-pub(crate) enum PumpEnd {
-    Eof,
-    Error(std::io::Error),
-    Stop(Stop),
-}
-
-/// Reads `reader` until EOF, error or shutdown, delivering every byte read.
-pub(crate) async fn pump<R>(
-    reader: &mut R,
-    outlet: &mut Outlet,
-    shutdown: &mut ShutdownWatch,
-    read_size: usize,
-) -> PumpEnd
-where
-    R: tokio::io::AsyncRead + Unpin,
-{
-    use tokio::io::AsyncReadExt;
-    let mut buf = bytes::BytesMut::with_capacity(read_size);
-    loop {
-        // `split` leaves only the unused capacity behind; with none left a
-        // read would return 0 and look like EOF.
-        if buf.capacity() < (read_size / 4).max(1) {
-            buf.reserve(read_size);
-        }
-        let read = tokio::select! {
-            r = reader.read_buf(&mut buf) => r,
-            _ = shutdown_signalled(shutdown) => return PumpEnd::Stop(Stop::Shutdown),
-        };
-        let rx = RxTime::now();
-        match read {
-            Ok(0) => return PumpEnd::Eof,
-            Ok(_) => {
-                let bytes = buf.split().freeze();
-                if let Err(stop) = outlet.chunk(rx, bytes, shutdown).await {
-                    return PumpEnd::Stop(stop);
-                }
-            }
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-            Err(e) => return PumpEnd::Error(e),
-        }
-    }
-}
-
 /// Default read size for stream sources: big enough for a 7k ping burst in
 /// a few reads, small enough that a chunk's rx time is close to its bytes'.
 pub const DEFAULT_READ_SIZE: usize = 64 * 1024;
 
 /// Seconds from config to a `Duration`, clamped to something sane so a
 /// NaN or negative value (which validation rejects anyway) cannot panic.
+#[cfg(feature = "io")]
 pub(crate) fn secs(s: f64) -> Duration {
     if s.is_finite() && s > 0.0 {
         Duration::from_secs_f64(s.min(3600.0))
@@ -433,44 +280,5 @@ mod tests {
         s.record_connected();
         let snap = s.snapshot(0);
         assert_eq!((snap.connects, snap.reconnects, snap.connected), (3, 2, true));
-    }
-
-    #[tokio::test]
-    async fn full_consumer_at_shutdown_drops_and_counts_after_grace() {
-        tokio::time::pause();
-        let (tx, _rx_keep) = mpsc::channel(1);
-        let stats = SourceStats::new();
-        let mut outlet = Outlet::new("x".into(), tx, stats.clone());
-        let (stop_tx, mut stop) = watch::channel(false);
-        outlet.chunk(RxTime::now(), Bytes::from_static(b"a"), &mut stop).await.unwrap();
-        stop_tx.send(true).unwrap();
-        let r = outlet.chunk(RxTime::now(), Bytes::from_static(b"b"), &mut stop).await;
-        assert_eq!(r, Err(Stop::Shutdown));
-        assert_eq!(stats.snapshot(0).dropped_chunks, 1);
-    }
-
-    #[test]
-    fn events_serialise_tagged_and_back() {
-        let e = SourceEvent::Reconnecting { attempt: 2, delay_ms: 200, reason: "refused".into() };
-        let text = serde_json::to_string(&e).unwrap();
-        assert_eq!(
-            text,
-            r#"{"event":"reconnecting","attempt":2,"delay_ms":200,"reason":"refused"}"#
-        );
-        assert_eq!(serde_json::from_str::<SourceEvent>(&text).unwrap(), e);
-    }
-
-    #[tokio::test]
-    async fn offsets_run_on_across_chunks() {
-        let (tx, mut rx) = mpsc::channel(8);
-        let mut outlet = Outlet::new("x".into(), tx, SourceStats::new());
-        let (_stop_tx, mut stop) = watch::channel(false);
-        outlet.chunk(RxTime::now(), Bytes::from_static(b"abc"), &mut stop).await.unwrap();
-        outlet.chunk(RxTime::now(), Bytes::from_static(b"de"), &mut stop).await.unwrap();
-        let mut offsets = Vec::new();
-        while let Ok(SourceMessage::Chunk(c)) = rx.try_recv() {
-            offsets.push(c.offset);
-        }
-        assert_eq!(offsets, vec![0, 3]);
     }
 }

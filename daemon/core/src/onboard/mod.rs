@@ -1,0 +1,37 @@
+//! On-board incremental registration: the navigation drift corrected
+//! against the photogrammetry model while the survey runs.
+//!
+//! - [`map`]: the bounded voxel map of recent accepted soundings;
+//! - [`tracker`]: the pure state machine (`searching`, `tracking`, `lost`),
+//!   its gates, covariance and degeneracy handling, driven by data time;
+//! - [`lag`]: the fixed lag `/mbes/fused` waits, to take an update from
+//!   seconds after a ping carried back to it (a fixed-lag smoother);
+//! - [`fused`]: a swath's soundings corrected and fused with the model
+//!   through [`crate::fusion`], what `/mbes/fused` carries.
+//!
+//! The service runs the tracker on a thread of its own
+//! (`seafuse_service::worker`).
+//!
+//! All of it is pure: the same swaths give the same
+//! updates, bit for bit. The one host-time value, an update's compute
+//! `seconds`, is logged apart (`/registration/timing`), so the
+//! registration topics of two replays are identical.
+
+pub mod fused;
+pub mod lag;
+pub mod map;
+pub mod tracker;
+
+pub use fused::{FusedSwath, fuse, fusion_params};
+pub use lag::{FixedLag, LaggedCorrection, Released};
+pub use map::VoxelMap;
+pub use tracker::{Mat4, TrackState, Tracker, TrackerCounts, Update};
+
+/// The state as the modem summary codes it (0 is "no registration").
+pub fn modem_code(state: TrackState) -> u8 {
+    match state {
+        TrackState::Searching => 1,
+        TrackState::Tracking => 2,
+        TrackState::Lost => 3,
+    }
+}

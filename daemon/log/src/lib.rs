@@ -1,0 +1,68 @@
+//! seafuse-log: the crash-safe MCAP log, everything received, raw, and
+//! everything the pipeline made of it. Synchronous: the service runs the
+//! writer on a thread of its own (`seafuse_service::sink`).
+//!
+//! # Channels
+//! | topic | schema (encoding) | log time |
+//! |---|---|---|
+//! | `/raw/<sensor>` | `seafuse.RawBytes` (protobuf: `bytes data = 1; uint64 rx_mono_ns = 2`) | host UTC receive time |
+//! | `/mbes/swath` | `foxglove.PointCloud` (JSON, points base64, f64 x/y/z exact) | ping time |
+//! | `/nav/pose` | `foxglove.PoseInFrame` (JSON) | pose time |
+//! | `/nav/fix` | `foxglove.LocationFix` (JSON) | fix time |
+//! | `/log` | `foxglove.Log` (JSON) | line time |
+//! | `/registration/correction` | `seafuse.RegistrationUpdate` (JSON, see `onboard::Update`, without `seconds`) | update data time |
+//! | `/registration/timing` | `seafuse.<topic>` (JSON: `time_utc_ns`, `kind`, `seconds` of host compute, `soundings_in_map`, `accepted`); diagnostics, the only registration topic not identical between replays | update data time |
+//! | `/mbes/fused` | `foxglove.PointCloud` (JSON, layout in `log/registration.rs`) | ping time |
+//! | others (`/registration/state`, `/health`) | `seafuse.<topic>` `{"type":"object"}` (JSON) | caller's time |
+//!
+//! Publish time equals log time. Every processed message carries, beside
+//! Foxglove's fields, a `seafuse_*` object with its values exact (see
+//! `log/encode.rs`), so [`LogReader`] gives back bit-identical values.
+//!
+//! # Durability
+//! Chunks are zstd-compressed in memory and appended whole; nothing written
+//! is ever rewritten. A chunk is closed, flushed and synced (fdatasync by
+//! default, `log.fsync`) at least every `log.flush_period_s` and at
+//! `log.chunk_size_kib`. A SIGKILL or power cut therefore leaves a valid
+//! prefix: every closed chunk reads with any streaming MCAP reader, and
+//! [`recover()`] (`seafuse recover`) rewrites it into a finished file. Files
+//! rotate by size and by the span of their messages' log times; names come
+//! from `log.file_name` with vehicle and UTC start and never overwrite.
+//!
+//! # Failure
+//! A write error (full disk) or free space under `log.min_free_mib` stops
+//! logging: [`LogWriter`] turns [`LogState::Failed`] with the reason, logs
+//! it once at error level, and from then on counts messages as dropped.
+//! Nothing panics, and the caller keeps running.
+//!
+//! # Using it
+//! [`LogWriter`] writes one file set; the service's log thread
+//! (`seafuse_service::sink`) owns it so that a chunk close (a zstd frame
+//! end plus one `fdatasync`) never stalls the ping path. Replay and export
+//! read with [`LogReader`] and [`LogMessage::decode`].
+//!
+//! # Costs (see `daemon/log/benches/log.rs`)
+//! Per message, after warm-up: no allocation for raw, pose, fix and log
+//! lines beyond the library's index entry; swaths reuse their point,
+//! base64 and JSON buffers.
+
+mod encode;
+mod reader;
+mod recover;
+mod registration;
+mod storage;
+mod writer;
+
+pub use encode::{Fix, LogLevel, LogLine, POINT_STRIDE, PoseRecord};
+pub use reader::{ChannelInfo, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
+pub use recover::{RecoverError, RecoverReport, recover};
+pub use registration::{
+    FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, fused_points,
+};
+pub use storage::{
+    DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, sort_log_files, utc_stamp,
+};
+pub use writer::{
+    FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, POSE_TOPIC,
+    RAW_PREFIX, SWATH_TOPIC,
+};

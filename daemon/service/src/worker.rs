@@ -1,0 +1,284 @@
+//! The tracker on its own thread, beside the ping path.
+//!
+//! The core task offers every filtered swath through a bounded queue. Live,
+//! a full queue drops the swath for the tracker (counted; the swath itself
+//! is logged as always), so registration can never stall the pings. In a
+//! replay the core task waits instead, so the tracker sees every swath and
+//! its outputs depend on the data alone; this is the one place live and
+//! replay differ, and only the registration outputs are affected.
+//!
+//! Fused swaths wait in [`seafuse_core::onboard::FixedLag`] (`fused_lag_s` of data
+//! time, `fused_return_wait_s` after a gap) for the updates after their
+//! ping; updates are sent at once.
+//!
+//! The worker prepares the model itself (seconds for a dense model), so
+//! the service starts at once; swaths offered meanwhile queue (replay) or
+//! are dropped once the queue is full (live).
+
+use seafuse_config::RegistrationConfig;
+use seafuse_core::cloud::read_cloud;
+use seafuse_core::fusion::FusionModel;
+use seafuse_core::onboard::lag::{FixedLag, Released};
+use seafuse_core::onboard::tracker::{Mat4, Tracker, TrackerCounts, Update};
+use seafuse_core::onboard::{FusedSwath, fuse, fusion_params};
+use seafuse_core::registration::{Params, PreparedModel};
+use seafuse_core::sounding::Swath;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+
+/// Results the core task logs.
+#[derive(Debug, Clone)]
+pub enum WorkerOutput {
+    Update(Update),
+    Fused(FusedSwath),
+}
+
+/// What the health socket shows.
+#[derive(Debug, Clone, Default)]
+pub struct WorkerStatus {
+    /// `starting`, `searching`, `tracking`, `lost`, or `failed`.
+    pub state: String,
+    pub counts: TrackerCounts,
+    pub last: Option<Update>,
+    /// Last accepted correction and its time.
+    pub correction: Option<(i64, Mat4)>,
+    /// Data time of the newest swath the tracker has seen.
+    pub newest_swath_ns: Option<i64>,
+    pub map_soundings: usize,
+    pub map_voxels: usize,
+    pub map_bytes: usize,
+    pub error: Option<String>,
+}
+
+pub struct Worker {
+    tx: Option<SyncSender<Arc<Swath>>>,
+    rx: Receiver<WorkerOutput>,
+    status: Arc<Mutex<WorkerStatus>>,
+    dropped: Arc<AtomicU64>,
+    wait_when_full: bool,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl Worker {
+    /// Starts the worker when a model is configured and the tracker
+    /// enabled. `wait_when_full`: a replay (never drop).
+    pub fn spawn(config: &RegistrationConfig, wait_when_full: bool) -> Option<Worker> {
+        let path = config.model.clone()?;
+        if !config.onboard.enabled {
+            return None;
+        }
+        let (tx, swaths) = sync_channel::<Arc<Swath>>(config.onboard.queue_swaths.max(1));
+        // Results are drained by the core task after every message; the
+        // bound only matters if the core task stalls, and then the worker waits.
+        let (out, rx) = sync_channel::<WorkerOutput>(4096);
+        let status =
+            Arc::new(Mutex::new(WorkerStatus { state: "starting".into(), ..Default::default() }));
+        let shared = status.clone();
+        let config = config.clone();
+        let handle = std::thread::Builder::new()
+            .name("registration".into())
+            .spawn(move || run(path, config, swaths, out, shared))
+            .ok()?;
+        Some(Worker {
+            tx: Some(tx),
+            rx,
+            status,
+            dropped: Arc::new(AtomicU64::new(0)),
+            wait_when_full,
+            handle: Some(handle),
+        })
+    }
+
+    /// Hands a swath to the tracker (drops and counts it when the queue is
+    /// full, unless this is a replay). Shared, not copied: the ping path
+    /// only bumps a count.
+    pub fn offer(&self, swath: &Arc<Swath>) {
+        let Some(tx) = &self.tx else { return };
+        if self.wait_when_full {
+            let _ = tx.send(swath.clone());
+            return;
+        }
+        match tx.try_send(swath.clone()) {
+            Ok(()) => {}
+            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
+                self.dropped.fetch_add(1, Ordering::Relaxed);
+            }
+        }
+    }
+
+    /// Results ready now.
+    pub fn drain(&self, mut f: impl FnMut(WorkerOutput)) {
+        while let Ok(o) = self.rx.try_recv() {
+            f(o);
+        }
+    }
+
+    /// Swaths the tracker never saw because its queue was full.
+    pub fn dropped(&self) -> u64 {
+        self.dropped.load(Ordering::Relaxed)
+    }
+
+    pub fn status(&self) -> WorkerStatus {
+        self.status.lock().map(|s| s.clone()).unwrap_or_default()
+    }
+
+    /// Closes the queue, lets the tracker finish what is queued, and hands
+    /// over every remaining result.
+    pub fn finish(mut self, mut f: impl FnMut(WorkerOutput)) {
+        self.tx.take();
+        // Drain while the worker finishes so it never waits on a full result queue.
+        while let Ok(o) = self.rx.recv() {
+            f(o);
+        }
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+    }
+}
+
+fn run(
+    path: std::path::PathBuf,
+    config: RegistrationConfig,
+    swaths: Receiver<Arc<Swath>>,
+    out: SyncSender<WorkerOutput>,
+    status: Arc<Mutex<WorkerStatus>>,
+) {
+    lower_priority(config.onboard.worker_nice);
+    // The ping path keeps a core whatever the worker starts.
+    seafuse_core::registration::par::spare_cores(1);
+    let fail = |why: String| {
+        tracing::error!("registration: {why}");
+        if let Ok(mut s) = status.lock() {
+            s.state = "failed".into();
+            s.error = Some(why);
+        }
+        // Keep taking swaths so the core task never waits on a dead worker.
+        while swaths.recv().is_ok() {}
+    };
+    let cloud = match read_cloud(&path) {
+        Ok(c) => c,
+        Err(e) => return fail(format!("model {}: {e}", path.display())),
+    };
+    // Every `[registration]` setting, the coarse and global search's included:
+    // a cold acquisition on board searches as `seafuse register` does.
+    let params = Params::from_config(&config);
+    let model = match PreparedModel::new(&cloud, &params) {
+        Ok(m) => m,
+        Err(e) => return fail(format!("model {}: {e}", path.display())),
+    };
+    let fusion = match FusionModel::new(&cloud, fusion_params(&config)) {
+        Ok(f) => f,
+        Err(e) => return fail(format!("model {}: {e}", path.display())),
+    };
+    drop(cloud);
+    let mut tracker = Tracker::new(model, params, config.onboard.clone());
+    publish(&status, &tracker, None);
+    // UTM → model frame, inverted once per placement (it is set once, or
+    // anchored by the first acquisition), not once per swath.
+    let mut frame: Option<(Mat4, Mat4)> = None;
+    // `/mbes/fused` waits here for the updates after each ping (data time).
+    let mut lag =
+        FixedLag::with_return_wait(config.onboard.fused_lag_s, config.onboard.fused_return_wait_s);
+    let send = |ready: Vec<Released>, frame: &Option<(Mat4, Mat4)>| {
+        for r in ready {
+            if let (Some((_, to_model)), Some(c)) = (frame, r.correction) {
+                let f = fuse((c.latest_utc_ns(), c.correction), &fusion, to_model, r.swath);
+                out.send(WorkerOutput::Fused(f)).map_err(|_| ())?;
+            }
+        }
+        Ok::<(), ()>(())
+    };
+    while let Ok(swath) = swaths.recv() {
+        let time = swath.time_utc_ns;
+        if let Some(u) = tracker.push(&swath) {
+            lag.push_update(&u);
+            if out.send(WorkerOutput::Update(u)).is_err() {
+                return;
+            }
+        }
+        let placement = tracker.placement();
+        if placement != frame.map(|f| f.0) {
+            // A placement is a validated rigid (or scaled) transform or the
+            // tracker's own anchor, so it is never singular.
+            frame = placement.map(|p| {
+                (p, seafuse_core::transform::inverse(&p).unwrap_or(seafuse_core::fusion::IDENTITY))
+            });
+        }
+        lag.push_swath(swath);
+        if send(lag.ready(), &frame).is_err() {
+            return;
+        }
+        publish(&status, &tracker, Some(time));
+    }
+    let _ = send(lag.finish(), &frame);
+}
+
+/// Runs this thread at niceness `nice`, so the tracker and fusion take only
+/// the CPU the ping path (the core task, the log writer) leaves: on a
+/// two-core vehicle computer a registration update must not delay pings.
+fn lower_priority(nice: i32) {
+    // SAFETY: gettid and setpriority take plain integers and touch no
+    // memory of ours; on Linux PRIO_PROCESS with a thread id affects only
+    // that thread. Failure (not permitted) leaves the priority as it was.
+    let r = unsafe {
+        let tid = libc::syscall(libc::SYS_gettid) as libc::id_t;
+        libc::setpriority(libc::PRIO_PROCESS, tid, nice)
+    };
+    if r != 0 {
+        tracing::warn!("registration: cannot lower the worker's priority to nice {nice}");
+    }
+}
+
+fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
+    if let Ok(mut s) = status.lock() {
+        s.state = tracker.state().name().into();
+        s.counts = tracker.counts();
+        if s.last.as_ref().map(|u| u.time_utc_ns) != tracker.last_update().map(|u| u.time_utc_ns) {
+            s.last = tracker.last_update().cloned();
+        }
+        s.correction = tracker.correction();
+        if newest.is_some() {
+            s.newest_swath_ns = newest;
+        }
+        s.map_soundings = tracker.map().len();
+        s.map_voxels = tracker.map().voxels();
+        s.map_bytes = tracker.map().heap_bytes();
+    }
+}
+
+/// The health socket's `registration` answer.
+pub fn health(worker: Option<&Worker>) -> seafuse_core::health::RegistrationHealth {
+    let Some(w) = worker else {
+        return seafuse_core::health::RegistrationHealth {
+            state: "disabled".into(),
+            ..Default::default()
+        };
+    };
+    let s = w.status();
+    let last = s.last.as_ref();
+    seafuse_core::health::RegistrationHealth {
+        state: s.state.clone(),
+        accepted_updates: s.counts.accepted,
+        rejected_updates: s.counts.rejected(),
+        last_correction: s.correction.map(|(_, m)| {
+            // At the model centre when known: translation there and yaw.
+            let c = last.map_or([0.0; 3], |u| u.centre_utm);
+            let d = seafuse_core::onboard::tracker::transform(&m, c);
+            [d[0] - c[0], d[1] - c[1], c[2] - d[2], m[1][0].atan2(m[0][0]).to_degrees()]
+        }),
+        fitness: last.map(|u| u.fitness),
+        inlier_rmse: last.map(|u| u.inlier_rmse),
+        correspondences: last.map(|u| u.correspondences as u64),
+        degenerate: last.map(|u| u.degenerate.clone()).unwrap_or_default(),
+        last_transform: s.correction.map(|(_, m)| std::array::from_fn(|k| m[k / 4][k % 4])),
+        last_correction_age_s: match (s.correction, s.newest_swath_ns) {
+            (Some((t, _)), Some(n)) => Some((n - t) as f64 * 1e-9),
+            _ => None,
+        },
+        last_reason: s.error.clone().or_else(|| last.and_then(|u| u.reason.clone())),
+        dropped_swaths: w.dropped(),
+        map_soundings: s.map_soundings as u64,
+    }
+}
