@@ -629,39 +629,3 @@ fn a_real_full_file_system_stops_logging_and_growing_it_resumes_logging() {
     assert!(raw.get("sonar").copied().unwrap_or(0) > 1 << 20, "{raw:?}");
     drop(fs);
 }
-
-// ------------------------------------------------------- a slow worker
-
-/// A worker on filtered swaths that never keeps up (the registration
-/// worker's slot): it loses swaths, counted, and the ping path loses
-/// nothing.
-#[test]
-fn a_swath_worker_that_falls_behind_loses_swaths_not_pings() {
-    let dir = tempfile::tempdir().unwrap();
-    let sim = feed::simulation(20.0, 10.0, 1);
-    let recorded = seafuse_sim::record::write_mcap(&sim, &dir.path().join("raw"), "test").unwrap();
-    let mut config = seafuse_cli::demo::config_for(&sim);
-    config.log.dir = dir.path().join("log");
-    let run = |ext: Extensions| {
-        let runtime = tokio::runtime::Builder::new_multi_thread()
-            .worker_threads(2)
-            .enable_all()
-            .build()
-            .unwrap();
-        let (_stop, stop_rx) = tokio::sync::watch::channel(false);
-        let mode = Mode::Replay { path: recorded.file.clone(), speed: None };
-        runtime.block_on(run_with(config.clone(), mode, stop_rx, false, ext)).unwrap()
-    };
-    let plain = run(Extensions::default());
-    assert!(plain.counters.swaths > 20, "{:?}", plain.counters);
-    assert_eq!(plain.dropped_processed, 0);
-
-    // Holds two swaths and is never read.
-    let (tap, worker) = seafuse_service::SwathTap::channel("registration", 2);
-    let probe = tap.clone();
-    let tapped = run(Extensions { swath_taps: vec![tap], ..Default::default() });
-    assert_eq!(tapped.counters, plain.counters, "the ping path is unchanged");
-    assert_eq!(probe.dropped(), plain.counters.swaths - 2);
-    assert_eq!(tapped.dropped_processed, plain.counters.swaths - 2);
-    assert_eq!(worker.len(), 2);
-}

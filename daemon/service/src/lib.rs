@@ -1,17 +1,38 @@
 //! seafuse-service: the running service around the pure stages of
-//! `seafuse-core`. It moves data and decides nothing about it: sources
-//! (sensors or the replay of a recording) → the core task (one
-//! [`seafuse_core::pipeline::Processor`]) → the log thread ([`sink`]) and
-//! the registration worker ([`worker`]); [`health`] serves the operator
-//! socket and [`notify`] speaks to systemd.
+//! `seafuse-core`. It moves data and decides nothing about it.
+//!
+//! One task per source ([`sources`]: sonar TCP, serial ports, UDP, CAN,
+//! PPS; or [`replay`] of a recording) sends raw chunks into one bounded
+//! channel whose policy is to *wait*: raw data is never dropped before it
+//! is logged. The [`core`] task queues every chunk raw for the log thread
+//! ([`sink`], waiting for room), then hands it to the
+//! [`Processor`](seafuse_core::pipeline::Processor), then queues the
+//! processed outputs (dropped and counted if the log thread is behind; in
+//! a replay they wait too) and offers each filtered swath to the
+//! registration [`worker`]. The [`status`] task assembles health snapshots
+//! for the operator socket ([`health`]) and the `/health` topic, and pings
+//! systemd's watchdog ([`notify`]) only while the core task's heartbeat
+//! moves. [`run`] wires them from the configuration.
+//!
+//! # Channels and their policies
+//! | from → to | bound | when full |
+//! |---|---|---|
+//! | sources → core | [`RAW_QUEUE`] chunks | the source waits (kernel buffers fill) |
+//! | core → log thread, raw | `log.queue_kib` | the core waits |
+//! | core → log thread, processed | `log.queue_kib` | dropped, counted (`dropped_processed`); replay waits |
+//! | core → registration worker | `registration.onboard.queue_swaths` | dropped, counted (`dropped_swaths`); replay waits |
+//! | health → log thread (`/health`) | `log.queue_kib` | dropped, counted |
 
+pub mod core;
 pub mod health;
 pub mod notify;
-mod service;
+pub mod replay;
+mod run;
 pub mod sink;
+pub mod sources;
+pub mod status;
 pub mod worker;
 
-pub use service::{
-    EVENTS_TOPIC, Extensions, HEALTH_TOPIC, Mode, RAW_QUEUE, RunReport, ServiceError, SwathTap,
-    run, run_with,
-};
+pub use replay::EVENTS_TOPIC;
+pub use run::{Extensions, Mode, RAW_QUEUE, RunReport, ServiceError, run, run_with};
+pub use status::HEALTH_TOPIC;

@@ -282,3 +282,43 @@ pub fn health(worker: Option<&Worker>) -> seafuse_core::health::RegistrationHeal
         map_soundings: s.map_soundings as u64,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::os::unix::ffi::OsStrExt;
+
+    /// A worker that falls behind (here: still reading its model) loses
+    /// swaths, counted, and never holds up the core task that offers them.
+    #[test]
+    fn a_worker_that_falls_behind_drops_swaths_and_never_blocks_the_offer() {
+        let dir = tempfile::tempdir().unwrap();
+        // A FIFO as the model: the worker's read blocks until a writer
+        // comes, so its queue is never drained meanwhile.
+        let model = dir.path().join("model.xyz");
+        let c = std::ffi::CString::new(model.as_os_str().as_bytes()).unwrap();
+        // SAFETY: a valid NUL-terminated path; mkfifo touches no memory of ours.
+        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
+        let mut config = RegistrationConfig::default();
+        config.model = Some(model.clone());
+        config.onboard.enabled = true;
+        config.onboard.queue_swaths = 2;
+        let worker = Worker::spawn(&config, false).unwrap();
+        let swath = Arc::new(Swath {
+            ping: 0,
+            time_utc_ns: 0,
+            pose: Default::default(),
+            utm_zone: 32,
+            soundings: Vec::new(),
+        });
+        for _ in 0..50 {
+            worker.offer(&swath);
+        }
+        assert_eq!(worker.dropped(), 48);
+        // An empty model: the worker fails, drains what it held and ends.
+        drop(std::fs::OpenOptions::new().write(true).open(&model).unwrap());
+        let mut outputs = 0;
+        worker.finish(|_| outputs += 1);
+        assert_eq!(outputs, 0);
+    }
+}

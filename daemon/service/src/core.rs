@@ -1,0 +1,359 @@
+//! The core task: every raw chunk, in arrival order, queued raw for the
+//! log thread (waiting for room), then through the one [`Processor`], then
+//! its outputs queued for the log (under the processed policy) and offered
+//! to the registration worker. One task doing both in arrival order is what
+//! makes a replay of the log reproduce the live run's outputs exactly.
+
+use crate::replay::{EVENTS_TOPIC, event_to_json};
+use crate::sink::{Entry, LogHandle, Policy};
+use crate::sources::format_name;
+use seafuse_config::FilterKind;
+use seafuse_core::health::FilterHealth;
+use seafuse_core::pipeline::{Input, Output, Processor, ProcessorCounters};
+use seafuse_drivers::can::CanDecoder;
+use seafuse_drivers::transport::{SourceEvent, SourceMessage};
+use seafuse_drivers::{RxTime, rx::monotonic_ns};
+use seafuse_log::Fix;
+use std::collections::VecDeque;
+use std::sync::Arc;
+use std::time::Duration;
+use tokio::sync::{mpsc, watch};
+
+/// How often the core task publishes its status and beats its heart.
+const HEARTBEAT: Duration = Duration::from_millis(250);
+/// Ping latencies kept for the percentiles.
+const LATENCY_WINDOW: usize = 4096;
+/// Pings timed at once (far more than the filters and the hold queue keep).
+const MAX_PINGS_IN_FLIGHT: usize = 4096;
+
+/// The core task's view, published for the health task.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct CoreStatus {
+    pub(crate) heartbeat: u64,
+    pub(crate) counters: ProcessorCounters,
+    pub(crate) filters: Vec<FilterHealth>,
+    pub(crate) sensors: Vec<(String, String, seafuse_drivers::DecodeSummary)>,
+    pub(crate) latency_p50_ms: f64,
+    pub(crate) latency_p99_ms: f64,
+    pub(crate) time: seafuse_core::health::TimeHealth,
+    pub(crate) coverage: seafuse_core::coverage::CoverageView,
+    pub(crate) registration: seafuse_core::health::RegistrationHealth,
+}
+
+/// The configured CAN bus: logged raw, decoded for health (its signals
+/// feed nothing in the pipeline yet).
+pub(crate) struct CanInput {
+    pub(crate) name: String,
+    pub(crate) decoder: CanDecoder,
+    pub(crate) values: Vec<seafuse_drivers::can::CanSignalValue>,
+}
+
+impl CanInput {
+    fn summary(&self) -> seafuse_drivers::DecodeSummary {
+        let c = self.decoder.counts();
+        let mut s = seafuse_drivers::DecodeSummary::new("can");
+        s.bytes = c.frames * seafuse_drivers::can::CAN_FRAME_LEN as u64 + c.skipped_bytes;
+        s.skipped_bytes = c.skipped_bytes;
+        s.errors_total = c.short + c.error_frames;
+        s.records.insert("frames".into(), c.frames);
+        s.records.insert("decoded".into(), c.decoded_frames);
+        s.records.insert("unknown_id".into(), c.unknown_id);
+        s
+    }
+}
+
+pub(crate) struct Core {
+    pub(crate) processor: Processor,
+    pub(crate) log: Option<LogHandle>,
+    pub(crate) processed_policy: Policy,
+    pub(crate) can: Option<CanInput>,
+    pub(crate) outputs: Vec<Output>,
+    /// Processed outputs of the current chunk, queued after its raw bytes.
+    pub(crate) entries: Vec<Entry>,
+    /// Host arrival (monotonic ns) of pings not yet out of the filters.
+    pub(crate) arrivals: VecDeque<u64>,
+    pub(crate) pings_assembled: u64,
+    pub(crate) pings_resolved: u64,
+    pub(crate) latencies: VecDeque<u64>,
+    pub(crate) onsite: seafuse_core::onsite::Onsite,
+    /// What the log thread last published: the modem summary reports it.
+    pub(crate) log_status: Option<Arc<std::sync::Mutex<crate::sink::SinkStatus>>>,
+    pub(crate) registration: Option<crate::worker::Worker>,
+}
+
+impl Core {
+    /// Whether the log is writing, and the free space under it.
+    fn log_state(&self) -> (bool, Option<u64>) {
+        let Some(cell) = &self.log_status else { return (false, None) };
+        let status = match cell.lock() {
+            Ok(g) => g,
+            Err(e) => e.into_inner(),
+        };
+        let logging = !matches!(status.writer.state, seafuse_log::LogState::Failed { .. });
+        (logging, status.writer.disk_free_bytes)
+    }
+
+    fn input_for(&mut self, sensor: &str, bytes: &[u8]) -> usize {
+        match self.processor.input_index(sensor) {
+            Some(i) => i,
+            None => self.processor.add_input(Input::sniff(sensor, bytes)),
+        }
+    }
+
+    async fn on_message(&mut self, msg: SourceMessage) {
+        match msg {
+            SourceMessage::Chunk(c) => {
+                if let Some(log) = &self.log {
+                    let raw = Entry::Raw {
+                        sensor: c.sensor.clone(),
+                        rx_utc_ns: c.rx.utc_ns,
+                        rx_mono_ns: Some(c.rx.mono_ns),
+                        bytes: c.bytes.clone(),
+                    };
+                    // Raw waits for room: never dropped before it is logged.
+                    log.send(raw, Policy::Wait).await;
+                }
+                if let Some(can) = self.can.as_mut().filter(|can| *can.name == *c.sensor) {
+                    can.decoder.decode_chunk(&c.bytes, &mut can.values);
+                    can.values.clear();
+                    return;
+                }
+                let i = self.input_for(&c.sensor, &c.bytes);
+                let mut outputs = std::mem::take(&mut self.outputs);
+                self.processor.push(i, c.rx, &c.bytes, &mut outputs);
+                self.emit(&mut outputs, Some(c.rx));
+                self.outputs = outputs;
+                self.send_entries().await;
+            }
+            SourceMessage::Event(e) => {
+                let value = event_to_json(&e);
+                let deterministic = matches!(
+                    e.event,
+                    SourceEvent::Connected { .. }
+                        | SourceEvent::Disconnected { .. }
+                        | SourceEvent::EndOfStream
+                );
+                if deterministic && let Some(log) = &self.log {
+                    // Replayed like raw data, so treated like it.
+                    let entry = Entry::Json {
+                        topic: EVENTS_TOPIC.to_string(),
+                        time_utc_ns: e.at.utc_ns,
+                        value,
+                    };
+                    log.send(entry, Policy::Wait).await;
+                }
+                if let SourceEvent::Disconnected { .. } = e.event
+                    && let Some(i) = self.processor.input_index(&e.sensor)
+                {
+                    let mut outputs = std::mem::take(&mut self.outputs);
+                    self.processor.reset_stream(i, &mut outputs);
+                    self.emit(&mut outputs, None);
+                    self.outputs = outputs;
+                    self.send_entries().await;
+                }
+            }
+        }
+    }
+
+    async fn send_entries(&mut self) {
+        let Some(log) = &self.log else {
+            self.entries.clear();
+            return;
+        };
+        for entry in self.entries.drain(..) {
+            log.send(entry, self.processed_policy).await;
+        }
+    }
+
+    /// Per-ping latency: the host time the chunk completing a ping arrived,
+    /// to the host time the ping left the filters (as a swath, or resolved
+    /// as no-nav or empty). Pings resolve in arrival order, so the counters'
+    /// deltas pair arrivals with resolutions without touching the pings.
+    fn time_pings(&mut self, rx: Option<RxTime>) {
+        let c = self.processor.counters();
+        let (assembled, resolved) = (c.pings, c.swaths + c.no_nav + c.empty_pings);
+        let now = monotonic_ns();
+        if let Some(rx) = rx.filter(|r| r.mono_ns > 0) {
+            for _ in self.pings_assembled..assembled {
+                if self.arrivals.len() >= MAX_PINGS_IN_FLIGHT {
+                    self.arrivals.pop_front();
+                }
+                self.arrivals.push_back(rx.mono_ns);
+            }
+        }
+        for _ in self.pings_resolved..resolved {
+            let Some(arrived) = self.arrivals.pop_front() else { break };
+            if self.latencies.len() >= LATENCY_WINDOW {
+                self.latencies.pop_front();
+            }
+            self.latencies.push_back(now.saturating_sub(arrived));
+        }
+        self.pings_assembled = assembled;
+        self.pings_resolved = resolved;
+    }
+
+    /// Turns outputs into log entries (and swaths for the registration worker).
+    fn emit(&mut self, outputs: &mut Vec<Output>, rx: Option<RxTime>) {
+        self.time_pings(rx);
+        for o in outputs.drain(..) {
+            match o {
+                Output::Swath(s) => {
+                    let swath = Arc::new(s);
+                    let (logging, free) = self.log_state();
+                    if let Some(m) = self.onsite.on_swath(&swath, logging, free)
+                        && self.log.is_some()
+                    {
+                        self.entries.push(Entry::Json {
+                            topic: seafuse_core::onsite::MODEM_TOPIC.to_string(),
+                            time_utc_ns: swath.time_utc_ns,
+                            value: seafuse_core::onsite::modem_json(&m),
+                        });
+                    }
+                    if let Some(reg) = &self.registration {
+                        reg.offer(&swath);
+                    }
+                    if self.log.is_some() {
+                        self.entries.push(Entry::Swath(swath));
+                    }
+                }
+                Output::Nav { sample, .. } => {
+                    if let (Some((lat, lon)), true) = (sample.lat_lon_deg, self.log.is_some()) {
+                        self.entries.push(Entry::Fix(Fix {
+                            time_utc_ns: sample.time_utc_ns,
+                            latitude_deg: lat,
+                            longitude_deg: lon,
+                            altitude_m: -sample.depth.unwrap_or(0.0),
+                            horizontal_std_m: None,
+                            vertical_std_m: None,
+                        }));
+                    }
+                }
+                Output::NoNav { ping, time_utc_ns, reason } => {
+                    if self.log.is_some() {
+                        self.entries.push(Entry::Log {
+                            time_utc_ns,
+                            level: seafuse_log::LogLevel::Warning,
+                            name: "pipeline".into(),
+                            text: format!("ping {ping}: no navigation: {reason}"),
+                        });
+                    }
+                }
+            }
+        }
+    }
+
+    /// Logs what the registration worker has finished.
+    fn drain_registration(&mut self) {
+        let Some(reg) = self.registration.take() else { return };
+        reg.drain(|o| self.log_registration(o));
+        self.registration = Some(reg);
+    }
+
+    /// Registration outputs are processed data: queued after the chunk's
+    /// raw bytes under the processed policy, like swaths.
+    fn log_registration(&mut self, o: crate::worker::WorkerOutput) {
+        use crate::worker::WorkerOutput;
+        if let WorkerOutput::Update(u) = &o {
+            self.onsite.on_registration(
+                u.time_utc_ns,
+                seafuse_core::onboard::modem_code(u.state),
+                u.accepted,
+                u.fitness,
+                u.inlier_rmse,
+                &u.transform,
+            );
+        }
+        if let WorkerOutput::Fused(f) = &o {
+            self.onsite.on_fused(f);
+        }
+        if self.log.is_none() {
+            return;
+        }
+        let (bytes, write): (usize, crate::sink::WriteFn) = match o {
+            WorkerOutput::Update(u) => (
+                1024,
+                Box::new(move |w: &mut seafuse_log::LogWriter| w.write_registration_update(&u)),
+            ),
+            WorkerOutput::Fused(f) => {
+                let n = f.swath.soundings.len() * seafuse_log::FUSED_STRIDE;
+                (n, Box::new(move |w: &mut seafuse_log::LogWriter| w.write_fused(&f)))
+            }
+        };
+        self.entries.push(Entry::With { bytes, write });
+    }
+
+    fn status(&self, heartbeat: u64) -> CoreStatus {
+        let counts = self.processor.filter_counts();
+        let filters = FilterKind::ALL
+            .iter()
+            .map(|&k| {
+                let c = counts.get(k);
+                FilterHealth { filter: k.name().to_string(), seen: c.seen, flagged: c.flagged }
+            })
+            .collect();
+        let mut sensors: Vec<_> = self
+            .processor
+            .inputs()
+            .enumerate()
+            .filter_map(|(i, input)| {
+                let s = self.processor.decode_summary(i)?;
+                Some((input.name.clone(), format_name(input.format), s))
+            })
+            .collect();
+        if let Some(can) = &self.can {
+            sensors.push((can.name.clone(), "can".into(), can.summary()));
+        }
+        let mut sorted: Vec<u64> = self.latencies.iter().copied().collect();
+        sorted.sort_unstable();
+        let pct = |q: f64| {
+            let i = ((sorted.len() as f64 - 1.0) * q).round() as usize;
+            sorted.get(i).map_or(0.0, |&ns| ns as f64 / 1e6)
+        };
+        CoreStatus {
+            heartbeat,
+            counters: self.processor.counters().clone(),
+            filters,
+            sensors,
+            latency_p50_ms: pct(0.5),
+            latency_p99_ms: pct(0.99),
+            time: self.processor.time_snapshot().health(),
+            coverage: self.onsite.view(),
+            registration: crate::worker::health(self.registration.as_ref()),
+        }
+    }
+}
+
+pub(crate) async fn core_task(
+    mut core: Core,
+    mut rx: mpsc::Receiver<SourceMessage>,
+    status: watch::Sender<CoreStatus>,
+) -> (ProcessorCounters, seafuse_core::pipeline::TimeSnapshot) {
+    let mut heartbeat = 0u64;
+    let mut beat = tokio::time::interval(HEARTBEAT);
+    beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    loop {
+        tokio::select! {
+            msg = rx.recv() => match msg {
+                Some(m) => {
+                    core.on_message(m).await;
+                    core.drain_registration();
+                    core.send_entries().await;
+                }
+                None => break,
+            },
+            _ = beat.tick() => {
+                heartbeat += 1;
+                let _ = status.send(core.status(heartbeat));
+            }
+        }
+    }
+    let mut outputs = std::mem::take(&mut core.outputs);
+    core.processor.finish(&mut outputs);
+    core.emit(&mut outputs, None);
+    if let Some(reg) = core.registration.take() {
+        reg.finish(|o| core.log_registration(o));
+    }
+    core.send_entries().await;
+    let _ = status.send(core.status(heartbeat + 1));
+    (core.processor.counters().clone(), core.processor.time_snapshot())
+}
