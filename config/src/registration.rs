@@ -204,6 +204,11 @@ pub(crate) fn moved_to_placement(v: &mut Validator, key: &str, given: Option<Mov
     );
 }
 
+/// Records the problem of a renamed key, if it was given under its old name.
+pub(crate) fn renamed(v: &mut Validator, key: &str, new: &str, given: Option<Moved>) {
+    v.check(given.is_none(), key, "(given)", &format!("was renamed: the key is now {new}"));
+}
+
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RegistrationConfig {
@@ -384,7 +389,11 @@ pub struct OnboardConfig {
     /// a replay waits instead, so it is decided by data alone).
     pub queue_swaths: usize,
     /// Fused soundings: nearest model colour within this distance, metres.
-    pub fusion_max_distance_m: f64,
+    pub colour_max_distance_m: f64,
+    /// Retired: renamed `colour_max_distance_m`, what it sets (validation
+    /// says so).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fusion_max_distance_m: Option<Moved>,
     /// Scheduling niceness of the tracker's thread (0 to 19): it takes
     /// only the CPU the ping path leaves.
     pub worker_nice: i32,
@@ -420,7 +429,8 @@ impl Default for OnboardConfig {
             fused_return_wait_s: 6.0,
             model_to_utm: None,
             queue_swaths: 200,
-            fusion_max_distance_m: 0.1,
+            colour_max_distance_m: 0.1,
+            fusion_max_distance_m: None,
             worker_nice: 10,
         }
     }
@@ -482,7 +492,13 @@ impl OnboardConfig {
         v.at_least(&k("lost_after_rejections"), self.lost_after_rejections, 1);
         moved_to_placement(v, &k("model_to_utm"), self.model_to_utm);
         v.int_range(&k("queue_swaths"), self.queue_swaths, 1, 100_000);
-        v.range(&k("fusion_max_distance_m"), self.fusion_max_distance_m, 0.0, 10.0);
+        v.range(&k("colour_max_distance_m"), self.colour_max_distance_m, 0.0, 10.0);
+        renamed(
+            v,
+            &k("fusion_max_distance_m"),
+            &k("colour_max_distance_m"),
+            self.fusion_max_distance_m,
+        );
         v.int_range(&k("worker_nice"), self.worker_nice, 0, 19);
     }
 }
@@ -689,6 +705,23 @@ mod tests {
             let keys: Vec<String> = c.problems().into_iter().map(|p| p.key).collect();
             assert_eq!(keys, vec!["registration.placement.matrix"], "{p:?}");
         }
+    }
+
+    #[test]
+    fn the_renamed_colour_distance_names_its_new_key() {
+        let c: RegistrationConfig =
+            toml::from_str("[onboard]\nfusion_max_distance_m = 0.2\n").unwrap();
+        let problems = c.problems();
+        assert_eq!(problems.len(), 1, "{problems:?}");
+        assert_eq!(problems[0].key, "registration.onboard.fusion_max_distance_m");
+        assert!(
+            problems[0].reason.contains("registration.onboard.colour_max_distance_m"),
+            "{problems:?}"
+        );
+        let c: RegistrationConfig =
+            toml::from_str("[onboard]\ncolour_max_distance_m = 0.2\n").unwrap();
+        assert_eq!(c.onboard.colour_max_distance_m, 0.2);
+        assert!(c.problems().is_empty());
     }
 
     #[test]

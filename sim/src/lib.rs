@@ -37,6 +37,7 @@ pub mod planned;
 pub mod record;
 pub mod samples;
 pub mod scenario;
+pub mod score;
 pub mod sensors;
 pub mod sim;
 pub mod truth;

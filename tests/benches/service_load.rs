@@ -15,6 +15,7 @@
 //! `-- --registration off|on|both`, default both; `-- --extra TOML` appends
 //! to the service's config, `\n` for new lines).
 
+use seafuse_sim::score::percentile;
 use seafuse_tests::feed;
 
 use seafuse_sim::live::{self, Pace};
@@ -37,12 +38,6 @@ fn proc_cpu_s(pid: u32) -> Option<f64> {
 fn proc_status_kib(pid: u32, key: &str) -> Option<u64> {
     let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
     s.lines().find_map(|l| l.strip_prefix(key)?.trim().strip_suffix("kB")?.trim().parse().ok())
-}
-
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    v.sort_by(f64::total_cmp);
-    let i = ((v.len().max(1) - 1) as f64 * q).round() as usize;
-    v.get(i).copied().unwrap_or(f64::NAN)
 }
 
 struct Figures {

@@ -10,6 +10,7 @@ use seafuse_core::registration::{self, Params, PreparedModel};
 use seafuse_core::sounding::{Flags, Swath, soundings_cloud};
 use seafuse_log::{Decoded, LogReader, SWATH_TOPIC};
 use seafuse_service::Mode;
+use seafuse_sim::score::{distance, percentile};
 use seafuse_sim::truth::Outlier;
 use seafuse_sim::{PingTruth, Scenario, Simulation};
 use serde::Serialize;
@@ -406,11 +407,11 @@ fn register_and_score(
             let true_utm = [b.point_utm[0], b.point_utm[1], -b.point_utm[2]];
             let got = registration::transform_point(&reg.transform, measured);
             let want = registration::transform_point(utm_to_local, true_utm);
-            errors.push(dist(got, want));
-            drift.push(dist(measured, true_utm));
+            errors.push(distance(got, want));
+            drift.push(distance(measured, true_utm));
             if matches!(b.surface, Some(seafuse_sim::world::Surface::Wreck(_))) {
-                wreck_errors.push(dist(got, want));
-                wreck_drift.push(dist(measured, true_utm));
+                wreck_errors.push(distance(got, want));
+                wreck_drift.push(distance(measured, true_utm));
             }
         }
     }
@@ -427,19 +428,6 @@ fn register_and_score(
         seconds,
     };
     Ok((reg, summary))
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let i = ((v.len() - 1) as f64 * q).round() as usize;
-    v.get(i).copied().unwrap_or(f64::NAN)
 }
 
 fn print_report(r: &DemoReport) {

@@ -19,6 +19,7 @@ use anyhow::Context;
 use seafuse_config::Config;
 use seafuse_core::sounding::Swath;
 use seafuse_log::{Decoded, FUSED_TOPIC, LogReader, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
+use seafuse_sim::score::{distance, fraction_within, percentile};
 use seafuse_sim::truth::Outlier;
 use seafuse_sim::{PingTruth, Simulation};
 use serde::Serialize;
@@ -177,20 +178,19 @@ pub fn score(
             let r = [x.easting, x.northing, -x.depth];
             let want = [b.point_utm[0], b.point_utm[1], -b.point_utm[2]];
             let drifted = [want[0] + de, want[1] + dn, want[2]];
-            errors.push(dist(apply(c, r), want));
-            raw.push(dist(r, want));
-            own.push(dist(apply(c, drifted), want));
-            floor.push(dist(r, drifted));
-            offline.push(dist(apply(&o, r), want));
-            offline_own.push(dist(apply(&o, drifted), want));
+            errors.push(distance(apply(c, r), want));
+            raw.push(distance(r, want));
+            own.push(distance(apply(c, drifted), want));
+            floor.push(distance(r, drifted));
+            offline.push(distance(apply(&o, r), want));
+            offline_own.push(distance(apply(&o, drifted), want));
             if let Some(f) = f {
-                fused_errors.push(dist(apply(f, r), want));
-                fused_own.push(dist(apply(f, drifted), want));
+                fused_errors.push(distance(apply(f, r), want));
+                fused_own.push(distance(apply(f, drifted), want));
             }
         }
     }
-    let within =
-        |v: &[f64]| v.iter().filter(|&&e| e <= 0.02).count() as f64 / v.len().max(1) as f64;
+    let within = |v: &[f64]| fraction_within(v, 0.02);
     Ok(OnboardSummary {
         updates,
         accepted: accepted.len() as u64,
@@ -257,17 +257,4 @@ pub fn print(o: &OnboardSummary) {
         o.fused_own_error_p95_m,
         100.0 * o.fused_own_within_2cm,
     );
-}
-
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    let i = ((v.len() - 1) as f64 * q).round() as usize;
-    v.get(i).copied().unwrap_or(f64::NAN)
 }

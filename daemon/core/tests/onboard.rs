@@ -14,6 +14,7 @@ use seafuse_core::onboard::tracker::{self, rows};
 use seafuse_core::onboard::{FixedLag, LaggedCorrection, TrackState, Tracker, Update};
 use seafuse_core::registration::{Params, PreparedModel};
 use seafuse_core::sounding::{Flags, Sounding, Swath, VehiclePose};
+use seafuse_sim::score::{distance, percent_within as within, percentile};
 use seafuse_sim::world::Surface;
 use seafuse_sim::{Outlier, PingTruth, Scenario, Simulation};
 use std::sync::Arc;
@@ -324,18 +325,6 @@ fn first_pass_end(run: &Run) -> i64 {
     end
 }
 
-fn dist(a: [f64; 3], b: [f64; 3]) -> f64 {
-    ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt()
-}
-
-fn percentile(v: &mut [f64], q: f64) -> f64 {
-    if v.is_empty() {
-        return f64::NAN;
-    }
-    v.sort_by(f64::total_cmp);
-    v[((v.len() - 1) as f64 * q).round() as usize]
-}
-
 /// Errors of the wreck soundings under the correction in force, from the
 /// first accepted correction on.
 struct WreckErrors {
@@ -418,13 +407,13 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
         {
             let (Some(t), true) = (t, *w) else { continue };
             let r = [s.easting, s.northing, -s.depth];
-            e.corrected.push(dist(tracker::transform(c, r), *t));
-            e.raw.push(dist(r, *t));
-            e.navigation.push(dist(tracker::transform(c, *n), *t));
-            e.own.push(dist(tracker::transform(c, *d), *t));
-            e.offline.push(dist(tracker::transform(o, *d), *t));
+            e.corrected.push(distance(tracker::transform(c, r), *t));
+            e.raw.push(distance(r, *t));
+            e.navigation.push(distance(tracker::transform(c, *n), *t));
+            e.own.push(distance(tracker::transform(c, *d), *t));
+            e.offline.push(distance(tracker::transform(o, *d), *t));
             let at = tracker::transform(l, *d);
-            e.lagged.push(dist(at, *t));
+            e.lagged.push(distance(at, *t));
             let lever: [f64; 3] = std::array::from_fn(|k| t[k] - centre[k]);
             let turned: [f64; 3] = std::array::from_fn(|i| {
                 (0..3).map(|j| (l[i][j] - f64::from(u8::from(i == j))) * lever[j]).sum()
@@ -434,20 +423,16 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
                 since_update,
                 carried_back: lc.later_utc_ns.is_some(),
                 error: std::array::from_fn(|k| at[k] - t[k]),
-                rotation: dist(turned, [0.0; 3]),
+                rotation: distance(turned, [0.0; 3]),
             });
             e.lag_differs += usize::from(l != o);
-            e.lagged_two.push(dist(tracker::transform(l2, *d), *t));
+            e.lagged_two.push(distance(tracker::transform(l2, *d), *t));
             e.age.push(age);
-            e.floor.push(dist(r, *n));
-            e.white.push(dist(*n, *d));
+            e.floor.push(distance(r, *n));
+            e.white.push(distance(*n, *d));
         }
     }
     e
-}
-
-fn within(v: &[f64], d: f64) -> f64 {
-    100.0 * v.iter().filter(|&&x| x <= d).count() as f64 / v.len().max(1) as f64
 }
 
 fn summary(name: &str, run: &Run, tr: &Track) {
@@ -579,7 +564,7 @@ fn a_trusted_prediction_refines_on_fewer_soundings_than_a_search_needs() {
     assert!(!few.is_empty(), "no refinement on fewer than {search} soundings");
     for u in &few {
         assert_eq!(u.kind, "refine");
-        let err = dist(centre_error(&run, u), [0.0; 3]);
+        let err = distance(centre_error(&run, u), [0.0; 3]);
         println!(
             "{:.2} s: {} soundings over the model, error {err:.4} m",
             secs(&run, u.time_utc_ns),
@@ -598,7 +583,7 @@ fn own_errors_between(run: &Run, tr: &Track, from: f64, until: f64) -> Vec<f64> 
         let (Some(c), true) = (c, t >= from && t < until) else { continue };
         for ((tt, w), d) in p.truth.iter().zip(&p.on_wreck).zip(&p.drifted) {
             if let (Some(tt), true) = (tt, *w) {
-                own.push(dist(tracker::transform(c, *d), *tt));
+                own.push(distance(tracker::transform(c, *d), *tt));
             }
         }
     }
@@ -801,8 +786,8 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
                 let (ca, cb) = (in_force(a, p.swath.time_utc_ns), in_force(b, p.swath.time_utc_ns));
                 for ((tt, w), n) in p.truth.iter().zip(&p.on_wreck).zip(&p.nav_only) {
                     let (Some(tt), true) = (tt, *w) else { continue };
-                    ea.push(dist(tracker::transform(&ca, *n), *tt));
-                    eb.push(dist(tracker::transform(&cb, *n), *tt));
+                    ea.push(distance(tracker::transform(&ca, *n), *tt));
+                    eb.push(distance(tracker::transform(&cb, *n), *tt));
                 }
             }
             if ea.len() < 50 {
@@ -933,7 +918,7 @@ fn breakdown(name: &str, parts: &[Part]) {
             percentile(v, 0.99)
         );
     };
-    let norm = |p: &Part| dist(p.error, [0.0; 3]);
+    let norm = |p: &Part| distance(p.error, [0.0; 3]);
     println!("{name}: fixed lag {} s own error, taken apart", OnboardConfig::default().fused_lag_s);
     for (lo, hi) in [(0.0, 2.0), (2.0, 5.0), (5.0, 10.0), (10.0, 20.0), (20.0, f64::INFINITY)] {
         let mut v: Vec<f64> =

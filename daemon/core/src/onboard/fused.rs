@@ -30,10 +30,10 @@ pub struct FusedSwath {
 }
 
 /// Fusion settings from `[registration.onboard]`: the colour within
-/// `fusion_max_distance_m`; the signed distance out to the library's
+/// `colour_max_distance_m`; the signed distance out to the library's
 /// default reach (wider, so a changed wreck still shows).
 pub fn fusion_params(c: &RegistrationConfig) -> FusionParams {
-    let colour_distance = c.onboard.fusion_max_distance_m;
+    let colour_distance = c.onboard.colour_max_distance_m;
     let max_distance = FusionParams::default().max_distance.max(colour_distance);
     FusionParams { colour_distance, max_distance }
 }
