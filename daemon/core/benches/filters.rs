@@ -1,6 +1,6 @@
 //! The default filter chain on 512-beam MB2250 swaths: soundings per second
 //! on one core. Run briefly:
-//! `cargo bench -p seafuse --bench filters -- --warm-up-time 1 --measurement-time 3`
+//! `cargo bench -p seafuse-core --bench filters -- --warm-up-time 1 --measurement-time 3`
 //!
 //! Two clocks: wall time (criterion's default), and the CPU time of the
 //! benchmarking thread (`filters_cpu/…`), which is what one core delivers

@@ -2,7 +2,7 @@
 //! PLY with colours (the target: read + prepare under 1 s), and the
 //! same points as ASCII `.xyz` for comparison.
 //!
-//! `cargo bench -p seafuse --bench model_load -- --warm-up-time 1 --measurement-time 3`
+//! `cargo bench -p seafuse-core --bench model_load -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse_core::cloud::{self, PointCloud};

@@ -5,7 +5,7 @@
 //! swaths, the last one updating. Prints the figures in one line
 //! (mean, p50, p99 and max CPU per update over at least 50 updates), then criterion's.
 //!
-//! cargo bench -p seafuse --bench onboard -- --warm-up-time 1 --measurement-time 3
+//! cargo bench -p seafuse-core --bench onboard -- --warm-up-time 1 --measurement-time 3
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse_config::OnboardConfig;

@@ -19,8 +19,8 @@ Tukey kernel of one voxel and correspondences within 3 voxels.
 Not part of CI (Open3D is large, a run takes minutes). Setup and run, from
 the repository root:
   apt-get install -y libusb-1.0-0 libgomp1 && pip install open3d-cpu
-  cargo build --release -p seafuse-cli --bin seafuse -p seafuse --example register_scene
-  python3 daemon/benches/register_vs_open3d.py --seeds 1 2 3 --yaw-180-seed 4
+  cargo build --release -p seafuse-cli --bin seafuse -p seafuse-core --example register_scene
+  python3 daemon/core/benches/register_vs_open3d.py --seeds 1 2 3 --yaw-180-seed 4
 (add --seeds 1 2 3 5 6 7 8 for more scenes; --open3d-runs sets Open3D's repeats, 3 by default).
 
 --range-noise 0 runs the same scenes without range noise: what is left is each
@@ -38,7 +38,7 @@ and translation error over the draws, how many draws each tool wins, the
 times and the speed-up against Open3D's fastest run. Open3D runs once per
 draw there unless --open3d-runs is given (its run-to-run spread is part of
 its error). K = 1 without --noise-seed is the single-draw table above.
-  python3 daemon/benches/register_vs_open3d.py --noise-draws 3 --seeds 1 2 3 5 6 7 8 --yaw-180-seed 4
+  python3 daemon/core/benches/register_vs_open3d.py --noise-draws 3 --seeds 1 2 3 5 6 7 8 --yaw-180-seed 4
 Each draw is also printed as one JSON line; --from-log FILE... prints the
 table from such lines of several runs (say noise seeds 1-3 and, with
 --noise-seed 4, 4-6) without running anything.

@@ -2,7 +2,7 @@
 //! model, a cold registration of the bench scene, and the on-board warm
 //! start (20,000 new soundings against a ~500,000-point model).
 //!
-//! cargo bench -p seafuse --bench registration -- --warm-up-time 1 --measurement-time 3
+//! cargo bench -p seafuse-core --bench registration -- --warm-up-time 1 --measurement-time 3
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse_core::cloud::{self, PointCloud};

@@ -2,7 +2,7 @@
 //!
 //! Targets: recall ≥ 0.98 of injected outliers, ≤ 2 % of good soundings
 //! flagged, on the wreck too. Print the figures with
-//! `cargo test -p seafuse --release --test filters_eval -- --nocapture`.
+//! `cargo test -p seafuse-core --release --test filters_eval -- --nocapture`.
 
 mod filters_crafted;
 

@@ -4,7 +4,7 @@
 //! simulator's truth geometry at the range the sonar reported, so this
 //! scores the filters alone, not navigation or georeferencing.
 //! Print the figures with
-//! `cargo test -p seafuse --release --test filters_sim -- --nocapture`.
+//! `cargo test -p seafuse-core --release --test filters_sim -- --nocapture`.
 
 use seafuse_config::FiltersConfig;
 use seafuse_core::filters::{FilterChain, Score, Truth};

@@ -6,7 +6,7 @@
 //! the simulator injected (position drift, depth and heading error), so
 //! these tests score the tracker, not the decoders or filters; outliers are
 //! flagged as a perfect filter would. Print the figures with
-//! `cargo test -p seafuse --release --test onboard -- --nocapture`.
+//! `cargo test -p seafuse-core --release --test onboard -- --nocapture`.
 
 use seafuse_config::OnboardConfig;
 use seafuse_core::cloud::PointCloud;
@@ -979,7 +979,7 @@ fn no_accepted_update_makes_the_wreck_worse_over_8_seeds() {
 /// The same over 20 seeds per scenario and 50 s (two passes over the
 /// wreck, a gap between them), with the service's tracker, for the
 /// figures. Slow (tens of minutes):
-/// `cargo test -p seafuse --release --test onboard -- --ignored --nocapture`.
+/// `cargo test -p seafuse-core --release --test onboard -- --ignored --nocapture`.
 /// While developing, `ONBOARD_SCENARIOS=hard ONBOARD_SEEDS=4` runs fewer
 /// (from `ONBOARD_FIRST_SEED`, 1000); the figures of record are the full
 /// run's. `ONBOARD_ALL_UPDATES=1` traces the not-attempted updates too;

@@ -9,7 +9,7 @@
 //! perfect. With the model the soundings land where perfect clocks put
 //! them; without it they are off by the sonar's 0.35 s of vehicle motion.
 //! Print the figures with
-//! `cargo test -p seafuse --release --test time_pipeline -- --nocapture`.
+//! `cargo test -p seafuse-core --release --test time_pipeline -- --nocapture`.
 
 use seafuse_config::{Config, StreamFormat};
 use seafuse_core::pipeline::{Input, Output, Processor};

@@ -35,11 +35,11 @@
 //! # Evaluation
 //! [`score`] compares flags with ground truth ([`Truth`] per sounding) and
 //! gives recall per outlier kind, precision and the fraction of good
-//! soundings flagged. `daemon/tests/filters_eval.rs` scores the default
-//! chain on crafted swaths over a wreck, `daemon/tests/filters_sim.rs` on
+//! soundings flagged. `daemon/core/tests/filters_eval.rs` scores the default
+//! chain on crafted swaths over a wreck, `daemon/core/tests/filters_sim.rs` on
 //! the simulator's nominal scenario; both assert recall ≥ 0.98 and ≤ 2 %
 //! of good soundings flagged (on the wreck too) and print the figures with
-//! `cargo test -p seafuse --release --test filters_eval --test filters_sim -- --nocapture`.
+//! `cargo test -p seafuse-core --release --test filters_eval --test filters_sim -- --nocapture`.
 
 mod cutoff;
 mod density;
