@@ -63,25 +63,51 @@ impl CanInput {
 }
 
 pub(crate) struct Core {
-    pub(crate) processor: Processor,
-    pub(crate) log: Option<LogHandle>,
-    pub(crate) processed_policy: Policy,
-    pub(crate) can: Option<CanInput>,
-    pub(crate) outputs: Vec<Output>,
+    processor: Processor,
+    log: Option<LogHandle>,
+    processed_policy: Policy,
+    can: Option<CanInput>,
+    outputs: Vec<Output>,
     /// Processed outputs of the current chunk, queued after its raw bytes.
-    pub(crate) entries: Vec<Entry>,
+    entries: Vec<Entry>,
     /// Host arrival (monotonic ns) of pings not yet out of the filters.
-    pub(crate) arrivals: VecDeque<u64>,
-    pub(crate) pings_assembled: u64,
-    pub(crate) pings_resolved: u64,
-    pub(crate) latencies: VecDeque<u64>,
-    pub(crate) onsite: seafuse_core::onsite::Onsite,
+    arrivals: VecDeque<u64>,
+    pings_assembled: u64,
+    pings_resolved: u64,
+    latencies: VecDeque<u64>,
+    onsite: seafuse_core::onsite::Onsite,
     /// What the log thread last published: the modem summary reports it.
-    pub(crate) log_status: Option<Arc<std::sync::Mutex<crate::sink::SinkStatus>>>,
-    pub(crate) registration: Option<crate::worker::Worker>,
+    log_status: Option<Arc<std::sync::Mutex<crate::sink::SinkStatus>>>,
+    registration: Option<crate::worker::Worker>,
 }
 
 impl Core {
+    pub(crate) fn new(
+        processor: Processor,
+        log: Option<LogHandle>,
+        processed_policy: Policy,
+        can: Option<CanInput>,
+        onsite: seafuse_core::onsite::Onsite,
+        log_status: Option<Arc<std::sync::Mutex<crate::sink::SinkStatus>>>,
+        registration: Option<crate::worker::Worker>,
+    ) -> Core {
+        Core {
+            processor,
+            log,
+            processed_policy,
+            can,
+            outputs: Vec::new(),
+            entries: Vec::new(),
+            arrivals: VecDeque::new(),
+            pings_assembled: 0,
+            pings_resolved: 0,
+            latencies: VecDeque::new(),
+            onsite,
+            log_status,
+            registration,
+        }
+    }
+
     /// Whether the log is writing, and the free space under it.
     fn log_state(&self) -> (bool, Option<u64>) {
         let Some(cell) = &self.log_status else { return (false, None) };

@@ -17,7 +17,6 @@ use seafuse_core::pipeline::{Input, Processor, ProcessorCounters, ProcessorError
 use seafuse_drivers::can::{CanDecoder, CanOpener, CanSignalTable};
 use seafuse_drivers::transport::SourceMessage;
 use seafuse_log::{LogHealth, LogReadError, LogReader, RAW_PREFIX, Storage};
-use std::collections::VecDeque;
 use std::path::PathBuf;
 use std::time::Duration;
 use tokio::sync::{mpsc, watch};
@@ -193,21 +192,15 @@ pub async fn run_with(
         Mode::Live => Policy::DropNewest,
         Mode::Replay { .. } => Policy::Wait,
     };
-    let core = Core {
+    let core = Core::new(
         processor,
-        log: log.clone(),
+        log.clone(),
         processed_policy,
         can,
-        outputs: Vec::new(),
-        entries: Vec::new(),
-        arrivals: VecDeque::new(),
-        pings_assembled: 0,
-        pings_resolved: 0,
-        latencies: VecDeque::new(),
-        onsite: Onsite::from_config(&config),
-        log_status: log_status.clone(),
+        Onsite::from_config(&config),
+        log_status.clone(),
         registration,
-    };
+    );
     let core = tokio::spawn(core_task(core, rx, core_tx));
     let health = tokio::spawn(health_task(HealthInputs {
         core: core_rx,
