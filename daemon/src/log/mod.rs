@@ -16,7 +16,7 @@
 //!
 //! Publish time equals log time. Every processed message carries, beside
 //! Foxglove's fields, a `seafuse_*` object with its values exact (see
-//! `log/encode.rs`), so [`LogReader`] gives back bit-identical values.
+//! `log/encode/`), so [`LogReader`] gives back bit-identical values.
 //!
 //! # Durability
 //! Chunks are zstd-compressed in memory and appended whole; nothing written
@@ -33,11 +33,11 @@
 //! logging: [`LogWriter`] turns [`LogState::Failed`] with the reason, logs
 //! it once at error level, and from then on counts messages as dropped.
 //! Nothing panics, and the caller keeps running.
-
+//!
 //! # Using it from the service
 //! [`LogSink`] owns the [`LogWriter`] on its own thread: a chunk close
-//! costs a zstd frame end plus one `fdatasync` (measured 10-100 ms on a
-//! busy disk), which must never stall the ping path. Producers hold a
+//! costs a zstd frame end plus one `fdatasync`, slow on a busy disk, which
+//! must never stall the ping path. Producers hold a
 //! [`LogHandle`] and send [`Entry`]s with a [`Policy`]: raw data waits for
 //! room (never dropped before it is logged), processed data is dropped and
 //! counted when the queue is full. The thread ticks chunk deadlines,
@@ -58,8 +58,11 @@ mod sink;
 mod storage;
 mod writer;
 
-pub use encode::{Fix, LogLevel, LogLine, POINT_STRIDE, PoseRecord};
-pub use reader::{ChannelInfo, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
+pub use encode::{
+    Base64Error, DecodeError, Fix, JsonSchema, LogLevel, LogLine, POINT_STRIDE, PoseRecord,
+    RawError,
+};
+pub use reader::{ChannelInfo, Damage, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover};
 pub use registration::{
     FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, fused_points,

@@ -1,7 +1,8 @@
 //! [`LogReader`]: messages back out of a seafuse MCAP file, finished or cut
 //! off, as typed values.
 
-use super::encode::{self, Fix, LogLine, PoseRecord};
+use super::encode::{self, DecodeError, Fix, LogLine, PoseRecord};
+use super::registration::FUSED_TOPIC;
 use super::writer::RAW_PREFIX;
 use crate::sounding::Swath;
 use mcap::records::Record;
@@ -21,11 +22,24 @@ pub enum LogReadError {
     /// The file ends inside a record (SIGKILL, power cut) or has a damaged
     /// record; everything before it was yielded.
     #[error("{file}: cut off or damaged after byte {offset}: {reason}")]
-    Truncated { file: String, offset: u64, reason: String },
+    Truncated { file: String, offset: u64, reason: Damage },
     #[error("{file}: message on unknown channel {channel} (sequence {sequence})")]
     UnknownChannel { file: String, channel: u16, sequence: u32 },
     #[error("{topic} message (sequence {sequence}, log time {log_time}): {reason}")]
-    Decode { topic: String, sequence: u32, log_time: u64, reason: String },
+    Decode { topic: String, sequence: u32, log_time: u64, reason: DecodeError },
+}
+
+/// Why a file stops being readable where it does.
+#[derive(Debug, thiserror::Error)]
+pub enum Damage {
+    #[error("file ends before its footer (cut off)")]
+    CutOff,
+    /// A record that does not parse where the stream of records is intact.
+    #[error("bad record (opcode 0x{opcode:02x}): {source}")]
+    BadRecord { opcode: u8, source: mcap::McapError },
+    /// The record stream itself is broken (bad magic, CRC, record length).
+    #[error(transparent)]
+    Stream(mcap::McapError),
 }
 
 /// A channel as the file declares it.
@@ -78,7 +92,7 @@ impl LogMessage {
     /// Decodes by schema name, so files from other writers with the same
     /// schemas decode too.
     pub fn decode(&self) -> Result<Decoded, LogReadError> {
-        let err = |reason: String| LogReadError::Decode {
+        let err = |reason: DecodeError| LogReadError::Decode {
             topic: self.channel.topic.clone(),
             sequence: self.sequence,
             log_time: self.log_time,
@@ -87,7 +101,8 @@ impl LogMessage {
         let c = &self.channel;
         match (c.schema_name.as_str(), c.message_encoding.as_str()) {
             ("seafuse.RawBytes", "protobuf") => {
-                let (bytes, rx_mono_ns) = encode::decode_raw(&self.data).map_err(err)?;
+                let (bytes, rx_mono_ns) =
+                    encode::decode_raw(&self.data).map_err(|e| err(e.into()))?;
                 let sensor = c.topic.strip_prefix(RAW_PREFIX).unwrap_or(&c.topic).to_string();
                 Ok(Decoded::Raw(RawRecord {
                     sensor,
@@ -97,7 +112,7 @@ impl LogMessage {
                 }))
             }
             // `/mbes/fused` is a point cloud of another layout: plain JSON here.
-            ("foxglove.PointCloud", "json") if c.topic != super::registration::FUSED_TOPIC => {
+            ("foxglove.PointCloud", "json") if c.topic != FUSED_TOPIC => {
                 encode::decode_swath(&self.data).map(Decoded::Swath).map_err(err)
             }
             ("foxglove.PoseInFrame", "json") => {
@@ -109,10 +124,13 @@ impl LogMessage {
             ("foxglove.Log", "json") => {
                 encode::decode_log(&self.data).map(Decoded::Log).map_err(err)
             }
-            (_, "json") => serde_json::from_slice(&self.data)
-                .map(Decoded::Json)
-                .map_err(|e| err(e.to_string())),
-            (schema, enc) => Err(err(format!("no decoder for schema {schema:?} in {enc:?}"))),
+            (_, "json") => {
+                serde_json::from_slice(&self.data).map(Decoded::Json).map_err(|e| err(e.into()))
+            }
+            (schema, enc) => Err(err(DecodeError::NoDecoder {
+                schema: schema.to_string(),
+                encoding: enc.to_string(),
+            })),
         }
     }
 }
@@ -196,7 +214,7 @@ impl<R: Read> LogReader<R> {
         self.channels.values()
     }
 
-    fn fail(&mut self, reason: String) -> LogReadError {
+    fn fail(&mut self, reason: Damage) -> LogReadError {
         self.done = true;
         LogReadError::Truncated { file: self.file.clone(), offset: self.offset, reason }
     }
@@ -213,10 +231,8 @@ impl<R: Read> LogReader<R> {
                 }
                 Some(Err(e)) => {
                     let reason = match e {
-                        mcap::McapError::UnexpectedEof => {
-                            "file ends before its footer (cut off)".to_string()
-                        }
-                        other => other.to_string(),
+                        mcap::McapError::UnexpectedEof => Damage::CutOff,
+                        other => Damage::Stream(other),
                     };
                     return Some(Err(self.fail(reason)));
                 }
@@ -245,9 +261,8 @@ impl<R: Read> LogReader<R> {
             };
             let record = match mcap::parse_record(opcode, data) {
                 Ok(r) => r.into_owned(),
-                Err(e) => {
-                    let reason = format!("bad record (opcode 0x{opcode:02x}): {e}");
-                    return Some(Err(self.fail(reason)));
+                Err(source) => {
+                    return Some(Err(self.fail(Damage::BadRecord { opcode, source })));
                 }
             };
             match record {

@@ -16,7 +16,9 @@
 //! Coordinates are absolute in the `utm_<zone><N|S>` frame (identity pose),
 //! so a reader needs nothing but the message.
 
-use super::encode::{PackedField, Time, base64_encode, utm_frame};
+use super::encode::{
+    FLOAT32, FLOAT64, PackedField, Time, UINT8, UINT16, UINT32, base64_encode, utm_frame,
+};
 use super::writer::{LogError, LogWriter};
 use crate::onboard::Update;
 use crate::onboard::worker::FusedSwath;
@@ -28,12 +30,6 @@ pub const REGISTRATION_TOPIC: &str = "/registration/correction";
 pub const REGISTRATION_TIMING_TOPIC: &str = "/registration/timing";
 pub const FUSED_TOPIC: &str = "/mbes/fused";
 pub const FUSED_STRIDE: usize = 64;
-
-const UINT8: u8 = 1;
-const UINT16: u8 = 3;
-const UINT32: u8 = 5;
-const FLOAT32: u8 = 7;
-const FLOAT64: u8 = 8;
 
 const FUSED_FIELDS: [PackedField<'static>; 13] = [
     PackedField { name: "x", offset: 0, kind: FLOAT64 },

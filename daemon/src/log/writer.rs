@@ -124,16 +124,16 @@ impl Kind {
         let json = |name: &str, s: &str| (name.to_string(), "jsonschema", s.as_bytes().to_vec());
         match self {
             Kind::Raw => ("seafuse.RawBytes".to_string(), "protobuf", raw_schema.to_vec()),
-            Kind::Swath => json("foxglove.PointCloud", encode::POINT_CLOUD_SCHEMA),
-            Kind::Pose => json("foxglove.PoseInFrame", encode::POSE_IN_FRAME_SCHEMA),
-            Kind::Fix => json("foxglove.LocationFix", encode::LOCATION_FIX_SCHEMA),
-            Kind::Log => json("foxglove.Log", encode::LOG_SCHEMA),
+            Kind::Swath => json("foxglove.PointCloud", encode::POINT_CLOUD.text),
+            Kind::Pose => json("foxglove.PoseInFrame", encode::POSE_IN_FRAME.text),
+            Kind::Fix => json("foxglove.LocationFix", encode::LOCATION_FIX.text),
+            Kind::Log => json("foxglove.Log", encode::LOG.text),
             // The on-board registration's channels keep the names their readers expect.
             Kind::Json if topic == super::registration::REGISTRATION_TOPIC => {
                 json("seafuse.RegistrationUpdate", encode::OBJECT_SCHEMA)
             }
             Kind::Json if topic == super::registration::FUSED_TOPIC => {
-                json("foxglove.PointCloud", encode::POINT_CLOUD_SCHEMA)
+                json("foxglove.PointCloud", encode::POINT_CLOUD.text)
             }
             Kind::Json => {
                 let name = format!("seafuse{}", topic.replace('/', "."));
@@ -280,7 +280,7 @@ impl LogWriter {
             total_bytes_closed: 0,
             dropped: 0,
             last_flush_utc_ns: None,
-            raw_schema: encode::raw_schema(),
+            raw_schema: encode::RAW_SCHEMA.clone(),
             scratch: Vec::with_capacity(64 * 1024),
             frame: String::new(),
             swath_encoder: SwathEncoder::default(),

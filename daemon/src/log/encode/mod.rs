@@ -1,0 +1,39 @@
+//! What goes into each channel, byte for byte, and back.
+//!
+//! Processed channels are JSON with Foxglove's well-known schema names, so
+//! the file opens in Foxglove as it is. Where Foxglove's fields cannot hold
+//! a value exactly (quaternions, JSON floats that a parser may round by one
+//! ulp, NaN altitudes), an extra `seafuse_*` object carries the exact value
+//! with each `f64` written as its shortest round-trip decimal *string*
+//! (`"NaN"` included); Foxglove ignores the extra key, and [`super::LogReader`]
+//! reads the exact values back.
+//!
+//! Raw channels are protobuf `seafuse.RawBytes { bytes data = 1; uint64
+//! rx_mono_ns = 2; }` with its `FileDescriptorSet` as schema: Foxglove shows
+//! it, any protobuf tool decodes it, and the sensor bytes sit contiguous and
+//! untouched after a 2-6 byte prefix.
+
+mod base64;
+mod error;
+mod exact;
+mod line;
+mod nav;
+mod raw;
+mod schema;
+mod swath;
+
+pub use base64::Base64Error;
+pub(crate) use base64::base64_encode;
+pub use error::DecodeError;
+pub(crate) use exact::{Time, utm_frame};
+pub use line::{LogLevel, LogLine};
+pub(crate) use line::{decode_log, encode_log};
+pub use nav::{Fix, PoseRecord};
+pub(crate) use nav::{decode_fix, decode_pose, encode_fix, encode_pose};
+pub use raw::RawError;
+pub(crate) use raw::{RAW_SCHEMA, decode_raw, raw_prefix, raw_suffix};
+pub use schema::JsonSchema;
+pub(crate) use schema::{LOCATION_FIX, LOG, OBJECT_SCHEMA, POINT_CLOUD, POSE_IN_FRAME};
+pub use swath::POINT_STRIDE;
+pub(crate) use swath::{FLOAT32, FLOAT64, UINT8, UINT16, UINT32};
+pub(crate) use swath::{PackedField, SwathEncoder, decode_swath};

@@ -1,0 +1,188 @@
+//! Swaths as `foxglove.PointCloud`: one packed point per sounding, the
+//! exact swath header beside Foxglove's fields.
+
+use super::base64::{base64_decode, base64_encode};
+use super::error::DecodeError;
+use super::exact::{ExactPose, Pose, Quaternion, Time, Vector3, finite_or_zero, utm_frame};
+use crate::sounding::{Flags, Sounding, Swath, VehiclePose};
+use serde::{Deserialize, Serialize};
+
+/// Foxglove `NumericType`.
+pub(crate) const UINT8: u8 = 1;
+pub(crate) const UINT16: u8 = 3;
+pub(crate) const UINT32: u8 = 5;
+pub(crate) const FLOAT32: u8 = 7;
+pub(crate) const FLOAT64: u8 = 8;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub(crate) struct PackedField<'a> {
+    pub name: &'a str,
+    pub offset: u32,
+    #[serde(rename = "type")]
+    pub kind: u8,
+}
+
+/// Bytes per sounding in a swath's point data.
+pub const POINT_STRIDE: usize = 68;
+
+/// The packed layout of one sounding. `x, y, z` are metres east, north and
+/// up of the vehicle (f32, for display); `easting, northing, depth` are the
+/// exact f64 values; the rest are the sounding's own fields.
+pub(crate) const POINT_FIELDS: [PackedField<'static>; 15] = [
+    PackedField { name: "x", offset: 0, kind: FLOAT32 },
+    PackedField { name: "y", offset: 4, kind: FLOAT32 },
+    PackedField { name: "z", offset: 8, kind: FLOAT32 },
+    PackedField { name: "easting", offset: 12, kind: FLOAT64 },
+    PackedField { name: "northing", offset: 20, kind: FLOAT64 },
+    PackedField { name: "depth", offset: 28, kind: FLOAT64 },
+    PackedField { name: "angle", offset: 36, kind: FLOAT32 },
+    PackedField { name: "range", offset: 40, kind: FLOAT32 },
+    PackedField { name: "across", offset: 44, kind: FLOAT32 },
+    PackedField { name: "along", offset: 48, kind: FLOAT32 },
+    PackedField { name: "below_sonar", offset: 52, kind: FLOAT32 },
+    PackedField { name: "uncertainty", offset: 56, kind: FLOAT32 },
+    PackedField { name: "quality", offset: 60, kind: UINT32 },
+    PackedField { name: "beam", offset: 64, kind: UINT16 },
+    PackedField { name: "flags", offset: 66, kind: UINT16 },
+];
+
+/// The exact swath header, beside Foxglove's fields.
+#[derive(Debug, Serialize, Deserialize)]
+pub(crate) struct SwathHeader {
+    pub ping: u32,
+    pub time_utc_ns: i64,
+    pub utm_zone: i8,
+    pub vehicle: ExactPose,
+}
+
+#[derive(Serialize)]
+struct PointCloudOut<'a> {
+    timestamp: Time,
+    frame_id: &'a str,
+    pose: Pose,
+    point_stride: u32,
+    fields: &'static [PackedField<'static>],
+    data: &'a str,
+    seafuse_swath: SwathHeader,
+}
+
+#[derive(Deserialize)]
+struct PointCloudIn<'a> {
+    point_stride: u32,
+    #[serde(borrow)]
+    fields: Vec<PackedField<'a>>,
+    #[serde(borrow)]
+    data: std::borrow::Cow<'a, str>,
+    seafuse_swath: SwathHeader,
+}
+
+/// Reusable buffers so a swath is encoded without fresh allocations once
+/// they have grown to the largest ping.
+#[derive(Debug, Default)]
+pub(crate) struct SwathEncoder {
+    points: Vec<u8>,
+    base64: String,
+    frame: String,
+}
+
+impl SwathEncoder {
+    /// Appends the swath's JSON message to `out` (cleared first).
+    pub fn encode(&mut self, swath: &Swath, out: &mut Vec<u8>) -> Result<(), serde_json::Error> {
+        let p = &swath.pose;
+        self.points.clear();
+        self.points.reserve(swath.soundings.len() * POINT_STRIDE);
+        for s in &swath.soundings {
+            let x = (s.easting - p.easting) as f32;
+            let y = (s.northing - p.northing) as f32;
+            let z = (p.depth - s.depth) as f32;
+            for v in [x, y, z] {
+                self.points.extend_from_slice(&v.to_le_bytes());
+            }
+            for v in [s.easting, s.northing, s.depth] {
+                self.points.extend_from_slice(&v.to_le_bytes());
+            }
+            for v in [s.angle, s.range, s.across, s.along, s.below_sonar, s.uncertainty] {
+                self.points.extend_from_slice(&v.to_le_bytes());
+            }
+            self.points.extend_from_slice(&s.quality.to_le_bytes());
+            self.points.extend_from_slice(&s.beam.to_le_bytes());
+            self.points.extend_from_slice(&s.flags.0.to_le_bytes());
+        }
+        base64_encode(&self.points, &mut self.base64);
+        utm_frame(swath.utm_zone, &mut self.frame);
+        let msg = PointCloudOut {
+            timestamp: Time::from_ns(swath.time_utc_ns),
+            frame_id: &self.frame,
+            pose: Pose {
+                position: Vector3 {
+                    x: finite_or_zero(p.easting),
+                    y: finite_or_zero(p.northing),
+                    z: finite_or_zero(-p.depth),
+                },
+                orientation: Quaternion::IDENTITY,
+            },
+            point_stride: POINT_STRIDE as u32,
+            fields: &POINT_FIELDS,
+            data: &self.base64,
+            seafuse_swath: SwathHeader {
+                ping: swath.ping,
+                time_utc_ns: swath.time_utc_ns,
+                utm_zone: swath.utm_zone,
+                vehicle: ExactPose::from(p),
+            },
+        };
+        out.clear();
+        serde_json::to_writer(&mut *out, &msg)
+    }
+}
+
+/// Reads a swath message back into the exact [`Swath`] that was written.
+pub(crate) fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
+    let msg: PointCloudIn<'_> = serde_json::from_slice(data)?;
+    if msg.point_stride as usize != POINT_STRIDE {
+        return Err(DecodeError::PointStride { stride: msg.point_stride, expected: POINT_STRIDE });
+    }
+    if msg.fields[..] != POINT_FIELDS[..] {
+        return Err(DecodeError::PointFields);
+    }
+    let mut bytes = Vec::new();
+    base64_decode(&msg.data, &mut bytes)?;
+    if bytes.len() % POINT_STRIDE != 0 {
+        return Err(DecodeError::PointDataLength { bytes: bytes.len(), stride: POINT_STRIDE });
+    }
+    let h = &msg.seafuse_swath;
+    let soundings = bytes
+        .chunks_exact(POINT_STRIDE)
+        .map(|b| decode_sounding(h.ping, b))
+        .collect::<Option<Vec<_>>>()
+        .ok_or(DecodeError::TruncatedSounding)?;
+    Ok(Swath {
+        ping: h.ping,
+        time_utc_ns: h.time_utc_ns,
+        pose: VehiclePose::from(&h.vehicle),
+        utm_zone: h.utm_zone,
+        soundings,
+    })
+}
+
+fn decode_sounding(ping: u32, b: &[u8]) -> Option<Sounding> {
+    let f64_at = |o: usize| Some(f64::from_le_bytes(b.get(o..o + 8)?.try_into().ok()?));
+    let f32_at = |o: usize| Some(f32::from_le_bytes(b.get(o..o + 4)?.try_into().ok()?));
+    let u32_at = |o: usize| Some(u32::from_le_bytes(b.get(o..o + 4)?.try_into().ok()?));
+    let u16_at = |o: usize| Some(u16::from_le_bytes(b.get(o..o + 2)?.try_into().ok()?));
+    Some(Sounding {
+        ping,
+        beam: u16_at(64)?,
+        easting: f64_at(12)?,
+        northing: f64_at(20)?,
+        depth: f64_at(28)?,
+        angle: f32_at(36)?,
+        range: f32_at(40)?,
+        across: f32_at(44)?,
+        along: f32_at(48)?,
+        below_sonar: f32_at(52)?,
+        uncertainty: f32_at(56)?,
+        quality: u32_at(60)?,
+        flags: Flags(u16_at(66)?),
+    })
+}
