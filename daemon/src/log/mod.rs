@@ -51,6 +51,7 @@
 //! base64 and JSON buffers.
 
 mod encode;
+mod mcap_reason;
 mod reader;
 mod recover;
 mod registration;

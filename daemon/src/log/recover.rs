@@ -1,5 +1,6 @@
 //! Rewriting a cut-off log into a finished one.
 
+use super::mcap_reason::McapReason;
 use super::reader::{Item, LogReadError, LogReader};
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
@@ -15,8 +16,11 @@ pub enum RecoverError {
     Read(#[from] LogReadError),
     #[error("cannot create {file}: {source}")]
     Create { file: String, source: std::io::Error },
-    #[error("writing {file}: {reason}")]
-    Write { file: String, reason: String },
+    #[error("writing {file}: {}", McapReason(.source))]
+    Write { file: String, source: mcap::McapError },
+    /// Flushing or syncing the finished file.
+    #[error("writing {file}: {source}")]
+    Sync { file: String, source: std::io::Error },
 }
 
 /// What `recover` found and wrote.
@@ -46,13 +50,7 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
         .create_new(true)
         .open(output)
         .map_err(|source| RecoverError::Create { file: out_name.clone(), source })?;
-    let werr = |e: mcap::McapError| RecoverError::Write {
-        file: out_name.clone(),
-        reason: match e {
-            mcap::McapError::Io(io) => io.to_string(),
-            other => other.to_string(),
-        },
-    };
+    let werr = |source: mcap::McapError| RecoverError::Write { file: out_name.clone(), source };
     let options = WriteOptions::new()
         .compression(Some(Compression::Zstd))
         .compression_level(3)
@@ -120,12 +118,10 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
     report.input_finished = reader.finished();
     writer.finish().map_err(werr)?;
     let mut inner = writer.into_inner();
-    inner
-        .flush()
-        .map_err(|e| RecoverError::Write { file: out_name.clone(), reason: e.to_string() })?;
+    inner.flush().map_err(|source| RecoverError::Sync { file: out_name.clone(), source })?;
     inner
         .get_ref()
         .sync_all()
-        .map_err(|e| RecoverError::Write { file: out_name.clone(), reason: e.to_string() })?;
+        .map_err(|source| RecoverError::Sync { file: out_name.clone(), source })?;
     Ok(report)
 }

@@ -17,7 +17,8 @@
 //! so a reader needs nothing but the message.
 
 use super::encode::{
-    FLOAT32, FLOAT64, PackedField, Time, UINT8, UINT16, UINT32, base64_encode, utm_frame,
+    FLOAT32, FLOAT64, JsonSchema, OBJECT_SCHEMA, POINT_CLOUD, PackedField, Time, UINT8, UINT16,
+    UINT32, base64_encode, utm_frame,
 };
 use super::writer::{LogError, LogWriter};
 use crate::onboard::Update;
@@ -30,6 +31,10 @@ pub const REGISTRATION_TOPIC: &str = "/registration/correction";
 pub const REGISTRATION_TIMING_TOPIC: &str = "/registration/timing";
 pub const FUSED_TOPIC: &str = "/mbes/fused";
 pub const FUSED_STRIDE: usize = 64;
+
+/// Readers of the on-board registration expect this schema name.
+const REGISTRATION_SCHEMA: JsonSchema =
+    JsonSchema { name: "seafuse.RegistrationUpdate", text: OBJECT_SCHEMA };
 
 const FUSED_FIELDS: [PackedField<'static>; 13] = [
     PackedField { name: "x", offset: 0, kind: FLOAT64 },
@@ -116,7 +121,7 @@ impl LogWriter {
         if let Some(o) = value.as_object_mut() {
             o.remove("seconds");
         }
-        self.write_json(REGISTRATION_TOPIC, u.time_utc_ns, &value)?;
+        self.write_json_as(REGISTRATION_TOPIC, REGISTRATION_SCHEMA, u.time_utc_ns, &value)?;
         if u.kind == "none" {
             return Ok(());
         }
@@ -156,6 +161,6 @@ impl LogWriter {
         };
         let value = serde_json::to_value(&msg)
             .map_err(|source| LogError::Encode { topic: FUSED_TOPIC.to_string(), source })?;
-        self.write_json(FUSED_TOPIC, f.swath.time_utc_ns, &value)
+        self.write_json_as(FUSED_TOPIC, POINT_CLOUD, f.swath.time_utc_ns, &value)
     }
 }

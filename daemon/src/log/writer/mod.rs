@@ -1,0 +1,434 @@
+//! [`LogWriter`]: the one owner of the open MCAP file.
+
+mod channel;
+mod error;
+mod file;
+mod health;
+mod settings;
+
+pub use channel::{FIX_TOPIC, LOG_TOPIC, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
+pub use error::LogError;
+pub use health::{LogHealth, LogState};
+pub use settings::LogSettings;
+
+use super::encode::{self, Fix, JsonSchema, LogLevel, PoseRecord, SwathEncoder};
+use super::storage::{DirStorage, Storage};
+use crate::sounding::Swath;
+use channel::Channels;
+use error::FileError;
+use file::{OpenFile, low_disk};
+use seafuse_config::LogConfig;
+use std::path::Path;
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+/// The MCAP log writer. Synchronous and owned by one sink task (run it on a
+/// blocking thread): every method returns promptly, never panics on I/O
+/// errors, and after a failure only counts what it had to drop.
+///
+/// Durability: chunks are zstd-compressed in memory and written whole, so
+/// the file on disk is always a sequence of complete records plus at most
+/// one partial record at its end. A chunk is closed (written, flushed and
+/// synced per [`FsyncPolicy`](seafuse_config::FsyncPolicy)) when it is
+/// older than the flush period (on the next write or [`LogWriter::tick`])
+/// or larger than the chunk size.
+/// Call `tick` at least every half flush period so a quiet log still
+/// flushes on time. [`LogWriter::finish`] writes the summary and footer.
+pub struct LogWriter {
+    settings: LogSettings,
+    storage: Box<dyn Storage>,
+    file: Option<OpenFile>,
+    channels: Channels,
+    state: LogState,
+    files: u32,
+    chunks: u64,
+    total_bytes_closed: u64,
+    dropped: u64,
+    last_flush_utc_ns: Option<i64>,
+    scratch: Vec<u8>,
+    frame: String,
+    swath_encoder: SwathEncoder,
+}
+
+fn utc_now_ns() -> i64 {
+    SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| i64::try_from(d.as_nanos()).unwrap_or(i64::MAX))
+        .unwrap_or(0)
+}
+
+fn log_time(ns: i64) -> u64 {
+    u64::try_from(ns).unwrap_or(0)
+}
+
+impl LogWriter {
+    /// A writer into `config.dir` (created if missing).
+    pub fn create(config: &LogConfig, vehicle: &str) -> Result<Self, LogError> {
+        let storage = DirStorage::new(&config.dir)
+            .map_err(|source| LogError::Dir { dir: config.dir.clone(), source })?;
+        Ok(Self::with_storage(LogSettings::from_config(config, vehicle), Box::new(storage)))
+    }
+
+    /// A writer over any storage (tests use one that fills up).
+    pub fn with_storage(settings: LogSettings, storage: Box<dyn Storage>) -> Self {
+        Self {
+            settings,
+            storage,
+            file: None,
+            channels: Channels::default(),
+            state: LogState::Waiting,
+            files: 0,
+            chunks: 0,
+            total_bytes_closed: 0,
+            dropped: 0,
+            last_flush_utc_ns: None,
+            scratch: Vec::with_capacity(64 * 1024),
+            frame: String::new(),
+            swath_encoder: SwathEncoder::default(),
+        }
+    }
+
+    /// Raw sensor bytes exactly as received, on `/raw/<sensor>`, with the
+    /// host UTC receive time as log and publish time.
+    pub fn write_raw(
+        &mut self,
+        sensor: &str,
+        rx_utc_ns: i64,
+        bytes: &[u8],
+    ) -> Result<(), LogError> {
+        self.write_raw_rx(sensor, rx_utc_ns, None, bytes)
+    }
+
+    /// As [`Self::write_raw`], also keeping the host monotonic receive time
+    /// (the clock alignment needs it to replay identically).
+    pub fn write_raw_rx(
+        &mut self,
+        sensor: &str,
+        rx_utc_ns: i64,
+        rx_mono_ns: Option<u64>,
+        bytes: &[u8],
+    ) -> Result<(), LogError> {
+        self.check_state()?;
+        let ch = self.channels.raw(sensor)?;
+        let mut buf = std::mem::take(&mut self.scratch);
+        encode::raw_prefix(bytes.len(), &mut buf);
+        buf.extend_from_slice(bytes);
+        encode::raw_suffix(rx_mono_ns, &mut buf);
+        let t = log_time(rx_utc_ns);
+        let r = self.write_message(ch, t, t, &buf);
+        self.scratch = buf;
+        r
+    }
+
+    /// A filtered swath as a `foxglove.PointCloud` on `/mbes/swath`.
+    pub fn write_swath(&mut self, swath: &Swath) -> Result<(), LogError> {
+        self.check_state()?;
+        let ch = self.channels.swath();
+        let mut buf = std::mem::take(&mut self.scratch);
+        let r = self
+            .swath_encoder
+            .encode(swath, &mut buf)
+            .map_err(|source| LogError::Encode { topic: SWATH_TOPIC.to_string(), source });
+        let t = log_time(swath.time_utc_ns);
+        let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
+        self.scratch = buf;
+        r
+    }
+
+    /// The vehicle pose as a `foxglove.PoseInFrame` on `/nav/pose`.
+    pub fn write_pose(&mut self, pose: &PoseRecord) -> Result<(), LogError> {
+        self.check_state()?;
+        let ch = self.channels.pose();
+        let mut buf = std::mem::take(&mut self.scratch);
+        let mut frame = std::mem::take(&mut self.frame);
+        let r = encode::encode_pose(pose, &mut frame, &mut buf)
+            .map_err(|source| LogError::Encode { topic: POSE_TOPIC.to_string(), source });
+        let t = log_time(pose.time_utc_ns);
+        let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
+        self.scratch = buf;
+        self.frame = frame;
+        r
+    }
+
+    /// A geodetic fix as a `foxglove.LocationFix` on `/nav/fix`.
+    pub fn write_fix(&mut self, fix: &Fix) -> Result<(), LogError> {
+        self.check_state()?;
+        let ch = self.channels.fix();
+        let mut buf = std::mem::take(&mut self.scratch);
+        let r = encode::encode_fix(fix, &mut buf)
+            .map_err(|source| LogError::Encode { topic: FIX_TOPIC.to_string(), source });
+        let t = log_time(fix.time_utc_ns);
+        let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
+        self.scratch = buf;
+        r
+    }
+
+    /// A log line as a `foxglove.Log` on `/log`.
+    pub fn write_log(
+        &mut self,
+        time_utc_ns: i64,
+        level: LogLevel,
+        name: &str,
+        message: &str,
+    ) -> Result<(), LogError> {
+        self.check_state()?;
+        let ch = self.channels.log();
+        let mut buf = std::mem::take(&mut self.scratch);
+        let r = encode::encode_log(time_utc_ns, level, name, message, &mut buf)
+            .map_err(|source| LogError::Encode { topic: LOG_TOPIC.to_string(), source });
+        let t = log_time(time_utc_ns);
+        let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
+        self.scratch = buf;
+        r
+    }
+
+    /// Any JSON value on its own topic (`/registration/state`, `/health`...),
+    /// declared as `seafuse.<topic>` `{"type":"object"}` unless the topic
+    /// already has a schema ([`Self::write_json_as`]).
+    pub fn write_json(
+        &mut self,
+        topic: &str,
+        time_utc_ns: i64,
+        value: &serde_json::Value,
+    ) -> Result<(), LogError> {
+        self.write_json_value(topic, None, time_utc_ns, value)
+    }
+
+    /// A JSON value on a topic whose channel declares `schema` (a
+    /// well-known name readers key on); a topic keeps the schema it was
+    /// first written with, and another one is refused.
+    pub fn write_json_as(
+        &mut self,
+        topic: &str,
+        schema: JsonSchema,
+        time_utc_ns: i64,
+        value: &serde_json::Value,
+    ) -> Result<(), LogError> {
+        self.write_json_value(topic, Some(schema), time_utc_ns, value)
+    }
+
+    fn write_json_value(
+        &mut self,
+        topic: &str,
+        schema: Option<JsonSchema>,
+        time_utc_ns: i64,
+        value: &serde_json::Value,
+    ) -> Result<(), LogError> {
+        self.check_state()?;
+        let ch = self.channels.json(topic, schema)?;
+        let mut buf = std::mem::take(&mut self.scratch);
+        buf.clear();
+        let r = serde_json::to_writer(&mut buf, value)
+            .map_err(|source| LogError::Encode { topic: topic.to_string(), source });
+        let t = log_time(time_utc_ns);
+        let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
+        self.scratch = buf;
+        r
+    }
+
+    /// Closes the open chunk if it is due. Call at least every half flush
+    /// period (see [`Self::next_flush_due`]).
+    pub fn tick(&mut self) {
+        self.tick_at(Instant::now());
+    }
+
+    /// When the open chunk must be closed, if one is open.
+    pub fn next_flush_due(&self) -> Option<Instant> {
+        let since = self.file.as_ref()?.unflushed_since()?;
+        Some(since + self.settings.flush_period)
+    }
+
+    /// Closes the open chunk now (flush + sync), whatever its age.
+    pub fn flush(&mut self) -> Result<(), LogError> {
+        self.check_state()?;
+        match self.close_chunk() {
+            Ok(()) => Ok(()),
+            Err(reason) => Err(self.fail(reason)),
+        }
+    }
+
+    /// Finishes the current file with its summary and footer (the SIGTERM
+    /// path) and returns the final figures.
+    /// An error if logging had failed earlier (the figures are then in
+    /// [`Self::health`] before calling this).
+    pub fn finish(mut self) -> Result<LogHealth, LogError> {
+        if let Err(reason) = self.finish_file() {
+            return Err(self.fail(reason));
+        }
+        if let LogState::Failed { reason, .. } = &self.state {
+            return Err(LogError::Failed(reason.clone()));
+        }
+        Ok(self.health())
+    }
+
+    /// The figures for the health socket.
+    pub fn health(&self) -> LogHealth {
+        let file_bytes = self.file.as_ref().map_or(0, OpenFile::bytes);
+        LogHealth {
+            state: self.state.clone(),
+            file: self.file.as_ref().map(|f| f.path().to_path_buf()),
+            file_bytes,
+            total_bytes: self.total_bytes_closed + file_bytes,
+            files: self.files,
+            chunks: self.chunks,
+            messages: self.channels.messages(),
+            dropped: self.dropped,
+            last_flush_utc_ns: self.last_flush_utc_ns,
+            disk_free_bytes: self.storage.free_bytes(),
+        }
+    }
+
+    /// After a failure (an operator freed disk space), lets the next
+    /// message open a new file. Returns false if free space is still under
+    /// the floor (or under one chunk, so a disk that is still full does not
+    /// collect an empty file per retry) or logging had not failed.
+    pub fn retry(&mut self) -> bool {
+        if !matches!(self.state, LogState::Failed { .. }) {
+            return false;
+        }
+        if let Some(free) = self.storage.free_bytes()
+            && free < self.settings.min_free_bytes.max(self.settings.chunk_bytes)
+        {
+            return false;
+        }
+        tracing::warn!("MCAP log restarting after failure");
+        self.state = LogState::Waiting;
+        true
+    }
+
+    pub fn state(&self) -> &LogState {
+        &self.state
+    }
+
+    pub fn settings(&self) -> &LogSettings {
+        &self.settings
+    }
+
+    /// The file being written, if any.
+    pub fn current_file(&self) -> Option<&Path> {
+        self.file.as_ref().map(OpenFile::path)
+    }
+
+    // -----------------------------------------------------------------------
+
+    fn check_state(&mut self) -> Result<(), LogError> {
+        if matches!(self.state, LogState::Failed { .. }) {
+            self.dropped += 1;
+            return Err(LogError::Stopped);
+        }
+        Ok(())
+    }
+
+    fn tick_at(&mut self, now: Instant) {
+        let due = self.file.as_ref().and_then(OpenFile::unflushed_since).is_some_and(|since| {
+            now.saturating_duration_since(since) >= self.settings.flush_period
+        });
+        if due && let Err(reason) = self.close_chunk() {
+            self.fail(reason);
+        }
+    }
+
+    fn write_message(
+        &mut self,
+        ch: usize,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<(), LogError> {
+        match self.try_write(ch, log_time, publish_time, data) {
+            Ok(()) => {
+                self.tick_at(Instant::now());
+                if let LogState::Failed { reason, .. } = &self.state {
+                    return Err(LogError::Failed(reason.clone()));
+                }
+                Ok(())
+            }
+            Err(reason) => {
+                self.dropped += 1;
+                Err(self.fail(reason))
+            }
+        }
+    }
+
+    fn try_write(
+        &mut self,
+        ch: usize,
+        log_time: u64,
+        publish_time: u64,
+        data: &[u8],
+    ) -> Result<(), FileError> {
+        if self.file.as_ref().is_some_and(|f| f.rotation_due(log_time, &self.settings)) {
+            self.finish_file()?;
+        }
+        if self.file.is_none() {
+            self.open_file(log_time)?;
+        }
+        if self.file.as_ref().is_some_and(|f| f.chunk_full(data.len(), self.settings.chunk_bytes)) {
+            self.close_chunk()?;
+        }
+        let channel = self.channels.get_mut(ch).ok_or(FileError::UnknownChannel)?;
+        let f = self.file.as_mut().ok_or(FileError::NoFile)?;
+        f.write(ch, channel, log_time, publish_time, data)?;
+        channel.sequence = channel.sequence.wrapping_add(1);
+        channel.messages += 1;
+        Ok(())
+    }
+
+    fn open_file(&mut self, start_log_time: u64) -> Result<(), FileError> {
+        let file = OpenFile::create(self.storage.as_mut(), &self.settings, start_log_time)?;
+        self.files += 1;
+        self.state = LogState::Logging;
+        self.file = Some(file);
+        Ok(())
+    }
+
+    fn close_chunk(&mut self) -> Result<(), FileError> {
+        let Some(f) = self.file.as_mut() else {
+            return Ok(());
+        };
+        if !f.has_open_chunk() {
+            return Ok(());
+        }
+        f.close_chunk(self.settings.fsync)?;
+        self.chunks += 1;
+        self.last_flush_utc_ns = Some(utc_now_ns());
+        if let Some(reason) = low_disk(self.storage.as_ref(), &self.settings) {
+            // Stop while there is still room for a clean summary.
+            self.finish_file()?;
+            return Err(reason);
+        }
+        Ok(())
+    }
+
+    fn finish_file(&mut self) -> Result<(), FileError> {
+        let Some(mut f) = self.file.take() else {
+            return Ok(());
+        };
+        let had_chunk = f.has_open_chunk();
+        let r = f.finish(self.settings.fsync);
+        if had_chunk {
+            self.chunks += 1;
+        }
+        self.total_bytes_closed += f.bytes();
+        if r.is_ok() {
+            self.last_flush_utc_ns = Some(utc_now_ns());
+        }
+        r
+    }
+
+    /// Enters the failed state (loudly, once) and drops the open file: what
+    /// was flushed stays readable, and `seafuse recover` can finish it.
+    fn fail(&mut self, reason: FileError) -> LogError {
+        let reason = reason.to_string();
+        if !matches!(self.state, LogState::Failed { .. }) {
+            tracing::error!(%reason, "MCAP log stopped");
+            self.state = LogState::Failed { reason: reason.clone(), since_utc_ns: utc_now_ns() };
+        }
+        if let Some(f) = self.file.take() {
+            self.total_bytes_closed += f.bytes();
+            // Dropping the mcap writer tries to write a summary; on a full
+            // disk that fails quietly, which is what we want.
+            drop(f);
+        }
+        LogError::Failed(reason)
+    }
+}
