@@ -17,7 +17,7 @@
 //!
 //! Publish time equals log time. Every processed message carries, beside
 //! Foxglove's fields, a `seafuse_*` object with its values exact (see
-//! `log/encode.rs`), so [`LogReader`] gives back bit-identical values.
+//! `log/encode/`), so [`LogReader`] gives back bit-identical values.
 //!
 //! # Durability
 //! Chunks are zstd-compressed in memory and appended whole; nothing written
@@ -47,14 +47,18 @@
 //! base64 and JSON buffers.
 
 mod encode;
+mod mcap_reason;
 mod reader;
 mod recover;
 mod registration;
 mod storage;
 mod writer;
 
-pub use encode::{Fix, LogLevel, LogLine, POINT_STRIDE, PoseRecord};
-pub use reader::{ChannelInfo, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
+pub use encode::{
+    Base64Error, DecodeError, Fix, JsonSchema, LogLevel, LogLine, POINT_STRIDE, PoseRecord,
+    RawError,
+};
+pub use reader::{ChannelInfo, Damage, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover};
 pub use registration::{
     FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, fused_points,
