@@ -6,8 +6,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse::cloud::{self, PointCloud};
-use seafuse::registration::testscene::{self, SceneParams};
 use seafuse::registration::{Params, PreparedModel};
+use seafuse_sim::testscene::{self, SceneParams};
 use std::time::Instant;
 
 fn model_1m() -> PointCloud {

@@ -9,10 +9,10 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse::onboard::Tracker;
-use seafuse::registration::testscene::{self, SceneParams};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
 use seafuse_config::OnboardConfig;
+use seafuse_sim::testscene::{self, SceneParams};
 use std::hint::black_box;
 
 fn swath(i: usize, points: &[[f64; 3]]) -> Swath {

@@ -6,8 +6,8 @@
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse::cloud::{self, PointCloud};
-use seafuse::registration::testscene::{self, SceneParams};
 use seafuse::registration::{self, Params, PreparedModel};
+use seafuse_sim::testscene::{self, SceneParams};
 use std::hint::black_box;
 
 fn load_and_prepare(c: &mut Criterion) {

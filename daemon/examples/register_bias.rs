@@ -30,9 +30,9 @@
 
 use nalgebra::{Matrix6, Vector3, Vector6};
 use seafuse::registration::kdtree::Tree;
-use seafuse::registration::testscene::{self, Scene, SceneParams};
 use seafuse::registration::voxel::{VoxelGrid, voxel_of};
 use seafuse::registration::{self, Params, PreparedModel};
+use seafuse_sim::testscene::{self, Scene, SceneParams};
 
 const GATE_VOXELS: f64 = 2.0;
 const GROUPS: [&str; 6] = [

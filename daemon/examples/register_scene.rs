@@ -13,7 +13,7 @@
 //! draw is the scene seed's own (the scenes of earlier sessions).
 
 use seafuse::cloud;
-use seafuse::registration::testscene::{self, SceneParams};
+use seafuse_sim::testscene::{self, SceneParams};
 use std::path::PathBuf;
 
 fn main() -> Result<(), Box<dyn std::error::Error>> {

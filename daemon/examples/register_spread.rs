@@ -26,8 +26,8 @@
 //! one.
 
 use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, Vector3, Vector6};
-use seafuse::registration::testscene::{self, Scene, SceneParams};
 use seafuse::registration::{self, Params, PreparedModel};
+use seafuse_sim::testscene::{self, Scene, SceneParams};
 
 /// The polish's gate, in fine voxels (`POLISH_FLOOR_VOXELS` in the library).
 const GATE_VOXELS: f64 = 2.0;

@@ -3,8 +3,8 @@
 //! missing with 5 cm range noise, a flat seabed, no overlap, 180° yaw, warm start.
 
 use seafuse::registration::icp::Dof;
-use seafuse::registration::testscene::{self, Scene, SceneParams, Site};
 use seafuse::registration::{self, Params, PreparedModel, Registration, RegistrationError};
+use seafuse_sim::testscene::{self, Scene, SceneParams, Site};
 
 /// Issue targets: rotation ≤ 0.02°, translation ≤ 1 cm at the wreck.
 const ROT_DEG: f64 = 0.02;

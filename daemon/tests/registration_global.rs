@@ -3,8 +3,8 @@
 //! pitch, any yaw, offset), a model of uncertain scale, and determinism.
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use seafuse::registration::testscene::{self, Scene, SceneParams, Site};
 use seafuse::registration::{self, CoarseMethod, Params, PreparedModel, Proposer, Registration};
+use seafuse_sim::testscene::{self, Scene, SceneParams, Site};
 
 fn test_scene(seed: u64) -> SceneParams {
     let mut p = SceneParams::small(seed);

@@ -39,6 +39,7 @@ pub mod samples;
 pub mod scenario;
 pub mod sensors;
 pub mod sim;
+pub mod testscene;
 pub mod truth;
 pub mod wire;
 pub mod world;

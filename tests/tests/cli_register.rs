@@ -3,7 +3,7 @@
 //! global search on a tilted model, no overlap, and bad input files.
 
 use seafuse::cloud::{self, PointCloud};
-use seafuse::registration::testscene::{self, Scene, SceneParams, Site};
+use seafuse_sim::testscene::{self, Scene, SceneParams, Site};
 use serde_json::Value;
 use std::path::{Path, PathBuf};
 use std::process::{Command, ExitStatus};

@@ -181,7 +181,7 @@ mod tests {
 
     #[test]
     fn columns_agree_with_the_tree_within_one_cell() {
-        let mut r = crate::registration::testscene::Rng::new(3);
+        let mut r = seafuse_sim::testscene::Rng::new(3);
         let pts: Vec<[f32; 3]> = (0..5000)
             .map(|_| {
                 [r.range(0.0, 10.0) as f32, r.range(0.0, 8.0) as f32, r.range(0.0, 0.5) as f32]

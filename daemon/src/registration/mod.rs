@@ -27,7 +27,6 @@ pub mod kdtree;
 pub mod metrics;
 pub mod normals;
 pub(crate) mod par;
-pub mod testscene;
 pub mod voxel;
 
 use crate::cloud::PointCloud;

@@ -205,7 +205,7 @@ mod tests {
 
     #[test]
     fn the_closed_form_agrees_with_the_iterative_decomposition() {
-        let mut r = crate::registration::testscene::Rng::new(5);
+        let mut r = seafuse_sim::testscene::Rng::new(5);
         let mut closed = 0;
         for i in 0..5000 {
             // Planes of every orientation and flatness, lines, blobs, and
@@ -248,7 +248,7 @@ mod tests {
 
     #[test]
     fn the_sweep_equals_the_lookups_bit_for_bit() {
-        let mut r = crate::registration::testscene::Rng::new(11);
+        let mut r = seafuse_sim::testscene::Rng::new(11);
         // A rough surface with a wall, across negative and positive voxel coordinates.
         let pts: Vec<[f32; 3]> = (0..40_000)
             .map(|i| {

@@ -312,7 +312,7 @@ mod tests {
 
     #[test]
     fn radix_order_is_a_stable_sort() {
-        let mut r = crate::registration::testscene::Rng::new(5);
+        let mut r = seafuse_sim::testscene::Rng::new(5);
         let keys: Vec<u64> = (0..50_000)
             .map(|_| (r.range(0.0, 3000.0) as u64) << (r.range(0.0, 3.0) as u64 * 20))
             .collect();
@@ -323,7 +323,7 @@ mod tests {
 
     #[test]
     fn chunked_binning_keeps_the_serial_voxel_order_and_moments() {
-        let mut r = crate::registration::testscene::Rng::new(2);
+        let mut r = seafuse_sim::testscene::Rng::new(2);
         let pts: Vec<[f32; 3]> = (0..3 * BIN_CHUNK + 17)
             .map(|_| {
                 [r.range(-4.0, 4.0) as f32, r.range(-4.0, 4.0) as f32, r.range(0.0, 0.01) as f32]

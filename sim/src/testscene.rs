@@ -1,12 +1,17 @@
-//! Deterministic synthetic scenes with known truth, for tests and benches
-//! until the simulator lands: a sloping, rippled seabed with an aircraft
+//! Deterministic synthetic scenes with known truth, for the registration's
+//! tests, benches and examples: a sloping, rippled seabed with an aircraft
 //! wreck (fuselage, wings with one broken off, engines, broken-off tail with
 //! fin), a dense photogrammetry-like model in a local frame, and multibeam
 //! soundings ray-cast from survey lines (4 m apart, 6 m altitude, 120° swath,
 //! range noise growing with beam angle) reported in a UTM-like frame that is
 //! rotated and offset from the model's.
+//!
+//! Unlike the [`Simulation`](crate::Simulation) it has no vehicle, sensors
+//! or wire formats: a scene is soundings and a model in one call, cheap
+//! enough for a unit test and fixed by its seed alone.
 
-use crate::cloud::PointCloud;
+use seafuse::cloud::{PointCloud, ScalarKind};
+use seafuse::registration::{rotation_error_deg, transform_point};
 
 /// SplitMix64: tiny, seedable, identical on every platform.
 #[derive(Debug, Clone)]
@@ -350,8 +355,8 @@ pub fn generate(p: &SceneParams) -> Scene {
     let wreck_in_soundings = fwd([0.0, 0.0, site_terrain.height(0.0, 0.0)]);
     let mut cloud = PointCloud::from_positions(positions);
     // Both vectors have one entry per sounding by construction.
-    let _ = cloud.set_attribute("ping", crate::cloud::ScalarKind::U32, pings);
-    let _ = cloud.set_attribute("beam", crate::cloud::ScalarKind::U16, beams);
+    let _ = cloud.set_attribute("ping", ScalarKind::U32, pings);
+    let _ = cloud.set_attribute("beam", ScalarKind::U16, beams);
     Scene { model, soundings: cloud, truth, wreck_in_soundings }
 }
 
@@ -410,9 +415,9 @@ fn cast(terrain: &Terrain, o: [f64; 3], d: [f64; 3], altitude: f64) -> Option<f6
 /// Rotation error (degrees) and translation error at the wreck (metres) of
 /// an estimated transform against the scene's truth.
 pub fn errors(scene: &Scene, estimate: &[[f64; 4]; 4]) -> (f64, f64) {
-    let rot = super::rotation_error_deg(estimate, &scene.truth);
-    let a = super::transform_point(estimate, scene.wreck_in_soundings);
-    let b = super::transform_point(&scene.truth, scene.wreck_in_soundings);
+    let rot = rotation_error_deg(estimate, &scene.truth);
+    let a = transform_point(estimate, scene.wreck_in_soundings);
+    let b = transform_point(&scene.truth, scene.wreck_in_soundings);
     let d = ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)).sqrt();
     (rot, d)
 }
