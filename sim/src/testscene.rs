@@ -273,8 +273,8 @@ pub fn generate(p: &SceneParams) -> Scene {
             // each where the surface crosses its height between the two grid points. Put
             // halfway across instead, they lie on the chord of a curved flank (up to a
             // centimetre inside the fuselage's and the nose's), a model surface the
-            // soundings never see, and every estimator registered the wreck shifted
-            // towards the shrunken nose.
+            // soundings never see, which shifts every estimator's answer towards the
+            // shrunken nose.
             for (dx, dy) in [(p.model_spacing, 0.0), (0.0, p.model_spacing)] {
                 let step = site_terrain.height(x + dx, y + dy) - h;
                 let walls = (step.abs() / p.model_spacing) as usize;

@@ -139,15 +139,14 @@ fn global_candidates(
     let total = source.keypoints.len().max(1) as f64;
     // A wrong placement still lands some matched pairs near their partners
     // by chance, and the best of many draws lands more: a hypothesis no
-    // better than that is no evidence, and verifying it let a short budget
-    // answer wrong (a flipped Pit scene at 2,000 draws came out 144° off
-    // from 4 of about 2,500 pairs) where it should find nothing.
+    // better than that is no evidence, and verifying it lets a short budget
+    // answer wrong where it should find nothing.
     // Chance, per pair beyond the three that place it: its partner within
     // the inlier distance, out of where a wrong placement can put it, over
     // the model's surface or the soundings', the larger (one voxel face per
     // centroid). Pairs, not keypoints, are counted, and only the draws the
-    // cheap tests kept: counted high, the figure refused the right answer
-    // of a 2-hour mission's first acquisition, and a wrong one was taken.
+    // cheap tests kept: counted high, the figure refuses right answers and
+    // leaves a wrong one to win.
     // A pose the wreck's own symmetry supports is no chance event; this
     // cannot catch it (the verification has to).
     let face = |points: usize, voxel: f64| points as f64 * voxel * voxel;

@@ -61,8 +61,8 @@ const POLISH_FLOOR_VOXELS: f64 = 2.0;
 /// The last few iterations on every sounding, from an answer converged on a
 /// subset of them: the subset finds the basin cheaply, every sounding then
 /// brings the full statistical weight of the survey (the rotation error
-/// falls with the square root of the soundings used). `used` is the size
-/// of the subset; nothing is done when it was already every sounding.
+/// falls with the square root of the soundings used). Nothing is done
+/// after a descent that did not run or found too few correspondences.
 /// The returned `iterations` counts the polish only.
 fn polish(
     model: &PreparedModel,
@@ -128,24 +128,22 @@ fn settle(
 }
 
 /// Iterations of the finest level on the subset. From a warm start it
-/// converges in 5-9 or not at all: on noisy soundings a 5,000 subset's
-/// correspondences flicker and the steps never fall under the tolerance, so
-/// a third of the bench's updates spent 20 iterations there (their worst
-/// case) for the polish on every sounding to decide the answer anyway.
+/// converges within these or not at all: on noisy soundings a subset's
+/// correspondences flicker and the steps never fall under the tolerance,
+/// and more iterations there only delay the polish on every sounding,
+/// which decides the answer anyway.
 const WARM_FINE_ITERATIONS: usize = 10;
 
 /// Iterations of the warm start's polish on every sounding. It starts
-/// within a fraction of a voxel and either converges in 3-6 iterations or
-/// flickers between correspondences; the iterations past 5 were the worst
-/// updates' last fifth of their time.
+/// within a fraction of a voxel and either converges in a few iterations or
+/// flickers between correspondences, where more iterations only lengthen
+/// the slowest updates.
 const WARM_POLISH_ITERATIONS: usize = 5;
 
 /// The warm start's polish keeps the finest level's one-voxel floor. Its
 /// soundings are a few seconds of one pass, still carrying the drift within
 /// that span: at two voxels, soundings along the wreck's edges reach
-/// centroids on the neighbouring face and pull the translation (on-board
-/// nominal test, wreck median 5.2 cm at two voxels, 2.2 cm at one; the
-/// two-voxel floor was the regression regfine's merge brought).
+/// centroids on the neighbouring face and pull the translation.
 const WARM_POLISH_FLOOR_VOXELS: f64 = 1.0;
 
 /// The warm start's descent from `pose`: `subset` settles at the second

@@ -167,8 +167,7 @@ impl Schedule {
     /// squares on the good matches (gross outliers are beyond the gate). A
     /// gate of one voxel on soundings whose noise is half a voxel cuts the
     /// residual distribution unevenly where the beams meet slopes obliquely,
-    /// and that shifts the answer in proportion to the noise (0.026° of yaw
-    /// on a half-lines scene with 5 cm noise, 0.019° with this schedule).
+    /// and that shifts the answer in proportion to the noise.
     pub const POLISH: Schedule = Schedule {
         tolerance: 2e-3,
         final_kernel: 6.0,
@@ -180,11 +179,10 @@ impl Schedule {
     /// sigmas. The wide polish kernel still lets the tails of the residuals
     /// on the wreck's oblique faces pull the translation by a few tenths of a
     /// millimetre on full-coverage surveys; a tight kernel on the rotation
-    /// too would cost rotation on half-coverage, noisy ones (0.019° → 0.025°).
+    /// too would cost rotation on half-coverage, noisy ones.
     /// It comes to rest at a tenth of the other schedules' step: a
     /// translation-only step is cheap and half a million soundings still
-    /// resolve it (seed 3 of the Open3D scenes 0.34 → 0.25 mm at the wreck,
-    /// two or three more passes).
+    /// resolve it, in two or three more passes.
     pub const SETTLE: Schedule = Schedule {
         tolerance: 2e-4,
         final_kernel: 2.0,

@@ -15,8 +15,8 @@ thread_local! {
 /// Work split from this thread from now on leaves `cores` of the machine's
 /// cores to other threads. Niceness alone does not keep a lower-priority
 /// split from delaying a thread that needs a core now: the on-board
-/// worker's start-up and cold searches, over both cores of a 2-core
-/// payload computer, held the ping path's p99 at 83 ms.
+/// worker's start-up and cold searches, split over both cores of a 2-core
+/// payload computer, hold up the ping path.
 pub fn spare_cores(cores: usize) {
     SPARED.with(|c| c.set(cores));
 }
