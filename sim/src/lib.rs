@@ -40,6 +40,7 @@ pub mod scenario;
 pub mod score;
 pub mod sensors;
 pub mod sim;
+pub mod testscene;
 pub mod truth;
 pub mod wire;
 pub mod world;

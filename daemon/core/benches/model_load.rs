@@ -2,12 +2,12 @@
 //! PLY with colours (the target: read + prepare under 1 s), and the
 //! same points as ASCII `.xyz` for comparison.
 //!
-//! `cargo bench -p seafuse-core --bench model_load -- --warm-up-time 1 --measurement-time 3`
+//! `cargo bench -p seafuse --bench model_load -- --warm-up-time 1 --measurement-time 3`
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse_core::cloud::{self, PointCloud};
-use seafuse_core::registration::testscene::{self, SceneParams};
 use seafuse_core::registration::{Params, PreparedModel};
+use seafuse_sim::testscene::{self, SceneParams};
 use std::time::Instant;
 
 fn model_1m() -> PointCloud {

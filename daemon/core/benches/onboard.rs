@@ -5,14 +5,14 @@
 //! swaths, the last one updating. Prints the figures in one line
 //! (mean, p50, p99 and max CPU per update over at least 50 updates), then criterion's.
 //!
-//! cargo bench -p seafuse-core --bench onboard -- --warm-up-time 1 --measurement-time 3
+//! cargo bench -p seafuse --bench onboard -- --warm-up-time 1 --measurement-time 3
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse_config::OnboardConfig;
 use seafuse_core::onboard::Tracker;
-use seafuse_core::registration::testscene::{self, SceneParams};
 use seafuse_core::registration::{Params, PreparedModel};
 use seafuse_core::sounding::{Flags, Sounding, Swath, VehiclePose};
+use seafuse_sim::testscene::{self, SceneParams};
 use std::hint::black_box;
 
 fn swath(i: usize, points: &[[f64; 3]]) -> Swath {

@@ -5,7 +5,7 @@
 //! scene's surface (at zero range noise), so a step away from it is the
 //! model surface's representation, not the soundings.
 //!
-//! cargo run --release -p seafuse-core --example register_bias -- [SEED ...] [--yaw-180 SEED ...]
+//! cargo run --release -p seafuse --example register_bias -- [SEED ...] [--yaw-180 SEED ...]
 //!     [--range-noise M] [--noise-seed K ...] [--model-noise M] [--model-spacing M] [--voxel M]
 //!     [--modes centroids,raw,oracle,wide,plane,lever] [--no-register]
 //!
@@ -30,9 +30,9 @@
 
 use nalgebra::{Matrix6, Vector3, Vector6};
 use seafuse_core::registration::kdtree::Tree;
-use seafuse_core::registration::testscene::{self, Scene, SceneParams};
 use seafuse_core::registration::voxel::{VoxelGrid, voxel_of};
 use seafuse_core::registration::{self, Params, PreparedModel};
+use seafuse_sim::testscene::{self, Scene, SceneParams};
 
 const GATE_VOXELS: f64 = 2.0;
 const GROUPS: [&str; 6] = [

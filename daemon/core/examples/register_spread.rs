@@ -2,7 +2,7 @@
 //! scenes, beside what least squares predicts for it: is the spread left
 //! over the estimator's (its weighting, its model surface), or the noise's?
 //!
-//! cargo run --release -p seafuse-core --example register_spread -- [DRAWS] [SEED ...] [--yaw-180 SEED ...] [--range-noise M]
+//! cargo run --release -p seafuse --example register_spread -- [DRAWS] [SEED ...] [--yaw-180 SEED ...] [--range-noise M]
 //!
 //! Each scene is `register_scene`'s large one (the Open3D side-by-side's),
 //! redrawn with noise seeds 1..=DRAWS. Per draw it prints the error's
@@ -26,8 +26,8 @@
 //! one.
 
 use nalgebra::{Matrix3, Matrix6, Rotation3, SMatrix, Vector3, Vector6};
-use seafuse_core::registration::testscene::{self, Scene, SceneParams};
 use seafuse_core::registration::{self, Params, PreparedModel};
+use seafuse_sim::testscene::{self, Scene, SceneParams};
 
 /// The polish's gate, in fine voxels (`POLISH_FLOOR_VOXELS` in the library).
 const GATE_VOXELS: f64 = 2.0;

@@ -3,10 +3,10 @@
 //! pitch, any yaw, offset), a model of uncertain scale, and determinism.
 
 use nalgebra::{Matrix3, Rotation3, Vector3};
-use seafuse_core::registration::testscene::{self, Scene, SceneParams, Site};
 use seafuse_core::registration::{
     self, CoarseMethod, Params, PreparedModel, Proposer, Registration,
 };
+use seafuse_sim::testscene::{self, Scene, SceneParams, Site};
 
 fn test_scene(seed: u64) -> SceneParams {
     let mut p = SceneParams::small(seed);
