@@ -32,9 +32,10 @@ enum Input {
     /// Edges join the raw stream as 16-byte records from a thread of their
     /// own (the fetch blocks); the processor knows the input by its name.
     Pps(PpsSource),
-    /// Not reported in health: its counters are the recording's.
+    /// Not reported in health: its counters are the recording's. Boxed:
+    /// the reader holds its read buffer inline.
     Replay {
-        reader: LogReader,
+        reader: Box<LogReader>,
         speed: Option<f64>,
     },
 }
@@ -96,7 +97,7 @@ impl Source {
         Source {
             name: "replay".into(),
             kind: "replay".into(),
-            input: Input::Replay { reader, speed },
+            input: Input::Replay { reader: Box::new(reader), speed },
         }
     }
 
@@ -137,7 +138,7 @@ impl Source {
                 h
             }
             Input::Replay { reader, speed } => {
-                tasks.spawn(replay(reader, speed, tx, stop));
+                tasks.spawn(replay(*reader, speed, tx, stop));
                 None
             }
         })

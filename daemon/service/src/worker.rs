@@ -299,8 +299,7 @@ mod tests {
         let c = std::ffi::CString::new(model.as_os_str().as_bytes()).unwrap();
         // SAFETY: a valid NUL-terminated path; mkfifo touches no memory of ours.
         assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
-        let mut config = RegistrationConfig::default();
-        config.model = Some(model.clone());
+        let mut config = RegistrationConfig { model: Some(model.clone()), ..Default::default() };
         config.onboard.enabled = true;
         config.onboard.queue_swaths = 2;
         let worker = Worker::spawn(&config, false).unwrap();
