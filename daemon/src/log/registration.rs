@@ -163,3 +163,115 @@ impl LogWriter {
         self.write_json(FUSED_TOPIC, f.swath.time_utc_ns, &value)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::log::{LogReader, REGISTRATION_TIMING_TOPIC as TIMING};
+    use crate::onboard::TrackState;
+
+    /// An accepted refinement, a rejected acquisition (a NaN jump, as a
+    /// failed gate can leave) and a not-attempted one.
+    fn sample() -> Vec<Update> {
+        let s = 1_700_000_000_000_000_000i64;
+        let accepted = Update {
+            time_utc_ns: s + 123_456_789,
+            state: TrackState::Tracking,
+            accepted: true,
+            reason: None,
+            transform: [
+                0.9999, -0.0123, 0.0, 1.25, 0.0123, 0.9999, 0.0, -0.5, 0.0, 0.0, 1.0, 0.0625, 0.0,
+                0.0, 0.0, 1.0,
+            ],
+            covariance: (0..36)
+                .map(|k| if k % 7 == 0 { 1e-4 * (k + 1) as f64 } else { 0.0 })
+                .collect(),
+            fitness: 0.8125,
+            inlier_rmse: 0.031_25,
+            correspondences: 4321,
+            degenerate: vec!["yaw".into()],
+            soundings_in_map: 54_321,
+            overlap: 12_345,
+            seconds: 0.042,
+            kind: "refine",
+            jump_sigma: Some(1.5),
+            centre_utm: [450_000.5, 3_960_000.25, -57.125],
+            drift_mps: [0.01, -0.02, 0.0],
+            max_extrapolation_s: 10.0,
+        };
+        let rejected = Update {
+            time_utc_ns: s + 500_000_000,
+            state: TrackState::Lost,
+            accepted: false,
+            reason: Some("jump: NaN sigma from the last accepted correction (gate 5)".into()),
+            jump_sigma: Some(f64::NAN),
+            covariance: vec![f64::NAN; 36],
+            kind: "acquire",
+            degenerate: Vec::new(),
+            seconds: 1.5,
+            ..accepted.clone()
+        };
+        let none = Update {
+            time_utc_ns: s + 1_000_000_000,
+            covariance: vec![0.0; 36],
+            state: TrackState::Searching,
+            reason: Some("not attempted: 12 map soundings over the model (need 2000)".into()),
+            kind: "none",
+            jump_sigma: None,
+            seconds: 0.0,
+            ..rejected.clone()
+        };
+        vec![accepted, rejected, none]
+    }
+
+    /// Today's bytes of `/registration/correction` and `/registration/timing`,
+    /// pinned: logs already written must read back, and new ones must not change.
+    #[test]
+    fn correction_messages_keep_their_bytes() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = seafuse_config::LogConfig {
+            dir: dir.path().to_path_buf(),
+            min_free_mib: 0,
+            ..Default::default()
+        };
+        let mut w = LogWriter::create(&config, "gavia").unwrap();
+        for u in sample() {
+            w.write_registration_update(&u).unwrap();
+        }
+        w.finish().unwrap();
+        let file = std::fs::read_dir(dir.path()).unwrap().next().unwrap().unwrap().path();
+        let mut got: Vec<(String, String)> = Vec::new();
+        for m in LogReader::open(&file).unwrap() {
+            let m = m.unwrap();
+            if m.topic() == REGISTRATION_TOPIC || m.topic() == TIMING {
+                got.push((m.topic().to_string(), String::from_utf8(m.data).unwrap()));
+            }
+        }
+        let want = [
+            (
+                REGISTRATION_TOPIC,
+                r#"{"accepted":true,"centre_utm":[450000.5,3960000.25,-57.125],"correspondences":4321,"covariance":[0.0001,0.0,0.0,0.0,0.0,0.0,0.0,0.0008,0.0,0.0,0.0,0.0,0.0,0.0,0.0015,0.0,0.0,0.0,0.0,0.0,0.0,0.0022,0.0,0.0,0.0,0.0,0.0,0.0,0.0029000000000000002,0.0,0.0,0.0,0.0,0.0,0.0,0.0036000000000000003],"degenerate":["yaw"],"drift_mps":[0.01,-0.02,0.0],"fitness":0.8125,"inlier_rmse":0.03125,"jump_sigma":1.5,"kind":"refine","max_extrapolation_s":10.0,"overlap":12345,"reason":null,"soundings_in_map":54321,"state":"tracking","time_utc_ns":1700000000123456789,"transform":[0.9999,-0.0123,0.0,1.25,0.0123,0.9999,0.0,-0.5,0.0,0.0,1.0,0.0625,0.0,0.0,0.0,1.0]}"#,
+            ),
+            (
+                TIMING,
+                r#"{"accepted":true,"kind":"refine","seconds":0.042,"soundings_in_map":54321,"time_utc_ns":1700000000123456789}"#,
+            ),
+            (
+                REGISTRATION_TOPIC,
+                r#"{"accepted":false,"centre_utm":[450000.5,3960000.25,-57.125],"correspondences":4321,"covariance":[null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null,null],"degenerate":[],"drift_mps":[0.01,-0.02,0.0],"fitness":0.8125,"inlier_rmse":0.03125,"jump_sigma":null,"kind":"acquire","max_extrapolation_s":10.0,"overlap":12345,"reason":"jump: NaN sigma from the last accepted correction (gate 5)","soundings_in_map":54321,"state":"lost","time_utc_ns":1700000000500000000,"transform":[0.9999,-0.0123,0.0,1.25,0.0123,0.9999,0.0,-0.5,0.0,0.0,1.0,0.0625,0.0,0.0,0.0,1.0]}"#,
+            ),
+            (
+                TIMING,
+                r#"{"accepted":false,"kind":"acquire","seconds":1.5,"soundings_in_map":54321,"time_utc_ns":1700000000500000000}"#,
+            ),
+            (
+                REGISTRATION_TOPIC,
+                r#"{"accepted":false,"centre_utm":[450000.5,3960000.25,-57.125],"correspondences":4321,"covariance":[0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0,0.0],"degenerate":[],"drift_mps":[0.01,-0.02,0.0],"fitness":0.8125,"inlier_rmse":0.03125,"jump_sigma":null,"kind":"none","max_extrapolation_s":10.0,"overlap":12345,"reason":"not attempted: 12 map soundings over the model (need 2000)","soundings_in_map":54321,"state":"searching","time_utc_ns":1700000001000000000,"transform":[0.9999,-0.0123,0.0,1.25,0.0123,0.9999,0.0,-0.5,0.0,0.0,1.0,0.0625,0.0,0.0,0.0,1.0]}"#,
+            ),
+        ];
+        assert_eq!(got.len(), want.len());
+        for ((t, d), (wt, wd)) in got.iter().zip(want) {
+            assert_eq!((t.as_str(), d.as_str()), (wt, wd));
+        }
+    }
+}
