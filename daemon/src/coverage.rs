@@ -185,7 +185,7 @@ impl CoverageGrid {
         for s in swath.accepted() {
             let p = [s.easting, s.northing, -s.depth];
             let q = match to_model {
-                Some(m) => crate::registration::transform_point(m, p),
+                Some(m) => crate::transform::apply(m, p),
                 None => p,
             };
             self.add(q[0], q[1]);

@@ -323,7 +323,7 @@ pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
             }
         }
         // A rejected attempt may carry no transform; it is never applied.
-        _ if !accepted => transform = IDENTITY,
+        _ if !accepted => transform = crate::transform::IDENTITY,
         _ => return Err("transform: expected 16 numbers (row-major 4x4)".into()),
     }
     let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
@@ -355,9 +355,6 @@ pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
         max_extrapolation_s,
     })
 }
-
-pub const IDENTITY: [[f64; 4]; 4] =
-    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
 
 /// How far ahead of a ping its correction may look for a later update,
 /// data time: `/mbes/fused`'s fixed lag on board, and what a finished log
@@ -731,7 +728,7 @@ mod tests {
         let bad = serde_json::json!({"time_utc_ns": 1, "accepted": true, "transform": [1.0]});
         assert!(parse_correction(&bad).unwrap_err().contains("transform"));
         let rejected = serde_json::json!({"time_utc_ns": 1, "accepted": false, "transform": null});
-        assert_eq!(parse_correction(&rejected).unwrap().transform, IDENTITY);
+        assert_eq!(parse_correction(&rejected).unwrap().transform, crate::transform::IDENTITY);
         assert!(parse_correction(&serde_json::json!({})).unwrap_err().contains("time_utc_ns"));
     }
 

@@ -17,6 +17,7 @@ use crate::coverage::{CoverageParams, CoverageView, Tracker};
 use crate::modem::{self, ModemStatus};
 use crate::onboard::worker::FusedSwath;
 use crate::sounding::Swath;
+use crate::transform::{self, Mat4};
 use seafuse_config::Config;
 
 /// Topic of the modem summaries (JSON: the 48 bytes as hex, and the fields).
@@ -35,7 +36,7 @@ pub struct Onsite {
     pings: u32,
     registration: Registration,
     /// `registration.placement` inverted; none when the model is in UTM.
-    utm_to_model: Option<[[f64; 4]; 4]>,
+    utm_to_model: Option<Mat4>,
     change: Option<LiveChange>,
 }
 
@@ -113,7 +114,7 @@ impl Onsite {
 
     /// The registration's latest accepted correction (raw → model frame),
     /// for the on-board registration to feed.
-    pub fn set_correction(&mut self, raw_to_model: Option<[[f64; 4]; 4]>) {
+    pub fn set_correction(&mut self, raw_to_model: Option<Mat4>) {
         if let Some(t) = self.tracker.as_mut() {
             t.set_correction(raw_to_model);
         }
@@ -129,21 +130,19 @@ impl Onsite {
         accepted: bool,
         fitness: f64,
         inlier_rmse: f64,
-        raw_to_corrected: &[f64; 16],
+        raw_to_corrected: &Mat4,
     ) {
         self.registration.state = state;
         if accepted {
-            let t = [raw_to_corrected[3], raw_to_corrected[7], raw_to_corrected[11]];
+            let t = [raw_to_corrected[0][3], raw_to_corrected[1][3], raw_to_corrected[2][3]];
             self.registration.accepted = Some((time_utc_ns, fitness, inlier_rmse, t));
             // Later swaths count where the correction puts them.
-            let c = nalgebra::Matrix4::from_row_slice(raw_to_corrected);
+            let c = transform::to_matrix(raw_to_corrected);
             let raw_to_model = match &self.utm_to_model {
-                Some(m) => nalgebra::Matrix4::from_fn(|i, j| m[i][j]) * c,
+                Some(m) => transform::to_matrix(m) * c,
                 None => c,
             };
-            self.set_correction(Some(std::array::from_fn(|i| {
-                std::array::from_fn(|j| raw_to_model[(i, j)])
-            })));
+            self.set_correction(Some(transform::from_matrix(&raw_to_model)));
         }
     }
 
@@ -269,12 +268,11 @@ mod tests {
         let first = o.on_swath(&swath(1, 100, 0.0), true, None).unwrap();
         assert_eq!(first.registration_state, 0);
         assert_eq!(first.fitness_permille, modem::U16_UNKNOWN);
-        let mut t = [0.0; 16];
-        (t[0], t[5], t[10], t[15]) = (1.0, 1.0, 1.0, 1.0);
-        (t[3], t[7], t[11]) = (0.123, -0.045, 0.01);
+        let mut t = crate::transform::IDENTITY;
+        (t[0][3], t[1][3], t[2][3]) = (0.123, -0.045, 0.01);
         o.on_registration(150 * 1_000_000_000, 2, true, 0.81, 0.034, &t);
         // A rejected update changes the state, not the correction reported.
-        o.on_registration(155 * 1_000_000_000, 3, false, 0.1, 0.5, &[0.0; 16]);
+        o.on_registration(155 * 1_000_000_000, 3, false, 0.1, 0.5, &[[0.0; 4]; 4]);
         let m = o.on_swath(&swath(2, 170, 0.0), true, None).unwrap();
         assert_eq!(m.registration_state, 3);
         assert_eq!(m.fitness_permille, 810);
@@ -325,9 +323,8 @@ mod tests {
         // Raw soundings at x = -0.25: off the footprint until corrected.
         o.on_swath(&swath(1, 100, -0.25), true, None);
         assert_eq!(o.view().covered_fraction, 0.0);
-        let mut t = [0.0; 16];
-        (t[0], t[5], t[10], t[15]) = (1.0, 1.0, 1.0, 1.0);
-        t[3] = 0.5;
+        let mut t = crate::transform::IDENTITY;
+        t[0][3] = 0.5;
         o.on_registration(101 * 1_000_000_000, 2, true, 0.9, 0.02, &t);
         o.on_swath(&swath(2, 102, -0.25), true, None);
         assert!((o.view().covered_fraction - 0.25).abs() < 1e-12);
@@ -384,7 +381,7 @@ mod tests {
             let f = FusedSwath {
                 swath: std::sync::Arc::new(sw),
                 correction_time_utc_ns: 0,
-                correction: crate::fusion::IDENTITY,
+                correction: crate::transform::IDENTITY,
                 in_model: corrected.clone(),
                 corrected,
                 fused,

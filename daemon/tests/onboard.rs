@@ -9,10 +9,11 @@
 //! `cargo test -p seafuse --release --test onboard -- --nocapture`.
 
 use seafuse::cloud::PointCloud;
-use seafuse::onboard::tracker::{self, rows};
+use seafuse::onboard::tracker;
 use seafuse::onboard::{FixedLag, LaggedCorrection, TrackState, Tracker, Update};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
+use seafuse::transform;
 use seafuse_config::OnboardConfig;
 use seafuse_sim::world::Surface;
 use seafuse_sim::{Outlier, PingTruth, Scenario, Simulation};
@@ -149,7 +150,8 @@ fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
     let params = Params::default();
     let model = PreparedModel::new(&run.model, &params).unwrap();
     let prior = placement.then(|| {
-        seafuse_config::ModelPlacement::from_matrix(rows(&run.placement)).world_to_model()
+        seafuse_config::ModelPlacement::from_matrix(transform::from_flat(&run.placement))
+            .world_to_model()
     });
     let params = Params { prior, ..params };
     Tracker::new(model, params, config)
@@ -224,9 +226,9 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
                     u.correspondences,
                     u.overlap,
                     u.jump_sigma.map(|x| (x * 10.0).round() / 10.0),
-                    u.transform[3],
-                    u.transform[7],
-                    u.transform[11],
+                    u.transform[0][3],
+                    u.transform[1][3],
+                    u.transform[2][3],
                     err[0],
                     err[1],
                     err[2],
@@ -268,7 +270,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
 fn centre_error(run: &Run, u: &Update) -> [f64; 3] {
     let d = run.sim.drift_utm(u.time_utc_ns);
     let c = u.centre_utm;
-    let at = tracker::transform(&rows(&u.transform), [c[0] + d[0], c[1] + d[1], c[2]]);
+    let at = transform::apply(&u.transform, [c[0] + d[0], c[1] + d[1], c[2]]);
     std::array::from_fn(|k| at[k] - c[k])
 }
 
@@ -418,12 +420,12 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
         {
             let (Some(t), true) = (t, *w) else { continue };
             let r = [s.easting, s.northing, -s.depth];
-            e.corrected.push(dist(tracker::transform(c, r), *t));
+            e.corrected.push(dist(transform::apply(c, r), *t));
             e.raw.push(dist(r, *t));
-            e.navigation.push(dist(tracker::transform(c, *n), *t));
-            e.own.push(dist(tracker::transform(c, *d), *t));
-            e.offline.push(dist(tracker::transform(o, *d), *t));
-            let at = tracker::transform(l, *d);
+            e.navigation.push(dist(transform::apply(c, *n), *t));
+            e.own.push(dist(transform::apply(c, *d), *t));
+            e.offline.push(dist(transform::apply(o, *d), *t));
+            let at = transform::apply(l, *d);
             e.lagged.push(dist(at, *t));
             let lever: [f64; 3] = std::array::from_fn(|k| t[k] - centre[k]);
             let turned: [f64; 3] = std::array::from_fn(|i| {
@@ -437,7 +439,7 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
                 rotation: dist(turned, [0.0; 3]),
             });
             e.lag_differs += usize::from(l != o);
-            e.lagged_two.push(dist(tracker::transform(l2, *d), *t));
+            e.lagged_two.push(dist(transform::apply(l2, *d), *t));
             e.age.push(age);
             e.floor.push(dist(r, *n));
             e.white.push(dist(*n, *d));
@@ -598,7 +600,7 @@ fn own_errors_between(run: &Run, tr: &Track, from: f64, until: f64) -> Vec<f64> 
         let (Some(c), true) = (c, t >= from && t < until) else { continue };
         for ((tt, w), d) in p.truth.iter().zip(&p.on_wreck).zip(&p.drifted) {
             if let (Some(tt), true) = (tt, *w) {
-                own.push(dist(tracker::transform(c, *d), *tt));
+                own.push(dist(transform::apply(c, *d), *tt));
             }
         }
     }
@@ -708,9 +710,9 @@ fn a_flat_seabed_gets_no_lateral_correction() {
             "{:?}",
             u.degenerate
         );
-        let c = rows(&u.transform);
+        let c = u.transform;
         let p = u.centre_utm;
-        let d = tracker::transform(&c, p);
+        let d = transform::apply(&c, p);
         assert!((d[0] - p[0]).abs() < 0.02 && (d[1] - p[1]).abs() < 0.02, "lateral {d:?} vs {p:?}");
         assert!((d[2] - p[2] - 0.25).abs() < 0.05, "depth corrected: {}", d[2] - p[2]);
     }
@@ -784,7 +786,7 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
         let accepted: Vec<&Update> = tr.updates.iter().filter(|u| u.accepted).collect();
         let in_force = |u: &Update, at: i64| {
             let dt = t.extrapolation_s(at - u.time_utc_ns);
-            tracker::carried_forward(&rows(&u.transform), &u.drift_mps, dt)
+            tracker::carried_forward(&u.transform, &u.drift_mps, dt)
         };
         let mut worse = 0;
         for (k, pair) in accepted.windows(2).enumerate() {
@@ -801,8 +803,8 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
                 let (ca, cb) = (in_force(a, p.swath.time_utc_ns), in_force(b, p.swath.time_utc_ns));
                 for ((tt, w), n) in p.truth.iter().zip(&p.on_wreck).zip(&p.nav_only) {
                     let (Some(tt), true) = (tt, *w) else { continue };
-                    ea.push(dist(tracker::transform(&ca, *n), *tt));
-                    eb.push(dist(tracker::transform(&cb, *n), *tt));
+                    ea.push(dist(transform::apply(&ca, *n), *tt));
+                    eb.push(dist(transform::apply(&cb, *n), *tt));
                 }
             }
             if ea.len() < 50 {

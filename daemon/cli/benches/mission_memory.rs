@@ -237,10 +237,7 @@ impl Counts {
                 // What the correction does at the wreck, beside what it should undo.
                 let shift = {
                     let w = u.centre_utm;
-                    let p = seafuse::onboard::tracker::transform(
-                        &seafuse::onboard::tracker::rows(&u.transform),
-                        w,
-                    );
+                    let p = seafuse::transform::apply(&u.transform, w);
                     [p[0] - w[0], p[1] - w[1]]
                 };
                 let d = drift(u.time_utc_ns);
@@ -286,9 +283,9 @@ impl Counts {
 /// update's time, corrected, against the truth. For a rejected update it
 /// scores the candidate.
 fn own_error(u: &seafuse::onboard::tracker::Update, drift: &dyn Fn(i64) -> [f64; 2]) -> f64 {
-    let c = seafuse::onboard::tracker::rows(&u.transform);
+    let c = u.transform;
     let w = u.centre_utm;
     let [de, dn] = drift(u.time_utc_ns);
-    let p = seafuse::onboard::tracker::transform(&c, [w[0] + de, w[1] + dn, w[2]]);
+    let p = seafuse::transform::apply(&c, [w[0] + de, w[1] + dn, w[2]]);
     ((p[0] - w[0]).powi(2) + (p[1] - w[1]).powi(2) + (p[2] - w[2]).powi(2)).sqrt()
 }

@@ -246,7 +246,11 @@ pub fn load_model(args: &ModelArgs, survey: &Survey) -> anyhow::Result<Option<Mo
         let by = format!("placed by registration.placement of {}", args.config.display());
         (m, by, None)
     } else if looks_georeferenced(&cloud) {
-        (fusion::IDENTITY, "georeferenced (UTM coordinates in the file)".to_string(), None)
+        (
+            seafuse::transform::IDENTITY,
+            "georeferenced (UTM coordinates in the file)".to_string(),
+            None,
+        )
     } else {
         let accepted = soundings_cloud(&survey.swaths, true);
         let reg = register_clouds(&cloud, &accepted)

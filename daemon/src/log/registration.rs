@@ -20,6 +20,7 @@ use super::encode::{PackedField, Time, base64_encode, utm_frame};
 use super::writer::{LogError, LogWriter};
 use crate::onboard::Update;
 use crate::onboard::worker::FusedSwath;
+use crate::transform::Mat4;
 use serde::Serialize;
 
 pub const REGISTRATION_TOPIC: &str = "/registration/correction";
@@ -78,7 +79,8 @@ struct FusedHeader {
     time_utc_ns: i64,
     utm_zone: i8,
     correction_time_utc_ns: i64,
-    correction: [f64; 16],
+    #[serde(serialize_with = "crate::transform::flat::serialize")]
+    correction: Mat4,
 }
 
 #[derive(Serialize)]
@@ -155,7 +157,7 @@ impl LogWriter {
                 time_utc_ns: f.swath.time_utc_ns,
                 utm_zone: f.swath.utm_zone,
                 correction_time_utc_ns: f.correction_time_utc_ns,
-                correction: std::array::from_fn(|k| f.correction[k / 4][k % 4]),
+                correction: f.correction,
             },
         };
         let value = serde_json::to_value(&msg)
@@ -180,8 +182,10 @@ mod tests {
             accepted: true,
             reason: None,
             transform: [
-                0.9999, -0.0123, 0.0, 1.25, 0.0123, 0.9999, 0.0, -0.5, 0.0, 0.0, 1.0, 0.0625, 0.0,
-                0.0, 0.0, 1.0,
+                [0.9999, -0.0123, 0.0, 1.25],
+                [0.0123, 0.9999, 0.0, -0.5],
+                [0.0, 0.0, 1.0, 0.0625],
+                [0.0, 0.0, 0.0, 1.0],
             ],
             covariance: (0..36)
                 .map(|k| if k % 7 == 0 { 1e-4 * (k + 1) as f64 } else { 0.0 })

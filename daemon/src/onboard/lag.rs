@@ -30,9 +30,10 @@
 //! corrections as the live run, bit for bit. Feed it as the worker does:
 //! the update a swath triggers (its time is the swath's) before the swath.
 
-use super::tracker::{self, Mat4, TrackState, Update};
+use super::tracker::{TrackState, Update};
 use crate::fusion::{Held, LookAhead};
 use crate::sounding::Swath;
+use crate::transform::Mat4;
 use std::collections::VecDeque;
 use std::sync::Arc;
 
@@ -122,7 +123,7 @@ impl FixedLag {
         }
         let held = Held {
             time_utc_ns: u.time_utc_ns,
-            transform: tracker::rows(&u.transform),
+            transform: u.transform,
             drift_mps: u.drift_mps,
             max_extrapolation_s: u.max_extrapolation_s,
             after_loss: std::mem::take(&mut self.lost),
@@ -221,11 +222,8 @@ mod tests {
 
     /// An update shifting easting by `east` m, with a drift rate.
     fn update(time_utc_ns: i64, east: f64, drift: f64, accepted: bool) -> Update {
-        let mut transform = [0.0; 16];
-        for k in 0..4 {
-            transform[k * 5] = 1.0;
-        }
-        transform[3] = east;
+        let mut transform = crate::transform::IDENTITY;
+        transform[0][3] = east;
         Update {
             time_utc_ns,
             state: TrackState::Tracking,
@@ -499,8 +497,9 @@ mod tests {
             assert_eq!(out.len(), 1, "released at once");
             let c = out[0].correction.unwrap();
             let u = causal.unwrap();
-            let dt = tracker::extrapolation_s(t - u.time_utc_ns, u.max_extrapolation_s);
-            let want = tracker::carried_forward(&tracker::rows(&u.transform), &u.drift_mps, dt);
+            let dt =
+                crate::onboard::tracker::extrapolation_s(t - u.time_utc_ns, u.max_extrapolation_s);
+            let want = crate::onboard::tracker::carried_forward(&u.transform, &u.drift_mps, dt);
             assert_eq!(c.correction, want);
             assert_eq!((c.earlier_utc_ns, c.later_utc_ns), (u.time_utc_ns, None));
         }

@@ -21,7 +21,7 @@ pub mod worker;
 
 pub use lag::{FixedLag, LaggedCorrection, Released};
 pub use map::VoxelMap;
-pub use tracker::{Mat4, TrackState, Tracker, TrackerCounts, Update};
+pub use tracker::{TrackState, Tracker, TrackerCounts, Update};
 
 /// The state as the modem summary codes it (0 is "no registration").
 pub fn modem_code(state: TrackState) -> u8 {

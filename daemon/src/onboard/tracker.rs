@@ -30,15 +30,12 @@ use super::map::VoxelMap;
 use crate::cloud::PointCloud;
 use crate::registration::{self, Params, PreparedModel, RegistrationError};
 use crate::sounding::Swath;
+use crate::transform::{
+    Mat4, apply_matrix as apply, from_matrix, inverse_or_identity as inverse, to_matrix,
+};
 use nalgebra::{Matrix3, Matrix4, Matrix6, Rotation3, SymmetricEigen, Vector3, Vector6};
 use seafuse_config::OnboardConfig;
 use serde::Serialize;
-
-/// Row-major 4×4.
-pub type Mat4 = [[f64; 4]; 4];
-
-pub const IDENTITY: Mat4 =
-    [[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0], [0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]];
 
 /// The contract's axis names, in covariance order.
 pub const AXES: [&str; 6] = ["x", "y", "z", "roll", "pitch", "yaw"];
@@ -71,9 +68,11 @@ pub struct Update {
     pub accepted: bool,
     /// Why it was rejected or not attempted (`None` when accepted).
     pub reason: Option<String>,
-    /// Row-major 4×4: raw → corrected. The applied correction when
-    /// accepted; the candidate when rejected; the held one when not attempted.
-    pub transform: [f64; 16],
+    /// Raw → corrected, written flat (16 numbers, row by row). The applied
+    /// correction when accepted; the candidate when rejected; the held one
+    /// when not attempted.
+    #[serde(serialize_with = "crate::transform::flat::serialize")]
+    pub transform: Mat4,
     /// Row-major 6×6, order tx ty tz rx ry rz (metres, radians; rotations
     /// about `centre_utm`).
     pub covariance: Vec<f64>,
@@ -226,7 +225,7 @@ impl Tracker {
     /// the tracker's quality gate, which judges every answer itself.
     pub fn new(model: PreparedModel, params: Params, config: OnboardConfig) -> Self {
         let params = Params { min_fitness: params.min_fitness.min(config.min_fitness), ..params };
-        let placement = params.prior.map(|m| inverse(&Matrix4::from_fn(|i, j| m[i][j])));
+        let placement = params.prior.map(|m| inverse(&to_matrix(&m)));
         let centre = placement.map(|p| apply(&p, &Vector3::from(model.origin)));
         let map = VoxelMap::new(
             config.map_voxel_m,
@@ -273,7 +272,7 @@ impl Tracker {
     }
 
     pub fn placement(&self) -> Option<Mat4> {
-        self.placement.as_ref().map(to_rows)
+        self.placement.as_ref().map(from_matrix)
     }
 
     pub fn last_update(&self) -> Option<&Update> {
@@ -282,7 +281,7 @@ impl Tracker {
 
     /// The correction in force (the latest accepted), with its time.
     pub fn correction(&self) -> Option<(i64, Mat4)> {
-        self.last.as_ref().map(|a| (a.time_ns, to_rows(&a.correction)))
+        self.last.as_ref().map(|a| (a.time_ns, from_matrix(&a.correction)))
     }
 
     /// The correction for a sounding pinged at `time_utc_ns`: the latest
@@ -291,7 +290,7 @@ impl Tracker {
     pub fn correction_at(&self, time_utc_ns: i64) -> Option<Mat4> {
         let a = self.last.as_ref()?;
         let dt = self.extrapolation_s(time_utc_ns.saturating_sub(a.time_ns));
-        Some(carried_forward(&to_rows(&a.correction), &a.rate.into(), dt))
+        Some(carried_forward(&from_matrix(&a.correction), &a.rate.into(), dt))
     }
 
     /// Seconds the held correction is carried forward: never backwards, and
@@ -481,8 +480,8 @@ impl Tracker {
 
     fn base_update(&self, now: i64, overlap: usize) -> Update {
         let (transform, covariance) = match &self.last {
-            Some(a) => (flat16(&a.correction), flat36(&a.covariance)),
-            None => (flat16(&Matrix4::identity()), vec![0.0; 36]),
+            Some(a) => (from_matrix(&a.correction), flat36(&a.covariance)),
+            None => (from_matrix(&Matrix4::identity()), vec![0.0; 36]),
         };
         Update {
             time_utc_ns: now,
@@ -537,7 +536,7 @@ impl Tracker {
     fn register(&mut self, at: &Attempt, trusted: bool) -> Result<Candidate, RegistrationError> {
         let (cloud, predicted, rate, now) = (at.cloud, &at.predicted, &at.rate, at.now);
         let to_corrected = |reg: &registration::Registration, placement: &Option<Matrix4<f64>>| {
-            let t = Matrix4::from_fn(|i, j| reg.transform[i][j]);
+            let t = to_matrix(&reg.transform);
             match placement {
                 Some(p) => p * t,
                 None => Matrix4::identity(),
@@ -556,7 +555,7 @@ impl Tracker {
                 .map(|c| self.as_judged(c, at));
         }
         if let Some(p) = &self.placement {
-            let initial = to_rows(&(inverse(p) * predicted));
+            let initial = from_matrix(&(inverse(p) * predicted));
             let warm = registration::refine(&self.model, cloud, &initial, &self.params);
             match warm {
                 Ok(reg) => {
@@ -582,7 +581,7 @@ impl Tracker {
         let reg = registration::register(&self.model, cloud, &self.params)?;
         if self.placement.is_none() {
             // Anchor: the model sits where the navigation put it at this moment.
-            let t = Matrix4::from_fn(|i, j| reg.transform[i][j]);
+            let t = to_matrix(&reg.transform);
             let p = inverse(&t);
             self.centre = Some(apply(&p, &Vector3::from(self.model.origin)));
             self.placement = Some(p);
@@ -615,9 +614,7 @@ impl Tracker {
         rate: &Vector3<f64>,
         now: i64,
     ) -> Result<Candidate, RegistrationError> {
-        let to_utm = |reg: &registration::Registration| {
-            placement * Matrix4::from_fn(|i, j| reg.transform[i][j])
-        };
+        let to_utm = |reg: &registration::Registration| placement * to_matrix(&reg.transform);
         let corrected = |reg: &registration::Registration, kind: &'static str| {
             let correction = to_utm(reg);
             let metrics = self.metrics_under(placement, &correction, rate, now, &reg.metrics);
@@ -631,7 +628,7 @@ impl Tracker {
             }
         };
         let refine_from = |start: &Matrix4<f64>| {
-            let initial = to_rows(&(inverse(placement) * start));
+            let initial = from_matrix(&(inverse(placement) * start));
             registration::refine(&self.model, cloud, &initial, &self.params)
         };
         let centre = self.centre.unwrap_or_else(|| Vector3::from(cloud.centre()));
@@ -762,7 +759,7 @@ impl Tracker {
         let m = &c.metrics;
         let mut u = Update {
             kind: c.kind,
-            transform: flat16(&c.correction),
+            transform: from_matrix(&c.correction),
             fitness: m.fitness,
             inlier_rmse: m.inlier_rmse,
             correspondences: m.correspondences,
@@ -842,7 +839,7 @@ impl Tracker {
         let free = Matrix6::identity() - proj;
         let covariance = Matrix6::from_fn(|i, j| post[(i, j)]) + free * held * free;
         u.covariance = flat36(&covariance);
-        u.transform = flat16(&applied);
+        u.transform = from_matrix(&applied);
         if gated {
             u.jump_sigma = Some(sigma);
             if sigma.is_nan() || sigma > self.config.jump_gate_sigma {
@@ -1355,22 +1352,6 @@ fn exp_about(v: &Vector6<f64>, scale: f64, centre: &Vector3<f64>) -> Matrix4<f64
     m
 }
 
-fn inverse(m: &Matrix4<f64>) -> Matrix4<f64> {
-    m.try_inverse().unwrap_or_else(Matrix4::identity)
-}
-
-fn apply(m: &Matrix4<f64>, p: &Vector3<f64>) -> Vector3<f64> {
-    (m * p.push(1.0)).xyz()
-}
-
-fn to_rows(m: &Matrix4<f64>) -> Mat4 {
-    std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
-}
-
-fn flat16(m: &Matrix4<f64>) -> [f64; 16] {
-    std::array::from_fn(|k| m[(k / 4, k % 4)])
-}
-
 fn flat36(m: &Matrix6<f64>) -> Vec<f64> {
     (0..36).map(|k| m[(k / 6, k % 6)]).collect()
 }
@@ -1389,16 +1370,6 @@ pub fn carried_forward(correction: &Mat4, drift_mps: &[f64; 3], dt: f64) -> Mat4
         row[3] += v * dt;
     }
     m
-}
-
-/// Applies a row-major 4×4 to a point.
-pub fn transform(m: &Mat4, p: [f64; 3]) -> [f64; 3] {
-    registration::transform_point(m, p)
-}
-
-/// Row-major 16 → 4×4.
-pub fn rows(m: &[f64; 16]) -> Mat4 {
-    std::array::from_fn(|i| std::array::from_fn(|j| m[i * 4 + j]))
 }
 
 #[cfg(test)]

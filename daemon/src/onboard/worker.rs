@@ -16,11 +16,12 @@
 //! are dropped once the queue is full (live).
 
 use super::lag::{FixedLag, Released};
-use super::tracker::{Mat4, Tracker, TrackerCounts, Update};
+use super::tracker::{Tracker, TrackerCounts, Update};
 use crate::cloud::read_cloud;
 use crate::fusion::{Fused, FusionModel, FusionParams};
 use crate::registration::{Params, PreparedModel};
 use crate::sounding::Swath;
+use crate::transform::Mat4;
 use seafuse_config::RegistrationConfig;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
@@ -224,7 +225,7 @@ fn run(
             // A placement is a validated rigid (or scaled) transform or the
             // tracker's own anchor, so it is never singular.
             frame = placement
-                .map(|p| (p, crate::transform::inverse(&p).unwrap_or(crate::fusion::IDENTITY)));
+                .map(|p| (p, crate::transform::inverse(&p).unwrap_or(crate::transform::IDENTITY)));
         }
         lag.push_swath(swath);
         if send(lag.ready(), &frame).is_err() {
@@ -273,9 +274,9 @@ pub fn fuse(
     let mut fused = Vec::with_capacity(swath.soundings.len());
     let mut in_model = Vec::with_capacity(swath.soundings.len());
     for s in &swath.soundings {
-        let c = super::tracker::transform(&correction, [s.easting, s.northing, -s.depth]);
+        let c = crate::transform::apply(&correction, [s.easting, s.northing, -s.depth]);
         corrected.push(c);
-        let m = super::tracker::transform(to_model, c);
+        let m = crate::transform::apply(to_model, c);
         in_model.push(m);
         fused.push(fusion.fuse(m));
     }
@@ -316,14 +317,14 @@ pub fn health(worker: Option<&Worker>) -> crate::health::RegistrationHealth {
         last_correction: s.correction.map(|(_, m)| {
             // At the model centre when known: translation there and yaw.
             let c = last.map_or([0.0; 3], |u| u.centre_utm);
-            let d = super::tracker::transform(&m, c);
+            let d = crate::transform::apply(&m, c);
             [d[0] - c[0], d[1] - c[1], c[2] - d[2], m[1][0].atan2(m[0][0]).to_degrees()]
         }),
         fitness: last.map(|u| u.fitness),
         inlier_rmse: last.map(|u| u.inlier_rmse),
         correspondences: last.map(|u| u.correspondences as u64),
         degenerate: last.map(|u| u.degenerate.clone()).unwrap_or_default(),
-        last_transform: s.correction.map(|(_, m)| std::array::from_fn(|k| m[k / 4][k % 4])),
+        last_transform: s.correction.map(|(_, m)| crate::transform::to_flat(&m)),
         last_correction_age_s: match (s.correction, s.newest_swath_ns) {
             (Some((t, _)), Some(n)) => Some((n - t) as f64 * 1e-9),
             _ => None,

@@ -1102,10 +1102,9 @@ pub fn refine(
     finish(model, &sound, fine, Vec::new(), (CoarseMethod::Auto, f64::NAN), seconds, params)
 }
 
-/// Applies a 4×4 row-major transform to an absolute point.
-pub fn transform_point(m: &[[f64; 4]; 4], p: [f64; 3]) -> [f64; 3] {
-    [0, 1, 2].map(|i| m[i][0] * p[0] + m[i][1] * p[1] + m[i][2] * p[2] + m[i][3])
-}
+/// Applies a 4×4 row-major transform to an absolute point (the one rule,
+/// [`crate::transform::apply`]).
+pub use crate::transform::apply as transform_point;
 
 /// Rotation angle (degrees) between the rotation parts of two transforms.
 pub fn rotation_error_deg(a: &[[f64; 4]; 4], b: &[[f64; 4]; 4]) -> f64 {
