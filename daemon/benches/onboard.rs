@@ -8,7 +8,7 @@
 //! cargo bench -p seafuse --bench onboard -- --warm-up-time 1 --measurement-time 3
 
 use criterion::{Criterion, criterion_group, criterion_main};
-use seafuse::onboard::Tracker;
+use seafuse::onboard::{Tracker, UpdateKind};
 use seafuse::registration::testscene::{self, SceneParams};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
@@ -96,7 +96,7 @@ fn update(c: &mut Criterion) {
         let t0 = thread_cpu_seconds();
         let u = black_box(next(&mut tracker));
         let dt = thread_cpu_seconds() - t0;
-        if let Some(u) = u.filter(|u| u.kind != "none") {
+        if let Some(u) = u.filter(|u| u.kind != UpdateKind::None) {
             cpu_ms.push(dt * 1e3);
             accepted += usize::from(u.accepted);
             overlap += u.overlap;

@@ -10,7 +10,7 @@
 
 use seafuse::cloud::PointCloud;
 use seafuse::onboard::tracker;
-use seafuse::onboard::{FixedLag, LaggedCorrection, TrackState, Tracker, Update};
+use seafuse::onboard::{FixedLag, LaggedCorrection, TrackState, Tracker, Update, UpdateKind};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
 use seafuse::transform;
@@ -208,7 +208,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         assert_eq!(now.len(), 1);
         assert_eq!(now[0].map(|c| c.correction), held);
         if let Some(u) = update {
-            if u.kind != "none" {
+            if u.kind != UpdateKind::None {
                 let d = run.sim.drift_utm(u.time_utc_ns);
                 let d1 = run.sim.drift_utm(u.time_utc_ns + 100_000_000);
                 let err = centre_error(run, &u);
@@ -240,7 +240,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
                     u.seconds
                 );
             }
-            if std::env::var_os("ONBOARD_ALL_UPDATES").is_some() && u.kind == "none" {
+            if std::env::var_os("ONBOARD_ALL_UPDATES").is_some() && u.kind == UpdateKind::None {
                 eprintln!(
                     "  {:7.2} s {} none {:?}",
                     secs(run, u.time_utc_ns),
@@ -454,7 +454,7 @@ fn within(v: &[f64], d: f64) -> f64 {
 
 fn summary(name: &str, run: &Run, tr: &Track) {
     let accepted = tr.updates.iter().filter(|u| u.accepted).count();
-    let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
+    let attempts = tr.updates.iter().filter(|u| u.kind != UpdateKind::None).count();
     let mut e = wreck_errors(run, tr);
     println!(
         "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m); correction error with nav noise median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; the correction's own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
@@ -567,12 +567,12 @@ fn a_trusted_prediction_refines_on_fewer_soundings_than_a_search_needs() {
     // No search on fewer, before the first correction or after a loss:
     // back over the model after the loss, the untrusted prediction waits
     // for `search` even with more than a refinement would need.
-    for u in tr.updates.iter().filter(|u| u.kind == "acquire") {
+    for u in tr.updates.iter().filter(|u| u.kind == UpdateKind::Acquire) {
         assert!(u.overlap >= search, "searched on {} soundings", u.overlap);
     }
     assert!(
         tr.updates.iter().any(|u| u.state.name() == "lost"
-            && u.kind == "none"
+            && u.kind == UpdateKind::None
             && (gate..search).contains(&u.overlap)),
         "a search after the loss did not wait for {search} soundings"
     );
@@ -580,7 +580,7 @@ fn a_trusted_prediction_refines_on_fewer_soundings_than_a_search_needs() {
         tr.updates.iter().filter(|u| u.accepted && u.overlap < search).collect();
     assert!(!few.is_empty(), "no refinement on fewer than {search} soundings");
     for u in &few {
-        assert_eq!(u.kind, "refine");
+        assert_eq!(u.kind, UpdateKind::Refine);
         let err = dist(centre_error(&run, u), [0.0; 3]);
         println!(
             "{:.2} s: {} soundings over the model, error {err:.4} m",
@@ -685,7 +685,7 @@ fn pings_slower_than_the_update_rate_still_acquire() {
     let mut t = tracker_for(&run, true, config);
     let updates: Vec<Update> =
         run.pings.iter().step_by(5).filter_map(|p| t.push(&p.swath)).collect();
-    let attempted = updates.iter().filter(|u| u.kind != "none").count();
+    let attempted = updates.iter().filter(|u| u.kind != UpdateKind::None).count();
     println!("pings 0.25 s apart: {attempted} attempts, {:?}", t.counts());
     assert!(attempted >= 2, "{:?}", t.counts());
     assert!(t.counts().accepted >= 1, "never acquired: {:?}", t.counts());
@@ -735,7 +735,7 @@ fn a_model_of_another_site_never_acquires() {
     let wrong = Run { model, placement: std::array::from_fn(|k| m[k / 4][k % 4]), ..run };
     let mut t = tracker_for(&wrong, true, quick());
     let tr = track(&wrong, &mut t);
-    let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
+    let attempts = tr.updates.iter().filter(|u| u.kind != UpdateKind::None).count();
     assert!(attempts > 0, "the model's footprint is under the survey");
     assert!(tr.updates.iter().all(|u| !u.accepted));
     assert_eq!(t.state(), TrackState::Searching);

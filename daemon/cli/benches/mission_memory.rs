@@ -245,7 +245,7 @@ impl Counts {
                     self.own_since_row.push(own);
                     self.own_all.push(own);
                 }
-                if self.print_updates && u.kind != "none" {
+                if self.print_updates && u.kind != seafuse::onboard::UpdateKind::None {
                     eprintln!(
                         "update {:.1} min {} {} accepted={} fitness={:.3} inlier_rmse={:.4} m correspondences={} overlap={} jump_sigma={:?} own_error={:.3} m shift=[{:.3} {:.3}] drift=[{:.3} {:.3}] vehicle_from_centre=[{:.1} {:.1}] degenerate={:?} {}",
                         (u.time_utc_ns - self.start_ns) as f64 / 60e9,
@@ -282,7 +282,7 @@ impl Counts {
 /// placed where it truly is): the truth moved by the INS drift alone at the
 /// update's time, corrected, against the truth. For a rejected update it
 /// scores the candidate.
-fn own_error(u: &seafuse::onboard::tracker::Update, drift: &dyn Fn(i64) -> [f64; 2]) -> f64 {
+fn own_error(u: &seafuse::onboard::Update, drift: &dyn Fn(i64) -> [f64; 2]) -> f64 {
     let c = u.transform;
     let w = u.centre_utm;
     let [de, dn] = drift(u.time_utc_ns);

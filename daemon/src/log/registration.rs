@@ -18,8 +18,8 @@
 
 use super::encode::{PackedField, Time, base64_encode, utm_frame};
 use super::writer::{LogError, LogWriter};
-use crate::onboard::Update;
 use crate::onboard::worker::FusedSwath;
+use crate::onboard::{Update, UpdateKind};
 use crate::transform::Mat4;
 use serde::Serialize;
 
@@ -123,7 +123,7 @@ impl LogWriter {
             o.remove("seconds");
         }
         self.write_json(REGISTRATION_TOPIC, u.time_utc_ns, &value)?;
-        if u.kind == "none" {
+        if u.kind == UpdateKind::None {
             return Ok(());
         }
         let timing = serde_json::json!({
@@ -197,7 +197,7 @@ mod tests {
             soundings_in_map: 54_321,
             overlap: 12_345,
             seconds: 0.042,
-            kind: "refine",
+            kind: UpdateKind::Refine,
             jump_sigma: Some(1.5),
             centre_utm: [450_000.5, 3_960_000.25, -57.125],
             drift_mps: [0.01, -0.02, 0.0],
@@ -210,7 +210,7 @@ mod tests {
             reason: Some("jump: NaN sigma from the last accepted correction (gate 5)".into()),
             jump_sigma: Some(f64::NAN),
             covariance: vec![f64::NAN; 36],
-            kind: "acquire",
+            kind: UpdateKind::Acquire,
             degenerate: Vec::new(),
             seconds: 1.5,
             ..accepted.clone()
@@ -220,7 +220,7 @@ mod tests {
             covariance: vec![0.0; 36],
             state: TrackState::Searching,
             reason: Some("not attempted: 12 map soundings over the model (need 2000)".into()),
-            kind: "none",
+            kind: UpdateKind::None,
             jump_sigma: None,
             seconds: 0.0,
             ..rejected.clone()

@@ -30,7 +30,7 @@
 //! corrections as the live run, bit for bit. Feed it as the worker does:
 //! the update a swath triggers (its time is the swath's) before the swath.
 
-use super::tracker::{TrackState, Update};
+use super::update::{TrackState, Update};
 use crate::fusion::{Held, LookAhead};
 use crate::sounding::Swath;
 use crate::transform::Mat4;
@@ -238,7 +238,7 @@ mod tests {
             soundings_in_map: 0,
             overlap: 0,
             seconds: 0.0,
-            kind: "refine",
+            kind: crate::onboard::UpdateKind::Refine,
             jump_sigma: None,
             centre_utm: [0.0; 3],
             drift_mps: [drift, 0.0, 0.0],

@@ -3,7 +3,11 @@
 //!
 //! - [`map`]: the bounded voxel map of recent accepted soundings;
 //! - [`tracker`]: the pure state machine (`searching`, `tracking`, `lost`),
-//!   its gates, covariance and degeneracy handling, driven by data time;
+//!   driven by data time, with its gates, covariance and degeneracy
+//!   handling (`gate`), the drift fit (`drift`) and the scoring of an
+//!   answer on the soundings it puts over the model (`score`);
+//! - [`update`]: what the tracker says at each attempt, the
+//!   `/registration/correction` message;
 //! - [`lag`]: the fixed lag `/mbes/fused` waits, to take an update from
 //!   seconds after a ping carried back to it (a fixed-lag smoother);
 //! - [`worker`]: the service's thread around the tracker, which also fuses
@@ -14,14 +18,19 @@
 //! `seconds`, is logged apart (`/registration/timing`), so the
 //! registration topics of two replays are identical.
 
+mod drift;
+mod gate;
 pub mod lag;
 pub mod map;
+mod score;
 pub mod tracker;
+pub mod update;
 pub mod worker;
 
 pub use lag::{FixedLag, LaggedCorrection, Released};
 pub use map::VoxelMap;
-pub use tracker::{TrackState, Tracker, TrackerCounts, Update};
+pub use tracker::Tracker;
+pub use update::{TrackState, TrackerCounts, Update, UpdateKind};
 
 /// The state as the modem summary codes it (0 is "no registration").
 pub fn modem_code(state: TrackState) -> u8 {

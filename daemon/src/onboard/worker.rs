@@ -16,7 +16,8 @@
 //! are dropped once the queue is full (live).
 
 use super::lag::{FixedLag, Released};
-use super::tracker::{Tracker, TrackerCounts, Update};
+use super::tracker::Tracker;
+use super::update::{TrackerCounts, Update};
 use crate::cloud::read_cloud;
 use crate::fusion::{Fused, FusionModel, FusionParams};
 use crate::registration::{Params, PreparedModel};
