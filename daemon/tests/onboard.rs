@@ -9,7 +9,7 @@
 //! `cargo test -p seafuse --release --test onboard -- --nocapture`.
 
 use seafuse::cloud::PointCloud;
-use seafuse::onboard::tracker;
+use seafuse::onboard::timeline;
 use seafuse::onboard::{FixedLag, LaggedCorrection, TrackState, Tracker, Update, UpdateKind};
 use seafuse::registration::{Params, PreparedModel};
 use seafuse::sounding::{Flags, Sounding, Swath, VehiclePose};
@@ -164,7 +164,7 @@ struct Track {
     updates: Vec<Update>,
     in_force: Vec<Option<[[f64; 4]; 4]>>,
     /// What a finished log gives each ping, looking ahead
-    /// (`fusion::CorrectionTrack::smoothed_at`, as export and report do).
+    /// (`timeline::CorrectionTrack::smoothed_at`, as export and report do).
     offline: Vec<Option<[[f64; 4]; 4]>>,
     /// What the fixed-lag `/mbes/fused` gives each ping (`onboard::FixedLag`
     /// at the service's default `fused_lag_s` and `fused_return_wait_s`, fed
@@ -256,11 +256,11 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
     assert_eq!(lagged.len(), run.pings.len());
     lagged_two.extend(lag_two.finish().into_iter().map(|r| r.correction.map(|c| c.correction)));
     // Through the logged form, as `seafuse export` reads it.
-    let logged: Vec<seafuse::fusion::Correction> = updates
+    let logged: Vec<timeline::Correction> = updates
         .iter()
-        .map(|u| seafuse::fusion::parse_correction(&serde_json::to_value(u).unwrap()).unwrap())
+        .map(|u| timeline::parse_correction(&serde_json::to_value(u).unwrap()).unwrap())
         .collect();
-    let finished = seafuse::fusion::CorrectionTrack::new(&logged);
+    let finished = timeline::CorrectionTrack::new(&logged);
     let offline = run.pings.iter().map(|p| finished.smoothed_at(p.swath.time_utc_ns)).collect();
     Track { updates, in_force, offline, lagged, lagged_two }
 }
@@ -786,7 +786,7 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
         let accepted: Vec<&Update> = tr.updates.iter().filter(|u| u.accepted).collect();
         let in_force = |u: &Update, at: i64| {
             let dt = t.extrapolation_s(at - u.time_utc_ns);
-            tracker::carried_forward(&u.transform, &u.drift_mps, dt)
+            timeline::carried_forward(&u.transform, &u.drift_mps, dt)
         };
         let mut worse = 0;
         for (k, pair) in accepted.windows(2).enumerate() {

@@ -132,7 +132,7 @@ pub fn score(
             continue;
         }
         updates += 1;
-        let c = seafuse::fusion::parse_correction(&v)
+        let c = seafuse::onboard::timeline::parse_correction(&v)
             .map_err(|e| anyhow::anyhow!("{REGISTRATION_TOPIC}: {e}"))?;
         if c.accepted {
             accepted.push(c.clone());
@@ -145,7 +145,7 @@ pub fn score(
     // Live (causal): the latest accepted update carried forward to the ping
     // at its drift rate; offline: the latest update within the lag after it,
     // carried back.
-    let track = seafuse::fusion::CorrectionTrack::new(&logged);
+    let track = seafuse::onboard::timeline::CorrectionTrack::new(&logged);
     let (mut errors, mut raw) = (Vec::new(), Vec::new());
     let (mut own, mut floor) = (Vec::new(), Vec::new());
     let (mut offline, mut offline_own) = (Vec::new(), Vec::new());

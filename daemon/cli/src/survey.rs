@@ -10,7 +10,7 @@
 //! carried back to it (across a loss or a longer gap, the nearer side; after
 //! the last, the last carried forward at its drift rate): what
 //! `/mbes/fused` gave it on board when the service ran with the default
-//! `fused_lag_s` and `fused_return_wait_s` (`fusion::CorrectionTrack::smoothed_at`,
+//! `fused_lag_s` and `fused_return_wait_s` (`onboard::timeline::CorrectionTrack::smoothed_at`,
 //! `seafuse::onboard::lag`). The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
@@ -28,9 +28,10 @@
 
 use anyhow::Context;
 use seafuse::cloud::{self, PointCloud, ScalarKind};
-use seafuse::fusion::{self, Correction, CorrectionTrack, FusionModel, FusionParams};
+use seafuse::fusion::{FusionModel, FusionParams};
 use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
 use seafuse::modem::ModemStatus;
+use seafuse::onboard::timeline::{self, Correction, CorrectionTrack};
 use seafuse::onsite::MODEM_TOPIC;
 use seafuse::registration::{self, Params, PreparedModel, Registration, transform_point};
 use seafuse::sounding::{Swath, soundings_cloud};
@@ -112,7 +113,7 @@ pub fn read_survey(logs: &[PathBuf]) -> anyhow::Result<Survey> {
             match m.decode()? {
                 Decoded::Swath(s) => swaths.push(s),
                 Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
-                    let c = fusion::parse_correction(&v).map_err(|e| {
+                    let c = timeline::parse_correction(&v).map_err(|e| {
                         anyhow::anyhow!(
                             "{}: {CORRECTION_TOPIC} message {}: {e}",
                             log.display(),

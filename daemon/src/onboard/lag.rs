@@ -2,7 +2,7 @@
 //! `fused_lag_s` of data time (or `fused_return_wait_s` after a gap,
 //! below) and then takes the latest accepted update within that wait,
 //! carried back to its ping at the update's drift rate
-//! ([`crate::fusion::smoothed`], the finished log's rule too). With a loss
+//! ([`super::timeline::smoothed`], the finished log's rule too). With a loss
 //! of the model between the update before the ping and the one after, the
 //! nearer side decides: the update before carried forward, or the latest
 //! after the loss within the wait carried back. With no update within the
@@ -30,8 +30,8 @@
 //! corrections as the live run, bit for bit. Feed it as the worker does:
 //! the update a swath triggers (its time is the swath's) before the swath.
 
+use super::timeline::{self, Held, LookAhead};
 use super::update::{TrackState, Update};
-use crate::fusion::{Held, LookAhead};
 use crate::sounding::Swath;
 use crate::transform::Mat4;
 use std::collections::VecDeque;
@@ -187,7 +187,7 @@ impl FixedLag {
     }
 
     fn correction_at(&self, t: i64) -> Option<LaggedCorrection> {
-        let s = crate::fusion::smoothed(&self.accepted, t, self.look)?;
+        let s = timeline::smoothed(&self.accepted, t, self.look)?;
         let time = |k: usize| self.accepted.get(k).map(|h| h.time_utc_ns);
         Some(LaggedCorrection {
             correction: s.correction,
@@ -412,16 +412,14 @@ mod tests {
             }
             for u in &updates {
                 lag.push_update(u);
-                logged.push(
-                    crate::fusion::parse_correction(&serde_json::to_value(u).unwrap()).unwrap(),
-                );
+                logged.push(timeline::parse_correction(&serde_json::to_value(u).unwrap()).unwrap());
             }
             lag.push_swath(swath(k as u32, t));
             out.extend(lag.ready());
         }
         out.extend(lag.finish());
         assert_eq!(out.len(), 600);
-        let track = crate::fusion::CorrectionTrack::new(&logged);
+        let track = timeline::CorrectionTrack::new(&logged);
         let mut compared = 0;
         for r in &out {
             let Some(c) = r.correction else { continue };
@@ -497,9 +495,8 @@ mod tests {
             assert_eq!(out.len(), 1, "released at once");
             let c = out[0].correction.unwrap();
             let u = causal.unwrap();
-            let dt =
-                crate::onboard::tracker::extrapolation_s(t - u.time_utc_ns, u.max_extrapolation_s);
-            let want = crate::onboard::tracker::carried_forward(&u.transform, &u.drift_mps, dt);
+            let dt = timeline::extrapolation_s(t - u.time_utc_ns, u.max_extrapolation_s);
+            let want = timeline::carried_forward(&u.transform, &u.drift_mps, dt);
             assert_eq!(c.correction, want);
             assert_eq!((c.earlier_utc_ns, c.later_utc_ns), (u.time_utc_ns, None));
         }

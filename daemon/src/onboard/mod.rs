@@ -8,6 +8,8 @@
 //!   answer on the soundings it puts over the model (`score`);
 //! - [`update`]: what the tracker says at each attempt, the
 //!   `/registration/correction` message;
+//! - [`timeline`]: which accepted update corrects a ping and how it is
+//!   carried to it, on board and in a finished log;
 //! - [`lag`]: the fixed lag `/mbes/fused` waits, to take an update from
 //!   seconds after a ping carried back to it (a fixed-lag smoother);
 //! - [`worker`]: the service's thread around the tracker, which also fuses
@@ -23,6 +25,7 @@ mod gate;
 pub mod lag;
 pub mod map;
 mod score;
+pub mod timeline;
 pub mod tracker;
 pub mod update;
 pub mod worker;

@@ -36,6 +36,7 @@ use super::gate::{
 };
 use super::map::VoxelMap;
 use super::score::thinned;
+use super::timeline::{carried_forward, extrapolation_s};
 use super::update::{AXES, TrackState, TrackerCounts, Update, UpdateKind};
 use crate::cloud::PointCloud;
 use crate::registration::{self, Params, PreparedModel};
@@ -543,20 +544,4 @@ impl Tracker {
             None => Matrix4::identity(),
         }
     }
-}
-
-/// Seconds a correction made `since_update_ns` ago is carried forward: never
-/// backwards, never beyond `max_s` (the tracker's rule, and the log readers').
-pub fn extrapolation_s(since_update_ns: i64, max_s: f64) -> f64 {
-    (since_update_ns as f64 * 1e-9).clamp(0.0, max_s)
-}
-
-/// A correction carried `dt` seconds forward at `drift_mps`: the rule that
-/// turns an accepted update into the correction of a later sounding.
-pub fn carried_forward(correction: &Mat4, drift_mps: &[f64; 3], dt: f64) -> Mat4 {
-    let mut m = *correction;
-    for (row, v) in m.iter_mut().zip(drift_mps) {
-        row[3] += v * dt;
-    }
-    m
 }

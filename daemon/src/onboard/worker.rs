@@ -46,7 +46,7 @@ pub struct FusedSwath {
     /// ping.
     pub correction_time_utc_ns: i64,
     /// That update carried to the ping at its drift rate
-    /// ([`crate::fusion::smoothed`]).
+    /// ([`super::timeline::smoothed`]).
     pub correction: Mat4,
     /// Corrected (easting, northing, z up) per sounding, in swath order.
     pub corrected: Vec<[f64; 3]>,
