@@ -256,9 +256,9 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
     assert_eq!(lagged.len(), run.pings.len());
     lagged_two.extend(lag_two.finish().into_iter().map(|r| r.correction.map(|c| c.correction)));
     // Through the logged form, as `seafuse export` reads it.
-    let logged: Vec<timeline::Correction> = updates
+    let logged: Vec<Update> = updates
         .iter()
-        .map(|u| timeline::parse_correction(&serde_json::to_value(u).unwrap()).unwrap())
+        .map(|u| Update::from_json(&serde_json::to_value(u).unwrap()).unwrap())
         .collect();
     let finished = timeline::CorrectionTrack::new(&logged);
     let offline = run.pings.iter().map(|p| finished.smoothed_at(p.swath.time_utc_ns)).collect();

@@ -132,7 +132,7 @@ pub fn score(
             continue;
         }
         updates += 1;
-        let c = seafuse::onboard::timeline::parse_correction(&v)
+        let c = seafuse::onboard::Update::from_json(&v)
             .map_err(|e| anyhow::anyhow!("{REGISTRATION_TOPIC}: {e}"))?;
         if c.accepted {
             accepted.push(c.clone());

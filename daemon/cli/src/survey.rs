@@ -31,7 +31,8 @@ use seafuse::cloud::{self, PointCloud, ScalarKind};
 use seafuse::fusion::{FusionModel, FusionParams};
 use seafuse::log::{Decoded, LogReader, SWATH_TOPIC};
 use seafuse::modem::ModemStatus;
-use seafuse::onboard::timeline::{self, Correction, CorrectionTrack};
+use seafuse::onboard::Update;
+use seafuse::onboard::timeline::CorrectionTrack;
 use seafuse::onsite::MODEM_TOPIC;
 use seafuse::registration::{self, Params, PreparedModel, Registration, transform_point};
 use seafuse::sounding::{Swath, soundings_cloud};
@@ -62,7 +63,7 @@ pub struct ModelArgs {
 pub struct Survey {
     pub swaths: Vec<Swath>,
     /// Every correction message, accepted or not, in log order.
-    pub corrections: Vec<Correction>,
+    pub corrections: Vec<Update>,
     pub track: CorrectionTrack,
     pub utm_zone: Option<i8>,
     /// The last `/health/modem` summary (what the operator saw on board at
@@ -113,7 +114,7 @@ pub fn read_survey(logs: &[PathBuf]) -> anyhow::Result<Survey> {
             match m.decode()? {
                 Decoded::Swath(s) => swaths.push(s),
                 Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
-                    let c = timeline::parse_correction(&v).map_err(|e| {
+                    let c = Update::from_json(&v).map_err(|e| {
                         anyhow::anyhow!(
                             "{}: {CORRECTION_TOPIC} message {}: {e}",
                             log.display(),

@@ -113,15 +113,12 @@ pub fn fused_points(f: &FusedSwath) -> Vec<u8> {
 
 impl LogWriter {
     /// One tracker update on `/registration/correction`, at its data time,
-    /// with everything but its host compute time, which goes to
-    /// `/registration/timing` (attempted updates only): the correction
-    /// topic then depends on the data alone.
+    /// with everything but its host compute time (the message leaves
+    /// `seconds` out), which goes to `/registration/timing` (attempted
+    /// updates only): the correction topic then depends on the data alone.
     pub fn write_registration_update(&mut self, u: &Update) -> Result<(), LogError> {
-        let mut value = serde_json::to_value(u)
+        let value = serde_json::to_value(u)
             .map_err(|source| LogError::Encode { topic: REGISTRATION_TOPIC.to_string(), source })?;
-        if let Some(o) = value.as_object_mut() {
-            o.remove("seconds");
-        }
         self.write_json(REGISTRATION_TOPIC, u.time_utc_ns, &value)?;
         if u.kind == UpdateKind::None {
             return Ok(());
@@ -276,6 +273,25 @@ mod tests {
         assert_eq!(got.len(), want.len());
         for ((t, d), (wt, wd)) in got.iter().zip(want) {
             assert_eq!((t.as_str(), d.as_str()), (wt, wd));
+        }
+        // And they read back as they were, but for the host time (not in
+        // the message) and a NaN jump (JSON has no NaN: null, none). From
+        // the text, numbers are as serde_json parses them (to the last
+        // digit, not always to the last bit), so the fields compared there
+        // are the discrete ones; through a JSON value, every bit.
+        let read = want
+            .iter()
+            .filter(|(t, _)| *t == REGISTRATION_TOPIC)
+            .map(|(_, d)| Update::from_json(&serde_json::from_str(d).unwrap()).unwrap());
+        for (u, r) in sample().into_iter().zip(read) {
+            let jump_sigma = u.jump_sigma.filter(|x| !x.is_nan());
+            let want = Update { seconds: 0.0, jump_sigma, ..u };
+            let discrete = |u: &Update| {
+                (u.time_utc_ns, u.state, u.accepted, u.kind, u.reason.clone(), u.jump_sigma)
+            };
+            assert_eq!(discrete(&r), discrete(&want));
+            let exact = Update::from_json(&serde_json::to_value(&want).unwrap()).unwrap();
+            assert_eq!(format!("{exact:?}"), format!("{want:?}"));
         }
     }
 }

@@ -412,7 +412,7 @@ mod tests {
             }
             for u in &updates {
                 lag.push_update(u);
-                logged.push(timeline::parse_correction(&serde_json::to_value(u).unwrap()).unwrap());
+                logged.push(Update::from_json(&serde_json::to_value(u).unwrap()).unwrap());
             }
             lag.push_swath(swath(k as u32, t));
             out.extend(lag.ready());

@@ -6,8 +6,8 @@
 //!
 //! Pure: the updates in, the corrections out, by data time only.
 
-use super::update::TrackState;
-use crate::transform::{IDENTITY, Mat4};
+use super::update::{TrackState, Update};
+use crate::transform::Mat4;
 
 /// Seconds a correction made `since_update_ns` ago is carried forward: never
 /// backwards, never beyond `max_s` (the tracker's rule, and the log readers').
@@ -23,78 +23,6 @@ pub fn carried_forward(correction: &Mat4, drift_mps: &[f64; 3], dt: f64) -> Mat4
         row[3] += v * dt;
     }
     m
-}
-
-/// One `/registration/correction` message, the fields the timeline needs.
-#[derive(Debug, Clone, PartialEq, serde::Serialize)]
-pub struct Correction {
-    pub time_utc_ns: i64,
-    pub accepted: bool,
-    pub state: String,
-    /// Row-major 4×4: raw sounding (easting, northing, z up) to corrected,
-    /// on the UTM grid (`onboard::tracker`'s `C = P · T`).
-    pub transform: Mat4,
-    pub fitness: Option<f64>,
-    pub inlier_rmse: Option<f64>,
-    /// Drift of the correction, m/s (easting, northing, up); zero when not logged.
-    pub drift_mps: [f64; 3],
-    /// How far ahead the drift is carried, s (unbounded when not logged).
-    pub max_extrapolation_s: f64,
-}
-
-/// Parses one correction message (the fields of
-/// [`super::Update`]); the error names the field.
-pub fn parse_correction(v: &serde_json::Value) -> Result<Correction, String> {
-    let time_utc_ns = v
-        .get("time_utc_ns")
-        .and_then(serde_json::Value::as_i64)
-        .ok_or("time_utc_ns: missing or not an integer")?;
-    let accepted = v.get("accepted").and_then(serde_json::Value::as_bool).unwrap_or(false);
-    let state = v.get("state").and_then(serde_json::Value::as_str).unwrap_or("").to_string();
-    let mut transform = [[0.0; 4]; 4];
-    let t = v.get("transform").and_then(serde_json::Value::as_array);
-    match t {
-        Some(t) if t.len() == 16 => {
-            for (k, x) in t.iter().enumerate() {
-                let x = x.as_f64().filter(|x| x.is_finite());
-                let x = x.ok_or_else(|| format!("transform[{k}]: not a finite number"))?;
-                if let Some(cell) = transform.get_mut(k / 4).and_then(|r| r.get_mut(k % 4)) {
-                    *cell = x;
-                }
-            }
-        }
-        // A rejected attempt may carry no transform; it is never applied.
-        _ if !accepted => transform = IDENTITY,
-        _ => return Err("transform: expected 16 numbers (row-major 4x4)".into()),
-    }
-    let num = |k: &str| v.get(k).and_then(serde_json::Value::as_f64);
-    let mut drift_mps = [0.0; 3];
-    if let Some(d) = v.get("drift_mps").filter(|d| !d.is_null()) {
-        let d = d.as_array().filter(|d| d.len() == 3).ok_or("drift_mps: expected 3 numbers")?;
-        for (k, (x, out)) in d.iter().zip(&mut drift_mps).enumerate() {
-            *out = x
-                .as_f64()
-                .filter(|x| x.is_finite())
-                .ok_or_else(|| format!("drift_mps[{k}]: not a finite number"))?;
-        }
-    }
-    let max_extrapolation_s = match v.get("max_extrapolation_s").filter(|x| !x.is_null()) {
-        None => f64::INFINITY,
-        Some(x) => x
-            .as_f64()
-            .filter(|x| *x >= 0.0)
-            .ok_or("max_extrapolation_s: expected a number of seconds >= 0")?,
-    };
-    Ok(Correction {
-        time_utc_ns,
-        accepted,
-        state,
-        transform,
-        fitness: num("fitness"),
-        inlier_rmse: num("inlier_rmse"),
-        drift_mps,
-        max_extrapolation_s,
-    })
 }
 
 /// How far ahead of a ping its correction may look for a later update,
@@ -257,8 +185,8 @@ impl Default for CorrectionTrack {
 impl CorrectionTrack {
     /// Give it every logged update, not only the accepted ones: the
     /// rejected and not-attempted ones tell where the tracker lost the model.
-    pub fn new<'a>(corrections: impl IntoIterator<Item = &'a Correction>) -> Self {
-        let mut all: Vec<&Correction> = corrections.into_iter().collect();
+    pub fn new<'a>(updates: impl IntoIterator<Item = &'a Update>) -> Self {
+        let mut all: Vec<&Update> = updates.into_iter().collect();
         // Stable: two updates at one time keep log order, and the later wins.
         all.sort_by_key(|c| c.time_utc_ns);
         let mut accepted = Vec::new();
@@ -272,8 +200,7 @@ impl CorrectionTrack {
                     max_extrapolation_s: c.max_extrapolation_s,
                     after_loss: std::mem::take(&mut lost),
                 });
-            } else if [TrackState::Lost, TrackState::Searching].iter().any(|s| s.name() == c.state)
-            {
+            } else if matches!(c.state, TrackState::Lost | TrackState::Searching) {
                 lost = true;
             }
         }
@@ -370,9 +297,9 @@ mod tests {
             serde_json::json!({"time_utc_ns": t, "accepted": accepted, "state": "tracking",
                 "transform": [1.0, 0.0, 0.0, dx, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0]})
         };
-        let cs: Vec<Correction> = [mk(20, true, 2.0), mk(10, true, 1.0), mk(15, false, 9.0)]
+        let cs: Vec<Update> = [mk(20, true, 2.0), mk(10, true, 1.0), mk(15, false, 9.0)]
             .iter()
-            .map(|v| parse_correction(v).unwrap())
+            .map(|v| Update::from_json(v).unwrap())
             .collect();
         let track = CorrectionTrack::new(&cs);
         assert_eq!(track.len(), 2);
@@ -381,18 +308,24 @@ mod tests {
         assert_eq!(track.at(19).unwrap()[0][3], 1.0);
         assert_eq!(track.at(25).unwrap()[0][3], 2.0);
         let bad = serde_json::json!({"time_utc_ns": 1, "accepted": true, "transform": [1.0]});
-        assert!(parse_correction(&bad).unwrap_err().contains("transform"));
-        let rejected = serde_json::json!({"time_utc_ns": 1, "accepted": false, "transform": null});
-        assert_eq!(parse_correction(&rejected).unwrap().transform, IDENTITY);
-        assert!(parse_correction(&serde_json::json!({})).unwrap_err().contains("time_utc_ns"));
+        assert!(Update::from_json(&bad).unwrap_err().to_string().contains("transform"));
+        let rejected = serde_json::json!({"time_utc_ns": 1, "accepted": false, "state": "lost",
+            "transform": null});
+        assert_eq!(Update::from_json(&rejected).unwrap().transform, crate::transform::IDENTITY);
+        assert!(
+            Update::from_json(&serde_json::json!({}))
+                .unwrap_err()
+                .to_string()
+                .contains("time_utc_ns")
+        );
     }
 
     #[test]
     fn corrections_are_carried_forward_at_their_drift_up_to_the_cap() {
         let mut v = serde_json::json!({"time_utc_ns": 1_000_000_000i64, "accepted": true,
-            "transform": [1.0, 0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
+            "state": "tracking", "transform": [1.0, 0.0, 0.0, 0.5, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
             "drift_mps": [0.01, -0.02, 0.0], "max_extrapolation_s": 10.0});
-        let cs = [parse_correction(&v).unwrap()];
+        let cs = [Update::from_json(&v).unwrap()];
         let track = CorrectionTrack::new(&cs);
         let at = |s: f64| track.at((s * 1e9) as i64).unwrap();
         assert_eq!(at(1.0)[0][3], 0.5);
@@ -400,9 +333,9 @@ mod tests {
         // Past the cap the correction stays where the cap left it.
         assert!((at(100.0)[0][3] - 0.6).abs() < 1e-12, "{:?}", at(100.0));
         v["drift_mps"] = serde_json::json!([0.1]);
-        assert!(parse_correction(&v).unwrap_err().contains("drift_mps"));
+        assert!(Update::from_json(&v).unwrap_err().to_string().contains("drift_mps"));
         v["drift_mps"] = serde_json::json!([0.1, 0.0, "x"]);
-        assert!(parse_correction(&v).unwrap_err().contains("drift_mps[2]"));
+        assert!(Update::from_json(&v).unwrap_err().to_string().contains("drift_mps[2]"));
     }
 
     #[test]
@@ -417,10 +350,10 @@ mod tests {
         assert_eq!(look.wait_ns(Some(0), s), 3 * s, "the service's fused_lag_s");
         assert_eq!(look.wait_ns(Some(0), 4 * s), 6 * s, "and fused_return_wait_s");
         // Every half second from 10 s, then a gap to 30 s.
-        let mut cs: Vec<Correction> = (0..=8)
-            .map(|k| parse_correction(&mk(10 * s + k * s / 2, 1.0 + 0.01 * k as f64)).unwrap())
+        let mut cs: Vec<Update> = (0..=8)
+            .map(|k| Update::from_json(&mk(10 * s + k * s / 2, 1.0 + 0.01 * k as f64)).unwrap())
             .collect();
-        cs.push(parse_correction(&mk(30 * s, 3.0)).unwrap());
+        cs.push(Update::from_json(&mk(30 * s, 3.0)).unwrap());
         let track = CorrectionTrack::new(&cs);
         let east = |t: i64| track.smoothed_at(t).unwrap()[0][3];
         assert!(track.smoothed_at(10 * s - 1).is_none());
@@ -440,9 +373,9 @@ mod tests {
         assert_eq!(track.smoothed_at(35 * s), track.at(35 * s));
         assert!((east(35 * s) - 3.5).abs() < 1e-12);
         // Two updates at one time: the later in the log.
-        let twins: Vec<Correction> = [mk(10 * s, 1.0), mk(11 * s, 2.0), mk(11 * s, 4.0)]
+        let twins: Vec<Update> = [mk(10 * s, 1.0), mk(11 * s, 2.0), mk(11 * s, 4.0)]
             .iter()
-            .map(|v| parse_correction(v).unwrap())
+            .map(|v| Update::from_json(v).unwrap())
             .collect();
         let track = CorrectionTrack::new(&twins);
         assert!((track.smoothed_at(10 * s).unwrap()[0][3] - 3.9).abs() < 1e-12);
@@ -459,7 +392,7 @@ mod tests {
         // Tracking at 10 s, a rejection that keeps tracking, the model lost
         // at 11 s and found again at 12.5 s with a correction far from the
         // first (the navigation jumped); then lost for minutes, back at 200 s.
-        let cs: Vec<Correction> = [
+        let cs: Vec<Update> = [
             mk(10 * s, true, "tracking", 1.0),
             mk(10 * s + s / 2, false, "tracking", 9.0),
             mk(11 * s, false, "lost", 0.0),
@@ -469,7 +402,7 @@ mod tests {
             mk(201 * s, true, "tracking", 8.2),
         ]
         .iter()
-        .map(|v| parse_correction(v).unwrap())
+        .map(|v| Update::from_json(v).unwrap())
         .collect();
         let track = CorrectionTrack::new(&cs);
         assert_eq!(track.len(), 4);
@@ -486,7 +419,7 @@ mod tests {
         assert!((east(150 * s) - 7.0).abs() < 1e-12, "{}", east(150 * s));
         // Without the rejected and lost updates the log cannot tell: 11 s
         // takes the update after the jump.
-        let accepted: Vec<Correction> = cs.iter().filter(|c| c.accepted).cloned().collect();
+        let accepted: Vec<Update> = cs.iter().filter(|c| c.accepted).cloned().collect();
         let blind = CorrectionTrack::new(&accepted);
         assert!((blind.smoothed_at(11 * s).unwrap()[0][3] - 8.85).abs() < 1e-9);
     }
@@ -497,7 +430,7 @@ mod tests {
             "state": "tracking",
             "transform": [1.0, 0.0, 0.0, 1.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 0.0, 1.0],
             "drift_mps": [0.1, 0.0, 0.0], "max_extrapolation_s": 10.0});
-        let track = CorrectionTrack::new(&[parse_correction(&v).unwrap()]);
+        let track = CorrectionTrack::new(&[Update::from_json(&v).unwrap()]);
         // A garbage time far after the only update: carried the limit, no more.
         let east = track.smoothed_at(i64::MAX).unwrap()[0][3];
         assert!((east - 2.0).abs() < 1e-12, "{east}");
