@@ -91,10 +91,50 @@ pub struct PipelineHealth {
     pub heartbeat: u64,
 }
 
+/// Where the on-board registration stands, as the `registration` answer
+/// says it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum RegistrationState {
+    /// Nothing reported yet (the snapshot before the first): an empty
+    /// string, as the answer has always had it.
+    #[default]
+    #[serde(rename = "")]
+    Unknown,
+    /// No model configured, or the tracker switched off.
+    Disabled,
+    /// The worker is preparing the model.
+    Starting,
+    Searching,
+    Tracking,
+    Lost,
+    /// The worker stopped (the model could not be read or prepared).
+    Failed,
+}
+
+impl RegistrationState {
+    pub fn name(self) -> &'static str {
+        match self {
+            RegistrationState::Unknown => "",
+            RegistrationState::Disabled => "disabled",
+            RegistrationState::Starting => "starting",
+            RegistrationState::Searching => "searching",
+            RegistrationState::Tracking => "tracking",
+            RegistrationState::Lost => "lost",
+            RegistrationState::Failed => "failed",
+        }
+    }
+}
+
+impl std::fmt::Display for RegistrationState {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct RegistrationHealth {
-    /// `disabled`, `searching`, `tracking`, `lost`.
-    pub state: String,
+    pub state: RegistrationState,
     pub accepted_updates: u64,
     pub rejected_updates: u64,
     /// Last accepted correction: translation (m) east, north, down and yaw (deg).
@@ -120,10 +160,42 @@ pub struct RegistrationHealth {
     pub map_soundings: u64,
 }
 
+/// Where the log stands, as the `log` answer says it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LogStatus {
+    /// Nothing reported yet (the snapshot before the first): an empty
+    /// string, as the answer has always had it.
+    #[default]
+    #[serde(rename = "")]
+    Unknown,
+    Ok,
+    /// Stopped (a full disk, or the log could not be opened).
+    Failed,
+    /// Stuck in a write (a disk not responding).
+    Stalled,
+}
+
+impl LogStatus {
+    pub fn name(self) -> &'static str {
+        match self {
+            LogStatus::Unknown => "",
+            LogStatus::Ok => "ok",
+            LogStatus::Failed => "failed",
+            LogStatus::Stalled => "stalled",
+        }
+    }
+}
+
+impl std::fmt::Display for LogStatus {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct LogHealth {
-    /// `ok`, `failed` (stopped: full disk), `stalled` (stuck in a write).
-    pub state: String,
+    pub state: LogStatus,
     pub file: Option<String>,
     pub bytes: u64,
     pub chunks: u64,
@@ -231,7 +303,7 @@ impl HealthSnapshot {
             }
             reasons.push(why);
         };
-        if self.log.state == "failed" || self.log.state == "stalled" {
+        if matches!(self.log.state, LogStatus::Failed | LogStatus::Stalled) {
             let why = format!(
                 "log {}: {}",
                 self.log.state,
@@ -255,7 +327,7 @@ impl HealthSnapshot {
         if self.time.pps_state == "lost" {
             worsen(Overall::Degraded, "pps: lost, clocks in holdover".into(), &mut reasons);
         }
-        if self.registration.state == "lost" {
+        if self.registration.state == RegistrationState::Lost {
             worsen(Overall::Degraded, "registration: lost".into(), &mut reasons);
         }
         (overall, reasons)
@@ -482,7 +554,10 @@ mod tests {
     fn workers_add_request_kinds_and_registration() {
         let shared = HealthShared::default();
         shared.set("acoustic_link", serde_json::json!({"percent": 42.0}));
-        shared.set_registration(RegistrationHealth { state: "lost".into(), ..Default::default() });
+        shared.set_registration(RegistrationHealth {
+            state: RegistrationState::Lost,
+            ..Default::default()
+        });
         let mut s = HealthSnapshot::default();
         shared.apply(&mut s);
         let a = answer(b"{\"request\":\"acoustic_link\"}", &s);
@@ -498,19 +573,48 @@ mod tests {
 
     #[test]
     fn a_stopped_or_stalled_log_fails_the_service() {
-        for state in ["failed", "stalled"] {
+        for state in [LogStatus::Failed, LogStatus::Stalled] {
             let s = HealthSnapshot {
-                log: LogHealth {
-                    state: state.into(),
-                    error: Some("disk".into()),
-                    ..Default::default()
-                },
+                log: LogHealth { state, error: Some("disk".into()), ..Default::default() },
                 ..Default::default()
             };
             let (overall, reasons) = s.assess();
             assert_eq!(overall, Overall::Failed);
             assert_eq!(reasons, vec![format!("log {state}: disk")]);
         }
+    }
+
+    #[test]
+    fn registration_and_log_states_answer_as_the_same_text() {
+        use RegistrationState as R;
+        let registration = [
+            (R::Unknown, ""),
+            (R::Disabled, "disabled"),
+            (R::Starting, "starting"),
+            (R::Searching, "searching"),
+            (R::Tracking, "tracking"),
+            (R::Lost, "lost"),
+            (R::Failed, "failed"),
+        ];
+        for (state, text) in registration {
+            assert_eq!(serde_json::to_value(state).unwrap(), text);
+            assert_eq!(serde_json::from_value::<R>(text.into()).unwrap(), state);
+            assert_eq!(state.to_string(), text);
+        }
+        let log = [
+            (LogStatus::Unknown, ""),
+            (LogStatus::Ok, "ok"),
+            (LogStatus::Failed, "failed"),
+            (LogStatus::Stalled, "stalled"),
+        ];
+        for (state, text) in log {
+            assert_eq!(serde_json::to_value(state).unwrap(), text);
+            assert_eq!(serde_json::from_value::<LogStatus>(text.into()).unwrap(), state);
+            assert_eq!(state.to_string(), text);
+        }
+        let before_the_first =
+            answer(b"{\"request\":\"registration\"}", &HealthSnapshot::default());
+        assert_eq!(before_the_first["registration"]["state"], "");
     }
 
     #[test]

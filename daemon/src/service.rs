@@ -31,8 +31,8 @@
 //! (or [`LogHandle::offer`]) and publishes health through [`HealthShared`].
 
 use crate::health::{
-    FilterHealth, HealthShared, HealthSnapshot, LogHealth as LogHealthView, PipelineHealth,
-    SensorHealth, ServerLimits,
+    FilterHealth, HealthShared, HealthSnapshot, LogHealth as LogHealthView, LogStatus,
+    PipelineHealth, SensorHealth, ServerLimits,
 };
 use crate::log::{Entry, Fix, LogHandle, LogReader, LogSink, Policy, SinkStatus, Storage};
 use crate::notify::{Notifier, WatchdogGate};
@@ -849,7 +849,7 @@ const LOG_STALLED_AFTER: Duration = Duration::from_secs(2);
 fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>, log: Option<&LogHandle>) -> LogHealthView {
     let Some(cell) = status else {
         return LogHealthView {
-            state: "failed".into(),
+            state: LogStatus::Failed,
             error: Some("log could not be opened".into()),
             ..Default::default()
         };
@@ -858,18 +858,18 @@ fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>, log: Option<&LogHandle>) ->
     let h = &s.writer;
     let stalled = s.refreshed_at.elapsed();
     let (state, error) = match &h.state {
-        crate::log::LogState::Failed { reason, .. } => ("failed", Some(reason.clone())),
+        crate::log::LogState::Failed { reason, .. } => (LogStatus::Failed, Some(reason.clone())),
         _ if stalled >= LOG_STALLED_AFTER => (
-            "stalled",
+            LogStatus::Stalled,
             Some(format!(
                 "log writer stuck in a write for {:.1} s (disk not responding)",
                 stalled.as_secs_f64()
             )),
         ),
-        _ => ("ok", None),
+        _ => (LogStatus::Ok, None),
     };
     LogHealthView {
-        state: state.into(),
+        state,
         file: h.file.as_ref().map(|p| p.display().to_string()),
         bytes: h.total_bytes,
         chunks: h.chunks,

@@ -17,9 +17,10 @@
 
 use super::lag::{FixedLag, Released};
 use super::tracker::Tracker;
-use super::update::{TrackerCounts, Update};
+use super::update::{TrackState, TrackerCounts, Update};
 use crate::cloud::read_cloud;
 use crate::fusion::{Fused, FusionModel, FusionParams};
+use crate::health::RegistrationState;
 use crate::registration::{Params, PreparedModel};
 use crate::sounding::Swath;
 use crate::transform::Mat4;
@@ -62,7 +63,7 @@ pub struct FusedSwath {
 #[derive(Debug, Clone, Default)]
 pub struct WorkerStatus {
     /// `starting`, `searching`, `tracking`, `lost`, or `failed`.
-    pub state: String,
+    pub state: RegistrationState,
     pub counts: TrackerCounts,
     pub last: Option<Update>,
     /// Last accepted correction and its time.
@@ -96,8 +97,10 @@ impl Worker {
         // Results are drained by the core task after every message; the
         // bound only matters if the core task stalls, and then the worker waits.
         let (out, rx) = sync_channel::<WorkerOutput>(4096);
-        let status =
-            Arc::new(Mutex::new(WorkerStatus { state: "starting".into(), ..Default::default() }));
+        let status = Arc::new(Mutex::new(WorkerStatus {
+            state: RegistrationState::Starting,
+            ..Default::default()
+        }));
         let shared = status.clone();
         let config = config.clone();
         let handle = std::thread::Builder::new()
@@ -174,7 +177,7 @@ fn run(
     let fail = |why: String| {
         tracing::error!("registration: {why}");
         if let Ok(mut s) = status.lock() {
-            s.state = "failed".into();
+            s.state = RegistrationState::Failed;
             s.error = Some(why);
         }
         // Keep taking swaths so the core task never waits on a dead worker.
@@ -286,7 +289,7 @@ pub fn fuse(
 
 fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
     if let Ok(mut s) = status.lock() {
-        s.state = tracker.state().name().into();
+        s.state = registration_state(tracker.state());
         s.counts = tracker.counts();
         if s.last.as_ref().map(|u| u.time_utc_ns) != tracker.last_update().map(|u| u.time_utc_ns) {
             s.last = tracker.last_update().cloned();
@@ -301,18 +304,27 @@ fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>)
     }
 }
 
+/// The tracker's state as the health socket says it.
+fn registration_state(s: TrackState) -> RegistrationState {
+    match s {
+        TrackState::Searching => RegistrationState::Searching,
+        TrackState::Tracking => RegistrationState::Tracking,
+        TrackState::Lost => RegistrationState::Lost,
+    }
+}
+
 /// The health socket's `registration` answer.
 pub fn health(worker: Option<&Worker>) -> crate::health::RegistrationHealth {
     let Some(w) = worker else {
         return crate::health::RegistrationHealth {
-            state: "disabled".into(),
+            state: RegistrationState::Disabled,
             ..Default::default()
         };
     };
     let s = w.status();
     let last = s.last.as_ref();
     crate::health::RegistrationHealth {
-        state: s.state.clone(),
+        state: s.state,
         accepted_updates: s.counts.accepted,
         rejected_updates: s.counts.rejected(),
         last_correction: s.correction.map(|(_, m)| {
