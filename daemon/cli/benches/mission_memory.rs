@@ -237,10 +237,7 @@ impl Counts {
                 // What the correction does at the wreck, beside what it should undo.
                 let shift = {
                     let w = u.centre_utm;
-                    let p = seafuse_core::onboard::tracker::transform(
-                        &seafuse_core::onboard::tracker::rows(&u.transform),
-                        w,
-                    );
+                    let p = seafuse_core::transform::apply(&u.transform, w);
                     [p[0] - w[0], p[1] - w[1]]
                 };
                 let d = drift(u.time_utc_ns);
@@ -248,7 +245,7 @@ impl Counts {
                     self.own_since_row.push(own);
                     self.own_all.push(own);
                 }
-                if self.print_updates && u.kind != "none" {
+                if self.print_updates && u.kind != seafuse_core::onboard::UpdateKind::None {
                     eprintln!(
                         "update {:.1} min {} {} accepted={} fitness={:.3} inlier_rmse={:.4} m correspondences={} overlap={} jump_sigma={:?} own_error={:.3} m shift=[{:.3} {:.3}] drift=[{:.3} {:.3}] vehicle_from_centre=[{:.1} {:.1}] degenerate={:?} {}",
                         (u.time_utc_ns - self.start_ns) as f64 / 60e9,
@@ -285,10 +282,10 @@ impl Counts {
 /// placed where it truly is): the truth moved by the INS drift alone at the
 /// update's time, corrected, against the truth. For a rejected update it
 /// scores the candidate.
-fn own_error(u: &seafuse_core::onboard::tracker::Update, drift: &dyn Fn(i64) -> [f64; 2]) -> f64 {
-    let c = seafuse_core::onboard::tracker::rows(&u.transform);
+fn own_error(u: &seafuse_core::onboard::Update, drift: &dyn Fn(i64) -> [f64; 2]) -> f64 {
+    let c = u.transform;
     let w = u.centre_utm;
     let [de, dn] = drift(u.time_utc_ns);
-    let p = seafuse_core::onboard::tracker::transform(&c, [w[0] + de, w[1] + dn, w[2]]);
+    let p = seafuse_core::transform::apply(&c, [w[0] + de, w[1] + dn, w[2]]);
     ((p[0] - w[0]).powi(2) + (p[1] - w[1]).powi(2) + (p[2] - w[2]).powi(2)).sqrt()
 }

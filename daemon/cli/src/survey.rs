@@ -10,7 +10,7 @@
 //! carried back to it (across a loss or a longer gap, the nearer side; after
 //! the last, the last carried forward at its drift rate): what
 //! `/mbes/fused` gave it on board when the service ran with the default
-//! `fused_lag_s` and `fused_return_wait_s` (`fusion::CorrectionTrack::smoothed_at`,
+//! `fused_lag_s` and `fused_return_wait_s` (`onboard::timeline::CorrectionTrack::smoothed_at`,
 //! `seafuse_core::onboard::lag`). The model's placement on the UTM
 //! grid, `P` (model frame → UTM), comes from, in order:
 //! 1. `--model-to-utm FILE` (16 numbers, row-major);
@@ -28,8 +28,10 @@
 
 use anyhow::Context;
 use seafuse_core::cloud::{self, PointCloud, ScalarKind};
-use seafuse_core::fusion::{self, Correction, CorrectionTrack, FusionModel, FusionParams};
+use seafuse_core::fusion::{FusionModel, FusionParams};
 use seafuse_core::modem::ModemStatus;
+use seafuse_core::onboard::Update;
+use seafuse_core::onboard::timeline::CorrectionTrack;
 use seafuse_core::onsite::MODEM_TOPIC;
 use seafuse_core::registration::{self, Params, PreparedModel, Registration, transform_point};
 use seafuse_core::sounding::{Swath, soundings_cloud};
@@ -61,7 +63,7 @@ pub struct ModelArgs {
 pub struct Survey {
     pub swaths: Vec<Swath>,
     /// Every correction message, accepted or not, in log order.
-    pub corrections: Vec<Correction>,
+    pub corrections: Vec<Update>,
     pub track: CorrectionTrack,
     pub utm_zone: Option<i8>,
     /// The last `/health/modem` summary (what the operator saw on board at
@@ -112,7 +114,7 @@ pub fn read_survey(logs: &[PathBuf]) -> anyhow::Result<Survey> {
             match m.decode()? {
                 Decoded::Swath(s) => swaths.push(s),
                 Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
-                    let c = fusion::parse_correction(&v).map_err(|e| {
+                    let c = Update::from_json(&v).map_err(|e| {
                         anyhow::anyhow!(
                             "{}: {CORRECTION_TOPIC} message {}: {e}",
                             log.display(),
@@ -246,7 +248,11 @@ pub fn load_model(args: &ModelArgs, survey: &Survey) -> anyhow::Result<Option<Mo
         let by = format!("placed by registration.placement of {}", args.config.display());
         (m, by, None)
     } else if looks_georeferenced(&cloud) {
-        (fusion::IDENTITY, "georeferenced (UTM coordinates in the file)".to_string(), None)
+        (
+            seafuse_core::transform::IDENTITY,
+            "georeferenced (UTM coordinates in the file)".to_string(),
+            None,
+        )
     } else {
         let accepted = soundings_cloud(&survey.swaths, true);
         let reg = register_clouds(&cloud, &accepted)

@@ -5,11 +5,11 @@
 //! swaths, the last one updating. Prints the figures in one line
 //! (mean, p50, p99 and max CPU per update over at least 50 updates), then criterion's.
 //!
-//! cargo bench -p seafuse --bench onboard -- --warm-up-time 1 --measurement-time 3
+//! cargo bench -p seafuse-core --bench onboard -- --warm-up-time 1 --measurement-time 3
 
 use criterion::{Criterion, criterion_group, criterion_main};
 use seafuse_config::OnboardConfig;
-use seafuse_core::onboard::Tracker;
+use seafuse_core::onboard::{Tracker, UpdateKind};
 use seafuse_core::registration::{Params, PreparedModel};
 use seafuse_core::sounding::{Flags, Sounding, Swath, VehiclePose};
 use seafuse_sim::testscene::{self, SceneParams};
@@ -96,7 +96,7 @@ fn update(c: &mut Criterion) {
         let t0 = thread_cpu_seconds();
         let u = black_box(next(&mut tracker));
         let dt = thread_cpu_seconds() - t0;
-        if let Some(u) = u.filter(|u| u.kind != "none") {
+        if let Some(u) = u.filter(|u| u.kind != UpdateKind::None) {
             cpu_ms.push(dt * 1e3);
             accepted += usize::from(u.accepted);
             overlap += u.overlap;

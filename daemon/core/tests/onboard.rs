@@ -10,10 +10,11 @@
 
 use seafuse_config::OnboardConfig;
 use seafuse_core::cloud::PointCloud;
-use seafuse_core::onboard::tracker::{self, rows};
-use seafuse_core::onboard::{FixedLag, LaggedCorrection, TrackState, Tracker, Update};
+use seafuse_core::onboard::timeline;
+use seafuse_core::onboard::{FixedLag, LaggedCorrection, TrackState, Tracker, Update, UpdateKind};
 use seafuse_core::registration::{Params, PreparedModel};
 use seafuse_core::sounding::{Flags, Sounding, Swath, VehiclePose};
+use seafuse_core::transform;
 use seafuse_sim::score::{distance, percent_within as within, percentile};
 use seafuse_sim::world::Surface;
 use seafuse_sim::{Outlier, PingTruth, Scenario, Simulation};
@@ -150,7 +151,8 @@ fn tracker_for(run: &Run, placement: bool, config: OnboardConfig) -> Tracker {
     let params = Params::default();
     let model = PreparedModel::new(&run.model, &params).unwrap();
     let prior = placement.then(|| {
-        seafuse_config::ModelPlacement::from_matrix(rows(&run.placement)).world_to_model()
+        seafuse_config::ModelPlacement::from_matrix(transform::from_flat(&run.placement))
+            .world_to_model()
     });
     let params = Params { prior, ..params };
     Tracker::new(model, params, config)
@@ -163,7 +165,7 @@ struct Track {
     updates: Vec<Update>,
     in_force: Vec<Option<[[f64; 4]; 4]>>,
     /// What a finished log gives each ping, looking ahead
-    /// (`fusion::CorrectionTrack::smoothed_at`, as export and report do).
+    /// (`timeline::CorrectionTrack::smoothed_at`, as export and report do).
     offline: Vec<Option<[[f64; 4]; 4]>>,
     /// What the fixed-lag `/mbes/fused` gives each ping (`onboard::FixedLag`
     /// at the service's default `fused_lag_s` and `fused_return_wait_s`, fed
@@ -207,7 +209,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
         assert_eq!(now.len(), 1);
         assert_eq!(now[0].map(|c| c.correction), held);
         if let Some(u) = update {
-            if u.kind != "none" {
+            if u.kind != UpdateKind::None {
                 let d = run.sim.drift_utm(u.time_utc_ns);
                 let d1 = run.sim.drift_utm(u.time_utc_ns + 100_000_000);
                 let err = centre_error(run, &u);
@@ -225,9 +227,9 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
                     u.correspondences,
                     u.overlap,
                     u.jump_sigma.map(|x| (x * 10.0).round() / 10.0),
-                    u.transform[3],
-                    u.transform[7],
-                    u.transform[11],
+                    u.transform[0][3],
+                    u.transform[1][3],
+                    u.transform[2][3],
                     err[0],
                     err[1],
                     err[2],
@@ -239,7 +241,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
                     u.seconds
                 );
             }
-            if std::env::var_os("ONBOARD_ALL_UPDATES").is_some() && u.kind == "none" {
+            if std::env::var_os("ONBOARD_ALL_UPDATES").is_some() && u.kind == UpdateKind::None {
                 eprintln!(
                     "  {:7.2} s {} none {:?}",
                     secs(run, u.time_utc_ns),
@@ -255,11 +257,11 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
     assert_eq!(lagged.len(), run.pings.len());
     lagged_two.extend(lag_two.finish().into_iter().map(|r| r.correction.map(|c| c.correction)));
     // Through the logged form, as `seafuse export` reads it.
-    let logged: Vec<seafuse_core::fusion::Correction> = updates
+    let logged: Vec<Update> = updates
         .iter()
-        .map(|u| seafuse_core::fusion::parse_correction(&serde_json::to_value(u).unwrap()).unwrap())
+        .map(|u| Update::from_json(&serde_json::to_value(u).unwrap()).unwrap())
         .collect();
-    let finished = seafuse_core::fusion::CorrectionTrack::new(&logged);
+    let finished = timeline::CorrectionTrack::new(&logged);
     let offline = run.pings.iter().map(|p| finished.smoothed_at(p.swath.time_utc_ns)).collect();
     Track { updates, in_force, offline, lagged, lagged_two }
 }
@@ -269,7 +271,7 @@ fn track(run: &Run, t: &mut Tracker) -> Track {
 fn centre_error(run: &Run, u: &Update) -> [f64; 3] {
     let d = run.sim.drift_utm(u.time_utc_ns);
     let c = u.centre_utm;
-    let at = tracker::transform(&rows(&u.transform), [c[0] + d[0], c[1] + d[1], c[2]]);
+    let at = transform::apply(&u.transform, [c[0] + d[0], c[1] + d[1], c[2]]);
     std::array::from_fn(|k| at[k] - c[k])
 }
 
@@ -407,12 +409,12 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
         {
             let (Some(t), true) = (t, *w) else { continue };
             let r = [s.easting, s.northing, -s.depth];
-            e.corrected.push(distance(tracker::transform(c, r), *t));
+            e.corrected.push(distance(transform::apply(c, r), *t));
             e.raw.push(distance(r, *t));
-            e.navigation.push(distance(tracker::transform(c, *n), *t));
-            e.own.push(distance(tracker::transform(c, *d), *t));
-            e.offline.push(distance(tracker::transform(o, *d), *t));
-            let at = tracker::transform(l, *d);
+            e.navigation.push(distance(transform::apply(c, *n), *t));
+            e.own.push(distance(transform::apply(c, *d), *t));
+            e.offline.push(distance(transform::apply(o, *d), *t));
+            let at = transform::apply(l, *d);
             e.lagged.push(distance(at, *t));
             let lever: [f64; 3] = std::array::from_fn(|k| t[k] - centre[k]);
             let turned: [f64; 3] = std::array::from_fn(|i| {
@@ -426,7 +428,7 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
                 rotation: distance(turned, [0.0; 3]),
             });
             e.lag_differs += usize::from(l != o);
-            e.lagged_two.push(distance(tracker::transform(l2, *d), *t));
+            e.lagged_two.push(distance(transform::apply(l2, *d), *t));
             e.age.push(age);
             e.floor.push(distance(r, *n));
             e.white.push(distance(*n, *d));
@@ -437,7 +439,7 @@ fn wreck_errors(run: &Run, tr: &Track) -> WreckErrors {
 
 fn summary(name: &str, run: &Run, tr: &Track) {
     let accepted = tr.updates.iter().filter(|u| u.accepted).count();
-    let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
+    let attempts = tr.updates.iter().filter(|u| u.kind != UpdateKind::None).count();
     let mut e = wreck_errors(run, tr);
     println!(
         "{name}: {} updates, {attempts} attempts, {accepted} accepted; wreck soundings after acquisition: median {:.4} m, p95 {:.4} m, max {:.4} m, {:.1} % within 2 cm (raw median {:.3} m); correction error with nav noise median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm; the correction's own error median {:.4} m, p95 {:.4} m, {:.1} % within 2 cm",
@@ -550,12 +552,12 @@ fn a_trusted_prediction_refines_on_fewer_soundings_than_a_search_needs() {
     // No search on fewer, before the first correction or after a loss:
     // back over the model after the loss, the untrusted prediction waits
     // for `search` even with more than a refinement would need.
-    for u in tr.updates.iter().filter(|u| u.kind == "acquire") {
+    for u in tr.updates.iter().filter(|u| u.kind == UpdateKind::Acquire) {
         assert!(u.overlap >= search, "searched on {} soundings", u.overlap);
     }
     assert!(
         tr.updates.iter().any(|u| u.state.name() == "lost"
-            && u.kind == "none"
+            && u.kind == UpdateKind::None
             && (gate..search).contains(&u.overlap)),
         "a search after the loss did not wait for {search} soundings"
     );
@@ -563,7 +565,7 @@ fn a_trusted_prediction_refines_on_fewer_soundings_than_a_search_needs() {
         tr.updates.iter().filter(|u| u.accepted && u.overlap < search).collect();
     assert!(!few.is_empty(), "no refinement on fewer than {search} soundings");
     for u in &few {
-        assert_eq!(u.kind, "refine");
+        assert_eq!(u.kind, UpdateKind::Refine);
         let err = distance(centre_error(&run, u), [0.0; 3]);
         println!(
             "{:.2} s: {} soundings over the model, error {err:.4} m",
@@ -583,7 +585,7 @@ fn own_errors_between(run: &Run, tr: &Track, from: f64, until: f64) -> Vec<f64> 
         let (Some(c), true) = (c, t >= from && t < until) else { continue };
         for ((tt, w), d) in p.truth.iter().zip(&p.on_wreck).zip(&p.drifted) {
             if let (Some(tt), true) = (tt, *w) {
-                own.push(distance(tracker::transform(c, *d), *tt));
+                own.push(distance(transform::apply(c, *d), *tt));
             }
         }
     }
@@ -668,7 +670,7 @@ fn pings_slower_than_the_update_rate_still_acquire() {
     let mut t = tracker_for(&run, true, config);
     let updates: Vec<Update> =
         run.pings.iter().step_by(5).filter_map(|p| t.push(&p.swath)).collect();
-    let attempted = updates.iter().filter(|u| u.kind != "none").count();
+    let attempted = updates.iter().filter(|u| u.kind != UpdateKind::None).count();
     println!("pings 0.25 s apart: {attempted} attempts, {:?}", t.counts());
     assert!(attempted >= 2, "{:?}", t.counts());
     assert!(t.counts().accepted >= 1, "never acquired: {:?}", t.counts());
@@ -693,9 +695,9 @@ fn a_flat_seabed_gets_no_lateral_correction() {
             "{:?}",
             u.degenerate
         );
-        let c = rows(&u.transform);
+        let c = u.transform;
         let p = u.centre_utm;
-        let d = tracker::transform(&c, p);
+        let d = transform::apply(&c, p);
         assert!((d[0] - p[0]).abs() < 0.02 && (d[1] - p[1]).abs() < 0.02, "lateral {d:?} vs {p:?}");
         assert!((d[2] - p[2] - 0.25).abs() < 0.05, "depth corrected: {}", d[2] - p[2]);
     }
@@ -718,7 +720,7 @@ fn a_model_of_another_site_never_acquires() {
     let wrong = Run { model, placement: std::array::from_fn(|k| m[k / 4][k % 4]), ..run };
     let mut t = tracker_for(&wrong, true, quick());
     let tr = track(&wrong, &mut t);
-    let attempts = tr.updates.iter().filter(|u| u.kind != "none").count();
+    let attempts = tr.updates.iter().filter(|u| u.kind != UpdateKind::None).count();
     assert!(attempts > 0, "the model's footprint is under the survey");
     assert!(tr.updates.iter().all(|u| !u.accepted));
     assert_eq!(t.state(), TrackState::Searching);
@@ -769,7 +771,7 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
         let accepted: Vec<&Update> = tr.updates.iter().filter(|u| u.accepted).collect();
         let in_force = |u: &Update, at: i64| {
             let dt = t.extrapolation_s(at - u.time_utc_ns);
-            tracker::carried_forward(&rows(&u.transform), &u.drift_mps, dt)
+            timeline::carried_forward(&u.transform, &u.drift_mps, dt)
         };
         let mut worse = 0;
         for (k, pair) in accepted.windows(2).enumerate() {
@@ -786,8 +788,8 @@ fn seeded(name: &str, seeds: std::ops::Range<u64>, seconds: f64, config: &Onboar
                 let (ca, cb) = (in_force(a, p.swath.time_utc_ns), in_force(b, p.swath.time_utc_ns));
                 for ((tt, w), n) in p.truth.iter().zip(&p.on_wreck).zip(&p.nav_only) {
                     let (Some(tt), true) = (tt, *w) else { continue };
-                    ea.push(distance(tracker::transform(&ca, *n), *tt));
-                    eb.push(distance(tracker::transform(&cb, *n), *tt));
+                    ea.push(distance(transform::apply(&ca, *n), *tt));
+                    eb.push(distance(transform::apply(&cb, *n), *tt));
                 }
             }
             if ea.len() < 50 {

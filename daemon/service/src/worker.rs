@@ -18,11 +18,14 @@
 use seafuse_config::RegistrationConfig;
 use seafuse_core::cloud::read_cloud;
 use seafuse_core::fusion::FusionModel;
+use seafuse_core::health::RegistrationState;
 use seafuse_core::onboard::lag::{FixedLag, Released};
-use seafuse_core::onboard::tracker::{Mat4, Tracker, TrackerCounts, Update};
+use seafuse_core::onboard::tracker::Tracker;
+use seafuse_core::onboard::update::{TrackState, TrackerCounts, Update};
 use seafuse_core::onboard::{FusedSwath, fuse, fusion_params};
 use seafuse_core::registration::{Params, PreparedModel};
 use seafuse_core::sounding::Swath;
+use seafuse_core::transform::Mat4;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
@@ -39,7 +42,7 @@ pub enum WorkerOutput {
 #[derive(Debug, Clone, Default)]
 pub struct WorkerStatus {
     /// `starting`, `searching`, `tracking`, `lost`, or `failed`.
-    pub state: String,
+    pub state: RegistrationState,
     pub counts: TrackerCounts,
     pub last: Option<Update>,
     /// Last accepted correction and its time.
@@ -73,8 +76,10 @@ impl Worker {
         // Results are drained by the core task after every message; the
         // bound only matters if the core task stalls, and then the worker waits.
         let (out, rx) = sync_channel::<WorkerOutput>(4096);
-        let status =
-            Arc::new(Mutex::new(WorkerStatus { state: "starting".into(), ..Default::default() }));
+        let status = Arc::new(Mutex::new(WorkerStatus {
+            state: RegistrationState::Starting,
+            ..Default::default()
+        }));
         let shared = status.clone();
         let config = config.clone();
         let handle = std::thread::Builder::new()
@@ -151,7 +156,7 @@ fn run(
     let fail = |why: String| {
         tracing::error!("registration: {why}");
         if let Ok(mut s) = status.lock() {
-            s.state = "failed".into();
+            s.state = RegistrationState::Failed;
             s.error = Some(why);
         }
         // Keep taking swaths so the core task never waits on a dead worker.
@@ -203,7 +208,11 @@ fn run(
             // A placement is a validated rigid (or scaled) transform or the
             // tracker's own anchor, so it is never singular.
             frame = placement.map(|p| {
-                (p, seafuse_core::transform::inverse(&p).unwrap_or(seafuse_core::fusion::IDENTITY))
+                (
+                    p,
+                    seafuse_core::transform::inverse(&p)
+                        .unwrap_or(seafuse_core::transform::IDENTITY),
+                )
             });
         }
         lag.push_swath(swath);
@@ -233,7 +242,7 @@ fn lower_priority(nice: i32) {
 
 fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>) {
     if let Ok(mut s) = status.lock() {
-        s.state = tracker.state().name().into();
+        s.state = registration_state(tracker.state());
         s.counts = tracker.counts();
         if s.last.as_ref().map(|u| u.time_utc_ns) != tracker.last_update().map(|u| u.time_utc_ns) {
             s.last = tracker.last_update().cloned();
@@ -248,31 +257,40 @@ fn publish(status: &Mutex<WorkerStatus>, tracker: &Tracker, newest: Option<i64>)
     }
 }
 
+/// The tracker's state as the health socket says it.
+fn registration_state(s: TrackState) -> RegistrationState {
+    match s {
+        TrackState::Searching => RegistrationState::Searching,
+        TrackState::Tracking => RegistrationState::Tracking,
+        TrackState::Lost => RegistrationState::Lost,
+    }
+}
+
 /// The health socket's `registration` answer.
 pub fn health(worker: Option<&Worker>) -> seafuse_core::health::RegistrationHealth {
     let Some(w) = worker else {
         return seafuse_core::health::RegistrationHealth {
-            state: "disabled".into(),
+            state: RegistrationState::Disabled,
             ..Default::default()
         };
     };
     let s = w.status();
     let last = s.last.as_ref();
     seafuse_core::health::RegistrationHealth {
-        state: s.state.clone(),
+        state: s.state,
         accepted_updates: s.counts.accepted,
         rejected_updates: s.counts.rejected(),
         last_correction: s.correction.map(|(_, m)| {
             // At the model centre when known: translation there and yaw.
             let c = last.map_or([0.0; 3], |u| u.centre_utm);
-            let d = seafuse_core::onboard::tracker::transform(&m, c);
+            let d = seafuse_core::transform::apply(&m, c);
             [d[0] - c[0], d[1] - c[1], c[2] - d[2], m[1][0].atan2(m[0][0]).to_degrees()]
         }),
         fitness: last.map(|u| u.fitness),
         inlier_rmse: last.map(|u| u.inlier_rmse),
         correspondences: last.map(|u| u.correspondences as u64),
         degenerate: last.map(|u| u.degenerate.clone()).unwrap_or_default(),
-        last_transform: s.correction.map(|(_, m)| std::array::from_fn(|k| m[k / 4][k % 4])),
+        last_transform: s.correction.map(|(_, m)| seafuse_core::transform::to_flat(&m)),
         last_correction_age_s: match (s.correction, s.newest_swath_ns) {
             (Some((t, _)), Some(n)) => Some((n - t) as f64 * 1e-9),
             _ => None,

@@ -1,9 +1,9 @@
 //! A swath with its soundings corrected by the on-board registration and
 //! what fusion with the model found for each: what `/mbes/fused` carries.
 
-use super::tracker::{Mat4, transform};
 use crate::fusion::{Fused, FusionModel, FusionParams};
 use crate::sounding::Swath;
+use crate::transform::{Mat4, apply};
 use seafuse_config::RegistrationConfig;
 use std::sync::Arc;
 
@@ -17,7 +17,7 @@ pub struct FusedSwath {
     /// ping.
     pub correction_time_utc_ns: i64,
     /// That update carried to the ping at its drift rate
-    /// ([`crate::fusion::smoothed`]).
+    /// ([`super::timeline::smoothed`]).
     pub correction: Mat4,
     /// Corrected (easting, northing, z up) per sounding, in swath order.
     pub corrected: Vec<[f64; 3]>,
@@ -51,9 +51,9 @@ pub fn fuse(
     let mut fused = Vec::with_capacity(swath.soundings.len());
     let mut in_model = Vec::with_capacity(swath.soundings.len());
     for s in &swath.soundings {
-        let c = transform(&correction, [s.easting, s.northing, -s.depth]);
+        let c = apply(&correction, [s.easting, s.northing, -s.depth]);
         corrected.push(c);
-        let m = transform(to_model, c);
+        let m = apply(to_model, c);
         in_model.push(m);
         fused.push(fusion.fuse(m));
     }

@@ -2,7 +2,7 @@
 //! `fused_lag_s` of data time (or `fused_return_wait_s` after a gap,
 //! below) and then takes the latest accepted update within that wait,
 //! carried back to its ping at the update's drift rate
-//! ([`crate::fusion::smoothed`], the finished log's rule too). With a loss
+//! ([`super::timeline::smoothed`], the finished log's rule too). With a loss
 //! of the model between the update before the ping and the one after, the
 //! nearer side decides: the update before carried forward, or the latest
 //! after the loss within the wait carried back. With no update within the
@@ -30,9 +30,10 @@
 //! corrections as the live run, bit for bit. Feed it as the worker does:
 //! the update a swath triggers (its time is the swath's) before the swath.
 
-use super::tracker::{self, Mat4, TrackState, Update};
-use crate::fusion::{Held, LookAhead};
+use super::timeline::{self, Held, LookAhead};
+use super::update::{TrackState, Update};
 use crate::sounding::Swath;
+use crate::transform::Mat4;
 use std::collections::VecDeque;
 use std::sync::Arc;
 
@@ -122,7 +123,7 @@ impl FixedLag {
         }
         let held = Held {
             time_utc_ns: u.time_utc_ns,
-            transform: tracker::rows(&u.transform),
+            transform: u.transform,
             drift_mps: u.drift_mps,
             max_extrapolation_s: u.max_extrapolation_s,
             after_loss: std::mem::take(&mut self.lost),
@@ -186,7 +187,7 @@ impl FixedLag {
     }
 
     fn correction_at(&self, t: i64) -> Option<LaggedCorrection> {
-        let s = crate::fusion::smoothed(&self.accepted, t, self.look)?;
+        let s = timeline::smoothed(&self.accepted, t, self.look)?;
         let time = |k: usize| self.accepted.get(k).map(|h| h.time_utc_ns);
         Some(LaggedCorrection {
             correction: s.correction,
@@ -221,11 +222,8 @@ mod tests {
 
     /// An update shifting easting by `east` m, with a drift rate.
     fn update(time_utc_ns: i64, east: f64, drift: f64, accepted: bool) -> Update {
-        let mut transform = [0.0; 16];
-        for k in 0..4 {
-            transform[k * 5] = 1.0;
-        }
-        transform[3] = east;
+        let mut transform = crate::transform::IDENTITY;
+        transform[0][3] = east;
         Update {
             time_utc_ns,
             state: TrackState::Tracking,
@@ -240,7 +238,7 @@ mod tests {
             soundings_in_map: 0,
             overlap: 0,
             seconds: 0.0,
-            kind: "refine",
+            kind: crate::onboard::UpdateKind::Refine,
             jump_sigma: None,
             centre_utm: [0.0; 3],
             drift_mps: [drift, 0.0, 0.0],
@@ -414,16 +412,14 @@ mod tests {
             }
             for u in &updates {
                 lag.push_update(u);
-                logged.push(
-                    crate::fusion::parse_correction(&serde_json::to_value(u).unwrap()).unwrap(),
-                );
+                logged.push(Update::from_json(&serde_json::to_value(u).unwrap()).unwrap());
             }
             lag.push_swath(swath(k as u32, t));
             out.extend(lag.ready());
         }
         out.extend(lag.finish());
         assert_eq!(out.len(), 600);
-        let track = crate::fusion::CorrectionTrack::new(&logged);
+        let track = timeline::CorrectionTrack::new(&logged);
         let mut compared = 0;
         for r in &out {
             let Some(c) = r.correction else { continue };
@@ -499,8 +495,8 @@ mod tests {
             assert_eq!(out.len(), 1, "released at once");
             let c = out[0].correction.unwrap();
             let u = causal.unwrap();
-            let dt = tracker::extrapolation_s(t - u.time_utc_ns, u.max_extrapolation_s);
-            let want = tracker::carried_forward(&tracker::rows(&u.transform), &u.drift_mps, dt);
+            let dt = timeline::extrapolation_s(t - u.time_utc_ns, u.max_extrapolation_s);
+            let want = timeline::carried_forward(&u.transform, &u.drift_mps, dt);
             assert_eq!(c.correction, want);
             assert_eq!((c.earlier_utc_ns, c.later_utc_ns), (u.time_utc_ns, None));
         }
