@@ -373,7 +373,7 @@ pub struct OnboardConfig {
     pub max_extrapolation_s: f64,
     /// How long `/mbes/fused` holds a swath, seconds of data time, to take
     /// the latest accepted update within that time after its ping carried
-    /// back to it (`seafuse::onboard::lag`); 0 = the causal carry-forward.
+    /// back to it (`seafuse_core::onboard::lag`); 0 = the causal carry-forward.
     /// Only `/mbes/fused` waits.
     pub fused_lag_s: f64,
     /// How long `/mbes/fused` holds a swath whose latest accepted update is

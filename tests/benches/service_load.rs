@@ -9,7 +9,7 @@
 //! time (`/registration/timing`), the swaths its queue dropped (sampled
 //! live from health), and checks no raw byte was lost.
 //!
-//! `cargo bench -p seafuse-tests --bench service_load` (`-- --lines N` for
+//! `cargo build --release --bins && cargo bench -p seafuse-tests --bench service_load` (`-- --lines N` for
 //! a shorter survey, default 4 each way; `-- --speed F` for another rate
 //! factor, default 10; `-- --fsync none|data|full` for another sync policy;
 //! `-- --registration off|on|both`, default both; `-- --extra TOML` appends

@@ -4,7 +4,7 @@
 //! malformed, oversized, slow, hung and flooding ones, use the health
 //! socket. No raw byte may be lost, every ping must be processed, and the
 //! clients must get their answers. Rates and latencies are printed, never
-//! asserted against the clock (`cargo bench -p seafuse-cli --bench
+//! asserted against the clock (`cargo bench -p seafuse-tests --bench
 //! service_load` measures them over 30 s).
 
 use seafuse_tests::feed;

@@ -5,7 +5,7 @@
 //! scene's surface (at zero range noise), so a step away from it is the
 //! model surface's representation, not the soundings.
 //!
-//! cargo run --release -p seafuse --example register_bias -- [SEED ...] [--yaw-180 SEED ...]
+//! cargo run --release -p seafuse-core --example register_bias -- [SEED ...] [--yaw-180 SEED ...]
 //!     [--range-noise M] [--noise-seed K ...] [--model-noise M] [--model-spacing M] [--voxel M]
 //!     [--modes centroids,raw,oracle,wide,plane,lever] [--no-register]
 //!

@@ -1,10 +1,10 @@
 //! Writes a synthetic registration scene for side-by-side comparisons
-//! (`daemon/benches/register_vs_open3d.py`): `model.ply` (local frame),
+//! (`daemon/core/benches/register_vs_open3d.py`): `model.ply` (local frame),
 //! `soundings.xyz` and `soundings.ply` (the same soundings, UTM-like frame,
 //! z negative down; the PLY in doubles) and `truth.json`
 //! (4×4 soundings → model, and the wreck position in the sounding frame).
 //!
-//! cargo run --release -p seafuse --example register_scene -- OUT_DIR [SEED] [small|large] [yaw_deg|-] [range_noise_m|-] [NOISE_SEED]
+//! cargo run --release -p seafuse-core --example register_scene -- OUT_DIR [SEED] [small|large] [yaw_deg|-] [range_noise_m|-] [NOISE_SEED]
 //!
 //! A range noise of 0 leaves only what the method itself gets wrong (its
 //! bias), which the noise otherwise hides under the estimate's spread.

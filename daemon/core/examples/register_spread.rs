@@ -2,7 +2,7 @@
 //! scenes, beside what least squares predicts for it: is the spread left
 //! over the estimator's (its weighting, its model surface), or the noise's?
 //!
-//! cargo run --release -p seafuse --example register_spread -- [DRAWS] [SEED ...] [--yaw-180 SEED ...] [--range-noise M]
+//! cargo run --release -p seafuse-core --example register_spread -- [DRAWS] [SEED ...] [--yaw-180 SEED ...] [--range-noise M]
 //!
 //! Each scene is `register_scene`'s large one (the Open3D side-by-side's),
 //! redrawn with noise seeds 1..=DRAWS. Per draw it prints the error's

@@ -12,12 +12,12 @@
 //! | `/log` | `foxglove.Log` (JSON) | line time |
 //! | `/registration/correction` | `seafuse.RegistrationUpdate` (JSON, see `onboard::Update`, without `seconds`) | update data time |
 //! | `/registration/timing` | `seafuse.<topic>` (JSON: `time_utc_ns`, `kind`, `seconds` of host compute, `soundings_in_map`, `accepted`); diagnostics, the only registration topic not identical between replays | update data time |
-//! | `/mbes/fused` | `foxglove.PointCloud` (JSON, layout in `log/registration.rs`) | ping time |
+//! | `/mbes/fused` | `foxglove.PointCloud` (JSON, layout in `registration.rs`) | ping time |
 //! | others (`/registration/state`, `/health`) | `seafuse.<topic>` `{"type":"object"}` (JSON) | caller's time |
 //!
 //! Publish time equals log time. Every processed message carries, beside
 //! Foxglove's fields, a `seafuse_*` object with its values exact (see
-//! `log/encode/`), so [`LogReader`] gives back bit-identical values.
+//! `encode/`), so [`LogReader`] gives back bit-identical values.
 //!
 //! # Durability
 //! Chunks are zstd-compressed in memory and appended whole; nothing written

@@ -154,7 +154,7 @@ pub enum CorrectionError {
 
 impl Update {
     /// Reads one message as written by
-    /// [`crate::log::LogWriter::write_registration_update`].
+    /// `seafuse_log::LogWriter::write_registration_update`.
     pub fn from_json(v: &serde_json::Value) -> Result<Update, CorrectionError> {
         // The one rule across two fields: a transform that is not 16
         // numbers reads as identity, which only a rejected attempt may carry.

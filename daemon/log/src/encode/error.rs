@@ -14,7 +14,7 @@ pub enum DecodeError {
     PointStride { stride: u32, expected: usize },
     #[error("point fields are not seafuse's swath layout")]
     PointFields,
-    #[error("point data: {0}")]
+    #[error(transparent)]
     PointData(#[from] Base64Error),
     #[error("point data is {bytes} bytes, not a multiple of {stride}")]
     PointDataLength { bytes: usize, stride: usize },

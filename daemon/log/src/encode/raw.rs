@@ -20,7 +20,7 @@ pub enum RawError {
     #[error("field runs past the message")]
     FieldPastEnd,
     /// A fixed-width (8 or 4 byte) field the message ends inside.
-    #[error("truncated field {field}")]
+    #[error("truncated")]
     Fixed { field: u64 },
     #[error("protobuf field {field} with wire type {wire_type}")]
     WireType { field: u64, wire_type: u64 },

@@ -2,7 +2,7 @@
 //! exposure stays low. CI installs systemd (for `systemd-analyze` only);
 //! elsewhere the test says it was skipped.
 
-use seafuse_fixtures::repo_root;
+use seafuse_tests::repo_root;
 use std::process::Command;
 
 fn analyze_available() -> bool {
@@ -18,7 +18,8 @@ fn analyze_available() -> bool {
 /// (verify checks that the executable exists).
 fn unit_under_test(dir: &std::path::Path) -> std::path::PathBuf {
     let text = std::fs::read_to_string(repo_root().join("deploy/seafused.service")).unwrap();
-    let text = text.replace("/usr/local/bin/seafused", env!("CARGO_BIN_EXE_seafused"));
+    let seafused = seafuse_tests::binary("seafused");
+    let text = text.replace("/usr/local/bin/seafused", &seafused.display().to_string());
     let path = dir.join("seafused.service");
     std::fs::write(&path, text).unwrap();
     path
@@ -61,7 +62,10 @@ fn unit_exposure_is_low() {
 fn install_script_stages_a_tree_whose_unit_verifies() {
     use std::os::unix::fs::PermissionsExt;
     let root = tempfile::tempdir().unwrap();
-    let bin_dir = std::path::Path::new(env!("CARGO_BIN_EXE_seafused")).parent().unwrap();
+    let seafused = seafuse_tests::binary("seafused");
+    // install.sh installs both binaries from here.
+    seafuse_tests::binary("seafuse");
+    let bin_dir = seafused.parent().unwrap();
     let install = |prefix: &str| {
         let out = Command::new("bash")
             .arg(repo_root().join("deploy/install.sh"))
@@ -85,7 +89,7 @@ fn install_script_stages_a_tree_whose_unit_verifies() {
     }
     assert_eq!(
         std::fs::read(at("/usr/local/bin/seafused")).unwrap(),
-        std::fs::read(env!("CARGO_BIN_EXE_seafused")).unwrap()
+        std::fs::read(&seafused).unwrap()
     );
     let config = "/etc/seafuse/seafused.toml";
     assert_eq!(mode(config), 0o640);
