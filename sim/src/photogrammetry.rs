@@ -70,8 +70,7 @@ impl PgModel {
 
     /// Row-major 4×4 of [`PgModel::local_to_utm`].
     pub fn local_to_utm_rows(&self) -> [[f64; 4]; 4] {
-        let m = self.local_to_utm();
-        std::array::from_fn(|i| std::array::from_fn(|j| m[(i, j)]))
+        seafuse_core::transform::from_matrix(&self.local_to_utm())
     }
 
     /// Binary little-endian PLY: float x, y, z; uchar red, green, blue.

@@ -110,17 +110,17 @@ pub fn score(
         if is_fused {
             fused_swaths += 1;
             let h = &v["seafuse_fused"];
-            let c: Option<Vec<f64>> = h["correction"]
+            let c: Option<[f64; 16]> = h["correction"]
                 .as_array()
-                .filter(|c| c.len() == 16)
-                .and_then(|c| c.iter().map(serde_json::Value::as_f64).collect());
+                .and_then(|c| c.iter().map(serde_json::Value::as_f64).collect::<Option<Vec<_>>>())
+                .and_then(|c| c.try_into().ok());
             let ping = h["ping"].as_u64().and_then(|p| u32::try_from(p).ok());
             let (Some(c), Some(ping)) = (c, ping) else {
                 anyhow::bail!(
                     "{FUSED_TOPIC}: seafuse_fused.ping or .correction (16 numbers) missing"
                 );
             };
-            fused.insert(ping, std::array::from_fn(|i| std::array::from_fn(|j| c[i * 4 + j])));
+            fused.insert(ping, seafuse_core::transform::from_flat(&c));
             continue;
         }
         if timing {

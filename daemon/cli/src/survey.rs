@@ -208,14 +208,11 @@ pub fn read_matrix(path: &Path) -> anyhow::Result<[[f64; 4]; 4]> {
         .filter(|w| !w.is_empty())
         .map(|w| w.parse::<f64>().with_context(|| format!("{}: bad number {w:?}", path.display())))
         .collect::<anyhow::Result<_>>()?;
-    if values.len() != 16 {
-        anyhow::bail!(
-            "{}: expected 16 numbers (4×4 row-major), found {}",
-            path.display(),
-            values.len()
-        );
-    }
-    Ok(std::array::from_fn(|i| std::array::from_fn(|j| values[i * 4 + j])))
+    let found = values.len();
+    let flat: [f64; 16] = values.try_into().map_err(|_| {
+        anyhow::anyhow!("{}: expected 16 numbers (4×4 row-major), found {found}", path.display())
+    })?;
+    Ok(seafuse_core::transform::from_flat(&flat))
 }
 
 fn invert(m: &[[f64; 4]; 4]) -> anyhow::Result<[[f64; 4]; 4]> {

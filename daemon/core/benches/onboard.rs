@@ -52,7 +52,6 @@ fn update(c: &mut Criterion) {
     eprintln!("model points: {model_points}, soundings: {}", scene.soundings.len());
     let params = Params::default();
     let model = PreparedModel::new(&scene.model, &params).unwrap();
-    let t = nalgebra::Matrix4::from_fn(|i, j| scene.truth[i][j]);
     let config = OnboardConfig {
         rate_hz: 0.5,
         map_max_age_s: 2.0,
@@ -61,7 +60,7 @@ fn update(c: &mut Criterion) {
         min_fitness: 0.3,
         ..OnboardConfig::default()
     };
-    let prior = Some(std::array::from_fn(|i| std::array::from_fn(|j| t[(i, j)])));
+    let prior = Some(scene.truth);
     let mut tracker = Tracker::new(model, Params { prior, ..params }, config);
     let chunks: Vec<&[[f64; 3]]> = scene.soundings.positions.chunks(500).collect();
     let mut i = 0usize;

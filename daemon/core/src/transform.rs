@@ -28,11 +28,6 @@ pub fn apply(m: &Mat4, p: [f64; 3]) -> [f64; 3] {
     [0, 1, 2].map(|i| m[i][0] * p[0] + m[i][1] * p[1] + m[i][2] * p[2] + m[i][3])
 }
 
-/// `a · b`: `b` first, then `a`.
-pub fn compose(a: &Mat4, b: &Mat4) -> Mat4 {
-    from_matrix(&(to_matrix(a) * to_matrix(b)))
-}
-
 /// The inverse of a 4×4 transform (rigid, scaled or general affine), `None`
 /// when it is singular: the caller decides what a singular placement means,
 /// rather than this quietly answering identity.

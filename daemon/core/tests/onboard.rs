@@ -76,7 +76,7 @@ fn simulate_with(s: Scenario, depth_bias: f64, nav_jump: impl Fn(f64) -> [f64; 2
     );
     model.colours = Some(pg.colours.clone());
     let m = pg.local_to_utm_rows();
-    let placement = std::array::from_fn(|k| m[k / 4][k % 4]);
+    let placement = transform::to_flat(&m);
     Run { sim, pings, model, placement }
 }
 
@@ -717,7 +717,7 @@ fn a_model_of_another_site_never_acquires() {
     );
     model.colours = Some(pg.colours.clone());
     let m = own.local_to_utm_rows();
-    let wrong = Run { model, placement: std::array::from_fn(|k| m[k / 4][k % 4]), ..run };
+    let wrong = Run { model, placement: transform::to_flat(&m), ..run };
     let mut t = tracker_for(&wrong, true, quick());
     let tr = track(&wrong, &mut t);
     let attempts = tr.updates.iter().filter(|u| u.kind != UpdateKind::None).count();

@@ -144,17 +144,13 @@ async fn client(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use seafuse_core::health::SensorHealth;
+    use seafuse_core::health::{LogHealth, LogStatus};
 
-    fn stale_sonar() -> HealthSnapshot {
+    /// A snapshot the service answers as failed (the document's own rules
+    /// are tested in `seafuse_core::health`).
+    fn failed() -> HealthSnapshot {
         HealthSnapshot {
-            sensors: vec![SensorHealth {
-                name: "sonar".into(),
-                kind: "sonar".into(),
-                connected: true,
-                last_message_age_s: Some(10.0),
-                ..Default::default()
-            }],
+            log: LogHealth { state: LogStatus::Failed, ..Default::default() },
             ..Default::default()
         }
     }
@@ -164,7 +160,7 @@ mod tests {
         let dir = tempfile::tempdir().unwrap();
         let path = dir.path().join("h.sock");
         let listener = bind(&path).unwrap();
-        let (_tx, rx) = watch::channel(stale_sonar());
+        let (_tx, rx) = watch::channel(failed());
         let (stop_tx, stop_rx) = watch::channel(false);
         let limits = ServerLimits { max_request_bytes: 128, ..Default::default() };
         let server = tokio::spawn(serve(listener, rx, limits, stop_rx));

@@ -42,14 +42,8 @@ pub enum ServiceError {
     Health(#[from] HealthError),
     #[error("{0}")]
     Replay(#[from] LogReadError),
-    #[error("{0}")]
-    Source(String),
-}
-
-impl From<SourceError> for ServiceError {
-    fn from(e: SourceError) -> Self {
-        ServiceError::Source(e.0)
-    }
+    #[error(transparent)]
+    Source(#[from] SourceError),
 }
 
 /// What a finished run did.
@@ -110,7 +104,7 @@ pub async fn run_with(
             name: c.name.clone(),
             decoder: CanDecoder::new(
                 CanSignalTable::from_config(c)
-                    .map_err(|e| ServiceError::Source(format!("sensors.can: {e}")))?,
+                    .map_err(|e| SourceError(format!("sensors.can: {e}")))?,
             ),
             values: Vec::new(),
         }),
@@ -232,7 +226,7 @@ pub async fn run_with(
     if let Some(t) = socket_task {
         t.abort();
     }
-    let (counters, time) = result.map_err(|e| ServiceError::Source(format!("core task: {e}")))?;
+    let (counters, time) = result.map_err(|e| SourceError(format!("core task: {e}")))?;
     let (log, log_error, log_last_error, dropped_processed) = match sink {
         Some(sink) => {
             let (result, status) = sink.finish().await;

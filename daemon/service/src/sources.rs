@@ -13,9 +13,14 @@ use seafuse_drivers::transport::{
     SerialSource, SourceExit, SourceMessage, SourceStats, TcpSource, UdpSource,
 };
 use seafuse_log::LogReader;
+use std::future::Future;
+use std::pin::Pin;
 use std::sync::Arc;
 use tokio::sync::{mpsc, watch};
 use tokio::task::JoinSet;
+
+/// A source task, started once per run (boxed so every kind is one type).
+type BoxFuture<T> = Pin<Box<dyn Future<Output = T> + Send>>;
 
 /// A source as health reports it.
 pub(crate) struct SourceHandle {
@@ -110,38 +115,25 @@ impl Source {
         stop: watch::Receiver<bool>,
     ) -> Result<Option<SourceHandle>, SourceError> {
         let Source { name, kind, input } = self;
-        let handle = |stats| Some(SourceHandle { name: name.clone(), kind: kind.clone(), stats });
-        Ok(match input {
-            Input::Tcp(s) => {
-                let h = handle(s.stats());
-                tasks.spawn(s.run(tx, stop));
-                h
-            }
-            Input::Serial(s) => {
-                let h = handle(s.stats());
-                tasks.spawn(s.run(tx, stop));
-                h
-            }
-            Input::Udp(s) => {
-                let h = handle(s.stats());
-                tasks.spawn(s.run(tx, stop));
-                h
-            }
-            Input::Can(s) => {
-                let h = handle(s.stats());
-                tasks.spawn(s.run(tx, stop));
-                h
-            }
+        // Every task source is the same two steps: its counters for health,
+        // then its run on the raw queue.
+        let (stats, run): (_, BoxFuture<SourceExit>) = match input {
+            Input::Tcp(s) => (s.stats(), Box::pin(s.run(tx, stop))),
+            Input::Serial(s) => (s.stats(), Box::pin(s.run(tx, stop))),
+            Input::Udp(s) => (s.stats(), Box::pin(s.run(tx, stop))),
+            Input::Can(s) => (s.stats(), Box::pin(s.run(tx, stop))),
             Input::Pps(s) => {
-                let h = handle(s.stats());
+                let stats = s.stats();
                 s.spawn_raw(tx, stop).map_err(|e| SourceError(format!("PPS {name}: {e}")))?;
-                h
+                return Ok(Some(SourceHandle { name, kind, stats }));
             }
             Input::Replay { reader, speed } => {
                 tasks.spawn(replay(*reader, speed, tx, stop));
-                None
+                return Ok(None);
             }
-        })
+        };
+        tasks.spawn(run);
+        Ok(Some(SourceHandle { name, kind, stats }))
     }
 }
 
