@@ -10,8 +10,13 @@
 //! (seafuse's fused exports: 1 = multibeam, 2 = photogrammetry), which
 //! CloudCompare and PDAL show and filter on without reading Extra Bytes.
 
+use super::las_header;
 use super::{Attribute, CloudError, PointCloud, ScalarKind};
-use las::{Builder, Color, Transform, Vector, Version, Vlr, point::Format};
+use las::{
+    Builder, Color, LazParallelism, ReaderOptions, Transform, Vector, Version, Vlr, point::Format,
+};
+use std::fs::File;
+use std::io::{BufReader, Seek, SeekFrom};
 use std::path::Path;
 
 const EXTRA_BYTES_USER: &str = "LASF_Spec";
@@ -63,7 +68,16 @@ fn extra_value(b: &[u8], ty: u8) -> Option<f64> {
 
 /// Reads LAS or LAZ: positions, colours (scaled to 8 bits), Extra Bytes attributes.
 pub fn read_las(path: &Path) -> Result<PointCloud, CloudError> {
-    let mut reader = las::Reader::from_path(path).map_err(|e| las_err(path, e))?;
+    let mut file = File::open(path).map_err(|e| CloudError::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| CloudError::io(path, e))?.len();
+    let layout = las_header::check_file(path, &mut BufReader::new(&mut file), file_len)?;
+    file.seek(SeekFrom::Start(0)).map_err(|e| CloudError::io(path, e))?;
+    // Sequential LAZ decompression streams each chunk from the file; the
+    // parallel one sizes its buffers by the chunk table's byte counts,
+    // which a damaged file sets to anything.
+    let options = ReaderOptions::default().with_laz_parallelism(LazParallelism::No);
+    let mut reader =
+        las::Reader::with_options(BufReader::new(file), options).map_err(|e| las_err(path, e))?;
     let header = reader.header().clone();
     let has_colour = header.point_format().has_color;
     let extras: Vec<(String, u8, usize)> = header
@@ -71,7 +85,10 @@ pub fn read_las(path: &Path) -> Result<PointCloud, CloudError> {
         .find(|v| v.user_id == EXTRA_BYTES_USER && v.record_id == EXTRA_BYTES_RECORD)
         .map(parse_extra_bytes)
         .unwrap_or_default();
-    let n = header.number_of_points() as usize;
+    // Checked against the file for LAS; a LAZ point may take less than a
+    // byte, so its vectors grow from at most one entry per file byte.
+    let n = usize::try_from(header.number_of_points().min(layout.points).min(file_len))
+        .unwrap_or(usize::MAX);
     let mut positions = Vec::with_capacity(n);
     let mut colours16: Vec<[u16; 3]> = Vec::new();
     let mut attributes: Vec<Attribute> = extras
@@ -205,7 +222,7 @@ pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Resu
         });
         let mut extra_bytes = Vec::with_capacity(extra_size);
         for a in &cloud.attributes {
-            super::ply::put_scalar(
+            super::ply_write::put_scalar(
                 &mut extra_bytes,
                 a.values.get(i).copied().unwrap_or(f64::NAN),
                 a.kind,

@@ -7,13 +7,23 @@
 //! [`PointCloud::local_f32`] before any `f32` work.
 
 mod las;
+mod las_header;
 mod ply;
+mod ply_write;
 mod xyz;
 
 use std::path::{Path, PathBuf};
 
+/// The most points a cloud file may claim. A wreck's photogrammetry model
+/// holds tens of millions; two billion positions are 48 GB, more than any
+/// field computer has, so a larger count is a lying header, refused before
+/// anything is sized by it. Readers also check every count against the
+/// bytes the file can hold.
+pub const MAX_CLOUD_POINTS: u64 = 1 << 31;
+
 pub use self::las::{read_las, write_las};
-pub use self::ply::{read_ply, read_ply_bytes, write_ply};
+pub use self::ply::{read_ply, read_ply_bytes};
+pub use self::ply_write::write_ply;
 pub use self::xyz::{read_xyz, read_xyz_str, write_xyz};
 
 /// How a named per-point attribute is stored in files that keep types (PLY).

@@ -1,12 +1,11 @@
-//! PLY: ASCII and binary (little/big endian) readers, binary little-endian writer.
+//! PLY: ASCII and binary (little/big endian) readers; the writer is in `ply_write`.
 //!
 //! Only the `vertex` element is kept; other elements (faces, edges, camera)
 //! are skipped by their declared layout so a vertex element after them is
 //! still found. Vertex properties other than position, colour and normal are
 //! kept as named attributes; list properties are skipped.
 
-use super::{Attribute, CloudError, Location, PointCloud, ScalarKind};
-use std::io::Write;
+use super::{Attribute, CloudError, Location, MAX_CLOUD_POINTS, PointCloud, ScalarKind};
 use std::path::Path;
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -43,19 +42,6 @@ fn kind_from(name: &str) -> Option<ScalarKind> {
         "double" | "float64" => ScalarKind::F64,
         _ => return None,
     })
-}
-
-fn kind_name(kind: ScalarKind) -> &'static str {
-    match kind {
-        ScalarKind::I8 => "char",
-        ScalarKind::U8 => "uchar",
-        ScalarKind::I16 => "short",
-        ScalarKind::U16 => "ushort",
-        ScalarKind::I32 => "int",
-        ScalarKind::U32 => "uint",
-        ScalarKind::F32 => "float",
-        ScalarKind::F64 => "double",
-    }
 }
 
 /// Reads a PLY file.
@@ -175,7 +161,78 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, CloudError> {
     }
     let encoding = encoding
         .ok_or_else(|| CloudError::parse(path, Location::Line(2), "header has no format line"))?;
-    Ok(Header { encoding, elements, body: pos, lines: line_no })
+    let header = Header { encoding, elements, body: pos, lines: line_no };
+    check_counts(path, &header, bytes.len())?;
+    Ok(header)
+}
+
+impl Element {
+    /// The fewest body bytes one item can take: its scalars and its lists'
+    /// counts in binary; in ASCII one digit and a line end if it has any
+    /// property at all. An item with no properties takes none.
+    fn min_item_bytes(&self, encoding: Encoding) -> usize {
+        if self.properties.is_empty() {
+            return 0;
+        }
+        match encoding {
+            Encoding::Ascii => 2,
+            Encoding::BinaryLe | Encoding::BinaryBe => self
+                .properties
+                .iter()
+                .map(|p| match p {
+                    Property::Scalar { kind, .. } => kind.size(),
+                    Property::List { count, .. } => count.size(),
+                })
+                .sum(),
+        }
+    }
+}
+
+/// Refuses element counts the body cannot hold before anything is sized
+/// by them: a header is free to claim 10^12 vertices in a 200-byte file.
+fn check_counts(path: &Path, header: &Header, file_len: usize) -> Result<(), CloudError> {
+    // The last ASCII line may lack its line end.
+    let slack = usize::from(header.encoding == Encoding::Ascii);
+    let body = file_len.saturating_sub(header.body) + slack;
+    let mut needed = 0usize;
+    for element in &header.elements {
+        let at = Location::Line(element.line);
+        if element.name == "vertex" && element.count as u64 > MAX_CLOUD_POINTS {
+            return Err(CloudError::parse(
+                path,
+                at,
+                format!(
+                    "element vertex claims {} points, more than the {MAX_CLOUD_POINTS} seafuse reads",
+                    element.count
+                ),
+            ));
+        }
+        let min = element.min_item_bytes(header.encoding);
+        let total = min.checked_mul(element.count).and_then(|n| n.checked_add(needed));
+        match total {
+            Some(total) if total <= body => needed = total,
+            _ => {
+                let left = body - slack - needed.min(body - slack);
+                let fit = left / min.max(1);
+                let reason = format!(
+                    "file ends inside element {} (item {fit} of {}): {} items of at least \
+                     {min} bytes each do not fit the {} bytes after the header",
+                    element.name,
+                    element.count,
+                    element.count,
+                    body - slack
+                );
+                // Binary: where the first missing item would start; ASCII
+                // lines have no fixed place, so the element's header line.
+                let at = match header.encoding {
+                    Encoding::Ascii => at,
+                    _ => Location::Offset((header.body + needed + fit * min) as u64),
+                };
+                return Err(CloudError::parse(path, at, reason));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// What each vertex property becomes in the cloud.
@@ -469,6 +526,27 @@ fn skip_binary_element(
     element: &Element,
     le: bool,
 ) -> Result<usize, CloudError> {
+    // Fixed-size items (none at all, for a property-less element) are
+    // skipped in one step; the count was checked against the body.
+    if element.properties.iter().all(|p| matches!(p, Property::Scalar { .. })) {
+        let record: usize = element
+            .properties
+            .iter()
+            .map(|p| match p {
+                Property::Scalar { kind, .. } => kind.size(),
+                Property::List { count, .. } => count.size(),
+            })
+            .sum();
+        let end = record.checked_mul(element.count).and_then(|n| n.checked_add(pos));
+        return match end {
+            Some(end) if end <= bytes.len() => Ok(end),
+            _ => Err(CloudError::parse(
+                path,
+                Location::Offset(bytes.len() as u64),
+                format!("file ends inside element {}", element.name),
+            )),
+        };
+    }
     for _ in 0..element.count {
         for p in &element.properties {
             match p {
@@ -509,7 +587,9 @@ fn read_ascii(
         .map(|(i, l)| (header.lines + i + 1, l))
         .filter(|(_, l)| !l.trim().is_empty());
     for element in header.elements.iter().take(vertex_index) {
-        for _ in 0..element.count {
+        // Items without properties are blank lines, already passed over.
+        let items = if element.properties.is_empty() { 0 } else { element.count };
+        for _ in 0..items {
             if lines.next().is_none() {
                 return Err(CloudError::parse(
                     path,
@@ -566,74 +646,4 @@ fn read_ascii(
         sink.push(&values);
     }
     Ok(sink.finish())
-}
-
-#[inline]
-/// One value in its kind, little-endian; integers round and saturate (NaN → 0).
-pub(super) fn put_scalar(out: &mut Vec<u8>, v: f64, kind: ScalarKind) {
-    match kind {
-        ScalarKind::U8 => out.push(v.round().clamp(0.0, 255.0) as u8),
-        ScalarKind::I8 => out.push(v.round().clamp(-128.0, 127.0) as i8 as u8),
-        ScalarKind::U16 => {
-            out.extend_from_slice(&(v.round().clamp(0.0, 65535.0) as u16).to_le_bytes())
-        }
-        ScalarKind::I16 => {
-            out.extend_from_slice(&(v.round().clamp(-32768.0, 32767.0) as i16).to_le_bytes())
-        }
-        ScalarKind::U32 => {
-            out.extend_from_slice(&(v.round().clamp(0.0, u32::MAX as f64) as u32).to_le_bytes())
-        }
-        ScalarKind::I32 => out.extend_from_slice(
-            &(v.round().clamp(i32::MIN as f64, i32::MAX as f64) as i32).to_le_bytes(),
-        ),
-        ScalarKind::F32 => out.extend_from_slice(&(v as f32).to_le_bytes()),
-        ScalarKind::F64 => out.extend_from_slice(&v.to_le_bytes()),
-    }
-}
-
-/// Writes binary little-endian PLY: `double` x/y/z (UTM-safe), `float`
-/// normals, `uchar` colours, then every attribute with its own kind.
-pub fn write_ply(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Result<(), CloudError> {
-    cloud.check_shape()?;
-    let mut out: Vec<u8> = Vec::new();
-    let mut h = String::from("ply\nformat binary_little_endian 1.0\ncomment written by seafuse\n");
-    if let Some(epsg) = crs_epsg {
-        h.push_str(&format!("comment crs EPSG:{epsg}\n"));
-    }
-    h.push_str(&format!("element vertex {}\n", cloud.len()));
-    h.push_str("property double x\nproperty double y\nproperty double z\n");
-    if cloud.normals.is_some() {
-        h.push_str("property float nx\nproperty float ny\nproperty float nz\n");
-    }
-    if cloud.colours.is_some() {
-        h.push_str("property uchar red\nproperty uchar green\nproperty uchar blue\n");
-    }
-    for a in &cloud.attributes {
-        h.push_str(&format!("property {} {}\n", kind_name(a.kind), a.name));
-    }
-    h.push_str("end_header\n");
-    out.extend_from_slice(h.as_bytes());
-    let record = 24
-        + if cloud.normals.is_some() { 12 } else { 0 }
-        + if cloud.colours.is_some() { 3 } else { 0 }
-        + cloud.attributes.iter().map(|a| a.kind.size()).sum::<usize>();
-    out.reserve(record * cloud.len());
-    for (i, p) in cloud.positions.iter().enumerate() {
-        for v in p {
-            out.extend_from_slice(&v.to_le_bytes());
-        }
-        if let Some(n) = cloud.normals.as_ref().and_then(|n| n.get(i)) {
-            for v in n {
-                out.extend_from_slice(&v.to_le_bytes());
-            }
-        }
-        if let Some(c) = cloud.colours.as_ref().and_then(|c| c.get(i)) {
-            out.extend_from_slice(c);
-        }
-        for a in &cloud.attributes {
-            put_scalar(&mut out, a.values.get(i).copied().unwrap_or(0.0), a.kind);
-        }
-    }
-    let mut f = std::fs::File::create(path).map_err(|e| CloudError::io(path, e))?;
-    f.write_all(&out).map_err(|e| CloudError::io(path, e))
 }
