@@ -8,6 +8,9 @@
 //! package alone needs `cargo build --bins` (same profile) before it.
 
 pub mod feed;
+mod measure;
+
+pub use measure::{Measured, run_measured};
 
 pub use seafuse_fixtures::{fixture, repo_root};
 use std::path::PathBuf;
@@ -26,7 +29,7 @@ pub fn binary(name: &str) -> PathBuf {
     let path = profile_dir.unwrap_or_default().join(name);
     assert!(
         path.is_file(),
-        "{} not built: run `cargo build --bins` with this test's profile (--release) first, \
+        "{} not built: run `cargo build --bins` with this test's profile (`--profile checked`) first, \
          or `cargo test --workspace`",
         path.display()
     );

@@ -16,7 +16,7 @@ use las::{
     Builder, Color, LazParallelism, ReaderOptions, Transform, Vector, Version, Vlr, point::Format,
 };
 use std::fs::File;
-use std::io::{BufReader, Seek, SeekFrom};
+use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
 
 const EXTRA_BYTES_USER: &str = "LASF_Spec";
@@ -68,16 +68,24 @@ fn extra_value(b: &[u8], ty: u8) -> Option<f64> {
 
 /// Reads LAS or LAZ: positions, colours (scaled to 8 bits), Extra Bytes attributes.
 pub fn read_las(path: &Path) -> Result<PointCloud, CloudError> {
-    let mut file = File::open(path).map_err(|e| CloudError::io(path, e))?;
+    let file = File::open(path).map_err(|e| CloudError::io(path, e))?;
     let file_len = file.metadata().map_err(|e| CloudError::io(path, e))?.len();
-    let layout = las_header::check_file(path, &mut BufReader::new(&mut file), file_len)?;
-    file.seek(SeekFrom::Start(0)).map_err(|e| CloudError::io(path, e))?;
+    read_las_from(path, BufReader::new(file), file_len)
+}
+
+/// Reads LAS or LAZ from any seekable source of `file_len` bytes (a file,
+/// bytes in memory); `path` is only used in errors.
+pub fn read_las_from<R>(path: &Path, mut source: R, file_len: u64) -> Result<PointCloud, CloudError>
+where
+    R: Read + Seek + Send + Sync + 'static,
+{
+    let layout = las_header::check_file(path, &mut source, file_len)?;
+    source.seek(SeekFrom::Start(0)).map_err(|e| CloudError::io(path, e))?;
     // Sequential LAZ decompression streams each chunk from the file; the
     // parallel one sizes its buffers by the chunk table's byte counts,
     // which a damaged file sets to anything.
     let options = ReaderOptions::default().with_laz_parallelism(LazParallelism::No);
-    let mut reader =
-        las::Reader::with_options(BufReader::new(file), options).map_err(|e| las_err(path, e))?;
+    let mut reader = las::Reader::with_options(source, options).map_err(|e| las_err(path, e))?;
     let header = reader.header().clone();
     let has_colour = header.point_format().has_color;
     let extras: Vec<(String, u8, usize)> = header

@@ -21,7 +21,7 @@ use std::path::{Path, PathBuf};
 /// bytes the file can hold.
 pub const MAX_CLOUD_POINTS: u64 = 1 << 31;
 
-pub use self::las::{read_las, write_las};
+pub use self::las::{read_las, read_las_from, write_las};
 pub use self::ply::{read_ply, read_ply_bytes};
 pub use self::ply_write::write_ply;
 pub use self::xyz::{read_xyz, read_xyz_str, write_xyz};
