@@ -419,7 +419,34 @@ pub fn decode_pd6(bytes: &[u8], rx: RxTime) -> (Vec<Pd6Record>, DecodeSummary) {
     (out, dec.summary().clone())
 }
 
-/// What `seafuse decode --format pd6` prints.
+/// What `seafuse decode --format pd6` prints (see [`Pd6Summariser`]).
 pub fn decode_pd6_summary(bytes: &[u8]) -> DecodeSummary {
-    decode_pd6(bytes, RxTime::default()).1
+    let mut s = Pd6Summariser::new();
+    crate::summary::Summarise::push(&mut s, bytes);
+    crate::summary::Summarise::finish(s)
+}
+
+/// What `seafuse decode --format pd6` prints, tallied chunk by chunk.
+#[derive(Debug, Default)]
+pub struct Pd6Summariser {
+    decoder: Pd6Decoder,
+    out: Vec<Pd6Record>,
+}
+
+impl Pd6Summariser {
+    pub fn new() -> Self {
+        Self { decoder: Pd6Decoder::new(), out: Vec::new() }
+    }
+}
+
+impl crate::summary::Summarise for Pd6Summariser {
+    fn push(&mut self, chunk: &[u8]) {
+        self.decoder.feed(chunk, RxTime::default(), &mut self.out);
+        self.out.clear();
+    }
+
+    fn finish(mut self) -> DecodeSummary {
+        self.decoder.finish(&mut self.out);
+        self.decoder.summary
+    }
 }

@@ -498,13 +498,7 @@ impl NmeaDecoder {
                 }
             }
             None => {
-                let kind = d.sentence.kind();
-                match self.raw_counts.get_mut(kind) {
-                    Some(n) => *n += 1,
-                    None => {
-                        self.raw_counts.insert(kind.to_string(), 1);
-                    }
-                }
+                crate::summary::count_kind(&mut self.raw_counts, d.sentence.kind(), 1);
             }
         }
         out.push(NmeaRecord {
@@ -532,7 +526,7 @@ impl NmeaDecoder {
         let mut records = self.raw_counts.clone();
         for (kind, &n) in TYPED_KINDS.iter().zip(self.typed_counts.iter()) {
             if n > 0 {
-                *records.entry((*kind).to_string()).or_insert(0) += n;
+                crate::summary::count_kind(&mut records, kind, n);
             }
         }
         s.records = records;
@@ -549,15 +543,37 @@ pub fn decode_nmea(bytes: &[u8], rx: RxTime) -> (Vec<NmeaRecord>, DecodeSummary)
     (out, dec.summary())
 }
 
-/// What `seafuse decode --format nmea` prints.
+/// What `seafuse decode --format nmea` prints (see [`NmeaSummariser`]).
 pub fn decode_nmea_summary(bytes: &[u8]) -> DecodeSummary {
-    let mut dec = NmeaDecoder::new();
-    let mut out = Vec::new();
-    // Bounded blocks keep memory flat on day-long logs.
-    for block in bytes.chunks(1 << 16) {
-        dec.feed(block, RxTime::default(), &mut out);
-        out.clear();
+    let mut s = NmeaSummariser::new();
+    crate::summary::Summarise::push(&mut s, bytes);
+    crate::summary::Summarise::finish(s)
+}
+
+/// What `seafuse decode --format nmea` prints, tallied chunk by chunk.
+#[derive(Debug, Default)]
+pub struct NmeaSummariser {
+    decoder: NmeaDecoder,
+    out: Vec<NmeaRecord>,
+}
+
+impl NmeaSummariser {
+    pub fn new() -> Self {
+        Self { decoder: NmeaDecoder::new(), out: Vec::new() }
     }
-    dec.finish(&mut out);
-    dec.summary()
+}
+
+impl crate::summary::Summarise for NmeaSummariser {
+    fn push(&mut self, chunk: &[u8]) {
+        // Bounded blocks bound the sentences held between clears.
+        for block in chunk.chunks(1 << 16) {
+            self.decoder.feed(block, RxTime::default(), &mut self.out);
+            self.out.clear();
+        }
+    }
+
+    fn finish(mut self) -> DecodeSummary {
+        self.decoder.finish(&mut self.out);
+        self.decoder.summary()
+    }
 }
