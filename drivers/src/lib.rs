@@ -7,6 +7,7 @@
 //! parser resynchronises after garbage and counts what it skipped
 //! ([`summary::DecodeSummary`]).
 
+pub mod bytesum;
 pub mod can;
 pub mod nmea;
 pub mod pd0;

@@ -1,11 +1,13 @@
 //! The streaming decoder: resync on `7F 7F`, ensembles with offsets and receive times.
 
+use super::parse::parse_ensemble_with;
 use super::{
     Ensemble, ID_BOTTOM_TRACK, ID_CORRELATION, ID_ECHO_INTENSITY, ID_FIXED_LEADER, ID_PERCENT_GOOD,
-    ID_VARIABLE_LEADER, ID_VELOCITY, Pd0Error, SYNC, parse_ensemble,
+    ID_VARIABLE_LEADER, ID_VELOCITY, Pd0Error, SYNC,
 };
+use crate::bytesum::ByteSums;
 use crate::rx::RxTime;
-use crate::summary::DecodeSummary;
+use crate::summary::{DecodeSummary, Summarise};
 use std::collections::VecDeque;
 
 /// Summary keys per block kind, in the order `seafuse decode` lists them.
@@ -25,13 +27,19 @@ fn block_key(id: u16) -> Option<&'static str> {
 /// Streaming PD0 decoder. See the module documentation.
 #[derive(Debug, Default)]
 pub struct Pd0Decoder {
+    /// Bytes not yet consumed from `buf[head]` on; consumed ones are
+    /// dropped from the front only once they outnumber the rest, so that a
+    /// false header waiting for its 64 KiB costs no copying per small chunk.
     buf: Vec<u8>,
+    head: usize,
     /// Stream offset of `buf[0]`.
     buf_start: u64,
     /// (stream offset, receive time) of each chunk still (partly) in `buf`.
     chunks: VecDeque<(u64, RxTime)>,
     fed: u64,
     summary: DecodeSummary,
+    /// Running sums over `buf`, at stream offsets.
+    sums: ByteSums,
 }
 
 impl Pd0Decoder {
@@ -66,7 +74,7 @@ impl Pd0Decoder {
     }
 
     fn run(&mut self, at_end: bool, out: &mut Vec<Ensemble>) {
-        let mut pos = 0usize;
+        let mut pos = self.head;
         let mut skipped_from: Option<usize> = None;
         while pos < self.buf.len() {
             let rest = self.buf.get(pos..).unwrap_or(&[]);
@@ -85,7 +93,10 @@ impl Pd0Decoder {
             }
             let cand = self.buf.get(pos..).unwrap_or(&[]);
             let offset = self.buf_start + pos as u64;
-            match parse_ensemble(cand) {
+            let (buf, base, sums) = (&self.buf, self.buf_start, &mut self.sums);
+            // The PD0 checksum is the u16 sum: the low half of the u32 one.
+            let sum = |n: usize| sums.sum(buf, base, pos..pos.saturating_add(n)) as u16;
+            match parse_ensemble_with(cand, sum) {
                 Ok((mut e, len, issues)) => {
                     self.close_skip(&mut skipped_from, pos);
                     for issue in issues {
@@ -112,7 +123,7 @@ impl Pd0Decoder {
                 Err(e) => {
                     if let Pd0Error::Checksum { .. } = e {
                         self.summary.bad_checksum += 1;
-                        self.summary.issue(offset, e.to_string());
+                        self.summary.issue_with(offset, || e.to_string());
                     }
                     // A damaged or false header: look again from the next byte,
                     // so an ensemble starting inside it is still found.
@@ -122,10 +133,14 @@ impl Pd0Decoder {
             }
         }
         self.close_skip(&mut skipped_from, pos);
-        self.buf.drain(..pos.min(self.buf.len()));
-        self.buf_start += pos as u64;
-        while self.chunks.len() > 1 && self.chunks.get(1).is_some_and(|(s, _)| *s <= self.buf_start)
-        {
+        self.head = pos.min(self.buf.len());
+        if self.head >= self.buf.len() - self.head {
+            self.buf.drain(..self.head);
+            self.buf_start += self.head as u64;
+            self.head = 0;
+        }
+        let live_start = self.buf_start + self.head as u64;
+        while self.chunks.len() > 1 && self.chunks.get(1).is_some_and(|(s, _)| *s <= live_start) {
             self.chunks.pop_front();
         }
     }
@@ -162,6 +177,45 @@ impl Pd0Decoder {
     pub fn summary(&self) -> &DecodeSummary {
         &self.summary
     }
+
+    /// Work done summing bytes for checksums (grows with the input only).
+    pub fn checksum_work(&self) -> u64 {
+        self.sums.work()
+    }
+}
+
+/// What `seafuse decode --format pd0` prints, tallied chunk by chunk.
+#[derive(Debug)]
+pub struct Pd0Summariser {
+    decoder: Pd0Decoder,
+    out: Vec<Ensemble>,
+}
+
+impl Default for Pd0Summariser {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+impl Pd0Summariser {
+    pub fn new() -> Self {
+        Self { decoder: Pd0Decoder::new(), out: Vec::new() }
+    }
+}
+
+impl Summarise for Pd0Summariser {
+    fn push(&mut self, chunk: &[u8]) {
+        // Bounded blocks bound the ensembles held between clears.
+        for block in chunk.chunks(1 << 16) {
+            self.decoder.feed(block, RxTime::default(), &mut self.out);
+            self.out.clear();
+        }
+    }
+
+    fn finish(mut self) -> DecodeSummary {
+        self.decoder.finish(&mut self.out);
+        self.decoder.summary
+    }
 }
 
 /// Decodes a whole buffer (a PD0 file) received at `rx`.
@@ -173,14 +227,9 @@ pub fn decode_pd0(bytes: &[u8], rx: RxTime) -> (Vec<Ensemble>, DecodeSummary) {
     (out, dec.summary().clone())
 }
 
-/// What `seafuse decode --format pd0` prints.
+/// What `seafuse decode --format pd0` prints (see [`Pd0Summariser`]).
 pub fn decode_pd0_summary(bytes: &[u8]) -> DecodeSummary {
-    let mut dec = Pd0Decoder::new();
-    let mut out = Vec::new();
-    for block in bytes.chunks(1 << 16) {
-        dec.feed(block, RxTime::default(), &mut out);
-        out.clear();
-    }
-    dec.finish(&mut out);
-    dec.summary().clone()
+    let mut s = Pd0Summariser::new();
+    s.push(bytes);
+    s.finish()
 }

@@ -17,7 +17,7 @@ mod encode;
 mod ensemble;
 mod parse;
 
-pub use decoder::{Pd0Decoder, decode_pd0, decode_pd0_summary};
+pub use decoder::{Pd0Decoder, Pd0Summariser, decode_pd0, decode_pd0_summary};
 pub use encode::encode_ensemble;
 pub use ensemble::{BottomTrack, Cells, Ensemble, FixedLeader, RawBlock, VariableLeader};
 pub use parse::{

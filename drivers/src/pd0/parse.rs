@@ -312,6 +312,16 @@ pub(super) fn byte_sum(b: &[u8]) -> u16 {
 /// Decodes one ensemble at the start of `bytes` (which may hold more after it).
 /// Returns the ensemble, its length with checksum, and block-level problems.
 pub fn parse_ensemble(bytes: &[u8]) -> Result<(Ensemble, usize, BlockIssues), Pd0Error> {
+    parse_ensemble_with(bytes, |n| byte_sum(bytes.get(..n).unwrap_or(&[])))
+}
+
+/// [`parse_ensemble`] with the checksum of `bytes[..n]` given by `sum(n)`:
+/// the streaming decoder looks it up in its running sums, so a false
+/// header claiming 64 KiB costs no more to reject than a short one.
+pub(super) fn parse_ensemble_with(
+    bytes: &[u8],
+    sum: impl FnOnce(usize) -> u16,
+) -> Result<(Ensemble, usize, BlockIssues), Pd0Error> {
     if bytes.get(..2) != Some(&SYNC[..]) {
         return Err(Pd0Error::Header("no 7F 7F header id"));
     }
@@ -321,7 +331,7 @@ pub fn parse_ensemble(bytes: &[u8]) -> Result<(Ensemble, usize, BlockIssues), Pd
     let Some(ens) = bytes.get(..total) else {
         return Err(Pd0Error::Truncated { have: bytes.len(), need: total });
     };
-    let computed = byte_sum(ens.get(..nbytes).unwrap_or(&[]));
+    let computed = sum(nbytes);
     let stored = u16_at(ens, nbytes).unwrap_or(0);
     if computed != stored {
         return Err(Pd0Error::Checksum { computed, stored, len: total });

@@ -6,6 +6,7 @@ use memchr::memmem;
 use super::frame::{Attempt, Frame, could_be_frame_start, try_frame};
 use super::network::{Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler};
 use super::{Flavour, FrameError};
+use crate::bytesum::ByteSums;
 use crate::summary::DecodeSummary;
 
 /// Largest record accepted by default (a 7008 water-column record of a
@@ -45,23 +46,29 @@ struct FrameScanner {
     lookahead_from: u64,
     summary: DecodeSummary,
     finder: memmem::Finder<'static>,
+    /// Running sums over the bytes being scanned, at their stream offsets.
+    sums: ByteSums,
 }
 
 impl FrameScanner {
-    fn attempt<'a>(&mut self, d: &'a [u8], eof: bool) -> Attempt<'a> {
+    /// Tries the record at `d[start..]`, `d` holding the stream from offset `base`.
+    fn attempt<'a>(&mut self, d: &'a [u8], base: u64, start: usize, eof: bool) -> Attempt<'a> {
         let fixed = match self.flavour {
             Flavour::Auto => self.locked,
             f => Some(f),
         };
+        let rest = d.get(start..).unwrap_or_default();
+        let sums = &mut self.sums;
+        let mut sum = |n: usize| sums.sum(d, base, start..start.saturating_add(n));
         if let Some(f) = fixed {
-            return try_frame(d, f, eof, self.max_len);
+            return try_frame(rest, f, eof, self.max_len, &mut sum);
         }
-        let reson = try_frame(d, Flavour::Reson, eof, self.max_len);
+        let reson = try_frame(rest, Flavour::Reson, eof, self.max_len, &mut sum);
         if let Attempt::Ok(_) = reson {
             self.locked = Some(Flavour::Reson);
             return reson;
         }
-        let blueview = try_frame(d, Flavour::BlueView, eof, self.max_len);
+        let blueview = try_frame(rest, Flavour::BlueView, eof, self.max_len, &mut sum);
         match (reson, blueview) {
             (_, b @ Attempt::Ok(_)) => {
                 self.locked = Some(Flavour::BlueView);
@@ -100,7 +107,7 @@ impl FrameScanner {
                 self.lookahead_from = base + checked as u64;
                 return None;
             };
-            match self.attempt(d.get(c..).unwrap_or_default(), false) {
+            match self.attempt(d, base, c, false) {
                 Attempt::Ok(_) => return Some(c),
                 Attempt::NeedMore => {
                     self.lookahead_from = base + c as u64;
@@ -132,8 +139,7 @@ impl FrameScanner {
             };
             self.summary.skipped_bytes += (start - pos) as u64;
             pos = start;
-            let rest = d.get(start..).unwrap_or_default();
-            match self.attempt(rest, eof) {
+            match self.attempt(d, base, start, eof) {
                 Attempt::Ok(frame) => {
                     count_record(&mut self.summary, frame.header.record_type);
                     pos += frame.bytes.len();
@@ -145,7 +151,7 @@ impl FrameScanner {
                     // waited for once a whole valid record follows it.
                     let offset = base + start as u64;
                     let error = FrameError::Interrupted { have: (next - start) as u64 };
-                    self.summary.issue(offset, error.to_string());
+                    self.summary.issue_with(offset, || error.to_string());
                     sink(Decoded::Bad { offset, error });
                     self.summary.skipped_bytes += (next - start) as u64;
                     pos = next;
@@ -155,7 +161,7 @@ impl FrameScanner {
                     if matches!(error, FrameError::BadChecksum { .. }) {
                         self.summary.bad_checksum += 1;
                     }
-                    self.summary.issue(offset, error.to_string());
+                    self.summary.issue_with(offset, || error.to_string());
                     sink(Decoded::Bad { offset, error });
                     self.summary.skipped_bytes += 1;
                     pos += 1;
@@ -197,9 +203,13 @@ fn count_record(summary: &mut DecodeSummary, record_type: u32) {
 pub struct S7kDecoder {
     scanner: FrameScanner,
     mode: StreamMode,
-    /// Bytes received but not yet consumed (a partial record or packet).
+    /// Bytes received and not yet consumed (a partial record or packet)
+    /// from `buf[head]` on. Consumed bytes are dropped from the front only
+    /// once they outnumber the rest, so that a large record waiting while
+    /// small pushes resolve what lies before it costs no quadratic copying.
     buf: Vec<u8>,
-    /// Stream offset of `buf[0]` (or of the next byte, when `buf` is empty).
+    head: usize,
+    /// Stream offset of `buf[head]` (or of the next byte, when nothing is held).
     offset: u64,
     reassembler: Reassembler,
     nf_finder: memmem::Finder<'static>,
@@ -222,9 +232,11 @@ impl S7kDecoder {
                 lookahead_from: 0,
                 summary: DecodeSummary::new("s7k"),
                 finder: memmem::Finder::new(&[0xFF, 0xFF, 0x00, 0x00]).into_owned(),
+                sums: ByteSums::new(),
             },
             mode,
             buf: Vec::new(),
+            head: 0,
             offset: 0,
             reassembler: Reassembler::default(),
             // version 5 and NF offset 36.
@@ -252,16 +264,24 @@ impl S7kDecoder {
         }
     }
 
+    /// Work done summing bytes for checksums: grows with the input, not
+    /// with the lengths that candidate records claim.
+    pub fn checksum_work(&self) -> u64 {
+        self.scanner.sums.work()
+    }
+
     /// Bytes held waiting for the rest of a record or packet.
     pub fn buffered(&self) -> usize {
-        self.buf.len()
+        self.buf.len().saturating_sub(self.head)
     }
 
     /// Feeds the next chunk of the stream; `sink` sees every record and bad
     /// record completed by it, in stream order.
     pub fn push<F: FnMut(Decoded<'_>)>(&mut self, bytes: &[u8], sink: &mut F) {
         self.scanner.summary.bytes += bytes.len() as u64;
-        if self.buf.is_empty() {
+        if self.buffered() == 0 {
+            self.buf.clear();
+            self.head = 0;
             // Fast path: decode straight from the caller's slice, keep only the tail.
             let consumed = self.scan(bytes, self.offset, false, sink);
             self.offset += consumed as u64;
@@ -285,9 +305,13 @@ impl S7kDecoder {
 
     fn rescan<F: FnMut(Decoded<'_>)>(&mut self, eof: bool, sink: &mut F) {
         let mut buf = std::mem::take(&mut self.buf);
-        let consumed = self.scan(&buf, self.offset, eof, sink);
-        buf.drain(..consumed);
+        let consumed = self.scan(buf.get(self.head..).unwrap_or_default(), self.offset, eof, sink);
+        self.head += consumed;
         self.offset += consumed as u64;
+        if self.head >= buf.len().saturating_sub(self.head) {
+            buf.drain(..self.head.min(buf.len()));
+            self.head = 0;
+        }
         self.buf = buf;
     }
 
@@ -369,7 +393,10 @@ impl S7kDecoder {
                 // in place. Network frames carry no checksum, so a packet cut
                 // short (and so running into the next ones) shows only in its
                 // record; then resync instead of swallowing what follows.
-                if !matches!(self.scanner.attempt(payload, true), Attempt::Ok(_)) {
+                // The payload is stream bytes at their offsets, but the
+                // checkpoints may index a reassembled payload: start afresh.
+                self.scanner.sums.reset();
+                if !matches!(self.scanner.attempt(payload, payload_base, 0, true), Attempt::Ok(_)) {
                     let e = FrameError::BadNetworkFrame {
                         field: "payload",
                         value: u64::from(nf.packet_size),
@@ -386,6 +413,7 @@ impl S7kDecoder {
             pos += packet.len();
             match self.reassembler.add(&nf, payload, offset, max_total, &mut dropped) {
                 Reassembled::Complete { payload, offset } => {
+                    self.scanner.sums.reset();
                     self.scanner.scan(&payload, offset + NF_LEN as u64, true, sink);
                 }
                 Reassembled::Waiting => {}
@@ -395,7 +423,7 @@ impl S7kDecoder {
                         transmission_id: nf.transmission_id,
                         reason: why,
                     };
-                    self.scanner.summary.issue(offset, e.to_string());
+                    self.scanner.summary.issue_with(offset, || e.to_string());
                     sink(Decoded::Bad { offset, error: e });
                 }
             }
@@ -408,7 +436,7 @@ impl S7kDecoder {
 
     fn bad<F: FnMut(Decoded<'_>)>(&mut self, offset: u64, error: FrameError, sink: &mut F) {
         self.scanner.summary.skipped_bytes += 1;
-        self.scanner.summary.issue(offset, error.to_string());
+        self.scanner.summary.issue_with(offset, || error.to_string());
         sink(Decoded::Bad { offset, error });
     }
 
@@ -420,7 +448,7 @@ impl S7kDecoder {
                 received: d.received,
                 total_packets: d.total_packets,
             };
-            self.scanner.summary.issue(d.offset, e.to_string());
+            self.scanner.summary.issue_with(d.offset, || e.to_string());
             sink(Decoded::Bad { offset: d.offset, error: e });
         }
     }

@@ -172,11 +172,7 @@ impl Frame<'_> {
 
 /// u32 sum of all bytes, as the DFD defines the checksum.
 pub fn checksum(bytes: &[u8]) -> u32 {
-    // Each 64 KiB block sums to < 2^24, so the inner sum cannot overflow and
-    // stays a plain widening add the compiler vectorises.
-    bytes
-        .chunks(1 << 16)
-        .fold(0u32, |acc, block| acc.wrapping_add(block.iter().map(|&b| u32::from(b)).sum::<u32>()))
+    crate::bytesum::sum_bytes(bytes)
 }
 
 /// True when `b` begins like a DRF: protocol version 5 and the sync pattern.
@@ -199,8 +195,16 @@ pub(crate) enum Attempt<'a> {
 }
 
 /// Tries one length interpretation (`flavour`) of the record at the start of `data`.
-/// `eof`: no more bytes will follow `data`.
-pub(crate) fn try_frame(data: &[u8], flavour: Flavour, eof: bool, max_len: usize) -> Attempt<'_> {
+/// `eof`: no more bytes will follow `data`. `sum(n)` is the checksum of
+/// `data[..n]`: a scanner passes a lookup into its running sums, so that
+/// a candidate claiming megabytes costs no more to reject than a short one.
+pub(crate) fn try_frame(
+    data: &[u8],
+    flavour: Flavour,
+    eof: bool,
+    max_len: usize,
+    sum: impl FnOnce(usize) -> u32,
+) -> Attempt<'_> {
     let Some(header) = RecordHeader::parse(data) else {
         return if eof {
             Attempt::Bad(FrameError::Truncated {
@@ -243,7 +247,7 @@ pub(crate) fn try_frame(data: &[u8], flavour: Flavour, eof: bool, max_len: usize
     };
     let stored = u32::from_le_bytes(*stored);
     let verified = if header.has_checksum() {
-        let computed = checksum(content);
+        let computed = sum(content.len());
         if computed != stored {
             return Attempt::Bad(FrameError::BadChecksum { stored, computed });
         }
