@@ -31,6 +31,7 @@ mod frame;
 mod network;
 mod ping;
 mod records;
+mod summarise;
 mod time;
 
 pub use decoder::{DEFAULT_MAX_RECORD_LEN, Decoded, S7kDecoder, StreamMode};
@@ -39,15 +40,22 @@ pub use frame::{
     PROTOCOL_VERSION, RecordHeader, STANDARD_OFFSET, SYNC_PATTERN, checksum, encode_frame,
     looks_like_frame_start,
 };
-pub use network::{DEFAULT_MAX_PACKET, NF_LEN, NetworkAddress, NetworkEncoder, NetworkFrame};
-pub use ping::{FilePingSource, Ping, PingAssembler, PingSource, PingSourceError};
+pub use network::{
+    DEFAULT_MAX_PACKET, Dropped, MAX_PACKET_ACCEPTED, MAX_PACKETS_PER_TRANSMISSION,
+    MAX_PENDING_TRANSMISSIONS, MIN_SENSIBLE_PAYLOAD, NF_LEN, NetworkAddress, NetworkEncoder,
+    NetworkFrame, PACKET_OVERHEAD, Reassembled, Reassembler,
+};
+pub use ping::{
+    FilePingSource, MAX_GEOMETRY_DEVICES, Ping, PingAssembler, PingSource, PingSourceError,
+};
 pub use records::*;
+pub use summarise::S7kSummariser;
 pub use time::{SEVENK_TIME_LEN, SevenKTime};
 
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
-use crate::summary::DecodeSummary;
+use crate::summary::{DecodeSummary, Summarise};
 
 /// How the DRF `size` field is to be read (see the module docs).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -112,26 +120,11 @@ pub fn encode_record(
 }
 
 /// Decodes a whole stream held in memory and tallies it as `seafuse decode`
-/// reports it. Each valid frame's body is also decoded to its typed record;
-/// a body that does not fit its layout is reported (the frame still counts).
+/// reports it (see [`S7kSummariser`], which does the same chunk by chunk).
 pub fn decode_summary(bytes: &[u8], mode: StreamMode, flavour: Flavour) -> DecodeSummary {
-    let mut dec = S7kDecoder::with_mode(flavour, mode);
-    let mut body_errors: Vec<(u64, String)> = Vec::new();
-    let mut check = |d: Decoded<'_>| {
-        if let Decoded::Record { offset, frame } = d
-            && let Err(e) = frame.record()
-        {
-            body_errors.push((offset, e.to_string()));
-        }
-    };
-    dec.push(bytes, &mut check);
-    dec.finish(&mut check);
-    let mut summary = dec.summary().clone();
-    for (offset, reason) in body_errors {
-        summary.issue(offset, reason);
-    }
-    summary.errors.sort_by_key(|e| e.offset);
-    summary
+    let mut s = S7kSummariser::new(mode, flavour);
+    s.push(bytes);
+    s.finish()
 }
 
 /// One record decoded and owned (see [`decode_all`]).
@@ -177,4 +170,11 @@ pub fn decode_file_summary(bytes: &[u8]) -> DecodeSummary {
 /// [`decode_summary`] of a captured 7k network stream (network frames).
 pub fn decode_network_summary(bytes: &[u8]) -> DecodeSummary {
     decode_summary(bytes, StreamMode::Network, Flavour::Auto)
+}
+
+/// [`S7kSummariser::recording`] over a whole recording held in memory.
+pub fn decode_recording_summary(bytes: &[u8]) -> DecodeSummary {
+    let mut s = S7kSummariser::recording();
+    s.push(bytes);
+    s.finish()
 }

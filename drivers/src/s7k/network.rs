@@ -6,6 +6,7 @@ use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
 
+use super::decoder::DEFAULT_MAX_RECORD_LEN;
 use super::frame::PROTOCOL_VERSION;
 
 /// Network frame length; the payload starts here.
@@ -18,6 +19,19 @@ pub const MAX_PACKET_ACCEPTED: u32 = 1 << 20;
 /// Transmissions in progress at once; older incomplete ones are dropped
 /// (and reported) so a lost packet cannot grow memory without bound.
 pub const MAX_PENDING_TRANSMISSIONS: usize = 8;
+/// The smallest payload a sender would cut a record into: below a UDP
+/// datagram's room on a 1500-byte link, well above the zero a crafted
+/// frame may claim.
+pub const MIN_SENSIBLE_PAYLOAD: usize = 1024;
+/// Packets one transmission may have: the largest record accepted, cut
+/// into the smallest sensible payloads. A frame claiming more is rejected
+/// before anything is stored for it.
+pub const MAX_PACKETS_PER_TRANSMISSION: u32 =
+    (DEFAULT_MAX_RECORD_LEN / MIN_SENSIBLE_PAYLOAD) as u32;
+/// What a stored packet costs beyond its payload (its map entry and buffer
+/// header), counted in the reassembler's memory bound so that a swarm of
+/// tiny packets cannot hide behind a small payload total.
+pub const PACKET_OVERHEAD: usize = 64;
 
 /// The network frame header.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
@@ -185,36 +199,67 @@ struct Pending {
     bytes: usize,
 }
 
+impl Pending {
+    fn cost(&self) -> usize {
+        self.bytes + self.parts.len() * PACKET_OVERHEAD
+    }
+}
+
 /// What the reassembler did with one packet.
-#[derive(Debug)]
-pub(crate) enum Reassembled {
+#[derive(Debug, PartialEq, Eq)]
+pub enum Reassembled {
     /// The transmission is now complete: its payload and the stream offset of its first packet.
     Complete { payload: Vec<u8>, offset: u64 },
     /// Stored, waiting for more packets.
     Waiting,
-    /// Packet ignored (duplicate or inconsistent with earlier ones).
+    /// Packet ignored (empty, implausible, duplicate or inconsistent with
+    /// earlier ones); nothing was stored or dropped for it.
     Rejected(&'static str),
 }
 
 /// Collects multi-packet transmissions by transmission id and sequence number.
+///
+/// Memory is bounded: at most [`MAX_PENDING_TRANSMISSIONS`] open at once,
+/// their payloads plus [`PACKET_OVERHEAD`] per packet within the bound
+/// given to [`Reassembler::add`], at most [`MAX_PACKETS_PER_TRANSMISSION`]
+/// packets each. Hostile packets are rejected or push out the oldest
+/// transmissions (reported as [`Dropped`]); nothing panics.
 #[derive(Debug, Default)]
-pub(crate) struct Reassembler {
+pub struct Reassembler {
     pending: VecDeque<Pending>,
 }
 
 /// A transmission given up on; its bytes count as skipped.
-#[derive(Debug)]
-pub(crate) struct Dropped {
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Dropped {
+    /// Transmission id.
     pub id: u16,
+    /// Stream offset of its first packet to arrive.
     pub offset: u64,
     pub received: u32,
     pub total_packets: u32,
+    /// Payload bytes it held.
     pub bytes: usize,
 }
 
 impl Reassembler {
-    /// Adds one packet. `max_pending_bytes` bounds what all open
-    /// transmissions may hold together; the oldest are dropped past it.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Transmissions still waiting for packets.
+    pub fn pending(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// What the open transmissions hold: payloads plus per-packet overhead.
+    pub fn held_bytes(&self) -> usize {
+        self.pending.iter().map(Pending::cost).sum()
+    }
+
+    /// Adds one packet (`nf` its header, `payload` what follows it, `offset`
+    /// its stream offset). `max_pending_bytes` bounds [`Self::held_bytes`];
+    /// the oldest transmissions are dropped past it, into `dropped`.
     pub fn add(
         &mut self,
         nf: &NetworkFrame,
@@ -223,8 +268,37 @@ impl Reassembler {
         max_pending_bytes: usize,
         dropped: &mut Vec<Dropped>,
     ) -> Reassembled {
-        let held: usize = self.pending.iter().map(|p| p.bytes).sum();
-        if held + payload.len() > max_pending_bytes
+        // Checks that need no state come first, so that a rejected packet
+        // neither opens a transmission nor pushes out another.
+        if payload.is_empty() {
+            return Reassembled::Rejected("empty payload");
+        }
+        if nf.total_packets > MAX_PACKETS_PER_TRANSMISSION {
+            return Reassembled::Rejected("more packets than the largest record needs");
+        }
+        if nf.sequence_number >= nf.total_packets {
+            return Reassembled::Rejected("sequence number past the packet count");
+        }
+        if payload.len() > nf.total_size as usize {
+            return Reassembled::Rejected("packets carry more than the transmission's total size");
+        }
+        if let Some(p) = self.pending.iter().find(|p| p.id == nf.transmission_id) {
+            if p.total_packets != nf.total_packets || p.total_size != nf.total_size {
+                return Reassembled::Rejected(
+                    "packet disagrees with its transmission's packet count or size",
+                );
+            }
+            if p.parts.contains_key(&nf.sequence_number) {
+                return Reassembled::Rejected("duplicate packet");
+            }
+            if p.bytes + payload.len() > p.total_size as usize {
+                return Reassembled::Rejected(
+                    "packets carry more than the transmission's total size",
+                );
+            }
+        }
+        let cost = payload.len() + PACKET_OVERHEAD;
+        while self.held_bytes() + cost > max_pending_bytes
             && let Some(p) = self.pending.pop_front()
         {
             dropped.push(Self::drop_note(p));
@@ -250,17 +324,6 @@ impl Reassembler {
             }
         };
         let Some(p) = self.pending.get_mut(idx) else { return Reassembled::Rejected("internal") };
-        if p.total_packets != nf.total_packets || p.total_size != nf.total_size {
-            return Reassembled::Rejected(
-                "packet disagrees with its transmission's packet count or size",
-            );
-        }
-        if p.parts.contains_key(&nf.sequence_number) {
-            return Reassembled::Rejected("duplicate packet");
-        }
-        if p.bytes + payload.len() > p.total_size as usize {
-            return Reassembled::Rejected("packets carry more than the transmission's total size");
-        }
         p.parts.insert(nf.sequence_number, payload.to_vec());
         p.received += 1;
         p.bytes += payload.len();

@@ -42,6 +42,12 @@ impl Ping {
     }
 }
 
+/// Sonar heads whose beam geometry is kept at once. Device ids come from
+/// the input, so a stream of ever-new ones would otherwise grow the table
+/// without bound; a vehicle carries a few heads. The head heard from least
+/// recently gives way.
+pub const MAX_GEOMETRY_DEVICES: usize = 8;
+
 /// Partial ping while its records arrive.
 #[derive(Debug)]
 struct Partial {
@@ -65,6 +71,7 @@ struct Partial {
 pub struct PingAssembler {
     window: usize,
     open: VecDeque<Partial>,
+    /// Latest beam geometry per device, least recently updated first.
     geometry: Vec<(u32, Arc<BeamGeometry>)>,
     sends_7027: bool,
     sends_7006: bool,
@@ -91,6 +98,16 @@ impl PingAssembler {
         }
     }
 
+    /// Sonar heads whose beam geometry is held (at most [`MAX_GEOMETRY_DEVICES`]).
+    pub fn geometry_devices(&self) -> usize {
+        self.geometry.len()
+    }
+
+    /// Pings open, waiting for more of their records (at most the window).
+    pub fn open_pings(&self) -> usize {
+        self.open.len()
+    }
+
     /// Pings dropped for lack of any detection record.
     pub fn incomplete(&self) -> u64 {
         self.incomplete
@@ -102,11 +119,12 @@ impl PingAssembler {
         let (ping_number, multi_ping) = match &record {
             Record::BeamGeometry(_) => {
                 if let Record::BeamGeometry(g) = record {
-                    let g = Arc::new(g);
-                    match self.geometry.iter_mut().find(|(d, _)| *d == device) {
-                        Some(slot) => slot.1 = g,
-                        None => self.geometry.push((device, g)),
+                    if let Some(i) = self.geometry.iter().position(|(d, _)| *d == device) {
+                        self.geometry.remove(i);
+                    } else if self.geometry.len() >= MAX_GEOMETRY_DEVICES {
+                        self.geometry.remove(0);
                     }
+                    self.geometry.push((device, Arc::new(g)));
                 }
                 return;
             }
