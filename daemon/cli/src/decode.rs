@@ -2,8 +2,14 @@
 
 use anyhow::Context;
 use seafuse_drivers::DecodeSummary;
+use seafuse_drivers::summary::{Summarise, summarise_reader};
+use std::io::Read;
 use std::path::PathBuf;
 use std::process::ExitCode;
+
+/// Bytes read at a time: memory stays this plus what a decoder must
+/// buffer for one record, whatever the recording's length.
+pub const CHUNK_LEN: usize = 1 << 20;
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
 pub enum Format {
@@ -25,30 +31,63 @@ pub struct Args {
     json: bool,
 }
 
-/// Decodes a whole recording and tallies it.
+/// Decodes a whole recording held in memory and tallies it.
 pub fn summarize(format: Format, bytes: &[u8]) -> DecodeSummary {
-    match format {
-        // A recording of a 7k socket holds network frames; a .s7k file does not.
-        Format::S7k => {
-            let file = seafuse_drivers::s7k::decode_file_summary(bytes);
-            if file.total_records() == 0 && !bytes.is_empty() {
-                let network = seafuse_drivers::s7k::decode_network_summary(bytes);
-                if network.total_records() > 0 {
-                    return network;
-                }
-            }
-            file
+    let mut s = Summariser::new(format);
+    s.push(bytes);
+    s.finish()
+}
+
+/// Decodes a recording read from `reader` in chunks and tallies it.
+pub fn summarize_reader(format: Format, reader: impl Read) -> std::io::Result<DecodeSummary> {
+    summarise_reader(Summariser::new(format), reader, CHUNK_LEN)
+}
+
+/// The drivers' summariser for each format.
+enum Summariser {
+    // Two decoders with their buffers' bookkeeping: boxed to keep the enum small.
+    S7k(Box<seafuse_drivers::s7k::S7kSummariser>),
+    Nmea(seafuse_drivers::nmea::NmeaSummariser),
+    Pd0(seafuse_drivers::pd0::Pd0Summariser),
+    Pd6(seafuse_drivers::pd6::Pd6Summariser),
+}
+
+impl Summariser {
+    fn new(format: Format) -> Self {
+        match format {
+            // A recording of a 7k socket holds network frames; a .s7k file does not.
+            Format::S7k => Self::S7k(Box::new(seafuse_drivers::s7k::S7kSummariser::recording())),
+            Format::Nmea => Self::Nmea(seafuse_drivers::nmea::NmeaSummariser::new()),
+            Format::Pd0 => Self::Pd0(seafuse_drivers::pd0::Pd0Summariser::new()),
+            Format::Pd6 => Self::Pd6(seafuse_drivers::pd6::Pd6Summariser::new()),
         }
-        Format::Nmea => seafuse_drivers::nmea::decode_nmea_summary(bytes),
-        Format::Pd0 => seafuse_drivers::pd0::decode_pd0_summary(bytes),
-        Format::Pd6 => seafuse_drivers::pd6::decode_pd6_summary(bytes),
+    }
+}
+
+impl Summarise for Summariser {
+    fn push(&mut self, chunk: &[u8]) {
+        match self {
+            Self::S7k(s) => s.push(chunk),
+            Self::Nmea(s) => s.push(chunk),
+            Self::Pd0(s) => s.push(chunk),
+            Self::Pd6(s) => s.push(chunk),
+        }
+    }
+
+    fn finish(self) -> DecodeSummary {
+        match self {
+            Self::S7k(s) => (*s).finish(),
+            Self::Nmea(s) => s.finish(),
+            Self::Pd0(s) => s.finish(),
+            Self::Pd6(s) => s.finish(),
+        }
     }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
-    let bytes = std::fs::read(&args.file)
-        .with_context(|| format!("cannot read {}", args.file.display()))?;
-    let summary = summarize(args.format, &bytes);
+    let cannot_read = || format!("cannot read {}", args.file.display());
+    let file = std::fs::File::open(&args.file).with_context(cannot_read)?;
+    let summary = summarize_reader(args.format, file).with_context(cannot_read)?;
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {
