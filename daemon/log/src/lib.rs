@@ -47,6 +47,7 @@
 //! base64 and JSON buffers.
 
 mod encode;
+mod frame;
 mod mcap_reason;
 mod reader;
 mod recover;
@@ -58,6 +59,7 @@ pub use encode::{
     Base64Error, DecodeError, Fix, JsonSchema, LogLevel, LogLine, POINT_STRIDE, PoseRecord,
     RawError,
 };
+pub use frame::{MAX_CHUNK_BYTES, MAX_RECORD_BYTES};
 pub use reader::{ChannelInfo, Damage, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover};
 pub use registration::{

@@ -2,10 +2,11 @@
 //! off, as typed values.
 
 use super::encode::{self, DecodeError, Fix, LogLine, PoseRecord};
+pub use super::frame::Damage;
+use super::frame::{ChunkRecords, Frame, Framer, Stop, parse};
 use super::registration::FUSED_TOPIC;
 use super::writer::RAW_PREFIX;
-use mcap::records::Record;
-use mcap::sans_io::{LinearReadEvent, LinearReader, LinearReaderOptions};
+use mcap::records::{Record, op};
 use seafuse_core::sounding::Swath;
 use std::collections::{BTreeMap, BTreeSet};
 use std::fs::File;
@@ -19,27 +20,15 @@ pub enum LogReadError {
     Open { file: String, source: std::io::Error },
     #[error("{file}: read error after byte {offset}: {source}")]
     Io { file: String, offset: u64, source: std::io::Error },
-    /// The file ends inside a record (SIGKILL, power cut) or has a damaged
-    /// record; everything before it was yielded.
-    #[error("{file}: cut off or damaged after byte {offset}: {reason}")]
+    /// The file ends inside a record (SIGKILL, power cut), or a record (at
+    /// byte `offset`) is damaged or claims more than the file or the
+    /// reader's bounds allow; everything before it was yielded.
+    #[error("{file}: cut off or damaged at byte {offset}: {reason}")]
     Truncated { file: String, offset: u64, reason: Damage },
     #[error("{file}: message on unknown channel {channel} (sequence {sequence})")]
     UnknownChannel { file: String, channel: u16, sequence: u32 },
     #[error("{topic} message (sequence {sequence}, log time {log_time}): {reason}")]
     Decode { topic: String, sequence: u32, log_time: u64, reason: DecodeError },
-}
-
-/// Why a file stops being readable where it does.
-#[derive(Debug, thiserror::Error)]
-pub enum Damage {
-    #[error("file ends before its footer (cut off)")]
-    CutOff,
-    /// A record that does not parse where the stream of records is intact.
-    #[error("bad record (opcode 0x{opcode:02x}): {source}")]
-    BadRecord { opcode: u8, source: mcap::McapError },
-    /// The record stream itself is broken (bad magic, CRC, record length).
-    #[error(transparent)]
-    Stream(mcap::McapError),
 }
 
 /// A channel as the file declares it.
@@ -143,18 +132,19 @@ pub(crate) enum Item {
     Attachment(mcap::Attachment<'static>),
 }
 
-/// Streams an MCAP file from start to end with constant memory (one chunk
-/// at a time), checking each chunk's CRC before yielding any message from
-/// it. A file cut off by SIGKILL or power loss yields every complete chunk,
-/// then one [`LogReadError::Truncated`].
+/// Streams an MCAP file from start to end with memory bounded by one
+/// chunk, checking each chunk's size claims before decompressing it and
+/// its CRC before yielding any message from it. A file cut off by SIGKILL
+/// or power loss, or damaged, yields every complete chunk before the
+/// damage, then one [`LogReadError::Truncated`] naming the byte offset.
 pub struct LogReader<R: Read = BufReader<File>> {
-    src: R,
+    frames: Framer<R>,
     file: String,
-    reader: LinearReader,
+    chunk: Option<ChunkRecords>,
     schemas: BTreeMap<u16, (String, String, Vec<u8>)>,
     channels: BTreeMap<u16, Arc<ChannelInfo>>,
     topics: Option<BTreeSet<String>>,
-    offset: u64,
+    started: bool,
     done: bool,
     finished: bool,
 }
@@ -164,31 +154,27 @@ impl LogReader<BufReader<File>> {
         let file = path.display().to_string();
         let f =
             File::open(path).map_err(|source| LogReadError::Open { file: file.clone(), source })?;
-        let len = f.metadata().map(|m| m.len()).unwrap_or(u64::MAX);
+        // A pipe or device has no length to bound records by.
+        let len = f.metadata().ok().filter(|m| m.is_file()).map_or(u64::MAX, |m| m.len());
         Ok(Self::from_reader(BufReader::with_capacity(1 << 20, f), &file, len))
     }
 }
 
 impl<R: Read> LogReader<R> {
-    /// Reads from any byte source; `len` bounds record sizes (a damaged
-    /// length field cannot make the reader allocate more than the file).
+    /// Reads from any byte source of `len` bytes (`u64::MAX`: unknown).
+    /// No record may claim more than what is left of `len`, nor more than
+    /// [`MAX_RECORD_BYTES`](crate::MAX_RECORD_BYTES); no chunk more than
+    /// [`MAX_CHUNK_BYTES`](crate::MAX_CHUNK_BYTES) decompressed or than its
+    /// compressed bytes can expand to. `name` names the input in errors.
     pub fn from_reader(src: R, name: &str, len: u64) -> Self {
-        // Non-chunk records cannot be longer than the file; a chunk (whose
-        // decompressed size is checked against the same limit) is at most
-        // `log.chunk_size_kib`, itself at most 1 GiB.
-        let limit = usize::try_from(len).unwrap_or(usize::MAX).max(1 << 30);
-        let options = LinearReaderOptions::default()
-            .with_skip_end_magic(false)
-            .with_prevalidate_chunk_crcs(true)
-            .with_record_length_limit(limit);
         Self {
-            src,
+            frames: Framer::new(src, (len != u64::MAX).then_some(len)),
             file: name.to_string(),
-            reader: LinearReader::new_with_options(options),
+            chunk: None,
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
             topics: None,
-            offset: 0,
+            started: false,
             done: false,
             finished: false,
         }
@@ -214,9 +200,52 @@ impl<R: Read> LogReader<R> {
         self.channels.values()
     }
 
-    fn fail(&mut self, reason: Damage) -> LogReadError {
+    fn fail(&mut self, stop: Stop) -> LogReadError {
         self.done = true;
-        LogReadError::Truncated { file: self.file.clone(), offset: self.offset, reason }
+        self.chunk = None;
+        let file = self.file.clone();
+        match stop {
+            Stop::Damage { offset, reason } => LogReadError::Truncated { file, offset, reason },
+            Stop::Io { offset, source } => LogReadError::Io { file, offset, source },
+        }
+    }
+
+    /// The next record, from the open chunk or else the file; `None` once
+    /// the footer and end magic were read.
+    fn next_record(&mut self) -> Result<Option<Record<'static>>, Stop> {
+        if !self.started {
+            self.started = true;
+            self.frames.magic()?;
+        }
+        loop {
+            if let Some(chunk) = &mut self.chunk {
+                let offset = chunk.offset;
+                match chunk.next_record() {
+                    None => self.chunk = None,
+                    Some(Err(reason)) => return Err(Stop::Damage { offset, reason }),
+                    Some(Ok((opcode, range))) => {
+                        return parse(opcode, chunk.body(range))
+                            .map(Some)
+                            .map_err(|reason| Stop::Damage { offset, reason });
+                    }
+                }
+                continue;
+            }
+            let Some(Frame { offset, opcode, body }) = self.frames.next_frame()? else {
+                let offset = self.frames.offset();
+                return Err(Stop::Damage { offset, reason: Damage::CutOff });
+            };
+            let damage = |reason| Stop::Damage { offset, reason };
+            match opcode {
+                op::CHUNK => self.chunk = Some(ChunkRecords::open(offset, &body).map_err(damage)?),
+                op::FOOTER => {
+                    self.finished = true;
+                    self.frames.magic()?;
+                    return Ok(None);
+                }
+                _ => return parse(opcode, &body).map(Some).map_err(damage),
+            }
+        }
     }
 
     pub(crate) fn next_item(&mut self) -> Option<Result<Item, LogReadError>> {
@@ -224,46 +253,13 @@ impl<R: Read> LogReader<R> {
             if self.done {
                 return None;
             }
-            let event = match self.reader.next_event() {
-                None => {
+            let record = match self.next_record() {
+                Ok(Some(r)) => r,
+                Ok(None) => {
                     self.done = true;
                     return None;
                 }
-                Some(Err(e)) => {
-                    let reason = match e {
-                        mcap::McapError::UnexpectedEof => Damage::CutOff,
-                        other => Damage::Stream(other),
-                    };
-                    return Some(Err(self.fail(reason)));
-                }
-                Some(Ok(ev)) => ev,
-            };
-            let (opcode, data) = match event {
-                LinearReadEvent::ReadRequest(need) => {
-                    let buf = self.reader.insert(need);
-                    match read_retrying(&mut self.src, buf) {
-                        Ok(n) => {
-                            self.reader.notify_read(n);
-                            self.offset += n as u64;
-                        }
-                        Err(source) => {
-                            self.done = true;
-                            return Some(Err(LogReadError::Io {
-                                file: self.file.clone(),
-                                offset: self.offset,
-                                source,
-                            }));
-                        }
-                    }
-                    continue;
-                }
-                LinearReadEvent::Record { opcode, data } => (opcode, data),
-            };
-            let record = match mcap::parse_record(opcode, data) {
-                Ok(r) => r.into_owned(),
-                Err(source) => {
-                    return Some(Err(self.fail(Damage::BadRecord { opcode, source })));
-                }
+                Err(stop) => return Some(Err(self.fail(stop))),
             };
             match record {
                 Record::Schema { header, data } => {
@@ -314,18 +310,8 @@ impl<R: Read> LogReader<R> {
                         data,
                     })));
                 }
-                Record::Footer(_) => self.finished = true,
                 _ => {}
             }
-        }
-    }
-}
-
-fn read_retrying<R: Read>(src: &mut R, buf: &mut [u8]) -> std::io::Result<usize> {
-    loop {
-        match src.read(buf) {
-            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
-            other => return other,
         }
     }
 }
