@@ -57,8 +57,8 @@ pub enum Damage {
     #[error("bad record (opcode 0x{opcode:02x}): {what}")]
     Malformed { opcode: u8, what: &'static str },
     #[error(
-        "chunk claims {claimed} bytes uncompressed (uncompressed_size), more than {max} \
-         (from {compressed} bytes of {compression:?})"
+        "chunk claims {claimed} bytes uncompressed (uncompressed_size), more than {max}, {}",
+        bound(*.max, *.compressed, .compression)
     )]
     ChunkTooLarge { claimed: u64, max: u64, compressed: u64, compression: String },
     #[error("chunk compression {0:?} is not supported")]
@@ -76,6 +76,14 @@ pub enum Damage {
     ChunkRecordPastEnd { at: u64, opcode: u8, len: u64, remaining: u64 },
     #[error("chunk content ends inside a record header at chunk byte {at}")]
     ChunkEndsInHeader { at: u64 },
+}
+
+fn bound(max: u64, compressed: u64, compression: &str) -> String {
+    if max == MAX_CHUNK_BYTES {
+        "the reader's maximum".to_string()
+    } else {
+        format!("the most {compressed} bytes of {compression:?} can expand to")
+    }
 }
 
 fn describe(got: u64, claimed: u64) -> String {

@@ -57,13 +57,14 @@ mod writer;
 
 pub use encode::{
     Base64Error, DecodeError, Fix, JsonSchema, LogLevel, LogLine, POINT_STRIDE, PoseRecord,
-    RawError,
+    RawError, decode_fix, decode_log, decode_pose, decode_raw, decode_swath,
 };
 pub use frame::{MAX_CHUNK_BYTES, MAX_RECORD_BYTES};
 pub use reader::{ChannelInfo, Damage, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
-pub use recover::{RecoverError, RecoverReport, recover};
+pub use recover::{RecoverError, RecoverReport, recover, recover_to};
 pub use registration::{
-    FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, fused_points,
+    FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, decode_correction,
+    fused_points,
 };
 pub use storage::{
     DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, sort_log_files, utc_stamp,

@@ -7,7 +7,7 @@ use mcap::{Compression, WriteOptions};
 use serde::Serialize;
 use std::collections::BTreeMap;
 use std::fs::OpenOptions;
-use std::io::{BufWriter, Write};
+use std::io::{BufWriter, Read, Seek, Write};
 use std::path::Path;
 
 #[derive(Debug, thiserror::Error)]
@@ -35,28 +35,49 @@ pub struct RecoverReport {
     pub input_finished: bool,
     /// Why reading stopped early, if it did (what follows was discarded).
     pub stopped: Option<String>,
+    /// Messages left out because their channel was never declared.
+    pub skipped: u64,
+    /// Why the first of them was left out; the rest are only counted.
+    pub first_skipped: Option<String>,
     pub first_log_time: Option<u64>,
     pub last_log_time: Option<u64>,
 }
 
 /// Copies every complete chunk's messages (and metadata, attachments) of
 /// `input` into a new, finished MCAP at `output` (which must not exist),
-/// with a fresh summary. A damaged or cut-off tail is reported, not fatal.
+/// with a fresh summary, flushed and synced. A damaged or cut-off tail is
+/// reported, not fatal.
 pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverError> {
-    let mut reader = LogReader::open(input)?;
+    let reader = LogReader::open(input)?;
     let out_name = output.display().to_string();
     let file = OpenOptions::new()
         .write(true)
         .create_new(true)
         .open(output)
         .map_err(|source| RecoverError::Create { file: out_name.clone(), source })?;
+    let (report, inner) = recover_to(reader, BufWriter::new(file), &out_name)?;
+    let sync = |source| RecoverError::Sync { file: out_name.clone(), source };
+    let file = inner.into_inner().map_err(|e| sync(e.into_error()))?;
+    file.sync_all().map_err(sync)?;
+    Ok(report)
+}
+
+/// [`recover`] from any reader into any writer (`out_name` names it in
+/// errors): e.g. `LogReader::from_reader(Cursor::new(bytes), "mem", len)`
+/// into a `Cursor<Vec<u8>>`. Gives the writer back, flushed.
+pub fn recover_to<R: Read, W: Write + Seek>(
+    mut reader: LogReader<R>,
+    output: W,
+    out_name: &str,
+) -> Result<(RecoverReport, W), RecoverError> {
+    let out_name = out_name.to_string();
     let werr = |source: mcap::McapError| RecoverError::Write { file: out_name.clone(), source };
     let options = WriteOptions::new()
         .compression(Some(Compression::Zstd))
         .compression_level(3)
         .compression_threads(0)
         .library(concat!("seafuse recover ", env!("CARGO_PKG_VERSION")));
-    let mut writer = options.create(BufWriter::new(file)).map_err(werr)?;
+    let mut writer = options.create(output).map_err(werr)?;
     let mut report = RecoverReport::default();
     // Input channel id -> output channel id. Channels are keyed by their
     // Arc so the same input channel maps once.
@@ -107,7 +128,9 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
             }
             Err(e @ LogReadError::UnknownChannel { .. }) => {
                 // A message whose channel record was lost cannot be placed.
-                report.stopped.get_or_insert_with(|| e.to_string());
+                // Counted, not listed: a damaged file could hold millions.
+                report.skipped += 1;
+                report.first_skipped.get_or_insert_with(|| e.to_string());
             }
             Err(e) => {
                 report.stopped = Some(e.to_string());
@@ -119,9 +142,5 @@ pub fn recover(input: &Path, output: &Path) -> Result<RecoverReport, RecoverErro
     writer.finish().map_err(werr)?;
     let mut inner = writer.into_inner();
     inner.flush().map_err(|source| RecoverError::Sync { file: out_name.clone(), source })?;
-    inner
-        .get_ref()
-        .sync_all()
-        .map_err(|source| RecoverError::Sync { file: out_name.clone(), source })?;
-    Ok(report)
+    Ok((report, inner))
 }

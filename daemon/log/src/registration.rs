@@ -17,8 +17,8 @@
 //! so a reader needs nothing but the message.
 
 use super::encode::{
-    FLOAT32, FLOAT64, JsonSchema, OBJECT_SCHEMA, POINT_CLOUD, PackedField, Time, UINT8, UINT16,
-    UINT32, base64_encode, utm_frame,
+    DecodeError, FLOAT32, FLOAT64, JsonSchema, OBJECT_SCHEMA, POINT_CLOUD, PackedField, Time,
+    UINT8, UINT16, UINT32, base64_encode, utm_frame,
 };
 use super::writer::{LogError, LogWriter};
 use seafuse_core::onboard::{FusedSwath, Update, UpdateKind};
@@ -92,6 +92,13 @@ struct FusedOut<'a> {
     fields: &'static [PackedField<'static>],
     data: &'a str,
     seafuse_fused: FusedHeader,
+}
+
+/// Reads a `/registration/correction` message back into its update (with
+/// `seconds` 0: the message leaves it out).
+pub fn decode_correction(data: &[u8]) -> Result<Update, DecodeError> {
+    let value: serde_json::Value = serde_json::from_slice(data)?;
+    Ok(Update::from_json(&value)?)
 }
 
 /// The packed points of a fused swath.

@@ -3,7 +3,9 @@
 //! and byte offset, promptly, after everything before it.
 
 use proptest::prelude::*;
-use seafuse_log::{Damage, LogReadError, LogReader, LogWriter, MAX_CHUNK_BYTES, recover};
+use seafuse_log::{
+    Damage, LogReadError, LogReader, LogWriter, MAX_CHUNK_BYTES, recover, recover_to,
+};
 use std::io::Cursor;
 use std::path::Path;
 use std::sync::mpsc;
@@ -227,7 +229,9 @@ fn recover_keeps_every_chunk_before_a_hostile_one() {
         let out = dir.path().join(format!("hostile{k}.recovered.mcap"));
         let (tx, rx) = mpsc::channel();
         let (i, o) = (input.clone(), out.clone());
-        std::thread::spawn(move || tx.send(recover(&i, &o).map_err(|e| e.to_string())));
+        std::thread::spawn(move || {
+            let _ = tx.send(recover(&i, &o).map_err(|e| e.to_string()));
+        });
         let report = rx.recv_timeout(Duration::from_secs(30)).expect("recover hangs").unwrap();
         assert_eq!(report.messages, 30, "{report:?}");
         let why = report.stopped.as_deref().unwrap_or_default();
@@ -239,6 +243,22 @@ fn recover_keeps_every_chunk_before_a_hostile_one() {
             assert_eq!(r.bytes, format!("line {i}").as_bytes());
         }
     }
+}
+
+#[test]
+fn recover_works_from_and_to_memory() {
+    let dir = tempfile::tempdir().unwrap();
+    // The bomb's records, after its magic and header.
+    let bytes = [cut_log(dir.path()), bomb().split_off(25)].concat();
+    let len = bytes.len() as u64;
+    let reader = LogReader::from_reader(Cursor::new(bytes), "mem", len);
+    let (report, out) = recover_to(reader, Cursor::new(Vec::new()), "out").unwrap();
+    assert_eq!(report.messages, 30, "{report:?}");
+    let why = report.stopped.unwrap_or_default();
+    assert!(why.starts_with("mem: ") && why.contains("claims 1073741824 bytes"), "{why}");
+    let out = out.into_inner();
+    let n = LogReader::from_reader(Cursor::new(&out), "out", out.len() as u64).count();
+    assert_eq!(n, 30);
 }
 
 proptest! {

@@ -24,6 +24,10 @@ pub enum DecodeError {
     Timestamp,
     #[error("log level {0}")]
     LogLevel(u8),
+    /// A `/registration/correction` message that is JSON but not an update
+    /// (the message names the field).
+    #[error(transparent)]
+    Correction(#[from] seafuse_core::onboard::update::CorrectionError),
     #[error("no decoder for schema {schema:?} in {encoding:?}")]
     NoDecoder { schema: String, encoding: String },
 }

@@ -77,7 +77,8 @@ pub(crate) fn encode_log(
     serde_json::to_writer(&mut *out, &msg)
 }
 
-pub(crate) fn decode_log(data: &[u8]) -> Result<LogLine, DecodeError> {
+/// Reads a `/log` message (`foxglove.Log` JSON).
+pub fn decode_log(data: &[u8]) -> Result<LogLine, DecodeError> {
     let m: LogIn = serde_json::from_slice(data)?;
     let level = LogLevel::from_code(m.level).ok_or(DecodeError::LogLevel(m.level))?;
     Ok(LogLine { time_utc_ns: m.time_utc_ns, level, name: m.name, message: m.message })

@@ -59,7 +59,8 @@ pub(crate) fn encode_pose(
     serde_json::to_writer(&mut *out, &msg)
 }
 
-pub(crate) fn decode_pose(data: &[u8]) -> Result<PoseRecord, DecodeError> {
+/// Reads a `/nav/pose` message (`foxglove.PoseInFrame` JSON).
+pub fn decode_pose(data: &[u8]) -> Result<PoseRecord, DecodeError> {
     let m: PoseInFrameIn = serde_json::from_slice(data)?;
     let time_utc_ns = match m.time_utc_ns {
         Some(t) => t,
@@ -147,7 +148,8 @@ pub(crate) fn encode_fix(fix: &Fix, out: &mut Vec<u8>) -> Result<(), serde_json:
     serde_json::to_writer(&mut *out, &msg)
 }
 
-pub(crate) fn decode_fix(data: &[u8]) -> Result<Fix, DecodeError> {
+/// Reads a `/nav/fix` message (`foxglove.LocationFix` JSON).
+pub fn decode_fix(data: &[u8]) -> Result<Fix, DecodeError> {
     let m: LocationFixIn = serde_json::from_slice(data)?;
     let f = &m.seafuse_fix;
     Ok(Fix {

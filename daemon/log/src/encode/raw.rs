@@ -4,24 +4,25 @@
 
 use std::sync::LazyLock;
 
-/// Why a `seafuse.RawBytes` message does not decode.
+/// Why a `seafuse.RawBytes` message does not decode. Offsets count bytes
+/// from the message's start.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
 pub enum RawError {
-    #[error("truncated protobuf key")]
-    Key,
-    #[error("truncated length")]
-    Length,
-    #[error("raw bytes run past the message")]
-    DataPastEnd,
-    #[error("truncated rx_mono_ns")]
-    RxMono,
-    #[error("truncated varint")]
-    Varint,
-    #[error("field runs past the message")]
-    FieldPastEnd,
+    #[error("truncated protobuf key at byte {at}")]
+    Key { at: usize },
+    #[error("field {field}: truncated length at byte {at}")]
+    Length { field: u64, at: usize },
+    #[error("field 1 (data) claims {len} bytes at byte {at}, but only {remaining} follow")]
+    DataPastEnd { at: usize, len: u64, remaining: usize },
+    #[error("field 2 (rx_mono_ns): truncated varint at byte {at}")]
+    RxMono { at: usize },
+    #[error("field {field}: truncated varint at byte {at}")]
+    Varint { field: u64, at: usize },
+    #[error("field {field} claims {len} bytes at byte {at}, but only {remaining} follow")]
+    FieldPastEnd { field: u64, at: usize, len: u64, remaining: usize },
     /// A fixed-width (8 or 4 byte) field the message ends inside.
-    #[error("truncated")]
-    Fixed { field: u64 },
+    #[error("field {field}: truncated fixed-width value at byte {at}")]
+    Fixed { field: u64, at: usize },
     #[error("protobuf field {field} with wire type {wire_type}")]
     WireType { field: u64, wire_type: u64 },
 }
@@ -76,48 +77,40 @@ pub(crate) fn raw_suffix(rx_mono_ns: Option<u64>, out: &mut Vec<u8>) {
 
 /// Splits a `seafuse.RawBytes` message into the sensor bytes and the
 /// monotonic receive time. Unknown fields are skipped, as protobuf allows.
-pub(crate) fn decode_raw(data: &[u8]) -> Result<(&[u8], Option<u64>), RawError> {
+/// Every length is checked against what is left of `data`; nothing is
+/// allocated (the bytes are borrowed).
+pub fn decode_raw(data: &[u8]) -> Result<(&[u8], Option<u64>), RawError> {
     let mut pos = 0;
     let mut bytes: &[u8] = &[];
     let mut mono = None;
+    // The end of a length-delimited field at `pos` claiming `len` bytes.
+    let past = |pos: usize, len: u64| {
+        usize::try_from(len).ok().and_then(|l| pos.checked_add(l)).filter(|&e| e <= data.len())
+    };
     while pos < data.len() {
-        let key = get_varint(data, &mut pos).ok_or(RawError::Key)?;
-        match (key >> 3, key & 7) {
+        let at = pos;
+        let key = get_varint(data, &mut pos).ok_or(RawError::Key { at })?;
+        let (field, wire_type) = (key >> 3, key & 7);
+        match (field, wire_type) {
             (1, 2) => {
-                let len = get_varint(data, &mut pos).ok_or(RawError::Length)?;
-                let end = usize::try_from(len)
-                    .ok()
-                    .and_then(|l| pos.checked_add(l))
-                    .filter(|&e| e <= data.len())
-                    .ok_or(RawError::DataPastEnd)?;
-                bytes = data.get(pos..end).ok_or(RawError::DataPastEnd)?;
+                let len = get_varint(data, &mut pos).ok_or(RawError::Length { field, at })?;
+                let remaining = data.len().saturating_sub(pos);
+                let end = past(pos, len).ok_or(RawError::DataPastEnd { at, len, remaining })?;
+                bytes = data.get(pos..end).ok_or(RawError::DataPastEnd { at, len, remaining })?;
                 pos = end;
             }
-            (2, 0) => mono = Some(get_varint(data, &mut pos).ok_or(RawError::RxMono)?),
+            (2, 0) => mono = Some(get_varint(data, &mut pos).ok_or(RawError::RxMono { at })?),
             (_, 0) => {
-                get_varint(data, &mut pos).ok_or(RawError::Varint)?;
+                get_varint(data, &mut pos).ok_or(RawError::Varint { field, at })?;
             }
             (_, 2) => {
-                let len = get_varint(data, &mut pos).ok_or(RawError::Length)?;
-                pos = usize::try_from(len)
-                    .ok()
-                    .and_then(|l| pos.checked_add(l))
-                    .filter(|&e| e <= data.len())
-                    .ok_or(RawError::FieldPastEnd)?;
+                let len = get_varint(data, &mut pos).ok_or(RawError::Length { field, at })?;
+                let remaining = data.len().saturating_sub(pos);
+                pos = past(pos, len).ok_or(RawError::FieldPastEnd { field, at, len, remaining })?;
             }
-            (field, 1) => {
-                pos = pos
-                    .checked_add(8)
-                    .filter(|&e| e <= data.len())
-                    .ok_or(RawError::Fixed { field })?
-            }
-            (field, 5) => {
-                pos = pos
-                    .checked_add(4)
-                    .filter(|&e| e <= data.len())
-                    .ok_or(RawError::Fixed { field })?
-            }
-            (field, wire_type) => return Err(RawError::WireType { field, wire_type }),
+            (_, 1) => pos = past(pos, 8).ok_or(RawError::Fixed { field, at })?,
+            (_, 5) => pos = past(pos, 4).ok_or(RawError::Fixed { field, at })?,
+            _ => return Err(RawError::WireType { field, wire_type }),
         }
     }
     Ok((bytes, mono))
@@ -170,6 +163,9 @@ mod tests {
         assert_eq!(bytes, &payload[..]);
         assert_eq!(mono, Some(123_456_789));
         // Truncated inside the bytes: an error, not a panic.
-        assert_eq!(decode_raw(&msg[..100]), Err(RawError::DataPastEnd));
+        assert_eq!(
+            decode_raw(&msg[..100]),
+            Err(RawError::DataPastEnd { at: 0, len: 300, remaining: 97 })
+        );
     }
 }

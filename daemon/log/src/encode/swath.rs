@@ -136,14 +136,23 @@ impl SwathEncoder {
     }
 }
 
-/// Reads a swath message back into the exact [`Swath`] that was written.
-pub(crate) fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
+/// Reads a swath message (`foxglove.PointCloud` JSON as seafuse writes it)
+/// back into the exact [`Swath`] that was written.
+pub fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
     let msg: PointCloudIn<'_> = serde_json::from_slice(data)?;
     if msg.point_stride as usize != POINT_STRIDE {
         return Err(DecodeError::PointStride { stride: msg.point_stride, expected: POINT_STRIDE });
     }
     if msg.fields[..] != POINT_FIELDS[..] {
         return Err(DecodeError::PointFields);
+    }
+    // The point count follows from the data's length, which is checked
+    // whole before anything is decoded into a buffer of that size.
+    let text = msg.data.as_bytes();
+    let pad = text.iter().rev().take_while(|&&c| c == b'=').count().min(2);
+    let len = (text.len() / 4 * 3).saturating_sub(pad);
+    if text.len().is_multiple_of(4) && !len.is_multiple_of(POINT_STRIDE) {
+        return Err(DecodeError::PointDataLength { bytes: len, stride: POINT_STRIDE });
     }
     let mut bytes = Vec::new();
     base64_decode(&msg.data, &mut bytes)?;
