@@ -45,6 +45,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         if let (Some(a), Some(b)) = (report.first_log_time, report.last_log_time) {
             println!("  log time {a} .. {b} ns ({:.1} s)", (b - a) as f64 * 1e-9);
         }
+        if let Some(first) = &report.first_skipped {
+            println!(
+                "  {} messages on undeclared channels left out; the first: {first}",
+                report.skipped
+            );
+        }
         match (&report.stopped, report.input_finished) {
             (None, true) => println!("  the input was already finished; nothing was lost"),
             (Some(why), _) => println!("  input stopped: {why}"),
