@@ -160,18 +160,54 @@ fn parse_screen_frame<'a>(
     frame_from(id, extended, error, &data)
 }
 
+/// The longest line a candump file holds: a CAN FD frame of 64 bytes in
+/// the screen format (three characters a byte) with its timestamp and
+/// interface is under 300. A longer line is refused without being held.
+pub const MAX_CANDUMP_LINE: usize = 512;
+
 /// Reads a candump file line by line; bad lines are errors naming the line,
 /// and reading continues after them.
 #[derive(Debug)]
 pub struct CandumpReader<R> {
     reader: R,
     line: u64,
-    buf: String,
+    buf: Vec<u8>,
 }
 
 impl<R: BufRead> CandumpReader<R> {
     pub fn new(reader: R) -> Self {
-        Self { reader, line: 0, buf: String::new() }
+        Self { reader, line: 0, buf: Vec::with_capacity(MAX_CANDUMP_LINE) }
+    }
+
+    /// Reads one line of at most [`MAX_CANDUMP_LINE`] bytes into `buf`;
+    /// the rest of a longer line is passed over. `Ok(None)` at the end.
+    fn read_line(&mut self) -> std::io::Result<Option<bool>> {
+        self.buf.clear();
+        let limit = MAX_CANDUMP_LINE as u64 + 1;
+        let n = std::io::Read::take(&mut self.reader, limit).read_until(b'\n', &mut self.buf)?;
+        if n == 0 {
+            return Ok(None);
+        }
+        if self.buf.len() <= MAX_CANDUMP_LINE || self.buf.ends_with(b"\n") {
+            return Ok(Some(true));
+        }
+        loop {
+            let chunk = self.reader.fill_buf()?;
+            if chunk.is_empty() {
+                break;
+            }
+            match memchr::memchr(b'\n', chunk) {
+                Some(i) => {
+                    self.reader.consume(i + 1);
+                    break;
+                }
+                None => {
+                    let len = chunk.len();
+                    self.reader.consume(len);
+                }
+            }
+        }
+        Ok(Some(false))
     }
 }
 
@@ -180,27 +216,25 @@ impl<R: BufRead> Iterator for CandumpReader<R> {
 
     fn next(&mut self) -> Option<Self::Item> {
         loop {
-            self.buf.clear();
-            match self.reader.read_line(&mut self.buf) {
-                Ok(0) => return None,
-                Ok(_) => {}
-                Err(source) => {
-                    // A non-UTF-8 line is one bad line, not the end of the file.
-                    if source.kind() == std::io::ErrorKind::InvalidData {
-                        self.line += 1;
-                        return Some(Err(CandumpError::Line {
-                            line: self.line,
-                            reason: "not UTF-8 text".into(),
-                        }));
-                    }
-                    return Some(Err(CandumpError::Io { line: self.line, source }));
-                }
-            }
+            let whole = match self.read_line() {
+                Ok(None) => return None,
+                Ok(Some(whole)) => whole,
+                Err(source) => return Some(Err(CandumpError::Io { line: self.line, source })),
+            };
             self.line += 1;
-            match parse_candump_line(&self.buf) {
+            let line = self.line;
+            let bad = |reason: String| Some(Err(CandumpError::Line { line, reason }));
+            if !whole {
+                return bad(format!("longer than {MAX_CANDUMP_LINE} bytes"));
+            }
+            // A non-UTF-8 line is one bad line, not the end of the file.
+            let Ok(text) = std::str::from_utf8(&self.buf) else {
+                return bad("not UTF-8 text".into());
+            };
+            match parse_candump_line(text) {
                 Ok(Some(record)) => return Some(Ok(record)),
                 Ok(None) => continue,
-                Err(reason) => return Some(Err(CandumpError::Line { line: self.line, reason })),
+                Err(reason) => return bad(reason),
             }
         }
     }
@@ -209,6 +243,18 @@ impl<R: BufRead> Iterator for CandumpReader<R> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn overlong_line_is_one_bad_line_and_reading_goes_on() {
+        let mut text = vec![b'9'; 10 * MAX_CANDUMP_LINE];
+        text.extend_from_slice(b"\n(1600000000.000001) can0 123#01\n");
+        let mut reader = CandumpReader::new(text.as_slice());
+        let e = reader.next().unwrap().unwrap_err();
+        assert!(e.to_string().contains("line 1: longer than 512 bytes"), "{e}");
+        let r = reader.next().unwrap().unwrap();
+        assert_eq!(r.interface, "can0");
+        assert!(reader.next().is_none());
+    }
 
     #[test]
     fn candump_log_format() {
