@@ -102,14 +102,20 @@ impl ByteSums {
                 self.first = last - self.sums.len() as u64;
             }
         }
-        let mut k = self.first + self.sums.len() as u64 - 1;
+        let k = self.first + self.sums.len() as u64 - 1;
+        if k >= kb {
+            return;
+        }
         let mut acc = self.sums.last().copied().unwrap_or(0);
-        while k < kb {
-            let from = (k * BLOCK_U64 - base) as usize;
-            let block = self.direct(d.get(from..from + BLOCK));
-            acc = acc.wrapping_add(block);
+        let from = (k * BLOCK_U64 - base) as usize;
+        let to = (kb * BLOCK_U64 - base) as usize;
+        let run = d.get(from..to).unwrap_or_default();
+        self.work += run.len() as u64;
+        self.sums.reserve(run.len() / BLOCK);
+        // One tight loop over whole blocks: a fixed-size sum the compiler unrolls.
+        for block in run.chunks_exact(BLOCK) {
+            acc = acc.wrapping_add(block.iter().map(|&b| u32::from(b)).sum::<u32>());
             self.sums.push(acc);
-            k += 1;
         }
     }
 
