@@ -184,6 +184,20 @@ fn laz_chunk_table_claiming_billions_of_chunks_is_refused() {
     assert!(reason.contains("4294967295 chunks"), "{reason}");
 }
 
+#[test]
+fn las14_version_with_a_short_header_size_is_checked_by_its_wide_count() {
+    // Found by fuzzing: version 1.4 with a 227-byte header size; the las
+    // crate still reads the 64-bit count, which overflowed its arithmetic.
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = las12_header(0);
+    bytes[25] = 4;
+    bytes.resize(375, 0);
+    bytes[247..255].copy_from_slice(&u64::MAX.to_le_bytes());
+    let path = write(dir.path(), "wide.las", &bytes);
+    let (at, reason) = parse_error(cloud::read_cloud(&path).unwrap_err());
+    assert_eq!(at, Location::Offset(247), "{reason}");
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(256))]
 

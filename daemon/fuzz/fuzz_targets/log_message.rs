@@ -4,7 +4,6 @@
 #![no_main]
 
 use libfuzzer_sys::fuzz_target;
-use seafuse_core::onboard::Update;
 use seafuse_log::{ChannelInfo, LogMessage};
 use std::sync::Arc;
 
@@ -30,8 +29,8 @@ fuzz_target!(|data: &[u8]| {
     });
     let message =
         LogMessage { channel, sequence: 0, log_time: 0, publish_time: 0, data: data.to_vec() };
-    let decoded = message.decode();
-    if let Ok(seafuse_log::Decoded::Json(value)) = decoded {
-        let _ = Update::from_json(&value);
+    let _ = message.decode();
+    if topic.starts_with("/registration") {
+        let _ = seafuse_log::decode_correction(&message.data);
     }
 });

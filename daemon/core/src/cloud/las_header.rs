@@ -13,12 +13,12 @@ use std::path::Path;
 
 /// The LAS 1.0–1.2 header size, the shortest a reader may meet.
 const MIN_HEADER: u16 = 227;
-/// The LAS 1.4 header size, from which the 64-bit counts are present.
-const HEADER_14: u16 = 375;
+/// The LAS 1.4 header size, which holds the 64-bit counts.
+const HEADER_14: usize = 375;
 const VLR_HEADER: u64 = 54;
 const EVLR_HEADER: u64 = 60;
 /// How many header bytes [`check_header`] needs to see.
-pub(super) const HEAD_LEN: usize = HEADER_14 as usize;
+pub(super) const HEAD_LEN: usize = HEADER_14;
 
 /// What the rest of the reader needs from a header that passed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -88,7 +88,13 @@ pub(super) fn check_header(path: &Path, head: &[u8], file_len: u64) -> Result<La
     let format = *head.get(104).ok_or_else(short)?;
     let record_len = u64::from(u16_at(head, 105).ok_or_else(short)?);
     let legacy = u64::from(u32_at(head, 107).ok_or_else(short)?);
-    let has_14 = minor >= 4 && header_size >= HEADER_14;
+    // The las crate reads the 1.4 fields whenever the version is 1.4 or
+    // later, whatever the header size says, so the checks do too.
+    let major = *head.get(24).ok_or_else(short)?;
+    let has_14 = (major, minor) >= (1, 4);
+    if has_14 && head.len() < HEAD_LEN {
+        return Err(short());
+    }
     let (points, count_at) = match has_14.then(|| u64_at(head, 247)).flatten() {
         Some(wide) if wide > legacy => (wide, 247),
         _ => (legacy, 107),
