@@ -36,6 +36,9 @@ impl Measured {
 /// When the command cannot start or `wait4` fails: the test is broken.
 pub fn run_measured(cmd: &mut Command, hang: Duration) -> Measured {
     let start = Instant::now();
+    // Reaped below by wait4, which std's `wait` cannot replace: only
+    // wait4 returns the child's resource usage.
+    #[allow(clippy::zombie_processes)]
     let mut child = cmd
         .stdin(Stdio::null())
         .stdout(Stdio::piped())
