@@ -24,7 +24,7 @@ fuzz_target!(|data: &[u8]| {
         message_encoding: encoding.into(),
         schema_name: schema.into(),
         schema_encoding: "jsonschema".into(),
-        schema: Vec::new(),
+        schema: Arc::from([]),
         metadata: Default::default(),
     });
     let message =

@@ -12,6 +12,7 @@
 //! itself and hands the mcap crate only whole, bounded record bodies to
 //! parse.
 
+use crate::layout::prefixes_fit;
 use mcap::records::{ChunkHeader, Record, op};
 use std::io::{self, Read};
 use std::ops::Range;
@@ -47,7 +48,10 @@ pub enum Damage {
     EndsInRecord { opcode: u8, len: u64, have: u64 },
     #[error("not an MCAP file (bad magic)")]
     BadMagic,
-    #[error("record (opcode 0x{opcode:02x}) claims {len} bytes, but only {remaining} follow")]
+    #[error(
+        "record (opcode 0x{opcode:02x}) claims {len} bytes, but only {remaining} follow \
+         (cut off, or its length is damaged)"
+    )]
     RecordPastEnd { opcode: u8, len: u64, remaining: u64 },
     #[error("record (opcode 0x{opcode:02x}) claims {len} bytes, more than {max}")]
     RecordTooLong { opcode: u8, len: u64, max: u64 },
@@ -195,32 +199,16 @@ impl<R: Read> Framer<R> {
     }
 }
 
-/// Parses a record body, after checking what the mcap crate slices
-/// without checking (an attachment shorter than its header and CRC panics
-/// in `parse_record`).
+/// Parses a record body, after checking its length prefixes against it
+/// (see [`crate::layout`]): the mcap crate reserves by them, and slices an
+/// attachment by its fields, without checking.
 pub(crate) fn parse(opcode: u8, body: &[u8]) -> Result<Record<'static>, Damage> {
-    if opcode == op::ATTACHMENT && !attachment_fits(body) {
-        return Err(Damage::Malformed { opcode, what: "attachment shorter than its fields" });
+    if !prefixes_fit(opcode, body) {
+        return Err(Damage::Malformed { opcode, what: "a length prefix runs past the record" });
     }
     mcap::parse_record(opcode, body)
         .map(Record::into_owned)
         .map_err(|source| Damage::BadRecord { opcode, source })
-}
-
-/// Attachment: log_time, create_time, name, media_type, data_len, data, crc.
-fn attachment_fits(body: &[u8]) -> bool {
-    let u32_at = |p: usize| -> Option<usize> {
-        let b: [u8; 4] = body.get(p..p.checked_add(4)?)?.try_into().ok()?;
-        usize::try_from(u32::from_le_bytes(b)).ok()
-    };
-    let header_end = (|| {
-        let mut p = 16usize;
-        for _ in 0..2 {
-            p = p.checked_add(4)?.checked_add(u32_at(p)?)?;
-        }
-        p.checked_add(8)?.checked_add(4)
-    })();
-    header_end.is_some_and(|end| end <= body.len())
 }
 
 /// A chunk's records, decompressed and CRC-checked, one at a time.
@@ -233,8 +221,9 @@ pub(crate) struct ChunkRecords {
 
 impl ChunkRecords {
     /// Decompresses a chunk record's body whole, checking its claimed size
-    /// before and its CRC after: no record of a chunk is yielded unless
-    /// all of it is intact.
+    /// before and its CRC (when the writer gave one) after. The records
+    /// inside are framed as they are read: without a CRC, those before a
+    /// damaged record length are yielded.
     pub fn open(offset: u64, body: &[u8]) -> Result<Self, Damage> {
         let Record::Chunk { header, data } = parse(op::CHUNK, body)? else {
             return Err(Damage::Malformed { opcode: op::CHUNK, what: "not a chunk" });

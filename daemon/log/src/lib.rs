@@ -48,6 +48,7 @@
 
 mod encode;
 mod frame;
+mod layout;
 mod mcap_reason;
 mod reader;
 mod recover;

@@ -38,7 +38,9 @@ pub struct ChannelInfo {
     pub message_encoding: String,
     pub schema_name: String,
     pub schema_encoding: String,
-    pub schema: Vec<u8>,
+    /// Shared by every channel of the schema: a file may declare one large
+    /// schema and thousands of channels that use it.
+    pub schema: Arc<[u8]>,
     pub metadata: BTreeMap<String, String>,
 }
 
@@ -141,7 +143,7 @@ pub struct LogReader<R: Read = BufReader<File>> {
     frames: Framer<R>,
     file: String,
     chunk: Option<ChunkRecords>,
-    schemas: BTreeMap<u16, (String, String, Vec<u8>)>,
+    schemas: BTreeMap<u16, (String, String, Arc<[u8]>)>,
     channels: BTreeMap<u16, Arc<ChannelInfo>>,
     topics: Option<BTreeSet<String>>,
     started: bool,
@@ -263,12 +265,17 @@ impl<R: Read> LogReader<R> {
             };
             match record {
                 Record::Schema { header, data } => {
-                    self.schemas
-                        .insert(header.id, (header.name, header.encoding, data.into_owned()));
+                    self.schemas.insert(
+                        header.id,
+                        (header.name, header.encoding, Arc::from(data.into_owned())),
+                    );
                 }
                 Record::Channel(c) => {
-                    let (schema_name, schema_encoding, schema) =
-                        self.schemas.get(&c.schema_id).cloned().unwrap_or_default();
+                    let (schema_name, schema_encoding, schema) = self
+                        .schemas
+                        .get(&c.schema_id)
+                        .cloned()
+                        .unwrap_or_else(|| (String::new(), String::new(), Arc::from([])));
                     let info = ChannelInfo {
                         topic: c.topic,
                         message_encoding: c.message_encoding,

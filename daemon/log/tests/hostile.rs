@@ -67,8 +67,8 @@ fn footer_and_magic() -> Vec<u8> {
     f
 }
 
-/// The file of issue 24: one zstd chunk claiming 1 GiB, the rest of the
-/// file in order, so the old reader span on the claim.
+/// One zstd chunk claiming 1 GiB, and the rest of the file in order, so
+/// that nothing but the claim can stop a reader.
 fn bomb() -> Vec<u8> {
     let content = [channel(), message(0)].concat();
     let crc = crc32fast::hash(&content);
@@ -192,6 +192,30 @@ fn a_short_attachment_is_an_error_not_a_panic() {
     let file = [MAGIC.to_vec(), header(), rec(0x09, &body), footer_and_magic()].concat();
     let (_, reason, _) = damage(file);
     assert!(matches!(reason, Damage::Malformed { opcode: 0x09, .. }), "{reason:?}");
+}
+
+#[test]
+fn a_string_claiming_gibibytes_is_refused_before_it_is_reserved() {
+    // Found by fuzzing: the mcap crate reads strings through binrw, which
+    // reserves the claimed length before reading it.
+    let ids = [1u16.to_le_bytes(), 0u16.to_le_bytes()].concat();
+    let topic = [u32::MAX.to_le_bytes().as_slice(), b"/x"].concat();
+    let channel = rec(0x04, &[ids, topic].concat());
+    let file = [MAGIC.to_vec(), header(), channel, footer_and_magic()].concat();
+    let (offset, reason, text) = damage(file);
+    assert_eq!(offset, 8 + header().len() as u64, "{text}");
+    assert!(matches!(reason, Damage::Malformed { opcode: 0x04, .. }), "{reason:?}");
+    // Inside a chunk too.
+    let content = [channel_with_metadata_claiming(u32::MAX), message(0)].concat();
+    let file = [MAGIC.to_vec(), header(), zstd_chunk(&content, content.len() as u64, 0)].concat();
+    let (_, reason, _) = damage([file, footer_and_magic()].concat());
+    assert!(matches!(reason, Damage::Malformed { opcode: 0x04, .. }), "{reason:?}");
+}
+
+fn channel_with_metadata_claiming(len: u32) -> Vec<u8> {
+    let ids = [1u16.to_le_bytes(), 0u16.to_le_bytes()].concat();
+    let map = [len.to_le_bytes().as_slice(), &string("k")].concat();
+    rec(0x04, &[ids, string("/x"), string("json"), map].concat())
 }
 
 /// A real log from the crate's writer, cut by a "crash" after three
