@@ -51,10 +51,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
                 report.skipped
             );
         }
-        match (&report.stopped, report.input_finished) {
-            (None, true) => println!("  the input was already finished; nothing was lost"),
-            (Some(why), _) => println!("  input stopped: {why}"),
-            (None, false) => println!("  the input had no footer"),
+        match (&report.stopped, report.input_finished, report.skipped) {
+            (None, true, 0) => println!("  the input was already finished; nothing was lost"),
+            (None, true, _) => {
+                println!("  the input was finished; only the messages above were left out")
+            }
+            (Some(why), _, _) => println!("  input stopped: {why}"),
+            (None, false, _) => println!("  the input had no footer"),
         }
     }
     Ok(ExitCode::SUCCESS)
