@@ -1,10 +1,16 @@
 //! `export`, `report` and `recover` on logs built to lie about their
-//! sizes: each ends promptly with a message naming the file and the byte
-//! offset (recover: a finished file and a report of the damage).
+//! sizes: each ends with a message naming the file and the byte offset
+//! (recover: a finished file and a report of the damage), in bounded
+//! memory. Peak memory is asserted; wall time is printed for the notes
+//! (`cargo test --profile checked -p seafuse-tests --test hostile_logs -- --nocapture`).
 
+use seafuse_tests::{binary, run_measured};
 use std::path::Path;
-use std::process::{Command, Stdio};
-use std::time::{Duration, Instant};
+use std::process::Command;
+use std::time::Duration;
+
+/// What any hostile input may cost a command: the bound.
+const MAX_RSS: u64 = 100_000_000;
 
 const MAGIC: &[u8] = b"\x89MCAP0\r\n";
 
@@ -63,26 +69,21 @@ fn crafted(claimed: u64) -> Vec<u8> {
     .concat()
 }
 
-/// Runs `seafuse`, failing if it has not finished within a generous
-/// time (a hang must not stall CI); exit success, stdout, stderr.
+/// Runs `seafuse`, failing if it hangs (a hang must not stall CI) or
+/// takes more than [`MAX_RSS`]; exit success, stdout, stderr.
 fn seafuse(args: &[&str]) -> (bool, String, String) {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_seafuse"))
-        .args(args)
-        .stdout(Stdio::piped())
-        .stderr(Stdio::piped())
-        .spawn()
-        .unwrap();
-    let deadline = Instant::now() + Duration::from_secs(30);
-    while child.try_wait().unwrap().is_none() {
-        if Instant::now() > deadline {
-            let _ = child.kill();
-            panic!("seafuse {args:?} did not finish");
-        }
-        std::thread::sleep(Duration::from_millis(20));
-    }
-    let out = child.wait_with_output().unwrap();
-    let text = |b: Vec<u8>| String::from_utf8_lossy(&b).into_owned();
-    (out.status.success(), text(out.stdout), text(out.stderr))
+    let m = run_measured(Command::new(binary("seafuse")).args(args), Duration::from_secs(30));
+    println!(
+        "seafuse {}: exit {:?}, {:.3} s, peak RSS {:.1} MB",
+        args.first().copied().unwrap_or(""),
+        m.code,
+        m.elapsed.as_secs_f64(),
+        m.max_rss_mb()
+    );
+    assert!(!m.hung, "seafuse {args:?} did not finish");
+    assert!(m.signal.is_none(), "seafuse {args:?}: {m:?}");
+    assert!(m.max_rss <= MAX_RSS, "seafuse {args:?} took {:.1} MB", m.max_rss_mb());
+    (m.code == Some(0), m.stdout, m.stderr)
 }
 
 fn check_all_commands(dir: &Path, name: &str, bytes: &[u8], expect: &[&str]) {
