@@ -1,5 +1,5 @@
-//! Crafted input that once cost far more than its length, grew memory with
-//! every new key, or hid the valid records after it. Each case checks the
+//! Crafted input built to cost far more than its length, to grow memory
+//! with every new key, or hid the valid records after it. Each case checks the
 //! work done (by counting it, not timing it), the caps, and that what
 //! follows the hostile bytes still decodes.
 

@@ -3,15 +3,13 @@
 
 use memchr::memmem;
 
-use super::frame::{Attempt, Frame, could_be_frame_start, try_frame};
-use super::network::{Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler};
+use super::frame::{Attempt, DEFAULT_MAX_RECORD_LEN, Frame, could_be_frame_start, try_frame};
+use super::network::{
+    Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler, packet_cap, pending_bound,
+};
 use super::{Flavour, FrameError};
 use crate::bytesum::ByteSums;
 use crate::summary::DecodeSummary;
-
-/// Largest record accepted by default (a 7008 water-column record of a
-/// 512-beam sonar is a few MiB; anything claiming more is taken for garbage).
-pub const DEFAULT_MAX_RECORD_LEN: usize = 32 << 20;
 
 /// How records arrive.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
@@ -411,7 +409,13 @@ impl S7kDecoder {
                 continue;
             }
             pos += packet.len();
-            match self.reassembler.add(&nf, payload, offset, max_total, &mut dropped) {
+            // A lower record limit than the default lowers the packet cap too.
+            let outcome = if nf.total_packets as usize > packet_cap(max_total) {
+                Reassembled::Rejected("more packets than the largest record needs")
+            } else {
+                self.reassembler.add(&nf, payload, offset, pending_bound(max_total), &mut dropped)
+            };
+            match outcome {
                 Reassembled::Complete { payload, offset } => {
                     self.scanner.sums.reset();
                     self.scanner.scan(&payload, offset + NF_LEN as u64, true, sink);

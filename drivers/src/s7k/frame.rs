@@ -6,6 +6,10 @@ use serde::{Deserialize, Serialize};
 use super::time::SevenKTime;
 use super::{Flavour, FrameError};
 
+/// Largest record accepted by default (a 7008 water-column record of a
+/// 512-beam sonar is a few MiB; anything claiming more is taken for garbage).
+pub const DEFAULT_MAX_RECORD_LEN: usize = 32 << 20;
+
 /// Protocol version every DRF and network frame carries.
 pub const PROTOCOL_VERSION: u16 = 5;
 /// Bytes 4..8 of every DRF.

@@ -34,16 +34,16 @@ mod records;
 mod summarise;
 mod time;
 
-pub use decoder::{DEFAULT_MAX_RECORD_LEN, Decoded, S7kDecoder, StreamMode};
+pub use decoder::{Decoded, S7kDecoder, StreamMode};
 pub use frame::{
-    CHECKSUM_LEN, DRF_HEADER_LEN, FLAG_CHECKSUM, FLAG_RECORDED, Frame, MIN_RECORD_LEN,
-    PROTOCOL_VERSION, RecordHeader, STANDARD_OFFSET, SYNC_PATTERN, checksum, encode_frame,
-    looks_like_frame_start,
+    CHECKSUM_LEN, DEFAULT_MAX_RECORD_LEN, DRF_HEADER_LEN, FLAG_CHECKSUM, FLAG_RECORDED, Frame,
+    MIN_RECORD_LEN, PROTOCOL_VERSION, RecordHeader, STANDARD_OFFSET, SYNC_PATTERN, checksum,
+    encode_frame, looks_like_frame_start,
 };
 pub use network::{
     DEFAULT_MAX_PACKET, Dropped, MAX_PACKET_ACCEPTED, MAX_PACKETS_PER_TRANSMISSION,
     MAX_PENDING_TRANSMISSIONS, MIN_SENSIBLE_PAYLOAD, NF_LEN, NetworkAddress, NetworkEncoder,
-    NetworkFrame, PACKET_OVERHEAD, Reassembled, Reassembler,
+    NetworkFrame, PACKET_OVERHEAD, Reassembled, Reassembler, packet_cap, pending_bound,
 };
 pub use ping::{
     FilePingSource, MAX_GEOMETRY_DEVICES, Ping, PingAssembler, PingSource, PingSourceError,

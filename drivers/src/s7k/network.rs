@@ -6,8 +6,7 @@ use std::collections::{BTreeMap, VecDeque};
 
 use serde::{Deserialize, Serialize};
 
-use super::decoder::DEFAULT_MAX_RECORD_LEN;
-use super::frame::PROTOCOL_VERSION;
+use super::frame::{DEFAULT_MAX_RECORD_LEN, PROTOCOL_VERSION};
 
 /// Network frame length; the payload starts here.
 pub const NF_LEN: usize = 36;
@@ -32,6 +31,19 @@ pub const MAX_PACKETS_PER_TRANSMISSION: u32 =
 /// header), counted in the reassembler's memory bound so that a swarm of
 /// tiny packets cannot hide behind a small payload total.
 pub const PACKET_OVERHEAD: usize = 64;
+
+/// Packets one transmission of records up to `max_record` bytes may have:
+/// [`MAX_PACKETS_PER_TRANSMISSION`] for the default limit.
+pub fn packet_cap(max_record: usize) -> usize {
+    (max_record / MIN_SENSIBLE_PAYLOAD).max(1)
+}
+
+/// What the reassembler may hold for records up to `max_record` bytes: the
+/// largest record plus the overhead of the most packets it may come in, so
+/// that a valid transmission never pushes itself out.
+pub fn pending_bound(max_record: usize) -> usize {
+    max_record.saturating_add(packet_cap(max_record).saturating_mul(PACKET_OVERHEAD))
+}
 
 /// The network frame header.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
