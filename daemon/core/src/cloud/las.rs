@@ -93,10 +93,11 @@ where
         .find(|v| v.user_id == EXTRA_BYTES_USER && v.record_id == EXTRA_BYTES_RECORD)
         .map(parse_extra_bytes)
         .unwrap_or_default();
-    // Checked against the file for LAS; a LAZ point may take less than a
-    // byte, so its vectors grow from at most one entry per file byte.
-    let n = usize::try_from(header.number_of_points().min(layout.points).min(file_len))
-        .unwrap_or(usize::MAX);
+    // The count was checked against the file for LAS, but a LAZ point may
+    // take less than a byte and each Extra Bytes attribute has a vector of
+    // its own: the vectors start at most a million long and grow as points
+    // are actually read.
+    let n = usize::try_from(header.number_of_points().min(layout.points).min(1 << 20)).unwrap_or(0);
     let mut positions = Vec::with_capacity(n);
     let mut colours16: Vec<[u16; 3]> = Vec::new();
     let mut attributes: Vec<Attribute> = extras
