@@ -120,8 +120,23 @@ fn bottom_track(bt: &BottomTrack) -> Vec<u8> {
 /// [`MAX_DATA_TYPES`] blocks).
 pub fn encode_ensemble(e: &Ensemble) -> Option<Vec<u8>> {
     let mut blocks: Vec<Vec<u8>> = Vec::new();
+    let raw = |r: &RawBlock| {
+        let mut b = Vec::with_capacity(2 + r.data.len());
+        put_u16(&mut b, r.id);
+        b.extend_from_slice(&r.data);
+        b
+    };
+    // An ensemble begins with its fixed leader, which a reader demands; one
+    // too short to decode was kept raw and still goes first.
+    let raw_leader = e
+        .fixed_leader
+        .is_none()
+        .then(|| e.other_blocks.iter().position(|r| r.id == ID_FIXED_LEADER))
+        .flatten();
     if let Some(fl) = &e.fixed_leader {
         blocks.push(fixed_leader(fl));
+    } else if let Some(r) = raw_leader.and_then(|i| e.other_blocks.get(i)) {
+        blocks.push(raw(r));
     }
     if let Some(vl) = &e.variable_leader {
         blocks.push(variable_leader(vl));
@@ -149,11 +164,10 @@ pub fn encode_ensemble(e: &Ensemble) -> Option<Vec<u8>> {
     if let Some(bt) = &e.bottom_track {
         blocks.push(bottom_track(bt));
     }
-    for raw in &e.other_blocks {
-        let mut b = Vec::with_capacity(2 + raw.data.len());
-        put_u16(&mut b, raw.id);
-        b.extend_from_slice(&raw.data);
-        blocks.push(b);
+    for (i, r) in e.other_blocks.iter().enumerate() {
+        if Some(i) != raw_leader {
+            blocks.push(raw(r));
+        }
     }
     let ntypes = u8::try_from(blocks.len()).ok().filter(|&n| n > 0 && n <= MAX_DATA_TYPES)?;
     let header_len = 6 + 2 * blocks.len();
@@ -175,4 +189,25 @@ pub fn encode_ensemble(e: &Ensemble) -> Option<Vec<u8>> {
     let sum = byte_sum(&out);
     put_u16(&mut out, sum);
     Some(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Found by fuzzing: a fixed leader too short to decode is kept raw,
+    /// and was written after the variable leader, where no reader takes it.
+    #[test]
+    fn a_raw_fixed_leader_is_written_first_and_reads_back() {
+        let e = Ensemble {
+            variable_leader: Some(VariableLeader::default()),
+            bottom_track: Some(BottomTrack::default()),
+            other_blocks: vec![RawBlock { id: ID_FIXED_LEADER, data: vec![1, 2, 3] }],
+            ..Default::default()
+        };
+        let with_leader = parse_ensemble(&encode_ensemble(&e).unwrap()).unwrap().0;
+        assert_eq!(with_leader.fixed_leader, None);
+        assert_eq!(with_leader.other_blocks, e.other_blocks);
+        assert_eq!(with_leader.bottom_track, e.bottom_track);
+    }
 }
