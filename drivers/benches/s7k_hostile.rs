@@ -1,8 +1,9 @@
 //! `seafuse decode` of 7k recordings (file reading, network fallback,
 //! typed bodies), 1 MiB at a time: a clean MB2250 stream against the
 //! crafted worst case for checksum verification, back-to-back record
-//! headers each claiming a full-size record with a wrong checksum. The
-//! hostile stream should decode at no less than half the clean speed.
+//! headers each claiming a full-size record with a wrong checksum. The two
+//! throughputs side by side show what a stream built to cost the most
+//! costs against an honest one.
 
 use criterion::{Criterion, Throughput, black_box, criterion_group, criterion_main};
 use seafuse_drivers::s7k::*;

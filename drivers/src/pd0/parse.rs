@@ -305,8 +305,9 @@ fn decode_blocks(bytes: &[u8], nbytes: usize, offsets: &[usize]) -> (Ensemble, B
     (e, issues)
 }
 
+/// PD0's checksum: the low half of the byte sum the 7k scan also uses.
 pub(super) fn byte_sum(b: &[u8]) -> u16 {
-    b.iter().fold(0u16, |acc, &x| acc.wrapping_add(u16::from(x)))
+    crate::bytesum::sum_bytes(b) as u16
 }
 
 /// Decodes one ensemble at the start of `bytes` (which may hold more after it).
