@@ -376,6 +376,19 @@ impl Tracker {
         self.grid.add_swath(swath, m);
     }
 
+    /// Accepted soundings' positions (UTM easting, northing, −depth), as
+    /// [`Tracker::add_swath`] counts them.
+    pub fn add_positions(&mut self, positions: &[[f64; 3]]) {
+        let m = self.correction.as_ref().or(self.placement.as_ref());
+        for &p in positions {
+            let q = match m {
+                Some(m) => crate::transform::apply(m, p),
+                None => p,
+            };
+            self.grid.add(q[0], q[1]);
+        }
+    }
+
     pub fn grid(&self) -> &CoverageGrid {
         &self.grid
     }

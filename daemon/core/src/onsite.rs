@@ -13,6 +13,7 @@
 //! ([`crate::fusion::Fused::model_sigma`], the same numbers the report uses).
 
 use crate::change::{ChangeGrid, ChangeParams};
+use crate::cloud::PointCloud;
 use crate::coverage::{CoverageParams, CoverageView, Tracker};
 use crate::modem::{self, ModemStatus};
 use crate::onboard::FusedSwath;
@@ -38,6 +39,40 @@ pub struct Onsite {
     /// `registration.placement` inverted; none when the model is in UTM.
     utm_to_model: Option<Mat4>,
     change: Option<LiveChange>,
+    /// While the model is read: what the coverage will count at install.
+    waiting: Option<Waiting>,
+}
+
+/// Soundings kept for coverage while the model is read, at most: over a
+/// minute of the MB2250 at 30 pings/s, 24 MB. A model that takes longer
+/// leaves the earliest swaths out of coverage (counted, and said at install)
+/// rather than growing memory without bound.
+pub const MAX_WAITING_SOUNDINGS: usize = 1 << 20;
+
+/// What arrived before the model, in order.
+#[derive(Debug, Default)]
+struct Waiting {
+    events: Vec<Event>,
+    soundings: usize,
+    missed: u64,
+}
+
+#[derive(Debug)]
+enum Event {
+    /// Accepted soundings of a swath (easting, northing, −depth).
+    Swath(Vec<[f64; 3]>),
+    Correction(Option<Mat4>),
+}
+
+/// The coverage tracker over `cloud`'s footprint with `config`'s coverage
+/// settings and placement. Pure: the service reads the model once and
+/// builds this off the ping path.
+pub fn coverage_tracker(config: &Config, cloud: &PointCloud) -> Result<Tracker, String> {
+    let c = &config.coverage;
+    let xy: Vec<[f64; 2]> = cloud.positions.iter().map(|p| [p[0], p[1]]).collect();
+    let params = CoverageParams { cell_m: c.cell_m, min_soundings: c.min_soundings };
+    let utm_to_model = config.registration.placement.map(|p| p.world_to_model());
+    Tracker::new(&xy, params, utm_to_model, c.map_width).map_err(|e| e.to_string())
 }
 
 /// Signed distances per cell of the model frame, from the fused soundings.
@@ -56,9 +91,13 @@ struct Registration {
 }
 
 impl Onsite {
-    /// Reads `registration.model` when coverage is enabled. Never fails the
-    /// service: a missing or unreadable model leaves coverage off, and says why.
-    pub fn from_config(config: &Config) -> Self {
+    /// Coverage waiting for the model when `coverage.enabled` and
+    /// `registration.model` are set: the service reads the model once, off
+    /// the ping path, and hands the footprint over with [`Onsite::install`].
+    /// Until then swaths and corrections are kept (positions only, bounded
+    /// by [`MAX_WAITING_SOUNDINGS`]) and counted into the grid at install,
+    /// so coverage comes out as if the model had been there from the first ping.
+    pub fn new(config: &Config) -> Self {
         let c = &config.coverage;
         let period_ns = (c.modem_period_s * 1e9) as i64;
         let mut me = Onsite {
@@ -72,6 +111,7 @@ impl Onsite {
             registration: Registration::default(),
             utm_to_model: None,
             change: None,
+            waiting: None,
         };
         // Change needs no footprint: it follows the fused soundings even
         // with coverage off. Default parameters: the report judges change the same way.
@@ -82,34 +122,62 @@ impl Onsite {
             me.state = "disabled".into();
             return me;
         }
-        let Some(path) = &config.registration.model else {
+        if config.registration.model.is_none() {
             me.state = "no_model".into();
             return me;
-        };
+        }
         // Validation has refused a placement that cannot be inverted.
-        let utm_to_model = config.registration.placement.map(|p| p.world_to_model());
-        me.utm_to_model = utm_to_model;
-        let cloud = match crate::cloud::read_cloud(path) {
-            Ok(c) => c,
-            Err(e) => {
-                tracing::error!("coverage off: {e}");
-                me.state = format!("model unreadable: {e}");
-                return me;
-            }
-        };
-        let xy: Vec<[f64; 2]> = cloud.positions.iter().map(|p| [p[0], p[1]]).collect();
-        let params = CoverageParams { cell_m: c.cell_m, min_soundings: c.min_soundings };
-        match Tracker::new(&xy, params, utm_to_model, c.map_width) {
-            Ok(t) => {
-                me.tracker = Some(t);
-                me.state = "tracking".into();
-            }
-            Err(e) => {
-                tracing::error!("coverage off: {e}");
-                me.state = e.to_string();
-            }
+        me.utm_to_model = config.registration.placement.map(|p| p.world_to_model());
+        me.state = "loading".into();
+        me.waiting = Some(Waiting::default());
+        me
+    }
+
+    /// [`Onsite::new`] with the model read here, at once (the commands
+    /// ashore and tests). Never fails: a missing or unreadable model leaves
+    /// coverage off, and says why.
+    pub fn from_config(config: &Config) -> Self {
+        let mut me = Onsite::new(config);
+        if let (Some(_), Some(path)) = (&me.waiting, &config.registration.model) {
+            let footprint = crate::cloud::read_cloud(path)
+                .map_err(|e| format!("model unreadable: {e}"))
+                .and_then(|cloud| coverage_tracker(config, &cloud));
+            me.install(footprint);
         }
         me
+    }
+
+    /// Whether coverage still waits for [`Onsite::install`].
+    pub fn waiting_for_model(&self) -> bool {
+        self.waiting.is_some()
+    }
+
+    /// The coverage tracker over the model's footprint ([`coverage_tracker`]),
+    /// or why there is none. Counts what arrived while the model was read.
+    pub fn install(&mut self, tracker: Result<Tracker, String>) {
+        let Some(waiting) = self.waiting.take() else { return };
+        let mut t = match tracker {
+            Ok(t) => t,
+            Err(e) => {
+                tracing::error!("coverage off: {e}");
+                self.state = e;
+                return;
+            }
+        };
+        for event in waiting.events {
+            match event {
+                Event::Swath(positions) => t.add_positions(&positions),
+                Event::Correction(c) => t.set_correction(c),
+            }
+        }
+        if waiting.missed > 0 {
+            tracing::warn!(
+                "coverage: {} swaths before the model was read are not counted",
+                waiting.missed
+            );
+        }
+        self.tracker = Some(t);
+        self.state = "tracking".into();
     }
 
     /// The registration's latest accepted correction (raw → model frame),
@@ -117,6 +185,8 @@ impl Onsite {
     pub fn set_correction(&mut self, raw_to_model: Option<Mat4>) {
         if let Some(t) = self.tracker.as_mut() {
             t.set_correction(raw_to_model);
+        } else if let Some(w) = self.waiting.as_mut() {
+            w.events.push(Event::Correction(raw_to_model));
         }
     }
 
@@ -176,6 +246,15 @@ impl Onsite {
         self.accepted += swath.accepted().count() as u64;
         if let Some(t) = self.tracker.as_mut() {
             t.add_swath(swath);
+        } else if let Some(w) = self.waiting.as_mut() {
+            let n = swath.accepted().count();
+            if w.soundings.saturating_add(n) <= MAX_WAITING_SOUNDINGS {
+                w.soundings += n;
+                let positions = swath.accepted().map(|s| [s.easting, s.northing, -s.depth]);
+                w.events.push(Event::Swath(positions.collect()));
+            } else {
+                w.missed += 1;
+            }
         }
         let due = self.next_modem_ns.is_none_or(|d| swath.time_utc_ns >= d);
         if !due {
@@ -328,6 +407,43 @@ mod tests {
         o.on_registration(101 * 1_000_000_000, 2, true, 0.9, 0.02, &t);
         o.on_swath(&swath(2, 102, -0.25), true, None);
         assert!((o.view().covered_fraction - 0.25).abs() < 1e-12);
+    }
+
+    /// Swaths and corrections that arrive while the model is read count as
+    /// if the model had been there from the first ping.
+    #[test]
+    fn coverage_installed_late_counts_what_arrived_while_the_model_was_read() {
+        let dir = tempfile::tempdir().unwrap();
+        let c = one_metre_square(dir.path());
+        let mut shift = crate::transform::IDENTITY;
+        shift[0][3] = 0.5;
+        let feed = |o: &mut Onsite| {
+            o.on_swath(&swath(1, 100, 0.25), true, None);
+            o.on_registration(101 * 1_000_000_000, 2, true, 0.9, 0.02, &shift);
+            // Where the correction puts it: the next cell.
+            o.on_swath(&swath(2, 102, 0.25), true, None);
+        };
+        let mut at_once = Onsite::from_config(&c);
+        feed(&mut at_once);
+
+        let mut late = Onsite::new(&c);
+        assert!(late.waiting_for_model());
+        assert_eq!(late.view().state, "loading");
+        feed(&mut late);
+        let cloud = crate::cloud::read_cloud(&c.registration.model.clone().unwrap()).unwrap();
+        late.install(coverage_tracker(&c, &cloud));
+        assert!(!late.waiting_for_model());
+        let (a, b) = (at_once.view(), late.view());
+        assert!((a.covered_fraction - 0.5).abs() < 1e-12, "{a:?}");
+        assert_eq!(a.covered_fraction, b.covered_fraction);
+        assert_eq!(a.soundings, b.soundings);
+        assert_eq!(b.frame, "corrected");
+
+        // A model that cannot be read leaves coverage off, saying why.
+        let mut failed = Onsite::new(&c);
+        failed.install(Err("model unreadable: no such file".into()));
+        assert_eq!(failed.view().state, "model unreadable: no such file");
+        assert!(!failed.waiting_for_model());
     }
 
     #[test]

@@ -98,12 +98,17 @@ fn main() -> ExitCode {
         let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
         tokio::spawn(async move {
             wait_for_stop_signal().await;
+            // First, so systemd knows the stop is under way while the log finishes.
+            if let Some(n) = seafuse_service::notify::Notifier::from_env() {
+                let _ = n.stopping();
+            }
             tracing::info!("stop signal: draining and finishing the log");
             let _ = stop_tx.send(true);
         });
         let serve_health = !cli.no_health_socket;
         match seafuse_service::run(config, mode, stop_rx, serve_health).await {
             Ok(report) => {
+                // A replay or a recording's end stops without a signal.
                 if let Some(n) = seafuse_service::notify::Notifier::from_env() {
                     let _ = n.stopping();
                 }

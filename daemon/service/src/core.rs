@@ -8,6 +8,7 @@ use crate::replay::{EVENTS_TOPIC, event_to_json};
 use crate::sink::{Entry, LogHandle, Policy};
 use crate::sources::format_name;
 use seafuse_config::FilterKind;
+use seafuse_core::coverage::Tracker;
 use seafuse_core::health::FilterHealth;
 use seafuse_core::pipeline::{Input, Output, Processor, ProcessorCounters};
 use seafuse_drivers::can::CanDecoder;
@@ -25,6 +26,12 @@ const HEARTBEAT: Duration = Duration::from_millis(250);
 const LATENCY_WINDOW: usize = 4096;
 /// Pings timed at once (far more than the filters and the hold queue keep).
 const MAX_PINGS_IN_FLIGHT: usize = 4096;
+/// How long a stop waits for the registration worker's last results. The
+/// unit's `TimeoutStopSec` is 20 s; the log's backlog needs the rest.
+const STOP_WAIT_REGISTRATION: Duration = Duration::from_secs(2);
+
+/// The coverage footprint, once [`crate::model`] has read the model.
+pub(crate) type CoverageReady = tokio::sync::oneshot::Receiver<Result<Tracker, String>>;
 
 /// The core task's view, published for the health task.
 #[derive(Debug, Clone, Default)]
@@ -79,6 +86,11 @@ pub(crate) struct Core {
     /// What the log thread last published: the modem summary reports it.
     log_status: Option<Arc<std::sync::Mutex<crate::sink::SinkStatus>>>,
     registration: Option<crate::worker::Worker>,
+    /// The coverage footprint while the model is read.
+    coverage: Option<CoverageReady>,
+    /// A replay waits for the model before its first message, so coverage
+    /// and the modem summaries depend on the data alone.
+    wait_for_model: bool,
 }
 
 impl Core {
@@ -105,7 +117,16 @@ impl Core {
             onsite,
             log_status,
             registration,
+            coverage: None,
+            wait_for_model: false,
         }
+    }
+
+    /// Coverage's footprint arrives on `ready`; `wait`: before the first message (replay).
+    pub(crate) fn with_coverage(mut self, ready: Option<CoverageReady>, wait: bool) -> Core {
+        self.coverage = ready;
+        self.wait_for_model = wait;
+        self
     }
 
     /// Whether the log is writing, and the free space under it.
@@ -349,16 +370,30 @@ impl Core {
     }
 }
 
+/// Runs until the raw queue closes. `stopping` turned true means a stop
+/// (not the end of a recording): the registration worker's queue is then
+/// abandoned rather than worked through.
 pub(crate) async fn core_task(
     mut core: Core,
     mut rx: mpsc::Receiver<SourceMessage>,
     status: watch::Sender<CoreStatus>,
+    stopping: watch::Receiver<bool>,
 ) -> (ProcessorCounters, seafuse_core::pipeline::TimeSnapshot) {
     let mut heartbeat = 0u64;
     let mut beat = tokio::time::interval(HEARTBEAT);
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
+    let mut coverage = core.coverage.take();
+    if core.wait_for_model {
+        let footprint = wait_coverage(&mut coverage).await;
+        coverage = None;
+        core.onsite.install(footprint);
+    }
     loop {
         tokio::select! {
+            footprint = wait_coverage(&mut coverage) => {
+                coverage = None;
+                core.onsite.install(footprint);
+            }
             msg = rx.recv() => match msg {
                 Some(m) => {
                     core.on_message(m).await;
@@ -377,9 +412,21 @@ pub(crate) async fn core_task(
     core.processor.finish(&mut outputs);
     core.emit(&mut outputs, None);
     if let Some(reg) = core.registration.take() {
-        reg.finish(|o| core.log_registration(o));
+        if *stopping.borrow() {
+            reg.abandon(STOP_WAIT_REGISTRATION, |o| core.log_registration(o));
+        } else {
+            reg.finish(|o| core.log_registration(o));
+        }
     }
     core.send_entries().await;
     let _ = status.send(core.status(heartbeat + 1));
     (core.processor.counters().clone(), core.processor.time_snapshot())
+}
+
+/// The footprint when it comes; never, once delivered or with none coming.
+async fn wait_coverage(ready: &mut Option<CoverageReady>) -> Result<Tracker, String> {
+    match ready.as_mut() {
+        Some(rx) => rx.await.unwrap_or_else(|_| Err("model reader ended".into())),
+        None => std::future::pending().await,
+    }
 }

@@ -25,6 +25,7 @@
 
 pub mod core;
 pub mod health;
+pub mod model;
 pub mod notify;
 pub mod replay;
 mod run;

@@ -178,7 +178,18 @@ pub async fn run_with(
     };
     // On-board registration on its own thread; a replay waits for it so its
     // results depend on the data alone (see `worker`).
-    let registration = Worker::spawn(&config.registration, matches!(mode, Mode::Replay { .. }));
+    let replay = matches!(mode, Mode::Replay { .. });
+    let (model_tx, model_rx) = std::sync::mpsc::sync_channel(1);
+    let registration = Worker::spawn(&config.registration, model_rx, replay);
+    let worker_wants_model = registration.is_some();
+    let onsite = Onsite::new(&config);
+    let (coverage_tx, coverage_rx) = match onsite.waiting_for_model() {
+        true => {
+            let (tx, rx) = tokio::sync::oneshot::channel();
+            (Some(tx), Some(rx))
+        }
+        false => (None, None),
+    };
     let log = sink.as_ref().map(LogSink::handle);
     let log_status = sink.as_ref().map(LogSink::status_cell);
     // Live outputs give way to raw data; a replay has no deadline, so it loses nothing.
@@ -191,11 +202,12 @@ pub async fn run_with(
         log.clone(),
         processed_policy,
         can,
-        Onsite::from_config(&config),
+        onsite,
         log_status.clone(),
         registration,
-    );
-    let core = tokio::spawn(core_task(core, rx, core_tx));
+    )
+    .with_coverage(coverage_rx, replay);
+    let core = tokio::spawn(core_task(core, rx, core_tx, shutdown.clone()));
     let health = tokio::spawn(health_task(HealthInputs {
         core: core_rx,
         sources,
@@ -209,6 +221,16 @@ pub async fn run_with(
             config.health.snapshot_period_s.clamp(0.1, 3600.0),
         ),
     }));
+
+    // The model last, with the log and the core task up: pings meanwhile are
+    // logged and processed at once.
+    crate::model::load(
+        &config,
+        crate::model::Deliveries {
+            coverage: coverage_tx,
+            worker: worker_wants_model.then_some(model_tx),
+        },
+    );
 
     // Live: run until told to stop. Replay: until the recording is done (or told to stop).
     let mut core = core;

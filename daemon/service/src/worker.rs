@@ -11,12 +11,16 @@
 //! time, `fused_return_wait_s` after a gap) for the updates after their
 //! ping; updates are sent at once.
 //!
-//! The worker prepares the model itself (seconds for a dense model), so
-//! the service starts at once; swaths offered meanwhile queue (replay) or
-//! are dropped once the queue is full (live).
+//! The worker prepares the model itself (seconds for a dense model) once
+//! [`crate::model`] has read it, so the service starts at once; swaths
+//! offered meanwhile queue (replay) or are dropped once the queue is full (live).
+//!
+//! At a stop the queue is abandoned, not worked through ([`Worker::abandon`]):
+//! a full queue of global searches could outlast `TimeoutStopSec`, and
+//! systemd would kill the service before its log is finished.
 
+use crate::model::ModelResult;
 use seafuse_config::RegistrationConfig;
-use seafuse_core::cloud::read_cloud;
 use seafuse_core::fusion::FusionModel;
 use seafuse_core::health::RegistrationState;
 use seafuse_core::onboard::lag::{FixedLag, Released};
@@ -26,10 +30,11 @@ use seafuse_core::onboard::{FusedSwath, fuse, fusion_params};
 use seafuse_core::registration::{Params, PreparedModel};
 use seafuse_core::sounding::Swath;
 use seafuse_core::transform::Mat4;
-use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
 
 /// Results the core task logs.
 #[derive(Debug, Clone)]
@@ -60,15 +65,22 @@ pub struct Worker {
     rx: Receiver<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
     dropped: Arc<AtomicU64>,
+    /// Set at a stop: the tracker skips what is still queued.
+    stop: Arc<AtomicBool>,
     wait_when_full: bool,
     handle: Option<JoinHandle<()>>,
 }
 
 impl Worker {
     /// Starts the worker when a model is configured and the tracker
-    /// enabled. `wait_when_full`: a replay (never drop).
-    pub fn spawn(config: &RegistrationConfig, wait_when_full: bool) -> Option<Worker> {
-        let path = config.model.clone()?;
+    /// enabled; the model's points arrive on `model`. `wait_when_full`: a
+    /// replay (never drop).
+    pub fn spawn(
+        config: &RegistrationConfig,
+        model: Receiver<ModelResult>,
+        wait_when_full: bool,
+    ) -> Option<Worker> {
+        config.model.as_ref()?;
         if !config.onboard.enabled {
             return None;
         }
@@ -82,15 +94,18 @@ impl Worker {
         }));
         let shared = status.clone();
         let config = config.clone();
+        let stop = Arc::new(AtomicBool::new(false));
+        let stopped = stop.clone();
         let handle = std::thread::Builder::new()
             .name("registration".into())
-            .spawn(move || run(path, config, swaths, out, shared))
+            .spawn(move || run(model, config, swaths, out, shared, stopped))
             .ok()?;
         Some(Worker {
             tx: Some(tx),
             rx,
             status,
             dropped: Arc::new(AtomicU64::new(0)),
+            stop,
             wait_when_full,
             handle: Some(handle),
         })
@@ -141,14 +156,43 @@ impl Worker {
             let _ = h.join();
         }
     }
+
+    /// At a stop: the tracker skips what is queued, and what it hands over
+    /// within `within` is passed to `f`. A tracker still busy then (a
+    /// global search, a model still being read) is left to end with the
+    /// process, so the log can be finished in time. Returns whether the
+    /// tracker ended within the time.
+    pub fn abandon(mut self, within: Duration, mut f: impl FnMut(WorkerOutput)) -> bool {
+        self.stop.store(true, Ordering::Relaxed);
+        self.tx.take();
+        let deadline = Instant::now() + within;
+        loop {
+            let left = deadline.saturating_duration_since(Instant::now());
+            match self.rx.recv_timeout(left) {
+                Ok(o) => f(o),
+                Err(RecvTimeoutError::Disconnected) => break,
+                Err(RecvTimeoutError::Timeout) => {
+                    tracing::warn!(
+                        "registration: still busy {within:?} after the stop; not waited for"
+                    );
+                    return false;
+                }
+            }
+        }
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+        true
+    }
 }
 
 fn run(
-    path: std::path::PathBuf,
+    model: Receiver<ModelResult>,
     config: RegistrationConfig,
     swaths: Receiver<Arc<Swath>>,
     out: SyncSender<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
+    stop: Arc<AtomicBool>,
 ) {
     lower_priority(config.onboard.worker_nice);
     // The ping path keeps a core whatever the worker starts.
@@ -162,20 +206,22 @@ fn run(
         // Keep taking swaths so the core task never waits on a dead worker.
         while swaths.recv().is_ok() {}
     };
-    let cloud = match read_cloud(&path) {
-        Ok(c) => c,
-        Err(e) => return fail(format!("model {}: {e}", path.display())),
+    let path = config.model.as_deref().unwrap_or(std::path::Path::new("")).display().to_string();
+    let cloud = match model.recv() {
+        Ok(Ok(c)) => c,
+        Ok(Err(why)) => return fail(why),
+        Err(_) => return fail(format!("model {path}: not read")),
     };
     // Every `[registration]` setting, the coarse and global search's included:
     // a cold acquisition on board searches as `seafuse register` does.
     let params = Params::from_config(&config);
     let model = match PreparedModel::new(&cloud, &params) {
         Ok(m) => m,
-        Err(e) => return fail(format!("model {}: {e}", path.display())),
+        Err(e) => return fail(format!("model {path}: {e}")),
     };
     let fusion = match FusionModel::new(&cloud, fusion_params(&config)) {
         Ok(f) => f,
-        Err(e) => return fail(format!("model {}: {e}", path.display())),
+        Err(e) => return fail(format!("model {path}: {e}")),
     };
     drop(cloud);
     let mut tracker = Tracker::new(model, params, config.onboard.clone());
@@ -196,6 +242,10 @@ fn run(
         Ok::<(), ()>(())
     };
     while let Ok(swath) = swaths.recv() {
+        if stop.load(Ordering::Relaxed) {
+            // Emptied, not worked through: the senders may be waiting (replay).
+            continue;
+        }
         let time = swath.time_utc_ns;
         if let Some(u) = tracker.push(&swath) {
             lag.push_update(&u);
@@ -304,38 +354,59 @@ pub fn health(worker: Option<&Worker>) -> seafuse_core::health::RegistrationHeal
 #[cfg(test)]
 mod tests {
     use super::*;
-    use std::os::unix::ffi::OsStrExt;
 
-    /// A worker that falls behind (here: still reading its model) loses
-    /// swaths, counted, and never holds up the core task that offers them.
-    #[test]
-    fn a_worker_that_falls_behind_drops_swaths_and_never_blocks_the_offer() {
-        let dir = tempfile::tempdir().unwrap();
-        // A FIFO as the model: the worker's read blocks until a writer
-        // comes, so its queue is never drained meanwhile.
-        let model = dir.path().join("model.xyz");
-        let c = std::ffi::CString::new(model.as_os_str().as_bytes()).unwrap();
-        // SAFETY: a valid NUL-terminated path; mkfifo touches no memory of ours.
-        assert_eq!(unsafe { libc::mkfifo(c.as_ptr(), 0o600) }, 0);
-        let mut config = RegistrationConfig { model: Some(model.clone()), ..Default::default() };
+    fn config() -> RegistrationConfig {
+        let mut config =
+            RegistrationConfig { model: Some("model.xyz".into()), ..Default::default() };
         config.onboard.enabled = true;
         config.onboard.queue_swaths = 2;
-        let worker = Worker::spawn(&config, false).unwrap();
-        let swath = Arc::new(Swath {
+        config
+    }
+
+    fn swath() -> Arc<Swath> {
+        Arc::new(Swath {
             ping: 0,
             time_utc_ns: 0,
             pose: Default::default(),
             utm_zone: 32,
             soundings: Vec::new(),
-        });
+        })
+    }
+
+    /// A worker that falls behind (here: its model not read yet) loses
+    /// swaths, counted, and never holds up the core task that offers them.
+    #[test]
+    fn a_worker_that_falls_behind_drops_swaths_and_never_blocks_the_offer() {
+        let (model_tx, model) = sync_channel(1);
+        let worker = Worker::spawn(&config(), model, false).unwrap();
+        let swath = swath();
         for _ in 0..50 {
             worker.offer(&swath);
         }
         assert_eq!(worker.dropped(), 48);
-        // An empty model: the worker fails, drains what it held and ends.
-        drop(std::fs::OpenOptions::new().write(true).open(&model).unwrap());
+        // An unreadable model: the worker fails, drains what it held and ends.
+        model_tx.send(Err("model model.xyz: empty".into())).unwrap();
         let mut outputs = 0;
         worker.finish(|_| outputs += 1);
         assert_eq!(outputs, 0);
+    }
+
+    /// At a stop the worker is not waited for past its time, even when it
+    /// is stuck (here: on a model that never arrives) with a full queue.
+    #[test]
+    fn abandon_gives_up_on_a_stuck_worker_and_returns() {
+        let (_model_tx, model) = sync_channel(1);
+        let worker = Worker::spawn(&config(), model, false).unwrap();
+        for _ in 0..10 {
+            worker.offer(&swath());
+        }
+        assert!(!worker.abandon(Duration::from_millis(100), |_| {}));
+
+        // A worker that can end does so within the time, its queue skipped.
+        let (model_tx, model) = sync_channel(1);
+        let worker = Worker::spawn(&config(), model, true).unwrap();
+        worker.offer(&swath());
+        drop(model_tx);
+        assert!(worker.abandon(Duration::from_secs(60), |_| {}));
     }
 }
