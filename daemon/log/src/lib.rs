@@ -71,6 +71,6 @@ pub use storage::{
     DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, sort_log_files, utc_stamp,
 };
 pub use writer::{
-    FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, POSE_TOPIC,
-    RAW_PREFIX, SWATH_TOPIC,
+    ChunkClock, FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter,
+    POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC,
 };

@@ -3,7 +3,7 @@
 
 use super::channel::Channel;
 use super::error::FileError;
-use super::settings::LogSettings;
+use super::settings::{ChunkClock, LogSettings};
 use crate::storage::{NewFile, Storage, file_name};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
@@ -63,6 +63,8 @@ pub(super) struct OpenFile {
     chunk_bytes: u64,
     /// When the oldest message not yet flushed was written.
     unflushed_since: Option<Instant>,
+    /// The log time of the open chunk's first message.
+    chunk_first_log_time: Option<u64>,
 }
 
 /// The reason to stop when the disk holding the log is under
@@ -100,7 +102,14 @@ impl OpenFile {
             // Chunks built in memory and written whole: nothing on disk is
             // ever rewritten, so a cut-off file is a clean prefix.
             .disable_seeking(true)
-            .library(concat!("seafuse ", env!("CARGO_PKG_VERSION")));
+            .library(concat!("seafuse ", env!("CARGO_PKG_VERSION")))
+            // mcap 0.24 repeats schemas and channels in the summary in
+            // hash-map order, which changes from process to process
+            // (foxglove/mcap#1838 sorts them). A replay's file must be the
+            // same bytes each time, so it leaves them out: they are in the
+            // chunks, where a reader scanning the file finds them.
+            .repeat_channels(settings.chunk_clock == ChunkClock::Host)
+            .repeat_schemas(settings.chunk_clock == ChunkClock::Host);
         let mut mcap = match options.create(counted) {
             Ok(m) => m,
             Err(source) => return Err(FileError::Write { path, source }),
@@ -125,6 +134,7 @@ impl OpenFile {
             first_log_time: start_log_time,
             chunk_bytes: 0,
             unflushed_since: None,
+            chunk_first_log_time: None,
         })
     }
 
@@ -182,6 +192,7 @@ impl OpenFile {
             .map_err(|source| FileError::Record { source })?;
         self.chunk_bytes += data.len() as u64 + MESSAGE_RECORD_BYTES;
         self.unflushed_since.get_or_insert_with(Instant::now);
+        self.chunk_first_log_time.get_or_insert(log_time);
         Ok(())
     }
 
@@ -195,6 +206,11 @@ impl OpenFile {
         self.unflushed_since
     }
 
+    /// The log time of the open chunk's first message, if one is open.
+    pub(super) fn chunk_first_log_time(&self) -> Option<u64> {
+        self.chunk_first_log_time
+    }
+
     /// Closes the open chunk: written, flushed and synced per `fsync`.
     pub(super) fn close_chunk(&mut self, fsync: FsyncPolicy) -> Result<(), FileError> {
         if let Err(source) = self.mcap.flush() {
@@ -203,6 +219,7 @@ impl OpenFile {
         (self.sync)(fsync).map_err(|source| FileError::Sync { path: self.path.clone(), source })?;
         self.chunk_bytes = 0;
         self.unflushed_since = None;
+        self.chunk_first_log_time = None;
         Ok(())
     }
 

@@ -9,7 +9,7 @@ mod settings;
 pub use channel::{FIX_TOPIC, LOG_TOPIC, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
 pub use error::LogError;
 pub use health::{LogHealth, LogState};
-pub use settings::LogSettings;
+pub use settings::{ChunkClock, LogSettings};
 
 use super::encode::{self, Fix, JsonSchema, LogLevel, PoseRecord, SwathEncoder};
 use super::storage::{DirStorage, Storage};
@@ -85,6 +85,13 @@ impl LogWriter {
             frame: String::new(),
             swath_encoder: SwathEncoder::default(),
         }
+    }
+
+    /// The same writer closing chunks on `clock` (before its first message).
+    #[must_use]
+    pub fn with_chunk_clock(mut self, clock: ChunkClock) -> Self {
+        self.settings.chunk_clock = clock;
+        self
     }
 
     /// Raw sensor bytes exactly as received, on `/raw/<sensor>`, with the
@@ -228,7 +235,9 @@ impl LogWriter {
     /// Closes the open chunk if it is due. Call at least every half flush
     /// period (see [`Self::next_flush_due`]).
     pub fn tick(&mut self) {
-        self.tick_at(Instant::now());
+        if self.settings.chunk_clock == ChunkClock::Host {
+            self.tick_at(Instant::now());
+        }
     }
 
     /// When the open chunk must be closed, if one is open.
@@ -327,6 +336,20 @@ impl LogWriter {
         }
     }
 
+    /// [`ChunkClock::Data`]: closes the open chunk once the message just
+    /// written at `log_time` is a flush period past the chunk's first.
+    fn close_chunk_spanning(&mut self, log_time: u64) {
+        let period = u64::try_from(self.settings.flush_period.as_nanos()).unwrap_or(u64::MAX);
+        let due = self
+            .file
+            .as_ref()
+            .and_then(OpenFile::chunk_first_log_time)
+            .is_some_and(|first| log_time.saturating_sub(first) >= period);
+        if due && let Err(reason) = self.close_chunk() {
+            self.fail(reason);
+        }
+    }
+
     fn write_message(
         &mut self,
         ch: usize,
@@ -336,7 +359,10 @@ impl LogWriter {
     ) -> Result<(), LogError> {
         match self.try_write(ch, log_time, publish_time, data) {
             Ok(()) => {
-                self.tick_at(Instant::now());
+                match self.settings.chunk_clock {
+                    ChunkClock::Host => self.tick_at(Instant::now()),
+                    ChunkClock::Data => self.close_chunk_spanning(log_time),
+                }
                 if let LogState::Failed { reason, .. } = &self.state {
                     return Err(LogError::Failed(reason.clone()));
                 }

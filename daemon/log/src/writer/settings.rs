@@ -3,6 +3,22 @@
 use seafuse_config::{FsyncPolicy, LogConfig};
 use std::time::Duration;
 
+/// Which clock closes chunks.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ChunkClock {
+    /// The host's monotonic clock: live, a chunk is on disk within
+    /// `flush_period` of its first message, whatever the data's times.
+    #[default]
+    Host,
+    /// The messages' log times: a chunk closes once its messages span
+    /// `flush_period`, and [`LogWriter::tick`](super::LogWriter::tick)
+    /// does nothing. A replay uses it, so where chunks end (and so the
+    /// file's bytes) depends on the data alone, not on how fast the
+    /// replaying machine ran. The summary then leaves out its repeated
+    /// schema and channel records (see `OpenFile::create`).
+    Data,
+}
+
 /// How the writer behaves, from `[log]` and the vehicle name.
 #[derive(Debug, Clone, PartialEq)]
 pub struct LogSettings {
@@ -22,6 +38,7 @@ pub struct LogSettings {
     pub min_free_bytes: u64,
     /// File name pattern, see `LogConfig::file_name`.
     pub file_name: String,
+    pub chunk_clock: ChunkClock,
 }
 
 impl LogSettings {
@@ -36,6 +53,7 @@ impl LogSettings {
             fsync: c.fsync,
             min_free_bytes: c.min_free_mib.saturating_mul(1 << 20),
             file_name: c.file_name.clone(),
+            chunk_clock: ChunkClock::Host,
         }
     }
 }
