@@ -108,9 +108,12 @@ impl Core {
         }
     }
 
-    /// Whether the log is writing, and the free space under it.
+    /// Whether the log is writing, and the free space under it. Without
+    /// the log thread's figures (a replay: the desk's disk is not the
+    /// vehicle's, and its free space would make two replays differ), a
+    /// log that is open counts as writing and the free space as unknown.
     fn log_state(&self) -> (bool, Option<u64>) {
-        let Some(cell) = &self.log_status else { return (false, None) };
+        let Some(cell) = &self.log_status else { return (self.log.is_some(), None) };
         let status = match cell.lock() {
             Ok(g) => g,
             Err(e) => e.into_inner(),

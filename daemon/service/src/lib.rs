@@ -21,10 +21,12 @@
 //! | core → log thread, raw | `log.queue_kib` | the core waits |
 //! | core → log thread, processed | `log.queue_kib` | dropped, counted (`dropped_processed`); replay waits |
 //! | core → registration worker | `registration.onboard.queue_swaths` | dropped, counted (`dropped_swaths`); replay waits |
-//! | health → log thread (`/health`) | `log.queue_kib` | dropped, counted |
+//! | health → log thread (`/health`, live) | `log.queue_kib` | dropped, counted |
+//! | any thread's warnings → log thread (`/log`, live; [`log_layer`]) | `log.queue_kib` | dropped, counted by the layer |
 
 pub mod core;
 pub mod health;
+pub mod log_layer;
 pub mod notify;
 pub mod replay;
 mod run;

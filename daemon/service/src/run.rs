@@ -16,7 +16,7 @@ use seafuse_core::onsite::Onsite;
 use seafuse_core::pipeline::{Input, Processor, ProcessorCounters, ProcessorError, TimeSnapshot};
 use seafuse_drivers::can::{CanDecoder, CanOpener, CanSignalTable};
 use seafuse_drivers::transport::SourceMessage;
-use seafuse_log::{LogHealth, LogReadError, LogReader, RAW_PREFIX, Storage};
+use seafuse_log::{ChunkClock, LogHealth, LogReadError, LogReader, RAW_PREFIX, Storage};
 use std::path::PathBuf;
 use std::time::Duration;
 use tokio::sync::{mpsc, watch};
@@ -165,9 +165,12 @@ pub async fn run_with(
 
     let (core_tx, core_rx) = watch::channel(CoreStatus::default());
     let processor = Processor::new(&config, inputs)?;
+    let replaying = matches!(mode, Mode::Replay { .. });
+    // A replay's chunks end by data time, so its files depend on the data alone.
+    let clock = if replaying { ChunkClock::Data } else { ChunkClock::Host };
     let sink = match ext.storage.take() {
-        Some(storage) => LogSink::with_storage(&config.log, &config.vehicle.name, storage),
-        None => LogSink::start(&config.log, &config.vehicle.name),
+        Some(storage) => LogSink::with_storage(&config.log, &config.vehicle.name, storage, clock),
+        None => LogSink::start(&config.log, &config.vehicle.name, clock),
     };
     let sink = match sink {
         Ok(s) => Some(s),
@@ -180,6 +183,11 @@ pub async fn run_with(
     // results depend on the data alone (see `worker`).
     let registration = Worker::spawn(&config.registration, matches!(mode, Mode::Replay { .. }));
     let log = sink.as_ref().map(LogSink::handle);
+    // Live, the service's warnings go on `/log` too (not in a replay: see `log_layer`).
+    let warnings_to_log = log
+        .clone()
+        .filter(|_| !replaying)
+        .map(|h| crate::log_layer::LogForward::attach_global(Box::new(h)));
     let log_status = sink.as_ref().map(LogSink::status_cell);
     // Live outputs give way to raw data; a replay has no deadline, so it loses nothing.
     let processed_policy = match mode {
@@ -192,7 +200,7 @@ pub async fn run_with(
         processed_policy,
         can,
         Onsite::from_config(&config),
-        log_status.clone(),
+        log_status.clone().filter(|_| !replaying),
         registration,
     );
     let core = tokio::spawn(core_task(core, rx, core_tx));
@@ -208,6 +216,7 @@ pub async fn run_with(
         snapshot_period: Duration::from_secs_f64(
             config.health.snapshot_period_s.clamp(0.1, 3600.0),
         ),
+        log_snapshots: !replaying,
     }));
 
     // Live: run until told to stop. Replay: until the recording is done (or told to stop).
@@ -226,6 +235,7 @@ pub async fn run_with(
     if let Some(t) = socket_task {
         t.abort();
     }
+    drop(warnings_to_log);
     let (counters, time) = result.map_err(|e| SourceError(format!("core task: {e}")))?;
     let (log, log_error, log_last_error, dropped_processed) = match sink {
         Some(sink) => {

@@ -14,7 +14,7 @@
 //!   live: they can be rebuilt from the raw channels by a replay.
 //!
 //! The thread closes chunks on time ([`LogWriter::tick`]) even when nothing
-//! arrives, publishes [`LogWriter::health`] for the health socket, and
+//! arrives (live; a replay's writer closes them on data time instead), publishes [`LogWriter::health`] for the health socket, and
 //! after a failure (full disk) calls [`LogWriter::retry`] every
 //! `log.retry_period_s`, so logging resumes by itself once space is back.
 
@@ -22,7 +22,8 @@ use bytes::Bytes;
 use seafuse_config::LogConfig;
 use seafuse_core::sounding::Swath;
 use seafuse_log::{
-    Fix, LogError, LogHealth, LogLevel, LogSettings, LogState, LogWriter, PoseRecord, Storage,
+    ChunkClock, Fix, LogError, LogHealth, LogLevel, LogSettings, LogState, LogWriter, PoseRecord,
+    Storage,
 };
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc as std_mpsc;
@@ -122,6 +123,16 @@ pub enum Policy {
     DropNewest,
 }
 
+/// What became of an entry offered without waiting.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Offered {
+    Queued,
+    /// The queue had no room: the entry was dropped.
+    Full,
+    /// The log thread has ended.
+    Closed,
+}
+
 /// Counters shared by every [`LogHandle`] and the thread.
 #[derive(Debug, Default)]
 pub struct SinkCounters {
@@ -189,14 +200,27 @@ impl LogHandle {
     /// Queues `entry` if there is room, else drops and counts it. Never
     /// waits, so any task (or a blocking worker thread) may call it.
     pub fn offer(&self, entry: Entry) -> bool {
-        let weight = entry.weight_kib().min(self.capacity_kib);
-        match self.permits.clone().try_acquire_many_owned(weight) {
-            Ok(permit) => self.tx.send(Msg::Entry(entry, permit)).is_ok(),
-            Err(TryAcquireError::NoPermits) => {
+        match self.try_offer(entry) {
+            Offered::Queued => true,
+            Offered::Full => {
                 self.counters.dropped_processed.fetch_add(1, Ordering::Relaxed);
                 false
             }
-            Err(TryAcquireError::Closed) => false,
+            Offered::Closed => false,
+        }
+    }
+
+    /// Queues `entry` if there is room; never waits, and counts nothing
+    /// (the caller counts what it loses).
+    pub fn try_offer(&self, entry: Entry) -> Offered {
+        let weight = entry.weight_kib().min(self.capacity_kib);
+        match self.permits.clone().try_acquire_many_owned(weight) {
+            Ok(permit) => match self.tx.send(Msg::Entry(entry, permit)) {
+                Ok(()) => Offered::Queued,
+                Err(_) => Offered::Closed,
+            },
+            Err(TryAcquireError::NoPermits) => Offered::Full,
+            Err(TryAcquireError::Closed) => Offered::Closed,
         }
     }
 
@@ -232,9 +256,10 @@ fn tick_period(settings: &LogSettings) -> Duration {
 }
 
 impl LogSink {
-    /// Starts the thread with a writer into `config.dir`.
-    pub fn start(config: &LogConfig, vehicle: &str) -> Result<Self, SinkError> {
-        let writer = LogWriter::create(config, vehicle)?;
+    /// Starts the thread with a writer into `config.dir`, closing chunks
+    /// on `clock` (a replay: [`ChunkClock::Data`]).
+    pub fn start(config: &LogConfig, vehicle: &str, clock: ChunkClock) -> Result<Self, SinkError> {
+        let writer = LogWriter::create(config, vehicle)?.with_chunk_clock(clock);
         Self::spawn(writer, config)
     }
 
@@ -243,8 +268,10 @@ impl LogSink {
         config: &LogConfig,
         vehicle: &str,
         storage: Box<dyn Storage>,
+        clock: ChunkClock,
     ) -> Result<Self, SinkError> {
-        let writer = LogWriter::with_storage(LogSettings::from_config(config, vehicle), storage);
+        let writer = LogWriter::with_storage(LogSettings::from_config(config, vehicle), storage)
+            .with_chunk_clock(clock);
         Self::spawn(writer, config)
     }
 

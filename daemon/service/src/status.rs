@@ -30,6 +30,12 @@ pub(crate) struct HealthInputs {
     pub(crate) log_status: Option<Arc<Mutex<SinkStatus>>>,
     pub(crate) shared: HealthShared,
     pub(crate) snapshot_period: Duration,
+    /// Whether snapshots go on `/health`. Not in a replay: a snapshot is
+    /// the replaying host's view (uptime, rates, latencies, queue depth),
+    /// taken on its wall clock at moments that differ from run to run, so
+    /// it would make two replays of one recording differ; the live run's
+    /// own `/health` stays in the recording for whoever wants it.
+    pub(crate) log_snapshots: bool,
 }
 
 /// The log thread is taken as stuck in a write (a hung disk) when it has
@@ -86,6 +92,7 @@ pub(crate) async fn health_task(h: HealthInputs) {
         log_status,
         shared,
         snapshot_period,
+        log_snapshots,
     } = h;
     let started = Instant::now();
     let mut gate = WatchdogGate::default();
@@ -165,7 +172,7 @@ pub(crate) async fn health_task(h: HealthInputs) {
             );
             let _ = n.status(&line);
         }
-        if let Some(log) = &log
+        if let Some(log) = log.as_ref().filter(|_| log_snapshots)
             && last_snapshot_logged.is_none_or(|t| t.elapsed() >= snapshot_period)
             && let Ok(value) = serde_json::to_value(&snapshot)
         {
