@@ -47,6 +47,7 @@ fn files(dir: &Path) -> Vec<(String, Vec<u8>)> {
 #[test]
 fn two_replays_write_the_same_files() {
     let dir = tempfile::tempdir().unwrap();
+    // `KEEP=<dir>` leaves the recording and both replays there to compare by hand.
     let keep = std::env::var_os("KEEP").map(PathBuf::from);
     let dir_path = keep.as_deref().unwrap_or(dir.path());
     let (raw, config) = recording(dir_path);

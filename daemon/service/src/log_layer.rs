@@ -200,12 +200,15 @@ mod tests {
     use super::*;
     use tracing_subscriber::layer::SubscriberExt;
 
+    /// What the test queue took: level, name, text.
+    type Got = Arc<Mutex<Vec<(LogLevel, String, String)>>>;
+
     /// Holds `room` entries; logs a warning of its own on every put when
     /// `noisy`, as a sink reporting trouble would.
     struct Queue {
         room: usize,
         noisy: bool,
-        got: Arc<Mutex<Vec<(LogLevel, String, String)>>>,
+        got: Got,
     }
 
     impl Outlet for Queue {
@@ -223,10 +226,7 @@ mod tests {
         }
     }
 
-    fn setup(
-        room: usize,
-        noisy: bool,
-    ) -> (Arc<LogForward>, Attached, Arc<Mutex<Vec<(LogLevel, String, String)>>>) {
+    fn setup(room: usize, noisy: bool) -> (Arc<LogForward>, Attached, Got) {
         let forward = LogForward::new();
         let got = Arc::new(Mutex::new(Vec::new()));
         let attached = forward.attach(Box::new(Queue { room, noisy, got: got.clone() }));
