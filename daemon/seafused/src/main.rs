@@ -1,5 +1,7 @@
 //! `seafused`: the on-board service.
 
+mod logging;
+
 use clap::Parser;
 use seafuse_config::Config;
 use seafuse_service::Mode;
@@ -80,13 +82,7 @@ fn main() -> ExitCode {
         }
         None => Mode::Live,
     };
-    tracing_subscriber::fmt()
-        .with_env_filter(
-            tracing_subscriber::EnvFilter::try_from_default_env()
-                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
-        )
-        .with_writer(std::io::stderr)
-        .init();
+    logging::init();
     let runtime = match tokio::runtime::Builder::new_multi_thread().enable_all().build() {
         Ok(r) => r,
         Err(e) => {
