@@ -386,7 +386,7 @@ pub(crate) async fn core_task(
     let mut beat = tokio::time::interval(HEARTBEAT);
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut coverage = core.coverage.take();
-    if core.wait_for_model {
+    if core.wait_for_model && coverage.is_some() {
         let footprint = wait_coverage(&mut coverage).await;
         coverage = None;
         core.onsite.install(footprint);
