@@ -27,9 +27,13 @@ struct Cli {
     /// Replay speed: `max` or a factor of real time (`1.0`).
     #[arg(long, default_value = "max", requires = "replay")]
     speed: String,
-    /// Don't serve the health socket (replay on a desk).
+    /// Don't serve the health socket (live; a replay serves none anyway).
     #[arg(long)]
     no_health_socket: bool,
+    /// Serve the health socket during a replay too. Off by default, so a
+    /// replay on the vehicle never competes with the live service's socket.
+    #[arg(long, requires = "replay", conflicts_with = "no_health_socket")]
+    health_socket: bool,
 }
 
 fn main() -> ExitCode {
@@ -101,7 +105,10 @@ fn main() -> ExitCode {
             tracing::info!("stop signal: draining and finishing the log");
             let _ = stop_tx.send(true);
         });
-        let serve_health = !cli.no_health_socket;
+        let serve_health = match mode {
+            Mode::Live => !cli.no_health_socket,
+            Mode::Replay { .. } => cli.health_socket,
+        };
         match seafuse_service::run(config, mode, stop_rx, serve_health).await {
             Ok(report) => {
                 if let Some(n) = seafuse_service::notify::Notifier::from_env() {

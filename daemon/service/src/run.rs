@@ -96,6 +96,16 @@ pub async fn run_with(
     serve_health: bool,
     mut ext: Extensions,
 ) -> Result<RunReport, ServiceError> {
+    // First, before any sensor is touched: a second service on the same
+    // configuration must fail here, not after taking the sonar's connection.
+    // The socket file goes when this run ends, however it ends.
+    let (health_socket, _socket_file) = match serve_health {
+        true => {
+            let (listener, file) = crate::health::bind(&config.health.socket)?;
+            (Some(listener), Some(file))
+        }
+        false => (None, None),
+    };
     let (tx, rx) = mpsc::channel::<SourceMessage>(RAW_QUEUE);
     let (stop_sources_tx, stop_sources) = watch::channel(false);
     let inputs = Input::from_config(&config);
@@ -142,20 +152,20 @@ pub async fn run_with(
     drop(tx);
 
     let (health_tx, health_rx) = watch::channel(HealthSnapshot::default());
-    let socket_task = if serve_health {
-        let listener = crate::health::bind(&config.health.socket)?;
-        let limits = ServerLimits {
-            max_request_bytes: config.health.max_request_bytes,
-            ..ServerLimits::default()
-        };
-        Some(tokio::spawn(crate::health::serve(
-            listener,
-            health_rx.clone(),
-            limits,
-            shutdown.clone(),
-        )))
-    } else {
-        None
+    let socket_task = match health_socket {
+        Some(listener) => {
+            let limits = ServerLimits {
+                max_request_bytes: config.health.max_request_bytes,
+                ..ServerLimits::default()
+            };
+            Some(tokio::spawn(crate::health::serve(
+                listener,
+                health_rx.clone(),
+                limits,
+                shutdown.clone(),
+            )))
+        }
+        None => None,
     };
 
     let notifier = ext.notifier.take().or_else(Notifier::from_env);
