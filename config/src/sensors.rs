@@ -98,14 +98,33 @@ impl Default for SerialSensorConfig {
 #[serde(deny_unknown_fields, default)]
 pub struct UdpSensorConfig {
     pub name: String,
-    /// `address:port` to bind, e.g. `0.0.0.0:5602`.
+    /// `address:port` to bind: the vehicle LAN address, e.g. `192.168.1.10:5602`.
     pub bind: String,
     pub format: StreamFormat,
+    /// The senders accepted, `address` or `address:port`; datagrams from
+    /// anyone else are dropped and counted. Left out: every sender is
+    /// accepted (a configuration from before the key keeps working) and the
+    /// service warns at start.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub allow: Option<Vec<String>>,
 }
 
 impl Default for UdpSensorConfig {
     fn default() -> Self {
-        Self { name: "nav_udp".into(), bind: "127.0.0.1:5602".into(), format: StreamFormat::Nmea }
+        Self {
+            name: "nav_udp".into(),
+            bind: "127.0.0.1:5602".into(),
+            format: StreamFormat::Nmea,
+            allow: None,
+        }
+    }
+}
+
+impl UdpSensorConfig {
+    /// The parsed `allow` list (`None`: everyone); entries that do not
+    /// parse are left out here, validation has already refused them.
+    pub fn allowed_peers(&self) -> Option<Vec<crate::UdpPeer>> {
+        self.allow.as_ref().map(|l| l.iter().filter_map(|s| crate::UdpPeer::parse(s)).collect())
     }
 }
 
@@ -247,6 +266,22 @@ impl SensorsConfig {
                 &s.bind,
                 "must be address:port",
             );
+            if let Some(allow) = &s.allow {
+                v.check(
+                    !allow.is_empty(),
+                    &k("allow"),
+                    "[]",
+                    "must name at least one sender; leave the key out to accept any",
+                );
+                for (j, peer) in allow.iter().enumerate() {
+                    v.check(
+                        crate::UdpPeer::parse(peer).is_some(),
+                        &format!("sensors.udp[{i}].allow[{j}]"),
+                        peer,
+                        "must be an IP address, optionally with :port (e.g. 192.168.1.30:5602)",
+                    );
+                }
+            }
         }
         if let Some(p) = &self.pps {
             name(v, "sensors.pps.name".into(), &p.name);
@@ -352,5 +387,19 @@ mod tests {
     fn duplicate_sensor_names_across_kinds_are_rejected() {
         let e = problems("[sensors.pps]\nname = \"ins\"\n[[sensors.serial]]\nname = \"ins\"\n");
         assert!(e.contains("sensor names must be unique"), "{e}");
+    }
+
+    #[test]
+    fn udp_allow_entries_must_be_addresses() {
+        let udp = |allow: &str| {
+            format!("[[sensors.udp]]\nname = \"nav\"\nbind = \"127.0.0.1:5602\"\n{allow}")
+        };
+        assert_eq!(problems(&udp("")), "");
+        assert_eq!(problems(&udp("allow = [\"192.168.1.30\", \"192.168.1.31:5602\"]\n")), "");
+        let e = problems(&udp("allow = [\"192.168.1.30\", \"ins.local\"]\n"));
+        assert!(e.contains("sensors.udp[0].allow[1] = ins.local"), "{e}");
+        assert!(!e.contains("allow[0]"), "{e}");
+        let e = problems(&udp("allow = []\n"));
+        assert!(e.contains("sensors.udp[0].allow") && e.contains("leave the key out"), "{e}");
     }
 }

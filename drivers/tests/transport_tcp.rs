@@ -242,6 +242,7 @@ async fn a_blocked_consumer_does_not_stall_another_source() {
         name: "nav_udp".into(),
         bind: "127.0.0.1:0".into(),
         format: StreamFormat::Nmea,
+        allow: None,
     };
     let nav = UdpSource::bind(&udp_cfg).await.unwrap();
     let nav_addr = nav.local_addr().unwrap();

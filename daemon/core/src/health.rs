@@ -39,6 +39,13 @@ pub struct SensorHealth {
     pub skipped_bytes: u64,
     pub bad_checksum: u64,
     pub reconnects: u64,
+    /// Chunks the source abandoned: at shutdown, or datagrams over its
+    /// queue's bound (UDP cannot be slowed down).
+    #[serde(default)]
+    pub dropped_chunks: u64,
+    /// UDP datagrams from senders not in the sensor's `allow` list.
+    #[serde(default)]
+    pub rejected_datagrams: u64,
 }
 
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]

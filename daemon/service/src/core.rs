@@ -17,7 +17,7 @@ use seafuse_log::Fix;
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::watch;
 
 /// How often the core task publishes its status and beats its heart.
 const HEARTBEAT: Duration = Duration::from_millis(250);
@@ -351,7 +351,7 @@ impl Core {
 
 pub(crate) async fn core_task(
     mut core: Core,
-    mut rx: mpsc::Receiver<SourceMessage>,
+    mut rx: crate::arrivals::Arrivals,
     status: watch::Sender<CoreStatus>,
 ) -> (ProcessorCounters, seafuse_core::pipeline::TimeSnapshot) {
     let mut heartbeat = 0u64;

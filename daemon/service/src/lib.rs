@@ -2,10 +2,12 @@
 //! `seafuse-core`. It moves data and decides nothing about it.
 //!
 //! One task per source ([`sources`]: sonar TCP, serial ports, UDP, CAN,
-//! PPS; or [`replay`] of a recording) sends raw chunks into one bounded
-//! channel whose policy is to *wait*: raw data is never dropped before it
-//! is logged. The [`core`] task queues every chunk raw for the log thread
-//! ([`sink`], waiting for room), then hands it to the
+//! PPS; or [`replay`] of a recording) sends raw chunks into a bounded
+//! queue of its own whose policy is to *wait*: raw data is never dropped
+//! before it is logged (UDP, which cannot be slowed, drops and counts at
+//! its bound instead). The [`core`] task takes from the queues in turn,
+//! queues every chunk raw for the log thread ([`sink`], waiting for
+//! room), then hands it to the
 //! [`Processor`](seafuse_core::pipeline::Processor), then queues the
 //! processed outputs (dropped and counted if the log thread is behind; in
 //! a replay they wait too) and offers each filtered swath to the
@@ -17,12 +19,14 @@
 //! # Channels and their policies
 //! | from → to | bound | when full |
 //! |---|---|---|
-//! | sources → core | [`RAW_QUEUE`] chunks | the source waits (kernel buffers fill) |
+//! | sonar, replay → core | [`RAW_QUEUE`] chunks, its own | the source waits (kernel buffers fill) |
+//! | each other sensor → core | [`SENSOR_QUEUE`] chunks, its own | the source waits; UDP drops, counted (`dropped_chunks`) |
 //! | core → log thread, raw | `log.queue_kib` | the core waits |
 //! | core → log thread, processed | `log.queue_kib` | dropped, counted (`dropped_processed`); replay waits |
 //! | core → registration worker | `registration.onboard.queue_swaths` | dropped, counted (`dropped_swaths`); replay waits |
 //! | health → log thread (`/health`) | `log.queue_kib` | dropped, counted |
 
+mod arrivals;
 pub mod core;
 pub mod health;
 pub mod notify;
@@ -33,6 +37,7 @@ pub mod sources;
 pub mod status;
 pub mod worker;
 
+pub use arrivals::{RAW_QUEUE, SENSOR_QUEUE};
 pub use replay::EVENTS_TOPIC;
-pub use run::{Extensions, Mode, RAW_QUEUE, RunReport, ServiceError, run, run_with};
+pub use run::{Extensions, Mode, RunReport, ServiceError, run, run_with};
 pub use status::HEALTH_TOPIC;

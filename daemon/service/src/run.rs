@@ -3,6 +3,7 @@
 //! health task and the socket. Each piece lives in its own module; this
 //! one only starts them, waits for the end, and stops them in order.
 
+use crate::arrivals::Arrivals;
 use crate::core::{CanInput, Core, CoreStatus, core_task};
 use crate::health::{HealthError, ServerLimits};
 use crate::notify::Notifier;
@@ -15,15 +16,10 @@ use seafuse_core::health::{HealthShared, HealthSnapshot};
 use seafuse_core::onsite::Onsite;
 use seafuse_core::pipeline::{Input, Processor, ProcessorCounters, ProcessorError, TimeSnapshot};
 use seafuse_drivers::can::{CanDecoder, CanOpener, CanSignalTable};
-use seafuse_drivers::transport::SourceMessage;
 use seafuse_log::{LogHealth, LogReadError, LogReader, RAW_PREFIX, Storage};
 use std::path::PathBuf;
 use std::time::Duration;
-use tokio::sync::{mpsc, watch};
-
-/// Raw chunks in flight between sources and the core task. At the MB2250's
-/// ~1 MB/s this is several seconds of data before a source has to wait.
-pub const RAW_QUEUE: usize = 4096;
+use tokio::sync::watch;
 
 /// Where the bytes come from.
 #[derive(Debug, Clone, PartialEq)]
@@ -106,7 +102,7 @@ pub async fn run_with(
         }
         false => (None, None),
     };
-    let (tx, rx) = mpsc::channel::<SourceMessage>(RAW_QUEUE);
+    let mut arrivals = Arrivals::new();
     let (stop_sources_tx, stop_sources) = watch::channel(false);
     let inputs = Input::from_config(&config);
     let can = match &config.sensors.can {
@@ -142,14 +138,14 @@ pub async fn run_with(
     let mut tasks = tokio::task::JoinSet::new();
     let mut sources = Vec::new();
     for source in planned {
-        if let Some(h) = source.start(&mut tasks, tx.clone(), stop_sources.clone())? {
+        let tx = arrivals.queue(source.queue_bound());
+        if let Some(h) = source.start(&mut tasks, tx, stop_sources.clone())? {
             sources.push(h);
         }
     }
     // Live, the service runs until told to stop even with no source
     // configured (or all of them gone); a replay ends with its recording.
-    let mut keep_open = matches!(mode, Mode::Live).then(|| tx.clone());
-    drop(tx);
+    let mut keep_open = matches!(mode, Mode::Live).then(|| arrivals.queue(1));
 
     let (health_tx, health_rx) = watch::channel(HealthSnapshot::default());
     let socket_task = match health_socket {
@@ -205,7 +201,7 @@ pub async fn run_with(
         log_status.clone(),
         registration,
     );
-    let core = tokio::spawn(core_task(core, rx, core_tx));
+    let core = tokio::spawn(core_task(core, arrivals, core_tx));
     let health = tokio::spawn(health_task(HealthInputs {
         core: core_rx,
         sources,

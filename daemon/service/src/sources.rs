@@ -2,7 +2,7 @@
 //!
 //! Every source is a [`Source`]: it has a name and kind for health, shared
 //! counters, and it runs until it ends or the stop signal turns true,
-//! sending [`SourceMessage`]s into the one raw queue. The run starts them
+//! sending [`SourceMessage`]s into a raw queue of its own. The run starts them
 //! all the same way; adding a sensor is adding a variant here.
 
 use crate::replay::replay;
@@ -78,6 +78,13 @@ impl Source {
             out.push(source(&s.name, &format_name(s.format), Input::Serial(src)));
         }
         for s in &config.sensors.udp {
+            if s.allow.is_none() {
+                tracing::warn!(
+                    "sensors.udp {}: no `allow` list; accepting datagrams from any sender on {}",
+                    s.name,
+                    s.bind
+                );
+            }
             let src = UdpSource::bind(s).await.map_err(|e| SourceError(e.to_string()))?;
             out.push(source(&s.name, &format_name(s.format), Input::Udp(src)));
         }
@@ -103,6 +110,16 @@ impl Source {
             name: "replay".into(),
             kind: "replay".into(),
             input: Input::Replay { reader: Box::new(reader), speed },
+        }
+    }
+
+    /// How many messages this source may have waiting for the core task.
+    pub(crate) fn queue_bound(&self) -> usize {
+        match self.input {
+            Input::Tcp(_) | Input::Replay { .. } => crate::arrivals::RAW_QUEUE,
+            Input::Serial(_) | Input::Udp(_) | Input::Can(_) | Input::Pps(_) => {
+                crate::arrivals::SENSOR_QUEUE
+            }
         }
     }
 

@@ -128,6 +128,8 @@ pub(crate) async fn health_task(h: HealthInputs) {
                 skipped_bytes: decode.skipped_bytes,
                 bad_checksum: decode.bad_checksum,
                 reconnects: snap.reconnects,
+                dropped_chunks: snap.dropped_chunks,
+                rejected_datagrams: snap.rejected_datagrams,
             });
         }
         let log_health = log_view(log_status.as_ref(), log.as_ref());

@@ -15,9 +15,11 @@
 //! Backpressure, common to every source: raw data is never dropped before it
 //! is logged, so a source whose consumer is full *awaits* (and stops reading
 //! its device; the kernel buffers, then the sender's own flow control or the
-//! line overruns, which the parser sees as garbage and counts). The only
-//! drop is at shutdown: a chunk still blocked [`SHUTDOWN_GRACE`] after the
-//! shutdown signal is abandoned and counted in `dropped_chunks`.
+//! line overruns, which the parser sees as garbage and counts). Two drops,
+//! both counted in `dropped_chunks`: at shutdown, a chunk still blocked
+//! [`SHUTDOWN_GRACE`] after the signal is abandoned; and a UDP source,
+//! which has no sender to slow down, drops a datagram its full queue has
+//! no room for rather than wait and let the socket buffer overflow unseen.
 
 mod backoff;
 #[cfg(feature = "io")]
@@ -117,6 +119,7 @@ pub struct SourceStats {
     open_failures: AtomicU64,
     io_errors: AtomicU64,
     dropped_chunks: AtomicU64,
+    rejected_datagrams: AtomicU64,
     connected: AtomicBool,
     /// Last error text; written only on errors, never on the data path.
     last_error: Mutex<Option<String>>,
@@ -135,7 +138,10 @@ pub struct SourceStatsSnapshot {
     pub reconnects: u64,
     pub open_failures: u64,
     pub io_errors: u64,
+    /// Chunks abandoned: at shutdown, or (UDP) over the source's queue bound.
     pub dropped_chunks: u64,
+    /// UDP datagrams from senders not in the sensor's `allow` list.
+    pub rejected_datagrams: u64,
     pub connected: bool,
     pub last_error: Option<String>,
 }
@@ -157,6 +163,7 @@ impl SourceStats {
             open_failures: self.open_failures.load(Ordering::Relaxed),
             io_errors: self.io_errors.load(Ordering::Relaxed),
             dropped_chunks: self.dropped_chunks.load(Ordering::Relaxed),
+            rejected_datagrams: self.rejected_datagrams.load(Ordering::Relaxed),
             connected: self.connected.load(Ordering::Relaxed),
             last_error: self.last_error.lock().map(|e| e.clone()).unwrap_or(None),
         }
@@ -202,6 +209,11 @@ impl SourceStats {
     #[cfg(feature = "io")]
     pub(crate) fn record_dropped(&self) {
         self.dropped_chunks.fetch_add(1, Ordering::Relaxed);
+    }
+
+    #[cfg(feature = "io")]
+    pub(crate) fn record_rejected(&self) {
+        self.rejected_datagrams.fetch_add(1, Ordering::Relaxed);
     }
 
     #[cfg(feature = "io")]

@@ -71,6 +71,27 @@ impl Outlet {
         self.deliver(msg, shutdown, true).await
     }
 
+    /// Counts and delivers bytes received at `rx` if the consumer has room,
+    /// else drops and counts them: for senders that cannot be slowed down
+    /// (UDP), whose waiting would only move the loss into the kernel.
+    pub fn chunk_or_drop(&mut self, rx: RxTime, bytes: Bytes) -> Result<(), Stop> {
+        if bytes.is_empty() {
+            return Ok(());
+        }
+        self.stats.record_rx(rx, bytes.len());
+        let offset = self.offset;
+        self.offset = self.offset.saturating_add(bytes.len() as u64);
+        let msg = SourceMessage::Chunk(RawChunk { sensor: self.sensor.clone(), rx, offset, bytes });
+        match self.tx.try_send(msg) {
+            Ok(()) => Ok(()),
+            Err(mpsc::error::TrySendError::Full(_)) => {
+                self.stats.record_dropped();
+                Ok(())
+            }
+            Err(mpsc::error::TrySendError::Closed(_)) => Err(Stop::Closed),
+        }
+    }
+
     /// Delivers a connection event (also reflected in the counters).
     pub async fn event(
         &mut self,
@@ -226,5 +247,21 @@ mod tests {
             offsets.push(c.offset);
         }
         assert_eq!(offsets, vec![0, 3]);
+    }
+
+    #[tokio::test]
+    async fn a_full_consumer_costs_a_dropping_source_its_chunk_not_a_wait() {
+        let (tx, mut rx) = mpsc::channel(1);
+        let stats = SourceStats::new();
+        let mut outlet = Outlet::new("x".into(), tx, stats.clone());
+        outlet.chunk_or_drop(RxTime::now(), Bytes::from_static(b"a")).unwrap();
+        outlet.chunk_or_drop(RxTime::now(), Bytes::from_static(b"b")).unwrap();
+        assert_eq!(stats.snapshot(0).dropped_chunks, 1);
+        assert!(matches!(rx.try_recv(), Ok(SourceMessage::Chunk(c)) if c.bytes == "a"));
+        outlet.chunk_or_drop(RxTime::now(), Bytes::from_static(b"c")).unwrap();
+        assert!(matches!(rx.try_recv(), Ok(SourceMessage::Chunk(c)) if c.bytes == "c"));
+        drop(rx);
+        let r = outlet.chunk_or_drop(RxTime::now(), Bytes::from_static(b"d"));
+        assert_eq!(r, Err(Stop::Closed));
     }
 }

@@ -5,7 +5,7 @@ use super::{
 };
 use crate::RxTime;
 use bytes::Bytes;
-use seafuse_config::UdpSensorConfig;
+use seafuse_config::{UdpPeer, UdpSensorConfig, peer_allowed};
 use std::net::SocketAddr;
 use std::sync::Arc;
 use tokio::net::UdpSocket;
@@ -19,15 +19,23 @@ const MAX_DATAGRAM: usize = 65_536;
 /// Bound in [`UdpSource::bind`], before the task starts, so a wrong address
 /// fails at start-up with a clear error rather than inside a retry loop.
 ///
-/// Backpressure: awaits a full consumer (nothing dropped by us); while it
-/// waits, datagrams queue in the socket's receive buffer and beyond that the
-/// kernel drops them (visible in `/proc/net/udp` drops, and to the NMEA
-/// parser as missing sentences). Receive errors (e.g. ICMP-induced
-/// `ECONNREFUSED`) are counted and reading continues.
+/// Trusts no sender it was not told of: with an `allow` list, a datagram
+/// from anyone else is dropped unread and counted in `rejected_datagrams`,
+/// so a stray or hostile broadcaster on the LAN never reaches the log or
+/// the parser.
+///
+/// Backpressure: none is possible (a sender cannot be slowed), so a
+/// datagram that finds this source's queue full is dropped and counted in
+/// `dropped_chunks` instead of waiting; waiting would only move the loss
+/// into the kernel's receive buffer, where nobody counts it. The queue is
+/// this source's own, so a flood fills only it. Receive errors (e.g.
+/// ICMP-induced `ECONNREFUSED`) are counted and reading continues.
 #[derive(Debug)]
 pub struct UdpSource {
     name: Arc<str>,
     socket: UdpSocket,
+    /// `None`: every sender.
+    allow: Option<Vec<UdpPeer>>,
     stats: Arc<SourceStats>,
 }
 
@@ -45,7 +53,12 @@ impl UdpSource {
         let err =
             |source| UdpBindError { name: config.name.clone(), bind: config.bind.clone(), source };
         let socket = UdpSocket::bind(&config.bind).await.map_err(err)?;
-        Ok(Self { name: config.name.as_str().into(), socket, stats: SourceStats::new() })
+        Ok(Self {
+            name: config.name.as_str().into(),
+            socket,
+            allow: config.allowed_peers(),
+            stats: SourceStats::new(),
+        })
     }
 
     /// The address actually bound (port 0 in tests becomes a real port).
@@ -75,9 +88,12 @@ impl UdpSource {
             };
             let rx = RxTime::now();
             match received {
-                Ok((n, _from)) => {
+                Ok((_, from)) if !peer_allowed(self.allow.as_deref(), from) => {
+                    outlet.stats().record_rejected();
+                }
+                Ok((n, _)) => {
                     let bytes = Bytes::copy_from_slice(buf.get(..n).unwrap_or_default());
-                    if let Err(stop) = outlet.chunk(rx, bytes, &mut shutdown).await {
+                    if let Err(stop) = outlet.chunk_or_drop(rx, bytes) {
                         return stop.into();
                     }
                 }
