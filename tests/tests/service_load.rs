@@ -1,8 +1,8 @@
 //! The real `seafused` fed at ten times the MB2250's top rate (512 beams at
 //! 30 pings/s, fed at 300 pings/s by the simulator's live feed over
-//! loopback TCP and a pty) while hundreds of operator clients, and
-//! malformed, oversized, slow, hung and flooding ones, use the health
-//! socket. No raw byte may be lost, every ping must be processed, and the
+//! loopback TCP and a pty) while operator clients, malformed, oversized,
+//! slow, hung and flooding ones, and a crowd of hundreds beyond the
+//! service's client limit use the health socket. No raw byte may be lost, every ping must be processed, and the
 //! clients must get their answers. Rates and latencies are printed, never
 //! asserted against the clock (`cargo bench -p seafuse-tests --bench
 //! service_load` measures them over 30 s).
@@ -17,7 +17,13 @@ use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::time::{Duration, Instant};
 
-const STEADY_CLIENTS: usize = 300;
+/// Steady clients; with the hung, malformed, flooding, slow and oversized
+/// ones they stay within the service's 16 clients.
+const STEADY_CLIENTS: usize = 6;
+const HUNG_CLIENTS: usize = 4;
+/// One-shot clients at once, far past the limit: each is answered or told
+/// "too many clients", none waits.
+const CROWD: usize = 300;
 
 #[derive(Default)]
 struct Tally {
@@ -26,28 +32,47 @@ struct Tally {
     other: AtomicU64,
 }
 
-/// A client that keeps one connection and asks `status` every 200 ms.
+/// A client that asks `status` every 200 ms on one connection, and
+/// reconnects when the service ends it (connections live at most a minute).
 fn steady(socket: PathBuf, stop: Arc<AtomicBool>, tally: Arc<Tally>) {
-    let s = UnixStream::connect(&socket).unwrap();
-    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
-    let mut w = s.try_clone().unwrap();
-    let mut r = BufReader::new(s);
-    let mut line = String::new();
     while !stop.load(Ordering::Relaxed) {
-        w.write_all(b"{\"request\":\"status\"}\n").unwrap();
-        line.clear();
-        r.read_line(&mut line).unwrap();
-        let v: serde_json::Value = serde_json::from_str(&line).unwrap();
-        if v["ok"] == true {
-            tally.ok.fetch_add(1, Ordering::Relaxed);
-        } else if v["error"] == "too many clients" {
-            tally.refused.fetch_add(1, Ordering::Relaxed);
-            return;
-        } else {
-            tally.other.fetch_add(1, Ordering::Relaxed);
+        let s = UnixStream::connect(&socket).unwrap();
+        s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+        let mut w = s.try_clone().unwrap();
+        let mut r = BufReader::new(s);
+        let mut line = String::new();
+        while !stop.load(Ordering::Relaxed) {
+            line.clear();
+            if w.write_all(b"{\"request\":\"status\"}\n").is_err()
+                || r.read_line(&mut line).unwrap() == 0
+            {
+                break;
+            }
+            let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+            if v["ok"] == true {
+                tally.ok.fetch_add(1, Ordering::Relaxed);
+            } else if v["error"] == "too many clients" {
+                tally.refused.fetch_add(1, Ordering::Relaxed);
+                return;
+            } else {
+                tally.other.fetch_add(1, Ordering::Relaxed);
+            }
+            std::thread::sleep(Duration::from_millis(200));
         }
-        std::thread::sleep(Duration::from_millis(200));
     }
+}
+
+/// One connection, one request: `true` if answered, `false` if told the
+/// service is full; anything else fails the test.
+fn one_shot(socket: &Path) -> bool {
+    let mut s = UnixStream::connect(socket).unwrap();
+    s.set_read_timeout(Some(Duration::from_secs(20))).unwrap();
+    let _ = s.write_all(b"{\"request\":\"status\"}\n");
+    let mut line = String::new();
+    BufReader::new(s).read_line(&mut line).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&line).unwrap();
+    assert!(v["ok"] == true || v["error"] == "too many clients", "{line}");
+    v["ok"] == true
 }
 
 /// Garbage lines, each of which must get an error answer.
@@ -155,7 +180,8 @@ fn ten_times_the_sonar_rate_loses_no_raw_byte_while_hundreds_of_clients_ask() {
         let (s, st) = (socket.clone(), stop.clone());
         std::thread::spawn(move || flood(s, st))
     };
-    let hung: Vec<UnixStream> = (0..20).map(|_| UnixStream::connect(&socket).unwrap()).collect();
+    let hung: Vec<UnixStream> =
+        (0..HUNG_CLIENTS).map(|_| UnixStream::connect(&socket).unwrap()).collect();
 
     // While the feed runs: a slow and an oversized client, and the
     // service's own counters sampled.
@@ -163,6 +189,13 @@ fn ten_times_the_sonar_rate_loses_no_raw_byte_while_hundreds_of_clients_ask() {
     assert_eq!(slow_answer["ok"], true, "{slow_answer}");
     let big = oversized(&socket);
     assert!(big.contains("\"ok\":false") && big.contains("longer than"), "{big}");
+    let crowd: Vec<_> = (0..CROWD)
+        .map(|_| {
+            let s = socket.clone();
+            std::thread::spawn(move || one_shot(&s))
+        })
+        .collect();
+    let crowd_answered = crowd.into_iter().map(|c| c.join().unwrap()).filter(|a| *a).count();
 
     let report = feed_handle.join();
     let feed_s = t_feed.elapsed().as_secs_f64();
@@ -195,7 +228,7 @@ fn ten_times_the_sonar_rate_loses_no_raw_byte_while_hundreds_of_clients_ask() {
         "load: {} pings ({} MB sonar) fed in {feed_s:.1} s = {:.0} pings/s; processed {processed_at_end} \
          by the feed's end; latency p50 {} ms p99 {} ms; dropped processed {}; \
          health: {answered} answers to {STEADY_CLIENTS} clients, {} refused, {malformed_errors} \
-         malformed answered, {flooded} B flooded",
+         malformed answered, {flooded} B flooded, {crowd_answered} of a crowd of {CROWD} answered",
         report.pings_sent,
         report.sonar_bytes / 1_000_000,
         report.pings_sent as f64 / feed_s,
@@ -212,7 +245,7 @@ fn ten_times_the_sonar_rate_loses_no_raw_byte_while_hundreds_of_clients_ask() {
         report.pings_sent
     );
     assert_eq!(tally.other.load(Ordering::Relaxed), 0);
-    assert_eq!(tally.refused.load(Ordering::Relaxed), 0, "300 clients are within the limit");
+    assert_eq!(tally.refused.load(Ordering::Relaxed), 0, "the steady clients are within the limit");
     assert!(answered >= STEADY_CLIENTS as u64, "every client answered at least once");
     assert!(malformed_errors > 0);
 
