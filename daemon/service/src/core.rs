@@ -18,7 +18,7 @@ use seafuse_log::Fix;
 use std::collections::VecDeque;
 use std::sync::Arc;
 use std::time::Duration;
-use tokio::sync::{mpsc, watch};
+use tokio::sync::watch;
 
 /// How often the core task publishes its status and beats its heart.
 const HEARTBEAT: Duration = Duration::from_millis(250);
@@ -378,7 +378,7 @@ impl Core {
 /// abandoned rather than worked through.
 pub(crate) async fn core_task(
     mut core: Core,
-    mut rx: mpsc::Receiver<SourceMessage>,
+    mut rx: crate::arrivals::Arrivals,
     status: watch::Sender<CoreStatus>,
     stopping: watch::Receiver<bool>,
 ) -> (ProcessorCounters, seafuse_core::pipeline::TimeSnapshot) {
