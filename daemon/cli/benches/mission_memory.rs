@@ -112,7 +112,12 @@ fn main() {
     let settings = LogSettings::from_config(&config.log, &config.vehicle.name);
     let mut log = LogWriter::with_storage(settings, Box::new(Discard(written.clone())));
     let mut processor = Processor::new(&config, Vec::new()).unwrap();
-    let worker = Worker::spawn(&config.registration, true).expect("registration configured");
+    // The service reads the model on a thread of its own and hands it over.
+    let (model_tx, model) = std::sync::mpsc::sync_channel(1);
+    let path = config.registration.model.clone().expect("registration configured");
+    let cloud = seafuse_core::cloud::read_cloud(&path).map(Arc::new).map_err(|e| e.to_string());
+    model_tx.send(cloud).unwrap();
+    let worker = Worker::spawn(&config.registration, model, true).expect("registration configured");
     let mut wire = Wire::new();
     let mut outputs = Vec::new();
     let mut n = Counts { print_updates, start_ns: sim.start_utc_ns, ..Default::default() };
