@@ -9,6 +9,8 @@
 
 pub mod feed;
 mod measure;
+pub mod strace;
+pub mod unit_filter;
 
 pub use measure::{Measured, run_measured};
 
