@@ -230,3 +230,35 @@ proptest! {
         let _ = cloud::read_cloud(&path);
     }
 }
+
+/// `cloud_point_count` reads only the header yet refuses what a full read
+/// refuses there, and agrees with a full read's count on good files.
+#[test]
+fn header_point_count_agrees_with_a_full_read() {
+    let dir = tempfile::tempdir().unwrap();
+    let good = PointCloud::from_positions((0..37).map(|i| [f64::from(i), 2.0, -3.0]).collect());
+    for name in ["m.ply", "m.las", "m.laz", "m.xyz"] {
+        let path = dir.path().join(name);
+        cloud::write_cloud(&path, &good, None).unwrap();
+        assert_eq!(cloud::cloud_point_count(&path).unwrap(), 37, "{name}");
+    }
+    let bomb = write(
+        dir.path(),
+        "bomb.ply",
+        b"ply\nformat binary_little_endian 1.0\nelement vertex 1000\nproperty float x\n\
+          property float y\nproperty float z\nend_header\n\0\0\0\0",
+    );
+    let (at, reason) = parse_error(cloud::cloud_point_count(&bomb).unwrap_err());
+    assert!(reason.contains("file ends inside element vertex"), "{at}: {reason}");
+    let no_z = write(
+        dir.path(),
+        "flat.ply",
+        b"ply\nformat ascii 1.0\nelement vertex 1\nproperty float x\nproperty float y\nend_header\n1 2\n",
+    );
+    let full = cloud::read_cloud(&no_z).unwrap_err().to_string();
+    assert_eq!(cloud::cloud_point_count(&no_z).unwrap_err().to_string(), full);
+    let las = write(dir.path(), "lie.las", &las12_header(4_000_000));
+    assert!(cloud::cloud_point_count(&las).is_err());
+    let missing = dir.path().join("none.ply");
+    assert!(matches!(cloud::cloud_point_count(&missing), Err(CloudError::Io { .. })));
+}

@@ -66,6 +66,15 @@ fn extra_value(b: &[u8], ty: u8) -> Option<f64> {
     })
 }
 
+/// The point count a LAS/LAZ header declares, after the checks a full read
+/// makes of the header, its extended VLRs and a LAZ chunk table; no point
+/// is read.
+pub fn las_point_count(path: &Path) -> Result<u64, CloudError> {
+    let file = File::open(path).map_err(|e| CloudError::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| CloudError::io(path, e))?.len();
+    Ok(las_header::check_file(path, &mut BufReader::new(file), file_len)?.points)
+}
+
 /// Reads LAS or LAZ: positions, colours (scaled to 8 bits), Extra Bytes attributes.
 pub fn read_las(path: &Path) -> Result<PointCloud, CloudError> {
     let file = File::open(path).map_err(|e| CloudError::io(path, e))?;

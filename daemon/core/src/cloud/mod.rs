@@ -21,8 +21,8 @@ use std::path::{Path, PathBuf};
 /// bytes the file can hold.
 pub const MAX_CLOUD_POINTS: u64 = 1 << 31;
 
-pub use self::las::{read_las, read_las_from, write_las};
-pub use self::ply::{read_ply, read_ply_bytes};
+pub use self::las::{las_point_count, read_las, read_las_from, write_las};
+pub use self::ply::{ply_point_count, read_ply, read_ply_bytes};
 pub use self::ply_write::write_ply;
 pub use self::xyz::{read_xyz, read_xyz_str, write_xyz};
 
@@ -227,6 +227,18 @@ pub fn read_cloud(path: &Path) -> Result<PointCloud, CloudError> {
         CloudFormat::Ply => read_ply(path),
         CloudFormat::Xyz => read_xyz(path),
         CloudFormat::Las | CloudFormat::Laz => read_las(path),
+    }
+}
+
+/// How many points the file at `path` holds, from its header alone where it
+/// has one (PLY, LAS/LAZ), with the header checks of a full read: what
+/// `seafused --check-config` needs to refuse a model before a dive without
+/// loading it. XYZ/TXT has no header and is read whole.
+pub fn cloud_point_count(path: &Path) -> Result<u64, CloudError> {
+    match CloudFormat::from_path(path)? {
+        CloudFormat::Ply => ply_point_count(path),
+        CloudFormat::Xyz => Ok(read_xyz(path)?.len() as u64),
+        CloudFormat::Las | CloudFormat::Laz => las_point_count(path),
     }
 }
 

@@ -60,6 +60,33 @@ struct Header {
 }
 
 fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, CloudError> {
+    parse_header_of(path, bytes, bytes.len())
+}
+
+/// The most header bytes [`ply_point_count`] reads: far more than any
+/// real header's few hundred, and never the body of a large model.
+const MAX_HEADER_BYTES: u64 = 1 << 20;
+
+/// The vertex count a PLY header declares, checked as a full read checks it
+/// (counts against the file's length, x/y/z present), reading only the header.
+pub fn ply_point_count(path: &Path) -> Result<u64, CloudError> {
+    use std::io::Read;
+    let file = std::fs::File::open(path).map_err(|e| CloudError::io(path, e))?;
+    let file_len = file.metadata().map_err(|e| CloudError::io(path, e))?.len();
+    let mut head = Vec::new();
+    file.take(MAX_HEADER_BYTES).read_to_end(&mut head).map_err(|e| CloudError::io(path, e))?;
+    let file_len = usize::try_from(file_len).unwrap_or(usize::MAX);
+    let header = parse_header_of(path, &head, file_len)?;
+    let Some(vertex) = header.elements.iter().find(|e| e.name == "vertex") else {
+        return Err(CloudError::parse(path, Location::Line(header.lines), "no vertex element"));
+    };
+    plan(path, vertex)?;
+    Ok(vertex.count as u64)
+}
+
+/// The header at the start of `bytes`, its counts checked against a file
+/// of `file_len` bytes (`bytes` may hold only the file's first part).
+fn parse_header_of(path: &Path, bytes: &[u8], file_len: usize) -> Result<Header, CloudError> {
     let mut pos = 0usize;
     let mut line_no = 0usize;
     let mut encoding = None;
@@ -162,7 +189,7 @@ fn parse_header(path: &Path, bytes: &[u8]) -> Result<Header, CloudError> {
     let encoding = encoding
         .ok_or_else(|| CloudError::parse(path, Location::Line(2), "header has no format line"))?;
     let header = Header { encoding, elements, body: pos, lines: line_no };
-    check_counts(path, &header, bytes.len())?;
+    check_counts(path, &header, file_len)?;
     Ok(header)
 }
 
