@@ -68,7 +68,8 @@ pub use registration::{
     fused_points,
 };
 pub use storage::{
-    DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, sort_log_files, utc_stamp,
+    DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, probe_writable,
+    sort_log_files, utc_stamp,
 };
 pub use writer::{
     FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, POSE_TOPIC,

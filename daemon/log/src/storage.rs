@@ -30,15 +30,27 @@ pub struct DirStorage {
 }
 
 impl DirStorage {
-    /// Uses `dir`, creating it if needed.
+    /// Uses `dir`, creating it if needed, once a file could be made in it:
+    /// a directory found read-only only at the first log file would let a
+    /// dive start without a log.
     pub fn new(dir: &Path) -> io::Result<Self> {
         std::fs::create_dir_all(dir)?;
+        probe_writable(dir)?;
         Ok(Self { dir: dir.to_path_buf() })
     }
 
     pub fn dir(&self) -> &Path {
         &self.dir
     }
+}
+
+/// Creates and removes a probe file in `dir`. Making a file is the one test
+/// that answers alike for root (which `access(W_OK)` waves through
+/// permission bits), ACLs, read-only mounts and a unit's sandbox.
+pub fn probe_writable(dir: &Path) -> io::Result<()> {
+    let probe = dir.join(format!(".seafuse-probe-{}", std::process::id()));
+    OpenOptions::new().write(true).create(true).truncate(true).open(&probe)?;
+    std::fs::remove_file(&probe)
 }
 
 /// Sorts log file paths in the order they were started: by name, with a

@@ -1,5 +1,7 @@
 //! `seafused`: the on-board service.
 
+mod preflight;
+
 use clap::Parser;
 use seafuse_config::Config;
 use seafuse_service::Mode;
@@ -12,7 +14,8 @@ struct Cli {
     /// Configuration file (TOML). Without it, safe defaults are used.
     #[arg(long, short = 'c')]
     config: Option<PathBuf>,
-    /// Validate the configuration file and exit (0 valid, 2 invalid).
+    /// Validate the configuration file, the model it names and its log
+    /// directory (after `--log-dir`), and exit (0 valid, 2 invalid).
     #[arg(long, value_name = "FILE")]
     check_config: Option<PathBuf>,
     /// Override `log.dir`.
@@ -36,7 +39,15 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     if let Some(path) = &cli.check_config {
         return match Config::load(path) {
-            Ok(_) => {
+            Ok(mut config) => {
+                // The same overrides the service would run with.
+                if let Some(dir) = &cli.log_dir {
+                    config.log.dir = dir.clone();
+                }
+                if let Err(e) = preflight::check(&config) {
+                    eprintln!("{}: {e}", path.display());
+                    return ExitCode::from(2);
+                }
                 println!("{}: ok", path.display());
                 ExitCode::SUCCESS
             }

@@ -4,9 +4,17 @@ use seafuse_fixtures::repo_root;
 use std::path::Path;
 use std::process::{Command, Output};
 
-/// `seafused --check-config <path>`.
+/// `seafused --check-config <path>`, logging into a fresh directory (the
+/// check also proves `log.dir` takes a file; the example's is the vehicle's).
 fn check_config(path: &Path) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_seafused")).arg("--check-config").arg(path).output().unwrap()
+    let log = tempfile::tempdir().unwrap();
+    Command::new(env!("CARGO_BIN_EXE_seafused"))
+        .arg("--check-config")
+        .arg(path)
+        .arg("--log-dir")
+        .arg(log.path())
+        .output()
+        .unwrap()
 }
 
 #[test]

@@ -6,7 +6,7 @@
 use crate::core::{CanInput, Core, CoreStatus, core_task};
 use crate::health::{HealthError, ServerLimits};
 use crate::notify::Notifier;
-use crate::sink::{LogSink, Policy};
+use crate::sink::{LogSink, Policy, SinkError};
 use crate::sources::{Source, SourceError};
 use crate::status::{HealthInputs, health_task};
 use crate::worker::Worker;
@@ -44,6 +44,8 @@ pub enum ServiceError {
     Replay(#[from] LogReadError),
     #[error(transparent)]
     Source(#[from] SourceError),
+    #[error("log: {0}")]
+    Log(#[from] SinkError),
 }
 
 /// What a finished run did.
@@ -169,13 +171,8 @@ pub async fn run_with(
         Some(storage) => LogSink::with_storage(&config.log, &config.vehicle.name, storage),
         None => LogSink::start(&config.log, &config.vehicle.name),
     };
-    let sink = match sink {
-        Ok(s) => Some(s),
-        Err(e) => {
-            tracing::error!("log disabled: {e}");
-            None
-        }
-    };
+    // A dive without its log is lost: exit, and let systemd restart us.
+    let sink = Some(sink?);
     // On-board registration on its own thread; a replay waits for it so its
     // results depend on the data alone (see `worker`).
     let registration = Worker::spawn(&config.registration, matches!(mode, Mode::Replay { .. }));
