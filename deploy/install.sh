@@ -17,10 +17,13 @@ root=$destdir
 install -d "$root$prefix/bin" "$root/etc/seafuse" "$root/etc/systemd/system"
 install -m 0755 "$bin_dir/seafused" "$bin_dir/seafuse" "$root$prefix/bin/"
 if [ -z "$destdir" ]; then
-  getent group seafuse >/dev/null || groupadd --system seafuse
-  getent passwd seafuse >/dev/null || useradd --system --gid seafuse --groups dialout \
+  # The service runs in the operators' group (the unit's Group=): what it
+  # writes, logs and health socket, is theirs to read; only the socket
+  # (0660) is theirs to write. Add operators with: usermod -aG seafuse-ops NAME
+  getent group seafuse-ops >/dev/null || groupadd --system seafuse-ops
+  getent passwd seafuse >/dev/null || useradd --system --gid seafuse-ops --groups dialout \
     --home-dir /var/lib/seafuse --shell /usr/sbin/nologin seafuse
-  install -d -m 0750 -o seafuse -g seafuse /var/lib/seafuse /var/lib/seafuse/log
+  install -d -m 0750 -o seafuse -g seafuse-ops /var/lib/seafuse /var/lib/seafuse/log
 else
   install -d -m 0750 "$root/var/lib/seafuse" "$root/var/lib/seafuse/log"
 fi
@@ -28,9 +31,17 @@ fi
 config=$root/etc/seafuse/seafused.toml
 if [ ! -e "$config" ]; then
   install -m 0640 deploy/seafused.toml "$config"
-  [ -n "$destdir" ] || chgrp seafuse "$config"
 fi
-"$root$prefix/bin/seafused" --check-config "$config"
+# Readable by the service (its group), writable only by root; an older
+# install gave it to the group `seafuse`, which the service no longer has.
+[ -n "$destdir" ] || chgrp seafuse-ops "$config"
+# The check also opens the model and proves the log directory takes a file;
+# a staged tree is checked against its own log directory.
+if [ -z "$destdir" ]; then
+  "$root$prefix/bin/seafused" --check-config "$config"
+else
+  "$root$prefix/bin/seafused" --check-config "$config" --log-dir "$root/var/lib/seafuse/log"
+fi
 # The unit names the binaries where they were installed.
 sed "s|/usr/local/bin/|$prefix/bin/|g" deploy/seafused.service >"$root/etc/systemd/system/seafused.service"
 chmod 0644 "$root/etc/systemd/system/seafused.service"
