@@ -47,16 +47,16 @@ const PSEUDO_DEVICES: [&str; 5] =
     ["/dev/null", "/dev/zero", "/dev/full", "/dev/random", "/dev/urandom"];
 
 fn tools_available() -> bool {
-    let found = ["strace", "systemd-analyze"]
+    let missing = ["strace", "systemd-analyze"]
         .iter()
         .filter(|t| Command::new(t).arg("--version").output().is_err())
         .map(|t| t.to_string())
         .collect::<Vec<_>>();
-    if !found.is_empty() {
-        assert!(std::env::var_os("CI").is_none(), "CI must install {found:?}");
-        eprintln!("skipped: {found:?} not installed");
+    if !missing.is_empty() {
+        assert!(std::env::var_os("CI").is_none(), "CI must install {missing:?}");
+        eprintln!("skipped: {missing:?} not installed");
     }
-    found.is_empty()
+    missing.is_empty()
 }
 
 /// The first `seconds` of the sonar's and the INS's bytes with the host
