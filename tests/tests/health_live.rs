@@ -351,6 +351,8 @@ fn a_thousand_connections_at_once_cost_nothing_lasting() {
     eprintln!("health: {N} connections at once: {o:?}");
     assert_eq!(o.hung, 0, "{o:?}");
     assert!(o.answered >= 1 && o.answered + o.too_many + o.closed == N, "{o:?}");
+    // Past the limit a client is told why, not just cut off.
+    assert!(o.too_many > 0, "{o:?}");
     assert_eq!(ask(&svc.socket, b"{\"request\":\"status\"}\n")["ok"], true);
     let t = Instant::now();
     while open_fds(pid) > baseline {

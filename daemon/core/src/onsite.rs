@@ -45,8 +45,8 @@ pub struct Onsite {
 
 /// Soundings kept for coverage while the model is read, at most: over a
 /// minute of the MB2250 at 30 pings/s, 24 MB. A model that takes longer
-/// leaves the earliest swaths out of coverage (counted, and said at install)
-/// rather than growing memory without bound.
+/// leaves the swaths past this out of coverage (counted, and said at
+/// install) rather than growing memory without bound.
 pub const MAX_WAITING_SOUNDINGS: usize = 1 << 20;
 
 /// What arrived before the model, in order.

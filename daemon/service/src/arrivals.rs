@@ -8,11 +8,11 @@ use seafuse_drivers::transport::SourceMessage;
 use std::task::{Context, Poll};
 use tokio::sync::mpsc;
 
-/// The sonar's queue (and a replay's): at the MB2250's ~1 MB/s this is
-/// several seconds of data before the source has to wait.
+/// The sonar's queue (and a serial port's, and a replay's): at the
+/// MB2250's ~1 MB/s this is several seconds of data before the source has to wait.
 pub const RAW_QUEUE: usize = 4096;
 
-/// Every other sensor's queue: navigation, DVL, PPS and CAN send a few
+/// The queue of a UDP listener, the CAN bus and PPS: they send a few
 /// hundred small messages a second at most, so this is seconds too, and
 /// bounds what one misbehaving sender can hold in memory.
 pub const SENSOR_QUEUE: usize = 256;

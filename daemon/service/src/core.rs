@@ -387,7 +387,16 @@ pub(crate) async fn core_task(
     beat.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
     let mut coverage = core.coverage.take();
     if core.wait_for_model && coverage.is_some() {
-        let footprint = wait_coverage(&mut coverage).await;
+        // A stop while the model is still being read (a stalled mount) must not hang.
+        let mut stop = stopping.clone();
+        let footprint = tokio::select! {
+            f = wait_coverage(&mut coverage) => f,
+            _ = async {
+                if stop.wait_for(|s| *s).await.is_err() {
+                    std::future::pending::<()>().await;
+                }
+            } => Err("stopped before the model was read".into()),
+        };
         coverage = None;
         core.onsite.install(footprint);
     }
@@ -415,10 +424,22 @@ pub(crate) async fn core_task(
     core.processor.finish(&mut outputs);
     core.emit(&mut outputs, None);
     if let Some(reg) = core.registration.take() {
-        if *stopping.borrow() {
-            reg.abandon(STOP_WAIT_REGISTRATION, |o| core.log_registration(o));
-        } else {
-            reg.finish(|o| core.log_registration(o));
+        // Waiting for the tracker blocks: off the runtime, where the health
+        // task and the socket keep answering meanwhile.
+        let stop = *stopping.borrow();
+        let outputs = tokio::task::spawn_blocking(move || {
+            let mut outputs = Vec::new();
+            if stop {
+                reg.abandon(STOP_WAIT_REGISTRATION, |o| outputs.push(o));
+            } else {
+                reg.finish(|o| outputs.push(o));
+            }
+            outputs
+        })
+        .await
+        .unwrap_or_default();
+        for o in outputs {
+            core.log_registration(o);
         }
     }
     core.send_entries().await;

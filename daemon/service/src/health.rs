@@ -180,7 +180,11 @@ pub async fn serve(
             // Full: one line into the fresh socket's empty buffer, never a
             // wait (a task per refused client would be the very pile-up the
             // limit is there to stop), then close.
-            let _ = stream.try_write(TOO_MANY);
+            // The std stream: tokio's `try_write` refuses a socket the
+            // reactor has not yet seen writable, as a fresh one may be.
+            if let Ok(s) = stream.into_std() {
+                let _ = std::io::Write::write(&mut &s, TOO_MANY);
+            }
             continue;
         };
         let snapshots = snapshots.clone();

@@ -19,8 +19,8 @@
 //! # Channels and their policies
 //! | from → to | bound | when full |
 //! |---|---|---|
-//! | sonar, replay → core | [`RAW_QUEUE`] chunks, its own | the source waits (kernel buffers fill) |
-//! | each other sensor → core | [`SENSOR_QUEUE`] chunks, its own | the source waits; UDP drops, counted (`dropped_chunks`) |
+//! | sonar, serial, replay → core | [`RAW_QUEUE`] chunks, its own | the source waits (kernel buffers fill) |
+//! | UDP, CAN, PPS → core | [`SENSOR_QUEUE`] chunks, its own | the source waits; UDP drops, counted (`dropped_chunks`) |
 //! | core → log thread, raw | `log.queue_kib` | the core waits |
 //! | core → log thread, processed | `log.queue_kib` | dropped, counted (`dropped_processed`); replay waits |
 //! | core → registration worker | `registration.onboard.queue_swaths` | dropped, counted (`dropped_swaths`); replay waits |

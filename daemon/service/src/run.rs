@@ -104,6 +104,23 @@ pub async fn run_with(
         }
         false => (None, None),
     };
+    // Then the log, before any sensor: every byte a source reads has
+    // somewhere to go, and the warnings of the start reach `/log`.
+    let replaying = matches!(mode, Mode::Replay { .. });
+    // A replay's chunks end by data time, so its files depend on the data alone.
+    let clock = if replaying { ChunkClock::Data } else { ChunkClock::Host };
+    let sink = match ext.storage.take() {
+        Some(storage) => LogSink::with_storage(&config.log, &config.vehicle.name, storage, clock),
+        None => LogSink::start(&config.log, &config.vehicle.name, clock),
+    };
+    // A dive without its log is lost: exit, and let systemd restart us.
+    let sink = Some(sink?);
+    let log = sink.as_ref().map(LogSink::handle);
+    // Live, the service's warnings go on `/log` too (not in a replay: see `log_layer`).
+    let warnings_to_log = log
+        .clone()
+        .filter(|_| !replaying)
+        .map(|h| crate::log_layer::LogForward::attach_global(Box::new(h)));
     let mut arrivals = Arrivals::new();
     let (stop_sources_tx, stop_sources) = watch::channel(false);
     let inputs = Input::from_config(&config);
@@ -166,22 +183,8 @@ pub async fn run_with(
         None => None,
     };
 
-    let notifier = ext.notifier.take().or_else(Notifier::from_env);
-    if let Some(n) = &notifier {
-        let _ = n.ready();
-    }
-
     let (core_tx, core_rx) = watch::channel(CoreStatus::default());
     let processor = Processor::new(&config, inputs)?;
-    let replaying = matches!(mode, Mode::Replay { .. });
-    // A replay's chunks end by data time, so its files depend on the data alone.
-    let clock = if replaying { ChunkClock::Data } else { ChunkClock::Host };
-    let sink = match ext.storage.take() {
-        Some(storage) => LogSink::with_storage(&config.log, &config.vehicle.name, storage, clock),
-        None => LogSink::start(&config.log, &config.vehicle.name, clock),
-    };
-    // A dive without its log is lost: exit, and let systemd restart us.
-    let sink = Some(sink?);
     // On-board registration on its own thread; a replay waits for it so its
     // results depend on the data alone (see `worker`).
     let (model_tx, model_rx) = std::sync::mpsc::sync_channel(1);
@@ -195,12 +198,6 @@ pub async fn run_with(
         }
         false => (None, None),
     };
-    let log = sink.as_ref().map(LogSink::handle);
-    // Live, the service's warnings go on `/log` too (not in a replay: see `log_layer`).
-    let warnings_to_log = log
-        .clone()
-        .filter(|_| !replaying)
-        .map(|h| crate::log_layer::LogForward::attach_global(Box::new(h)));
     let log_status = sink.as_ref().map(LogSink::status_cell);
     // Live outputs give way to raw data; a replay has no deadline, so it loses nothing.
     let processed_policy = match mode {
@@ -218,6 +215,12 @@ pub async fn run_with(
     )
     .with_coverage(coverage_rx, replaying);
     let core = tokio::spawn(core_task(core, arrivals, core_tx, shutdown.clone()));
+    // Once the log, the sources and the core task are up: systemd counts
+    // the service as up only then (the model follows; it is never waited for).
+    let notifier = ext.notifier.take().or_else(Notifier::from_env);
+    if let Some(n) = &notifier {
+        let _ = n.ready();
+    }
     let health = tokio::spawn(health_task(HealthInputs {
         core: core_rx,
         sources,

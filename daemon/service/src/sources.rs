@@ -116,10 +116,11 @@ impl Source {
     /// How many messages this source may have waiting for the core task.
     pub(crate) fn queue_bound(&self) -> usize {
         match self.input {
-            Input::Tcp(_) | Input::Replay { .. } => crate::arrivals::RAW_QUEUE,
-            Input::Serial(_) | Input::Udp(_) | Input::Can(_) | Input::Pps(_) => {
-                crate::arrivals::SENSOR_QUEUE
-            }
+            // A serial port cannot be slowed down: while it waits, the UART
+            // and tty buffers overflow and bytes are lost uncounted, so it
+            // gets the sonar's room (its chunks are small).
+            Input::Tcp(_) | Input::Serial(_) | Input::Replay { .. } => crate::arrivals::RAW_QUEUE,
+            Input::Udp(_) | Input::Can(_) | Input::Pps(_) => crate::arrivals::SENSOR_QUEUE,
         }
     }
 
