@@ -69,4 +69,46 @@ fn two_replays_write_the_same_files() {
             y.len()
         );
     }
+    // Deterministic and whole: an indexed reader (Python's, through the
+    // summary's channels and schemas) reads every file.
+    if python_mcap() {
+        for (name, _) in &a {
+            let path = dir_path.join("a").join(name);
+            let out = std::process::Command::new("python3")
+                .args(["-c", PY_INDEXED])
+                .arg(&path)
+                .output()
+                .unwrap();
+            let stdout = String::from_utf8_lossy(&out.stdout);
+            assert!(out.status.success(), "{name}: {}", String::from_utf8_lossy(&out.stderr));
+            let n: u64 = stdout.trim().parse().unwrap_or(0);
+            assert!(n > 0, "{name}: the indexed reader found no message: {stdout}");
+        }
+    }
+}
+
+/// Messages an indexed (seeking) read of the file finds, through its summary.
+const PY_INDEXED: &str = r#"
+import sys
+from mcap.reader import make_reader
+with open(sys.argv[1], "rb") as f:
+    r = make_reader(f)
+    s = r.get_summary()
+    assert s is not None and s.channels and s.schemas, "summary without channels or schemas"
+    print(sum(1 for _ in r.iter_messages()))
+"#;
+
+fn python_mcap() -> bool {
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import mcap, zstandard"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var_os("SEAFUSE_REQUIRE_PYTHON_MCAP").is_none(),
+            "SEAFUSE_REQUIRE_PYTHON_MCAP is set but python3 cannot import mcap and zstandard"
+        );
+        eprintln!("SKIPPING the indexed-reader check: pip install mcap zstandard");
+    }
+    ok
 }

@@ -3,7 +3,7 @@
 
 use super::channel::Channel;
 use super::error::FileError;
-use super::settings::{ChunkClock, LogSettings};
+use super::settings::LogSettings;
 use crate::storage::{NewFile, Storage, file_name};
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
@@ -102,14 +102,10 @@ impl OpenFile {
             // Chunks built in memory and written whole: nothing on disk is
             // ever rewritten, so a cut-off file is a clean prefix.
             .disable_seeking(true)
-            .library(concat!("seafuse ", env!("CARGO_PKG_VERSION")))
-            // mcap 0.24 repeats schemas and channels in the summary in
-            // hash-map order, which changes from process to process
-            // (foxglove/mcap#1838 sorts them). A replay's file must be the
-            // same bytes each time, so it leaves them out: they are in the
-            // chunks, where a reader scanning the file finds them.
-            .repeat_channels(settings.chunk_clock == ChunkClock::Host)
-            .repeat_schemas(settings.chunk_clock == ChunkClock::Host);
+            // mcap 0.26 repeats schemas and channels in the summary in id
+            // order (0.24 used hash-map order, so two replays differed),
+            // which is what keeps a replay's file the same bytes each time.
+            .library(concat!("seafuse ", env!("CARGO_PKG_VERSION")));
         let mut mcap = match options.create(counted) {
             Ok(m) => m,
             Err(source) => return Err(FileError::Write { path, source }),
