@@ -43,6 +43,18 @@ impl Walk<'_> {
         self.skip(n)
     }
 
+    /// A u32-prefixed array or map of `entry`-byte items. The crate reads
+    /// items while it has read fewer bytes than the prefix says, so a
+    /// length that is not a whole number of items would have it read past
+    /// it, and every later field from the wrong place.
+    fn fixed32(&mut self, entry: usize) -> Option<()> {
+        let n = self.u32()?;
+        if n % entry != 0 {
+            return None;
+        }
+        self.skip(n)
+    }
+
     /// A map of strings to strings: its byte length, then each key and value.
     fn string_map(&mut self) -> Option<()> {
         let n = self.u32()?;
@@ -85,11 +97,11 @@ pub(crate) fn prefixes_fit(opcode: u8, body: &[u8]) -> bool {
             w.prefixed64()
         })(),
         // Message index: channel id, (time, offset) pairs.
-        0x07 => w.skip(2).and_then(|()| w.prefixed32()),
+        0x07 => w.skip(2).and_then(|()| w.fixed32(16)),
         // Chunk index: four u64, message index offsets, their length, compression, two sizes.
         0x08 => (|| {
             w.skip(32)?;
-            w.prefixed32()?;
+            w.fixed32(10)?;
             w.skip(8)?;
             w.prefixed32()
         })(),
@@ -108,7 +120,7 @@ pub(crate) fn prefixes_fit(opcode: u8, body: &[u8]) -> bool {
             w.prefixed32()
         })(),
         // Statistics: counts and times, then per-channel message counts.
-        0x0B => w.skip(42).and_then(|()| w.prefixed32()),
+        0x0B => w.skip(42).and_then(|()| w.fixed32(10)),
         // Metadata: name, map.
         0x0C => w.prefixed32().and_then(|()| w.string_map()),
         // Metadata index: offset, length, name.
@@ -146,6 +158,26 @@ mod tests {
         inner.extend(string(&lying));
         inner.extend([0u8; 300]);
         assert!(!prefixes_fit(0x04, &inner));
+    }
+
+    #[test]
+    fn a_chunk_index_whose_offsets_are_not_whole_entries_is_refused() {
+        // Four u64, offsets claiming 5 bytes (half an entry), length, compression, sizes.
+        let mut body = vec![0u8; 32];
+        body.extend_from_slice(&5u32.to_le_bytes());
+        body.extend_from_slice(&[0u8; 5]);
+        body.extend_from_slice(&0u64.to_le_bytes());
+        body.extend_from_slice(&string(b"zstd"));
+        body.extend_from_slice(&[0u8; 16]);
+        assert!(!prefixes_fit(0x08, &body));
+        // Whole entries pass.
+        let mut good = vec![0u8; 32];
+        good.extend_from_slice(&10u32.to_le_bytes());
+        good.extend_from_slice(&[0u8; 10]);
+        good.extend_from_slice(&0u64.to_le_bytes());
+        good.extend_from_slice(&string(b"zstd"));
+        good.extend_from_slice(&[0u8; 16]);
+        assert!(prefixes_fit(0x08, &good));
     }
 
     #[test]
