@@ -61,27 +61,27 @@ impl Outlet {
         bytes: Bytes,
         shutdown: &mut ShutdownWatch,
     ) -> Result<(), Stop> {
+        let Some(msg) = self.counted(rx, bytes) else { return Ok(()) };
+        self.deliver(msg, shutdown, true).await
+    }
+
+    /// Counts bytes received at `rx` and places them in the stream; `None`
+    /// for an empty read, which carries nothing to deliver.
+    fn counted(&mut self, rx: RxTime, bytes: Bytes) -> Option<SourceMessage> {
         if bytes.is_empty() {
-            return Ok(());
+            return None;
         }
         self.stats.record_rx(rx, bytes.len());
         let offset = self.offset;
         self.offset = self.offset.saturating_add(bytes.len() as u64);
-        let msg = SourceMessage::Chunk(RawChunk { sensor: self.sensor.clone(), rx, offset, bytes });
-        self.deliver(msg, shutdown, true).await
+        Some(SourceMessage::Chunk(RawChunk { sensor: self.sensor.clone(), rx, offset, bytes }))
     }
 
     /// Counts and delivers bytes received at `rx` if the consumer has room,
     /// else drops and counts them: for senders that cannot be slowed down
     /// (UDP), whose waiting would only move the loss into the kernel.
     pub fn chunk_or_drop(&mut self, rx: RxTime, bytes: Bytes) -> Result<(), Stop> {
-        if bytes.is_empty() {
-            return Ok(());
-        }
-        self.stats.record_rx(rx, bytes.len());
-        let offset = self.offset;
-        self.offset = self.offset.saturating_add(bytes.len() as u64);
-        let msg = SourceMessage::Chunk(RawChunk { sensor: self.sensor.clone(), rx, offset, bytes });
+        let Some(msg) = self.counted(rx, bytes) else { return Ok(()) };
         match self.tx.try_send(msg) {
             Ok(()) => Ok(()),
             Err(mpsc::error::TrySendError::Full(_)) => {
