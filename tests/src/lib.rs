@@ -37,3 +37,21 @@ pub fn binary(name: &str) -> PathBuf {
     );
     path
 }
+
+/// Whether python3 can import `mcap` and `zstandard`, the independent MCAP
+/// reader. With `SEAFUSE_REQUIRE_PYTHON_MCAP` set (CI) a missing reader
+/// fails the test instead of skipping the check.
+pub fn python_mcap() -> bool {
+    let ok = std::process::Command::new("python3")
+        .args(["-c", "import mcap, zstandard"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !ok {
+        assert!(
+            std::env::var_os("SEAFUSE_REQUIRE_PYTHON_MCAP").is_none(),
+            "SEAFUSE_REQUIRE_PYTHON_MCAP is set but python3 cannot import mcap and zstandard"
+        );
+        eprintln!("SKIPPING the Python MCAP reader check: pip install mcap zstandard");
+    }
+    ok
+}

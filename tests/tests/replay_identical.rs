@@ -71,7 +71,7 @@ fn two_replays_write_the_same_files() {
     }
     // Deterministic and whole: an indexed reader (Python's, through the
     // summary's channels and schemas) reads every file.
-    if python_mcap() {
+    if seafuse_tests::python_mcap() {
         for (name, _) in &a {
             let path = dir_path.join("a").join(name);
             let out = std::process::Command::new("python3")
@@ -97,18 +97,3 @@ with open(sys.argv[1], "rb") as f:
     assert s is not None and s.channels and s.schemas, "summary without channels or schemas"
     print(sum(1 for _ in r.iter_messages()))
 "#;
-
-fn python_mcap() -> bool {
-    let ok = std::process::Command::new("python3")
-        .args(["-c", "import mcap, zstandard"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        assert!(
-            std::env::var_os("SEAFUSE_REQUIRE_PYTHON_MCAP").is_none(),
-            "SEAFUSE_REQUIRE_PYTHON_MCAP is set but python3 cannot import mcap and zstandard"
-        );
-        eprintln!("SKIPPING the indexed-reader check: pip install mcap zstandard");
-    }
-    ok
-}

@@ -153,21 +153,6 @@ except Exception as e:
 print(json.dumps({"counts": counts, "raw_bytes": raw, "error": err}))
 "#;
 
-fn python_mcap() -> bool {
-    let ok = Command::new("python3")
-        .args(["-c", "import mcap, zstandard"])
-        .status()
-        .is_ok_and(|s| s.success());
-    if !ok {
-        assert!(
-            std::env::var_os("SEAFUSE_REQUIRE_PYTHON_MCAP").is_none(),
-            "SEAFUSE_REQUIRE_PYTHON_MCAP is set but python3 cannot import mcap and zstandard"
-        );
-        eprintln!("SKIPPING the Python StreamReader check: pip install mcap zstandard");
-    }
-    ok
-}
-
 #[test]
 fn sigterm_finishes_the_log_and_replay_reproduces_it() {
     let dir = tempfile::tempdir().unwrap();
@@ -262,7 +247,7 @@ fn sigkill_leaves_a_readable_log_and_recover_finishes_it() {
     }
     assert_eq!(rust_sonar, sonar_bytes, "mcap::MessageStream recovers every sonar byte");
     // ...and Python's `mcap` StreamReader (required in CI).
-    if python_mcap() {
+    if seafuse_tests::python_mcap() {
         let out = Command::new("python3").args(["-c", PY_STREAM]).arg(&path).output().unwrap();
         assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
         let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
