@@ -102,9 +102,8 @@ impl OpenFile {
             // Chunks built in memory and written whole: nothing on disk is
             // ever rewritten, so a cut-off file is a clean prefix.
             .disable_seeking(true)
-            // mcap 0.26 repeats schemas and channels in the summary in id
-            // order (0.24 used hash-map order, so two replays differed),
-            // which is what keeps a replay's file the same bytes each time.
+            // The summary repeats schemas and channels in id order (mcap
+            // ≥ 0.26), so a replay's file is the same bytes each time.
             .library(concat!("seafuse ", env!("CARGO_PKG_VERSION")));
         let mut mcap = match options.create(counted) {
             Ok(m) => m,
