@@ -111,12 +111,13 @@ impl ByteSums {
         let to = (kb * BLOCK_U64 - base) as usize;
         let run = d.get(from..to).unwrap_or_default();
         self.work += run.len() as u64;
-        self.sums.reserve(run.len() / BLOCK);
-        // One tight loop over whole blocks: a fixed-size sum the compiler unrolls.
-        for block in run.chunks_exact(BLOCK) {
+        // One tight loop over whole blocks: a fixed-size sum the compiler
+        // unrolls, appended through an exact-size iterator so that no
+        // block pays a capacity check.
+        self.sums.extend(run.chunks_exact(BLOCK).map(|block| {
             acc = acc.wrapping_add(block.iter().map(|&b| u32::from(b)).sum::<u32>());
-            self.sums.push(acc);
-        }
+            acc
+        }));
     }
 
     fn direct(&mut self, run: Option<&[u8]>) -> u32 {

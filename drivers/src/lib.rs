@@ -9,6 +9,7 @@
 
 pub mod bytesum;
 pub mod can;
+mod held;
 pub mod nmea;
 pub mod pd0;
 pub mod pd6;

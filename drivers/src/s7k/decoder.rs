@@ -3,12 +3,16 @@
 
 use memchr::memmem;
 
-use super::frame::{Attempt, DEFAULT_MAX_RECORD_LEN, Frame, could_be_frame_start, try_frame};
+use super::frame::{
+    Attempt, DEFAULT_MAX_RECORD_LEN, Frame, RecordHeader, could_be_frame_start, header_missing,
+    size_in_range, try_frame,
+};
 use super::network::{
     Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler, packet_cap, pending_bound,
 };
 use super::{Flavour, FrameError};
 use crate::bytesum::ByteSums;
+use crate::held::Held;
 use crate::summary::DecodeSummary;
 
 /// How records arrive.
@@ -56,17 +60,29 @@ impl FrameScanner {
             f => Some(f),
         };
         let rest = d.get(start..).unwrap_or_default();
+        let Some(header) = RecordHeader::parse(rest) else { return header_missing(rest, eof) };
+        let max_len = self.max_len;
         let sums = &mut self.sums;
         let mut sum = |n: usize| sums.sum(d, base, start..start.saturating_add(n));
         if let Some(f) = fixed {
-            return try_frame(rest, f, eof, self.max_len, &mut sum);
+            return try_frame(header, rest, f, eof, max_len, &mut sum);
         }
-        let reson = try_frame(rest, Flavour::Reson, eof, self.max_len, &mut sum);
+        // A reading of `size` out of range fails with BadSize whatever
+        // follows: checked first, it spares a header that claims the
+        // maximum a second attempt.
+        let reson = if size_in_range(&header, Flavour::Reson, max_len) {
+            try_frame(header, rest, Flavour::Reson, eof, max_len, &mut sum)
+        } else {
+            Attempt::Bad(FrameError::BadSize { size: header.size, max: max_len as u64 })
+        };
         if let Attempt::Ok(_) = reson {
             self.locked = Some(Flavour::Reson);
             return reson;
         }
-        let blueview = try_frame(rest, Flavour::BlueView, eof, self.max_len, &mut sum);
+        if !size_in_range(&header, Flavour::BlueView, max_len) {
+            return reson;
+        }
+        let blueview = try_frame(header, rest, Flavour::BlueView, eof, max_len, &mut sum);
         match (reson, blueview) {
             (_, b @ Attempt::Ok(_)) => {
                 self.locked = Some(Flavour::BlueView);
@@ -205,7 +221,7 @@ pub struct S7kDecoder {
     /// from `buf[head]` on. Consumed bytes are dropped from the front only
     /// once they outnumber the rest, so that a large record waiting while
     /// small pushes resolve what lies before it costs no quadratic copying.
-    buf: Vec<u8>,
+    buf: Held,
     head: usize,
     /// Stream offset of `buf[head]` (or of the next byte, when nothing is held).
     offset: u64,
@@ -233,7 +249,7 @@ impl S7kDecoder {
                 sums: ByteSums::new(),
             },
             mode,
-            buf: Vec::new(),
+            buf: Held::default(),
             head: 0,
             offset: 0,
             reassembler: Reassembler::default(),
@@ -283,9 +299,9 @@ impl S7kDecoder {
             // Fast path: decode straight from the caller's slice, keep only the tail.
             let consumed = self.scan(bytes, self.offset, false, sink);
             self.offset += consumed as u64;
-            self.buf.extend_from_slice(bytes.get(consumed..).unwrap_or_default());
+            self.buf.extend(bytes.get(consumed..).unwrap_or_default());
         } else {
-            self.buf.extend_from_slice(bytes);
+            self.buf.extend(bytes);
             self.rescan(false, sink);
         }
     }
@@ -302,7 +318,7 @@ impl S7kDecoder {
     }
 
     fn rescan<F: FnMut(Decoded<'_>)>(&mut self, eof: bool, sink: &mut F) {
-        let mut buf = std::mem::take(&mut self.buf);
+        let mut buf = self.buf.take();
         let consumed = self.scan(buf.get(self.head..).unwrap_or_default(), self.offset, eof, sink);
         self.head += consumed;
         self.offset += consumed as u64;
@@ -310,7 +326,7 @@ impl S7kDecoder {
             buf.drain(..self.head.min(buf.len()));
             self.head = 0;
         }
-        self.buf = buf;
+        self.buf.put(buf);
     }
 
     fn scan<F: FnMut(Decoded<'_>)>(

@@ -198,27 +198,33 @@ pub(crate) enum Attempt<'a> {
     Bad(FrameError),
 }
 
-/// Tries one length interpretation (`flavour`) of the record at the start of `data`.
-/// `eof`: no more bytes will follow `data`. `sum(n)` is the checksum of
-/// `data[..n]`: a scanner passes a lookup into its running sums, so that
-/// a candidate claiming megabytes costs no more to reject than a short one.
+/// What a scanner answers when `data` is shorter than a DRF header.
+pub(crate) fn header_missing(data: &[u8], eof: bool) -> Attempt<'_> {
+    if eof {
+        Attempt::Bad(FrameError::Truncated { have: data.len() as u64, need: DRF_HEADER_LEN as u64 })
+    } else {
+        Attempt::NeedMore
+    }
+}
+
+/// Whether `header`'s size, read as `flavour`, is in the range [`try_frame`] accepts.
+pub(crate) fn size_in_range(header: &RecordHeader, flavour: Flavour, max_len: usize) -> bool {
+    (MIN_RECORD_LEN as u64..=max_len as u64).contains(&header.record_len(flavour))
+}
+
+/// Tries one length interpretation (`flavour`) of the record at the start
+/// of `data`, whose header is `header`. `eof`: no more bytes will follow
+/// `data`. `sum(n)` is the checksum of `data[..n]`: a scanner passes a
+/// lookup into its running sums, so that a candidate claiming megabytes
+/// costs no more to reject than a short one.
 pub(crate) fn try_frame(
+    header: RecordHeader,
     data: &[u8],
     flavour: Flavour,
     eof: bool,
     max_len: usize,
     sum: impl FnOnce(usize) -> u32,
 ) -> Attempt<'_> {
-    let Some(header) = RecordHeader::parse(data) else {
-        return if eof {
-            Attempt::Bad(FrameError::Truncated {
-                have: data.len() as u64,
-                need: DRF_HEADER_LEN as u64,
-            })
-        } else {
-            Attempt::NeedMore
-        };
-    };
     let len64 = header.record_len(flavour);
     if len64 < MIN_RECORD_LEN as u64 || len64 > max_len as u64 {
         return Attempt::Bad(FrameError::BadSize { size: header.size, max: max_len as u64 });

@@ -1,0 +1,104 @@
+//! The buffer a decoder holds while a record waits for the rest of its
+//! bytes.
+//!
+//! A 7k record may claim up to [`crate::s7k::DEFAULT_MAX_RECORD_LEN`]
+//! bytes, and every byte after its start must be held until it is complete
+//! (any later candidate may be the valid one). Held that long, the buffer
+//! is megabytes of fresh memory, and on Linux its first touch costs one
+//! page fault per 4 KiB, a large share of what a stream of headers that
+//! each claim the maximum costs to scan. Asking for
+//! transparent huge pages over the buffer turns 512 faults into one. The
+//! advice changes no byte and no semantics; where the kernel does not
+//! offer huge pages it is refused, and ignored.
+
+/// Held buffers smaller than this stay on ordinary pages: honest streams
+/// hold a few kilobytes between reads.
+const ADVISE_FROM: usize = 4 << 20;
+
+/// Past [`ADVISE_FROM`] the buffer grows fourfold: each growth copies
+/// what is held, and untouched capacity costs address space, not memory.
+const GROWTH: usize = 4;
+
+/// Huge page size the advice is aligned to (x86-64 and aarch64 with 4 KiB pages).
+#[cfg(target_os = "linux")]
+const HUGE_PAGE: usize = 2 << 20;
+
+/// A growable byte buffer that asks for huge pages once it is large.
+#[derive(Debug, Default)]
+pub(crate) struct Held {
+    bytes: Vec<u8>,
+}
+
+impl Held {
+    pub(crate) fn len(&self) -> usize {
+        self.bytes.len()
+    }
+
+    pub(crate) fn clear(&mut self) {
+        self.bytes.clear();
+    }
+
+    pub(crate) fn take(&mut self) -> Vec<u8> {
+        std::mem::take(&mut self.bytes)
+    }
+
+    pub(crate) fn put(&mut self, bytes: Vec<u8>) {
+        self.bytes = bytes;
+    }
+
+    /// Appends `more`.
+    pub(crate) fn extend(&mut self, more: &[u8]) {
+        let need = self.bytes.len() + more.len();
+        if need > self.bytes.capacity() && need >= ADVISE_FROM {
+            // Grown by hand rather than by `reserve`: a reallocation would
+            // copy the bytes into fresh pages before the advice could be
+            // given (and the kernel will not move a mapping once advised),
+            // so the new buffer is advised first and filled after.
+            let mut grown = Vec::with_capacity(need.max(GROWTH * self.bytes.capacity()));
+            advise_huge_pages(&mut grown);
+            grown.extend_from_slice(&self.bytes);
+            self.bytes = grown;
+        }
+        self.bytes.extend_from_slice(more);
+    }
+}
+
+/// Advises huge pages over the whole 2 MiB pages inside `v`'s allocation.
+#[cfg(target_os = "linux")]
+fn advise_huge_pages(v: &mut Vec<u8>) {
+    let start = v.as_mut_ptr() as usize;
+    let end = start + v.capacity();
+    let from = start.next_multiple_of(HUGE_PAGE);
+    let to = end - end % HUGE_PAGE;
+    if to > from {
+        // SAFETY: [from, to) lies inside the allocation `v` owns, and is
+        // page-aligned as madvise requires. MADV_HUGEPAGE only changes how
+        // the kernel backs those pages: their contents and the Vec's
+        // invariants are untouched. A refusal (EINVAL where THP is not
+        // built in) leaves ordinary pages, which is what we had.
+        unsafe {
+            libc::madvise(from as *mut libc::c_void, to - from, libc::MADV_HUGEPAGE);
+        }
+    }
+}
+
+#[cfg(not(target_os = "linux"))]
+fn advise_huge_pages(_: &mut Vec<u8>) {}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn holds_what_it_is_given_across_growth() {
+        let mut h = Held::default();
+        let mut expected = Vec::new();
+        for i in 0..40u32 {
+            let chunk: Vec<u8> = (0..(1 << 18)).map(|j| (i as usize * 7 + j) as u8).collect();
+            h.extend(&chunk);
+            expected.extend_from_slice(&chunk);
+        }
+        assert!(h.bytes.capacity() >= ADVISE_FROM);
+        assert_eq!(h.take(), expected);
+    }
+}
