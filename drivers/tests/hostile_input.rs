@@ -316,3 +316,34 @@ fn summarisers_agree_with_the_whole_buffer_functions_at_any_chunking() {
     s.push(&file);
     assert_eq!(s.finish(), decode_summary(&file, StreamMode::File, Flavour::Reson));
 }
+
+/// A record larger than the point where the held buffer moves to huge
+/// pages, behind headers that each claim more than it: delivered whole
+/// and byte for byte, at any chunking, with the record after it.
+#[test]
+fn a_record_held_across_many_pushes_arrives_byte_for_byte() {
+    let body: Vec<u8> =
+        (0..9u32 << 20).map(|i| (i.wrapping_mul(2_654_435_761) >> 24) as u8).collect();
+    let big = encode_frame(&RecordHeader::new(7999, 7125, time()), &body, None, Flavour::Reson);
+    let mut claim = RecordHeader::new(7000, 7125, time());
+    claim.size = 12 << 20;
+    let mut stream: Vec<u8> = claim.to_bytes().iter().copied().cycle().take(64 * 1000).collect();
+    stream.extend_from_slice(&big);
+    stream.extend_from_slice(&heading_record());
+    for chunk in [65_536, 777_777, 3 << 20] {
+        let mut dec = S7kDecoder::new(Flavour::Auto);
+        let mut found = Vec::new();
+        let mut sink = |d: Decoded<'_>| {
+            if let Decoded::Record { offset, frame } = d {
+                found.push((offset, frame.header.record_type, frame.bytes == big.as_slice()));
+            }
+        };
+        for c in stream.chunks(chunk) {
+            dec.push(c, &mut sink);
+        }
+        dec.finish(&mut sink);
+        let after = 64_000 + big.len() as u64;
+        assert_eq!(found, vec![(64_000, 7999, true), (after, 1013, false)], "chunk {chunk}");
+        assert_eq!(dec.summary().skipped_bytes, 64_000, "chunk {chunk}");
+    }
+}
