@@ -3,8 +3,12 @@
 //! crafted worst case for checksum verification, back-to-back record
 //! headers each claiming a full-size record with a wrong checksum. The two
 //! throughputs side by side show what a stream built to cost the most
-//! costs against an honest one.
+//! costs against an honest one. Measured in the bench thread's CPU time
+//! (`cpu_time`), so that a busy machine changes the figures less.
 
+mod cpu_time;
+
+use cpu_time::ThreadCpu;
 use criterion::{Criterion, Throughput, black_box, criterion_group, criterion_main};
 use seafuse_drivers::s7k::*;
 use seafuse_drivers::summary::Summarise;
@@ -92,7 +96,7 @@ fn summarise(bytes: &[u8]) -> seafuse_drivers::DecodeSummary {
     s.finish()
 }
 
-fn decode(c: &mut Criterion) {
+fn decode(c: &mut Criterion<ThreadCpu>) {
     let mut g = c.benchmark_group("s7k_decode_64mib");
     g.sample_size(10)
         .warm_up_time(Duration::from_secs(1))
@@ -113,5 +117,9 @@ fn decode(c: &mut Criterion) {
     g.finish();
 }
 
-criterion_group!(benches, decode);
+criterion_group! {
+    name = benches;
+    config = Criterion::default().with_measurement(ThreadCpu);
+    targets = decode
+}
 criterion_main!(benches);
