@@ -58,21 +58,33 @@ impl ByteSums {
         if a >= b {
             return 0;
         }
-        let ka = (base + a as u64).div_ceil(BLOCK_U64);
-        let kb = (base + b as u64) / BLOCK_U64;
+        let end = base + d.len() as u64;
+        // Each end goes to its nearer checkpoint, before or after it, as
+        // long as that checkpoint's bytes are in `d`: the runs summed
+        // directly are then at most half a block each, not a whole one.
+        let ka = nearer(base + a as u64, base, end);
+        let kb = nearer(base + b as u64, base, end);
         if ka >= kb {
             return self.direct(d.get(a..b));
         }
         self.cover(d, base, ka, kb);
-        let (Some(sa), Some(sb)) = (self.at(ka), self.at(kb)) else {
+        let (Some(ca), Some(cb)) = (self.at(ka), self.at(kb)) else {
             return self.direct(d.get(a..b));
         };
-        // Checkpoints ka and kb lie within d: ka*BLOCK >= base + a and kb*BLOCK <= base + b.
+        // Both checkpoints lie within d (see `nearer`), `ia < ib`.
         let ia = (ka * BLOCK_U64 - base) as usize;
         let ib = (kb * BLOCK_U64 - base) as usize;
-        let head = self.direct(d.get(a..ia));
-        let tail = self.direct(d.get(ib..b));
-        head.wrapping_add(sb.wrapping_sub(sa)).wrapping_add(tail)
+        let total = cb.wrapping_sub(ca);
+        let total = if ia < a {
+            total.wrapping_sub(self.direct(d.get(ia..a)))
+        } else {
+            total.wrapping_add(self.direct(d.get(a..ia)))
+        };
+        if ib > b {
+            total.wrapping_sub(self.direct(d.get(b..ib)))
+        } else {
+            total.wrapping_add(self.direct(d.get(ib..b)))
+        }
     }
 
     fn at(&self, k: u64) -> Option<u32> {
@@ -124,6 +136,21 @@ impl ByteSums {
         let run = run.unwrap_or_default();
         self.work += run.len() as u64;
         sum_bytes(run)
+    }
+}
+
+/// The checkpoint nearest stream offset `at` among those whose stream
+/// offsets lie in `[start, end]` (the bytes held); the one after `at` when
+/// neither neighbour does (then the caller sums directly).
+fn nearer(at: u64, start: u64, end: u64) -> u64 {
+    let before = at / BLOCK_U64;
+    let after = at.div_ceil(BLOCK_U64);
+    let before_held = before * BLOCK_U64 >= start;
+    let after_held = after * BLOCK_U64 <= end;
+    match (before_held, after_held) {
+        (true, true) if at - before * BLOCK_U64 <= after * BLOCK_U64 - at => before,
+        (true, false) => before,
+        _ => after,
     }
 }
 
@@ -191,8 +218,9 @@ mod tests {
             let got = sums.sum(&d, 0, start..start + d.len() / 2);
             assert_eq!(got, naive(&d[start..start + d.len() / 2]));
         }
-        // Checkpoints once over the input, plus under 2 blocks per query.
+        // Checkpoints once over the input, plus at most half a block at
+        // each end of every query.
         let queries = (d.len() / 2 / 8) as u64;
-        assert!(sums.work() <= d.len() as u64 + queries * 2 * BLOCK as u64);
+        assert!(sums.work() <= d.len() as u64 + queries * BLOCK as u64);
     }
 }
