@@ -33,6 +33,7 @@ pub mod geo;
 pub mod live;
 pub mod mission;
 pub mod photogrammetry;
+pub mod photos;
 pub mod planned;
 pub mod record;
 pub mod samples;

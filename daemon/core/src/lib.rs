@@ -18,6 +18,7 @@
 pub mod change;
 pub mod clock;
 pub mod cloud;
+pub mod colour;
 pub mod coverage;
 pub mod filters;
 pub mod fusion;

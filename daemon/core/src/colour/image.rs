@@ -1,0 +1,113 @@
+//! Photographs: decoded (JPEG or PNG, by the `image` crate) one at a time
+//! into 8-bit RGB, and sampled between pixels. The colouring asks an
+//! [`ImageSource`] for each camera's photograph in turn and drops it before
+//! asking for the next, so memory holds one image whatever the dive's count.
+
+use super::camera::Camera;
+use std::io::Cursor;
+
+/// The largest photograph accepted: 100 megapixels (a 24-MP survey camera
+/// with room to spare); a header that claims more is refused before its
+/// pixels are allocated.
+pub const MAX_IMAGE_PIXELS: u64 = 100_000_000;
+
+/// Why a photograph could not be used, naming it.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{name}: {reason}")]
+pub struct ImageError {
+    pub name: String,
+    pub reason: String,
+}
+
+/// An 8-bit RGB image, rows top to bottom.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RgbImage {
+    pub width: u32,
+    pub height: u32,
+    /// `3 · width · height` bytes.
+    pub pixels: Vec<u8>,
+}
+
+impl RgbImage {
+    /// An image of `pixels`, which must hold `3 · width · height` bytes.
+    pub fn new(width: u32, height: u32, pixels: Vec<u8>) -> Option<Self> {
+        let want = 3 * u64::from(width) * u64::from(height);
+        (pixels.len() as u64 == want).then_some(RgbImage { width, height, pixels })
+    }
+
+    fn at(&self, x: u32, y: u32) -> [f64; 3] {
+        let i = 3 * (y as usize * self.width as usize + x as usize);
+        match self.pixels.get(i..i + 3) {
+            Some(p) => [f64::from(p[0]), f64::from(p[1]), f64::from(p[2])],
+            None => [0.0; 3],
+        }
+    }
+
+    /// The colour at pixel coordinates `(u, v)` (corner convention: pixel
+    /// (i, j) is centred on (i + 0.5, j + 0.5)), interpolated between the
+    /// four nearest pixels; `None` outside the image.
+    pub fn sample(&self, u: f64, v: f64) -> Option<[f64; 3]> {
+        let (w, h) = (f64::from(self.width), f64::from(self.height));
+        if !(u >= 0.0 && v >= 0.0 && u < w && v < h) || self.width == 0 || self.height == 0 {
+            return None;
+        }
+        let x = (u - 0.5).clamp(0.0, w - 1.0);
+        let y = (v - 0.5).clamp(0.0, h - 1.0);
+        let (x0, y0) = (x.floor() as u32, y.floor() as u32);
+        let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
+        let (fx, fy) = (x - f64::from(x0), y - f64::from(y0));
+        let (a, b, c, d) = (self.at(x0, y0), self.at(x1, y0), self.at(x0, y1), self.at(x1, y1));
+        Some([0, 1, 2].map(|k| {
+            (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy
+        }))
+    }
+}
+
+/// Hands out each camera's photograph, one at a time: a folder of the
+/// divers' files ashore, frames held in memory in tests, or (later) the
+/// vehicle's own camera.
+pub trait ImageSource {
+    /// The photograph of `camera`; `Ok(None)` when there is none to be had.
+    fn image(&mut self, camera: &Camera) -> Result<Option<RgbImage>, ImageError>;
+}
+
+/// Decodes a JPEG or PNG file's bytes (the format from its content) into
+/// RGB. `name` names it in errors.
+pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbImage, ImageError> {
+    let err = |reason: String| ImageError { name: name.to_string(), reason };
+    let reader = image::ImageReader::new(Cursor::new(bytes))
+        .with_guessed_format()
+        .map_err(|e| err(format!("cannot read: {e}")))?;
+    match reader.format() {
+        Some(image::ImageFormat::Jpeg | image::ImageFormat::Png) => {}
+        Some(other) => return Err(err(format!("{other:?} images are not read (JPEG or PNG)"))),
+        None => return Err(err("not a JPEG or PNG image".into())),
+    }
+    let mut limits = image::Limits::default();
+    let side = u32::try_from(MAX_IMAGE_PIXELS).unwrap_or(u32::MAX);
+    limits.max_image_width = Some(side);
+    limits.max_image_height = Some(side);
+    // Decoded bytes of the largest image, in 16-bit RGBA at worst.
+    limits.max_alloc = Some(MAX_IMAGE_PIXELS * 8);
+    let mut reader = reader;
+    reader.limits(limits);
+    let decoded = reader.decode().map_err(|e| err(format!("cannot decode: {e}")))?;
+    let pixels = u64::from(decoded.width()) * u64::from(decoded.height());
+    if pixels > MAX_IMAGE_PIXELS {
+        return Err(err(format!("{pixels} pixels is more than {MAX_IMAGE_PIXELS}")));
+    }
+    let rgb = decoded.into_rgb8();
+    let (width, height) = rgb.dimensions();
+    RgbImage::new(width, height, rgb.into_raw())
+        .ok_or_else(|| err("decoded to the wrong size".into()))
+}
+
+/// PNG bytes of an image (the photographs a simulation writes).
+pub fn encode_png(image: &RgbImage) -> Result<Vec<u8>, ImageError> {
+    use image::ImageEncoder;
+    let mut out = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut out)
+        .write_image(&image.pixels, image.width, image.height, image::ExtendedColorType::Rgb8)
+        .map_err(|e| ImageError { name: "png".into(), reason: e.to_string() })?;
+    Ok(out)
+}
