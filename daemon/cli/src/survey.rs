@@ -221,7 +221,7 @@ fn invert(m: &[[f64; 4]; 4]) -> anyhow::Result<[[f64; 4]; 4]> {
 
 /// UTM-sized coordinates: easting within the zone's false-easting band and
 /// a northing that is not near zero (local frames are centred near 0).
-fn looks_georeferenced(cloud: &PointCloud) -> bool {
+pub fn looks_georeferenced(cloud: &PointCloud) -> bool {
     let c = cloud.centre();
     (100_000.0..900_000.0).contains(&c[0]) && (10_000.0..10_000_000.0).contains(&c[1])
 }

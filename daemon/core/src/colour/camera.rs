@@ -111,21 +111,17 @@ impl Intrinsics {
     }
 
     /// The squared tangent of the widest ideal direction still taken: the
-    /// image corners' undistorted field, with a margin (the pinhole field
-    /// when the corners cannot be undistorted).
+    /// image corners' field through a pinhole, with room for a barrel lens
+    /// (1.5 times the tangent). Computed per projection, so kept to
+    /// arithmetic: undistorting the corners costs a Newton solve each.
     fn max_field2(&self) -> f64 {
         let (w, h) = (f64::from(self.width), f64::from(self.height));
-        let pinhole = |u: f64, v: f64| {
+        let tan2 = |u: f64, v: f64| {
             let x = (u - self.cx) / self.fx;
             let y = (v - self.cy) / self.fy;
             x * x + y * y
         };
-        let corners = [(0.0, 0.0), (w, 0.0), (0.0, h), (w, h)];
-        let widest = corners
-            .iter()
-            .map(|&(u, v)| self.ray(u, v).map_or(pinhole(u, v), |r| r[0] * r[0] + r[1] * r[1]))
-            .fold(0.0, f64::max);
-        widest * 1.44
+        tan2(0.0, 0.0).max(tan2(w, 0.0)).max(tan2(0.0, h)).max(tan2(w, h)) * 2.25
     }
 
     /// Checks that the numbers describe a camera; the reason otherwise.
