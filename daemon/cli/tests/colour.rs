@@ -131,3 +131,76 @@ fn bad_inputs_are_named() {
     let (status, _, stderr) = run("cameras.xml", "photos");
     assert!(!status.success() && stderr.contains("IMG_0003.png"), "{stderr}");
 }
+
+/// A picture of the coloured soundings from above and obliquely, for a
+/// person to look at: `SEAFUSE_COLOUR_PICTURE=out.png cargo test ... --
+/// --ignored picture`. Side by side: the texture at the soundings' true
+/// positions, and the colours `seafuse colour` gave them (black: none).
+#[test]
+#[ignore]
+fn picture() {
+    use seafuse_core::colour::{Camera, Pose, RgbImage};
+    use seafuse_sim::photos::{render_cloud, scene_lens};
+    let Ok(target) = std::env::var("SEAFUSE_COLOUR_PICTURE") else { return };
+    let tmp = tempfile::tempdir().unwrap();
+    let d = tmp.path();
+    let scene = write_scene(d);
+    let s = |p: &str| d.join(p).display().to_string();
+    let (status, _, stderr) = seafuse(&[
+        "colour",
+        "--cameras",
+        &s("cameras.xml"),
+        "--images",
+        &s("photos"),
+        "--model",
+        &s("model.ply"),
+        "--model-to-utm",
+        &s("model_to_utm.txt"),
+        "--soundings",
+        &s("soundings.ply"),
+        "--out",
+        &s("c.ply"),
+    ]);
+    assert!(status.success(), "{stderr}");
+    let out = cloud::read_cloud(&d.join("c.ply")).unwrap();
+    let truth: Vec<[u8; 3]> = scene
+        .soundings_true
+        .iter()
+        .map(|p| scene.texture(*p).map(|v| v.round().clamp(0.0, 255.0) as u8))
+        .collect();
+    let mut lens = scene_lens();
+    lens.width = 480;
+    lens.height = 360;
+    lens.fx = 330.0;
+    lens.fy = 330.0;
+    lens.cx = 240.0;
+    lens.cy = 180.0;
+    lens.distortion = Default::default();
+    let eye = [scene.centre[0] - 5.0, scene.centre[1] - 6.5, scene.seabed_z + 6.0];
+    let at = [scene.centre[0], scene.centre[1], scene.seabed_z + 0.5];
+    let z = {
+        let v = [at[0] - eye[0], at[1] - eye[1], at[2] - eye[2]];
+        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+        v.map(|x| x / n)
+    };
+    let x = {
+        let v = [z[1], -z[0], 0.0];
+        let n = (v[0] * v[0] + v[1] * v[1]).sqrt();
+        v.map(|c| c / n)
+    };
+    let y = [z[1] * x[2] - z[2] * x[1], z[2] * x[0] - z[0] * x[2], z[0] * x[1] - z[1] * x[0]];
+    let view = Camera {
+        label: "view".into(),
+        intrinsics: lens,
+        pose: Pose { rotation: [x, y, z], centre: eye },
+    };
+    let a = render_cloud(&view, &scene.soundings, &truth, 0.15).unwrap();
+    let b = render_cloud(&view, &out.positions, out.colours.as_ref().unwrap(), 0.15).unwrap();
+    let mut pixels = Vec::new();
+    for row in 0..360usize {
+        pixels.extend_from_slice(&a.pixels[row * 480 * 3..(row + 1) * 480 * 3]);
+        pixels.extend_from_slice(&b.pixels[row * 480 * 3..(row + 1) * 480 * 3]);
+    }
+    let both = RgbImage::new(960, 360, pixels).unwrap();
+    std::fs::write(target, encode_png(&both).unwrap()).unwrap();
+}
