@@ -11,13 +11,13 @@
 //! CloudCompare and PDAL show and filter on without reading Extra Bytes.
 
 use super::las_header;
-use super::{Attribute, CloudError, PointCloud, ScalarKind};
+use super::{Attribute, CloudError, CloudLayout, PointCloud, ScalarKind};
 use las::{
     Builder, Color, LazParallelism, ReaderOptions, Transform, Vector, Version, Vlr, point::Format,
 };
 use std::fs::File;
-use std::io::{BufReader, Read, Seek, SeekFrom};
-use std::path::Path;
+use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom};
+use std::path::{Path, PathBuf};
 
 const EXTRA_BYTES_USER: &str = "LASF_Spec";
 const EXTRA_BYTES_RECORD: u16 = 4;
@@ -180,12 +180,12 @@ fn kind_of(ty: u8) -> ScalarKind {
     }
 }
 
-fn extra_bytes_vlr(attributes: &[Attribute]) -> Vlr {
+fn extra_bytes_vlr(attributes: &[(String, ScalarKind)]) -> Vlr {
     let mut data = Vec::with_capacity(DESCRIPTOR * attributes.len());
-    for a in attributes {
+    for (name, kind) in attributes {
         let mut d = [0u8; DESCRIPTOR];
-        d[2] = las_type(a.kind);
-        let name = a.name.as_bytes();
+        d[2] = las_type(*kind);
+        let name = name.as_bytes();
         let n = name.len().min(31);
         d[4..4 + n].copy_from_slice(&name[..n]);
         data.extend_from_slice(&d);
@@ -200,70 +200,120 @@ fn extra_bytes_vlr(attributes: &[Attribute]) -> Vlr {
 
 /// Writes LAS (or LAZ when the extension is `.laz`) with millimetre scale.
 pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Result<(), CloudError> {
-    cloud.check_shape()?;
-    if crs_epsg.is_some_and(|e| e > u16::MAX as u32) {
-        return Err(las_err(path, "EPSG code does not fit a GeoTIFF key"));
-    }
-    let mut builder = Builder::from(Version::new(1, 2));
-    let mut format = Format::new(3).map_err(|e| las_err(path, e))?;
-    let extra_size: usize = cloud.attributes.iter().map(|a| a.kind.size()).sum();
-    format.extra_bytes =
-        u16::try_from(extra_size).map_err(|_| las_err(path, "too many attributes"))?;
-    builder.point_format = format;
-    builder.system_identifier = "seafuse".to_string();
-    builder.generating_software = "seafuse".to_string();
-    let centre = cloud.centre();
-    builder.transforms = Vector {
-        x: Transform { scale: 0.001, offset: centre[0] },
-        y: Transform { scale: 0.001, offset: centre[1] },
-        z: Transform { scale: 0.001, offset: centre[2] },
-    };
-    if let Some(epsg) = crs_epsg {
-        builder.vlrs.push(geokeys(epsg));
-    }
-    if !cloud.attributes.is_empty() {
-        builder.vlrs.push(extra_bytes_vlr(&cloud.attributes));
-    }
-    let header = builder.into_header().map_err(|e| las_err(path, e))?;
-    let source = cloud.attribute("source");
-    let mut writer = las::Writer::from_path(path, header).map_err(|e| las_err(path, e))?;
-    // Points go to the writer in batches of whole LAZ chunks (50 000
-    // points each), which the compressor spreads over the cores; the bytes
-    // written do not depend on how many there are.
-    const BATCH: usize = 8 * 50_000;
-    let mut batch = Vec::with_capacity(BATCH.min(cloud.len()));
-    for (i, p) in cloud.positions.iter().enumerate() {
-        let color = cloud.colours.as_ref().and_then(|c| c.get(i)).map(|c| Color {
-            red: c[0] as u16 * 257,
-            green: c[1] as u16 * 257,
-            blue: c[2] as u16 * 257,
-        });
-        let mut extra_bytes = Vec::with_capacity(extra_size);
-        for a in &cloud.attributes {
-            super::ply_write::put_scalar(
-                &mut extra_bytes,
-                a.values.get(i).copied().unwrap_or(f64::NAN),
-                a.kind,
-            );
+    super::write_cloud(path, cloud, crs_epsg)
+}
+
+/// Points go to the writer in batches of whole LAZ chunks (50 000 points
+/// each), which the compressor spreads over the cores; the bytes written do
+/// not depend on how many there are.
+const BATCH: usize = 8 * 50_000;
+
+/// A LAS/LAZ file being written through the `las` crate's writer, which
+/// compresses LAZ chunk by chunk and puts the counts and bounds in the
+/// header when it closes.
+pub(super) struct LasStream {
+    path: PathBuf,
+    writer: las::Writer<BufWriter<File>>,
+    batch: Vec<las::Point>,
+    extra_size: usize,
+    /// Index of the first point of `batch` in the file.
+    first: u64,
+}
+
+impl LasStream {
+    pub(super) fn create(path: &Path, layout: &CloudLayout) -> Result<Self, CloudError> {
+        if layout.crs_epsg.is_some_and(|e| e > u16::MAX as u32) {
+            return Err(las_err(path, "EPSG code does not fit a GeoTIFF key"));
         }
-        batch.push(las::Point {
-            x: p[0],
-            y: p[1],
-            z: p[2],
-            gps_time: Some(0.0),
-            color: Some(color.unwrap_or(Color { red: 0, green: 0, blue: 0 })),
-            extra_bytes,
-            point_source_id: source
-                .and_then(|a| a.values.get(i))
-                .map_or(0, |v| v.clamp(0.0, f64::from(u16::MAX)) as u16),
-            ..Default::default()
-        });
-        if batch.len() == BATCH || i + 1 == cloud.len() {
-            writer
-                .write_points(&batch)
-                .map_err(|e| las_err(path, format!("points {}..={i}: {e}", i + 1 - batch.len())))?;
-            batch.clear();
+        let mut builder = Builder::from(Version::new(1, 2));
+        let mut format = Format::new(3).map_err(|e| las_err(path, e))?;
+        let extra_size: usize = layout.attributes.iter().map(|(_, k)| k.size()).sum();
+        format.extra_bytes =
+            u16::try_from(extra_size).map_err(|_| las_err(path, "too many attributes"))?;
+        builder.point_format = format;
+        builder.system_identifier = "seafuse".to_string();
+        builder.generating_software = "seafuse".to_string();
+        let centre = layout.centre;
+        builder.transforms = Vector {
+            x: Transform { scale: 0.001, offset: centre[0] },
+            y: Transform { scale: 0.001, offset: centre[1] },
+            z: Transform { scale: 0.001, offset: centre[2] },
+        };
+        if let Some(epsg) = layout.crs_epsg {
+            builder.vlrs.push(geokeys(epsg));
         }
+        if !layout.attributes.is_empty() {
+            builder.vlrs.push(extra_bytes_vlr(&layout.attributes));
+        }
+        let header = builder.into_header().map_err(|e| las_err(path, e))?;
+        let writer = las::Writer::from_path(path, header).map_err(|e| las_err(path, e))?;
+        let batch = Vec::with_capacity(BATCH.min(usize::try_from(layout.points).unwrap_or(BATCH)));
+        Ok(LasStream { path: path.to_path_buf(), writer, batch, extra_size, first: 0 })
     }
-    writer.close().map_err(|e| las_err(path, e))
+
+    pub(super) fn write(&mut self, cloud: &PointCloud) -> Result<(), CloudError> {
+        let source = cloud.attribute("source");
+        for i in 0..cloud.len() {
+            self.batch.push(las_point(cloud, i, source, self.extra_size));
+            if self.batch.len() == BATCH {
+                self.flush()?;
+            }
+        }
+        Ok(())
+    }
+
+    fn flush(&mut self) -> Result<(), CloudError> {
+        if self.batch.is_empty() {
+            return Ok(());
+        }
+        let (first, n) = (self.first, self.batch.len() as u64);
+        self.writer
+            .write_points(&self.batch)
+            .map_err(|e| las_err(&self.path, format!("points {first}..={}: {e}", first + n - 1)))?;
+        self.first += n;
+        self.batch.clear();
+        Ok(())
+    }
+
+    pub(super) fn finish(mut self) -> Result<(), CloudError> {
+        self.flush()?;
+        self.writer.close().map_err(|e| las_err(&self.path, e))
+    }
+}
+
+/// Point `i` of `cloud` as a LAS point record: the one place a point's
+/// fields are chosen (colour to 16 bits, attributes as Extra Bytes in their
+/// kinds, `source` as the Point Source ID).
+fn las_point(
+    cloud: &PointCloud,
+    i: usize,
+    source: Option<&Attribute>,
+    extra_size: usize,
+) -> las::Point {
+    let p = cloud.positions.get(i).copied().unwrap_or([f64::NAN; 3]);
+    let color = cloud.colours.as_ref().and_then(|c| c.get(i)).map(|c| Color {
+        red: c[0] as u16 * 257,
+        green: c[1] as u16 * 257,
+        blue: c[2] as u16 * 257,
+    });
+    let mut extra_bytes = Vec::with_capacity(extra_size);
+    for a in &cloud.attributes {
+        super::ply_write::put_scalar(
+            &mut extra_bytes,
+            a.values.get(i).copied().unwrap_or(f64::NAN),
+            a.kind,
+        );
+    }
+    las::Point {
+        x: p[0],
+        y: p[1],
+        z: p[2],
+        gps_time: Some(0.0),
+        color: Some(color.unwrap_or(Color { red: 0, green: 0, blue: 0 })),
+        extra_bytes,
+        point_source_id: source
+            .and_then(|a| a.values.get(i))
+            .map_or(0, |v| v.clamp(0.0, f64::from(u16::MAX)) as u16),
+        ..Default::default()
+    }
 }

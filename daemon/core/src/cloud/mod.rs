@@ -10,6 +10,7 @@ mod las;
 mod las_header;
 mod ply;
 mod ply_write;
+mod sink;
 mod xyz;
 
 use std::path::{Path, PathBuf};
@@ -24,6 +25,7 @@ pub const MAX_CLOUD_POINTS: u64 = 1 << 31;
 pub use self::las::{las_point_count, read_las, read_las_from, write_las};
 pub use self::ply::{ply_point_count, read_ply, read_ply_bytes};
 pub use self::ply_write::write_ply;
+pub use self::sink::{Bounds, CloudLayout, CloudWriter};
 pub use self::xyz::{read_xyz, read_xyz_str, write_xyz};
 
 /// How a named per-point attribute is stored in files that keep types (PLY).
@@ -111,17 +113,9 @@ impl PointCloud {
     /// The midpoint of the bounding box, rounded to whole metres so that
     /// written local coordinates stay readable. `[0,0,0]` when empty.
     pub fn centre(&self) -> [f64; 3] {
-        let Some(first) = self.positions.first() else {
-            return [0.0; 3];
-        };
-        let (mut lo, mut hi) = (*first, *first);
-        for p in &self.positions {
-            for k in 0..3 {
-                lo[k] = lo[k].min(p[k]);
-                hi[k] = hi[k].max(p[k]);
-            }
-        }
-        [0, 1, 2].map(|k| ((lo[k] + hi[k]) * 0.5).round())
+        let mut b = Bounds::default();
+        self.positions.iter().for_each(|p| b.add(*p));
+        b.centre()
     }
 
     /// Positions relative to `origin`, as `f32` for numeric work.
@@ -243,15 +237,15 @@ pub fn cloud_point_count(path: &Path) -> Result<u64, CloudError> {
 }
 
 /// Writes any supported file, chosen by extension. `crs_epsg` is recorded
-/// where the format can hold it (LAS/LAZ GeoKeys, a PLY comment).
+/// where the format can hold it (LAS/LAZ GeoKeys, a PLY comment). The same
+/// bytes as a [`CloudWriter`] given the cloud in any number of batches.
 pub fn write_cloud(
     path: &Path,
     cloud: &PointCloud,
     crs_epsg: Option<u32>,
 ) -> Result<(), CloudError> {
-    match CloudFormat::from_path(path)? {
-        CloudFormat::Ply => write_ply(path, cloud, crs_epsg),
-        CloudFormat::Xyz => write_xyz(path, cloud, crs_epsg),
-        CloudFormat::Las | CloudFormat::Laz => write_las(path, cloud, crs_epsg),
-    }
+    cloud.check_shape()?;
+    let mut writer = CloudWriter::create(path, &CloudLayout::of(cloud, crs_epsg))?;
+    writer.write(cloud)?;
+    writer.finish()
 }

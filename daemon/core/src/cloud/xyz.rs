@@ -3,9 +3,9 @@
 //! leading header line of column names are skipped. Colours are 0..255
 //! integers, or 0..1 fractions when written with a decimal point.
 
-use super::{CloudError, Location, PointCloud};
+use super::{CloudError, CloudLayout, Location, PointCloud};
 use std::io::Write;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 pub fn read_xyz(path: &Path) -> Result<PointCloud, CloudError> {
     let bytes = std::fs::read(path).map_err(|e| CloudError::io(path, e))?;
@@ -113,21 +113,40 @@ pub fn read_xyz_str(path: &Path, text: &str) -> Result<PointCloud, CloudError> {
 /// Writes `x y z [r g b]` with millimetre-and-better precision (UTM-safe).
 /// A CRS, when given, goes in a leading `#` comment.
 pub fn write_xyz(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Result<(), CloudError> {
-    cloud.check_shape()?;
-    let f = std::fs::File::create(path).map_err(|e| CloudError::io(path, e))?;
-    let mut w = std::io::BufWriter::new(f);
-    let io = |e| CloudError::io(path, e);
-    if let Some(epsg) = crs_epsg {
-        writeln!(w, "# crs EPSG:{epsg}").map_err(io)?;
-    }
-    for (i, p) in cloud.positions.iter().enumerate() {
-        match cloud.colours.as_ref().and_then(|c| c.get(i)) {
-            Some(c) => {
-                writeln!(w, "{:.4} {:.4} {:.4} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2])
-            }
-            None => writeln!(w, "{:.4} {:.4} {:.4}", p[0], p[1], p[2]),
+    super::write_cloud(path, cloud, crs_epsg)
+}
+
+/// An XYZ file being written, batch by batch.
+pub(super) struct XyzStream {
+    path: PathBuf,
+    w: std::io::BufWriter<std::fs::File>,
+}
+
+impl XyzStream {
+    pub(super) fn create(path: &Path, layout: &CloudLayout) -> Result<Self, CloudError> {
+        let f = std::fs::File::create(path).map_err(|e| CloudError::io(path, e))?;
+        let mut w = std::io::BufWriter::with_capacity(1 << 20, f);
+        if let Some(epsg) = layout.crs_epsg {
+            writeln!(w, "# crs EPSG:{epsg}").map_err(|e| CloudError::io(path, e))?;
         }
-        .map_err(io)?;
+        Ok(XyzStream { path: path.to_path_buf(), w })
     }
-    w.flush().map_err(io)
+
+    pub(super) fn write(&mut self, cloud: &PointCloud) -> Result<(), CloudError> {
+        let w = &mut self.w;
+        for (i, p) in cloud.positions.iter().enumerate() {
+            match cloud.colours.as_ref().and_then(|c| c.get(i)) {
+                Some(c) => {
+                    writeln!(w, "{:.4} {:.4} {:.4} {} {} {}", p[0], p[1], p[2], c[0], c[1], c[2])
+                }
+                None => writeln!(w, "{:.4} {:.4} {:.4}", p[0], p[1], p[2]),
+            }
+            .map_err(|e| CloudError::io(&self.path, e))?;
+        }
+        Ok(())
+    }
+
+    pub(super) fn finish(mut self) -> Result<(), CloudError> {
+        self.w.flush().map_err(|e| CloudError::io(&self.path, e))
+    }
 }
