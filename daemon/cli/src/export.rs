@@ -13,9 +13,12 @@
 //! from the model for soundings within 0.1 m of it. XYZ keeps positions and
 //! colours only. Frames and the model's placement: see `survey.rs`.
 
+use crate::pass;
 use crate::survey::{self, ModelArgs, SoundingsKind};
 use anyhow::Context;
-use seafuse_core::cloud::{self, CloudFormat, PointCloud};
+use seafuse_core::cloud::{Bounds, CloudFormat, CloudLayout, CloudWriter, PointCloud};
+use seafuse_core::onboard::timeline::CorrectionTrack;
+use seafuse_core::registration::transform_point;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -52,72 +55,197 @@ pub struct Args {
     pub json: bool,
 }
 
+/// How many model points go to the files at once.
+const MODEL_BATCH: usize = 1 << 16;
+
+/// Accepted soundings kept to place a local model by registration: all of
+/// them up to this many (every sounding of the demo), a thinned sample of
+/// a longer survey's.
+pub const REGISTRATION_SAMPLE: usize = 1 << 22;
+
+/// The output files, fed batch by batch, with the time spent writing each.
+struct Outputs {
+    writers: Vec<(CloudWriter, f64)>,
+}
+
+impl Outputs {
+    fn add(&mut self, batch: &PointCloud) -> anyhow::Result<()> {
+        for (w, seconds) in &mut self.writers {
+            let started = std::time::Instant::now();
+            w.write(batch).with_context(|| format!("cannot write {}", w.path().display()))?;
+            *seconds += started.elapsed().as_secs_f64();
+        }
+        Ok(())
+    }
+
+    fn finish(self) -> anyhow::Result<Vec<f64>> {
+        self.writers
+            .into_iter()
+            .map(|(w, seconds)| {
+                let started = std::time::Instant::now();
+                let path = w.path().to_path_buf();
+                w.finish().with_context(|| format!("cannot write {}", path.display()))?;
+                Ok(seconds + started.elapsed().as_secs_f64())
+            })
+            .collect()
+    }
+}
+
+/// What the first swath pass learns: how many soundings the files get and
+/// where they lie (the LAS offsets), and the sample that places a local
+/// model.
+struct Scan {
+    soundings: u64,
+    bounds: Bounds,
+    accepted: Option<pass::Thinned>,
+}
+
+fn scan(
+    logs: &[PathBuf],
+    track: &CorrectionTrack,
+    args: &Args,
+    sample: bool,
+) -> anyhow::Result<(Scan, Option<i8>)> {
+    let mut s = Scan {
+        soundings: 0,
+        bounds: Bounds::default(),
+        accepted: sample.then(|| pass::Thinned::new(REGISTRATION_SAMPLE)),
+    };
+    let zone = pass::for_each_batch(logs, |batch| {
+        for w in batch {
+            let correction = match args.soundings {
+                SoundingsKind::Corrected => track.smoothed_at(w.time_utc_ns),
+                SoundingsKind::Raw => None,
+            };
+            for x in &w.soundings {
+                let raw = [x.easting, x.northing, -x.depth];
+                if let Some(a) = &mut s.accepted
+                    && x.flags.accepted()
+                {
+                    a.add(raw);
+                }
+                if args.accepted_only && !x.flags.accepted() {
+                    continue;
+                }
+                s.soundings += 1;
+                s.bounds.add(correction.map_or(raw, |t| transform_point(&t, raw)));
+            }
+        }
+        Ok(())
+    })?;
+    Ok((s, zone))
+}
+
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let started = std::time::Instant::now();
     for out in &args.out {
         CloudFormat::from_path(out)?;
     }
-    let survey = survey::read_survey(&survey::log_files(&args.log)?)?;
+    let logs = survey::log_files(&args.log)?;
+    let corrections = pass::read_corrections(&logs)?;
+    let track = &corrections.track;
     let mut notes = Vec::new();
-    let model = survey::load_model(&args.model, &survey)?;
-    if model.is_none() && args.source != Source::Multibeam {
+    let model_file = survey::read_model(&args.model)?;
+    if model_file.is_none() && args.source != Source::Multibeam {
         anyhow::bail!(
             "no photogrammetry model: give --model (or a --config with registration.model), or --source multibeam"
         );
     }
+    let sample = model_file.as_ref().is_some_and(survey::ModelFile::needs_registration);
+    let (scan, zone) = scan(&logs, track, &args, sample)?;
+    let model = match model_file {
+        Some(f) => {
+            let accepted = match &scan.accepted {
+                Some(a) => {
+                    if !a.is_whole() {
+                        notes.push(format!(
+                            "the model was placed by registering {} of the {} accepted soundings (every {}th)",
+                            a.points.len(),
+                            a.seen(),
+                            a.seen() / a.points.len().max(1) as u64
+                        ));
+                    }
+                    PointCloud::from_positions(a.points.clone())
+                }
+                None => PointCloud::default(),
+            };
+            Some(survey::place_model(f, &accepted)?)
+        }
+        None => None,
+    };
     let fusion = model.as_ref().map(survey::fusion_model).transpose()?;
     if let Some(m) = &model {
-        notes.push(format!("model {}: {}", m.path.display(), m.placement));
+        notes.insert(0, format!("model {}: {}", m.path.display(), m.placement));
     }
-    if args.soundings == SoundingsKind::Corrected && survey.track.is_empty() {
+    if args.soundings == SoundingsKind::Corrected && track.is_empty() {
         notes.push(format!(
             "the log has no accepted {} message: soundings are uncorrected (as navigated)",
             survey::CORRECTION_TOPIC
         ));
     }
     let pair = model.as_ref().zip(fusion.as_ref());
-    let soundings = survey::fused_soundings(&survey, pair, args.soundings, args.accepted_only);
-    let corrected = soundings
-        .attribute("corrected")
-        .map_or(0, |a| a.values.iter().filter(|v| **v > 0.0).count());
-    let matched = soundings
-        .attribute("distance")
-        .map_or(0, |a| a.values.iter().filter(|v| v.is_finite()).count());
-    let n_mbes = if args.source == Source::Photogrammetry { 0 } else { soundings.len() };
-    let cloud = match (args.source, &model) {
-        (Source::Multibeam, _) => soundings,
-        (Source::Photogrammetry, Some(m)) => survey::model_points(m, &soundings),
-        (Source::All, Some(m)) => {
-            let pg = survey::model_points(m, &soundings);
-            survey::concat(soundings, pg)
-        }
-        (_, None) => PointCloud::default(),
+    let epsg = zone.and_then(seafuse_core::sounding::utm_epsg);
+    // The layout of the cloud as one file: soundings, then the model.
+    let like = survey::fuse_swaths(&[], track, pair, args.soundings, args.accepted_only);
+    let with_mbes = args.source != Source::Photogrammetry;
+    let pg = match (args.source, &model) {
+        (Source::Photogrammetry | Source::All, Some(m)) => Some(m),
+        _ => None,
     };
-    let epsg = survey.epsg();
-    let prepare_seconds = started.elapsed().as_secs_f64();
+    let mut bounds = if with_mbes { scan.bounds } else { Bounds::default() };
+    let n_mbes = if with_mbes { scan.soundings } else { 0 };
+    let n_pg = pg.map_or(0, |m| m.cloud.len() as u64);
+    if let Some(m) = pg {
+        for p in &m.cloud.positions {
+            bounds.add(transform_point(&m.to_utm, *p));
+        }
+    }
+    let mut layout = CloudLayout::of(&like, epsg);
+    (layout.points, layout.centre) = (n_mbes + n_pg, bounds.centre());
+    let mut outputs = Outputs { writers: Vec::with_capacity(args.out.len()) };
+    for out in &args.out {
+        let w = CloudWriter::create(out, &layout)
+            .with_context(|| format!("cannot write {}", out.display()))?;
+        outputs.writers.push((w, 0.0));
+    }
+    let (mut corrected, mut matched) = (0usize, 0usize);
+    pass::for_each_batch(&logs, |batch| {
+        let soundings = survey::fuse_swaths(batch, track, pair, args.soundings, args.accepted_only);
+        corrected += soundings
+            .attribute("corrected")
+            .map_or(0, |a| a.values.iter().filter(|v| **v > 0.0).count());
+        matched += soundings
+            .attribute("distance")
+            .map_or(0, |a| a.values.iter().filter(|v| v.is_finite()).count());
+        if with_mbes {
+            outputs.add(&soundings)?;
+        }
+        Ok(())
+    })?;
+    if let Some(m) = pg {
+        for start in (0..m.cloud.len()).step_by(MODEL_BATCH) {
+            outputs.add(&survey::model_points_in(m, &like, start..start + MODEL_BATCH))?;
+        }
+    }
     if epsg.is_none() {
         notes.push("the log has no swaths: no UTM zone to record".to_string());
     }
-    let mut seconds = Vec::with_capacity(args.out.len());
-    for out in &args.out {
-        let started = std::time::Instant::now();
-        cloud::write_cloud(out, &cloud, epsg)
-            .with_context(|| format!("cannot write {}", out.display()))?;
-        seconds.push(started.elapsed().as_secs_f64());
-    }
-    let n_pg = cloud.len() - n_mbes;
+    let seconds = outputs.finish()?;
+    let write_total: f64 = seconds.iter().sum();
+    let prepare_seconds = started.elapsed().as_secs_f64() - write_total;
+    let points = n_mbes + n_pg;
     let outs: Vec<String> = args.out.iter().map(|p| p.display().to_string()).collect();
     let summary = serde_json::json!({
         "out": outs,
         "write_seconds": seconds,
         "prepare_seconds": prepare_seconds,
         "epsg": epsg,
-        "points": cloud.len(),
+        "points": points,
         "multibeam": n_mbes,
         "photogrammetry": n_pg,
         "corrected": corrected,
         "matched": matched,
-        "corrections_accepted": survey.track.len(),
+        "corrections_accepted": track.len(),
         "notes": notes,
     });
     if args.json {
@@ -125,7 +253,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     } else {
         println!(
             "seafuse export: {} points to {} ({} multibeam, {} of them corrected and {} matched to the model; {} photogrammetry), EPSG:{}",
-            cloud.len(),
+            points,
             outs.join(", "),
             n_mbes,
             corrected,

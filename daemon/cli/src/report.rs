@@ -13,12 +13,16 @@
 //! says which).
 
 use crate::figures::{self, Chart, MapFigure, Raster};
+use crate::report_tally::{Extent, HISTOGRAM, MeanGrid, Tally, extent_of};
+use crate::spill::Spill;
 use crate::survey::{self, ModelArgs, SoundingsKind};
+use crate::{export, pass};
 use anyhow::Context;
 use seafuse_core::change::{ChangeGrid, ChangeParams, ChangeSummary};
+use seafuse_core::cloud::PointCloud;
 use seafuse_core::coverage::{CoverageGrid, CoverageParams, CoverageSummary};
+use seafuse_core::onboard::timeline::CorrectionTrack;
 use seafuse_core::registration::transform_point;
-use seafuse_core::sounding::{Flags, soundings_cloud};
 use serde::Serialize;
 use std::fmt::Write as _;
 use std::path::PathBuf;
@@ -43,18 +47,7 @@ pub struct Args {
     pub min_soundings: u32,
 }
 
-/// The filters' flag bits, in the order the report lists them.
-pub const FLAG_NAMES: [(&str, Flags); 9] = [
-    ("no_detection", Flags::NO_DETECTION),
-    ("quality", Flags::QUALITY),
-    ("box", Flags::BOX),
-    ("nadir", Flags::NADIR),
-    ("outer", Flags::OUTER),
-    ("height", Flags::HEIGHT),
-    ("slope", Flags::SLOPE),
-    ("spike", Flags::SPIKE),
-    ("density", Flags::DENSITY),
-];
+pub use crate::report_tally::FLAG_NAMES;
 
 #[derive(Debug, Serialize)]
 pub struct RegistrationNumbers {
@@ -105,53 +98,82 @@ pub struct ReportNumbers {
     pub onboard: Option<seafuse_core::modem::ModemStatus>,
 }
 
-fn stats(v: &mut [f64]) -> (f64, f64, f64) {
-    if v.is_empty() {
-        return (f64::NAN, f64::NAN, f64::NAN);
-    }
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let var = v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
-    v.sort_by(f64::total_cmp);
-    (mean, var.sqrt(), v.get(v.len() / 2).copied().unwrap_or(f64::NAN))
+/// What the first swath pass learns: the survey's size, where its
+/// accepted soundings lie (the depth map's extent), the chart's time origin
+/// and centre, and the sample that registration takes.
+struct Scan {
+    pings: usize,
+    t0: Option<i64>,
+    centre: [f64; 3],
+    accepted_extent: [f64; 4],
+    accepted: pass::Thinned,
+}
+
+fn scan(logs: &[PathBuf], track: &CorrectionTrack) -> anyhow::Result<(Scan, Option<i8>)> {
+    let (mut pings, mut t0, mut sum, mut every50) = (0usize, None, [0.0; 3], 0.0);
+    let mut extent = Extent::default();
+    let mut accepted = pass::Thinned::new(export::REGISTRATION_SAMPLE);
+    let zone = pass::for_each_batch(logs, |batch| {
+        for w in batch {
+            t0.get_or_insert(w.time_utc_ns);
+            // Every 50th ping's position: the chart's centre.
+            if pings.is_multiple_of(50) {
+                let p = &w.pose;
+                sum = [sum[0] + p.easting, sum[1] + p.northing, sum[2] - p.depth];
+                every50 += 1.0;
+            }
+            pings += 1;
+            let correction = track.smoothed_at(w.time_utc_ns);
+            for x in w.soundings.iter().filter(|x| x.flags.accepted()) {
+                let raw = [x.easting, x.northing, -x.depth];
+                accepted.add(raw);
+                let p = correction.map_or(raw, |t| transform_point(&t, raw));
+                extent.add([p[0], p[1]]);
+            }
+        }
+        Ok(())
+    })?;
+    let centre = sum.map(|v| v / f64::max(every50, 1.0));
+    let accepted_extent = extent.rounded();
+    Ok((Scan { pings, t0, centre, accepted_extent, accepted }, zone))
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let logs = survey::log_files(&args.log)?;
-    let survey = survey::read_survey(&logs)?;
-    let model = survey::load_model(&args.model, &survey)?
+    let corrections = pass::read_corrections(&logs)?;
+    let track = &corrections.track;
+    let file = survey::read_model(&args.model)?
         .context("no photogrammetry model: give --model (or a --config with registration.model)")?;
+    let (scan, zone) = scan(&logs, track)?;
+    let accepted_cloud = PointCloud::from_positions(scan.accepted.points.clone());
+    let model = survey::place_model(file, &accepted_cloud)?;
     let fusion = survey::fusion_model(&model)?;
     let mut notes = vec![format!("Model {}: {}.", model.path.display(), model.placement)];
-    if survey.track.is_empty() {
+    if track.is_empty() {
         notes.push(format!(
             "The log has no accepted {} message: the soundings are shown as navigated (uncorrected), so navigation drift shows in the distances and the change map as well as real change.",
             survey::CORRECTION_TOPIC
         ));
     }
-    let fused =
-        survey::fused_soundings(&survey, Some((&model, &fusion)), SoundingsKind::Corrected, false);
-    let attr = |name: &str| fused.attribute(name).map(|a| a.values.as_slice()).unwrap_or(&[]);
-    let (flags, distance, sigma, tpu, corrected) = (
-        attr("flags"),
-        attr("distance"),
-        attr("model_sigma"),
-        attr("uncertainty"),
-        attr("corrected"),
-    );
-    let n = fused.len();
-    let accepted_idx: Vec<usize> = (0..n).filter(|&i| flags.get(i) == Some(&0.0)).collect();
+    if !scan.accepted.is_whole() {
+        notes.push(format!(
+            "Registration took {} of the {} accepted soundings (evenly thinned in log order), not all of them.",
+            scan.accepted.points.len(),
+            scan.accepted.seen()
+        ));
+    }
 
     // Registration: the same call `seafuse register` makes, on the same cloud an export gives.
-    let accepted_cloud = soundings_cloud(&survey.swaths, true);
     let registration = match &model.registration {
         Some(r) => Ok(r.clone()),
         None => {
             survey::register_clouds(&model.cloud, &accepted_cloud).map_err(|e| format!("{e:#}"))
         }
     };
+    drop(accepted_cloud);
+    drop(scan.accepted);
     let registration = registration.map(|r| RegistrationNumbers {
         fitness: r.metrics.fitness,
         inlier_rmse: r.metrics.inlier_rmse,
@@ -165,80 +187,83 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         transform: r.transform,
     });
 
-    // Coverage and change in the model frame.
-    let to_model = |i: usize| fused.positions.get(i).map(|p| transform_point(&model.from_utm, *p));
+    // Coverage and change in the model frame, the pictures' grids, the
+    // distances: one pass over the fused soundings.
     let model_xy: Vec<[f64; 2]> = model.cloud.positions.iter().map(|p| [p[0], p[1]]).collect();
     let cov_params =
         CoverageParams { cell_m: args.coverage_cell, min_soundings: args.min_soundings };
-    let mut coverage = CoverageGrid::from_model(&model_xy, cov_params)?;
-    let mut change = ChangeGrid::new(ChangeParams::default())?;
-    let mut signed = Vec::new();
-    let mut coloured = 0;
-    for &i in &accepted_idx {
-        let Some(q) = to_model(i) else { continue };
-        coverage.add(q[0], q[1]);
-        let d = distance.get(i).copied().unwrap_or(f64::NAN);
-        if d.is_finite() {
-            signed.push(d);
-            change.add(
-                q[0],
-                q[1],
-                d,
-                tpu.get(i).copied().unwrap_or(0.0),
-                sigma.get(i).copied().unwrap_or(0.0),
-            );
-            if fused.colours.as_ref().and_then(|c| c.get(i)).is_some_and(|c| *c != [0, 0, 0]) {
-                coloured += 1;
-            }
-        }
-    }
-    let mut sorted = signed.clone();
-    let (signed_mean, signed_std, signed_median) = stats(&mut sorted);
+    let model_extent = extent_of(model.cloud.positions.iter().map(|p| {
+        let q = transform_point(&model.to_utm, *p);
+        [q[0], q[1]]
+    }));
+    let mut tally = Tally {
+        soundings: 0,
+        accepted: 0,
+        corrected: 0,
+        flagged: [0; 9],
+        coloured: 0,
+        coverage: CoverageGrid::from_model(&model_xy, cov_params)?,
+        change: ChangeGrid::new(ChangeParams::default())?,
+        signed: Spill::create(&args.out.join("report.distances.tmp"))?,
+        bins: vec![0; HISTOGRAM.2],
+        outside: 0,
+        depth: MeanGrid::new(scan.accepted_extent),
+        distance: MeanGrid::new(model_extent),
+        from_utm: model.from_utm,
+    };
+    drop(model_xy);
+    let pair = Some((&model, &fusion));
+    pass::for_each_batch(&logs, |batch| {
+        let fused = survey::fuse_swaths(batch, track, pair, SoundingsKind::Corrected, false);
+        tally.add(&fused)
+    })?;
+    let n = tally.soundings;
+    let matched = tally.signed.len() as usize;
+    let (signed_mean, signed_std, signed_median) = tally.signed.stats()?;
     let flagged_fraction = FLAG_NAMES
         .iter()
-        .map(|(name, f)| {
-            let k = flags.iter().filter(|v| Flags(**v as u16).contains(*f)).count();
-            (name.to_string(), if n == 0 { 0.0 } else { k as f64 / n as f64 })
-        })
+        .zip(tally.flagged)
+        .map(|((name, _), k)| (name.to_string(), if n == 0 { 0.0 } else { k as f64 / n as f64 }))
         .collect();
+    let accepted = tally.accepted;
     let numbers = ReportNumbers {
         log: logs.iter().map(|l| l.display().to_string()).collect::<Vec<_>>().join(" "),
         model: model.path.display().to_string(),
         placement: model.placement.clone(),
-        epsg: survey.epsg(),
+        epsg: zone.and_then(seafuse_core::sounding::utm_epsg),
         notes,
-        pings: survey.swaths.len(),
+        pings: scan.pings,
         soundings: n,
-        accepted: accepted_idx.len(),
-        accepted_fraction: if n == 0 { 0.0 } else { accepted_idx.len() as f64 / n as f64 },
+        accepted,
+        accepted_fraction: if n == 0 { 0.0 } else { accepted as f64 / n as f64 },
         flagged_fraction,
-        corrections: survey.corrections.len(),
-        corrections_accepted: survey.track.len(),
-        corrected_soundings: corrected.iter().filter(|v| **v > 0.0).count(),
+        corrections: corrections.corrections.len(),
+        corrections_accepted: track.len(),
+        corrected_soundings: tally.corrected,
         registration,
         fusion: FusionNumbers {
-            matched: signed.len(),
+            matched,
             signed_mean,
             signed_std,
             signed_median,
-            coloured,
+            coloured: tally.coloured,
         },
-        coverage: coverage.summary(),
-        change: change.summary(),
-        onboard: survey.last_modem,
+        coverage: tally.coverage.summary(),
+        change: tally.change.summary(),
+        onboard: corrections.last_modem,
     };
 
     // Pictures.
     let figs = [
-        depth_map(&fused, &accepted_idx),
-        distance_map(&fused, &accepted_idx, &model),
-        coverage_map(&coverage, &numbers.coverage),
-        change_map(&change, &coverage),
-        correction_chart(&survey),
-        histogram(&signed, signed_mean),
+        depth_map(&tally.depth),
+        distance_map(&tally.distance),
+        coverage_map(&tally.coverage, &numbers.coverage),
+        change_map(&tally.change, &tally.coverage),
+        correction_chart(scan.t0, scan.centre, &corrections),
+        histogram(&tally, matched, signed_mean),
     ];
 
-    let html = page(&numbers, &figs, &coverage.map(100));
+    let html = page(&numbers, &figs, &tally.coverage.map(100));
     let html_path = args.out.join("report.html");
     std::fs::write(&html_path, html)
         .with_context(|| format!("cannot write {}", html_path.display()))?;
@@ -247,37 +272,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .with_context(|| format!("cannot write {}", json_path.display()))?;
     println!("seafuse report: {} and {}", html_path.display(), json_path.display());
     Ok(ExitCode::SUCCESS)
-}
-
-/// Mean of `value` per pixel over `extent`, at most 560 px on the long side.
-fn grid_mean(
-    pts: impl Iterator<Item = ([f64; 2], f64)>,
-    extent: [f64; 4],
-) -> (usize, usize, f64, Vec<f64>) {
-    let (w, h) = (extent[2] - extent[0], extent[3] - extent[1]);
-    let cell = (w.max(h) / 560.0).max(0.05);
-    let nx = ((w / cell).ceil() as usize).max(1);
-    let ny = ((h / cell).ceil() as usize).max(1);
-    let mut sum = vec![0.0; nx * ny];
-    let mut cnt = vec![0u32; nx * ny];
-    for (p, v) in pts {
-        if !v.is_finite() {
-            continue;
-        }
-        let i = ((p[0] - extent[0]) / cell).floor();
-        let j = ((p[1] - extent[1]) / cell).floor();
-        if i >= 0.0 && j >= 0.0 && (i as usize) < nx && (j as usize) < ny {
-            let k = j as usize * nx + i as usize;
-            sum[k] += v;
-            cnt[k] += 1;
-        }
-    }
-    let mean = sum
-        .iter()
-        .zip(&cnt)
-        .map(|(s, &c)| if c > 0 { s / f64::from(c) } else { f64::NAN })
-        .collect();
-    (nx, ny, cell, mean)
 }
 
 fn raster_of(nx: usize, ny: usize, values: &[f64], colour: impl Fn(f64) -> [u8; 3]) -> Raster {
@@ -292,21 +286,8 @@ fn raster_of(nx: usize, ny: usize, values: &[f64], colour: impl Fn(f64) -> [u8; 
     r
 }
 
-fn extent_of(points: impl Iterator<Item = [f64; 2]>) -> [f64; 4] {
-    let mut e = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-    for p in points {
-        e = [e[0].min(p[0]), e[1].min(p[1]), e[2].max(p[0]), e[3].max(p[1])];
-    }
-    if e[0] > e[2] {
-        return [0.0, 0.0, 1.0, 1.0];
-    }
-    [e[0].floor(), e[1].floor(), e[2].ceil(), e[3].ceil()]
-}
-
-fn depth_map(fused: &seafuse_core::cloud::PointCloud, idx: &[usize]) -> String {
-    let xy = || idx.iter().filter_map(|&i| fused.positions.get(i));
-    let extent = extent_of(xy().map(|p| [p[0], p[1]]));
-    let (nx, ny, _, depth) = grid_mean(xy().map(|p| ([p[0], p[1]], -p[2])), extent);
+fn depth_map(grid: &MeanGrid) -> String {
+    let (nx, ny, extent, depth) = (grid.nx, grid.ny, grid.extent, grid.mean());
     let mut d: Vec<f64> = depth.iter().copied().filter(|v| v.is_finite()).collect();
     d.sort_by(f64::total_cmp);
     let lo = d.get(d.len() / 100).copied().unwrap_or(0.0);
@@ -330,21 +311,8 @@ fn depth_map(fused: &seafuse_core::cloud::PointCloud, idx: &[usize]) -> String {
 
 const DISTANCE_RANGE_M: f64 = 0.3;
 
-fn distance_map(
-    fused: &seafuse_core::cloud::PointCloud,
-    idx: &[usize],
-    model: &survey::Model,
-) -> String {
-    let dist = fused.attribute("distance").map(|a| a.values.as_slice()).unwrap_or(&[]);
-    let extent = extent_of(model.cloud.positions.iter().map(|p| {
-        let q = transform_point(&model.to_utm, *p);
-        [q[0], q[1]]
-    }));
-    let pts = idx.iter().filter_map(|&i| {
-        let p = fused.positions.get(i)?;
-        Some(([p[0], p[1]], dist.get(i).copied().unwrap_or(f64::NAN)))
-    });
-    let (nx, ny, _, mean) = grid_mean(pts, extent);
+fn distance_map(grid: &MeanGrid) -> String {
+    let (nx, ny, extent, mean) = (grid.nx, grid.ny, grid.extent, grid.mean());
     let r = DISTANCE_RANGE_M;
     let raster = raster_of(nx, ny, &mean, |v| figures::diverging((v + r) / (2.0 * r)));
     let x_label = format!("easting − {:.0} m", extent[0]);
@@ -466,17 +434,8 @@ fn change_map(change: &ChangeGrid, coverage: &CoverageGrid) -> String {
     .svg()
 }
 
-fn correction_chart(survey: &survey::Survey) -> String {
-    let t0 = survey.swaths.first().map_or(0, |s| s.time_utc_ns);
-    let centre = {
-        let mut c = [0.0; 3];
-        let mut n = 0.0;
-        for s in survey.swaths.iter().step_by(50) {
-            c = [c[0] + s.pose.easting, c[1] + s.pose.northing, c[2] - s.pose.depth];
-            n += 1.0;
-        }
-        c.map(|v| v / f64::max(n, 1.0))
-    };
+fn correction_chart(t0: Option<i64>, centre: [f64; 3], survey: &pass::Corrections) -> String {
+    let t0 = t0.unwrap_or(0);
     let mut series: Vec<(String, [u8; 3], Vec<[f64; 2]>)> = vec![
         ("east".into(), [33, 102, 172], Vec::new()),
         ("north".into(), [178, 24, 43], Vec::new()),
@@ -509,22 +468,14 @@ fn correction_chart(survey: &survey::Survey) -> String {
     .svg()
 }
 
-fn histogram(signed: &[f64], mean: f64) -> String {
-    let (lo, hi, bins) = (-0.5, 0.5, 100usize);
+fn histogram(tally: &Tally, matched: usize, mean: f64) -> String {
+    let (lo, hi, bins) = HISTOGRAM;
     let w = (hi - lo) / bins as f64;
-    let mut counts = vec![0usize; bins];
-    for d in signed {
-        let k = ((d - lo) / w).floor();
-        if k >= 0.0 && (k as usize) < bins {
-            counts[k as usize] += 1;
-        }
-    }
-    let bars = counts.iter().enumerate().map(|(k, &c)| [lo + k as f64 * w, w, c as f64]).collect();
-    let outside = signed.iter().filter(|d| **d < lo || **d >= hi).count();
+    let bars =
+        tally.bins.iter().enumerate().map(|(k, &c)| [lo + k as f64 * w, w, c as f64]).collect();
     let title = format!(
         "Signed distance of accepted soundings to the model ({} soundings, {} outside ±0.5 m)",
-        signed.len(),
-        outside
+        matched, tally.outside
     );
     let vlines =
         if mean.is_finite() { vec![(mean, format!("mean {mean:+.3} m"))] } else { Vec::new() };

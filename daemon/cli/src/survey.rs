@@ -26,19 +26,18 @@
 //! and is marked `corrected = 0`. Fusion compares the exported position,
 //! brought into the model frame by `P⁻¹`, with the model.
 
+use crate::pass;
 use anyhow::Context;
 use seafuse_core::cloud::{self, PointCloud, ScalarKind};
 use seafuse_core::fusion::{FusionModel, FusionParams};
 use seafuse_core::modem::ModemStatus;
 use seafuse_core::onboard::Update;
 use seafuse_core::onboard::timeline::CorrectionTrack;
-use seafuse_core::onsite::MODEM_TOPIC;
 use seafuse_core::registration::{self, Params, PreparedModel, Registration, transform_point};
 use seafuse_core::sounding::{Swath, soundings_cloud};
-use seafuse_log::{Decoded, LogReader, SWATH_TOPIC};
 use std::path::{Path, PathBuf};
 
-pub const CORRECTION_TOPIC: &str = "/registration/correction";
+pub use crate::pass::CORRECTION_TOPIC;
 
 /// Point source ids (LAS Point Source ID, PLY/XYZ `source` attribute).
 pub const SOURCE_MULTIBEAM: f64 = 1.0;
@@ -102,58 +101,23 @@ pub fn log_files(logs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
 }
 
 /// Reads swaths, corrections and the last modem summary from the files of
-/// one processed log (several when it rotated), in the order written.
+/// one processed log (several when it rotated), in the order written: the
+/// whole survey in memory, for small logs and as the reference the
+/// streaming commands are checked against.
 pub fn read_survey(logs: &[PathBuf]) -> anyhow::Result<Survey> {
-    let (mut swaths, mut corrections, mut last_modem) = (Vec::new(), Vec::new(), None);
-    for log in logs {
-        let reader = LogReader::open(log)
-            .with_context(|| format!("cannot open {}", log.display()))?
-            .with_topics([SWATH_TOPIC, CORRECTION_TOPIC, MODEM_TOPIC]);
-        for m in reader {
-            let m = m.with_context(|| format!("reading {}", log.display()))?;
-            match m.decode()? {
-                Decoded::Swath(s) => swaths.push(s),
-                Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
-                    let c = Update::from_json(&v).map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: {CORRECTION_TOPIC} message {}: {e}",
-                            log.display(),
-                            m.sequence
-                        )
-                    })?;
-                    corrections.push(c);
-                }
-                Decoded::Json(v) if m.topic() == MODEM_TOPIC => {
-                    last_modem = modem_of(&v).or(last_modem);
-                }
-                _ => {}
-            }
-        }
-    }
-    let log = logs.first().map_or(Path::new("log"), PathBuf::as_path);
-    let utm_zone = swaths.first().map(|s| s.utm_zone);
-    if let Some(z) = utm_zone
-        && let Some(other) = swaths.iter().find(|s| s.utm_zone != z)
-    {
-        anyhow::bail!(
-            "{}: swaths in UTM zones {z} and {} (ping {}); export one zone at a time",
-            log.display(),
-            other.utm_zone,
-            other.ping
-        );
-    }
-    let track = CorrectionTrack::new(&corrections);
-    Ok(Survey { swaths, corrections, track, utm_zone, last_modem })
-}
-
-/// A `/health/modem` message's 48 bytes (its `hex` field), decoded; none
-/// when they do not decode (the CRC catches a damaged one).
-fn modem_of(v: &serde_json::Value) -> Option<ModemStatus> {
-    let hex = v.get("hex").and_then(serde_json::Value::as_str)?;
-    let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
-        .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
-        .collect();
-    ModemStatus::decode(&bytes?).ok()
+    let c = pass::read_corrections(logs)?;
+    let mut swaths = Vec::new();
+    let utm_zone = pass::for_each_batch(logs, |b| {
+        swaths.extend_from_slice(b);
+        Ok(())
+    })?;
+    Ok(Survey {
+        swaths,
+        corrections: c.corrections,
+        track: c.track,
+        utm_zone,
+        last_modem: c.last_modem,
+    })
 }
 
 /// The model, in its own frame, and its placement on the grid.
@@ -234,35 +198,73 @@ pub fn register_clouds(model: &PointCloud, soundings: &PointCloud) -> anyhow::Re
     Ok(registration::register(&prepared, soundings, &params)?)
 }
 
-/// Loads the model and places it (module doc).
-pub fn load_model(args: &ModelArgs, survey: &Survey) -> anyhow::Result<Option<Model>> {
+/// A model file read, and its placement when a rule other than the
+/// registration of the survey gives it.
+pub struct ModelFile {
+    pub path: PathBuf,
+    pub cloud: PointCloud,
+    pub placement: Option<([[f64; 4]; 4], String)>,
+}
+
+impl ModelFile {
+    /// True when placing it takes a registration of the accepted soundings.
+    pub fn needs_registration(&self) -> bool {
+        self.placement.is_none()
+    }
+}
+
+/// Reads the model (`--model` or the config's) and the placement the
+/// first two rules of the module doc give; none without a model.
+pub fn read_model(args: &ModelArgs) -> anyhow::Result<Option<ModelFile>> {
     let (path, configured_placement) = configured_model(args)?;
     let Some(path) = path else { return Ok(None) };
     let cloud = cloud::read_cloud(&path)?;
-    let (to_utm, placement, reg) = if let Some(file) = &args.model_to_utm {
-        (read_matrix(file)?, format!("placed on the grid by {}", file.display()), None)
+    let placement = if let Some(file) = &args.model_to_utm {
+        Some((read_matrix(file)?, format!("placed on the grid by {}", file.display())))
     } else if let Some(m) = configured_placement {
-        let by = format!("placed by registration.placement of {}", args.config.display());
-        (m, by, None)
+        Some((m, format!("placed by registration.placement of {}", args.config.display())))
     } else if looks_georeferenced(&cloud) {
-        (
+        Some((
             seafuse_core::transform::IDENTITY,
             "georeferenced (UTM coordinates in the file)".to_string(),
-            None,
-        )
+        ))
     } else {
-        let accepted = soundings_cloud(&survey.swaths, true);
-        let reg = register_clouds(&cloud, &accepted)
-            .context("the model is in a local frame: registering the whole survey to place it failed (give --model-to-utm)")?;
-        (
-            invert(&reg.transform)?,
-            "placed by one rigid registration of all accepted soundings as navigated (give --model-to-utm for the survey's placement)"
-                .to_string(),
-            Some(reg),
-        )
+        None
+    };
+    Ok(Some(ModelFile { path, cloud, placement }))
+}
+
+/// Places a model read by [`read_model`]: the last rule registers
+/// `accepted` (all accepted soundings as navigated, or a thinned sample of
+/// a long survey's) against it.
+pub fn place_model(file: ModelFile, accepted: &PointCloud) -> anyhow::Result<Model> {
+    let ModelFile { path, cloud, placement } = file;
+    let (to_utm, placement, reg) = match placement {
+        Some((m, by)) => (m, by, None),
+        None => {
+            let reg = register_clouds(&cloud, accepted)
+                .context("the model is in a local frame: registering the whole survey to place it failed (give --model-to-utm)")?;
+            (
+                invert(&reg.transform)?,
+                "placed by one rigid registration of all accepted soundings as navigated (give --model-to-utm for the survey's placement)"
+                    .to_string(),
+                Some(reg),
+            )
+        }
     };
     let from_utm = invert(&to_utm)?;
-    Ok(Some(Model { path, cloud, to_utm, from_utm, placement, registration: reg }))
+    Ok(Model { path, cloud, to_utm, from_utm, placement, registration: reg })
+}
+
+/// Loads the model and places it (module doc), the survey in memory.
+pub fn load_model(args: &ModelArgs, survey: &Survey) -> anyhow::Result<Option<Model>> {
+    let Some(file) = read_model(args)? else { return Ok(None) };
+    let accepted = if file.needs_registration() {
+        soundings_cloud(&survey.swaths, true)
+    } else {
+        PointCloud::default()
+    };
+    place_model(file, &accepted).map(Some)
 }
 
 /// Which sounding positions to write.
@@ -285,8 +287,19 @@ pub fn fused_soundings(
     kind: SoundingsKind,
     accepted_only: bool,
 ) -> PointCloud {
-    let n: usize = survey
-        .swaths
+    fuse_swaths(&survey.swaths, &survey.track, model, kind, accepted_only)
+}
+
+/// [`fused_soundings`] of some swaths: a survey's fused cloud is the
+/// concatenation of its batches' in log order.
+pub fn fuse_swaths(
+    swaths: &[Swath],
+    track: &CorrectionTrack,
+    model: Option<(&Model, &FusionModel)>,
+    kind: SoundingsKind,
+    accepted_only: bool,
+) -> PointCloud {
+    let n: usize = swaths
         .iter()
         .map(|w| w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()).count())
         .sum();
@@ -307,9 +320,9 @@ pub fn fused_soundings(
     let mut cols: Vec<Vec<f64>> = names.iter().map(|_| Vec::with_capacity(n)).collect();
     // Positions first, then fusion over all of them at once (on every core).
     let mut in_model: Vec<[f64; 3]> = Vec::with_capacity(if model.is_some() { n } else { 0 });
-    for w in &survey.swaths {
+    for w in swaths {
         let correction = match kind {
-            SoundingsKind::Corrected => survey.track.smoothed_at(w.time_utc_ns),
+            SoundingsKind::Corrected => track.smoothed_at(w.time_utc_ns),
             SoundingsKind::Raw => None,
         };
         for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {
@@ -360,15 +373,36 @@ pub fn fused_soundings(
 /// The model's points on the UTM grid with the same attributes as the
 /// soundings (`source` = 2, `model_index` = own index, the rest 0 / NaN).
 pub fn model_points(model: &Model, like: &PointCloud) -> PointCloud {
-    let n = model.cloud.len();
+    model_points_in(model, like, 0..model.cloud.len())
+}
+
+/// [`model_points`] of the model points in `range` (clamped to the model).
+pub fn model_points_in(
+    model: &Model,
+    like: &PointCloud,
+    range: std::ops::Range<usize>,
+) -> PointCloud {
+    let end = range.end.min(model.cloud.len());
+    let range = range.start.min(end)..end;
+    let n = range.len();
     let mut cloud = PointCloud::from_positions(
-        model.cloud.positions.iter().map(|p| transform_point(&model.to_utm, *p)).collect(),
+        model
+            .cloud
+            .positions
+            .get(range.clone())
+            .unwrap_or(&[])
+            .iter()
+            .map(|p| transform_point(&model.to_utm, *p))
+            .collect(),
     );
-    cloud.colours = Some(model.cloud.colours.clone().unwrap_or_else(|| vec![[0, 0, 0]; n]));
+    cloud.colours = Some(match model.cloud.colours.as_ref().and_then(|c| c.get(range.clone())) {
+        Some(c) => c.to_vec(),
+        None => vec![[0, 0, 0]; n],
+    });
     for a in &like.attributes {
         let values = match a.name.as_str() {
             "source" => vec![SOURCE_PHOTOGRAMMETRY; n],
-            "model_index" => (0..n).map(|i| i as f64).collect(),
+            "model_index" => range.clone().map(|i| i as f64).collect(),
             "distance" | "model_sigma" | "time" | "uncertainty" => vec![f64::NAN; n],
             _ => vec![0.0; n],
         };

@@ -1,0 +1,158 @@
+//! Passes over a processed log (one or many files, in the order written)
+//! that hold one message at a time, so `export` and `report` take a dive of
+//! any length in the same memory.
+//!
+//! A finished log's correction for a ping looks ahead of it
+//! (`CorrectionTrack::smoothed_at`), so the small correction track is read
+//! first, in a pass of its own ([`read_corrections`]); the swaths then
+//! stream past once or twice ([`for_each_batch`]): a cheap pass for what
+//! the files' headers need before their first point (counts, bounds), and
+//! the pass that fuses and writes.
+
+use anyhow::Context;
+use seafuse_core::modem::ModemStatus;
+use seafuse_core::onboard::Update;
+use seafuse_core::onboard::timeline::CorrectionTrack;
+use seafuse_core::onsite::MODEM_TOPIC;
+use seafuse_core::sounding::Swath;
+use seafuse_log::{Decoded, LogReader, SWATH_TOPIC};
+use std::path::{Path, PathBuf};
+
+pub const CORRECTION_TOPIC: &str = "/registration/correction";
+
+/// Soundings per batch of the swath passes: enough to spread the fusion
+/// over the cores, few enough to stay a few megabytes.
+pub const BATCH_SOUNDINGS: usize = 1 << 16;
+
+/// The log's corrections and what the operator saw at the end.
+pub struct Corrections {
+    /// Every correction message, accepted or not, in log order.
+    pub corrections: Vec<Update>,
+    pub track: CorrectionTrack,
+    /// The last `/health/modem` summary, decoded from the bytes as sent.
+    pub last_modem: Option<ModemStatus>,
+}
+
+/// Reads the corrections and the last modem summary of every file.
+pub fn read_corrections(logs: &[PathBuf]) -> anyhow::Result<Corrections> {
+    let (mut corrections, mut last_modem) = (Vec::new(), None);
+    for log in logs {
+        let reader = LogReader::open(log)
+            .with_context(|| format!("cannot open {}", log.display()))?
+            .with_topics([CORRECTION_TOPIC, MODEM_TOPIC]);
+        for m in reader {
+            let m = m.with_context(|| format!("reading {}", log.display()))?;
+            match m.decode()? {
+                Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
+                    let c = Update::from_json(&v).map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {CORRECTION_TOPIC} message {}: {e}",
+                            log.display(),
+                            m.sequence
+                        )
+                    })?;
+                    corrections.push(c);
+                }
+                Decoded::Json(v) if m.topic() == MODEM_TOPIC => {
+                    last_modem = modem_of(&v).or(last_modem);
+                }
+                _ => {}
+            }
+        }
+    }
+    let track = CorrectionTrack::new(&corrections);
+    Ok(Corrections { corrections, track, last_modem })
+}
+
+/// A `/health/modem` message's 48 bytes (its `hex` field), decoded; none
+/// when they do not decode (the CRC catches a damaged one).
+fn modem_of(v: &serde_json::Value) -> Option<ModemStatus> {
+    let hex = v.get("hex").and_then(serde_json::Value::as_str)?;
+    let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
+        .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
+        .collect();
+    ModemStatus::decode(&bytes?).ok()
+}
+
+/// Hands every swath of the files to `f`, in the order written, in batches
+/// of at least [`BATCH_SOUNDINGS`] soundings (the last may be smaller).
+/// All swaths must be in one UTM zone: the first one found in another stops
+/// the pass. Returns that zone (none: no swath).
+pub fn for_each_batch(
+    logs: &[PathBuf],
+    mut f: impl FnMut(&[Swath]) -> anyhow::Result<()>,
+) -> anyhow::Result<Option<i8>> {
+    let mut zone = None;
+    let mut batch: Vec<Swath> = Vec::new();
+    let mut soundings = 0;
+    let first = logs.first().map_or(Path::new("log"), PathBuf::as_path);
+    for log in logs {
+        let reader = LogReader::open(log)
+            .with_context(|| format!("cannot open {}", log.display()))?
+            .with_topics([SWATH_TOPIC]);
+        for m in reader {
+            let m = m.with_context(|| format!("reading {}", log.display()))?;
+            let Decoded::Swath(s) = m.decode()? else { continue };
+            let z = *zone.get_or_insert(s.utm_zone);
+            anyhow::ensure!(
+                s.utm_zone == z,
+                "{}: swaths in UTM zones {z} and {} (ping {}); export one zone at a time",
+                first.display(),
+                s.utm_zone,
+                s.ping
+            );
+            soundings += s.soundings.len();
+            batch.push(s);
+            if soundings >= BATCH_SOUNDINGS {
+                f(&batch)?;
+                batch.clear();
+                soundings = 0;
+            }
+        }
+    }
+    if !batch.is_empty() {
+        f(&batch)?;
+    }
+    Ok(zone)
+}
+
+/// Every `stride`-th accepted sounding up to `cap`, the stride doubling
+/// (every other one kept) each time the cap is reached: a deterministic
+/// sample of a survey of any length, all of it when it has fewer.
+#[derive(Debug, Clone)]
+pub struct Thinned {
+    cap: usize,
+    stride: u64,
+    seen: u64,
+    pub points: Vec<[f64; 3]>,
+}
+
+impl Thinned {
+    pub fn new(cap: usize) -> Self {
+        Thinned { cap: cap.max(2), stride: 1, seen: 0, points: Vec::new() }
+    }
+
+    pub fn add(&mut self, p: [f64; 3]) {
+        if self.seen.is_multiple_of(self.stride) {
+            self.points.push(p);
+            if self.points.len() >= self.cap {
+                let mut k = 0;
+                self.points.retain(|_| {
+                    k += 1;
+                    k % 2 == 1
+                });
+                self.stride *= 2;
+            }
+        }
+        self.seen += 1;
+    }
+
+    /// True when every sounding offered was kept.
+    pub fn is_whole(&self) -> bool {
+        self.stride == 1
+    }
+
+    pub fn seen(&self) -> u64 {
+        self.seen
+    }
+}
