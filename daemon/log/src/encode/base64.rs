@@ -45,39 +45,60 @@ fn base64_encode_bytes(data: &[u8], out: &mut Vec<u8>) {
     }
 }
 
-pub(crate) fn base64_decode(text: &str, out: &mut Vec<u8>) -> Result<(), Base64Error> {
-    fn val(c: u8) -> Option<u32> {
-        Some(match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' => 62,
-            b'/' => 63,
-            _ => return None,
-        } as u32)
+/// The value of each base64 character; [`INVALID`] for every other byte.
+const DECODE: [u8; 256] = {
+    let mut t = [INVALID; 256];
+    let mut i = 0;
+    while i < 64 {
+        t[B64[i] as usize] = i as u8;
+        i += 1;
     }
+    t
+};
+const INVALID: u8 = 0xff;
+
+pub(crate) fn base64_decode(text: &str, out: &mut Vec<u8>) -> Result<(), Base64Error> {
     let bytes = text.as_bytes();
     if !bytes.len().is_multiple_of(4) {
         return Err(Base64Error::Length(bytes.len()));
     }
     out.clear();
-    out.reserve(bytes.len() / 4 * 3);
     let quads = bytes.len() / 4;
-    for (i, q) in bytes.chunks_exact(4).enumerate() {
-        let last = i + 1 == quads;
-        let pad = if last { q.iter().rev().take_while(|&&c| c == b'=').count() } else { 0 };
-        if pad > 2 {
-            return Err(Base64Error::Padding(i * 4));
+    // Every quad but the last has no padding: a table lookup per
+    // character, the bad ones noticed once at the end (a swath's point
+    // data is most of a log, so this loop is most of reading one).
+    let head = quads.saturating_sub(1);
+    out.resize(head * 3, 0);
+    let mut bad = 0u8;
+    for (q, o) in bytes.chunks_exact(4).take(head).zip(out.chunks_exact_mut(3)) {
+        if let ([a, b, c, d], [x, y, z]) = (q, o) {
+            let [a, b, c, d] = [a, b, c, d].map(|c| DECODE[*c as usize]);
+            bad |= a | b | c | d;
+            let v = u32::from(a) << 18 | u32::from(b) << 12 | u32::from(c) << 6 | u32::from(d);
+            let [_, p, q, r] = v.to_be_bytes();
+            (*x, *y, *z) = (p, q, r);
         }
-        let mut v = 0u32;
-        for (j, &c) in q.iter().enumerate() {
-            let d =
-                if j >= 4 - pad { 0 } else { val(c).ok_or(Base64Error::Character(i * 4 + j))? };
-            v = v << 6 | d;
-        }
-        let [_, a, b, c] = v.to_be_bytes();
-        out.extend_from_slice(&[a, b, c][..3 - pad]);
     }
+    if bad & 0x80 != 0 {
+        let at = bytes.iter().take(head * 4).position(|c| DECODE[*c as usize] == INVALID);
+        return Err(Base64Error::Character(at.unwrap_or(0)));
+    }
+    let Some(q) = bytes.chunks_exact(4).nth(head) else { return Ok(()) };
+    let i = head;
+    let pad = q.iter().rev().take_while(|&&c| c == b'=').count();
+    if pad > 2 {
+        return Err(Base64Error::Padding(i * 4));
+    }
+    let mut v = 0u32;
+    for (j, &c) in q.iter().enumerate() {
+        let d = if j >= 4 - pad { 0 } else { DECODE[c as usize] };
+        if d == INVALID {
+            return Err(Base64Error::Character(i * 4 + j));
+        }
+        v = v << 6 | u32::from(d);
+    }
+    let [_, a, b, c] = v.to_be_bytes();
+    out.extend_from_slice(&[a, b, c][..3 - pad]);
     Ok(())
 }
 
@@ -103,5 +124,9 @@ mod tests {
         let mut out = Vec::new();
         assert_eq!(base64_decode("Zm8*", &mut out), Err(Base64Error::Character(3)));
         assert_eq!(base64_decode("Zm8", &mut out), Err(Base64Error::Length(3)));
+        assert_eq!(base64_decode("Zm=vYmFy", &mut out), Err(Base64Error::Character(2)));
+        assert_eq!(base64_decode("Zm9vYm==", &mut out), Ok(()));
+        assert_eq!(out, b"foob");
+        assert_eq!(base64_decode("Zm9v====", &mut out), Err(Base64Error::Padding(4)));
     }
 }
