@@ -1,0 +1,131 @@
+//! `seafuse export` streams: on the nominal demo (the README's `seafuse
+//! demo`, with the on-board tracker's corrections) its files are those of
+//! the whole survey held in memory and written at once (the library's
+//! `read_survey` + `fused_soundings` + `write_cloud`): byte for byte for
+//! PLY and XYZ, point for point for LAS and LAZ. And it runs under an
+//! address-space limit far below what holding a long dive needs: the demo
+//! log given four times over (a 20-minute dive's soundings, 15 million
+//! with the model, about 3.5 GB held at the old 240 bytes a sounding).
+
+use seafuse_cli::survey::{self, ModelArgs, SoundingsKind};
+use seafuse_core::cloud::{read_las, write_cloud};
+use serde_json::Value;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::OnceLock;
+
+struct Demo {
+    _dir: tempfile::TempDir,
+    out: PathBuf,
+    log: PathBuf,
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+/// One nominal demo for the tests of this file.
+fn demo() -> &'static Demo {
+    static DEMO: OnceLock<Demo> = OnceLock::new();
+    DEMO.get_or_init(|| {
+        let dir = tempfile::tempdir().unwrap();
+        let out = dir.path().join("demo");
+        let demo = Command::new(env!("CARGO_BIN_EXE_seafuse"))
+            .args(["demo", "--json", "--out", s(&out)])
+            .output()
+            .unwrap();
+        let r: Value = serde_json::from_slice(&demo.stdout)
+            .unwrap_or_else(|_| panic!("{}", String::from_utf8_lossy(&demo.stderr)));
+        let log = PathBuf::from(r["processed_log"].as_str().unwrap());
+        Demo { _dir: dir, out, log }
+    })
+}
+
+fn model_args(d: &Demo) -> Vec<String> {
+    let m = d.out.join("photogrammetry.ply");
+    let p = d.out.join("model_to_utm.txt");
+    vec!["--model".into(), s(&m).into(), "--model-to-utm".into(), s(&p).into()]
+}
+
+#[test]
+fn streamed_export_equals_the_survey_written_whole() {
+    let d = demo();
+    let dir = tempfile::tempdir().unwrap();
+    let new = |ext: &str| dir.path().join(format!("streamed.{ext}"));
+    let old = |ext: &str| dir.path().join(format!("whole.{ext}"));
+    let exts = ["ply", "xyz", "las", "laz"];
+    let mut args: Vec<String> = vec!["export".into(), s(&d.log).into(), "--json".into()];
+    args.extend(model_args(d));
+    for e in exts {
+        args.extend(["--out".into(), s(&new(e)).into()]);
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_seafuse")).args(&args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(summary["corrections_accepted"].as_u64().unwrap() > 0, "{summary}");
+
+    // The whole survey in memory, as the commands did before they streamed.
+    let survey = survey::read_survey(std::slice::from_ref(&d.log)).unwrap();
+    let margs = ModelArgs {
+        model: Some(d.out.join("photogrammetry.ply")),
+        model_to_utm: Some(d.out.join("model_to_utm.txt")),
+        config: d.out.join("no-such-config.toml"),
+    };
+    let model = survey::load_model(&margs, &survey).unwrap().unwrap();
+    let fusion = survey::fusion_model(&model).unwrap();
+    let soundings =
+        survey::fused_soundings(&survey, Some((&model, &fusion)), SoundingsKind::Corrected, false);
+    let pg = survey::model_points(&model, &soundings);
+    let whole = survey::concat(soundings, pg);
+    drop(survey);
+    assert_eq!(summary["points"].as_u64(), Some(whole.len() as u64));
+    let epsg = summary["epsg"].as_u64().map(|e| e as u32);
+    assert!(epsg.is_some(), "{summary}");
+    for e in exts {
+        write_cloud(&old(e), &whole, epsg).unwrap();
+    }
+    drop(whole);
+    for e in ["ply", "xyz"] {
+        let (a, b) = (std::fs::read(new(e)).unwrap(), std::fs::read(old(e)).unwrap());
+        assert!(a == b, "{e}: the streamed file differs ({} and {} bytes)", a.len(), b.len());
+    }
+    for e in ["las", "laz"] {
+        let (a, b) = (read_las(&new(e)).unwrap(), read_las(&old(e)).unwrap());
+        assert_eq!(a.len(), b.len(), "{e}");
+        assert!(a.positions == b.positions && a.colours == b.colours, "{e}: points differ");
+        assert_eq!(a.attributes.len(), b.attributes.len(), "{e}");
+        for (x, y) in a.attributes.iter().zip(&b.attributes) {
+            // Bit for bit: NaN (no model point near) is a value here.
+            let bits = |v: &[f64]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert!(x.name == y.name && x.kind == y.kind, "{e}: {} {}", x.name, y.name);
+            assert!(bits(&x.values) == bits(&y.values), "{e}: {} differs", x.name);
+        }
+    }
+}
+
+#[test]
+fn export_of_a_long_dive_runs_in_bounded_address_space() {
+    let d = demo();
+    let dir = tempfile::tempdir().unwrap();
+    let laz = dir.path().join("long.laz");
+    // Four times over: every swath, correction and model point comes four
+    // times, as a rotated log of four files would bring them.
+    let log = s(&d.log);
+    let m = model_args(d);
+    let cmd = format!(
+        "ulimit -v {}; exec '{}' export '{log}' '{log}' '{log}' '{log}' {} --out '{}' --json",
+        1_200 * 1024,
+        env!("CARGO_BIN_EXE_seafuse"),
+        m.iter().map(|a| format!("'{a}'")).collect::<Vec<_>>().join(" "),
+        s(&laz),
+    );
+    let out = Command::new("sh").args(["-c", &cmd]).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    let once = summary["multibeam"].as_u64().unwrap() / 4;
+    assert!(once > 2_000_000, "{summary}");
+    assert_eq!(
+        seafuse_core::cloud::las_point_count(&laz).unwrap(),
+        summary["points"].as_u64().unwrap()
+    );
+}
