@@ -19,6 +19,7 @@ use anyhow::Context;
 use seafuse_core::cloud::{Bounds, CloudFormat, CloudLayout, CloudWriter, PointCloud};
 use seafuse_core::onboard::timeline::CorrectionTrack;
 use seafuse_core::registration::transform_point;
+use seafuse_core::sounding::Swath;
 use std::path::PathBuf;
 use std::process::ExitCode;
 
@@ -100,26 +101,26 @@ struct Scan {
     accepted: Option<pass::Thinned>,
 }
 
-fn scan(
-    logs: &[PathBuf],
-    track: &CorrectionTrack,
-    args: &Args,
-    sample: bool,
-) -> anyhow::Result<(Scan, Option<i8>)> {
-    let mut s = Scan {
-        soundings: 0,
-        bounds: Bounds::default(),
-        accepted: sample.then(|| pass::Thinned::new(REGISTRATION_SAMPLE)),
-    };
-    let zone = pass::for_each_batch(logs, |batch| {
+impl Scan {
+    fn new(sample: bool) -> Self {
+        Scan {
+            soundings: 0,
+            bounds: Bounds::default(),
+            accepted: sample.then(|| pass::Thinned::new(REGISTRATION_SAMPLE)),
+        }
+    }
+
+    /// A batch of swaths; `track` given: also the bounds of the positions
+    /// written (corrected by it when asked).
+    fn add(&mut self, batch: &[Swath], track: Option<&CorrectionTrack>, args: &Args) {
         for w in batch {
-            let correction = match args.soundings {
-                SoundingsKind::Corrected => track.smoothed_at(w.time_utc_ns),
-                SoundingsKind::Raw => None,
+            let correction = match (args.soundings, track) {
+                (SoundingsKind::Corrected, Some(t)) => t.smoothed_at(w.time_utc_ns),
+                _ => None,
             };
             for x in &w.soundings {
                 let raw = [x.easting, x.northing, -x.depth];
-                if let Some(a) = &mut s.accepted
+                if let Some(a) = &mut self.accepted
                     && x.flags.accepted()
                 {
                     a.add(raw);
@@ -127,13 +128,13 @@ fn scan(
                 if args.accepted_only && !x.flags.accepted() {
                     continue;
                 }
-                s.soundings += 1;
-                s.bounds.add(correction.map_or(raw, |t| transform_point(&t, raw)));
+                self.soundings += 1;
+                if track.is_some() {
+                    self.bounds.add(correction.map_or(raw, |t| transform_point(&t, raw)));
+                }
             }
         }
-        Ok(())
-    })?;
-    Ok((s, zone))
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -142,8 +143,6 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         CloudFormat::from_path(out)?;
     }
     let logs = survey::log_files(&args.log)?;
-    let corrections = pass::read_corrections(&logs)?;
-    let track = &corrections.track;
     let mut notes = Vec::new();
     let model_file = survey::read_model(&args.model)?;
     if model_file.is_none() && args.source != Source::Multibeam {
@@ -152,7 +151,28 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         );
     }
     let sample = model_file.as_ref().is_some_and(survey::ModelFile::needs_registration);
-    let (scan, zone) = scan(&logs, track, &args, sample)?;
+    let mut scan = Scan::new(sample);
+    // LAS/LAZ offsets need the bounds of the corrected soundings, so the
+    // corrections come first; PLY and XYZ headers need only the count,
+    // learnt in the same pass as the corrections.
+    let las = args
+        .out
+        .iter()
+        .any(|o| matches!(CloudFormat::from_path(o), Ok(CloudFormat::Las | CloudFormat::Laz)));
+    let (corrections, zone) = if las {
+        let c = pass::read_corrections(&logs)?;
+        let zone = pass::for_each_batch(&logs, |b| {
+            scan.add(b, Some(&c.track), &args);
+            Ok(())
+        })?;
+        (c, zone)
+    } else {
+        pass::read_corrections_and_batches(&logs, |b| {
+            scan.add(b, None, &args);
+            Ok(())
+        })?
+    };
+    let track = &corrections.track;
     let model = match model_file {
         Some(f) => {
             let accepted = match &scan.accepted {

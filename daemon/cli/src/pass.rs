@@ -25,6 +25,7 @@ pub const CORRECTION_TOPIC: &str = "/registration/correction";
 pub const BATCH_SOUNDINGS: usize = 1 << 16;
 
 /// The log's corrections and what the operator saw at the end.
+#[derive(Default)]
 pub struct Corrections {
     /// Every correction message, accepted or not, in log order.
     pub corrections: Vec<Update>,
@@ -35,43 +36,8 @@ pub struct Corrections {
 
 /// Reads the corrections and the last modem summary of every file.
 pub fn read_corrections(logs: &[PathBuf]) -> anyhow::Result<Corrections> {
-    let (mut corrections, mut last_modem) = (Vec::new(), None);
-    for log in logs {
-        let reader = LogReader::open(log)
-            .with_context(|| format!("cannot open {}", log.display()))?
-            .with_topics([CORRECTION_TOPIC, MODEM_TOPIC]);
-        for m in reader {
-            let m = m.with_context(|| format!("reading {}", log.display()))?;
-            match m.decode()? {
-                Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
-                    let c = Update::from_json(&v).map_err(|e| {
-                        anyhow::anyhow!(
-                            "{}: {CORRECTION_TOPIC} message {}: {e}",
-                            log.display(),
-                            m.sequence
-                        )
-                    })?;
-                    corrections.push(c);
-                }
-                Decoded::Json(v) if m.topic() == MODEM_TOPIC => {
-                    last_modem = modem_of(&v).or(last_modem);
-                }
-                _ => {}
-            }
-        }
-    }
-    let track = CorrectionTrack::new(&corrections);
-    Ok(Corrections { corrections, track, last_modem })
-}
-
-/// A `/health/modem` message's 48 bytes (its `hex` field), decoded; none
-/// when they do not decode (the CRC catches a damaged one).
-fn modem_of(v: &serde_json::Value) -> Option<ModemStatus> {
-    let hex = v.get("hex").and_then(serde_json::Value::as_str)?;
-    let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
-        .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
-        .collect();
-    ModemStatus::decode(&bytes?).ok()
+    let (c, _) = read(logs, true, None)?;
+    Ok(c)
 }
 
 /// Hands every swath of the files to `f`, in the order written, in batches
@@ -82,38 +48,123 @@ pub fn for_each_batch(
     logs: &[PathBuf],
     mut f: impl FnMut(&[Swath]) -> anyhow::Result<()>,
 ) -> anyhow::Result<Option<i8>> {
-    let mut zone = None;
+    let (_, zone) = read(logs, false, Some(&mut f))?;
+    Ok(zone)
+}
+
+/// [`read_corrections`] and [`for_each_batch`] in one pass, for a command
+/// that needs nothing from the swaths that depends on the corrections
+/// before it writes.
+pub fn read_corrections_and_batches(
+    logs: &[PathBuf],
+    mut f: impl FnMut(&[Swath]) -> anyhow::Result<()>,
+) -> anyhow::Result<(Corrections, Option<i8>)> {
+    read(logs, true, Some(&mut f))
+}
+
+type BatchFn<'a> = &'a mut dyn FnMut(&[Swath]) -> anyhow::Result<()>;
+
+/// One pass: the files are read and their swaths decoded on a thread of
+/// their own, a few batches ahead (in order), while `f` works on the
+/// batch before.
+fn read(
+    logs: &[PathBuf],
+    corrections: bool,
+    f: Option<BatchFn<'_>>,
+) -> anyhow::Result<(Corrections, Option<i8>)> {
+    std::thread::scope(|scope| {
+        let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Swath>>(2);
+        let swaths = f.is_some();
+        let reader = scope.spawn(move || produce(logs, corrections, swaths.then_some(tx)));
+        if let Some(f) = f {
+            for batch in rx.iter() {
+                // On an error the receiver goes, and the reader stops at its next send.
+                f(&batch)?;
+            }
+        }
+        drop(rx);
+        reader.join().map_err(|_| anyhow::anyhow!("the log reader thread panicked"))?
+    })
+}
+
+fn produce(
+    logs: &[PathBuf],
+    corrections: bool,
+    tx: Option<std::sync::mpsc::SyncSender<Vec<Swath>>>,
+) -> anyhow::Result<(Corrections, Option<i8>)> {
+    let (mut updates, mut last_modem, mut zone) = (Vec::new(), None, None);
     let mut batch: Vec<Swath> = Vec::new();
     let mut soundings = 0;
     let first = logs.first().map_or(Path::new("log"), PathBuf::as_path);
+    let mut topics = Vec::new();
+    if corrections {
+        topics.extend([CORRECTION_TOPIC, MODEM_TOPIC]);
+    }
+    if tx.is_some() {
+        topics.push(SWATH_TOPIC);
+    }
     for log in logs {
         let reader = LogReader::open(log)
             .with_context(|| format!("cannot open {}", log.display()))?
-            .with_topics([SWATH_TOPIC]);
+            .with_topics(topics.iter().copied());
         for m in reader {
             let m = m.with_context(|| format!("reading {}", log.display()))?;
-            let Decoded::Swath(s) = m.decode()? else { continue };
-            let z = *zone.get_or_insert(s.utm_zone);
-            anyhow::ensure!(
-                s.utm_zone == z,
-                "{}: swaths in UTM zones {z} and {} (ping {}); export one zone at a time",
-                first.display(),
-                s.utm_zone,
-                s.ping
-            );
-            soundings += s.soundings.len();
-            batch.push(s);
-            if soundings >= BATCH_SOUNDINGS {
-                f(&batch)?;
-                batch.clear();
-                soundings = 0;
+            match m.decode()? {
+                Decoded::Swath(s) => {
+                    let z = *zone.get_or_insert(s.utm_zone);
+                    anyhow::ensure!(
+                        s.utm_zone == z,
+                        "{}: swaths in UTM zones {z} and {} (ping {}); export one zone at a time",
+                        first.display(),
+                        s.utm_zone,
+                        s.ping
+                    );
+                    soundings += s.soundings.len();
+                    batch.push(s);
+                    if soundings >= BATCH_SOUNDINGS {
+                        let Some(tx) = &tx else { continue };
+                        if tx.send(std::mem::take(&mut batch)).is_err() {
+                            // The consumer stopped (its error is the one to report).
+                            return Ok((Corrections::default(), zone));
+                        }
+                        soundings = 0;
+                    }
+                }
+                Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
+                    let c = Update::from_json(&v).map_err(|e| {
+                        anyhow::anyhow!(
+                            "{}: {CORRECTION_TOPIC} message {}: {e}",
+                            log.display(),
+                            m.sequence
+                        )
+                    })?;
+                    updates.push(c);
+                }
+                Decoded::Json(v) if m.topic() == MODEM_TOPIC => {
+                    last_modem = modem_of(&v).or(last_modem);
+                }
+                _ => {}
             }
         }
     }
-    if !batch.is_empty() {
-        f(&batch)?;
+    if let Some(tx) = &tx
+        && !batch.is_empty()
+    {
+        // A send fails only when the consumer stopped on its own error.
+        let _ = tx.send(batch);
     }
-    Ok(zone)
+    let track = CorrectionTrack::new(&updates);
+    Ok((Corrections { corrections: updates, track, last_modem }, zone))
+}
+
+/// A `/health/modem` message's 48 bytes (its `hex` field), decoded; none
+/// when they do not decode (the CRC catches a damaged one).
+fn modem_of(v: &serde_json::Value) -> Option<ModemStatus> {
+    let hex = v.get("hex").and_then(serde_json::Value::as_str)?;
+    let bytes: Option<Vec<u8>> = (0..hex.len() / 2)
+        .map(|i| hex.get(2 * i..2 * i + 2).and_then(|b| u8::from_str_radix(b, 16).ok()))
+        .collect();
+    ModemStatus::decode(&bytes?).ok()
 }
 
 /// Every `stride`-th accepted sounding up to `cap`, the stride doubling
@@ -129,7 +180,8 @@ pub struct Thinned {
 
 impl Thinned {
     pub fn new(cap: usize) -> Self {
-        Thinned { cap: cap.max(2), stride: 1, seen: 0, points: Vec::new() }
+        // Even, so halving keeps exactly the multiples of the doubled stride.
+        Thinned { cap: (cap.max(2) + 1) & !1, stride: 1, seen: 0, points: Vec::new() }
     }
 
     pub fn add(&mut self, p: [f64; 3]) {
