@@ -1,7 +1,9 @@
 //! The offline commands on a long dive: wall time, soundings per second and
-//! peak memory (the child's maximum RSS, from `wait4`) of `seafuse export`
+//! peak memory of `seafuse export`
 //! (multibeam to PLY, to LAZ; with the model to PLY + LAZ) and `seafuse
-//! report`, each run as its own process the way a surveyor runs it.
+//! report`, each run as its own process the way a surveyor runs it. Peak
+//! memory is the child's `VmHWM` (sampled every 10 ms), CPU time its
+//! `getrusage` share.
 //!
 //! `cargo bench -p seafuse-cli --bench long_mission` flies the nominal
 //! survey as repeated crosshatch passes (lines 0.5 m apart, as
@@ -98,28 +100,50 @@ fn soundings(log_dir: &Path) -> u64 {
         .sum()
 }
 
+/// The high-water mark of a live process's resident memory (KiB), from
+/// `/proc/PID/status` `VmHWM`: that of its own image since `exec`. The
+/// child's `ru_maxrss` cannot be used: a spawned child also counts the
+/// memory of the parent it was cloned from (this bench holds a simulated
+/// dive), which `exec` records before replacing it.
+fn hwm_kib(pid: u32) -> Option<u64> {
+    let s = std::fs::read_to_string(format!("/proc/{pid}/status")).ok()?;
+    s.lines().find_map(|l| l.strip_prefix("VmHWM:")?.trim().strip_suffix("kB")?.trim().parse().ok())
+}
+
 /// Runs the command to its end: (wall seconds, CPU seconds (user + system),
-/// maximum RSS in KiB).
-// `wait4` reaps the child: std's `wait` has no way to give its rusage.
-#[allow(clippy::zombie_processes)]
-fn measure(args: &[String]) -> (f64, f64, i64) {
+/// peak RSS in KiB, sampled every 10 ms).
+fn measure(args: &[String]) -> (f64, f64, u64) {
     let t = Instant::now();
-    let child = Command::new(env!("CARGO_BIN_EXE_seafuse"))
+    let mut child = Command::new(env!("CARGO_BIN_EXE_seafuse"))
         .args(args)
         .stdout(std::process::Stdio::null())
         .spawn()
         .unwrap();
-    let pid = child.id() as libc::pid_t;
-    let mut status = 0;
-    // SAFETY: a zeroed rusage is a valid value for wait4 to fill.
+    let pid = child.id();
+    let mut peak = 0;
+    // The child image's own mark, once it has exec'd (its name is seafuse).
+    while child.try_wait().unwrap().is_none() {
+        let exec_done = std::fs::read_to_string(format!("/proc/{pid}/comm"))
+            .is_ok_and(|c| c.trim() == "seafuse");
+        if exec_done && let Some(k) = hwm_kib(pid) {
+            peak = peak.max(k);
+        }
+        std::thread::sleep(std::time::Duration::from_millis(10));
+    }
+    // `try_wait` reaped it: its CPU time is in this process's children's usage.
+    let status = child.wait().unwrap();
+    assert!(status.success(), "{args:?} failed");
+    (t.elapsed().as_secs_f64(), children_cpu_seconds(), peak)
+}
+
+/// CPU seconds (user + system) of every child reaped so far.
+fn children_cpu_seconds() -> f64 {
+    // SAFETY: a zeroed rusage is a valid value for getrusage to fill.
     let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
-    // SAFETY: pid is our own child, not yet waited for; the pointers are live.
-    let r = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
-    assert_eq!(r, pid, "wait4 failed");
-    assert!(libc::WIFEXITED(status) && libc::WEXITSTATUS(status) == 0, "{args:?} failed");
+    // SAFETY: the pointer is live for the call.
+    unsafe { libc::getrusage(libc::RUSAGE_CHILDREN, &mut usage) };
     let secs = |t: libc::timeval| t.tv_sec as f64 + t.tv_usec as f64 * 1e-6;
-    let cpu = secs(usage.ru_utime) + secs(usage.ru_stime);
-    (t.elapsed().as_secs_f64(), cpu, usage.ru_maxrss)
+    secs(usage.ru_utime) + secs(usage.ru_stime)
 }
 
 fn main() {
@@ -178,8 +202,11 @@ fn main() {
     println!("long_mission: {log}: {n} soundings");
     println!("| command | wall s | CPU s | soundings/s (wall) | per CPU second | peak RSS MB |");
     println!("|---|---:|---:|---:|---:|---:|");
+    let mut cpu_before = children_cpu_seconds();
     for (name, a) in runs {
-        let (wall, cpu, rss_kib) = measure(&a);
+        let (wall, cpu_after, rss_kib) = measure(&a);
+        let cpu = cpu_after - cpu_before;
+        cpu_before = cpu_after;
         println!(
             "| {name} | {wall:.1} | {cpu:.1} | {:.2} M | {:.2} M | {:.0} |",
             n as f64 / wall / 1e6,
