@@ -45,39 +45,60 @@ fn base64_encode_bytes(data: &[u8], out: &mut Vec<u8>) {
     }
 }
 
-pub(crate) fn base64_decode(text: &str, out: &mut Vec<u8>) -> Result<(), Base64Error> {
-    fn val(c: u8) -> Option<u32> {
-        Some(match c {
-            b'A'..=b'Z' => c - b'A',
-            b'a'..=b'z' => c - b'a' + 26,
-            b'0'..=b'9' => c - b'0' + 52,
-            b'+' => 62,
-            b'/' => 63,
-            _ => return None,
-        } as u32)
+/// Each character's 6-bit value; [`INVALID`] for characters outside the alphabet.
+const DECODE: [u8; 256] = {
+    let mut t = [INVALID; 256];
+    let mut i = 0;
+    while i < 64 {
+        t[B64[i] as usize] = i as u8;
+        i += 1;
     }
+    t
+};
+const INVALID: u8 = 0xFF;
+
+pub(crate) fn base64_decode(text: &str, out: &mut Vec<u8>) -> Result<(), Base64Error> {
     let bytes = text.as_bytes();
     if !bytes.len().is_multiple_of(4) {
         return Err(Base64Error::Length(bytes.len()));
     }
     out.clear();
     out.reserve(bytes.len() / 4 * 3);
-    let quads = bytes.len() / 4;
-    for (i, q) in bytes.chunks_exact(4).enumerate() {
-        let last = i + 1 == quads;
-        let pad = if last { q.iter().rev().take_while(|&&c| c == b'=').count() } else { 0 };
-        if pad > 2 {
-            return Err(Base64Error::Padding(i * 4));
+    // Every quad but the last has no padding: a table look-up per
+    // character and one check per quad (an invalid character's 0xFF sets
+    // the high bit of the OR). Swaths are megabytes of base64 in the log,
+    // so this loop is most of the time a log takes to read.
+    let (body, last) = bytes.split_at(bytes.len().saturating_sub(4));
+    for (i, q) in body.chunks_exact(4).enumerate() {
+        let &[q0, q1, q2, q3] = q else { continue };
+        let d = [q0, q1, q2, q3].map(|c| DECODE[c as usize]);
+        if (d[0] | d[1] | d[2] | d[3]) & 0x80 != 0 {
+            let j = d.iter().position(|&v| v == INVALID).unwrap_or(0);
+            return Err(Base64Error::Character(i * 4 + j));
         }
-        let mut v = 0u32;
-        for (j, &c) in q.iter().enumerate() {
-            let d =
-                if j >= 4 - pad { 0 } else { val(c).ok_or(Base64Error::Character(i * 4 + j))? };
-            v = v << 6 | d;
-        }
+        let v =
+            u32::from(d[0]) << 18 | u32::from(d[1]) << 12 | u32::from(d[2]) << 6 | u32::from(d[3]);
         let [_, a, b, c] = v.to_be_bytes();
-        out.extend_from_slice(&[a, b, c][..3 - pad]);
+        out.extend_from_slice(&[a, b, c]);
     }
+    if last.is_empty() {
+        return Ok(());
+    }
+    let at = body.len();
+    let pad = last.iter().rev().take_while(|&&c| c == b'=').count();
+    if pad > 2 {
+        return Err(Base64Error::Padding(at));
+    }
+    let mut v = 0u32;
+    for (j, &c) in last.iter().enumerate() {
+        let d = if j >= 4 - pad { 0 } else { DECODE[c as usize] };
+        if d == INVALID {
+            return Err(Base64Error::Character(at + j));
+        }
+        v = v << 6 | u32::from(d);
+    }
+    let [_, a, b, c] = v.to_be_bytes();
+    out.extend_from_slice(&[a, b, c][..3 - pad]);
     Ok(())
 }
 
@@ -103,5 +124,8 @@ mod tests {
         let mut out = Vec::new();
         assert_eq!(base64_decode("Zm8*", &mut out), Err(Base64Error::Character(3)));
         assert_eq!(base64_decode("Zm8", &mut out), Err(Base64Error::Length(3)));
+        assert_eq!(base64_decode("Z!9vYmFy", &mut out), Err(Base64Error::Character(1)));
+        assert_eq!(base64_decode("Zm9vY===", &mut out), Err(Base64Error::Padding(4)));
+        assert_eq!(base64_decode("Zm=vYmFy", &mut out), Err(Base64Error::Character(2)));
     }
 }
