@@ -64,12 +64,30 @@ if kind == "las":
     assert all(n in extra for n in names), extra
     src = np.asarray(las.point_source_id)
     assert (np.asarray(las["source"]) == src).all()
-    keys = [v for v in las.header.vlrs if type(v).__name__ == "GeoKeyDirectoryVlr"]
-    assert keys, [type(v).__name__ for v in las.header.vlrs]
-    geo = {k.id: k.value_offset for k in keys[0].geo_keys}
-    out["epsg"] = geo.get(3072)
-    out["model_type"] = geo.get(1024)
+    import pyproj
+    out["version"] = str(las.header.version)
+    out["point_format"] = int(las.header.point_format.id)
+    out["wkt_bit"] = bool(las.header.global_encoding.wkt)
+    out["gps_standard"] = las.header.global_encoding.gps_time_type == laspy.header.GpsTimeType.STANDARD
+    crs = las.header.parse_crs()
+    assert crs is not None and crs.is_compound, crs
+    out["epsg"] = crs.sub_crs_list[0].to_epsg()
+    out["vertical_epsg"] = crs.sub_crs_list[1].to_epsg()
+    out["projected"] = crs.sub_crs_list[0].is_projected
     dist = np.asarray(las["distance"]); flags = np.asarray(las["flags"])
+    cls = np.asarray(las.classification)
+    out["classes"] = {str(int(c)): int((cls == c).sum()) for c in np.unique(cls)}
+    assert ((cls == 40) == ((src == 1) & (flags == 0))).all()
+    assert ((cls == 7) == ((src == 1) & (flags != 0))).all()
+    assert ((cls == 64) == (src == 2)).all()
+    # Adjusted standard GPS time from the ping's UTC (GPS - UTC = 18 s in 2024).
+    t = np.asarray(las["time"]); gps = np.asarray(las.gps_time)
+    mbt = src == 1
+    assert np.abs(gps[mbt] - (t[mbt] - 315964800.0 + 18.0 - 1e9)).max() < 1e-4
+    assert (gps[~mbt] == 0).all()
+    pings = np.unique(gps[mbt])
+    out["gps_pings"] = int(pings.size)
+    out["gps_first"] = float(pings.min()); out["gps_last"] = float(pings.max())
     x = np.asarray(las.x)
     out["header_points"] = int(las.header.point_count)
     rgb = np.stack([np.asarray(las.red), np.asarray(las.green), np.asarray(las.blue)], 1)
@@ -124,6 +142,22 @@ fn swath_soundings(log_dir: &Path) -> u64 {
         .sum()
 }
 
+/// The UTC times (ns) of the swaths with soundings, in order.
+fn ping_times(log_dir: &Path) -> Vec<i64> {
+    let mut t: Vec<i64> = seafuse_log::log_files_in(log_dir)
+        .unwrap()
+        .iter()
+        .flat_map(|f| LogReader::open(f).unwrap().with_topics([SWATH_TOPIC]))
+        .filter_map(|m| match m.unwrap().decode().unwrap() {
+            Decoded::Swath(s) if !s.soundings.is_empty() => Some(s.time_utc_ns),
+            _ => None,
+        })
+        .collect();
+    t.sort_unstable();
+    t.dedup();
+    t
+}
+
 struct Run {
     _dir: tempfile::TempDir,
     out: PathBuf,
@@ -161,6 +195,7 @@ fn export_of_the_nominal_demo_reads_back_in_independent_readers() {
     let place = run.out.join("model_to_utm.txt");
     let model_points = read_cloud(&model).unwrap().len() as u64;
     let swath_soundings = swath_soundings(&run.log);
+    let pings = ping_times(&run.log);
     // One pass over the log writes all three formats.
     let files: Vec<PathBuf> =
         ["ply", "las", "laz"].iter().map(|e| run.out.join(format!("fused.{e}"))).collect();
@@ -180,7 +215,7 @@ fn export_of_the_nominal_demo_reads_back_in_independent_readers() {
     assert!(corrected > swath_soundings / 2, "{corrected} corrected: {summary}");
     let matched = summary["matched"].as_u64().unwrap();
     assert!(matched > 200_000, "soundings over the model: {summary}");
-    if !python_has("laspy, lazrs, plyfile, numpy") {
+    if !python_has("laspy, lazrs, plyfile, numpy, pyproj") {
         return;
     }
     let children: Vec<_> = files
@@ -201,7 +236,30 @@ fn export_of_the_nominal_demo_reads_back_in_independent_readers() {
         assert!(back["easting_min"].as_f64().unwrap() > 400_000.0, "{back}");
         if ext != "ply" {
             assert_eq!(back["header_points"].as_u64(), Some(swath_soundings + model_points));
-            assert_eq!(back["model_type"].as_u64(), Some(1), "projected CRS: {back}");
+            assert_eq!(back["projected"], true, "projected CRS: {back}");
+            assert_eq!(back["vertical_epsg"].as_u64(), Some(5829), "water level: {back}");
+            assert_eq!(back["version"], "1.4", "{back}");
+            assert_eq!(back["point_format"].as_u64(), Some(7), "{back}");
+            assert_eq!(
+                (back["wkt_bit"].as_bool(), back["gps_standard"].as_bool()),
+                (Some(true), Some(true))
+            );
+            let classes = &back["classes"];
+            assert_eq!(classes["64"].as_u64(), Some(model_points), "{back}");
+            assert_eq!(
+                classes["40"].as_u64().unwrap() + classes["7"].as_u64().unwrap(),
+                swath_soundings
+            );
+            assert_eq!(classes["7"].as_u64(), back["flagged"].as_u64(), "{back}");
+            // One GPS time per ping, from the first ping to the last.
+            let gps = |ns: i64| ns as f64 * 1e-9 - 315_964_800.0 + 18.0 - 1e9;
+            assert_eq!(back["gps_pings"].as_u64(), Some(pings.len() as u64), "{back}");
+            let (first, last) = (gps(pings[0]), gps(*pings.last().unwrap()));
+            assert!(
+                (back["gps_first"].as_f64().unwrap() - first).abs() < 1e-4,
+                "{back} vs {first}"
+            );
+            assert!((back["gps_last"].as_f64().unwrap() - last).abs() < 1e-4, "{back} vs {last}");
         }
     }
 }

@@ -63,11 +63,59 @@ fn las_and_laz_round_trip_with_crs_and_extra_bytes() {
         assert_eq!(back.colours, c.colours);
         assert_eq!(back.attribute("ping").unwrap().values, c.attribute("ping").unwrap().values);
         let reader = las::Reader::from_path(&path).unwrap();
-        let geokeys =
-            reader.header().all_vlrs().find(|v| v.record_id == 34735).expect("GeoKeyDirectory");
-        let keys: Vec<u16> =
-            geokeys.data.chunks_exact(2).map(|b| u16::from_le_bytes([b[0], b[1]])).collect();
-        assert_eq!(keys.last(), Some(&32633));
+        let header = reader.header();
+        assert_eq!((header.version().major, header.version().minor), (1, 4));
+        assert_eq!(header.point_format().to_u8().unwrap(), 7);
+        assert!(header.has_wkt_crs());
+        assert!(header.gps_time_type().is_standard());
+        let wkt = String::from_utf8_lossy(header.get_wkt_crs_bytes().expect("WKT VLR")).to_string();
+        assert!(wkt.starts_with("COMPD_CS["), "{wkt}");
+        assert!(wkt.contains(r#"AUTHORITY["EPSG","32633"]"#), "{wkt}");
+        assert!(wkt.contains(r#"AUTHORITY["EPSG","5829"]"#), "{wkt}");
+        let classes: Vec<u8> = las::Reader::from_path(&path)
+            .unwrap()
+            .points()
+            .map(|p| u8::from(p.unwrap().classification))
+            .collect();
+        // flags = i % 3: accepted every third point, the rest flagged.
+        let expected: Vec<u8> = (0..50).map(|i| if i % 3 == 0 { 40 } else { 7 }).collect();
+        assert_eq!(classes, expected);
+    }
+}
+
+#[test]
+fn las_gps_time_is_adjusted_standard_and_photogrammetry_has_its_class() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.laz");
+    let mut c = sample();
+    c.colours = None;
+    // 2024-03-01 00:00:00 UTC, GPS − UTC = 18 s.
+    let t0 = 1_709_251_200.0;
+    c.set_attribute("time", ScalarKind::F64, (0..50).map(|i| t0 + 0.05 * i as f64).collect())
+        .unwrap();
+    c.set_attribute(
+        "source",
+        ScalarKind::U8,
+        (0..50).map(|i| 1.0 + (i >= 40) as u8 as f64).collect(),
+    )
+    .unwrap();
+    cloud::write_cloud(&path, &c, Some(32633)).unwrap();
+    let mut reader = las::Reader::from_path(&path).unwrap();
+    assert_eq!(reader.header().point_format().to_u8().unwrap(), 6);
+    for (i, p) in reader.points().enumerate() {
+        let p = p.unwrap();
+        let expected = t0 + 0.05 * i as f64 - 315_964_800.0 + 18.0 - 1e9;
+        assert!((p.gps_time.unwrap() - expected).abs() < 1e-6, "{i}: {:?}", p.gps_time);
+        let class = u8::from(p.classification);
+        let want = if i >= 40 {
+            64
+        } else if i % 3 == 0 {
+            40
+        } else {
+            7
+        };
+        assert_eq!(class, want, "point {i}");
+        assert_eq!(p.point_source_id, if i >= 40 { 2 } else { 1 });
     }
 }
 

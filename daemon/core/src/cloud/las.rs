@@ -1,8 +1,7 @@
 //! LAS / LAZ through the `las` crate (LAZ by extension).
 //!
-//! Written as LAS 1.2 point format 3 (xyz, GPS time, RGB): the format every
-//! reader (CloudCompare, PDAL, laspy) accepts and that may carry a GeoTIFF
-//! CRS key. Named attributes go in Extra Bytes (each in its own scalar
+//! Written as LAS 1.4 point format 6 (7 with colour), the CRS as OGC WKT
+//! (classes, GPS time and the CRS: `las_point.rs`). Named attributes go in Extra Bytes (each in its own scalar
 //! type, described by the standard Extra Bytes VLR) so `ping`, `beam`,
 //! `flags`… survive; a 3.7 M point fused export is then 68 bytes a point
 //! rather than 114 with every attribute a double. An
@@ -11,17 +10,12 @@
 //! CloudCompare and PDAL show and filter on without reading Extra Bytes.
 
 use super::las_header;
+use super::las_point::{DESCRIPTOR, EXTRA_BYTES_RECORD, EXTRA_BYTES_USER, LasLayout};
 use super::{Attribute, CloudError, PointCloud, ScalarKind};
-use las::{
-    Builder, Color, LazParallelism, ReaderOptions, Transform, Vector, Version, Vlr, point::Format,
-};
+use las::{Color, LazParallelism, ReaderOptions, Vlr};
 use std::fs::File;
 use std::io::{BufReader, Read, Seek, SeekFrom};
 use std::path::Path;
-
-const EXTRA_BYTES_USER: &str = "LASF_Spec";
-const EXTRA_BYTES_RECORD: u16 = 4;
-const DESCRIPTOR: usize = 192;
 
 fn las_err(path: &Path, e: impl std::fmt::Display) -> CloudError {
     CloudError::Las { path: path.to_path_buf(), reason: e.to_string() }
@@ -140,33 +134,6 @@ where
     Ok(PointCloud { positions, colours, normals: None, attributes })
 }
 
-fn geokeys(epsg: u32) -> Vlr {
-    // GeoKeyDirectoryTag: header (version 1, rev 1.0, 3 keys) then
-    // GTModelType = projected, GTRasterType = PixelIsArea, ProjectedCSType = EPSG.
-    let keys: [u16; 16] =
-        [1, 1, 0, 3, 1024, 0, 1, 1, 1025, 0, 1, 1, 3072, 0, 1, epsg.min(u16::MAX as u32) as u16];
-    Vlr {
-        user_id: "LASF_Projection".to_string(),
-        record_id: 34735,
-        description: "GeoKeyDirectoryTag".to_string(),
-        data: keys.iter().flat_map(|k| k.to_le_bytes()).collect(),
-    }
-}
-
-/// LAS 1.4 Extra Bytes data type of an attribute kind (table 24).
-fn las_type(kind: ScalarKind) -> u8 {
-    match kind {
-        ScalarKind::U8 => 1,
-        ScalarKind::I8 => 2,
-        ScalarKind::U16 => 3,
-        ScalarKind::I16 => 4,
-        ScalarKind::U32 => 5,
-        ScalarKind::I32 => 6,
-        ScalarKind::F32 => 9,
-        ScalarKind::F64 => 10,
-    }
-}
-
 fn kind_of(ty: u8) -> ScalarKind {
     match ty {
         1 => ScalarKind::U8,
@@ -180,84 +147,25 @@ fn kind_of(ty: u8) -> ScalarKind {
     }
 }
 
-fn extra_bytes_vlr(attributes: &[Attribute]) -> Vlr {
-    let mut data = Vec::with_capacity(DESCRIPTOR * attributes.len());
-    for a in attributes {
-        let mut d = [0u8; DESCRIPTOR];
-        d[2] = las_type(a.kind);
-        let name = a.name.as_bytes();
-        let n = name.len().min(31);
-        d[4..4 + n].copy_from_slice(&name[..n]);
-        data.extend_from_slice(&d);
-    }
-    Vlr {
-        user_id: EXTRA_BYTES_USER.to_string(),
-        record_id: EXTRA_BYTES_RECORD,
-        description: "seafuse attributes".to_string(),
-        data,
-    }
-}
-
-/// Writes LAS (or LAZ when the extension is `.laz`) with millimetre scale.
+/// Writes LAS 1.4 (or LAZ when the extension is `.laz`) with millimetre
+/// scale; every point as [`LasLayout::point`] makes it.
 pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Result<(), CloudError> {
     cloud.check_shape()?;
-    if crs_epsg.is_some_and(|e| e > u16::MAX as u32) {
-        return Err(las_err(path, "EPSG code does not fit a GeoTIFF key"));
-    }
-    let mut builder = Builder::from(Version::new(1, 2));
-    let mut format = Format::new(3).map_err(|e| las_err(path, e))?;
-    let extra_size: usize = cloud.attributes.iter().map(|a| a.kind.size()).sum();
-    format.extra_bytes =
-        u16::try_from(extra_size).map_err(|_| las_err(path, "too many attributes"))?;
-    builder.point_format = format;
-    builder.system_identifier = "seafuse".to_string();
-    builder.generating_software = "seafuse".to_string();
-    let centre = cloud.centre();
-    builder.transforms = Vector {
-        x: Transform { scale: 0.001, offset: centre[0] },
-        y: Transform { scale: 0.001, offset: centre[1] },
-        z: Transform { scale: 0.001, offset: centre[2] },
-    };
-    if let Some(epsg) = crs_epsg {
-        builder.vlrs.push(geokeys(epsg));
-    }
-    if !cloud.attributes.is_empty() {
-        builder.vlrs.push(extra_bytes_vlr(&cloud.attributes));
-    }
-    let header = builder.into_header().map_err(|e| las_err(path, e))?;
-    let source = cloud.attribute("source");
+    let layout = LasLayout::of_attributes(&cloud.attributes, cloud.colours.is_some());
+    let header = layout.header(path, crs_epsg, cloud.centre())?;
     let mut writer = las::Writer::from_path(path, header).map_err(|e| las_err(path, e))?;
     // Points go to the writer in batches of whole LAZ chunks (50 000
     // points each), which the compressor spreads over the cores; the bytes
     // written do not depend on how many there are.
     const BATCH: usize = 8 * 50_000;
     let mut batch = Vec::with_capacity(BATCH.min(cloud.len()));
+    let mut values = vec![f64::NAN; cloud.attributes.len()];
     for (i, p) in cloud.positions.iter().enumerate() {
-        let color = cloud.colours.as_ref().and_then(|c| c.get(i)).map(|c| Color {
-            red: c[0] as u16 * 257,
-            green: c[1] as u16 * 257,
-            blue: c[2] as u16 * 257,
-        });
-        let mut extra_bytes = Vec::with_capacity(extra_size);
-        for a in &cloud.attributes {
-            super::ply_write::put_scalar(
-                &mut extra_bytes,
-                a.values.get(i).copied().unwrap_or(f64::NAN),
-                a.kind,
-            );
+        for (v, a) in values.iter_mut().zip(&cloud.attributes) {
+            *v = a.values.get(i).copied().unwrap_or(f64::NAN);
         }
-        batch.push(las::Point {
-            x: p[0],
-            y: p[1],
-            z: p[2],
-            gps_time: Some(0.0),
-            color: Some(color.unwrap_or(Color { red: 0, green: 0, blue: 0 })),
-            extra_bytes,
-            point_source_id: source
-                .and_then(|a| a.values.get(i))
-                .map_or(0, |v| v.clamp(0.0, f64::from(u16::MAX)) as u16),
-            ..Default::default()
-        });
+        let colour = cloud.colours.as_ref().and_then(|c| c.get(i)).copied();
+        batch.push(layout.point(*p, colour, &values));
         if batch.len() == BATCH || i + 1 == cloud.len() {
             writer
                 .write_points(&batch)

@@ -8,6 +8,7 @@
 
 mod las;
 mod las_header;
+mod las_point;
 mod ply;
 mod ply_write;
 mod xyz;
@@ -22,6 +23,9 @@ use std::path::{Path, PathBuf};
 pub const MAX_CLOUD_POINTS: u64 = 1 << 31;
 
 pub use self::las::{las_point_count, read_las, read_las_from, write_las};
+pub use self::las_point::{
+    CLASS_BATHYMETRY, CLASS_NOISE, CLASS_PHOTOGRAMMETRY, CLASS_UNCLASSIFIED, LasLayout,
+};
 pub use self::ply::{ply_point_count, read_ply, read_ply_bytes};
 pub use self::ply_write::write_ply;
 pub use self::xyz::{read_xyz, read_xyz_str, write_xyz};
@@ -243,7 +247,8 @@ pub fn cloud_point_count(path: &Path) -> Result<u64, CloudError> {
 }
 
 /// Writes any supported file, chosen by extension. `crs_epsg` is recorded
-/// where the format can hold it (LAS/LAZ GeoKeys, a PLY comment).
+/// where the format can hold it (LAS/LAZ OGC WKT compound with the
+/// instantaneous water level, a PLY comment).
 pub fn write_cloud(
     path: &Path,
     cloud: &PointCloud,
