@@ -113,7 +113,7 @@ fn seafuse_health_exit_codes() {
         let a = ask(&svc.socket, b"{\"request\":\"status\"}\n");
         assert_eq!(a["state"], "degraded", "{a}");
     }
-    assert_eq!(health_exit(&dir.path().join("nobody-here.sock")), Some(2));
+    assert_eq!(health_exit(&dir.path().join("nobody-here.sock")), Some(5));
 }
 
 #[test]

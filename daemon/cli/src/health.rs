@@ -2,6 +2,7 @@
 //!
 //! Exit status: 0 healthy, 1 degraded or failed, 2 unreachable.
 
+use crate::outcome::Code;
 use anyhow::Context;
 use serde_json::Value;
 use std::io::{BufRead, BufReader, Write};
@@ -49,12 +50,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             if args.json {
                 println!(
                     "{}",
-                    serde_json::json!({"ok": false, "state": "unreachable", "error": format!("{e:#}")})
+                    serde_json::json!({"ok": false, "state": "unreachable", "error": format!("{e:#}"), "exit_code": Code::Unreachable as u8})
                 );
             } else {
                 eprintln!("seafuse health: {e:#}");
             }
-            return Ok(ExitCode::from(2));
+            return Ok(Code::Unreachable.exit());
         }
     };
     let state = answers

@@ -2,6 +2,7 @@
 //! alignment, no tuning. Prints the transform and the quality numbers
 //! surveyors quote; `--json` gives one JSON object for scripts.
 
+use crate::outcome::Code;
 use anyhow::Context;
 use seafuse_core::cloud::{self, PointCloud};
 use seafuse_core::registration::{self, CoarseMethod, Params, PreparedModel};
@@ -173,12 +174,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Ok(r) => r,
         Err(e) => {
             if args.json {
-                let v = serde_json::json!({"ok": false, "error": e.to_string()});
+                let v = serde_json::json!({"ok": false, "error": e.to_string(), "exit_code": Code::NoResult as u8});
                 println!("{v}");
             } else {
                 eprintln!("seafuse register: no transform: {e}");
             }
-            return Ok(ExitCode::from(2));
+            return Ok(Code::NoResult.exit());
         }
     };
     if let Some(path) = &args.out_transform {

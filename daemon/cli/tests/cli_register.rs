@@ -150,9 +150,9 @@ fn tilted_model_goes_to_the_global_search_and_flags_override() {
     assert!(rot < 0.02 && trans < 0.01, "{rot} deg {trans} m");
     assert!(v["seconds"]["coarse_global"].as_f64().unwrap() > 0.0);
 
-    // Forcing the 4-DOF search on it cannot find the tilt: no transform, exit 2.
+    // Forcing the 4-DOF search on it cannot find the tilt: no transform, exit 4.
     let (status, v, _) = register_json(&model, &soundings, &["--coarse", "gravity"]);
-    if status.code() == Some(2) {
+    if status.code() == Some(4) {
         assert_eq!(v["ok"], false);
         assert!(v.get("transform").is_none());
     } else {
@@ -178,7 +178,7 @@ fn no_overlap_gives_a_clear_failure_and_no_transform() {
     let out_t = dir.path().join("t.txt");
     let (status, v, _) =
         register_json(&model, &soundings, &["--out-transform", out_t.to_str().unwrap()]);
-    assert_eq!(status.code(), Some(2));
+    assert_eq!(status.code(), Some(4));
     assert_eq!(v["ok"], false);
     assert!(v.get("transform").is_none());
     assert!(v["error"].as_str().unwrap().contains("match"), "{}", v["error"]);
@@ -206,11 +206,11 @@ fn bad_files_name_the_file_and_where() {
         let path = dir.path().join(name);
         std::fs::write(&path, &bytes).unwrap();
         let (status, _, stderr) = register(&path, &good, &[]);
-        assert_eq!(status.code(), Some(1), "{name}: {stderr}");
+        assert_eq!(status.code(), Some(3), "{name}: {stderr}");
         assert!(stderr.contains(name), "{name}: {stderr}");
         assert!(stderr.contains(where_), "{name}: expected {where_:?} in {stderr}");
     }
     let (status, _, stderr) = register(&good, &dir.path().join("missing.xyz"), &[]);
-    assert_eq!(status.code(), Some(1));
+    assert_eq!(status.code(), Some(3));
     assert!(stderr.contains("missing.xyz"), "{stderr}");
 }

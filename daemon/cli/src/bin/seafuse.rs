@@ -1,14 +1,16 @@
 //! `seafuse`: the operator's and surveyor's command line.
 
 use clap::{Parser, Subcommand};
-use seafuse_cli::{decode, demo, export, health, process, recover, register, report};
+use seafuse_cli::outcome::{self, Code, EXIT_CODES_HELP};
+use seafuse_cli::{decode, demo, export, grid, health, process, recover, register, report};
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
 #[command(
     name = "seafuse",
     version,
-    about = "seafuse: multibeam + photogrammetry fusion for survey AUVs"
+    about = "seafuse: multibeam + photogrammetry fusion for survey AUVs",
+    after_help = EXIT_CODES_HELP
 )]
 struct Cli {
     #[command(subcommand)]
@@ -18,21 +20,48 @@ struct Cli {
 #[derive(Debug, Subcommand)]
 enum Command {
     /// Simulate a short survey over the bundled wreck and run it through the pipeline.
+    #[command(after_help = EXIT_CODES_HELP)]
     Demo(demo::Args),
     /// Look inside a sensor file: counts, skipped bytes, errors with offsets.
+    #[command(after_help = EXIT_CODES_HELP)]
     Decode(decode::Args),
     /// Georeference and filter recorded sonar + navigation files into soundings.
+    #[command(after_help = EXIT_CODES_HELP)]
     Process(process::Args),
     /// Register soundings against a photogrammetry model.
+    #[command(after_help = EXIT_CODES_HELP)]
     Register(Box<register::Args>),
     /// Ask a running seafused how it is.
+    #[command(after_help = EXIT_CODES_HELP)]
     Health(health::Args),
     /// Write the fused cloud from a log.
+    #[command(after_help = EXIT_CODES_HELP)]
     Export(export::Args),
     /// Write an HTML report from a log.
+    #[command(after_help = EXIT_CODES_HELP)]
     Report(report::Args),
     /// Rewrite a cut-off MCAP log into a finished one.
+    #[command(after_help = EXIT_CODES_HELP)]
     Recover(recover::Args),
+    /// Grid soundings into a GeoTIFF surface with uncertainty and S-44 orders.
+    #[command(after_help = EXIT_CODES_HELP)]
+    Grid(grid::Args),
+}
+
+impl Command {
+    fn name(&self) -> &'static str {
+        match self {
+            Command::Demo(_) => "demo",
+            Command::Decode(_) => "decode",
+            Command::Process(_) => "process",
+            Command::Register(_) => "register",
+            Command::Health(_) => "health",
+            Command::Export(_) => "export",
+            Command::Report(_) => "report",
+            Command::Recover(_) => "recover",
+            Command::Grid(_) => "grid",
+        }
+    }
 }
 
 fn main() -> ExitCode {
@@ -45,7 +74,22 @@ fn main() -> ExitCode {
         // Colour for a person at a terminal, never in a file or a pipe.
         .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
-    let cli = Cli::parse();
+    let json = outcome::wants_json(std::env::args_os());
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) if !e.use_stderr() => e.exit(), // --help, --version: done
+        Err(e) if json => {
+            let text = e.render().to_string();
+            let first = text.lines().next().unwrap_or("usage error").trim_start_matches("error: ");
+            println!("{}", outcome::error_json(first, Code::Usage));
+            return Code::Usage.exit();
+        }
+        Err(e) => {
+            let _ = e.print();
+            return Code::Usage.exit();
+        }
+    };
+    let name = cli.command.name();
     let result = match cli.command {
         Command::Demo(a) => demo::run(a),
         Command::Decode(a) => decode::run(a),
@@ -55,12 +99,7 @@ fn main() -> ExitCode {
         Command::Export(a) => export::run(a),
         Command::Report(a) => report::run(a),
         Command::Recover(a) => recover::run(a),
+        Command::Grid(a) => grid::run(a),
     };
-    match result {
-        Ok(code) => code,
-        Err(e) => {
-            eprintln!("seafuse: {e:#}");
-            ExitCode::FAILURE
-        }
-    }
+    outcome::finish(name, result, json)
 }
