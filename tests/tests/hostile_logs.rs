@@ -106,10 +106,11 @@ fn check_all_commands(dir: &Path, name: &str, bytes: &[u8], expect: &[&str]) {
     assert!(!ok, "report fails");
     named(&err);
     let out = dir.join(format!("{name}.recovered.mcap"));
+    // Its summary is for a person: on stderr, stdout left for data.
     let (ok, stdout, err) = seafuse(&["recover", log_s, "--out", out.to_str().unwrap()]);
     assert!(ok, "recover reports the damage: {err}");
-    assert!(stdout.contains("input stopped:"), "{stdout}");
-    named(&stdout);
+    assert!(err.contains("input stopped:") && stdout.is_empty(), "{err}");
+    named(&err);
     assert!(std::fs::read(&out).unwrap().ends_with(MAGIC), "a finished file");
 }
 

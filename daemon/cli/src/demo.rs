@@ -431,10 +431,10 @@ fn register_and_score(
 }
 
 fn print_report(r: &DemoReport) {
-    println!("seafuse demo: scenario {} ({:.0} s of survey data)", r.scenario, r.seconds_of_data);
-    println!("  pings              {:>10} ({} without navigation)", r.pings, r.no_nav_pings);
-    println!("  soundings          {:>10} ({} accepted)", r.soundings, r.accepted);
-    println!(
+    eprintln!("seafuse demo: scenario {} ({:.0} s of survey data)", r.scenario, r.seconds_of_data);
+    eprintln!("  pings              {:>10} ({} without navigation)", r.pings, r.no_nav_pings);
+    eprintln!("  soundings          {:>10} ({} accepted)", r.soundings, r.accepted);
+    eprintln!(
         "  filters vs truth   recall {:.3} of {} injected outliers (spike {:.3}, water column {:.3}, nadir {:.3}); precision {:.3}; good flagged {:.2} %",
         r.outlier_recall,
         r.filter_score.spike.total + r.filter_score.water_column.total + r.filter_score.nadir.total,
@@ -445,7 +445,7 @@ fn print_report(r: &DemoReport) {
         100.0 * r.good_flagged_fraction
     );
     match &r.registration {
-        Some(g) => println!(
+        Some(g) => eprintln!(
             "  registration       fitness {:.3}, inlier RMSE {:.4} m, converged {}, degenerate {:?}; soundings vs truth: median {:.3} m, p95 {:.3} m (navigation drift before: {:.3} m); on the wreck: {:.3} m (drift {:.3} m); {:.2} s",
             g.fitness,
             g.inlier_rmse,
@@ -458,11 +458,11 @@ fn print_report(r: &DemoReport) {
             g.wreck_drift_median_m,
             g.seconds
         ),
-        None => println!("  registration       failed"),
+        None => eprintln!("  registration       failed"),
     }
     {
         let c = &r.clock;
-        println!(
+        eprintln!(
             "  clock              PPS {}; pings on PPS time {} of {} (locking {}, holdover {}, host time {}); sonar offset {:.6} s vs true {:.6} s ({:+.1} µs)",
             c.pps_state,
             c.ping_time.pps,
@@ -478,15 +478,15 @@ fn print_report(r: &DemoReport) {
     if let Some(o) = &r.onboard {
         crate::demo_onboard::print(o);
     }
-    println!("  raw log            {}", r.raw_log);
-    println!("  processed log      {}", r.processed_log);
-    println!("  replay config      {}", r.config);
-    println!("  fused cloud        {}", r.fused_cloud);
+    eprintln!("  raw log            {}", r.raw_log);
+    eprintln!("  processed log      {}", r.processed_log);
+    eprintln!("  replay config      {}", r.config);
+    eprintln!("  fused cloud        {}", r.fused_cloud);
     if r.failures.is_empty() {
-        println!("  result             all within bounds");
+        eprintln!("  result             all within bounds");
     } else {
         for f in &r.failures {
-            println!("  OUT OF BOUNDS      {f}");
+            eprintln!("  OUT OF BOUNDS      {f}");
         }
     }
 }

@@ -123,7 +123,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.json {
         println!("{summary}");
     } else {
-        println!(
+        eprintln!(
             "seafuse export: {} points to {} ({} multibeam, {} of them corrected and {} matched to the model; {} photogrammetry), EPSG:{}",
             cloud.len(),
             outs.join(", "),
@@ -134,7 +134,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             epsg.map_or("none".to_string(), |e| e.to_string())
         );
         for n in &notes {
-            println!("  note: {n}");
+            eprintln!("  note: {n}");
         }
     }
     Ok(ExitCode::SUCCESS)

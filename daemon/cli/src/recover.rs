@@ -34,30 +34,30 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         }
         println!("{v}");
     } else {
-        println!("{} -> {}", args.input.display(), out.display());
-        println!(
+        eprintln!("{} -> {}", args.input.display(), out.display());
+        eprintln!(
             "  {} messages, {} metadata, {} attachments recovered",
             report.messages, report.metadata, report.attachments
         );
         for (topic, n) in &report.topics {
-            println!("  {topic:<24} {n}");
+            eprintln!("  {topic:<24} {n}");
         }
         if let (Some(a), Some(b)) = (report.first_log_time, report.last_log_time) {
-            println!("  log time {a} .. {b} ns ({:.1} s)", (b - a) as f64 * 1e-9);
+            eprintln!("  log time {a} .. {b} ns ({:.1} s)", (b - a) as f64 * 1e-9);
         }
         if let Some(first) = &report.first_skipped {
-            println!(
+            eprintln!(
                 "  {} messages on undeclared channels left out; the first: {first}",
                 report.skipped
             );
         }
         match (&report.stopped, report.input_finished, report.skipped) {
-            (None, true, 0) => println!("  the input was already finished; nothing was lost"),
+            (None, true, 0) => eprintln!("  the input was already finished; nothing was lost"),
             (None, true, _) => {
-                println!("  the input was finished; only the messages above were left out")
+                eprintln!("  the input was finished; only the messages above were left out")
             }
-            (Some(why), _, _) => println!("  input stopped: {why}"),
-            (None, false, _) => println!("  the input had no footer"),
+            (Some(why), _, _) => eprintln!("  input stopped: {why}"),
+            (None, false, _) => eprintln!("  the input had no footer"),
         }
     }
     Ok(ExitCode::SUCCESS)

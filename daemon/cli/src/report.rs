@@ -38,6 +38,9 @@ pub struct Args {
     /// Coverage grid cell, metres.
     #[arg(long, default_value_t = CoverageParams::default().cell_m)]
     pub coverage_cell: f64,
+    /// Print where the report went as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
     /// Soundings a coverage cell needs.
     #[arg(long, default_value_t = CoverageParams::default().min_soundings)]
     pub min_soundings: u32,
@@ -245,7 +248,12 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let json_path = args.out.join("report.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&numbers)? + "\n")
         .with_context(|| format!("cannot write {}", json_path.display()))?;
-    println!("seafuse report: {} and {}", html_path.display(), json_path.display());
+    if args.json {
+        let v = serde_json::json!({"ok": true, "html": html_path, "json": json_path});
+        println!("{v}");
+    } else {
+        eprintln!("seafuse report: {} and {}", html_path.display(), json_path.display());
+    }
     Ok(ExitCode::SUCCESS)
 }
 
