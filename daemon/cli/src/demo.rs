@@ -113,7 +113,10 @@ pub struct RegistrationSummary {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress =
+        crate::progress::Progress::new(args.json, "demo: simulating and replaying", None);
     let report = run_demo_with(&args.out, args.scenario.as_deref(), !args.no_onboard)?;
+    progress.finish();
     if args.json {
         println!("{}", serde_json::to_string_pretty(&report)?);
     } else {

@@ -53,6 +53,8 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress =
+        crate::progress::Progress::new(args.json, "export: reading and fusing the log", None);
     let started = std::time::Instant::now();
     for out in &args.out {
         CloudFormat::from_path(out)?;
@@ -107,6 +109,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     }
     let n_pg = cloud.len() - n_mbes;
     let outs: Vec<String> = args.out.iter().map(|p| p.display().to_string()).collect();
+    progress.finish();
     let summary = serde_json::json!({
         "out": outs,
         "write_seconds": seconds,

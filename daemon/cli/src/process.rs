@@ -109,6 +109,7 @@ fn collect(out: &mut Vec<Output>, swaths: &mut Vec<Swath>) {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress = crate::progress::Progress::new(args.json, "process: georeferencing", None);
     let config = match &args.config {
         Some(p) => Config::load(p)?,
         None => Config::default(),
@@ -137,6 +138,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         },
         out: args.out.display().to_string(),
     };
+    progress.finish();
     if args.json {
         println!("{}", serde_json::to_string(&summary)?);
     } else {

@@ -4,19 +4,14 @@
 //! call is a no-op, so a command reports progress unconditionally.
 
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
-use std::cell::Cell;
 use std::io::IsTerminal;
-use std::time::{Duration, Instant};
+use std::time::Duration;
 
 /// How long a command runs before its bar appears: quick commands draw nothing.
 const QUIET: Duration = Duration::from_secs(1);
 
 pub struct Progress {
     bar: ProgressBar,
-    /// Whether the bar may be drawn, and whether it is yet.
-    allowed: bool,
-    drawn: Cell<bool>,
-    started: Instant,
 }
 
 impl Progress {
@@ -37,26 +32,27 @@ impl Progress {
             bar.set_style(style);
         }
         bar.set_message(message.to_string());
-        Progress { bar, allowed, drawn: Cell::new(false), started: Instant::now() }
-    }
-
-    /// Starts drawing once the command has run for [`QUIET`].
-    fn wake(&self) {
-        if self.allowed && !self.drawn.get() && self.started.elapsed() >= QUIET {
-            self.drawn.set(true);
-            self.bar.set_draw_target(ProgressDrawTarget::stderr());
-            self.bar.enable_steady_tick(Duration::from_millis(200));
+        if allowed {
+            // Shown after QUIET, ticking on its own so a long step with no
+            // count still shows the command is alive.
+            let later = bar.clone();
+            std::thread::spawn(move || {
+                std::thread::sleep(QUIET);
+                if !later.is_finished() {
+                    later.set_draw_target(ProgressDrawTarget::stderr());
+                    later.enable_steady_tick(Duration::from_millis(200));
+                }
+            });
         }
+        Progress { bar }
     }
 
     pub fn inc(&self, n: u64) {
         self.bar.inc(n);
-        self.wake();
     }
 
     pub fn set_message(&self, message: &str) {
         self.bar.set_message(message.to_string());
-        self.wake();
     }
 
     /// Clears the bar, leaving the terminal as it was.

@@ -20,12 +20,14 @@ pub struct Args {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress = crate::progress::Progress::new(args.json, "recover: reading the log", None);
     let out = args.out.clone().unwrap_or_else(|| {
         let stem = args.input.file_stem().map(|s| s.to_string_lossy().into_owned());
         args.input.with_file_name(format!("{}.recovered.mcap", stem.unwrap_or_default()))
     });
     let report = seafuse_log::recover(&args.input, &out)
         .with_context(|| format!("recovering {}", args.input.display()))?;
+    progress.finish();
     if args.json {
         let mut v = serde_json::to_value(&report)?;
         if let Some(o) = v.as_object_mut() {

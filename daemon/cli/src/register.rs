@@ -149,6 +149,7 @@ fn read_transform(path: &PathBuf) -> anyhow::Result<[[f64; 4]; 4]> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress = crate::progress::Progress::new(args.json, "register: registering", None);
     let params = settings(&args)?;
     // The soundings are read while the model is read and prepared (neither
     // needs the other until the registration): on two cores that hides the
@@ -170,6 +171,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(path) => registration::refine(&model, &soundings, &read_transform(path)?, &params),
         None => registration::register(&model, &soundings, &params),
     };
+    progress.finish();
     let reg = match result {
         Ok(r) => r,
         Err(e) => {

@@ -120,6 +120,7 @@ fn stats(v: &mut [f64]) -> (f64, f64, f64) {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress = crate::progress::Progress::new(args.json, "report: reading the log", None);
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let logs = survey::log_files(&args.log)?;
@@ -248,6 +249,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let json_path = args.out.join("report.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&numbers)? + "\n")
         .with_context(|| format!("cannot write {}", json_path.display()))?;
+    progress.finish();
     if args.json {
         let v = serde_json::json!({"ok": true, "html": html_path, "json": json_path});
         println!("{v}");
