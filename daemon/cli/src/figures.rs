@@ -1,6 +1,5 @@
 //! Pictures for `seafuse report`, with no image library: rasters as PNG
-//! (8-bit RGB, zlib "stored" blocks: larger than compressed PNG but a few
-//! lines of code, and every browser and viewer reads it), embedded as data
+//! (8-bit RGB, deflated by `flate2`), embedded as data
 //! URIs inside inline SVG that draws axes, labels and colour bars.
 
 use std::fmt::Write as _;
@@ -42,19 +41,6 @@ fn crc32(bytes: &[u8]) -> u32 {
     !crc
 }
 
-fn adler32(bytes: &[u8]) -> u32 {
-    let (mut a, mut b) = (1u32, 0u32);
-    for chunk in bytes.chunks(5552) {
-        for &x in chunk {
-            a += u32::from(x);
-            b += a;
-        }
-        a %= 65521;
-        b %= 65521;
-    }
-    (b << 16) | a
-}
-
 fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
     out.extend_from_slice(&(data.len() as u32).to_be_bytes());
     let start = out.len();
@@ -64,26 +50,20 @@ fn chunk(out: &mut Vec<u8>, kind: &[u8; 4], data: &[u8]) {
     out.extend_from_slice(&crc.to_be_bytes());
 }
 
-/// PNG, colour type 2 (RGB), filter 0 on every row, deflate stored blocks.
+/// PNG, colour type 2 (RGB), filter 0 on every row, deflate-compressed.
 pub fn png_rgb(width: usize, height: usize, rgb: &[u8]) -> Vec<u8> {
     let mut raw = Vec::with_capacity(height * (1 + 3 * width));
     for row in rgb.chunks(3 * width.max(1)).take(height) {
         raw.push(0);
         raw.extend_from_slice(row);
     }
-    let mut z = vec![0x78, 0x01];
-    let blocks: Vec<&[u8]> = raw.chunks(65535).collect();
-    for (i, b) in blocks.iter().enumerate() {
-        z.push(u8::from(i + 1 == blocks.len()));
-        let len = b.len() as u16;
-        z.extend_from_slice(&len.to_le_bytes());
-        z.extend_from_slice(&(!len).to_le_bytes());
-        z.extend_from_slice(b);
-    }
-    if blocks.is_empty() {
-        z.extend_from_slice(&[1, 0, 0, 0xFF, 0xFF]);
-    }
-    z.extend_from_slice(&adler32(&raw).to_be_bytes());
+    // Plan views are large flat areas of one colour: deflate makes them a
+    // small part of the report.
+    let mut enc = flate2::write::ZlibEncoder::new(Vec::new(), flate2::Compression::best());
+    let z = match std::io::Write::write_all(&mut enc, &raw) {
+        Ok(()) => enc.finish().unwrap_or_default(),
+        Err(_) => Vec::new(),
+    };
     let mut out = vec![0x89, b'P', b'N', b'G', b'\r', b'\n', 0x1A, b'\n'];
     let mut ihdr = Vec::with_capacity(13);
     ihdr.extend_from_slice(&(width as u32).to_be_bytes());
@@ -520,7 +500,6 @@ mod tests {
     #[test]
     fn checksums_and_base64_match_their_standards() {
         assert_eq!(crc32(b"123456789"), 0xCBF4_3926);
-        assert_eq!(adler32(b"Wikipedia"), 0x11E6_0398);
         assert_eq!(base64(b"Man"), "TWFu");
         assert_eq!(base64(b"Ma"), "TWE=");
         assert_eq!(base64(b"M"), "TQ==");

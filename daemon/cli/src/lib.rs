@@ -15,4 +15,5 @@ pub mod progress;
 pub mod recover;
 pub mod register;
 pub mod report;
+pub mod report_grid;
 pub mod survey;

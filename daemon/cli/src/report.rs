@@ -106,6 +106,8 @@ pub struct ReportNumbers {
     /// The last modem summary the service logged (`/health/modem`): what
     /// the operator saw on board at the end, change included.
     pub onboard: Option<seafuse_core::modem::ModemStatus>,
+    /// IHO S-44 orders over the gridded surface (`report_grid.rs`).
+    pub survey_order: crate::report_grid::SurveyOrder,
 }
 
 fn stats(v: &mut [f64]) -> (f64, f64, f64) {
@@ -205,6 +207,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             (name.to_string(), if n == 0 { 0.0 } else { k as f64 / n as f64 })
         })
         .collect();
+    let surface = crate::report_grid::surface(&fused, &accepted_idx)?;
+    let survey_order = crate::report_grid::survey_order(&surface);
     let numbers = ReportNumbers {
         log: logs.iter().map(|l| l.display().to_string()).collect::<Vec<_>>().join(" "),
         model: model.path.display().to_string(),
@@ -230,10 +234,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         coverage: coverage.summary(),
         change: change.summary(),
         onboard: survey.last_modem,
+        survey_order,
     };
 
     // Pictures.
-    let figs = [
+    let mut figs = vec![
         depth_map(&fused, &accepted_idx),
         distance_map(&fused, &accepted_idx, &model),
         coverage_map(&coverage, &numbers.coverage),
@@ -241,6 +246,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         correction_chart(&survey),
         histogram(&signed, signed_mean),
     ];
+    figs.extend(crate::report_grid::figures(&surface, &numbers.survey_order));
 
     let html = page(&numbers, &figs, &coverage.map(100));
     let html_path = args.out.join("report.html");
