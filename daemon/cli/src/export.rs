@@ -138,6 +138,8 @@ impl Scan {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress =
+        crate::progress::Progress::new(args.json, "export: reading and fusing the log", None);
     let started = std::time::Instant::now();
     for out in &args.out {
         CloudFormat::from_path(out)?;
@@ -255,6 +257,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let prepare_seconds = started.elapsed().as_secs_f64() - write_total;
     let points = n_mbes + n_pg;
     let outs: Vec<String> = args.out.iter().map(|p| p.display().to_string()).collect();
+    progress.finish();
     let summary = serde_json::json!({
         "out": outs,
         "write_seconds": seconds,
@@ -271,7 +274,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     if args.json {
         println!("{summary}");
     } else {
-        println!(
+        eprintln!(
             "seafuse export: {} points to {} ({} multibeam, {} of them corrected and {} matched to the model; {} photogrammetry), EPSG:{}",
             points,
             outs.join(", "),
@@ -282,7 +285,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             epsg.map_or("none".to_string(), |e| e.to_string())
         );
         for n in &notes {
-            println!("  note: {n}");
+            eprintln!("  note: {n}");
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -2,6 +2,7 @@
 //! alignment, no tuning. Prints the transform and the quality numbers
 //! surveyors quote; `--json` gives one JSON object for scripts.
 
+use crate::outcome::Code;
 use anyhow::Context;
 use seafuse_core::cloud::{self, PointCloud};
 use seafuse_core::registration::{self, CoarseMethod, Params, PreparedModel};
@@ -148,6 +149,7 @@ fn read_transform(path: &PathBuf) -> anyhow::Result<[[f64; 4]; 4]> {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress = crate::progress::Progress::new(args.json, "register: registering", None);
     let params = settings(&args)?;
     // The soundings are read while the model is read and prepared (neither
     // needs the other until the registration): on two cores that hides the
@@ -169,16 +171,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(path) => registration::refine(&model, &soundings, &read_transform(path)?, &params),
         None => registration::register(&model, &soundings, &params),
     };
+    progress.finish();
     let reg = match result {
         Ok(r) => r,
         Err(e) => {
             if args.json {
-                let v = serde_json::json!({"ok": false, "error": e.to_string()});
+                let v = serde_json::json!({"ok": false, "error": e.to_string(), "exit_code": Code::NoResult as u8});
                 println!("{v}");
             } else {
                 eprintln!("seafuse register: no transform: {e}");
             }
-            return Ok(ExitCode::from(2));
+            return Ok(Code::NoResult.exit());
         }
     };
     if let Some(path) = &args.out_transform {

@@ -21,6 +21,7 @@ use anyhow::Context;
 use seafuse_core::change::{ChangeGrid, ChangeParams, ChangeSummary};
 use seafuse_core::cloud::PointCloud;
 use seafuse_core::coverage::{CoverageGrid, CoverageParams, CoverageSummary};
+use seafuse_core::grid::SurfaceGrid;
 use seafuse_core::onboard::timeline::CorrectionTrack;
 use seafuse_core::registration::transform_point;
 use serde::Serialize;
@@ -42,6 +43,9 @@ pub struct Args {
     /// Coverage grid cell, metres.
     #[arg(long, default_value_t = CoverageParams::default().cell_m)]
     pub coverage_cell: f64,
+    /// Print where the report went as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
     /// Soundings a coverage cell needs.
     #[arg(long, default_value_t = CoverageParams::default().min_soundings)]
     pub min_soundings: u32,
@@ -96,6 +100,8 @@ pub struct ReportNumbers {
     /// The last modem summary the service logged (`/health/modem`): what
     /// the operator saw on board at the end, change included.
     pub onboard: Option<seafuse_core::modem::ModemStatus>,
+    /// IHO S-44 orders over the gridded surface (`report_grid.rs`).
+    pub survey_order: crate::report_grid::SurveyOrder,
 }
 
 /// What the first swath pass learns: the survey's size, where its
@@ -139,6 +145,7 @@ fn scan(logs: &[PathBuf], track: &CorrectionTrack) -> anyhow::Result<(Scan, Opti
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let progress = crate::progress::Progress::new(args.json, "report: reading the log", None);
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let logs = survey::log_files(&args.log)?;
@@ -210,6 +217,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         depth: MeanGrid::new(scan.accepted_extent),
         distance: MeanGrid::new(model_extent),
         from_utm: model.from_utm,
+        surface: SurfaceGrid::new(crate::report_grid::REPORT_CELL_M)?,
     };
     drop(model_xy);
     let pair = Some((&model, &fusion));
@@ -226,6 +234,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         .map(|((name, _), k)| (name.to_string(), if n == 0 { 0.0 } else { k as f64 / n as f64 }))
         .collect();
     let accepted = tally.accepted;
+    let survey_order = crate::report_grid::survey_order(&tally.surface);
     let numbers = ReportNumbers {
         log: logs.iter().map(|l| l.display().to_string()).collect::<Vec<_>>().join(" "),
         model: model.path.display().to_string(),
@@ -251,10 +260,11 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         coverage: tally.coverage.summary(),
         change: tally.change.summary(),
         onboard: corrections.last_modem,
+        survey_order,
     };
 
     // Pictures.
-    let figs = [
+    let mut figs = vec![
         depth_map(&tally.depth),
         distance_map(&tally.distance),
         coverage_map(&tally.coverage, &numbers.coverage),
@@ -262,6 +272,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         correction_chart(scan.t0, scan.centre, &corrections),
         histogram(&tally, matched, signed_mean),
     ];
+    figs.extend(crate::report_grid::figures(&tally.surface, &numbers.survey_order));
 
     let html = page(&numbers, &figs, &tally.coverage.map(100));
     let html_path = args.out.join("report.html");
@@ -270,7 +281,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let json_path = args.out.join("report.json");
     std::fs::write(&json_path, serde_json::to_string_pretty(&numbers)? + "\n")
         .with_context(|| format!("cannot write {}", json_path.display()))?;
-    println!("seafuse report: {} and {}", html_path.display(), json_path.display());
+    progress.finish();
+    if args.json {
+        let v = serde_json::json!({"ok": true, "html": html_path, "json": json_path});
+        println!("{v}");
+    } else {
+        eprintln!("seafuse report: {} and {}", html_path.display(), json_path.display());
+    }
     Ok(ExitCode::SUCCESS)
 }
 

@@ -7,6 +7,7 @@ use crate::spill::Spill;
 use seafuse_core::change::ChangeGrid;
 use seafuse_core::cloud::PointCloud;
 use seafuse_core::coverage::CoverageGrid;
+use seafuse_core::grid::SurfaceGrid;
 use seafuse_core::registration::transform_point;
 use seafuse_core::sounding::Flags;
 
@@ -122,6 +123,8 @@ pub struct Tally {
     /// Signed distance of accepted soundings over the model's extent (UTM).
     pub distance: MeanGrid,
     pub from_utm: [[f64; 4]; 4],
+    /// The gridded surface of accepted soundings (`report_grid.rs`).
+    pub surface: SurfaceGrid,
 }
 
 impl Tally {
@@ -152,6 +155,9 @@ impl Tally {
             self.accepted += 1;
             let d = distance.get(i).copied().unwrap_or(f64::NAN);
             self.depth.add([p[0], p[1]], -p[2]);
+            if let Some(sigma) = tpu.get(i) {
+                self.surface.add(p[0], p[1], p[2], *sigma);
+            }
             self.distance.add([p[0], p[1]], d);
             let q = transform_point(&self.from_utm, *p);
             self.coverage.add(q[0], q[1]);

@@ -125,6 +125,8 @@ mod tests {
         assert_eq!(base64_decode("Zm8*", &mut out), Err(Base64Error::Character(3)));
         assert_eq!(base64_decode("Zm8", &mut out), Err(Base64Error::Length(3)));
         assert_eq!(base64_decode("Zm=vYmFy", &mut out), Err(Base64Error::Character(2)));
+        assert_eq!(base64_decode("Z!9vYmFy", &mut out), Err(Base64Error::Character(1)));
+        assert_eq!(base64_decode("Zm9vY===", &mut out), Err(Base64Error::Padding(4)));
         assert_eq!(base64_decode("Zm9vYm==", &mut out), Ok(()));
         assert_eq!(out, b"foob");
         assert_eq!(base64_decode("Zm9v====", &mut out), Err(Base64Error::Padding(4)));
