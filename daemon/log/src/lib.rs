@@ -12,8 +12,14 @@
 //! | `/log` | `foxglove.Log` (JSON) | line time |
 //! | `/registration/correction` | `seafuse.RegistrationUpdate` (JSON, see `onboard::Update`, without `seconds`) | update data time |
 //! | `/registration/timing` | `seafuse.<topic>` (JSON: `time_utc_ns`, `kind`, `seconds` of host compute, `soundings_in_map`, `accepted`); diagnostics, the only registration topic not identical between replays | update data time |
-//! | `/mbes/fused` | `foxglove.PointCloud` (JSON, layout in `registration.rs`) | ping time |
-//! | others (`/registration/state`, `/health`) | `seafuse.<topic>` `{"type":"object"}` (JSON) | caller's time |
+//! | `/mbes/fused` | `foxglove.PointCloud` (JSON, f32 points from the vehicle, layout in `registration.rs`) | ping time |
+//! | `/tf` | `foxglove.FrameTransforms` (JSON, see `frames.rs`), with every pose | pose time |
+//! | `/nav/track` | `foxglove.PosesInFrame` (JSON, the track in `mission`, every 10 s) | pose time |
+//! | others (`/health`, `/health/modem`, `/raw_events`) | `seafuse.<topic>`, the JSON Schema of `encode/topics.rs` (JSON) | caller's time |
+//!
+//! Every file starts with the metadata records `seafuse` (vehicle, start,
+//! version) and, from the service, `seafuse.config` (the configuration as
+//! TOML, key `seafused.toml`).
 //!
 //! Publish time equals log time. Every processed message carries, beside
 //! Foxglove's fields, a `seafuse_*` object with its values exact (see
@@ -48,6 +54,7 @@
 
 mod encode;
 mod frame;
+mod frames;
 mod layout;
 mod mcap_reason;
 mod reader;
@@ -61,11 +68,14 @@ pub use encode::{
     RawError, decode_fix, decode_log, decode_pose, decode_raw, decode_swath,
 };
 pub use frame::{MAX_CHUNK_BYTES, MAX_RECORD_BYTES};
+pub use frames::{
+    MISSION_FRAME, SONAR_FRAME, SonarMount, TF_TOPIC, TRACK_TOPIC, VEHICLE_FRAME, mission_origin,
+};
 pub use reader::{ChannelInfo, Damage, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover, recover_to};
 pub use registration::{
     FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, decode_correction,
-    fused_points,
+    fused_origin, fused_points,
 };
 pub use storage::{
     DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, probe_writable,

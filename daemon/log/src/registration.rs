@@ -2,23 +2,27 @@
 //! message per update, schema `seafuse.RegistrationUpdate`) and
 //! `/mbes/fused` (corrected soundings as a `foxglove.PointCloud`).
 //!
-//! # `/mbes/fused` point layout (stride 64, little-endian)
+//! # `/mbes/fused` point layout (stride 40, little-endian)
 //! | field | offset | type |
 //! |---|---|---|
-//! | x, y, z (corrected easting, northing, z up) | 0, 8, 16 | f64 |
-//! | raw_x, raw_y, raw_z (as georeferenced) | 24, 32, 40 | f64 |
-//! | model_distance (signed, m; NaN unmatched) | 48 | f32 |
-//! | ping | 52 | u32 |
-//! | beam | 56 | u16 |
-//! | flags | 58 | u16 |
-//! | red, green, blue (0 unmatched) | 60, 61, 62 | u8 |
+//! | x, y, z (corrected: east, north, up of the pose) | 0, 4, 8 | f32 |
+//! | raw_x, raw_y, raw_z (as georeferenced, same origin) | 12, 16, 20 | f32 |
+//! | model_distance (signed, m; NaN unmatched) | 24 | f32 |
+//! | ping | 28 | u32 |
+//! | beam | 32 | u16 |
+//! | flags | 34 | u16 |
+//! | red, green, blue (0 unmatched) | 36, 37, 38 | u8 |
 //!
-//! Coordinates are absolute in the `utm_<zone><N|S>` frame (identity pose),
-//! so a reader needs nothing but the message.
+//! Points are metres from the message's pose (the vehicle's navigated
+//! position at the ping, in the `utm_<zone><N|S>` frame, as `/mbes/swath`
+//! has it), in f32: Foxglove draws in 32-bit floats, and absolute UTM
+//! coordinates there are only good to 0.25 m. The exact corrected
+//! soundings are `seafuse_fused.correction` applied to the ping's exact
+//! soundings on `/mbes/swath`.
 
 use super::encode::{
-    DecodeError, FLOAT32, FLOAT64, JsonSchema, OBJECT_SCHEMA, POINT_CLOUD, PackedField, Time,
-    UINT8, UINT16, UINT32, base64_encode, utm_frame,
+    DecodeError, FLOAT32, JsonSchema, POINT_CLOUD, PackedField, REGISTRATION_UPDATE, Time, UINT8,
+    UINT16, UINT32, base64_encode, utm_frame,
 };
 use super::writer::{LogError, LogWriter};
 use seafuse_core::onboard::{FusedSwath, Update, UpdateKind};
@@ -30,26 +34,25 @@ pub const REGISTRATION_TOPIC: &str = "/registration/correction";
 /// output that differs between two replays of the same log.
 pub const REGISTRATION_TIMING_TOPIC: &str = "/registration/timing";
 pub const FUSED_TOPIC: &str = "/mbes/fused";
-pub const FUSED_STRIDE: usize = 64;
+pub const FUSED_STRIDE: usize = 40;
 
 /// Readers of the on-board registration expect this schema name.
-const REGISTRATION_SCHEMA: JsonSchema =
-    JsonSchema { name: "seafuse.RegistrationUpdate", text: OBJECT_SCHEMA };
+const REGISTRATION_SCHEMA: JsonSchema = REGISTRATION_UPDATE;
 
 const FUSED_FIELDS: [PackedField<'static>; 13] = [
-    PackedField { name: "x", offset: 0, kind: FLOAT64 },
-    PackedField { name: "y", offset: 8, kind: FLOAT64 },
-    PackedField { name: "z", offset: 16, kind: FLOAT64 },
-    PackedField { name: "raw_x", offset: 24, kind: FLOAT64 },
-    PackedField { name: "raw_y", offset: 32, kind: FLOAT64 },
-    PackedField { name: "raw_z", offset: 40, kind: FLOAT64 },
-    PackedField { name: "model_distance", offset: 48, kind: FLOAT32 },
-    PackedField { name: "ping", offset: 52, kind: UINT32 },
-    PackedField { name: "beam", offset: 56, kind: UINT16 },
-    PackedField { name: "flags", offset: 58, kind: UINT16 },
-    PackedField { name: "red", offset: 60, kind: UINT8 },
-    PackedField { name: "green", offset: 61, kind: UINT8 },
-    PackedField { name: "blue", offset: 62, kind: UINT8 },
+    PackedField { name: "x", offset: 0, kind: FLOAT32 },
+    PackedField { name: "y", offset: 4, kind: FLOAT32 },
+    PackedField { name: "z", offset: 8, kind: FLOAT32 },
+    PackedField { name: "raw_x", offset: 12, kind: FLOAT32 },
+    PackedField { name: "raw_y", offset: 16, kind: FLOAT32 },
+    PackedField { name: "raw_z", offset: 20, kind: FLOAT32 },
+    PackedField { name: "model_distance", offset: 24, kind: FLOAT32 },
+    PackedField { name: "ping", offset: 28, kind: UINT32 },
+    PackedField { name: "beam", offset: 32, kind: UINT16 },
+    PackedField { name: "flags", offset: 34, kind: UINT16 },
+    PackedField { name: "red", offset: 36, kind: UINT8 },
+    PackedField { name: "green", offset: 37, kind: UINT8 },
+    PackedField { name: "blue", offset: 38, kind: UINT8 },
 ];
 
 #[derive(Serialize)]
@@ -101,12 +104,23 @@ pub fn decode_correction(data: &[u8]) -> Result<Update, DecodeError> {
     Ok(Update::from_json(&value)?)
 }
 
+/// The position the points of a fused swath are relative to: the
+/// vehicle's at the ping (easting, northing, up), zero where not finite.
+pub fn fused_origin(f: &FusedSwath) -> [f64; 3] {
+    let p = &f.swath.pose;
+    let finite = |v: f64| if v.is_finite() { v } else { 0.0 };
+    [finite(p.easting), finite(p.northing), finite(-p.depth)]
+}
+
 /// The packed points of a fused swath.
 pub fn fused_points(f: &FusedSwath) -> Vec<u8> {
+    let o = fused_origin(f);
     let mut out = Vec::with_capacity(f.swath.soundings.len() * FUSED_STRIDE);
     for ((s, c), fu) in f.swath.soundings.iter().zip(&f.corrected).zip(&f.fused) {
-        for v in [c[0], c[1], c[2], s.easting, s.northing, -s.depth] {
-            out.extend_from_slice(&v.to_le_bytes());
+        let local = [c[0] - o[0], c[1] - o[1], c[2] - o[2]];
+        let raw = [s.easting - o[0], s.northing - o[1], -s.depth - o[2]];
+        for v in local.into_iter().chain(raw) {
+            out.extend_from_slice(&(v as f32).to_le_bytes());
         }
         out.extend_from_slice(&fu.map_or(f32::NAN, |f| f.distance).to_le_bytes());
         out.extend_from_slice(&s.ping.to_le_bytes());
@@ -146,11 +160,12 @@ impl LogWriter {
         base64_encode(&fused_points(f), &mut data);
         let mut frame = String::new();
         utm_frame(f.swath.utm_zone, &mut frame);
+        let [x, y, z] = fused_origin(f);
         let msg = FusedOut {
             timestamp: Time::from_ns(f.swath.time_utc_ns),
             frame_id: &frame,
             pose: PoseOut {
-                position: Position { x: 0.0, y: 0.0, z: 0.0 },
+                position: Position { x, y, z },
                 orientation: Orientation { x: 0.0, y: 0.0, z: 0.0, w: 1.0 },
             },
             point_stride: FUSED_STRIDE as u32,

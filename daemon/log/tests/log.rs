@@ -147,7 +147,15 @@ fn every_channel_reads_back_exactly() {
                     (LogLevel::Warning, "sonar", "reconnected")
                 )
             }
-            Decoded::Json(v) => assert_eq!(v, state),
+            Decoded::Json(v) if m.topic() == "/registration/state" => assert_eq!(v, state),
+            // The frame tree and the track, from the poses (see `frames.rs`).
+            Decoded::Json(v) if m.topic() == "/tf" => {
+                assert_eq!(v["transforms"].as_array().unwrap().len(), 3)
+            }
+            Decoded::Json(v) if m.topic() == "/nav/track" => {
+                assert_eq!(v["frame_id"], "mission")
+            }
+            Decoded::Json(v) => panic!("{}: {v}", m.topic()),
         }
     }
     assert!(reader.finished(), "a finished file has its footer");
@@ -164,6 +172,8 @@ fn every_channel_reads_back_exactly() {
         "/nav/fix",
         "/log",
         "/registration/state",
+        "/tf",
+        "/nav/track",
     ] {
         assert!(topics.iter().any(|x| x == t), "{t} missing");
     }
@@ -172,18 +182,21 @@ fn every_channel_reads_back_exactly() {
     let bytes = std::fs::read(&files[0]).unwrap();
     let summary = mcap::Summary::read(&bytes).unwrap().expect("summary");
     let stats = summary.stats.unwrap();
-    assert_eq!(stats.message_count, 100 + 10 + 4);
+    // raw, swaths, pose + fix + log + state, and the pose's `/tf` and `/nav/track`.
+    assert_eq!(stats.message_count, 100 + 10 + 4 + 2);
     let schemas: Vec<String> = summary.schemas.values().map(|s| s.name.clone()).collect();
     for s in [
         "foxglove.PointCloud",
         "foxglove.PoseInFrame",
         "foxglove.LocationFix",
         "foxglove.Log",
+        "foxglove.FrameTransforms",
+        "foxglove.PosesInFrame",
         "seafuse.RawBytes",
     ] {
         assert!(schemas.iter().any(|x| x == s), "{s} not in {schemas:?}");
     }
-    assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 114);
+    assert_eq!(mcap::MessageStream::new(&bytes).unwrap().count(), 116);
 }
 
 #[test]
@@ -561,10 +574,12 @@ mod exact {
             let msgs: Vec<_> = LogReader::from_reader(std::io::Cursor::new(bytes), "mem", len)
                 .map(Result::unwrap)
                 .collect();
-            prop_assert_eq!(msgs.len(), 2);
+            // The swath, then the pose with its frame tree first and the track.
+            prop_assert_eq!(msgs.len(), 4);
             let Decoded::Swath(back) = msgs[0].decode().unwrap() else { panic!("not a swath") };
             same_swath(&swath, &back);
-            let Decoded::Pose(p) = msgs[1].decode().unwrap() else { panic!("not a pose") };
+            prop_assert_eq!(msgs[1].topic(), "/tf");
+            let Decoded::Pose(p) = msgs[2].decode().unwrap() else { panic!("not a pose") };
             prop_assert_eq!(p.time_utc_ns, pose.time_utc_ns);
             prop_assert_eq!(p.utm_zone, pose.utm_zone);
             prop_assert_eq!(format!("{:?}", p.pose), format!("{:?}", pose.pose));

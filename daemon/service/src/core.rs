@@ -272,7 +272,9 @@ impl Core {
                             time_utc_ns: sample.time_utc_ns,
                             latitude_deg: lat,
                             longitude_deg: lon,
-                            altitude_m: -sample.depth.unwrap_or(0.0),
+                            // The INS gives depth (on `/nav/pose`), not a
+                            // height above the ellipsoid.
+                            altitude_m: f64::NAN,
                             horizontal_std_m: None,
                             vertical_std_m: None,
                         }));

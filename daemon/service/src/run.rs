@@ -110,8 +110,19 @@ pub async fn run_with(
     // A replay's chunks end by data time, so its files depend on the data alone.
     let clock = if replaying { ChunkClock::Data } else { ChunkClock::Host };
     let sink = match ext.storage.take() {
-        Some(storage) => LogSink::with_storage(&config.log, &config.vehicle.name, storage, clock),
-        None => LogSink::start(&config.log, &config.vehicle.name, clock),
+        Some(storage) => LogSink::with_storage(
+            &config.log,
+            &config.vehicle.name,
+            storage,
+            clock,
+            crate::sink::Recorded::from_config(&config),
+        ),
+        None => LogSink::start(
+            &config.log,
+            &config.vehicle.name,
+            clock,
+            crate::sink::Recorded::from_config(&config),
+        ),
     };
     // A dive without its log is lost: exit, and let systemd restart us.
     let sink = Some(sink?);

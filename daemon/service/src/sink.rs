@@ -23,7 +23,7 @@ use seafuse_config::LogConfig;
 use seafuse_core::sounding::Swath;
 use seafuse_log::{
     ChunkClock, Fix, LogError, LogHealth, LogLevel, LogSettings, LogState, LogWriter, PoseRecord,
-    Storage,
+    SonarMount, Storage,
 };
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc as std_mpsc;
@@ -111,6 +111,33 @@ impl Entry {
             Entry::Json { topic, time_utc_ns, value } => w.write_json(&topic, time_utc_ns, &value),
             Entry::With { write, .. } => write(w),
         }
+    }
+}
+
+/// What every log file says about the vehicle that recorded it.
+#[derive(Debug, Clone, Default)]
+pub struct Recorded {
+    /// The sonar's mounting, for the frame tree.
+    pub sonar: SonarMount,
+    /// The configuration, as TOML.
+    pub config_toml: Option<String>,
+}
+
+impl Recorded {
+    /// From the configuration the service runs with. `log.dir` is left
+    /// empty: where a log was written is not part of how it was recorded,
+    /// and two replays into two directories then write the same bytes.
+    pub fn from_config(config: &seafuse_config::Config) -> Self {
+        let s = &config.georef.sonar;
+        let sonar = SonarMount {
+            lever_arm_m: s.lever_arm_m,
+            roll_deg: s.roll_deg,
+            pitch_deg: s.pitch_deg,
+            yaw_deg: s.yaw_deg,
+        };
+        let mut described = config.clone();
+        described.log.dir = std::path::PathBuf::new();
+        Self { sonar, config_toml: described.to_toml_string().ok() }
     }
 }
 
@@ -257,9 +284,17 @@ fn tick_period(settings: &LogSettings) -> Duration {
 
 impl LogSink {
     /// Starts the thread with a writer into `config.dir`, closing chunks
-    /// on `clock` (a replay: [`ChunkClock::Data`]).
-    pub fn start(config: &LogConfig, vehicle: &str, clock: ChunkClock) -> Result<Self, SinkError> {
-        let writer = LogWriter::create(config, vehicle)?.with_chunk_clock(clock);
+    /// on `clock` (a replay: [`ChunkClock::Data`]), its files describing
+    /// the vehicle as `recorded` says.
+    pub fn start(
+        config: &LogConfig,
+        vehicle: &str,
+        clock: ChunkClock,
+        recorded: Recorded,
+    ) -> Result<Self, SinkError> {
+        let writer = LogWriter::create(config, vehicle)?
+            .with_chunk_clock(clock)
+            .with_recorded(recorded.sonar, recorded.config_toml);
         Self::spawn(writer, config)
     }
 
@@ -269,9 +304,11 @@ impl LogSink {
         vehicle: &str,
         storage: Box<dyn Storage>,
         clock: ChunkClock,
+        recorded: Recorded,
     ) -> Result<Self, SinkError> {
         let writer = LogWriter::with_storage(LogSettings::from_config(config, vehicle), storage)
-            .with_chunk_clock(clock);
+            .with_chunk_clock(clock)
+            .with_recorded(recorded.sonar, recorded.config_toml);
         Self::spawn(writer, config)
     }
 

@@ -21,11 +21,12 @@ mod nav;
 mod raw;
 mod schema;
 mod swath;
+mod topics;
 
 pub use base64::Base64Error;
 pub(crate) use base64::base64_encode;
 pub use error::DecodeError;
-pub(crate) use exact::{Time, utm_frame};
+pub(crate) use exact::{Quaternion, Time, Vector3, utm_frame};
 pub use line::decode_log;
 pub(crate) use line::encode_log;
 pub use line::{LogLevel, LogLine};
@@ -35,8 +36,11 @@ pub(crate) use nav::{encode_fix, encode_pose};
 pub(crate) use raw::{RAW_SCHEMA, raw_prefix, raw_suffix};
 pub use raw::{RawError, decode_raw};
 pub use schema::JsonSchema;
-pub(crate) use schema::{LOCATION_FIX, LOG, OBJECT_SCHEMA, POINT_CLOUD, POSE_IN_FRAME};
+pub(crate) use schema::{
+    FRAME_TRANSFORMS, LOCATION_FIX, LOG, OBJECT_SCHEMA, POINT_CLOUD, POSE_IN_FRAME, POSES_IN_FRAME,
+};
 pub use swath::POINT_STRIDE;
 pub use swath::decode_swath;
-pub(crate) use swath::{FLOAT32, FLOAT64, UINT8, UINT16, UINT32};
+pub(crate) use swath::{FLOAT32, UINT8, UINT16, UINT32};
 pub(crate) use swath::{PackedField, SwathEncoder};
+pub(crate) use topics::{REGISTRATION_UPDATE, known as known_schema};

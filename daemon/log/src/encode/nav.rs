@@ -83,7 +83,8 @@ pub struct Fix {
     pub latitude_deg: f64,
     /// Degrees, WGS84, east positive.
     pub longitude_deg: f64,
-    /// Metres above the ellipsoid (negative under water).
+    /// Metres above the WGS84 ellipsoid; NaN when the source gives no
+    /// height (an INS under water gives depth, which is on `/nav/pose`).
     pub altitude_m: f64,
     /// Horizontal 1-sigma, metres, when the source gives one.
     pub horizontal_std_m: Option<f64>,
@@ -106,7 +107,8 @@ struct LocationFixOut<'a> {
     frame_id: &'a str,
     latitude: f64,
     longitude: f64,
-    altitude: f64,
+    /// `null` when unknown: JSON has no NaN.
+    altitude: Option<f64>,
     position_covariance: [f64; 9],
     position_covariance_type: u8,
     seafuse_fix: ExactFix,
@@ -121,7 +123,8 @@ struct LocationFixIn {
 
 pub(crate) fn encode_fix(fix: &Fix, out: &mut Vec<u8>) -> Result<(), serde_json::Error> {
     let h = fix.horizontal_std_m.filter(|v| v.is_finite());
-    let v = fix.vertical_std_m.filter(|v| v.is_finite());
+    // A vertical sigma of an unknown height says nothing.
+    let v = fix.vertical_std_m.filter(|v| v.is_finite() && fix.altitude_m.is_finite());
     let (cov, kind) = match (h, v) {
         (Some(h), Some(v)) => ([h * h, 0.0, 0.0, 0.0, h * h, 0.0, 0.0, 0.0, v * v], 2),
         (Some(h), None) => ([h * h, 0.0, 0.0, 0.0, h * h, 0.0, 0.0, 0.0, 0.0], 1),
@@ -129,10 +132,11 @@ pub(crate) fn encode_fix(fix: &Fix, out: &mut Vec<u8>) -> Result<(), serde_json:
     };
     let msg = LocationFixOut {
         timestamp: Time::from_ns(fix.time_utc_ns),
-        frame_id: "wgs84",
+        // The fix is the vehicle's position: its frame in the tree.
+        frame_id: crate::frames::VEHICLE_FRAME,
         latitude: finite_or_zero(fix.latitude_deg),
         longitude: finite_or_zero(fix.longitude_deg),
-        altitude: finite_or_zero(fix.altitude_m),
+        altitude: Some(fix.altitude_m).filter(|a| a.is_finite()),
         position_covariance: cov,
         position_covariance_type: kind,
         seafuse_fix: ExactFix {

@@ -3,8 +3,10 @@
 
 use super::error::LogError;
 use crate::encode::{
-    JsonSchema, LOCATION_FIX, LOG, OBJECT_SCHEMA, POINT_CLOUD, POSE_IN_FRAME, RAW_SCHEMA,
+    FRAME_TRANSFORMS, JsonSchema, LOCATION_FIX, LOG, OBJECT_SCHEMA, POINT_CLOUD, POSE_IN_FRAME,
+    POSES_IN_FRAME, RAW_SCHEMA, known_schema,
 };
+use crate::frames::{TF_TOPIC, TRACK_TOPIC};
 use std::collections::BTreeMap;
 
 /// Topic of the swath channel.
@@ -109,12 +111,21 @@ impl Channels {
         self.register(FIX_TOPIC, || Channel::json(FIX_TOPIC, LOCATION_FIX, false))
     }
 
+    pub(super) fn tf(&mut self) -> usize {
+        self.register(TF_TOPIC, || Channel::json(TF_TOPIC, FRAME_TRANSFORMS, false))
+    }
+
+    pub(super) fn track(&mut self) -> usize {
+        self.register(TRACK_TOPIC, || Channel::json(TRACK_TOPIC, POSES_IN_FRAME, false))
+    }
+
     pub(super) fn log(&mut self) -> usize {
         self.register(LOG_TOPIC, || Channel::json(LOG_TOPIC, LOG, false))
     }
 
     /// A channel of JSON values on `topic`, declared with `schema`, or with
-    /// `seafuse.<topic>` `{"type":"object"}` when `None`. Writes without a
+    /// `seafuse.<topic>` and the topic's known schema (`encode/topics.rs`;
+    /// `{"type":"object"}` for a topic seafuse does not know) when `None`. Writes without a
     /// schema go to a channel declared with one as well.
     pub(super) fn json(
         &mut self,
@@ -148,7 +159,8 @@ impl Channels {
             Some(s) => Channel::json(topic, s, true),
             None => {
                 let name = format!("seafuse{}", topic.replace('/', "."));
-                Channel::new(topic, true, "json", name, "jsonschema", OBJECT_SCHEMA.as_bytes())
+                let text = known_schema(topic).unwrap_or(OBJECT_SCHEMA);
+                Channel::new(topic, true, "json", name, "jsonschema", text.as_bytes())
             }
         }))
     }

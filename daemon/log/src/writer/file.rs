@@ -120,6 +120,15 @@ impl OpenFile {
         if let Err(source) = mcap.write_metadata(&metadata) {
             return Err(FileError::Write { path, source });
         }
+        if let Some(toml) = &settings.config_toml {
+            let config = Metadata {
+                name: "seafuse.config".to_string(),
+                metadata: BTreeMap::from([("seafused.toml".to_string(), toml.clone())]),
+            };
+            if let Err(source) = mcap.write_metadata(&config) {
+                return Err(FileError::Write { path, source });
+            }
+        }
         Ok(Self {
             mcap,
             path,

@@ -12,6 +12,7 @@ pub use health::{LogHealth, LogState};
 pub use settings::{ChunkClock, LogSettings};
 
 use super::encode::{self, Fix, JsonSchema, LogLevel, PoseRecord, SwathEncoder};
+use super::frames::{FrameTree, SonarMount, TF_TOPIC};
 use super::storage::{DirStorage, Storage};
 use channel::Channels;
 use error::FileError;
@@ -47,6 +48,8 @@ pub struct LogWriter {
     scratch: Vec<u8>,
     frame: String,
     swath_encoder: SwathEncoder,
+    frames: FrameTree,
+    side: Vec<u8>,
 }
 
 fn utc_now_ns() -> i64 {
@@ -84,6 +87,8 @@ impl LogWriter {
             scratch: Vec::with_capacity(64 * 1024),
             frame: String::new(),
             swath_encoder: SwathEncoder::default(),
+            frames: FrameTree::default(),
+            side: Vec::new(),
         }
     }
 
@@ -91,6 +96,16 @@ impl LogWriter {
     #[must_use]
     pub fn with_chunk_clock(mut self, clock: ChunkClock) -> Self {
         self.settings.chunk_clock = clock;
+        self
+    }
+
+    /// The same writer describing the vehicle: the sonar's mounting for the
+    /// frame tree, and the configuration recorded in every file (before
+    /// its first message).
+    #[must_use]
+    pub fn with_recorded(mut self, sonar: SonarMount, config_toml: Option<String>) -> Self {
+        self.frames.sonar = sonar;
+        self.settings.config_toml = config_toml;
         self
     }
 
@@ -141,8 +156,39 @@ impl LogWriter {
         r
     }
 
-    /// The vehicle pose as a `foxglove.PoseInFrame` on `/nav/pose`.
+    /// The frame tree at a pose on `/tf`, then the vehicle pose as a
+    /// `foxglove.PoseInFrame` on `/nav/pose`, and the track on `/nav/track`
+    /// when it is due (see `frames.rs`). The tree comes first, so that a
+    /// reader (`seafuse convert`) knows the mission frame before anything
+    /// placed in it, in every file of a rotated log.
     pub fn write_pose(&mut self, pose: &PoseRecord) -> Result<(), LogError> {
+        self.check_state()?;
+        let (mut tf, mut track) =
+            (std::mem::take(&mut self.scratch), std::mem::take(&mut self.side));
+        let r = self
+            .frames
+            .on_pose(pose, &mut tf, &mut track)
+            .map_err(|source| LogError::Encode { topic: TF_TOPIC.to_string(), source });
+        let t = log_time(pose.time_utc_ns);
+        let r = r.and_then(|track_due| {
+            let ch = self.channels.tf();
+            self.write_message(ch, t, t, &tf)?;
+            self.scratch = std::mem::take(&mut tf);
+            self.write_pose_only(pose)?;
+            if track_due {
+                let ch = self.channels.track();
+                self.write_message(ch, t, t, &track)?;
+            }
+            Ok(())
+        });
+        if self.scratch.capacity() < tf.capacity() {
+            self.scratch = tf;
+        }
+        self.side = track;
+        r
+    }
+
+    fn write_pose_only(&mut self, pose: &PoseRecord) -> Result<(), LogError> {
         self.check_state()?;
         let ch = self.channels.pose();
         let mut buf = std::mem::take(&mut self.scratch);

@@ -39,6 +39,10 @@ pub struct LogSettings {
     /// File name pattern, see `LogConfig::file_name`.
     pub file_name: String,
     pub chunk_clock: ChunkClock,
+    /// The configuration the service runs with, as TOML, recorded in every
+    /// file as the metadata record `seafuse.config` (key `seafused.toml`),
+    /// so that a log says how it was recorded.
+    pub config_toml: Option<String>,
 }
 
 impl LogSettings {
@@ -54,6 +58,7 @@ impl LogSettings {
             min_free_bytes: c.min_free_mib.saturating_mul(1 << 20),
             file_name: c.file_name.clone(),
             chunk_clock: ChunkClock::Host,
+            config_toml: None,
         }
     }
 }
