@@ -2,6 +2,7 @@
 //! `Args` (clap) and `run(args) -> anyhow::Result<ExitCode>`; the binary in
 //! `src/bin/seafuse.rs` only dispatches.
 
+pub mod convert;
 pub mod decode;
 pub mod demo;
 pub mod demo_onboard;

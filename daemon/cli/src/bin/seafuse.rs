@@ -1,7 +1,7 @@
 //! `seafuse`: the operator's and surveyor's command line.
 
 use clap::{Parser, Subcommand};
-use seafuse_cli::{decode, demo, export, health, process, recover, register, report};
+use seafuse_cli::{convert, decode, demo, export, health, process, recover, register, report};
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
@@ -33,6 +33,8 @@ enum Command {
     Report(report::Args),
     /// Rewrite a cut-off MCAP log into a finished one.
     Recover(recover::Args),
+    /// Convert a log for other tools (`--ros2`: a rosbag2 MCAP).
+    Convert(convert::Args),
 }
 
 fn main() -> ExitCode {
@@ -55,6 +57,7 @@ fn main() -> ExitCode {
         Command::Export(a) => export::run(a),
         Command::Report(a) => report::run(a),
         Command::Recover(a) => recover::run(a),
+        Command::Convert(a) => convert::run(a),
     };
     match result {
         Ok(code) => code,

@@ -24,7 +24,7 @@ mod swath;
 mod topics;
 
 pub use base64::Base64Error;
-pub(crate) use base64::base64_encode;
+pub(crate) use base64::{base64_decode, base64_encode};
 pub use error::DecodeError;
 pub(crate) use exact::{Quaternion, Time, Vector3, utm_frame};
 pub use line::decode_log;
