@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # Installs what seafuse's tests and demo need beyond the Rust toolchain and
-# Python 3: the Python readers used to cross-check MCAP/LAS/PLY output.
+# Python 3: the Python readers used to cross-check MCAP/LAS/PLY output
+# (jsonschema and protobuf decode the log by its schemas; rosbags reads
+# the ROS 2 conversion back).
 # Idempotent; safe to re-run.
 set -euo pipefail
-py_pkgs=(mcap laspy lazrs plyfile numpy)
-if ! python3 -c "import mcap, laspy, lazrs, plyfile, numpy" 2>/dev/null; then
+py_pkgs=(mcap laspy lazrs plyfile numpy jsonschema protobuf rosbags)
+if ! python3 -c "import mcap, laspy, lazrs, plyfile, numpy, jsonschema, google.protobuf, rosbags" 2>/dev/null; then
   python3 -m pip install --quiet --disable-pip-version-check "${py_pkgs[@]}"
 fi
