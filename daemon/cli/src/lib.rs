@@ -3,6 +3,7 @@
 //! `src/bin/seafuse.rs` only dispatches.
 
 pub mod colour;
+pub mod convert;
 pub mod decode;
 pub mod demo;
 pub mod demo_onboard;

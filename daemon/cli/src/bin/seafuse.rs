@@ -2,7 +2,9 @@
 
 use clap::{Parser, Subcommand};
 use seafuse_cli::outcome::{self, Code, EXIT_CODES_HELP};
-use seafuse_cli::{colour, decode, demo, export, grid, health, process, recover, register, report};
+use seafuse_cli::{
+    colour, convert, decode, demo, export, grid, health, process, recover, register, report,
+};
 use std::process::ExitCode;
 
 #[derive(Debug, Parser)]
@@ -49,6 +51,9 @@ enum Command {
     /// Colour soundings from the divers' photographs.
     #[command(after_help = EXIT_CODES_HELP)]
     Colour(colour::Args),
+    /// Convert a log for other tools (`--ros2`: a rosbag2 MCAP).
+    #[command(after_help = EXIT_CODES_HELP)]
+    Convert(convert::Args),
 }
 
 impl Command {
@@ -64,6 +69,7 @@ impl Command {
             Command::Recover(_) => "recover",
             Command::Grid(_) => "grid",
             Command::Colour(_) => "colour",
+            Command::Convert(_) => "convert",
         }
     }
 }
@@ -105,6 +111,7 @@ fn main() -> ExitCode {
         Command::Recover(a) => recover::run(a),
         Command::Grid(a) => grid::run(a),
         Command::Colour(a) => colour::run(a),
+        Command::Convert(a) => convert::run(a),
     };
     outcome::finish(name, result, json)
 }
