@@ -183,6 +183,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let c = out.coverage;
     if args.json {
         let v = serde_json::json!({
+            "ok": true,
             "coverage": c,
             "fraction_coloured": c.fraction_coloured(),
             "cameras": on_grid.cameras.len(),
@@ -192,19 +193,20 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         });
         println!("{v}");
     } else {
-        println!(
+        // A summary for a person: stderr, as every command gives it.
+        eprintln!(
             "cameras: {} ({} unaligned in the file); {placed}",
             on_grid.cameras.len(),
             on_grid.unaligned.len()
         );
-        println!(
+        eprintln!(
             "photographs: {} used, {} not in {}, {} with no sounding in view",
             c.images_used,
             c.images_missing,
             args.images.display(),
             c.images_idle
         );
-        println!(
+        eprintln!(
             "coloured {} of {} soundings ({:.1} %); {} in view but hidden or too oblique; {} seen by no camera",
             c.coloured,
             c.soundings,
@@ -212,7 +214,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             c.hidden,
             c.unseen
         );
-        println!(
+        eprintln!(
             "wrote {} ({prepared:.2} s reading, {coloured:.2} s colouring)",
             args.out.display()
         );

@@ -27,12 +27,17 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let report = seafuse_log::convert_to_ros2(&args.input, &args.out)
         .with_context(|| format!("converting {}", args.input.display()))?;
     if args.json {
-        println!("{}", serde_json::to_string(&report)?);
+        let mut v = serde_json::to_value(&report)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("ok".into(), true.into());
+        }
+        println!("{v}");
     } else {
-        println!("{} -> {} (ROS 2)", args.input.display(), args.out.display());
+        // A summary for a person: stderr, as every command gives it.
+        eprintln!("{} -> {} (ROS 2)", args.input.display(), args.out.display());
         for (topic, n) in &report.messages {
             let kind = report.types.get(topic).map(String::as_str).unwrap_or("?");
-            println!("  {topic:<28} {n:>8}  {kind}");
+            eprintln!("  {topic:<28} {n:>8}  {kind}");
         }
     }
     Ok(ExitCode::SUCCESS)

@@ -76,6 +76,10 @@ pub fn code_of(e: &anyhow::Error) -> Code {
             || c.is::<seafuse_log::LogReadError>()
             || c.is::<seafuse_log::RecoverError>()
             || c.is::<seafuse_core::geotiff::GeoTiffError>()
+            || c.is::<seafuse_core::colour::CameraError>()
+            || c.is::<seafuse_core::colour::ImageError>()
+            || c.is::<seafuse_core::colour::colourer::ColourError>()
+            || c.is::<seafuse_log::Ros2Error>()
     });
     if bad_file { Code::BadFile } else { Code::Failed }
 }

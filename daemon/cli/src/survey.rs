@@ -92,6 +92,9 @@ pub fn log_files(logs: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
             anyhow::ensure!(!found.is_empty(), "{}: no .mcap log files in it", l.display());
             files.extend(found);
         } else {
+            // Asked before any model is read or output made: a mistyped
+            // log is the first thing to report, as a file error.
+            std::fs::metadata(l).with_context(|| format!("cannot read {}", l.display()))?;
             files.push(l.clone());
         }
     }

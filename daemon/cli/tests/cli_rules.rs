@@ -8,8 +8,10 @@
 use serde_json::Value;
 use std::process::Command;
 
-const SUBCOMMANDS: [&str; 9] =
-    ["demo", "decode", "process", "register", "health", "export", "report", "recover", "grid"];
+const SUBCOMMANDS: [&str; 11] = [
+    "demo", "decode", "process", "register", "health", "export", "report", "recover", "grid",
+    "colour", "convert",
+];
 
 struct Out {
     code: Option<i32>,
@@ -107,6 +109,27 @@ fn a_missing_input_exits_3_and_is_one_json_object() {
         ("report", vec![missing("gone.mcap"), "--out".into(), out("report")], "gone.mcap"),
         ("recover", vec![missing("gone.mcap")], "gone.mcap"),
         ("grid", vec![missing("gone.mcap"), "--out".into(), out("x.tif")], "gone.mcap"),
+        (
+            "colour",
+            vec![
+                "--cameras".into(),
+                missing("gone.xml"),
+                "--images".into(),
+                missing("photos"),
+                "--model".into(),
+                missing("pg.ply"),
+                "--soundings".into(),
+                missing("s.ply"),
+                "--out".into(),
+                out("c.ply"),
+            ],
+            "gone.xml",
+        ),
+        (
+            "convert",
+            vec![missing("gone.mcap"), "--ros2".into(), "--out".into(), out("r.mcap")],
+            "gone.mcap",
+        ),
     ];
     for (sub, args, named) in &cases {
         let mut a: Vec<&str> = vec![sub];
