@@ -15,9 +15,15 @@
 /// hold a few kilobytes between reads.
 const ADVISE_FROM: usize = 4 << 20;
 
-/// Past [`ADVISE_FROM`] the buffer grows fourfold: each growth copies
-/// what is held, and untouched capacity costs address space, not memory.
+/// Past [`ADVISE_FROM`] the buffer grows fourfold, each growth copying
+/// what is held, but never past [`MAX_CAPACITY`] unless the bytes held
+/// need it: untouched capacity still counts against a strict overcommit
+/// limit, as vehicles often set.
 const GROWTH: usize = 4;
+
+/// Capacity fourfold growth stops at: twice the largest record (what the
+/// decoder's drain policy holds at most), plus room for a read.
+const MAX_CAPACITY: usize = 2 * crate::s7k::DEFAULT_MAX_RECORD_LEN + (4 << 20);
 
 /// Huge page size the advice is aligned to (x86-64 and aarch64 with 4 KiB pages).
 #[cfg(target_os = "linux")]
@@ -54,7 +60,8 @@ impl Held {
             // copy the bytes into fresh pages before the advice could be
             // given (and the kernel will not move a mapping once advised),
             // so the new buffer is advised first and filled after.
-            let mut grown = Vec::with_capacity(need.max(GROWTH * self.bytes.capacity()));
+            let target = (GROWTH * self.bytes.capacity()).min(MAX_CAPACITY);
+            let mut grown = Vec::with_capacity(need.max(target));
             advise_huge_pages(&mut grown);
             grown.extend_from_slice(&self.bytes);
             self.bytes = grown;

@@ -89,7 +89,16 @@ impl FolderImages {
             if matches!(ext.as_deref(), Some("jpg" | "jpeg" | "png"))
                 && let Some(stem) = p.file_stem().and_then(|s| s.to_str())
             {
-                by_stem.insert(stem.to_string(), p.clone());
+                // Two photographs of one name (a.jpg and a.png): which is
+                // meant cannot be told, and read_dir's order is the file
+                // system's, so neither is taken silently.
+                if let Some(other) = by_stem.insert(stem.to_string(), p.clone()) {
+                    anyhow::bail!(
+                        "{} and {}: two photographs named {stem}; keep one",
+                        other.display(),
+                        p.display()
+                    );
+                }
             }
         }
         Ok(FolderImages { dir: dir.to_path_buf(), by_stem })

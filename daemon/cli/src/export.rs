@@ -2,7 +2,7 @@
 //! the archaeologists take home: soundings (corrected by the on-board
 //! registration where it had a correction) and the photogrammetry model in
 //! one frame on the UTM grid, with the CRS recorded where the format holds
-//! it (LAS/LAZ GeoTIFF keys, a `comment crs EPSG:…` line in PLY, a `#`
+//! it (LAS/LAZ an OGC WKT compound CRS, a `comment crs EPSG:…` line in PLY, a `#`
 //! line in XYZ).
 //!
 //! Per point (PLY properties, LAS Extra Bytes): `ping`, `beam`, `flags`

@@ -22,6 +22,12 @@ use std::io::{Seek, SeekFrom, Write};
 /// Tile side, pixels.
 pub const TILE: u32 = 256;
 
+/// Most pixels per band a raster may have: 256 Mi, 1.6 km square at
+/// 0.1 m (a wreck site is a few hundred metres). Every tile is compressed
+/// even when empty, so the bound is on the work as much as on the 4 GiB a
+/// classic TIFF can hold; a larger area wants a coarser cell.
+pub const MAX_PIXELS: u64 = 1 << 28;
+
 /// The nodata value of every band: BAG's, so a `gdal_translate -of BAG`
 /// keeps it as it is.
 pub const NODATA: f32 = 1_000_000.0;
@@ -34,7 +40,9 @@ pub enum GeoTiffError {
     NotUtm(u32),
     #[error("the raster is empty ({0} × {1} pixels)")]
     Empty(u32, u32),
-    #[error("the GeoTIFF would pass 4 GiB, the classic TIFF limit (use a larger --cell)")]
+    #[error(
+        "the GeoTIFF would pass 256 Mi cells per band or 4 GiB, the classic TIFF limit (use a larger --cell)"
+    )]
     TooLarge,
     #[error("{0} bands: a GeoTIFF here holds 1 to 16")]
     Bands(usize),
@@ -120,9 +128,15 @@ where
     if !(1..=16).contains(&bands) {
         return Err(GeoTiffError::Bands(bands));
     }
+    // A raster past MAX_PIXELS (a stray sounding kilometres off the site)
+    // is refused before any tile is compressed.
+    if u64::from(raster.width) * u64::from(raster.height) > MAX_PIXELS {
+        return Err(GeoTiffError::TooLarge);
+    }
     let across = raster.width.div_ceil(TILE);
     let down = raster.height.div_ceil(TILE);
-    let per_band = (across * down) as usize;
+    let per_band =
+        usize::try_from(u64::from(across) * u64::from(down)).map_err(|_| GeoTiffError::TooLarge)?;
     let mut offsets = vec![0u32; per_band * bands];
     let mut counts = vec![0u32; per_band * bands];
     let start = out.stream_position()?;
@@ -137,7 +151,8 @@ where
                 b.fill(NODATA);
             }
             tile_values(tx * TILE, ty * TILE, &mut buffers);
-            let t = (ty * across + tx) as usize;
+            // Below `per_band`, which fits a usize.
+            let t = (u64::from(ty) * u64::from(across) + u64::from(tx)) as usize;
             for (band, values) in buffers.iter().enumerate() {
                 bytes.clear();
                 bytes.extend(values.iter().flat_map(|v| v.to_le_bytes()));

@@ -233,12 +233,15 @@ impl SurfaceGrid {
     /// The S-44 tally over every cell with an estimate.
     pub fn orders(&self) -> s44::OrderTally {
         let mut tally = s44::OrderTally::default();
-        if let Some(e) = self.extent() {
-            for j in e.j0..=e.j1 {
-                for i in e.i0..=e.i1 {
-                    if let Some(c) = self.cell(i, j) {
-                        tally.add(c.depth, c.tvu);
-                    }
+        // Over the blocks that exist, not the extent: one stray sounding
+        // far off the site must not make this a walk over empty cells.
+        // Sorted, so that the tally is the same whatever the map's order.
+        let mut keys: Vec<(i64, i64)> = self.nodes.blocks.keys().copied().collect();
+        keys.sort_unstable();
+        for (bi, bj) in keys {
+            for k in 0..BLOCK * BLOCK {
+                if let Some(c) = self.cell(bi * BLOCK + k % BLOCK, bj * BLOCK + k / BLOCK) {
+                    tally.add(c.depth, c.tvu);
                 }
             }
         }
@@ -254,6 +257,24 @@ impl SurfaceGrid {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// One sounding kilometres off the site: the S-44 tally stays a walk
+    /// over the blocks that exist, and the GeoTIFF is refused before a
+    /// byte is written, not compressed tile by empty tile.
+    #[test]
+    fn a_stray_sounding_far_off_the_site_is_refused_not_walked() {
+        use crate::geotiff::GeoTiffError;
+        for stray in [[1.0e9, 3_987_000.0], [556_000.0, 4_087_000.0]] {
+            let mut g = SurfaceGrid::new(0.25).unwrap();
+            g.add(456_000.0, 3_987_000.0, -40.0, 0.05);
+            g.add(stray[0], stray[1], -40.0, 0.05);
+            assert_eq!(g.orders().cells, 2, "{stray:?}");
+            let mut out = std::io::Cursor::new(Vec::new());
+            let r = raster::write_geotiff(&mut out, &g, 32633);
+            assert!(matches!(r, Err(GeoTiffError::TooLarge)), "{stray:?}: {r:?}");
+            assert!(out.get_ref().is_empty(), "{stray:?}");
+        }
+    }
 
     #[test]
     fn soundings_land_in_their_cells_and_memory_follows_the_touched_blocks() {

@@ -49,8 +49,9 @@ pub fn write_geotiff<W: Write + Seek>(
     grid: &SurfaceGrid,
     epsg: u32,
 ) -> Result<(), GeoTiffError> {
-    let raster = raster_of(grid, epsg).ok_or(GeoTiffError::Empty(0, 0))?;
     let Some(e) = grid.extent() else { return Err(GeoTiffError::Empty(0, 0)) };
+    // An extent exists, so no raster means one side does not fit a u32.
+    let raster = raster_of(grid, epsg).ok_or(GeoTiffError::TooLarge)?;
     let (width, height) = (raster.width, raster.height);
     geotiff::write(out, &raster, |x0, y0, bands| {
         let t = geotiff::TILE;

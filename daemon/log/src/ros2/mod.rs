@@ -191,7 +191,9 @@ fn convert_message(m: &LogMessage, mission: &mut Mission) -> Result<Vec<u8>, Ros
         }
         POSE_TOPIC => {
             let v = json()?;
-            let Decoded::Pose(p) = m.decode()? else { return Ok(to_ros::string("")) };
+            let Decoded::Pose(p) = m.decode()? else {
+                return Err(bad(to_ros::MissingField("pose")));
+            };
             let origin = mission.at(p.pose.easting, p.pose.northing);
             to_ros::pose(&v, stamp, origin).map_err(bad)?
         }

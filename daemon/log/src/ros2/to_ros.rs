@@ -100,6 +100,11 @@ pub fn fused(v: &Value, stamp_ns: i64, origin: Origin) -> Result<Vec<u8>, Missin
     let mut bytes = Vec::new();
     base64_decode(text, &mut bytes).map_err(|_| MissingField("data"))?;
     let stride = crate::FUSED_STRIDE;
+    // Logs written before /mbes/fused became f32 about the pose have
+    // another layout: refused, not read as garbage.
+    if v["point_stride"].as_u64() != Some(stride as u64) {
+        return Err(MissingField("point_stride"));
+    }
     let f32_at = |b: &[u8], at: usize| {
         b.get(at..at + 4).and_then(|x| x.try_into().ok()).map(f32::from_le_bytes)
     };
