@@ -1,8 +1,8 @@
 //! The buffer a decoder holds while a record waits for the rest of its
 //! bytes.
 //!
-//! A 7k record may claim up to [`crate::s7k::DEFAULT_MAX_RECORD_LEN`]
-//! bytes, and every byte after its start must be held until it is complete
+//! A 7k record may claim up to the decoder's maximum record length (32 MiB
+//! by default), and every byte after its start must be held until it is complete
 //! (any later candidate may be the valid one). Held that long, the buffer
 //! is megabytes of fresh memory, and on Linux its first touch costs one
 //! page fault per 4 KiB, a large share of what a stream of headers that
@@ -16,14 +16,13 @@
 const ADVISE_FROM: usize = 4 << 20;
 
 /// Past [`ADVISE_FROM`] the buffer grows fourfold, each growth copying
-/// what is held, but never past [`MAX_CAPACITY`] unless the bytes held
-/// need it: untouched capacity still counts against a strict overcommit
-/// limit, as vehicles often set.
+/// what is held, but never past [`Held::limit`] unless the bytes held need
+/// it: untouched capacity still counts against a strict overcommit limit,
+/// as vehicles often set.
 const GROWTH: usize = 4;
 
-/// Capacity fourfold growth stops at: twice the largest record (what the
-/// decoder's drain policy holds at most), plus room for a read.
-const MAX_CAPACITY: usize = 2 * crate::s7k::DEFAULT_MAX_RECORD_LEN + (4 << 20);
+/// Room for a read beyond what the decoder holds at most.
+const SLACK: usize = 4 << 20;
 
 /// Huge page size the advice is aligned to (x86-64 and aarch64 with 4 KiB pages).
 #[cfg(target_os = "linux")]
@@ -33,9 +32,17 @@ const HUGE_PAGE: usize = 2 << 20;
 #[derive(Debug, Default)]
 pub(crate) struct Held {
     bytes: Vec<u8>,
+    /// Capacity fourfold growth stops at.
+    limit: usize,
 }
 
 impl Held {
+    /// A buffer for a decoder that accepts records up to `max_record` bytes
+    /// and so holds at most twice that (its drain policy) plus a read.
+    pub(crate) fn for_records_up_to(max_record: usize) -> Self {
+        Held { bytes: Vec::new(), limit: max_record.saturating_mul(2).saturating_add(SLACK) }
+    }
+
     pub(crate) fn len(&self) -> usize {
         self.bytes.len()
     }
@@ -60,7 +67,7 @@ impl Held {
             // copy the bytes into fresh pages before the advice could be
             // given (and the kernel will not move a mapping once advised),
             // so the new buffer is advised first and filled after.
-            let target = (GROWTH * self.bytes.capacity()).min(MAX_CAPACITY);
+            let target = (GROWTH * self.bytes.capacity()).min(self.limit);
             let mut grown = Vec::with_capacity(need.max(target));
             advise_huge_pages(&mut grown);
             grown.extend_from_slice(&self.bytes);
@@ -98,7 +105,7 @@ mod tests {
 
     #[test]
     fn holds_what_it_is_given_across_growth() {
-        let mut h = Held::default();
+        let mut h = Held::for_records_up_to(1 << 20);
         let mut expected = Vec::new();
         for i in 0..40u32 {
             let chunk: Vec<u8> = (0..(1 << 18)).map(|j| (i as usize * 7 + j) as u8).collect();

@@ -15,9 +15,7 @@ use serde::Serialize;
 
 pub const TF_TOPIC: &str = "/tf";
 pub const TRACK_TOPIC: &str = "/nav/track";
-pub const MISSION_FRAME: &str = "mission";
-pub const VEHICLE_FRAME: &str = "vehicle";
-pub const SONAR_FRAME: &str = "sonar";
+pub use crate::encode::{MISSION_FRAME, SONAR_FRAME, VEHICLE_FRAME};
 
 /// Data time between two points of the track, ns.
 const TRACK_SPACING_NS: i64 = 1_000_000_000;

@@ -249,7 +249,7 @@ impl S7kDecoder {
                 sums: ByteSums::new(),
             },
             mode,
-            buf: Held::default(),
+            buf: Held::for_records_up_to(DEFAULT_MAX_RECORD_LEN),
             head: 0,
             offset: 0,
             reassembler: Reassembler::default(),
@@ -262,6 +262,7 @@ impl S7kDecoder {
     /// Records longer than `max` bytes are treated as garbage (and bound memory).
     pub fn with_max_record_len(mut self, max: usize) -> Self {
         self.scanner.max_len = max.max(super::frame::MIN_RECORD_LEN);
+        self.buf = Held::for_records_up_to(self.scanner.max_len);
         self
     }
 

@@ -24,6 +24,12 @@ mod swath;
 mod topics;
 
 pub use base64::Base64Error;
+
+/// Frame names every message uses (the tree itself is `crate::frames`'s):
+/// kept with the encoders, which name the vehicle frame in `/nav/fix`.
+pub const MISSION_FRAME: &str = "mission";
+pub const VEHICLE_FRAME: &str = "vehicle";
+pub const SONAR_FRAME: &str = "sonar";
 pub(crate) use base64::{base64_decode, base64_encode};
 pub use error::DecodeError;
 pub(crate) use exact::{Quaternion, Time, Vector3, utm_frame};

@@ -133,7 +133,7 @@ pub(crate) fn encode_fix(fix: &Fix, out: &mut Vec<u8>) -> Result<(), serde_json:
     let msg = LocationFixOut {
         timestamp: Time::from_ns(fix.time_utc_ns),
         // The fix is the vehicle's position: its frame in the tree.
-        frame_id: crate::frames::VEHICLE_FRAME,
+        frame_id: super::VEHICLE_FRAME,
         latitude: finite_or_zero(fix.latitude_deg),
         longitude: finite_or_zero(fix.longitude_deg),
         altitude: Some(fix.altitude_m).filter(|a| a.is_finite()),
