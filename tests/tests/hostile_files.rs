@@ -18,8 +18,8 @@ fn seafuse(args: &[&str]) -> Measured {
     run_measured(Command::new(binary("seafuse")).args(args), HANG)
 }
 
-/// A clean failure: an exit code of 1 or 2, no signal, memory in bounds,
-/// and `needles` all in the message.
+/// A clean failure: exit code 3 (a bad file, `seafuse --help`), no
+/// signal, memory in bounds, and `needles` all in the message.
 fn refused(what: &str, m: &Measured, needles: &[&str]) {
     println!(
         "{what}: exit {:?}, {:.3} s, peak RSS {:.1} MB",
@@ -28,7 +28,7 @@ fn refused(what: &str, m: &Measured, needles: &[&str]) {
         m.max_rss_mb()
     );
     assert!(!m.hung, "{what} hung: {}", m.stderr);
-    assert!(matches!(m.code, Some(1 | 2)), "{what}: {m:?}");
+    assert_eq!(m.code, Some(3), "{what}: {m:?}");
     assert!(m.max_rss <= MAX_RSS, "{what} took {:.1} MB", m.max_rss_mb());
     for n in needles {
         assert!(m.stderr.contains(n), "{what}: {n:?} not in {}", m.stderr);
