@@ -55,3 +55,21 @@ pub fn python_mcap() -> bool {
     }
     ok
 }
+
+/// Runs `seafuse demo --json` on the bundled scenario `scenario` (a file
+/// name under `sim/scenarios/`) into `out`, and returns its JSON answer
+/// (the paths of the logs it wrote, the figures). The exit status is left
+/// to the caller's assertions on those figures.
+pub fn run_demo(scenario: &str, out: &std::path::Path) -> serde_json::Value {
+    let scenario = seafuse_fixtures::repo_root().join("sim/scenarios").join(scenario);
+    let run = std::process::Command::new(binary("seafuse"))
+        .args(["demo", "--json", "--scenario"])
+        .arg(&scenario)
+        .arg("--out")
+        .arg(out)
+        .output()
+        .unwrap_or_else(|e| panic!("cannot run seafuse demo: {e}"));
+    let stdout = String::from_utf8_lossy(&run.stdout);
+    serde_json::from_str(&stdout)
+        .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&run.stderr)))
+}

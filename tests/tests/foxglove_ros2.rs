@@ -38,17 +38,7 @@ fn demo_log_decodes_by_its_schemas_and_converts_to_ros2() {
         return;
     }
     let dir = tempfile::tempdir().unwrap();
-    let scenario = seafuse_fixtures::repo_root().join("sim/scenarios/onboard_short.toml");
-    let out = Command::new(seafuse_tests::binary("seafuse"))
-        .args(["demo", "--json", "--scenario"])
-        .arg(&scenario)
-        .arg("--out")
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let r: serde_json::Value = serde_json::from_str(&stdout)
-        .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&out.stderr)));
+    let r = seafuse_tests::run_demo("onboard_short.toml", dir.path());
     let processed_dir = Path::new(r["processed_log"].as_str().unwrap()).parent().unwrap();
     let processed: Vec<PathBuf> = seafuse_log::log_files_in(processed_dir).unwrap();
     assert!(!processed.is_empty());

@@ -27,17 +27,7 @@ fn messages(dir: &Path, topic: &str) -> Vec<(u64, Vec<u8>)> {
 #[test]
 fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
     let dir = tempfile::tempdir().unwrap();
-    let scenario = seafuse_fixtures::repo_root().join("sim/scenarios/onboard_short.toml");
-    let out = Command::new(seafuse_tests::binary("seafuse"))
-        .args(["demo", "--json", "--scenario"])
-        .arg(&scenario)
-        .arg("--out")
-        .arg(dir.path())
-        .output()
-        .unwrap();
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    let r: serde_json::Value = serde_json::from_str(&stdout)
-        .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&out.stderr)));
+    let r = seafuse_tests::run_demo("onboard_short.toml", dir.path());
     let o = &r["onboard"];
     eprintln!("{o:#}");
     assert!(o["accepted"].as_u64().unwrap() > 0, "{o}");
