@@ -338,8 +338,50 @@ fn images_decode_png_and_jpeg_and_refuse_others_by_name() {
     let mut huge = png.clone();
     huge[16..20].copy_from_slice(&1_000_000u32.to_be_bytes());
     huge[20..24].copy_from_slice(&1_000_000u32.to_be_bytes());
+    let crc = crc32(&huge[12..29]);
+    huge[29..33].copy_from_slice(&crc.to_be_bytes());
     let e = decode_image("f.png", &huge).unwrap_err().to_string();
-    assert!(e.contains("f.png"), "{e}");
+    assert!(e.contains("f.png") && e.contains("more than 100000000"), "{e}");
+}
+
+/// Found by the `colour` fuzz target (which builds the PNG reader without its
+/// checksums; the checksum is mended here): each side within the limit, the
+/// product twice the limit, in 63 bytes.
+#[test]
+fn images_refuse_a_header_whose_sides_pass_but_whose_area_does_not() {
+    let mut png = *b"\x89PNG\r\n\x1a\n\0\0\0\rIHDR\x04\0\0\0\0\0\0\x03\x08\x02\0\0\0;\x969\x91\0\0\0+IDATx\x9c\r\xc71\x01\x000\x0c\x02\xc1S\x929\"END\xaeB`\x82";
+    let crc = crc32(&png[12..29]);
+    png[29..33].copy_from_slice(&crc.to_be_bytes());
+    let e = decode_image("g.png", &png).unwrap_err().to_string();
+    assert!(e.contains("g.png") && e.contains("67108864 × 3"), "{e}");
+}
+
+/// A 16-bit RGBA header within the pixel limit still asks for 480 MB.
+#[test]
+fn images_refuse_deep_samples_past_the_decoded_size() {
+    let img = RgbImage::new(1, 1, vec![1, 2, 3]).unwrap();
+    let mut png = encode_png(&img).unwrap();
+    png[16..20].copy_from_slice(&8000u32.to_be_bytes());
+    png[20..24].copy_from_slice(&7500u32.to_be_bytes());
+    png[24] = 16;
+    png[25] = 6;
+    let crc = crc32(&png[12..29]);
+    png[29..33].copy_from_slice(&crc.to_be_bytes());
+    let e = decode_image("h.png", &png).unwrap_err().to_string();
+    assert!(e.contains("h.png") && e.contains("480000000 bytes"), "{e}");
+}
+
+/// The PNG chunk checksum (CRC-32, ISO 3309), so that the crafted header is
+/// refused for its size and not for a bad checksum.
+fn crc32(bytes: &[u8]) -> u32 {
+    let mut crc = !0u32;
+    for &b in bytes {
+        crc ^= u32::from(b);
+        for _ in 0..8 {
+            crc = if crc & 1 == 1 { (crc >> 1) ^ 0xEDB8_8320 } else { crc >> 1 };
+        }
+    }
+    !crc
 }
 
 #[test]

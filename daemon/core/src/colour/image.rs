@@ -4,12 +4,23 @@
 //! asking for the next, so memory holds one image whatever the dive's count.
 
 use super::camera::Camera;
+use image::ImageDecoder;
 use std::io::Cursor;
 
 /// The largest photograph accepted: 100 megapixels (a 24-MP survey camera
 /// with room to spare); a header that claims more is refused before its
 /// pixels are allocated.
 pub const MAX_IMAGE_PIXELS: u64 = 100_000_000;
+
+/// The largest decoded pixel buffer: an 8-bit RGB photograph of
+/// [`MAX_IMAGE_PIXELS`]. Deeper samples or an alpha channel lower the pixel
+/// count accepted (a 16-bit RGB photograph up to 50 MP), so that no single
+/// allocation a header asks for passes 300 MB however the file lies.
+pub const MAX_DECODED_BYTES: u64 = 3 * MAX_IMAGE_PIXELS;
+
+/// What the decoders may allocate besides the pixels (rows, Huffman
+/// tables, the deflate window).
+const DECODER_WORKING_BYTES: u64 = 64 << 20;
 
 /// Why a photograph could not be used, naming it.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -87,15 +98,28 @@ pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbImage, ImageError> {
     let side = u32::try_from(MAX_IMAGE_PIXELS).unwrap_or(u32::MAX);
     limits.max_image_width = Some(side);
     limits.max_image_height = Some(side);
-    // Decoded bytes of the largest image, in 16-bit RGBA at worst.
-    limits.max_alloc = Some(MAX_IMAGE_PIXELS * 8);
+    limits.max_alloc = Some(MAX_DECODED_BYTES + DECODER_WORKING_BYTES);
     let mut reader = reader;
     reader.limits(limits);
-    let decoded = reader.decode().map_err(|e| err(format!("cannot decode: {e}")))?;
-    let pixels = u64::from(decoded.width()) * u64::from(decoded.height());
+    // The header alone is read first, so that a claimed size is refused,
+    // naming it, before any pixel buffer exists.
+    let decoder = reader.into_decoder().map_err(|e| err(format!("cannot read the header: {e}")))?;
+    let (width, height) = decoder.dimensions();
+    let pixels = u64::from(width) * u64::from(height);
     if pixels > MAX_IMAGE_PIXELS {
-        return Err(err(format!("{pixels} pixels is more than {MAX_IMAGE_PIXELS}")));
+        return Err(err(format!(
+            "{width} × {height} = {pixels} pixels is more than {MAX_IMAGE_PIXELS}"
+        )));
     }
+    if decoder.total_bytes() > MAX_DECODED_BYTES {
+        return Err(err(format!(
+            "{width} × {height} pixels of {:?} decode to {} bytes, more than {MAX_DECODED_BYTES}",
+            decoder.color_type(),
+            decoder.total_bytes()
+        )));
+    }
+    let decoded = image::DynamicImage::from_decoder(decoder)
+        .map_err(|e| err(format!("cannot decode: {e}")))?;
     let rgb = decoded.into_rgb8();
     let (width, height) = rgb.dimensions();
     RgbImage::new(width, height, rgb.into_raw())
