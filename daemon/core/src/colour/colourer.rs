@@ -20,6 +20,31 @@ type Tree = ImmutableKdTree<f32, u32, 3, 32>;
 /// Per point: its normal and whether it is known (0 not yet, 1 found, 2 none).
 type NormalCache = [([f32; 3], u8)];
 
+/// Each sounding's nearest model point within the normals' reach, found on
+/// first need and kept: it does not depend on the camera, and every camera
+/// that sees the sounding asks for it.
+struct NearestCache(Vec<u32>);
+
+impl NearestCache {
+    const NOT_YET: u32 = u32::MAX;
+    const NONE: u32 = u32::MAX - 1;
+
+    fn new(n: usize) -> Self {
+        NearestCache(vec![Self::NOT_YET; n])
+    }
+
+    fn get(&mut self, i: usize, tree: &Tree, at: &[f32; 3], reach: f64) -> Option<u32> {
+        let slot = self.0.get_mut(i)?;
+        if *slot == Self::NOT_YET {
+            *slot = match nearest_within(tree, at, reach) {
+                Some(item) if item < Self::NONE => item,
+                _ => Self::NONE,
+            };
+        }
+        (*slot != Self::NONE).then_some(*slot)
+    }
+}
+
 /// The bounds of a usable view and the working resolution of visibility.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct ColourParams {
@@ -80,8 +105,8 @@ pub struct Coverage {
     pub soundings: usize,
     /// Coloured by at least one view.
     pub coloured: usize,
-    /// Inside some camera's image and range, but hidden from every one, or
-    /// seen only at too steep an angle.
+    /// Inside some camera's image and range, but hidden from every one,
+    /// seen only at too steep an angle, or only where the images are masked.
     pub hidden: usize,
     /// In no camera's image within its range.
     pub unseen: usize,
@@ -150,6 +175,15 @@ fn spacing(tree: &Tree, points: &[[f32; 3]]) -> f64 {
     d.get(d.len() / 2).map_or(0.05, |v| f64::from(*v).max(1e-4))
 }
 
+/// The nearest point within `reach` of `p`. Bounded rather than
+/// `nearest_one`: most soundings of a dive lie metres off the model, and
+/// an unbounded search from there visits much of the tree.
+fn nearest_within(tree: &Tree, p: &[f32; 3], reach: f64) -> Option<u32> {
+    let one = NonZero::new(1)?;
+    let r2 = (reach * reach) as f32;
+    tree.nearest_n_within::<SquaredEuclidean>(p, r2, one, false).first().map(|n| n.item)
+}
+
 /// The model surface's normal near `p` (unit, sign arbitrary), from the
 /// plane through its nearest model points; `None` with no model near.
 fn normal(
@@ -159,9 +193,12 @@ fn normal(
     params: &ColourParams,
 ) -> Option<Vector3<f64>> {
     let k = NonZero::new(params.normal_neighbours.max(3))?;
-    let near = tree.nearest_n::<SquaredEuclidean>(p, k);
-    let closest = near.first()?;
-    if f64::from(closest.distance).sqrt() > params.normal_max_distance_m || near.len() < 3 {
+    let reach = params.normal_max_distance_m;
+    nearest_within(tree, p, reach)?;
+    // Bounded by the reach as well: a plane through points farther away
+    // than that is not this surface's.
+    let near = tree.nearest_n_within::<SquaredEuclidean>(p, (reach * reach) as f32, k, true);
+    if near.len() < 3 {
         return None;
     }
     let pts: Vec<Vector3<f64>> = near
@@ -213,7 +250,7 @@ fn seen_through(
     buffer: &DepthBuffer,
     (u, v, depth, range): (f64, f64, f64, f64),
     own: Option<[f64; 3]>,
-    here: &[f32; 3],
+    nearest: Option<u32>,
     camera: &Camera,
     (tree, model, model_normals): (&Tree, &[[f32; 3]], &mut NormalCache),
     origin: [f64; 3],
@@ -223,11 +260,7 @@ fn seen_through(
     let margin = params.front_margin_m + 0.002 * range;
     let tolerance = params.depth_tolerance_m + params.depth_tolerance_rel * range;
     let to_world = |q: &[f32; 3]| [0, 1, 2].map(|k| f64::from(q[k]) + origin[k]);
-    let nn = tree.nearest_one::<SquaredEuclidean>(here);
-    let surface = (f64::from(nn.distance).sqrt() <= params.normal_max_distance_m)
-        .then(|| model.get(nn.item as usize).copied())
-        .flatten();
-    let Some(q) = surface else {
+    let Some(q) = nearest.and_then(|i| model.get(i as usize).copied()) else {
         // Off the model: its own depth, with the tolerance.
         return depth <= front + tolerance;
     };
@@ -276,6 +309,7 @@ pub fn colour_soundings(
     // no camera): 0 not yet, 1 found, 2 none.
     let mut normals: Vec<([f32; 3], u8)> = vec![([0.0; 3], 0); n];
     let mut model_normals: Vec<([f32; 3], u8)> = vec![([0.0; 3], 0); model.len()];
+    let mut nearest = NearestCache::new(n);
     let cos_max = params.max_incidence_deg.to_radians().cos();
     let mut coverage = Coverage { soundings: n, ..Default::default() };
     let reach = params.max_range_m as f32;
@@ -335,11 +369,12 @@ pub fn colour_soundings(
             let Some(p) = soundings.get(i) else { continue };
             let here = sound_local.get(i).copied().unwrap_or([0.0; 3]);
             let own = cached_normal(&mut normals, i, &model_tree, &model_local, &here, params);
+            let near = nearest.get(i, &model_tree, &here, params.normal_max_distance_m);
             let seen = seen_through(
                 &buffer,
                 (u, v, depth, range),
                 own,
-                &here,
+                near,
                 camera,
                 (&model_tree, &model_local, &mut model_normals),
                 origin,
