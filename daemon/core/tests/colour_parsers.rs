@@ -393,3 +393,28 @@ fn sampling_interpolates_between_pixel_centres() {
     assert_eq!(img.sample(2.0, 0.5), None);
     assert_eq!(img.sample(-0.1, 0.5), None);
 }
+
+#[test]
+fn transparent_pixels_are_masked_and_give_no_colour() {
+    use image::ImageEncoder;
+    let img = RgbImage::new(3, 1, vec![10, 20, 30, 40, 50, 60, 70, 80, 90])
+        .unwrap()
+        .with_mask(vec![false, false, true])
+        .unwrap();
+    let png = encode_png(&img).unwrap();
+    let back = decode_image("masked.png", &png).unwrap();
+    assert_eq!(back, img);
+    assert_eq!(back.sample(1.0, 0.5), Some([25.0, 35.0, 45.0]));
+    // Interpolating towards the masked pixel would blend in what is not there.
+    assert_eq!(back.sample(2.0, 0.5), None);
+    assert_eq!(back.sample(2.9, 0.5), None);
+    assert!(img.clone().with_mask(vec![true]).is_none());
+    // An opaque alpha channel masks nothing.
+    let mut rgba = Vec::new();
+    image::codecs::png::PngEncoder::new(&mut rgba)
+        .write_image(&[1, 2, 3, 255, 4, 5, 6, 200], 2, 1, image::ExtendedColorType::Rgba8)
+        .unwrap();
+    let opaque = decode_image("opaque.png", &rgba).unwrap();
+    assert_eq!(opaque.masked, vec![false, false]);
+    assert_eq!(opaque.sample(1.0, 0.5), Some([2.5, 3.5, 4.5]));
+}

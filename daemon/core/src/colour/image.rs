@@ -1,5 +1,6 @@
 //! Photographs: decoded (JPEG or PNG, by the `image` crate) one at a time
-//! into 8-bit RGB, and sampled between pixels. The colouring asks an
+//! into 8-bit RGB with a mask from any alpha channel, and sampled between
+//! pixels. The colouring asks an
 //! [`ImageSource`] for each camera's photograph in turn and drops it before
 //! asking for the next, so memory holds one image whatever the dive's count.
 
@@ -37,13 +38,33 @@ pub struct RgbImage {
     pub height: u32,
     /// `3 · width · height` bytes.
     pub pixels: Vec<u8>,
+    /// One per pixel, `true` where the photograph shows nothing to colour
+    /// from: a PNG's transparent pixels, as Metashape and COLMAP masks mark
+    /// open water, a diver's fin or a strobe's glare. Empty: none masked.
+    pub masked: Vec<bool>,
 }
 
 impl RgbImage {
     /// An image of `pixels`, which must hold `3 · width · height` bytes.
     pub fn new(width: u32, height: u32, pixels: Vec<u8>) -> Option<Self> {
         let want = 3 * u64::from(width) * u64::from(height);
-        (pixels.len() as u64 == want).then_some(RgbImage { width, height, pixels })
+        (pixels.len() as u64 == want).then_some(RgbImage {
+            width,
+            height,
+            pixels,
+            masked: Vec::new(),
+        })
+    }
+
+    /// The image with `masked` (one per pixel, see the field) as its mask.
+    pub fn with_mask(self, masked: Vec<bool>) -> Option<Self> {
+        let want = u64::from(self.width) * u64::from(self.height);
+        (masked.len() as u64 == want).then_some(RgbImage { masked, ..self })
+    }
+
+    fn is_masked(&self, x: u32, y: u32) -> bool {
+        let i = y as usize * self.width as usize + x as usize;
+        self.masked.get(i).copied().unwrap_or(false)
     }
 
     fn at(&self, x: u32, y: u32) -> [f64; 3] {
@@ -56,7 +77,8 @@ impl RgbImage {
 
     /// The colour at pixel coordinates `(u, v)` (corner convention: pixel
     /// (i, j) is centred on (i + 0.5, j + 0.5)), interpolated between the
-    /// four nearest pixels; `None` outside the image.
+    /// four nearest pixels; `None` outside the image or where any of the
+    /// four is masked.
     pub fn sample(&self, u: f64, v: f64) -> Option<[f64; 3]> {
         let (w, h) = (f64::from(self.width), f64::from(self.height));
         if !(u >= 0.0 && v >= 0.0 && u < w && v < h) || self.width == 0 || self.height == 0 {
@@ -66,6 +88,11 @@ impl RgbImage {
         let y = (v - 0.5).clamp(0.0, h - 1.0);
         let (x0, y0) = (x.floor() as u32, y.floor() as u32);
         let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
+        if !self.masked.is_empty()
+            && [(x0, y0), (x1, y0), (x0, y1), (x1, y1)].iter().any(|&(x, y)| self.is_masked(x, y))
+        {
+            return None;
+        }
         let (fx, fy) = (x - f64::from(x0), y - f64::from(y0));
         let (a, b, c, d) = (self.at(x0, y0), self.at(x1, y0), self.at(x0, y1), self.at(x1, y1));
         Some([0, 1, 2].map(|k| {
@@ -83,7 +110,8 @@ pub trait ImageSource {
 }
 
 /// Decodes a JPEG or PNG file's bytes (the format from its content) into
-/// RGB. `name` names it in errors.
+/// RGB, its transparent pixels (alpha under half) masked. `name` names it in
+/// errors.
 pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbImage, ImageError> {
     let err = |reason: String| ImageError { name: name.to_string(), reason };
     let reader = image::ImageReader::new(Cursor::new(bytes))
@@ -120,18 +148,37 @@ pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbImage, ImageError> {
     }
     let decoded = image::DynamicImage::from_decoder(decoder)
         .map_err(|e| err(format!("cannot decode: {e}")))?;
-    let rgb = decoded.into_rgb8();
-    let (width, height) = rgb.dimensions();
-    RgbImage::new(width, height, rgb.into_raw())
-        .ok_or_else(|| err("decoded to the wrong size".into()))
+    let wrong = || err("decoded to the wrong size".into());
+    if !decoded.color().has_alpha() {
+        let rgb = decoded.into_rgb8();
+        let (width, height) = rgb.dimensions();
+        return RgbImage::new(width, height, rgb.into_raw()).ok_or_else(wrong);
+    }
+    let rgba = decoded.into_rgba8();
+    let (width, height) = rgba.dimensions();
+    let raw = rgba.into_raw();
+    let masked = raw.chunks_exact(4).map(|p| p[3] < 128).collect();
+    let rgb = raw.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
+    RgbImage::new(width, height, rgb).and_then(|i| i.with_mask(masked)).ok_or_else(wrong)
 }
 
-/// PNG bytes of an image (the photographs a simulation writes).
+/// PNG bytes of an image (the photographs a simulation writes); RGBA with
+/// the masked pixels transparent when it has a mask.
 pub fn encode_png(image: &RgbImage) -> Result<Vec<u8>, ImageError> {
     use image::ImageEncoder;
     let mut out = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut out)
-        .write_image(&image.pixels, image.width, image.height, image::ExtendedColorType::Rgb8)
-        .map_err(|e| ImageError { name: "png".into(), reason: e.to_string() })?;
+    let png = image::codecs::png::PngEncoder::new(&mut out);
+    let written = if image.masked.is_empty() {
+        png.write_image(&image.pixels, image.width, image.height, image::ExtendedColorType::Rgb8)
+    } else {
+        let rgba: Vec<u8> = image
+            .pixels
+            .chunks_exact(3)
+            .zip(&image.masked)
+            .flat_map(|(p, &m)| [p[0], p[1], p[2], if m { 0 } else { 255 }])
+            .collect();
+        png.write_image(&rgba, image.width, image.height, image::ExtendedColorType::Rgba8)
+    };
+    written.map_err(|e| ImageError { name: "png".into(), reason: e.to_string() })?;
     Ok(out)
 }
