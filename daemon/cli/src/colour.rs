@@ -165,7 +165,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (to_utm, placed) = placement(&args, &model, &soundings)?;
     let on_grid = set.moved(&to_utm).with_context(|| {
         format!(
-            "the placement of {} is not a similarity (rotation, scale, offset)",
+            "the placement of {} is not a rotation, a grid scale and an offset",
             args.model.display()
         )
     })?;
@@ -198,6 +198,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "cameras": on_grid.cameras.len(),
             "unaligned": on_grid.unaligned,
             "placement": placed,
+            "model_to_utm": to_utm,
             "seconds": {"prepare": prepared, "colour": coloured},
         });
         println!("{v}");
@@ -216,7 +217,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             c.images_idle
         );
         eprintln!(
-            "coloured {} of {} soundings ({:.1} %); {} in view but hidden or too oblique; {} seen by no camera",
+            "coloured {} of {} soundings ({:.1} %); {} in view but hidden, too oblique or masked; {} seen by no camera",
             c.coloured,
             c.soundings,
             100.0 * c.fraction_coloured(),

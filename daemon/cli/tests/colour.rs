@@ -194,8 +194,9 @@ fn picture() {
         intrinsics: lens,
         pose: Pose { rotation: [x, y, z], centre: eye },
     };
-    let a = render_cloud(&view, &scene.soundings, &truth, 0.15).unwrap();
-    let b = render_cloud(&view, &out.positions, out.colours.as_ref().unwrap(), 0.15).unwrap();
+    let a = render_cloud(&view, &scene.soundings, &truth, 0.15, false).unwrap();
+    let b =
+        render_cloud(&view, &out.positions, out.colours.as_ref().unwrap(), 0.15, false).unwrap();
     let mut pixels = Vec::new();
     for row in 0..360usize {
         pixels.extend_from_slice(&a.pixels[row * 480 * 3..(row + 1) * 480 * 3]);

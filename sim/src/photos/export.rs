@@ -2,7 +2,7 @@
 //! the chunk frame, with the chunk transform) and COLMAP text (in the
 //! model frame).
 
-use super::PhotoScene;
+use super::{Mat4, PhotoScene};
 use seafuse_core::colour::Camera;
 use seafuse_core::transform;
 use std::fmt::Write;
@@ -42,79 +42,89 @@ fn models(scene: &PhotoScene) -> Vec<Camera> {
 impl PhotoScene {
     /// The cameras as Metashape's camera XML.
     pub fn metashape_xml(&self) -> String {
-        let mut s = String::from(
-            "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<document version=\"1.5.0\">\n  <chunk label=\"Wreck\" enabled=\"true\">\n    <sensors next_id=\"1\">\n",
-        );
-        if let Some(c) = self.cameras.first() {
-            let i = &c.intrinsics;
-            let d = &i.distortion;
-            let _ = write!(
-                s,
-                "      <sensor id=\"0\" label=\"diver camera\" type=\"frame\">\n        <resolution width=\"{}\" height=\"{}\"/>\n        <calibration type=\"frame\" class=\"adjusted\">\n          <resolution width=\"{}\" height=\"{}\"/>\n          <f>{}</f>\n          <cx>{}</cx>\n          <cy>{}</cy>\n          <b1>{}</b1>\n          <b2>{}</b2>\n          <k1>{}</k1>\n          <k2>{}</k2>\n          <k3>{}</k3>\n          <k4>{}</k4>\n          <p1>{}</p1>\n          <p2>{}</p2>\n        </calibration>\n      </sensor>\n",
-                i.width,
-                i.height,
-                i.width,
-                i.height,
-                i.fy,
-                i.cx - f64::from(i.width) * 0.5,
-                i.cy - f64::from(i.height) * 0.5,
-                i.fx - i.fy,
-                i.skew,
-                d.radial[0],
-                d.radial[1],
-                d.radial[2],
-                d.radial[3],
-                d.tangential[1],
-                d.tangential[0],
-            );
-        }
-        s.push_str("    </sensors>\n    <cameras next_id=\"0\" next_group_id=\"0\">\n");
-        let to_chunk = transform::inverse(&self.chunk).unwrap_or(transform::IDENTITY);
-        for (id, c) in models(self).iter().enumerate() {
-            // Camera → model, then into the chunk frame with its scale taken out
-            // (Metashape's camera transforms are rigid; the chunk holds the scale).
-            let r = &c.pose.rotation;
-            let m = [0, 1, 2, 3].map(|i| {
-                if i == 3 {
-                    [0.0, 0.0, 0.0, 1.0]
-                } else {
-                    [r[0][i], r[1][i], r[2][i], c.pose.centre[i]]
-                }
-            });
-            let in_chunk = multiply(&to_chunk, &m);
-            let scale = scale_of(&self.chunk);
-            let flat: Vec<String> = (0..16)
-                .map(|k| {
-                    let (i, j) = (k / 4, k % 4);
-                    let v = if i < 3 && j < 3 { in_chunk[i][j] * scale } else { in_chunk[i][j] };
-                    format!("{v:.15}")
-                })
-                .collect();
-            let _ = write!(
-                s,
-                "      <camera id=\"{id}\" sensor_id=\"0\" label=\"{}\">\n        <transform>{}</transform>\n      </camera>\n",
-                c.label,
-                flat.join(" ")
-            );
-        }
-        s.push_str(
-            "      <camera id=\"9999\" sensor_id=\"0\" label=\"IMG_unaligned\"/>\n    </cameras>\n",
-        );
-        let (_, rot) = seafuse_core::colour::camera::similarity_rotation(&self.chunk)
-            .unwrap_or((1.0, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]));
-        let rot: Vec<String> = rot.iter().flatten().map(|v| format!("{v:.15}")).collect();
+        metashape_xml(&models(self), &self.chunk)
+    }
+}
+
+/// Cameras in a model frame as Metashape's camera XML, whose chunk frame is
+/// `chunk` (chunk → model, a similarity); one sensor, the first camera's,
+/// and one camera with no transform, as Metashape lists a photograph it
+/// could not align.
+pub fn metashape_xml(cameras: &[Camera], chunk: &Mat4) -> String {
+    let mut s = String::from(
+        "<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n<document version=\"1.5.0\">\n  <chunk label=\"Wreck\" enabled=\"true\">\n    <sensors next_id=\"1\">\n",
+    );
+    if let Some(c) = cameras.first() {
+        let i = &c.intrinsics;
+        let d = &i.distortion;
         let _ = write!(
             s,
-            "    <transform>\n      <rotation locked=\"false\">{}</rotation>\n      <translation locked=\"false\">{:.15} {:.15} {:.15}</translation>\n      <scale locked=\"false\">{:.15}</scale>\n    </transform>\n  </chunk>\n</document>\n",
-            rot.join(" "),
-            self.chunk[0][3],
-            self.chunk[1][3],
-            self.chunk[2][3],
-            scale_of(&self.chunk)
+            "      <sensor id=\"0\" label=\"diver camera\" type=\"frame\">\n        <resolution width=\"{}\" height=\"{}\"/>\n        <calibration type=\"frame\" class=\"adjusted\">\n          <resolution width=\"{}\" height=\"{}\"/>\n          <f>{}</f>\n          <cx>{}</cx>\n          <cy>{}</cy>\n          <b1>{}</b1>\n          <b2>{}</b2>\n          <k1>{}</k1>\n          <k2>{}</k2>\n          <k3>{}</k3>\n          <k4>{}</k4>\n          <p1>{}</p1>\n          <p2>{}</p2>\n        </calibration>\n      </sensor>\n",
+            i.width,
+            i.height,
+            i.width,
+            i.height,
+            i.fy,
+            i.cx - f64::from(i.width) * 0.5,
+            i.cy - f64::from(i.height) * 0.5,
+            i.fx - i.fy,
+            i.skew,
+            d.radial[0],
+            d.radial[1],
+            d.radial[2],
+            d.radial[3],
+            d.tangential[1],
+            d.tangential[0],
         );
-        s
     }
+    s.push_str("    </sensors>\n    <cameras next_id=\"0\" next_group_id=\"0\">\n");
+    let to_chunk = transform::inverse(chunk).unwrap_or(transform::IDENTITY);
+    for (id, c) in cameras.iter().enumerate() {
+        // Camera → model, then into the chunk frame with its scale taken out
+        // (Metashape's camera transforms are rigid; the chunk holds the scale).
+        let r = &c.pose.rotation;
+        let m = [0, 1, 2, 3].map(|i| {
+            if i == 3 {
+                [0.0, 0.0, 0.0, 1.0]
+            } else {
+                [r[0][i], r[1][i], r[2][i], c.pose.centre[i]]
+            }
+        });
+        let in_chunk = multiply(&to_chunk, &m);
+        let scale = scale_of(chunk);
+        let flat: Vec<String> = (0..16)
+            .map(|k| {
+                let (i, j) = (k / 4, k % 4);
+                let v = if i < 3 && j < 3 { in_chunk[i][j] * scale } else { in_chunk[i][j] };
+                format!("{v:.15}")
+            })
+            .collect();
+        let _ = write!(
+            s,
+            "      <camera id=\"{id}\" sensor_id=\"0\" label=\"{}\">\n        <transform>{}</transform>\n      </camera>\n",
+            c.label,
+            flat.join(" ")
+        );
+    }
+    s.push_str(
+        "      <camera id=\"9999\" sensor_id=\"0\" label=\"IMG_unaligned\"/>\n    </cameras>\n",
+    );
+    let (_, rot) = seafuse_core::colour::camera::similarity_rotation(chunk)
+        .unwrap_or((1.0, [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]));
+    let rot: Vec<String> = rot.iter().flatten().map(|v| format!("{v:.15}")).collect();
+    let _ = write!(
+        s,
+        "    <transform>\n      <rotation locked=\"false\">{}</rotation>\n      <translation locked=\"false\">{:.15} {:.15} {:.15}</translation>\n      <scale locked=\"false\">{:.15}</scale>\n    </transform>\n  </chunk>\n</document>\n",
+        rot.join(" "),
+        chunk[0][3],
+        chunk[1][3],
+        chunk[2][3],
+        scale_of(chunk)
+    );
+    s
+}
 
+impl PhotoScene {
     /// COLMAP's `cameras.txt` (one OPENCV camera).
     pub fn colmap_cameras(&self) -> String {
         let mut s = String::from(

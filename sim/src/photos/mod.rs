@@ -10,10 +10,13 @@
 //! similarity from the model frame (`chunk`, chunk → model). COLMAP's
 //! cameras are in the model frame.
 
+pub mod divers;
 mod export;
 mod render;
 
-pub use self::render::{render_cloud, render_scene};
+pub use self::export::metashape_xml;
+pub use self::render::render_scene;
+pub use seafuse_core::colour::render_points as render_cloud;
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -105,21 +108,6 @@ pub struct PhotoScene {
     pub soundings: Vec<[f64; 3]>,
 }
 
-fn look_at(centre: [f64; 3], target: [f64; 3]) -> Pose {
-    let norm = |v: [f64; 3]| {
-        let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
-        v.map(|x| x / n)
-    };
-    let cross = |a: [f64; 3], b: [f64; 3]| {
-        [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
-    };
-    let z = norm([0, 1, 2].map(|k| target[k] - centre[k]));
-    let up = if z[2].abs() > 0.99 { [0.0, 1.0, 0.0] } else { [0.0, 0.0, 1.0] };
-    let x = norm(cross(z, up));
-    let y = cross(z, x);
-    Pose { rotation: [x, y, z], centre }
-}
-
 /// A similarity: scale, yaw about z, tilt about x, then offset.
 pub fn similarity(scale: f64, yaw: f64, tilt: f64, offset: [f64; 3]) -> Mat4 {
     let (sy, cy) = yaw.sin_cos();
@@ -180,7 +168,7 @@ impl PhotoScene {
                 cameras.push(Camera {
                     label: format!("IMG_{:04}", cameras.len()),
                     intrinsics: lens,
-                    pose: look_at(c, target),
+                    pose: Pose::looking_at(c, target),
                 });
             }
         }
@@ -191,7 +179,7 @@ impl PhotoScene {
             cameras.push(Camera {
                 label: format!("IMG_{:04}", cameras.len()),
                 intrinsics: lens,
-                pose: look_at(c, t),
+                pose: Pose::looking_at(c, t),
             });
         }
         let mut gains: Vec<[f64; 3]> = (0..cameras.len())

@@ -1,8 +1,7 @@
-//! Photographs of the scene by ray-casting through the lens, and of any
-//! coloured point cloud by splatting it (the demo's photogrammetry model).
+//! Photographs of the scene by ray-casting through the lens.
 
 use super::PhotoScene;
-use seafuse_core::colour::{Camera, RgbImage};
+use seafuse_core::colour::RgbImage;
 
 /// Camera `ci`'s photograph of the scene: each pixel the mean of 2×2 rays
 /// through the lens model, times the photograph's gains; open water where
@@ -35,38 +34,4 @@ pub fn render_scene(scene: &PhotoScene, ci: usize) -> Option<RgbImage> {
         }
     }
     RgbImage::new(w, h, pixels)
-}
-
-/// A photograph of coloured points from `camera` (all on one frame in
-/// metres): each point splatted as a square `spacing` metres across, the
-/// nearest kept; open water behind.
-pub fn render_cloud(
-    camera: &Camera,
-    points: &[[f64; 3]],
-    colours: &[[u8; 3]],
-    spacing: f64,
-) -> Option<RgbImage> {
-    let (w, h) = (camera.intrinsics.width as usize, camera.intrinsics.height as usize);
-    let mut depth = vec![f32::INFINITY; w * h];
-    let mut pixels = [20u8, 60, 80].repeat(w * h);
-    let f = camera.intrinsics.fx.max(camera.intrinsics.fy);
-    for (p, c) in points.iter().zip(colours) {
-        let Some((u, v, z)) = camera.project(*p) else { continue };
-        let r = (0.6 * spacing * f / z).ceil().clamp(0.0, 12.0) as i64;
-        let (cu, cv) = (u as i64, v as i64);
-        for y in (cv - r).max(0)..=(cv + r).min(h as i64 - 1) {
-            for x in (cu - r).max(0)..=(cu + r).min(w as i64 - 1) {
-                let i = y as usize * w + x as usize;
-                if let Some(d) = depth.get_mut(i)
-                    && (z as f32) < *d
-                {
-                    *d = z as f32;
-                    if let Some(px) = pixels.get_mut(3 * i..3 * i + 3) {
-                        px.copy_from_slice(c);
-                    }
-                }
-            }
-        }
-    }
-    RgbImage::new(w as u32, h as u32, pixels)
 }

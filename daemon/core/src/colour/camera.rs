@@ -154,6 +154,24 @@ pub struct Pose {
 }
 
 impl Pose {
+    /// A camera at `centre` looking at `target`, its image x axis level
+    /// (the y axis when it looks straight down): how a viewer or a diver
+    /// holds a camera.
+    pub fn looking_at(centre: [f64; 3], target: [f64; 3]) -> Pose {
+        let norm = |v: [f64; 3]| {
+            let n = (v[0] * v[0] + v[1] * v[1] + v[2] * v[2]).sqrt();
+            if n > 0.0 { v.map(|x| x / n) } else { [0.0, 0.0, 1.0] }
+        };
+        let cross = |a: [f64; 3], b: [f64; 3]| {
+            [a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]]
+        };
+        let z = norm([0, 1, 2].map(|k| target[k] - centre[k]));
+        let up = if z[2].abs() > 0.99 { [0.0, 1.0, 0.0] } else { [0.0, 0.0, 1.0] };
+        let x = norm(cross(z, up));
+        let y = cross(z, x);
+        Pose { rotation: [x, y, z], centre }
+    }
+
     /// A world point in the camera frame.
     pub fn to_camera(&self, p: [f64; 3]) -> [f64; 3] {
         let d = [p[0] - self.centre[0], p[1] - self.centre[1], p[2] - self.centre[2]];
@@ -167,12 +185,13 @@ impl Pose {
         [0, 1, 2].map(|j| r[0][j] * d[0] + r[1][j] * d[1] + r[2][j] * d[2])
     }
 
-    /// The pose after the similarity `m` (4×4, its rotation part `s · R`)
-    /// moved the world: the centre moves with it, the rotation loses `R`.
-    /// `None` when `m` is not a similarity (a shear, a reflection, or no
-    /// scale at all): such a frame has no camera poses in it.
+    /// The pose after the placement `m` (4×4, its rotation part `S · R`
+    /// with `S` a map projection's scale, see [`grid_rotation`]) moved the
+    /// world: the centre moves with it, the rotation loses `R`. `None`
+    /// when `m` is no such placement (a shear, a reflection, or no scale
+    /// at all): such a frame has no camera poses in it.
     pub fn moved(&self, m: &[[f64; 4]; 4]) -> Option<Pose> {
-        let (_, r) = similarity_rotation(m)?;
+        let (_, r) = grid_rotation(m)?;
         let c = crate::transform::apply(m, self.centre);
         // R_new = R_old · Rᵀ: a world vector v' = R v has camera coordinates R_old v.
         let old = &self.rotation;
@@ -196,6 +215,32 @@ pub fn similarity_rotation(m: &[[f64; 4]; 4]) -> Option<(f64, [[f64; 3]; 3])> {
     let r = a.map(|row| row.map(|v| v / s));
     rotation_problem(&r).is_none().then_some((s, r))
 }
+
+/// The scale and rotation of a model's placement on a map grid: `S · R`
+/// with `R` a proper rotation and `S` a scale per grid axis. A placement on
+/// UTM carries the projection's point scale factor (0.9996 on the central
+/// meridian) on the horizontal axes only, so it is not a similarity, yet
+/// its rows are `R`'s scaled; each row is normalised by its own length.
+/// The axes' scales may differ by [`GRID_SCALE_SPREAD`] at most, far more
+/// than any projection's within its zone and far less than a mistake.
+/// Returns the mean scale and `R`. The camera model stays a pinhole on the
+/// grid: the anisotropy distorts a 3 m view by well under a millimetre.
+pub fn grid_rotation(m: &[[f64; 4]; 4]) -> Option<(f64, [[f64; 3]; 3])> {
+    let rows = [0, 1, 2].map(|i| [m[i][0], m[i][1], m[i][2]]);
+    let norms = rows.map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt());
+    let (lo, hi) = (
+        norms.iter().copied().fold(f64::INFINITY, f64::min),
+        norms.iter().copied().fold(0.0, f64::max),
+    );
+    if !(lo.is_finite() && lo > 0.0 && hi <= lo * (1.0 + GRID_SCALE_SPREAD)) {
+        return None;
+    }
+    let r = [0, 1, 2].map(|i| rows[i].map(|v| v / norms[i]));
+    rotation_problem(&r).is_none().then_some(((norms[0] + norms[1] + norms[2]) / 3.0, r))
+}
+
+/// How far apart a placement's per-axis scales may be (relative).
+pub const GRID_SCALE_SPREAD: f64 = 0.01;
 
 /// Why a 3×3 matrix is not a rotation, if it is not (orthonormal rows to
 /// 1e-4, determinant +1): a solver's export that fails this is the kind of
@@ -231,5 +276,49 @@ impl Camera {
         let c = self.pose.to_camera(p);
         let (u, v) = self.intrinsics.project(c)?;
         Some((u, v, c[2]))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// A placement as `seafuse demo` writes it: a small rotation about the
+    /// vertical, the UTM point scale factor on the horizontal axes only.
+    fn on_utm(k: f64, yaw: f64) -> [[f64; 4]; 4] {
+        let (s, c) = yaw.sin_cos();
+        [
+            [k * c, -k * s, 0.0, 461_610.5],
+            [k * s, k * c, 0.0, 3_964_177.6],
+            [0.0, 0.0, 1.0, -57.0],
+            [0.0, 0.0, 0.0, 1.0],
+        ]
+    }
+
+    #[test]
+    fn a_placement_with_the_grid_scale_factor_moves_cameras() {
+        let m = on_utm(0.9996, -0.00434);
+        // Not a similarity: the vertical is not scaled.
+        assert!(similarity_rotation(&m).is_none());
+        let (s, r) = grid_rotation(&m).unwrap();
+        assert!((s - (2.0 * 0.9996 + 1.0) / 3.0).abs() < 1e-12);
+        assert!(rotation_problem(&r).is_none());
+        let pose = Pose::looking_at([1.0, 2.0, 5.0], [1.0, 2.0, 0.0]);
+        let moved = pose.moved(&m).unwrap();
+        assert_eq!(moved.centre, crate::transform::apply(&m, pose.centre));
+        // Still looking straight down.
+        assert!((moved.rotation[2][2] + 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn a_placement_that_stretches_one_axis_or_mirrors_is_refused() {
+        assert!(grid_rotation(&on_utm(0.98, 0.3)).is_none());
+        let mut mirrored = on_utm(1.0, 0.3);
+        mirrored[2][2] = -1.0;
+        assert!(grid_rotation(&mirrored).is_none());
+        let mut sheared = on_utm(1.0, 0.0);
+        sheared[0][1] = 0.005;
+        assert!(grid_rotation(&sheared).is_none());
+        assert!(grid_rotation(&[[0.0; 4]; 4]).is_none());
     }
 }

@@ -24,11 +24,13 @@ pub mod colmap;
 pub mod colourer;
 pub mod image;
 pub mod metashape;
+pub mod render;
 pub mod visibility;
 
 pub use self::camera::{Camera, Distortion, Intrinsics, Pose};
 pub use self::colourer::{ColourParams, Colouring, Coverage, colour_soundings};
 pub use self::image::{ImageError, ImageSource, RgbImage, decode_image, encode_png};
+pub use self::render::render_points;
 
 use std::path::{Path, PathBuf};
 
@@ -62,8 +64,8 @@ pub struct CameraSet {
 }
 
 impl CameraSet {
-    /// Every camera moved by the similarity `m` (model frame → grid);
-    /// `None` when `m` is not a similarity.
+    /// Every camera moved by the placement `m` (model frame → grid, see
+    /// [`camera::grid_rotation`]); `None` when `m` is no such placement.
     pub fn moved(&self, m: &[[f64; 4]; 4]) -> Option<CameraSet> {
         let cameras = self
             .cameras
