@@ -18,6 +18,7 @@ pub mod progress;
 pub mod recover;
 pub mod register;
 pub mod report;
+pub mod report_colour;
 pub mod report_grid;
 pub mod report_tally;
 pub mod spill;

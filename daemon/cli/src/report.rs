@@ -49,6 +49,10 @@ pub struct Args {
     /// Soundings a coverage cell needs.
     #[arg(long, default_value_t = CoverageParams::default().min_soundings)]
     pub min_soundings: u32,
+    /// Soundings coloured from photographs (the output of `seafuse
+    /// colour`): their coverage and two views of them join the report.
+    #[arg(long)]
+    pub coloured: Option<PathBuf>,
 }
 
 pub use crate::report_tally::FLAG_NAMES;
@@ -102,6 +106,8 @@ pub struct ReportNumbers {
     pub onboard: Option<seafuse_core::modem::ModemStatus>,
     /// IHO S-44 orders over the gridded surface (`report_grid.rs`).
     pub survey_order: crate::report_grid::SurveyOrder,
+    /// The soundings coloured from photographs, with `--coloured`.
+    pub colour: Option<crate::report_colour::ColourNumbers>,
 }
 
 /// What the first swath pass learns: the survey's size, where its
@@ -149,6 +155,8 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("cannot create {}", args.out.display()))?;
     let logs = survey::log_files(&args.log)?;
+    // Read first: a wrong file is refused before the long passes over the log.
+    let colour = args.coloured.as_deref().map(crate::report_colour::section).transpose()?;
     let corrections = pass::read_corrections(&logs)?;
     let track = &corrections.track;
     let file = survey::read_model(&args.model)?
@@ -261,6 +269,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         change: tally.change.summary(),
         onboard: corrections.last_modem,
         survey_order,
+        colour: colour.as_ref().map(|(n, _)| n.clone()),
     };
 
     // Pictures.
@@ -273,6 +282,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         histogram(&tally, matched, signed_mean),
     ];
     figs.extend(crate::report_grid::figures(&tally.surface, &numbers.survey_order));
+    figs.extend(colour.map(|(_, html)| html));
 
     let html = page(&numbers, &figs, &tally.coverage.map(100));
     let html_path = args.out.join("report.html");
