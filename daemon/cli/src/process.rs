@@ -2,10 +2,9 @@
 //! pipeline the vehicle runs, into georeferenced, filtered soundings.
 
 use anyhow::Context;
-use seafuse_config::{Config, StreamFormat};
-use seafuse_core::pipeline::{Input, Output, Processor};
+use seafuse_config::Config;
+use seafuse_core::pipeline::{NavFile, process_recorded};
 use seafuse_core::sounding::{Swath, soundings_cloud, utm_epsg};
-use seafuse_drivers::RxTime;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -51,61 +50,30 @@ pub struct Summary {
     pub out: String,
 }
 
-/// Runs the pipeline over whole files: navigation first (so every ping finds
-/// its fixes), then the sonar. Returns the swaths in ping order.
+/// Runs the pipeline over whole files (`seafuse_core::pipeline::process_recorded`:
+/// navigation first, then the sonar). Returns the swaths in ping order.
 pub fn process_files(
     config: &Config,
     sonar: &Path,
     nav: &[PathBuf],
 ) -> anyhow::Result<(Vec<Swath>, seafuse_core::pipeline::ProcessorCounters)> {
-    let mut inputs = Vec::new();
     let mut contents = Vec::new();
-    for (i, path) in nav.iter().enumerate() {
+    for path in nav {
         let bytes =
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
-        // Named by the file (`ins.nmea` is sensor `ins`, so `time.offset_s.ins`
-        // applies to it), unless two files share a name.
-        let stem = path.file_stem().and_then(|s| s.to_str()).unwrap_or_default();
-        let taken =
-            stem.is_empty() || stem == "sonar" || inputs.iter().any(|i: &Input| i.name == stem);
-        let name = if taken { format!("nav{i}") } else { stem.to_string() };
-        inputs.push(Input::sniff(&name, &bytes));
         contents.push(bytes);
     }
+    let files: Vec<NavFile> = nav
+        .iter()
+        .zip(&contents)
+        .map(|(path, bytes)| NavFile {
+            stem: path.file_stem().and_then(|s| s.to_str()).unwrap_or_default(),
+            bytes,
+        })
+        .collect();
     let sonar_bytes =
         std::fs::read(sonar).with_context(|| format!("cannot read {}", sonar.display()))?;
-    inputs.push(Input { name: "sonar".into(), format: StreamFormat::S7k, network: false });
-    contents.push(sonar_bytes);
-
-    // Whole files go in navigation first, so the navigation buffer must hold
-    // the whole recording rather than the live service's recent window.
-    let mut config = config.clone();
-    config.georef.nav_history_s = f64::from(u32::MAX);
-    let sonar_index = inputs.len() - 1;
-    let mut processor = Processor::new(&config, inputs)?;
-    if !nav.is_empty() {
-        processor.ignore_navigation(sonar_index);
-    }
-    let mut out = Vec::new();
-    let mut swaths = Vec::new();
-    let rx = RxTime::default();
-    for (i, bytes) in contents.iter().enumerate() {
-        for chunk in bytes.chunks(1 << 16) {
-            processor.push(i, rx, chunk, &mut out);
-            collect(&mut out, &mut swaths);
-        }
-    }
-    processor.finish(&mut out);
-    collect(&mut out, &mut swaths);
-    Ok((swaths, processor.counters().clone()))
-}
-
-fn collect(out: &mut Vec<Output>, swaths: &mut Vec<Swath>) {
-    for o in out.drain(..) {
-        if let Output::Swath(s) = o {
-            swaths.push(s);
-        }
-    }
+    Ok(process_recorded(config, &sonar_bytes, &files)?)
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

@@ -9,12 +9,14 @@
 
 mod nav;
 mod processor;
+mod recorded;
 mod time;
 
 pub use nav::{NavExtractor, SampleTime, pd0_altitude};
 pub use processor::{
     Input, Output, Processor, ProcessorCounters, ProcessorError, ping_observation, unstabilise,
 };
+pub use recorded::{NavFile, process_recorded};
 pub use time::{
     ClockCountersView, PpsSnapshot, QualityCounts, SensorClockSnapshot, TimeModel, TimeSnapshot,
 };
