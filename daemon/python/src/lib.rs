@@ -1,0 +1,18 @@
+//! `seafuse._seafuse`, the native half of the `seafuse` Python package
+//! (`python/`): thin wrappers over the same library functions the `seafuse`
+//! command calls, so a script and the command line give the same figures.
+//! Each call copies its input out of Python, releases the GIL for the work
+//! and hands numpy arrays back without copying them again.
+
+mod clouds;
+mod errors;
+mod register;
+
+use pyo3::prelude::*;
+
+#[pymodule]
+fn _seafuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_function(wrap_pyfunction!(register::register, m)?)?;
+    m.add_class::<register::RegistrationResult>()?;
+    Ok(())
+}

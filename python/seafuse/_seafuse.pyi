@@ -1,0 +1,61 @@
+"""Type stubs of the native module (daemon/python)."""
+
+from typing import Any, List, Optional, Sequence, Union
+
+import numpy as np
+import numpy.typing as npt
+
+_Cloud = Union[str, npt.NDArray[np.float64]]
+
+class RegistrationResult:
+    """What ``register`` found: the transform and the CLI's figures."""
+
+    @property
+    def transform(self) -> npt.NDArray[np.float64]:
+        """Soundings → model, 4×4 row-major."""
+    @property
+    def fitness(self) -> float: ...
+    @property
+    def inlier_rmse(self) -> float: ...
+    @property
+    def rmse(self) -> float: ...
+    @property
+    def mean_distance(self) -> float: ...
+    @property
+    def std_distance(self) -> float: ...
+    @property
+    def correspondences(self) -> int: ...
+    @property
+    def overlapping(self) -> int: ...
+    @property
+    def converged(self) -> bool: ...
+    @property
+    def degenerate(self) -> List[str]: ...
+    @property
+    def scale(self) -> float: ...
+    @property
+    def voxel(self) -> float: ...
+    def to_json(self) -> str:
+        """Every figure as ``seafuse register --json`` prints it (without ``ok``)."""
+
+def register(
+    model: _Cloud,
+    soundings: _Cloud,
+    *,
+    initial: Optional[npt.NDArray[np.float64]] = ...,
+    config: Optional[str] = ...,
+    voxel: Optional[float] = ...,
+    coarse_cell: Optional[float] = ...,
+    yaw_step: Optional[float] = ...,
+    estimate_scale: bool = ...,
+    min_fitness: Optional[float] = ...,
+    min_overlap: Optional[int] = ...,
+    coarse: Optional[str] = ...,
+    max_tilt: Optional[float] = ...,
+    global_voxel: Optional[float] = ...,
+    global_iterations: Optional[int] = ...,
+    seed: Optional[int] = ...,
+    placement_origin: Optional[Sequence[float]] = ...,
+    placement_heading: Optional[float] = ...,
+    placement_scale: Optional[float] = ...,
+) -> RegistrationResult: ...
