@@ -1,6 +1,6 @@
 """Type stubs of the native module (daemon/python)."""
 
-from typing import Any, List, Optional, Sequence, Union
+from typing import Any, Dict, Iterator, List, Optional, Sequence, Tuple, Union
 
 import numpy as np
 import numpy.typing as npt
@@ -59,3 +59,18 @@ def register(
     placement_heading: Optional[float] = ...,
     placement_scale: Optional[float] = ...,
 ) -> RegistrationResult: ...
+
+def process(
+    sonar: str,
+    nav: Sequence[str] = ...,
+    config: Optional[str] = ...,
+    accepted_only: bool = ...,
+) -> Tuple[Dict[str, npt.NDArray[Any]], Dict[str, Any]]:
+    """Soundings as columns (name → array) and the run's summary."""
+
+class Messages(Iterator[Dict[str, Any]]):
+    """One topic of a seafuse MCAP log: "swaths", "poses", "corrections" or "health"."""
+
+    def __init__(self, path: str, topic: str) -> None: ...
+    def __iter__(self) -> "Messages": ...
+    def __next__(self) -> Dict[str, Any]: ...

@@ -66,3 +66,18 @@ def dive_soundings(dive) -> Path:
     assert run.returncode == 0, run.stderr
     json.loads(run.stdout)
     return out
+
+
+@pytest.fixture(scope="session")
+def demo(tmp_path_factory) -> dict:
+    """`seafuse demo` on the two-line survey: its answer, with the paths of
+    the raw and processed logs it wrote."""
+    out = tmp_path_factory.mktemp("demo")
+    scenario_path = REPO / "sim/scenarios/onboard_short.toml"
+    run = seafuse_cli("demo", "--json", "--scenario", str(scenario_path), "--out", str(out))
+    # Exit 1 is a result out of the nominal survey's bounds (this short one
+    # has too few pings on PPS time); the logs are whole all the same.
+    assert run.returncode in (0, 1), run.stdout + run.stderr
+    answer = json.loads(run.stdout)
+    assert Path(answer["processed_log"]).is_file(), answer
+    return answer

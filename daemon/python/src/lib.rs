@@ -5,7 +5,10 @@
 //! and hands numpy arrays back without copying them again.
 
 mod clouds;
+mod columns;
 mod errors;
+mod log;
+mod process;
 mod register;
 
 use pyo3::prelude::*;
@@ -14,5 +17,7 @@ use pyo3::prelude::*;
 fn _seafuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(register::register, m)?)?;
     m.add_class::<register::RegistrationResult>()?;
+    m.add_function(wrap_pyfunction!(process::process, m)?)?;
+    m.add_class::<log::Messages>()?;
     Ok(())
 }
