@@ -28,9 +28,12 @@ def test_the_cluster_gives_the_table_of_one_by_one(dives, monkeypatch):
         n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None
     )
     with cluster, distributed.Client(cluster) as client:
-        table = season_dask.season(client, dives)
-        ran_on = {w for w in client.run(lambda: 1)}
-    assert len(ran_on) == 2
+        with distributed.get_task_stream(client) as stream:
+            table = season_dask.season(client, dives)
+    # One task per dive, and the two workers shared them.
+    tasks = [t for t in stream.data if str(t["key"]).startswith("dive-")]
+    assert len(tasks) == DIVES
+    assert len({t["worker"] for t in tasks}) == 2
     assert [r["dive"] for r in table] == [f"dive{i}" for i in range(DIVES)]
     assert all(tuple(r) == season_dask.COLUMNS for r in table)
     # Fitness counts every sounding, most of them off the model: judge the fit.
