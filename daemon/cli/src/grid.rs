@@ -114,10 +114,7 @@ fn grid_logs(
                 ),
                 _ => zone = Some(s.utm_zone),
             }
-            match track.smoothed_at(s.time_utc_ns) {
-                Some(t) => grid.add_swath(&s, |p| transform_point(&t, p)),
-                None => grid.add_swath(&s, |p| p),
-            }
+            grid.add_corrected_swath(&s, track);
             progress.inc(s.soundings.len() as u64);
         }
     }
@@ -127,25 +124,7 @@ fn grid_logs(
 /// Feeds a sounding file's accepted multibeam soundings into the grid.
 fn grid_file(path: &Path, grid: &mut SurfaceGrid) -> anyhow::Result<()> {
     let c = cloud::read_cloud(path)?;
-    let sigma = c.attribute("uncertainty").ok_or_else(|| {
-        refuse(
-            Code::BadFile,
-            format!(
-                "{}: no `uncertainty` attribute; the grid weighs each sounding by its TPU (write the file with `seafuse export`)",
-                path.display()
-            ),
-        )
-    })?;
-    let flags = c.attribute("flags");
-    let source = c.attribute("source");
-    for (i, p) in c.positions.iter().enumerate() {
-        let flagged = flags.and_then(|a| a.values.get(i)).is_some_and(|f| *f != 0.0);
-        let photogrammetry = source.and_then(|a| a.values.get(i)).is_some_and(|s| *s == 2.0);
-        if !flagged && !photogrammetry {
-            grid.add(p[0], p[1], p[2], sigma.values.get(i).copied().unwrap_or(f64::NAN));
-        }
-    }
-    Ok(())
+    grid.add_cloud(&c).map_err(|e| refuse(Code::BadFile, format!("{}: {e}", path.display())))
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {

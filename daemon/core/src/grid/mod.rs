@@ -3,15 +3,16 @@
 //! photogrammetry model is given, the signed difference to it.
 //!
 //! Incremental: soundings go in one at a time ([`SurfaceGrid::add`], or a
-//! swath with [`SurfaceGrid::add_swath`]) in any order, and nothing of a
-//! sounding is kept but its share in its cell's running sums
-//! ([`node`]). Memory is fixed by the cells the survey touches, not by its
+//! swath with [`SurfaceGrid::add_swath`]; the inputs of `seafuse grid` with
+//! [`feed`]) in any order, and nothing of a sounding is kept but its share
+//! in its cell's running sums ([`node`]). Memory is fixed by the cells the survey touches, not by its
 //! length: cells are allocated in blocks of [`BLOCK`] × [`BLOCK`] where the
 //! first sounding lands, so a long line over a large site holds only the
 //! blocks under its swath. Cell `(i, j)` covers eastings `[i·c, (i+1)·c)`
 //! and northings `[j·c, (j+1)·c)` for cell size `c`: grids of the same
 //! cell size from different surveys line up.
 
+pub mod feed;
 pub mod node;
 pub mod raster;
 pub mod s44;
