@@ -1,6 +1,6 @@
 """seafuse from Python: registration of multibeam soundings against a
-photogrammetry model, the processing chain of recorded sonar files, and the
-reader of seafuse MCAP logs.
+photogrammetry model, the processing chain of recorded sonar files, the
+reader of seafuse MCAP logs and the gridded surface.
 
 Every call runs the same library code as the ``seafuse`` command line, so a
 script gets the figures ``seafuse register --json`` prints, bit for bit, and
@@ -9,7 +9,7 @@ run side by side). Errors are the classes of :mod:`seafuse.errors`.
 """
 
 import os
-from typing import Any, Dict, Iterable, NamedTuple, Optional, Union
+from typing import Any, Dict, Iterable, List, NamedTuple, Optional, Sequence, Union
 
 import numpy as np
 
@@ -25,6 +25,8 @@ __all__ = [
     "read_log",
     "Log",
     "Messages",
+    "grid",
+    "Surface",
     "Error",
     "InputError",
     "SettingsError",
@@ -192,3 +194,128 @@ def read_log(path: PathLike) -> Log:
     """Opens a seafuse MCAP log (the service's processed log, or a raw
     one) for reading by topic; see :class:`Log`."""
     return Log(path)
+
+
+class Surface(NamedTuple):
+    """What :func:`grid` gives: the surface's bands and its figures.
+
+    ``bands`` maps each band of the GeoTIFF ``seafuse grid`` writes to a
+    (rows, columns) float32 array, north row first (row 0 is the northern
+    edge, column 0 the western), NaN where a cell has no sounding:
+    ``elevation`` (m, positive up), ``uncertainty`` (m, 1 sigma),
+    ``soundings`` (count), ``tvu`` (S-44 TVU at 95 %, m) and ``order``
+    (the strictest S-44 order met: 1 Exclusive, 2 Special, 3 1a/1b, 4
+    order 2, 0 none).
+
+    ``summary`` holds the figures of ``seafuse grid --json`` (``epsg``,
+    ``cell_m``, ``columns``, ``rows``, ``cells``, ``soundings``,
+    ``skipped``, ``grid_bytes``, ``model_difference``, ``s44``: per order
+    ``order``, ``a_m``, ``b``, ``cells_meeting``, ``fraction``;
+    ``seconds``, ``notes``, ``out``) and ``top_left``, the easting and
+    northing of the north-west corner of pixel (0, 0).
+    """
+
+    bands: Dict[str, np.ndarray]
+    summary: Dict[str, Any]
+
+    @property
+    def s44(self) -> List[Dict[str, Any]]:
+        """Per S-44 order, the cells meeting it (``summary["s44"]``)."""
+        return self.summary["s44"]
+
+
+GridInput = Union[PathLike, np.ndarray, Processed, Dict[str, np.ndarray]]
+
+
+def _is_path(value: Any) -> bool:
+    return isinstance(value, (str, os.PathLike))
+
+
+def _sounding_rows(value: Any) -> np.ndarray:
+    """Soundings from numpy as the (N, 5) rows the native half takes:
+    easting, northing, elevation (m, up), uncertainty (m, 1 sigma), flags."""
+    if isinstance(value, Processed):
+        value = value.columns
+    if isinstance(value, dict):
+        missing = [k for k in ("easting", "northing", "depth", "uncertainty") if k not in value]
+        if missing:
+            raise SettingsError(f"grid: soundings columns lack {', '.join(missing)}")
+        n = len(value["easting"])
+        flags = value.get("flags", np.zeros(n))
+        depth = np.asarray(value["depth"], dtype=np.float64)
+        columns = [value["easting"], value["northing"], -depth, value["uncertainty"], flags]
+        try:
+            return np.column_stack([np.asarray(c, dtype=np.float64) for c in columns])
+        except ValueError as e:
+            raise SettingsError(f"grid: soundings columns: {e}") from None
+    rows = np.asarray(value, dtype=np.float64)
+    if rows.ndim != 2 or rows.shape[1] not in (4, 5):
+        raise SettingsError(f"grid: expected an (N, 4) or (N, 5) array, got shape {rows.shape}")
+    if rows.shape[1] == 4:
+        rows = np.column_stack([rows, np.zeros(len(rows))])
+    return rows
+
+
+def grid(
+    inputs: Union[GridInput, Sequence[GridInput]],
+    cell: float = 0.25,
+    epsg: Optional[int] = None,
+    soundings: str = "corrected",
+    out: Optional[PathLike] = None,
+) -> Surface:
+    """Grids soundings into the surface ``seafuse grid`` makes: a depth
+    estimate per cell with its uncertainty, count, S-44 TVU and order, the
+    same cells and figures as the command for the same input.
+
+    ``inputs`` is one input or a list of them, each a processed log (an
+    MCAP file, its rotated files or its directory), a sounding file with an
+    ``uncertainty`` attribute (what ``seafuse export`` writes: .las, .laz,
+    .ply, .xyz; flagged soundings and photogrammetry points in it are left
+    out), or soundings in numpy: :class:`Processed` or its ``columns`` (or a
+    :meth:`Log.swaths` message's ``soundings``; flagged ones are left out),
+    or an (N, 4) array of easting, northing, elevation (m, positive up) and
+    uncertainty (m, 1 sigma), optionally a fifth column of flags.
+
+    ``cell`` is the cell size (m). ``epsg`` is the UTM zone's EPSG code,
+    needed when no log is among the inputs (logs carry their zone; a
+    different ``epsg`` is refused). ``soundings`` is ``"corrected"`` (the
+    logs' soundings moved by their on-board registration, as the command
+    does by default) or ``"raw"`` (as navigated). ``out``: also write the
+    GeoTIFF there, byte for byte the file ``seafuse grid --out`` writes.
+
+    Returns a :class:`Surface` (``bands``, ``summary``, ``s44``).
+
+    Raises :class:`InputError` for a file that cannot be read, a damaged
+    log or a sounding file without ``uncertainty``; :class:`SettingsError`
+    for a bad cell size, kind of soundings, array shape or EPSG code;
+    :class:`NoResultError` when no accepted sounding lands in a cell.
+    """
+    if soundings not in ("corrected", "raw"):
+        raise SettingsError(f"grid: soundings: expected 'corrected' or 'raw', got {soundings!r}")
+    # Processed is a tuple too, but one input, not a list of them.
+    single = _is_path(inputs) or isinstance(inputs, Processed)
+    items = [inputs] if single or not isinstance(inputs, (list, tuple)) else list(inputs)
+    logs, files, arrays = [], [], []
+    for item in items:
+        if _is_path(item):
+            path = os.fspath(item)
+            if os.path.isdir(path) or path.lower().endswith(".mcap"):
+                logs.append(path)
+            else:
+                files.append(path)
+        else:
+            arrays.append(_sounding_rows(item))
+    points = np.ascontiguousarray(np.concatenate(arrays)) if arrays else None
+    try:
+        bands, summary = _seafuse.grid(
+            logs,
+            files,
+            points,
+            cell=float(cell),
+            epsg=None if epsg is None else int(epsg),
+            corrected=soundings == "corrected",
+            out=None if out is None else os.fspath(out),
+        )
+    except OverflowError as e:
+        raise SettingsError(f"grid: {e}") from None
+    return Surface(bands, summary)

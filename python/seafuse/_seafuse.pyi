@@ -74,3 +74,15 @@ class Messages(Iterator[Dict[str, Any]]):
     def __init__(self, path: str, topic: str) -> None: ...
     def __iter__(self) -> "Messages": ...
     def __next__(self) -> Dict[str, Any]: ...
+
+def grid(
+    logs: Sequence[str],
+    files: Sequence[str],
+    points: Optional[npt.NDArray[np.float64]] = ...,
+    cell: float = ...,
+    epsg: Optional[int] = ...,
+    corrected: bool = ...,
+    out: Optional[str] = ...,
+) -> Tuple[Dict[str, npt.NDArray[np.float32]], Dict[str, Any]]:
+    """The surface's bands (name → (rows, columns) array) and its figures;
+    ``points`` are (N, 5) rows of easting, northing, elevation, uncertainty, flags."""

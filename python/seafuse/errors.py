@@ -8,7 +8,8 @@ a bad file from a survey with no answer as a shell script tells exit 3 from 4::
     │                     malformed (CLI exit 3); ``path`` names the file
     ├── SettingsError     an option out of range or of the wrong shape
     │                     (also a ValueError)
-    └── NoResultError     good input, nothing to give: no transform (CLI exit 4)
+    └── NoResultError     good input, nothing to give: no transform, no
+                          sounding to grid (CLI exit 4)
 """
 
 from typing import Optional
@@ -36,4 +37,5 @@ class SettingsError(Error, ValueError):
 
 class NoResultError(Error):
     """Good input with nothing to give: the soundings do not fit the model,
-    or too few of them lie over it (the CLI's exit code 4)."""
+    or too few of them lie over it, or no accepted sounding lands in a grid
+    cell (the CLI's exit code 4)."""

@@ -7,6 +7,7 @@
 mod clouds;
 mod columns;
 mod errors;
+mod grid;
 mod log;
 mod process;
 mod register;
@@ -18,6 +19,7 @@ fn _seafuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(register::register, m)?)?;
     m.add_class::<register::RegistrationResult>()?;
     m.add_function(wrap_pyfunction!(process::process, m)?)?;
+    m.add_function(wrap_pyfunction!(grid::grid, m)?)?;
     m.add_class::<log::Messages>()?;
     Ok(())
 }

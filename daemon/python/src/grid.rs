@@ -1,0 +1,291 @@
+//! `seafuse.grid`: the gridded surface `seafuse grid` builds, from the same
+//! inputs (processed logs, sounding files with `uncertainty`) and also from
+//! numpy columns, fed by the same core rules (`seafuse_core::grid::feed`).
+//! The bands come back as numpy arrays, the S-44 figures as the CLI's JSON
+//! has them, and the GeoTIFF is written only when asked for.
+
+use crate::errors::{self, Kind};
+use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray2};
+use pyo3::prelude::*;
+use pyo3::types::PyDict;
+use seafuse_core::cloud::{self, CloudError, PointCloud, ScalarKind};
+use seafuse_core::grid::{SurfaceGrid, raster};
+use seafuse_core::onboard::Update;
+use seafuse_core::onboard::timeline::CorrectionTrack;
+use seafuse_core::sounding::utm_epsg;
+use seafuse_log::{Decoded, LogReader, REGISTRATION_TOPIC, SWATH_TOPIC};
+use std::path::{Path, PathBuf};
+
+/// Why a grid could not be made, each becoming one `seafuse.errors` class.
+enum Failure {
+    Input(String, PathBuf),
+    Settings(String),
+    NoResult(String),
+    Cloud(CloudError),
+}
+
+fn log_failure(path: &Path, e: impl std::fmt::Display) -> Failure {
+    // The reader names the file for damage; a message's decode error names its topic.
+    let (text, shown) = (e.to_string(), path.display().to_string());
+    let message = if text.contains(&shown) { text } else { format!("{shown}: {e}") };
+    Failure::Input(message, path.to_path_buf())
+}
+
+/// The log files among `inputs` in the order the service wrote them, as
+/// `seafuse grid` takes them: a directory stands for its `.mcap` files.
+fn log_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, Failure> {
+    let mut files = Vec::new();
+    for l in inputs {
+        if l.is_dir() {
+            let found = seafuse_log::log_files_in(l).map_err(|e| {
+                Failure::Input(format!("cannot list {}: {e}", l.display()), l.clone())
+            })?;
+            if found.is_empty() {
+                let message = format!("{}: no .mcap log files in it", l.display());
+                return Err(Failure::Input(message, l.clone()));
+            }
+            files.extend(found);
+        } else {
+            files.push(l.clone());
+        }
+    }
+    seafuse_log::sort_log_files(&mut files);
+    Ok(files)
+}
+
+/// Every correction message of the logs (the track keeps the accepted ones).
+fn corrections(logs: &[PathBuf]) -> Result<Vec<Update>, Failure> {
+    let mut out = Vec::new();
+    for log in logs {
+        let reader = LogReader::open(log).map_err(|e| log_failure(log, e))?;
+        for m in reader.with_topics([REGISTRATION_TOPIC]) {
+            let m = m.map_err(|e| log_failure(log, e))?;
+            if let Decoded::Json(v) = m.decode().map_err(|e| log_failure(log, e))? {
+                let u = Update::from_json(&v).map_err(|e| {
+                    log_failure(log, format!("{REGISTRATION_TOPIC} message {}: {e}", m.sequence))
+                })?;
+                out.push(u);
+            }
+        }
+    }
+    Ok(out)
+}
+
+/// Feeds every swath of the logs into the grid; returns their UTM zone.
+fn grid_logs(
+    logs: &[PathBuf],
+    track: &CorrectionTrack,
+    grid: &mut SurfaceGrid,
+) -> Result<Option<i8>, Failure> {
+    let mut zone: Option<i8> = None;
+    for log in logs {
+        let reader = LogReader::open(log).map_err(|e| log_failure(log, e))?;
+        for m in reader.with_topics([SWATH_TOPIC]) {
+            let m = m.map_err(|e| log_failure(log, e))?;
+            let Decoded::Swath(s) = m.decode().map_err(|e| log_failure(log, e))? else {
+                continue;
+            };
+            if let Some(z) = zone.filter(|z| *z != s.utm_zone) {
+                let message = format!(
+                    "swaths in UTM zones {z} and {} (ping {}); grid one zone at a time",
+                    s.utm_zone, s.ping
+                );
+                return Err(log_failure(log, message));
+            }
+            zone = Some(s.utm_zone);
+            grid.add_corrected_swath(&s, track);
+        }
+    }
+    Ok(zone)
+}
+
+/// What the caller asked for, copied out of Python so the work runs without the GIL.
+struct Request {
+    logs: Vec<PathBuf>,
+    files: Vec<PathBuf>,
+    points: Option<PointCloud>,
+    cell: f64,
+    epsg: Option<u32>,
+    corrected: bool,
+    out: Option<PathBuf>,
+}
+
+struct Built {
+    grid: SurfaceGrid,
+    epsg: u32,
+    notes: Vec<String>,
+}
+
+fn build(r: Request) -> Result<Built, Failure> {
+    let mut grid = SurfaceGrid::new(r.cell).map_err(|e| Failure::Settings(format!("cell: {e}")))?;
+    let logs = log_files(&r.logs)?;
+    if logs.is_empty() && r.epsg.is_none() {
+        return Err(Failure::Settings(
+            "sounding files and arrays carry no UTM zone: give epsg".into(),
+        ));
+    }
+    let updates = if r.corrected { corrections(&logs)? } else { Vec::new() };
+    let track = CorrectionTrack::new(&updates);
+    let zone = grid_logs(&logs, &track, &mut grid)?;
+    for f in &r.files {
+        let c = cloud::read_cloud(f).map_err(Failure::Cloud)?;
+        grid.add_cloud(&c)
+            .map_err(|e| Failure::Input(format!("{}: {e}", f.display()), f.clone()))?;
+    }
+    if let Some(c) = &r.points {
+        // The wrapper always gives `uncertainty`, so this cannot refuse; kept
+        // as an error rather than assumed.
+        grid.add_cloud(c).map_err(|e| Failure::Settings(format!("soundings: {e}")))?;
+    }
+    let epsg = match (zone.and_then(utm_epsg), r.epsg) {
+        (Some(a), Some(b)) if a != b => {
+            return Err(Failure::Settings(format!(
+                "epsg {b} is not the logs' UTM zone (EPSG:{a})"
+            )));
+        }
+        (Some(e), _) | (None, Some(e)) => e,
+        (None, None) => {
+            let message = "no UTM zone: the logs have no swath; give epsg for sounding files";
+            return Err(Failure::Settings(message.into()));
+        }
+    };
+    let mut notes = Vec::new();
+    if r.corrected && !logs.is_empty() && track.is_empty() {
+        notes.push(format!(
+            "the logs have no accepted {REGISTRATION_TOPIC} message: soundings are as navigated"
+        ));
+    }
+    if grid.extent().is_none() {
+        return Err(Failure::NoResult("no accepted sounding to grid".into()));
+    }
+    if let Some(out) = &r.out {
+        let failed = |e: &dyn std::fmt::Display| {
+            Failure::Input(format!("cannot write {}: {e}", out.display()), out.clone())
+        };
+        let file = std::fs::File::create(out).map_err(|e| failed(&e))?;
+        let mut w = std::io::BufWriter::new(file);
+        raster::write_geotiff(&mut w, &grid, epsg).map_err(|e| failed(&e))?;
+        std::io::Write::flush(&mut w).map_err(|e| failed(&e))?;
+    }
+    Ok(Built { grid, epsg, notes })
+}
+
+/// The bands of the GeoTIFF as (rows, columns) float32 arrays, north row
+/// first, NaN where a cell has no sounding (the file's nodata value).
+fn bands(grid: &SurfaceGrid) -> Vec<(&'static str, Vec<f32>)> {
+    let Some(e) = grid.extent() else { return Vec::new() };
+    let n = (e.columns() * e.rows()) as usize;
+    let mut out: Vec<(&'static str, Vec<f32>)> =
+        ["elevation", "uncertainty", "soundings", "tvu", "order"]
+            .map(|b| (b, vec![f32::NAN; n]))
+            .into();
+    for (k, j) in (e.j0..=e.j1).rev().enumerate() {
+        for (l, i) in (e.i0..=e.i1).enumerate() {
+            let Some(c) = grid.cell(i, j) else { continue };
+            let values = [
+                c.estimate.elevation as f32,
+                c.estimate.uncertainty as f32,
+                c.estimate.count as f32,
+                c.tvu as f32,
+                f32::from(raster::order_code(c.order)),
+            ];
+            let at = k * e.columns() as usize + l;
+            for ((_, band), v) in out.iter_mut().zip(values) {
+                if let Some(slot) = band.get_mut(at) {
+                    *slot = v;
+                }
+            }
+        }
+    }
+    out
+}
+
+/// The native half of `seafuse.grid`: returns (bands, summary).
+#[pyfunction]
+#[pyo3(signature = (logs, files, points=None, cell=0.25, epsg=None, corrected=true, out=None))]
+#[allow(clippy::too_many_arguments)] // the keywords of the Python call, one each
+pub fn grid<'py>(
+    py: Python<'py>,
+    logs: Vec<PathBuf>,
+    files: Vec<PathBuf>,
+    points: Option<PyReadonlyArray2<'py, f64>>,
+    cell: f64,
+    epsg: Option<u32>,
+    corrected: bool,
+    out: Option<PathBuf>,
+) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
+    let points = match points {
+        Some(a) => Some(columns_cloud(py, &a)?),
+        None => None,
+    };
+    let out_name = out.as_ref().map(|p| p.display().to_string());
+    let request = Request { logs, files, points, cell, epsg, corrected, out };
+    let started = std::time::Instant::now();
+    let built = py.detach(|| {
+        let b = build(request)?;
+        let bands = bands(&b.grid);
+        Ok((b, bands))
+    });
+    let (b, bands) = match built {
+        Ok(x) => x,
+        Err(Failure::Input(m, p)) => return Err(errors::input(py, m, &p)),
+        Err(Failure::Settings(m)) => return Err(errors::settings(py, m)),
+        Err(Failure::NoResult(m)) => return Err(errors::error(py, Kind::NoResult, m, None)),
+        Err(Failure::Cloud(e)) => return Err(errors::cloud(py, &e)),
+    };
+    let seconds = started.elapsed().as_secs_f64();
+    let Some(extent) = b.grid.extent() else {
+        return Err(errors::error(py, Kind::NoResult, "no accepted sounding to grid".into(), None));
+    };
+    let shape = [extent.rows() as usize, extent.columns() as usize];
+    let arrays = PyDict::new(py);
+    for (name, values) in bands {
+        arrays.set_item(name, values.into_pyarray(py).reshape(shape)?)?;
+    }
+    let (cells, orders) = raster::order_fractions(&b.grid);
+    let (soundings, skipped) = b.grid.soundings();
+    let [left, _] = b.grid.corner(extent.i0, extent.j0);
+    let [_, top] = b.grid.corner(extent.i0, extent.j1 + 1);
+    // The keys of `seafuse grid --json` (without `ok`), then where the
+    // arrays lie: the north-west corner of their first pixel.
+    let summary = serde_json::json!({
+        "out": out_name,
+        "epsg": b.epsg,
+        "cell_m": b.grid.cell_m(),
+        "columns": extent.columns(),
+        "rows": extent.rows(),
+        "cells": cells,
+        "soundings": soundings,
+        "skipped": skipped,
+        "grid_bytes": b.grid.bytes(),
+        "model_difference": b.grid.has_model(),
+        "s44": orders,
+        "seconds": seconds,
+        "notes": b.notes,
+        "top_left": [left, top],
+    });
+    let json = py.import("json")?;
+    let summary = json.call_method1("loads", (summary.to_string(),))?.cast_into::<PyDict>()?;
+    Ok((arrays, summary))
+}
+
+/// Soundings from numpy: rows of easting, northing, elevation (m, up),
+/// uncertainty (1 σ, m) and flags (0 = accepted), as a cloud the core feeds
+/// like a sounding file.
+fn columns_cloud(py: Python<'_>, a: &PyReadonlyArray2<'_, f64>) -> PyResult<PointCloud> {
+    let view = a.as_array();
+    // Checked here, so the rows below can be indexed up to 4.
+    if view.shape().get(1) != Some(&5) {
+        let message = format!("soundings: expected (N, 5) rows, got shape {:?}", view.shape());
+        return Err(errors::settings(py, message));
+    }
+    let mut c =
+        PointCloud::from_positions(view.rows().into_iter().map(|r| [r[0], r[1], r[2]]).collect());
+    let column = |k: usize| view.column(k).to_vec();
+    let set = |c: &mut PointCloud, name: &str, kind: ScalarKind, k: usize| {
+        c.set_attribute(name, kind, column(k)).map_err(|e| errors::cloud(py, &e))
+    };
+    set(&mut c, "uncertainty", ScalarKind::F32, 3)?;
+    set(&mut c, "flags", ScalarKind::U16, 4)?;
+    Ok(c)
+}
