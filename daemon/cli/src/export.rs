@@ -138,6 +138,32 @@ impl Scan {
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
+    let summary = export(&args)?;
+    if args.json {
+        println!("{summary}");
+    } else {
+        let count = |k: &str| summary[k].as_u64().unwrap_or(0);
+        let outs: Vec<String> = args.out.iter().map(|p| p.display().to_string()).collect();
+        eprintln!(
+            "seafuse export: {} points to {} ({} multibeam, {} of them corrected and {} matched to the model; {} photogrammetry), EPSG:{}",
+            count("points"),
+            outs.join(", "),
+            count("multibeam"),
+            count("corrected"),
+            count("matched"),
+            count("photogrammetry"),
+            summary["epsg"].as_u64().map_or("none".to_string(), |e| e.to_string())
+        );
+        for n in summary["notes"].as_array().into_iter().flatten() {
+            eprintln!("  note: {}", n.as_str().unwrap_or_default());
+        }
+    }
+    Ok(ExitCode::SUCCESS)
+}
+
+/// Writes the files of `args` and returns the `--json` summary; prints
+/// nothing, so the Python package's `seafuse.export` is this same pass.
+pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
     let progress =
         crate::progress::Progress::new(args.json, "export: reading and fusing the log", None);
     let started = std::time::Instant::now();
@@ -164,13 +190,13 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let (corrections, zone) = if las {
         let c = pass::read_corrections(&logs)?;
         let zone = pass::for_each_batch(&logs, |b| {
-            scan.add(b, Some(&c.track), &args);
+            scan.add(b, Some(&c.track), args);
             Ok(())
         })?;
         (c, zone)
     } else {
         pass::read_corrections_and_batches(&logs, |b| {
-            scan.add(b, None, &args);
+            scan.add(b, None, args);
             Ok(())
         })?
     };
@@ -271,22 +297,5 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         "corrections_accepted": track.len(),
         "notes": notes,
     });
-    if args.json {
-        println!("{summary}");
-    } else {
-        eprintln!(
-            "seafuse export: {} points to {} ({} multibeam, {} of them corrected and {} matched to the model; {} photogrammetry), EPSG:{}",
-            points,
-            outs.join(", "),
-            n_mbes,
-            corrected,
-            matched,
-            n_pg,
-            epsg.map_or("none".to_string(), |e| e.to_string())
-        );
-        for n in &notes {
-            eprintln!("  note: {n}");
-        }
-    }
-    Ok(ExitCode::SUCCESS)
+    Ok(summary)
 }
