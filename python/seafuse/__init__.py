@@ -1,6 +1,7 @@
 """seafuse from Python: registration of multibeam soundings against a
 photogrammetry model, the processing chain of recorded sonar files, the
-reader of seafuse MCAP logs and the gridded surface.
+reader of seafuse MCAP logs, the gridded surface and the fused cloud's
+export.
 
 Every call runs the same library code as the ``seafuse`` command line, so a
 script gets the figures ``seafuse register --json`` prints, bit for bit, and
@@ -27,6 +28,7 @@ __all__ = [
     "Messages",
     "grid",
     "Surface",
+    "export",
     "Error",
     "InputError",
     "SettingsError",
@@ -319,3 +321,54 @@ def grid(
     except OverflowError as e:
         raise SettingsError(f"grid: {e}") from None
     return Surface(bands, summary)
+
+
+def export(
+    log: Union[PathLike, Sequence[PathLike]],
+    out: Union[PathLike, Sequence[PathLike]],
+    model: Optional[PathLike] = None,
+    model_to_utm: Optional[PathLike] = None,
+    config: Optional[PathLike] = None,
+    soundings: str = "corrected",
+    accepted_only: bool = False,
+    source: str = "all",
+) -> Dict[str, Any]:
+    """Writes the fused cloud ``seafuse export`` writes: the log's
+    soundings (corrected by the on-board registration where it had a
+    correction) and the photogrammetry model in one frame on the UTM grid,
+    by the command's own code, so each file is the command's byte for byte.
+
+    ``log`` is the processed log: its file, its rotated files or its
+    directory. ``out`` is one path or several (one pass writes them all);
+    the format follows the extension: ``.las``, ``.laz``, ``.ply``,
+    ``.xyz``. The other keywords are the command's flags: ``model``
+    (PLY, XYZ/TXT, LAS/LAZ), ``model_to_utm`` (a 4×4 placement file),
+    ``config`` (the seafused TOML the log was recorded with; the command's
+    default ``/etc/seafuse/seafused.toml`` when not given), ``soundings``
+    (``"corrected"`` or ``"raw"``), ``accepted_only`` and ``source``
+    (``"all"``, ``"multibeam"`` or ``"photogrammetry"``; without a model,
+    give ``"multibeam"``). Messages name the command's flags.
+
+    Returns the figures of ``seafuse export --json``: ``out``, ``epsg``,
+    ``points``, ``multibeam``, ``photogrammetry``, ``corrected``,
+    ``matched``, ``corrections_accepted``, ``notes``, ``write_seconds``,
+    ``prepare_seconds``.
+
+    Raises :class:`InputError` for a log, model or output that cannot be
+    read or written, :class:`SettingsError` for a bad value or a missing
+    model, :class:`NoResultError` when a local model cannot be placed.
+    """
+    logs = [log] if _is_path(log) else list(log)
+    outs = [out] if _is_path(out) else list(out)
+    argv = []
+    for o in outs:
+        argv += ["--out", os.fspath(o)]
+    for flag, value in (("--model", model), ("--model-to-utm", model_to_utm), ("--config", config)):
+        if value is not None:
+            argv += [flag, os.fspath(value)]
+    argv += ["--soundings", str(soundings), "--source", str(source)]
+    if accepted_only:
+        argv.append("--accepted-only")
+    # After `--`, so a log named like a flag is still a log.
+    argv += ["--", *(os.fspath(p) for p in logs)]
+    return _seafuse.export(argv)

@@ -86,3 +86,6 @@ def grid(
 ) -> Tuple[Dict[str, npt.NDArray[np.float32]], Dict[str, Any]]:
     """The surface's bands (name → (rows, columns) array) and its figures;
     ``points`` are (N, 5) rows of easting, northing, elevation, uncertainty, flags."""
+
+def export(argv: Sequence[str]) -> Dict[str, Any]:
+    """``seafuse export`` with these arguments (after ``export``); its ``--json`` summary."""

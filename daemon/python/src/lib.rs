@@ -7,6 +7,7 @@
 mod clouds;
 mod columns;
 mod errors;
+mod export;
 mod grid;
 mod log;
 mod process;
@@ -20,6 +21,7 @@ fn _seafuse(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<register::RegistrationResult>()?;
     m.add_function(wrap_pyfunction!(process::process, m)?)?;
     m.add_function(wrap_pyfunction!(grid::grid, m)?)?;
+    m.add_function(wrap_pyfunction!(export::export, m)?)?;
     m.add_class::<log::Messages>()?;
     Ok(())
 }
