@@ -68,7 +68,7 @@ fn split_inputs(inputs: &[PathBuf]) -> anyhow::Result<(Vec<PathBuf>, Vec<PathBuf
 }
 
 /// The accepted corrections of the logs (only the correction topic is decoded).
-fn corrections(logs: &[PathBuf]) -> anyhow::Result<Vec<Update>> {
+pub fn corrections(logs: &[PathBuf]) -> anyhow::Result<Vec<Update>> {
     let mut out = Vec::new();
     for log in logs {
         let reader = LogReader::open(log)
@@ -91,7 +91,7 @@ fn corrections(logs: &[PathBuf]) -> anyhow::Result<Vec<Update>> {
 }
 
 /// Feeds every swath of the logs into the grid; returns the UTM zone.
-fn grid_logs(
+pub fn grid_logs(
     logs: &[PathBuf],
     track: &CorrectionTrack,
     grid: &mut SurfaceGrid,

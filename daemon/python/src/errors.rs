@@ -73,3 +73,43 @@ pub fn cloud(py: Python<'_>, e: &CloudError) -> PyErr {
 pub fn no_result(py: Python<'_>, e: &RegistrationError) -> PyErr {
     error(py, Kind::NoResult, format!("no transform: {e}"), None)
 }
+
+/// An error of the CLI library's passes (`seafuse_cli::export`, `grid`) as
+/// the class of its exit code: a bad file an `InputError` (with the file
+/// its cause names), no result a `NoResultError`, anything else a
+/// `SettingsError` (the arguments: no model for the points asked, logs in
+/// two UTM zones).
+pub fn from_cli(py: Python<'_>, e: &anyhow::Error) -> PyErr {
+    use seafuse_cli::outcome::{Code, code_of};
+    let message = format!("{e:#}");
+    match code_of(e) {
+        Code::BadFile => error(py, Kind::Input, message, failed_path(e).as_deref()),
+        Code::NoResult => error(py, Kind::NoResult, message, None),
+        _ => settings(py, message),
+    }
+}
+
+/// The file an error is about, where its cause names one.
+fn failed_path(e: &anyhow::Error) -> Option<std::path::PathBuf> {
+    use seafuse_log::LogReadError;
+    e.chain().find_map(|c| {
+        if let Some(
+            CloudError::Io { path, .. }
+            | CloudError::Parse { path, .. }
+            | CloudError::Las { path, .. }
+            | CloudError::UnknownFormat { path },
+        ) = c.downcast_ref()
+        {
+            return Some(path.clone());
+        }
+        match c.downcast_ref() {
+            Some(
+                LogReadError::Open { file, .. }
+                | LogReadError::Io { file, .. }
+                | LogReadError::Truncated { file, .. }
+                | LogReadError::UnknownChannel { file, .. },
+            ) => Some(file.into()),
+            _ => None,
+        }
+    })
+}

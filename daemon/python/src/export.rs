@@ -4,12 +4,10 @@
 //! command's flags and clap reads them, so the defaults and the checks of
 //! each value are the command's too.
 
-use crate::errors::{self, Kind};
+use crate::errors;
 use clap::Parser;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use seafuse_cli::outcome::{Code, code_of};
-use std::path::PathBuf;
 
 /// `seafuse export`'s arguments, as the binary parses them.
 #[derive(Parser)]
@@ -31,32 +29,7 @@ pub fn export<'py>(py: Python<'py>, argv: Vec<String>) -> PyResult<Bound<'py, Py
         .map_err(|e| errors::settings(py, format!("export: {}", e.render().to_string().trim())))?;
     let args = command.args;
     let summary = py.detach(|| seafuse_cli::export::export(&args));
-    let summary = summary.map_err(|e| {
-        let message = format!("{e:#}");
-        match code_of(&e) {
-            Code::BadFile => errors::error(py, Kind::Input, message, failed_path(&e).as_deref()),
-            Code::NoResult => errors::error(py, Kind::NoResult, message, None),
-            // The command's other failures are of its arguments (no model
-            // for the points asked, a log without the swaths asked for).
-            _ => errors::settings(py, message),
-        }
-    })?;
+    let summary = summary.map_err(|e| errors::from_cli(py, &e))?;
     let json = py.import("json")?;
     Ok(json.call_method1("loads", (summary.to_string(),))?.cast_into::<PyDict>()?)
-}
-
-/// The file an error is about, where its cause names one.
-fn failed_path(e: &anyhow::Error) -> Option<PathBuf> {
-    e.chain().find_map(|c| {
-        if let Some(
-            seafuse_core::cloud::CloudError::Io { path, .. }
-            | seafuse_core::cloud::CloudError::Parse { path, .. }
-            | seafuse_core::cloud::CloudError::Las { path, .. }
-            | seafuse_core::cloud::CloudError::UnknownFormat { path },
-        ) = c.downcast_ref()
-        {
-            return Some(path.clone());
-        }
-        None
-    })
 }

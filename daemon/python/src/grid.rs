@@ -1,6 +1,7 @@
 //! `seafuse.grid`: the gridded surface `seafuse grid` builds, from the same
-//! inputs (processed logs, sounding files with `uncertainty`) and also from
-//! numpy columns, fed by the same core rules (`seafuse_core::grid::feed`).
+//! inputs (processed logs, by the command's own passes over them; sounding
+//! files with `uncertainty`) and also from numpy columns, fed by the same
+//! core rules (`seafuse_core::grid::feed`).
 //! The bands come back as numpy arrays, the S-44 figures as the CLI's JSON
 //! has them, and the GeoTIFF is written only when asked for.
 
@@ -8,95 +9,23 @@ use crate::errors::{self, Kind};
 use numpy::{IntoPyArray, PyArrayMethods, PyReadonlyArray2};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+use seafuse_cli::grid as cli_grid;
+use seafuse_cli::progress::Progress;
 use seafuse_core::cloud::{self, CloudError, PointCloud, ScalarKind};
 use seafuse_core::grid::{SurfaceGrid, raster};
-use seafuse_core::onboard::Update;
 use seafuse_core::onboard::timeline::CorrectionTrack;
 use seafuse_core::sounding::utm_epsg;
-use seafuse_log::{Decoded, LogReader, REGISTRATION_TOPIC, SWATH_TOPIC};
-use std::path::{Path, PathBuf};
+use seafuse_log::REGISTRATION_TOPIC;
+use std::path::PathBuf;
 
 /// Why a grid could not be made, each becoming one `seafuse.errors` class.
 enum Failure {
+    /// From the CLI's log passes, mapped as the command maps it to an exit code.
+    Cli(anyhow::Error),
     Input(String, PathBuf),
     Settings(String),
     NoResult(String),
     Cloud(CloudError),
-}
-
-fn log_failure(path: &Path, e: impl std::fmt::Display) -> Failure {
-    // The reader names the file for damage; a message's decode error names its topic.
-    let (text, shown) = (e.to_string(), path.display().to_string());
-    let message = if text.contains(&shown) { text } else { format!("{shown}: {e}") };
-    Failure::Input(message, path.to_path_buf())
-}
-
-/// The log files among `inputs` in the order the service wrote them, as
-/// `seafuse grid` takes them: a directory stands for its `.mcap` files.
-fn log_files(inputs: &[PathBuf]) -> Result<Vec<PathBuf>, Failure> {
-    let mut files = Vec::new();
-    for l in inputs {
-        if l.is_dir() {
-            let found = seafuse_log::log_files_in(l).map_err(|e| {
-                Failure::Input(format!("cannot list {}: {e}", l.display()), l.clone())
-            })?;
-            if found.is_empty() {
-                let message = format!("{}: no .mcap log files in it", l.display());
-                return Err(Failure::Input(message, l.clone()));
-            }
-            files.extend(found);
-        } else {
-            files.push(l.clone());
-        }
-    }
-    seafuse_log::sort_log_files(&mut files);
-    Ok(files)
-}
-
-/// Every correction message of the logs (the track keeps the accepted ones).
-fn corrections(logs: &[PathBuf]) -> Result<Vec<Update>, Failure> {
-    let mut out = Vec::new();
-    for log in logs {
-        let reader = LogReader::open(log).map_err(|e| log_failure(log, e))?;
-        for m in reader.with_topics([REGISTRATION_TOPIC]) {
-            let m = m.map_err(|e| log_failure(log, e))?;
-            if let Decoded::Json(v) = m.decode().map_err(|e| log_failure(log, e))? {
-                let u = Update::from_json(&v).map_err(|e| {
-                    log_failure(log, format!("{REGISTRATION_TOPIC} message {}: {e}", m.sequence))
-                })?;
-                out.push(u);
-            }
-        }
-    }
-    Ok(out)
-}
-
-/// Feeds every swath of the logs into the grid; returns their UTM zone.
-fn grid_logs(
-    logs: &[PathBuf],
-    track: &CorrectionTrack,
-    grid: &mut SurfaceGrid,
-) -> Result<Option<i8>, Failure> {
-    let mut zone: Option<i8> = None;
-    for log in logs {
-        let reader = LogReader::open(log).map_err(|e| log_failure(log, e))?;
-        for m in reader.with_topics([SWATH_TOPIC]) {
-            let m = m.map_err(|e| log_failure(log, e))?;
-            let Decoded::Swath(s) = m.decode().map_err(|e| log_failure(log, e))? else {
-                continue;
-            };
-            if let Some(z) = zone.filter(|z| *z != s.utm_zone) {
-                let message = format!(
-                    "swaths in UTM zones {z} and {} (ping {}); grid one zone at a time",
-                    s.utm_zone, s.ping
-                );
-                return Err(log_failure(log, message));
-            }
-            zone = Some(s.utm_zone);
-            grid.add_corrected_swath(&s, track);
-        }
-    }
-    Ok(zone)
 }
 
 /// What the caller asked for, copied out of Python so the work runs without the GIL.
@@ -118,15 +47,23 @@ struct Built {
 
 fn build(r: Request) -> Result<Built, Failure> {
     let mut grid = SurfaceGrid::new(r.cell).map_err(|e| Failure::Settings(format!("cell: {e}")))?;
-    let logs = log_files(&r.logs)?;
+    // The command's own passes over the logs: the same files in the same
+    // order, the same corrections, the same swaths (its progress bar hidden).
+    let logs = if r.logs.is_empty() {
+        Vec::new()
+    } else {
+        seafuse_cli::survey::log_files(&r.logs).map_err(Failure::Cli)?
+    };
     if logs.is_empty() && r.epsg.is_none() {
         return Err(Failure::Settings(
             "sounding files and arrays carry no UTM zone: give epsg".into(),
         ));
     }
-    let updates = if r.corrected { corrections(&logs)? } else { Vec::new() };
+    let updates =
+        if r.corrected { cli_grid::corrections(&logs).map_err(Failure::Cli)? } else { Vec::new() };
     let track = CorrectionTrack::new(&updates);
-    let zone = grid_logs(&logs, &track, &mut grid)?;
+    let hidden = Progress::new(true, "", None);
+    let zone = cli_grid::grid_logs(&logs, &track, &mut grid, &hidden).map_err(Failure::Cli)?;
     for f in &r.files {
         let c = cloud::read_cloud(f).map_err(Failure::Cloud)?;
         grid.add_cloud(&c)
@@ -228,6 +165,7 @@ pub fn grid<'py>(
     });
     let (b, bands) = match built {
         Ok(x) => x,
+        Err(Failure::Cli(e)) => return Err(errors::from_cli(py, &e)),
         Err(Failure::Input(m, p)) => return Err(errors::input(py, m, &p)),
         Err(Failure::Settings(m)) => return Err(errors::settings(py, m)),
         Err(Failure::NoResult(m)) => return Err(errors::error(py, Kind::NoResult, m, None)),
