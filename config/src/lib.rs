@@ -16,6 +16,7 @@ mod registration;
 mod sensors;
 mod time;
 mod validate;
+mod view;
 
 pub use coverage::*;
 pub use filters::*;
@@ -27,6 +28,7 @@ pub use registration::*;
 pub use sensors::*;
 pub use time::*;
 pub use validate::{ConfigError, Problem, Validator};
+pub use view::ViewConfig;
 
 use serde::{Deserialize, Serialize};
 use std::path::Path;
@@ -53,6 +55,8 @@ pub struct Config {
     pub health: HealthConfig,
     /// Coverage of the model's footprint and the modem summary.
     pub coverage: CoverageConfig,
+    /// The live view (Foxglove WebSocket), off by default.
+    pub view: ViewConfig,
 }
 
 /// Vehicle identity.
@@ -103,6 +107,7 @@ impl Config {
         self.log.validate(&mut v);
         self.health.validate(&mut v);
         self.coverage.validate(&mut v);
+        self.view.validate(&mut v);
         v.into_problems()
     }
 
