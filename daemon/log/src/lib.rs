@@ -85,5 +85,5 @@ pub use storage::{
 };
 pub use writer::{
     ChunkClock, FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter,
-    POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC,
+    MessageTap, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC, TappedChannel,
 };

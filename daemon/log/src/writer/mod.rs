@@ -5,11 +5,13 @@ mod error;
 mod file;
 mod health;
 mod settings;
+mod tap;
 
 pub use channel::{FIX_TOPIC, LOG_TOPIC, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
 pub use error::LogError;
 pub use health::{LogHealth, LogState};
 pub use settings::{ChunkClock, LogSettings};
+pub use tap::{MessageTap, TappedChannel};
 
 use super::encode::{self, Fix, JsonSchema, LogLevel, PoseRecord, SwathEncoder};
 use super::frames::{FrameTree, SonarMount, TF_TOPIC};
@@ -50,6 +52,7 @@ pub struct LogWriter {
     swath_encoder: SwathEncoder,
     frames: FrameTree,
     side: Vec<u8>,
+    tap: Option<Box<dyn MessageTap>>,
 }
 
 fn utc_now_ns() -> i64 {
@@ -89,6 +92,7 @@ impl LogWriter {
             swath_encoder: SwathEncoder::default(),
             frames: FrameTree::default(),
             side: Vec::new(),
+            tap: None,
         }
     }
 
@@ -106,6 +110,13 @@ impl LogWriter {
     pub fn with_recorded(mut self, sonar: SonarMount, config_toml: Option<String>) -> Self {
         self.frames.sonar = sonar;
         self.settings.config_toml = config_toml;
+        self
+    }
+
+    /// The same writer also offering every message it logs to `tap`.
+    #[must_use]
+    pub fn with_tap(mut self, tap: Box<dyn MessageTap>) -> Self {
+        self.tap = Some(tap);
         self
     }
 
@@ -403,6 +414,17 @@ impl LogWriter {
         publish_time: u64,
         data: &[u8],
     ) -> Result<(), LogError> {
+        if let (Some(tap), Some(c)) = (self.tap.as_mut(), self.channels.get_mut(ch)) {
+            let channel = TappedChannel {
+                id: ch,
+                topic: &c.topic,
+                message_encoding: c.message_encoding,
+                schema_name: &c.schema_name,
+                schema_encoding: c.schema_encoding,
+                schema: c.schema,
+            };
+            tap.message(channel, log_time, data);
+        }
         match self.try_write(ch, log_time, publish_time, data) {
             Ok(()) => {
                 match self.settings.chunk_clock {
