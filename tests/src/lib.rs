@@ -11,6 +11,7 @@ pub mod feed;
 mod measure;
 pub mod strace;
 pub mod unit_filter;
+pub mod viewer;
 
 pub use measure::{Measured, run_measured};
 

@@ -38,6 +38,7 @@ mod run;
 pub mod sink;
 pub mod sources;
 pub mod status;
+pub mod view;
 pub mod worker;
 
 pub use arrivals::{RAW_QUEUE, SENSOR_QUEUE};

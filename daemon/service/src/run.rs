@@ -42,6 +42,8 @@ pub enum ServiceError {
     Source(#[from] SourceError),
     #[error("log: {0}")]
     Log(#[from] SinkError),
+    #[error("live view: {0}")]
+    View(#[from] crate::view::ViewError),
 }
 
 /// What a finished run did.
@@ -109,6 +111,9 @@ pub async fn run_with(
     let replaying = matches!(mode, Mode::Replay { .. });
     // A replay's chunks end by data time, so its files depend on the data alone.
     let clock = if replaying { ChunkClock::Data } else { ChunkClock::Host };
+    // The live view before the log: the log's first message is offered to it.
+    let mut view = crate::view::View::start(&config.view, &config.vehicle.name)?;
+    let tap = view.as_mut().and_then(crate::view::View::take_tap);
     let sink = match ext.storage.take() {
         Some(storage) => LogSink::with_storage(
             &config.log,
@@ -116,12 +121,14 @@ pub async fn run_with(
             storage,
             clock,
             crate::sink::Recorded::from_config(&config),
+            tap,
         ),
         None => LogSink::start(
             &config.log,
             &config.vehicle.name,
             clock,
             crate::sink::Recorded::from_config(&config),
+            tap,
         ),
     };
     // A dive without its log is lost: exit, and let systemd restart us.
@@ -285,5 +292,8 @@ pub async fn run_with(
         }
         None => (None, Some("log could not be opened".into()), None, 0),
     };
+    if let Some(v) = view {
+        v.stop();
+    }
     Ok(RunReport { counters, log, log_error, log_last_error, dropped_processed, time })
 }

@@ -22,8 +22,8 @@ use bytes::Bytes;
 use seafuse_config::LogConfig;
 use seafuse_core::sounding::Swath;
 use seafuse_log::{
-    ChunkClock, Fix, LogError, LogHealth, LogLevel, LogSettings, LogState, LogWriter, PoseRecord,
-    SonarMount, Storage,
+    ChunkClock, Fix, LogError, LogHealth, LogLevel, LogSettings, LogState, LogWriter, MessageTap,
+    PoseRecord, SonarMount, Storage,
 };
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc as std_mpsc;
@@ -276,6 +276,13 @@ pub enum SinkError {
     Thread(std::io::Error),
 }
 
+fn tapped(writer: LogWriter, tap: Option<Box<dyn MessageTap>>) -> LogWriter {
+    match tap {
+        Some(t) => writer.with_tap(t),
+        None => writer,
+    }
+}
+
 /// How often the thread wakes when idle: chunk deadlines are checked and
 /// health refreshed at least this often.
 fn tick_period(settings: &LogSettings) -> Duration {
@@ -285,17 +292,19 @@ fn tick_period(settings: &LogSettings) -> Duration {
 impl LogSink {
     /// Starts the thread with a writer into `config.dir`, closing chunks
     /// on `clock` (a replay: [`ChunkClock::Data`]), its files describing
-    /// the vehicle as `recorded` says.
+    /// the vehicle as `recorded` says, every message also offered to `tap`
+    /// (the live view).
     pub fn start(
         config: &LogConfig,
         vehicle: &str,
         clock: ChunkClock,
         recorded: Recorded,
+        tap: Option<Box<dyn MessageTap>>,
     ) -> Result<Self, SinkError> {
         let writer = LogWriter::create(config, vehicle)?
             .with_chunk_clock(clock)
             .with_recorded(recorded.sonar, recorded.config_toml);
-        Self::spawn(writer, config)
+        Self::spawn(tapped(writer, tap), config)
     }
 
     /// Starts the thread over any storage (tests: one that fills up or stalls).
@@ -305,11 +314,12 @@ impl LogSink {
         storage: Box<dyn Storage>,
         clock: ChunkClock,
         recorded: Recorded,
+        tap: Option<Box<dyn MessageTap>>,
     ) -> Result<Self, SinkError> {
         let writer = LogWriter::with_storage(LogSettings::from_config(config, vehicle), storage)
             .with_chunk_clock(clock)
             .with_recorded(recorded.sonar, recorded.config_toml);
-        Self::spawn(writer, config)
+        Self::spawn(tapped(writer, tap), config)
     }
 
     fn spawn(writer: LogWriter, config: &LogConfig) -> Result<Self, SinkError> {
