@@ -13,10 +13,14 @@
 //! a shorter survey, default 4 each way; `-- --speed F` for another rate
 //! factor, default 10; `-- --fsync none|data|full` for another sync policy;
 //! `-- --registration off|on|both`, default both; `-- --extra TOML` appends
-//! to the service's config, `\n` for new lines).
+//! to the service's config, `\n` for new lines; `-- --viewers N` turns the
+//! live view on and connects N Foxglove WebSocket viewers that subscribe to
+//! every topic and read all they are sent, default 0: the ping path's p99
+//! with viewers against without).
 
 use seafuse_sim::score::percentile;
 use seafuse_tests::feed;
+use seafuse_tests::viewer::{Incoming, Viewer};
 
 use seafuse_sim::live::{self, Pace};
 use std::process::{Command, Stdio};
@@ -88,14 +92,54 @@ fn registration_config(dir: &std::path::Path, sim: &seafuse_sim::Simulation) -> 
     )
 }
 
-fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figures {
+/// A viewer that subscribes to every topic as it is advertised and reads
+/// everything until the service closes it: (messages, payload bytes).
+fn watch(addr: &str) -> (u64, u64) {
+    let t = Instant::now();
+    let mut v = loop {
+        match Viewer::connect(addr, Duration::from_secs(30)) {
+            Ok(v) => break v,
+            Err(e) if t.elapsed() > Duration::from_secs(10) => panic!("live view: {e}"),
+            Err(_) => std::thread::sleep(Duration::from_millis(20)),
+        }
+    };
+    let (mut messages, mut bytes) = (0, 0);
+    loop {
+        match v.read() {
+            Ok(Incoming::Text(t)) if t["op"] == "advertise" => v.subscribe_all().unwrap(),
+            Ok(Incoming::Text(_)) => {}
+            Ok(Incoming::Data { payload, .. }) => {
+                messages += 1;
+                bytes += payload.len() as u64;
+            }
+            Err(_) => return (messages, bytes),
+        }
+    }
+}
+
+fn run_once(
+    speed: f64,
+    lines: u32,
+    log_extra: &str,
+    registration: bool,
+    viewers: usize,
+) -> Figures {
     let dir = tempfile::tempdir().unwrap();
     let sim = feed::simulation(30.0, 40.0, lines);
-    let extra = if registration {
+    let mut extra = if registration {
         format!("{log_extra}\n{}", registration_config(dir.path(), &sim))
     } else {
         log_extra.to_string()
     };
+    let view_addr = {
+        let l = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+        l.local_addr().unwrap().to_string()
+    };
+    if viewers > 0 {
+        extra = format!(
+            "{extra}\n[view]\nenabled = true\nlisten = \"{view_addr}\"\nmax_clients = {viewers}\n"
+        );
+    }
     let sim = Arc::new(sim);
     let feed_handle = live::start(
         sim,
@@ -118,6 +162,12 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
     while feed::try_status(&socket).is_none() {
         std::thread::sleep(Duration::from_millis(20));
     }
+    let watchers: Vec<_> = (0..viewers)
+        .map(|_| {
+            let addr = view_addr.clone();
+            std::thread::spawn(move || watch(&addr))
+        })
+        .collect();
     let t0 = Instant::now();
     let cpu0 = proc_cpu_s(pid).unwrap_or(0.0);
     let feed_thread = std::thread::spawn(move || feed_handle.join());
@@ -176,12 +226,15 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
     // SAFETY: signalling our own child process.
     unsafe { libc::kill(pid as i32, libc::SIGTERM) };
     let exit = child.wait().unwrap();
+    let seen: Vec<(u64, u64)> = watchers.into_iter().map(|w| w.join().unwrap()).collect();
     let (raw, files) = feed::raw_bytes_in(&dir.path().join("log"));
     let sonar_ok = raw.get("sonar").copied() == Some(report.sonar_bytes);
     let ins_ok = raw.get("ins").copied() == Some(report.ins_bytes);
     let p = &status["pipeline"];
     let on = if registration { "on" } else { "off" };
-    println!("service_load: registration {on}, speed {speed}x of a 30 pings/s MB2250 (512 beams)");
+    println!(
+        "service_load: registration {on}, speed {speed}x of a 30 pings/s MB2250 (512 beams), {viewers} live viewer(s)"
+    );
     println!(
         "  fed        {} pings, {:.1} MB sonar, {:.1} kB INS in {feed_s:.1} s = {:.0} pings/s ({} unsent, {} INS bytes lost at the pty)",
         report.pings_sent,
@@ -241,6 +294,9 @@ fn run_once(speed: f64, lines: u32, log_extra: &str, registration: bool) -> Figu
             dropped_live
         );
     }
+    for (i, (messages, bytes)) in seen.iter().enumerate() {
+        println!("  viewer {i}   {messages} messages, {:.1} MB received", *bytes as f64 / 1e6);
+    }
     println!("  exit       {exit:?}");
     assert!(sonar_ok && ins_ok, "raw data lost: logged {raw:?}, fed {report:?}");
     Figures {
@@ -271,14 +327,15 @@ fn main() {
     if let Some(extra) = arg("--extra") {
         log_extra = format!("{log_extra}\n{}", extra.replace("\\n", "\n"));
     }
+    let viewers: usize = arg("--viewers").and_then(|v| v.parse().ok()).unwrap_or(0);
     let modes: &[bool] = match arg("--registration").map(String::as_str) {
         Some("off") => &[false],
         Some("on") => &[true],
         _ => &[false, true],
     };
     let runs: Vec<(bool, Figures)> =
-        modes.iter().map(|&r| (r, run_once(speed, lines, &log_extra, r))).collect();
-    println!("service_load summary ({speed}x, {lines} lines each way)");
+        modes.iter().map(|&r| (r, run_once(speed, lines, &log_extra, r, viewers))).collect();
+    println!("service_load summary ({speed}x, {lines} lines each way, {viewers} viewer(s))");
     println!(
         "  registration | p50 ms | p99 ms | p99 last window ms | worst p99 ms | cpu % | peak RSS MiB | pings | dropped processed | updates (accepted) | compute median / max / total | tracker swaths dropped"
     );
