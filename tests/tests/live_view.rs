@@ -2,8 +2,8 @@
 //! connects while the simulator feeds the service, subscribes, and receives
 //! the swaths the log holds, byte for byte, while another viewer that
 //! subscribed to everything never reads; the service still logs every byte
-//! it is sent, a viewer past the bound is told why, and the same server
-//! serves a replay.
+//! it is sent while that viewer loses its own messages, a viewer past the
+//! bound is told why, and the same server serves a replay.
 
 use seafuse_log::{LogReader, SWATH_TOPIC};
 use seafuse_sim::{Scenario, SensorId, Simulation};
@@ -40,9 +40,8 @@ fn connect(addr: &str) -> Viewer {
     }
 }
 
-fn shrink_receive_buffer(socket: &std::net::TcpStream) {
+fn receive_buffer(socket: &std::net::TcpStream, size: libc::c_int) {
     use std::os::fd::AsRawFd;
-    let size: libc::c_int = 4096;
     // SAFETY: a valid socket and an int option of the size given.
     let rc = unsafe {
         libc::setsockopt(
@@ -124,8 +123,10 @@ fn a_viewer_watches_swaths_live_while_a_stalled_one_holds_nobody_up() {
     // Connected before the first byte: channels are advertised as they appear.
     let mut stalled = connect(&view);
     // A small receive buffer, so what it does not read backs up to the
-    // server within the feed instead of vanishing into loopback's megabytes.
-    shrink_receive_buffer(stalled.socket());
+    // server within the feed instead of vanishing into loopback's megabytes
+    // (not below a few of loopback's 64 KiB segments, or reading it at the
+    // end crawls at the zero-window probe's pace).
+    receive_buffer(stalled.socket(), 256 * 1024);
     assert_eq!(stalled.server_info["op"], "serverInfo");
     assert_eq!(stalled.server_info["capabilities"], serde_json::json!([]), "read-only");
     let mut watcher = connect(&view);
@@ -192,6 +193,23 @@ fn a_viewer_watches_swaths_live_while_a_stalled_one_holds_nobody_up() {
         let cloud: serde_json::Value = serde_json::from_slice(payload).unwrap();
         let frame = cloud["frame_id"].as_str().unwrap_or_default();
         assert!(frame.starts_with("utm_"), "swath in frame {frame:?}");
+    }
+
+    // The stalled viewer reads at last what the sockets held for it: fewer
+    // swaths than the log (it lost its own, the service did not wait for
+    // it; the raw sonar it asked for is megabytes more than the buffers
+    // between), and those it has are the log's.
+    let mut stalled_swaths = Vec::new();
+    while let Ok(m) = stalled.read() {
+        if let Incoming::Data { subscription, log_time_ns, payload } = m
+            && stalled.subscriptions.get(&subscription).map(String::as_str) == Some(SWATH_TOPIC)
+        {
+            stalled_swaths.push((log_time_ns, payload));
+        }
+    }
+    assert!(stalled_swaths.len() < logged.len(), "{} of {}", stalled_swaths.len(), logged.len());
+    if let Err(e) = in_log_order(&stalled_swaths, &logged) {
+        panic!("the stalled viewer: {e}");
     }
 }
 
