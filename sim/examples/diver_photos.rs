@@ -31,7 +31,7 @@ struct Args {
     stops_m: f64,
     /// Image width in pixels; the height and focal length keep the
     /// default lens's proportions (1024 × 768, 70° across).
-    #[arg(long, default_value_t = 1024)]
+    #[arg(long, default_value_t = 1024, value_parser = clap::value_parser!(u32).range(64..=12_000))]
     width: u32,
     /// Splat size of each model point, metres.
     #[arg(long, default_value_t = 0.02)]
@@ -52,7 +52,15 @@ fn run(args: Args) -> Result<(), Box<dyn std::error::Error>> {
     let model = cloud::read_cloud(&args.model)?;
     let colours = model.colours.ok_or_else(|| format!("{}: no colours", args.model.display()))?;
     let text = std::fs::read_to_string(&args.model_to_utm)?;
+    // As `seafuse export` reads it (the CLI's reader is out of the
+    // simulator's reach): 16 numbers, row by row.
     let values: Vec<f64> = text.split_whitespace().map(str::parse).collect::<Result<_, _>>()?;
+    if values.len() != 16 {
+        let file = args.model_to_utm.display();
+        return Err(
+            format!("{file}: {} numbers, not the 16 of a 4 × 4 matrix", values.len()).into()
+        );
+    }
     let m: [[f64; 4]; 4] = std::array::from_fn(|i| {
         std::array::from_fn(|j| values.get(i * 4 + j).copied().unwrap_or(f64::NAN))
     });

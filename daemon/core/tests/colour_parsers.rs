@@ -408,6 +408,8 @@ fn transparent_pixels_are_masked_and_give_no_colour() {
     // Interpolating towards the masked pixel would blend in what is not there.
     assert_eq!(back.sample(2.0, 0.5), None);
     assert_eq!(back.sample(2.9, 0.5), None);
+    // On the centre of a pixel beside the mask the masked one weighs nothing.
+    assert_eq!(back.sample(1.5, 0.5), Some([40.0, 50.0, 60.0]));
     assert!(img.clone().with_mask(vec![true]).is_none());
     // An opaque alpha channel masks nothing.
     let mut rgba = Vec::new();
@@ -415,6 +417,6 @@ fn transparent_pixels_are_masked_and_give_no_colour() {
         .write_image(&[1, 2, 3, 255, 4, 5, 6, 200], 2, 1, image::ExtendedColorType::Rgba8)
         .unwrap();
     let opaque = decode_image("opaque.png", &rgba).unwrap();
-    assert_eq!(opaque.masked, vec![false, false]);
+    assert!(opaque.masked.is_empty());
     assert_eq!(opaque.sample(1.0, 0.5), Some([2.5, 3.5, 4.5]));
 }

@@ -54,8 +54,14 @@ impl DiverPlan {
     }
 }
 
+/// The most stops a plan may make (two photographs each): far more than
+/// any dive, few enough that a spacing of nearly zero or a model point at
+/// infinity cannot ask for endless cameras.
+pub const MAX_STOPS: f64 = 100_000.0;
+
 /// The cameras of `plan` over `model` (its points, model frame), labelled
-/// `DIVE_0001`, `DIVE_0002`, … in the order taken. None for an empty model.
+/// `DIVE_0001`, `DIVE_0002`, … in the order taken. None for an empty
+/// model, or one whose extent over the spacing passes [`MAX_STOPS`].
 pub fn diver_cameras(model: &[[f64; 3]], plan: &DiverPlan) -> Vec<Camera> {
     let Some(first) = model.first() else { return Vec::new() };
     let (mut lo, mut hi) = (*first, *first);
@@ -66,8 +72,12 @@ pub fn diver_cameras(model: &[[f64; 3]], plan: &DiverPlan) -> Vec<Camera> {
         }
     }
     let step = plan.spacing.max(f64::EPSILON);
-    let (nx, ny) = (((hi[0] - lo[0]) / step).ceil() as usize, ((hi[1] - lo[1]) / step).ceil());
-    let (ny, z) = (ny as usize, hi[2] + plan.standoff);
+    let (nx, ny) = (((hi[0] - lo[0]) / step).ceil(), ((hi[1] - lo[1]) / step).ceil());
+    let stops = (nx + 1.0) * (ny + 1.0);
+    if !(stops.is_finite() && stops <= MAX_STOPS && hi[2].is_finite()) {
+        return Vec::new();
+    }
+    let (nx, ny, z) = (nx as usize, ny as usize, hi[2] + plan.standoff);
     let reach = plan.standoff * plan.oblique_deg.to_radians().tan();
     let mut cameras = Vec::new();
     for j in 0..=ny {
@@ -124,6 +134,15 @@ pub fn write_photographs(
     std::fs::create_dir_all(&photos)
         .map_err(|source| SimError::Write { path: photos.clone(), source })?;
     let cameras = diver_cameras(model, plan);
+    if cameras.is_empty() {
+        return Err(SimError::Write {
+            path: dir.join("cameras.xml"),
+            source: std::io::Error::other(format!(
+                "no photographs: an empty or unbounded model, or stops {} apart make more than {MAX_STOPS}",
+                plan.spacing
+            )),
+        });
+    }
     for c in &cameras {
         let path = photos.join(format!("{}.png", c.label));
         let image = photograph(c, model, colours, spacing).ok_or_else(|| SimError::Write {
@@ -175,5 +194,9 @@ mod tests {
             assert!((u - 512.0).abs() < 300.0 && (v - 384.0).abs() < 300.0, "{u} {v}");
         }
         assert!(diver_cameras(&[], &plan).is_empty());
+        let tiny = DiverPlan { spacing: 0.0, ..plan.clone() };
+        assert!(diver_cameras(&model, &tiny).is_empty());
+        let far = [[0.0, 0.0, 0.0], [f64::INFINITY, 0.0, 0.0]];
+        assert!(diver_cameras(&far, &plan).is_empty());
     }
 }

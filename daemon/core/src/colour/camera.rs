@@ -221,10 +221,11 @@ pub fn similarity_rotation(m: &[[f64; 4]; 4]) -> Option<(f64, [[f64; 3]; 3])> {
 /// UTM carries the projection's point scale factor (0.9996 on the central
 /// meridian) on the horizontal axes only, so it is not a similarity, yet
 /// its rows are `R`'s scaled; each row is normalised by its own length.
-/// The axes' scales may differ by [`GRID_SCALE_SPREAD`] at most, far more
-/// than any projection's within its zone and far less than a mistake.
-/// Returns the mean scale and `R`. The camera model stays a pinhole on the
-/// grid: the anisotropy distorts a 3 m view by well under a millimetre.
+/// The axes' scales may differ by [`GRID_SCALE_SPREAD`] at most: more than
+/// UTM's within its zone (0.9996 to about 1.001 against an unscaled
+/// vertical) and less than a mistake. Returns the mean scale and `R`. The
+/// camera model stays a pinhole on the grid: UTM's 0.04 % moves a point
+/// 3 m from the camera by about a millimetre.
 pub fn grid_rotation(m: &[[f64; 4]; 4]) -> Option<(f64, [[f64; 3]; 3])> {
     let rows = [0, 1, 2].map(|i| [m[i][0], m[i][1], m[i][2]]);
     let norms = rows.map(|r| (r[0] * r[0] + r[1] * r[1] + r[2] * r[2]).sqrt());
@@ -240,7 +241,7 @@ pub fn grid_rotation(m: &[[f64; 4]; 4]) -> Option<(f64, [[f64; 3]; 3])> {
 }
 
 /// How far apart a placement's per-axis scales may be (relative).
-pub const GRID_SCALE_SPREAD: f64 = 0.01;
+pub const GRID_SCALE_SPREAD: f64 = 0.003;
 
 /// Why a 3×3 matrix is not a rotation, if it is not (orthonormal rows to
 /// 1e-4, determinant +1): a solver's export that fails this is the kind of
@@ -312,7 +313,8 @@ mod tests {
 
     #[test]
     fn a_placement_that_stretches_one_axis_or_mirrors_is_refused() {
-        assert!(grid_rotation(&on_utm(0.98, 0.3)).is_none());
+        assert!(grid_rotation(&on_utm(0.995, 0.3)).is_none());
+        assert!(grid_rotation(&on_utm(1.001, 0.3)).is_some());
         let mut mirrored = on_utm(1.0, 0.3);
         mirrored[2][2] = -1.0;
         assert!(grid_rotation(&mirrored).is_none());

@@ -194,9 +194,9 @@ fn normal(
 ) -> Option<Vector3<f64>> {
     let k = NonZero::new(params.normal_neighbours.max(3))?;
     let reach = params.normal_max_distance_m;
-    nearest_within(tree, p, reach)?;
-    // Bounded by the reach as well: a plane through points farther away
-    // than that is not this surface's.
+    // Bounded by the reach: a plane through points farther away than that
+    // is not this surface's, and an unbounded search from a sounding
+    // metres off the model visits much of the tree.
     let near = tree.nearest_n_within::<SquaredEuclidean>(p, (reach * reach) as f32, k, true);
     if near.len() < 3 {
         return None;

@@ -88,12 +88,20 @@ impl RgbImage {
         let y = (v - 0.5).clamp(0.0, h - 1.0);
         let (x0, y0) = (x.floor() as u32, y.floor() as u32);
         let (x1, y1) = ((x0 + 1).min(self.width - 1), (y0 + 1).min(self.height - 1));
+        let (fx, fy) = (x - f64::from(x0), y - f64::from(y0));
+        // Only neighbours that weigh in: a sample on a pixel centre next to
+        // a mask, or on the image's edge, still has its colour.
+        let weighted = [
+            (x0, y0, (1.0 - fx) * (1.0 - fy)),
+            (x1, y0, fx * (1.0 - fy)),
+            (x0, y1, (1.0 - fx) * fy),
+            (x1, y1, fx * fy),
+        ];
         if !self.masked.is_empty()
-            && [(x0, y0), (x1, y0), (x0, y1), (x1, y1)].iter().any(|&(x, y)| self.is_masked(x, y))
+            && weighted.iter().any(|&(x, y, w)| w > 0.0 && self.is_masked(x, y))
         {
             return None;
         }
-        let (fx, fy) = (x - f64::from(x0), y - f64::from(y0));
         let (a, b, c, d) = (self.at(x0, y0), self.at(x1, y0), self.at(x0, y1), self.at(x1, y1));
         Some([0, 1, 2].map(|k| {
             (a[k] * (1.0 - fx) + b[k] * fx) * (1.0 - fy) + (c[k] * (1.0 - fx) + d[k] * fx) * fy
@@ -157,9 +165,14 @@ pub fn decode_image(name: &str, bytes: &[u8]) -> Result<RgbImage, ImageError> {
     let rgba = decoded.into_rgba8();
     let (width, height) = rgba.dimensions();
     let raw = rgba.into_raw();
-    let masked = raw.chunks_exact(4).map(|p| p[3] < 128).collect();
+    let masked: Vec<bool> = raw.chunks_exact(4).map(|p| p[3] < 128).collect();
     let rgb = raw.chunks_exact(4).flat_map(|p| [p[0], p[1], p[2]]).collect();
-    RgbImage::new(width, height, rgb).and_then(|i| i.with_mask(masked)).ok_or_else(wrong)
+    let image = RgbImage::new(width, height, rgb).ok_or_else(wrong)?;
+    // An alpha channel that masks nothing is no mask.
+    if !masked.contains(&true) {
+        return Ok(image);
+    }
+    image.with_mask(masked).ok_or_else(wrong)
 }
 
 /// PNG bytes of an image (the photographs a simulation writes); RGBA with

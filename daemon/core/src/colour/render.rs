@@ -17,6 +17,12 @@ pub fn render_points(
     spacing: f64,
     mask_water: bool,
 ) -> Option<RgbImage> {
+    // The lens may come from a camera file: no larger a picture than a
+    // photograph may be.
+    let pixels = u64::from(camera.intrinsics.width) * u64::from(camera.intrinsics.height);
+    if pixels > super::image::MAX_IMAGE_PIXELS {
+        return None;
+    }
     let (w, h) = (camera.intrinsics.width as usize, camera.intrinsics.height as usize);
     let mut depth = vec![f32::INFINITY; w * h];
     let mut pixels = [20u8, 60, 80].repeat(w * h);
