@@ -69,7 +69,9 @@ def test_processed_columns_grid_as_their_sounding_file(tmp_path, dive):
     run = seafuse_cli("process", "--sonar", str(dive / "sonar.s7k"), "--out", str(ply), "--json")
     assert run.returncode == 0, run.stderr
     processed = seafuse.process(dive / "sonar.s7k")
-    epsg = 32600 + processed.summary["utm_zone"]
+    zone = processed.summary["utm_zone"]
+    # WGS 84 / UTM: 326zz north, 327zz south (a southern zone is negative).
+    epsg = 32600 + zone if zone > 0 else 32700 - zone
     from_file = assert_same_surface(tmp_path, [ply, "--epsg", epsg], ply, epsg=epsg)
     from_columns = seafuse.grid(processed, epsg=epsg)
     assert from_columns.summary["cells"] == from_file.summary["cells"]

@@ -107,11 +107,26 @@ fn build(r: Request) -> Result<Built, Failure> {
     Ok(Built { grid, epsg, notes })
 }
 
+/// The most cells the bands hand back as arrays: five float32 bands of
+/// 100 M cells are 2 GB. The extent comes from the soundings, so one far
+/// outlier in a file could otherwise ask for more memory than exists (an
+/// allocation failure aborts the interpreter); the GeoTIFF written with
+/// `out=` goes tile by tile and has no such bound.
+const MAX_BAND_CELLS: u64 = 100_000_000;
+
 /// The bands of the GeoTIFF as (rows, columns) float32 arrays, north row
 /// first, NaN where a cell has no sounding (the file's nodata value).
-fn bands(grid: &SurfaceGrid) -> Vec<(&'static str, Vec<f32>)> {
-    let Some(e) = grid.extent() else { return Vec::new() };
-    let n = (e.columns() * e.rows()) as usize;
+fn bands(grid: &SurfaceGrid) -> Result<Vec<(&'static str, Vec<f32>)>, Failure> {
+    let Some(e) = grid.extent() else { return Ok(Vec::new()) };
+    let cells = e.columns().checked_mul(e.rows()).filter(|n| *n <= MAX_BAND_CELLS);
+    let Some(n) = cells.and_then(|n| usize::try_from(n).ok()) else {
+        return Err(Failure::Settings(format!(
+            "the soundings span {} × {} cells, more than the {MAX_BAND_CELLS} the bands may hold: \
+             use a larger cell (a GeoTIFF asked for with out= is written whatever its extent)",
+            e.columns(),
+            e.rows()
+        )));
+    };
     let mut out: Vec<(&'static str, Vec<f32>)> =
         ["elevation", "uncertainty", "soundings", "tvu", "order"]
             .map(|b| (b, vec![f32::NAN; n]))
@@ -134,7 +149,7 @@ fn bands(grid: &SurfaceGrid) -> Vec<(&'static str, Vec<f32>)> {
             }
         }
     }
-    out
+    Ok(out)
 }
 
 /// The native half of `seafuse.grid`: returns (bands, summary).
@@ -160,7 +175,7 @@ pub fn grid<'py>(
     let started = std::time::Instant::now();
     let built = py.detach(|| {
         let b = build(request)?;
-        let bands = bands(&b.grid);
+        let bands = bands(&b.grid)?;
         Ok((b, bands))
     });
     let (b, bands) = match built {
