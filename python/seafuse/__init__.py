@@ -264,6 +264,8 @@ def grid(
     epsg: Optional[int] = None,
     soundings: str = "corrected",
     out: Optional[PathLike] = None,
+    model: Optional[PathLike] = None,
+    model_to_utm: Optional[PathLike] = None,
 ) -> Surface:
     """Grids soundings into the surface ``seafuse grid`` makes: a depth
     estimate per cell with its uncertainty, count, S-44 TVU and order, the
@@ -284,6 +286,10 @@ def grid(
     logs' soundings moved by their on-board registration, as the command
     does by default) or ``"raw"`` (as navigated). ``out``: also write the
     GeoTIFF there, byte for byte the file ``seafuse grid --out`` writes.
+    ``model`` (a photogrammetry model file) adds the ``difference`` band:
+    the surface minus the model's top in each cell (m, positive above),
+    the model placed by ``model_to_utm`` (a 4×4 matrix file) or, without
+    it, as ``seafuse grid --model`` places it.
 
     Returns a :class:`Surface` (``bands``, ``summary``, ``s44``).
 
@@ -316,6 +322,8 @@ def grid(
             cell=float(cell),
             epsg=None if epsg is None else int(epsg),
             corrected=soundings == "corrected",
+            model=None if model is None else os.fspath(model),
+            model_to_utm=None if model_to_utm is None else os.fspath(model_to_utm),
             out=None if out is None else os.fspath(out),
         )
     except OverflowError as e:

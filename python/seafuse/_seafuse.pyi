@@ -82,6 +82,8 @@ def grid(
     cell: float = ...,
     epsg: Optional[int] = ...,
     corrected: bool = ...,
+    model: Optional[str] = ...,
+    model_to_utm: Optional[str] = ...,
     out: Optional[str] = ...,
 ) -> Tuple[Dict[str, npt.NDArray[np.float32]], Dict[str, Any]]:
     """The surface's bands (name → (rows, columns) array) and its figures;

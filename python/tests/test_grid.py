@@ -138,3 +138,25 @@ def test_only_flagged_soundings_is_no_result():
     rows = np.array([[0.1, 0.1, -10.0, 0.1, 4.0]])
     with pytest.raises(seafuse.NoResultError):
         seafuse.grid(rows, epsg=32633)
+
+
+def test_a_model_adds_the_difference_band_as_the_cli_does(tmp_path, processed):
+    demo_dir = processed.parents[1]
+    model, placement = demo_dir / "photogrammetry.ply", demo_dir / "model_to_utm.txt"
+    cli_args = [processed, "--cell", "0.5", "--model", model, "--model-to-utm", placement]
+    s = assert_same_surface(
+        tmp_path, cli_args, processed, cell=0.5, model=model, model_to_utm=placement
+    )
+    assert s.summary["model_difference"] is True
+    assert any(str(model) in n for n in s.summary["notes"]), s.summary["notes"]
+    diff = s.bands["difference"]
+    assert diff.shape == s.bands["elevation"].shape
+    over = ~np.isnan(diff)
+    # The model covers the wreck, a part of the survey; every cell with a
+    # difference has soundings.
+    assert 0 < over.sum() < s.summary["cells"]
+    assert not np.isnan(s.bands["elevation"][over]).any()
+    # The demo's soundings and its model agree to centimetres where both are.
+    assert abs(float(np.median(diff[over]))) < 0.1
+    with pytest.raises(seafuse.InputError):
+        seafuse.grid(processed, model=tmp_path / "missing.ply", model_to_utm=placement)

@@ -121,6 +121,25 @@ pub fn grid_logs(
     Ok(zone)
 }
 
+/// The model's points into the grid's difference band, placed as `export`
+/// places it (`survey::load_model`: given, from the configuration, or by
+/// registering); returns the note saying how. `None` without a model.
+pub fn add_model(
+    grid: &mut SurfaceGrid,
+    model: &ModelArgs,
+    track: CorrectionTrack,
+    corrections: Vec<Update>,
+    utm_zone: Option<i8>,
+) -> anyhow::Result<Option<String>> {
+    let stub =
+        survey::Survey { swaths: Vec::new(), track, corrections, utm_zone, last_modem: None };
+    let Some(m) = survey::load_model(model, &stub)? else { return Ok(None) };
+    for p in &m.cloud.positions {
+        grid.add_model_point(transform_point(&m.to_utm, *p));
+    }
+    Ok(Some(format!("model {}: {}", m.path.display(), m.placement)))
+}
+
 /// Feeds a sounding file's accepted multibeam soundings into the grid.
 fn grid_file(path: &Path, grid: &mut SurfaceGrid) -> anyhow::Result<()> {
     let c = cloud::read_cloud(path)?;
@@ -161,19 +180,7 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
             "the logs have no accepted {CORRECTION_TOPIC} message: soundings are as navigated"
         ));
     }
-    let stub = survey::Survey {
-        swaths: Vec::new(),
-        track,
-        corrections: updates,
-        utm_zone: zone,
-        last_modem: None,
-    };
-    if let Some(m) = survey::load_model(&args.model, &stub)? {
-        for p in &m.cloud.positions {
-            grid.add_model_point(transform_point(&m.to_utm, *p));
-        }
-        notes.push(format!("model {}: {}", m.path.display(), m.placement));
-    }
+    notes.extend(add_model(&mut grid, &args.model, track, updates, zone)?);
     let Some(extent) = grid.extent() else {
         return Err(refuse(
             Code::NoResult,

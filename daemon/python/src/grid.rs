@@ -18,6 +18,9 @@ use seafuse_core::sounding::utm_epsg;
 use seafuse_log::REGISTRATION_TOPIC;
 use std::path::PathBuf;
 
+/// Where `seafuse grid` looks for the configuration by default.
+const DEFAULT_CONFIG: &str = "/etc/seafuse/seafused.toml";
+
 /// Why a grid could not be made, each becoming one `seafuse.errors` class.
 enum Failure {
     /// From the CLI's log passes, mapped as the command maps it to an exit code.
@@ -36,6 +39,10 @@ struct Request {
     cell: f64,
     epsg: Option<u32>,
     corrected: bool,
+    /// The photogrammetry model and its placement file, for the
+    /// difference band (`seafuse grid --model --model-to-utm`).
+    model: Option<PathBuf>,
+    model_to_utm: Option<PathBuf>,
     out: Option<PathBuf>,
 }
 
@@ -92,6 +99,18 @@ fn build(r: Request) -> Result<Built, Failure> {
             "the logs have no accepted {REGISTRATION_TOPIC} message: soundings are as navigated"
         ));
     }
+    if r.model.is_some() {
+        // The command's own placement; its default configuration path is
+        // kept so a placement recorded there is found as the command finds it.
+        let args = seafuse_cli::survey::ModelArgs {
+            model: r.model,
+            model_to_utm: r.model_to_utm,
+            config: PathBuf::from(DEFAULT_CONFIG),
+        };
+        let note =
+            cli_grid::add_model(&mut grid, &args, track, updates, zone).map_err(Failure::Cli)?;
+        notes.extend(note);
+    }
     if grid.extent().is_none() {
         return Err(Failure::NoResult("no accepted sounding to grid".into()));
     }
@@ -131,6 +150,9 @@ fn bands(grid: &SurfaceGrid) -> Result<Vec<(&'static str, Vec<f32>)>, Failure> {
         ["elevation", "uncertainty", "soundings", "tvu", "order"]
             .map(|b| (b, vec![f32::NAN; n]))
             .into();
+    if grid.has_model() {
+        out.push(("difference", vec![f32::NAN; n]));
+    }
     for (k, j) in (e.j0..=e.j1).rev().enumerate() {
         for (l, i) in (e.i0..=e.i1).enumerate() {
             let Some(c) = grid.cell(i, j) else { continue };
@@ -140,6 +162,7 @@ fn bands(grid: &SurfaceGrid) -> Result<Vec<(&'static str, Vec<f32>)>, Failure> {
                 c.estimate.count as f32,
                 c.tvu as f32,
                 f32::from(raster::order_code(c.order)),
+                c.model_difference.map_or(f32::NAN, |d| d as f32),
             ];
             let at = k * e.columns() as usize + l;
             for ((_, band), v) in out.iter_mut().zip(values) {
@@ -154,7 +177,7 @@ fn bands(grid: &SurfaceGrid) -> Result<Vec<(&'static str, Vec<f32>)>, Failure> {
 
 /// The native half of `seafuse.grid`: returns (bands, summary).
 #[pyfunction]
-#[pyo3(signature = (logs, files, points=None, cell=0.25, epsg=None, corrected=true, out=None))]
+#[pyo3(signature = (logs, files, points=None, cell=0.25, epsg=None, corrected=true, model=None, model_to_utm=None, out=None))]
 #[allow(clippy::too_many_arguments)] // the keywords of the Python call, one each
 pub fn grid<'py>(
     py: Python<'py>,
@@ -164,6 +187,8 @@ pub fn grid<'py>(
     cell: f64,
     epsg: Option<u32>,
     corrected: bool,
+    model: Option<PathBuf>,
+    model_to_utm: Option<PathBuf>,
     out: Option<PathBuf>,
 ) -> PyResult<(Bound<'py, PyDict>, Bound<'py, PyDict>)> {
     let points = match points {
@@ -171,7 +196,7 @@ pub fn grid<'py>(
         None => None,
     };
     let out_name = out.as_ref().map(|p| p.display().to_string());
-    let request = Request { logs, files, points, cell, epsg, corrected, out };
+    let request = Request { logs, files, points, cell, epsg, corrected, model, model_to_utm, out };
     let started = std::time::Instant::now();
     let built = py.detach(|| {
         let b = build(request)?;
