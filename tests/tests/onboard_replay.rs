@@ -3,7 +3,7 @@
 //! with registration on, and the log must hold accepted corrections and
 //! fused swaths that bring the wreck soundings to truth. The same raw log
 //! replayed again by `seafused --replay` must give the same registration
-//! topics, the change grid and the model, bit for bit.
+//! topics, bit for bit.
 
 use seafuse_log::{FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
 use std::path::Path;
@@ -58,16 +58,7 @@ fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
         .unwrap();
     assert!(status.success());
     let first_log = Path::new(r["processed_log"].as_str().unwrap()).parent().unwrap();
-    for topic in [
-        REGISTRATION_TOPIC,
-        FUSED_TOPIC,
-        // Not /coverage/grid: like the modem's coverage figures, it counts
-        // swaths where the correction in force when they are counted puts
-        // them, and corrections arrive at the worker's pace.
-        seafuse_log::CHANGE_GRID_TOPIC,
-        seafuse_log::MODEL_TOPIC,
-        seafuse_log::MODEL_TF_TOPIC,
-    ] {
+    for topic in [REGISTRATION_TOPIC, FUSED_TOPIC] {
         let (a, b) = (messages(first_log, topic), messages(&again, topic));
         assert!(!a.is_empty(), "{topic}: nothing logged");
         assert_eq!(a.len(), b.len(), "{topic}: message counts differ");

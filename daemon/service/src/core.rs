@@ -31,11 +31,7 @@ const MAX_PINGS_IN_FLIGHT: usize = 4096;
 const STOP_WAIT_REGISTRATION: Duration = Duration::from_secs(2);
 
 /// The coverage footprint, once [`crate::model`] has read the model.
-pub(crate) type CoverageReady = tokio::sync::oneshot::Receiver<ModelReady>;
-
-/// What the model thread hands the core task: the coverage footprint, and
-/// the model as the log shows it (`None` when it could not be read).
-pub(crate) type ModelReady = (Result<Tracker, String>, Option<seafuse_log::ModelRecord>);
+pub(crate) type CoverageReady = tokio::sync::oneshot::Receiver<Result<Tracker, String>>;
 
 /// The core task's view, published for the health task.
 #[derive(Debug, Clone, Default)]
@@ -254,10 +250,7 @@ impl Core {
                 Output::Swath(s) => {
                     let swath = Arc::new(s);
                     let (logging, free) = self.log_state();
-                    let modem = self.onsite.on_swath(&swath, logging, free);
-                    let layers_due = self.log.is_some()
-                        && self.onsite.layers_due(swath.time_utc_ns, modem.is_some());
-                    if let Some(m) = modem
+                    if let Some(m) = self.onsite.on_swath(&swath, logging, free)
                         && self.log.is_some()
                     {
                         self.entries.push(Entry::Json {
@@ -270,12 +263,7 @@ impl Core {
                         reg.offer(&swath);
                     }
                     if self.log.is_some() {
-                        self.entries.push(Entry::Swath(Arc::clone(&swath)));
-                    }
-                    // After the swath, whose pose sets the mission frame
-                    // the grids are placed in.
-                    if layers_due {
-                        self.push_layers(swath.time_utc_ns, swath.utm_zone, true);
+                        self.entries.push(Entry::Swath(swath));
                     }
                 }
                 Output::Nav { sample, .. } => {
@@ -306,54 +294,6 @@ impl Core {
         }
     }
 
-    /// The model is read: coverage starts, and the log gets the model
-    /// once (it waits in the log for the mission frame, so a replay, which
-    /// reads the model before its first message, logs the same).
-    fn install(&mut self, (footprint, model): ModelReady) {
-        self.onsite.install(footprint);
-        if let (Some(model), true) = (model, self.log.is_some()) {
-            self.entries.push(Entry::With {
-                bytes: model.points.len() * 12,
-                write: Box::new(move |w| w.write_model(model)),
-            });
-        }
-    }
-
-    /// The coverage grid (with the modem summary, on swath data time) or
-    /// the change grid (on fused swath data time): each timed on the data
-    /// it is made of.
-    fn push_layers(&mut self, time_utc_ns: i64, utm_zone: i8, coverage: bool) {
-        let layers = self.onsite.layers();
-        let m = layers.model_to_utm;
-        let (topic, layer) = match coverage {
-            true => (seafuse_log::COVERAGE_GRID_TOPIC, layers.coverage),
-            false => (seafuse_log::CHANGE_GRID_TOPIC, layers.change),
-        };
-        let Some((layer, summary)) = layer else { return };
-        let bytes = layer.values.len() * 4;
-        self.entries.push(Entry::With {
-            bytes,
-            write: Box::new(move |w| {
-                let p = layer.placement(m.as_ref());
-                w.write_grid(
-                    topic,
-                    &seafuse_log::GridRecord {
-                        time_utc_ns,
-                        utm_zone,
-                        origin_utm: p.origin_utm,
-                        yaw_rad: p.yaw_rad,
-                        cell_m: layer.cell_m * p.scale,
-                        columns: layer.columns,
-                        rows: layer.rows,
-                        fields: layer.fields,
-                        values: &layer.values,
-                        summary,
-                    },
-                )
-            }),
-        });
-    }
-
     /// Logs what the registration worker has finished.
     fn drain_registration(&mut self) {
         let Some(reg) = self.registration.take() else { return };
@@ -375,10 +315,8 @@ impl Core {
                 &u.transform,
             );
         }
-        let mut change_at = None;
         if let WorkerOutput::Fused(f) = &o {
             self.onsite.on_fused(f);
-            change_at = Some((f.swath.time_utc_ns, f.swath.utm_zone));
         }
         if self.log.is_none() {
             return;
@@ -394,11 +332,6 @@ impl Core {
             }
         };
         self.entries.push(Entry::With { bytes, write });
-        if let Some((t, zone)) = change_at
-            && self.onsite.change_due(t)
-        {
-            self.push_layers(t, zone, false);
-        }
     }
 
     fn status(&self, heartbeat: u64) -> CoreStatus {
@@ -464,16 +397,16 @@ pub(crate) async fn core_task(
                 if stop.wait_for(|s| *s).await.is_err() {
                     std::future::pending::<()>().await;
                 }
-            } => (Err("stopped before the model was read".into()), None),
+            } => Err("stopped before the model was read".into()),
         };
         coverage = None;
-        core.install(footprint);
+        core.onsite.install(footprint);
     }
     loop {
         tokio::select! {
             footprint = wait_coverage(&mut coverage) => {
                 coverage = None;
-                core.install(footprint);
+                core.onsite.install(footprint);
             }
             msg = rx.recv() => match msg {
                 Some(m) => {
@@ -517,9 +450,9 @@ pub(crate) async fn core_task(
 }
 
 /// The footprint when it comes; never, once delivered or with none coming.
-async fn wait_coverage(ready: &mut Option<CoverageReady>) -> ModelReady {
+async fn wait_coverage(ready: &mut Option<CoverageReady>) -> Result<Tracker, String> {
     match ready.as_mut() {
-        Some(rx) => rx.await.unwrap_or_else(|_| (Err("model reader ended".into()), None)),
+        Some(rx) => rx.await.unwrap_or_else(|_| Err("model reader ended".into())),
         None => std::future::pending().await,
     }
 }

@@ -53,10 +53,6 @@ pub struct LogWriter {
     frames: FrameTree,
     side: Vec<u8>,
     tap: Option<Box<dyn MessageTap>>,
-    /// The model waiting for the mission frame (`model.rs`).
-    pub(crate) pending_model: Option<encode::ModelRecord>,
-    /// Data time of the first pose: the model's messages carry it.
-    pub(crate) first_pose_ns: Option<i64>,
 }
 
 fn utc_now_ns() -> i64 {
@@ -97,8 +93,6 @@ impl LogWriter {
             frames: FrameTree::default(),
             side: Vec::new(),
             tap: None,
-            pending_model: None,
-            first_pose_ns: None,
         }
     }
 
@@ -195,10 +189,6 @@ impl LogWriter {
             if track_due {
                 let ch = self.channels.track();
                 self.write_message(ch, t, t, &track)?;
-            }
-            self.first_pose_ns.get_or_insert(pose.time_utc_ns);
-            if self.pending_model.is_some() {
-                self.write_pending_model()?;
             }
             Ok(())
         });
@@ -377,12 +367,6 @@ impl LogWriter {
 
     pub fn settings(&self) -> &LogSettings {
         &self.settings
-    }
-
-    /// The mission frame's zone and origin on the grid, once the first
-    /// pose has set them (see `frames.rs`).
-    pub(crate) fn mission_origin(&self) -> Option<(i8, [f64; 2])> {
-        self.frames.mission()
     }
 
     /// The file being written, if any.
