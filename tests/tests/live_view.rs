@@ -3,7 +3,8 @@
 //! the swaths the log holds, byte for byte, while another viewer that
 //! subscribed to everything never reads; the service still logs every byte
 //! it is sent while that viewer loses its own messages, a viewer past the
-//! bound is told why, and the same server serves a replay.
+//! bound is told why, and the same server serves a replay; a view whose
+//! address is taken leaves the service running, and logging, without it.
 
 use seafuse_log::{LogReader, SWATH_TOPIC};
 use seafuse_sim::{Scenario, SensorId, Simulation};
@@ -249,4 +250,22 @@ fn the_same_view_serves_a_replay() {
     if let Err(e) = in_log_order(&received, &logged) {
         panic!("replayed: {e} ({} in the demo's processed log)", logged.len());
     }
+
+    // The view's address is taken (by the replay above): a second run goes
+    // on without its view rather than without its log, as a vehicle whose
+    // tether is unplugged at start must.
+    let second = dir.path().join("without_view");
+    let out = std::process::Command::new(seafuse_tests::binary("seafused"))
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--replay")
+        .arg(&log)
+        .arg("--log-dir")
+        .arg(&second)
+        .output()
+        .unwrap();
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(stderr.contains("live view off") && stderr.contains(&view), "{stderr}");
+    assert_eq!(logged_swaths(&second).len(), logged.len());
 }

@@ -44,11 +44,22 @@ fn choose_subprotocol(
     Ok(response)
 }
 
+/// What a viewer may send: subscribe and unsubscribe requests are a few
+/// hundred bytes, so anything near tungstenite's default 64 MiB is not a
+/// viewer's request, and is refused before it is buffered.
+const MAX_CLIENT_MESSAGE: usize = 64 << 10;
+
+fn limits() -> tokio_tungstenite::tungstenite::protocol::WebSocketConfig {
+    tokio_tungstenite::tungstenite::protocol::WebSocketConfig::default()
+        .max_message_size(Some(MAX_CLIENT_MESSAGE))
+        .max_frame_size(Some(MAX_CLIENT_MESSAGE))
+}
+
 pub(super) async fn serve(stream: TcpStream, peer: std::net::SocketAddr, hub: Arc<Mutex<Hub>>) {
     let _ = stream.set_nodelay(true);
     let ws = match tokio::time::timeout(
         HANDSHAKE,
-        tokio_tungstenite::accept_hdr_async(stream, choose_subprotocol),
+        tokio_tungstenite::accept_hdr_async_with_config(stream, choose_subprotocol, Some(limits())),
     )
     .await
     {

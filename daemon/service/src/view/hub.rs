@@ -9,15 +9,20 @@ use std::collections::{BTreeMap, BTreeSet};
 use std::sync::Arc;
 use tokio::sync::mpsc;
 
-/// A viewer's two queues: protocol text (a few messages per channel, so
-/// unbounded is bounded by the channel count), and message data (bounded).
+/// Text messages (server info, advertisements, statuses) held per viewer.
+/// Bounded: a viewer that sends bad requests and never reads loses its own
+/// statuses rather than growing the vehicle's memory.
+const CONTROL_QUEUE: usize = 256;
+
+/// A viewer's two queues: protocol text ([`CONTROL_QUEUE`]) and message
+/// data (`view.client_queue_messages`).
 pub struct Queues {
-    pub control: mpsc::UnboundedReceiver<String>,
+    pub control: mpsc::Receiver<String>,
     pub data: mpsc::Receiver<Vec<u8>>,
 }
 
 struct Viewer {
-    control: mpsc::UnboundedSender<String>,
+    control: mpsc::Sender<String>,
     data: mpsc::Sender<Vec<u8>>,
     /// subscription id → channel id.
     subscriptions: BTreeMap<u32, u64>,
@@ -64,11 +69,11 @@ impl Hub {
         if self.viewers.len() >= self.max_viewers {
             return Err(Full(self.max_viewers));
         }
-        let (control, control_rx) = mpsc::unbounded_channel();
+        let (control, control_rx) = mpsc::channel(CONTROL_QUEUE);
         let (data, data_rx) = mpsc::channel(self.queue_messages);
-        let _ = control.send(protocol::server_info(&self.name, &self.session));
+        let _ = control.try_send(protocol::server_info(&self.name, &self.session));
         if !self.channels.is_empty() {
-            let _ = control.send(protocol::advertise(self.channels.values()));
+            let _ = control.try_send(protocol::advertise(self.channels.values()));
         }
         let id = self.next_viewer;
         self.next_viewer += 1;
@@ -89,7 +94,7 @@ impl Hub {
             ViewEvent::Channel(c) => {
                 let text = protocol::advertise([&c]);
                 for v in self.viewers.values() {
-                    let _ = v.control.send(text.clone());
+                    let _ = v.control.try_send(text.clone());
                 }
                 self.channels.insert(c.id, c);
             }
@@ -113,11 +118,25 @@ impl Hub {
         match op {
             Ok(ClientOp::Subscribe(subs)) => {
                 for (sub, channel) in subs {
-                    if self.channels.contains_key(&channel) {
-                        v.subscriptions.insert(sub, channel);
+                    // One subscription per channel and no reused id: each
+                    // subscription is a copy of every message, so a viewer
+                    // could otherwise multiply the view's memory at will.
+                    let refusal = if !self.channels.contains_key(&channel) {
+                        Some(format!("subscribe {sub}: no channel {channel}"))
+                    } else if v.subscriptions.contains_key(&sub) {
+                        Some(format!("subscribe {sub}: the id is in use"))
+                    } else if v.subscriptions.values().any(|c| *c == channel) {
+                        Some(format!("subscribe {sub}: channel {channel} is subscribed already"))
                     } else {
-                        let text = format!("subscribe {sub}: no channel {channel}");
-                        let _ = v.control.send(protocol::status(Level::Warning, &text));
+                        None
+                    };
+                    match refusal {
+                        None => {
+                            v.subscriptions.insert(sub, channel);
+                        }
+                        Some(text) => {
+                            let _ = v.control.try_send(protocol::status(Level::Warning, &text));
+                        }
                     }
                 }
             }
@@ -128,10 +147,10 @@ impl Hub {
             }
             Ok(ClientOp::Refused(op)) => {
                 let text = format!("{op}: this view is read-only; it serves subscriptions only");
-                let _ = v.control.send(protocol::status(Level::Warning, &text));
+                let _ = v.control.try_send(protocol::status(Level::Warning, &text));
             }
             Err(e) => {
-                let _ = v.control.send(protocol::status(Level::Warning, &e.to_string()));
+                let _ = v.control.try_send(protocol::status(Level::Warning, &e.to_string()));
             }
         }
         self.update_wanted();
@@ -217,6 +236,29 @@ mod tests {
         assert_eq!(received, 100);
         assert_eq!(hub.leave(slow), 96);
         assert_eq!(hub.leave(fast), 0);
+    }
+
+    #[test]
+    fn a_viewer_cannot_multiply_its_subscriptions_or_its_statuses() {
+        let mut hub = Hub::new("t".into(), 1, 8, Arc::new(Wanted::default()));
+        hub.on_event(channel(0, "/mbes/swath"));
+        let (a, mut q) = hub.join().unwrap();
+        ops(&mut q);
+        let sub = |id: u32| {
+            format!(r#"{{"op":"subscribe","subscriptions":[{{"id":{id},"channelId":0}}]}}"#)
+        };
+        hub.on_text(a, &sub(1));
+        hub.on_text(a, &sub(1));
+        hub.on_text(a, &sub(2));
+        assert_eq!(ops(&mut q), ["status", "status"], "a reused id, a second subscription");
+        hub.on_event(message(0, 1));
+        assert!(q.data.try_recv().is_ok() && q.data.try_recv().is_err(), "one copy only");
+        // A viewer that sends bad requests and never reads holds at most
+        // CONTROL_QUEUE statuses.
+        for _ in 0..10 * CONTROL_QUEUE {
+            hub.on_text(a, "not json");
+        }
+        assert_eq!(ops(&mut q).len(), CONTROL_QUEUE);
     }
 
     #[test]
