@@ -63,14 +63,8 @@ pub fn process_files(
             std::fs::read(path).with_context(|| format!("cannot read {}", path.display()))?;
         contents.push(bytes);
     }
-    let files: Vec<NavFile> = nav
-        .iter()
-        .zip(&contents)
-        .map(|(path, bytes)| NavFile {
-            stem: path.file_stem().and_then(|s| s.to_str()).unwrap_or_default(),
-            bytes,
-        })
-        .collect();
+    let files: Vec<NavFile> =
+        nav.iter().zip(&contents).map(|(path, bytes)| NavFile::at(path, bytes)).collect();
     let sonar_bytes =
         std::fs::read(sonar).with_context(|| format!("cannot read {}", sonar.display()))?;
     Ok(process_recorded(config, &sonar_bytes, &files)?)

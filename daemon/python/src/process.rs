@@ -35,14 +35,8 @@ pub fn process<'py>(
     let run = py.detach(|| {
         // Navigation files are read first and named first, as the CLI does.
         let contents = nav.iter().map(|p| read(p)).collect::<Result<Vec<_>, _>>()?;
-        let files: Vec<NavFile> = nav
-            .iter()
-            .zip(&contents)
-            .map(|(path, bytes)| NavFile {
-                stem: path.file_stem().and_then(|s| s.to_str()).unwrap_or_default(),
-                bytes,
-            })
-            .collect();
+        let files: Vec<NavFile> =
+            nav.iter().zip(&contents).map(|(path, bytes)| NavFile::at(path, bytes)).collect();
         let sonar_bytes = read(&sonar)?;
         process_recorded(&config, &sonar_bytes, &files).map_err(Failure::Processor)
     });

@@ -15,6 +15,14 @@ pub struct NavFile<'a> {
     pub bytes: &'a [u8],
 }
 
+impl<'a> NavFile<'a> {
+    /// The file at `path`, its `bytes` already read: named by its stem,
+    /// empty when the stem is not UTF-8 (no sensor offset then applies).
+    pub fn at(path: &'a std::path::Path, bytes: &'a [u8]) -> Self {
+        NavFile { stem: path.file_stem().and_then(|s| s.to_str()).unwrap_or_default(), bytes }
+    }
+}
+
 /// Runs the pipeline over a sonar recording and its navigation files.
 /// Without navigation files the records inside the 7k stream navigate.
 /// Returns the swaths in ping order and the processor's counters.
