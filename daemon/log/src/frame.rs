@@ -30,6 +30,20 @@ pub const MAX_RECORD_BYTES: u64 = MAX_CHUNK_BYTES;
 /// makes at most 128 KiB, so 32768; doubled for margin.
 const ZSTD_MAX_RATIO: u64 = 1 << 16;
 
+/// A zstd chunk that claims at most this many times its compressed size
+/// (a log's chunks claim about twice theirs) is decompressed in one call
+/// into a buffer of the claimed size; one that claims more is decompressed
+/// as a stream, its buffer growing only as output comes.
+const ZSTD_ONE_CALL_RATIO: u64 = 64;
+
+/// What a reader keeps from one chunk to the next: the buffer the last one
+/// was decompressed into (its capacity) and zstd's decompression context.
+#[derive(Default)]
+pub(crate) struct Inflater {
+    pub buffer: Vec<u8>,
+    zstd: Option<zstd::bulk::Decompressor<'static>>,
+}
+
 /// How many times LZ4 can expand its input at most: each length byte adds
 /// at most 255 output bytes, so about 255; doubled for margin.
 const LZ4_MAX_RATIO: u64 = 1 << 9;
@@ -224,11 +238,20 @@ impl ChunkRecords {
     /// before and its CRC (when the writer gave one) after. The records
     /// inside are framed as they are read: without a CRC, those before a
     /// damaged record length are yielded.
-    pub fn open(offset: u64, body: &[u8]) -> Result<Self, Damage> {
-        let Record::Chunk { header, data } = parse(op::CHUNK, body)? else {
+    /// `inflater` is what the chunk before left (see [`Inflater`]), so a
+    /// log's chunks are decompressed without a fresh buffer and context each.
+    pub fn open(offset: u64, body: &[u8], inflater: &mut Inflater) -> Result<Self, Damage> {
+        if !prefixes_fit(op::CHUNK, body) {
+            let what = "a length prefix runs past the record";
+            return Err(Damage::Malformed { opcode: op::CHUNK, what });
+        }
+        // Borrowed: the compressed bytes are not copied.
+        let record = mcap::parse_record(op::CHUNK, body)
+            .map_err(|source| Damage::BadRecord { opcode: op::CHUNK, source })?;
+        let Record::Chunk { header, data } = record else {
             return Err(Damage::Malformed { opcode: op::CHUNK, what: "not a chunk" });
         };
-        let content = decompress(&header, &data)?;
+        let content = decompress(&header, &data, inflater)?;
         if header.uncompressed_crc != 0 {
             let calculated = crc32fast::hash(&content);
             if calculated != header.uncompressed_crc {
@@ -267,13 +290,21 @@ impl ChunkRecords {
     pub fn body(&self, range: Range<usize>) -> &[u8] {
         self.content.get(range).unwrap_or_default()
     }
+
+    /// The decompressed buffer, for the next chunk to reuse.
+    pub fn into_buffer(self) -> Vec<u8> {
+        self.content
+    }
 }
 
 /// Decompresses a chunk's data into exactly the size it claims, after
 /// checking that size against [`MAX_CHUNK_BYTES`] and against what its
 /// compressed bytes can expand to. Output is allocated as it is produced,
-/// never by the claim, and stops one byte past it.
-fn decompress(h: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, Damage> {
+/// never by the claim, and stops one byte past it; except that a zstd
+/// chunk claiming at most [`ZSTD_ONE_CALL_RATIO`] times its compressed
+/// bytes is decompressed in one call into the claimed size plus one byte
+/// (the same result, without streaming's copy through its window).
+fn decompress(h: &ChunkHeader, data: &[u8], inflater: &mut Inflater) -> Result<Vec<u8>, Damage> {
     let claimed = h.uncompressed_size;
     let compressed = data.len() as u64;
     let ratio = match h.compression.as_str() {
@@ -288,8 +319,20 @@ fn decompress(h: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, Damage> {
         return Err(Damage::ChunkTooLarge { claimed, max, compressed, compression });
     }
     let derr = |source| Damage::Decompress { compression: h.compression.clone(), source };
-    let mut out = Vec::new();
+    let mut out = std::mem::take(&mut inflater.buffer);
     let limit = claimed.saturating_add(1);
+    if h.compression == "zstd"
+        && claimed <= compressed.saturating_mul(ZSTD_ONE_CALL_RATIO)
+        && let Some(n) = zstd_one_call(data, limit, &mut out, &mut inflater.zstd)
+    {
+        out.truncate(n);
+        if n as u64 != claimed {
+            return Err(Damage::ChunkSize { claimed, got: n as u64 });
+        }
+        return Ok(out);
+    }
+    // Streamed (or the one call failed: the stream says why, as always).
+    out.clear();
     match h.compression.as_str() {
         "zstd" => {
             let dec = zstd::stream::read::Decoder::with_buffer(data).map_err(derr)?;
@@ -305,4 +348,24 @@ fn decompress(h: &ChunkHeader, data: &[u8]) -> Result<Vec<u8>, Damage> {
         return Err(Damage::ChunkSize { claimed, got: out.len() as u64 });
     }
     Ok(out)
+}
+
+/// Decompresses `data` into the first `limit` bytes of `out` (resized to
+/// that: only bytes past its old length are zeroed), in one call with the
+/// reused context; the bytes written, or none when it fails (damaged, or
+/// more than `limit`).
+fn zstd_one_call(
+    data: &[u8],
+    limit: u64,
+    out: &mut Vec<u8>,
+    ctx: &mut Option<zstd::bulk::Decompressor<'static>>,
+) -> Option<usize> {
+    let limit = usize::try_from(limit).ok()?;
+    if ctx.is_none() {
+        *ctx = zstd::bulk::Decompressor::new().ok();
+    }
+    let dec = ctx.as_mut()?;
+    out.resize(limit, 0);
+    let room = out.get_mut(..limit)?;
+    dec.decompress_to_buffer(data, room).ok()
 }

@@ -66,7 +66,8 @@ mod writer;
 
 pub use encode::{
     Base64Error, DecodeError, Fix, JsonSchema, LogLevel, LogLine, POINT_STRIDE, PoseRecord,
-    RawError, decode_fix, decode_log, decode_pose, decode_raw, decode_swath,
+    RawError, SwathCount, decode_fix, decode_log, decode_pose, decode_raw, decode_swath,
+    swath_count,
 };
 pub use frame::{MAX_CHUNK_BYTES, MAX_RECORD_BYTES};
 pub use frames::{

@@ -3,7 +3,7 @@
 
 use super::encode::{self, DecodeError, Fix, LogLine, PoseRecord};
 pub use super::frame::Damage;
-use super::frame::{ChunkRecords, Frame, Framer, Stop, parse};
+use super::frame::{ChunkRecords, Frame, Framer, Inflater, Stop, parse};
 use super::registration::FUSED_TOPIC;
 use super::writer::RAW_PREFIX;
 use mcap::records::{Record, op};
@@ -80,6 +80,24 @@ impl LogMessage {
         &self.channel.topic
     }
 
+    /// For a swath (a message [`Self::decode`] gives as
+    /// [`Decoded::Swath`]), its header and point count without its points
+    /// decoded ([`encode::swath_count`]); `None` for any other message.
+    pub fn swath_count(&self) -> Option<Result<encode::SwathCount, LogReadError>> {
+        let c = &self.channel;
+        let swath = c.schema_name == "foxglove.PointCloud"
+            && c.message_encoding == "json"
+            && c.topic != FUSED_TOPIC;
+        swath.then(|| {
+            encode::swath_count(&self.data).map_err(|reason| LogReadError::Decode {
+                topic: self.channel.topic.clone(),
+                sequence: self.sequence,
+                log_time: self.log_time,
+                reason,
+            })
+        })
+    }
+
     /// Decodes by schema name, so files from other writers with the same
     /// schemas decode too.
     pub fn decode(&self) -> Result<Decoded, LogReadError> {
@@ -143,6 +161,8 @@ pub struct LogReader<R: Read = BufReader<File>> {
     frames: Framer<R>,
     file: String,
     chunk: Option<ChunkRecords>,
+    /// What the last chunk leaves the next.
+    inflater: Inflater,
     schemas: BTreeMap<u16, (String, String, Arc<[u8]>)>,
     channels: BTreeMap<u16, Arc<ChannelInfo>>,
     topics: Option<BTreeSet<String>>,
@@ -173,6 +193,7 @@ impl<R: Read> LogReader<R> {
             frames: Framer::new(src, (len != u64::MAX).then_some(len)),
             file: name.to_string(),
             chunk: None,
+            inflater: Inflater::default(),
             schemas: BTreeMap::new(),
             channels: BTreeMap::new(),
             topics: None,
@@ -223,10 +244,21 @@ impl<R: Read> LogReader<R> {
             if let Some(chunk) = &mut self.chunk {
                 let offset = chunk.offset;
                 match chunk.next_record() {
-                    None => self.chunk = None,
+                    None => {
+                        if let Some(done) = self.chunk.take() {
+                            self.inflater.buffer = done.into_buffer();
+                        }
+                    }
                     Some(Err(reason)) => return Err(Stop::Damage { offset, reason }),
                     Some(Ok((opcode, range))) => {
-                        return parse(opcode, chunk.body(range))
+                        let body = chunk.body(range);
+                        // A message on a topic not asked for is passed over
+                        // before it is parsed and copied: most of a log is
+                        // topics a command does not read.
+                        if opcode == op::MESSAGE && unwanted(&self.channels, &self.topics, body) {
+                            continue;
+                        }
+                        return parse(opcode, body)
                             .map(Some)
                             .map_err(|reason| Stop::Damage { offset, reason });
                     }
@@ -239,7 +271,10 @@ impl<R: Read> LogReader<R> {
             };
             let damage = |reason| Stop::Damage { offset, reason };
             match opcode {
-                op::CHUNK => self.chunk = Some(ChunkRecords::open(offset, &body).map_err(damage)?),
+                op::CHUNK => {
+                    let chunk = ChunkRecords::open(offset, &body, &mut self.inflater);
+                    self.chunk = Some(chunk.map_err(damage)?);
+                }
                 op::FOOTER => {
                     self.finished = true;
                     self.frames.magic()?;
@@ -321,6 +356,20 @@ impl<R: Read> LogReader<R> {
             }
         }
     }
+}
+
+/// True for a message body whose channel is known and on a topic not
+/// asked for (a message of an unknown channel is an error, reported by
+/// the parse that follows).
+fn unwanted(
+    channels: &BTreeMap<u16, Arc<ChannelInfo>>,
+    topics: &Option<BTreeSet<String>>,
+    body: &[u8],
+) -> bool {
+    let (Some(topics), Some(&[a, b])) = (topics, body.first_chunk::<2>()) else {
+        return false;
+    };
+    channels.get(&u16::from_le_bytes([a, b])).is_some_and(|c| !topics.contains(&c.topic))
 }
 
 impl<R: Read> Iterator for LogReader<R> {

@@ -46,7 +46,7 @@ pub(crate) use schema::{
     FRAME_TRANSFORMS, LOCATION_FIX, LOG, OBJECT_SCHEMA, POINT_CLOUD, POSE_IN_FRAME, POSES_IN_FRAME,
 };
 pub use swath::POINT_STRIDE;
-pub use swath::decode_swath;
 pub(crate) use swath::{FLOAT32, UINT8, UINT16, UINT32};
 pub(crate) use swath::{PackedField, SwathEncoder};
+pub use swath::{SwathCount, decode_swath, swath_count};
 pub(crate) use topics::{REGISTRATION_UPDATE, known as known_schema};

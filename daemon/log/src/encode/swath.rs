@@ -136,21 +136,64 @@ impl SwathEncoder {
     }
 }
 
-/// Reads a swath message (`foxglove.PointCloud` JSON as seafuse writes it)
-/// back into the exact [`Swath`] that was written.
-pub fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
+/// What a swath message says of itself without its points decoded: enough
+/// to count a log's soundings and check its zone.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct SwathCount {
+    pub ping: u32,
+    pub time_utc_ns: i64,
+    pub utm_zone: i8,
+    pub soundings: usize,
+}
+
+/// A swath message's header and point count, its point data not decoded:
+/// the count follows from the data's length. The layout and that length
+/// are checked as [`decode_swath`] checks them; the characters are not.
+pub fn swath_count(data: &[u8]) -> Result<SwathCount, DecodeError> {
     let msg: PointCloudIn<'_> = serde_json::from_slice(data)?;
+    check_layout(&msg)?;
+    let text = msg.data.as_bytes();
+    if !text.len().is_multiple_of(4) {
+        return Err(DecodeError::PointData(super::base64::Base64Error::Length(text.len())));
+    }
+    let len = point_bytes(text);
+    if !len.is_multiple_of(POINT_STRIDE) {
+        return Err(DecodeError::PointDataLength { bytes: len, stride: POINT_STRIDE });
+    }
+    let h = &msg.seafuse_swath;
+    Ok(SwathCount {
+        ping: h.ping,
+        time_utc_ns: h.time_utc_ns,
+        utm_zone: h.utm_zone,
+        soundings: len / POINT_STRIDE,
+    })
+}
+
+fn check_layout(msg: &PointCloudIn<'_>) -> Result<(), DecodeError> {
     if msg.point_stride as usize != POINT_STRIDE {
         return Err(DecodeError::PointStride { stride: msg.point_stride, expected: POINT_STRIDE });
     }
     if msg.fields[..] != POINT_FIELDS[..] {
         return Err(DecodeError::PointFields);
     }
+    Ok(())
+}
+
+/// The bytes that base64 text of a length divisible by 4 decodes to.
+fn point_bytes(text: &[u8]) -> usize {
+    let pad = text.iter().rev().take_while(|&&c| c == b'=').count().min(2);
+    (text.len() / 4 * 3).saturating_sub(pad)
+}
+
+/// Reads a swath message (`foxglove.PointCloud` JSON as seafuse writes it)
+/// back into the exact [`Swath`] that was written.
+pub fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
+    let msg: PointCloudIn<'_> = serde_json::from_slice(data)?;
+    check_layout(&msg)?;
     // The point count follows from the data's length, which is checked
     // whole before anything is decoded into a buffer of that size.
     let text = msg.data.as_bytes();
-    let pad = text.iter().rev().take_while(|&&c| c == b'=').count().min(2);
-    let len = (text.len() / 4 * 3).saturating_sub(pad);
+    let len = point_bytes(text);
     if text.len().is_multiple_of(4) && !len.is_multiple_of(POINT_STRIDE) {
         return Err(DecodeError::PointDataLength { bytes: len, stride: POINT_STRIDE });
     }
@@ -160,11 +203,13 @@ pub fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
         return Err(DecodeError::PointDataLength { bytes: bytes.len(), stride: POINT_STRIDE });
     }
     let h = &msg.seafuse_swath;
-    let soundings = bytes
-        .chunks_exact(POINT_STRIDE)
-        .map(|b| decode_sounding(h.ping, b))
-        .collect::<Option<Vec<_>>>()
-        .ok_or(DecodeError::TruncatedSounding)?;
+    // Whole points only (checked above), each a fixed-size array, so the
+    // fields are read without a bounds check each.
+    let (points, rest) = bytes.as_chunks::<POINT_STRIDE>();
+    if !rest.is_empty() {
+        return Err(DecodeError::TruncatedSounding);
+    }
+    let soundings = points.iter().map(|b| decode_sounding(h.ping, b)).collect();
     Ok(Swath {
         ping: h.ping,
         time_utc_ns: h.time_utc_ns,
@@ -174,24 +219,30 @@ pub fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
     })
 }
 
-fn decode_sounding(ping: u32, b: &[u8]) -> Option<Sounding> {
-    let f64_at = |o: usize| Some(f64::from_le_bytes(b.get(o..o + 8)?.try_into().ok()?));
-    let f32_at = |o: usize| Some(f32::from_le_bytes(b.get(o..o + 4)?.try_into().ok()?));
-    let u32_at = |o: usize| Some(u32::from_le_bytes(b.get(o..o + 4)?.try_into().ok()?));
-    let u16_at = |o: usize| Some(u16::from_le_bytes(b.get(o..o + 2)?.try_into().ok()?));
-    Some(Sounding {
+fn decode_sounding(ping: u32, b: &[u8; POINT_STRIDE]) -> Sounding {
+    let f64_at = |o| f64::from_le_bytes(field(b, o));
+    let f32_at = |o| f32::from_le_bytes(field(b, o));
+    let u16_at = |o| u16::from_le_bytes(field(b, o));
+    Sounding {
         ping,
-        beam: u16_at(64)?,
-        easting: f64_at(12)?,
-        northing: f64_at(20)?,
-        depth: f64_at(28)?,
-        angle: f32_at(36)?,
-        range: f32_at(40)?,
-        across: f32_at(44)?,
-        along: f32_at(48)?,
-        below_sonar: f32_at(52)?,
-        uncertainty: f32_at(56)?,
-        quality: u32_at(60)?,
-        flags: Flags(u16_at(66)?),
-    })
+        beam: u16_at(64),
+        easting: f64_at(12),
+        northing: f64_at(20),
+        depth: f64_at(28),
+        angle: f32_at(36),
+        range: f32_at(40),
+        across: f32_at(44),
+        along: f32_at(48),
+        below_sonar: f32_at(52),
+        uncertainty: f32_at(56),
+        quality: u32::from_le_bytes(field(b, 60)),
+        flags: Flags(u16_at(66)),
+    }
+}
+
+/// The `N` bytes at `offset` of a point. Every offset used is a constant
+/// inside the point, so once inlined the check folds away.
+#[inline(always)]
+fn field<const N: usize>(b: &[u8; POINT_STRIDE], offset: usize) -> [u8; N] {
+    b.get(offset..offset + N).and_then(|s| s.try_into().ok()).unwrap_or([0; N])
 }
