@@ -22,23 +22,104 @@ fn kind_name(kind: ScalarKind) -> &'static str {
 /// One value in its kind, little-endian; integers round and saturate (NaN → 0).
 pub(super) fn put_scalar(out: &mut Vec<u8>, v: f64, kind: ScalarKind) {
     match kind {
-        ScalarKind::U8 => out.push(v.round().clamp(0.0, 255.0) as u8),
-        ScalarKind::I8 => out.push(v.round().clamp(-128.0, 127.0) as i8 as u8),
-        ScalarKind::U16 => {
-            out.extend_from_slice(&(v.round().clamp(0.0, 65535.0) as u16).to_le_bytes())
-        }
-        ScalarKind::I16 => {
-            out.extend_from_slice(&(v.round().clamp(-32768.0, 32767.0) as i16).to_le_bytes())
-        }
-        ScalarKind::U32 => {
-            out.extend_from_slice(&(v.round().clamp(0.0, u32::MAX as f64) as u32).to_le_bytes())
-        }
-        ScalarKind::I32 => out.extend_from_slice(
-            &(v.round().clamp(i32::MIN as f64, i32::MAX as f64) as i32).to_le_bytes(),
-        ),
+        ScalarKind::U8 => out.push(to_u8(v)),
+        ScalarKind::I8 => out.push(to_i8(v) as u8),
+        ScalarKind::U16 => out.extend_from_slice(&to_u16(v).to_le_bytes()),
+        ScalarKind::I16 => out.extend_from_slice(&to_i16(v).to_le_bytes()),
+        ScalarKind::U32 => out.extend_from_slice(&to_u32(v).to_le_bytes()),
+        ScalarKind::I32 => out.extend_from_slice(&to_i32(v).to_le_bytes()),
         ScalarKind::F32 => out.extend_from_slice(&(v as f32).to_le_bytes()),
         ScalarKind::F64 => out.extend_from_slice(&v.to_le_bytes()),
     }
+}
+
+/// The batch's binary records into `out` (cleared first), one column at a
+/// time: a value's kind is matched once per column rather than once per
+/// value, and each column is a plain strided store.
+pub(super) fn encode_records(cloud: &PointCloud, out: &mut Vec<u8>) {
+    let n = cloud.len();
+    let record = 24
+        + if cloud.normals.is_some() { 12 } else { 0 }
+        + if cloud.colours.is_some() { 3 } else { 0 }
+        + cloud.attributes.iter().map(|a| a.kind.size()).sum::<usize>();
+    out.clear();
+    // Zeros stand for a short vector's missing values (a checked batch has none).
+    out.resize(record * n, 0);
+    let mut at = 0;
+    let positions = cloud.positions.iter().map(|p| {
+        let mut b = [0u8; 24];
+        for (d, v) in b.chunks_exact_mut(8).zip(p) {
+            d.copy_from_slice(&v.to_le_bytes());
+        }
+        b
+    });
+    fill(out, record, &mut at, positions);
+    if let Some(normals) = &cloud.normals {
+        let normals = normals.iter().map(|p| {
+            let mut b = [0u8; 12];
+            for (d, v) in b.chunks_exact_mut(4).zip(p) {
+                d.copy_from_slice(&v.to_le_bytes());
+            }
+            b
+        });
+        fill(out, record, &mut at, normals);
+    }
+    if let Some(colours) = &cloud.colours {
+        fill(out, record, &mut at, colours.iter().copied());
+    }
+    for a in &cloud.attributes {
+        let v = a.values.iter();
+        match a.kind {
+            ScalarKind::U8 => fill(out, record, &mut at, v.map(|v| [to_u8(*v)])),
+            ScalarKind::I8 => fill(out, record, &mut at, v.map(|v| [to_i8(*v) as u8])),
+            ScalarKind::U16 => fill(out, record, &mut at, v.map(|v| to_u16(*v).to_le_bytes())),
+            ScalarKind::I16 => fill(out, record, &mut at, v.map(|v| to_i16(*v).to_le_bytes())),
+            ScalarKind::U32 => fill(out, record, &mut at, v.map(|v| to_u32(*v).to_le_bytes())),
+            ScalarKind::I32 => fill(out, record, &mut at, v.map(|v| to_i32(*v).to_le_bytes())),
+            ScalarKind::F32 => fill(out, record, &mut at, v.map(|v| (*v as f32).to_le_bytes())),
+            ScalarKind::F64 => fill(out, record, &mut at, v.map(|v| v.to_le_bytes())),
+        }
+    }
+}
+
+/// Stores one `W`-byte field at offset `at` of every `record`-byte record.
+#[inline]
+fn fill<const W: usize>(
+    out: &mut [u8],
+    record: usize,
+    at: &mut usize,
+    values: impl Iterator<Item = [u8; W]>,
+) {
+    let start = *at;
+    *at += W;
+    if record == 0 {
+        return;
+    }
+    for (r, v) in out.chunks_exact_mut(record).zip(values) {
+        if let Some(f) = r.get_mut(start..start + W) {
+            f.copy_from_slice(&v);
+        }
+    }
+}
+
+// Integers round and saturate (NaN → 0).
+fn to_u8(v: f64) -> u8 {
+    v.round().clamp(0.0, 255.0) as u8
+}
+fn to_i8(v: f64) -> i8 {
+    v.round().clamp(-128.0, 127.0) as i8
+}
+fn to_u16(v: f64) -> u16 {
+    v.round().clamp(0.0, 65535.0) as u16
+}
+fn to_i16(v: f64) -> i16 {
+    v.round().clamp(-32768.0, 32767.0) as i16
+}
+fn to_u32(v: f64) -> u32 {
+    v.round().clamp(0.0, u32::MAX as f64) as u32
+}
+fn to_i32(v: f64) -> i32 {
+    v.round().clamp(i32::MIN as f64, i32::MAX as f64) as i32
 }
 
 /// Writes binary little-endian PLY: `double` x/y/z (UTM-safe), `float`
@@ -80,30 +161,8 @@ impl PlyStream {
     }
 
     pub(super) fn write(&mut self, cloud: &PointCloud) -> Result<(), CloudError> {
-        let out = &mut self.out;
-        out.clear();
-        let record = 24
-            + if cloud.normals.is_some() { 12 } else { 0 }
-            + if cloud.colours.is_some() { 3 } else { 0 }
-            + cloud.attributes.iter().map(|a| a.kind.size()).sum::<usize>();
-        out.reserve(record * cloud.len());
-        for (i, p) in cloud.positions.iter().enumerate() {
-            for v in p {
-                out.extend_from_slice(&v.to_le_bytes());
-            }
-            if let Some(n) = cloud.normals.as_ref().and_then(|n| n.get(i)) {
-                for v in n {
-                    out.extend_from_slice(&v.to_le_bytes());
-                }
-            }
-            if let Some(c) = cloud.colours.as_ref().and_then(|c| c.get(i)) {
-                out.extend_from_slice(c);
-            }
-            for a in &cloud.attributes {
-                put_scalar(out, a.values.get(i).copied().unwrap_or(0.0), a.kind);
-            }
-        }
-        self.file.write_all(out).map_err(|e| CloudError::io(&self.path, e))
+        encode_records(cloud, &mut self.out);
+        self.file.write_all(&self.out).map_err(|e| CloudError::io(&self.path, e))
     }
 
     pub(super) fn finish(mut self) -> Result<(), CloudError> {
