@@ -16,6 +16,11 @@
 //! existing log instead (the demo's: `out/demo/log`,
 //! `out/demo/photogrammetry.ply`, `out/demo/model_to_utm.txt`), for the
 //! figures side by side. `--keep DIR` generates into DIR and keeps it.
+//! `seafuse process` runs on the same mission's recorded files
+//! (`sonar.s7k`, `ins.nmea`, written beside the log as `files/`; with
+//! `--log`, give them as `--sonar S7K --nav NMEA`), `seafuse recover` on
+//! each file of the log. `--files-only DIR` writes only those recorded
+//! files of the mission into DIR (for a dive generated before they were).
 //! Not a test: it asserts nothing, it prints figures.
 
 use seafuse_log::{Decoded, LogReader, SWATH_TOPIC};
@@ -31,9 +36,12 @@ struct Dive {
     log: PathBuf,
     model: PathBuf,
     model_to_utm: PathBuf,
+    /// The recorded sonar and navigation files, for `process`.
+    files: Option<(PathBuf, PathBuf)>,
 }
 
-fn generate(dir: &Path, minutes: f64, ping_hz: f64, onboard: Option<f64>) -> Dive {
+/// The mission flown: repeated crosshatch passes for `minutes` of data.
+fn mission(minutes: f64, ping_hz: f64) -> (Simulation, u32) {
     let mission = |lines: u32| {
         let text = NOMINAL
             .replace("ping_period_s = 0.05", &format!("ping_period_s = {}", 1.0 / ping_hz))
@@ -48,6 +56,11 @@ fn generate(dir: &Path, minutes: f64, ping_hz: f64, onboard: Option<f64>) -> Div
         lines += ((minutes * 60.0 - sim.duration()) / 30.0 / 2.0).ceil().max(1.0) as u32;
         sim = mission(lines);
     }
+    (sim, lines)
+}
+
+fn generate(dir: &Path, minutes: f64, ping_hz: f64, onboard: Option<f64>) -> Dive {
+    let (sim, lines) = mission(minutes, ping_hz);
     let t = Instant::now();
     let raw_dir = dir.join("raw");
     std::fs::create_dir_all(&raw_dir).unwrap();
@@ -84,7 +97,8 @@ fn generate(dir: &Path, minutes: f64, ping_hz: f64, onboard: Option<f64>) -> Div
         rows.iter().map(|r| format!("{} {} {} {}\n", r[0], r[1], r[2], r[3])).collect();
     let model_to_utm = dir.join("model_to_utm.txt");
     std::fs::write(&model_to_utm, text).unwrap();
-    Dive { log: dir.join("log"), model, model_to_utm }
+    let files = seafuse_sim::files::write_recorded(&sim, &dir.join("files")).unwrap();
+    Dive { log: dir.join("log"), model, model_to_utm, files: Some((files.s7k, files.nmea)) }
 }
 
 /// Soundings on `/mbes/swath` over every file of a log directory.
@@ -153,12 +167,19 @@ fn main() {
     let ping_hz: f64 = arg("--ping-hz").and_then(|v| v.parse().ok()).unwrap_or(20.0);
     let rate_hz: f64 = arg("--rate-hz").and_then(|v| v.parse().ok()).unwrap_or(0.5);
     let onboard = args.iter().any(|a| a == "--onboard").then_some(rate_hz);
+    if let Some(dir) = arg("--files-only") {
+        let (sim, _) = mission(minutes, ping_hz);
+        let f = seafuse_sim::files::write_recorded(&sim, Path::new(dir)).unwrap();
+        println!("long_mission: {} and {}", f.s7k.display(), f.nmea.display());
+        return;
+    }
     let scratch = tempfile::tempdir().unwrap();
     let dive = match arg("--log") {
         Some(log) => Dive {
             log: PathBuf::from(log),
             model: PathBuf::from(arg("--model").expect("--model with --log")),
             model_to_utm: PathBuf::from(arg("--model-to-utm").expect("--model-to-utm with --log")),
+            files: arg("--sonar").map(PathBuf::from).zip(arg("--nav").map(PathBuf::from)),
         },
         None => {
             let dir = arg("--keep").map_or_else(|| scratch.path().to_path_buf(), PathBuf::from);
@@ -199,6 +220,17 @@ fn main() {
         ["report", &log, "--out", &o("report")].map(String::from).to_vec();
     report.extend(model);
     runs.push(("report", report));
+    if let Some((sonar, nav)) = &dive.files {
+        let process = ["process", "--sonar", &s(sonar), "--nav", &s(nav), "--out", &o("p.laz")];
+        runs.push(("process → LAZ", process.map(String::from).to_vec()));
+    }
+    for (i, f) in seafuse_log::log_files_in(&dive.log).unwrap().iter().enumerate() {
+        let to = o(&format!("recovered-{i}.mcap"));
+        runs.push((
+            "recover (per file)",
+            ["recover", &s(f), "--out", &to].map(String::from).to_vec(),
+        ));
+    }
     println!("long_mission: {log}: {n} soundings");
     println!("| command | wall s | CPU s | soundings/s (wall) | per CPU second | peak RSS MB |");
     println!("|---|---:|---:|---:|---:|---:|");

@@ -182,7 +182,8 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
     let mut scan = Scan::new(sample);
     // LAS/LAZ offsets need the bounds of the corrected soundings, so the
     // corrections come first; PLY and XYZ headers need only the count,
-    // learnt in the same pass as the corrections.
+    // learnt in the same pass as the corrections (from the swaths' lengths
+    // unless some are left out or a sample is drawn).
     let las = args
         .out
         .iter()
@@ -193,6 +194,11 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
             scan.add(b, Some(&c.track), args);
             Ok(())
         })?;
+        (c, zone)
+    } else if !args.accepted_only && scan.accepted.is_none() {
+        // Only the count: the points need not be decoded for it.
+        let (c, zone, n) = pass::read_corrections_and_counts(&logs)?;
+        scan.soundings = n;
         (c, zone)
     } else {
         pass::read_corrections_and_batches(&logs, |b| {

@@ -62,6 +62,26 @@ pub fn read_corrections_and_batches(
     read(logs, true, Some(&mut f))
 }
 
+/// [`read_corrections`] and the number of soundings, with the swaths'
+/// points not decoded: for files whose headers need only the count.
+pub fn read_corrections_and_counts(
+    logs: &[PathBuf],
+) -> anyhow::Result<(Corrections, Option<i8>, u64)> {
+    let mut n = 0;
+    let (c, zone) = produce(logs, true, Swaths::Count(&mut n))?;
+    Ok((c, zone, n))
+}
+
+/// What a pass does with the swaths.
+enum Swaths<'a> {
+    /// Reads past them.
+    Skip,
+    /// Decodes them and sends them on in batches.
+    Send(std::sync::mpsc::SyncSender<Vec<Swath>>),
+    /// Counts their soundings, the points not decoded.
+    Count(&'a mut u64),
+}
+
 type BatchFn<'a> = &'a mut dyn FnMut(&[Swath]) -> anyhow::Result<()>;
 
 /// One pass: the files are read and their swaths decoded on a thread of
@@ -75,7 +95,8 @@ fn read(
     std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Swath>>(2);
         let swaths = f.is_some();
-        let reader = scope.spawn(move || produce(logs, corrections, swaths.then_some(tx)));
+        let out = if swaths { Swaths::Send(tx) } else { Swaths::Skip };
+        let reader = scope.spawn(move || produce(logs, corrections, out));
         if let Some(f) = f {
             for batch in rx.iter() {
                 // On an error the receiver goes, and the reader stops at its next send.
@@ -90,7 +111,7 @@ fn read(
 fn produce(
     logs: &[PathBuf],
     corrections: bool,
-    tx: Option<std::sync::mpsc::SyncSender<Vec<Swath>>>,
+    mut out: Swaths<'_>,
 ) -> anyhow::Result<(Corrections, Option<i8>)> {
     let (mut updates, mut last_modem, mut zone) = (Vec::new(), None, None);
     let mut batch: Vec<Swath> = Vec::new();
@@ -100,29 +121,39 @@ fn produce(
     if corrections {
         topics.extend([CORRECTION_TOPIC, MODEM_TOPIC]);
     }
-    if tx.is_some() {
+    if !matches!(out, Swaths::Skip) {
         topics.push(SWATH_TOPIC);
     }
+    let one_zone = |zone: &mut Option<i8>, utm_zone: i8, ping: u32| {
+        let z = *zone.get_or_insert(utm_zone);
+        anyhow::ensure!(
+            utm_zone == z,
+            "{}: swaths in UTM zones {z} and {utm_zone} (ping {ping}); export one zone at a time",
+            first.display(),
+        );
+        Ok(())
+    };
     for log in logs {
         let reader = LogReader::open(log)
             .with_context(|| format!("cannot open {}", log.display()))?
             .with_topics(topics.iter().copied());
         for m in reader {
             let m = m.with_context(|| format!("reading {}", log.display()))?;
+            if let Swaths::Count(n) = &mut out
+                && let Some(c) = m.swath_count()
+            {
+                let c = c?;
+                one_zone(&mut zone, c.utm_zone, c.ping)?;
+                **n += c.soundings as u64;
+                continue;
+            }
             match m.decode()? {
                 Decoded::Swath(s) => {
-                    let z = *zone.get_or_insert(s.utm_zone);
-                    anyhow::ensure!(
-                        s.utm_zone == z,
-                        "{}: swaths in UTM zones {z} and {} (ping {}); export one zone at a time",
-                        first.display(),
-                        s.utm_zone,
-                        s.ping
-                    );
+                    one_zone(&mut zone, s.utm_zone, s.ping)?;
                     soundings += s.soundings.len();
                     batch.push(s);
                     if soundings >= BATCH_SOUNDINGS {
-                        let Some(tx) = &tx else { continue };
+                        let Swaths::Send(tx) = &out else { continue };
                         if tx.send(std::mem::take(&mut batch)).is_err() {
                             // The consumer stopped (its error is the one to report).
                             return Ok((Corrections::default(), zone));
@@ -147,7 +178,7 @@ fn produce(
             }
         }
     }
-    if let Some(tx) = &tx
+    if let Swaths::Send(tx) = &out
         && !batch.is_empty()
     {
         // A send fails only when the consumer stopped on its own error.

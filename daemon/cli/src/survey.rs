@@ -307,7 +307,6 @@ pub fn fuse_swaths(
         .map(|w| w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()).count())
         .sum();
     let mut positions = Vec::with_capacity(n);
-    let mut colours = Vec::with_capacity(n);
     let names = [
         ("ping", ScalarKind::U32),
         ("beam", ScalarKind::U16),
@@ -320,7 +319,7 @@ pub fn fuse_swaths(
         ("model_sigma", ScalarKind::F32),
         ("source", ScalarKind::U8),
     ];
-    let mut cols: Vec<Vec<f64>> = names.iter().map(|_| Vec::with_capacity(n)).collect();
+    let mut cols: [Vec<f64>; 10] = std::array::from_fn(|_| Vec::with_capacity(n));
     // Positions first, then fusion over all of them at once (on every core).
     let mut in_model: Vec<[f64; 3]> = Vec::with_capacity(if model.is_some() { n } else { 0 });
     for w in swaths {
@@ -328,6 +327,9 @@ pub fn fuse_swaths(
             SoundingsKind::Corrected => track.smoothed_at(w.time_utc_ns),
             SoundingsKind::Raw => None,
         };
+        let time = w.time_utc_ns as f64 * 1e-9;
+        let corrected = f64::from(u8::from(correction.is_some()));
+        let [ping, beam, flags, uncertainty, times, corrections, ..] = &mut cols;
         for s in w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()) {
             let raw = [s.easting, s.northing, -s.depth];
             let utm = correction.map_or(raw, |t| transform_point(&t, raw));
@@ -335,35 +337,34 @@ pub fn fuse_swaths(
                 in_model.push(transform_point(&m.from_utm, utm));
             }
             positions.push(utm);
-            let values = [
-                f64::from(s.ping),
-                f64::from(s.beam),
-                f64::from(s.flags.0),
-                f64::from(s.uncertainty),
-                w.time_utc_ns as f64 * 1e-9,
-                f64::from(u8::from(correction.is_some())),
-            ];
-            for (c, v) in cols.iter_mut().zip(values) {
-                c.push(v);
+            ping.push(f64::from(s.ping));
+            beam.push(f64::from(s.beam));
+            flags.push(f64::from(s.flags.0));
+            uncertainty.push(f64::from(s.uncertainty));
+            times.push(time);
+            corrections.push(corrected);
+        }
+    }
+    let [.., distance, index, sigma, source] = &mut cols;
+    let colours = match model {
+        Some((_, f)) => {
+            let fused = f.fuse_all(&in_model);
+            for f in &fused {
+                distance.push(f.map_or(f64::NAN, |f| f64::from(f.distance)));
+                index.push(f.map_or(-1.0, |f| f64::from(f.index)));
+                sigma.push(f.map_or(f64::NAN, |f| f64::from(f.model_sigma)));
             }
+            fused.iter().map(|f| f.and_then(|f| f.colour).unwrap_or([0, 0, 0])).collect()
         }
-    }
-    let fused = match model {
-        Some((_, f)) => f.fuse_all(&in_model),
-        None => vec![None; positions.len()],
+        None => {
+            // No model: every sounding unmatched.
+            distance.resize(positions.len(), f64::NAN);
+            index.resize(positions.len(), -1.0);
+            sigma.resize(positions.len(), f64::NAN);
+            vec![[0, 0, 0]; positions.len()]
+        }
     };
-    for f in &fused {
-        colours.push(f.and_then(|f| f.colour).unwrap_or([0, 0, 0]));
-        let values = [
-            f.map_or(f64::NAN, |f| f64::from(f.distance)),
-            f.map_or(-1.0, |f| f64::from(f.index)),
-            f.map_or(f64::NAN, |f| f64::from(f.model_sigma)),
-            SOURCE_MULTIBEAM,
-        ];
-        for (c, v) in cols.iter_mut().skip(6).zip(values) {
-            c.push(v);
-        }
-    }
+    source.resize(positions.len(), SOURCE_MULTIBEAM);
     let mut cloud = PointCloud::from_positions(positions);
     cloud.colours = Some(colours);
     for ((name, kind), values) in names.iter().zip(cols) {

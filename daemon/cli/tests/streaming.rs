@@ -104,6 +104,35 @@ fn streamed_export_equals_the_survey_written_whole() {
 }
 
 #[test]
+fn streamed_multibeam_ply_and_xyz_equal_the_survey_written_whole() {
+    // No LAS and no model: the header's count comes from the swaths'
+    // lengths, without their points decoded, and the points once.
+    let d = demo();
+    let dir = tempfile::tempdir().unwrap();
+    let new = |ext: &str| dir.path().join(format!("streamed.{ext}"));
+    let old = |ext: &str| dir.path().join(format!("whole.{ext}"));
+    let mut args: Vec<String> =
+        ["export", s(&d.log), "--source", "multibeam", "--json"].map(String::from).to_vec();
+    for e in ["ply", "xyz"] {
+        args.extend(["--out".into(), s(&new(e)).into()]);
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_seafuse")).args(&args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let summary: Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert!(summary["corrected"].as_u64().unwrap() > 0, "{summary}");
+    let survey = survey::read_survey(std::slice::from_ref(&d.log)).unwrap();
+    let whole = survey::fused_soundings(&survey, None, SoundingsKind::Corrected, false);
+    drop(survey);
+    assert_eq!(summary["points"].as_u64(), Some(whole.len() as u64));
+    let epsg = summary["epsg"].as_u64().map(|e| e as u32);
+    for e in ["ply", "xyz"] {
+        write_cloud(&old(e), &whole, epsg).unwrap();
+        let (a, b) = (std::fs::read(new(e)).unwrap(), std::fs::read(old(e)).unwrap());
+        assert!(a == b, "{e}: the streamed file differs ({} and {} bytes)", a.len(), b.len());
+    }
+}
+
+#[test]
 fn export_of_a_long_dive_runs_in_bounded_address_space() {
     let d = demo();
     let dir = tempfile::tempdir().unwrap();
