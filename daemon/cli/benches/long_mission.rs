@@ -21,6 +21,8 @@
 //! `--log`, give them as `--sonar S7K --nav NMEA`), `seafuse recover` on
 //! each file of the log. `--files-only DIR` writes only those recorded
 //! files of the mission into DIR (for a dive generated before they were).
+//! Run the built bench binary under `taskset -c 0` for one-core figures
+//! (the CPU column is the work whatever the cores).
 //! Not a test: it asserts nothing, it prints figures.
 
 use seafuse_log::{Decoded, LogReader, SWATH_TOPIC};
@@ -103,10 +105,14 @@ fn generate(dir: &Path, minutes: f64, ping_hz: f64, onboard: Option<f64>) -> Div
 
 /// Soundings on `/mbes/swath` over every file of a log directory.
 fn soundings(log_dir: &Path) -> u64 {
-    seafuse_log::log_files_in(log_dir)
+    seafuse_log::log_files_in(log_dir).unwrap().iter().map(|f| file_soundings(f)).sum()
+}
+
+/// Soundings on `/mbes/swath` in one log file.
+fn file_soundings(file: &Path) -> u64 {
+    LogReader::open(file)
         .unwrap()
-        .iter()
-        .flat_map(|f| LogReader::open(f).unwrap().with_topics([SWATH_TOPIC]))
+        .with_topics([SWATH_TOPIC])
         .map(|m| match m.unwrap().decode().unwrap() {
             Decoded::Swath(s) => s.soundings.len() as u64,
             _ => 0,
@@ -126,11 +132,11 @@ fn hwm_kib(pid: u32) -> Option<u64> {
 
 /// Runs the command to its end: (wall seconds, CPU seconds (user + system),
 /// peak RSS in KiB, sampled every 10 ms).
-fn measure(args: &[String]) -> (f64, f64, u64) {
+fn measure(args: &[String], stdout: &Path) -> (f64, f64, u64) {
     let t = Instant::now();
     let mut child = Command::new(env!("CARGO_BIN_EXE_seafuse"))
         .args(args)
-        .stdout(std::process::Stdio::null())
+        .stdout(std::fs::File::create(stdout).unwrap())
         .spawn()
         .unwrap();
     let pid = child.id();
@@ -220,27 +226,41 @@ fn main() {
         ["report", &log, "--out", &o("report")].map(String::from).to_vec();
     report.extend(model);
     runs.push(("report", report));
+    // Soundings each row's rates count: the log's, but what process made
+    // of the recorded files (its summary) and each recovered file's own.
+    let mut counts: Vec<Option<u64>> = vec![Some(n); runs.len()];
     if let Some((sonar, nav)) = &dive.files {
-        let process = ["process", "--sonar", &s(sonar), "--nav", &s(nav), "--out", &o("p.laz")];
+        let process =
+            ["process", "--sonar", &s(sonar), "--nav", &s(nav), "--out", &o("p.laz"), "--json"];
         runs.push(("process → LAZ", process.map(String::from).to_vec()));
+        counts.push(None);
     }
     for (i, f) in seafuse_log::log_files_in(&dive.log).unwrap().iter().enumerate() {
         let to = o(&format!("recovered-{i}.mcap"));
         runs.push((
-            "recover (per file)",
+            "recover (one file)",
             ["recover", &s(f), "--out", &to].map(String::from).to_vec(),
         ));
+        counts.push(Some(file_soundings(f)));
     }
     println!("long_mission: {log}: {n} soundings");
-    println!("| command | wall s | CPU s | soundings/s (wall) | per CPU second | peak RSS MB |");
-    println!("|---|---:|---:|---:|---:|---:|");
+    println!(
+        "| command | soundings | wall s | CPU s | soundings/s (wall) | per CPU second | peak RSS MB |"
+    );
+    println!("|---|---:|---:|---:|---:|---:|---:|");
     let mut cpu_before = children_cpu_seconds();
-    for (name, a) in runs {
-        let (wall, cpu_after, rss_kib) = measure(&a);
+    let stdout = out.join("stdout.json");
+    for ((name, a), count) in runs.into_iter().zip(counts) {
+        let (wall, cpu_after, rss_kib) = measure(&a, &stdout);
         let cpu = cpu_after - cpu_before;
         cpu_before = cpu_after;
+        let n = count.unwrap_or_else(|| {
+            let summary: serde_json::Value =
+                serde_json::from_slice(&std::fs::read(&stdout).unwrap()).unwrap();
+            summary["soundings"].as_u64().unwrap()
+        });
         println!(
-            "| {name} | {wall:.1} | {cpu:.1} | {:.2} M | {:.2} M | {:.0} |",
+            "| {name} | {n} | {wall:.1} | {cpu:.1} | {:.2} M | {:.2} M | {:.0} |",
             n as f64 / wall / 1e6,
             n as f64 / cpu / 1e6,
             rss_kib as f64 / 1024.0
