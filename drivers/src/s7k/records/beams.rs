@@ -251,18 +251,34 @@ impl RawDetection {
         let mut detections = Vec::with_capacity(n);
         let mut detection_extra = Vec::with_capacity(n * extra_len);
         for _ in 0..n {
+            // One bounds check per detection (the count was checked against
+            // the body above), its fields at fixed offsets: the loop every
+            // ping's beams go through stays tight however it is inlined.
+            let d = r.take(size as usize, "detection")?;
+            let Some((fixed, extra)) = d.split_first_chunk::<{ Detection::LEN }>() else {
+                return Err(S7kError::Field {
+                    record_type: RAW_DETECTION,
+                    field: "data_field_size",
+                    value: u64::from(size),
+                });
+            };
+            let u32_at =
+                |i: usize| u32::from_le_bytes([fixed[i], fixed[i + 1], fixed[i + 2], fixed[i + 3]]);
+            let f32_at = |i: usize| f32::from_bits(u32_at(i));
             detections.push(Detection {
-                beam: r.u16("beam")?,
-                detection_point: r.f32("detection_point")?,
-                rx_angle_rad: r.f32("rx_angle")?,
-                flags: r.u32("detection_flags")?,
-                quality: r.u32("quality")?,
-                uncertainty: r.f32("uncertainty")?,
-                intensity: r.f32("intensity")?,
-                min_limit: r.f32("min_limit")?,
-                max_limit: r.f32("max_limit")?,
+                beam: u16::from_le_bytes([fixed[0], fixed[1]]),
+                detection_point: f32_at(2),
+                rx_angle_rad: f32_at(6),
+                flags: u32_at(10),
+                quality: u32_at(14),
+                uncertainty: f32_at(18),
+                intensity: f32_at(22),
+                min_limit: f32_at(26),
+                max_limit: f32_at(30),
             });
-            detection_extra.extend_from_slice(r.take(extra_len, "detection extra bytes")?);
+            if !extra.is_empty() {
+                detection_extra.extend_from_slice(extra);
+            }
         }
         Ok(Self {
             sonar_id,
