@@ -118,9 +118,14 @@ impl ByteSums {
         if k >= kb {
             return;
         }
+        // Built on through the last whole block held, not only to `kb`:
+        // a scanner asks for a checkpoint or two past the last one per
+        // candidate, and one long run costs less than many short ones.
+        // Every held byte is summed at most once either way.
+        let kend = kb.max((base + d.len() as u64) / BLOCK_U64);
         let mut acc = self.sums.last().copied().unwrap_or(0);
         let from = (k * BLOCK_U64 - base) as usize;
-        let to = (kb * BLOCK_U64 - base) as usize;
+        let to = (kend * BLOCK_U64 - base) as usize;
         let run = d.get(from..to).unwrap_or_default();
         self.work += run.len() as u64;
         // One tight loop over whole blocks: a fixed-size sum the compiler
