@@ -63,17 +63,31 @@ impl Held {
     pub(crate) fn extend(&mut self, more: &[u8]) {
         let need = self.bytes.len() + more.len();
         if need > self.bytes.capacity() && need >= ADVISE_FROM {
-            // Grown by hand rather than by `reserve`: a reallocation would
-            // copy the bytes into fresh pages before the advice could be
-            // given (and the kernel will not move a mapping once advised),
-            // so the new buffer is advised first and filled after.
             let target = (GROWTH * self.bytes.capacity()).min(self.limit);
-            let mut grown = Vec::with_capacity(need.max(target));
-            advise_huge_pages(&mut grown);
-            grown.extend_from_slice(&self.bytes);
-            self.bytes = grown;
+            self.grow(need.max(target));
         }
         self.bytes.extend_from_slice(more);
+    }
+
+    /// Makes room for `n` bytes in all (at most [`Held::limit`]) in one
+    /// growth, when the decoder knows it will hold that many: each growth
+    /// on the way there would copy what is held into fresh pages.
+    pub(crate) fn expect(&mut self, n: usize) {
+        let n = n.min(self.limit);
+        if n > self.bytes.capacity() && n >= ADVISE_FROM {
+            self.grow(n);
+        }
+    }
+
+    fn grow(&mut self, capacity: usize) {
+        // Grown by hand rather than by `reserve`: a reallocation would
+        // copy the bytes into fresh pages before the advice could be
+        // given (and the kernel will not move a mapping once advised),
+        // so the new buffer is advised first and filled after.
+        let mut grown = Vec::with_capacity(capacity);
+        advise_huge_pages(&mut grown);
+        grown.extend_from_slice(&self.bytes);
+        self.bytes = grown;
     }
 }
 

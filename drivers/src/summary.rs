@@ -72,8 +72,15 @@ impl DecodeSummary {
         self.issue_with(offset, || reason.into());
     }
 
+    /// Whether the next problem will be kept in full rather than only
+    /// counted: a caller can then build the text out of its hot path.
+    pub fn keeps_issues(&self) -> bool {
+        self.errors.len() < MAX_KEPT_ISSUES
+    }
+
     /// Records a problem at `offset`; the text is only built while it will
     /// be kept, so a stream of garbage costs counting, not formatting.
+    #[inline]
     pub fn issue_with(&mut self, offset: u64, reason: impl FnOnce() -> String) {
         self.errors_total += 1;
         if self.errors.len() < MAX_KEPT_ISSUES {

@@ -4,8 +4,8 @@
 use memchr::memmem;
 
 use super::frame::{
-    Attempt, DEFAULT_MAX_RECORD_LEN, Frame, RecordHeader, could_be_frame_start, header_missing,
-    size_in_range, try_frame,
+    DEFAULT_MAX_RECORD_LEN, Frame, Framing, Verdict, check_frame, could_be_frame_start, frame_at,
+    header_missing,
 };
 use super::network::{
     Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler, packet_cap, pending_bound,
@@ -50,47 +50,65 @@ struct FrameScanner {
     finder: memmem::Finder<'static>,
     /// Running sums over the bytes being scanned, at their stream offsets.
     sums: ByteSums,
+    /// Bytes from where the last scan stopped that the candidate there
+    /// waits for (0 when it stopped for want of a candidate).
+    waiting: usize,
 }
 
 impl FrameScanner {
-    /// Tries the record at `d[start..]`, `d` holding the stream from offset `base`.
-    fn attempt<'a>(&mut self, d: &'a [u8], base: u64, start: usize, eof: bool) -> Attempt<'a> {
+    /// Judges the record at `d[start..]`, `d` holding the stream from
+    /// offset `base`, and the flavour it was read in. The header's fields
+    /// are read once for both flavours, and nothing is built unless the
+    /// candidate fits: most candidates in a hostile stream are rejected.
+    #[inline(always)]
+    fn judge(&mut self, d: &[u8], base: u64, start: usize, eof: bool) -> (Verdict, Flavour) {
         let fixed = match self.flavour {
             Flavour::Auto => self.locked,
             f => Some(f),
         };
         let rest = d.get(start..).unwrap_or_default();
-        let Some(header) = RecordHeader::parse(rest) else { return header_missing(rest, eof) };
+        let Some(f) = Framing::read(rest) else {
+            return (header_missing(rest, eof), fixed.unwrap_or(Flavour::Reson));
+        };
         let max_len = self.max_len;
         let sums = &mut self.sums;
         let mut sum = |n: usize| sums.sum(d, base, start..start.saturating_add(n));
-        if let Some(f) = fixed {
-            return try_frame(header, rest, f, eof, max_len, &mut sum);
+        if let Some(fl) = fixed {
+            return (check_frame(f, rest, fl, eof, max_len, &mut sum), fl);
         }
         // A reading of `size` out of range fails with BadSize whatever
         // follows: checked first, it spares a header that claims the
         // maximum a second attempt.
-        let reson = if size_in_range(&header, Flavour::Reson, max_len) {
-            try_frame(header, rest, Flavour::Reson, eof, max_len, &mut sum)
+        let reson = if f.size_in_range(Flavour::Reson, max_len) {
+            check_frame(f, rest, Flavour::Reson, eof, max_len, &mut sum)
         } else {
-            Attempt::Bad(FrameError::BadSize { size: header.size, max: max_len as u64 })
+            Verdict::Bad(FrameError::BadSize { size: f.size, max: max_len as u64 })
         };
-        if let Attempt::Ok(_) = reson {
+        if let Verdict::Fits(_) = reson {
             self.locked = Some(Flavour::Reson);
-            return reson;
+            return (reson, Flavour::Reson);
         }
-        if !size_in_range(&header, Flavour::BlueView, max_len) {
-            return reson;
+        if !f.size_in_range(Flavour::BlueView, max_len) {
+            return (reson, Flavour::Reson);
         }
-        let blueview = try_frame(header, rest, Flavour::BlueView, eof, max_len, &mut sum);
-        match (reson, blueview) {
-            (_, b @ Attempt::Ok(_)) => {
+        let blueview = check_frame(f, rest, Flavour::BlueView, eof, max_len, &mut sum);
+        let verdict = match (reson, blueview) {
+            (_, b @ Verdict::Fits(_)) => {
                 self.locked = Some(Flavour::BlueView);
-                b
+                return (b, Flavour::BlueView);
             }
-            (Attempt::NeedMore, _) | (_, Attempt::NeedMore) => Attempt::NeedMore,
+            (Verdict::NeedMore { need: r }, Verdict::NeedMore { need: b }) => {
+                Verdict::NeedMore { need: r.max(b) }
+            }
+            (r @ Verdict::NeedMore { .. }, _) | (_, r @ Verdict::NeedMore { .. }) => r,
             (r, _) => r,
-        }
+        };
+        (verdict, Flavour::Reson)
+    }
+
+    /// Whether a whole, valid record starts at `d[start..]`.
+    fn fits(&mut self, d: &[u8], base: u64, start: usize, eof: bool) -> bool {
+        matches!(self.judge(d, base, start, eof).0, Verdict::Fits(_))
     }
 
     /// Next candidate record start at or after `from`: the sync pattern at +4
@@ -121,13 +139,13 @@ impl FrameScanner {
                 self.lookahead_from = base + checked as u64;
                 return None;
             };
-            match self.attempt(d, base, c, false) {
-                Attempt::Ok(_) => return Some(c),
-                Attempt::NeedMore => {
+            match self.judge(d, base, c, false).0 {
+                Verdict::Fits(_) => return Some(c),
+                Verdict::NeedMore { .. } => {
                     self.lookahead_from = base + c as u64;
                     return None;
                 }
-                Attempt::Bad(_) => from = c + 1,
+                Verdict::Bad(_) => from = c + 1,
             }
         }
     }
@@ -143,6 +161,7 @@ impl FrameScanner {
         sink: &mut F,
     ) -> usize {
         let mut pos = 0usize;
+        self.waiting = 0;
         loop {
             let Some(start) = self.find_candidate(d, pos) else {
                 // Keep the last 7 bytes: they may be the start of a frame
@@ -153,14 +172,24 @@ impl FrameScanner {
             };
             self.summary.skipped_bytes += (start - pos) as u64;
             pos = start;
-            match self.attempt(d, base, start, eof) {
-                Attempt::Ok(frame) => {
-                    count_record(&mut self.summary, frame.header.record_type);
-                    pos += frame.bytes.len();
-                    sink(Decoded::Record { offset: base + start as u64, frame });
+            let (verdict, flavour) = self.judge(d, base, start, eof);
+            let error = match verdict {
+                Verdict::Fits(fit) => {
+                    match frame_at(d.get(start..).unwrap_or_default(), flavour, fit) {
+                        Ok(frame) => {
+                            count_record(&mut self.summary, frame.header.record_type);
+                            pos += frame.bytes.len();
+                            sink(Decoded::Record { offset: base + start as u64, frame });
+                            continue;
+                        }
+                        Err(error) => error,
+                    }
                 }
-                Attempt::NeedMore => {
-                    let Some(next) = self.lookahead(d, start, base) else { return pos };
+                Verdict::NeedMore { need } => {
+                    let Some(next) = self.lookahead(d, start, base) else {
+                        self.waiting = need;
+                        return pos;
+                    };
                     // A record cut short (e.g. by a sonar reconnect) is not
                     // waited for once a whole valid record follows it.
                     let offset = base + start as u64;
@@ -169,20 +198,32 @@ impl FrameScanner {
                     sink(Decoded::Bad { offset, error });
                     self.summary.skipped_bytes += (next - start) as u64;
                     pos = next;
+                    continue;
                 }
-                Attempt::Bad(error) => {
-                    let offset = base + start as u64;
-                    if matches!(error, FrameError::BadChecksum { .. }) {
-                        self.summary.bad_checksum += 1;
-                    }
-                    self.summary.issue_with(offset, || error.to_string());
-                    sink(Decoded::Bad { offset, error });
-                    self.summary.skipped_bytes += 1;
-                    pos += 1;
-                }
+                Verdict::Bad(error) => error,
+            };
+            let offset = base + start as u64;
+            if matches!(error, FrameError::BadChecksum { .. }) {
+                self.summary.bad_checksum += 1;
             }
+            if self.summary.keeps_issues() {
+                keep_issue(&mut self.summary, offset, error);
+            } else {
+                self.summary.errors_total += 1;
+            }
+            sink(Decoded::Bad { offset, error });
+            self.summary.skipped_bytes += 1;
+            pos += 1;
         }
     }
+}
+
+/// Keeps an issue in full. Out of line and given the error by value, so
+/// that the error of each candidate rejected once the kept list is full
+/// never needs to be in memory before the sink.
+#[cold]
+fn keep_issue(summary: &mut DecodeSummary, offset: u64, error: FrameError) {
+    summary.issue(offset, error.to_string());
 }
 
 /// Counts a record under its type id without allocating for known keys.
@@ -247,6 +288,7 @@ impl S7kDecoder {
                 summary: DecodeSummary::new("s7k"),
                 finder: memmem::Finder::new(&[0xFF, 0xFF, 0x00, 0x00]).into_owned(),
                 sums: ByteSums::new(),
+                waiting: 0,
             },
             mode,
             buf: Held::for_records_up_to(DEFAULT_MAX_RECORD_LEN),
@@ -300,6 +342,7 @@ impl S7kDecoder {
             // Fast path: decode straight from the caller's slice, keep only the tail.
             let consumed = self.scan(bytes, self.offset, false, sink);
             self.offset += consumed as u64;
+            self.buf.expect(self.to_hold());
             self.buf.extend(bytes.get(consumed..).unwrap_or_default());
         } else {
             self.buf.extend(bytes);
@@ -328,6 +371,17 @@ impl S7kDecoder {
             self.head = 0;
         }
         self.buf.put(buf);
+        self.buf.expect(self.to_hold());
+    }
+
+    /// What the buffer is about to hold, when the scan stopped at a
+    /// candidate waiting for its bytes: the candidate, and up to as much
+    /// again, since the candidates after it may keep the bytes before them
+    /// held until the consumed front is half the buffer (see
+    /// [`S7kDecoder::buf`]).
+    fn to_hold(&self) -> usize {
+        let waiting = self.scanner.waiting;
+        self.head.saturating_add(waiting).max(waiting.saturating_mul(2))
     }
 
     fn scan<F: FnMut(Decoded<'_>)>(
@@ -411,7 +465,7 @@ impl S7kDecoder {
                 // The payload is stream bytes at their offsets, but the
                 // checkpoints may index a reassembled payload: start afresh.
                 self.scanner.sums.reset();
-                if !matches!(self.scanner.attempt(payload, payload_base, 0, true), Attempt::Ok(_)) {
+                if !self.scanner.fits(payload, payload_base, 0, true) {
                     let e = FrameError::BadNetworkFrame {
                         field: "payload",
                         value: u64::from(nf.packet_size),

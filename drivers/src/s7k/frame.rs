@@ -191,75 +191,121 @@ pub(crate) fn could_be_frame_start(b: &[u8]) -> bool {
     b.iter().zip(START).all(|(&x, want)| want.is_none_or(|w| w == x))
 }
 
-/// Outcome of trying to read a record at the start of `data`.
-pub(crate) enum Attempt<'a> {
-    Ok(Frame<'a>),
-    NeedMore,
+/// The header fields that decide whether a candidate is a record, read
+/// straight from its bytes. A scanner may judge a candidate every few
+/// bytes; rejecting one then builds neither the whole header nor a frame.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Framing {
+    pub size: u32,
+    pub offset: u16,
+    pub optional_data_offset: u32,
+    pub has_checksum: bool,
+}
+
+impl Framing {
+    /// Reads the fields from the first 64 bytes of `b` (None when shorter).
+    #[inline]
+    pub(crate) fn read(b: &[u8]) -> Option<Self> {
+        let h: &[u8; DRF_HEADER_LEN] = b.get(..DRF_HEADER_LEN)?.try_into().ok()?;
+        let u16_at = |i: usize| u16::from_le_bytes([h[i], h[i + 1]]);
+        let u32_at = |i: usize| u32::from_le_bytes([h[i], h[i + 1], h[i + 2], h[i + 3]]);
+        Some(Self {
+            size: u32_at(8),
+            offset: u16_at(2),
+            optional_data_offset: u32_at(12),
+            has_checksum: u16_at(48) & FLAG_CHECKSUM != 0,
+        })
+    }
+
+    /// Whole record length (header to checksum) that `size` means in `flavour`.
+    pub(crate) fn record_len(&self, flavour: Flavour) -> u64 {
+        match flavour {
+            Flavour::BlueView => u64::from(self.size) + MIN_RECORD_LEN as u64,
+            Flavour::Reson | Flavour::Auto => u64::from(self.size),
+        }
+    }
+
+    /// Whether `size`, read as `flavour`, is in the range [`check_frame`] accepts.
+    pub(crate) fn size_in_range(&self, flavour: Flavour, max_len: usize) -> bool {
+        (MIN_RECORD_LEN as u64..=max_len as u64).contains(&self.record_len(flavour))
+    }
+}
+
+/// A candidate that holds together: its length, and its checksum as stored
+/// and whether it was verified.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct Fit {
+    pub len: usize,
+    pub stored: u32,
+    pub verified: bool,
+}
+
+/// What [`check_frame`] found, small enough that judging a candidate moves
+/// no frame around.
+pub(crate) enum Verdict {
+    Fits(Fit),
+    /// Not decidable before `need` bytes from the candidate's start are held.
+    NeedMore {
+        need: usize,
+    },
     Bad(FrameError),
 }
 
 /// What a scanner answers when `data` is shorter than a DRF header.
-pub(crate) fn header_missing(data: &[u8], eof: bool) -> Attempt<'_> {
+pub(crate) fn header_missing(data: &[u8], eof: bool) -> Verdict {
     if eof {
-        Attempt::Bad(FrameError::Truncated { have: data.len() as u64, need: DRF_HEADER_LEN as u64 })
+        Verdict::Bad(FrameError::Truncated { have: data.len() as u64, need: DRF_HEADER_LEN as u64 })
     } else {
-        Attempt::NeedMore
+        Verdict::NeedMore { need: DRF_HEADER_LEN }
     }
 }
 
-/// Whether `header`'s size, read as `flavour`, is in the range [`try_frame`] accepts.
-pub(crate) fn size_in_range(header: &RecordHeader, flavour: Flavour, max_len: usize) -> bool {
-    (MIN_RECORD_LEN as u64..=max_len as u64).contains(&header.record_len(flavour))
-}
-
-/// Tries one length interpretation (`flavour`) of the record at the start
-/// of `data`, whose header is `header`. `eof`: no more bytes will follow
+/// Judges one length interpretation (`flavour`) of the record at the start
+/// of `data`, whose header fields are `f`. `eof`: no more bytes will follow
 /// `data`. `sum(n)` is the checksum of `data[..n]`: a scanner passes a
 /// lookup into its running sums, so that a candidate claiming megabytes
-/// costs no more to reject than a short one.
-pub(crate) fn try_frame(
-    header: RecordHeader,
+/// costs no more to reject than a short one. The fields are checked
+/// cheapest first; the checksum, the only test that reads the record's
+/// bytes, comes last.
+#[inline]
+pub(crate) fn check_frame(
+    f: Framing,
     data: &[u8],
     flavour: Flavour,
     eof: bool,
     max_len: usize,
     sum: impl FnOnce(usize) -> u32,
-) -> Attempt<'_> {
-    let len64 = header.record_len(flavour);
+) -> Verdict {
+    let len64 = f.record_len(flavour);
     if len64 < MIN_RECORD_LEN as u64 || len64 > max_len as u64 {
-        return Attempt::Bad(FrameError::BadSize { size: header.size, max: max_len as u64 });
+        return Verdict::Bad(FrameError::BadSize { size: f.size, max: max_len as u64 });
     }
     let len = len64 as usize; // bounded by max_len just above
-    let body_start = 4 + usize::from(header.offset);
+    let body_start = 4 + usize::from(f.offset);
     let end_of_data = len - CHECKSUM_LEN;
     if body_start < DRF_HEADER_LEN || body_start > end_of_data {
-        return Attempt::Bad(FrameError::BadHeader {
-            field: "offset",
-            value: u64::from(header.offset),
-        });
+        return Verdict::Bad(FrameError::BadHeader { field: "offset", value: u64::from(f.offset) });
     }
-    let od = header.optional_data_offset as usize;
+    let od = f.optional_data_offset as usize;
     if od != 0 && (od < body_start || od > end_of_data) {
-        return Attempt::Bad(FrameError::BadHeader {
+        return Verdict::Bad(FrameError::BadHeader {
             field: "optional_data_offset",
-            value: u64::from(header.optional_data_offset),
+            value: u64::from(f.optional_data_offset),
         });
     }
-    let Some(bytes) = data.get(..len) else {
+    let stored = data.get(end_of_data..len).and_then(|s| <[u8; CHECKSUM_LEN]>::try_from(s).ok());
+    let Some(stored) = stored else {
         return if eof {
-            Attempt::Bad(FrameError::Truncated { have: data.len() as u64, need: len64 })
+            Verdict::Bad(FrameError::Truncated { have: data.len() as u64, need: len64 })
         } else {
-            Attempt::NeedMore
+            Verdict::NeedMore { need: len }
         };
     };
-    let Some((content, stored)) = bytes.split_last_chunk::<CHECKSUM_LEN>() else {
-        return Attempt::Bad(FrameError::BadSize { size: header.size, max: max_len as u64 });
-    };
-    let stored = u32::from_le_bytes(*stored);
-    let verified = if header.has_checksum() {
-        let computed = sum(content.len());
+    let stored = u32::from_le_bytes(stored);
+    let verified = if f.has_checksum {
+        let computed = sum(end_of_data);
         if computed != stored {
-            return Attempt::Bad(FrameError::BadChecksum { stored, computed });
+            return Verdict::Bad(FrameError::BadChecksum { stored, computed });
         }
         true
     } else {
@@ -267,30 +313,39 @@ pub(crate) fn try_frame(
         // the next record starts (or the stream ends) exactly there.
         match data.get(len..len + 8) {
             Some(next) if looks_like_frame_start(next) => {}
-            Some(_) => return Attempt::Bad(FrameError::Unconfirmed),
+            Some(_) => return Verdict::Bad(FrameError::Unconfirmed),
             None if eof && data.len() == len => {}
-            None if eof => return Attempt::Bad(FrameError::Unconfirmed),
-            None => return Attempt::NeedMore,
+            None if eof => return Verdict::Bad(FrameError::Unconfirmed),
+            None => return Verdict::NeedMore { need: len + 8 },
         }
         false
     };
-    let body_end = if od != 0 { od } else { end_of_data };
-    let (Some(body), optional) = (
-        content.get(body_start..body_end),
-        if od != 0 { content.get(od..end_of_data) } else { None },
-    ) else {
-        return Attempt::Bad(FrameError::BadHeader {
-            field: "offset",
-            value: u64::from(header.offset),
-        });
+    Verdict::Fits(Fit { len, stored, verified })
+}
+
+/// The frame that [`check_frame`] found to fit at the start of `data`.
+pub(crate) fn frame_at(data: &[u8], flavour: Flavour, fit: Fit) -> Result<Frame<'_>, FrameError> {
+    let Some(header) = RecordHeader::parse(data) else {
+        return Err(FrameError::Truncated { have: data.len() as u64, need: DRF_HEADER_LEN as u64 });
     };
-    Attempt::Ok(Frame {
+    let bad_offset = || FrameError::BadHeader { field: "offset", value: u64::from(header.offset) };
+    let Some(bytes) = data.get(..fit.len) else { return Err(bad_offset()) };
+    let body_start = 4 + usize::from(header.offset);
+    let end_of_data = fit.len.saturating_sub(CHECKSUM_LEN);
+    let od = header.optional_data_offset as usize;
+    let body_end = if od != 0 { od } else { end_of_data };
+    let (Some(body), optional) =
+        (bytes.get(body_start..body_end), if od != 0 { bytes.get(od..end_of_data) } else { None })
+    else {
+        return Err(bad_offset());
+    };
+    Ok(Frame {
         header,
         flavour,
         body,
         optional,
-        checksum: stored,
-        checksum_verified: verified,
+        checksum: fit.stored,
+        checksum_verified: fit.verified,
         bytes,
     })
 }

@@ -71,7 +71,7 @@ pub enum Flavour {
 }
 
 /// Why bytes that looked like a record (or packet) were not one.
-#[derive(Debug, Clone, PartialEq, Eq, Error)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Error)]
 pub enum FrameError {
     #[error("bad checksum: stored {stored:#010x}, computed {computed:#010x}")]
     BadChecksum { stored: u32, computed: u32 },
