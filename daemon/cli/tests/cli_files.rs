@@ -225,3 +225,44 @@ fn process_with_nmea_and_pd0_nav_a_known_sonar_clock_offset_and_every_format() {
         assert!(ply_cloud.attribute(a).is_some(), "PLY lacks {a}");
     }
 }
+
+/// A recording whose navigation file holds more fixes than the live
+/// service's buffer keeps (an INS at 400 Hz over the whole dive): every
+/// ping still finds its fixes, the first ones too, since the navigation
+/// goes in whole before the sonar.
+#[test]
+fn process_keeps_a_long_recordings_first_fixes() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut scenario = Scenario::builtin("nominal").unwrap();
+    scenario.mission.lines_per_direction = 1;
+    scenario.sonar.ping_period_s = 0.25;
+    scenario.ins.rate_hz = 400.0;
+    let sim = Simulation::new(scenario).unwrap();
+    seafuse_sim::files::write_recorded(&sim, dir.path()).unwrap();
+    let fixes = sim.duration() * 400.0;
+    assert!(fixes > 1.5 * seafuse_core::pose::MAX_SAMPLES as f64, "{fixes} fixes");
+    let (s7k, nmea) = (dir.path().join("sonar.s7k"), dir.path().join("ins.nmea"));
+    let out = dir.path().join("soundings.ply");
+    let first = sim.ping(0).unwrap().0.stamp;
+    let config = dir.path().join("offset.toml");
+    let offset = (first.utc_ns - first.sensor_ns) as f64 / 1e9;
+    std::fs::write(&config, format!("[time.offset_s]\nsonar = {offset}\n")).unwrap();
+    let (status, stdout, stderr) = seafuse(&[
+        "process",
+        "--sonar",
+        s7k.to_str().unwrap(),
+        "--nav",
+        nmea.to_str().unwrap(),
+        "--config",
+        config.to_str().unwrap(),
+        "--out",
+        out.to_str().unwrap(),
+        "--json",
+    ]);
+    assert!(status.success(), "{stderr}");
+    let summary: Value = serde_json::from_str(&stdout).unwrap();
+    let pings = sim.ping_count() as u64;
+    assert_eq!(summary["pings"].as_u64(), Some(pings), "{summary}");
+    assert!(summary["no_nav_pings"].as_u64().unwrap() < pings / 50, "{summary}");
+    assert!(median_error(&out, &sim) < 0.5);
+}

@@ -28,9 +28,10 @@ use std::f64::consts::TAU;
 use std::fmt;
 
 const NS_PER_S: f64 = 1e9;
-/// Hard cap on samples per stream whatever the history length: a 100 Hz
-/// attitude stream over a minute fits; a flood cannot exhaust memory.
-const MAX_SAMPLES: usize = 16_384;
+/// Cap on samples per stream whatever the history length, unless raised
+/// with [`NavBuffer::hold_samples`]: a 100 Hz attitude stream over a
+/// minute fits; a flood cannot exhaust memory.
+pub const MAX_SAMPLES: usize = 16_384;
 
 /// A unit quaternion `w + xi + yj + zk`, body (vehicle) to NED.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -195,7 +196,7 @@ impl<T: Lerp> Stream<T> {
         Self { kind, samples: VecDeque::new() }
     }
 
-    fn push(&mut self, t: i64, v: T, history_ns: i64) {
+    fn push(&mut self, t: i64, v: T, history_ns: i64, cap: usize) {
         match self.samples.back() {
             Some(&(last, _)) if t <= last => {
                 // Late or repeated sample: keep time order; a repeat replaces.
@@ -210,7 +211,7 @@ impl<T: Lerp> Stream<T> {
         let newest = self.samples.back().map_or(t, |s| s.0);
         while self.samples.len() > 2 {
             let old = self.samples.front().is_some_and(|f| newest.saturating_sub(f.0) > history_ns);
-            if old || self.samples.len() > MAX_SAMPLES {
+            if old || self.samples.len() > cap {
                 self.samples.pop_front();
             } else {
                 break;
@@ -330,6 +331,7 @@ pub struct NavBuffer {
     max_extrap_ns: i64,
     max_gap_ns: i64,
     history_ns: i64,
+    sample_cap: usize,
     position: Stream<[f64; 2]>,
     depth: Stream<f64>,
     attitude: Stream<Attitude>,
@@ -357,12 +359,21 @@ impl NavBuffer {
             max_extrap_ns: ns(cfg.max_extrapolation_s),
             max_gap_ns: ns(cfg.max_nav_gap_s),
             history_ns: ns(cfg.nav_history_s),
+            sample_cap: MAX_SAMPLES,
             position: Stream::new(NavStream::Position),
             depth: Stream::new(NavStream::Depth),
             attitude: Stream::new(NavStream::Attitude),
             altitude: Stream::new(NavStream::Altitude),
             velocity: Stream::new(NavStream::Velocity),
         })
+    }
+
+    /// Holds up to `cap` samples per stream (never fewer than
+    /// [`MAX_SAMPLES`]). A whole recording fed navigation first needs every
+    /// fix until the sonar comes; its caller bounds `cap` by what its files
+    /// can hold, so memory still follows the input, never a count in it.
+    pub fn hold_samples(&mut self, cap: usize) {
+        self.sample_cap = cap.max(MAX_SAMPLES);
     }
 
     /// The projection: fixed in the config, or from the first fix.
@@ -382,7 +393,7 @@ impl NavBuffer {
             None => self.utm.insert(Utm::for_position(lat_deg, lon_deg)?),
         };
         let p = utm.forward(lat_deg, lon_deg)?;
-        self.position.push(time_utc_ns, [p.easting, p.northing], self.history_ns);
+        self.position.push(time_utc_ns, [p.easting, p.northing], self.history_ns, self.sample_cap);
         Ok(())
     }
 
@@ -397,13 +408,13 @@ impl NavBuffer {
         if self.utm.is_none() {
             return Err(PoseError::NoZone);
         }
-        self.position.push(time_utc_ns, [easting, northing], self.history_ns);
+        self.position.push(time_utc_ns, [easting, northing], self.history_ns, self.sample_cap);
         Ok(())
     }
 
     pub fn push_depth(&mut self, time_utc_ns: i64, depth: f64) -> Result<(), PoseError> {
         finite(NavStream::Depth, time_utc_ns, &[depth])?;
-        self.depth.push(time_utc_ns, depth, self.history_ns);
+        self.depth.push(time_utc_ns, depth, self.history_ns, self.sample_cap);
         Ok(())
     }
 
@@ -420,20 +431,21 @@ impl NavBuffer {
             time_utc_ns,
             Attitude::from_euler(roll, pitch, heading),
             self.history_ns,
+            self.sample_cap,
         );
         Ok(())
     }
 
     pub fn push_altitude(&mut self, time_utc_ns: i64, altitude: f64) -> Result<(), PoseError> {
         finite(NavStream::Altitude, time_utc_ns, &[altitude])?;
-        self.altitude.push(time_utc_ns, altitude, self.history_ns);
+        self.altitude.push(time_utc_ns, altitude, self.history_ns, self.sample_cap);
         Ok(())
     }
 
     /// DVL velocity `[forward, starboard, down]` m/s in the vehicle frame.
     pub fn push_velocity(&mut self, time_utc_ns: i64, velocity: [f64; 3]) -> Result<(), PoseError> {
         finite(NavStream::Velocity, time_utc_ns, &velocity)?;
-        self.velocity.push(time_utc_ns, velocity, self.history_ns);
+        self.velocity.push(time_utc_ns, velocity, self.history_ns, self.sample_cap);
         Ok(())
     }
 

@@ -194,3 +194,29 @@ proptest! {
         for i in 0..3 { for j in 0..3 { prop_assert!((m[i][j] - want[i][j]).abs() < 1e-12); } }
     }
 }
+
+/// An hour at 20 Hz with an unbounded history: the live buffer keeps only
+/// its last `MAX_SAMPLES`, a buffer told to hold a whole recording keeps all.
+#[test]
+fn a_whole_recording_keeps_every_sample_once_told_to() {
+    let cfg = GeorefConfig { nav_history_s: f64::from(u32::MAX), ..cfg33() };
+    let n: i64 = 72_000;
+    let fill = |buf: &mut NavBuffer| {
+        for i in 0..n {
+            let t = T0 + i * S / 20;
+            buf.push_grid_fix(t, 500_000.0 + i as f64 * 0.075, 4_000_000.0).unwrap();
+            level(buf, t, 0.0);
+        }
+    };
+    let mut live = NavBuffer::new(&cfg).unwrap();
+    fill(&mut live);
+    assert!(matches!(live.pose_at(T0 + S), Err(NoNav::BeforeFirst { .. })));
+    let kept_from = T0 + (n - MAX_SAMPLES as i64) * S / 20;
+    assert!(live.pose_at(kept_from).is_ok());
+
+    let mut whole = NavBuffer::new(&cfg).unwrap();
+    whole.hold_samples(3 * n as usize);
+    fill(&mut whole);
+    let e = whole.pose_at(T0 + S).unwrap().easting;
+    assert!((e - (500_000.0 + 20.0 * 0.075)).abs() < 1e-6, "{e}");
+}

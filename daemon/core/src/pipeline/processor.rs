@@ -238,6 +238,12 @@ impl Processor {
         index
     }
 
+    /// Lets the navigation buffer hold up to `samples` per stream (see
+    /// [`NavBuffer::hold_samples`]), for whole files fed navigation first.
+    pub fn hold_navigation_samples(&mut self, samples: usize) {
+        self.nav.hold_samples(samples);
+    }
+
     /// Stops input `sensor`'s records from feeding the navigation buffer
     /// (a 7k stream's embedded navigation when navigation files are given);
     /// its time stamps still drive its clock.

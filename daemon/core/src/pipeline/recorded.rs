@@ -50,6 +50,10 @@ pub fn process_recorded(
     let mut processor = Processor::new(&config, inputs)?;
     if !nav.is_empty() {
         processor.ignore_navigation(sonar_index);
+        // Nor may its sample cap drop the dive's first fixes before the
+        // sonar comes. No stream gets more samples than its files have
+        // bytes, so memory still follows the input.
+        processor.hold_navigation_samples(nav.iter().map(|f| f.bytes.len()).sum());
     }
     let mut out = Vec::new();
     let mut swaths = Vec::new();
