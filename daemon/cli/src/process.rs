@@ -3,8 +3,10 @@
 
 use anyhow::Context;
 use seafuse_config::Config;
-use seafuse_core::pipeline::{NavFile, process_recorded};
+use seafuse_core::cloud::{Bounds, CloudFormat, CloudLayout, CloudWriter};
+use seafuse_core::pipeline::{NavFile, ProcessorCounters, RecordedRun};
 use seafuse_core::sounding::{Swath, soundings_cloud, utm_epsg};
+use std::io::Read;
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
 
@@ -50,13 +52,23 @@ pub struct Summary {
     pub out: String,
 }
 
-/// Runs the pipeline over whole files (`seafuse_core::pipeline::process_recorded`:
-/// navigation first, then the sonar). Returns the swaths in ping order.
-pub fn process_files(
+/// Swaths handed to the caller at a time: a few megabytes of soundings.
+const BATCH_SOUNDINGS: usize = crate::pass::BATCH_SOUNDINGS;
+
+/// Bytes of the sonar file read at a time.
+const READ_BYTES: usize = 1 << 20;
+
+/// Runs the pipeline over the files (`seafuse_core::pipeline::RecordedRun`:
+/// navigation whole first, then the sonar streamed from disk), handing `f`
+/// the swaths in ping order, in batches of about [`BATCH_SOUNDINGS`]
+/// soundings. Memory holds the navigation and one batch, never the sonar
+/// file or the survey. The same files give the same swaths every pass.
+pub fn for_each_batch(
     config: &Config,
     sonar: &Path,
     nav: &[PathBuf],
-) -> anyhow::Result<(Vec<Swath>, seafuse_core::pipeline::ProcessorCounters)> {
+    mut f: impl FnMut(&[Swath]) -> anyhow::Result<()>,
+) -> anyhow::Result<ProcessorCounters> {
     let mut contents = Vec::new();
     for path in nav {
         let bytes =
@@ -65,9 +77,78 @@ pub fn process_files(
     }
     let files: Vec<NavFile> =
         nav.iter().zip(&contents).map(|(path, bytes)| NavFile::at(path, bytes)).collect();
-    let sonar_bytes =
-        std::fs::read(sonar).with_context(|| format!("cannot read {}", sonar.display()))?;
-    Ok(process_recorded(config, &sonar_bytes, &files)?)
+    let mut run = RecordedRun::new(config, &files)?;
+    let mut file =
+        std::fs::File::open(sonar).with_context(|| format!("cannot read {}", sonar.display()))?;
+    let mut buffer = vec![0u8; READ_BYTES];
+    let mut batch: Vec<Swath> = Vec::new();
+    let mut soundings = 0usize;
+    // The first error of `f` stops the handing on; the run itself cannot fail.
+    let mut failed: Option<anyhow::Error> = None;
+    let mut take = |s: Swath| {
+        if failed.is_some() {
+            return;
+        }
+        soundings += s.soundings.len();
+        batch.push(s);
+        if soundings >= BATCH_SOUNDINGS {
+            if let Err(e) = f(&batch) {
+                failed = Some(e);
+            }
+            batch.clear();
+            soundings = 0;
+        }
+    };
+    loop {
+        let n = match file.read(&mut buffer) {
+            Ok(0) => break,
+            Ok(n) => n,
+            Err(e) if e.kind() == std::io::ErrorKind::Interrupted => continue,
+            Err(e) => return Err(e).with_context(|| format!("cannot read {}", sonar.display())),
+        };
+        run.push_sonar(buffer.get(..n).unwrap_or_default(), &mut take);
+    }
+    let counters = run.finish(&mut take);
+    if let Some(e) = failed {
+        return Err(e);
+    }
+    if !batch.is_empty() {
+        f(&batch)?;
+    }
+    Ok(counters)
+}
+
+/// What the first pass learns for the output's header, and the summary.
+#[derive(Default)]
+struct Tally {
+    swaths: u64,
+    soundings: u64,
+    accepted: u64,
+    written: u64,
+    bounds: Bounds,
+    zone: Option<i8>,
+    first: Option<i64>,
+    last: Option<i64>,
+}
+
+impl Tally {
+    fn add(&mut self, batch: &[Swath], accepted_only: bool) {
+        for s in batch {
+            self.swaths += 1;
+            self.zone = self.zone.or(Some(s.utm_zone));
+            self.first = Some(self.first.map_or(s.time_utc_ns, |t| t.min(s.time_utc_ns)));
+            self.last = Some(self.last.map_or(s.time_utc_ns, |t| t.max(s.time_utc_ns)));
+            for d in &s.soundings {
+                let accepted = d.flags.accepted();
+                self.soundings += 1;
+                self.accepted += u64::from(accepted);
+                if accepted || !accepted_only {
+                    self.written += 1;
+                    self.bounds.add([d.easting, d.northing, -d.depth]);
+                }
+            }
+        }
+    }
 }
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
@@ -76,18 +157,31 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
         Some(p) => Config::load(p)?,
         None => Config::default(),
     };
-    let (swaths, counters) = process_files(&config, &args.sonar, &args.nav)?;
-    let no_nav = counters.no_nav;
-    let cloud = soundings_cloud(&swaths, args.accepted_only);
-    let epsg = swaths.first().and_then(|s| utm_epsg(s.utm_zone));
-    seafuse_core::cloud::write_cloud(&args.out, &cloud, epsg)
+    CloudFormat::from_path(&args.out)?;
+    // Two passes over the files, so the survey is never held: the first
+    // learns what the header needs before its first point (the count, and
+    // for LAS/LAZ the offsets from the bounds), the second writes.
+    let mut tally = Tally::default();
+    for_each_batch(&config, &args.sonar, &args.nav, |b| {
+        tally.add(b, args.accepted_only);
+        Ok(())
+    })?;
+    let epsg = tally.zone.and_then(utm_epsg);
+    let mut layout = CloudLayout::of(&soundings_cloud(&[], args.accepted_only), epsg);
+    (layout.points, layout.centre) = (tally.written, tally.bounds.centre());
+    let mut writer = CloudWriter::create(&args.out, &layout)
         .with_context(|| format!("cannot write {}", args.out.display()))?;
-    let soundings: u64 = swaths.iter().map(|s| s.soundings.len() as u64).sum();
-    let accepted: u64 = swaths.iter().map(|s| s.accepted().count() as u64).sum();
-    let first = swaths.iter().map(|s| s.time_utc_ns).min();
-    let last = swaths.iter().map(|s| s.time_utc_ns).max();
+    let counters = for_each_batch(&config, &args.sonar, &args.nav, |b| {
+        writer
+            .write(&soundings_cloud(b, args.accepted_only))
+            .with_context(|| format!("cannot write {}", args.out.display()))
+    })?;
+    writer.finish().with_context(|| format!("cannot write {}", args.out.display()))?;
+    let no_nav = counters.no_nav;
+    let (soundings, accepted, first, last) =
+        (tally.soundings, tally.accepted, tally.first, tally.last);
     let summary = Summary {
-        pings: swaths.len() as u64 + no_nav,
+        pings: tally.swaths + no_nav,
         soundings,
         accepted,
         no_nav_pings: no_nav,

@@ -265,4 +265,16 @@ fn process_keeps_a_long_recordings_first_fixes() {
     assert_eq!(summary["pings"].as_u64(), Some(pings), "{summary}");
     assert!(summary["no_nav_pings"].as_u64().unwrap() < pings / 50, "{summary}");
     assert!(median_error(&out, &sim) < 0.5);
+
+    // Streamed from disk in two passes, the file is byte for byte what the
+    // whole recording processed in memory and written at once gives.
+    let config = seafuse_config::Config::load(&config).unwrap();
+    let (sonar, nav) = (std::fs::read(&s7k).unwrap(), std::fs::read(&nmea).unwrap());
+    let files = [seafuse_core::pipeline::NavFile::at(&nmea, &nav)];
+    let (swaths, _) = seafuse_core::pipeline::process_recorded(&config, &sonar, &files).unwrap();
+    let whole = dir.path().join("whole.ply");
+    let cloud = seafuse_core::sounding::soundings_cloud(&swaths, false);
+    let epsg = swaths.first().and_then(|s| seafuse_core::sounding::utm_epsg(s.utm_zone));
+    seafuse_core::cloud::write_cloud(&whole, &cloud, epsg).unwrap();
+    assert!(std::fs::read(&whole).unwrap() == std::fs::read(&out).unwrap());
 }

@@ -16,7 +16,7 @@ pub use nav::{NavExtractor, SampleTime, pd0_altitude};
 pub use processor::{
     Input, Output, Processor, ProcessorCounters, ProcessorError, ping_observation, unstabilise,
 };
-pub use recorded::{NavFile, process_recorded};
+pub use recorded::{NavFile, PUSH_BYTES, RecordedRun, process_recorded};
 pub use time::{
     ClockCountersView, PpsSnapshot, QualityCounts, SensorClockSnapshot, TimeModel, TimeSnapshot,
 };
