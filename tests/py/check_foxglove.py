@@ -7,6 +7,9 @@ its channel declares, independently of seafuse's own reader:
   describe the message's fields (no bare {"type": "object"});
 - point clouds: the fields Foxglove places points by (x, y, z) are
   FLOAT32 and local (under 10 km from the cloud's pose), never FLOAT64;
+- grids (foxglove.Grid): FLOAT32 cells that fill the data; the coverage
+  grid's covered cells equal its summary and the modem summary logged at
+  the same time (covered_permille), the change grid's changed cells too;
 - the frame tree: every frame any message names is connected by /tf;
 - the configuration is in a `seafuse.config` metadata record.
 
@@ -73,6 +76,54 @@ def check_cloud(topic, msg, stats):
     stats["cloud_points"] += len(pts)
 
 
+def grid_cells(topic, msg):
+    names = [f["name"] for f in msg["fields"]]
+    for f in msg["fields"]:
+        if f["type"] != FLOAT32:
+            fail(f"{topic}: grid field {f['name']} is type {f['type']}, not FLOAT32")
+    data = base64.b64decode(msg["data"])
+    cols, stride = msg["column_count"], msg["cell_stride"]
+    if stride != 4 * len(names) or msg["row_stride"] != cols * stride or len(data) % msg["row_stride"]:
+        fail(f"{topic}: {len(data)} bytes, {cols} columns, strides {stride}/{msg['row_stride']}")
+    cells = np.frombuffer(data, dtype="<f4").reshape(-1, len(names))
+    return {n: cells[:, k] for k, n in enumerate(names)}
+
+
+def check_grid(topic, msg, modem, stats):
+    """Cells against the grid's own summary; at a modem summary's time,
+    against the modem's figures too; coverage counts never shrink."""
+    cells, s = grid_cells(topic, msg), msg["seafuse_grid"]
+    t = (msg["timestamp"]["sec"], msg["timestamp"]["nsec"])
+    m = modem.get(t)
+    if topic == "/coverage/grid":
+        v = cells["soundings"]
+        inside = v[np.isfinite(v)]
+        covered = int(np.sum(inside >= s["min_soundings"]))
+        if (inside.size, covered) != (s["footprint_cells"], s["covered_cells"]):
+            fail(f"{topic}: {inside.size} cells, {covered} covered; summary {s}")
+        permille = round(covered / inside.size * 1000) if inside.size else 0
+        if m is not None:
+            if permille != m["covered_permille"]:
+                fail(f"{topic}: {permille} per mille covered, the modem says {m['covered_permille']}")
+            stats["grids_at_modem"] += 1
+        last = stats.pop("_coverage", None)
+        if last is not None and last.shape == v.shape and np.any(np.nan_to_num(v) < np.nan_to_num(last)):
+            fail(f"{topic}: a cell's sounding count went down")
+        stats["_coverage"] = v
+        stats["coverage_grids"] += 1
+        stats["covered_permille"] = permille
+    elif topic == "/change/grid":
+        changed = int(np.nansum(cells["changed"]))
+        judged = int(np.sum(np.isfinite(cells["mean_m"])))
+        if (judged, changed) != (s["cells"], s["changed_cells"]):
+            fail(f"{topic}: {judged} judged, {changed} changed; summary {s}")
+        if m is not None and changed != m["changed_cells"]:
+            fail(f"{topic}: {changed} changed cells, the modem says {m['changed_cells']}")
+        stats["change_grids"] += 1
+        stats["changed_cells"] = changed
+        stats["judged_cells"] = judged
+
+
 def check_fix(msg):
     if msg["altitude"] is None and msg["position_covariance_type"] == 3:
         fail("/nav/fix: unknown altitude with a known covariance")
@@ -80,7 +131,9 @@ def check_fix(msg):
 
 def main(paths):
     counts, frames, edges = {}, set(), set()
-    stats = {"largest_local_m": 0.0, "cloud_points": 0}
+    stats = {"largest_local_m": 0.0, "cloud_points": 0, "coverage_grids": 0, "change_grids": 0,
+             "grids_at_modem": 0}
+    modem = {}
     config_records = 0
     for path in paths:
         with open(path, "rb") as f:
@@ -115,8 +168,12 @@ def main(paths):
                     fail(f"{topic} ({schema.name}): {errors[0].message} at {list(errors[0].path)}")
                 if isinstance(msg.get("frame_id"), str):
                     frames.add(msg["frame_id"])
+                if topic == "/health/modem":
+                    modem[(message.log_time // 10**9, message.log_time % 10**9)] = msg["status"]
                 if schema.name == "foxglove.PointCloud":
                     check_cloud(topic, msg, stats)
+                elif schema.name == "foxglove.Grid":
+                    check_grid(topic, msg, modem, stats)
                 elif schema.name == "foxglove.LocationFix":
                     check_fix(msg)
                 elif schema.name == "foxglove.FrameTransforms":
@@ -142,6 +199,7 @@ def main(paths):
                     todo.append(n)
         if seen != named:
             fail(f"frames not connected to the tree: {sorted(named - seen)} (edges {sorted(edges)})")
+    stats.pop("_coverage", None)
     print(json.dumps({"messages": counts, "frames": sorted(named), **stats}))
 
 

@@ -2,7 +2,8 @@
 //! `seafuse demo` log decodes by the schema its channel declares (Python's
 //! protobuf, jsonschema and mcap, not seafuse's reader), no point cloud
 //! places points by FLOAT64 or at UTM magnitudes, and `/tf` connects every
-//! frame any message names (`tests/py/check_foxglove.py`). Then `seafuse
+//! frame any message names (`tests/py/check_foxglove.py`); the coverage
+//! and change grids agree with the modem summaries. Then `seafuse
 //! convert --ros2` of each processed file reads back with `rosbags`,
 //! message by message against the source (`tests/py/check_ros2.py`).
 
@@ -50,6 +51,15 @@ fn demo_log_decodes_by_its_schemas_and_converts_to_ros2() {
         assert!(counts[topic].as_u64().unwrap_or(0) > 0, "{topic} missing: {f}");
     }
     assert_eq!(counts["/tf"], counts["/nav/pose"], "a frame tree with every pose: {f}");
+    // Coverage and change as grids, each checked against the modem summary
+    // logged with it (the script fails on any mismatch).
+    for (topic, checked) in [("/coverage/grid", "coverage_grids"), ("/change/grid", "change_grids")]
+    {
+        assert!(counts[topic].as_u64().unwrap_or(0) > 0, "{topic} missing: {f}");
+        assert_eq!(counts[topic], f[checked], "every {topic} message checked: {f}");
+    }
+    assert!(f["grids_at_modem"].as_u64().unwrap_or(0) > 0, "no grid beside a modem summary: {f}");
+    assert!(f["covered_permille"].as_u64().unwrap_or(0) > 0, "nothing covered: {f}");
     let frames: Vec<&str> =
         f["frames"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
     for frame in ["mission", "vehicle", "sonar"] {

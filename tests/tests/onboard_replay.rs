@@ -3,7 +3,7 @@
 //! with registration on, and the log must hold accepted corrections and
 //! fused swaths that bring the wreck soundings to truth. The same raw log
 //! replayed again by `seafused --replay` must give the same registration
-//! topics, bit for bit.
+//! topics and coverage and change grids, bit for bit.
 
 use seafuse_log::{FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
 use std::path::Path;
@@ -58,7 +58,12 @@ fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
         .unwrap();
     assert!(status.success());
     let first_log = Path::new(r["processed_log"].as_str().unwrap()).parent().unwrap();
-    for topic in [REGISTRATION_TOPIC, FUSED_TOPIC] {
+    for topic in [
+        REGISTRATION_TOPIC,
+        FUSED_TOPIC,
+        seafuse_log::COVERAGE_GRID_TOPIC,
+        seafuse_log::CHANGE_GRID_TOPIC,
+    ] {
         let (a, b) = (messages(first_log, topic), messages(&again, topic));
         assert!(!a.is_empty(), "{topic}: nothing logged");
         assert_eq!(a.len(), b.len(), "{topic}: message counts differ");

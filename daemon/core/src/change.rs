@@ -108,6 +108,10 @@ impl ChangeGrid {
         Ok(ChangeGrid { params, cells: Default::default() })
     }
 
+    pub fn params(&self) -> ChangeParams {
+        self.params
+    }
+
     /// One fused sounding at (x, y): signed distance, its TPU, the model's sigma there.
     pub fn add(&mut self, x: f64, y: f64, distance: f64, tpu: f64, model_sigma: f64) {
         if ![x, y, distance, tpu, model_sigma].iter().all(|v| v.is_finite()) {

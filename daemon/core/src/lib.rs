@@ -29,6 +29,7 @@ pub mod geotiff;
 pub mod gps_time;
 pub mod grid;
 pub mod health;
+pub mod layer;
 pub mod modem;
 pub mod onboard;
 pub mod onsite;

@@ -106,6 +106,11 @@ impl FrameTree {
         }
     }
 
+    /// The mission frame's zone and origin, once a pose has set them.
+    pub fn mission(&self) -> Option<(i8, [f64; 2])> {
+        self.mission
+    }
+
     /// The `/tf` message for a pose, and the `/nav/track` message when
     /// one is due.
     pub fn on_pose(

@@ -14,6 +14,7 @@
 //! | `/registration/timing` | `seafuse.<topic>` (JSON: `time_utc_ns`, `kind`, `seconds` of host compute, `soundings_in_map`, `accepted`); diagnostics, the only registration topic not identical between replays | update data time |
 //! | `/mbes/fused` | `foxglove.PointCloud` (JSON, f32 points from the vehicle, layout in `registration.rs`) | ping time |
 //! | `/tf` | `foxglove.FrameTransforms` (JSON, see `frames.rs`), with every pose | pose time |
+//! | `/coverage/grid`, `/change/grid` | `foxglove.Grid` (JSON, f32 cells base64, in `mission`; see `grid.rs`), with each modem summary | summary data time |
 //! | `/nav/track` | `foxglove.PosesInFrame` (JSON, the track in `mission`, every 10 s) | pose time |
 //! | others (`/health`, `/health/modem`, `/raw_events`) | `seafuse.<topic>`, the JSON Schema of `encode/topics.rs` (JSON) | caller's time |
 //!
@@ -55,6 +56,7 @@
 mod encode;
 mod frame;
 mod frames;
+mod grid;
 mod layout;
 mod mcap_reason;
 mod reader;
@@ -72,6 +74,7 @@ pub use frame::{MAX_CHUNK_BYTES, MAX_RECORD_BYTES};
 pub use frames::{
     MISSION_FRAME, SONAR_FRAME, SonarMount, TF_TOPIC, TRACK_TOPIC, VEHICLE_FRAME, mission_origin,
 };
+pub use grid::{CHANGE_GRID_TOPIC, COVERAGE_GRID_TOPIC, GridRecord};
 pub use reader::{ChannelInfo, Damage, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover, recover_to};
 pub use registration::{

@@ -250,7 +250,10 @@ impl Core {
                 Output::Swath(s) => {
                     let swath = Arc::new(s);
                     let (logging, free) = self.log_state();
-                    if let Some(m) = self.onsite.on_swath(&swath, logging, free)
+                    let modem = self.onsite.on_swath(&swath, logging, free);
+                    let layers_due = self.log.is_some()
+                        && self.onsite.layers_due(swath.time_utc_ns, modem.is_some());
+                    if let Some(m) = modem
                         && self.log.is_some()
                     {
                         self.entries.push(Entry::Json {
@@ -263,7 +266,12 @@ impl Core {
                         reg.offer(&swath);
                     }
                     if self.log.is_some() {
-                        self.entries.push(Entry::Swath(swath));
+                        self.entries.push(Entry::Swath(Arc::clone(&swath)));
+                    }
+                    // After the swath, whose pose sets the mission frame
+                    // the grids are placed in.
+                    if layers_due {
+                        self.push_layers(&swath);
                     }
                 }
                 Output::Nav { sample, .. } => {
@@ -291,6 +299,42 @@ impl Core {
                     }
                 }
             }
+        }
+    }
+
+    /// Coverage and change as grids, with the modem summary: on data time,
+    /// so a replay logs the same grids at the same times as the dive.
+    fn push_layers(&mut self, swath: &seafuse_core::sounding::Swath) {
+        let layers = self.onsite.layers();
+        let (time_utc_ns, utm_zone) = (swath.time_utc_ns, swath.utm_zone);
+        let m = layers.model_to_utm;
+        for (topic, layer) in [
+            (seafuse_log::COVERAGE_GRID_TOPIC, layers.coverage),
+            (seafuse_log::CHANGE_GRID_TOPIC, layers.change),
+        ] {
+            let Some((layer, summary)) = layer else { continue };
+            let bytes = layer.values.len() * 4;
+            self.entries.push(Entry::With {
+                bytes,
+                write: Box::new(move |w| {
+                    let p = layer.placement(m.as_ref());
+                    w.write_grid(
+                        topic,
+                        &seafuse_log::GridRecord {
+                            time_utc_ns,
+                            utm_zone,
+                            origin_utm: p.origin_utm,
+                            yaw_rad: p.yaw_rad,
+                            cell_m: layer.cell_m * p.scale,
+                            columns: layer.columns,
+                            rows: layer.rows,
+                            fields: layer.fields,
+                            values: &layer.values,
+                            summary,
+                        },
+                    )
+                }),
+            });
         }
     }
 

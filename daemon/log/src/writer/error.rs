@@ -22,6 +22,8 @@ pub enum LogError {
     BadTopic(String),
     #[error("cannot encode {topic}: {source}")]
     Encode { topic: String, source: serde_json::Error },
+    #[error("grid on {topic}: {what}")]
+    BadGrid { topic: String, what: String },
     #[error("topic {topic:?} is logged with schema {schema}")]
     SchemaConflict { topic: String, schema: String },
 }

@@ -369,6 +369,12 @@ impl LogWriter {
         &self.settings
     }
 
+    /// The mission frame's zone and origin on the grid, once the first
+    /// pose has set them (see `frames.rs`).
+    pub(crate) fn mission_origin(&self) -> Option<(i8, [f64; 2])> {
+        self.frames.mission()
+    }
+
     /// The file being written, if any.
     pub fn current_file(&self) -> Option<&Path> {
         self.file.as_ref().map(OpenFile::path)
