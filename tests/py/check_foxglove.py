@@ -6,7 +6,8 @@ its channel declares, independently of seafuse's own reader:
 - JSON channels against their JSON Schema (jsonschema), which must
   describe the message's fields (no bare {"type": "object"});
 - point clouds: the fields Foxglove places points by (x, y, z) are
-  FLOAT32 and local (under 10 km from the cloud's pose), never FLOAT64;
+  FLOAT32 and local (under 10 km from the cloud's pose), never FLOAT64
+  (the PG model on /model/points too; points are counted per topic);
 - grids (foxglove.Grid): FLOAT32 cells that fill the data; the coverage
   grid's covered cells equal its summary and the modem summary logged at
   the same time (covered_permille), the change grid's changed cells too;
@@ -74,6 +75,7 @@ def check_cloud(topic, msg, stats):
         if f["type"] == FLOAT64 and name in "xyz":
             fail(f"{topic}: {name} is FLOAT64")
     stats["cloud_points"] += len(pts)
+    stats["points"][topic] = stats["points"].get(topic, 0) + len(pts)
 
 
 def grid_cells(topic, msg):
@@ -132,7 +134,7 @@ def check_fix(msg):
 def main(paths):
     counts, frames, edges = {}, set(), set()
     stats = {"largest_local_m": 0.0, "cloud_points": 0, "coverage_grids": 0, "change_grids": 0,
-             "grids_at_modem": 0}
+             "grids_at_modem": 0, "points": {}}
     modem = {}
     config_records = 0
     for path in paths:

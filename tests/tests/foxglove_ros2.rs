@@ -58,11 +58,18 @@ fn demo_log_decodes_by_its_schemas_and_converts_to_ros2() {
         assert!(counts[topic].as_u64().unwrap_or(0) > 0, "{topic} missing: {f}");
         assert_eq!(counts[topic], f[checked], "every {topic} message checked: {f}");
     }
+    // The PG model once, in its own frame placed by /model/tf, every point.
+    assert_eq!(counts["/model/points"], 1, "{f}");
+    assert_eq!(counts["/model/tf"], 1, "{f}");
+    let config = seafuse_config::Config::load(Path::new(r["config"].as_str().unwrap())).unwrap();
+    let model =
+        seafuse_core::cloud::read_cloud(config.registration.model.as_ref().unwrap()).unwrap();
+    assert_eq!(f["points"]["/model/points"], model.positions.len(), "{f}");
     assert!(f["grids_at_modem"].as_u64().unwrap_or(0) > 0, "no grid beside a modem summary: {f}");
     assert!(f["covered_permille"].as_u64().unwrap_or(0) > 0, "nothing covered: {f}");
     let frames: Vec<&str> =
         f["frames"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
-    for frame in ["mission", "vehicle", "sonar"] {
+    for frame in ["mission", "vehicle", "sonar", "model"] {
         assert!(frames.contains(&frame), "{frame} not in the tree: {f}");
     }
     assert!(frames.iter().any(|f| f.starts_with("utm_")), "{f}");

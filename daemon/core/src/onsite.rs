@@ -34,6 +34,7 @@ pub struct Onsite {
     period_ns: i64,
     next_modem_ns: Option<i64>,
     next_layers_ns: Option<i64>,
+    next_change_ns: Option<i64>,
     soundings: u64,
     accepted: u64,
     pings: u32,
@@ -123,6 +124,7 @@ impl Onsite {
             period_ns: period_ns.max(1),
             next_modem_ns: None,
             next_layers_ns: None,
+            next_change_ns: None,
             soundings: 0,
             accepted: 0,
             pings: 0,
@@ -311,7 +313,7 @@ impl Onsite {
         Some(m)
     }
 
-    /// Whether the grids ([`Onsite::layers`]) are due at a swath's data
+    /// Whether the coverage grid ([`Onsite::layers`]) is due at a swath's data
     /// time: with every modem summary (`with_modem`), and at least every
     /// [`LAYERS_PERIOD_NS`] between them, so a viewer sees the map grow
     /// while the modem keeps its slow acoustic rate.
@@ -319,6 +321,18 @@ impl Onsite {
         let due = with_modem || self.next_layers_ns.is_none_or(|d| time_utc_ns >= d);
         if due {
             self.next_layers_ns = Some(time_utc_ns.saturating_add(LAYERS_PERIOD_NS));
+        }
+        due
+    }
+
+    /// Whether the change grid is due at a fused swath's data time (every
+    /// [`LAYERS_PERIOD_NS`]). Change follows the fused swaths, which come
+    /// from the registration worker at its own pace: timed on them, the
+    /// grid holds the same swaths in a replay as in the dive.
+    pub fn change_due(&mut self, time_utc_ns: i64) -> bool {
+        let due = self.next_change_ns.is_none_or(|d| time_utc_ns >= d);
+        if due {
+            self.next_change_ns = Some(time_utc_ns.saturating_add(LAYERS_PERIOD_NS));
         }
         due
     }

@@ -15,6 +15,7 @@
 //! | `/mbes/fused` | `foxglove.PointCloud` (JSON, f32 points from the vehicle, layout in `registration.rs`) | ping time |
 //! | `/tf` | `foxglove.FrameTransforms` (JSON, see `frames.rs`), with every pose | pose time |
 //! | `/coverage/grid`, `/change/grid` | `foxglove.Grid` (JSON, f32 cells base64, in `mission`; see `grid.rs`), with each modem summary | summary data time |
+//! | `/model/points`, `/model/tf` | `foxglove.PointCloud` (f32, frame `model`) and `foxglove.FrameTransforms` (`mission` → `model`), once, see `model.rs` | first pose time |
 //! | `/nav/track` | `foxglove.PosesInFrame` (JSON, the track in `mission`, every 10 s) | pose time |
 //! | others (`/health`, `/health/modem`, `/raw_events`) | `seafuse.<topic>`, the JSON Schema of `encode/topics.rs` (JSON) | caller's time |
 //!
@@ -59,6 +60,7 @@ mod frames;
 mod grid;
 mod layout;
 mod mcap_reason;
+mod model;
 mod reader;
 mod recover;
 mod registration;
@@ -75,6 +77,7 @@ pub use frames::{
     MISSION_FRAME, SONAR_FRAME, SonarMount, TF_TOPIC, TRACK_TOPIC, VEHICLE_FRAME, mission_origin,
 };
 pub use grid::{CHANGE_GRID_TOPIC, COVERAGE_GRID_TOPIC, GridRecord};
+pub use model::{MAX_MODEL_POINTS, MODEL_FRAME, MODEL_TF_TOPIC, MODEL_TOPIC, ModelRecord};
 pub use reader::{ChannelInfo, Damage, Decoded, LogMessage, LogReadError, LogReader, RawRecord};
 pub use recover::{RecoverError, RecoverReport, recover, recover_to};
 pub use registration::{

@@ -102,8 +102,11 @@ impl LogMessage {
                     bytes: bytes.to_vec(),
                 }))
             }
-            // `/mbes/fused` is a point cloud of another layout: plain JSON here.
-            ("foxglove.PointCloud", "json") if c.topic != FUSED_TOPIC => {
+            // `/mbes/fused` and `/model/points` are point clouds of other
+            // layouts: plain JSON here.
+            ("foxglove.PointCloud", "json")
+                if c.topic != FUSED_TOPIC && c.topic != crate::model::MODEL_TOPIC =>
+            {
                 encode::decode_swath(&self.data).map(Decoded::Swath).map_err(err)
             }
             ("foxglove.PoseInFrame", "json") => {

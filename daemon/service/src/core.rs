@@ -31,7 +31,11 @@ const MAX_PINGS_IN_FLIGHT: usize = 4096;
 const STOP_WAIT_REGISTRATION: Duration = Duration::from_secs(2);
 
 /// The coverage footprint, once [`crate::model`] has read the model.
-pub(crate) type CoverageReady = tokio::sync::oneshot::Receiver<Result<Tracker, String>>;
+pub(crate) type CoverageReady = tokio::sync::oneshot::Receiver<ModelReady>;
+
+/// What the model thread hands the core task: the coverage footprint, and
+/// the model as the log shows it (`None` when it could not be read).
+pub(crate) type ModelReady = (Result<Tracker, String>, Option<seafuse_log::ModelRecord>);
 
 /// The core task's view, published for the health task.
 #[derive(Debug, Clone, Default)]
@@ -271,7 +275,7 @@ impl Core {
                     // After the swath, whose pose sets the mission frame
                     // the grids are placed in.
                     if layers_due {
-                        self.push_layers(&swath);
+                        self.push_layers(swath.time_utc_ns, swath.utm_zone, true);
                     }
                 }
                 Output::Nav { sample, .. } => {
@@ -302,40 +306,52 @@ impl Core {
         }
     }
 
-    /// Coverage and change as grids, with the modem summary: on data time,
-    /// so a replay logs the same grids at the same times as the dive.
-    fn push_layers(&mut self, swath: &seafuse_core::sounding::Swath) {
-        let layers = self.onsite.layers();
-        let (time_utc_ns, utm_zone) = (swath.time_utc_ns, swath.utm_zone);
-        let m = layers.model_to_utm;
-        for (topic, layer) in [
-            (seafuse_log::COVERAGE_GRID_TOPIC, layers.coverage),
-            (seafuse_log::CHANGE_GRID_TOPIC, layers.change),
-        ] {
-            let Some((layer, summary)) = layer else { continue };
-            let bytes = layer.values.len() * 4;
+    /// The model is read: coverage starts, and the log gets the model
+    /// once (it waits in the log for the mission frame, so a replay, which
+    /// reads the model before its first message, logs the same).
+    fn install(&mut self, (footprint, model): ModelReady) {
+        self.onsite.install(footprint);
+        if let (Some(model), true) = (model, self.log.is_some()) {
             self.entries.push(Entry::With {
-                bytes,
-                write: Box::new(move |w| {
-                    let p = layer.placement(m.as_ref());
-                    w.write_grid(
-                        topic,
-                        &seafuse_log::GridRecord {
-                            time_utc_ns,
-                            utm_zone,
-                            origin_utm: p.origin_utm,
-                            yaw_rad: p.yaw_rad,
-                            cell_m: layer.cell_m * p.scale,
-                            columns: layer.columns,
-                            rows: layer.rows,
-                            fields: layer.fields,
-                            values: &layer.values,
-                            summary,
-                        },
-                    )
-                }),
+                bytes: model.points.len() * 12,
+                write: Box::new(move |w| w.write_model(model)),
             });
         }
+    }
+
+    /// The coverage grid (with the modem summary, on swath data time) or
+    /// the change grid (on fused swath data time): each timed on the data
+    /// it is made of.
+    fn push_layers(&mut self, time_utc_ns: i64, utm_zone: i8, coverage: bool) {
+        let layers = self.onsite.layers();
+        let m = layers.model_to_utm;
+        let (topic, layer) = match coverage {
+            true => (seafuse_log::COVERAGE_GRID_TOPIC, layers.coverage),
+            false => (seafuse_log::CHANGE_GRID_TOPIC, layers.change),
+        };
+        let Some((layer, summary)) = layer else { return };
+        let bytes = layer.values.len() * 4;
+        self.entries.push(Entry::With {
+            bytes,
+            write: Box::new(move |w| {
+                let p = layer.placement(m.as_ref());
+                w.write_grid(
+                    topic,
+                    &seafuse_log::GridRecord {
+                        time_utc_ns,
+                        utm_zone,
+                        origin_utm: p.origin_utm,
+                        yaw_rad: p.yaw_rad,
+                        cell_m: layer.cell_m * p.scale,
+                        columns: layer.columns,
+                        rows: layer.rows,
+                        fields: layer.fields,
+                        values: &layer.values,
+                        summary,
+                    },
+                )
+            }),
+        });
     }
 
     /// Logs what the registration worker has finished.
@@ -359,8 +375,10 @@ impl Core {
                 &u.transform,
             );
         }
+        let mut change_at = None;
         if let WorkerOutput::Fused(f) = &o {
             self.onsite.on_fused(f);
+            change_at = Some((f.swath.time_utc_ns, f.swath.utm_zone));
         }
         if self.log.is_none() {
             return;
@@ -376,6 +394,11 @@ impl Core {
             }
         };
         self.entries.push(Entry::With { bytes, write });
+        if let Some((t, zone)) = change_at
+            && self.onsite.change_due(t)
+        {
+            self.push_layers(t, zone, false);
+        }
     }
 
     fn status(&self, heartbeat: u64) -> CoreStatus {
@@ -441,16 +464,16 @@ pub(crate) async fn core_task(
                 if stop.wait_for(|s| *s).await.is_err() {
                     std::future::pending::<()>().await;
                 }
-            } => Err("stopped before the model was read".into()),
+            } => (Err("stopped before the model was read".into()), None),
         };
         coverage = None;
-        core.onsite.install(footprint);
+        core.install(footprint);
     }
     loop {
         tokio::select! {
             footprint = wait_coverage(&mut coverage) => {
                 coverage = None;
-                core.onsite.install(footprint);
+                core.install(footprint);
             }
             msg = rx.recv() => match msg {
                 Some(m) => {
@@ -494,9 +517,9 @@ pub(crate) async fn core_task(
 }
 
 /// The footprint when it comes; never, once delivered or with none coming.
-async fn wait_coverage(ready: &mut Option<CoverageReady>) -> Result<Tracker, String> {
+async fn wait_coverage(ready: &mut Option<CoverageReady>) -> ModelReady {
     match ready.as_mut() {
-        Some(rx) => rx.await.unwrap_or_else(|_| Err("model reader ended".into())),
+        Some(rx) => rx.await.unwrap_or_else(|_| (Err("model reader ended".into()), None)),
         None => std::future::pending().await,
     }
 }

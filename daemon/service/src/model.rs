@@ -8,7 +8,6 @@
 
 use seafuse_config::Config;
 use seafuse_core::cloud::{PointCloud, read_cloud};
-use seafuse_core::coverage::Tracker;
 use std::path::Path;
 use std::sync::Arc;
 use std::sync::mpsc::SyncSender;
@@ -21,7 +20,8 @@ pub type ModelResult = Result<Arc<PointCloud>, String>;
 #[derive(Default)]
 pub(crate) struct Deliveries {
     /// The coverage footprint, for the core task.
-    pub(crate) coverage: Option<oneshot::Sender<Result<Tracker, String>>>,
+    /// With the model as the log shows it (`seafuse_log::ModelRecord`).
+    pub(crate) coverage: Option<oneshot::Sender<crate::core::ModelReady>>,
     /// The points, for the registration worker.
     pub(crate) worker: Option<SyncSender<ModelResult>>,
 }
@@ -55,7 +55,13 @@ fn deliver(path: &Path, config: &Config, to: Deliveries) {
             Ok(c) => seafuse_core::onsite::coverage_tracker(config, c),
             Err(e) => Err(format!("model unreadable: {e}")),
         };
-        let _ = tx.send(footprint);
+        // Copied to f32 here, off the ping path.
+        let placement = config.registration.placement.map(|p| p.model_to_world());
+        let logged = cloud
+            .as_ref()
+            .ok()
+            .map(|c| seafuse_log::ModelRecord::new(&c.positions, placement.as_ref()));
+        let _ = tx.send((footprint, logged));
     }
     if let Some(tx) = to.worker {
         let _ = tx.send(cloud);

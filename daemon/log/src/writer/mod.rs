@@ -53,6 +53,10 @@ pub struct LogWriter {
     frames: FrameTree,
     side: Vec<u8>,
     tap: Option<Box<dyn MessageTap>>,
+    /// The model waiting for the mission frame (`model.rs`).
+    pub(crate) pending_model: Option<encode::ModelRecord>,
+    /// Data time of the first pose: the model's messages carry it.
+    pub(crate) first_pose_ns: Option<i64>,
 }
 
 fn utc_now_ns() -> i64 {
@@ -93,6 +97,8 @@ impl LogWriter {
             frames: FrameTree::default(),
             side: Vec::new(),
             tap: None,
+            pending_model: None,
+            first_pose_ns: None,
         }
     }
 
@@ -189,6 +195,10 @@ impl LogWriter {
             if track_due {
                 let ch = self.channels.track();
                 self.write_message(ch, t, t, &track)?;
+            }
+            self.first_pose_ns.get_or_insert(pose.time_utc_ns);
+            if self.pending_model.is_some() {
+                self.write_pending_model()?;
             }
             Ok(())
         });

@@ -1,0 +1,78 @@
+//! The photogrammetry model once, on `/model/points`, as a
+//! `foxglove.PointCloud` of f32 points in its own `model` frame, and
+//! `/model/tf` placing that frame in `mission`, so that Foxglove overlays
+//! the model on the soundings without the 0.25 m quantisation of UTM
+//! coordinates in 32-bit floats.
+//!
+//! The `model` frame sits at the model's bounding-box centre (rounded to
+//! whole model units) with the placement's rotation; the placement's scale
+//! is applied to the points. Both messages carry the time of the first
+//! pose and wait for it (the mission frame is set by that pose), so the
+//! dive and its replay log the same two messages whenever the model was
+//! read.
+
+use crate::encode::{
+    FLOAT32, FRAME_TRANSFORMS, MISSION_FRAME, POINT_CLOUD, Quaternion, Time, Vector3, base64_encode,
+};
+use crate::writer::{LogError, LogWriter};
+use serde::Serialize;
+
+pub use crate::encode::{MAX_MODEL_POINTS, ModelRecord};
+
+pub const MODEL_TOPIC: &str = "/model/points";
+pub const MODEL_TF_TOPIC: &str = "/model/tf";
+pub const MODEL_FRAME: &str = "model";
+
+#[derive(Serialize)]
+struct Field {
+    name: &'static str,
+    offset: u32,
+    #[serde(rename = "type")]
+    kind: u8,
+}
+
+impl LogWriter {
+    /// The model, once: now if the mission frame is set, else right after
+    /// the first pose (see the module's note).
+    pub fn write_model(&mut self, model: ModelRecord) -> Result<(), LogError> {
+        self.pending_model = Some(model);
+        self.write_pending_model()
+    }
+
+    /// Writes the model waiting for the mission frame, if it is set now.
+    pub(crate) fn write_pending_model(&mut self) -> Result<(), LogError> {
+        let (Some((_, o)), Some(t)) = (self.mission_origin(), self.first_pose_ns) else {
+            return Ok(());
+        };
+        let Some(m) = self.pending_model.take() else { return Ok(()) };
+        let time = Time::from_ns(t);
+        let [x, y, z, w] = m.rotation;
+        let tf = serde_json::json!({"transforms": [{
+            "timestamp": time,
+            "parent_frame_id": MISSION_FRAME,
+            "child_frame_id": MODEL_FRAME,
+            "translation": Vector3 { x: m.origin_utm[0] - o[0], y: m.origin_utm[1] - o[1], z: m.origin_utm[2] },
+            "rotation": Quaternion { x, y, z, w },
+        }]});
+        self.write_json_as(MODEL_TF_TOPIC, FRAME_TRANSFORMS, t, &tf)?;
+        let mut bytes = Vec::with_capacity(m.points.len() * 12);
+        for p in &m.points {
+            for v in p {
+                bytes.extend_from_slice(&v.to_le_bytes());
+            }
+        }
+        let mut data = String::new();
+        base64_encode(&bytes, &mut data);
+        let field = |name, offset| Field { name, offset, kind: FLOAT32 };
+        let cloud = serde_json::json!({
+            "timestamp": time,
+            "frame_id": MODEL_FRAME,
+            "pose": {"position": Vector3 { x: 0.0, y: 0.0, z: 0.0 }, "orientation": Quaternion::IDENTITY},
+            "point_stride": 12,
+            "fields": [field("x", 0), field("y", 4), field("z", 8)],
+            "data": data,
+            "seafuse_model": {"model_points": m.model_points, "stride": m.stride, "points": m.points.len()},
+        });
+        self.write_json_as(MODEL_TOPIC, POINT_CLOUD, t, &cloud)
+    }
+}
