@@ -9,8 +9,8 @@ its channel declares, independently of seafuse's own reader:
   FLOAT32 and local (under 10 km from the cloud's pose), never FLOAT64
   (the PG model on /model/points too; points are counted per topic);
 - grids (foxglove.Grid): FLOAT32 cells that fill the data; the coverage
-  grid's covered cells equal its summary and the modem summary logged at
-  the same time (covered_permille), the change grid's changed cells too;
+  grid's cells give its summary's footprint, covered cells and soundings,
+  the change grid's its judged and changed cells;
 - the frame tree: every frame any message names is connected by /tf;
 - the configuration is in a `seafuse.config` metadata record.
 
@@ -91,36 +91,32 @@ def grid_cells(topic, msg):
     return {n: cells[:, k] for k, n in enumerate(names)}
 
 
-def check_grid(topic, msg, modem, stats):
-    """Cells against the grid's own summary; at a modem summary's time,
-    against the modem's figures too; coverage counts never shrink."""
+def check_grid(topic, msg, stats):
+    """Cells against what the grid's summary says of them, which they
+    determine exactly (counts are whole numbers, exact in f32); coverage
+    counts never shrink. Nothing against the modem summaries: those come
+    from the swaths as they arrive, the grids from the fused swaths."""
     cells, s = grid_cells(topic, msg), msg["seafuse_grid"]
-    t = (msg["timestamp"]["sec"], msg["timestamp"]["nsec"])
-    m = modem.get(t)
     if topic == "/coverage/grid":
         v = cells["soundings"]
         inside = v[np.isfinite(v)]
         covered = int(np.sum(inside >= s["min_soundings"]))
-        if (inside.size, covered) != (s["footprint_cells"], s["covered_cells"]):
-            fail(f"{topic}: {inside.size} cells, {covered} covered; summary {s}")
-        permille = round(covered / inside.size * 1000) if inside.size else 0
-        if m is not None:
-            if permille != m["covered_permille"]:
-                fail(f"{topic}: {permille} per mille covered, the modem says {m['covered_permille']}")
-            stats["grids_at_modem"] += 1
+        soundings = int(np.sum(inside.astype(np.int64)))
+        got = (inside.size, covered, soundings)
+        if got != (s["footprint_cells"], s["covered_cells"], s["soundings"]):
+            fail(f"{topic}: {got} cells, covered, soundings; summary {s}")
         last = stats.pop("_coverage", None)
-        if last is not None and last.shape == v.shape and np.any(np.nan_to_num(v) < np.nan_to_num(last)):
-            fail(f"{topic}: a cell's sounding count went down")
+        if last is not None and (last.shape != v.shape or np.any(np.nan_to_num(v) < np.nan_to_num(last))):
+            fail(f"{topic}: the footprint changed or a cell's sounding count went down")
         stats["_coverage"] = v
         stats["coverage_grids"] += 1
-        stats["covered_permille"] = permille
+        stats["covered_cells"] = covered
+        stats["coverage_soundings"] = soundings
     elif topic == "/change/grid":
         changed = int(np.nansum(cells["changed"]))
         judged = int(np.sum(np.isfinite(cells["mean_m"])))
         if (judged, changed) != (s["cells"], s["changed_cells"]):
             fail(f"{topic}: {judged} judged, {changed} changed; summary {s}")
-        if m is not None and changed != m["changed_cells"]:
-            fail(f"{topic}: {changed} changed cells, the modem says {m['changed_cells']}")
         stats["change_grids"] += 1
         stats["changed_cells"] = changed
         stats["judged_cells"] = judged
@@ -134,8 +130,7 @@ def check_fix(msg):
 def main(paths):
     counts, frames, edges = {}, set(), set()
     stats = {"largest_local_m": 0.0, "cloud_points": 0, "coverage_grids": 0, "change_grids": 0,
-             "grids_at_modem": 0, "points": {}}
-    modem = {}
+             "points": {}}
     config_records = 0
     for path in paths:
         with open(path, "rb") as f:
@@ -170,12 +165,10 @@ def main(paths):
                     fail(f"{topic} ({schema.name}): {errors[0].message} at {list(errors[0].path)}")
                 if isinstance(msg.get("frame_id"), str):
                     frames.add(msg["frame_id"])
-                if topic == "/health/modem":
-                    modem[(message.log_time // 10**9, message.log_time % 10**9)] = msg["status"]
                 if schema.name == "foxglove.PointCloud":
                     check_cloud(topic, msg, stats)
                 elif schema.name == "foxglove.Grid":
-                    check_grid(topic, msg, modem, stats)
+                    check_grid(topic, msg, stats)
                 elif schema.name == "foxglove.LocationFix":
                     check_fix(msg)
                 elif schema.name == "foxglove.FrameTransforms":

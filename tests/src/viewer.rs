@@ -39,7 +39,13 @@ impl Viewer {
             "sec-websocket-protocol",
             tungstenite::http::HeaderValue::from_static("foxglove.websocket.v1"),
         );
-        let (ws, response) = tungstenite::client(request, stream).map_err(|e| e.to_string())?;
+        // Room for the model, one message of up to about 22 MB (as a
+        // browser's WebSocket has).
+        let config = tungstenite::protocol::WebSocketConfig::default()
+            .max_message_size(Some(64 << 20))
+            .max_frame_size(Some(64 << 20));
+        let (ws, response) = tungstenite::client::client_with_config(request, stream, Some(config))
+            .map_err(|e| e.to_string())?;
         let chosen = response.headers().get("sec-websocket-protocol").and_then(|v| v.to_str().ok());
         if chosen != Some("foxglove.websocket.v1") {
             return Err(format!("server chose subprotocol {chosen:?}"));

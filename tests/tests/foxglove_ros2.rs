@@ -3,7 +3,7 @@
 //! protobuf, jsonschema and mcap, not seafuse's reader), no point cloud
 //! places points by FLOAT64 or at UTM magnitudes, and `/tf` connects every
 //! frame any message names (`tests/py/check_foxglove.py`); the coverage
-//! and change grids agree with the modem summaries. Then `seafuse
+//! and change grids' cells agree with their summaries. Then `seafuse
 //! convert --ros2` of each processed file reads back with `rosbags`,
 //! message by message against the source (`tests/py/check_ros2.py`).
 
@@ -51,8 +51,8 @@ fn demo_log_decodes_by_its_schemas_and_converts_to_ros2() {
         assert!(counts[topic].as_u64().unwrap_or(0) > 0, "{topic} missing: {f}");
     }
     assert_eq!(counts["/tf"], counts["/nav/pose"], "a frame tree with every pose: {f}");
-    // Coverage and change as grids, each checked against the modem summary
-    // logged with it (the script fails on any mismatch).
+    // Coverage and change as grids, each checked against its own summary
+    // (the script fails on any mismatch).
     for (topic, checked) in [("/coverage/grid", "coverage_grids"), ("/change/grid", "change_grids")]
     {
         assert!(counts[topic].as_u64().unwrap_or(0) > 0, "{topic} missing: {f}");
@@ -65,8 +65,7 @@ fn demo_log_decodes_by_its_schemas_and_converts_to_ros2() {
     let model =
         seafuse_core::cloud::read_cloud(config.registration.model.as_ref().unwrap()).unwrap();
     assert_eq!(f["points"]["/model/points"], model.positions.len(), "{f}");
-    assert!(f["grids_at_modem"].as_u64().unwrap_or(0) > 0, "no grid beside a modem summary: {f}");
-    assert!(f["covered_permille"].as_u64().unwrap_or(0) > 0, "nothing covered: {f}");
+    assert!(f["covered_cells"].as_u64().unwrap_or(0) > 0, "nothing covered: {f}");
     let frames: Vec<&str> =
         f["frames"].as_array().unwrap().iter().map(|v| v.as_str().unwrap()).collect();
     for frame in ["mission", "vehicle", "sonar", "model"] {

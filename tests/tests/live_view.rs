@@ -3,7 +3,8 @@
 //! the swaths the log holds, byte for byte, while another viewer that
 //! subscribed to everything never reads; the service still logs every byte
 //! it is sent while that viewer loses its own messages, a viewer past the
-//! bound is told why, and the same server serves a replay; a view whose
+//! bound is told why, and the same server serves a replay, where a viewer
+//! that joins late still gets the model logged once at start; a view whose
 //! address is taken leaves the service running, and logging, without it.
 
 use seafuse_log::{LogReader, SWATH_TOPIC};
@@ -249,6 +250,35 @@ fn the_same_view_serves_a_replay() {
     let logged = logged_swaths(processed.parent().unwrap());
     if let Err(e) = in_log_order(&received, &logged) {
         panic!("replayed: {e} ({} in the demo's processed log)", logged.len());
+    }
+
+    // A viewer that joins long after the model was logged still gets it,
+    // and its frame, once each and equal to the log's: the view keeps them.
+    let mut late = connect(&view);
+    let kept = [seafuse_log::MODEL_TOPIC, seafuse_log::MODEL_TF_TOPIC];
+    late.subscribe(&kept, WATCHDOG).unwrap();
+    let mut got = std::collections::BTreeMap::new();
+    while got.len() < kept.len() {
+        match late.read() {
+            Ok(Incoming::Data { subscription, payload, .. }) => {
+                let topic = late.subscriptions[&subscription].clone();
+                if kept.contains(&topic.as_str()) {
+                    assert!(got.insert(topic, payload).is_none(), "sent twice");
+                }
+            }
+            Ok(Incoming::Text(t)) => assert_ne!(t["op"], "status", "{t}"),
+            Err(e) => panic!("late viewer: {e}; got {:?}", got.keys().collect::<Vec<_>>()),
+        }
+    }
+    for topic in kept {
+        let mut logged = Vec::new();
+        for f in seafuse_log::log_files_in(processed.parent().unwrap()).unwrap() {
+            for m in LogReader::open(&f).unwrap().with_topics([topic]) {
+                logged.push(m.unwrap().data);
+            }
+        }
+        assert_eq!(logged.len(), 1, "{topic} logged once");
+        assert!(got[topic] == logged[0], "{topic}: the view's differs from the log's");
     }
 
     // The view's address is taken (by the replay above): a second run goes

@@ -3,7 +3,7 @@
 //! with registration on, and the log must hold accepted corrections and
 //! fused swaths that bring the wreck soundings to truth. The same raw log
 //! replayed again by `seafused --replay` must give the same registration
-//! topics, the change grid and the model, bit for bit.
+//! topics, the coverage and change grids and the model, bit for bit.
 
 use seafuse_log::{FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
 use std::path::Path;
@@ -61,9 +61,8 @@ fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
     for topic in [
         REGISTRATION_TOPIC,
         FUSED_TOPIC,
-        // Not /coverage/grid: like the modem's coverage figures, it counts
-        // swaths where the correction in force when they are counted puts
-        // them, and corrections arrive at the worker's pace.
+        // Both grids are made of the fused swaths, in fused data time.
+        seafuse_log::COVERAGE_GRID_TOPIC,
         seafuse_log::CHANGE_GRID_TOPIC,
         seafuse_log::MODEL_TOPIC,
         seafuse_log::MODEL_TF_TOPIC,

@@ -15,7 +15,6 @@
 use crate::change::{ChangeGrid, ChangeParams};
 use crate::cloud::PointCloud;
 use crate::coverage::{CoverageParams, CoverageView, Tracker};
-use crate::layer::CellLayer;
 use crate::modem::{self, ModemStatus};
 use crate::onboard::FusedSwath;
 use crate::sounding::Swath;
@@ -33,24 +32,16 @@ pub struct Onsite {
     state: String,
     period_ns: i64,
     next_modem_ns: Option<i64>,
-    next_layers_ns: Option<i64>,
-    next_change_ns: Option<i64>,
     soundings: u64,
     accepted: u64,
     pings: u32,
     registration: Registration,
     /// `registration.placement` inverted; none when the model is in UTM.
     utm_to_model: Option<Mat4>,
-    /// `registration.placement`, for the layers; none when the model is in UTM.
-    model_to_utm: Option<Mat4>,
     change: Option<LiveChange>,
     /// While the model is read: what the coverage will count at install.
     waiting: Option<Waiting>,
 }
-
-/// Data time between two logged grids at most, ns: copying the grids is
-/// milliseconds for a model footprint of a few hundred thousand cells.
-pub const LAYERS_PERIOD_NS: i64 = 10_000_000_000;
 
 /// Soundings kept for coverage while the model is read, at most: over a
 /// minute of the MB2250 at 30 pings/s, 24 MB. A model that takes longer
@@ -84,15 +75,6 @@ pub fn coverage_tracker(config: &Config, cloud: &PointCloud) -> Result<Tracker, 
     Tracker::new(&xy, params, utm_to_model, c.map_width).map_err(|e| e.to_string())
 }
 
-/// What [`Onsite::layers`] gives: each grid with its summary.
-#[derive(Debug, Clone)]
-pub struct Layers {
-    pub coverage: Option<(CellLayer, serde_json::Value)>,
-    pub change: Option<(CellLayer, serde_json::Value)>,
-    /// Model frame → UTM; `None`: the model is on the UTM grid.
-    pub model_to_utm: Option<Mat4>,
-}
-
 /// Signed distances per cell of the model frame, from the fused soundings.
 #[derive(Debug)]
 struct LiveChange {
@@ -123,14 +105,11 @@ impl Onsite {
             state: String::new(),
             period_ns: period_ns.max(1),
             next_modem_ns: None,
-            next_layers_ns: None,
-            next_change_ns: None,
             soundings: 0,
             accepted: 0,
             pings: 0,
             registration: Registration::default(),
             utm_to_model: None,
-            model_to_utm: config.registration.placement.map(|p| p.model_to_world()),
             change: None,
             waiting: None,
         };
@@ -311,63 +290,6 @@ impl Onsite {
         m.depth_dm = modem::u16_of(Some(swath.pose.depth), 0.1);
         m.free_100mb = modem::u16_of(disk_free_bytes.map(|b| b as f64), 1e8);
         Some(m)
-    }
-
-    /// Whether the coverage grid ([`Onsite::layers`]) is due at a swath's data
-    /// time: with every modem summary (`with_modem`), and at least every
-    /// [`LAYERS_PERIOD_NS`] between them, so a viewer sees the map grow
-    /// while the modem keeps its slow acoustic rate.
-    pub fn layers_due(&mut self, time_utc_ns: i64, with_modem: bool) -> bool {
-        let due = with_modem || self.next_layers_ns.is_none_or(|d| time_utc_ns >= d);
-        if due {
-            self.next_layers_ns = Some(time_utc_ns.saturating_add(LAYERS_PERIOD_NS));
-        }
-        due
-    }
-
-    /// Whether the change grid is due at a fused swath's data time (every
-    /// [`LAYERS_PERIOD_NS`]). Change follows the fused swaths, which come
-    /// from the registration worker at its own pace: timed on them, the
-    /// grid holds the same swaths in a replay as in the dive.
-    pub fn change_due(&mut self, time_utc_ns: i64) -> bool {
-        let due = self.next_change_ns.is_none_or(|d| time_utc_ns >= d);
-        if due {
-            self.next_change_ns = Some(time_utc_ns.saturating_add(LAYERS_PERIOD_NS));
-        }
-        due
-    }
-
-    /// Coverage (when tracking) and change (once judged) as grids on the
-    /// model frame, each with the summary its cells give, and the model
-    /// frame's placement on the grid (`None`: the model is georeferenced).
-    /// Change is left out without a placement: its soundings are binned
-    /// on the tracker's own anchor then, which this does not know.
-    pub fn layers(&self) -> Layers {
-        let coverage = self.tracker.as_ref().and_then(|t| {
-            let s = t.grid().summary();
-            let summary = serde_json::json!({
-                "cell_m": s.cell_m,
-                "min_soundings": s.min_soundings,
-                "footprint_cells": s.footprint_cells,
-                "covered_cells": s.covered_cells,
-                "covered_fraction": s.covered_fraction,
-            });
-            Some((CellLayer::coverage(t.grid())?, summary))
-        });
-        let change = match (&self.change, &self.model_to_utm) {
-            (Some(c), Some(_)) => CellLayer::change(&c.grid).map(|l| {
-                let s = c.grid.summary();
-                let summary = serde_json::json!({
-                    "cell_m": s.cell_m,
-                    "k": s.k,
-                    "cells": s.cells,
-                    "changed_cells": s.changed_cells,
-                });
-                (l, summary)
-            }),
-            _ => None,
-        };
-        Layers { coverage, change, model_to_utm: self.model_to_utm }
     }
 
     pub fn view(&self) -> CoverageView {

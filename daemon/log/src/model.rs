@@ -12,7 +12,8 @@
 //! read.
 
 use crate::encode::{
-    FLOAT32, FRAME_TRANSFORMS, MISSION_FRAME, POINT_CLOUD, Quaternion, Time, Vector3, base64_encode,
+    FLOAT32, FRAME_TRANSFORMS, MISSION_FRAME, POINT_CLOUD, Quaternion, Time, UINT8, Vector3,
+    base64_encode,
 };
 use crate::writer::{LogError, LogWriter};
 use serde::Serialize;
@@ -55,21 +56,35 @@ impl LogWriter {
             "rotation": Quaternion { x, y, z, w },
         }]});
         self.write_json_as(MODEL_TF_TOPIC, FRAME_TRANSFORMS, t, &tf)?;
-        let mut bytes = Vec::with_capacity(m.points.len() * 12);
-        for p in &m.points {
+        let colours = m.colours.as_deref();
+        let stride = if colours.is_some() { 16 } else { 12 };
+        let mut bytes = Vec::with_capacity(m.points.len() * stride);
+        for (k, p) in m.points.iter().enumerate() {
             for v in p {
                 bytes.extend_from_slice(&v.to_le_bytes());
+            }
+            if let Some(c) = colours {
+                let [r, g, b] = c.get(k).copied().unwrap_or([255; 3]);
+                bytes.extend_from_slice(&[r, g, b, 255]);
             }
         }
         let mut data = String::new();
         base64_encode(&bytes, &mut data);
-        let field = |name, offset| Field { name, offset, kind: FLOAT32 };
+        drop(bytes);
+        let field = |name, offset, kind| Field { name, offset, kind };
+        let mut fields =
+            vec![field("x", 0, FLOAT32), field("y", 4, FLOAT32), field("z", 8, FLOAT32)];
+        if colours.is_some() {
+            for (k, name) in ["red", "green", "blue", "alpha"].into_iter().enumerate() {
+                fields.push(field(name, 12 + k as u32, UINT8));
+            }
+        }
         let cloud = serde_json::json!({
             "timestamp": time,
             "frame_id": MODEL_FRAME,
             "pose": {"position": Vector3 { x: 0.0, y: 0.0, z: 0.0 }, "orientation": Quaternion::IDENTITY},
-            "point_stride": 12,
-            "fields": [field("x", 0), field("y", 4), field("z", 8)],
+            "point_stride": stride,
+            "fields": fields,
             "data": data,
             "seafuse_model": {"model_points": m.model_points, "stride": m.stride, "points": m.points.len()},
         });

@@ -33,9 +33,14 @@ const STOP_WAIT_REGISTRATION: Duration = Duration::from_secs(2);
 /// The coverage footprint, once [`crate::model`] has read the model.
 pub(crate) type CoverageReady = tokio::sync::oneshot::Receiver<ModelReady>;
 
-/// What the model thread hands the core task: the coverage footprint, and
-/// the model as the log shows it (`None` when it could not be read).
-pub(crate) type ModelReady = (Result<Tracker, String>, Option<seafuse_log::ModelRecord>);
+/// What the model thread hands the core task: the coverage footprint, the
+/// model as the log shows it (`None` when it could not be read), and the
+/// footprint the log draws coverage on, with `coverage.min_soundings`.
+pub(crate) type ModelReady = (
+    Result<Tracker, String>,
+    Option<seafuse_log::ModelRecord>,
+    Option<(seafuse_core::layer::LayerFootprint, u32)>,
+);
 
 /// The core task's view, published for the health task.
 #[derive(Debug, Clone, Default)]
@@ -81,6 +86,10 @@ pub(crate) struct Core {
     outputs: Vec<Output>,
     /// Processed outputs of the current chunk, queued after its raw bytes.
     entries: Vec<Entry>,
+    /// Entries queued before them that are never dropped (the model).
+    kept: Vec<Entry>,
+    /// The grids the log draws, fed on the log thread ([`crate::layers`]).
+    layers: Option<crate::layers::SharedLayers>,
     /// Host arrival (monotonic ns) of pings not yet out of the filters.
     arrivals: VecDeque<u64>,
     pings_assembled: u64,
@@ -114,6 +123,8 @@ impl Core {
             can,
             outputs: Vec::new(),
             entries: Vec::new(),
+            kept: Vec::new(),
+            layers: None,
             arrivals: VecDeque::new(),
             pings_assembled: 0,
             pings_resolved: 0,
@@ -124,6 +135,13 @@ impl Core {
             coverage: None,
             wait_for_model: false,
         }
+    }
+
+    /// The grids the log draws, from the fused swaths (with a log and
+    /// on-board registration).
+    pub(crate) fn with_layers(mut self, layers: Option<seafuse_core::layer::Layers>) -> Core {
+        self.layers = layers.map(|l| Arc::new(std::sync::Mutex::new(l)));
+        self
     }
 
     /// Coverage's footprint arrives on `ready`; `wait`: before the first message (replay).
@@ -212,8 +230,12 @@ impl Core {
     async fn send_entries(&mut self) {
         let Some(log) = &self.log else {
             self.entries.clear();
+            self.kept.clear();
             return;
         };
+        for entry in self.kept.drain(..) {
+            log.send(entry, Policy::Wait).await;
+        }
         for entry in self.entries.drain(..) {
             log.send(entry, self.processed_policy).await;
         }
@@ -254,10 +276,7 @@ impl Core {
                 Output::Swath(s) => {
                     let swath = Arc::new(s);
                     let (logging, free) = self.log_state();
-                    let modem = self.onsite.on_swath(&swath, logging, free);
-                    let layers_due = self.log.is_some()
-                        && self.onsite.layers_due(swath.time_utc_ns, modem.is_some());
-                    if let Some(m) = modem
+                    if let Some(m) = self.onsite.on_swath(&swath, logging, free)
                         && self.log.is_some()
                     {
                         self.entries.push(Entry::Json {
@@ -270,12 +289,7 @@ impl Core {
                         reg.offer(&swath);
                     }
                     if self.log.is_some() {
-                        self.entries.push(Entry::Swath(Arc::clone(&swath)));
-                    }
-                    // After the swath, whose pose sets the mission frame
-                    // the grids are placed in.
-                    if layers_due {
-                        self.push_layers(swath.time_utc_ns, swath.utm_zone, true);
+                        self.entries.push(Entry::Swath(swath));
                     }
                 }
                 Output::Nav { sample, .. } => {
@@ -308,50 +322,29 @@ impl Core {
 
     /// The model is read: coverage starts, and the log gets the model
     /// once (it waits in the log for the mission frame, so a replay, which
-    /// reads the model before its first message, logs the same).
-    fn install(&mut self, (footprint, model): ModelReady) {
+    /// reads the model before its first message, logs the same) and the
+    /// footprint the grids are drawn on. Both wait for room in the log's
+    /// queue rather than being dropped: a dive's log must hold what its
+    /// replay will, and they are built already, so the queue's bound
+    /// saves no memory on them.
+    fn install(&mut self, (footprint, model, layer): ModelReady) {
         self.onsite.install(footprint);
-        if let (Some(model), true) = (model, self.log.is_some()) {
-            self.entries.push(Entry::With {
-                bytes: model.points.len() * 12,
-                write: Box::new(move |w| w.write_model(model)),
+        if self.log.is_none() {
+            return;
+        }
+        if let Some(model) = model {
+            self.kept
+                .push(Entry::With { bytes: 0, write: Box::new(move |w| w.write_model(model)) });
+        }
+        if let (Some((f, min)), Some(layers)) = (layer, self.layers.clone()) {
+            self.kept.push(Entry::With {
+                bytes: 0,
+                write: Box::new(move |_| {
+                    crate::layers::lock(&layers).install(f, min);
+                    Ok(())
+                }),
             });
         }
-    }
-
-    /// The coverage grid (with the modem summary, on swath data time) or
-    /// the change grid (on fused swath data time): each timed on the data
-    /// it is made of.
-    fn push_layers(&mut self, time_utc_ns: i64, utm_zone: i8, coverage: bool) {
-        let layers = self.onsite.layers();
-        let m = layers.model_to_utm;
-        let (topic, layer) = match coverage {
-            true => (seafuse_log::COVERAGE_GRID_TOPIC, layers.coverage),
-            false => (seafuse_log::CHANGE_GRID_TOPIC, layers.change),
-        };
-        let Some((layer, summary)) = layer else { return };
-        let bytes = layer.values.len() * 4;
-        self.entries.push(Entry::With {
-            bytes,
-            write: Box::new(move |w| {
-                let p = layer.placement(m.as_ref());
-                w.write_grid(
-                    topic,
-                    &seafuse_log::GridRecord {
-                        time_utc_ns,
-                        utm_zone,
-                        origin_utm: p.origin_utm,
-                        yaw_rad: p.yaw_rad,
-                        cell_m: layer.cell_m * p.scale,
-                        columns: layer.columns,
-                        rows: layer.rows,
-                        fields: layer.fields,
-                        values: &layer.values,
-                        summary,
-                    },
-                )
-            }),
-        });
     }
 
     /// Logs what the registration worker has finished.
@@ -375,10 +368,8 @@ impl Core {
                 &u.transform,
             );
         }
-        let mut change_at = None;
         if let WorkerOutput::Fused(f) = &o {
             self.onsite.on_fused(f);
-            change_at = Some((f.swath.time_utc_ns, f.swath.utm_zone));
         }
         if self.log.is_none() {
             return;
@@ -390,15 +381,11 @@ impl Core {
             ),
             WorkerOutput::Fused(f) => {
                 let n = f.swath.soundings.len() * seafuse_log::FUSED_STRIDE;
-                (n, Box::new(move |w: &mut seafuse_log::LogWriter| w.write_fused(&f)))
+                let layers = self.layers.clone();
+                (n, Box::new(move |w| crate::layers::write_fused(w, &f, layers.as_ref())))
             }
         };
         self.entries.push(Entry::With { bytes, write });
-        if let Some((t, zone)) = change_at
-            && self.onsite.change_due(t)
-        {
-            self.push_layers(t, zone, false);
-        }
     }
 
     fn status(&self, heartbeat: u64) -> CoreStatus {
@@ -464,7 +451,7 @@ pub(crate) async fn core_task(
                 if stop.wait_for(|s| *s).await.is_err() {
                     std::future::pending::<()>().await;
                 }
-            } => (Err("stopped before the model was read".into()), None),
+            } => (Err("stopped before the model was read".into()), None, None),
         };
         coverage = None;
         core.install(footprint);
@@ -519,7 +506,7 @@ pub(crate) async fn core_task(
 /// The footprint when it comes; never, once delivered or with none coming.
 async fn wait_coverage(ready: &mut Option<CoverageReady>) -> ModelReady {
     match ready.as_mut() {
-        Some(rx) => rx.await.unwrap_or_else(|_| (Err("model reader ended".into()), None)),
+        Some(rx) => rx.await.unwrap_or_else(|_| (Err("model reader ended".into()), None, None)),
         None => std::future::pending().await,
     }
 }

@@ -30,6 +30,7 @@
 mod arrivals;
 pub mod core;
 pub mod health;
+mod layers;
 pub mod log_layer;
 pub mod model;
 pub mod notify;

@@ -57,11 +57,15 @@ fn deliver(path: &Path, config: &Config, to: Deliveries) {
         };
         // Copied to f32 here, off the ping path.
         let placement = config.registration.placement.map(|p| p.model_to_world());
-        let logged = cloud
-            .as_ref()
-            .ok()
-            .map(|c| seafuse_log::ModelRecord::new(&c.positions, placement.as_ref()));
-        let _ = tx.send((footprint, logged));
+        let logged = cloud.as_ref().ok().map(|c| {
+            seafuse_log::ModelRecord::new(&c.positions, c.colours.as_deref(), placement.as_ref())
+        });
+        // The grid the log draws coverage on, coarsened here too.
+        let layer = footprint.as_ref().ok().map(|t| {
+            let f = seafuse_core::layer::LayerFootprint::new(&t.grid().footprint);
+            (f, config.coverage.min_soundings)
+        });
+        let _ = tx.send((footprint, logged, layer));
     }
     if let Some(tx) = to.worker {
         let _ = tx.send(cloud);

@@ -240,7 +240,14 @@ pub async fn run_with(
         log_status.clone().filter(|_| !replaying),
         registration,
     )
-    .with_coverage(coverage_rx, replaying);
+    .with_coverage(coverage_rx, replaying)
+    .with_layers((log.is_some() && worker_wants_model).then(|| {
+        let p = config.registration.placement;
+        seafuse_core::layer::Layers::new(
+            p.map(|p| p.model_to_world()),
+            p.map(|p| p.world_to_model()),
+        )
+    }));
     let core = tokio::spawn(core_task(core, arrivals, core_tx, shutdown.clone()));
     // Once the log, the sources and the core task are up: systemd counts
     // the service as up only then (the model follows; it is never waited for).

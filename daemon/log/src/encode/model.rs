@@ -2,14 +2,17 @@
 //! pure, so the service builds it on the model thread, off the ping path.
 
 /// Points logged at most: a dense model is thinned by a whole stride, so
-/// the message stays far under the MCAP record bound (12 B a point).
-pub const MAX_MODEL_POINTS: usize = 1 << 22;
+/// the message (16 B a point, base64 in JSON) stays about 22 MB: it is
+/// one message a viewer is sent whole when it subscribes.
+pub const MAX_MODEL_POINTS: usize = 1 << 20;
 
 /// The model as it is logged: points in the `model` frame and where that
 /// frame lies on the UTM grid.
 #[derive(Debug, Clone, PartialEq)]
 pub struct ModelRecord {
     pub points: Vec<[f32; 3]>,
+    /// Red, green, blue per point of `points`, when the model has colours.
+    pub colours: Option<Vec<[u8; 3]>>,
     /// Points in the model file (more than `points` when thinned).
     pub model_points: usize,
     pub stride: usize,
@@ -22,7 +25,12 @@ pub struct ModelRecord {
 impl ModelRecord {
     /// From the model's points (model frame) and its placement
     /// (`model_to_utm`, row-major; `None`: the points are on the grid).
-    pub fn new(positions: &[[f64; 3]], model_to_utm: Option<&[[f64; 4]; 4]>) -> Self {
+    /// `colours`, one per position, are kept if there are as many.
+    pub fn new(
+        positions: &[[f64; 3]],
+        colours: Option<&[[u8; 3]]>,
+        model_to_utm: Option<&[[f64; 4]; 4]>,
+    ) -> Self {
         let identity = [
             [1.0, 0.0, 0.0, 0.0],
             [0.0, 1.0, 0.0, 0.0],
@@ -52,10 +60,14 @@ impl ModelRecord {
             .step_by(stride)
             .map(|p| std::array::from_fn(|k| (scale * (p[k] - c[k])) as f32))
             .collect();
+        let colours = colours
+            .filter(|c| c.len() == positions.len())
+            .map(|c| c.iter().step_by(stride).copied().collect());
         let origin_utm =
             std::array::from_fn(|i| m[i][0] * c[0] + m[i][1] * c[1] + m[i][2] * c[2] + m[i][3]);
         ModelRecord {
             points,
+            colours,
             model_points: positions.len(),
             stride,
             origin_utm,
@@ -98,7 +110,8 @@ mod tests {
             [0.0, 0.0, 2.0, -30.0],
             [0.0, 0.0, 0.0, 1.0],
         ];
-        let r = ModelRecord::new(&pts, Some(&m));
+        let r = ModelRecord::new(&pts, Some(&[[1, 2, 3]; 3]), Some(&m));
+        assert_eq!(r.colours.as_deref(), Some(&[[1, 2, 3]; 3][..]));
         assert_eq!((r.points.len(), r.model_points, r.stride), (3, 3, 1));
         assert_eq!(r.points[0], [-10.0, -4.0, 2.0]);
         assert_eq!(r.origin_utm, [500_000.0 - 4.0, 4_000_010.0, -32.0]);

@@ -59,6 +59,11 @@ pub struct LogWriter {
     pub(crate) first_pose_ns: Option<i64>,
 }
 
+/// The scratch buffer's size at start, and the most it keeps between
+/// messages: a swath of a few thousand soundings fits under it.
+const SCRATCH_BYTES: usize = 64 * 1024;
+const SCRATCH_KEEP_BYTES: usize = 4 << 20;
+
 fn utc_now_ns() -> i64 {
     SystemTime::now()
         .duration_since(UNIX_EPOCH)
@@ -91,7 +96,7 @@ impl LogWriter {
             total_bytes_closed: 0,
             dropped: 0,
             last_flush_utc_ns: None,
-            scratch: Vec::with_capacity(64 * 1024),
+            scratch: Vec::with_capacity(SCRATCH_BYTES),
             frame: String::new(),
             swath_encoder: SwathEncoder::default(),
             frames: FrameTree::default(),
@@ -100,6 +105,16 @@ impl LogWriter {
             pending_model: None,
             first_pose_ns: None,
         }
+    }
+
+    /// Takes `buf` back as the scratch buffer, unless one message (the
+    /// model, a grid) made it far larger than the usual ones: the log
+    /// thread would hold that peak for the rest of the run.
+    fn keep_scratch(&mut self, mut buf: Vec<u8>) {
+        if buf.capacity() > SCRATCH_KEEP_BYTES {
+            buf = Vec::with_capacity(SCRATCH_BYTES);
+        }
+        self.scratch = buf;
     }
 
     /// The same writer closing chunks on `clock` (before its first message).
@@ -154,7 +169,7 @@ impl LogWriter {
         encode::raw_suffix(rx_mono_ns, &mut buf);
         let t = log_time(rx_utc_ns);
         let r = self.write_message(ch, t, t, &buf);
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -169,7 +184,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: SWATH_TOPIC.to_string(), source });
         let t = log_time(swath.time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -203,7 +218,7 @@ impl LogWriter {
             Ok(())
         });
         if self.scratch.capacity() < tf.capacity() {
-            self.scratch = tf;
+            self.keep_scratch(tf);
         }
         self.side = track;
         r
@@ -218,7 +233,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: POSE_TOPIC.to_string(), source });
         let t = log_time(pose.time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         self.frame = frame;
         r
     }
@@ -232,7 +247,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: FIX_TOPIC.to_string(), source });
         let t = log_time(fix.time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -251,7 +266,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: LOG_TOPIC.to_string(), source });
         let t = log_time(time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -295,7 +310,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: topic.to_string(), source });
         let t = log_time(time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 

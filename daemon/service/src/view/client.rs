@@ -93,6 +93,20 @@ pub(super) async fn serve(stream: TcpStream, peer: std::net::SocketAddr, hub: Ar
             let out = tokio::select! {
                 biased;
                 Some(text) = queues.control.recv() => Message::Text(text.into()),
+                // Kept messages (the model) before live data, and never dropped.
+                () = queues.kept.ready.notified() => {
+                    let mut sent = true;
+                    for frame in queues.kept.take() {
+                        sent = sink.send(Message::Binary(frame.into())).await.is_ok();
+                        if !sent {
+                            break;
+                        }
+                    }
+                    if !sent {
+                        break;
+                    }
+                    continue;
+                }
                 Some(frame) = queues.data.recv() => Message::Binary(frame.into()),
                 else => break,
             };

@@ -2,12 +2,18 @@
 //! subscribed to, and the fan-out of each message into each viewer's own
 //! bounded queue. Never waits: a viewer whose queue is full loses that
 //! message (counted), and nobody else notices.
+//!
+//! Kept messages (the first of each channel, the latest of a latched one:
+//! see [`super::tap::LATCHED_TOPICS`]) go another way: the hub holds them
+//! and hands each to a viewer when it subscribes, into a slot per
+//! subscription that a newer one replaces and no queue bound drops. So a
+//! viewer that joins an hour into the dive still gets the model.
 
 use super::protocol::{self, Advertised, ClientOp, Level};
 use super::tap::{ViewEvent, Wanted};
 use std::collections::{BTreeMap, BTreeSet};
-use std::sync::Arc;
-use tokio::sync::mpsc;
+use std::sync::{Arc, Mutex};
+use tokio::sync::{Notify, mpsc};
 
 /// Text messages (server info, advertisements, statuses) held per viewer.
 /// Bounded: a viewer that sends bad requests and never reads loses its own
@@ -19,11 +25,51 @@ const CONTROL_QUEUE: usize = 256;
 pub struct Queues {
     pub control: mpsc::Receiver<String>,
     pub data: mpsc::Receiver<Vec<u8>>,
+    pub kept: Arc<KeptFrames>,
+}
+
+/// A viewer's kept messages not yet sent: one frame per subscription at
+/// most, so bounded by its subscriptions.
+#[derive(Debug, Default)]
+pub struct KeptFrames {
+    frames: Mutex<BTreeMap<u32, Vec<u8>>>,
+    pub ready: Notify,
+}
+
+impl KeptFrames {
+    fn lock(&self) -> std::sync::MutexGuard<'_, BTreeMap<u32, Vec<u8>>> {
+        match self.frames.lock() {
+            Ok(g) => g,
+            Err(poisoned) => poisoned.into_inner(),
+        }
+    }
+
+    fn put(&self, subscription: u32, frame: Vec<u8>) {
+        self.lock().insert(subscription, frame);
+        self.ready.notify_one();
+    }
+
+    fn forget(&self, subscription: u32) {
+        self.lock().remove(&subscription);
+    }
+
+    /// Everything waiting, in subscription order.
+    pub fn take(&self) -> Vec<Vec<u8>> {
+        std::mem::take(&mut *self.lock()).into_values().collect()
+    }
+}
+
+/// A kept message: whether its channel is latched, its log time, its data.
+struct Kept {
+    latched: bool,
+    log_time_ns: u64,
+    data: Vec<u8>,
 }
 
 struct Viewer {
     control: mpsc::Sender<String>,
     data: mpsc::Sender<Vec<u8>>,
+    kept: Arc<KeptFrames>,
     /// subscription id → channel id.
     subscriptions: BTreeMap<u32, u64>,
     dropped: u64,
@@ -35,6 +81,7 @@ pub struct Hub {
     max_viewers: usize,
     queue_messages: usize,
     channels: BTreeMap<u64, Advertised>,
+    kept: BTreeMap<u64, Kept>,
     viewers: BTreeMap<u64, Viewer>,
     next_viewer: u64,
     wanted: Arc<Wanted>,
@@ -58,6 +105,7 @@ impl Hub {
             max_viewers,
             queue_messages: queue_messages.max(1),
             channels: BTreeMap::new(),
+            kept: BTreeMap::new(),
             viewers: BTreeMap::new(),
             next_viewer: 0,
             wanted,
@@ -77,9 +125,11 @@ impl Hub {
         }
         let id = self.next_viewer;
         self.next_viewer += 1;
-        self.viewers
-            .insert(id, Viewer { control, data, subscriptions: BTreeMap::new(), dropped: 0 });
-        Ok((id, Queues { control: control_rx, data: data_rx }))
+        let kept = Arc::new(KeptFrames::default());
+        let subscriptions = BTreeMap::new();
+        let viewer = Viewer { control, data, kept: kept.clone(), subscriptions, dropped: 0 };
+        self.viewers.insert(id, viewer);
+        Ok((id, Queues { control: control_rx, data: data_rx, kept }))
     }
 
     /// A viewer gone; its messages dropped for being slow.
@@ -91,14 +141,26 @@ impl Hub {
 
     pub fn on_event(&mut self, event: ViewEvent) {
         match event {
-            ViewEvent::Channel(c) => {
-                let text = protocol::advertise([&c]);
-                for v in self.viewers.values() {
-                    let _ = v.control.try_send(text.clone());
+            ViewEvent::Kept { advertise, channel, latched, log_time_ns, data } => {
+                if let Some(c) = advertise {
+                    let text = protocol::advertise([&c]);
+                    for v in self.viewers.values() {
+                        let _ = v.control.try_send(text.clone());
+                    }
+                    self.channels.insert(c.id, c);
                 }
-                self.channels.insert(c.id, c);
+                for v in self.viewers.values() {
+                    for (&sub, _) in v.subscriptions.iter().filter(|(_, c)| **c == channel) {
+                        v.kept.put(sub, protocol::message_data(sub, log_time_ns, &data));
+                    }
+                }
+                self.kept.insert(channel, Kept { latched, log_time_ns, data });
             }
             ViewEvent::Message { channel, log_time_ns, data } => {
+                // A channel's first message is kept only while it is its latest.
+                if self.kept.get(&channel).is_some_and(|k| !k.latched) {
+                    self.kept.remove(&channel);
+                }
                 for v in self.viewers.values_mut() {
                     for (&sub, _) in v.subscriptions.iter().filter(|(_, c)| **c == channel) {
                         let frame = protocol::message_data(sub, log_time_ns, &data);
@@ -133,6 +195,10 @@ impl Hub {
                     match refusal {
                         None => {
                             v.subscriptions.insert(sub, channel);
+                            if let Some(k) = self.kept.get(&channel) {
+                                let frame = protocol::message_data(sub, k.log_time_ns, &k.data);
+                                v.kept.put(sub, frame);
+                            }
                         }
                         Some(text) => {
                             let _ = v.control.try_send(protocol::status(Level::Warning, &text));
@@ -143,6 +209,7 @@ impl Hub {
             Ok(ClientOp::Unsubscribe(subs)) => {
                 for sub in subs {
                     v.subscriptions.remove(&sub);
+                    v.kept.forget(sub);
                 }
             }
             Ok(ClientOp::Refused(op)) => {
@@ -167,15 +234,21 @@ impl Hub {
 mod tests {
     use super::*;
 
-    fn channel(id: u64, topic: &str) -> ViewEvent {
-        ViewEvent::Channel(Advertised {
+    fn advertised(id: u64, topic: &str) -> Advertised {
+        Advertised {
             id,
             topic: topic.into(),
             encoding: "json".into(),
             schema_name: "foxglove.PointCloud".into(),
             schema_encoding: "jsonschema".into(),
             schema: "{}".into(),
-        })
+        }
+    }
+
+    /// A channel's first message, which announces it.
+    fn channel(id: u64, topic: &str) -> ViewEvent {
+        let advertise = Some(advertised(id, topic));
+        ViewEvent::Kept { advertise, channel: id, latched: false, log_time_ns: 0, data: vec![1] }
     }
 
     fn message(channel: u64, t: u64) -> ViewEvent {
@@ -259,6 +332,38 @@ mod tests {
             hub.on_text(a, "not json");
         }
         assert_eq!(ops(&mut q).len(), CONTROL_QUEUE);
+    }
+
+    #[test]
+    fn a_late_viewer_gets_the_model_and_a_first_message_still_the_latest() {
+        let mut hub = Hub::new("t".into(), 2, 1, Arc::new(Wanted::default()));
+        let model = Some(advertised(0, "/model/points"));
+        let big = vec![9; 1 << 16];
+        hub.on_event(ViewEvent::Kept {
+            advertise: model,
+            channel: 0,
+            latched: true,
+            log_time_ns: 5,
+            data: big.clone(),
+        });
+        hub.on_event(channel(1, "/mbes/swath"));
+        hub.on_event(channel(2, "/nav/pose"));
+        hub.on_event(message(2, 7));
+        for t in 0..10 {
+            // A later message drops a first message that is not latched.
+            hub.on_event(message(1, t));
+        }
+        let (a, q) = hub.join().unwrap();
+        let sub = r#"{"op":"subscribe","subscriptions":[{"id":1,"channelId":0},{"id":2,"channelId":1},{"id":3,"channelId":2}]}"#;
+        hub.on_text(a, sub);
+        let frames = q.kept.take();
+        assert_eq!(frames.len(), 1, "the model only: the others' first messages are old");
+        assert_eq!(&frames[0][..5], &[1, 1, 0, 0, 0]);
+        assert_eq!(&frames[0][13..], &big[..]);
+        // A first message that is still the channel's latest is kept too.
+        hub.on_event(channel(3, "/model/tf"));
+        hub.on_text(a, r#"{"op":"subscribe","subscriptions":[{"id":4,"channelId":3}]}"#);
+        assert_eq!(q.kept.take().len(), 1);
     }
 
     #[test]

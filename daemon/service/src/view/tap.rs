@@ -10,11 +10,24 @@ use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, RwLock};
 use tokio::sync::mpsc;
 
+/// Topics a viewer is sent the latest message of when it subscribes,
+/// however long ago that message was logged: the model and its frame are
+/// logged once per run.
+pub const LATCHED_TOPICS: [&str; 2] = [seafuse_log::MODEL_TOPIC, seafuse_log::MODEL_TF_TOPIC];
+
 /// From the log thread to the view's thread.
 #[derive(Debug)]
 pub enum ViewEvent {
-    /// A channel seen for the first time.
-    Channel(Advertised),
+    /// A message the hub keeps for viewers that subscribe later: the first
+    /// of each channel (with the channel, seen for the first time), and
+    /// every message of a [`LATCHED_TOPICS`] channel (`latched`).
+    Kept {
+        advertise: Option<Advertised>,
+        channel: u64,
+        latched: bool,
+        log_time_ns: u64,
+        data: Vec<u8>,
+    },
     Message {
         channel: u64,
         log_time_ns: u64,
@@ -52,6 +65,10 @@ pub struct TapCounters {
 pub struct ViewTap {
     tx: mpsc::Sender<ViewEvent>,
     announced: BTreeSet<u64>,
+    /// Kept messages the queue had no room for, latest per channel, in
+    /// the order they came: offered again before anything else, so that
+    /// none is lost to a full queue.
+    pending: Vec<ViewEvent>,
     wanted: Arc<Wanted>,
     counters: Arc<TapCounters>,
 }
@@ -62,27 +79,116 @@ impl ViewTap {
         wanted: Arc<Wanted>,
         counters: Arc<TapCounters>,
     ) -> Self {
-        Self { tx, announced: BTreeSet::new(), wanted, counters }
+        Self { tx, announced: BTreeSet::new(), pending: Vec::new(), wanted, counters }
+    }
+
+    /// Offers what is pending, in order; false if some is still waiting.
+    fn flush(&mut self) -> bool {
+        while !self.pending.is_empty() {
+            let event = self.pending.remove(0);
+            match self.tx.try_send(event) {
+                Ok(()) => {}
+                Err(mpsc::error::TrySendError::Full(e)) => {
+                    self.pending.insert(0, e);
+                    return false;
+                }
+                Err(mpsc::error::TrySendError::Closed(_)) => self.pending.clear(),
+            }
+        }
+        true
+    }
+
+    fn keep(&mut self, event: ViewEvent) {
+        let ViewEvent::Kept { channel, .. } = &event else { return };
+        let channel = *channel;
+        // A newer message of a latched channel replaces one still waiting,
+        // but keeps its announcement: the channel must reach the hub.
+        if let Some(old) = self.pending.iter_mut().find(
+            |e| matches!(e, ViewEvent::Kept { channel: c, latched: true, .. } if *c == channel),
+        ) {
+            let advertise = match old {
+                ViewEvent::Kept { advertise, .. } => advertise.take(),
+                ViewEvent::Message { .. } => None,
+            };
+            *old = event;
+            if let ViewEvent::Kept { advertise: a, .. } = old
+                && a.is_none()
+            {
+                *a = advertise;
+            }
+        } else {
+            self.pending.push(event);
+        }
+        self.flush();
     }
 }
 
 impl MessageTap for ViewTap {
     fn message(&mut self, channel: TappedChannel<'_>, log_time_ns: u64, data: &[u8]) {
+        let flushed = self.flush();
         let id = channel.id as u64;
-        if !self.announced.contains(&id) {
-            // Not marked when the queue is full: the next message tries again.
-            let event = ViewEvent::Channel(Advertised::from_tapped(&channel));
-            if self.tx.try_send(event).is_ok() {
-                self.announced.insert(id);
-            }
+        let latched = LATCHED_TOPICS.contains(&channel.topic);
+        let first = !self.announced.contains(&id);
+        if first || latched {
+            self.announced.insert(id);
+            let advertise = first.then(|| Advertised::from_tapped(&channel));
+            let data = data.to_vec();
+            self.keep(ViewEvent::Kept { advertise, channel: id, latched, log_time_ns, data });
             return;
         }
         if !self.wanted.contains(id) {
+            return;
+        }
+        // Behind what is kept, so a viewer knows a channel before its data.
+        if !flushed {
+            self.counters.dropped.fetch_add(1, Ordering::Relaxed);
             return;
         }
         let event = ViewEvent::Message { channel: id, log_time_ns, data: data.to_vec() };
         if let Err(mpsc::error::TrySendError::Full(_)) = self.tx.try_send(event) {
             self.counters.dropped.fetch_add(1, Ordering::Relaxed);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn tapped(id: usize, topic: &str) -> TappedChannel<'_> {
+        TappedChannel {
+            id,
+            topic,
+            message_encoding: "json",
+            schema_name: "foxglove.PointCloud",
+            schema_encoding: "jsonschema",
+            schema: b"{}",
+        }
+    }
+
+    #[test]
+    fn kept_messages_wait_for_room_and_the_latest_model_wins() {
+        let (tx, mut rx) = mpsc::channel(1);
+        let mut tap = ViewTap::new(tx, Arc::default(), Arc::default());
+        tap.message(tapped(0, "/mbes/swath"), 1, b"a");
+        // The queue is full: these wait in the tap.
+        tap.message(tapped(1, seafuse_log::MODEL_TOPIC), 2, b"m1");
+        tap.message(tapped(1, seafuse_log::MODEL_TOPIC), 3, b"m2");
+        tap.message(tapped(0, "/mbes/swath"), 4, b"b");
+        let mut got = Vec::new();
+        while let Ok(e) = rx.try_recv() {
+            got.push(e);
+            tap.message(tapped(0, "/mbes/swath"), 5, b"c");
+        }
+        let kept: Vec<_> = got
+            .iter()
+            .filter_map(|e| match e {
+                ViewEvent::Kept { advertise, data, .. } => {
+                    Some((advertise.is_some(), data.clone()))
+                }
+                ViewEvent::Message { .. } => None,
+            })
+            .collect();
+        assert_eq!(kept, [(true, b"a".to_vec()), (true, b"m2".to_vec())]);
     }
 }
