@@ -61,7 +61,8 @@ fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
     for topic in [
         REGISTRATION_TOPIC,
         FUSED_TOPIC,
-        // Both grids are made of the fused swaths, in fused data time.
+        // Coverage follows the swaths, change the fused swaths, each in
+        // its own data time; the mission frame is set by the first swath.
         seafuse_log::COVERAGE_GRID_TOPIC,
         seafuse_log::CHANGE_GRID_TOPIC,
         seafuse_log::MODEL_TOPIC,

@@ -1,23 +1,29 @@
 //! Coverage and change as regular grids of `f32` cells, for the log to
 //! draw them (`foxglove.Grid`) where the soundings are. Pure.
 //!
-//! [`Layers`] is fed the swaths the on-board registration corrected and
-//! fused, one at a time, in their order: each costs a cell update per
-//! sounding. The whole-grid work (copying cells out, encoding) happens only
-//! when a grid is due ([`Layers::due`], every [`LAYERS_PERIOD_NS`] of
-//! fused data time), and the service does it on the log thread, off the
-//! ping path. Both grids depend on the fused swaths alone, so a replay
-//! gives them bit for bit.
+//! [`Layers`] is fed on the service's core task, where the swaths arrive:
+//! every swath's accepted soundings where the navigation put them
+//! (coverage: a cell is far coarser than the registration's corrections,
+//! so the grid needs no correction and counts every swath from the first
+//! ping), and every fused swath's judged soundings (change: it needs the
+//! model's distances). Each costs a cell update per sounding. When a grid
+//! is due (every [`LAYERS_PERIOD_NS`] of data time: coverage on the
+//! swaths', change on the fused swaths') the caller takes a snapshot (a
+//! copy of the counts, or the judged cells) and hands it to the log thread,
+//! which makes the cells and encodes them. So the grids depend on the data
+//! alone, in the order it came, and never on what a log queue dropped.
 //!
 //! Cells are row-major from the lower-left corner (column = model x, row =
 //! model y), so a cell's index is `row * columns + column`. A cell with no
 //! value (outside the footprint, or not judged) is NaN, which Foxglove leaves
 //! uncoloured.
 
-use crate::change::{ChangeGrid, ChangeParams};
+use crate::change::{ChangeCell, ChangeGrid, ChangeParams};
 use crate::coverage::Footprint;
 use crate::onboard::FusedSwath;
+use crate::sounding::Swath;
 use crate::transform::Mat4;
+use std::sync::Arc;
 
 /// Cells a layer may have. A footprint with more is drawn with coarser
 /// cells (whole multiples of `coverage.cell_m`), and so is a change grid
@@ -28,7 +34,7 @@ pub const MAX_LAYER_CELLS: usize = 1 << 20;
 /// Data time between two logged grids, ns.
 pub const LAYERS_PERIOD_NS: i64 = 10_000_000_000;
 
-/// Corrected positions kept while the footprint is not there yet, at most
+/// Navigated positions kept while the footprint is not there yet, at most
 /// (the same bound as the modem's coverage keeps).
 pub const MAX_WAITING_POSITIONS: usize = crate::onsite::MAX_WAITING_SOUNDINGS;
 
@@ -57,6 +63,28 @@ pub struct LayerPlacement {
     pub scale: f64,
 }
 
+/// The smallest whole factor that brings a `w` × `h` grid to at most
+/// [`MAX_LAYER_CELLS`] cells of `factor` × factor. The cell count only
+/// falls as the factor grows, so a bisection between a lower bound
+/// (`sqrt(w h / MAX)`, and the longer side over MAX) and the longer side
+/// (one cell) finds it in a few dozen steps however large the grid.
+fn coarsening(w: usize, h: usize) -> usize {
+    let fits = |f: usize| w.div_ceil(f).saturating_mul(h.div_ceil(f)) <= MAX_LAYER_CELLS;
+    let area = (w as f64 * h as f64 / MAX_LAYER_CELLS as f64).sqrt() as usize;
+    // Below `lo` nothing fits (the f64 root is floored, so it stays a bound).
+    let mut lo = area.max(w.max(h) / MAX_LAYER_CELLS).max(1);
+    let mut hi = w.max(h).max(1);
+    if fits(lo) {
+        return lo;
+    }
+    // Invariant: `lo` does not fit, `hi` does.
+    while hi - lo > 1 {
+        let mid = lo + (hi - lo) / 2;
+        if fits(mid) { hi = mid } else { lo = mid }
+    }
+    hi
+}
+
 /// The model's footprint at the layer's resolution: `factor` × factor
 /// footprint cells make one layer cell, so that it has at most
 /// [`MAX_LAYER_CELLS`].
@@ -71,13 +99,10 @@ pub struct LayerFootprint {
 }
 
 impl LayerFootprint {
-    /// `f` coarsened until it fits [`MAX_LAYER_CELLS`]; a layer cell is in
-    /// the footprint when any of its footprint cells is.
+    /// `f` coarsened to fit [`MAX_LAYER_CELLS`]; a layer cell is in the
+    /// footprint when any of its footprint cells is.
     pub fn new(f: &Footprint) -> Self {
-        let mut factor = 1usize;
-        while f.nx.div_ceil(factor).saturating_mul(f.ny.div_ceil(factor)) > MAX_LAYER_CELLS {
-            factor += 1;
-        }
+        let factor = coarsening(f.nx, f.ny);
         let (nx, ny) = (f.nx.div_ceil(factor), f.ny.div_ceil(factor));
         let mut inside = vec![false; nx * ny];
         for k in (0..f.inside.len()).filter(|&k| f.is_inside(k)) {
@@ -110,7 +135,8 @@ impl LayerFootprint {
 /// Sounding counts over the layer footprint.
 #[derive(Debug, Clone)]
 struct Coverage {
-    footprint: LayerFootprint,
+    /// Shared with the snapshots, which only read it.
+    footprint: Arc<LayerFootprint>,
     counts: Vec<u32>,
     soundings: u64,
     /// A layer cell's soundings to count as covered: `coverage.min_soundings`
@@ -129,18 +155,51 @@ impl Coverage {
     }
 }
 
-/// The grids the log draws, kept from the fused swaths.
+/// The coverage counts at one time, for the log thread to draw.
+#[derive(Debug, Clone)]
+pub struct CoverageSnapshot {
+    footprint: Arc<LayerFootprint>,
+    counts: Vec<u32>,
+    soundings: u64,
+    min_soundings: u32,
+}
+
+/// The judged change cells at one time, for the log thread to draw.
+#[derive(Debug, Clone)]
+pub struct ChangeSnapshot {
+    cells: Vec<ChangeCell>,
+    params: ChangeParams,
+}
+
+/// The next due time of a grid on its own data time.
+#[derive(Debug, Default)]
+struct Due(Option<i64>);
+
+impl Due {
+    /// Due at the first time seen, then every [`LAYERS_PERIOD_NS`].
+    fn at(&mut self, time_utc_ns: i64) -> bool {
+        let due = self.0.is_none_or(|d| time_utc_ns >= d);
+        if due {
+            self.0 = Some(time_utc_ns.saturating_add(LAYERS_PERIOD_NS));
+        }
+        due
+    }
+}
+
+/// The grids the log draws: coverage from the swaths, change from the
+/// fused swaths.
 #[derive(Debug)]
 pub struct Layers {
     coverage: Option<Coverage>,
-    /// Corrected positions (model frame x, y) waiting for the footprint.
+    /// Navigated positions (model frame x, y) waiting for the footprint.
     waiting: Vec<[f64; 2]>,
     /// Positions past [`MAX_WAITING_POSITIONS`], left out of coverage.
     missed: u64,
     change: Option<ChangeGrid>,
     utm_to_model: Option<Mat4>,
     model_to_utm: Option<Mat4>,
-    next_ns: Option<i64>,
+    coverage_due: Due,
+    change_due: Due,
 }
 
 impl Layers {
@@ -158,7 +217,8 @@ impl Layers {
             change,
             utm_to_model,
             model_to_utm,
-            next_ns: None,
+            coverage_due: Due::default(),
+            change_due: Due::default(),
         }
     }
 
@@ -167,7 +227,7 @@ impl Layers {
         let per_cell = u32::try_from(footprint.factor.saturating_mul(footprint.factor));
         let n = footprint.nx * footprint.ny;
         let mut c = Coverage {
-            footprint,
+            footprint: Arc::new(footprint),
             counts: vec![0; n],
             soundings: 0,
             min_soundings: min_soundings.saturating_mul(per_cell.unwrap_or(u32::MAX)),
@@ -183,17 +243,17 @@ impl Layers {
         self.missed
     }
 
-    /// One fused swath: its accepted soundings where the correction put
-    /// them (coverage) and their signed distances (change). O(soundings).
-    pub fn add_fused(&mut self, f: &FusedSwath) {
-        let accepted = f.swath.soundings.iter().map(|s| s.flags.accepted());
-        for (ok, p) in accepted.clone().zip(&f.corrected) {
-            if !ok {
-                continue;
-            }
+    /// One swath: its accepted soundings where the navigation put them.
+    /// O(soundings). Returns the coverage snapshot when one is due at the
+    /// swath's data time (the first swath, then every
+    /// [`LAYERS_PERIOD_NS`]); due times run whether or not the footprint
+    /// is there yet, so a dive and its replay log grids at the same times.
+    pub fn add_swath(&mut self, swath: &Swath) -> Option<CoverageSnapshot> {
+        for s in swath.accepted() {
+            let p = [s.easting, s.northing, -s.depth];
             let q = match &self.utm_to_model {
-                Some(m) => crate::transform::apply(m, *p),
-                None => *p,
+                Some(m) => crate::transform::apply(m, p),
+                None => p,
             };
             match self.coverage.as_mut() {
                 Some(c) => c.add(q[0], q[1]),
@@ -203,7 +263,23 @@ impl Layers {
                 None => self.missed += 1,
             }
         }
-        let Some(change) = self.change.as_mut() else { return };
+        if !self.coverage_due.at(swath.time_utc_ns) {
+            return None;
+        }
+        let c = self.coverage.as_ref()?;
+        Some(CoverageSnapshot {
+            footprint: Arc::clone(&c.footprint),
+            counts: c.counts.clone(),
+            soundings: c.soundings,
+            min_soundings: c.min_soundings,
+        })
+    }
+
+    /// One fused swath: the signed distances of its accepted soundings.
+    /// O(soundings). Returns the change snapshot when one is due at the
+    /// fused swath's data time (the first, then every [`LAYERS_PERIOD_NS`]).
+    pub fn add_fused(&mut self, f: &FusedSwath) -> Option<ChangeSnapshot> {
+        let change = self.change.as_mut()?;
         // Binned where fusion measured the distance, as the modem's change is.
         for ((s, m), fu) in f.swath.soundings.iter().zip(&f.in_model).zip(&f.fused) {
             let Some(fu) = fu else { continue };
@@ -213,35 +289,35 @@ impl Layers {
             let sigma = f64::from(fu.model_sigma);
             change.add(m[0], m[1], f64::from(fu.distance), f64::from(s.uncertainty), sigma);
         }
-    }
-
-    /// Whether the grids are due at a fused swath's data time: the first
-    /// fused swath, then every [`LAYERS_PERIOD_NS`].
-    pub fn due(&mut self, time_utc_ns: i64) -> bool {
-        let due = self.next_ns.is_none_or(|d| time_utc_ns >= d);
-        if due {
-            self.next_ns = Some(time_utc_ns.saturating_add(LAYERS_PERIOD_NS));
+        if !self.change_due.at(f.swath.time_utc_ns) {
+            return None;
         }
-        due
+        Some(ChangeSnapshot { cells: change.cells(), params: change.params() })
     }
 
     /// Model frame → UTM; `None`: the model is on the UTM grid.
     pub fn model_to_utm(&self) -> Option<&Mat4> {
         self.model_to_utm.as_ref()
     }
+}
+
+impl CoverageSnapshot {
+    /// Bytes it holds (the counts), for the log queue's bound.
+    pub fn bytes(&self) -> usize {
+        self.counts.len() * std::mem::size_of::<u32>()
+    }
 
     /// Sounding counts per layer cell (field `soundings`), with the
     /// figures its cells give exactly: footprint cells (the non-NaN ones),
     /// covered cells (at least `min_soundings`) and soundings (their sum).
-    pub fn coverage(&self) -> Option<(CellLayer, serde_json::Value)> {
-        let c = self.coverage.as_ref()?;
-        let f = &c.footprint;
+    pub fn layer(&self) -> (CellLayer, serde_json::Value) {
+        let f = &self.footprint;
         let (mut cells, mut covered) = (0usize, 0usize);
         let values = (0..f.nx * f.ny)
-            .map(|k| match (f.inside.get(k), c.counts.get(k)) {
+            .map(|k| match (f.inside.get(k), self.counts.get(k)) {
                 (Some(true), Some(&n)) => {
                     cells += 1;
-                    covered += usize::from(n >= c.min_soundings);
+                    covered += usize::from(n >= self.min_soundings);
                     n as f32
                 }
                 _ => f32::NAN,
@@ -250,10 +326,10 @@ impl Layers {
         let summary = serde_json::json!({
             "cell_m": f.cell_m,
             "footprint_cell_m": f.cell_m / f.factor as f64,
-            "min_soundings": c.min_soundings,
+            "min_soundings": self.min_soundings,
             "footprint_cells": cells,
             "covered_cells": covered,
-            "soundings": c.soundings,
+            "soundings": self.soundings,
         });
         let layer = CellLayer {
             origin: f.origin,
@@ -263,33 +339,39 @@ impl Layers {
             fields: &["soundings"],
             values,
         };
-        Some((layer, summary))
+        (layer, summary)
+    }
+}
+
+impl ChangeSnapshot {
+    /// Bytes it holds (the cells), for the log queue's bound.
+    pub fn bytes(&self) -> usize {
+        self.cells.len() * std::mem::size_of::<ChangeCell>()
     }
 
     /// Judged change cells over their bounding box: mean signed distance
     /// (m) and whether the cell has changed (1) or not (0). A box past
     /// [`MAX_LAYER_CELLS`] is drawn with `factor` × factor cells in one:
-    /// the mean of their means, changed if any of them is.
-    pub fn change(&self) -> Option<(CellLayer, serde_json::Value)> {
-        let grid = self.change.as_ref()?;
-        let cells = grid.cells();
+    /// the mean of their means, changed if any of them is. The summary
+    /// counts the cells the message holds (`cells`, `changed_cells`), and
+    /// the judged cells they are made of (`judged_cells`,
+    /// `judged_changed_cells`), which differ once coarsened.
+    pub fn layer(&self) -> Option<(CellLayer, serde_json::Value)> {
+        let cells = &self.cells;
         let first = cells.first()?;
         let (mut lo, mut hi) = (first.ij, first.ij);
-        for c in &cells {
+        for c in cells {
             lo = [lo[0].min(c.ij[0]), lo[1].min(c.ij[1])];
             hi = [hi[0].max(c.ij[0]), hi[1].max(c.ij[1])];
         }
         let span = |a: i64, b: i64| usize::try_from(b.checked_sub(a)?.checked_add(1)?).ok();
         let (w, h) = (span(lo[0], hi[0])?, span(lo[1], hi[1])?);
-        let mut factor = 1usize;
-        while w.div_ceil(factor).saturating_mul(h.div_ceil(factor)) > MAX_LAYER_CELLS {
-            factor += 1;
-        }
+        let factor = coarsening(w, h);
         let (columns, rows) = (w.div_ceil(factor), h.div_ceil(factor));
         // Per layer cell: sum of means, cells, changed.
         let mut acc = vec![(0.0f64, 0u32, false); columns * rows];
-        let mut changed = 0usize;
-        for c in &cells {
+        let mut judged_changed = 0usize;
+        for c in cells {
             let i = usize::try_from(c.ij[0] - lo[0]).unwrap_or(0) / factor;
             let j = usize::try_from(c.ij[1] - lo[1]).unwrap_or(0) / factor;
             if let Some(a) = acc.get_mut(j * columns + i) {
@@ -297,23 +379,28 @@ impl Layers {
                 a.1 += 1;
                 a.2 |= c.changed;
             }
-            changed += usize::from(c.changed);
+            judged_changed += usize::from(c.changed);
         }
+        let (mut held, mut changed) = (0usize, 0usize);
         let mut values = Vec::with_capacity(acc.len() * 2);
         for (sum, n, ch) in acc {
             if n == 0 {
                 values.extend([f32::NAN, f32::NAN]);
             } else {
+                held += 1;
+                changed += usize::from(ch);
                 values.extend([(sum / f64::from(n)) as f32, if ch { 1.0 } else { 0.0 }]);
             }
         }
-        let fine = grid.params().cell_m;
+        let fine = self.params.cell_m;
         let summary = serde_json::json!({
             "cell_m": fine * factor as f64,
             "change_cell_m": fine,
-            "k": grid.params().k,
-            "cells": cells.len(),
+            "k": self.params.k,
+            "cells": held,
             "changed_cells": changed,
+            "judged_cells": cells.len(),
+            "judged_changed_cells": judged_changed,
         });
         let layer = CellLayer {
             origin: [lo[0] as f64 * fine, lo[1] as f64 * fine],
@@ -350,6 +437,31 @@ mod tests {
     use super::*;
     use crate::coverage::Footprint;
 
+    fn snapshot(layers: &Layers) -> CoverageSnapshot {
+        let c = layers.coverage.as_ref().unwrap();
+        CoverageSnapshot {
+            footprint: Arc::clone(&c.footprint),
+            counts: c.counts.clone(),
+            soundings: c.soundings,
+            min_soundings: c.min_soundings,
+        }
+    }
+
+    fn change(layers: &Layers) -> ChangeSnapshot {
+        let g = layers.change.as_ref().unwrap();
+        ChangeSnapshot { cells: g.cells(), params: g.params() }
+    }
+
+    #[test]
+    fn the_factor_is_the_smallest_that_fits() {
+        for (w, h) in [(1, 1), (1024, 1024), (1025, 1024), (2048, 1024), (3000, 7), (1 << 30, 1)] {
+            let f = coarsening(w, h);
+            let cells = |f: usize| w.div_ceil(f) * h.div_ceil(f);
+            assert!(cells(f) <= MAX_LAYER_CELLS, "{w} x {h}: {f}");
+            assert!(f == 1 || cells(f - 1) > MAX_LAYER_CELLS, "{w} x {h}: {f}");
+        }
+    }
+
     #[test]
     fn a_large_footprint_is_drawn_coarser_and_keeps_its_cells() {
         // 2048 x 1024 footprint cells: twice the bound, so 2 x 2 per layer cell.
@@ -370,7 +482,7 @@ mod tests {
         let c = layers.coverage.as_mut().unwrap();
         c.add(0.6, 0.1);
         c.add(600.0, 0.1);
-        let (grid, summary) = layers.coverage().unwrap();
+        let (grid, summary) = snapshot(&layers).layer();
         assert_eq!((grid.columns, grid.rows), (1024, 512));
         assert_eq!(&grid.values[..2], &[1.0, 1.0]);
         assert!(grid.values[2].is_nan(), "outside the footprint");
@@ -379,6 +491,40 @@ mod tests {
             (summary["soundings"].as_u64(), summary["min_soundings"].as_u64()),
             (Some(2), Some(20))
         );
+    }
+
+    #[test]
+    fn coverage_counts_navigated_swaths_and_is_due_on_their_time() {
+        let f = Footprint {
+            origin: [0.0, 0.0],
+            cell_m: 1.0,
+            nx: 4,
+            ny: 4,
+            inside: vec![true; 16],
+            cells: 16,
+        };
+        let mut layers = Layers::new(None, None);
+        let sounding = |e: f64, n: f64| crate::sounding::Sounding {
+            easting: e,
+            northing: n,
+            ..crate::filters::testutil::sounding(0, 0, 0.0, 1.0, 0.0)
+        };
+        let swath = |t: i64| Swath {
+            ping: 0,
+            time_utc_ns: t,
+            pose: Default::default(),
+            utm_zone: 33,
+            soundings: vec![sounding(0.5, 0.5), sounding(2.5, 1.5), sounding(9.0, 9.0)],
+        };
+        // Before the footprint: due, but nothing to draw yet; counted later.
+        assert!(layers.add_swath(&swath(0)).is_none());
+        layers.install(LayerFootprint::new(&f), 1);
+        assert!(layers.add_swath(&swath(LAYERS_PERIOD_NS - 1)).is_none(), "not due");
+        let s = layers.add_swath(&swath(LAYERS_PERIOD_NS)).unwrap();
+        let (grid, summary) = s.layer();
+        assert_eq!((grid.values[0], grid.values[6]), (3.0, 3.0));
+        assert_eq!(summary["soundings"], 6);
+        assert!(s.bytes() >= 16 * 4);
     }
 
     #[test]
@@ -396,7 +542,7 @@ mod tests {
             g.add(-0.2 * c, 0.1 * c, 0.3, 0.01, 0.01);
             g.add(1.5 * c, 1.2 * c, 0.0, 0.01, 0.01);
         }
-        let (l, summary) = layers.change().unwrap();
+        let (l, summary) = change(&layers).layer().unwrap();
         assert_eq!((l.columns, l.rows, l.origin), (3, 2, [-c, 0.0]));
         assert_eq!(&l.values[0..2], &[0.3, 1.0]);
         assert_eq!(&l.values[10..12], &[0.0, 0.0]);
@@ -410,10 +556,37 @@ mod tests {
     }
 
     #[test]
+    fn a_wide_change_box_is_coarsened_and_counts_the_cells_it_holds() {
+        let mut layers = Layers::new(Some(crate::transform::IDENTITY), None);
+        let g = layers.change.as_mut().unwrap();
+        let (c, n) = (g.params().cell_m, g.params().min_soundings.max(1));
+        // Two judged cells side by side, and one far off: a box of
+        // 3000 x 1000 fine cells, more than the bound, so 2 x 2 in one.
+        let w = 3000.0;
+        for _ in 0..n {
+            g.add(0.5 * c, 0.5 * c, 0.4, 0.01, 0.01);
+            g.add(1.5 * c, 0.5 * c, 0.0, 0.01, 0.01);
+            g.add((w - 0.5) * c, 999.5 * c, 0.0, 0.01, 0.01);
+        }
+        assert!(w * c > 512.0, "wider than 512 m at 0.5 m cells");
+        let (l, summary) = change(&layers).layer().unwrap();
+        assert_eq!((l.columns, l.rows, l.cell_m), (1500, 500, 2.0 * c));
+        assert!((l.values[0] - 0.2).abs() < 1e-6 && l.values[1] == 1.0, "mean of the means");
+        let held = l.values.chunks(2).filter(|v| v[0].is_finite()).count();
+        let changed = l.values.chunks(2).filter(|v| v[1] == 1.0).count();
+        assert_eq!((held, changed), (2, 1));
+        assert_eq!(
+            (summary["cells"].as_u64(), summary["changed_cells"].as_u64()),
+            (Some(2), Some(1))
+        );
+        assert_eq!(summary["judged_cells"], 3);
+    }
+
+    #[test]
     fn grids_are_due_on_data_time() {
-        let mut layers = Layers::new(None, None);
-        assert!(layers.due(0));
-        assert!(!layers.due(LAYERS_PERIOD_NS - 1));
-        assert!(layers.due(LAYERS_PERIOD_NS));
+        let mut due = Due::default();
+        assert!(due.at(0));
+        assert!(!due.at(LAYERS_PERIOD_NS - 1));
+        assert!(due.at(LAYERS_PERIOD_NS));
     }
 }

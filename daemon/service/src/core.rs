@@ -84,12 +84,15 @@ pub(crate) struct Core {
     processed_policy: Policy,
     can: Option<CanInput>,
     outputs: Vec<Output>,
-    /// Processed outputs of the current chunk, queued after its raw bytes.
-    entries: Vec<Entry>,
-    /// Entries queued before them that are never dropped (the model).
-    kept: Vec<Entry>,
-    /// The grids the log draws, fed on the log thread ([`crate::layers`]).
-    layers: Option<crate::layers::SharedLayers>,
+    /// Entries of the current chunk, queued after its raw bytes in the
+    /// order they came, each with its policy: processed outputs under the
+    /// processed policy; the mission frame, the model and the grids'
+    /// snapshots waiting for room, as the log must hold what its replay does.
+    entries: Vec<(Entry, Policy)>,
+    /// The grids the log draws, counted here ([`crate::layers`]).
+    layers: Option<seafuse_core::layer::Layers>,
+    /// Whether the first swath has set the log's mission frame.
+    mission_set: bool,
     /// Host arrival (monotonic ns) of pings not yet out of the filters.
     arrivals: VecDeque<u64>,
     pings_assembled: u64,
@@ -123,8 +126,8 @@ impl Core {
             can,
             outputs: Vec::new(),
             entries: Vec::new(),
-            kept: Vec::new(),
             layers: None,
+            mission_set: false,
             arrivals: VecDeque::new(),
             pings_assembled: 0,
             pings_resolved: 0,
@@ -137,10 +140,10 @@ impl Core {
         }
     }
 
-    /// The grids the log draws, from the fused swaths (with a log and
-    /// on-board registration).
+    /// The grids the log draws (with a log): coverage from the swaths,
+    /// change from the fused swaths.
     pub(crate) fn with_layers(mut self, layers: Option<seafuse_core::layer::Layers>) -> Core {
-        self.layers = layers.map(|l| Arc::new(std::sync::Mutex::new(l)));
+        self.layers = layers;
         self
     }
 
@@ -230,14 +233,10 @@ impl Core {
     async fn send_entries(&mut self) {
         let Some(log) = &self.log else {
             self.entries.clear();
-            self.kept.clear();
             return;
         };
-        for entry in self.kept.drain(..) {
-            log.send(entry, Policy::Wait).await;
-        }
-        for entry in self.entries.drain(..) {
-            log.send(entry, self.processed_policy).await;
+        for (entry, policy) in self.entries.drain(..) {
+            log.send(entry, policy).await;
         }
     }
 
@@ -279,7 +278,7 @@ impl Core {
                     if let Some(m) = self.onsite.on_swath(&swath, logging, free)
                         && self.log.is_some()
                     {
-                        self.entries.push(Entry::Json {
+                        self.processed(Entry::Json {
                             topic: seafuse_core::onsite::MODEM_TOPIC.to_string(),
                             time_utc_ns: swath.time_utc_ns,
                             value: seafuse_core::onsite::modem_json(&m),
@@ -289,12 +288,13 @@ impl Core {
                         reg.offer(&swath);
                     }
                     if self.log.is_some() {
-                        self.entries.push(Entry::Swath(swath));
+                        self.on_logged_swath(&swath);
+                        self.processed(Entry::Swath(swath));
                     }
                 }
                 Output::Nav { sample, .. } => {
                     if let (Some((lat, lon)), true) = (sample.lat_lon_deg, self.log.is_some()) {
-                        self.entries.push(Entry::Fix(Fix {
+                        self.processed(Entry::Fix(Fix {
                             time_utc_ns: sample.time_utc_ns,
                             latitude_deg: lat,
                             longitude_deg: lon,
@@ -308,7 +308,7 @@ impl Core {
                 }
                 Output::NoNav { ping, time_utc_ns, reason } => {
                     if self.log.is_some() {
-                        self.entries.push(Entry::Log {
+                        self.processed(Entry::Log {
                             time_utc_ns,
                             level: seafuse_log::LogLevel::Warning,
                             name: "pipeline".into(),
@@ -320,30 +320,55 @@ impl Core {
         }
     }
 
-    /// The model is read: coverage starts, and the log gets the model
-    /// once (it waits in the log for the mission frame, so a replay, which
-    /// reads the model before its first message, logs the same) and the
-    /// footprint the grids are drawn on. Both wait for room in the log's
+    /// A processed output, queued under the processed policy.
+    fn processed(&mut self, entry: Entry) {
+        self.entries.push((entry, self.processed_policy));
+    }
+
+    /// Where the grids' placement comes from at a swath.
+    fn at(&self, time_utc_ns: i64, utm_zone: i8) -> crate::layers::At {
+        let model_to_utm = self.layers.as_ref().and_then(|l| l.model_to_utm().copied());
+        crate::layers::At { time_utc_ns, utm_zone, model_to_utm }
+    }
+
+    /// A swath about to be logged: the first sets the log's mission frame
+    /// (and the model's time), then it is counted into coverage, and the
+    /// coverage snapshot queued when due. Both wait for room: taken from
+    /// the swaths as the core task sees them, not from the entries the log
+    /// happened to write, they are the same live and in a replay.
+    fn on_logged_swath(&mut self, swath: &seafuse_core::sounding::Swath) {
+        if !self.mission_set {
+            self.mission_set = true;
+            let (t, zone, p) = (swath.time_utc_ns, swath.utm_zone, swath.pose);
+            let write: crate::sink::WriteFn =
+                Box::new(move |w| w.set_mission(t, zone, p.easting, p.northing));
+            self.entries.push((Entry::With { bytes: 0, write }, Policy::Wait));
+        }
+        let Some(snapshot) = self.layers.as_mut().and_then(|l| l.add_swath(swath)) else {
+            return;
+        };
+        let at = self.at(swath.time_utc_ns, swath.utm_zone);
+        self.entries.push((crate::layers::coverage_entry(snapshot, at), Policy::Wait));
+    }
+
+    /// The model is read: coverage starts (the modem's, and the grid's on
+    /// its footprint), and the log gets the model once (it waits in the
+    /// log for the mission frame, so a replay, which reads the model before
+    /// its first message, logs the same). It waits for room in the log's
     /// queue rather than being dropped: a dive's log must hold what its
-    /// replay will, and they are built already, so the queue's bound
-    /// saves no memory on them.
+    /// replay will; it counts in the queue's bound by what it holds.
     fn install(&mut self, (footprint, model, layer): ModelReady) {
         self.onsite.install(footprint);
+        if let (Some((f, min)), Some(layers)) = (layer, self.layers.as_mut()) {
+            layers.install(f, min);
+        }
         if self.log.is_none() {
             return;
         }
         if let Some(model) = model {
-            self.kept
-                .push(Entry::With { bytes: 0, write: Box::new(move |w| w.write_model(model)) });
-        }
-        if let (Some((f, min)), Some(layers)) = (layer, self.layers.clone()) {
-            self.kept.push(Entry::With {
-                bytes: 0,
-                write: Box::new(move |_| {
-                    crate::layers::lock(&layers).install(f, min);
-                    Ok(())
-                }),
-            });
+            let bytes = model.bytes();
+            let write: crate::sink::WriteFn = Box::new(move |w| w.write_model(model));
+            self.entries.push((Entry::With { bytes, write }, Policy::Wait));
         }
     }
 
@@ -380,12 +405,18 @@ impl Core {
                 Box::new(move |w: &mut seafuse_log::LogWriter| w.write_registration_update(&u)),
             ),
             WorkerOutput::Fused(f) => {
+                // Counted here, not by the entry, which a full queue may drop.
+                let change = self.layers.as_mut().and_then(|l| l.add_fused(&f));
+                let at = self.at(f.swath.time_utc_ns, f.swath.utm_zone);
+                if let Some(snapshot) = change {
+                    let entry = crate::layers::change_entry(snapshot, at);
+                    self.entries.push((entry, Policy::Wait));
+                }
                 let n = f.swath.soundings.len() * seafuse_log::FUSED_STRIDE;
-                let layers = self.layers.clone();
-                (n, Box::new(move |w| crate::layers::write_fused(w, &f, layers.as_ref())))
+                (n, Box::new(move |w: &mut seafuse_log::LogWriter| w.write_fused(&f)))
             }
         };
-        self.entries.push(Entry::With { bytes, write });
+        self.processed(Entry::With { bytes, write });
     }
 
     fn status(&self, heartbeat: u64) -> CoreStatus {

@@ -1,69 +1,72 @@
-//! Coverage and change as `foxglove.Grid` topics, kept on the log thread.
+//! Coverage and change as `foxglove.Grid` topics: counted on the core
+//! task, drawn on the log thread.
 //!
-//! The core task does nothing for them: each fused swath's log entry also
-//! counts the swath into the grids ([`seafuse_core::layer::Layers`], a
-//! cell update per sounding), and every `LAYERS_PERIOD_NS` of fused data
-//! time the same entry copies the grids out and writes them. That
-//! whole-grid work (a bounded number of cells, see `MAX_LAYER_CELLS`) so
-//! runs behind the log queue, where raw data already waits, and never in
-//! front of a ping. The grids follow the fused swaths in log order, so a
-//! replay writes them bit for bit.
+//! The core task counts every swath into coverage and every fused swath
+//! into change where they arrive ([`seafuse_core::layer::Layers`], a cell
+//! update per sounding), and takes a snapshot when a grid is due on data
+//! time. Only the snapshot goes to the log thread, in an entry that waits
+//! for room rather than being dropped: the grids' state never rides on an
+//! entry a full queue may drop, so a live log draws the grids its replay
+//! does. Making the cells and encoding them (up to `MAX_LAYER_CELLS`) is
+//! left to the log thread, behind the raw data and off the ping path.
 
-use seafuse_core::layer::Layers;
-use seafuse_core::onboard::FusedSwath;
+use crate::sink::Entry;
+use seafuse_core::layer::{CellLayer, ChangeSnapshot, CoverageSnapshot};
+use seafuse_core::transform::Mat4;
 use seafuse_log::{GridRecord, LogError, LogWriter};
-use std::sync::{Arc, Mutex, MutexGuard};
 
-/// Shared by the log entries that carry it to the log thread; only that
-/// thread locks it, one entry after another, so the lock never waits.
-pub(crate) type SharedLayers = Arc<Mutex<Layers>>;
+/// Where and when a grid is drawn: the data time and zone of the swath
+/// that made it due, and the model's placement.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct At {
+    pub(crate) time_utc_ns: i64,
+    pub(crate) utm_zone: i8,
+    pub(crate) model_to_utm: Option<Mat4>,
+}
 
-pub(crate) fn lock(layers: &Mutex<Layers>) -> MutexGuard<'_, Layers> {
-    match layers.lock() {
-        Ok(g) => g,
-        Err(poisoned) => poisoned.into_inner(),
+/// The entry that draws a coverage snapshot on `/coverage/grid`.
+pub(crate) fn coverage_entry(s: CoverageSnapshot, at: At) -> Entry {
+    Entry::With {
+        bytes: s.bytes(),
+        write: Box::new(move |w| {
+            let (layer, summary) = s.layer();
+            write_grid(w, seafuse_log::COVERAGE_GRID_TOPIC, &layer, summary, at)
+        }),
     }
 }
 
-/// A fused swath on `/mbes/fused`, counted into the grids, and the grids
-/// after it when they are due.
-pub(crate) fn write_fused(
-    w: &mut LogWriter,
-    f: &FusedSwath,
-    layers: Option<&SharedLayers>,
-) -> Result<(), LogError> {
-    // Counted first: a write that fails (a full disk) loses the message,
-    // not the swath's place in the grids.
-    let due = layers.map(|l| {
-        let mut l = lock(l);
-        l.add_fused(f);
-        l.due(f.swath.time_utc_ns)
-    });
-    w.write_fused(f)?;
-    let (Some(true), Some(layers)) = (due, layers) else { return Ok(()) };
-    let l = lock(layers);
-    let m = l.model_to_utm().copied();
-    for (topic, layer) in [
-        (seafuse_log::COVERAGE_GRID_TOPIC, l.coverage()),
-        (seafuse_log::CHANGE_GRID_TOPIC, l.change()),
-    ] {
-        let Some((layer, summary)) = layer else { continue };
-        let p = layer.placement(m.as_ref());
-        w.write_grid(
-            topic,
-            &GridRecord {
-                time_utc_ns: f.swath.time_utc_ns,
-                utm_zone: f.swath.utm_zone,
-                origin_utm: p.origin_utm,
-                yaw_rad: p.yaw_rad,
-                cell_m: layer.cell_m * p.scale,
-                columns: layer.columns,
-                rows: layer.rows,
-                fields: layer.fields,
-                values: &layer.values,
-                summary,
-            },
-        )?;
+/// The entry that draws a change snapshot on `/change/grid`.
+pub(crate) fn change_entry(s: ChangeSnapshot, at: At) -> Entry {
+    Entry::With {
+        bytes: s.bytes(),
+        write: Box::new(move |w| {
+            let Some((layer, summary)) = s.layer() else { return Ok(()) };
+            write_grid(w, seafuse_log::CHANGE_GRID_TOPIC, &layer, summary, at)
+        }),
     }
-    Ok(())
+}
+
+fn write_grid(
+    w: &mut LogWriter,
+    topic: &str,
+    layer: &CellLayer,
+    summary: serde_json::Value,
+    at: At,
+) -> Result<(), LogError> {
+    let p = layer.placement(at.model_to_utm.as_ref());
+    w.write_grid(
+        topic,
+        &GridRecord {
+            time_utc_ns: at.time_utc_ns,
+            utm_zone: at.utm_zone,
+            origin_utm: p.origin_utm,
+            yaw_rad: p.yaw_rad,
+            cell_m: layer.cell_m * p.scale,
+            columns: layer.columns,
+            rows: layer.rows,
+            fields: layer.fields,
+            values: &layer.values,
+            summary,
+        },
+    )
 }

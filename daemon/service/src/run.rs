@@ -241,7 +241,7 @@ pub async fn run_with(
         registration,
     )
     .with_coverage(coverage_rx, replaying)
-    .with_layers((log.is_some() && worker_wants_model).then(|| {
+    .with_layers(log.is_some().then(|| {
         let p = config.registration.placement;
         seafuse_core::layer::Layers::new(
             p.map(|p| p.model_to_world()),

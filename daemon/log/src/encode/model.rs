@@ -23,6 +23,12 @@ pub struct ModelRecord {
 }
 
 impl ModelRecord {
+    /// Bytes it holds (points and colours), for a log queue's bound.
+    pub fn bytes(&self) -> usize {
+        self.points.len() * std::mem::size_of::<[f32; 3]>()
+            + self.colours.as_ref().map_or(0, |c| c.len() * 3)
+    }
+
     /// From the model's points (model frame) and its placement
     /// (`model_to_utm`, row-major; `None`: the points are on the grid).
     /// `colours`, one per position, are kept if there are as many.

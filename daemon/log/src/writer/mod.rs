@@ -285,22 +285,24 @@ impl LogWriter {
     /// A JSON value on a topic whose channel declares `schema` (a
     /// well-known name readers key on); a topic keeps the schema it was
     /// first written with, and another one is refused.
-    pub fn write_json_as(
+    /// `value` is serialized straight into the message buffer, so a big
+    /// message (the model, a grid) is not first copied into a JSON tree.
+    pub fn write_json_as<T: serde::Serialize + ?Sized>(
         &mut self,
         topic: &str,
         schema: JsonSchema,
         time_utc_ns: i64,
-        value: &serde_json::Value,
+        value: &T,
     ) -> Result<(), LogError> {
         self.write_json_value(topic, Some(schema), time_utc_ns, value)
     }
 
-    fn write_json_value(
+    fn write_json_value<T: serde::Serialize + ?Sized>(
         &mut self,
         topic: &str,
         schema: Option<JsonSchema>,
         time_utc_ns: i64,
-        value: &serde_json::Value,
+        value: &T,
     ) -> Result<(), LogError> {
         self.check_state()?;
         let ch = self.channels.json(topic, schema)?;
@@ -392,6 +394,25 @@ impl LogWriter {
 
     pub fn settings(&self) -> &LogSettings {
         &self.settings
+    }
+
+    /// Sets the mission frame from the pose the caller counts as the
+    /// first (the service: the first swath its core task saw), so that the
+    /// frame, and the model and grids placed in it, do not depend on which
+    /// poses reached the log (a live log may drop processed entries). A
+    /// later pose in the same zone keeps it. Writes the model if it waits.
+    pub fn set_mission(
+        &mut self,
+        time_utc_ns: i64,
+        utm_zone: i8,
+        easting: f64,
+        northing: f64,
+    ) -> Result<(), LogError> {
+        if self.frames.mission().is_none() {
+            self.frames.origin(utm_zone, easting, northing);
+        }
+        self.first_pose_ns.get_or_insert(time_utc_ns);
+        self.write_pending_model()
     }
 
     /// The mission frame's zone and origin on the grid, once the first
