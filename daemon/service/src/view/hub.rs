@@ -156,6 +156,11 @@ impl Hub {
                 }
                 self.kept.insert(channel, Kept { latched, log_time_ns, data });
             }
+            ViewEvent::Superseded { channel } => {
+                if self.kept.get(&channel).is_some_and(|k| !k.latched) {
+                    self.kept.remove(&channel);
+                }
+            }
             ViewEvent::Message { channel, log_time_ns, data } => {
                 // A channel's first message is kept only while it is its latest.
                 if self.kept.get(&channel).is_some_and(|k| !k.latched) {

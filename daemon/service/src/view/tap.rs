@@ -33,6 +33,13 @@ pub enum ViewEvent {
         log_time_ns: u64,
         data: Vec<u8>,
     },
+    /// A channel's first message is no longer its latest: sent once per
+    /// channel, whether or not a viewer wants it (the hub sees no message
+    /// of an unwanted channel, and would otherwise keep the dive's first
+    /// one, stale, for the whole run), and never dropped.
+    Superseded {
+        channel: u64,
+    },
 }
 
 /// Channel ids at least one viewer subscribed to, kept by the hub.
@@ -65,6 +72,8 @@ pub struct TapCounters {
 pub struct ViewTap {
     tx: mpsc::Sender<ViewEvent>,
     announced: BTreeSet<u64>,
+    /// Channels the hub was told [`ViewEvent::Superseded`].
+    superseded: BTreeSet<u64>,
     /// Kept messages the queue had no room for, latest per channel, in
     /// the order they came: offered again before anything else, so that
     /// none is lost to a full queue.
@@ -79,7 +88,14 @@ impl ViewTap {
         wanted: Arc<Wanted>,
         counters: Arc<TapCounters>,
     ) -> Self {
-        Self { tx, announced: BTreeSet::new(), pending: Vec::new(), wanted, counters }
+        Self {
+            tx,
+            announced: BTreeSet::new(),
+            superseded: BTreeSet::new(),
+            pending: Vec::new(),
+            wanted,
+            counters,
+        }
     }
 
     /// Offers what is pending, in order; false if some is still waiting.
@@ -99,7 +115,11 @@ impl ViewTap {
     }
 
     fn keep(&mut self, event: ViewEvent) {
-        let ViewEvent::Kept { channel, .. } = &event else { return };
+        let ViewEvent::Kept { channel, .. } = &event else {
+            self.pending.push(event);
+            self.flush();
+            return;
+        };
         let channel = *channel;
         // A newer message of a latched channel replaces one still waiting,
         // but keeps its announcement: the channel must reach the hub.
@@ -108,7 +128,7 @@ impl ViewTap {
         ) {
             let advertise = match old {
                 ViewEvent::Kept { advertise, .. } => advertise.take(),
-                ViewEvent::Message { .. } => None,
+                ViewEvent::Message { .. } | ViewEvent::Superseded { .. } => None,
             };
             *old = event;
             if let ViewEvent::Kept { advertise: a, .. } = old
@@ -136,11 +156,17 @@ impl MessageTap for ViewTap {
             self.keep(ViewEvent::Kept { advertise, channel: id, latched, log_time_ns, data });
             return;
         }
+        if self.superseded.insert(id) {
+            // Queued like a kept message, behind the first one, so it is
+            // never lost to a full queue; once per channel, so it costs
+            // nothing per message.
+            self.keep(ViewEvent::Superseded { channel: id });
+        }
         if !self.wanted.contains(id) {
             return;
         }
         // Behind what is kept, so a viewer knows a channel before its data.
-        if !flushed {
+        if !flushed || !self.pending.is_empty() {
             self.counters.dropped.fetch_add(1, Ordering::Relaxed);
             return;
         }
@@ -186,9 +212,34 @@ mod tests {
                 ViewEvent::Kept { advertise, data, .. } => {
                     Some((advertise.is_some(), data.clone()))
                 }
-                ViewEvent::Message { .. } => None,
+                ViewEvent::Message { .. } | ViewEvent::Superseded { .. } => None,
             })
             .collect();
         assert_eq!(kept, [(true, b"a".to_vec()), (true, b"m2".to_vec())]);
+    }
+
+    #[test]
+    fn a_late_viewer_is_not_sent_a_first_message_that_was_superseded_unwatched() {
+        let wanted = Arc::new(Wanted::default());
+        let (tx, mut rx) = mpsc::channel(64);
+        let mut tap = ViewTap::new(tx, Arc::clone(&wanted), Arc::default());
+        let mut hub = super::super::hub::Hub::new("t".into(), 2, 4, Arc::clone(&wanted));
+        // No viewer: the tap passes the first messages, and only a notice
+        // of the swath's second one.
+        tap.message(tapped(0, "/mbes/swath"), 1, b"first");
+        tap.message(tapped(0, "/mbes/swath"), 2, b"second");
+        tap.message(tapped(0, "/mbes/swath"), 3, b"third");
+        tap.message(tapped(1, "/nav/pose"), 4, b"only");
+        while let Ok(e) = rx.try_recv() {
+            assert!(!matches!(e, ViewEvent::Message { .. }), "nobody wants it");
+            hub.on_event(e);
+        }
+        let (viewer, q) = hub.join().unwrap();
+        let sub =
+            r#"{"op":"subscribe","subscriptions":[{"id":1,"channelId":0},{"id":2,"channelId":1}]}"#;
+        hub.on_text(viewer, sub);
+        let frames = q.kept.take();
+        assert_eq!(frames.len(), 1, "the pose's only message, not the swath's stale first");
+        assert!(frames[0].ends_with(b"only"));
     }
 }
