@@ -72,7 +72,7 @@ struct Grid<'a> {
     row_stride: u32,
     cell_stride: u32,
     fields: Vec<Field<'a>>,
-    data: String,
+    data: &'a str,
     seafuse_grid: &'a serde_json::Value,
 }
 
@@ -122,12 +122,11 @@ impl LogWriter {
             row_stride: u32_of(row)?,
             cell_stride: u32_of(stride)?,
             fields,
-            data,
+            data: &data,
             seafuse_grid: &g.summary,
         };
-        let value = serde_json::to_value(&msg)
-            .map_err(|source| LogError::Encode { topic: topic.to_string(), source })?;
-        self.write_json_as(topic, GRID, g.time_utc_ns, &value)
+        // Straight into the message buffer: no JSON tree copy of the cells.
+        self.write_json_as(topic, GRID, g.time_utc_ns, &msg)
     }
 }
 

@@ -32,6 +32,46 @@ struct Field {
     kind: u8,
 }
 
+#[derive(Serialize)]
+struct Transform {
+    timestamp: Time,
+    parent_frame_id: &'static str,
+    child_frame_id: &'static str,
+    translation: Vector3,
+    rotation: Quaternion,
+}
+
+#[derive(Serialize)]
+struct Transforms {
+    transforms: [Transform; 1],
+}
+
+#[derive(Serialize)]
+struct Pose {
+    position: Vector3,
+    orientation: Quaternion,
+}
+
+#[derive(Serialize)]
+struct Summary {
+    model_points: usize,
+    stride: usize,
+    points: usize,
+}
+
+/// Serialized straight into the message buffer: the base64 text (about
+/// 22 MB at the most) is borrowed, not copied into a JSON tree.
+#[derive(Serialize)]
+struct Cloud<'a> {
+    timestamp: Time,
+    frame_id: &'static str,
+    pose: Pose,
+    point_stride: u32,
+    fields: &'a [Field],
+    data: &'a str,
+    seafuse_model: Summary,
+}
+
 impl LogWriter {
     /// The model, once: now if the mission frame is set, else right after
     /// the first pose (see the module's note).
@@ -41,21 +81,37 @@ impl LogWriter {
     }
 
     /// Writes the model waiting for the mission frame, if it is set now.
+    /// A write that fails (a full disk, a file being rotated) keeps it
+    /// waiting, so the next pose tries again rather than the run losing it
+    /// (the small `/model/tf` may then be logged twice, the same both times).
     pub(crate) fn write_pending_model(&mut self) -> Result<(), LogError> {
         let (Some((_, o)), Some(t)) = (self.mission_origin(), self.first_pose_ns) else {
             return Ok(());
         };
         let Some(m) = self.pending_model.take() else { return Ok(()) };
+        let r = self.write_model_now(&m, o, t);
+        if r.is_err() {
+            self.pending_model = Some(m);
+        }
+        r
+    }
+
+    fn write_model_now(&mut self, m: &ModelRecord, o: [f64; 2], t: i64) -> Result<(), LogError> {
         let time = Time::from_ns(t);
         let [x, y, z, w] = m.rotation;
-        let tf = serde_json::json!({"transforms": [{
-            "timestamp": time,
-            "parent_frame_id": MISSION_FRAME,
-            "child_frame_id": MODEL_FRAME,
-            "translation": Vector3 { x: m.origin_utm[0] - o[0], y: m.origin_utm[1] - o[1], z: m.origin_utm[2] },
-            "rotation": Quaternion { x, y, z, w },
-        }]});
-        self.write_json_as(MODEL_TF_TOPIC, FRAME_TRANSFORMS, t, &tf)?;
+        let tf = Transforms {
+            transforms: [Transform {
+                timestamp: time,
+                parent_frame_id: MISSION_FRAME,
+                child_frame_id: MODEL_FRAME,
+                translation: Vector3 {
+                    x: m.origin_utm[0] - o[0],
+                    y: m.origin_utm[1] - o[1],
+                    z: m.origin_utm[2],
+                },
+                rotation: Quaternion { x, y, z, w },
+            }],
+        };
         let colours = m.colours.as_deref();
         let stride = if colours.is_some() { 16 } else { 12 };
         let mut bytes = Vec::with_capacity(m.points.len() * stride);
@@ -79,15 +135,24 @@ impl LogWriter {
                 fields.push(field(name, 12 + k as u32, UINT8));
             }
         }
-        let cloud = serde_json::json!({
-            "timestamp": time,
-            "frame_id": MODEL_FRAME,
-            "pose": {"position": Vector3 { x: 0.0, y: 0.0, z: 0.0 }, "orientation": Quaternion::IDENTITY},
-            "point_stride": stride,
-            "fields": fields,
-            "data": data,
-            "seafuse_model": {"model_points": m.model_points, "stride": m.stride, "points": m.points.len()},
-        });
+        let cloud = Cloud {
+            timestamp: time,
+            frame_id: MODEL_FRAME,
+            pose: Pose {
+                position: Vector3 { x: 0.0, y: 0.0, z: 0.0 },
+                orientation: Quaternion::IDENTITY,
+            },
+            point_stride: stride as u32,
+            fields: &fields,
+            data: &data,
+            seafuse_model: Summary {
+                model_points: m.model_points,
+                stride: m.stride,
+                points: m.points.len(),
+            },
+        };
+        // The frame first: a reader knows where the points go when they come.
+        self.write_json_as(MODEL_TF_TOPIC, FRAME_TRANSFORMS, t, &tf)?;
         self.write_json_as(MODEL_TOPIC, POINT_CLOUD, t, &cloud)
     }
 }
