@@ -156,3 +156,41 @@ impl LogWriter {
         self.write_json_as(MODEL_TOPIC, POINT_CLOUD, t, &cloud)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::LogReader;
+
+    #[test]
+    fn the_mission_set_by_the_caller_places_the_model_whatever_pose_comes_first() {
+        let dir = tempfile::tempdir().unwrap();
+        let config = seafuse_config::LogConfig { dir: dir.path().into(), ..Default::default() };
+        let mut w = LogWriter::create(&config, "t").unwrap();
+        let model = ModelRecord::new(&[[500_010.0, 4_000_020.0, -30.0]], None, None);
+        w.write_model(model).unwrap();
+        // The service's first swath (its own entry dropped from the log),
+        // then a later pose 100 m on.
+        w.set_mission(1_000_000_000, 33, 500_000.4, 4_000_000.6).unwrap();
+        let pose = crate::PoseRecord {
+            time_utc_ns: 2_000_000_000,
+            utm_zone: 33,
+            pose: seafuse_core::sounding::VehiclePose {
+                easting: 500_100.0,
+                northing: 4_000_000.0,
+                ..Default::default()
+            },
+        };
+        w.write_pose(&pose).unwrap();
+        w.finish().unwrap();
+        let file = crate::log_files_in(dir.path()).unwrap().remove(0);
+        let m = LogReader::open(&file).unwrap().with_topics([MODEL_TF_TOPIC]).next();
+        let v: serde_json::Value = serde_json::from_slice(&m.unwrap().unwrap().data).unwrap();
+        let tf = &v["transforms"][0];
+        assert_eq!(
+            (tf["timestamp"]["sec"].as_i64(), tf["translation"]["x"].as_f64()),
+            (Some(1), Some(10.0))
+        );
+        assert_eq!(tf["translation"]["y"], 19.0);
+    }
+}
