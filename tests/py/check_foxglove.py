@@ -94,8 +94,10 @@ def grid_cells(topic, msg):
 def check_grid(topic, msg, stats):
     """Cells against what the grid's summary says of them, which they
     determine exactly (counts are whole numbers, exact in f32); coverage
-    counts never shrink. Nothing against the modem summaries: those come
-    from the swaths as they arrive, the grids from the fused swaths."""
+    counts never shrink. Nothing against the modem summaries: their
+    coverage counts each swath where the correction in force puts it, the
+    grid where the navigation does; change comes from the fused swaths.
+    A coarsened change grid's summary counts the cells it holds."""
     cells, s = grid_cells(topic, msg), msg["seafuse_grid"]
     if topic == "/coverage/grid":
         v = cells["soundings"]
