@@ -6,7 +6,11 @@ its channel declares, independently of seafuse's own reader:
 - JSON channels against their JSON Schema (jsonschema), which must
   describe the message's fields (no bare {"type": "object"});
 - point clouds: the fields Foxglove places points by (x, y, z) are
-  FLOAT32 and local (under 10 km from the cloud's pose), never FLOAT64;
+  FLOAT32 and local (under 10 km from the cloud's pose), never FLOAT64
+  (the PG model on /model/points too; points are counted per topic);
+- grids (foxglove.Grid): FLOAT32 cells that fill the data; the coverage
+  grid's cells give its summary's footprint, covered cells and soundings,
+  the change grid's its judged and changed cells;
 - the frame tree: every frame any message names is connected by /tf;
 - the configuration is in a `seafuse.config` metadata record.
 
@@ -71,6 +75,53 @@ def check_cloud(topic, msg, stats):
         if f["type"] == FLOAT64 and name in "xyz":
             fail(f"{topic}: {name} is FLOAT64")
     stats["cloud_points"] += len(pts)
+    stats["points"][topic] = stats["points"].get(topic, 0) + len(pts)
+
+
+def grid_cells(topic, msg):
+    names = [f["name"] for f in msg["fields"]]
+    for f in msg["fields"]:
+        if f["type"] != FLOAT32:
+            fail(f"{topic}: grid field {f['name']} is type {f['type']}, not FLOAT32")
+    data = base64.b64decode(msg["data"])
+    cols, stride = msg["column_count"], msg["cell_stride"]
+    if stride != 4 * len(names) or msg["row_stride"] != cols * stride or len(data) % msg["row_stride"]:
+        fail(f"{topic}: {len(data)} bytes, {cols} columns, strides {stride}/{msg['row_stride']}")
+    cells = np.frombuffer(data, dtype="<f4").reshape(-1, len(names))
+    return {n: cells[:, k] for k, n in enumerate(names)}
+
+
+def check_grid(topic, msg, stats):
+    """Cells against what the grid's summary says of them, which they
+    determine exactly (counts are whole numbers, exact in f32); coverage
+    counts never shrink. Nothing against the modem summaries: their
+    coverage counts each swath where the correction in force puts it, the
+    grid where the navigation does; change comes from the fused swaths.
+    A coarsened change grid's summary counts the cells it holds."""
+    cells, s = grid_cells(topic, msg), msg["seafuse_grid"]
+    if topic == "/coverage/grid":
+        v = cells["soundings"]
+        inside = v[np.isfinite(v)]
+        covered = int(np.sum(inside >= s["min_soundings"]))
+        soundings = int(np.sum(inside.astype(np.int64)))
+        got = (inside.size, covered, soundings)
+        if got != (s["footprint_cells"], s["covered_cells"], s["soundings"]):
+            fail(f"{topic}: {got} cells, covered, soundings; summary {s}")
+        last = stats.pop("_coverage", None)
+        if last is not None and (last.shape != v.shape or np.any(np.nan_to_num(v) < np.nan_to_num(last))):
+            fail(f"{topic}: the footprint changed or a cell's sounding count went down")
+        stats["_coverage"] = v
+        stats["coverage_grids"] += 1
+        stats["covered_cells"] = covered
+        stats["coverage_soundings"] = soundings
+    elif topic == "/change/grid":
+        changed = int(np.nansum(cells["changed"]))
+        judged = int(np.sum(np.isfinite(cells["mean_m"])))
+        if (judged, changed) != (s["cells"], s["changed_cells"]):
+            fail(f"{topic}: {judged} judged, {changed} changed; summary {s}")
+        stats["change_grids"] += 1
+        stats["changed_cells"] = changed
+        stats["judged_cells"] = judged
 
 
 def check_fix(msg):
@@ -80,7 +131,8 @@ def check_fix(msg):
 
 def main(paths):
     counts, frames, edges = {}, set(), set()
-    stats = {"largest_local_m": 0.0, "cloud_points": 0}
+    stats = {"largest_local_m": 0.0, "cloud_points": 0, "coverage_grids": 0, "change_grids": 0,
+             "points": {}}
     config_records = 0
     for path in paths:
         with open(path, "rb") as f:
@@ -117,6 +169,8 @@ def main(paths):
                     frames.add(msg["frame_id"])
                 if schema.name == "foxglove.PointCloud":
                     check_cloud(topic, msg, stats)
+                elif schema.name == "foxglove.Grid":
+                    check_grid(topic, msg, stats)
                 elif schema.name == "foxglove.LocationFix":
                     check_fix(msg)
                 elif schema.name == "foxglove.FrameTransforms":
@@ -142,6 +196,7 @@ def main(paths):
                     todo.append(n)
         if seen != named:
             fail(f"frames not connected to the tree: {sorted(named - seen)} (edges {sorted(edges)})")
+    stats.pop("_coverage", None)
     print(json.dumps({"messages": counts, "frames": sorted(named), **stats}))
 
 

@@ -31,7 +31,16 @@ const MAX_PINGS_IN_FLIGHT: usize = 4096;
 const STOP_WAIT_REGISTRATION: Duration = Duration::from_secs(2);
 
 /// The coverage footprint, once [`crate::model`] has read the model.
-pub(crate) type CoverageReady = tokio::sync::oneshot::Receiver<Result<Tracker, String>>;
+pub(crate) type CoverageReady = tokio::sync::oneshot::Receiver<ModelReady>;
+
+/// What the model thread hands the core task: the coverage footprint, the
+/// model as the log shows it (`None` when it could not be read), and the
+/// footprint the log draws coverage on, with `coverage.min_soundings`.
+pub(crate) type ModelReady = (
+    Result<Tracker, String>,
+    Option<seafuse_log::ModelRecord>,
+    Option<(seafuse_core::layer::LayerFootprint, u32)>,
+);
 
 /// The core task's view, published for the health task.
 #[derive(Debug, Clone, Default)]
@@ -75,8 +84,15 @@ pub(crate) struct Core {
     processed_policy: Policy,
     can: Option<CanInput>,
     outputs: Vec<Output>,
-    /// Processed outputs of the current chunk, queued after its raw bytes.
-    entries: Vec<Entry>,
+    /// Entries of the current chunk, queued after its raw bytes in the
+    /// order they came, each with its policy: processed outputs under the
+    /// processed policy; the mission frame, the model and the grids'
+    /// snapshots waiting for room, as the log must hold what its replay does.
+    entries: Vec<(Entry, Policy)>,
+    /// The grids the log draws, counted here ([`crate::layers`]).
+    layers: Option<seafuse_core::layer::Layers>,
+    /// Whether the first swath has set the log's mission frame.
+    mission_set: bool,
     /// Host arrival (monotonic ns) of pings not yet out of the filters.
     arrivals: VecDeque<u64>,
     pings_assembled: u64,
@@ -110,6 +126,8 @@ impl Core {
             can,
             outputs: Vec::new(),
             entries: Vec::new(),
+            layers: None,
+            mission_set: false,
             arrivals: VecDeque::new(),
             pings_assembled: 0,
             pings_resolved: 0,
@@ -120,6 +138,13 @@ impl Core {
             coverage: None,
             wait_for_model: false,
         }
+    }
+
+    /// The grids the log draws (with a log): coverage from the swaths,
+    /// change from the fused swaths.
+    pub(crate) fn with_layers(mut self, layers: Option<seafuse_core::layer::Layers>) -> Core {
+        self.layers = layers;
+        self
     }
 
     /// Coverage's footprint arrives on `ready`; `wait`: before the first message (replay).
@@ -210,8 +235,8 @@ impl Core {
             self.entries.clear();
             return;
         };
-        for entry in self.entries.drain(..) {
-            log.send(entry, self.processed_policy).await;
+        for (entry, policy) in self.entries.drain(..) {
+            log.send(entry, policy).await;
         }
     }
 
@@ -253,7 +278,7 @@ impl Core {
                     if let Some(m) = self.onsite.on_swath(&swath, logging, free)
                         && self.log.is_some()
                     {
-                        self.entries.push(Entry::Json {
+                        self.processed(Entry::Json {
                             topic: seafuse_core::onsite::MODEM_TOPIC.to_string(),
                             time_utc_ns: swath.time_utc_ns,
                             value: seafuse_core::onsite::modem_json(&m),
@@ -263,12 +288,13 @@ impl Core {
                         reg.offer(&swath);
                     }
                     if self.log.is_some() {
-                        self.entries.push(Entry::Swath(swath));
+                        self.on_logged_swath(&swath);
+                        self.processed(Entry::Swath(swath));
                     }
                 }
                 Output::Nav { sample, .. } => {
                     if let (Some((lat, lon)), true) = (sample.lat_lon_deg, self.log.is_some()) {
-                        self.entries.push(Entry::Fix(Fix {
+                        self.processed(Entry::Fix(Fix {
                             time_utc_ns: sample.time_utc_ns,
                             latitude_deg: lat,
                             longitude_deg: lon,
@@ -282,7 +308,7 @@ impl Core {
                 }
                 Output::NoNav { ping, time_utc_ns, reason } => {
                     if self.log.is_some() {
-                        self.entries.push(Entry::Log {
+                        self.processed(Entry::Log {
                             time_utc_ns,
                             level: seafuse_log::LogLevel::Warning,
                             name: "pipeline".into(),
@@ -291,6 +317,58 @@ impl Core {
                     }
                 }
             }
+        }
+    }
+
+    /// A processed output, queued under the processed policy.
+    fn processed(&mut self, entry: Entry) {
+        self.entries.push((entry, self.processed_policy));
+    }
+
+    /// Where the grids' placement comes from at a swath.
+    fn at(&self, time_utc_ns: i64, utm_zone: i8) -> crate::layers::At {
+        let model_to_utm = self.layers.as_ref().and_then(|l| l.model_to_utm().copied());
+        crate::layers::At { time_utc_ns, utm_zone, model_to_utm }
+    }
+
+    /// A swath about to be logged: the first sets the log's mission frame
+    /// (and the model's time), then it is counted into coverage, and the
+    /// coverage snapshot queued when due. Both wait for room: taken from
+    /// the swaths as the core task sees them, not from the entries the log
+    /// happened to write, they are the same live and in a replay.
+    fn on_logged_swath(&mut self, swath: &seafuse_core::sounding::Swath) {
+        if !self.mission_set {
+            self.mission_set = true;
+            let (t, zone, p) = (swath.time_utc_ns, swath.utm_zone, swath.pose);
+            let write: crate::sink::WriteFn =
+                Box::new(move |w| w.set_mission(t, zone, p.easting, p.northing));
+            self.entries.push((Entry::With { bytes: 0, write }, Policy::Wait));
+        }
+        let Some(snapshot) = self.layers.as_mut().and_then(|l| l.add_swath(swath)) else {
+            return;
+        };
+        let at = self.at(swath.time_utc_ns, swath.utm_zone);
+        self.entries.push((crate::layers::coverage_entry(snapshot, at), Policy::Wait));
+    }
+
+    /// The model is read: coverage starts (the modem's, and the grid's on
+    /// its footprint), and the log gets the model once (it waits in the
+    /// log for the mission frame, so a replay, which reads the model before
+    /// its first message, logs the same). It waits for room in the log's
+    /// queue rather than being dropped: a dive's log must hold what its
+    /// replay will; it counts in the queue's bound by what it holds.
+    fn install(&mut self, (footprint, model, layer): ModelReady) {
+        self.onsite.install(footprint);
+        if let (Some((f, min)), Some(layers)) = (layer, self.layers.as_mut()) {
+            layers.install(f, min);
+        }
+        if self.log.is_none() {
+            return;
+        }
+        if let Some(model) = model {
+            let bytes = model.bytes();
+            let write: crate::sink::WriteFn = Box::new(move |w| w.write_model(model));
+            self.entries.push((Entry::With { bytes, write }, Policy::Wait));
         }
     }
 
@@ -327,11 +405,18 @@ impl Core {
                 Box::new(move |w: &mut seafuse_log::LogWriter| w.write_registration_update(&u)),
             ),
             WorkerOutput::Fused(f) => {
+                // Counted here, not by the entry, which a full queue may drop.
+                let change = self.layers.as_mut().and_then(|l| l.add_fused(&f));
+                let at = self.at(f.swath.time_utc_ns, f.swath.utm_zone);
+                if let Some(snapshot) = change {
+                    let entry = crate::layers::change_entry(snapshot, at);
+                    self.entries.push((entry, Policy::Wait));
+                }
                 let n = f.swath.soundings.len() * seafuse_log::FUSED_STRIDE;
                 (n, Box::new(move |w: &mut seafuse_log::LogWriter| w.write_fused(&f)))
             }
         };
-        self.entries.push(Entry::With { bytes, write });
+        self.processed(Entry::With { bytes, write });
     }
 
     fn status(&self, heartbeat: u64) -> CoreStatus {
@@ -397,16 +482,16 @@ pub(crate) async fn core_task(
                 if stop.wait_for(|s| *s).await.is_err() {
                     std::future::pending::<()>().await;
                 }
-            } => Err("stopped before the model was read".into()),
+            } => (Err("stopped before the model was read".into()), None, None),
         };
         coverage = None;
-        core.onsite.install(footprint);
+        core.install(footprint);
     }
     loop {
         tokio::select! {
             footprint = wait_coverage(&mut coverage) => {
                 coverage = None;
-                core.onsite.install(footprint);
+                core.install(footprint);
             }
             msg = rx.recv() => match msg {
                 Some(m) => {
@@ -450,9 +535,9 @@ pub(crate) async fn core_task(
 }
 
 /// The footprint when it comes; never, once delivered or with none coming.
-async fn wait_coverage(ready: &mut Option<CoverageReady>) -> Result<Tracker, String> {
+async fn wait_coverage(ready: &mut Option<CoverageReady>) -> ModelReady {
     match ready.as_mut() {
-        Some(rx) => rx.await.unwrap_or_else(|_| Err("model reader ended".into())),
+        Some(rx) => rx.await.unwrap_or_else(|_| (Err("model reader ended".into()), None, None)),
         None => std::future::pending().await,
     }
 }

@@ -53,7 +53,16 @@ pub struct LogWriter {
     frames: FrameTree,
     side: Vec<u8>,
     tap: Option<Box<dyn MessageTap>>,
+    /// The model waiting for the mission frame (`model.rs`).
+    pub(crate) pending_model: Option<encode::ModelRecord>,
+    /// Data time of the first pose: the model's messages carry it.
+    pub(crate) first_pose_ns: Option<i64>,
 }
+
+/// The scratch buffer's size at start, and the most it keeps between
+/// messages: a swath of a few thousand soundings fits under it.
+const SCRATCH_BYTES: usize = 64 * 1024;
+const SCRATCH_KEEP_BYTES: usize = 4 << 20;
 
 fn utc_now_ns() -> i64 {
     SystemTime::now()
@@ -87,13 +96,25 @@ impl LogWriter {
             total_bytes_closed: 0,
             dropped: 0,
             last_flush_utc_ns: None,
-            scratch: Vec::with_capacity(64 * 1024),
+            scratch: Vec::with_capacity(SCRATCH_BYTES),
             frame: String::new(),
             swath_encoder: SwathEncoder::default(),
             frames: FrameTree::default(),
             side: Vec::new(),
             tap: None,
+            pending_model: None,
+            first_pose_ns: None,
         }
+    }
+
+    /// Takes `buf` back as the scratch buffer, unless one message (the
+    /// model, a grid) made it far larger than the usual ones: the log
+    /// thread would hold that peak for the rest of the run.
+    fn keep_scratch(&mut self, mut buf: Vec<u8>) {
+        if buf.capacity() > SCRATCH_KEEP_BYTES {
+            buf = Vec::with_capacity(SCRATCH_BYTES);
+        }
+        self.scratch = buf;
     }
 
     /// The same writer closing chunks on `clock` (before its first message).
@@ -148,7 +169,7 @@ impl LogWriter {
         encode::raw_suffix(rx_mono_ns, &mut buf);
         let t = log_time(rx_utc_ns);
         let r = self.write_message(ch, t, t, &buf);
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -163,7 +184,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: SWATH_TOPIC.to_string(), source });
         let t = log_time(swath.time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -190,10 +211,14 @@ impl LogWriter {
                 let ch = self.channels.track();
                 self.write_message(ch, t, t, &track)?;
             }
+            self.first_pose_ns.get_or_insert(pose.time_utc_ns);
+            if self.pending_model.is_some() {
+                self.write_pending_model()?;
+            }
             Ok(())
         });
         if self.scratch.capacity() < tf.capacity() {
-            self.scratch = tf;
+            self.keep_scratch(tf);
         }
         self.side = track;
         r
@@ -208,7 +233,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: POSE_TOPIC.to_string(), source });
         let t = log_time(pose.time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         self.frame = frame;
         r
     }
@@ -222,7 +247,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: FIX_TOPIC.to_string(), source });
         let t = log_time(fix.time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -241,7 +266,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: LOG_TOPIC.to_string(), source });
         let t = log_time(time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -260,22 +285,24 @@ impl LogWriter {
     /// A JSON value on a topic whose channel declares `schema` (a
     /// well-known name readers key on); a topic keeps the schema it was
     /// first written with, and another one is refused.
-    pub fn write_json_as(
+    /// `value` is serialized straight into the message buffer, so a big
+    /// message (the model, a grid) is not first copied into a JSON tree.
+    pub fn write_json_as<T: serde::Serialize + ?Sized>(
         &mut self,
         topic: &str,
         schema: JsonSchema,
         time_utc_ns: i64,
-        value: &serde_json::Value,
+        value: &T,
     ) -> Result<(), LogError> {
         self.write_json_value(topic, Some(schema), time_utc_ns, value)
     }
 
-    fn write_json_value(
+    fn write_json_value<T: serde::Serialize + ?Sized>(
         &mut self,
         topic: &str,
         schema: Option<JsonSchema>,
         time_utc_ns: i64,
-        value: &serde_json::Value,
+        value: &T,
     ) -> Result<(), LogError> {
         self.check_state()?;
         let ch = self.channels.json(topic, schema)?;
@@ -285,7 +312,7 @@ impl LogWriter {
             .map_err(|source| LogError::Encode { topic: topic.to_string(), source });
         let t = log_time(time_utc_ns);
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
-        self.scratch = buf;
+        self.keep_scratch(buf);
         r
     }
 
@@ -367,6 +394,31 @@ impl LogWriter {
 
     pub fn settings(&self) -> &LogSettings {
         &self.settings
+    }
+
+    /// Sets the mission frame from the pose the caller counts as the
+    /// first (the service: the first swath its core task saw), so that the
+    /// frame, and the model and grids placed in it, do not depend on which
+    /// poses reached the log (a live log may drop processed entries). A
+    /// later pose in the same zone keeps it. Writes the model if it waits.
+    pub fn set_mission(
+        &mut self,
+        time_utc_ns: i64,
+        utm_zone: i8,
+        easting: f64,
+        northing: f64,
+    ) -> Result<(), LogError> {
+        if self.frames.mission().is_none() {
+            self.frames.origin(utm_zone, easting, northing);
+        }
+        self.first_pose_ns.get_or_insert(time_utc_ns);
+        self.write_pending_model()
+    }
+
+    /// The mission frame's zone and origin on the grid, once the first
+    /// pose has set them (see `frames.rs`).
+    pub(crate) fn mission_origin(&self) -> Option<(i8, [f64; 2])> {
+        self.frames.mission()
     }
 
     /// The file being written, if any.
