@@ -50,6 +50,11 @@ pub struct LogConfig {
     /// File name: `{vehicle}` and `{utc}` (start time of the file,
     /// `YYYYMMDDTHHMMSSZ`) are replaced; must contain `{utc}` and end in `.mcap`.
     pub file_name: String,
+    /// Also write each file as a rosbag2 MCAP beside it
+    /// (`<name>.ros2.mcap`: `cdr` messages, `ros2msg` schemas, the
+    /// conversion `seafuse convert --ros2` makes), live, for vehicles
+    /// whose software stack is ROS 2.
+    pub ros2: bool,
 }
 
 impl Default for LogConfig {
@@ -66,6 +71,7 @@ impl Default for LogConfig {
             queue_kib: 64 * 1024,
             retry_period_s: 10.0,
             file_name: "{vehicle}_{utc}.mcap".to_string(),
+            ros2: false,
         }
     }
 }
@@ -108,12 +114,13 @@ mod tests {
     #[test]
     fn log_keys_parse_and_validate() {
         let c = Config::from_toml_str(
-            "[log]\nfsync = \"full\"\nmin_free_mib = 10\nfile_name = \"{vehicle}-{utc}.mcap\"\n",
+            "[log]\nfsync = \"full\"\nmin_free_mib = 10\nfile_name = \"{vehicle}-{utc}.mcap\"\nros2 = true\n",
             "t.toml",
         )
         .unwrap();
         assert_eq!(c.log.fsync, super::FsyncPolicy::Full);
         assert_eq!(c.log.min_free_mib, 10);
+        assert!(c.log.ros2 && !super::LogConfig::default().ros2);
     }
 
     #[test]

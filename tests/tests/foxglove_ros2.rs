@@ -156,3 +156,61 @@ fn log_lines_and_health_decode_and_convert_to_ros2() {
     assert_eq!(back["types"]["/health"], "diagnostic_msgs/msg/DiagnosticArray");
     assert_eq!(back["types"]["/log"], "rcl_interfaces/msg/Log");
 }
+
+/// `log.ros2`: the service writes each log file a second time as it goes,
+/// as a rosbag2 MCAP beside it, rotating with it. Each ROS 2 file reads
+/// back with `rosbags` against its log file, value for value, and holds
+/// exactly what `seafuse convert --ros2` makes of that file.
+#[test]
+fn the_service_writes_its_log_as_ros2_too() {
+    if !python_readers() {
+        return;
+    }
+    let dir = tempfile::tempdir().unwrap();
+    let demo = seafuse_tests::run_demo("onboard_short.toml", &dir.path().join("demo"));
+    let mut config =
+        seafuse_config::Config::load(Path::new(demo["config"].as_str().unwrap())).unwrap();
+    config.log.ros2 = true;
+    // Several files, so the ROS 2 files must rotate with them.
+    config.log.rotate_duration_s = 10.0;
+    let cfg = dir.path().join("ros2.toml");
+    std::fs::write(&cfg, config.to_toml_string().unwrap()).unwrap();
+    let log_dir = dir.path().join("log");
+    let out = Command::new(seafuse_tests::binary("seafused"))
+        .arg("--config")
+        .arg(&cfg)
+        .arg("--replay")
+        .arg(demo["raw_log"].as_str().unwrap())
+        .arg("--log-dir")
+        .arg(&log_dir)
+        .arg("--no-health-socket")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let files = seafuse_log::log_files_in(&log_dir).unwrap();
+    assert!(files.len() >= 3, "rotated: {files:?}");
+    let mut topics = std::collections::BTreeSet::new();
+    for file in &files {
+        let stem = file.file_stem().unwrap().to_string_lossy();
+        let live = log_dir.join(format!("{stem}.ros2.mcap"));
+        assert!(live.exists(), "no {}", live.display());
+        let back = python("check_ros2.py", &[file, &live]);
+        assert_eq!(back["checked"], back["messages"], "every message compared: {back}");
+        let converted = dir.path().join(format!("{stem}.converted.mcap"));
+        let c = Command::new(seafuse_tests::binary("seafuse"))
+            .arg("convert")
+            .arg(file)
+            .args(["--ros2", "--out"])
+            .arg(&converted)
+            .output()
+            .unwrap();
+        assert!(c.status.success(), "{}", String::from_utf8_lossy(&c.stderr));
+        let same = python("same_messages.py", &[&live, &converted]);
+        assert_eq!(same["profile"], "ros2", "{same}");
+        assert_eq!(same["messages"], back["messages"], "{same}\n{back}");
+        topics.extend(same["messages"].as_object().unwrap().keys().cloned());
+    }
+    for topic in ["/mbes/swath", "/mbes/fused", "/nav/pose", "/tf"] {
+        assert!(topics.contains(topic), "{topic} not in the ROS 2 files: {topics:?}");
+    }
+}

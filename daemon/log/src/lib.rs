@@ -84,7 +84,10 @@ pub use registration::{
     FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, decode_correction,
     fused_origin, fused_points,
 };
-pub use ros2::{ROS2_POINT_STEP, Ros2Error, Ros2Report, Ros2Type, convert_to_ros2, ros2_type};
+pub use ros2::{
+    ROS2_FORMAT, ROS2_POINT_STEP, Ros2Error, Ros2Report, Ros2Type, convert_to_ros2, ros2_live,
+    ros2_type,
+};
 pub use storage::{
     DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, probe_writable,
     sort_log_files, utc_stamp,

@@ -74,7 +74,9 @@ pub fn log_files_in(dir: &Path) -> io::Result<Vec<std::path::PathBuf>> {
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir)? {
         let path = entry?.path();
-        if path.extension().is_some_and(|e| e == "mcap") {
+        // Not the ROS 2 files `log.ros2` writes beside the log's own.
+        let ros2 = path.file_name().is_some_and(|n| n.to_string_lossy().ends_with(".ros2.mcap"));
+        if path.extension().is_some_and(|e| e == "mcap") && !ros2 {
             files.push(path);
         }
     }

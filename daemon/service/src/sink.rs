@@ -323,6 +323,11 @@ impl LogSink {
     }
 
     fn spawn(writer: LogWriter, config: &LogConfig) -> Result<Self, SinkError> {
+        // `log.ros2`: each file also as a rosbag2 MCAP beside it, as it goes.
+        let writer = match config.ros2 {
+            true => writer.with_converter(seafuse_log::ros2_live()),
+            false => writer,
+        };
         let capacity_kib = u32::try_from(config.queue_kib.max(1)).unwrap_or(u32::MAX);
         let permits = Arc::new(Semaphore::new(capacity_kib as usize));
         let counters = Arc::new(SinkCounters::default());

@@ -15,12 +15,16 @@
 //! | `/raw/<sensor>` | `std_msgs/msg/UInt8MultiArray` (the bytes as received; receive time = log time; the monotonic receive time is left out) |
 //! | any other JSON topic | `std_msgs/msg/String` (the JSON text) |
 //!
-//! Every message keeps its log and publish time.
+//! Every message keeps its log and publish time. With `log.ros2` the
+//! service writes the same conversion live, beside each log file
+//! ([`ros2_live`]).
 
 mod cdr;
+mod live;
 mod msgs;
 mod to_ros;
 
+pub use live::{ROS2_FORMAT, ros2_live};
 pub use msgs::Ros2Type;
 pub use to_ros::POINT_STEP as ROS2_POINT_STEP;
 
@@ -161,6 +165,8 @@ pub fn convert_to_ros2(input: &Path, output: &Path) -> Result<Ros2Report, Ros2Er
     Ok(out.report)
 }
 
+/// One message of a seafuse log in its ROS 2 form (`cdr`); `mission`
+/// follows the log's frame tree, so messages must come in log order.
 fn convert_message(m: &LogMessage, mission: &mut Mission) -> Result<Vec<u8>, Ros2Error> {
     let bad = |reason| Ros2Error::Message {
         topic: m.topic().to_string(),

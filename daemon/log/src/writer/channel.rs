@@ -46,7 +46,7 @@ impl Channel {
         )
     }
 
-    fn new(
+    pub(super) fn new(
         topic: &str,
         json: bool,
         message_encoding: &'static str,

@@ -87,6 +87,19 @@ impl OpenFile {
         }
         let start_ns = i64::try_from(start_log_time).unwrap_or(i64::MAX);
         let name = file_name(&settings.file_name, &settings.vehicle, start_ns);
+        Self::create_named(storage, settings, start_log_time, name, None)
+    }
+
+    /// A new file named `name`: a seafuse log, or (`profile`) a converted
+    /// one (`converted.rs`, no seafuse metadata) built the same crash-safe way.
+    pub(super) fn create_named(
+        storage: &mut dyn Storage,
+        settings: &LogSettings,
+        start_log_time: u64,
+        name: String,
+        profile: Option<&str>,
+    ) -> Result<Self, FileError> {
+        let start_ns = i64::try_from(start_log_time).unwrap_or(i64::MAX);
         let NewFile { path, writer, sync } =
             storage.create(&name).map_err(|source| FileError::Create { name, source })?;
         let bytes = Arc::new(AtomicU64::new(0));
@@ -105,10 +118,17 @@ impl OpenFile {
             // The summary repeats schemas and channels in id order (mcap
             // ≥ 0.26), so a replay's file is the same bytes each time.
             .library(concat!("seafuse ", env!("CARGO_PKG_VERSION")));
+        let options = match profile {
+            Some(p) => options.profile(p),
+            None => options,
+        };
         let mut mcap = match options.create(counted) {
             Ok(m) => m,
             Err(source) => return Err(FileError::Write { path, source }),
         };
+        if profile.is_some() {
+            return Ok(Self::new(mcap, path, sync, bytes, start_log_time));
+        }
         let metadata = Metadata {
             name: "seafuse".to_string(),
             metadata: BTreeMap::from([
@@ -129,7 +149,17 @@ impl OpenFile {
                 return Err(FileError::Write { path, source });
             }
         }
-        Ok(Self {
+        Ok(Self::new(mcap, path, sync, bytes, start_log_time))
+    }
+
+    fn new(
+        mcap: mcap::Writer<Counted>,
+        path: PathBuf,
+        sync: Box<dyn FnMut(FsyncPolicy) -> io::Result<()> + Send>,
+        bytes: Arc<AtomicU64>,
+        start_log_time: u64,
+    ) -> Self {
+        Self {
             mcap,
             path,
             sync,
@@ -139,7 +169,7 @@ impl OpenFile {
             chunk_bytes: 0,
             unflushed_since: None,
             chunk_first_log_time: None,
-        })
+        }
     }
 
     /// The file is full (`log.rotate_size_mib`) or spans

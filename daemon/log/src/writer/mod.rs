@@ -1,6 +1,7 @@
 //! [`LogWriter`]: the one owner of the open MCAP file.
 
 mod channel;
+mod converted;
 mod error;
 mod file;
 mod health;
@@ -8,6 +9,7 @@ mod settings;
 mod tap;
 
 pub use channel::{FIX_TOPIC, LOG_TOPIC, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
+pub use converted::{Converted, ConvertedFormat, Converter};
 pub use error::LogError;
 pub use health::{LogHealth, LogState};
 pub use settings::{ChunkClock, LogSettings};
@@ -53,6 +55,8 @@ pub struct LogWriter {
     frames: FrameTree,
     side: Vec<u8>,
     tap: Option<Box<dyn MessageTap>>,
+    /// The converted file beside the open file (`converted.rs`).
+    converted: Option<converted::ConvertedSide>,
     /// The model waiting for the mission frame (`model.rs`).
     pub(crate) pending_model: Option<encode::ModelRecord>,
     /// Data time of the first pose: the model's messages carry it.
@@ -102,6 +106,7 @@ impl LogWriter {
             frames: FrameTree::default(),
             side: Vec::new(),
             tap: None,
+            converted: None,
             pending_model: None,
             first_pose_ns: None,
         }
@@ -115,6 +120,14 @@ impl LogWriter {
             buf = Vec::with_capacity(SCRATCH_BYTES);
         }
         self.scratch = buf;
+    }
+
+    /// The same writer also writing each file converted beside it
+    /// (`log.ros2`: [`crate::ros2_live`]), from its first message on.
+    #[must_use]
+    pub fn with_converter(mut self, converter: Box<dyn Converter>) -> Self {
+        self.converted = Some(converted::ConvertedSide::new(converter));
+        self
     }
 
     /// The same writer closing chunks on `clock` (before its first message).
@@ -493,6 +506,17 @@ impl LogWriter {
         let channel = self.channels.get_mut(ch).ok_or(FileError::UnknownChannel)?;
         let f = self.file.as_mut().ok_or(FileError::NoFile)?;
         f.write(ch, channel, log_time, publish_time, data)?;
+        if let Some(c) = self.converted.as_mut() {
+            let tapped = TappedChannel {
+                id: ch,
+                topic: &channel.topic,
+                message_encoding: channel.message_encoding,
+                schema_name: &channel.schema_name,
+                schema_encoding: channel.schema_encoding,
+                schema: channel.schema,
+            };
+            c.write(ch, tapped, channel.sequence, log_time, publish_time, data);
+        }
         channel.sequence = channel.sequence.wrapping_add(1);
         channel.messages += 1;
         Ok(())
@@ -500,6 +524,9 @@ impl LogWriter {
 
     fn open_file(&mut self, start_log_time: u64) -> Result<(), FileError> {
         let file = OpenFile::create(self.storage.as_mut(), &self.settings, start_log_time)?;
+        if let Some(c) = self.converted.as_mut() {
+            c.open(self.storage.as_mut(), &self.settings, file.path(), start_log_time);
+        }
         self.files += 1;
         self.state = LogState::Logging;
         self.file = Some(file);
@@ -514,6 +541,9 @@ impl LogWriter {
             return Ok(());
         }
         f.close_chunk(self.settings.fsync)?;
+        if let Some(c) = self.converted.as_mut() {
+            c.close_chunk(&self.settings);
+        }
         self.chunks += 1;
         self.last_flush_utc_ns = Some(utc_now_ns());
         if let Some(reason) = low_disk(self.storage.as_ref(), &self.settings) {
@@ -530,6 +560,9 @@ impl LogWriter {
         };
         let had_chunk = f.has_open_chunk();
         let r = f.finish(self.settings.fsync);
+        if let Some(c) = self.converted.as_mut() {
+            c.finish(&self.settings);
+        }
         if had_chunk {
             self.chunks += 1;
         }
@@ -547,6 +580,9 @@ impl LogWriter {
         if !matches!(self.state, LogState::Failed { .. }) {
             tracing::error!(%reason, "MCAP log stopped");
             self.state = LogState::Failed { reason: reason.clone(), since_utc_ns: utc_now_ns() };
+        }
+        if let Some(c) = self.converted.as_mut() {
+            c.drop_file();
         }
         if let Some(f) = self.file.take() {
             self.total_bytes_closed += f.bytes();
