@@ -167,6 +167,12 @@ fn a_viewer_watches_swaths_live_while_a_stalled_one_holds_nobody_up() {
         serde_json::from_str(swath_channel["schema"].as_str().unwrap()).unwrap();
     assert!(schema["properties"]["point_stride"].is_object(), "{schema}");
     let received = read_swaths(&mut watcher, 100);
+    // The view's counters in the health answer (published every second).
+    std::thread::sleep(Duration::from_millis(1200));
+    let health = feed::ask(&dir.path().join("health.sock"), b"{\"request\":\"view\"}\n");
+    let counts = &health["view"];
+    assert_eq!((counts["clients"].as_u64(), counts["max_clients"].as_u64()), (Some(2), Some(2)));
+    assert!(counts["sent"].as_u64().unwrap_or(0) >= 100, "{health}");
 
     // The feed went through at its pace although one viewer reads nothing.
     let (sonar_bytes, _sonar, _master, _slave) = feeder.join().unwrap();

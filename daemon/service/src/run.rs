@@ -112,7 +112,11 @@ pub async fn run_with(
     // A replay's chunks end by data time, so its files depend on the data alone.
     let clock = if replaying { ChunkClock::Data } else { ChunkClock::Host };
     // The live view before the log: the log's first message is offered to it.
-    let mut view = match crate::view::View::start(&config.view, &config.vehicle.name) {
+    let mut view = match crate::view::View::start(
+        &config.view,
+        &config.vehicle.name,
+        Some(ext.health.clone()),
+    ) {
         Ok(view) => view,
         // A tether unplugged at start must not cost the dive its log: the
         // view is an extra, the log is not.

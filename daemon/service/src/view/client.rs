@@ -2,7 +2,7 @@
 //! subprotocol), then its queues out to the socket and its requests in to
 //! the hub. A viewer that stops reading blocks only its own writer here.
 
-use super::hub::{Full, Hub};
+use super::hub::{Admit, Full, Hub};
 use super::protocol::{self, Level, SUBPROTOCOL};
 use futures_util::{SinkExt, StreamExt};
 use std::sync::{Arc, Mutex, MutexGuard};
@@ -14,6 +14,25 @@ use tokio_tungstenite::tungstenite::http::{HeaderValue, StatusCode};
 
 /// A connection that has not finished its handshake by then is closed.
 const HANDSHAKE: Duration = Duration::from_secs(5);
+/// A message the viewer's socket has taken no room for by then ends the
+/// viewer: a viewer left half-open by a cut tether never reads again.
+const SEND_TIMEOUT: Duration = Duration::from_secs(60);
+/// How often a viewer is pinged; one that sends nothing (a pong included)
+/// for [`IDLE_TIMEOUT`] is gone, even with nothing to send it.
+const PING_PERIOD: Duration = Duration::from_secs(15);
+const IDLE_TIMEOUT: Duration = Duration::from_secs(60);
+
+/// A connection's place in the hub's count until it is a viewer or gone.
+struct Admission {
+    hub: Arc<Mutex<Hub>>,
+    admitted: Admit,
+}
+
+impl Drop for Admission {
+    fn drop(&mut self) {
+        lock(&self.hub).release(self.admitted);
+    }
+}
 
 pub(super) fn lock(hub: &Mutex<Hub>) -> MutexGuard<'_, Hub> {
     match hub.lock() {
@@ -56,6 +75,12 @@ fn limits() -> tokio_tungstenite::tungstenite::protocol::WebSocketConfig {
 }
 
 pub(super) async fn serve(stream: TcpStream, peer: std::net::SocketAddr, hub: Arc<Mutex<Hub>>) {
+    let admitted = lock(&hub).admit();
+    if admitted == Admit::Drop {
+        tracing::warn!("live view: {peer} closed: too many connections at once");
+        return;
+    }
+    let mut admission = Some(Admission { hub: hub.clone(), admitted });
     let _ = stream.set_nodelay(true);
     let ws = match tokio::time::timeout(
         HANDSHAKE,
@@ -74,33 +99,52 @@ pub(super) async fn serve(stream: TcpStream, peer: std::net::SocketAddr, hub: Ar
         }
     };
     let (mut sink, mut requests) = ws.split();
-    let joined = lock(&hub).join();
+    let joined = match admitted {
+        Admit::Viewer => {
+            // The slot passes to the viewer: nothing to give back.
+            if let Some(mut a) = admission.take() {
+                a.admitted = Admit::Drop;
+            }
+            lock(&hub).join()
+        }
+        // Refused: its place is held (`admission`) until it is told.
+        _ => Err(Full(lock(&hub).max_viewers())),
+    };
     let (id, mut queues) = match joined {
         Ok(j) => j,
         Err(Full(max)) => {
             tracing::warn!("live view: {peer} refused: {max} viewers already connected");
             let text =
                 format!("this vehicle serves at most {max} viewers at once; try again later");
-            let _ = sink.send(Message::Text(protocol::status(Level::Error, &text).into())).await;
-            let _ = sink.close().await;
+            let refusal = Message::Text(protocol::status(Level::Error, &text).into());
+            if send(&mut sink, refusal, peer).await {
+                let _ = tokio::time::timeout(HANDSHAKE, sink.close()).await;
+            }
             return;
         }
     };
     tracing::info!("live view: {peer} connected");
+    let counters = lock(&hub).counters();
+    let count_sent = || counters.sent.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
     let writer = async {
+        let first = tokio::time::Instant::now() + PING_PERIOD;
+        let mut ping = tokio::time::interval_at(first, PING_PERIOD);
+        ping.set_missed_tick_behavior(tokio::time::MissedTickBehavior::Delay);
         loop {
             // Protocol text first: a viewer must know a channel before its data.
             let out = tokio::select! {
                 biased;
                 Some(text) = queues.control.recv() => Message::Text(text.into()),
+                _ = ping.tick() => Message::Ping(Default::default()),
                 // Kept messages (the model) before live data, and never dropped.
                 () = queues.kept.ready.notified() => {
                     let mut sent = true;
                     for frame in queues.kept.take() {
-                        sent = sink.send(Message::Binary(frame.into())).await.is_ok();
+                        sent = send(&mut sink, Message::Binary(frame.into()), peer).await;
                         if !sent {
                             break;
                         }
+                        count_sent();
                     }
                     if !sent {
                         break;
@@ -110,13 +154,25 @@ pub(super) async fn serve(stream: TcpStream, peer: std::net::SocketAddr, hub: Ar
                 Some(frame) = queues.data.recv() => Message::Binary(frame.into()),
                 else => break,
             };
-            if sink.send(out).await.is_err() {
+            let data = matches!(out, Message::Binary(_));
+            if !send(&mut sink, out, peer).await {
                 break;
+            }
+            if data {
+                count_sent();
             }
         }
     };
     let reader = async {
-        while let Some(Ok(m)) = requests.next().await {
+        loop {
+            let m = match tokio::time::timeout(IDLE_TIMEOUT, requests.next()).await {
+                Ok(Some(Ok(m))) => m,
+                Ok(_) => break,
+                Err(_) => {
+                    tracing::info!("live view: {peer}: nothing heard for {IDLE_TIMEOUT:?}");
+                    break;
+                }
+            };
             match m {
                 Message::Text(t) => lock(&hub).on_text(id, t.as_str()),
                 Message::Close(_) => break,
@@ -130,4 +186,18 @@ pub(super) async fn serve(stream: TcpStream, peer: std::net::SocketAddr, hub: Ar
     }
     let dropped = lock(&hub).leave(id);
     tracing::info!("live view: {peer} left; {dropped} messages dropped for it being slow");
+}
+
+/// Sends one message within [`SEND_TIMEOUT`]; false: the viewer is gone.
+async fn send<S>(sink: &mut S, m: Message, peer: std::net::SocketAddr) -> bool
+where
+    S: futures_util::Sink<Message> + Unpin,
+{
+    match tokio::time::timeout(SEND_TIMEOUT, sink.send(m)).await {
+        Ok(r) => r.is_ok(),
+        Err(_) => {
+            tracing::info!("live view: {peer}: nothing taken for {SEND_TIMEOUT:?}");
+            false
+        }
+    }
 }

@@ -12,13 +12,39 @@
 use super::protocol::{self, Advertised, ClientOp, Level};
 use super::tap::{ViewEvent, Wanted};
 use std::collections::{BTreeMap, BTreeSet};
+use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::{Arc, Mutex};
 use tokio::sync::{Notify, mpsc};
+
+/// What the view has done, for the health answer (`view`).
+#[derive(Debug, Default)]
+pub struct ViewCounters {
+    /// Message frames written to viewers' sockets.
+    pub sent: AtomicU64,
+    /// Messages a viewer lost for being slow (its queue was full).
+    pub dropped: AtomicU64,
+}
 
 /// Text messages (server info, advertisements, statuses) held per viewer.
 /// Bounded: a viewer that sends bad requests and never reads loses its own
 /// statuses rather than growing the vehicle's memory.
 const CONTROL_QUEUE: usize = 256;
+
+/// Connections past `max_clients` that are still given a handshake, to be
+/// told why they are refused; more than these at once are closed at once.
+pub const MAX_REFUSING: usize = 4;
+
+/// What a new connection may do, decided before its handshake so that
+/// connections still in one count against the bound.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Admit {
+    /// A slot is held for it ([`Hub::join`] takes it, [`Hub::release`] gives it back).
+    Viewer,
+    /// Past the bound: it is told so after its handshake ([`Hub::release`] after).
+    Refuse,
+    /// Past the bound and past [`MAX_REFUSING`]: closed without a word.
+    Drop,
+}
 
 /// A viewer's two queues: protocol text ([`CONTROL_QUEUE`]) and message
 /// data (`view.client_queue_messages`).
@@ -83,8 +109,13 @@ pub struct Hub {
     channels: BTreeMap<u64, Advertised>,
     kept: BTreeMap<u64, Kept>,
     viewers: BTreeMap<u64, Viewer>,
+    /// Connections in their handshake holding a viewer's slot, and ones
+    /// being refused.
+    connecting: usize,
+    refusing: usize,
     next_viewer: u64,
     wanted: Arc<Wanted>,
+    counters: Arc<ViewCounters>,
 }
 
 /// A viewer past `max_clients`.
@@ -107,13 +138,65 @@ impl Hub {
             channels: BTreeMap::new(),
             kept: BTreeMap::new(),
             viewers: BTreeMap::new(),
+            connecting: 0,
+            refusing: 0,
             next_viewer: 0,
             wanted,
+            counters: Arc::default(),
         }
     }
 
-    /// A new viewer, told who we are and every channel so far.
+    /// A connection accepted, before its handshake.
+    pub fn admit(&mut self) -> Admit {
+        if self.viewers.len() + self.connecting < self.max_viewers {
+            self.connecting += 1;
+            Admit::Viewer
+        } else if self.refusing < MAX_REFUSING {
+            self.refusing += 1;
+            Admit::Refuse
+        } else {
+            Admit::Drop
+        }
+    }
+
+    /// An admitted connection that did not become a viewer (its handshake
+    /// failed, or it was refused) gives its place back.
+    pub fn release(&mut self, admitted: Admit) {
+        match admitted {
+            Admit::Viewer => self.connecting = self.connecting.saturating_sub(1),
+            Admit::Refuse => self.refusing = self.refusing.saturating_sub(1),
+            Admit::Drop => {}
+        }
+    }
+
+    pub fn counters(&self) -> Arc<ViewCounters> {
+        self.counters.clone()
+    }
+
+    /// The health answer `view`: viewers connected and in their
+    /// handshake, messages sent, and messages lost, by slow viewers and
+    /// (`tap_dropped`) on the way from the log thread.
+    pub fn health(&self, tap_dropped: u64) -> serde_json::Value {
+        serde_json::json!({
+            "clients": self.viewers.len(),
+            "connecting": self.connecting,
+            "max_clients": self.max_viewers,
+            "channels": self.channels.len(),
+            "sent": self.counters.sent.load(Ordering::Relaxed),
+            "dropped_slow_viewers": self.counters.dropped.load(Ordering::Relaxed),
+            "dropped_before_view": tap_dropped,
+        })
+    }
+
+    /// The bound: `max_clients`.
+    pub fn max_viewers(&self) -> usize {
+        self.max_viewers
+    }
+
+    /// A new viewer, on the slot [`Hub::admit`] held for it, told who we
+    /// are and every channel so far.
     pub fn join(&mut self) -> Result<(u64, Queues), Full> {
+        self.connecting = self.connecting.saturating_sub(1);
         if self.viewers.len() >= self.max_viewers {
             return Err(Full(self.max_viewers));
         }
@@ -166,6 +249,7 @@ impl Hub {
                         let frame = protocol::message_data(sub, log_time_ns, &data);
                         if v.data.try_send(frame).is_err() {
                             v.dropped += 1;
+                            self.counters.dropped.fetch_add(1, Ordering::Relaxed);
                         }
                     }
                 }
@@ -307,6 +391,8 @@ mod tests {
             }
         }
         assert_eq!(received, 100);
+        assert_eq!(hub.health(3)["dropped_slow_viewers"], 96);
+        assert_eq!(hub.health(3)["clients"], 2);
         assert_eq!(hub.leave(slow), 96);
         assert_eq!(hub.leave(fast), 0);
     }
@@ -373,5 +459,23 @@ mod tests {
         assert_eq!(hub.join().err(), Some(Full(1)));
         hub.leave(a);
         assert!(hub.join().is_ok());
+    }
+
+    #[test]
+    fn connections_in_their_handshake_count_against_the_bound() {
+        let mut hub = Hub::new("t".into(), 2, 4, Arc::new(Wanted::default()));
+        assert_eq!(hub.admit(), Admit::Viewer);
+        assert_eq!(hub.admit(), Admit::Viewer);
+        // Two handshakes under way hold both slots.
+        for _ in 0..MAX_REFUSING {
+            assert_eq!(hub.admit(), Admit::Refuse);
+        }
+        assert_eq!(hub.admit(), Admit::Drop);
+        hub.release(Admit::Refuse);
+        assert_eq!(hub.admit(), Admit::Refuse);
+        // One handshake fails: its slot is free again.
+        hub.release(Admit::Viewer);
+        let _joined = hub.join().unwrap();
+        assert_eq!(hub.admit(), Admit::Viewer);
     }
 }

@@ -15,7 +15,10 @@
 //! Read-only: the server advertises no capability (no client publishing,
 //! parameters, services, assets or seeking), so all a viewer can do is
 //! subscribe. It binds `view.listen` only, and serves at most
-//! `view.max_clients` viewers.
+//! `view.max_clients` viewers, counting connections still in their
+//! handshake; a viewer that takes nothing for a minute, or sends nothing
+//! (not even the pong to a ping) for a minute, is closed. Its counters
+//! are the health answer `view`.
 //!
 //! Why not the official `foxglove` crate (0.30, checked for this): its
 //! server logs through a process-wide context of channels that it encodes
@@ -36,6 +39,7 @@ pub use tap::{TapCounters, ViewEvent, ViewTap, Wanted};
 
 use hub::Hub;
 use seafuse_config::ViewConfig;
+use seafuse_core::health::HealthShared;
 use seafuse_log::MessageTap;
 use std::sync::{Arc, Mutex};
 use tokio::sync::{mpsc, oneshot};
@@ -65,7 +69,12 @@ pub struct View {
 impl View {
     /// Binds `config.listen` and starts the view's thread; `None` when the
     /// view is off.
-    pub fn start(config: &ViewConfig, vehicle: &str) -> Result<Option<View>, ViewError> {
+    /// `health`: where its counters are published (the answer `view`).
+    pub fn start(
+        config: &ViewConfig,
+        vehicle: &str,
+        health: Option<HealthShared>,
+    ) -> Result<Option<View>, ViewError> {
         if !config.enabled {
             return Ok(None);
         }
@@ -85,9 +94,10 @@ impl View {
             wanted.clone(),
         );
         let (stop, stopped) = oneshot::channel();
+        let published = Published { health, tap: counters.clone() };
         let thread = std::thread::Builder::new()
             .name("seafuse-view".into())
-            .spawn(move || serve(listener, hub, events, stopped))
+            .spawn(move || serve(listener, hub, events, stopped, published))
             .map_err(ViewError::Thread)?;
         tracing::info!(
             "live view: ws://{address} (Foxglove: Open connection → Foxglove WebSocket)"
@@ -137,12 +147,22 @@ impl Drop for View {
     }
 }
 
+/// Where the view's counters go, and the tap's.
+struct Published {
+    health: Option<HealthShared>,
+    tap: Arc<TapCounters>,
+}
+
+/// How often the counters are copied into the health answer.
+const PUBLISH_PERIOD: std::time::Duration = std::time::Duration::from_secs(1);
+
 /// The view's thread: accepts viewers and fans messages out until stopped.
 fn serve(
     listener: std::net::TcpListener,
     hub: Hub,
     mut events: mpsc::Receiver<ViewEvent>,
     stopped: oneshot::Receiver<()>,
+    published: Published,
 ) {
     let runtime = match tokio::runtime::Builder::new_current_thread().enable_all().build() {
         Ok(r) => r,
@@ -183,9 +203,22 @@ fn serve(
                 }
             }
         };
+        let publish = async {
+            let Some(health) = &published.health else {
+                return std::future::pending::<()>().await;
+            };
+            let mut every = tokio::time::interval(PUBLISH_PERIOD);
+            loop {
+                every.tick().await;
+                let tap = published.tap.dropped.load(std::sync::atomic::Ordering::Relaxed);
+                let answer = client::lock(&hub).health(tap);
+                health.set("view", answer);
+            }
+        };
         tokio::select! {
             () = fan_out => {}
             () = accept => {}
+            () = publish => {}
             _ = stopped => {}
         }
     });
