@@ -93,6 +93,7 @@ pub use storage::{
     sort_log_files, utc_stamp,
 };
 pub use writer::{
-    ChunkClock, FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter,
-    MessageTap, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC, TappedChannel,
+    ChunkClock, ConvertError, Converted, ConvertedFormat, ConvertedHealth, Converter, FIX_TOPIC,
+    LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, MessageTap, POSE_TOPIC,
+    RAW_PREFIX, SIDE_QUEUE_BYTES, SWATH_TOPIC, SideMode, TappedChannel,
 };

@@ -23,7 +23,7 @@ use seafuse_config::LogConfig;
 use seafuse_core::sounding::Swath;
 use seafuse_log::{
     ChunkClock, Fix, LogError, LogHealth, LogLevel, LogSettings, LogState, LogWriter, MessageTap,
-    PoseRecord, SonarMount, Storage,
+    PoseRecord, SideMode, SonarMount, Storage,
 };
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::mpsc as std_mpsc;
@@ -323,9 +323,16 @@ impl LogSink {
     }
 
     fn spawn(writer: LogWriter, config: &LogConfig) -> Result<Self, SinkError> {
-        // `log.ros2`: each file also as a rosbag2 MCAP beside it, as it goes.
+        // `log.ros2`: each file also as a rosbag2 MCAP beside it, as it goes,
+        // on its own thread. Live it drops when behind (the log thread must
+        // not wait: raw data waits for it); a replay (data clock) waits, so
+        // its ROS 2 files are complete and the same each time.
+        let mode = match writer.settings().chunk_clock {
+            ChunkClock::Data => SideMode::Wait,
+            ChunkClock::Host => SideMode::DropWhenFull,
+        };
         let writer = match config.ros2 {
-            true => writer.with_converter(seafuse_log::ros2_live()),
+            true => writer.with_converter(seafuse_log::ros2_live(), mode),
             false => writer,
         };
         let capacity_kib = u32::try_from(config.queue_kib.max(1)).unwrap_or(u32::MAX);

@@ -2,9 +2,9 @@
 //! a second time as it goes, as `<name>.ros2.mcap`, message for message
 //! what `seafuse convert --ros2` makes of that file.
 
-use super::{Mission, convert_message, ros2_type};
+use super::{Mission, Ros2Error, convert_message, ros2_type};
 use crate::reader::{ChannelInfo, LogMessage};
-use crate::writer::{Converted, ConvertedFormat, Converter, TappedChannel};
+use crate::writer::{ConvertError, Converted, ConvertedFormat, Converter, TappedChannel};
 use std::collections::BTreeMap;
 use std::sync::Arc;
 
@@ -40,8 +40,8 @@ impl Converter for Ros2Live {
         sequence: u32,
         log_time: u64,
         publish_time: u64,
-        data: &[u8],
-    ) -> Result<Converted, String> {
+        data: Vec<u8>,
+    ) -> Result<Converted, ConvertError> {
         let info = self.channels.entry(channel.id).or_insert_with(|| {
             Arc::new(ChannelInfo {
                 topic: channel.topic.to_string(),
@@ -52,14 +52,15 @@ impl Converter for Ros2Live {
                 metadata: BTreeMap::new(),
             })
         });
-        let m = LogMessage {
-            channel: info.clone(),
-            sequence,
-            log_time,
-            publish_time,
-            data: data.to_vec(),
-        };
-        let data = convert_message(&m, &mut self.mission).map_err(|e| e.to_string())?;
+        let m = LogMessage { channel: info.clone(), sequence, log_time, publish_time, data };
+        let data = convert_message(&m, &mut self.mission).map_err(|e| {
+            let kind = match &e {
+                Ros2Error::Read(_) => "decode",
+                Ros2Error::Message { .. } => "missing field",
+                Ros2Error::Create { .. } | Ros2Error::Write { .. } => "write",
+            };
+            ConvertError { kind, source: Box::new(e) }
+        })?;
         let t = ros2_type(channel.topic);
         Ok(Converted { format: ROS2_FORMAT, schema_name: t.name, schema: t.definition, data })
     }

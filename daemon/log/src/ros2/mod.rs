@@ -210,6 +210,11 @@ fn convert_message(m: &LogMessage, mission: &mut Mission) -> Result<Vec<u8>, Ros
         }
         TRACK_TOPIC => to_ros::track(&json()?).map_err(bad)?,
         "/health" => to_ros::health(&json()?, stamp),
+        // Any other JSON topic is its text: no need to parse it (the model
+        // is ~21 MB of it).
+        t if m.channel.message_encoding == "json" && ros2_type(t).name == msgs::STRING.name => {
+            to_ros::string(&String::from_utf8_lossy(&m.data))
+        }
         _ => match m.decode()? {
             Decoded::Swath(s) => {
                 let origin = mission.at(s.pose.easting, s.pose.northing);

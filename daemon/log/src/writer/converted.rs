@@ -1,67 +1,58 @@
 //! A second file beside each log file (`<name>.<suffix>.mcap`), holding
-//! every message the log file takes, converted as it goes by a
-//! [`Converter`]: `log.ros2` writes the log as a rosbag2 MCAP this way
+//! every message the log file takes, converted by a [`Converter`]:
+//! `log.ros2` writes the log as a rosbag2 MCAP this way
 //! (`crate::ros2::live`), for vehicles whose software stack is ROS 2. The
 //! file opens, rotates and closes its chunks with the log file, the same
 //! crash-safe way (chunks written whole, so a cut-off file is a clean
 //! prefix that `seafuse recover` finishes).
 //!
+//! The conversion and its file run on their own thread (`side_thread.rs`)
+//! behind a queue bounded by bytes: the log thread only hands over the
+//! bytes it just wrote and the file events, in order. The log thread's
+//! stall would block raw data and so the ping path; the converted file is
+//! an extra. So live, a message that finds the queue full is left out of
+//! the converted file (counted); a replay ([`SideMode::Wait`]) waits, so
+//! its converted file is complete and equals `seafuse convert` of its log.
+//!
 //! It never stops the log: a message that does not convert is left out
-//! (counted, said once), and a file that cannot be written is closed until
-//! the next rotation, said once.
+//! (counted, said once per file and kind of error), and a file that cannot
+//! be written is closed until the next rotation.
 
-use super::channel::Channel;
+use super::conversion::{ConvertedFormat, ConvertedHealth, Converter, set_error};
 use super::file::OpenFile;
 use super::settings::LogSettings;
+use super::side_thread::{self, Event, Queue};
 use super::tap::TappedChannel;
 use crate::storage::Storage;
 use std::path::Path;
+use std::sync::{Arc, Mutex, PoisonError};
+use std::thread::JoinHandle;
 
-/// What a converted file declares: its MCAP profile and encodings.
+/// What to do with a message when the converted file's queue is full.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub struct ConvertedFormat {
-    /// File name `<stem>.<suffix>.mcap`.
-    pub suffix: &'static str,
-    pub profile: &'static str,
-    pub message_encoding: &'static str,
-    pub schema_encoding: &'static str,
+pub enum SideMode {
+    /// Live: leave it out of the converted file (counted in `dropped`).
+    DropWhenFull,
+    /// Replay: wait for room, so the converted file is complete.
+    Wait,
 }
 
-/// One message converted, with the schema of its topic.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Converted {
-    pub format: ConvertedFormat,
-    pub schema_name: &'static str,
-    pub schema: &'static str,
-    pub data: Vec<u8>,
-}
+/// The most message bytes waiting for the converted file's thread. The
+/// model (~21 MB) alone may exceed it: a message always goes into an empty
+/// queue.
+pub const SIDE_QUEUE_BYTES: usize = 32 << 20;
 
-/// Converts each message the log file takes, in the order it takes them.
-pub trait Converter: Send {
-    fn format(&self) -> ConvertedFormat;
-    /// `Err`: the message is left out of the converted file, for this reason.
-    fn convert(
-        &mut self,
-        channel: TappedChannel<'_>,
-        sequence: u32,
-        log_time: u64,
-        publish_time: u64,
-        data: &[u8],
-    ) -> Result<Converted, String>;
-    /// A new file starts: what the conversion carries from one message to
-    /// the next (the mission frame) starts again, as a reader of that file
-    /// alone would.
-    fn new_file(&mut self) {}
-}
-
-/// The converted file beside the open log file.
+/// The converted file beside the open log file: the log thread's end.
 pub(super) struct ConvertedSide {
-    converter: Box<dyn Converter>,
-    file: Option<OpenFile>,
-    /// Per writer channel: its channel in the converted file.
-    channels: Vec<Option<Channel>>,
-    /// Messages left out: they did not convert, or their file was closed.
-    skipped: u64,
+    format: ConvertedFormat,
+    mode: SideMode,
+    queue: Arc<Queue>,
+    thread: Option<JoinHandle<()>>,
+    /// Per writer channel: told to the thread already.
+    announced: Vec<bool>,
+    stats: Arc<Mutex<ConvertedHealth>>,
+    /// A full queue was said for the current file.
+    dropped_said: bool,
 }
 
 /// `<stem>.<suffix>.mcap` beside the log file `path`.
@@ -72,11 +63,25 @@ pub(super) fn converted_name(path: &Path, suffix: &str) -> String {
 }
 
 impl ConvertedSide {
-    pub(super) fn new(converter: Box<dyn Converter>) -> Self {
-        Self { converter, file: None, channels: Vec::new(), skipped: 0 }
+    pub(super) fn new(
+        converter: Box<dyn Converter>,
+        mode: SideMode,
+        settings: &LogSettings,
+    ) -> Self {
+        let format = converter.format();
+        let queue = Arc::new(Queue::new(SIDE_QUEUE_BYTES));
+        let stats =
+            Arc::new(Mutex::new(ConvertedHealth { format: format.suffix, ..Default::default() }));
+        let thread = side_thread::spawn(converter, queue.clone(), stats.clone(), settings.fsync);
+        if thread.is_none() {
+            set_error(&stats, "cannot start its thread".to_string());
+        }
+        Self { format, mode, queue, thread, announced: Vec::new(), stats, dropped_said: false }
     }
 
     /// Opens the converted file for the log file just opened at `main`.
+    /// Creating it (and writing its header) stays on the log thread, which
+    /// owns the storage; it happens once per file.
     pub(super) fn open(
         &mut self,
         storage: &mut dyn Storage,
@@ -84,91 +89,106 @@ impl ConvertedSide {
         main: &Path,
         start_log_time: u64,
     ) {
-        let format = self.converter.format();
-        let name = converted_name(main, format.suffix);
-        self.converter.new_file();
-        self.channels.clear();
-        match OpenFile::create_named(storage, settings, start_log_time, name, Some(format.profile))
-        {
-            Ok(f) => self.file = Some(f),
+        let name = converted_name(main, self.format.suffix);
+        let file = match OpenFile::create_named(
+            storage,
+            settings,
+            start_log_time,
+            name,
+            Some(self.format.profile),
+        ) {
+            Ok(f) => Some(f),
             Err(e) => {
-                tracing::error!("{} log beside {}: {e}", format.suffix, main.display());
-                self.file = None;
+                let e = format!("{} log beside {}: {e}", self.format.suffix, main.display());
+                tracing::error!("{e}");
+                set_error(&self.stats, e);
+                None
             }
-        }
+        };
+        self.dropped_said = false;
+        self.queue.push_control(Event::Open(file.map(Box::new)));
     }
 
     /// One message the log file took, on writer channel `ch`.
     pub(super) fn write(
         &mut self,
-        ch: usize,
         main: TappedChannel<'_>,
         sequence: u32,
         log_time: u64,
         publish_time: u64,
         data: &[u8],
     ) {
-        if self.file.is_none() {
-            self.skipped += 1;
+        let ch = main.id;
+        if self.announced.len() <= ch {
+            self.announced.resize(ch + 1, false);
+        }
+        if let Some(told) = self.announced.get_mut(ch)
+            && !*told
+        {
+            *told = true;
+            self.queue.push_control(Event::Channel(side_thread::ChannelDesc::of(main)));
+        }
+        // The one copy: the log thread's buffer is reused for its next message.
+        let message = Event::Message { ch, sequence, log_time, publish_time, data: data.to_vec() };
+        if self.queue.push_message(message, data.len(), self.mode == SideMode::Wait) {
             return;
         }
-        let c = match self.converter.convert(main, sequence, log_time, publish_time, data) {
-            Ok(c) => c,
-            Err(e) => {
-                if self.skipped == 0 {
-                    tracing::warn!("{} log: {} message left out: {e}", c_suffix(self), main.topic);
-                }
-                self.skipped += 1;
-                return;
-            }
-        };
-        if self.channels.len() <= ch {
-            self.channels.resize_with(ch + 1, || None);
-        }
-        let Some(slot) = self.channels.get_mut(ch) else { return };
-        let channel = slot.get_or_insert_with(|| {
-            let f = c.format;
-            let name = c.schema_name.to_string();
-            let schema = c.schema.as_bytes();
-            Channel::new(main.topic, false, f.message_encoding, name, f.schema_encoding, schema)
-        });
-        let Some(f) = self.file.as_mut() else { return };
-        match f.write(ch, channel, log_time, publish_time, &c.data) {
-            Ok(()) => channel.sequence = channel.sequence.wrapping_add(1),
-            Err(e) => {
-                tracing::error!("{}: {e}; off until the next file", f.path().display());
-                self.file = None;
-            }
+        let mut s = self.stats.lock().unwrap_or_else(PoisonError::into_inner);
+        s.dropped += 1;
+        if !self.dropped_said {
+            self.dropped_said = true;
+            let e = format!(
+                "{} log: its queue is full ({} MiB); messages left out of this file",
+                self.format.suffix,
+                SIDE_QUEUE_BYTES >> 20
+            );
+            tracing::warn!("{e}");
+            s.last_error = Some(e);
         }
     }
 
     /// The log file closed a chunk: so does this one.
-    pub(super) fn close_chunk(&mut self, settings: &LogSettings) {
-        let Some(f) = self.file.as_mut() else { return };
-        if !f.has_open_chunk() {
-            return;
-        }
-        if let Err(e) = f.close_chunk(settings.fsync) {
-            tracing::error!("{}: {e}; off until the next file", f.path().display());
-            self.file = None;
+    pub(super) fn close_chunk(&mut self) {
+        self.queue.push_control(Event::CloseChunk);
+    }
+
+    /// An explicit flush: in a replay, returns once the converted file has
+    /// closed its chunk too, so what the log file holds, it holds.
+    pub(super) fn flushed(&self) {
+        if self.mode == SideMode::Wait {
+            self.queue.wait_drained();
         }
     }
 
     /// The log file is finished (rotation, stop): so is this one.
-    pub(super) fn finish(&mut self, settings: &LogSettings) {
-        if let Some(mut f) = self.file.take()
-            && let Err(e) = f.finish(settings.fsync)
-        {
-            tracing::error!("{}: {e}", f.path().display());
-        }
+    pub(super) fn finish(&mut self) {
+        self.queue.push_control(Event::Finish);
     }
 
     /// The log file was dropped after a failure: this one is too.
     pub(super) fn drop_file(&mut self) {
-        self.file = None;
+        self.queue.push_control(Event::Drop);
+    }
+
+    /// Waits for the thread to write everything queued and end.
+    pub(super) fn stop(&mut self) {
+        if let Some(t) = self.thread.take() {
+            self.queue.push_control(Event::Stop);
+            if t.join().is_err() {
+                set_error(&self.stats, "its thread panicked".to_string());
+            }
+        }
+    }
+
+    pub(super) fn health(&self) -> ConvertedHealth {
+        let mut h = self.stats.lock().unwrap_or_else(PoisonError::into_inner).clone();
+        h.queued_bytes = self.queue.queued_bytes() as u64;
+        h
     }
 }
 
-fn c_suffix(s: &ConvertedSide) -> &'static str {
-    s.converter.format().suffix
+impl Drop for ConvertedSide {
+    fn drop(&mut self) {
+        self.stop();
+    }
 }

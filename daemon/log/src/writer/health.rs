@@ -42,4 +42,6 @@ pub struct LogHealth {
     pub last_flush_utc_ns: Option<i64>,
     /// Free space where the log directory is.
     pub disk_free_bytes: Option<u64>,
+    /// The converted file beside each log file (`log.ros2`); `None`: off.
+    pub converted: Option<super::ConvertedHealth>,
 }

@@ -1,15 +1,18 @@
 //! [`LogWriter`]: the one owner of the open MCAP file.
 
 mod channel;
+mod conversion;
 mod converted;
 mod error;
 mod file;
 mod health;
 mod settings;
+mod side_thread;
 mod tap;
 
 pub use channel::{FIX_TOPIC, LOG_TOPIC, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC};
-pub use converted::{Converted, ConvertedFormat, Converter};
+pub use conversion::{ConvertError, Converted, ConvertedFormat, ConvertedHealth, Converter};
+pub use converted::{SIDE_QUEUE_BYTES, SideMode};
 pub use error::LogError;
 pub use health::{LogHealth, LogState};
 pub use settings::{ChunkClock, LogSettings};
@@ -123,10 +126,12 @@ impl LogWriter {
     }
 
     /// The same writer also writing each file converted beside it
-    /// (`log.ros2`: [`crate::ros2_live`]), from its first message on.
+    /// (`log.ros2`: [`crate::ros2_live`]), from its first message on, on
+    /// its own thread; `mode` says what a full queue does (a replay:
+    /// [`SideMode::Wait`]).
     #[must_use]
-    pub fn with_converter(mut self, converter: Box<dyn Converter>) -> Self {
-        self.converted = Some(converted::ConvertedSide::new(converter));
+    pub fn with_converter(mut self, converter: Box<dyn Converter>, mode: SideMode) -> Self {
+        self.converted = Some(converted::ConvertedSide::new(converter, mode, &self.settings));
         self
     }
 
@@ -345,7 +350,12 @@ impl LogWriter {
     pub fn flush(&mut self) -> Result<(), LogError> {
         self.check_state()?;
         match self.close_chunk() {
-            Ok(()) => Ok(()),
+            Ok(()) => {
+                if let Some(c) = &self.converted {
+                    c.flushed();
+                }
+                Ok(())
+            }
             Err(reason) => Err(self.fail(reason)),
         }
     }
@@ -355,7 +365,12 @@ impl LogWriter {
     /// An error if logging had failed earlier (the figures are then in
     /// [`Self::health`] before calling this).
     pub fn finish(mut self) -> Result<LogHealth, LogError> {
-        if let Err(reason) = self.finish_file() {
+        let r = self.finish_file();
+        // The converted file is complete before the figures are taken.
+        if let Some(c) = self.converted.as_mut() {
+            c.stop();
+        }
+        if let Err(reason) = r {
             return Err(self.fail(reason));
         }
         if let LogState::Failed { reason, .. } = &self.state {
@@ -378,6 +393,7 @@ impl LogWriter {
             dropped: self.dropped,
             last_flush_utc_ns: self.last_flush_utc_ns,
             disk_free_bytes: self.storage.free_bytes(),
+            converted: self.converted.as_ref().map(converted::ConvertedSide::health),
         }
     }
 
@@ -515,7 +531,7 @@ impl LogWriter {
                 schema_encoding: channel.schema_encoding,
                 schema: channel.schema,
             };
-            c.write(ch, tapped, channel.sequence, log_time, publish_time, data);
+            c.write(tapped, channel.sequence, log_time, publish_time, data);
         }
         channel.sequence = channel.sequence.wrapping_add(1);
         channel.messages += 1;
@@ -542,7 +558,7 @@ impl LogWriter {
         }
         f.close_chunk(self.settings.fsync)?;
         if let Some(c) = self.converted.as_mut() {
-            c.close_chunk(&self.settings);
+            c.close_chunk();
         }
         self.chunks += 1;
         self.last_flush_utc_ns = Some(utc_now_ns());
@@ -561,7 +577,7 @@ impl LogWriter {
         let had_chunk = f.has_open_chunk();
         let r = f.finish(self.settings.fsync);
         if let Some(c) = self.converted.as_mut() {
-            c.finish(&self.settings);
+            c.finish();
         }
         if had_chunk {
             self.chunks += 1;
