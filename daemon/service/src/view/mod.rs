@@ -194,7 +194,8 @@ fn serve(
             loop {
                 match listener.accept().await {
                     Ok((stream, peer)) => {
-                        tokio::spawn(client::serve(stream, peer, hub.clone()));
+                        let t = client::Timeouts::default();
+                        tokio::spawn(client::serve(stream, peer, hub.clone(), t));
                     }
                     Err(e) => {
                         tracing::warn!("live view: accept: {e}");
