@@ -223,6 +223,30 @@ pub struct LogHealth {
     /// Files started in this run.
     #[serde(default)]
     pub files: u32,
+    /// The ROS 2 file beside each log file (`log.ros2`).
+    #[serde(default)]
+    pub ros2: Ros2LogHealth,
+}
+
+/// The `log.ros2` side: files written beside the log, on their own thread.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct Ros2LogHealth {
+    /// `log.ros2` is set.
+    pub on: bool,
+    /// The ROS 2 file being written, if any.
+    pub file: Option<String>,
+    /// ROS 2 files started in this run.
+    pub files: u32,
+    /// Bytes written over all ROS 2 files of this run.
+    pub bytes: u64,
+    /// Messages written into ROS 2 files.
+    pub messages: u64,
+    /// Messages left out: they did not convert, or their file was closed.
+    pub skipped: u64,
+    /// Messages left out because the ROS 2 thread was behind (live only).
+    pub dropped: u64,
+    /// The latest thing that went wrong on the ROS 2 side.
+    pub last_error: Option<String>,
 }
 
 /// Everything the operator can ask about, as of `time_utc_ns`.

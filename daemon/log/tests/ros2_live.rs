@@ -93,3 +93,51 @@ fn live_a_stuck_ros2_side_drops_and_counts_and_never_holds_the_log() {
     assert_eq!(c.messages + c.dropped, n as u64, "{c:?}");
     assert_eq!(h.messages.get("/raw/sonar"), Some(&(n as u64)));
 }
+
+/// A converter that converts nothing.
+struct Refuses;
+
+#[derive(Debug, thiserror::Error)]
+#[error("no conversion for this")]
+struct Nope;
+
+impl seafuse_log::Converter for Refuses {
+    fn format(&self) -> seafuse_log::ConvertedFormat {
+        seafuse_log::ROS2_FORMAT
+    }
+    fn convert(
+        &mut self,
+        _: seafuse_log::TappedChannel<'_>,
+        _: u32,
+        _: u64,
+        _: u64,
+        _: Vec<u8>,
+    ) -> Result<seafuse_log::Converted, seafuse_log::ConvertError> {
+        Err(seafuse_log::ConvertError { kind: "nope", source: Box::new(Nope) })
+    }
+}
+
+#[test]
+fn messages_that_do_not_convert_are_counted_per_run_and_told_in_health() {
+    let dir = tempfile::tempdir().unwrap();
+    let config = LogConfig {
+        dir: dir.path().join("log"),
+        min_free_mib: 0,
+        rotate_duration_s: 1.0,
+        ..Default::default()
+    };
+    let mut w = LogWriter::create(&config, "gavia")
+        .unwrap()
+        .with_converter(Box::new(Refuses), SideMode::Wait);
+    let t0 = 1_718_182_800_000_000_000i64;
+    for i in 0..6 {
+        w.write_raw("sonar", t0 + i * 400_000_000, &[1, 2, 3]).unwrap();
+    }
+    w.flush().unwrap();
+    let c = w.health().converted.unwrap();
+    assert_eq!((c.files, c.skipped, c.messages, c.dropped), (2, 6, 0, 0), "{c:?}");
+    let e = c.last_error.unwrap();
+    assert!(e.contains("/raw/sonar") && e.contains("no conversion for this"), "{e}");
+    let h = w.finish().unwrap();
+    assert_eq!(h.files, 2);
+}

@@ -10,7 +10,7 @@ use crate::sink::{Entry, LogHandle, SinkStatus};
 use crate::sources::SourceHandle;
 use seafuse_core::health::{
     HealthShared, HealthSnapshot, LogHealth as LogHealthView, LogStatus, PipelineHealth,
-    SensorHealth,
+    Ros2LogHealth, SensorHealth,
 };
 use seafuse_drivers::{RxTime, rx::monotonic_ns};
 use std::sync::{Arc, Mutex};
@@ -78,6 +78,16 @@ fn log_view(status: Option<&Arc<Mutex<SinkStatus>>>, log: Option<&LogHandle>) ->
         dropped_processed: s.dropped_processed,
         queued_kib: log.map_or(s.queued_kib, LogHandle::queued_kib),
         files: h.files,
+        ros2: h.converted.as_ref().map_or_else(Default::default, |c| Ros2LogHealth {
+            on: true,
+            file: c.file.as_ref().map(|p| p.display().to_string()),
+            files: c.files,
+            bytes: c.total_bytes,
+            messages: c.messages,
+            skipped: c.skipped,
+            dropped: c.dropped,
+            last_error: c.last_error.clone(),
+        }),
     }
 }
 
