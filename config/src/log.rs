@@ -104,6 +104,13 @@ impl LogConfig {
             name,
             "must contain {utc}, end in .mcap, and be a plain file name (no '/', not hidden)",
         );
+        v.check(
+            !name.ends_with(".ros2.mcap"),
+            "log.file_name",
+            name,
+            "must not end in .ros2.mcap: that names the ROS 2 files written beside the logs \
+             (log.ros2), which log directories leave out, so every log would be hidden",
+        );
     }
 }
 
@@ -140,6 +147,10 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("log.file_name"), "{err}");
+        let err = Config::from_toml_str("[log]\nfile_name = \"{utc}.ros2.mcap\"\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("log.file_name") && err.contains(".ros2.mcap"), "{err}");
         let err = Config::from_toml_str("[log]\nfsync = \"sometimes\"\n", "t.toml")
             .unwrap_err()
             .to_string();

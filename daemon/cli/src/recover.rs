@@ -11,7 +11,8 @@ pub struct Args {
     /// The cut-off (or any) MCAP file.
     pub input: PathBuf,
     /// Where to write the finished file (must not exist). Default:
-    /// `IN.recovered.mcap` next to the input.
+    /// `IN.recovered.mcap` next to the input (`X.recovered.ros2.mcap`
+    /// for a ROS 2 file `X.ros2.mcap`, which stays out of log listings).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print the report as one JSON object.
@@ -21,10 +22,7 @@ pub struct Args {
 
 pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     let progress = crate::progress::Progress::new(args.json, "recover: reading the log", None);
-    let out = args.out.clone().unwrap_or_else(|| {
-        let stem = args.input.file_stem().map(|s| s.to_string_lossy().into_owned());
-        args.input.with_file_name(format!("{}.recovered.mcap", stem.unwrap_or_default()))
-    });
+    let out = args.out.clone().unwrap_or_else(|| recovered_name(&args.input));
     let report = seafuse_log::recover(&args.input, &out)
         .with_context(|| format!("recovering {}", args.input.display()))?;
     progress.finish();
@@ -65,9 +63,25 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
     Ok(ExitCode::SUCCESS)
 }
 
+/// `X.recovered.mcap` beside `X.mcap`; `X.recovered.ros2.mcap` beside a
+/// ROS 2 file `X.ros2.mcap` (`log.ros2`), so that it stays out of the log
+/// directory's list of seafuse logs (`log_files_in`), as its input is.
+fn recovered_name(input: &std::path::Path) -> PathBuf {
+    let name = input.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
+    let out = match name.strip_suffix(".ros2.mcap") {
+        Some(stem) => format!("{stem}.recovered.ros2.mcap"),
+        None => {
+            let stem = input.file_stem().map(|s| s.to_string_lossy().into_owned());
+            format!("{}.recovered.mcap", stem.unwrap_or_default())
+        }
+    };
+    input.with_file_name(out)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+    use std::path::Path;
 
     #[test]
     fn recovers_the_unclosed_chunk_fixture_and_refuses_to_overwrite() {
@@ -83,5 +97,16 @@ mod tests {
         assert!(bytes.ends_with(b"\x89MCAP0\r\n"), "finished file ends with the magic");
         let err = run(args(false)).unwrap_err();
         assert!(format!("{err:#}").contains("out.mcap"), "{err:#}");
+    }
+
+    #[test]
+    fn a_recovered_ros2_file_stays_a_ros2_file_by_name() {
+        let r = |p: &str| recovered_name(Path::new(p)).display().to_string();
+        assert_eq!(r("/l/a_1.mcap"), "/l/a_1.recovered.mcap");
+        assert_eq!(r("/l/a_1.ros2.mcap"), "/l/a_1.recovered.ros2.mcap");
+        let dir = tempfile::tempdir().unwrap();
+        let out = recovered_name(&dir.path().join("a_1.ros2.mcap"));
+        std::fs::write(&out, b"").unwrap();
+        assert!(seafuse_log::log_files_in(dir.path()).unwrap().is_empty());
     }
 }

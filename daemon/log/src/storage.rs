@@ -69,13 +69,16 @@ pub fn sort_log_files(files: &mut [std::path::PathBuf]) {
     files.sort_by_cached_key(|p| key(p));
 }
 
+/// How the name of a ROS 2 file (`log.ros2`) ends.
+pub const ROS2_SUFFIX: &str = ".ros2.mcap";
+
 /// The `.mcap` files of a log directory, in the order they were started.
 pub fn log_files_in(dir: &Path) -> io::Result<Vec<std::path::PathBuf>> {
     let mut files = Vec::new();
     for entry in std::fs::read_dir(dir)? {
         let path = entry?.path();
         // Not the ROS 2 files `log.ros2` writes beside the log's own.
-        let ros2 = path.file_name().is_some_and(|n| n.to_string_lossy().ends_with(".ros2.mcap"));
+        let ros2 = path.file_name().is_some_and(|n| n.to_string_lossy().ends_with(ROS2_SUFFIX));
         if path.extension().is_some_and(|e| e == "mcap") && !ros2 {
             files.push(path);
         }
@@ -86,7 +89,12 @@ pub fn log_files_in(dir: &Path) -> io::Result<Vec<std::path::PathBuf>> {
 
 impl Storage for DirStorage {
     fn create(&mut self, name: &str) -> io::Result<NewFile> {
-        let (stem, ext) = name.rsplit_once('.').unwrap_or((name, ""));
+        // A ROS 2 file (`log.ros2`) keeps its whole suffix: `X-1.ros2.mcap`
+        // stays out of `log_files_in`, where `X.ros2-1.mcap` would not.
+        let (stem, ext) = match name.strip_suffix(ROS2_SUFFIX) {
+            Some(stem) => (stem, ROS2_SUFFIX.trim_start_matches('.')),
+            None => name.rsplit_once('.').unwrap_or((name, "")),
+        };
         // Two files starting in the same second (rotation after a restart)
         // get `-1`, `-2`, ...: an existing log is never overwritten.
         for n in 0u32..1000 {
@@ -196,5 +204,15 @@ mod tests {
         assert_ne!(a.path, b.path);
         assert!(b.path.ends_with("x-1.mcap"));
         assert!(s.free_bytes().unwrap() > 0);
+    }
+
+    #[test]
+    fn a_second_ros2_file_of_a_name_is_still_not_a_log() {
+        let dir = tempfile::tempdir().unwrap();
+        let mut s = DirStorage::new(dir.path()).unwrap();
+        let _stale = s.create("x.ros2.mcap").unwrap();
+        let b = s.create("x.ros2.mcap").unwrap();
+        assert!(b.path.ends_with("x-1.ros2.mcap"), "{}", b.path.display());
+        assert!(log_files_in(dir.path()).unwrap().is_empty());
     }
 }
