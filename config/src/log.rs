@@ -50,6 +50,11 @@ pub struct LogConfig {
     /// File name: `{vehicle}` and `{utc}` (start time of the file,
     /// `YYYYMMDDTHHMMSSZ`) are replaced; must contain `{utc}` and end in `.mcap`.
     pub file_name: String,
+    /// Also write each file as a rosbag2 MCAP beside it
+    /// (`<name>.ros2.mcap`: `cdr` messages, `ros2msg` schemas, the
+    /// conversion `seafuse convert --ros2` makes), live, for vehicles
+    /// whose software stack is ROS 2.
+    pub ros2: bool,
 }
 
 impl Default for LogConfig {
@@ -66,6 +71,7 @@ impl Default for LogConfig {
             queue_kib: 64 * 1024,
             retry_period_s: 10.0,
             file_name: "{vehicle}_{utc}.mcap".to_string(),
+            ros2: false,
         }
     }
 }
@@ -98,6 +104,13 @@ impl LogConfig {
             name,
             "must contain {utc}, end in .mcap, and be a plain file name (no '/', not hidden)",
         );
+        v.check(
+            !name.ends_with(".ros2.mcap"),
+            "log.file_name",
+            name,
+            "must not end in .ros2.mcap: that names the ROS 2 files written beside the logs \
+             (log.ros2), which log directories leave out, so every log would be hidden",
+        );
     }
 }
 
@@ -108,12 +121,13 @@ mod tests {
     #[test]
     fn log_keys_parse_and_validate() {
         let c = Config::from_toml_str(
-            "[log]\nfsync = \"full\"\nmin_free_mib = 10\nfile_name = \"{vehicle}-{utc}.mcap\"\n",
+            "[log]\nfsync = \"full\"\nmin_free_mib = 10\nfile_name = \"{vehicle}-{utc}.mcap\"\nros2 = true\n",
             "t.toml",
         )
         .unwrap();
         assert_eq!(c.log.fsync, super::FsyncPolicy::Full);
         assert_eq!(c.log.min_free_mib, 10);
+        assert!(c.log.ros2 && !super::LogConfig::default().ros2);
     }
 
     #[test]
@@ -133,6 +147,10 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(err.contains("log.file_name"), "{err}");
+        let err = Config::from_toml_str("[log]\nfile_name = \"{utc}.ros2.mcap\"\n", "t.toml")
+            .unwrap_err()
+            .to_string();
+        assert!(err.contains("log.file_name") && err.contains(".ros2.mcap"), "{err}");
         let err = Config::from_toml_str("[log]\nfsync = \"sometimes\"\n", "t.toml")
             .unwrap_err()
             .to_string();

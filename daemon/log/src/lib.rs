@@ -85,12 +85,16 @@ pub use registration::{
     FUSED_STRIDE, FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC, decode_correction,
     fused_origin, fused_points,
 };
-pub use ros2::{ROS2_POINT_STEP, Ros2Error, Ros2Report, Ros2Type, convert_to_ros2, ros2_type};
+pub use ros2::{
+    ROS2_FORMAT, ROS2_POINT_STEP, Ros2Error, Ros2Report, Ros2Type, convert_to_ros2, ros2_live,
+    ros2_type,
+};
 pub use storage::{
     DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, probe_writable,
     sort_log_files, utc_stamp,
 };
 pub use writer::{
-    ChunkClock, FIX_TOPIC, LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter,
-    MessageTap, POSE_TOPIC, RAW_PREFIX, SWATH_TOPIC, TappedChannel,
+    ChunkClock, ConvertError, Converted, ConvertedFormat, ConvertedHealth, Converter, FIX_TOPIC,
+    LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, MessageTap, POSE_TOPIC,
+    RAW_PREFIX, SIDE_QUEUE_BYTES, SWATH_TOPIC, SideMode, TappedChannel,
 };

@@ -15,12 +15,16 @@
 //! | `/raw/<sensor>` | `std_msgs/msg/UInt8MultiArray` (the bytes as received; receive time = log time; the monotonic receive time is left out) |
 //! | any other JSON topic | `std_msgs/msg/String` (the JSON text) |
 //!
-//! Every message keeps its log and publish time.
+//! Every message keeps its log and publish time. With `log.ros2` the
+//! service writes the same conversion live, beside each log file
+//! ([`ros2_live`]).
 
 mod cdr;
+mod live;
 mod msgs;
 mod to_ros;
 
+pub use live::{ROS2_FORMAT, ros2_live};
 pub use msgs::Ros2Type;
 pub use to_ros::POINT_STEP as ROS2_POINT_STEP;
 
@@ -161,6 +165,8 @@ pub fn convert_to_ros2(input: &Path, output: &Path) -> Result<Ros2Report, Ros2Er
     Ok(out.report)
 }
 
+/// One message of a seafuse log in its ROS 2 form (`cdr`); `mission`
+/// follows the log's frame tree, so messages must come in log order.
 fn convert_message(m: &LogMessage, mission: &mut Mission) -> Result<Vec<u8>, Ros2Error> {
     let bad = |reason| Ros2Error::Message {
         topic: m.topic().to_string(),
@@ -204,6 +210,11 @@ fn convert_message(m: &LogMessage, mission: &mut Mission) -> Result<Vec<u8>, Ros
         }
         TRACK_TOPIC => to_ros::track(&json()?).map_err(bad)?,
         "/health" => to_ros::health(&json()?, stamp),
+        // Any other JSON topic is its text: no need to parse it (the model
+        // is ~21 MB of it).
+        t if m.channel.message_encoding == "json" && ros2_type(t).name == msgs::STRING.name => {
+            to_ros::string(&String::from_utf8_lossy(&m.data))
+        }
         _ => match m.decode()? {
             Decoded::Swath(s) => {
                 let origin = mission.at(s.pose.easting, s.pose.northing);
