@@ -171,7 +171,7 @@ def main(source_path, converted_path):
                     fail(f"{topic}: covariance differs")
                 if msg.header.frame_id != s["frame_id"]:
                     fail(f"{topic}: frame {msg.header.frame_id}")
-            elif topic == "/tf":
+            elif topic in ("/tf", "/model/tf"):
                 s = json.loads(data)["transforms"]
                 if len(s) != len(msg.transforms):
                     fail(f"{topic}: {len(msg.transforms)} transforms against {len(s)}")

@@ -9,7 +9,7 @@
 //! | `/nav/pose` | `geometry_msgs/msg/PoseStamped` (`mission` frame) |
 //! | `/nav/fix` | `sensor_msgs/msg/NavSatFix` |
 //! | `/nav/track` | `nav_msgs/msg/Path` |
-//! | `/tf` | `tf2_msgs/msg/TFMessage` |
+//! | `/tf`, `/model/tf` | `tf2_msgs/msg/TFMessage` (`/model/tf` places the model's frame: play it with `--remap /model/tf:=/tf_static`) |
 //! | `/health` | `diagnostic_msgs/msg/DiagnosticArray` |
 //! | `/log` | `rcl_interfaces/msg/Log` |
 //! | `/raw/<sensor>` | `std_msgs/msg/UInt8MultiArray` (the bytes as received; receive time = log time; the monotonic receive time is left out) |
@@ -29,6 +29,7 @@ pub use msgs::Ros2Type;
 pub use to_ros::POINT_STEP as ROS2_POINT_STEP;
 
 use crate::frames::{MISSION_FRAME, TF_TOPIC, TRACK_TOPIC, mission_origin};
+use crate::model::MODEL_TF_TOPIC;
 use crate::registration::FUSED_TOPIC;
 use crate::writer::{FIX_TOPIC, LOG_TOPIC, POSE_TOPIC, SWATH_TOPIC};
 use crate::{Decoded, LogMessage, LogReadError, LogReader};
@@ -62,7 +63,7 @@ pub fn ros2_type(topic: &str) -> Ros2Type {
         POSE_TOPIC => msgs::POSE_STAMPED_TYPE,
         FIX_TOPIC => msgs::NAV_SAT_FIX,
         TRACK_TOPIC => msgs::PATH,
-        TF_TOPIC => msgs::TF_MESSAGE,
+        TF_TOPIC | MODEL_TF_TOPIC => msgs::TF_MESSAGE,
         "/health" => msgs::DIAGNOSTIC_ARRAY,
         LOG_TOPIC => msgs::LOG,
         t if t.starts_with(crate::RAW_PREFIX) => msgs::BYTES,
@@ -208,6 +209,8 @@ fn convert_message(m: &LogMessage, mission: &mut Mission) -> Result<Vec<u8>, Ros
             mission.take_tf(&v);
             to_ros::tf(&v).map_err(bad)?
         }
+        // The model's placement: a transform of its own, not the mission's.
+        MODEL_TF_TOPIC => to_ros::tf(&json()?).map_err(bad)?,
         TRACK_TOPIC => to_ros::track(&json()?).map_err(bad)?,
         "/health" => to_ros::health(&json()?, stamp),
         // Any other JSON topic is its text: no need to parse it (the model
