@@ -167,9 +167,18 @@ fn a_viewer_watches_swaths_live_while_a_stalled_one_holds_nobody_up() {
         serde_json::from_str(swath_channel["schema"].as_str().unwrap()).unwrap();
     assert!(schema["properties"]["point_stride"].is_object(), "{schema}");
     let received = read_swaths(&mut watcher, 100);
-    // The view's counters in the health answer (published every second).
-    std::thread::sleep(Duration::from_millis(1200));
-    let health = feed::ask(&dir.path().join("health.sock"), b"{\"request\":\"view\"}\n");
+    // The view's counters in the health answer, published every second:
+    // a loaded machine may take a few periods to show both viewers.
+    let ask = || feed::ask(&dir.path().join("health.sock"), b"{\"request\":\"view\"}\n");
+    let mut health = ask();
+    for _ in 0..20 {
+        let v = &health["view"];
+        if v["clients"].as_u64() == Some(2) && v["sent"].as_u64().unwrap_or(0) >= 100 {
+            break;
+        }
+        std::thread::sleep(Duration::from_millis(500));
+        health = ask();
+    }
     let counts = &health["view"];
     assert_eq!((counts["clients"].as_u64(), counts["max_clients"].as_u64()), (Some(2), Some(2)));
     assert!(counts["sent"].as_u64().unwrap_or(0) >= 100, "{health}");
