@@ -83,17 +83,19 @@ pub fn for_each_batch(
     let mut buffer = vec![0u8; READ_BYTES];
     let mut batch: Vec<Swath> = Vec::new();
     let mut soundings = 0usize;
-    // The first error of `f` stops the handing on; the run itself cannot fail.
-    let mut failed: Option<anyhow::Error> = None;
+    // The first error of `f` (a full disk, say) stops the reading too: the
+    // run itself cannot fail, and the rest of a long dive is not worth
+    // processing for nothing.
+    let failed: std::cell::RefCell<Option<anyhow::Error>> = Default::default();
     let mut take = |s: Swath| {
-        if failed.is_some() {
+        if failed.borrow().is_some() {
             return;
         }
         soundings += s.soundings.len();
         batch.push(s);
         if soundings >= BATCH_SOUNDINGS {
             if let Err(e) = f(&batch) {
-                failed = Some(e);
+                *failed.borrow_mut() = Some(e);
             }
             batch.clear();
             soundings = 0;
@@ -107,9 +109,12 @@ pub fn for_each_batch(
             Err(e) => return Err(e).with_context(|| format!("cannot read {}", sonar.display())),
         };
         run.push_sonar(buffer.get(..n).unwrap_or_default(), &mut take);
+        if failed.borrow().is_some() {
+            break;
+        }
     }
     let counters = run.finish(&mut take);
-    if let Some(e) = failed {
+    if let Some(e) = failed.into_inner() {
         return Err(e);
     }
     if !batch.is_empty() {

@@ -4,11 +4,14 @@
 //! The core task counts every swath into coverage and every fused swath
 //! into change where they arrive ([`seafuse_core::layer::Layers`], a cell
 //! update per sounding), and takes a snapshot when a grid is due on data
-//! time. Only the snapshot goes to the log thread, in an entry that waits
-//! for room rather than being dropped: the grids' state never rides on an
-//! entry a full queue may drop, so a live log draws the grids its replay
-//! does. Making the cells and encoding them (up to `MAX_LAYER_CELLS`) is
-//! left to the log thread, behind the raw data and off the ping path.
+//! time (a copy of the counts, or the judged change cells: bounded by
+//! `MAX_LAYER_CELLS`, once per 10 s of data). Only the snapshot goes to
+//! the log thread, in an entry that waits for room rather than being
+//! dropped: the grids' state never rides on an entry a full queue may
+//! drop, so a live log draws the grids its replay does once the model's
+//! footprint is in (a grid due before a live run has read the model is
+//! not drawn; a replay reads it first). Making the message's cells and
+//! encoding them is left to the log thread, behind the raw data.
 
 use crate::sink::Entry;
 use seafuse_core::layer::{CellLayer, ChangeSnapshot, CoverageSnapshot};

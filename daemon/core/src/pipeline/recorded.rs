@@ -62,7 +62,8 @@ impl RecordedRun {
             processor.ignore_navigation(sonar);
             // Nor may its sample cap drop the dive's first fixes before the
             // sonar comes. No stream gets more samples than its files have
-            // bytes, so memory still follows the input.
+            // bytes (a sample takes a sentence of tens of bytes, and holds
+            // about as many), so memory follows the input, never a count in it.
             processor.hold_navigation_samples(nav.iter().map(|f| f.bytes.len()).sum());
         }
         let mut run = RecordedRun { processor, sonar, out: Vec::new(), pending: Vec::new() };
