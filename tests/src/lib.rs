@@ -74,3 +74,19 @@ pub fn run_demo(scenario: &str, out: &std::path::Path) -> serde_json::Value {
     serde_json::from_str(&stdout)
         .unwrap_or_else(|e| panic!("{e}: {stdout}\n{}", String::from_utf8_lossy(&run.stderr)))
 }
+
+/// `(log time, message bytes)` of `topic`, in the order written, over every
+/// log file in `dir`: what two runs are compared by, message for message.
+pub fn topic_messages(dir: &std::path::Path, topic: &str) -> Vec<(u64, Vec<u8>)> {
+    let mut out = Vec::new();
+    for f in seafuse_log::log_files_in(dir).unwrap() {
+        let bytes = std::fs::read(&f).unwrap();
+        for m in mcap::MessageStream::new(&bytes).unwrap() {
+            let m = m.unwrap();
+            if m.channel.topic == topic {
+                out.push((m.log_time, m.data.into_owned()));
+            }
+        }
+    }
+    out
+}

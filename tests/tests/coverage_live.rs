@@ -9,26 +9,12 @@
 
 use seafuse_sim::{Scenario, SensorId, Simulation};
 use seafuse_tests::feed;
+use seafuse_tests::topic_messages as messages;
 use std::io::Write;
 use std::net::TcpListener;
 use std::path::Path;
 use std::process::Command;
 use std::time::{Duration, Instant};
-
-/// `(log time, message bytes)` of `topic` over every file in `dir`.
-fn messages(dir: &Path, topic: &str) -> Vec<(u64, Vec<u8>)> {
-    let mut out = Vec::new();
-    for f in seafuse_log::log_files_in(dir).unwrap() {
-        let bytes = std::fs::read(&f).unwrap();
-        for m in mcap::MessageStream::new(&bytes).unwrap() {
-            let m = m.unwrap();
-            if m.channel.topic == topic {
-                out.push((m.log_time, m.data.into_owned()));
-            }
-        }
-    }
-    out
-}
 
 #[test]
 fn a_dive_logs_the_coverage_grids_its_replay_does() {

@@ -6,23 +6,9 @@
 //! topics, the coverage and change grids and the model, bit for bit.
 
 use seafuse_log::{FUSED_TOPIC, REGISTRATION_TIMING_TOPIC, REGISTRATION_TOPIC};
+use seafuse_tests::topic_messages as messages;
 use std::path::Path;
 use std::process::Command;
-
-/// `(log time, message bytes)` of `topic`, in the order written, over every file in `dir`.
-fn messages(dir: &Path, topic: &str) -> Vec<(u64, Vec<u8>)> {
-    let mut out = Vec::new();
-    for f in seafuse_log::log_files_in(dir).unwrap() {
-        let bytes = std::fs::read(&f).unwrap();
-        for m in mcap::MessageStream::new(&bytes).unwrap() {
-            let m = m.unwrap();
-            if m.channel.topic == topic {
-                out.push((m.log_time, m.data.into_owned()));
-            }
-        }
-    }
-    out
-}
 
 #[test]
 fn replay_publishes_corrections_that_fix_the_wreck_and_replays_identically() {
