@@ -10,6 +10,7 @@ use super::frame::{
 use super::network::{
     Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler, packet_cap, pending_bound,
 };
+use super::sync::DrfSearch;
 use super::{Flavour, FrameError};
 use crate::bytesum::ByteSums;
 use crate::held::Held;
@@ -47,7 +48,7 @@ struct FrameScanner {
     /// Stream offset before which [`FrameScanner::lookahead`] found no valid record.
     lookahead_from: u64,
     summary: DecodeSummary,
-    finder: memmem::Finder<'static>,
+    search: DrfSearch,
     /// Running sums over the bytes being scanned, at their stream offsets.
     sums: ByteSums,
     /// Bytes from where the last scan stopped that the candidate there
@@ -114,15 +115,7 @@ impl FrameScanner {
     /// Next candidate record start at or after `from`: the sync pattern at +4
     /// preceded by protocol version 5.
     fn find_candidate(&self, d: &[u8], from: usize) -> Option<usize> {
-        let mut at = from + 4;
-        while let Some(rel) = d.get(at..).and_then(|s| self.finder.find(s)) {
-            let start = at + rel - 4;
-            if d.get(start..start + 2) == Some(&[5, 0]) {
-                return Some(start);
-            }
-            at += rel + 1;
-        }
-        None
+        self.search.find(d, from)
     }
 
     /// While the record at `start` waits for more bytes: the start of the
@@ -286,7 +279,7 @@ impl S7kDecoder {
                 max_len: DEFAULT_MAX_RECORD_LEN,
                 lookahead_from: 0,
                 summary: DecodeSummary::new("s7k"),
-                finder: memmem::Finder::new(&[0xFF, 0xFF, 0x00, 0x00]).into_owned(),
+                search: DrfSearch::new(),
                 sums: ByteSums::new(),
                 waiting: 0,
             },

@@ -32,6 +32,7 @@ mod network;
 mod ping;
 mod records;
 mod summarise;
+mod sync;
 mod time;
 
 pub use decoder::{Decoded, S7kDecoder, StreamMode};
