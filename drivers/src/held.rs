@@ -47,6 +47,15 @@ impl Held {
         self.bytes.len()
     }
 
+    pub(crate) fn capacity(&self) -> usize {
+        self.bytes.capacity()
+    }
+
+    /// Drops the first `n` bytes (all of them when fewer are held).
+    pub(crate) fn drop_front(&mut self, n: usize) {
+        self.bytes.drain(..n.min(self.bytes.len()));
+    }
+
     pub(crate) fn clear(&mut self) {
         self.bytes.clear();
     }

@@ -54,6 +54,11 @@ struct FrameScanner {
     /// Bytes from where the last scan stopped that the candidate there
     /// waits for (0 when it stopped for want of a candidate).
     waiting: usize,
+    /// The bytes being scanned stop short of what has been read: a
+    /// candidate waiting for more is left waiting rather than settled by
+    /// what the cut view shows after it, so that the scan ends exactly
+    /// where the same scan over the whole read would decide differently.
+    part_of_read: bool,
 }
 
 impl FrameScanner {
@@ -94,6 +99,8 @@ impl FrameScanner {
         }
         let blueview = check_frame(f, rest, Flavour::BlueView, eof, max_len, &mut sum);
         let verdict = match (reson, blueview) {
+            // Read whole, the first reading might yet fit, and it is tried first.
+            (r @ Verdict::NeedMore { .. }, Verdict::Fits(_)) if self.part_of_read => r,
             (_, b @ Verdict::Fits(_)) => {
                 self.locked = Some(Flavour::BlueView);
                 return (b, Flavour::BlueView);
@@ -179,7 +186,9 @@ impl FrameScanner {
                     }
                 }
                 Verdict::NeedMore { need } => {
-                    let Some(next) = self.lookahead(d, start, base) else {
+                    let settled =
+                        if self.part_of_read { None } else { self.lookahead(d, start, base) };
+                    let Some(next) = settled else {
                         self.waiting = need;
                         return pos;
                     };
@@ -237,6 +246,11 @@ fn count_record(summary: &mut DecodeSummary, record_type: u32) {
     }
 }
 
+/// Bytes copied in after what a decoder holds, beyond what a waiting
+/// record lacks, before the rest of a read is decoded in place: enough for
+/// a header cut by the last read to be judged.
+const STITCH: usize = 4096;
+
 /// Streaming 7k decoder.
 ///
 /// ```
@@ -253,8 +267,9 @@ pub struct S7kDecoder {
     mode: StreamMode,
     /// Bytes received and not yet consumed (a partial record or packet)
     /// from `buf[head]` on. Consumed bytes are dropped from the front only
-    /// once they outnumber the rest, so that a large record waiting while
-    /// small pushes resolve what lies before it costs no quadratic copying.
+    /// when a read needs the room and they are at least half of the
+    /// buffer, so that a large record waiting while small pushes resolve
+    /// what lies before it costs no quadratic copying.
     buf: Held,
     head: usize,
     /// Stream offset of `buf[head]` (or of the next byte, when nothing is held).
@@ -262,6 +277,9 @@ pub struct S7kDecoder {
     reassembler: Reassembler,
     nf_finder: memmem::Finder<'static>,
     dropped: Vec<Dropped>,
+    /// Whether a read after held bytes is decoded in place once they are
+    /// resolved (always, except in [`S7kDecoder::copying_every_read`]).
+    in_place: bool,
 }
 
 impl S7kDecoder {
@@ -282,6 +300,7 @@ impl S7kDecoder {
                 search: DrfSearch::new(),
                 sums: ByteSums::new(),
                 waiting: 0,
+                part_of_read: false,
             },
             mode,
             buf: Held::for_records_up_to(DEFAULT_MAX_RECORD_LEN),
@@ -291,7 +310,17 @@ impl S7kDecoder {
             // version 5 and NF offset 36.
             nf_finder: memmem::Finder::new(&[5, 0, NF_LEN as u8, 0]).into_owned(),
             dropped: Vec::new(),
+            in_place: true,
         }
+    }
+
+    /// A decoder that copies every read in after what it holds, as this
+    /// one did before it read in place: the reference the tests hold the
+    /// in-place reading to, record for record.
+    #[doc(hidden)]
+    pub fn copying_every_read(mut self) -> Self {
+        self.in_place = false;
+        self
     }
 
     /// Records longer than `max` bytes are treated as garbage (and bound memory).
@@ -330,17 +359,51 @@ impl S7kDecoder {
     pub fn push<F: FnMut(Decoded<'_>)>(&mut self, bytes: &[u8], sink: &mut F) {
         self.scanner.summary.bytes += bytes.len() as u64;
         if self.buffered() == 0 {
-            self.buf.clear();
-            self.head = 0;
-            // Fast path: decode straight from the caller's slice, keep only the tail.
-            let consumed = self.scan(bytes, self.offset, false, sink);
-            self.offset += consumed as u64;
-            self.buf.expect(self.to_hold());
-            self.buf.extend(bytes.get(consumed..).unwrap_or_default());
-        } else {
-            self.buf.extend(bytes);
-            self.rescan(false, sink);
+            self.read_in_place(bytes, sink);
+            return;
         }
+        // What is held is a record waiting for its last bytes, or a
+        // possible header cut by the last read. Only what it lacks (as far
+        // as the file reading knows), and a little more, is copied in after
+        // it and scanned as part of a read; once the bytes held before this
+        // read are resolved, the rest of it is read in place, exactly as
+        // the same scan over everything held and read would go on from
+        // there. Copying every read in would cost a copy of the whole
+        // stream whenever a record straddles reads, as most do.
+        let missing = self.scanner.waiting.saturating_sub(self.buffered());
+        let take = missing.saturating_add(STITCH);
+        let split = if self.in_place { bytes.get(..take).zip(bytes.get(take..)) } else { None };
+        if let Some((first, rest)) = split {
+            self.make_room(first.len());
+            self.buf.extend(first);
+            self.scanner.part_of_read = true;
+            self.rescan(false, sink);
+            self.scanner.part_of_read = false;
+            let left = self.buffered();
+            if let Some(from) = take.checked_sub(left) {
+                // Everything still held came from `first`: read it again
+                // from this read's own bytes.
+                self.read_in_place(bytes.get(from..).unwrap_or_default(), sink);
+                return;
+            }
+            self.make_room(rest.len());
+            self.buf.extend(rest);
+        } else {
+            self.make_room(bytes.len());
+            self.buf.extend(bytes);
+        }
+        self.rescan(false, sink);
+    }
+
+    /// Decodes `bytes`, the stream from [`S7kDecoder::offset`] on, straight
+    /// from the caller's slice, with nothing held before them; keeps the tail.
+    fn read_in_place<F: FnMut(Decoded<'_>)>(&mut self, bytes: &[u8], sink: &mut F) {
+        self.buf.clear();
+        self.head = 0;
+        let consumed = self.scan(bytes, self.offset, false, sink);
+        self.offset += consumed as u64;
+        self.buf.expect(self.to_hold());
+        self.buf.extend(bytes.get(consumed..).unwrap_or_default());
     }
 
     /// End of stream: whatever is left is decoded or reported as truncated.
@@ -355,26 +418,34 @@ impl S7kDecoder {
     }
 
     fn rescan<F: FnMut(Decoded<'_>)>(&mut self, eof: bool, sink: &mut F) {
-        let mut buf = self.buf.take();
+        let buf = self.buf.take();
         let consumed = self.scan(buf.get(self.head..).unwrap_or_default(), self.offset, eof, sink);
         self.head += consumed;
         self.offset += consumed as u64;
-        if self.head >= buf.len().saturating_sub(self.head) {
-            buf.drain(..self.head.min(buf.len()));
-            self.head = 0;
-        }
         self.buf.put(buf);
         self.buf.expect(self.to_hold());
+    }
+
+    /// Drops the consumed front before `n` more bytes are appended, when
+    /// they would not fit and it is at least half of what is held. Only
+    /// then: a copy made while room is left is wasted when the stream ends
+    /// first, or when the next read is decoded in place.
+    fn make_room(&mut self, n: usize) {
+        let len = self.buf.len();
+        if len.saturating_add(n) > self.buf.capacity() && self.head >= len - self.head.min(len) {
+            self.buf.drop_front(self.head);
+            self.head = 0;
+        }
     }
 
     /// What the buffer is about to hold, when the scan stopped at a
     /// candidate waiting for its bytes: the candidate, and up to as much
     /// again, since the candidates after it may keep the bytes before them
     /// held until the consumed front is half the buffer (see
-    /// [`S7kDecoder::buf`]).
+    /// [`S7kDecoder::buf`]). A consumed front larger than that is dropped
+    /// before the buffer would grow for it.
     fn to_hold(&self) -> usize {
-        let waiting = self.scanner.waiting;
-        self.head.saturating_add(waiting).max(waiting.saturating_mul(2))
+        self.scanner.waiting.saturating_mul(2)
     }
 
     fn scan<F: FnMut(Decoded<'_>)>(
