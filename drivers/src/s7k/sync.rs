@@ -13,11 +13,12 @@ use memchr::arch::all::packedpair::HeuristicFrequencyRank;
 use memchr::memmem;
 
 /// Positions tested at once before the pattern search takes over.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 const WINDOW: usize = 64;
 
-/// Bytes a window reads: its positions and the seven bytes after the last.
-#[cfg(target_arch = "x86_64")]
+/// Bytes a window reads: its positions and one more 16-byte lane, of
+/// which the pattern needs the first seven.
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 const WINDOW_READ: usize = WINDOW + 16;
 
 /// Byte frequencies for the pattern search in 7k data. memchr's default
@@ -55,7 +56,7 @@ impl DrfSearch {
     /// Start of the first DRF candidate at or after `from` in `d`.
     #[inline]
     pub(crate) fn find(&self, d: &[u8], from: usize) -> Option<usize> {
-        #[cfg(target_arch = "x86_64")]
+        #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
         if let Some(window) = d.get(from..).and_then(|w| w.first_chunk()) {
             let hits = window_hits(window);
             if hits != 0 {
@@ -81,10 +82,11 @@ impl DrfSearch {
 
 /// Bit `j` set when a DRF start is at `w[j]`, for `j` below [`WINDOW`].
 ///
-/// SSE2 is part of every x86-64, so this needs no feature detection: one
+/// SSE2 is part of the x86-64 baseline (and required by the cfg), so this
+/// needs no feature detection: one
 /// compare per byte value over four 16-byte lanes and the lane after them,
 /// then the six byte positions of the pattern lined up by shifts.
-#[cfg(target_arch = "x86_64")]
+#[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 fn window_hits(w: &[u8; WINDOW_READ]) -> u64 {
     use std::arch::x86_64::{
         __m128i, _mm_cmpeq_epi8, _mm_loadu_si128, _mm_movemask_epi8, _mm_set1_epi8,
@@ -92,8 +94,8 @@ fn window_hits(w: &[u8; WINDOW_READ]) -> u64 {
     };
     let (mut fives, mut zeros, mut ones) = (0u128, 0u128, 0u128);
     for lane in 0..WINDOW_READ / 16 {
-        // SAFETY: SSE2 is in the x86-64 baseline, so these intrinsics are
-        // always available; each load reads 16 bytes at `lane * 16`, which
+        // SAFETY: this is only built where SSE2 is enabled, so these
+        // intrinsics are available; each load reads 16 bytes at `lane * 16`, which
         // lie inside the `WINDOW_READ`-byte array `w` borrows.
         let (f, z, o) = unsafe {
             let v = _mm_loadu_si128(w.as_ptr().add(lane * 16).cast::<__m128i>());
