@@ -13,8 +13,9 @@ use super::las_header;
 use super::las_point::{DESCRIPTOR, EXTRA_BYTES_RECORD, EXTRA_BYTES_USER, LasLayout};
 use super::{Attribute, CloudError, CloudLayout, PointCloud, ScalarKind};
 use las::{Color, LazParallelism, ReaderOptions, Vlr};
+use laz::ParLasZipCompressor;
 use std::fs::File;
-use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom};
+use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
 fn las_err(path: &Path, e: impl std::fmt::Display) -> CloudError {
@@ -148,70 +149,134 @@ fn kind_of(ty: u8) -> ScalarKind {
 }
 
 /// Writes LAS 1.4 (or LAZ when the extension is `.laz`) with millimetre
-/// scale; every point as [`LasLayout::point`] makes it.
+/// scale; every point as [`LasLayout`] decides it.
 pub fn write_las(path: &Path, cloud: &PointCloud, crs_epsg: Option<u32>) -> Result<(), CloudError> {
     super::write_cloud(path, cloud, crs_epsg)
 }
 
-/// Points go to the writer in batches of whole LAZ chunks (50 000 points
-/// each), which the compressor spreads over the cores; the bytes written do
-/// not depend on how many there are.
+/// Points go to the compressor in batches of whole LAZ chunks (50 000
+/// points each), which it spreads over the cores; the bytes written do not
+/// depend on how many there are.
 const BATCH: usize = 8 * 50_000;
 
-/// A LAS/LAZ file being written through the `las` crate's writer, which
-/// compresses LAZ chunk by chunk and puts the counts and bounds in the
-/// header when it closes. Header and points are [`LasLayout`]'s.
+/// Where the records go: the file, or the `laz` crate's compressor (the
+/// one `las::Writer` uses), which compresses whole chunks as they fill and
+/// writes the chunk table when done.
+enum Records {
+    Las(BufWriter<File>),
+    Laz(Box<ParLasZipCompressor<BufWriter<File>>>),
+}
+
+/// A LAS/LAZ file being written: the header [`LasLayout`] makes, the
+/// points as the raw records `las_record.rs` encodes, and on closing the
+/// header again with the counts and bounds, in the steps and bytes of
+/// `las::Writer` (which would build a `las::Point` per point).
 pub(super) struct LasStream {
     path: PathBuf,
-    writer: las::Writer<BufWriter<File>>,
+    header: las::Header,
+    records: Records,
     layout: LasLayout,
-    batch: Vec<las::Point>,
-    /// One point's attribute values, in the layout's order.
-    values: Vec<f64>,
-    /// Index of the first point of `batch` in the file.
-    first: u64,
+    /// Encoded records not yet handed on.
+    buffer: Vec<u8>,
+    bounds: las::Bounds,
+    points: u64,
 }
 
 impl LasStream {
     pub(super) fn create(path: &Path, layout: &CloudLayout) -> Result<Self, CloudError> {
         let las = LasLayout::new(&layout.attributes, layout.colours);
-        let header = las.header(path, layout.crs_epsg, layout.centre)?;
-        let writer = las::Writer::from_path(path, header).map_err(|e| las_err(path, e))?;
-        let batch = Vec::with_capacity(BATCH.min(usize::try_from(layout.points).unwrap_or(BATCH)));
-        let values = vec![f64::NAN; layout.attributes.len()];
-        Ok(LasStream { path: path.to_path_buf(), writer, layout: las, batch, values, first: 0 })
+        // By extension, as `las::Writer::from_path` decides.
+        let compressed = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .is_some_and(|e| e.eq_ignore_ascii_case("laz"));
+        let mut header = las.header(path, layout.crs_epsg, layout.centre, compressed)?;
+        if !header.evlrs().is_empty() {
+            // Their start is the writer's to record, which only `las::Writer` can.
+            return Err(las_err(path, "the header has extended VLRs"));
+        }
+        if usize::from(header.point_format().len()) != las.record_len() {
+            return Err(las_err(path, "the point format's record length is not the layout's"));
+        }
+        let file = File::create(path).map_err(|e| CloudError::io(path, e))?;
+        let mut file = BufWriter::new(file);
+        header.clear();
+        if compressed {
+            header.add_laz_vlr().map_err(|e| las_err(path, e))?;
+        }
+        header.write_to(&mut file).map_err(|e| las_err(path, e))?;
+        let records = if compressed {
+            let vlr = header.laz_vlr().map_err(|e| las_err(path, e))?;
+            let c = ParLasZipCompressor::new(file, vlr).map_err(|e| las_err(path, e))?;
+            Records::Laz(Box::new(c))
+        } else {
+            Records::Las(file)
+        };
+        let room = BATCH.min(usize::try_from(layout.points).unwrap_or(BATCH)) * las.record_len();
+        Ok(LasStream {
+            path: path.to_path_buf(),
+            header,
+            records,
+            layout: las,
+            buffer: Vec::with_capacity(room),
+            bounds: las::Bounds::default(),
+            points: 0,
+        })
     }
 
     pub(super) fn write(&mut self, cloud: &PointCloud) -> Result<(), CloudError> {
-        for i in 0..cloud.len() {
-            for (v, a) in self.values.iter_mut().zip(&cloud.attributes) {
-                *v = a.values.get(i).copied().unwrap_or(f64::NAN);
-            }
-            let p = cloud.positions.get(i).copied().unwrap_or([f64::NAN; 3]);
-            let colour = cloud.colours.as_ref().and_then(|c| c.get(i)).copied();
-            self.batch.push(self.layout.point(p, colour, &self.values));
-            if self.batch.len() == BATCH {
-                self.flush()?;
-            }
+        let first = self.points;
+        self.layout
+            .encode_records(cloud, self.header.transforms(), &mut self.buffer, &mut self.bounds)
+            .map_err(|e| las_err(&self.path, format!("points from {first}: {e}")))?;
+        self.points += cloud.len() as u64;
+        if self.buffer.len() >= BATCH * self.layout.record_len() {
+            self.flush()?;
         }
         Ok(())
     }
 
     fn flush(&mut self) -> Result<(), CloudError> {
-        if self.batch.is_empty() {
-            return Ok(());
+        let path = &self.path;
+        match &mut self.records {
+            Records::Las(f) => f.write_all(&self.buffer),
+            Records::Laz(c) => c.compress_many(&self.buffer),
         }
-        let (first, n) = (self.first, self.batch.len() as u64);
-        self.writer
-            .write_points(&self.batch)
-            .map_err(|e| las_err(&self.path, format!("points {first}..={}: {e}", first + n - 1)))?;
-        self.first += n;
-        self.batch.clear();
+        .map_err(|e| CloudError::io(path, e))?;
+        self.buffer.clear();
         Ok(())
     }
 
     pub(super) fn finish(mut self) -> Result<(), CloudError> {
         self.flush()?;
-        self.writer.close().map_err(|e| las_err(&self.path, e))
+        let path = self.path.clone();
+        let mut file = match self.records {
+            Records::Las(f) => f,
+            Records::Laz(mut c) => {
+                c.done().map_err(|e| las_err(&path, e))?;
+                c.into_inner()
+            }
+        };
+        let io = |e| CloudError::io(&path, e);
+        file.write_all(self.header.point_padding()).map_err(io)?;
+        let mut raw = self.header.clone().into_raw().map_err(|e| las_err(&path, e))?;
+        let bounds = self.bounds.adapt(self.header.transforms()).map_err(|e| las_err(&path, e))?;
+        (raw.min_x, raw.min_y, raw.min_z) = (bounds.min.x, bounds.min.y, bounds.min.z);
+        (raw.max_x, raw.max_y, raw.max_z) = (bounds.max.x, bounds.max.y, bounds.max.z);
+        // Every point is return 1 of 1. LAS 1.4 keeps the legacy counts 0
+        // past u32, as `las::Header` does.
+        let n = self.points;
+        let legacy = u32::try_from(n).unwrap_or(0);
+        raw.number_of_point_records = legacy;
+        raw.number_of_points_by_return = [legacy, 0, 0, 0, 0];
+        let mut by_return = [0u64; 15];
+        by_return[0] = n;
+        raw.large_file = Some(las::raw::header::LargeFile {
+            number_of_point_records: n,
+            number_of_points_by_return: by_return,
+        });
+        file.seek(SeekFrom::Start(0)).map_err(io)?;
+        raw.write_to(&mut file).map_err(|e| las_err(&path, e))?;
+        file.flush().map_err(io)
     }
 }

@@ -20,9 +20,8 @@
 
 use super::{Attribute, CloudError, ScalarKind};
 use crate::crs::UtmZone;
-use crate::gps_time::adjusted_standard_gps_time;
-use las::point::{Classification, Format};
-use las::{Builder, Color, GpsTimeType, Header, Transform, Vector, Version, Vlr};
+use las::point::Format;
+use las::{Builder, GpsTimeType, Header, Transform, Vector, Version, Vlr};
 use std::path::Path;
 
 pub(super) const EXTRA_BYTES_USER: &str = "LASF_Spec";
@@ -38,17 +37,17 @@ pub const CLASS_PHOTOGRAMMETRY: u8 = 64;
 pub const CLASS_UNCLASSIFIED: u8 = 1;
 
 /// `source` values (also the LAS Point Source ID).
-const SOURCE_PHOTOGRAMMETRY: f64 = 2.0;
+pub(super) const SOURCE_PHOTOGRAMMETRY: f64 = 2.0;
 
 /// What a LAS 1.4 point of a cloud with these attributes is made of.
 #[derive(Debug, Clone)]
 pub struct LasLayout {
-    attributes: Vec<(String, ScalarKind)>,
-    has_colour: bool,
+    pub(super) attributes: Vec<(String, ScalarKind)>,
+    pub(super) has_colour: bool,
     extra_size: usize,
-    flags: Option<usize>,
-    source: Option<usize>,
-    time: Option<usize>,
+    pub(super) flags: Option<usize>,
+    pub(super) source: Option<usize>,
+    pub(super) time: Option<usize>,
 }
 
 fn las_err(path: &Path, reason: impl std::fmt::Display) -> CloudError {
@@ -75,15 +74,16 @@ impl LasLayout {
         Self::new(&pairs, has_colour)
     }
 
-    /// The header: LAS 1.4, format 6/7, millimetre scale about `centre`,
-    /// adjusted standard GPS time, the WKT of `crs_epsg` compound with the
-    /// water level (`crate::crs`), and the Extra Bytes VLR.
-    /// `path` is the file it is for, named in errors.
+    /// The header: LAS 1.4, format 6/7 (LAZ-compressed when `compressed`),
+    /// millimetre scale about `centre`, adjusted standard GPS time, the WKT
+    /// of `crs_epsg` compound with the water level (`crate::crs`), and the
+    /// Extra Bytes VLR. `path` is the file it is for, named in errors.
     pub fn header(
         &self,
         path: &Path,
         crs_epsg: Option<u32>,
         centre: [f64; 3],
+        compressed: bool,
     ) -> Result<Header, CloudError> {
         let las_err = |e: String| las_err(path, e);
         let mut builder = Builder::from(Version::new(1, 4));
@@ -91,6 +91,7 @@ impl LasLayout {
             Format::new(if self.has_colour { 7 } else { 6 }).map_err(|e| las_err(e.to_string()))?;
         format.extra_bytes =
             u16::try_from(self.extra_size).map_err(|_| las_err("too many attributes".into()))?;
+        format.is_compressed = compressed;
         builder.point_format = format;
         builder.gps_time_type = GpsTimeType::Standard;
         builder.has_wkt_crs = true;
@@ -144,8 +145,15 @@ impl LasLayout {
 
     /// The point at `position` (metres, on the header's grid) with its
     /// colour and its attribute values, in the layout's order (a missing
-    /// value is NaN).
-    pub fn point(&self, position: [f64; 3], colour: Option<[u8; 3]>, values: &[f64]) -> las::Point {
+    /// value is NaN), as `las::Point`: the reference the raw records of
+    /// `las_record.rs` are checked against.
+    #[cfg(test)]
+    pub(super) fn point(
+        &self,
+        position: [f64; 3],
+        colour: Option<[u8; 3]>,
+        values: &[f64],
+    ) -> las::Point {
         let value = |i: Option<usize>| i.and_then(|i| values.get(i)).copied();
         let flags = value(self.flags);
         let source = value(self.source);
@@ -158,14 +166,17 @@ impl LasLayout {
         } else {
             CLASS_UNCLASSIFIED
         };
-        let gps_time =
-            value(self.time).filter(|t| t.is_finite()).map_or(0.0, adjusted_standard_gps_time);
+        let gps_time = value(self.time)
+            .filter(|t| t.is_finite())
+            .map_or(0.0, crate::gps_time::adjusted_standard_gps_time);
         let mut extra_bytes = Vec::with_capacity(self.extra_size);
         for (i, (_, kind)) in self.attributes.iter().enumerate() {
             let v = values.get(i).copied().unwrap_or(f64::NAN);
             super::ply_write::put_scalar(&mut extra_bytes, v, *kind);
         }
         let c = colour.unwrap_or([0, 0, 0]);
+        use las::Color;
+        use las::point::Classification;
         las::Point {
             x: position[0],
             y: position[1],

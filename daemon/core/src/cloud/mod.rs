@@ -9,6 +9,7 @@
 mod las;
 mod las_header;
 mod las_point;
+mod las_record;
 mod ply;
 mod ply_write;
 mod sink;

@@ -18,8 +18,8 @@ fn kind_name(kind: ScalarKind) -> &'static str {
     }
 }
 
-#[inline]
 /// One value in its kind, little-endian; integers round and saturate (NaN → 0).
+#[cfg(test)]
 pub(super) fn put_scalar(out: &mut Vec<u8>, v: f64, kind: ScalarKind) {
     match kind {
         ScalarKind::U8 => out.push(to_u8(v)),
@@ -68,17 +68,29 @@ pub(super) fn encode_records(cloud: &PointCloud, out: &mut Vec<u8>) {
         fill(out, record, &mut at, colours.iter().copied());
     }
     for a in &cloud.attributes {
-        let v = a.values.iter();
-        match a.kind {
-            ScalarKind::U8 => fill(out, record, &mut at, v.map(|v| [to_u8(*v)])),
-            ScalarKind::I8 => fill(out, record, &mut at, v.map(|v| [to_i8(*v) as u8])),
-            ScalarKind::U16 => fill(out, record, &mut at, v.map(|v| to_u16(*v).to_le_bytes())),
-            ScalarKind::I16 => fill(out, record, &mut at, v.map(|v| to_i16(*v).to_le_bytes())),
-            ScalarKind::U32 => fill(out, record, &mut at, v.map(|v| to_u32(*v).to_le_bytes())),
-            ScalarKind::I32 => fill(out, record, &mut at, v.map(|v| to_i32(*v).to_le_bytes())),
-            ScalarKind::F32 => fill(out, record, &mut at, v.map(|v| (*v as f32).to_le_bytes())),
-            ScalarKind::F64 => fill(out, record, &mut at, v.map(|v| v.to_le_bytes())),
-        }
+        fill_scalar(out, record, &mut at, &a.values, a.kind);
+    }
+}
+
+/// Stores one attribute's values, in its kind, at offset `at` of every
+/// `record`-byte record (PLY records and LAS Extra Bytes alike).
+pub(super) fn fill_scalar(
+    out: &mut [u8],
+    record: usize,
+    at: &mut usize,
+    values: &[f64],
+    kind: ScalarKind,
+) {
+    let v = values.iter();
+    match kind {
+        ScalarKind::U8 => fill(out, record, at, v.map(|v| [to_u8(*v)])),
+        ScalarKind::I8 => fill(out, record, at, v.map(|v| [to_i8(*v) as u8])),
+        ScalarKind::U16 => fill(out, record, at, v.map(|v| to_u16(*v).to_le_bytes())),
+        ScalarKind::I16 => fill(out, record, at, v.map(|v| to_i16(*v).to_le_bytes())),
+        ScalarKind::U32 => fill(out, record, at, v.map(|v| to_u32(*v).to_le_bytes())),
+        ScalarKind::I32 => fill(out, record, at, v.map(|v| to_i32(*v).to_le_bytes())),
+        ScalarKind::F32 => fill(out, record, at, v.map(|v| (*v as f32).to_le_bytes())),
+        ScalarKind::F64 => fill(out, record, at, v.map(|v| v.to_le_bytes())),
     }
 }
 
