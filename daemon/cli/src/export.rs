@@ -263,8 +263,16 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
         outputs.writers.push((w, 0.0));
     }
     let (mut corrected, mut matched) = (0usize, 0usize);
+    let mut spare = PointCloud::default();
     pass::for_each_batch(&logs, |batch| {
-        let soundings = survey::fuse_swaths(batch, track, pair, args.soundings, args.accepted_only);
+        let soundings = survey::fuse_swaths_into(
+            batch,
+            track,
+            pair,
+            args.soundings,
+            args.accepted_only,
+            std::mem::take(&mut spare),
+        );
         corrected += soundings
             .attribute("corrected")
             .map_or(0, |a| a.values.iter().filter(|v| **v > 0.0).count());
@@ -274,6 +282,7 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
         if with_mbes {
             outputs.add(&soundings)?;
         }
+        spare = soundings;
         Ok(())
     })?;
     if let Some(m) = pg {

@@ -302,11 +302,34 @@ pub fn fuse_swaths(
     kind: SoundingsKind,
     accepted_only: bool,
 ) -> PointCloud {
+    fuse_swaths_into(swaths, track, model, kind, accepted_only, PointCloud::default())
+}
+
+/// [`fuse_swaths`] into the vectors of `spare` (a batch already written):
+/// a pass that fuses batch after batch then reuses the same memory rather
+/// than taking fresh pages from the system, and faulting them in, for
+/// every batch.
+pub fn fuse_swaths_into(
+    swaths: &[Swath],
+    track: &CorrectionTrack,
+    model: Option<(&Model, &FusionModel)>,
+    kind: SoundingsKind,
+    accepted_only: bool,
+    spare: PointCloud,
+) -> PointCloud {
     let n: usize = swaths
         .iter()
         .map(|w| w.soundings.iter().filter(|s| !accepted_only || s.flags.accepted()).count())
         .sum();
-    let mut positions = Vec::with_capacity(n);
+    let reuse = |mut v: Vec<f64>| {
+        v.clear();
+        v.reserve(n);
+        v
+    };
+    let mut positions = spare.positions;
+    positions.clear();
+    positions.reserve(n);
+    let mut spare_cols = spare.attributes.into_iter().map(|a| a.values);
     let names = [
         ("ping", ScalarKind::U32),
         ("beam", ScalarKind::U16),
@@ -319,7 +342,8 @@ pub fn fuse_swaths(
         ("model_sigma", ScalarKind::F32),
         ("source", ScalarKind::U8),
     ];
-    let mut cols: [Vec<f64>; 10] = std::array::from_fn(|_| Vec::with_capacity(n));
+    let mut cols: [Vec<f64>; 10] =
+        std::array::from_fn(|_| reuse(spare_cols.next().unwrap_or_default()));
     // Positions first, then fusion over all of them at once (on every core).
     let mut in_model: Vec<[f64; 3]> = Vec::with_capacity(if model.is_some() { n } else { 0 });
     for w in swaths {
@@ -361,7 +385,10 @@ pub fn fuse_swaths(
             distance.resize(positions.len(), f64::NAN);
             index.resize(positions.len(), -1.0);
             sigma.resize(positions.len(), f64::NAN);
-            vec![[0, 0, 0]; positions.len()]
+            let mut c = spare.colours.unwrap_or_default();
+            c.clear();
+            c.resize(positions.len(), [0, 0, 0]);
+            c
         }
     };
     source.resize(positions.len(), SOURCE_MULTIBEAM);
