@@ -36,5 +36,6 @@ pub mod onsite;
 pub mod pipeline;
 pub mod pose;
 pub mod registration;
+pub mod slam;
 pub mod sounding;
 pub mod transform;

@@ -429,6 +429,35 @@ fn accumulate(
     pass
 }
 
+/// The Gauss-Newton information (`Jᵀ W J`) of the rigid parameters at
+/// `pose`, in the order of [`Dof`] (rotations about `centre`, then the
+/// translation), with the same correspondences and kernel as one ICP pass
+/// at distance `tau` and kernel width `kappa`; and the number of matches.
+/// Unscaled: the caller divides by the residuals' variance.
+pub fn information(
+    source: &[[f32; 3]],
+    target: &Target,
+    pose: &Pose,
+    tau: f64,
+    kappa: f64,
+    centre: &Vector3<f64>,
+) -> (nalgebra::Matrix6<f64>, usize) {
+    let mut abs_r = Vec::with_capacity(source.len());
+    let pass = accumulate(source, target, pose, tau, kappa, centre, false, &mut abs_r);
+    let mut h = nalgebra::Matrix6::zeros();
+    let mut k = 0;
+    for i in 0..7 {
+        for l in i..7 {
+            if i < 6 && l < 6 {
+                h[(i, l)] = pass.h[k];
+                h[(l, i)] = pass.h[k];
+            }
+            k += 1;
+        }
+    }
+    (h, pass.count)
+}
+
 /// Solves `H δ = g` only in the eigen-directions whose eigenvalue is at least
 /// `ratio` of the largest; the rest are left at zero and named.
 fn constrained_solve(h: &Mat7, g: &Vec7, n_dof: usize, ratio: f64) -> (Vec7, Vec<Dof>, [f64; 6]) {

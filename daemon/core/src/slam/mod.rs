@@ -1,0 +1,26 @@
+//! Bathymetric SLAM where there is no photogrammetry model: the survey made
+//! consistent with itself while it runs.
+//!
+//! - [`submap`]: consecutive filtered swaths grouped by along-track
+//!   distance, voxel-thinned and capped;
+//! - [`closure`]: a new submap registered to an older one it overlaps,
+//!   gated on quality and degeneracy, with a covariance;
+//! - [`graph`]: the pose graph of the navigation's error per submap, the
+//!   INS's drift model between them and the closures, solved incrementally;
+//! - [`survey`]: the three together, fed one swath at a time;
+//! - [`params`]: the numbers and why.
+//!
+//! All of it is pure and single-threaded: the same swaths give the same
+//! corrections, bit for bit.
+
+pub mod closure;
+pub mod graph;
+pub mod params;
+pub mod submap;
+pub mod survey;
+
+pub use closure::{Closure, Rejection};
+pub use graph::{PoseGraph, SolveReport};
+pub use params::{DriftModel, SlamParams};
+pub use submap::{Submap, SubmapBuilder};
+pub use survey::{SlamCounts, SlamSurvey, SlamUpdate};
