@@ -41,6 +41,7 @@ pub mod scenario;
 pub mod score;
 pub mod sensors;
 pub mod sim;
+pub mod sites;
 pub mod testscene;
 pub mod truth;
 pub mod wire;
