@@ -429,33 +429,51 @@ fn accumulate(
     pass
 }
 
-/// The Gauss-Newton information (`Jᵀ W J`) of the rigid parameters at
-/// `pose`, in the order of [`Dof`] (rotations about `centre`, then the
-/// translation), with the same correspondences and kernel as one ICP pass
-/// at distance `tau` and kernel width `kappa`; and the number of matches.
-/// Unscaled: the caller divides by the residuals' variance.
-pub fn information(
+/// One robust point-to-plane pass for a translation alone.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TranslationPass {
+    /// `Jᵀ W J` of the translation (unscaled: the caller divides by the
+    /// residuals' variance).
+    pub h: Matrix3<f64>,
+    /// `Jᵀ W r`: the Gauss-Newton step is `−h⁻¹ g`.
+    pub g: Vector3<f64>,
+    pub count: usize,
+    /// Median absolute point-to-plane residual of the matches (NaN: none).
+    pub median_abs: f64,
+}
+
+/// The sums of one ICP pass over `source` moved by `translation` alone
+/// (correspondences within `tau`, Geman-McClure kernel of width `kappa`),
+/// for callers that solve the translation their own way: the SLAM
+/// closures, which hold the directions the seabed leaves unconstrained.
+pub fn translation_pass(
     source: &[[f32; 3]],
     target: &Target,
-    pose: &Pose,
+    translation: &Vector3<f64>,
     tau: f64,
     kappa: f64,
-    centre: &Vector3<f64>,
-) -> (nalgebra::Matrix6<f64>, usize) {
+) -> TranslationPass {
     let mut abs_r = Vec::with_capacity(source.len());
-    let pass = accumulate(source, target, pose, tau, kappa, centre, false, &mut abs_r);
-    let mut h = nalgebra::Matrix6::zeros();
-    let mut k = 0;
-    for i in 0..7 {
-        for l in i..7 {
-            if i < 6 && l < 6 {
-                h[(i, l)] = pass.h[k];
-                h[(l, i)] = pass.h[k];
-            }
-            k += 1;
-        }
-    }
-    (h, pass.count)
+    let pose = Pose { translation: *translation, ..Pose::default() };
+    let centre = Vector3::zeros();
+    let pass = accumulate(source, target, &pose, tau, kappa, &centre, false, &mut abs_r);
+    // Row-major upper triangle of the 7 × 7 sums: the translation rows 3-5
+    // start at 18, 22 and 25.
+    let at = |i: usize, l: usize| {
+        let (i, l) = if i <= l { (i, l) } else { (l, i) };
+        let k = 7 * i - i * i.saturating_sub(1) / 2 + (l - i);
+        pass.h.get(k).copied().unwrap_or(0.0)
+    };
+    let h = Matrix3::from_fn(|i, l| at(i + 3, l + 3));
+    let g = Vector3::new(pass.g[3], pass.g[4], pass.g[5]);
+    let median_abs = if abs_r.is_empty() {
+        f64::NAN
+    } else {
+        let mid = abs_r.len() / 2;
+        abs_r.select_nth_unstable_by(mid, f64::total_cmp);
+        abs_r.get(mid).copied().unwrap_or(f64::NAN)
+    };
+    TranslationPass { h, g, count: pass.count, median_abs }
 }
 
 /// Solves `H δ = g` only in the eigen-directions whose eigenvalue is at least

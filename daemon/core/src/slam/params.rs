@@ -62,6 +62,12 @@ pub struct SlamParams {
     pub max_closures_per_submap: usize,
     /// Submaps this close in sequence are tied by odometry, not registered.
     pub min_separation: u32,
+    /// A submap whose track turned more than this, degrees, is not
+    /// registered (it stays in the graph, tied by odometry). Surveyors cut
+    /// the turns from their lines: the swath fans out over seabed the
+    /// straight passes cover at other angles, and there registrations that
+    /// pass every gate on quality are wrong by decimetres.
+    pub max_turn_deg: f64,
     /// Starting correspondence distance of a closure, metres: the drift two
     /// passes accumulate between them on a long line, beyond the graph's
     /// prediction.
@@ -79,6 +85,13 @@ pub struct SlamParams {
     /// A direction of a closure whose standard deviation is above this is
     /// dropped (metres): on a flat seabed the horizontal ones.
     pub max_direction_sigma_m: f64,
+    /// The graph's error in its guess of two overlapping submaps' relative
+    /// horizontal position, metres (1σ): what a depth-only closure on a
+    /// slope adds to its variance (see [`super::closure::keep_constrained`]).
+    /// Twice the nominal drift over the return leg of a line. Also how far
+    /// off its answer a closure that constrains the horizontal is started
+    /// again, to see that it comes back.
+    pub guess_sigma_m: f64,
     pub drift: DriftModel,
     /// The solver's stopping rule: residual norm relative to the right-hand
     /// side, and an iteration cap (per update).
@@ -97,12 +110,14 @@ impl Default for SlamParams {
             min_overlap_cells: 12,
             max_closures_per_submap: 4,
             min_separation: 3,
+            max_turn_deg: 5.0,
             max_distance_m: 1.0,
             min_matched_share: 0.15,
             max_sigma_m: 0.05,
             max_shift_m: 1.5,
             inflation: 9.0,
             max_direction_sigma_m: 0.03,
+            guess_sigma_m: 0.2,
             drift: DriftModel::default(),
             solve_tolerance: 1e-10,
             max_solve_iterations: 4_000,

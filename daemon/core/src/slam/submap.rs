@@ -25,6 +25,9 @@ pub struct Submap {
     /// Coarse footprint: the absolute cells (of `footprint_cell_m`) it
     /// covers, sorted, to find overlapping submaps without their points.
     pub footprint: Vec<(i32, i32)>,
+    /// How far the track turned across it, degrees: between the chords of
+    /// its first and second halves.
+    pub turn_deg: f64,
 }
 
 impl Submap {
@@ -43,6 +46,8 @@ pub struct SubmapBuilder {
     start_ns: Option<i64>,
     last_ns: i64,
     last_xy: Option<[f64; 2]>,
+    /// The vehicle's position at each swath, for the turn.
+    track: Vec<[f64; 2]>,
     travelled: f64,
     next_index: u32,
 }
@@ -65,6 +70,9 @@ impl SubmapBuilder {
             }
         }
         self.last_xy = Some(xy);
+        if xy.iter().all(|v| v.is_finite()) {
+            self.track.push(xy);
+        }
         self.start_ns.get_or_insert(swath.time_utc_ns);
         self.last_ns = swath.time_utc_ns;
         for s in swath.accepted() {
@@ -83,11 +91,13 @@ impl SubmapBuilder {
     /// holds too few soundings to register.
     pub fn finish(&mut self, params: &SlamParams) -> Option<Submap> {
         let soundings = std::mem::take(&mut self.soundings);
+        let track = std::mem::take(&mut self.track);
         let start = self.start_ns.take();
         self.travelled = 0.0;
         self.last_xy = None;
         let start = start?;
-        let submap = build(self.next_index, &soundings, start, self.last_ns, params)?;
+        let mut submap = build(self.next_index, &soundings, start, self.last_ns, params)?;
+        submap.turn_deg = turn_deg(&track);
         self.next_index += 1;
         Some(submap)
     }
@@ -143,7 +153,39 @@ fn build(
     footprint.sort_unstable();
     footprint.dedup();
     let centre_ns = start_ns + (end_ns.saturating_sub(start_ns)) / 2;
-    Some(Submap { index, origin, start_ns, end_ns, centre_ns, points, normals, footprint })
+    Some(Submap {
+        index,
+        origin,
+        start_ns,
+        end_ns,
+        centre_ns,
+        points,
+        normals,
+        footprint,
+        turn_deg: 0.0,
+    })
+}
+
+/// The largest angle between the chords of the four quarters of `track`,
+/// degrees (0 for a track too short to tell): a turn that starts near
+/// either end still shows.
+fn turn_deg(track: &[[f64; 2]]) -> f64 {
+    let n = track.len();
+    let heading = |q: usize| {
+        let (a, b) =
+            (track.get(q * n / 4)?, track.get(((q + 1) * n / 4).min(n.saturating_sub(1)))?);
+        let (de, dn) = (b[0] - a[0], b[1] - a[1]);
+        (de.hypot(dn) > 1e-3).then(|| de.atan2(dn))
+    };
+    let headings: Vec<f64> = (0..4).filter_map(heading).collect();
+    let mut most = 0.0f64;
+    for (i, a) in headings.iter().enumerate() {
+        for b in &headings[i + 1..] {
+            let d = (a - b).rem_euclid(std::f64::consts::TAU);
+            most = most.max(d.min(std::f64::consts::TAU - d));
+        }
+    }
+    most.to_degrees()
 }
 
 /// Cells two sorted footprints share.

@@ -94,10 +94,15 @@ impl SlamSurvey {
     /// Older submaps sharing enough of the new one's footprint, most shared
     /// first (ties: the older first), at most `max_closures_per_submap`.
     fn candidates(&self, new: &Submap) -> Vec<u32> {
+        let straight = |s: &Submap| s.turn_deg <= self.params.max_turn_deg;
+        if !straight(new) {
+            return Vec::new();
+        }
         let mut found: Vec<(usize, u32)> = self
             .submaps
             .iter()
             .filter(|s| new.index.saturating_sub(s.index) >= self.params.min_separation)
+            .filter(|s| straight(s))
             .map(|s| (shared_cells(&s.footprint, &new.footprint), s.index))
             .filter(|&(n, _)| n >= self.params.min_overlap_cells)
             .collect();
