@@ -13,8 +13,9 @@
 //! Gauss-Newton step is exact: the normal equations are kept as they grow
 //! (adding a factor adds its blocks), and each update solves them by
 //! conjugate gradients preconditioned by the inverted diagonal blocks,
-//! warm-started from the previous solution, which is where the increment
-//! comes from: only the new stretch and what its closures pull move. Sums
+//! warm-started from the previous solution. That is all the increment
+//! there is: every iteration still runs over the whole graph, and nothing
+//! is marginalised yet, so an update costs more as the survey grows. Sums
 //! run in node order over `BTreeMap`s, so the answer is bit-identical run
 //! to run and independent of threads (it runs on one).
 

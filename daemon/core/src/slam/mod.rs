@@ -10,8 +10,10 @@
 //! - [`survey`]: the three together, fed one swath at a time;
 //! - [`params`]: the numbers and why.
 //!
-//! All of it is pure and single-threaded: the same swaths give the same
-//! corrections, bit for bit.
+//! All of it is pure: the same swaths give the same corrections, bit for
+//! bit. Building a dense submap thins and estimates normals through
+//! `par::map_chunks`, which may use both cores chunk by chunk (with the
+//! same result); the rest runs on the caller's thread.
 
 pub mod closure;
 pub mod graph;

@@ -36,10 +36,12 @@ impl Default for DriftModel {
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct SlamParams {
     /// Along-track distance per submap, metres. Short enough that the drift
-    /// inside one stays below a centimetre or two at 4 cm/s · 3 s (the graph
-    /// interpolates between submap centres, so the drift's rate is followed
-    /// in between), long enough that a submap crossing another at right
-    /// angles shares a patch of seabed several metres across.
+    /// inside one stays small at the drift rates the tests run (millimetres
+    /// a second: at the 4 cm/s the issue allows it would be about 13 cm
+    /// across a 3.3 s submap registered as rigid, not yet tried), long
+    /// enough that a submap crossing another at right angles shares a
+    /// patch of seabed several metres across. The graph interpolates
+    /// between submap centres, so the drift's rate is followed in between.
     pub submap_length_m: f64,
     /// A gap in the swaths longer than this ends the submap, seconds.
     pub max_gap_s: f64,

@@ -25,8 +25,8 @@ pub struct Submap {
     /// Coarse footprint: the absolute cells (of `footprint_cell_m`) it
     /// covers, sorted, to find overlapping submaps without their points.
     pub footprint: Vec<(i32, i32)>,
-    /// How far the track turned across it, degrees: between the chords of
-    /// its first and second halves.
+    /// How far the track turned across it, degrees: the largest turn
+    /// between the chords of its quarters.
     pub turn_deg: f64,
 }
 
