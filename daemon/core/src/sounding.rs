@@ -71,6 +71,29 @@ pub struct Sounding {
     pub flags: Flags,
 }
 
+/// A sounding at a position and nothing else, for tests that place seabed
+/// points: the beam's geometry, quality and uncertainty are zero.
+#[cfg(test)]
+impl Sounding {
+    pub(crate) fn at(ping: u32, beam: u16, easting: f64, northing: f64, depth: f64) -> Self {
+        Sounding {
+            ping,
+            beam,
+            easting,
+            northing,
+            depth,
+            angle: 0.0,
+            range: 0.0,
+            across: 0.0,
+            along: 0.0,
+            below_sonar: 0.0,
+            quality: 0,
+            uncertainty: 0.0,
+            flags: Flags::default(),
+        }
+    }
+}
+
 /// The vehicle's pose at a ping, in the projected frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct VehiclePose {

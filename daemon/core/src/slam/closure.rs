@@ -286,7 +286,7 @@ fn well_conditioned(
 mod tests {
     use super::*;
     use crate::slam::submap::SubmapBuilder;
-    use crate::sounding::{Flags, Sounding, Swath, VehiclePose};
+    use crate::sounding::{Sounding, Swath, VehiclePose};
 
     /// A 12 m stretch of seabed `height(x, y)` swept by a line of swaths
     /// north at `east`, its soundings offset by `nav` (the navigation's
@@ -312,21 +312,13 @@ mod tests {
                 .map(|k| {
                     let x = east + (k as f64 - 80.0) * 0.1 + r.range(-0.02, 0.02);
                     let y = north + r.range(-0.02, 0.02);
-                    Sounding {
-                        ping: i,
-                        beam: k,
-                        easting: 1000.0 + x - nav[0],
-                        northing: 2000.0 + y - nav[1],
-                        depth: -(height(x, y) - nav[2]) + noise * r.normal(),
-                        angle: 0.0,
-                        range: 0.0,
-                        across: 0.0,
-                        along: 0.0,
-                        below_sonar: 0.0,
-                        quality: 0,
-                        uncertainty: 0.0,
-                        flags: Flags::default(),
-                    }
+                    Sounding::at(
+                        i,
+                        k,
+                        1000.0 + x - nav[0],
+                        2000.0 + y - nav[1],
+                        -(height(x, y) - nav[2]) + noise * r.normal(),
+                    )
                 })
                 .collect();
             let pose = VehiclePose {

@@ -208,24 +208,12 @@ pub fn shared_cells(a: &[(i32, i32)], b: &[(i32, i32)]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sounding::{Flags, Sounding, VehiclePose};
+    use crate::sounding::{Sounding, VehiclePose};
 
     fn swath(t: f64, north: f64) -> Swath {
         let soundings = (0..200)
-            .map(|b| Sounding {
-                ping: 0,
-                beam: b,
-                easting: 500_000.0 + (b as f64 - 100.0) * 0.1,
-                northing: 4_000_000.0 + north,
-                depth: 50.0,
-                angle: 0.0,
-                range: 0.0,
-                across: 0.0,
-                along: 0.0,
-                below_sonar: 0.0,
-                quality: 0,
-                uncertainty: 0.0,
-                flags: Flags::default(),
+            .map(|b| {
+                Sounding::at(0, b, 500_000.0 + (b as f64 - 100.0) * 0.1, 4_000_000.0 + north, 50.0)
             })
             .collect();
         Swath {
