@@ -81,16 +81,16 @@ fn streamed_export_equals_the_survey_written_whole() {
     assert_eq!(summary["points"].as_u64(), Some(whole.len() as u64));
     let epsg = summary["epsg"].as_u64().map(|e| e as u32);
     assert!(epsg.is_some(), "{summary}");
-    for e in exts {
-        write_cloud(&old(e), &whole, epsg).unwrap();
-    }
-    drop(whole);
+    // One format at a time, each pair removed once compared: the demo's
+    // clouds run to hundreds of MB, and a CI machine's disk once filled.
     for e in ["ply", "xyz"] {
-        let (a, b) = (std::fs::read(new(e)).unwrap(), std::fs::read(old(e)).unwrap());
-        assert!(a == b, "{e}: the streamed file differs ({} and {} bytes)", a.len(), b.len());
+        write_cloud(&old(e), &whole, epsg).unwrap();
+        same_bytes(&new(e), &old(e));
     }
     for e in ["las", "laz"] {
+        write_cloud(&old(e), &whole, epsg).unwrap();
         let (a, b) = (read_las(&new(e)).unwrap(), read_las(&old(e)).unwrap());
+        remove(&[new(e), old(e)]);
         assert_eq!(a.len(), b.len(), "{e}");
         assert!(a.positions == b.positions && a.colours == b.colours, "{e}: points differ");
         assert_eq!(a.attributes.len(), b.attributes.len(), "{e}");
@@ -127,8 +127,26 @@ fn streamed_multibeam_ply_and_xyz_equal_the_survey_written_whole() {
     let epsg = summary["epsg"].as_u64().map(|e| e as u32);
     for e in ["ply", "xyz"] {
         write_cloud(&old(e), &whole, epsg).unwrap();
-        let (a, b) = (std::fs::read(new(e)).unwrap(), std::fs::read(old(e)).unwrap());
-        assert!(a == b, "{e}: the streamed file differs ({} and {} bytes)", a.len(), b.len());
+        same_bytes(&new(e), &old(e));
+    }
+}
+
+/// The two files are equal byte for byte; both are removed after.
+fn same_bytes(new: &Path, old: &Path) {
+    let (a, b) = (std::fs::read(new).unwrap(), std::fs::read(old).unwrap());
+    remove(&[new.to_path_buf(), old.to_path_buf()]);
+    assert!(
+        a == b,
+        "{}: the streamed file differs ({} and {} bytes)",
+        new.display(),
+        a.len(),
+        b.len()
+    );
+}
+
+fn remove(files: &[PathBuf]) {
+    for f in files {
+        std::fs::remove_file(f).unwrap();
     }
 }
 
