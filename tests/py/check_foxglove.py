@@ -12,7 +12,9 @@ its channel declares, independently of seafuse's own reader:
   grid's cells give its summary's footprint, covered cells and soundings,
   the change grid's its judged and changed cells;
 - the frame tree: every frame any message names is connected by /tf;
-- the configuration is in a `seafuse.config` metadata record.
+- the configuration is in a `seafuse.config` metadata record;
+- a file's `seafuse.totals` record, when it has one, counts its swaths,
+  their soundings and its corrections, and lists the corrections.
 
 Usage: python3 check_foxglove.py LOG.mcap... ; prints a JSON summary
 (messages per topic, frames, the largest local coordinate)."""
@@ -138,15 +140,25 @@ def main(paths):
         with open(path, "rb") as f:
             reader = make_reader(f)
             validators, protos = {}, {}
+            totals = None
             for meta in reader.iter_metadata():
                 if meta.name == "seafuse.config":
                     tomllib.loads(meta.metadata["seafused.toml"])
                     config_records += 1
+                elif meta.name == "seafuse.totals":
+                    totals = meta.metadata
             f.seek(0)
             reader = make_reader(f)
+            swaths, soundings, corrections = 0, 0, []
             for schema, channel, message in reader.iter_messages():
                 topic = channel.topic
                 counts[topic] = counts.get(topic, 0) + 1
+                if topic == "/mbes/swath":
+                    m = json.loads(message.data)
+                    swaths += 1
+                    soundings += len(base64.b64decode(m["data"])) // m["point_stride"]
+                elif topic == "/registration/correction":
+                    corrections.append(json.loads(message.data))
                 if schema.encoding == "protobuf":
                     if schema.id not in protos:
                         protos[schema.id] = protobuf_class(schema)
@@ -176,6 +188,12 @@ def main(paths):
                 elif schema.name == "foxglove.FrameTransforms":
                     for t in msg["transforms"]:
                         edges.add((t["parent_frame_id"], t["child_frame_id"]))
+            if totals is not None:
+                got = (int(totals["swaths"]), int(totals["soundings"]), json.loads(totals["corrections"]))
+                if got != (swaths, soundings, corrections):
+                    fail(f"{path}: seafuse.totals {got[:2]} and {len(got[2])} corrections; "
+                         f"the file {swaths, soundings} and {len(corrections)}")
+                stats["totals_records"] = stats.get("totals_records", 0) + 1
     if config_records != len(paths):
         fail(f"{config_records} seafuse.config records in {len(paths)} files")
     named = set(frames)

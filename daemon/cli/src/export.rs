@@ -15,6 +15,7 @@
 
 use crate::pass;
 use crate::survey::{self, ModelArgs, SoundingsKind};
+use crate::totals::{Known, TotalsDisagree};
 use anyhow::Context;
 use seafuse_core::cloud::{Bounds, CloudFormat, CloudLayout, CloudWriter, PointCloud};
 use seafuse_core::onboard::timeline::CorrectionTrack;
@@ -164,6 +165,23 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Writes the files of `args` and returns the `--json` summary; prints
 /// nothing, so the Python package's `seafuse.export` is this same pass.
 pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
+    match export_with(args, true) {
+        Err(e) if e.downcast_ref::<TotalsDisagree>().is_some() => {
+            // The files were written from wrong totals: again, the way a
+            // log without totals is read.
+            let mut summary = export_with(args, false)?;
+            if let Some(notes) = summary["notes"].as_array_mut() {
+                notes.push(format!("{e}: exported without the totals").into());
+            }
+            Ok(summary)
+        }
+        r => r,
+    }
+}
+
+/// [`export`], with each file's totals (`totals.rs`) when `use_totals`
+/// and every file has them.
+fn export_with(args: &Args, use_totals: bool) -> anyhow::Result<serde_json::Value> {
     let progress =
         crate::progress::Progress::new(args.json, "export: reading and fusing the log", None);
     let started = std::time::Instant::now();
@@ -183,28 +201,55 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
     // LAS/LAZ offsets need the bounds of the corrected soundings, so the
     // corrections come first; PLY and XYZ headers need only the count,
     // learnt in the same pass as the corrections (from the swaths' lengths
-    // unless some are left out or a sample is drawn).
+    // unless some are left out or a sample is drawn). A log whose files
+    // all carry their totals gives the corrections and the count, and the
+    // bounds of the positions as logged, without a pass; the sample still
+    // needs one.
     let las = args
         .out
         .iter()
         .any(|o| matches!(CloudFormat::from_path(o), Ok(CloudFormat::Las | CloudFormat::Laz)));
-    let (corrections, zone) = if las {
-        let c = pass::read_corrections(&logs)?;
-        let zone = pass::for_each_batch(&logs, |b| {
-            scan.add(b, Some(&c.track), args);
-            Ok(())
-        })?;
-        (c, zone)
-    } else if !args.accepted_only && scan.accepted.is_none() {
-        // Only the count: the points need not be decoded for it.
-        let (c, zone, n) = pass::read_corrections_and_counts(&logs)?;
-        scan.soundings = n;
-        (c, zone)
-    } else {
-        pass::read_corrections_and_batches(&logs, |b| {
-            scan.add(b, None, args);
-            Ok(())
-        })?
+    let known = if use_totals && !sample { Known::read(&logs) } else { None };
+    let (corrections, zone, known) = match known {
+        Some(mut k) => {
+            let c = pass::corrections_of(std::mem::take(&mut k.updates));
+            // Written as logged: no correction applies to any sounding.
+            let as_logged = args.soundings == SoundingsKind::Raw || c.track.is_empty();
+            let bounds = las && as_logged;
+            if las && !as_logged {
+                pass::for_each_batch(&logs, |b| {
+                    scan.add(b, Some(&c.track), args);
+                    Ok(())
+                })?;
+            } else {
+                scan.soundings = k.soundings(args.accepted_only);
+                if bounds {
+                    scan.bounds = k.bounds(args.accepted_only);
+                }
+            }
+            (c, k.utm_zone(), Some((k, bounds)))
+        }
+        None if las => {
+            let c = pass::read_corrections(&logs)?;
+            let zone = pass::for_each_batch(&logs, |b| {
+                scan.add(b, Some(&c.track), args);
+                Ok(())
+            })?;
+            (c, zone, None)
+        }
+        None if !args.accepted_only && scan.accepted.is_none() => {
+            // Only the count: the points need not be decoded for it.
+            let (c, zone, n) = pass::read_corrections_and_counts(&logs)?;
+            scan.soundings = n;
+            (c, zone, None)
+        }
+        None => {
+            let (c, zone) = pass::read_corrections_and_batches(&logs, |b| {
+                scan.add(b, None, args);
+                Ok(())
+            })?;
+            (c, zone, None)
+        }
     };
     let track = &corrections.track;
     let model = match model_file {
@@ -263,8 +308,9 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
         outputs.writers.push((w, 0.0));
     }
     let (mut corrected, mut matched) = (0usize, 0usize);
+    let check = known.as_ref().map(|(k, bounds)| pass::Check { files: &k.files, bounds: *bounds });
     let mut spare = PointCloud::default();
-    pass::for_each_batch(&logs, |batch| {
+    let write = |batch: &[Swath]| -> anyhow::Result<()> {
         let soundings = survey::fuse_swaths_into(
             batch,
             track,
@@ -284,7 +330,17 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
         }
         spare = soundings;
         Ok(())
-    })?;
+    };
+    let write_zone = match check {
+        Some(c) => pass::for_each_batch_checked(&logs, c, write)?,
+        None => pass::for_each_batch(&logs, write)?,
+    };
+    if known.is_some() && write_zone != zone {
+        // The header's zone came from the totals, which the log belies.
+        let file = logs.first().map_or(String::new(), |l| l.display().to_string());
+        let what = format!("its swaths are in UTM zone {write_zone:?}, not {zone:?}");
+        return Err(TotalsDisagree { file, what }.into());
+    }
     if let Some(m) = pg {
         for start in (0..m.cloud.len()).step_by(MODEL_BATCH) {
             outputs.add(&survey::model_points_in(m, &like, start..start + MODEL_BATCH))?;

@@ -40,3 +40,4 @@ pub mod report_tally;
 #[cfg(feature = "commands")]
 pub mod spill;
 pub mod survey;
+pub mod totals;

@@ -7,15 +7,18 @@
 //! first, in a pass of its own ([`read_corrections`]); the swaths then
 //! stream past once or twice ([`for_each_batch`]): a cheap pass for what
 //! the files' headers need before their first point (counts, bounds), and
-//! the pass that fuses and writes.
+//! the pass that fuses and writes. A log whose files carry their totals
+//! (`totals.rs`) gives all that without a pass, and the one pass that
+//! writes checks them ([`for_each_batch_checked`]).
 
+use crate::totals::Tally;
 use anyhow::Context;
 use seafuse_core::modem::ModemStatus;
 use seafuse_core::onboard::Update;
 use seafuse_core::onboard::timeline::CorrectionTrack;
 use seafuse_core::onsite::MODEM_TOPIC;
 use seafuse_core::sounding::Swath;
-use seafuse_log::{Decoded, LogReader, SWATH_TOPIC};
+use seafuse_log::{Decoded, FileTotals, LogReader, SWATH_TOPIC};
 use std::path::{Path, PathBuf};
 
 pub const CORRECTION_TOPIC: &str = "/registration/correction";
@@ -52,6 +55,33 @@ pub fn for_each_batch(
     Ok(zone)
 }
 
+/// [`for_each_batch`], checking each file against its totals
+/// (`totals.rs`) as it streams, and reading its corrections only for
+/// that check.
+pub fn for_each_batch_checked(
+    logs: &[PathBuf],
+    check: Check<'_>,
+    mut f: impl FnMut(&[Swath]) -> anyhow::Result<()>,
+) -> anyhow::Result<Option<i8>> {
+    let (_, zone) = read_with(logs, true, Some(&mut f), Some(check))?;
+    Ok(zone)
+}
+
+/// What a checked pass checks each file against.
+#[derive(Debug, Clone, Copy)]
+pub struct Check<'a> {
+    /// Each file's totals, in the order of the files.
+    pub files: &'a [FileTotals],
+    /// Also their bounds.
+    pub bounds: bool,
+}
+
+/// The corrections of a log whose totals are known.
+pub fn corrections_of(updates: Vec<Update>) -> Corrections {
+    let track = CorrectionTrack::new(&updates);
+    Corrections { corrections: updates, track, last_modem: None }
+}
+
 /// [`read_corrections`] and [`for_each_batch`] in one pass, for a command
 /// that needs nothing from the swaths that depends on the corrections
 /// before it writes.
@@ -68,7 +98,7 @@ pub fn read_corrections_and_counts(
     logs: &[PathBuf],
 ) -> anyhow::Result<(Corrections, Option<i8>, u64)> {
     let mut n = 0;
-    let (c, zone) = produce(logs, true, Swaths::Count(&mut n))?;
+    let (c, zone) = produce(logs, true, Swaths::Count(&mut n), None)?;
     Ok((c, zone, n))
 }
 
@@ -92,11 +122,20 @@ fn read(
     corrections: bool,
     f: Option<BatchFn<'_>>,
 ) -> anyhow::Result<(Corrections, Option<i8>)> {
+    read_with(logs, corrections, f, None)
+}
+
+fn read_with(
+    logs: &[PathBuf],
+    corrections: bool,
+    f: Option<BatchFn<'_>>,
+    check: Option<Check<'_>>,
+) -> anyhow::Result<(Corrections, Option<i8>)> {
     std::thread::scope(|scope| {
         let (tx, rx) = std::sync::mpsc::sync_channel::<Vec<Swath>>(2);
         let swaths = f.is_some();
         let out = if swaths { Swaths::Send(tx) } else { Swaths::Skip };
-        let reader = scope.spawn(move || produce(logs, corrections, out));
+        let reader = scope.spawn(move || produce(logs, corrections, out, check));
         if let Some(f) = f {
             for batch in rx.iter() {
                 // On an error the receiver goes, and the reader stops at its next send.
@@ -112,6 +151,7 @@ fn produce(
     logs: &[PathBuf],
     corrections: bool,
     mut out: Swaths<'_>,
+    check: Option<Check<'_>>,
 ) -> anyhow::Result<(Corrections, Option<i8>)> {
     let (mut updates, mut last_modem, mut zone) = (Vec::new(), None, None);
     let mut batch: Vec<Swath> = Vec::new();
@@ -133,7 +173,17 @@ fn produce(
         );
         Ok(())
     };
-    for log in logs {
+    if let Some(c) = check {
+        anyhow::ensure!(
+            c.files.len() == logs.len(),
+            "totals for {} of {} files",
+            c.files.len(),
+            logs.len()
+        );
+    }
+    for (i, log) in logs.iter().enumerate() {
+        let mut tally =
+            check.and_then(|c| c.files.get(i).map(|claim| Tally::new(log, claim, c.bounds)));
         let reader = LogReader::open(log)
             .with_context(|| format!("cannot open {}", log.display()))?
             .with_topics(topics.iter().copied());
@@ -149,6 +199,9 @@ fn produce(
             }
             match m.decode()? {
                 Decoded::Swath(s) => {
+                    if let Some(t) = &mut tally {
+                        t.swath(&s)?;
+                    }
                     one_zone(&mut zone, s.utm_zone, s.ping)?;
                     soundings += s.soundings.len();
                     batch.push(s);
@@ -162,6 +215,10 @@ fn produce(
                     }
                 }
                 Decoded::Json(v) if m.topic() == CORRECTION_TOPIC => {
+                    if let Some(t) = &mut tally {
+                        t.correction(&v)?;
+                        continue;
+                    }
                     let c = Update::from_json(&v).map_err(|e| {
                         anyhow::anyhow!(
                             "{}: {CORRECTION_TOPIC} message {}: {e}",
@@ -176,6 +233,9 @@ fn produce(
                 }
                 _ => {}
             }
+        }
+        if let Some(t) = &tally {
+            t.finish()?;
         }
     }
     if let Swaths::Send(tx) = &out

@@ -176,3 +176,78 @@ fn export_of_a_long_dive_runs_in_bounded_address_space() {
         summary["points"].as_u64().unwrap()
     );
 }
+
+/// Runs `seafuse export LOG --source multibeam --out …` and returns its summary.
+fn export_multibeam(log: &Path, outs: &[PathBuf]) -> Value {
+    let mut args: Vec<String> =
+        ["export", s(log), "--source", "multibeam", "--json"].map(String::from).to_vec();
+    for o in outs {
+        args.extend(["--out".into(), s(o).into()]);
+    }
+    let out = Command::new(env!("CARGO_BIN_EXE_seafuse")).args(&args).output().unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// Byte offset of the log's `seafuse.totals` metadata record.
+fn totals_record_at(bytes: &[u8]) -> usize {
+    let name = b"\x0e\x00\x00\x00seafuse.totals";
+    // Opcode, then the record's length, then its name.
+    let at = (9..bytes.len() - name.len())
+        .find(|&i| bytes[i..].starts_with(name) && bytes[i - 9] == 0x0c)
+        .expect("the demo log has its totals");
+    at - 9
+}
+
+#[test]
+fn a_log_read_in_one_pass_gives_the_files_of_one_read_without_totals() {
+    // The demo's log carries its totals; the same log cut off before them
+    // and recovered has none, and is read in the passes of an older log.
+    let d = demo();
+    let dir = tempfile::tempdir().unwrap();
+    let bytes = std::fs::read(&d.log).unwrap();
+    let cut = dir.path().join("cut.mcap");
+    std::fs::write(&cut, &bytes[..totals_record_at(&bytes)]).unwrap();
+    let recovered = dir.path().join("recovered.mcap");
+    let r = Command::new(env!("CARGO_BIN_EXE_seafuse"))
+        .args(["recover", s(&cut), "--out", s(&recovered)])
+        .output()
+        .unwrap();
+    assert!(r.status.success(), "{}", String::from_utf8_lossy(&r.stderr));
+    assert!(seafuse_log::read_totals(&d.log).unwrap().is_some());
+    assert!(seafuse_log::read_totals(&recovered).unwrap().is_none());
+    let files = |tag: &str| -> Vec<PathBuf> {
+        ["ply", "laz"].iter().map(|e| dir.path().join(format!("{tag}.{e}"))).collect()
+    };
+    let one = export_multibeam(&d.log, &files("one"));
+    let passes = export_multibeam(&recovered, &files("passes"));
+    assert_eq!(one["points"], passes["points"]);
+    for (a, b) in files("one").iter().zip(files("passes")) {
+        let (a, b) = (std::fs::read(a).unwrap(), std::fs::read(&b).unwrap());
+        assert!(a == b, "{}: the files differ", b.len());
+    }
+}
+
+#[test]
+fn totals_that_disagree_with_the_log_are_not_trusted() {
+    let d = demo();
+    let dir = tempfile::tempdir().unwrap();
+    let mut bytes = std::fs::read(&d.log).unwrap();
+    // One sounding fewer than the file holds, in the record's own digits.
+    let at = totals_record_at(&bytes);
+    let key = b"\x09\x00\x00\x00soundings";
+    let k = (at..bytes.len()).find(|&i| bytes[i..].starts_with(key)).unwrap() + key.len();
+    let len = u32::from_le_bytes(bytes[k..k + 4].try_into().unwrap()) as usize;
+    let digits = &mut bytes[k + 4..k + 4 + len];
+    let last = digits.len() - 1;
+    digits[last] = if digits[last] == b'0' { b'1' } else { digits[last] - 1 };
+    let bad = dir.path().join("bad.mcap");
+    std::fs::write(&bad, &bytes).unwrap();
+    let (good_ply, bad_ply) = (dir.path().join("good.ply"), dir.path().join("bad.ply"));
+    let good = export_multibeam(&d.log, std::slice::from_ref(&good_ply));
+    let fallback = export_multibeam(&bad, std::slice::from_ref(&bad_ply));
+    let notes = fallback["notes"].to_string();
+    assert!(notes.contains("disagrees with its messages"), "{notes}");
+    assert_eq!(good["points"], fallback["points"]);
+    assert!(std::fs::read(&good_ply).unwrap() == std::fs::read(&bad_ply).unwrap());
+}

@@ -48,7 +48,7 @@ pub(crate) struct Inflater {
 /// at most 255 output bytes, so about 255; doubled for margin.
 const LZ4_MAX_RATIO: u64 = 1 << 9;
 
-const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
+pub(crate) const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
 /// An opcode and a length.
 const RECORD_HEADER: usize = 9;

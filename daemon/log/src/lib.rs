@@ -21,7 +21,9 @@
 //!
 //! Every file starts with the metadata records `seafuse` (vehicle, start,
 //! version) and, from the service, `seafuse.config` (the configuration as
-//! TOML, key `seafused.toml`).
+//! TOML, key `seafused.toml`). A file the writer closes or rotates ends
+//! with `seafuse.totals` ([`FileTotals`]: its soundings, their bounds and
+//! its corrections), so an export reads it in one pass.
 //!
 //! Publish time equals log time. Every processed message carries, beside
 //! Foxglove's fields, a `seafuse_*` object with its values exact (see
@@ -66,6 +68,8 @@ mod recover;
 mod registration;
 mod ros2;
 mod storage;
+mod summary;
+mod totals;
 mod writer;
 
 pub use encode::{
@@ -93,6 +97,8 @@ pub use storage::{
     DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, probe_writable,
     sort_log_files, utc_stamp,
 };
+pub use summary::read_totals;
+pub use totals::{FileTotals, TOTALS_METADATA, TotalsError};
 pub use writer::{
     ChunkClock, ConvertError, Converted, ConvertedFormat, ConvertedHealth, Converter, FIX_TOPIC,
     LOG_TOPIC, LogError, LogHealth, LogSettings, LogState, LogWriter, MessageTap, POSE_TOPIC,

@@ -2,6 +2,7 @@
 
 use super::mcap_reason::McapReason;
 use super::reader::{Item, LogReadError, LogReader};
+use super::totals::TOTALS_METADATA;
 use mcap::records::MessageHeader;
 use mcap::{Compression, WriteOptions};
 use serde::Serialize;
@@ -118,6 +119,9 @@ pub fn recover_to<R: Read, W: Write + Seek>(
                 report.last_log_time =
                     Some(report.last_log_time.map_or(m.log_time, |t| t.max(m.log_time)));
             }
+            // A file's totals come after all its messages: they still hold
+            // when none of them was skipped.
+            Ok(Item::Metadata(md)) if md.name == TOTALS_METADATA && report.skipped > 0 => {}
             Ok(Item::Metadata(md)) => {
                 writer.write_metadata(&md).map_err(werr)?;
                 report.metadata += 1;

@@ -29,7 +29,7 @@ use seafuse_core::onboard::{FusedSwath, Update, UpdateKind};
 use seafuse_core::transform::Mat4;
 use serde::Serialize;
 
-pub const REGISTRATION_TOPIC: &str = "/registration/correction";
+pub const REGISTRATION_TOPIC: &str = crate::totals::CORRECTION_TOPIC;
 /// Host compute time of each update: diagnostics, the one registration
 /// output that differs between two replays of the same log.
 pub const REGISTRATION_TIMING_TOPIC: &str = "/registration/timing";

@@ -4,7 +4,7 @@
 
 use proptest::prelude::*;
 use seafuse_log::{
-    Damage, LogReadError, LogReader, LogWriter, MAX_CHUNK_BYTES, recover, recover_to,
+    Damage, LogReadError, LogReader, LogWriter, MAX_CHUNK_BYTES, read_totals, recover, recover_to,
 };
 use std::io::Cursor;
 use std::path::Path;
@@ -285,8 +285,57 @@ fn recover_works_from_and_to_memory() {
     assert_eq!(n, 30);
 }
 
+/// A file whose summary holds one metadata index naming the totals, at
+/// `offset` and `length`, with its footer's summary start at `start`
+/// (none: where the summary is).
+fn with_totals_index(data: &[u8], offset: u64, length: u64, start: Option<u64>) -> Vec<u8> {
+    let mut f = [MAGIC, &header(), data].concat();
+    let at = f.len() as u64;
+    let index = [offset.to_le_bytes(), length.to_le_bytes()].concat();
+    f.extend(rec(0x0D, &[index, string("seafuse.totals")].concat()));
+    let fields = [start.unwrap_or(at).to_le_bytes(), 0u64.to_le_bytes()].concat();
+    f.extend(rec(0x02, &[fields, 0u32.to_le_bytes().to_vec()].concat()));
+    f.extend_from_slice(MAGIC);
+    f
+}
+
+#[test]
+fn totals_an_index_misplaces_are_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let path = dir.path().join("t.mcap");
+    // A metadata record of another name where the index points.
+    let other = rec(0x0C, &[string("seafuse"), 0u32.to_le_bytes().to_vec()].concat());
+    let first = (MAGIC.len() + header().len()) as u64;
+    for (offset, length) in [(first, other.len() as u64), (first, 5), (u64::MAX, 20), (0, u64::MAX)]
+    {
+        std::fs::write(&path, with_totals_index(&other, offset, length, None)).unwrap();
+        assert!(read_totals(&path).is_err(), "{offset} {length}");
+    }
+    // No summary, or a footer cut off: no totals, and no error.
+    std::fs::write(&path, with_totals_index(&other, first, 20, Some(0))).unwrap();
+    assert!(read_totals(&path).unwrap().is_none());
+    let cut = with_totals_index(&other, first, 20, None);
+    std::fs::write(&path, &cut[..cut.len() - 3]).unwrap();
+    assert!(read_totals(&path).unwrap().is_none());
+}
+
 proptest! {
     #![proptest_config(ProptestConfig::with_cases(512))]
+
+    /// Any claims of the footer and the totals' index: an answer, never a
+    /// panic nor a buffer sized by them.
+    #[test]
+    fn lying_totals_indexes_never_panic(
+        data in proptest::collection::vec(any::<u8>(), 0..200),
+        offset: u64,
+        length: u64,
+        start: Option<u64>,
+    ) {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.mcap");
+        std::fs::write(&path, with_totals_index(&data, offset, length, start)).unwrap();
+        let _ = read_totals(&path);
+    }
 
     /// Any bytes, after the magic and header or not: never a panic, and
     /// an end.

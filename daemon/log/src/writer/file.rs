@@ -5,6 +5,7 @@ use super::channel::Channel;
 use super::error::FileError;
 use super::settings::LogSettings;
 use crate::storage::{NewFile, Storage, file_name};
+use crate::totals::TotalsBuilder;
 use mcap::records::{MessageHeader, Metadata};
 use mcap::{Compression, WriteOptions};
 use seafuse_config::FsyncPolicy;
@@ -65,6 +66,9 @@ pub(super) struct OpenFile {
     unflushed_since: Option<Instant>,
     /// The log time of the open chunk's first message.
     chunk_first_log_time: Option<u64>,
+    /// What the file holds, for its `seafuse.totals` record (a seafuse
+    /// log's file; a converted file has none).
+    totals: Option<TotalsBuilder>,
 }
 
 /// The reason to stop when the disk holding the log is under
@@ -127,7 +131,7 @@ impl OpenFile {
             Err(source) => return Err(FileError::Write { path, source }),
         };
         if profile.is_some() {
-            return Ok(Self::new(mcap, path, sync, bytes, start_log_time));
+            return Ok(Self::new(mcap, path, sync, bytes, start_log_time, None));
         }
         let metadata = Metadata {
             name: "seafuse".to_string(),
@@ -149,7 +153,7 @@ impl OpenFile {
                 return Err(FileError::Write { path, source });
             }
         }
-        Ok(Self::new(mcap, path, sync, bytes, start_log_time))
+        Ok(Self::new(mcap, path, sync, bytes, start_log_time, Some(TotalsBuilder::default())))
     }
 
     fn new(
@@ -158,6 +162,7 @@ impl OpenFile {
         sync: Box<dyn FnMut(FsyncPolicy) -> io::Result<()> + Send>,
         bytes: Arc<AtomicU64>,
         start_log_time: u64,
+        totals: Option<TotalsBuilder>,
     ) -> Self {
         Self {
             mcap,
@@ -169,7 +174,13 @@ impl OpenFile {
             chunk_bytes: 0,
             unflushed_since: None,
             chunk_first_log_time: None,
+            totals,
         }
+    }
+
+    /// The totals of what was written so far (none for a converted file).
+    pub(super) fn totals_mut(&mut self) -> Option<&mut TotalsBuilder> {
+        self.totals.as_mut()
     }
 
     /// The file is full (`log.rotate_size_mib`) or spans
@@ -257,8 +268,14 @@ impl OpenFile {
         Ok(())
     }
 
-    /// Writes the summary and footer and syncs them per `fsync`.
+    /// Writes the totals, the summary and the footer, and syncs them per
+    /// `fsync`.
     pub(super) fn finish(&mut self, fsync: FsyncPolicy) -> Result<(), FileError> {
+        if let Some(m) = self.totals.take().and_then(|t| t.metadata())
+            && let Err(source) = self.mcap.write_metadata(&m)
+        {
+            return Err(FileError::Finish { path: self.path.clone(), source });
+        }
         if let Err(source) = self.mcap.finish() {
             return Err(FileError::Finish { path: self.path.clone(), source });
         }

@@ -21,6 +21,7 @@ pub use tap::{MessageTap, TappedChannel};
 use super::encode::{self, Fix, JsonSchema, LogLevel, PoseRecord, SwathEncoder};
 use super::frames::{FrameTree, SonarMount, TF_TOPIC};
 use super::storage::{DirStorage, Storage};
+use super::totals::{CORRECTION_TOPIC, SwathTotals};
 use channel::Channels;
 use error::FileError;
 use file::{OpenFile, low_disk};
@@ -64,6 +65,8 @@ pub struct LogWriter {
     pub(crate) pending_model: Option<encode::ModelRecord>,
     /// Data time of the first pose: the model's messages carry it.
     pub(crate) first_pose_ns: Option<i64>,
+    /// What the swath being written adds to its file's totals.
+    pending_swath: Option<SwathTotals>,
 }
 
 /// The scratch buffer's size at start, and the most it keeps between
@@ -112,6 +115,7 @@ impl LogWriter {
             converted: None,
             pending_model: None,
             first_pose_ns: None,
+            pending_swath: None,
         }
     }
 
@@ -201,7 +205,9 @@ impl LogWriter {
             .encode(swath, &mut buf)
             .map_err(|source| LogError::Encode { topic: SWATH_TOPIC.to_string(), source });
         let t = log_time(swath.time_utc_ns);
+        self.pending_swath = Some(SwathTotals::of(swath));
         let r = r.and_then(|()| self.write_message(ch, t, t, &buf));
+        self.pending_swath = None;
         self.keep_scratch(buf);
         r
     }
@@ -540,9 +546,17 @@ impl LogWriter {
         if self.file.as_ref().is_some_and(|f| f.chunk_full(data.len(), self.settings.chunk_bytes)) {
             self.close_chunk()?;
         }
+        let swath = self.pending_swath.take();
         let channel = self.channels.get_mut(ch).ok_or(FileError::UnknownChannel)?;
         let f = self.file.as_mut().ok_or(FileError::NoFile)?;
         f.write(ch, channel, log_time, publish_time, data)?;
+        if let Some(t) = f.totals_mut() {
+            if channel.topic == SWATH_TOPIC {
+                t.add_swath(swath);
+            } else if channel.topic == CORRECTION_TOPIC {
+                t.add_correction(channel.message_encoding, data);
+            }
+        }
         if let Some(c) = self.converted.as_mut() {
             let tapped = TappedChannel {
                 id: ch,
