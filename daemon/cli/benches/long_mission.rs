@@ -16,6 +16,9 @@
 //! existing log instead (the demo's: `out/demo/log`,
 //! `out/demo/photogrammetry.ply`, `out/demo/model_to_utm.txt`), for the
 //! figures side by side. `--keep DIR` generates into DIR and keeps it.
+//! A dive generated here ends each file with its totals (`seafuse.totals`),
+//! so export reads it in one pass; a log written before them (or
+//! recovered after a crash) takes the passes of a log without totals.
 //! `seafuse process` runs on the same mission's recorded files
 //! (`sonar.s7k`, `ins.nmea`, written beside the log as `files/`; with
 //! `--log`, give them as `--sonar S7K --nav NMEA`), `seafuse recover` on
