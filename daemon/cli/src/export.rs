@@ -165,13 +165,16 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 /// Writes the files of `args` and returns the `--json` summary; prints
 /// nothing, so the Python package's `seafuse.export` is this same pass.
 pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
-    match export_with(args, true) {
-        Err(e) if e.downcast_ref::<TotalsDisagree>().is_some() => {
-            // The files were written from wrong totals: again, the way a
-            // log without totals is read.
-            let mut summary = export_with(args, false)?;
+    let mut with_totals = false;
+    match export_with(args, true, &mut with_totals) {
+        Err(e) if with_totals => {
+            // Written from the files' totals, which may lie in ways that
+            // show only as a failed write (`TotalsDisagree` is the usual
+            // one): again, the way a log without totals is read. Nothing
+            // of the first attempt is left (`CloudWriter`).
+            let mut summary = export_with(args, false, &mut with_totals)?;
             if let Some(notes) = summary["notes"].as_array_mut() {
-                notes.push(format!("{e}: exported without the totals").into());
+                notes.push(format!("{e:#}: exported without the files' totals").into());
             }
             Ok(summary)
         }
@@ -180,8 +183,12 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
 }
 
 /// [`export`], with each file's totals (`totals.rs`) when `use_totals`
-/// and every file has them.
-fn export_with(args: &Args, use_totals: bool) -> anyhow::Result<serde_json::Value> {
+/// and every file has them; `with_totals` says whether they were used.
+fn export_with(
+    args: &Args,
+    use_totals: bool,
+    with_totals: &mut bool,
+) -> anyhow::Result<serde_json::Value> {
     let progress =
         crate::progress::Progress::new(args.json, "export: reading and fusing the log", None);
     let started = std::time::Instant::now();
@@ -210,6 +217,7 @@ fn export_with(args: &Args, use_totals: bool) -> anyhow::Result<serde_json::Valu
         .iter()
         .any(|o| matches!(CloudFormat::from_path(o), Ok(CloudFormat::Las | CloudFormat::Laz)));
     let known = if use_totals && !sample { Known::read(&logs) } else { None };
+    *with_totals = known.is_some();
     let (corrections, zone, known) = match known {
         Some(mut k) => {
             let c = pass::corrections_of(std::mem::take(&mut k.updates));
@@ -308,7 +316,12 @@ fn export_with(args: &Args, use_totals: bool) -> anyhow::Result<serde_json::Valu
         outputs.writers.push((w, 0.0));
     }
     let (mut corrected, mut matched) = (0usize, 0usize);
-    let check = known.as_ref().map(|(k, bounds)| pass::Check { files: &k.files, bounds: *bounds });
+    let check = known.as_ref().map(|(k, bounds)| pass::Check {
+        files: &k.files,
+        corrections: &corrections.corrections,
+        per_file: &k.per_file,
+        bounds: *bounds,
+    });
     let mut spare = PointCloud::default();
     let write = |batch: &[Swath]| -> anyhow::Result<()> {
         let soundings = survey::fuse_swaths_into(

@@ -72,6 +72,9 @@ pub fn for_each_batch_checked(
 pub struct Check<'a> {
     /// Each file's totals, in the order of the files.
     pub files: &'a [FileTotals],
+    /// Their corrections, all files' in log order, and how many each holds.
+    pub corrections: &'a [Update],
+    pub per_file: &'a [usize],
     /// Also their bounds.
     pub bounds: bool,
 }
@@ -181,9 +184,23 @@ fn produce(
             logs.len()
         );
     }
+    let mut corrections_before = 0usize;
     for (i, log) in logs.iter().enumerate() {
-        let mut tally =
-            check.and_then(|c| c.files.get(i).map(|claim| Tally::new(log, claim, c.bounds)));
+        let mut tally = match check {
+            Some(c) => {
+                let n = c.per_file.get(i).copied().unwrap_or(usize::MAX);
+                let end = corrections_before.saturating_add(n);
+                let claimed = c.corrections.get(corrections_before..end);
+                corrections_before = end;
+                let tally = c
+                    .files
+                    .get(i)
+                    .zip(claimed)
+                    .map(|(claim, corrections)| Tally::new(log, claim, corrections, c.bounds));
+                Some(tally.context("the files' totals do not add up")?)
+            }
+            None => None,
+        };
         let reader = LogReader::open(log)
             .with_context(|| format!("cannot open {}", log.display()))?
             .with_topics(topics.iter().copied());

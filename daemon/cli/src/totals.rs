@@ -22,31 +22,47 @@ pub struct TotalsDisagree {
 
 /// Every file's totals, and what they add up to.
 pub struct Known {
+    /// Each file's totals, their corrections moved to `updates`.
     pub files: Vec<FileTotals>,
     /// The corrections of all files, in log order.
     pub updates: Vec<Update>,
+    /// How many of `updates` each file holds.
+    pub per_file: Vec<usize>,
+    /// The files' soundings, all and accepted, summed.
+    soundings: u64,
+    accepted: u64,
 }
 
 impl Known {
-    /// The totals of every file of `logs`; none when a file has none (or
-    /// they do not read: the passes without them will say what is wrong).
+    /// The totals of every file of `logs`; none when a file has none, when
+    /// they do not read (the passes without them will say what is wrong),
+    /// or when they claim what no log can hold: counts whose sum
+    /// overflows, more accepted soundings than soundings.
     pub fn read(logs: &[PathBuf]) -> Option<Known> {
-        let mut files = Vec::with_capacity(logs.len());
+        let mut k = Known {
+            files: Vec::with_capacity(logs.len()),
+            updates: Vec::new(),
+            per_file: Vec::with_capacity(logs.len()),
+            soundings: 0,
+            accepted: 0,
+        };
         for log in logs {
-            files.push(seafuse_log::read_totals(log).ok().flatten()?);
+            let mut f = seafuse_log::read_totals(log).ok().flatten()?;
+            if f.accepted > f.soundings {
+                return None;
+            }
+            k.soundings = k.soundings.checked_add(f.soundings)?;
+            k.accepted = k.accepted.checked_add(f.accepted)?;
+            k.per_file.push(f.corrections.len());
+            k.updates.append(&mut f.corrections);
+            k.files.push(f);
         }
-        let updates = files
-            .iter()
-            .flat_map(|f| &f.corrections)
-            .map(Update::from_json)
-            .collect::<Result<Vec<_>, _>>()
-            .ok()?;
-        Some(Known { files, updates })
+        Some(k)
     }
 
     /// The soundings of the whole log (only the accepted ones).
     pub fn soundings(&self, accepted_only: bool) -> u64 {
-        self.files.iter().map(|f| if accepted_only { f.accepted } else { f.soundings }).sum()
+        if accepted_only { self.accepted } else { self.soundings }
     }
 
     /// The bounds of the soundings' positions as logged.
@@ -64,11 +80,21 @@ impl Known {
     }
 }
 
+/// The first axis on which `p` lies outside `b` (a NaN lies nowhere: as
+/// the writer's bounds skip it, so does this check).
+fn outside(b: &Bounds, p: [f64; 3]) -> Option<usize> {
+    (0..3).find(|&i| b.points == 0 || p[i] < b.lo[i] || p[i] > b.hi[i])
+}
+
 /// One file's messages, counted as they stream, against its totals.
 #[derive(Debug)]
 pub struct Tally<'a> {
     file: &'a Path,
     claim: &'a FileTotals,
+    /// The file's corrections, as its totals hold them.
+    corrections: &'a [Update],
+    /// Of them, how many its messages brought so far.
+    corrections_seen: usize,
     /// The bounds are checked too (an export that took its LAS offsets
     /// from them).
     bounds: bool,
@@ -76,8 +102,13 @@ pub struct Tally<'a> {
 }
 
 impl<'a> Tally<'a> {
-    pub fn new(file: &'a Path, claim: &'a FileTotals, bounds: bool) -> Self {
-        Tally { file, claim, bounds, seen: FileTotals::default() }
+    pub fn new(
+        file: &'a Path,
+        claim: &'a FileTotals,
+        corrections: &'a [Update],
+        bounds: bool,
+    ) -> Self {
+        Tally { file, claim, corrections, corrections_seen: 0, bounds, seen: FileTotals::default() }
     }
 
     fn disagree(&self, what: impl Into<String>) -> TotalsDisagree {
@@ -91,13 +122,24 @@ impl<'a> Tally<'a> {
         seen.swaths += 1;
         seen.soundings += s.soundings.len() as u64;
         if self.bounds {
-            // Swath by swath, then merged, as the writer made them.
+            // Swath by swath, then merged, as the writer made them. Every
+            // point must lie within the box claimed, before any is handed
+            // on: the LAS offsets came from it, and a point off their grid
+            // would fail the write instead of starting it again.
             let (mut all, mut accepted) = (Bounds::default(), Bounds::default());
             for x in &s.soundings {
                 let p = [x.easting, x.northing, -x.depth];
                 all.add(p);
+                let mut within = outside(&self.claim.bounds, p).is_none();
                 if x.flags.accepted() {
                     accepted.add(p);
+                    within &= outside(&self.claim.accepted_bounds, p).is_none();
+                }
+                if !within {
+                    return Err(self.disagree(format!(
+                        "ping {} has a sounding at {p:?}, outside the bounds claimed",
+                        s.ping
+                    )));
                 }
             }
             seen.bounds.merge(&all);
@@ -120,24 +162,23 @@ impl<'a> Tally<'a> {
 
     /// A `/registration/correction` message's JSON.
     pub fn correction(&mut self, v: &serde_json::Value) -> Result<(), TotalsDisagree> {
-        let n = self.seen.corrections.len();
-        if self.claim.corrections.get(n) != Some(v) {
+        let n = self.corrections_seen;
+        let same = Update::from_json(v).ok().is_some_and(|u| self.corrections.get(n) == Some(&u));
+        if !same {
             return Err(self.disagree(format!("correction {n} differs")));
         }
-        // Only the count is kept: the claim holds the values.
-        self.seen.corrections.push(serde_json::Value::Null);
+        self.corrections_seen += 1;
         Ok(())
     }
 
     /// The file's end: everything it announced came.
     pub fn finish(&self) -> Result<(), TotalsDisagree> {
         let (s, c) = (&self.seen, self.claim);
-        let counts = |t: &FileTotals| (t.swaths, t.soundings, t.accepted, t.corrections.len());
-        if counts(s) != counts(c) {
+        let counts = (s.swaths, s.soundings, s.accepted, self.corrections_seen);
+        let claimed = (c.swaths, c.soundings, c.accepted, self.corrections.len());
+        if counts != claimed {
             return Err(self.disagree(format!(
-                "{:?} swaths, soundings, accepted and corrections, not {:?}",
-                counts(s),
-                counts(c)
+                "{counts:?} swaths, soundings, accepted and corrections, not {claimed:?}"
             )));
         }
         if s.utm_zone != c.utm_zone {

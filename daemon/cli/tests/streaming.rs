@@ -179,14 +179,29 @@ fn export_of_a_long_dive_runs_in_bounded_address_space() {
 
 /// Runs `seafuse export LOG --source multibeam --out …` and returns its summary.
 fn export_multibeam(log: &Path, outs: &[PathBuf]) -> Value {
+    export_multibeam_with(log, outs, &[])
+}
+
+fn export_multibeam_with(log: &Path, outs: &[PathBuf], more: &[&str]) -> Value {
     let mut args: Vec<String> =
         ["export", s(log), "--source", "multibeam", "--json"].map(String::from).to_vec();
+    args.extend(more.iter().map(|a| a.to_string()));
     for o in outs {
         args.extend(["--out".into(), s(o).into()]);
     }
     let out = Command::new(env!("CARGO_BIN_EXE_seafuse")).args(&args).output().unwrap();
     assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
     serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The value of `key` in the log's `seafuse.totals` record, in place.
+fn totals_value<'a>(bytes: &'a mut [u8], key: &str) -> &'a mut [u8] {
+    let at = totals_record_at(bytes);
+    let mut k = (key.len() as u32).to_le_bytes().to_vec();
+    k.extend_from_slice(key.as_bytes());
+    let i = (at..bytes.len()).find(|&i| bytes[i..].starts_with(&k)).unwrap() + k.len();
+    let len = u32::from_le_bytes(bytes[i..i + 4].try_into().unwrap()) as usize;
+    &mut bytes[i + 4..i + 4 + len]
 }
 
 /// Byte offset of the log's `seafuse.totals` metadata record.
@@ -234,11 +249,7 @@ fn totals_that_disagree_with_the_log_are_not_trusted() {
     let dir = tempfile::tempdir().unwrap();
     let mut bytes = std::fs::read(&d.log).unwrap();
     // One sounding fewer than the file holds, in the record's own digits.
-    let at = totals_record_at(&bytes);
-    let key = b"\x09\x00\x00\x00soundings";
-    let k = (at..bytes.len()).find(|&i| bytes[i..].starts_with(key)).unwrap() + key.len();
-    let len = u32::from_le_bytes(bytes[k..k + 4].try_into().unwrap()) as usize;
-    let digits = &mut bytes[k + 4..k + 4 + len];
+    let digits = totals_value(&mut bytes, "soundings");
     let last = digits.len() - 1;
     digits[last] = if digits[last] == b'0' { b'1' } else { digits[last] - 1 };
     let bad = dir.path().join("bad.mcap");
@@ -250,4 +261,38 @@ fn totals_that_disagree_with_the_log_are_not_trusted() {
     assert!(notes.contains("disagrees with its messages"), "{notes}");
     assert_eq!(good["points"], fallback["points"]);
     assert!(std::fs::read(&good_ply).unwrap() == std::fs::read(&bad_ply).unwrap());
+}
+
+#[test]
+fn totals_with_lying_bounds_give_the_las_of_a_log_without_them() {
+    // Written as logged, LAS offsets come from the claimed bounds. A box
+    // too small shows at the first sounding outside it; a NaN one only as
+    // the write fails. Both start again without the totals, and leave no
+    // part of the first attempt behind.
+    let d = demo();
+    let dir = tempfile::tempdir().unwrap();
+    let raw = ["--soundings", "raw"];
+    let honest = dir.path().join("honest.las");
+    let good = export_multibeam_with(&d.log, std::slice::from_ref(&honest), &raw);
+    assert!(!good["notes"].to_string().contains("totals"), "{}", good["notes"]);
+    let nan = format!("{:016x}", f64::NAN.to_bits());
+    for (case, lie) in [("shrunk", None), ("nan", Some(nan.as_bytes()))] {
+        let mut bytes = std::fs::read(&d.log).unwrap();
+        let hex = totals_value(&mut bytes, "bounds");
+        // Six 16-digit groups: lo easting first, hi easting fourth.
+        let lo_easting = lie.map_or_else(|| hex[51..67].to_vec(), <[u8]>::to_vec);
+        hex[..16].copy_from_slice(&lo_easting);
+        let (log, out) = (dir.path().join(format!("{case}.mcap")), dir.path().join("lied.las"));
+        std::fs::write(&log, &bytes).unwrap();
+        let summary = export_multibeam_with(&log, std::slice::from_ref(&out), &raw);
+        let notes = summary["notes"].to_string();
+        assert!(notes.contains("exported without the files' totals"), "{case}: {notes}");
+        let (a, b) = (read_las(&honest).unwrap(), read_las(&out).unwrap());
+        assert!(a.positions == b.positions, "{case}: points differ");
+        std::fs::remove_file(&log).unwrap();
+        std::fs::remove_file(&out).unwrap();
+        let left: Vec<_> =
+            std::fs::read_dir(dir.path()).unwrap().map(|e| e.unwrap().file_name()).collect();
+        assert_eq!(left, ["honest.las"], "{case}");
+    }
 }

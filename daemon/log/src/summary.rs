@@ -4,7 +4,7 @@
 //! sized by it, and anything out of place is an error, never a panic.
 
 use super::frame::{MAGIC, parse};
-use super::totals::{FileTotals, TOTALS_METADATA, TotalsError};
+use super::totals::{FileTotals, MAX_TOTALS_BYTES, TOTALS_METADATA, TotalsError};
 use mcap::records::{Record, op};
 use std::fs::File;
 use std::io::{Read, Seek, SeekFrom};
@@ -15,8 +15,6 @@ const FOOTER_AND_MAGIC: u64 = 1 + 8 + 8 + 8 + 4 + 8;
 /// The most summary section read: a log's summary is its chunk and
 /// metadata indexes, a few hundred kilobytes per gigabyte of log.
 const MAX_SUMMARY_BYTES: u64 = 64 << 20;
-/// The most a totals record may hold (its corrections are the bulk).
-const MAX_TOTALS_BYTES: u64 = 64 << 20;
 
 /// The totals a finished file carries; none for a file cut off, without
 /// a summary, or written without them (`totals.rs`).

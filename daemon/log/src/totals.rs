@@ -22,7 +22,10 @@
 //! writer to have told the truth.
 
 use seafuse_core::cloud::Bounds;
+use seafuse_core::onboard::Update;
 use seafuse_core::sounding::Swath;
+use serde::Deserializer;
+use serde::de::{SeqAccess, Visitor};
 use std::collections::BTreeMap;
 
 /// The topic whose messages a file's totals list (the registration's
@@ -31,6 +34,16 @@ pub(crate) const CORRECTION_TOPIC: &str = "/registration/correction";
 
 /// The metadata record's name.
 pub const TOTALS_METADATA: &str = "seafuse.totals";
+
+/// The most a totals record may be, as a reader takes it: its corrections
+/// are the bulk, and a reader parses them whole before the first point.
+/// A file of an hour at one correction a second holds about 1.5 MB of
+/// them; a file with more gets no totals and is read in passes.
+pub const MAX_TOTALS_BYTES: u64 = 4 << 20;
+
+/// The corrections' JSON text kept for a file's totals: the record's
+/// other keys take well under the rest of [`MAX_TOTALS_BYTES`].
+pub(crate) const MAX_CORRECTIONS_TEXT: usize = (MAX_TOTALS_BYTES as usize) - (64 << 10);
 const VERSION: &str = "1";
 
 /// One file's totals, as [`read_totals`] gives them.
@@ -46,7 +59,7 @@ pub struct FileTotals {
     /// The same of the accepted soundings.
     pub accepted_bounds: Bounds,
     /// The `/registration/correction` messages, in file order.
-    pub corrections: Vec<serde_json::Value>,
+    pub corrections: Vec<Update>,
 }
 
 #[derive(Debug, thiserror::Error)]
@@ -113,14 +126,26 @@ impl TotalsBuilder {
         t.accepted_bounds.merge(&s.accepted_bounds);
     }
 
-    /// A correction message's bytes, which must be JSON text.
+    /// A correction message's bytes, which must be JSON text. Past
+    /// [`MAX_CORRECTIONS_TEXT`] the file gets no totals, and what was kept
+    /// for them is freed: the writer's memory stays bounded whatever the
+    /// file's length.
     pub(crate) fn add_correction(&mut self, encoding: &str, data: &[u8]) {
+        if self.unknown {
+            return;
+        }
         match std::str::from_utf8(data) {
-            Ok(text) if encoding == "json" => {
+            Ok(text)
+                if encoding == "json"
+                    && self.corrections.len() + text.len() < MAX_CORRECTIONS_TEXT =>
+            {
                 self.corrections.push(if self.corrections.is_empty() { '[' } else { ',' });
                 self.corrections.push_str(text);
             }
-            _ => self.unknown = true,
+            _ => {
+                self.unknown = true;
+                self.corrections = String::new();
+            }
         }
     }
 
@@ -193,10 +218,8 @@ impl FileTotals {
         let bounds = bounds_of(get("bounds")?, soundings).ok_or("bounds do not parse")?;
         let accepted_bounds =
             bounds_of(get("accepted_bounds")?, accepted).ok_or("accepted_bounds do not parse")?;
-        let corrections = match serde_json::from_str(get("corrections")?) {
-            Ok(serde_json::Value::Array(v)) => v,
-            _ => return Err("corrections are not a JSON array".to_string()),
-        };
+        let corrections = updates_of(get("corrections")?)
+            .map_err(|e| format!("corrections are not an array of corrections: {e}"))?;
         Ok(FileTotals {
             swaths: count("swaths")?,
             soundings,
@@ -207,6 +230,30 @@ impl FileTotals {
             corrections,
         })
     }
+}
+
+/// The corrections' JSON array, read element by element into updates:
+/// the text is never a tree of JSON values all at once, so what it takes
+/// in memory is the updates' own size, whatever the text holds.
+fn updates_of(text: &str) -> Result<Vec<Update>, serde_json::Error> {
+    struct Updates;
+    impl<'de> Visitor<'de> for Updates {
+        type Value = Vec<Update>;
+        fn expecting(&self, f: &mut std::fmt::Formatter) -> std::fmt::Result {
+            f.write_str("an array of /registration/correction messages")
+        }
+        fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<Update>, A::Error> {
+            let mut updates = Vec::new();
+            while let Some(json) = seq.next_element::<serde_json::Value>()? {
+                updates.push(Update::from_json(&json).map_err(serde::de::Error::custom)?);
+            }
+            Ok(updates)
+        }
+    }
+    let mut de = serde_json::Deserializer::from_str(text);
+    let updates = (&mut de).deserialize_seq(Updates)?;
+    de.end()?;
+    Ok(updates)
 }
 
 #[cfg(test)]
@@ -223,17 +270,33 @@ mod tests {
         b.totals.soundings = 2;
         b.totals.swaths = 1;
         b.totals.utm_zone = Some(-33);
-        b.add_correction("json", br#"{"a":1.5}"#);
-        b.add_correction("json", br#"{"b":[1,2]}"#);
+        // As the reader of the messages takes them: the same text, so the
+        // same numbers, whatever rounding the JSON parser does.
+        let messages = [update(1, true), update(2, false)].map(|u| serde_json::to_vec(&u).unwrap());
+        let read = |m: &[u8]| Update::from_json(&serde_json::from_slice(m).unwrap()).unwrap();
+        for m in &messages {
+            b.add_correction("json", m);
+        }
         let m = b.metadata().unwrap();
         let t = FileTotals::from_metadata(&m.metadata).unwrap();
         assert_eq!(t.bounds, bounds);
         assert_eq!(t.accepted_bounds, Bounds::default());
         assert_eq!((t.swaths, t.soundings, t.accepted, t.utm_zone), (1, 2, 0, Some(-33)));
-        assert_eq!(
-            t.corrections,
-            vec![serde_json::json!({"a": 1.5}), serde_json::json!({"b": [1, 2]})]
-        );
+        assert_eq!(t.corrections, messages.map(|m| read(&m)));
+    }
+
+    /// An update as the tracker writes one, with every number set.
+    fn update(t: i64, accepted: bool) -> Update {
+        let mut u: Update =
+            serde_json::from_value(serde_json::json!({"time_utc_ns": t, "state": "tracking"}))
+                .unwrap();
+        u.accepted = accepted;
+        u.transform[0][3] = 0.123_456_789_012_345_67;
+        u.covariance = (0..36).map(|i| f64::from(i) * 1e-7 / 3.0).collect();
+        u.centre_utm = [500_000.1, 6_000_000.2, -30.3];
+        u.drift_mps = [1e-3 / 7.0, 0.0, 0.0];
+        u.max_extrapolation_s = 30.0;
+        u
     }
 
     #[test]
@@ -247,12 +310,32 @@ mod tests {
     }
 
     #[test]
+    fn a_file_with_too_many_corrections_gets_no_totals() {
+        let mut b = TotalsBuilder::default();
+        let one = format!(r#"{{"note":"{}"}}"#, "x".repeat(1000));
+        for _ in 0..MAX_CORRECTIONS_TEXT / (one.len() + 1) - 1 {
+            b.add_correction("json", one.as_bytes());
+        }
+        let m = b.metadata().expect("just under the cap");
+        assert!(m.metadata["corrections"].len() as u64 <= MAX_TOTALS_BYTES);
+        b.add_correction("json", one.as_bytes());
+        b.add_correction("json", one.as_bytes());
+        assert!(b.metadata().is_none());
+        assert_eq!(b.corrections.capacity(), 0, "what was kept for them is freed");
+    }
+
+    #[test]
     fn damaged_totals_are_refused() {
         let m = TotalsBuilder::default().metadata().unwrap().metadata;
         assert!(FileTotals::from_metadata(&m).is_ok());
-        for (k, v) in
-            [("soundings", "x"), ("bounds", "00 11"), ("corrections", "{}"), ("version", "2")]
-        {
+        for (k, v) in [
+            ("soundings", "x"),
+            ("bounds", "00 11"),
+            ("corrections", "{}"),
+            ("corrections", "[{}]"),
+            ("corrections", "[] []"),
+            ("version", "2"),
+        ] {
             let mut bad = m.clone();
             bad.insert(k.to_string(), v.to_string());
             assert!(FileTotals::from_metadata(&bad).is_err(), "{k} = {v}");

@@ -10,6 +10,7 @@ mod las;
 mod las_header;
 mod las_point;
 mod las_record;
+mod partial;
 mod ply;
 mod ply_write;
 mod sink;

@@ -10,6 +10,7 @@
 //! count and the centre in a cheap first pass ([`Bounds`]).
 
 use super::las::LasStream;
+use super::partial::Partial;
 use super::ply_write::PlyStream;
 use super::xyz::XyzStream;
 use super::{CloudError, CloudFormat, PointCloud, ScalarKind};
@@ -125,9 +126,12 @@ enum Format {
     Las(Box<LasStream>),
 }
 
-/// One output file being written, batch by batch.
+/// One output file being written, batch by batch. It appears at its path
+/// only when [`CloudWriter::finish`] succeeds (`partial.rs`); dropped
+/// before, it leaves nothing behind.
 pub struct CloudWriter {
     path: PathBuf,
+    partial: Partial,
     layout: CloudLayout,
     format: Format,
     written: u64,
@@ -136,14 +140,18 @@ pub struct CloudWriter {
 impl CloudWriter {
     /// Creates the file (format by extension) and writes its header.
     pub fn create(path: &Path, layout: &CloudLayout) -> Result<Self, CloudError> {
-        let format = match CloudFormat::from_path(path)? {
-            CloudFormat::Ply => Format::Ply(PlyStream::create(path, layout)?),
-            CloudFormat::Xyz => Format::Xyz(XyzStream::create(path, layout)?),
+        let kind = CloudFormat::from_path(path)?;
+        let partial = Partial::beside(path);
+        let at = partial.path();
+        let format = match kind {
+            CloudFormat::Ply => Format::Ply(PlyStream::create(at, layout)?),
+            CloudFormat::Xyz => Format::Xyz(XyzStream::create(at, layout)?),
             CloudFormat::Las | CloudFormat::Laz => {
-                Format::Las(Box::new(LasStream::create(path, layout)?))
+                Format::Las(Box::new(LasStream::create(at, layout)?))
             }
         };
-        Ok(CloudWriter { path: path.to_path_buf(), layout: layout.clone(), format, written: 0 })
+        let path = path.to_path_buf();
+        Ok(CloudWriter { path, partial, layout: layout.clone(), format, written: 0 })
     }
 
     pub fn path(&self) -> &Path {
@@ -184,6 +192,7 @@ impl CloudWriter {
             Format::Ply(w) => w.finish(),
             Format::Xyz(w) => w.finish(),
             Format::Las(w) => w.finish(),
-        }
+        }?;
+        self.partial.persist(&self.path)
     }
 }
