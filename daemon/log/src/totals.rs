@@ -37,7 +37,7 @@ pub const TOTALS_METADATA: &str = "seafuse.totals";
 
 /// The most a totals record may be, as a reader takes it: its corrections
 /// are the bulk, and a reader parses them whole before the first point.
-/// A file of an hour at one correction a second holds about 1.5 MB of
+/// A file of an hour at one correction a second holds about 3.4 MB of
 /// them; a file with more gets no totals and is read in passes.
 pub const MAX_TOTALS_BYTES: u64 = 4 << 20;
 
