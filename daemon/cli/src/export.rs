@@ -17,7 +17,7 @@ use crate::pass;
 use crate::survey::{self, ModelArgs, SoundingsKind};
 use crate::totals::{Known, TotalsDisagree};
 use anyhow::Context;
-use seafuse_core::cloud::{Bounds, CloudFormat, CloudLayout, CloudWriter, PointCloud};
+use seafuse_core::cloud::{Bounds, CloudError, CloudFormat, CloudLayout, CloudWriter, PointCloud};
 use seafuse_core::onboard::timeline::CorrectionTrack;
 use seafuse_core::registration::transform_point;
 use seafuse_core::sounding::Swath;
@@ -80,16 +80,23 @@ impl Outputs {
         Ok(())
     }
 
+    /// Finishes every file, then names them: none appears unless all are whole.
     fn finish(self) -> anyhow::Result<Vec<f64>> {
-        self.writers
-            .into_iter()
-            .map(|(w, seconds)| {
-                let started = std::time::Instant::now();
-                let path = w.path().to_path_buf();
-                w.finish().with_context(|| format!("cannot write {}", path.display()))?;
-                Ok(seconds + started.elapsed().as_secs_f64())
-            })
-            .collect()
+        let mut whole = Vec::with_capacity(self.writers.len());
+        let mut times = Vec::with_capacity(self.writers.len());
+        for (w, seconds) in self.writers {
+            let started = std::time::Instant::now();
+            let path = w.path().to_path_buf();
+            whole.push((
+                w.complete().with_context(|| format!("cannot write {}", path.display()))?,
+                path,
+            ));
+            times.push(seconds + started.elapsed().as_secs_f64());
+        }
+        for (f, path) in whole {
+            f.persist().with_context(|| format!("cannot write {}", path.display()))?;
+        }
+        Ok(times)
     }
 }
 
@@ -167,11 +174,10 @@ pub fn run(args: Args) -> anyhow::Result<ExitCode> {
 pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
     let mut with_totals = false;
     match export_with(args, true, &mut with_totals) {
-        Err(e) if with_totals => {
-            // Written from the files' totals, which may lie in ways that
-            // show only as a failed write (`TotalsDisagree` is the usual
-            // one): again, the way a log without totals is read. Nothing
-            // of the first attempt is left (`CloudWriter`).
+        Err(e) if with_totals && belied_totals(&e) => {
+            // Written from the files' totals, which the log belies: again,
+            // the way a log without totals is read. Nothing of the first
+            // attempt is left (`CloudWriter`).
             let mut summary = export_with(args, false, &mut with_totals)?;
             if let Some(notes) = summary["notes"].as_array_mut() {
                 notes.push(format!("{e:#}: exported without the files' totals").into());
@@ -180,6 +186,21 @@ pub fn export(args: &Args) -> anyhow::Result<serde_json::Value> {
         }
         r => r,
     }
+}
+
+/// Whether `e` is what totals that lie make of an export: a disagreement
+/// found as the log streams, or a file refusing the points or the count
+/// that its header took from them (a point off the LAS grid, a count
+/// short). Not a read or write of the disk, nor a log the passes would
+/// refuse too: those are reported as they are, without a second attempt.
+fn belied_totals(e: &anyhow::Error) -> bool {
+    e.chain().any(|c| {
+        c.is::<TotalsDisagree>()
+            || matches!(
+                c.downcast_ref::<CloudError>(),
+                Some(CloudError::Las { .. } | CloudError::Shape { .. })
+            )
+    })
 }
 
 /// [`export`], with each file's totals (`totals.rs`) when `use_totals`
@@ -192,8 +213,11 @@ fn export_with(
     let progress =
         crate::progress::Progress::new(args.json, "export: reading and fusing the log", None);
     let started = std::time::Instant::now();
-    for out in &args.out {
+    for (i, out) in args.out.iter().enumerate() {
         CloudFormat::from_path(out)?;
+        if args.out.get(..i).is_some_and(|before| before.contains(out)) {
+            anyhow::bail!("--out {} is given twice", out.display());
+        }
     }
     let logs = survey::log_files(&args.log)?;
     let mut notes = Vec::new();
@@ -216,7 +240,13 @@ fn export_with(
         .out
         .iter()
         .any(|o| matches!(CloudFormat::from_path(o), Ok(CloudFormat::Las | CloudFormat::Laz)));
-    let known = if use_totals && !sample { Known::read(&logs) } else { None };
+    let known = match use_totals && !sample {
+        true => Known::read(&logs).unwrap_or_else(|why| {
+            notes.push(format!("{why}: exported without the files' totals"));
+            None
+        }),
+        false => None,
+    };
     *with_totals = known.is_some();
     let (corrections, zone, known) = match known {
         Some(mut k) => {
@@ -308,7 +338,12 @@ fn export_with(
         }
     }
     let mut layout = CloudLayout::of(&like, epsg);
-    (layout.points, layout.centre) = (n_mbes + n_pg, bounds.centre());
+    // Counted soundings never overflow; claimed ones may.
+    let points = n_mbes.checked_add(n_pg).ok_or_else(|| TotalsDisagree {
+        file: logs.first().map_or(String::new(), |l| l.display().to_string()),
+        what: "its soundings and the model's points overflow a count".to_string(),
+    })?;
+    (layout.points, layout.centre) = (points, bounds.centre());
     let mut outputs = Outputs { writers: Vec::with_capacity(args.out.len()) };
     for out in &args.out {
         let w = CloudWriter::create(out, &layout)
@@ -365,7 +400,6 @@ fn export_with(
     let seconds = outputs.finish()?;
     let write_total: f64 = seconds.iter().sum();
     let prepare_seconds = started.elapsed().as_secs_f64() - write_total;
-    let points = n_mbes + n_pg;
     let outs: Vec<String> = args.out.iter().map(|p| p.display().to_string()).collect();
     progress.finish();
     let summary = serde_json::json!({

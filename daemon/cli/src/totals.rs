@@ -34,11 +34,11 @@ pub struct Known {
 }
 
 impl Known {
-    /// The totals of every file of `logs`; none when a file has none, when
-    /// they do not read (the passes without them will say what is wrong),
-    /// or when they claim what no log can hold: counts whose sum
-    /// overflows, more accepted soundings than soundings.
-    pub fn read(logs: &[PathBuf]) -> Option<Known> {
+    /// The totals of every file of `logs`; none when a file has none (a
+    /// crashed log, an older one). An error, which names the file, when
+    /// its totals do not read or claim what no log can hold: counts whose
+    /// sum overflows, more accepted soundings than soundings.
+    pub fn read(logs: &[PathBuf]) -> Result<Option<Known>, String> {
         let mut k = Known {
             files: Vec::with_capacity(logs.len()),
             updates: Vec::new(),
@@ -47,17 +47,23 @@ impl Known {
             accepted: 0,
         };
         for log in logs {
-            let mut f = seafuse_log::read_totals(log).ok().flatten()?;
+            let Some(mut f) = seafuse_log::read_totals(log).map_err(|e| e.to_string())? else {
+                return Ok(None);
+            };
+            let file = log.display();
             if f.accepted > f.soundings {
-                return None;
+                return Err(format!(
+                    "{file}: its totals claim more accepted soundings than soundings"
+                ));
             }
-            k.soundings = k.soundings.checked_add(f.soundings)?;
-            k.accepted = k.accepted.checked_add(f.accepted)?;
+            let overflow = || format!("{file}: its totals' soundings overflow a count");
+            k.soundings = k.soundings.checked_add(f.soundings).ok_or_else(overflow)?;
+            k.accepted = k.accepted.checked_add(f.accepted).ok_or_else(overflow)?;
             k.per_file.push(f.corrections.len());
             k.updates.append(&mut f.corrections);
             k.files.push(f);
         }
-        Some(k)
+        Ok(Some(k))
     }
 
     /// The soundings of the whole log (only the accepted ones).
@@ -78,6 +84,12 @@ impl Known {
     pub fn utm_zone(&self) -> Option<i8> {
         self.files.iter().find_map(|f| f.utm_zone)
     }
+}
+
+/// The same box, bit for bit (an axis that is NaN throughout equals itself).
+fn same_bits(a: &Bounds, b: &Bounds) -> bool {
+    let bits = |b: &Bounds| (b.lo.map(f64::to_bits), b.hi.map(f64::to_bits), b.points);
+    bits(a) == bits(b)
 }
 
 /// The first axis on which `p` lies outside `b` (a NaN lies nowhere: as
@@ -163,7 +175,13 @@ impl<'a> Tally<'a> {
     /// A `/registration/correction` message's JSON.
     pub fn correction(&mut self, v: &serde_json::Value) -> Result<(), TotalsDisagree> {
         let n = self.corrections_seen;
-        let same = Update::from_json(v).ok().is_some_and(|u| self.corrections.get(n) == Some(&u));
+        // Compared as JSON once read: a number the tracker could not give
+        // (a NaN covariance, written null) equals itself there.
+        let json = |u: &Update| serde_json::to_value(u).ok();
+        let same = match (Update::from_json(v), self.corrections.get(n)) {
+            (Ok(u), Some(claim)) => json(&u).is_some_and(|u| Some(u) == json(claim)),
+            _ => false,
+        };
         if !same {
             return Err(self.disagree(format!("correction {n} differs")));
         }
@@ -184,9 +202,36 @@ impl<'a> Tally<'a> {
         if s.utm_zone != c.utm_zone {
             return Err(self.disagree("its swaths' UTM zone"));
         }
-        if self.bounds && (s.bounds != c.bounds || s.accepted_bounds != c.accepted_bounds) {
+        if self.bounds
+            && !(same_bits(&s.bounds, &c.bounds)
+                && same_bits(&s.accepted_bounds, &c.accepted_bounds))
+        {
             return Err(self.disagree("its soundings' bounds"));
         }
         Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_correction_with_numbers_the_tracker_could_not_give_agrees_with_itself() {
+        // A rejected attempt with a NaN covariance and jump, written null.
+        let v = serde_json::json!({
+            "time_utc_ns": 5, "state": "lost", "accepted": false,
+            "covariance": [null, 1.0], "fitness": null, "jump_sigma": null,
+            "centre_utm": [null, 0.0, 0.0],
+        });
+        let claim = Update::from_json(&v).unwrap();
+        assert!(claim.covariance[0].is_nan() && claim.fitness.is_nan());
+        let totals = FileTotals::default();
+        let mut t = Tally::new(Path::new("f.mcap"), &totals, std::slice::from_ref(&claim), false);
+        t.correction(&v).unwrap();
+        let mut other = v.clone();
+        other["covariance"][1] = 2.0.into();
+        let mut t = Tally::new(Path::new("f.mcap"), &totals, std::slice::from_ref(&claim), false);
+        assert!(t.correction(&other).is_err());
     }
 }

@@ -235,6 +235,8 @@ fn a_log_read_in_one_pass_gives_the_files_of_one_read_without_totals() {
         ["ply", "laz"].iter().map(|e| dir.path().join(format!("{tag}.{e}"))).collect()
     };
     let one = export_multibeam(&d.log, &files("one"));
+    // Read in one pass, not started again: the notes would say so.
+    assert!(!one["notes"].to_string().contains("totals"), "{}", one["notes"]);
     let passes = export_multibeam(&recovered, &files("passes"));
     assert_eq!(one["points"], passes["points"]);
     for (a, b) in files("one").iter().zip(files("passes")) {

@@ -74,6 +74,8 @@ pub fn read_totals(path: &Path) -> Result<Option<FileTotals>, TotalsError> {
             index = Some((m.offset, m.length));
         }
     }
+    // Up to 64 MiB, not to be held beside the record and its parse.
+    drop(summary);
     let Some((offset, length)) = index else {
         return Ok(None);
     };

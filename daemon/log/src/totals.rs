@@ -25,7 +25,8 @@ use seafuse_core::cloud::Bounds;
 use seafuse_core::onboard::Update;
 use seafuse_core::sounding::Swath;
 use serde::Deserializer;
-use serde::de::{SeqAccess, Visitor};
+use serde::de::{Error, SeqAccess, Visitor};
+use serde_json::value::RawValue;
 use std::collections::BTreeMap;
 
 /// The topic whose messages a file's totals list (the registration's
@@ -232,9 +233,13 @@ impl FileTotals {
     }
 }
 
+/// The most one correction's JSON may be: the tracker writes about 1 kB.
+const MAX_CORRECTION_BYTES: usize = 64 << 10;
+
 /// The corrections' JSON array, read element by element into updates:
-/// the text is never a tree of JSON values all at once, so what it takes
-/// in memory is the updates' own size, whatever the text holds.
+/// the text is never a tree of JSON values all at once, and no element
+/// larger than [`MAX_CORRECTION_BYTES`] is parsed, so what it takes in
+/// memory is bounded by the updates' own size, whatever the text holds.
 fn updates_of(text: &str) -> Result<Vec<Update>, serde_json::Error> {
     struct Updates;
     impl<'de> Visitor<'de> for Updates {
@@ -244,8 +249,19 @@ fn updates_of(text: &str) -> Result<Vec<Update>, serde_json::Error> {
         }
         fn visit_seq<A: SeqAccess<'de>>(self, mut seq: A) -> Result<Vec<Update>, A::Error> {
             let mut updates = Vec::new();
-            while let Some(json) = seq.next_element::<serde_json::Value>()? {
-                updates.push(Update::from_json(&json).map_err(serde::de::Error::custom)?);
+            while let Some(raw) = seq.next_element::<&RawValue>()? {
+                let n = updates.len();
+                if raw.get().len() > MAX_CORRECTION_BYTES {
+                    let len = raw.get().len();
+                    return Err(Error::custom(format!(
+                        "correction {n} is {len} bytes, more than {MAX_CORRECTION_BYTES}"
+                    )));
+                }
+                let json: serde_json::Value =
+                    serde_json::from_str(raw.get()).map_err(Error::custom)?;
+                let update = Update::from_json(&json)
+                    .map_err(|e| Error::custom(format!("correction {n}: {e}")))?;
+                updates.push(update);
             }
             Ok(updates)
         }
@@ -328,17 +344,25 @@ mod tests {
     fn damaged_totals_are_refused() {
         let m = TotalsBuilder::default().metadata().unwrap().metadata;
         assert!(FileTotals::from_metadata(&m).is_ok());
+        // One correction far larger than the tracker writes: refused
+        // before it is parsed.
+        let huge = format!(
+            r#"[{{"time_utc_ns":0,"state":"lost","degenerate":[{}""]}}]"#,
+            r#""","#.repeat(30_000)
+        );
         for (k, v) in [
             ("soundings", "x"),
             ("bounds", "00 11"),
             ("corrections", "{}"),
             ("corrections", "[{}]"),
             ("corrections", "[] []"),
+            ("corrections", huge.as_str()),
             ("version", "2"),
         ] {
             let mut bad = m.clone();
             bad.insert(k.to_string(), v.to_string());
-            assert!(FileTotals::from_metadata(&bad).is_err(), "{k} = {v}");
+            let e = FileTotals::from_metadata(&bad);
+            assert!(e.is_err(), "{k} = {}", v.get(..40).unwrap_or(v));
         }
         let mut bad = m.clone();
         bad.remove("accepted");

@@ -31,7 +31,7 @@ pub use self::las_point::{
 };
 pub use self::ply::{ply_point_count, read_ply, read_ply_bytes};
 pub use self::ply_write::write_ply;
-pub use self::sink::{Bounds, CloudLayout, CloudWriter};
+pub use self::sink::{Bounds, CloudLayout, CloudWriter, Finished};
 pub use self::xyz::{read_xyz, read_xyz_str, write_xyz};
 
 /// How a named per-point attribute is stored in files that keep types (PLY).

@@ -2,15 +2,11 @@
 //! place only once it is finished. A failed or interrupted write then never
 //! leaves a file that looks whole (a PLY or LAS header announces every
 //! point before the first is written), and never replaces a good file of
-//! the same name with part of a new one.
+//! the same name with part of a new one. Two writers of one target at
+//! once share the hidden file, as they would share the target itself.
 
 use super::CloudError;
 use std::path::{Path, PathBuf};
-use std::sync::atomic::{AtomicU64, Ordering};
-
-/// Writers made by this process: each gets a name of its own, so two
-/// writers of one path (an export that starts again) never share one.
-static NEXT: AtomicU64 = AtomicU64::new(0);
 
 /// The hidden file a cloud is written to; removed unless persisted.
 #[derive(Debug)]
@@ -20,14 +16,18 @@ pub(super) struct Partial {
 }
 
 impl Partial {
-    /// `.NAME.PID-N.partial.EXT` beside `target`: hidden, unique to this
-    /// writer, and with the target's extension, which says the format.
+    /// `.NAME.partial.EXT` beside `target`: hidden, with the target's
+    /// extension (which says the format), and the same name for every
+    /// writer of that target, so that one a killed process left behind
+    /// (no drop ran) is replaced by the next write rather than piling up.
+    /// What was there is removed first, so that a link left there is not
+    /// written through.
     pub(super) fn beside(target: &Path) -> Self {
         let name = target.file_name().map_or_else(|| "cloud".into(), |n| n.to_string_lossy());
         let ext = target.extension().map_or_else(String::new, |e| e.to_string_lossy().into());
-        let n = NEXT.fetch_add(1, Ordering::Relaxed);
-        let file = format!(".{name}.{}-{n}.partial.{ext}", std::process::id());
-        Partial { path: target.with_file_name(file), kept: false }
+        let path = target.with_file_name(format!(".{name}.partial.{ext}"));
+        let _ = std::fs::remove_file(&path);
+        Partial { path, kept: false }
     }
 
     pub(super) fn path(&self) -> &Path {
@@ -80,6 +80,19 @@ mod tests {
             assert!(out.exists(), "{ext}");
         }
         assert_eq!(names(dir.path()), ["x.las", "x.laz", "x.ply", "x.xyz"]);
+    }
+
+    #[test]
+    fn a_hidden_file_a_killed_writer_left_is_replaced() {
+        let dir = tempfile::tempdir().unwrap();
+        let cloud = PointCloud::from_positions(vec![[1.0, 2.0, 3.0]]);
+        std::fs::write(dir.path().join(".x.laz.partial.laz"), b"half a file").unwrap();
+        let out = dir.path().join("x.laz");
+        let mut w = CloudWriter::create(&out, &CloudLayout::of(&cloud, None)).unwrap();
+        w.write(&cloud).unwrap();
+        w.finish().unwrap();
+        assert_eq!(names(dir.path()), ["x.laz"]);
+        assert_eq!(crate::cloud::read_las(&out).unwrap().len(), 1);
     }
 
     #[test]

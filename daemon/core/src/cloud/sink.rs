@@ -185,6 +185,13 @@ impl CloudWriter {
     /// Writes what is buffered and finishes the file (LAS/LAZ: the header's
     /// counts and bounds). Every point the layout announced must have come.
     pub fn finish(self) -> Result<(), CloudError> {
+        self.complete()?.persist()
+    }
+
+    /// [`CloudWriter::finish`] but for the rename: the file is whole, and
+    /// takes its name when the [`Finished`] is persisted, so that the
+    /// files of one export appear only once every one of them is whole.
+    pub fn complete(self) -> Result<Finished, CloudError> {
         if self.written != self.layout.points {
             return Err(self.count_error(self.written));
         }
@@ -193,6 +200,20 @@ impl CloudWriter {
             Format::Xyz(w) => w.finish(),
             Format::Las(w) => w.finish(),
         }?;
+        Ok(Finished { path: self.path, partial: self.partial })
+    }
+}
+
+/// A whole cloud file, still under its hidden name (removed if dropped).
+#[derive(Debug)]
+pub struct Finished {
+    path: PathBuf,
+    partial: Partial,
+}
+
+impl Finished {
+    /// Gives the file its name, replacing what was there.
+    pub fn persist(self) -> Result<(), CloudError> {
         self.partial.persist(&self.path)
     }
 }

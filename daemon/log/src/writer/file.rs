@@ -272,9 +272,11 @@ impl OpenFile {
     /// `fsync`.
     pub(super) fn finish(&mut self, fsync: FsyncPolicy) -> Result<(), FileError> {
         if let Some(m) = self.totals.take().and_then(|t| t.metadata())
-            && let Err(source) = self.mcap.write_metadata(&m)
+            && let Err(e) = self.mcap.write_metadata(&m)
         {
-            return Err(FileError::Finish { path: self.path.clone(), source });
+            // The totals only spare a reader a pass: the file's summary
+            // and footer, which make it a finished file, are still tried.
+            tracing::warn!(path = %self.path.display(), "the file's totals were not written: {e}");
         }
         if let Err(source) = self.mcap.finish() {
             return Err(FileError::Finish { path: self.path.clone(), source });
