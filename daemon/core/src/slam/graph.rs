@@ -60,6 +60,11 @@ impl PoseGraph {
         self.closures
     }
 
+    /// The time of the newest node.
+    pub fn last_time_ns(&self) -> Option<i64> {
+        self.times_ns.last().copied()
+    }
+
     /// Adds the next submap's node at `time_ns` (after the previous one's),
     /// tied to the previous node by the drift model; the first is anchored.
     pub fn add_node(&mut self, time_ns: i64, drift: &DriftModel) -> u32 {

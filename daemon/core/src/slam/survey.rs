@@ -18,6 +18,10 @@ pub struct SlamCounts {
     pub closures_rejected: usize,
     /// Of the rejected: registered but left no direction constrained.
     pub closures_degenerate: usize,
+    /// Submaps dropped because their time was not after the previous
+    /// one's (the swaths' clock went back): the graph's nodes stay in
+    /// time order, which its odometry and interpolation need.
+    pub submaps_out_of_order: usize,
     pub last_solve: SolveReport,
 }
 
@@ -48,17 +52,23 @@ impl SlamSurvey {
     /// registered and the graph solved.
     pub fn push(&mut self, swath: &Swath) -> Option<SlamUpdate> {
         let submap = self.builder.push(swath, &self.params)?;
-        Some(self.add(submap))
+        self.add(submap)
     }
 
     /// Closes the last submap (the end of the survey or of a replay).
     pub fn finish(&mut self) -> Option<SlamUpdate> {
         let submap = self.builder.finish(&self.params)?;
-        Some(self.add(submap))
+        self.add(submap)
     }
 
-    fn add(&mut self, submap: Submap) -> SlamUpdate {
+    fn add(&mut self, mut submap: Submap) -> Option<SlamUpdate> {
+        if self.graph.last_time_ns().is_some_and(|t| submap.centre_ns <= t) {
+            self.counts.submaps_out_of_order += 1;
+            return None;
+        }
         let k = self.graph.add_node(submap.centre_ns, &self.params.drift);
+        // The graph's node and the submap's place in `submaps` are one index.
+        submap.index = k;
         let mut update = SlamUpdate {
             submap: k,
             accepted: Vec::new(),
@@ -88,7 +98,7 @@ impl SlamSurvey {
         self.counts.closures_degenerate +=
             update.rejected.iter().filter(|(_, w)| *w == Rejection::Degenerate).count();
         self.counts.last_solve = update.solve;
-        update
+        Some(update)
     }
 
     /// Older submaps sharing enough of the new one's footprint, most shared
@@ -132,5 +142,52 @@ impl SlamSurvey {
     /// Bytes held by the submaps and the graph.
     pub fn bytes(&self) -> usize {
         self.submaps.iter().map(Submap::bytes).sum::<usize>() + self.graph.bytes()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sounding::{Sounding, VehiclePose};
+
+    fn swath(t: f64, north: f64) -> Swath {
+        let soundings = (0..200)
+            .map(|b| {
+                let east = (b as f64 - 100.0) * 0.1;
+                let depth = 40.0 + 0.05 * (east * 3.0).sin() + 0.05 * (north * 2.0).cos();
+                Sounding::at(0, b, 500_000.0 + east, 4_000_000.0 + north, depth)
+            })
+            .collect();
+        Swath {
+            ping: 0,
+            time_utc_ns: (t * 1e9) as i64,
+            pose: VehiclePose {
+                easting: 500_000.0,
+                northing: 4_000_000.0 + north,
+                ..Default::default()
+            },
+            utm_zone: 33,
+            soundings,
+        }
+    }
+
+    #[test]
+    fn a_clock_that_goes_back_drops_the_submap_not_the_graph_order() {
+        let mut slam = SlamSurvey::new(SlamParams::default());
+        let mut times = Vec::new();
+        // 1.5 m/s at 20 Hz; after 15 s the clock jumps back 10 s and goes on.
+        let clock = |i: usize| i as f64 * 0.05 - if i < 300 { 0.0 } else { 10.0 };
+        for (i, t) in (0..600).map(|i| (i, clock(i))) {
+            if slam.push(&swath(t, i as f64 * 0.075)).is_some() {
+                times.push(slam.graph().last_time_ns());
+            }
+        }
+        let counts = slam.counts();
+        assert!(counts.submaps_out_of_order > 0, "{counts:?}");
+        assert!(times.windows(2).all(|w| w[0] < w[1]), "{times:?}");
+        assert_eq!(slam.submaps().len(), slam.graph().len());
+        for (k, s) in slam.submaps().iter().enumerate() {
+            assert_eq!(s.index as usize, k);
+        }
     }
 }
