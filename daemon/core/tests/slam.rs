@@ -185,7 +185,10 @@ fn run(kind: SiteKind, seed: u64, drift_factor: f64) -> Figures {
     let mut s = draw(kind, seed);
     s.ins.current_bias_mps = NOMINAL_DRIFT.map(|d| d * drift_factor);
     let pings = simulate(s);
-    let mut slam = SlamSurvey::new(SlamParams::default());
+    // `SLAM_SLOPE_NORMAL=1` for the figures with closures on slopes holding
+    // their normal (see `SlamParams::slope_normal`).
+    let slope_normal = std::env::var("SLAM_SLOPE_NORMAL").is_ok_and(|v| v == "1");
+    let mut slam = SlamSurvey::new(SlamParams { slope_normal, ..Default::default() });
     let mut closures: Vec<Closure> = Vec::new();
     for p in &pings {
         if let Some(u) = slam.push(&p.swath) {
@@ -274,7 +277,8 @@ fn evaluate(kind: SiteKind) -> Vec<Vec<Figures>> {
         // far more than it should.
         assert!(f.chi2_per_direction < 6.0, "χ² per direction {}", f.chi2_per_direction);
         // Where the seabed constrains nothing the graph leaves the
-        // navigation as it was: never worse than navigation alone.
+        // navigation as it was, and where it constrains one direction the
+        // graph corrects that one: never worse than navigation alone.
         assert!(f.slam.0 <= 1.02 * f.nav.0 + 1e-3, "pass-to-pass {:?} vs {:?}", f.slam, f.nav);
         assert!(f.slam.1 <= 1.02 * f.nav.1 + 1e-3, "relative {:?} vs {:?}", f.slam, f.nav);
     }
@@ -299,23 +303,34 @@ fn slam_makes_an_aircraft_site_consistent() {
     }
 }
 
-/// On a bare seabed no closure may pull the graph sideways (the ripples
-/// constrain one direction in a way the graph cannot use, a slope none):
-/// every closure constrains the depth alone.
-fn bare(kind: SiteKind) {
-    for f in evaluate(kind).iter().flatten() {
-        assert_eq!(f.horizontal, 0, "{kind:?}: a horizontal constraint from a bare seabed");
+/// On a bare seabed each closure constrains what the seabed does: across
+/// sand ripples, and the depth (down a slope too, with the depth, under
+/// `SlamParams::slope_normal`). The graph corrects the drift along the
+/// site's one such direction; along the crests or the contour the
+/// navigation's drift stays, which is why the figures are not met
+/// there. What holds: on rippled seabed most sites find such closures
+/// (`ripples`), and over enough seeds for a median to mean something the
+/// median site is better than navigation alone.
+fn bare(kind: SiteKind, ripples: bool) {
+    for runs in evaluate(kind) {
+        let horizontal = runs.iter().filter(|f| f.horizontal > 0).count();
+        assert!(!ripples || 2 * horizontal >= runs.len(), "{horizontal} of {}", runs.len());
+        if runs.len() >= 10 {
+            let (p2p, rel) = (median(&runs, |f| f.slam.0), median(&runs, |f| f.slam.1));
+            assert!(p2p < median(&runs, |f| f.nav.0), "{kind:?}: median pass-to-pass {p2p}");
+            assert!(rel < median(&runs, |f| f.nav.1), "{kind:?}: median relative p95 {rel}");
+        }
     }
 }
 
 #[test]
-fn slam_leaves_a_rippled_seabed_no_worse() {
-    bare(SiteKind::Rippled);
+fn slam_corrects_a_rippled_seabed_across_its_crests() {
+    bare(SiteKind::Rippled, true);
 }
 
 #[test]
 fn slam_leaves_a_slope_no_worse() {
-    bare(SiteKind::Slope);
+    bare(SiteKind::Slope, false);
 }
 
 #[test]

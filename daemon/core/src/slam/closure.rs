@@ -18,11 +18,12 @@
 //! longer the one the warm start chose. Held, the unconstrained directions
 //! stay at the navigation's guess and the constraint is dropped in them.
 
+use super::information::{constrained, well_conditioned};
 use super::params::SlamParams;
 use super::submap::Submap;
 use crate::registration::icp::{self, Target};
 use crate::registration::kdtree::Tree;
-use nalgebra::{Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector3};
 
 /// Why a pair of submaps gave no constraint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
@@ -87,30 +88,38 @@ pub fn register(
     // The information at the answer, with the kernel of the last step.
     let pass = icp::translation_pass(&source, &target, &shift, tau, 3.0 * sigma);
     let raw = pass.h / (sigma * sigma * params.inflation.max(1.0));
-    let (information, constrained) =
-        keep_constrained(&raw, params.max_direction_sigma_m, params.guess_sigma_m);
-    if constrained == 0 {
-        return Err(Rejection::Degenerate);
+    let level = if params.slope_normal { params.level_slope_deg } else { 90.0 };
+    let keep = |relief| {
+        constrained(&raw, params.max_direction_sigma_m, params.guess_sigma_m, level, relief)
+    };
+    let mut kept = keep(true);
+    let relief = kept.relief.iter().any(|v| *v != 0.0);
+    if relief && !returns(&source, &target, &shift, &kept.relief, params) {
+        if kept.whole {
+            return Err(Rejection::NoBasin);
+        }
+        // Ripples the registration may have laid a crest off: the depth
+        // (or the slope's normal) still holds, the relief does not.
+        kept = keep(false);
     }
-    let horizontal = information.fixed_view::<2, 3>(0, 0).iter().any(|v| *v != 0.0);
-    if horizontal && !returns(&source, &target, &shift, &information, params) {
-        return Err(Rejection::NoBasin);
+    if kept.directions == 0 {
+        return Err(Rejection::Degenerate);
     }
     Ok(Closure {
         old: old.index,
         new: new.index,
         shift,
-        information,
-        constrained,
+        information: kept.information,
+        constrained: kept.directions,
         sigma,
         matched: pass.count,
     })
 }
 
 /// Whether the registration, started `guess_sigma_m` off its answer along
-/// each horizontal direction of `information` either way, comes back to
-/// it. One closure that constrains the horizontal is, on a bare stretch,
-/// the graph's only word on the drift there, and a wrong one sets the
+/// each direction of the seabed's horizontal `relief` either way, comes
+/// back to it. One closure that constrains the horizontal is, on a bare
+/// stretch, the graph's only word on the drift there, and a wrong one sets the
 /// drift's rate for the whole survey. Relief that only seems to constrain
 /// the horizontal (noise, the edge of the overlap) gives no pull back: the
 /// registration stays about where it was started.
@@ -118,12 +127,17 @@ fn returns(
     source: &[[f32; 3]],
     target: &Target,
     answer: &Vector3<f64>,
-    information: &Matrix3<f64>,
+    relief: &Matrix2<f64>,
     params: &SlamParams,
 ) -> bool {
-    let hh = information.fixed_view::<2, 2>(0, 0).into_owned();
-    let eig = SymmetricEigen::new(hh);
+    let eig = SymmetricEigen::new(*relief);
+    let largest = eig.eigenvalues.max();
     for k in 0..2 {
+        // Along the crests of ripples the relief holds nothing to return to
+        // (rounding leaves a few parts in 10¹⁶ there).
+        if eig.eigenvalues[k] <= largest * 1e-9 {
+            continue;
+        }
         let w = eig.eigenvectors.column(k);
         let w = Vector3::new(w[0], w[1], 0.0);
         let sigma = eig.eigenvalues[k].max(1e-12).powf(-0.5);
@@ -190,96 +204,6 @@ fn solve(
         }
     }
     Err(Rejection::NotConverged)
-}
-
-/// The information in the directions the seabed constrains, and how many
-/// there are (0–3).
-///
-/// Horizontal position counts only where the seabed's relief constrains
-/// both horizontal directions with the depth left free: the Schur
-/// complement of the horizontal block (the depth marginalised out) must
-/// give each a standard deviation of at most `max_sigma`. Then every
-/// eigen-direction of the information with at most `max_sigma` is kept (a
-/// wreck: all three). Otherwise the closure constrains the depth alone,
-/// with the horizontal held where the graph put it:
-/// - a plane, flat or sloping, has one strong direction, its normal;
-///   tilted, the normal leans horizontal by the slope, and kept whole it
-///   would turn a millimetre of depth into centimetres of position along
-///   the slope, from a seabed with no horizontal feature at all;
-/// - sand ripples constrain one horizontal direction, across the crests,
-///   but each closure estimates that direction to a few degrees, the graph
-///   combines many such nearly parallel constraints into a position along
-///   the crests that no closure measured, and each is off by its angle
-///   times the graph's own error along the crests, which then grows.
-///
-/// The depth so measured is off by the slope (the depth's sensitivity to a
-/// horizontal offset, `−h_zz⁻¹ h_zh`) times the error of the horizontal
-/// it was measured at, the graph's guess in the directions the seabed left
-/// free: `guess_sigma` (1σ, metres, horizontal) is added as that much more
-/// variance.
-pub fn keep_constrained(
-    information: &Matrix3<f64>,
-    max_sigma: f64,
-    guess_sigma: f64,
-) -> (Matrix3<f64>, usize) {
-    let (kept, _, n) = split(information, max_sigma, guess_sigma);
-    (kept, n)
-}
-
-/// [`keep_constrained`], with the covariance of the kept directions (the
-/// inverse in their span, zero outside it): what a Gauss-Newton step that
-/// moves only along them needs.
-fn split(
-    information: &Matrix3<f64>,
-    max_sigma: f64,
-    guess_sigma: f64,
-) -> (Matrix3<f64>, Matrix3<f64>, usize) {
-    let sym = (information + information.transpose()) * 0.5;
-    let floor = max_sigma.max(1e-9).powi(-2);
-    let hzz = sym[(2, 2)];
-    let hh = sym.fixed_view::<2, 2>(0, 0).into_owned();
-    let hz = sym.fixed_view::<2, 1>(0, 2).into_owned();
-    let schur = if hzz > 0.0 { hh - hz * hz.transpose() / hzz } else { hh };
-    let horizontal = SymmetricEigen::new(schur);
-    let relief = horizontal.eigenvalues.iter().all(|l| l.is_finite() && *l >= floor);
-    if !relief {
-        let (mut kept, mut covariance, mut n) = (Matrix3::zeros(), Matrix3::zeros(), 0);
-        if hzz.is_finite() && hzz > 0.0 {
-            let slope = hz / hzz;
-            let variance = 1.0 / hzz + slope.norm_squared() * guess_sigma.powi(2);
-            if variance.recip() >= floor {
-                kept[(2, 2)] = variance.recip();
-                covariance[(2, 2)] = variance;
-                n = 1;
-            }
-        }
-        return (kept, covariance, n);
-    }
-    well_conditioned(&sym, max_sigma)
-}
-
-/// The eigen-directions of `information` whose standard deviation is at
-/// most `max_sigma`: the information in them, its inverse there, and how
-/// many.
-fn well_conditioned(
-    information: &Matrix3<f64>,
-    max_sigma: f64,
-) -> (Matrix3<f64>, Matrix3<f64>, usize) {
-    let floor = max_sigma.max(1e-9).powi(-2);
-    let eig = SymmetricEigen::new((information + information.transpose()) * 0.5);
-    let mut kept = Matrix3::zeros();
-    let mut covariance = Matrix3::zeros();
-    let mut n = 0;
-    for k in 0..3 {
-        let lambda = eig.eigenvalues[k];
-        if lambda.is_finite() && lambda >= floor {
-            let v = eig.eigenvectors.column(k);
-            kept += v * v.transpose() * lambda;
-            covariance += v * v.transpose() / lambda;
-            n += 1;
-        }
-    }
-    (kept, covariance, n)
 }
 
 #[cfg(test)]
@@ -350,19 +274,32 @@ mod tests {
         assert!((c.shift - Vector3::new(0.20, -0.15, 0.03)).norm() < 0.02, "{}", c.shift);
     }
 
-    /// A patch that constrains the depth alone, registered from a guess a
-    /// decimetre off horizontally: the closure measures the
-    /// depth and gives the graph no horizontal information, not even
-    /// through the depth; with no horizontal feature at all (`wander`) the
-    /// registration also stays at the guess horizontally.
-    fn assert_depth_only(height: &dyn Fn(f64, f64) -> f64, noise: f64, wander: bool, what: &str) {
-        let nav = [0.3, 0.2, 0.04];
+    /// The navigation's error of the new pass in the tests below, and the
+    /// graph's guess of it, a decimetre off horizontally.
+    const NAV: [f64; 3] = [0.3, 0.2, 0.04];
+    const GUESS: [f64; 3] = [0.38, 0.15, 0.0];
+
+    fn register_patch(height: &dyn Fn(f64, f64) -> f64, noise: f64, what: &str) -> Closure {
+        register_with(height, noise, &SlamParams::default(), what)
+    }
+
+    fn register_with(
+        height: &dyn Fn(f64, f64) -> f64,
+        noise: f64,
+        params: &SlamParams,
+        what: &str,
+    ) -> Closure {
         let old = noisy_submap(height, 0.0, [0.0; 3], noise, 7);
-        let new = noisy_submap(height, 1.0, nav, noise, 8);
-        // The graph's guess, a decimetre off horizontally.
-        let guess = Vector3::new(nav[0] + 0.08, nav[1] - 0.05, 0.0);
-        let c = register(&old, &new, &guess, &SlamParams::default())
-            .unwrap_or_else(|e| panic!("{what}: {e:?}"));
+        let new = noisy_submap(height, 1.0, NAV, noise, 8);
+        let guess = Vector3::from(GUESS);
+        register(&old, &new, &guess, params).unwrap_or_else(|e| panic!("{what}: {e:?}"))
+    }
+
+    /// A flat patch: the closure measures the depth and gives the graph no
+    /// horizontal information, not even through the depth, and with no
+    /// horizontal feature at all the registration stays at the guess.
+    fn assert_depth_only(height: &dyn Fn(f64, f64) -> f64, noise: f64, what: &str) {
+        let c = register_patch(height, noise, what);
         assert_eq!(c.constrained, 1, "{what}");
         let h = c.information;
         assert!(h[(2, 2)] > 1e3, "{what}: {h}");
@@ -370,41 +307,77 @@ mod tests {
             assert_eq!(h[(i, j)], 0.0, "{what}: {h}");
             assert_eq!(h[(j, i)], 0.0, "{what}: {h}");
         }
-        // On a slope the depth is measured at the guess: off by the slope
-        // times the guess's error, which its variance holds.
         let sigma = h[(2, 2)].powf(-0.5);
-        assert!((c.shift.z - nav[2]).abs() < 3.0 * sigma, "{what}: {} {sigma}", c.shift);
-        if wander {
-            // Nothing horizontal to go by: the registration stayed put.
-            assert!((c.shift.xy() - guess.xy()).norm() < 0.02, "{what}: {}", c.shift);
+        assert!((c.shift.z - NAV[2]).abs() < 3.0 * sigma, "{what}: {} {sigma}", c.shift);
+        assert!((c.shift.xy() - Vector3::from(GUESS).xy()).norm() < 0.02, "{what}: {}", c.shift);
+    }
+
+    /// A closure that constrains `along` (unit, east, north, up) to at
+    /// most the gate's sigma, measured right there, and nothing in the
+    /// directions `free`.
+    fn assert_constrains(c: &Closure, along: Vector3<f64>, free: &[Vector3<f64>], what: &str) {
+        let h = c.information;
+        let sigma = (along.transpose() * h * along)[0].powf(-0.5);
+        assert!(sigma <= SlamParams::default().max_direction_sigma_m, "{what}: {h}");
+        let error = along.dot(&(c.shift - Vector3::from(NAV)));
+        assert!(error.abs() < 3.0 * sigma.max(1e-3), "{what}: {error} {sigma}");
+        for f in free {
+            // The information in a free direction, against the strongest:
+            // the closure's direction is estimated to within a few degrees.
+            let leak = (h * f).norm() / h.norm();
+            assert!(leak < 0.06, "{what}: {leak} along {f}: {h}");
         }
     }
 
     #[test]
     fn a_flat_patch_adds_no_horizontal_constraint() {
         let flat = |_: f64, _: f64| -40.0;
-        assert_depth_only(&flat, 0.005, true, "flat");
+        assert_depth_only(&flat, 0.005, "flat");
         // The survey's own noise: the normals tilt at random by a degree
         // or two, a little horizontal information that is not there.
-        assert_depth_only(&flat, 0.02, true, "flat, noisy");
+        assert_depth_only(&flat, 0.02, "flat, noisy");
     }
 
     #[test]
-    fn a_plain_slope_adds_no_horizontal_constraint() {
-        // 5° down to the east-north-east.
+    fn a_plain_slope_constrains_its_normal_not_the_depth_alone() {
+        // 5° down to the east-north-east: the offset along the slope's
+        // normal is measured, which is depth and position down the slope
+        // together; along the contour and down the plane nothing.
         let (s, c) = (0.4f64.sin(), 0.4f64.cos());
-        let slope = move |x: f64, y: f64| -40.0 - 5f64.to_radians().tan() * (x * c + y * s);
-        assert_depth_only(&slope, 0.005, true, "slope");
-        assert_depth_only(&slope, 0.02, true, "slope, noisy");
+        let t = 5f64.to_radians().tan();
+        let slope = move |x: f64, y: f64| -40.0 - t * (x * c + y * s);
+        let normal = Vector3::new(t * c, t * s, 1.0).normalize();
+        let contour = Vector3::new(-s, c, 0.0);
+        let down = Vector3::new(c, s, -t).normalize();
+        let params = SlamParams { slope_normal: true, ..Default::default() };
+        for (noise, what) in [(0.005, "slope"), (0.02, "slope, noisy")] {
+            let closure = register_with(&slope, noise, &params, what);
+            assert_eq!(closure.constrained, 1, "{what}");
+            assert_constrains(&closure, normal, &[contour, down], what);
+            // Without it, the depth alone, its variance holding the slope
+            // times the guess's error.
+            let depth = register_patch(&slope, noise, what);
+            assert_eq!(depth.constrained, 1, "{what}");
+            let h = depth.information;
+            assert!(h.iter().enumerate().all(|(i, v)| i == 8 || *v == 0.0), "{what}: {h}");
+            let sigma = h[(2, 2)].powf(-0.5);
+            assert!(sigma > 0.5 * t * SlamParams::default().guess_sigma_m, "{what}: {sigma}");
+            assert!((depth.shift.z - NAV[2]).abs() < 3.0 * sigma, "{what}: {}", depth.shift);
+        }
     }
 
     #[test]
-    fn sand_ripples_alone_constrain_the_depth_only() {
+    fn sand_ripples_constrain_across_their_crests_and_the_depth() {
         // 4 cm ripples, 0.9 m apart, crests north-west: across them the
         // seabed is constrained, along them not at all.
         let ripples = |x: f64, y: f64| {
             -40.0 + 0.04 * (std::f64::consts::TAU * (x + y) / (0.9 * 2f64.sqrt())).sin()
         };
-        assert_depth_only(&ripples, 0.005, false, "ripples");
+        let c = register_patch(&ripples, 0.005, "ripples");
+        assert_eq!(c.constrained, 2, "{}", c.information);
+        let across = Vector3::new(1.0, 1.0, 0.0).normalize();
+        let along = Vector3::new(-1.0, 1.0, 0.0).normalize();
+        assert_constrains(&c, across, &[along], "ripples");
+        assert_constrains(&c, Vector3::z(), &[along], "ripples, depth");
     }
 }

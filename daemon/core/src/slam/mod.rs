@@ -5,6 +5,9 @@
 //!   distance, voxel-thinned and capped;
 //! - [`closure`]: a new submap registered to an older one it overlaps,
 //!   gated on quality and degeneracy, with a covariance;
+//! - [`information`]: which directions a closure constrains, one by one
+//!   (the depth, the normal of a slope, across sand ripples, everything at
+//!   a wreck);
 //! - [`graph`]: the pose graph of the navigation's error per submap, the
 //!   INS's drift model between them and the closures, solved incrementally;
 //! - [`survey`]: the three together, fed one swath at a time;
@@ -17,6 +20,7 @@
 
 pub mod closure;
 pub mod graph;
+pub mod information;
 pub mod params;
 pub mod submap;
 pub mod survey;

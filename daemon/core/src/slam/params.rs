@@ -85,15 +85,42 @@ pub struct SlamParams {
     /// the information of n correlated residuals is less than n times one's.
     pub inflation: f64,
     /// A direction of a closure whose standard deviation is above this is
-    /// dropped (metres): on a flat seabed the horizontal ones.
+    /// dropped (metres): on a flat seabed the horizontal ones, on sand
+    /// ripples the one along the crests.
     pub max_direction_sigma_m: f64,
     /// The graph's error in its guess of two overlapping submaps' relative
-    /// horizontal position, metres (1σ): what a depth-only closure on a
-    /// slope adds to its variance (see [`super::closure::keep_constrained`]).
+    /// horizontal position, metres (1σ): what a closure that measures the
+    /// depth alone on a seabed of slight slope adds to its variance (see
+    /// [`super::information`]).
     /// Twice the nominal drift over the return leg of a line. Also how far
     /// off its answer a closure that constrains the horizontal is started
     /// again, to see that it comes back.
     pub guess_sigma_m: f64,
+    /// Directions of closures closer than this, degrees, are taken as the
+    /// one direction (see [`super::information::align`]).
+    pub align_deg: f64,
+    /// Whether a closure on a slope holds the offset along the plane's
+    /// normal, depth and position down the slope together, instead of the
+    /// depth alone. The depth alone there takes the error of the graph's
+    /// horizontal guess for depth (its variance carries `guess_sigma_m`
+    /// times the slope, which the guess exceeds where the drift along the
+    /// contour goes unmeasured). Off: on drawn slopes it more than halves
+    /// the median site's offsets at twice the nominal drift, but on some
+    /// sites at the nominal drift it makes them worse than navigation
+    /// alone, for a reason not yet found.
+    pub slope_normal: bool,
+    /// With `slope_normal`, a mean plane tilted less than this, degrees, is
+    /// still taken as level: below it a centimetre of depth is more than
+    /// 30 cm down the slope, the plane says little of the horizontal, and
+    /// one such closure would set the drift's rate along the slope for the
+    /// rest of the survey.
+    pub level_slope_deg: f64,
+    /// Closures that constrain the horizontal in one direction only (sand
+    /// ripples, a slope) enter the graph once there are this many: on a
+    /// bare site the first is the graph's only word on the drift along
+    /// that direction, and with nothing to contradict it, its error sets
+    /// the drift's rate for the rest of the survey.
+    pub min_partial_closures: usize,
     pub drift: DriftModel,
     /// The solver's stopping rule: residual norm relative to the right-hand
     /// side, and an iteration cap (per update).
@@ -120,6 +147,10 @@ impl Default for SlamParams {
             inflation: 9.0,
             max_direction_sigma_m: 0.03,
             guess_sigma_m: 0.2,
+            slope_normal: false,
+            level_slope_deg: 2.0,
+            min_partial_closures: 3,
+            align_deg: 3.0,
             drift: DriftModel::default(),
             solve_tolerance: 1e-10,
             max_solve_iterations: 4_000,

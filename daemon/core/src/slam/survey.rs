@@ -5,10 +5,11 @@
 
 use super::closure::{self, Rejection};
 use super::graph::{PoseGraph, SolveReport};
+use super::information::align;
 use super::params::SlamParams;
 use super::submap::{Submap, SubmapBuilder, shared_cells};
 use crate::sounding::Swath;
-use nalgebra::Vector3;
+use nalgebra::{Vector2, Vector3};
 
 /// What the graph holds so far: health's `registration` answer.
 #[derive(Debug, Clone, Copy, PartialEq, Default, serde::Serialize)]
@@ -41,6 +42,14 @@ pub struct SlamSurvey {
     submaps: Vec<Submap>,
     graph: PoseGraph,
     counts: SlamCounts,
+    /// The one horizontal direction closures that do not constrain both
+    /// may constrain (see [`align`]).
+    site_direction: Option<Vector2<f64>>,
+    /// Closures that constrain the horizontal in part, held out of the
+    /// graph until there are `min_partial_closures` of them; from then on
+    /// (`corroborated`) they go straight in.
+    held: Vec<closure::Closure>,
+    corroborated: bool,
 }
 
 impl SlamSurvey {
@@ -82,9 +91,22 @@ impl SlamSurvey {
                 _ => Vector3::zeros(),
             };
             match closure::register(prev, &submap, &guess, &self.params) {
-                Ok(c) => {
-                    self.graph.add_closure(c.old, c.new, &c.shift, &c.information);
-                    update.accepted.push(c);
+                Ok(mut c) => {
+                    c.information =
+                        align(&c.information, &mut self.site_direction, self.params.align_deg);
+                    let partial = c.constrained < 3
+                        && c.information.fixed_view::<2, 3>(0, 0).iter().any(|v| *v != 0.0);
+                    let ready = if partial && !self.corroborated {
+                        self.held.push(c);
+                        self.corroborated = self.held.len() >= self.params.min_partial_closures;
+                        if self.corroborated { std::mem::take(&mut self.held) } else { Vec::new() }
+                    } else {
+                        vec![c]
+                    };
+                    for c in ready {
+                        self.graph.add_closure(c.old, c.new, &c.shift, &c.information);
+                        update.accepted.push(c);
+                    }
                 }
                 Err(why) => update.rejected.push((old, why)),
             }
