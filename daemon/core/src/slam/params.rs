@@ -116,7 +116,8 @@ pub struct SlamParams {
     /// rest of the survey.
     pub level_slope_deg: f64,
     /// Closures that constrain the horizontal in one direction only (sand
-    /// ripples, a slope) enter the graph once there are this many: on a
+    /// ripples, a slope) enter the graph once this many new submaps have
+    /// given them (nothing yet checks that they agree): on a
     /// bare site the first is the graph's only word on the drift along
     /// that direction, and with nothing to contradict it, its error sets
     /// the drift's rate for the rest of the survey.

@@ -46,8 +46,8 @@ pub struct SlamSurvey {
     /// may constrain (see [`align`]).
     site_direction: Option<Vector2<f64>>,
     /// Closures that constrain the horizontal in part, held out of the
-    /// graph until there are `min_partial_closures` of them; from then on
-    /// (`corroborated`) they go straight in.
+    /// graph until `min_partial_closures` new submaps have given them; from
+    /// then on (`corroborated`) they go straight in.
     held: Vec<closure::Closure>,
     corroborated: bool,
 }
@@ -98,7 +98,12 @@ impl SlamSurvey {
                         && c.information.fixed_view::<2, 3>(0, 0).iter().any(|v| *v != 0.0);
                     let ready = if partial && !self.corroborated {
                         self.held.push(c);
-                        self.corroborated = self.held.len() >= self.params.min_partial_closures;
+                        // From distinct new submaps: one registered against
+                        // several old ones brings its own navigation error
+                        // to each, and so corroborates nothing.
+                        let mut sources: Vec<u32> = self.held.iter().map(|c| c.new).collect();
+                        sources.dedup();
+                        self.corroborated = sources.len() >= self.params.min_partial_closures;
                         if self.corroborated { std::mem::take(&mut self.held) } else { Vec::new() }
                     } else {
                         vec![c]
