@@ -64,7 +64,7 @@ def pick(log, per_topic=6, max_size=24_000):
     return kept
 
 
-def small_log(kept, compression, topics=None):
+def small_log(kept, compression, topics=None, metadata=None):
     from io import BytesIO
 
     out = BytesIO()
@@ -77,8 +77,19 @@ def small_log(kept, compression, topics=None):
         cid = w.register_channel(topic, channel.message_encoding, sid, channel.metadata)
         for m in messages[:3]:
             w.add_message(cid, m.log_time, m.data, m.publish_time, m.sequence)
+    for name, data in (metadata or {}).items():
+        w.add_metadata(name, data)
     w.finish()
     return out.getvalue()
+
+
+def source_totals(path):
+    """The `seafuse.totals` record of the source log, if it has one."""
+    with open(path, "rb") as f:
+        for m in make_reader(f).iter_metadata():
+            if m.name == "seafuse.totals":
+                return dict(m.metadata)
+    return None
 
 
 def main():
@@ -96,6 +107,16 @@ def main():
         for target in ["mcap_read", "recover"]:
             seed(target, f"log-{name}", whole)
             seed(target, f"log-{name}-cut", whole[: len(whole) * 2 // 3])
+    # A file's totals record, as the writer ends a file with it: the
+    # source log's own, its corrections cut to the messages kept.
+    totals = source_totals(sys.argv[1])
+    if totals is not None:
+        corrections = kept.get("/registration/correction", (None, None, []))[2][:3]
+        totals["corrections"] = "[" + ",".join(m.data.decode() for m in corrections) + "]"
+        whole = small_log(kept, CompressionType.ZSTD, nav + ["/mbes/swath"], {"seafuse.totals": totals})
+        seed("totals", "log-with-totals", whole)
+        seed("totals", "log-with-totals-cut", whole[: len(whole) - 40])
+    seed("totals", "log-without-totals", small_log(kept, CompressionType.ZSTD, nav))
     with_raw = small_log(kept, CompressionType.ZSTD, nav + ["/raw/ins", "/raw/pps"])
     seed("mcap_read", "log-raw", with_raw)
     # The processor: [sensor, length, arrival step] then the bytes, per chunk.

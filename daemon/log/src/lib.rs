@@ -97,7 +97,7 @@ pub use storage::{
     DirStorage, NewFile, Storage, file_name, free_bytes, log_files_in, probe_writable,
     sort_log_files, utc_stamp,
 };
-pub use summary::read_totals;
+pub use summary::{read_totals, read_totals_from};
 pub use totals::{FileTotals, TOTALS_METADATA, TotalsError};
 pub use writer::{
     ChunkClock, ConvertError, Converted, ConvertedFormat, ConvertedHealth, Converter, FIX_TOPIC,

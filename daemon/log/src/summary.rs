@@ -21,9 +21,21 @@ const MAX_SUMMARY_BYTES: u64 = 64 << 20;
 pub fn read_totals(path: &Path) -> Result<Option<FileTotals>, TotalsError> {
     let file = path.display().to_string();
     let io = |source| TotalsError::Io { file: file.clone(), source };
-    let bad = |what: &str| TotalsError::Malformed { file: file.clone(), what: what.to_string() };
-    let mut f = File::open(path).map_err(io)?;
+    let f = File::open(path).map_err(io)?;
     let len = f.metadata().map_err(io)?.len();
+    read_totals_from(f, &file, len)
+}
+
+/// [`read_totals`] of `len` bytes from any seekable source; `file` names
+/// it in errors.
+pub fn read_totals_from<R: Read + Seek>(
+    mut f: R,
+    file: &str,
+    len: u64,
+) -> Result<Option<FileTotals>, TotalsError> {
+    let io = |source| TotalsError::Io { file: file.to_string(), source };
+    let bad =
+        |what: &str| TotalsError::Malformed { file: file.to_string(), what: what.to_string() };
     if len < FOOTER_AND_MAGIC + MAGIC.len() as u64 {
         return Ok(None);
     }
@@ -101,7 +113,7 @@ pub fn read_totals(path: &Path) -> Result<Option<FileTotals>, TotalsError> {
     }
 }
 
-fn read_at(f: &mut File, at: u64, buf: &mut [u8]) -> std::io::Result<()> {
+fn read_at<R: Read + Seek>(f: &mut R, at: u64, buf: &mut [u8]) -> std::io::Result<()> {
     f.seek(SeekFrom::Start(at))?;
     f.read_exact(buf)
 }

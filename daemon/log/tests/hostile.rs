@@ -365,3 +365,19 @@ proptest! {
         prop_assert!(ok == 0 || ok == 2, "{read:?}");
     }
 }
+
+#[test]
+fn the_totals_fuzz_seeds_are_what_their_names_say() {
+    // The fuzzer starts from these (daemon/fuzz/seeds/totals): one must
+    // reach the record's parse, or the target fuzzes only the footer.
+    let seeds = Path::new(env!("CARGO_MANIFEST_DIR")).join("../fuzz/seeds/totals");
+    let read = |name: &str| {
+        let bytes = std::fs::read(seeds.join(name)).unwrap();
+        let len = bytes.len() as u64;
+        seafuse_log::read_totals_from(Cursor::new(bytes), name, len).unwrap()
+    };
+    let t = read("log-with-totals").expect("a record");
+    assert!(t.swaths > 0 && !t.corrections.is_empty(), "{t:?}");
+    assert!(read("log-with-totals-cut").is_none());
+    assert!(read("log-without-totals").is_none());
+}
