@@ -94,6 +94,32 @@ impl Sounding {
     }
 }
 
+#[cfg(test)]
+impl Swath {
+    /// A swath of 200 beams 0.1 m apart across a track running north, at
+    /// `t` seconds and `north` metres up it (UTM zone 33, easting 500 km),
+    /// each beam at the depth `depth(east)` gives for its offset east.
+    pub(crate) fn across_track(t: f64, north: f64, depth: impl Fn(f64) -> f64) -> Self {
+        let soundings = (0..200)
+            .map(|b| {
+                let east = (f64::from(b) - 100.0) * 0.1;
+                Sounding::at(0, b, 500_000.0 + east, 4_000_000.0 + north, depth(east))
+            })
+            .collect();
+        Swath {
+            ping: 0,
+            time_utc_ns: (t * 1e9) as i64,
+            pose: VehiclePose {
+                easting: 500_000.0,
+                northing: 4_000_000.0 + north,
+                ..Default::default()
+            },
+            utm_zone: 33,
+            soundings,
+        }
+    }
+}
+
 /// The vehicle's pose at a ping, in the projected frame.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
 pub struct VehiclePose {

@@ -208,25 +208,9 @@ pub fn shared_cells(a: &[(i32, i32)], b: &[(i32, i32)]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sounding::{Sounding, VehiclePose};
 
     fn swath(t: f64, north: f64) -> Swath {
-        let soundings = (0..200)
-            .map(|b| {
-                Sounding::at(0, b, 500_000.0 + (b as f64 - 100.0) * 0.1, 4_000_000.0 + north, 50.0)
-            })
-            .collect();
-        Swath {
-            ping: 0,
-            time_utc_ns: (t * 1e9) as i64,
-            pose: VehiclePose {
-                easting: 500_000.0,
-                northing: 4_000_000.0 + north,
-                ..Default::default()
-            },
-            utm_zone: 33,
-            soundings,
-        }
+        Swath::across_track(t, north, |_| 50.0)
     }
 
     #[test]

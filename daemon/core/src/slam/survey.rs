@@ -175,27 +175,11 @@ impl SlamSurvey {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::sounding::{Sounding, VehiclePose};
 
     fn swath(t: f64, north: f64) -> Swath {
-        let soundings = (0..200)
-            .map(|b| {
-                let east = (b as f64 - 100.0) * 0.1;
-                let depth = 40.0 + 0.05 * (east * 3.0).sin() + 0.05 * (north * 2.0).cos();
-                Sounding::at(0, b, 500_000.0 + east, 4_000_000.0 + north, depth)
-            })
-            .collect();
-        Swath {
-            ping: 0,
-            time_utc_ns: (t * 1e9) as i64,
-            pose: VehiclePose {
-                easting: 500_000.0,
-                northing: 4_000_000.0 + north,
-                ..Default::default()
-            },
-            utm_zone: 33,
-            soundings,
-        }
+        Swath::across_track(t, north, |east| {
+            40.0 + 0.05 * (east * 3.0).sin() + 0.05 * (north * 2.0).cos()
+        })
     }
 
     #[test]
