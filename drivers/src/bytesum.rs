@@ -67,8 +67,17 @@ impl ByteSums {
         if ka >= kb {
             return self.direct(d.get(a..b));
         }
-        self.cover(d, base, ka, kb);
-        let (Some(ca), Some(cb)) = (self.at(ka), self.at(kb)) else {
+        // A scanner judging candidates one after another mostly asks for
+        // checkpoints already built: only a range reaching past them
+        // needs the checks and the building of `cover`.
+        let known = match (self.at(ka), self.at(kb)) {
+            (Some(ca), Some(cb)) => Some((ca, cb)),
+            _ => None,
+        };
+        let Some((ca, cb)) = known.or_else(|| {
+            self.cover(d, base, ka, kb);
+            self.at(ka).zip(self.at(kb))
+        }) else {
             return self.direct(d.get(a..b));
         };
         // Both checkpoints lie within d (see `nearer`), `ia < ib`.
@@ -140,6 +149,11 @@ impl ByteSums {
     fn direct(&mut self, run: Option<&[u8]>) -> u32 {
         let run = run.unwrap_or_default();
         self.work += run.len() as u64;
+        if run.len() <= BLOCK {
+            // The runs beside checkpoints are at most half a block: a plain
+            // loop, without the set-up of the vectorised sum.
+            return run.iter().fold(0u32, |acc, &b| acc + u32::from(b));
+        }
         sum_bytes(run)
     }
 }
