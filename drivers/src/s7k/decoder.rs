@@ -10,7 +10,7 @@ use super::frame::{
 use super::network::{
     Dropped, NF_LEN, NetworkFrame, Reassembled, Reassembler, packet_cap, pending_bound,
 };
-use super::sync::DrfSearch;
+use super::sync::{DrfSearch, network_frame_finder};
 use super::{Flavour, FrameError};
 use crate::bytesum::ByteSums;
 use crate::held::Held;
@@ -307,8 +307,7 @@ impl S7kDecoder {
             head: 0,
             offset: 0,
             reassembler: Reassembler::default(),
-            // version 5 and NF offset 36.
-            nf_finder: memmem::Finder::new(&[5, 0, NF_LEN as u8, 0]).into_owned(),
+            nf_finder: network_frame_finder(NF_LEN as u8),
             dropped: Vec::new(),
             in_place: true,
         }

@@ -39,6 +39,17 @@ impl HeuristicFrequencyRank for SyncRank {
     }
 }
 
+/// The search for network frame starts: protocol version 5 and the
+/// network frame's own length as its offset field (`05 00 24 00`).
+/// Ranked as [`SyncRank`] ranks 7k data, the search stops where both 0x05
+/// and 0x24 sit in place; memchr's text ranking would take 0x05 and 0x00,
+/// and so stop at every DRF header of a stream read as network frames.
+pub(crate) fn network_frame_finder(nf_len: u8) -> memmem::Finder<'static> {
+    memmem::FinderBuilder::new()
+        .build_forward_with_ranker(SyncRank, &[5, 0, nf_len, 0])
+        .into_owned()
+}
+
 /// The search for DRF starts.
 #[derive(Debug)]
 pub(crate) struct DrfSearch {
