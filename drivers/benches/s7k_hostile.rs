@@ -102,12 +102,13 @@ fn decode(c: &mut Criterion<ThreadCpu>) {
         .warm_up_time(Duration::from_secs(1))
         .measurement_time(Duration::from_secs(20));
     let clean = clean();
+    let hostile = hostile();
+    write_streams(&clean, &hostile);
     let expected = summarise(&clean).total_records();
     g.throughput(Throughput::Bytes(clean.len() as u64));
     g.bench_function("clean", |b| {
         b.iter(|| assert_eq!(summarise(&clean).total_records(), expected))
     });
-    let hostile = hostile();
     let bad = summarise(&hostile).bad_checksum;
     assert!(bad > 0);
     g.throughput(Throughput::Bytes(hostile.len() as u64));
@@ -115,6 +116,21 @@ fn decode(c: &mut Criterion<ThreadCpu>) {
         b.iter(|| assert_eq!(summarise(&hostile).bad_checksum, bad))
     });
     g.finish();
+}
+
+/// With `S7K_HOSTILE_WRITE=DIR`, the two streams are also written to
+/// `DIR/clean.s7k` and `DIR/hostile.s7k`, so that `seafuse decode` can be
+/// timed on them as files: the command reads them into its own buffers,
+/// which this bench's borrowed chunks leave out.
+fn write_streams(clean: &[u8], hostile: &[u8]) {
+    let Some(dir) = std::env::var_os("S7K_HOSTILE_WRITE") else { return };
+    let dir = std::path::Path::new(&dir);
+    for (name, bytes) in [("clean.s7k", clean), ("hostile.s7k", hostile)] {
+        let path = dir.join(name);
+        if let Err(e) = std::fs::write(&path, bytes) {
+            panic!("writing {}: {e}", path.display());
+        }
+    }
 }
 
 criterion_group! {
