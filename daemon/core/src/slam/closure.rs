@@ -227,21 +227,54 @@ mod tests {
         noise: f64,
         seed: u64,
     ) -> Submap {
+        let noise = Noise { white: noise, ..Default::default() };
+        patch_submap(height, east, nav, noise, seed)
+    }
+
+    /// Depth noise, metres (1σ): `white` sounding by sounding, `ping` one
+    /// draw a ping (the heave's residual: the seabed striped across the
+    /// track), `beam` one draw a beam for the whole submap (the refraction's
+    /// residual: streaks along the track).
+    #[derive(Debug, Clone, Copy, Default)]
+    struct Noise {
+        white: f64,
+        ping: f64,
+        beam: f64,
+        /// How much of one ping's striping the next keeps (0: none).
+        ping_memory: f64,
+    }
+
+    /// [`submap`] with `noise`, drawn from `seed`.
+    fn patch_submap(
+        height: &dyn Fn(f64, f64) -> f64,
+        east: f64,
+        nav: [f64; 3],
+        noise: Noise,
+        seed: u64,
+    ) -> Submap {
         let params = SlamParams { submap_length_m: 100.0, ..Default::default() };
         let mut b = SubmapBuilder::default();
         let mut r = seafuse_sim::testscene::Rng::new(seed);
+        // The striping's own draws, so the white noise is as without it.
+        let mut q = seafuse_sim::testscene::Rng::new(seed + 1000);
+        let beams: Vec<f64> = (0..160).map(|_| noise.beam * q.normal()).collect();
+        let a = noise.ping_memory;
+        let mut heave = noise.ping * q.normal();
         for i in 0..160 {
             let north = i as f64 * 0.075;
+            heave = a * heave + (1.0 - a * a).sqrt() * noise.ping * q.normal();
             let soundings = (0..160)
                 .map(|k| {
                     let x = east + (k as f64 - 80.0) * 0.1 + r.range(-0.02, 0.02);
                     let y = north + r.range(-0.02, 0.02);
+                    let wrong =
+                        noise.white * r.normal() + heave + beams.get(k as usize).unwrap_or(&0.0);
                     Sounding::at(
                         i,
                         k,
                         1000.0 + x - nav[0],
                         2000.0 + y - nav[1],
-                        -(height(x, y) - nav[2]) + noise * r.normal(),
+                        -(height(x, y) - nav[2]) + wrong,
                     )
                 })
                 .collect();
@@ -289,8 +322,18 @@ mod tests {
         params: &SlamParams,
         what: &str,
     ) -> Closure {
-        let old = noisy_submap(height, 0.0, [0.0; 3], noise, 7);
-        let new = noisy_submap(height, 1.0, NAV, noise, 8);
+        let noise = Noise { white: noise, ..Default::default() };
+        register_noisy(height, noise, params, what)
+    }
+
+    fn register_noisy(
+        height: &dyn Fn(f64, f64) -> f64,
+        noise: Noise,
+        params: &SlamParams,
+        what: &str,
+    ) -> Closure {
+        let old = patch_submap(height, 0.0, [0.0; 3], noise, 7);
+        let new = patch_submap(height, 1.0, NAV, noise, 8);
         let guess = Vector3::from(GUESS);
         register(&old, &new, &guess, params).unwrap_or_else(|e| panic!("{what}: {e:?}"))
     }
@@ -300,6 +343,12 @@ mod tests {
     /// horizontal feature at all the registration stays at the guess.
     fn assert_depth_only(height: &dyn Fn(f64, f64) -> f64, noise: f64, what: &str) {
         let c = register_patch(height, noise, what);
+        assert_no_horizontal(&c, what);
+        let sigma = c.information[(2, 2)].powf(-0.5);
+        assert!((c.shift.z - NAV[2]).abs() < 3.0 * sigma, "{what}: {} {sigma}", c.shift);
+    }
+
+    fn assert_no_horizontal(c: &Closure, what: &str) {
         assert_eq!(c.constrained, 1, "{what}");
         let h = c.information;
         assert!(h[(2, 2)] > 1e3, "{what}: {h}");
@@ -307,8 +356,6 @@ mod tests {
             assert_eq!(h[(i, j)], 0.0, "{what}: {h}");
             assert_eq!(h[(j, i)], 0.0, "{what}: {h}");
         }
-        let sigma = h[(2, 2)].powf(-0.5);
-        assert!((c.shift.z - NAV[2]).abs() < 3.0 * sigma, "{what}: {} {sigma}", c.shift);
         assert!((c.shift.xy() - Vector3::from(GUESS).xy()).norm() < 0.02, "{what}: {}", c.shift);
     }
 
@@ -336,6 +383,29 @@ mod tests {
         // The survey's own noise: the normals tilt at random by a degree
         // or two, a little horizontal information that is not there.
         assert_depth_only(&flat, 0.02, "flat, noisy");
+    }
+
+    #[test]
+    fn a_flat_patch_noisier_one_way_adds_no_horizontal_constraint() {
+        // Noise that varies more one way than the other tilts the normals
+        // about one axis, so the seabed's relief seems to hold the
+        // horizontal in one direction: striped across the track by the
+        // heave's residual, ping by ping or in a swell over several pings,
+        // or streaked along it by the refraction's, beam by beam.
+        let flat = |_: f64, _: f64| -40.0;
+        let white = 0.005;
+        for (noise, what) in [
+            (Noise { white, ping: 0.01, ..Default::default() }, "striped"),
+            (Noise { white, ping: 0.03, ..Default::default() }, "striped hard"),
+            (Noise { white, ping: 0.01, ping_memory: 0.8, ..Default::default() }, "swell"),
+            (Noise { white, ping: 0.02, ping_memory: 0.95, ..Default::default() }, "long swell"),
+            (Noise { white: 0.002, ping: 0.01, ping_memory: 0.9, beam: 0.0 }, "swell, quiet"),
+            (Noise { white, beam: 0.01, ..Default::default() }, "streaked"),
+            (Noise { white, beam: 0.03, ..Default::default() }, "streaked hard"),
+        ] {
+            let c = register_noisy(&flat, noise, &SlamParams::default(), what);
+            assert_no_horizontal(&c, what);
+        }
     }
 
     #[test]
