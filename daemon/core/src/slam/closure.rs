@@ -18,12 +18,12 @@
 //! longer the one the warm start chose. Held, the unconstrained directions
 //! stay at the navigation's guess and the constraint is dropped in them.
 
-use super::information::{constrained, well_conditioned};
+use super::information::{align, constrained, well_conditioned};
 use super::params::SlamParams;
 use super::submap::Submap;
 use crate::registration::icp::{self, Target};
 use crate::registration::kdtree::Tree;
-use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector2, Vector3};
 
 /// Why a pair of submaps gave no constraint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
@@ -38,6 +38,9 @@ pub enum Rejection {
     /// It seemed to constrain the horizontal, but a registration started
     /// off the answer did not come back to it.
     NoBasin,
+    /// It constrained the horizontal only in a direction other than the
+    /// one the site's closures hold to (see [`align`]), and no depth.
+    OffSiteDirection,
 }
 
 /// An accepted constraint: `c_new − c_old = shift`, with `information`
@@ -52,6 +55,31 @@ pub struct Closure {
     pub constrained: usize,
     pub sigma: f64,
     pub matched: usize,
+}
+
+impl Closure {
+    /// The closure held to the site's one horizontal direction (see
+    /// [`align`]), with its count of constrained directions to match: one
+    /// that [`align`] left constraining nothing is no constraint at all.
+    pub fn aligned(
+        mut self,
+        site: &mut Option<Vector2<f64>>,
+        params: &SlamParams,
+    ) -> Result<Closure, Rejection> {
+        let (information, directions) = align(
+            &self.information,
+            site,
+            params.align_deg,
+            params.guess_sigma_m,
+            params.max_direction_sigma_m,
+        );
+        if directions == 0 {
+            return Err(Rejection::OffSiteDirection);
+        }
+        self.information = information;
+        self.constrained = directions;
+        Ok(self)
+    }
 }
 
 /// Gauss-Newton iterations of one closure: the correspondence distance
@@ -449,5 +477,39 @@ mod tests {
         let along = Vector3::new(-1.0, 1.0, 0.0).normalize();
         assert_constrains(&c, across, &[along], "ripples");
         assert_constrains(&c, Vector3::z(), &[along], "ripples, depth");
+    }
+
+    fn closure(information: Matrix3<f64>, constrained: usize) -> Closure {
+        let shift = Vector3::new(0.1, 0.0, 0.02);
+        Closure { old: 0, new: 5, shift, information, constrained, sigma: 0.01, matched: 500 }
+    }
+
+    #[test]
+    fn a_closure_held_to_the_site_direction_counts_what_it_kept() {
+        let params = SlamParams::default();
+        // The site's direction is east; across ripples running north and
+        // the depth: both kept.
+        let mut site = Some(Vector2::x());
+        let east = Matrix3::from_diagonal(&Vector3::new(1e4, 0.0, 1e5));
+        let c = closure(east, 2).aligned(&mut site, &params).unwrap();
+        assert_eq!(c.constrained, 2);
+        assert!((c.information - east).norm() < 1e-6, "{}", c.information);
+        // Ripples running east-west, across the site's direction: the
+        // depth is all that is left, one direction.
+        let north = Matrix3::from_diagonal(&Vector3::new(0.0, 1e4, 1e5));
+        let c = closure(north, 2).aligned(&mut site, &params).unwrap();
+        assert_eq!(c.constrained, 1, "{}", c.information);
+        let depth = Matrix3::from_diagonal(&Vector3::new(0.0, 0.0, 1e5));
+        assert!((c.information - depth).norm() < 1e-6, "{}", c.information);
+        // A slope's normal down the north: its depth alone is still a
+        // constraint.
+        let normal = Vector3::new(0.0, 0.1, 1.0);
+        let c = closure(normal * normal.transpose() * 1e5, 1).aligned(&mut site, &params).unwrap();
+        assert_eq!(c.constrained, 1, "{}", c.information);
+        assert!(c.information[(2, 2)] > 1e3, "{}", c.information);
+        assert!(c.information.iter().enumerate().all(|(i, v)| i == 8 || *v == 0.0));
+        // The same ripples and no depth: no constraint, and said so.
+        let only = Matrix3::from_diagonal(&Vector3::new(0.0, 1e4, 0.0));
+        assert_eq!(closure(only, 1).aligned(&mut site, &params), Err(Rejection::OffSiteDirection));
     }
 }

@@ -136,8 +136,11 @@ pub fn well_conditioned(
 /// `information` with its horizontal held to the survey's one horizontal
 /// direction `site` (the first a closure gave, east and north, unit): each
 /// of its directions that leans horizontal within `max_angle_deg` of it is
-/// turned onto it, keeping its lean; one further off is dropped. A closure
-/// constraining all three directions (relief both ways) is left as it is.
+/// turned onto it, keeping its lean; one further off keeps its depth alone
+/// (see below). A closure constraining all three directions (relief both
+/// ways) is left as it is. Returns the information and how many of its
+/// eigen-directions are constrained to at most `max_sigma` metres (a
+/// closure left with none constrains nothing the site allows).
 ///
 /// A rippled or sloping seabed constrains the same horizontal direction all
 /// over a site, across the crests or down the slope, and each closure
@@ -148,23 +151,36 @@ pub fn well_conditioned(
 /// ripples run otherwise than the slope. Held to one direction, the
 /// position across it stays the navigation's, and every closure was
 /// registered with the graph's guess there, which then does not move.
+///
+/// A direction too far off the site's still measures the depth where it
+/// leans (a slope's normal): the offset along it, `v·Δ`, is the depth
+/// `vz Δz` plus `vh·Δh`, and with `Δh` the graph's guess, off by
+/// `guess_sigma` (1σ, metres), the depth alone carries `|vh|² guess_sigma²`
+/// more variance, as in [`constrained`]. A horizontal one has no depth to
+/// keep and is dropped.
 pub fn align(
     information: &Matrix3<f64>,
     site: &mut Option<Vector2<f64>>,
     max_angle_deg: f64,
-) -> Matrix3<f64> {
+    guess_sigma: f64,
+    max_sigma: f64,
+) -> (Matrix3<f64>, usize) {
     let eig = SymmetricEigen::new((information + information.transpose()) * 0.5);
     // Rounding leaves the directions a closure dropped a few parts in 10¹⁶.
     let largest = eig.eigenvalues.iter().fold(0.0f64, |m, l| m.max(*l));
     let held = |l: f64| l.is_finite() && l > largest * 1e-9;
     let rank = eig.eigenvalues.iter().filter(|l| held(**l)).count();
     let depth_only = information.iter().enumerate().all(|(i, v)| i == 8 || *v == 0.0);
+    let floor = max_sigma.max(1e-9).powi(-2);
     if depth_only || rank >= 3 {
-        return *information;
+        let n = eig.eigenvalues.iter().filter(|l| l.is_finite() && **l >= floor).count();
+        return (*information, n);
     }
     let close = max_angle_deg.to_radians().cos();
     let mut aligned = Matrix3::zeros();
+    let mut depth = 0.0;
     for k in (0..3).filter(|&k| held(eig.eigenvalues[k])) {
+        let lambda = eig.eigenvalues[k];
         let v = eig.eigenvectors.column(k).into_owned();
         let lean = v.xy().norm();
         let d = if lean < 1e-9 {
@@ -174,14 +190,21 @@ pub fn align(
             let w = *site.get_or_insert(along);
             let cos = along.dot(&w);
             if cos.abs() < close {
+                depth += v.z * v.z / (lambda.recip() + (lean * guess_sigma).powi(2));
                 continue;
             }
             let w = w * (lean * cos.signum());
             Vector3::new(w.x, w.y, v.z)
         };
-        aligned += d * d.transpose() * eig.eigenvalues[k];
+        aligned += d * d.transpose() * lambda;
     }
-    aligned
+    if depth >= floor {
+        aligned[(2, 2)] += depth;
+    }
+    let (kept, _, n) = well_conditioned(&aligned, max_sigma);
+    let all_kept =
+        n == SymmetricEigen::new(aligned).eigenvalues.iter().filter(|l| held(**l)).count();
+    (if all_kept { aligned } else { kept }, n)
 }
 
 #[cfg(test)]
@@ -198,25 +221,37 @@ mod tests {
         let mut site = None;
         // Across ripples running north-west, and the depth.
         let first = along(Vector3::new(1.0, 1.0, 0.0), 1e4) + along(Vector3::z(), 1e5);
-        let a = align(&first, &mut site, 3.0);
+        let (a, n) = align(&first, &mut site, 3.0, 0.2, 0.03);
+        assert_eq!(n, 2);
         let w = site.unwrap_or_else(Vector2::zeros);
         assert!((w.x.abs() - w.y.abs()).abs() < 1e-9, "{w}");
         assert!((a - first).norm() < 1e-6 * first.norm(), "{a}");
         // A degree off: turned onto the site's direction, nothing across it.
         let (s, c) = (46f64.to_radians().sin(), 46f64.to_radians().cos());
-        let b = align(&along(Vector3::new(c, s, 0.0), 1e4), &mut site, 3.0);
+        let (b, n) = align(&along(Vector3::new(c, s, 0.0), 1e4), &mut site, 3.0, 0.2, 0.03);
+        assert_eq!(n, 1);
         let across = Vector3::new(-w.y, w.x, 0.0);
         assert!((b * across).norm() < 1e-9 * b.norm(), "{b}");
         assert!((across.transpose() * b * across)[0].abs() < 1e-9);
-        // A slope's normal leaning 20° off it: dropped.
+        // A slope's normal leaning 20° off it: its depth alone, which
+        // carries the guess's error down the slope.
         let (s, c) = (65f64.to_radians().sin(), 65f64.to_radians().cos());
         let lean = 5f64.to_radians().tan();
         let tilted = along(Vector3::new(lean * c, lean * s, 1.0), 1e5);
-        assert_eq!(align(&tilted, &mut site, 3.0), Matrix3::zeros());
+        let (d, n) = align(&tilted, &mut site, 3.0, 0.2, 0.03);
+        assert_eq!(n, 1, "{d}");
+        assert!(d.iter().enumerate().all(|(i, v)| i == 8 || *v == 0.0), "{d}");
+        let sin = lean / lean.hypot(1.0);
+        let expected = (1.0 - sin * sin) / (1e-5 + (sin * 0.2).powi(2));
+        assert!((d[(2, 2)] - expected).abs() < 1e-9 * expected, "{d} {expected}");
+        // Ripples across another direction, and nothing else: nothing left.
+        let (s, c) = (10f64.to_radians().sin(), 10f64.to_radians().cos());
+        let off = along(Vector3::new(c, s, 0.0), 1e4);
+        assert_eq!(align(&off, &mut site, 3.0, 0.2, 0.03), (Matrix3::zeros(), 0));
         // The depth alone, and a wreck's all three directions, stay as they are.
         let depth = along(Vector3::z(), 1e5);
-        assert_eq!(align(&depth, &mut site, 3.0), depth);
+        assert_eq!(align(&depth, &mut site, 3.0, 0.2, 0.03), (depth, 1));
         let wreck = Matrix3::from_diagonal(&Vector3::new(1e4, 2e4, 1e5));
-        assert_eq!(align(&wreck, &mut site, 3.0), wreck);
+        assert_eq!(align(&wreck, &mut site, 3.0, 0.2, 0.03), (wreck, 3));
     }
 }

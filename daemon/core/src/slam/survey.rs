@@ -5,7 +5,6 @@
 
 use super::closure::{self, Rejection};
 use super::graph::{PoseGraph, SolveReport};
-use super::information::align;
 use super::params::SlamParams;
 use super::submap::{Submap, SubmapBuilder, shared_cells};
 use crate::sounding::Swath;
@@ -43,7 +42,7 @@ pub struct SlamSurvey {
     graph: PoseGraph,
     counts: SlamCounts,
     /// The one horizontal direction closures that do not constrain both
-    /// may constrain (see [`align`]).
+    /// may constrain (see [`super::information::align`]).
     site_direction: Option<Vector2<f64>>,
     /// Closures that constrain the horizontal in part, held out of the
     /// graph until `min_partial_closures` new submaps have given them; from
@@ -90,10 +89,10 @@ impl SlamSurvey {
                 (Some(a), Some(b)) => a - b,
                 _ => Vector3::zeros(),
             };
-            match closure::register(prev, &submap, &guess, &self.params) {
-                Ok(mut c) => {
-                    c.information =
-                        align(&c.information, &mut self.site_direction, self.params.align_deg);
+            let registered = closure::register(prev, &submap, &guess, &self.params)
+                .and_then(|c| c.aligned(&mut self.site_direction, &self.params));
+            match registered {
+                Ok(c) => {
                     let partial = c.constrained < 3
                         && c.information.fixed_view::<2, 3>(0, 0).iter().any(|v| *v != 0.0);
                     let ready = if partial && !self.corroborated {
