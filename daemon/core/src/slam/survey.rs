@@ -18,6 +18,11 @@ pub struct SlamCounts {
     pub closures_rejected: usize,
     /// Of the rejected: registered but left no direction constrained.
     pub closures_degenerate: usize,
+    /// Registered closures that constrain the horizontal in one direction
+    /// only, held out of the graph until enough new submaps have given
+    /// them (`SlamParams::min_partial_closures`): neither accepted nor
+    /// rejected yet.
+    pub closures_held: usize,
     /// Submaps dropped because their time was not after the previous
     /// one's (the swaths' clock went back): the graph's nodes stay in
     /// time order, which its odometry and interpolation need.
@@ -123,6 +128,7 @@ impl SlamSurvey {
         self.counts.closures_rejected += update.rejected.len();
         self.counts.closures_degenerate +=
             update.rejected.iter().filter(|(_, w)| *w == Rejection::Degenerate).count();
+        self.counts.closures_held = self.held.len();
         self.counts.last_solve = update.solve;
         Some(update)
     }
@@ -199,5 +205,31 @@ mod tests {
         for (k, s) in slam.submaps().iter().enumerate() {
             assert_eq!(s.index as usize, k);
         }
+    }
+
+    #[test]
+    fn closures_held_for_corroboration_are_counted() {
+        let mut slam = SlamSurvey::new(SlamParams::default());
+        // Sand ripples with their crests running north, 0.9 m apart: across
+        // them (east) closures constrain the horizontal, along them not.
+        let ripples = |east: f64| 40.0 + 0.04 * (std::f64::consts::TAU * east / 0.9).sin();
+        // 1.5 m/s at 20 Hz: 40 m north, then back down the same line.
+        let (out, back) = (533, 533);
+        let north = |i: usize| if i < out { i } else { 2 * out - i } as f64 * 0.075;
+        let mut held_seen = 0;
+        for i in 0..out + back {
+            if slam.push(&Swath::across_track(i as f64 * 0.05, north(i), ripples)).is_some() {
+                let counts = slam.counts();
+                // Every closure the graph holds is counted accepted.
+                assert_eq!(counts.closures_accepted, slam.graph().closures(), "{counts:?}");
+                held_seen = held_seen.max(counts.closures_held);
+            }
+        }
+        // The first return submaps' closures waited for corroboration, and
+        // were counted while they did.
+        assert!(held_seen > 0, "{:?}", slam.counts());
+        let counts = slam.counts();
+        assert_eq!(counts.closures_held, 0, "{counts:?}");
+        assert!(counts.closures_accepted >= held_seen, "{counts:?}");
     }
 }
