@@ -185,10 +185,10 @@ fn run(kind: SiteKind, seed: u64, drift_factor: f64) -> Figures {
     let mut s = draw(kind, seed);
     s.ins.current_bias_mps = NOMINAL_DRIFT.map(|d| d * drift_factor);
     let pings = simulate(s);
-    // `SLAM_SLOPE_NORMAL=1` for the figures with closures on slopes holding
-    // their normal (see `SlamParams::slope_normal`).
-    let slope_normal = std::env::var("SLAM_SLOPE_NORMAL").is_ok_and(|v| v == "1");
-    let mut slam = SlamSurvey::new(SlamParams { slope_normal, ..Default::default() });
+    // `SLAM_SLOPE_NORMAL_DEG=2` for the figures with closures on slopes of 2°
+    // and more holding their normal (see `SlamParams::slope_normal_deg`).
+    let slope_normal_deg = std::env::var("SLAM_SLOPE_NORMAL_DEG").ok().and_then(|v| v.parse().ok());
+    let mut slam = SlamSurvey::new(SlamParams { slope_normal_deg, ..Default::default() });
     let mut closures: Vec<Closure> = Vec::new();
     for p in &pings {
         if let Some(u) = slam.push(&p.swath) {
@@ -305,7 +305,7 @@ fn slam_makes_an_aircraft_site_consistent() {
 
 /// On a bare seabed each closure constrains what the seabed does: across
 /// sand ripples, and the depth (down a slope too, with the depth, under
-/// `SlamParams::slope_normal`). The graph corrects the drift along the
+/// `SlamParams::slope_normal_deg`). The graph corrects the drift along the
 /// site's one such direction; along the crests or the contour the
 /// navigation's drift stays, which is why the figures are not met
 /// there. What holds: on rippled seabed most sites find such closures

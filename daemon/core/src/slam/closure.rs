@@ -116,9 +116,14 @@ pub fn register(
     // The information at the answer, with the kernel of the last step.
     let pass = icp::translation_pass(&source, &target, &shift, tau, 3.0 * sigma);
     let raw = pass.h / (sigma * sigma * params.inflation.max(1.0));
-    let level = if params.slope_normal { params.level_slope_deg } else { 90.0 };
     let keep = |relief| {
-        constrained(&raw, params.max_direction_sigma_m, params.guess_sigma_m, level, relief)
+        constrained(
+            &raw,
+            params.max_direction_sigma_m,
+            params.guess_sigma_m,
+            params.slope_normal_deg,
+            relief,
+        )
     };
     let mut kept = keep(true);
     let relief = kept.relief.iter().any(|v| *v != 0.0);
@@ -447,7 +452,7 @@ mod tests {
         let normal = Vector3::new(t * c, t * s, 1.0).normalize();
         let contour = Vector3::new(-s, c, 0.0);
         let down = Vector3::new(c, s, -t).normalize();
-        let params = SlamParams { slope_normal: true, ..Default::default() };
+        let params = SlamParams { slope_normal_deg: Some(2.0), ..Default::default() };
         for (noise, what) in [(0.005, "slope"), (0.02, "slope, noisy")] {
             let closure = register_with(&slope, noise, &params, what);
             assert_eq!(closure.constrained, 1, "{what}");

@@ -15,7 +15,8 @@
 //!   `(b, 1)`. On a slope that is depth and position along the gradient
 //!   together: a depth correction taken from it alone while the
 //!   horizontal is wrong turns the horizontal error into a wrong depth.
-//!   It is kept whole where the plane leans at least `level_slope_deg`.
+//!   It is kept whole where the plane leans at least `normal_deg`, if
+//!   given.
 //!   Leaning less, it is kept as the depth alone, measured at the graph's
 //!   guess of the horizontal in the directions the relief left free, so
 //!   off by `b` times the guess's error there: `guess_sigma` (1σ, metres)
@@ -62,7 +63,7 @@ pub fn constrained(
     information: &Matrix3<f64>,
     max_sigma: f64,
     guess_sigma: f64,
-    level_slope_deg: f64,
+    normal_deg: Option<f64>,
     relief: bool,
 ) -> Constrained {
     let use_relief = relief;
@@ -94,7 +95,10 @@ pub fn constrained(
     }
     let mut information = Matrix3::zeros();
     information.fixed_view_mut::<2, 2>(0, 0).copy_from(&relief);
-    if hzz >= floor && slope.norm() >= level_slope_deg.to_radians().tan() {
+    // Angles, not their tangents: no level is ever reached by a plane
+    // leaning less (a tangent turns negative past 90°).
+    let leans = normal_deg.is_some_and(|deg| slope.norm().atan().to_degrees() >= deg);
+    if hzz >= floor && leans {
         let normal = Vector3::new(slope[0], slope[1], 1.0);
         information += normal * normal.transpose() * hzz;
         directions += 1;
@@ -253,5 +257,22 @@ mod tests {
         assert_eq!(align(&depth, &mut site, 3.0, 0.2, 0.03), (depth, 1));
         let wreck = Matrix3::from_diagonal(&Vector3::new(1e4, 2e4, 1e5));
         assert_eq!(align(&wreck, &mut site, 3.0, 0.2, 0.03), (wreck, 3));
+    }
+
+    #[test]
+    fn a_level_no_slope_reaches_takes_the_depth_alone() {
+        // A flat seabed's registration: the normals' noise leans the mean
+        // plane a little east.
+        let h = Matrix3::new(300.0, 0.0, 5e3, 0.0, 300.0, 0.0, 5e3, 0.0, 1e6);
+        for level in [None, Some(90.0), Some(100.0), Some(270.0), Some(f64::NAN)] {
+            let c = constrained(&h, 0.03, 0.2, level, true);
+            assert_eq!(c.directions, 1, "{level:?}");
+            let i = c.information;
+            assert!(i.iter().enumerate().all(|(k, v)| k == 8 || *v == 0.0), "{level:?}: {i}");
+        }
+        // A level it does reach: the mean plane's normal, east with the depth.
+        let c = constrained(&h, 0.03, 0.2, Some(0.1), true);
+        assert_eq!(c.directions, 1);
+        assert!(c.information[(0, 2)] > 0.0, "{}", c.information);
     }
 }

@@ -99,22 +99,21 @@ pub struct SlamParams {
     /// Directions of closures closer than this, degrees, are taken as the
     /// one direction (see [`super::information::align`]).
     pub align_deg: f64,
-    /// Whether a closure on a slope holds the offset along the plane's
+    /// Where a closure on a slope holds the offset along the plane's
     /// normal, depth and position down the slope together, instead of the
-    /// depth alone. The depth alone there takes the error of the graph's
-    /// horizontal guess for depth (its variance carries `guess_sigma_m`
-    /// times the slope, which the guess exceeds where the drift along the
-    /// contour goes unmeasured). Off: on drawn slopes it more than halves
-    /// the median site's offsets at twice the nominal drift, but on some
-    /// sites at the nominal drift it makes them worse than navigation
-    /// alone, for a reason not yet found.
-    pub slope_normal: bool,
-    /// With `slope_normal`, a mean plane tilted less than this, degrees, is
-    /// still taken as level: below it a centimetre of depth is more than
-    /// 30 cm down the slope, the plane says little of the horizontal, and
-    /// one such closure would set the drift's rate along the slope for the
-    /// rest of the survey.
-    pub level_slope_deg: f64,
+    /// depth alone: on planes leaning at least this many degrees (`None`:
+    /// nowhere, the depth alone everywhere). The depth alone there takes
+    /// the error of the graph's horizontal guess for depth (its variance
+    /// carries `guess_sigma_m` times the slope, which the guess exceeds
+    /// where the drift along the contour goes unmeasured). Off: on drawn
+    /// slopes it more than halves the median site's offsets at twice the
+    /// nominal drift, but on some sites at the nominal drift it makes them
+    /// worse than navigation alone, for a reason not yet found. When on,
+    /// 2°: below it a centimetre of depth is more than 30 cm down the
+    /// slope, the plane says little of the horizontal, and one such
+    /// closure would set the drift's rate along the slope for the rest of
+    /// the survey.
+    pub slope_normal_deg: Option<f64>,
     /// Closures that constrain the horizontal in one direction only (sand
     /// ripples, a slope) enter the graph once this many new submaps have
     /// given them (nothing yet checks that they agree): on a
@@ -148,8 +147,7 @@ impl Default for SlamParams {
             inflation: 9.0,
             max_direction_sigma_m: 0.03,
             guess_sigma_m: 0.2,
-            slope_normal: false,
-            level_slope_deg: 2.0,
+            slope_normal_deg: None,
             min_partial_closures: 3,
             align_deg: 3.0,
             drift: DriftModel::default(),
