@@ -18,12 +18,12 @@
 //! longer the one the warm start chose. Held, the unconstrained directions
 //! stay at the navigation's guess and the constraint is dropped in them.
 
-use super::information::{constrained, well_conditioned};
+use super::information::{align, constrained, well_conditioned};
 use super::params::SlamParams;
 use super::submap::Submap;
 use crate::registration::icp::{self, Target};
 use crate::registration::kdtree::Tree;
-use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector3};
+use nalgebra::{Matrix2, Matrix3, SymmetricEigen, Vector2, Vector3};
 
 /// Why a pair of submaps gave no constraint.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
@@ -38,6 +38,9 @@ pub enum Rejection {
     /// It seemed to constrain the horizontal, but a registration started
     /// off the answer did not come back to it.
     NoBasin,
+    /// It constrained the horizontal only in a direction other than the
+    /// one the site's closures hold to (see [`align`]), and no depth.
+    OffSiteDirection,
 }
 
 /// An accepted constraint: `c_new − c_old = shift`, with `information`
@@ -52,6 +55,31 @@ pub struct Closure {
     pub constrained: usize,
     pub sigma: f64,
     pub matched: usize,
+}
+
+impl Closure {
+    /// The closure held to the site's one horizontal direction (see
+    /// [`align`]), with its count of constrained directions to match: one
+    /// that [`align`] left constraining nothing is no constraint at all.
+    pub fn aligned(
+        mut self,
+        site: &mut Option<Vector2<f64>>,
+        params: &SlamParams,
+    ) -> Result<Closure, Rejection> {
+        let (information, directions) = align(
+            &self.information,
+            site,
+            params.align_deg,
+            params.guess_sigma_m,
+            params.max_direction_sigma_m,
+        );
+        if directions == 0 {
+            return Err(Rejection::OffSiteDirection);
+        }
+        self.information = information;
+        self.constrained = directions;
+        Ok(self)
+    }
 }
 
 /// Gauss-Newton iterations of one closure: the correspondence distance
@@ -88,9 +116,14 @@ pub fn register(
     // The information at the answer, with the kernel of the last step.
     let pass = icp::translation_pass(&source, &target, &shift, tau, 3.0 * sigma);
     let raw = pass.h / (sigma * sigma * params.inflation.max(1.0));
-    let level = if params.slope_normal { params.level_slope_deg } else { 90.0 };
     let keep = |relief| {
-        constrained(&raw, params.max_direction_sigma_m, params.guess_sigma_m, level, relief)
+        constrained(
+            &raw,
+            params.max_direction_sigma_m,
+            params.guess_sigma_m,
+            params.slope_normal_deg,
+            relief,
+        )
     };
     let mut kept = keep(true);
     let relief = kept.relief.iter().any(|v| *v != 0.0);
@@ -227,21 +260,54 @@ mod tests {
         noise: f64,
         seed: u64,
     ) -> Submap {
+        let noise = Noise { white: noise, ..Default::default() };
+        patch_submap(height, east, nav, noise, seed)
+    }
+
+    /// Depth noise, metres (1σ): `white` sounding by sounding, `ping` one
+    /// draw a ping (the heave's residual: the seabed striped across the
+    /// track), `beam` one draw a beam for the whole submap (the refraction's
+    /// residual: streaks along the track).
+    #[derive(Debug, Clone, Copy, Default)]
+    struct Noise {
+        white: f64,
+        ping: f64,
+        beam: f64,
+        /// How much of one ping's striping the next keeps (0: none).
+        ping_memory: f64,
+    }
+
+    /// [`submap`] with `noise`, drawn from `seed`.
+    fn patch_submap(
+        height: &dyn Fn(f64, f64) -> f64,
+        east: f64,
+        nav: [f64; 3],
+        noise: Noise,
+        seed: u64,
+    ) -> Submap {
         let params = SlamParams { submap_length_m: 100.0, ..Default::default() };
         let mut b = SubmapBuilder::default();
         let mut r = seafuse_sim::testscene::Rng::new(seed);
+        // The striping's own draws, so the white noise is as without it.
+        let mut q = seafuse_sim::testscene::Rng::new(seed + 1000);
+        let beams: Vec<f64> = (0..160).map(|_| noise.beam * q.normal()).collect();
+        let a = noise.ping_memory;
+        let mut heave = noise.ping * q.normal();
         for i in 0..160 {
             let north = i as f64 * 0.075;
+            heave = a * heave + (1.0 - a * a).sqrt() * noise.ping * q.normal();
             let soundings = (0..160)
                 .map(|k| {
                     let x = east + (k as f64 - 80.0) * 0.1 + r.range(-0.02, 0.02);
                     let y = north + r.range(-0.02, 0.02);
+                    let wrong =
+                        noise.white * r.normal() + heave + beams.get(k as usize).unwrap_or(&0.0);
                     Sounding::at(
                         i,
                         k,
                         1000.0 + x - nav[0],
                         2000.0 + y - nav[1],
-                        -(height(x, y) - nav[2]) + noise * r.normal(),
+                        -(height(x, y) - nav[2]) + wrong,
                     )
                 })
                 .collect();
@@ -289,8 +355,18 @@ mod tests {
         params: &SlamParams,
         what: &str,
     ) -> Closure {
-        let old = noisy_submap(height, 0.0, [0.0; 3], noise, 7);
-        let new = noisy_submap(height, 1.0, NAV, noise, 8);
+        let noise = Noise { white: noise, ..Default::default() };
+        register_noisy(height, noise, params, what)
+    }
+
+    fn register_noisy(
+        height: &dyn Fn(f64, f64) -> f64,
+        noise: Noise,
+        params: &SlamParams,
+        what: &str,
+    ) -> Closure {
+        let old = patch_submap(height, 0.0, [0.0; 3], noise, 7);
+        let new = patch_submap(height, 1.0, NAV, noise, 8);
         let guess = Vector3::from(GUESS);
         register(&old, &new, &guess, params).unwrap_or_else(|e| panic!("{what}: {e:?}"))
     }
@@ -300,6 +376,12 @@ mod tests {
     /// horizontal feature at all the registration stays at the guess.
     fn assert_depth_only(height: &dyn Fn(f64, f64) -> f64, noise: f64, what: &str) {
         let c = register_patch(height, noise, what);
+        assert_no_horizontal(&c, what);
+        let sigma = c.information[(2, 2)].powf(-0.5);
+        assert!((c.shift.z - NAV[2]).abs() < 3.0 * sigma, "{what}: {} {sigma}", c.shift);
+    }
+
+    fn assert_no_horizontal(c: &Closure, what: &str) {
         assert_eq!(c.constrained, 1, "{what}");
         let h = c.information;
         assert!(h[(2, 2)] > 1e3, "{what}: {h}");
@@ -307,8 +389,6 @@ mod tests {
             assert_eq!(h[(i, j)], 0.0, "{what}: {h}");
             assert_eq!(h[(j, i)], 0.0, "{what}: {h}");
         }
-        let sigma = h[(2, 2)].powf(-0.5);
-        assert!((c.shift.z - NAV[2]).abs() < 3.0 * sigma, "{what}: {} {sigma}", c.shift);
         assert!((c.shift.xy() - Vector3::from(GUESS).xy()).norm() < 0.02, "{what}: {}", c.shift);
     }
 
@@ -339,6 +419,29 @@ mod tests {
     }
 
     #[test]
+    fn a_flat_patch_noisier_one_way_adds_no_horizontal_constraint() {
+        // Noise that varies more one way than the other tilts the normals
+        // about one axis, so the seabed's relief seems to hold the
+        // horizontal in one direction: striped across the track by the
+        // heave's residual, ping by ping or in a swell over several pings,
+        // or streaked along it by the refraction's, beam by beam.
+        let flat = |_: f64, _: f64| -40.0;
+        let white = 0.005;
+        for (noise, what) in [
+            (Noise { white, ping: 0.01, ..Default::default() }, "striped"),
+            (Noise { white, ping: 0.03, ..Default::default() }, "striped hard"),
+            (Noise { white, ping: 0.01, ping_memory: 0.8, ..Default::default() }, "swell"),
+            (Noise { white, ping: 0.02, ping_memory: 0.95, ..Default::default() }, "long swell"),
+            (Noise { white: 0.002, ping: 0.01, ping_memory: 0.9, beam: 0.0 }, "swell, quiet"),
+            (Noise { white, beam: 0.01, ..Default::default() }, "streaked"),
+            (Noise { white, beam: 0.03, ..Default::default() }, "streaked hard"),
+        ] {
+            let c = register_noisy(&flat, noise, &SlamParams::default(), what);
+            assert_no_horizontal(&c, what);
+        }
+    }
+
+    #[test]
     fn a_plain_slope_constrains_its_normal_not_the_depth_alone() {
         // 5° down to the east-north-east: the offset along the slope's
         // normal is measured, which is depth and position down the slope
@@ -349,7 +452,7 @@ mod tests {
         let normal = Vector3::new(t * c, t * s, 1.0).normalize();
         let contour = Vector3::new(-s, c, 0.0);
         let down = Vector3::new(c, s, -t).normalize();
-        let params = SlamParams { slope_normal: true, ..Default::default() };
+        let params = SlamParams { slope_normal_deg: Some(2.0), ..Default::default() };
         for (noise, what) in [(0.005, "slope"), (0.02, "slope, noisy")] {
             let closure = register_with(&slope, noise, &params, what);
             assert_eq!(closure.constrained, 1, "{what}");
@@ -379,5 +482,39 @@ mod tests {
         let along = Vector3::new(-1.0, 1.0, 0.0).normalize();
         assert_constrains(&c, across, &[along], "ripples");
         assert_constrains(&c, Vector3::z(), &[along], "ripples, depth");
+    }
+
+    fn closure(information: Matrix3<f64>, constrained: usize) -> Closure {
+        let shift = Vector3::new(0.1, 0.0, 0.02);
+        Closure { old: 0, new: 5, shift, information, constrained, sigma: 0.01, matched: 500 }
+    }
+
+    #[test]
+    fn a_closure_held_to_the_site_direction_counts_what_it_kept() {
+        let params = SlamParams::default();
+        // The site's direction is east; across ripples running north and
+        // the depth: both kept.
+        let mut site = Some(Vector2::x());
+        let east = Matrix3::from_diagonal(&Vector3::new(1e4, 0.0, 1e5));
+        let c = closure(east, 2).aligned(&mut site, &params).unwrap();
+        assert_eq!(c.constrained, 2);
+        assert!((c.information - east).norm() < 1e-6, "{}", c.information);
+        // Ripples running east-west, across the site's direction: the
+        // depth is all that is left, one direction.
+        let north = Matrix3::from_diagonal(&Vector3::new(0.0, 1e4, 1e5));
+        let c = closure(north, 2).aligned(&mut site, &params).unwrap();
+        assert_eq!(c.constrained, 1, "{}", c.information);
+        let depth = Matrix3::from_diagonal(&Vector3::new(0.0, 0.0, 1e5));
+        assert!((c.information - depth).norm() < 1e-6, "{}", c.information);
+        // A slope's normal down the north: its depth alone is still a
+        // constraint.
+        let normal = Vector3::new(0.0, 0.1, 1.0);
+        let c = closure(normal * normal.transpose() * 1e5, 1).aligned(&mut site, &params).unwrap();
+        assert_eq!(c.constrained, 1, "{}", c.information);
+        assert!(c.information[(2, 2)] > 1e3, "{}", c.information);
+        assert!(c.information.iter().enumerate().all(|(i, v)| i == 8 || *v == 0.0));
+        // The same ripples and no depth: no constraint, and said so.
+        let only = Matrix3::from_diagonal(&Vector3::new(0.0, 1e4, 0.0));
+        assert_eq!(closure(only, 1).aligned(&mut site, &params), Err(Rejection::OffSiteDirection));
     }
 }
