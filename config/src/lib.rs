@@ -14,6 +14,7 @@ mod log;
 mod peers;
 mod registration;
 mod sensors;
+mod slam;
 mod time;
 mod validate;
 mod view;
@@ -26,6 +27,7 @@ pub use log::*;
 pub use peers::{UdpPeer, peer_allowed};
 pub use registration::*;
 pub use sensors::*;
+pub use slam::SlamConfig;
 pub use time::*;
 pub use validate::{ConfigError, Problem, Validator};
 pub use view::ViewConfig;
@@ -57,6 +59,8 @@ pub struct Config {
     pub coverage: CoverageConfig,
     /// The live view (Foxglove WebSocket), off by default.
     pub view: ViewConfig,
+    /// Pass-to-pass registration and the pose graph, off by default.
+    pub slam: SlamConfig,
 }
 
 /// Vehicle identity.
@@ -108,6 +112,7 @@ impl Config {
         self.health.validate(&mut v);
         self.coverage.validate(&mut v);
         self.view.validate(&mut v);
+        self.slam.validate(&mut v);
         v.into_problems()
     }
 
