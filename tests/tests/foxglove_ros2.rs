@@ -132,6 +132,17 @@ fn log_lines_and_health_decode_and_convert_to_ros2() {
     });
     for i in 0..5 {
         let t = t0 + i * 1_000_000_000;
+        // The pose graph's part only once SLAM has begun, null before.
+        health.registration.graph = (i > 1).then(|| seafuse_core::slam::GraphHealth {
+            submaps: 12,
+            closures_accepted: 3,
+            closures_rejected: 1,
+            last_solve_iterations: 4,
+            last_solve_converged: true,
+            last_update_ms: 2.5,
+            bytes: 1 << 20,
+            ..Default::default()
+        });
         w.write_log(t, seafuse_log::LogLevel::Warning, "sonar", &format!("reconnect {i}")).unwrap();
         health.time_utc_ns = t;
         w.write_json("/health", t, &serde_json::to_value(&health).unwrap()).unwrap();

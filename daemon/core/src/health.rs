@@ -160,6 +160,9 @@ pub struct RegistrationHealth {
     /// Soundings in the tracker's map.
     #[serde(default)]
     pub map_soundings: u64,
+    /// The pose graph of on-board SLAM (`[slam]`); null when it is off.
+    #[serde(default)]
+    pub graph: Option<crate::slam::GraphHealth>,
 }
 
 /// Where the log stands, as the `log` answer says it.

@@ -11,7 +11,8 @@
 //! - [`graph`]: the pose graph of the navigation's error per submap, the
 //!   INS's drift model between them and the closures, solved incrementally;
 //! - [`survey`]: the three together, fed one swath at a time;
-//! - [`params`]: the numbers and why.
+//! - [`params`]: the numbers and why;
+//! - [`health`]: what health's `registration` answer says of the graph.
 //!
 //! All of it is pure: the same swaths give the same corrections, bit for
 //! bit. Building a dense submap thins and estimates normals through
@@ -20,6 +21,7 @@
 
 pub mod closure;
 pub mod graph;
+pub mod health;
 pub mod information;
 pub mod params;
 pub mod submap;
@@ -27,6 +29,7 @@ pub mod survey;
 
 pub use closure::{Closure, Rejection};
 pub use graph::{PoseGraph, SolveReport};
+pub use health::GraphHealth;
 pub use params::{DriftModel, SlamParams};
 pub use submap::{Submap, SubmapBuilder};
 pub use survey::{SlamCounts, SlamSurvey, SlamUpdate};
