@@ -26,6 +26,11 @@ const HEARTBEAT: Duration = Duration::from_millis(250);
 const LATENCY_WINDOW: usize = 4096;
 /// Pings timed at once (far more than the filters and the hold queue keep).
 const MAX_PINGS_IN_FLIGHT: usize = 4096;
+/// How long a stop waits for on-board SLAM to end, after the tracker:
+/// nothing of the graph is logged yet, so only its last health answer
+/// is lost by not waiting, and the stop's budget belongs to the log.
+const STOP_WAIT_SLAM: Duration = Duration::from_secs(1);
+
 /// How long a stop waits for the registration worker's last results. The
 /// unit's `TimeoutStopSec` is 20 s; the log's backlog needs the rest.
 const STOP_WAIT_REGISTRATION: Duration = Duration::from_secs(2);
@@ -102,6 +107,9 @@ pub(crate) struct Core {
     /// What the log thread last published: the modem summary reports it.
     log_status: Option<Arc<std::sync::Mutex<crate::sink::SinkStatus>>>,
     registration: Option<crate::worker::Worker>,
+    /// On-board SLAM (`[slam]`), and what its graph held once it ended.
+    slam: Option<crate::slam_worker::SlamWorker>,
+    slam_ended: Option<seafuse_core::slam::GraphHealth>,
     /// The coverage footprint while the model is read.
     coverage: Option<CoverageReady>,
     /// A replay waits for the model before its first message, so coverage
@@ -135,9 +143,17 @@ impl Core {
             onsite,
             log_status,
             registration,
+            slam: None,
+            slam_ended: None,
             coverage: None,
             wait_for_model: false,
         }
+    }
+
+    /// Offers every filtered swath to on-board SLAM too.
+    pub(crate) fn with_slam(mut self, slam: Option<crate::slam_worker::SlamWorker>) -> Core {
+        self.slam = slam;
+        self
     }
 
     /// The grids the log draws (with a log): coverage from the swaths,
@@ -286,6 +302,9 @@ impl Core {
                     }
                     if let Some(reg) = &self.registration {
                         reg.offer(&swath);
+                    }
+                    if let Some(slam) = &self.slam {
+                        slam.offer(&swath);
                     }
                     if self.log.is_some() {
                         self.on_logged_swath(&swath);
@@ -455,7 +474,10 @@ impl Core {
             latency_p99_ms: pct(0.99),
             time: self.processor.time_snapshot().health(),
             coverage: self.onsite.view(),
-            registration: crate::worker::health(self.registration.as_ref()),
+            registration: seafuse_core::health::RegistrationHealth {
+                graph: self.slam.as_ref().map(|s| s.health()).or_else(|| self.slam_ended.clone()),
+                ..crate::worker::health(self.registration.as_ref())
+            },
         }
     }
 }
@@ -528,6 +550,16 @@ pub(crate) async fn core_task(
         for o in outputs {
             core.log_registration(o);
         }
+    }
+    if let Some(slam) = core.slam.take() {
+        // As for the tracker: the last submap and solve, off the runtime.
+        let stop = *stopping.borrow();
+        let ended = tokio::task::spawn_blocking(move || {
+            if stop { slam.abandon(STOP_WAIT_SLAM) } else { slam.finish() }
+        })
+        .await
+        .ok();
+        core.slam_ended = ended;
     }
     core.send_entries().await;
     let _ = status.send(core.status(heartbeat + 1));

@@ -37,6 +37,7 @@ pub mod notify;
 pub mod replay;
 mod run;
 pub mod sink;
+pub mod slam_worker;
 pub mod sources;
 pub mod status;
 pub mod view;

@@ -244,6 +244,7 @@ pub async fn run_with(
         log_status.clone().filter(|_| !replaying),
         registration,
     )
+    .with_slam(crate::slam_worker::SlamWorker::spawn(&config.slam, replaying))
     .with_coverage(coverage_rx, replaying)
     .with_layers(log.is_some().then(|| {
         let p = config.registration.placement;

@@ -194,7 +194,7 @@ fn run(
     status: Arc<Mutex<WorkerStatus>>,
     stop: Arc<AtomicBool>,
 ) {
-    lower_priority(config.onboard.worker_nice);
+    lower_priority("registration", config.onboard.worker_nice);
     // The ping path keeps a core whatever the worker starts.
     seafuse_core::registration::par::spare_cores(1);
     let fail = |why: String| {
@@ -277,7 +277,7 @@ fn run(
 /// Runs this thread at niceness `nice`, so the tracker and fusion take only
 /// the CPU the ping path (the core task, the log writer) leaves: on a
 /// two-core vehicle computer a registration update must not delay pings.
-fn lower_priority(nice: i32) {
+pub(crate) fn lower_priority(thread: &str, nice: i32) {
     // SAFETY: gettid and setpriority take plain integers and touch no
     // memory of ours; on Linux PRIO_PROCESS with a thread id affects only
     // that thread. Failure (not permitted) leaves the priority as it was.
@@ -286,7 +286,7 @@ fn lower_priority(nice: i32) {
         libc::setpriority(libc::PRIO_PROCESS, tid, nice)
     };
     if r != 0 {
-        tracing::warn!("registration: cannot lower the worker's priority to nice {nice}");
+        tracing::warn!("{thread}: cannot lower the worker's priority to nice {nice}");
     }
 }
 
@@ -348,6 +348,7 @@ pub fn health(worker: Option<&Worker>) -> seafuse_core::health::RegistrationHeal
         last_reason: s.error.clone().or_else(|| last.and_then(|u| u.reason.clone())),
         dropped_swaths: w.dropped(),
         map_soundings: s.map_soundings as u64,
+        graph: None,
     }
 }
 

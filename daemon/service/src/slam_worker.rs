@@ -1,0 +1,240 @@
+//! On-board SLAM on its own thread, beside the ping path and the tracker.
+//!
+//! As with the tracker ([`crate::worker`]), the core task offers every
+//! filtered swath through a bounded queue: live, a full queue drops the
+//! swath for the graph (counted), so registering submaps and solving the
+//! graph never delay a ping; a replay waits instead, so the graph depends
+//! on the data alone. What the graph holds is published for health's
+//! `registration` answer after every submap.
+
+use seafuse_config::SlamConfig;
+use seafuse_core::slam::{GraphHealth, SlamParams, SlamSurvey};
+use seafuse_core::sounding::Swath;
+use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
+use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::{Arc, Mutex};
+use std::thread::JoinHandle;
+use std::time::{Duration, Instant};
+
+pub struct SlamWorker {
+    tx: Option<SyncSender<Arc<Swath>>>,
+    status: Arc<Mutex<GraphHealth>>,
+    dropped: Arc<AtomicU64>,
+    /// Set at a stop: the thread skips what is still queued.
+    stop: Arc<AtomicBool>,
+    wait_when_full: bool,
+    handle: Option<JoinHandle<()>>,
+}
+
+impl SlamWorker {
+    /// Starts the graph's thread when `[slam]` is enabled. `wait_when_full`:
+    /// a replay (never drop).
+    pub fn spawn(config: &SlamConfig, wait_when_full: bool) -> Option<SlamWorker> {
+        if !config.enabled {
+            return None;
+        }
+        let (tx, swaths) = sync_channel::<Arc<Swath>>(config.queue_swaths.max(1));
+        let status = Arc::new(Mutex::new(GraphHealth::default()));
+        let shared = status.clone();
+        let stop = Arc::new(AtomicBool::new(false));
+        let stopped = stop.clone();
+        let nice = config.worker_nice;
+        let handle = std::thread::Builder::new()
+            .name("slam".into())
+            .spawn(move || run(swaths, shared, stopped, nice))
+            .ok()?;
+        Some(SlamWorker {
+            tx: Some(tx),
+            status,
+            dropped: Arc::new(AtomicU64::new(0)),
+            stop,
+            wait_when_full,
+            handle: Some(handle),
+        })
+    }
+
+    /// Hands a swath to the graph's thread (drops and counts it when the
+    /// queue is full, unless this is a replay). Shared, not copied.
+    pub fn offer(&self, swath: &Arc<Swath>) {
+        let Some(tx) = &self.tx else { return };
+        if self.wait_when_full {
+            let _ = tx.send(swath.clone());
+            return;
+        }
+        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
+            tx.try_send(swath.clone())
+        {
+            self.dropped.fetch_add(1, Ordering::Relaxed);
+        }
+    }
+
+    /// The `graph` of health's `registration` answer.
+    pub fn health(&self) -> GraphHealth {
+        let mut h = self.status.lock().map(|s| s.clone()).unwrap_or_default();
+        h.dropped_swaths = self.dropped.load(Ordering::Relaxed);
+        h
+    }
+
+    /// Closes the queue and waits for the thread to work through it and
+    /// close the last submap (the end of a recording). Blocks.
+    pub fn finish(mut self) -> GraphHealth {
+        self.tx.take();
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+        self.health()
+    }
+
+    /// At a stop: the queue is skipped, and the thread waited for at most
+    /// `within` (a solve in progress is left to end with the process).
+    /// Blocks. What the graph held when it was left.
+    pub fn abandon(mut self, within: Duration) -> GraphHealth {
+        self.stop.store(true, Ordering::Relaxed);
+        self.tx.take();
+        let deadline = Instant::now() + within;
+        while self.handle.as_ref().is_some_and(|h| !h.is_finished()) {
+            if Instant::now() >= deadline {
+                tracing::warn!("slam: still busy {within:?} after the stop; not waited for");
+                return self.health();
+            }
+            std::thread::sleep(Duration::from_millis(10));
+        }
+        if let Some(h) = self.handle.take() {
+            let _ = h.join();
+        }
+        self.health()
+    }
+}
+
+fn run(
+    swaths: Receiver<Arc<Swath>>,
+    status: Arc<Mutex<GraphHealth>>,
+    stop: Arc<AtomicBool>,
+    nice: i32,
+) {
+    crate::worker::lower_priority("slam", nice);
+    let mut slam = SlamSurvey::new(SlamParams::default());
+    while let Ok(swath) = swaths.recv() {
+        if stop.load(Ordering::Relaxed) {
+            // Emptied, not worked through: the senders may be waiting (replay).
+            continue;
+        }
+        let started = Instant::now();
+        if slam.push(&swath).is_some() {
+            publish(&status, &slam, started);
+        }
+    }
+    if !stop.load(Ordering::Relaxed) {
+        let started = Instant::now();
+        if slam.finish().is_some() {
+            publish(&status, &slam, started);
+        }
+    }
+}
+
+fn publish(status: &Mutex<GraphHealth>, slam: &SlamSurvey, started: Instant) {
+    let ms = started.elapsed().as_secs_f64() * 1e3;
+    if let Ok(mut s) = status.lock() {
+        *s = GraphHealth::new(&slam.counts(), slam.bytes(), ms);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use seafuse_core::sounding::{Flags, Sounding, VehiclePose};
+
+    /// A swath of 200 beams 0.1 m apart across a line running north at
+    /// `north` metres up it, over a seabed with texture in both directions.
+    fn swath(t: f64, north: f64) -> Arc<Swath> {
+        let soundings = (0..200u16)
+            .map(|b| {
+                let east = (f64::from(b) - 100.0) * 0.1;
+                Sounding {
+                    ping: 0,
+                    beam: b,
+                    easting: 500_000.0 + east,
+                    northing: 4_000_000.0 + north,
+                    depth: 40.0 + 0.05 * (east * 3.0).sin() + 0.05 * (north * 2.0).cos(),
+                    angle: 0.0,
+                    range: 0.0,
+                    across: 0.0,
+                    along: 0.0,
+                    below_sonar: 0.0,
+                    quality: 0,
+                    uncertainty: 0.0,
+                    flags: Flags::default(),
+                }
+            })
+            .collect();
+        Arc::new(Swath {
+            ping: 0,
+            time_utc_ns: (t * 1e9) as i64,
+            pose: VehiclePose {
+                easting: 500_000.0,
+                northing: 4_000_000.0 + north,
+                ..Default::default()
+            },
+            utm_zone: 33,
+            soundings,
+        })
+    }
+
+    /// Up a 45 m line and back down over it at 1.5 m/s and 20 Hz.
+    fn there_and_back() -> Vec<Arc<Swath>> {
+        (0..1200)
+            .map(|i| {
+                let t = f64::from(i) * 0.05;
+                let north = if i < 600 { t * 1.5 } else { (60.0 - t) * 1.5 };
+                swath(t, north)
+            })
+            .collect()
+    }
+
+    fn config() -> SlamConfig {
+        SlamConfig { enabled: true, ..Default::default() }
+    }
+
+    #[test]
+    fn off_unless_enabled() {
+        assert!(SlamWorker::spawn(&SlamConfig::default(), true).is_none());
+    }
+
+    /// A replay's worker sees every swath: the graph it reports is the one
+    /// the same swaths give `SlamSurvey` on this thread.
+    #[test]
+    fn a_replay_reports_the_graph_the_swaths_give() {
+        let swaths = there_and_back();
+        let worker = SlamWorker::spawn(&config(), true).unwrap();
+        for s in &swaths {
+            worker.offer(s);
+        }
+        let health = worker.finish();
+
+        let mut slam = SlamSurvey::new(SlamParams::default());
+        for s in &swaths {
+            slam.push(s);
+        }
+        slam.finish();
+        let expected = GraphHealth::new(&slam.counts(), slam.bytes(), 0.0);
+        assert!(expected.submaps >= 8, "{expected:?}");
+        assert!(expected.closures_accepted + expected.closures_rejected > 0, "{expected:?}");
+        assert_eq!(GraphHealth { last_update_ms: 0.0, ..health.clone() }, expected);
+        assert!(health.last_update_ms > 0.0);
+        assert_eq!(health.dropped_swaths, 0);
+    }
+
+    /// At a stop the queue is skipped: a worker offered a whole survey and
+    /// abandoned at once ends well within its time.
+    #[test]
+    fn abandon_skips_the_queue() {
+        let worker = SlamWorker::spawn(&config(), true).unwrap();
+        for s in there_and_back().iter().take(100) {
+            worker.offer(s);
+        }
+        let started = Instant::now();
+        let health = worker.abandon(Duration::from_secs(30));
+        assert!(started.elapsed() < Duration::from_secs(30));
+        assert_eq!(health.dropped_swaths, 0);
+    }
+}
