@@ -12,6 +12,9 @@ pub struct GraphHealth {
     /// Of the rejected: registered, but no direction was constrained
     /// (flat seabed).
     pub closures_degenerate: u64,
+    /// Registered, constraining one horizontal direction only (ripples, a
+    /// slope), and held out of the graph until enough new submaps agree.
+    pub closures_held: u64,
     /// Submaps left out because the swaths' clock went back.
     pub submaps_out_of_order: u64,
     pub last_solve_iterations: u64,
@@ -35,6 +38,7 @@ impl GraphHealth {
             closures_accepted: n(counts.closures_accepted),
             closures_rejected: n(counts.closures_rejected),
             closures_degenerate: n(counts.closures_degenerate),
+            closures_held: n(counts.closures_held),
             submaps_out_of_order: n(counts.submaps_out_of_order),
             last_solve_iterations: n(counts.last_solve.iterations),
             last_solve_converged: counts.last_solve.converged,
