@@ -26,7 +26,8 @@ const HEARTBEAT: Duration = Duration::from_millis(250);
 const LATENCY_WINDOW: usize = 4096;
 /// Pings timed at once (far more than the filters and the hold queue keep).
 const MAX_PINGS_IN_FLIGHT: usize = 4096;
-/// How long a stop waits for on-board SLAM to end, after the tracker:
+/// How long a stop waits for on-board SLAM to end, after the tracker
+/// (told to stop before the tracker is waited for, so the waits overlap):
 /// nothing of the graph is logged yet, so only its last health answer
 /// is lost by not waiting, and the stop's budget belongs to the log.
 const STOP_WAIT_SLAM: Duration = Duration::from_secs(1);
@@ -532,6 +533,12 @@ pub(crate) async fn core_task(
     let mut outputs = std::mem::take(&mut core.outputs);
     core.processor.finish(&mut outputs);
     core.emit(&mut outputs, None);
+    if *stopping.borrow()
+        && let Some(slam) = core.slam.as_mut()
+    {
+        // Its queue skipped now, so that it ends while the tracker is waited for.
+        slam.begin_stop();
+    }
     if let Some(reg) = core.registration.take() {
         // Waiting for the tracker blocks: off the runtime, where the health
         // task and the socket keep answering meanwhile.

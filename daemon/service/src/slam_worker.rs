@@ -4,15 +4,18 @@
 //! filtered swath through a bounded queue: live, a full queue drops the
 //! swath for the graph (counted), so registering submaps and solving the
 //! graph never delay a ping; a replay waits instead, so the graph depends
-//! on the data alone. What the graph holds is published for health's
-//! `registration` answer after every submap.
+//! on the data alone. The thread runs at a lower priority and leaves a core
+//! to the ping path. What the graph holds is published for health's
+//! `registration` answer whenever it changes. Past `[slam] max_mib` the
+//! thread takes no more swaths (the graph keeps every submap): it says so
+//! on health rather than grow until the vehicle's memory runs out.
 
 use seafuse_config::SlamConfig;
-use seafuse_core::slam::{GraphHealth, SlamParams, SlamSurvey};
+use seafuse_core::slam::{GraphHealth, SlamCounts, SlamParams, SlamSurvey};
 use seafuse_core::sounding::Swath;
 use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
 use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
-use std::sync::{Arc, Mutex};
+use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
@@ -34,15 +37,21 @@ impl SlamWorker {
             return None;
         }
         let (tx, swaths) = sync_channel::<Arc<Swath>>(config.queue_swaths.max(1));
-        let status = Arc::new(Mutex::new(GraphHealth::default()));
+        let status = Arc::new(Mutex::new(GraphHealth { running: true, ..Default::default() }));
         let shared = status.clone();
         let stop = Arc::new(AtomicBool::new(false));
         let stopped = stop.clone();
-        let nice = config.worker_nice;
-        let handle = std::thread::Builder::new()
+        let (nice, max_bytes) = (config.worker_nice, config.max_mib.saturating_mul(1 << 20));
+        let spawned = std::thread::Builder::new()
             .name("slam".into())
-            .spawn(move || run(swaths, shared, stopped, nice))
-            .ok()?;
+            .spawn(move || run(swaths, shared, stopped, nice, max_bytes));
+        let handle = match spawned {
+            Ok(h) => h,
+            Err(e) => {
+                tracing::error!("slam: cannot start its thread: {e}");
+                return None;
+            }
+        };
         Some(SlamWorker {
             tx: Some(tx),
             status,
@@ -68,10 +77,12 @@ impl SlamWorker {
         }
     }
 
-    /// The `graph` of health's `registration` answer.
+    /// The `graph` of health's `registration` answer. A thread that ended
+    /// while swaths still come (it panicked) shows as not running.
     pub fn health(&self) -> GraphHealth {
-        let mut h = self.status.lock().map(|s| s.clone()).unwrap_or_default();
+        let mut h = self.status.lock().unwrap_or_else(PoisonError::into_inner).clone();
         h.dropped_swaths = self.dropped.load(Ordering::Relaxed);
+        h.running = self.handle.as_ref().is_some_and(|t| !t.is_finished());
         h
     }
 
@@ -79,18 +90,22 @@ impl SlamWorker {
     /// close the last submap (the end of a recording). Blocks.
     pub fn finish(mut self) -> GraphHealth {
         self.tx.take();
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
+        self.join();
         self.health()
+    }
+
+    /// The first half of a stop: the thread skips what is queued from now
+    /// on, so that it ends while other workers are waited for.
+    pub fn begin_stop(&mut self) {
+        self.stop.store(true, Ordering::Relaxed);
+        self.tx.take();
     }
 
     /// At a stop: the queue is skipped, and the thread waited for at most
     /// `within` (a solve in progress is left to end with the process).
     /// Blocks. What the graph held when it was left.
     pub fn abandon(mut self, within: Duration) -> GraphHealth {
-        self.stop.store(true, Ordering::Relaxed);
-        self.tx.take();
+        self.begin_stop();
         let deadline = Instant::now() + within;
         while self.handle.as_ref().is_some_and(|h| !h.is_finished()) {
             if Instant::now() >= deadline {
@@ -99,10 +114,16 @@ impl SlamWorker {
             }
             std::thread::sleep(Duration::from_millis(10));
         }
-        if let Some(h) = self.handle.take() {
-            let _ = h.join();
-        }
+        self.join();
         self.health()
+    }
+
+    fn join(&mut self) {
+        if let Some(h) = self.handle.take()
+            && h.join().is_err()
+        {
+            tracing::error!("slam: its thread panicked; the graph stopped there");
+        }
     }
 }
 
@@ -111,32 +132,46 @@ fn run(
     status: Arc<Mutex<GraphHealth>>,
     stop: Arc<AtomicBool>,
     nice: i32,
+    max_bytes: usize,
 ) {
     crate::worker::lower_priority("slam", nice);
+    // Nice alone does not keep a split over every core off the ping path's.
+    seafuse_core::registration::par::spare_cores(1);
     let mut slam = SlamSurvey::new(SlamParams::default());
+    let mut full = false;
     while let Ok(swath) = swaths.recv() {
-        if stop.load(Ordering::Relaxed) {
+        if stop.load(Ordering::Relaxed) || full {
             // Emptied, not worked through: the senders may be waiting (replay).
             continue;
         }
-        let started = Instant::now();
-        if slam.push(&swath).is_some() {
-            publish(&status, &slam, started);
+        let (started, before) = (Instant::now(), slam.counts());
+        slam.push(&swath);
+        full = slam.bytes() > max_bytes;
+        if full {
+            tracing::warn!(
+                "slam: the graph holds {} bytes, past [slam] max_mib; no more swaths taken",
+                slam.bytes()
+            );
+        }
+        // A submap left out (the clock went back) changes the counts too.
+        if slam.counts() != before || full {
+            publish(&status, &slam, started, full);
         }
     }
-    if !stop.load(Ordering::Relaxed) {
-        let started = Instant::now();
-        if slam.finish().is_some() {
-            publish(&status, &slam, started);
+    if !stop.load(Ordering::Relaxed) && !full {
+        let (started, before) = (Instant::now(), slam.counts());
+        slam.finish();
+        if slam.counts() != before {
+            publish(&status, &slam, started, full);
         }
     }
 }
 
-fn publish(status: &Mutex<GraphHealth>, slam: &SlamSurvey, started: Instant) {
+fn publish(status: &Mutex<GraphHealth>, slam: &SlamSurvey, started: Instant, full: bool) {
     let ms = started.elapsed().as_secs_f64() * 1e3;
-    if let Ok(mut s) = status.lock() {
-        *s = GraphHealth::new(&slam.counts(), slam.bytes(), ms);
-    }
+    let counts: SlamCounts = slam.counts();
+    let health = GraphHealth { full, running: true, ..GraphHealth::new(&counts, slam.bytes(), ms) };
+    *status.lock().unwrap_or_else(PoisonError::into_inner) = health;
 }
 
 #[cfg(test)]
@@ -211,12 +246,7 @@ mod tests {
         }
         let health = worker.finish();
 
-        let mut slam = SlamSurvey::new(SlamParams::default());
-        for s in &swaths {
-            slam.push(s);
-        }
-        slam.finish();
-        let expected = GraphHealth::new(&slam.counts(), slam.bytes(), 0.0);
+        let expected = direct(&swaths);
         assert!(expected.submaps >= 8, "{expected:?}");
         assert!(expected.closures_accepted + expected.closures_rejected > 0, "{expected:?}");
         assert_eq!(GraphHealth { last_update_ms: 0.0, ..health.clone() }, expected);
@@ -224,17 +254,61 @@ mod tests {
         assert_eq!(health.dropped_swaths, 0);
     }
 
-    /// At a stop the queue is skipped: a worker offered a whole survey and
-    /// abandoned at once ends well within its time.
+    /// What `SlamSurvey` gives for `swaths` on this thread.
+    fn direct(swaths: &[Arc<Swath>]) -> GraphHealth {
+        let mut slam = SlamSurvey::new(SlamParams::default());
+        for s in swaths {
+            slam.push(s);
+        }
+        slam.finish();
+        GraphHealth::new(&slam.counts(), slam.bytes(), 0.0)
+    }
+
+    /// Submaps left out because the clock went back change no graph, yet
+    /// health must count them: a clock an hour behind is what they say.
     #[test]
-    fn abandon_skips_the_queue() {
+    fn submaps_left_out_are_shown() {
+        let swaths: Vec<_> = (0..1200)
+            .map(|i| {
+                let t = f64::from(i) * 0.05 - if i < 600 { 0.0 } else { 3600.0 };
+                swath(t, f64::from(i) * 0.075)
+            })
+            .collect();
         let worker = SlamWorker::spawn(&config(), true).unwrap();
-        for s in there_and_back().iter().take(100) {
+        for s in &swaths {
             worker.offer(s);
         }
-        let started = Instant::now();
+        let health = worker.finish();
+        let expected = direct(&swaths);
+        assert!(expected.submaps_out_of_order > 0, "{expected:?}");
+        assert_eq!(health.submaps_out_of_order, expected.submaps_out_of_order);
+    }
+
+    /// Past `max_mib` the thread takes no more swaths and says so.
+    #[test]
+    fn a_full_graph_takes_no_more_swaths() {
+        let worker = SlamWorker::spawn(&SlamConfig { max_mib: 0, ..config() }, true).unwrap();
+        for s in &there_and_back() {
+            worker.offer(s);
+        }
+        let health = worker.finish();
+        assert!(health.full, "{health:?}");
+        assert_eq!(health.submaps, 1, "{health:?}");
+        assert!(direct(&there_and_back()).submaps > 1);
+    }
+
+    /// At a stop the queue is skipped: a worker offered a whole survey and
+    /// abandoned at once builds almost none of it.
+    #[test]
+    fn abandon_skips_the_queue() {
+        let swaths = there_and_back();
+        let worker =
+            SlamWorker::spawn(&SlamConfig { queue_swaths: 2000, ..config() }, true).unwrap();
+        for s in &swaths {
+            worker.offer(s);
+        }
         let health = worker.abandon(Duration::from_secs(30));
-        assert!(started.elapsed() < Duration::from_secs(30));
-        assert_eq!(health.dropped_swaths, 0);
+        assert!(!health.running);
+        assert!(health.submaps < direct(&swaths).submaps, "{health:?}");
     }
 }
