@@ -57,8 +57,49 @@ const DECODE: [u8; 256] = {
 };
 const INVALID: u8 = 0xff;
 
+/// [`DECODE`] with each value already in its place in a quad's 24 bits, one
+/// table per character of the quad, and every other byte all ones: a quad
+/// is four lookups or'ed, and a bad character sets the top byte.
+const fn placed(shift: u32) -> [u32; 256] {
+    let mut t = [u32::MAX; 256];
+    let mut i = 0;
+    while i < 64 {
+        t[B64[i] as usize] = (i as u32) << shift;
+        i += 1;
+    }
+    t
+}
+static PLACED: [[u32; 256]; 4] = [placed(18), placed(12), placed(6), placed(0)];
+
+/// Decodes whole quads of `text`, none of them padded, into `out`, as
+/// many as both hold (a caller gives `4 * k` characters and `3 * k`
+/// bytes). False when any character is not base64 ('=' included), `out`
+/// then partly written: the caller decodes again with [`base64_decode`]
+/// for the error.
+///
+/// Hand-written rather than a crate's: none is vendored, and the fixed
+/// lengths a caller gives once inlined let the loop run without checks.
+#[inline(always)]
+pub(crate) fn base64_decode_quads(text: &[u8], out: &mut [u8]) -> bool {
+    let [t0, t1, t2, t3] = &PLACED;
+    let mut bad = 0u32;
+    for (q, o) in text.as_chunks::<4>().0.iter().zip(out.as_chunks_mut::<3>().0) {
+        let [a, b, c, d] = *q;
+        let v = t0[usize::from(a)] | t1[usize::from(b)] | t2[usize::from(c)] | t3[usize::from(d)];
+        bad |= v;
+        let [_, x, y, z] = v.to_be_bytes();
+        *o = [x, y, z];
+    }
+    bad >> 24 == 0
+}
+
 pub(crate) fn base64_decode(text: &str, out: &mut Vec<u8>) -> Result<(), Base64Error> {
-    let bytes = text.as_bytes();
+    base64_decode_bytes(text.as_bytes(), out)
+}
+
+/// [`base64_decode`] of text not known to be UTF-8: any byte that is not
+/// a base64 character is one, wherever it is.
+pub(crate) fn base64_decode_bytes(bytes: &[u8], out: &mut Vec<u8>) -> Result<(), Base64Error> {
     if !bytes.len().is_multiple_of(4) {
         return Err(Base64Error::Length(bytes.len()));
     }
@@ -105,6 +146,23 @@ pub(crate) fn base64_decode(text: &str, out: &mut Vec<u8>) -> Result<(), Base64E
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn whole_quads_decode_as_the_general_decoder_does() {
+        let data: Vec<u8> = (0..=255u8).cycle().take(3 * 200).collect();
+        let mut text = String::new();
+        base64_encode(&data, &mut text);
+        let mut out = vec![0; data.len()];
+        assert!(base64_decode_quads(text.as_bytes(), &mut out));
+        assert_eq!(out, data);
+        for bad in [b'=', b'*', b'"', 0x80, 0xff] {
+            let mut t = text.clone().into_bytes();
+            if let Some(c) = t.get_mut(401) {
+                *c = bad;
+            }
+            assert!(!base64_decode_quads(&t, &mut out), "{bad}");
+        }
+    }
 
     #[test]
     fn base64_round_trips_every_length() {

@@ -1,7 +1,7 @@
 //! Swaths as `foxglove.PointCloud`: one packed point per sounding, the
 //! exact swath header beside Foxglove's fields.
 
-use super::base64::{base64_decode, base64_encode};
+use super::base64::{base64_decode_bytes, base64_decode_quads, base64_encode};
 use super::error::DecodeError;
 use super::exact::{ExactPose, Pose, Quaternion, Time, Vector3, finite_or_zero, utm_frame};
 use seafuse_core::sounding::{Flags, Sounding, Swath, VehiclePose};
@@ -71,8 +71,10 @@ struct PointCloudIn<'a> {
     point_stride: u32,
     #[serde(borrow)]
     fields: Vec<PackedField<'a>>,
+    /// As bytes, not text: the base64 decoder checks every character, so
+    /// the JSON reader need not check this, most of a log, as UTF-8 first.
     #[serde(borrow)]
-    data: std::borrow::Cow<'a, str>,
+    data: std::borrow::Cow<'a, [u8]>,
     seafuse_swath: SwathHeader,
 }
 
@@ -152,7 +154,7 @@ pub struct SwathCount {
 pub fn swath_count(data: &[u8]) -> Result<SwathCount, DecodeError> {
     let msg: PointCloudIn<'_> = serde_json::from_slice(data)?;
     check_layout(&msg)?;
-    let text = msg.data.as_bytes();
+    let text = &*msg.data;
     if !text.len().is_multiple_of(4) {
         return Err(DecodeError::PointData(super::base64::Base64Error::Length(text.len())));
     }
@@ -192,24 +194,16 @@ pub fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
     check_layout(&msg)?;
     // The point count follows from the data's length, which is checked
     // whole before anything is decoded into a buffer of that size.
-    let text = msg.data.as_bytes();
+    let text = &*msg.data;
     let len = point_bytes(text);
     if text.len().is_multiple_of(4) && !len.is_multiple_of(POINT_STRIDE) {
         return Err(DecodeError::PointDataLength { bytes: len, stride: POINT_STRIDE });
     }
-    let mut bytes = Vec::new();
-    base64_decode(&msg.data, &mut bytes)?;
-    if bytes.len() % POINT_STRIDE != 0 {
-        return Err(DecodeError::PointDataLength { bytes: bytes.len(), stride: POINT_STRIDE });
-    }
     let h = &msg.seafuse_swath;
-    // Whole points only (checked above), each a fixed-size array, so the
-    // fields are read without a bounds check each.
-    let (points, rest) = bytes.as_chunks::<POINT_STRIDE>();
-    if !rest.is_empty() {
-        return Err(DecodeError::TruncatedSounding);
-    }
-    let soundings = points.iter().map(|b| decode_sounding(h.ping, b)).collect();
+    let soundings = match decode_points(h.ping, text, len) {
+        Some(s) => s,
+        None => decode_points_checked(h.ping, text)?,
+    };
     Ok(Swath {
         ping: h.ping,
         time_utc_ns: h.time_utc_ns,
@@ -217,6 +211,55 @@ pub fn decode_swath(data: &[u8]) -> Result<Swath, DecodeError> {
         utm_zone: h.utm_zone,
         soundings,
     })
+}
+
+/// Three points are 204 bytes, 68 whole base64 quads without padding.
+const GROUP_POINTS: usize = 3;
+const GROUP_BYTES: usize = GROUP_POINTS * POINT_STRIDE;
+const GROUP_TEXT: usize = GROUP_BYTES / 3 * 4;
+
+/// The points of well-formed base64 text of `len` bytes, decoded three at
+/// a time through a buffer on the stack (the tail through
+/// [`base64_decode_bytes`]); `None` at anything else, which
+/// [`decode_points_checked`] then names exactly as it always has.
+fn decode_points(ping: u32, text: &[u8], len: usize) -> Option<Vec<Sounding>> {
+    let (groups, tail) = text.as_chunks::<GROUP_TEXT>();
+    let mut soundings = Vec::with_capacity(len / POINT_STRIDE);
+    let mut buf = [0u8; GROUP_BYTES];
+    for g in groups {
+        if !base64_decode_quads(g, &mut buf) {
+            return None;
+        }
+        soundings
+            .extend(buf.as_chunks::<POINT_STRIDE>().0.iter().map(|b| decode_sounding(ping, b)));
+    }
+    let mut rest = Vec::new();
+    // The tail is whole quads (the length is a multiple of 4), the last of
+    // the text's among them when there is one, padding and all.
+    base64_decode_bytes(tail, &mut rest).ok()?;
+    let (points, partial) = rest.as_chunks::<POINT_STRIDE>();
+    if !partial.is_empty() || soundings.len() + points.len() != len / POINT_STRIDE {
+        return None;
+    }
+    soundings.extend(points.iter().map(|b| decode_sounding(ping, b)));
+    Some(soundings)
+}
+
+/// The points of any text, or why they do not decode: the whole text
+/// through [`base64_decode_bytes`], so an error's offset counts from its start.
+fn decode_points_checked(ping: u32, text: &[u8]) -> Result<Vec<Sounding>, DecodeError> {
+    let mut bytes = Vec::new();
+    base64_decode_bytes(text, &mut bytes)?;
+    if bytes.len() % POINT_STRIDE != 0 {
+        return Err(DecodeError::PointDataLength { bytes: bytes.len(), stride: POINT_STRIDE });
+    }
+    // Whole points only (checked above), each a fixed-size array, so the
+    // fields are read without a bounds check each.
+    let (points, rest) = bytes.as_chunks::<POINT_STRIDE>();
+    if !rest.is_empty() {
+        return Err(DecodeError::TruncatedSounding);
+    }
+    Ok(points.iter().map(|b| decode_sounding(ping, b)).collect())
 }
 
 fn decode_sounding(ping: u32, b: &[u8; POINT_STRIDE]) -> Sounding {
@@ -245,4 +288,67 @@ fn decode_sounding(ping: u32, b: &[u8; POINT_STRIDE]) -> Sounding {
 #[inline(always)]
 fn field<const N: usize>(b: &[u8; POINT_STRIDE], offset: usize) -> [u8; N] {
     b.get(offset..offset + N).and_then(|s| s.try_into().ok()).unwrap_or([0; N])
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::encode::Base64Error;
+
+    fn swath(n: usize) -> Swath {
+        let soundings = (0..n)
+            .map(|i| {
+                let f = i as f64;
+                Sounding {
+                    ping: 9,
+                    beam: i as u16,
+                    easting: 500_000.0 + f * 0.37,
+                    northing: 6_000_000.0 - f,
+                    depth: 30.0 + f / 7.0,
+                    angle: 0.01 * i as f32,
+                    range: 20.0 + i as f32,
+                    across: -(i as f32),
+                    along: 0.5,
+                    below_sonar: 19.0,
+                    uncertainty: 0.05,
+                    quality: i as u32 * 3,
+                    flags: Flags(i as u16 & 7),
+                }
+            })
+            .collect();
+        Swath { ping: 9, time_utc_ns: 1, pose: VehiclePose::default(), utm_zone: 33, soundings }
+    }
+
+    /// The message with the point data's character `at` made `c`.
+    fn with_data_char(msg: &[u8], at: usize, c: u8) -> Vec<u8> {
+        let key = b"\"data\":\"";
+        let start = msg.windows(key.len()).position(|w| w == key).unwrap() + key.len();
+        let mut m = msg.to_vec();
+        m[start + at] = c;
+        m
+    }
+
+    #[test]
+    fn every_count_of_points_and_every_bad_character_decodes_as_one_text() {
+        let mut enc = SwathEncoder::default();
+        for n in 0..3 * GROUP_POINTS + 3 {
+            let s = swath(n);
+            let mut msg = Vec::new();
+            enc.encode(&s, &mut msg).unwrap();
+            assert_eq!(decode_swath(&msg).unwrap(), s, "{n} points");
+            let chars = (n * POINT_STRIDE).div_ceil(3) * 4;
+            // The first group's ends, the next's start, and the quad
+            // before the last (never padding).
+            for at in [0, GROUP_TEXT - 1, GROUP_TEXT, chars.saturating_sub(5)] {
+                if at >= chars {
+                    continue;
+                }
+                let e = decode_swath(&with_data_char(&msg, at, b'*')).unwrap_err();
+                assert!(
+                    matches!(e, DecodeError::PointData(Base64Error::Character(c)) if c == at),
+                    "{n} points, at {at}: {e}"
+                );
+            }
+        }
+    }
 }
