@@ -33,20 +33,26 @@ pub(super) fn put_scalar(out: &mut Vec<u8>, v: f64, kind: ScalarKind) {
     }
 }
 
-/// The batch's binary records into `out` (cleared first), one column at a
-/// time: a value's kind is matched once per column rather than once per
-/// value, and each column is a plain strided store.
-pub(super) fn encode_records(cloud: &PointCloud, out: &mut Vec<u8>) {
-    let n = cloud.len();
+/// Records encoded and written at a time: few enough that they are still
+/// in the cache when each column is stored into them and when the kernel
+/// copies them out, where a whole batch's would go out to memory and back
+/// once per column and once more for the write.
+const WRITE_RECORDS: usize = 4096;
+
+/// Records `lo..hi` of the batch (cut to its length) into `out` (cleared
+/// first), one column at a time: a value's kind is matched once per column
+/// rather than once per value, and each column is a plain strided store.
+pub(super) fn encode_records(cloud: &PointCloud, lo: usize, hi: usize, out: &mut Vec<u8>) {
     let record = 24
         + if cloud.normals.is_some() { 12 } else { 0 }
         + if cloud.colours.is_some() { 3 } else { 0 }
         + cloud.attributes.iter().map(|a| a.kind.size()).sum::<usize>();
+    let hi = hi.min(cloud.len());
     out.clear();
     // Zeros stand for a short vector's missing values (a checked batch has none).
-    out.resize(record * n, 0);
+    out.resize(record * hi.saturating_sub(lo), 0);
     let mut at = 0;
-    let positions = cloud.positions.iter().map(|p| {
+    let positions = part(&cloud.positions, lo, hi).iter().map(|p| {
         let mut b = [0u8; 24];
         for (d, v) in b.chunks_exact_mut(8).zip(p) {
             d.copy_from_slice(&v.to_le_bytes());
@@ -55,7 +61,7 @@ pub(super) fn encode_records(cloud: &PointCloud, out: &mut Vec<u8>) {
     });
     fill(out, record, &mut at, positions);
     if let Some(normals) = &cloud.normals {
-        let normals = normals.iter().map(|p| {
+        let normals = part(normals, lo, hi).iter().map(|p| {
             let mut b = [0u8; 12];
             for (d, v) in b.chunks_exact_mut(4).zip(p) {
                 d.copy_from_slice(&v.to_le_bytes());
@@ -65,11 +71,16 @@ pub(super) fn encode_records(cloud: &PointCloud, out: &mut Vec<u8>) {
         fill(out, record, &mut at, normals);
     }
     if let Some(colours) = &cloud.colours {
-        fill(out, record, &mut at, colours.iter().copied());
+        fill(out, record, &mut at, part(colours, lo, hi).iter().copied());
     }
     for a in &cloud.attributes {
-        fill_scalar(out, record, &mut at, &a.values, a.kind);
+        fill_scalar(out, record, &mut at, part(&a.values, lo, hi), a.kind);
     }
+}
+
+/// `v[lo..hi]`, cut to what `v` holds.
+fn part<T>(v: &[T], lo: usize, hi: usize) -> &[T] {
+    v.get(lo.min(v.len())..hi.min(v.len())).unwrap_or_default()
 }
 
 /// Stores one attribute's values, in its kind, at offset `at` of every
@@ -173,11 +184,76 @@ impl PlyStream {
     }
 
     pub(super) fn write(&mut self, cloud: &PointCloud) -> Result<(), CloudError> {
-        encode_records(cloud, &mut self.out);
-        self.file.write_all(&self.out).map_err(|e| CloudError::io(&self.path, e))
+        for lo in (0..cloud.len()).step_by(WRITE_RECORDS) {
+            encode_records(cloud, lo, lo + WRITE_RECORDS, &mut self.out);
+            self.file.write_all(&self.out).map_err(|e| CloudError::io(&self.path, e))?;
+        }
+        Ok(())
     }
 
     pub(super) fn finish(mut self) -> Result<(), CloudError> {
         self.file.flush().map_err(|e| CloudError::io(&self.path, e))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::cloud::Attribute;
+
+    /// Records as one point at a time writes them, with a short column's
+    /// missing values as zeros.
+    fn one_by_one(c: &PointCloud) -> Vec<u8> {
+        let mut out = Vec::new();
+        for i in 0..c.len() {
+            for v in c.positions.get(i).copied().unwrap_or_default() {
+                out.extend_from_slice(&v.to_le_bytes());
+            }
+            if let Some(normals) = &c.normals {
+                for v in normals.get(i).copied().unwrap_or_default() {
+                    out.extend_from_slice(&v.to_le_bytes());
+                }
+            }
+            if let Some(colours) = &c.colours {
+                out.extend_from_slice(&colours.get(i).copied().unwrap_or_default());
+            }
+            for a in &c.attributes {
+                match a.values.get(i) {
+                    Some(v) => put_scalar(&mut out, *v, a.kind),
+                    None => out.resize(out.len() + a.kind.size(), 0),
+                }
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn records_a_part_at_a_time_are_the_records_one_by_one() {
+        for n in [0, 1, WRITE_RECORDS - 1, WRITE_RECORDS, 3 * WRITE_RECORDS + 7] {
+            let f = |i: usize| i as f64;
+            let mut c =
+                PointCloud::from_positions((0..n).map(|i| [f(i), -f(i), 0.5 * f(i)]).collect());
+            c.normals = Some((0..n).map(|i| [i as f32, 1.0, -1.0]).collect());
+            c.colours = Some((0..n).map(|i| [i as u8, 7, (i >> 8) as u8]).collect());
+            let kinds = [
+                ScalarKind::U8,
+                ScalarKind::I16,
+                ScalarKind::U32,
+                ScalarKind::F32,
+                ScalarKind::F64,
+            ];
+            for (k, kind) in kinds.into_iter().enumerate() {
+                // One column short by most of a part.
+                let len = if k == 2 { n.saturating_sub(WRITE_RECORDS - 3) } else { n };
+                let values = (0..len).map(|i| f(i) * 0.75 - 3.0).collect();
+                c.attributes.push(Attribute { name: format!("a{k}"), kind, values });
+            }
+            let (mut out, mut part) = (Vec::new(), Vec::new());
+            for lo in (0..n).step_by(WRITE_RECORDS) {
+                encode_records(&c, lo, lo + WRITE_RECORDS, &mut part);
+                out.extend_from_slice(&part);
+            }
+            assert_eq!(out, one_by_one(&c), "{n} points");
+        }
     }
 }
