@@ -74,13 +74,14 @@ static PLACED: [[u32; 256]; 4] = [placed(18), placed(12), placed(6), placed(0)];
 /// Decodes whole quads of `text`, none of them padded, into `out`, as
 /// many as both hold (a caller gives `4 * k` characters and `3 * k`
 /// bytes). False when any character is not base64 ('=' included), `out`
-/// then partly written: the caller decodes again with [`base64_decode`]
+/// then partly written: the caller decodes again with [`base64_decode_bytes`]
 /// for the error.
 ///
 /// Hand-written rather than a crate's: none is vendored, and the fixed
 /// lengths a caller gives once inlined let the loop run without checks.
 #[inline(always)]
 pub(crate) fn base64_decode_quads(text: &[u8], out: &mut [u8]) -> bool {
+    debug_assert!(text.len().is_multiple_of(4) && text.len() / 4 == out.len() / 3);
     let [t0, t1, t2, t3] = &PLACED;
     let mut bad = 0u32;
     for (q, o) in text.as_chunks::<4>().0.iter().zip(out.as_chunks_mut::<3>().0) {

@@ -150,7 +150,9 @@ pub struct SwathCount {
 
 /// A swath message's header and point count, its point data not decoded:
 /// the count follows from the data's length. The layout and that length
-/// are checked as [`decode_swath`] checks them; the characters are not.
+/// are checked as [`decode_swath`] checks them; the characters are not,
+/// not even as UTF-8 (the data is read as bytes): a control character in
+/// the text is found by [`decode_swath`], as a bad base64 character.
 pub fn swath_count(data: &[u8]) -> Result<SwathCount, DecodeError> {
     let msg: PointCloudIn<'_> = serde_json::from_slice(data)?;
     check_layout(&msg)?;
@@ -223,6 +225,11 @@ const GROUP_TEXT: usize = GROUP_BYTES / 3 * 4;
 /// [`base64_decode_bytes`]); `None` at anything else, which
 /// [`decode_points_checked`] then names exactly as it always has.
 fn decode_points(ping: u32, text: &[u8], len: usize) -> Option<Vec<Sounding>> {
+    // A length that is not whole quads is an error: named by the general path,
+    // before anything is sized by it.
+    if !text.len().is_multiple_of(4) {
+        return None;
+    }
     let (groups, tail) = text.as_chunks::<GROUP_TEXT>();
     let mut soundings = Vec::with_capacity(len / POINT_STRIDE);
     let mut buf = [0u8; GROUP_BYTES];
@@ -336,6 +343,9 @@ mod tests {
             let mut msg = Vec::new();
             enc.encode(&s, &mut msg).unwrap();
             assert_eq!(decode_swath(&msg).unwrap(), s, "{n} points");
+            // Well-formed text takes the fast path, not the general one.
+            let text = msg.split(|&b| b == b'"').skip_while(|&f| f != b"data").nth(2).unwrap();
+            assert!(decode_points(9, text, point_bytes(text)).is_some(), "{n} points");
             let chars = (n * POINT_STRIDE).div_ceil(3) * 4;
             // The first group's ends, the next's start, and the quad
             // before the last (never padding).
