@@ -200,6 +200,14 @@ def main(source_path, converted_path):
                     st = status[f"seafuse/sensor/{sensor['name']}"]
                     if st.level != (0 if sensor["connected"] else 1):
                         fail(f"{topic}: {sensor['name']} level {st.level}")
+                graph = s["registration"].get("graph")
+                if graph is not None:
+                    kv = {v.key: v.value for v in status["seafuse/registration/graph"].values}
+                    for k in ("submaps", "closures_accepted", "closures_rejected", "bytes"):
+                        if kv[k] != str(graph[k]):
+                            fail(f"{topic}: graph {k} {kv[k]} against {graph[k]}")
+                elif "seafuse/registration/graph" in status:
+                    fail(f"{topic}: a graph status without a graph")
                 pipeline = {kv.key: kv.value for kv in status["seafuse/pipeline"].values}
                 for k in ("pings", "soundings", "heartbeat"):
                     if pipeline[k] != str(s["pipeline"][k]):

@@ -284,8 +284,9 @@ fn scalar(v: &Value) -> Option<String> {
 
 /// A `/health` snapshot as a `DiagnosticArray`: one status per sensor
 /// (WARN when not connected), one per other section (`time`, `pipeline`,
-/// `registration`, `log`, `coverage`; ERROR when the log has failed),
-/// each with the section's scalar fields as key-values.
+/// `registration`, `log`, `coverage`; ERROR when the log has failed), and
+/// one for SLAM's graph when it runs (WARN once full), each with the
+/// section's scalar fields as key-values.
 pub fn health(v: &Value, stamp_ns: i64) -> Vec<u8> {
     let mut statuses: Vec<Status> = Vec::new();
     let values = |o: &Value| -> Vec<(String, String)> {
@@ -304,6 +305,18 @@ pub fn health(v: &Value, stamp_ns: i64) -> Vec<u8> {
         let state = o["state"].as_str().or(o["pps_state"].as_str()).unwrap_or_default();
         let level = if section == "log" && state == "failed" { 2 } else { 0 };
         statuses.push((level, format!("seafuse/{section}"), state.to_string(), values(o)));
+    }
+    // On-board SLAM's pose graph, a status of its own (WARN once full).
+    let graph = &v["registration"]["graph"];
+    if graph.is_object() {
+        let full = graph["full"].as_bool().unwrap_or(false);
+        let running = graph["running"].as_bool().unwrap_or(false);
+        let (level, message) = match (full, running) {
+            (true, _) => (1, "full"),
+            (false, true) => (0, "running"),
+            (false, false) => (0, "ended"),
+        };
+        statuses.push((level, "seafuse/registration/graph".into(), message.into(), values(graph)));
     }
     let mut c = Cdr::new();
     c.header(stamp_ns, "");
