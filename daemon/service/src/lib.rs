@@ -40,6 +40,7 @@ pub mod sink;
 pub mod slam_worker;
 pub mod sources;
 pub mod status;
+mod swath_queue;
 pub mod view;
 pub mod worker;
 

@@ -10,22 +10,21 @@
 //! thread takes no more swaths (the graph keeps every submap): it says so
 //! on health rather than grow until the vehicle's memory runs out.
 
+use crate::swath_queue::SwathQueue;
 use seafuse_config::SlamConfig;
-use seafuse_core::slam::{GraphHealth, SlamCounts, SlamParams, SlamSurvey};
+use seafuse_core::slam::{GraphHealth, SlamParams, SlamSurvey};
 use seafuse_core::sounding::Swath;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, SyncSender, TrySendError, sync_channel};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::Receiver;
 use std::sync::{Arc, Mutex, PoisonError};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
 
 pub struct SlamWorker {
-    tx: Option<SyncSender<Arc<Swath>>>,
+    swaths: SwathQueue,
     status: Arc<Mutex<GraphHealth>>,
-    dropped: Arc<AtomicU64>,
     /// Set at a stop: the thread skips what is still queued.
     stop: Arc<AtomicBool>,
-    wait_when_full: bool,
     handle: Option<JoinHandle<()>>,
 }
 
@@ -36,7 +35,7 @@ impl SlamWorker {
         if !config.enabled {
             return None;
         }
-        let (tx, swaths) = sync_channel::<Arc<Swath>>(config.queue_swaths.max(1));
+        let (queue, swaths) = SwathQueue::new(config.queue_swaths, wait_when_full);
         let status = Arc::new(Mutex::new(GraphHealth { running: true, ..Default::default() }));
         let shared = status.clone();
         let stop = Arc::new(AtomicBool::new(false));
@@ -52,36 +51,19 @@ impl SlamWorker {
                 return None;
             }
         };
-        Some(SlamWorker {
-            tx: Some(tx),
-            status,
-            dropped: Arc::new(AtomicU64::new(0)),
-            stop,
-            wait_when_full,
-            handle: Some(handle),
-        })
+        Some(SlamWorker { swaths: queue, status, stop, handle: Some(handle) })
     }
 
-    /// Hands a swath to the graph's thread (drops and counts it when the
-    /// queue is full, unless this is a replay). Shared, not copied.
+    /// Hands a swath to the graph's thread (see [`SwathQueue::offer`]).
     pub fn offer(&self, swath: &Arc<Swath>) {
-        let Some(tx) = &self.tx else { return };
-        if self.wait_when_full {
-            let _ = tx.send(swath.clone());
-            return;
-        }
-        if let Err(TrySendError::Full(_) | TrySendError::Disconnected(_)) =
-            tx.try_send(swath.clone())
-        {
-            self.dropped.fetch_add(1, Ordering::Relaxed);
-        }
+        self.swaths.offer(swath);
     }
 
     /// The `graph` of health's `registration` answer. A thread that ended
     /// while swaths still come (it panicked) shows as not running.
     pub fn health(&self) -> GraphHealth {
         let mut h = self.status.lock().unwrap_or_else(PoisonError::into_inner).clone();
-        h.dropped_swaths = self.dropped.load(Ordering::Relaxed);
+        h.dropped_swaths = self.swaths.dropped();
         h.running = self.handle.as_ref().is_some_and(|t| !t.is_finished());
         h
     }
@@ -89,7 +71,7 @@ impl SlamWorker {
     /// Closes the queue and waits for the thread to work through it and
     /// close the last submap (the end of a recording). Blocks.
     pub fn finish(mut self) -> GraphHealth {
-        self.tx.take();
+        self.swaths.close();
         self.join();
         self.health()
     }
@@ -98,7 +80,7 @@ impl SlamWorker {
     /// on, so that it ends while other workers are waited for.
     pub fn begin_stop(&mut self) {
         self.stop.store(true, Ordering::Relaxed);
-        self.tx.take();
+        self.swaths.close();
     }
 
     /// At a stop: the queue is skipped, and the thread waited for at most
@@ -169,8 +151,8 @@ fn run(
 
 fn publish(status: &Mutex<GraphHealth>, slam: &SlamSurvey, started: Instant, full: bool) {
     let ms = started.elapsed().as_secs_f64() * 1e3;
-    let counts: SlamCounts = slam.counts();
-    let health = GraphHealth { full, running: true, ..GraphHealth::new(&counts, slam.bytes(), ms) };
+    let health =
+        GraphHealth { full, running: true, ..GraphHealth::new(&slam.counts(), slam.bytes(), ms) };
     *status.lock().unwrap_or_else(PoisonError::into_inner) = health;
 }
 

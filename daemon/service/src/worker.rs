@@ -20,6 +20,7 @@
 //! systemd would kill the service before its log is finished.
 
 use crate::model::ModelResult;
+use crate::swath_queue::SwathQueue;
 use seafuse_config::RegistrationConfig;
 use seafuse_core::fusion::FusionModel;
 use seafuse_core::health::RegistrationState;
@@ -30,8 +31,8 @@ use seafuse_core::onboard::{FusedSwath, fuse, fusion_params};
 use seafuse_core::registration::{Params, PreparedModel};
 use seafuse_core::sounding::Swath;
 use seafuse_core::transform::Mat4;
-use std::sync::atomic::{AtomicBool, AtomicU64, Ordering};
-use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, TrySendError, sync_channel};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::mpsc::{Receiver, RecvTimeoutError, SyncSender, sync_channel};
 use std::sync::{Arc, Mutex};
 use std::thread::JoinHandle;
 use std::time::{Duration, Instant};
@@ -61,13 +62,11 @@ pub struct WorkerStatus {
 }
 
 pub struct Worker {
-    tx: Option<SyncSender<Arc<Swath>>>,
+    swaths: SwathQueue,
     rx: Receiver<WorkerOutput>,
     status: Arc<Mutex<WorkerStatus>>,
-    dropped: Arc<AtomicU64>,
     /// Set at a stop: the tracker skips what is still queued.
     stop: Arc<AtomicBool>,
-    wait_when_full: bool,
     handle: Option<JoinHandle<()>>,
 }
 
@@ -84,7 +83,7 @@ impl Worker {
         if !config.onboard.enabled {
             return None;
         }
-        let (tx, swaths) = sync_channel::<Arc<Swath>>(config.onboard.queue_swaths.max(1));
+        let (queue, swaths) = SwathQueue::new(config.onboard.queue_swaths, wait_when_full);
         // Results are drained by the core task after every message; the
         // bound only matters if the core task stalls, and then the worker waits.
         let (out, rx) = sync_channel::<WorkerOutput>(4096);
@@ -100,32 +99,12 @@ impl Worker {
             .name("registration".into())
             .spawn(move || run(model, config, swaths, out, shared, stopped))
             .ok()?;
-        Some(Worker {
-            tx: Some(tx),
-            rx,
-            status,
-            dropped: Arc::new(AtomicU64::new(0)),
-            stop,
-            wait_when_full,
-            handle: Some(handle),
-        })
+        Some(Worker { swaths: queue, rx, status, stop, handle: Some(handle) })
     }
 
-    /// Hands a swath to the tracker (drops and counts it when the queue is
-    /// full, unless this is a replay). Shared, not copied: the ping path
-    /// only bumps a count.
+    /// Hands a swath to the tracker (see [`SwathQueue::offer`]).
     pub fn offer(&self, swath: &Arc<Swath>) {
-        let Some(tx) = &self.tx else { return };
-        if self.wait_when_full {
-            let _ = tx.send(swath.clone());
-            return;
-        }
-        match tx.try_send(swath.clone()) {
-            Ok(()) => {}
-            Err(TrySendError::Full(_)) | Err(TrySendError::Disconnected(_)) => {
-                self.dropped.fetch_add(1, Ordering::Relaxed);
-            }
-        }
+        self.swaths.offer(swath);
     }
 
     /// Results ready now.
@@ -137,7 +116,7 @@ impl Worker {
 
     /// Swaths the tracker never saw because its queue was full.
     pub fn dropped(&self) -> u64 {
-        self.dropped.load(Ordering::Relaxed)
+        self.swaths.dropped()
     }
 
     pub fn status(&self) -> WorkerStatus {
@@ -147,7 +126,7 @@ impl Worker {
     /// Closes the queue, lets the tracker finish what is queued, and hands
     /// over every remaining result.
     pub fn finish(mut self, mut f: impl FnMut(WorkerOutput)) {
-        self.tx.take();
+        self.swaths.close();
         // Drain while the worker finishes so it never waits on a full result queue.
         while let Ok(o) = self.rx.recv() {
             f(o);
@@ -164,7 +143,7 @@ impl Worker {
     /// tracker ended within the time.
     pub fn abandon(mut self, within: Duration, mut f: impl FnMut(WorkerOutput)) -> bool {
         self.stop.store(true, Ordering::Relaxed);
-        self.tx.take();
+        self.swaths.close();
         let deadline = Instant::now() + within;
         loop {
             let left = deadline.saturating_duration_since(Instant::now());
