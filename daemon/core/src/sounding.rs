@@ -73,9 +73,9 @@ pub struct Sounding {
 
 /// A sounding at a position and nothing else, for tests that place seabed
 /// points: the beam's geometry, quality and uncertainty are zero.
-#[cfg(test)]
+#[cfg(any(test, feature = "test-support"))]
 impl Sounding {
-    pub(crate) fn at(ping: u32, beam: u16, easting: f64, northing: f64, depth: f64) -> Self {
+    pub fn at(ping: u32, beam: u16, easting: f64, northing: f64, depth: f64) -> Self {
         Sounding {
             ping,
             beam,
@@ -94,12 +94,12 @@ impl Sounding {
     }
 }
 
-#[cfg(test)]
+#[cfg(any(test, feature = "test-support"))]
 impl Swath {
     /// A swath of 200 beams 0.1 m apart across a track running north, at
     /// `t` seconds and `north` metres up it (UTM zone 33, easting 500 km),
     /// each beam at the depth `depth(east)` gives for its offset east.
-    pub(crate) fn across_track(t: f64, north: f64, depth: impl Fn(f64) -> f64) -> Self {
+    pub fn across_track(t: f64, north: f64, depth: impl Fn(f64) -> f64) -> Self {
         let soundings = (0..200)
             .map(|b| {
                 let east = (f64::from(b) - 100.0) * 0.1;

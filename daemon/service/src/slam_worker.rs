@@ -159,42 +159,13 @@ fn publish(status: &Mutex<GraphHealth>, slam: &SlamSurvey, started: Instant, ful
 #[cfg(test)]
 mod tests {
     use super::*;
-    use seafuse_core::sounding::{Flags, Sounding, VehiclePose};
 
-    /// A swath of 200 beams 0.1 m apart across a line running north at
-    /// `north` metres up it, over a seabed with texture in both directions.
+    /// A swath across a line running north at `north` metres up it, over
+    /// a seabed with texture in both directions.
     fn swath(t: f64, north: f64) -> Arc<Swath> {
-        let soundings = (0..200u16)
-            .map(|b| {
-                let east = (f64::from(b) - 100.0) * 0.1;
-                Sounding {
-                    ping: 0,
-                    beam: b,
-                    easting: 500_000.0 + east,
-                    northing: 4_000_000.0 + north,
-                    depth: 40.0 + 0.05 * (east * 3.0).sin() + 0.05 * (north * 2.0).cos(),
-                    angle: 0.0,
-                    range: 0.0,
-                    across: 0.0,
-                    along: 0.0,
-                    below_sonar: 0.0,
-                    quality: 0,
-                    uncertainty: 0.0,
-                    flags: Flags::default(),
-                }
-            })
-            .collect();
-        Arc::new(Swath {
-            ping: 0,
-            time_utc_ns: (t * 1e9) as i64,
-            pose: VehiclePose {
-                easting: 500_000.0,
-                northing: 4_000_000.0 + north,
-                ..Default::default()
-            },
-            utm_zone: 33,
-            soundings,
-        })
+        Arc::new(Swath::across_track(t, north, |east| {
+            40.0 + 0.05 * (east * 3.0).sin() + 0.05 * (north * 2.0).cos()
+        }))
     }
 
     /// Up a 45 m line and back down over it at 1.5 m/s and 20 Hz.
