@@ -7,7 +7,7 @@ mod scanner;
 use memchr::memmem;
 
 use super::frame::{DEFAULT_MAX_RECORD_LEN, Frame};
-use super::network::{Dropped, NF_LEN, Reassembler};
+use super::network::{Dropped, Reassembler};
 use super::sync::{DrfSearch, network_frame_finder};
 use super::{Flavour, FrameError};
 use crate::bytesum::ByteSums;
@@ -98,7 +98,7 @@ impl S7kDecoder {
             head: 0,
             offset: 0,
             reassembler: Reassembler::default(),
-            nf_finder: network_frame_finder(NF_LEN as u8),
+            nf_finder: network_frame_finder(),
             dropped: Vec::new(),
             in_place: true,
         }

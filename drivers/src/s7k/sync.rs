@@ -12,6 +12,8 @@
 use memchr::arch::all::packedpair::HeuristicFrequencyRank;
 use memchr::memmem;
 
+use super::network::NF_LEN;
+
 /// Positions tested at once before the pattern search takes over.
 #[cfg(all(target_arch = "x86_64", target_feature = "sse2"))]
 const WINDOW: usize = 64;
@@ -44,9 +46,9 @@ impl HeuristicFrequencyRank for SyncRank {
 /// Ranked as [`SyncRank`] ranks 7k data, the search stops where both 0x05
 /// and 0x24 sit in place; memchr's text ranking would take 0x05 and 0x00,
 /// and so stop at every DRF header of a stream read as network frames.
-pub(crate) fn network_frame_finder(nf_len: u8) -> memmem::Finder<'static> {
+pub(crate) fn network_frame_finder() -> memmem::Finder<'static> {
     memmem::FinderBuilder::new()
-        .build_forward_with_ranker(SyncRank, &[5, 0, nf_len, 0])
+        .build_forward_with_ranker(SyncRank, &[5, 0, NF_LEN as u8, 0])
         .into_owned()
 }
 
