@@ -81,9 +81,12 @@ fn clean() -> Vec<u8> {
 
 /// Record headers back to back, each claiming the largest record accepted
 /// with its checksum flag set: half of them are complete, and wrong.
+/// `S7K_HOSTILE_CLAIM=BYTES` makes them claim that instead, to tell the
+/// cost of holding a claim's bytes from the cost of judging a candidate.
 fn hostile() -> Vec<u8> {
+    let claim = std::env::var("S7K_HOSTILE_CLAIM").ok().and_then(|v| v.parse().ok());
     let mut h = RecordHeader::new(7000, 7125, SevenKTime::from_unix_ns(0));
-    h.size = DEFAULT_MAX_RECORD_LEN as u32;
+    h.size = claim.unwrap_or(DEFAULT_MAX_RECORD_LEN as u32);
     let header = h.to_bytes();
     header.iter().copied().cycle().take(LEN).collect()
 }
