@@ -219,6 +219,11 @@ mod tests {
                 let d = drains[step % drains.len()].min(buf.len());
                 buf.drain(..d);
                 base += d as u64;
+                if step % 5 == 4 {
+                    // Forgetting every checkpoint is always allowed: the
+                    // lookups that come first must then miss and rebuild.
+                    sums.reset();
+                }
                 step += 1;
             }
         }
